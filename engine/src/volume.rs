@@ -1,0 +1,180 @@
+//! A regular scalar volume in memory: samples as f32, x fastest, then y, then z.
+
+use crate::error::{Error, Result};
+
+/// The sample type the volume had on disk. It decides the range used to
+/// normalise errors (DESIGN §2: 255 for u8, 65535 for u16, max − min otherwise).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleType {
+    U8,
+    U16,
+    I16,
+    F32,
+}
+
+impl SampleType {
+    pub fn name(self) -> &'static str {
+        match self {
+            SampleType::U8 => "u8",
+            SampleType::U16 => "u16",
+            SampleType::I16 => "i16",
+            SampleType::F32 => "f32",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "u8" | "uint8" => Some(SampleType::U8),
+            "u16" | "uint16" => Some(SampleType::U16),
+            "i16" | "int16" => Some(SampleType::I16),
+            "f32" | "float32" | "float" => Some(SampleType::F32),
+            _ => None,
+        }
+    }
+
+    pub fn bytes(self) -> usize {
+        match self {
+            SampleType::U8 => 1,
+            SampleType::U16 | SampleType::I16 => 2,
+            SampleType::F32 => 4,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Volume {
+    /// Samples per axis `[x, y, z]`.
+    pub dims: [usize; 3],
+    /// World size of one voxel step per axis.
+    pub spacing: [f64; 3],
+    /// World position of sample (0, 0, 0).
+    pub origin: [f64; 3],
+    /// The type the samples had in the file they came from.
+    pub sample_type: SampleType,
+    /// `dims[0] * dims[1] * dims[2]` samples, x fastest.
+    pub data: Vec<f32>,
+}
+
+impl Volume {
+    /// A volume with unit spacing and zero origin. Fails when `data` does not
+    /// hold exactly `dims` samples or any dimension is zero.
+    pub fn new(dims: [usize; 3], sample_type: SampleType, data: Vec<f32>) -> Result<Self> {
+        let n = checked_voxel_count(dims)?;
+        if data.len() != n {
+            return Err(Error::invalid(format!(
+                "volume of dims {}x{}x{} needs {} samples, got {}",
+                dims[0],
+                dims[1],
+                dims[2],
+                n,
+                data.len()
+            )));
+        }
+        Ok(Volume {
+            dims,
+            spacing: [1.0; 3],
+            origin: [0.0; 3],
+            sample_type,
+            data,
+        })
+    }
+
+    /// A volume whose sample at `[x, y, z]` is `f(x, y, z)`.
+    pub fn from_fn(
+        dims: [usize; 3],
+        sample_type: SampleType,
+        f: impl Fn(usize, usize, usize) -> f32 + Sync,
+    ) -> Result<Self> {
+        use rayon::prelude::*;
+        let n = checked_voxel_count(dims)?;
+        let mut data = vec![0.0f32; n];
+        let slab = dims[0] * dims[1];
+        data.par_chunks_mut(slab).enumerate().for_each(|(z, s)| {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    s[x + dims[0] * y] = f(x, y, z);
+                }
+            }
+        });
+        Volume::new(dims, sample_type, data)
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    #[inline]
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.dims[0] * (y + self.dims[1] * z)
+    }
+
+    #[inline]
+    pub fn get(&self, x: usize, y: usize, z: usize) -> f32 {
+        self.data[self.index(x, y, z)]
+    }
+
+    /// `(min, max)` of the samples.
+    pub fn value_range(&self) -> (f32, f32) {
+        use rayon::prelude::*;
+        self.data
+            .par_iter()
+            .fold(
+                || (f32::INFINITY, f32::NEG_INFINITY),
+                |(lo, hi), &v| (lo.min(v), hi.max(v)),
+            )
+            .reduce(
+                || (f32::INFINITY, f32::NEG_INFINITY),
+                |a, b| (a.0.min(b.0), a.1.max(b.1)),
+            )
+    }
+
+    /// The range that normalises errors (DESIGN §2): 255 for u8, 65535 for
+    /// u16, `max − min` of the data otherwise (1 if the data is constant).
+    pub fn normalisation_range(&self) -> f64 {
+        match self.sample_type {
+            SampleType::U8 => 255.0,
+            SampleType::U16 => 65535.0,
+            _ => {
+                let (lo, hi) = self.value_range();
+                let r = hi as f64 - lo as f64;
+                if r > 0.0 {
+                    r
+                } else {
+                    1.0
+                }
+            }
+        }
+    }
+}
+
+/// `x * y * z`, refusing zero dimensions and products that overflow `usize`
+/// (or the 2^31 samples per axis limit of the store's integer coordinates).
+pub fn checked_voxel_count(dims: [usize; 3]) -> Result<usize> {
+    if dims.contains(&0) {
+        return Err(Error::invalid(format!(
+            "dims {}x{}x{}: every dimension must be at least 1",
+            dims[0], dims[1], dims[2]
+        )));
+    }
+    if dims.iter().any(|&d| d > (1 << 30)) {
+        return Err(Error::invalid(format!(
+            "dims {}x{}x{}: at most 2^30 samples per axis are supported",
+            dims[0], dims[1], dims[2]
+        )));
+    }
+    dims[0]
+        .checked_mul(dims[1])
+        .and_then(|v| v.checked_mul(dims[2]))
+        .filter(|&n| n <= isize::MAX as usize / 8)
+        .ok_or_else(|| {
+            Error::invalid(format!(
+                "dims {}x{}x{} overflow: too many samples to address",
+                dims[0], dims[1], dims[2]
+            ))
+        })
+}
