@@ -11,3 +11,5 @@ pub mod volume;
 pub use error::{Error, Result};
 pub use mesh::Mesh;
 pub use volume::{SampleType, Volume};
+pub mod lattice;
+pub mod lifting;

@@ -1,0 +1,137 @@
+//! The lifting transform against the independent reference values in
+//! tests/data/lifting_17x9x13_K3.json, and its algebraic properties.
+
+use tetralod::lattice::{pad, Lattice};
+use tetralod::lifting;
+use tetralod_tests::{data_path, Rng};
+
+fn reference() -> serde_json::Value {
+    let text = std::fs::read_to_string(data_path("lifting_17x9x13_K3.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn floats(v: &serde_json::Value) -> Vec<Option<f64>> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64())
+        .collect()
+}
+
+fn reference_input(dims: [usize; 3]) -> Vec<f32> {
+    let mut out = Vec::new();
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let (x, y, z) = (x as f64, y as f64, z as f64);
+                let v = (0.7 * x + 0.3 * y).sin() + (0.5 * z).cos() + 0.01 * x * y * z;
+                out.push(v as f32);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn padding_and_encoding_match_the_reference() {
+    let r = reference();
+    let lattice = Lattice::new([17, 9, 13], 3).unwrap();
+    assert_eq!(lattice.padded, [17, 9, 17]);
+    let padded = pad(&lattice, &reference_input([17, 9, 13]));
+    let want = floats(&r["padded_input"]);
+    assert_eq!(padded.len(), want.len());
+    for (i, (&g, w)) in padded.iter().zip(&want).enumerate() {
+        assert!((g as f64 - w.unwrap()).abs() < 1e-5, "padded[{i}] = {g}, want {w:?}");
+    }
+    let mut coeffs = padded.clone();
+    lifting::encode(&lattice, &mut coeffs);
+    let want = floats(&r["encoded"]);
+    for (i, (&g, w)) in coeffs.iter().zip(&want).enumerate() {
+        assert!((g as f64 - w.unwrap()).abs() < 2e-5, "encoded[{i}] = {g}, want {w:?}");
+    }
+}
+
+#[test]
+fn approximations_match_the_reference_at_every_given_level() {
+    let r = reference();
+    let lattice = Lattice::new([17, 9, 13], 3).unwrap();
+    let mut coeffs = pad(&lattice, &reference_input([17, 9, 13]));
+    lifting::encode(&lattice, &mut coeffs);
+    let levels = r["approximation_at_level"].as_object().unwrap();
+    assert!(!levels.is_empty());
+    for (level, values) in levels {
+        let level: u32 = level.parse().unwrap();
+        let mut a = coeffs.clone();
+        lifting::decode_levels(&lattice, &mut a, 0, level);
+        let want = floats(values);
+        let mut checked = 0;
+        for (i, w) in want.iter().enumerate() {
+            if let Some(w) = w {
+                assert!((a[i] as f64 - w).abs() < 2e-5, "A_{level}[{i}] = {}, want {w}", a[i]);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, (0..=level).map(|l| lattice.vertex_count(l)).sum::<usize>());
+    }
+}
+
+#[test]
+fn perfect_reconstruction_on_random_volumes() {
+    let mut rng = Rng::new(7);
+    for &(dims, k) in &[
+        ([5usize, 7, 3], 1u32),
+        ([16, 16, 16], 2),
+        ([13, 17, 11], 3),
+        ([2, 3, 2], 1),
+        ([31, 8, 19], 4),
+    ] {
+        let lattice = Lattice::new(dims, k).unwrap();
+        let input: Vec<f32> = (0..dims.iter().product::<usize>())
+            .map(|_| rng.uniform() as f32 * 255.0)
+            .collect();
+        let padded = pad(&lattice, &input);
+        let mut c = padded.clone();
+        lifting::encode(&lattice, &mut c);
+        assert_ne!(c, padded);
+        lifting::decode(&lattice, &mut c);
+        let err = c.iter().zip(&padded).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(err < 1e-3, "dims {dims:?} K {k}: max error {err}");
+    }
+}
+
+#[test]
+fn linear_and_constant_fields_have_zero_details() {
+    let dims = [19usize, 12, 15];
+    let lattice = Lattice::new(dims, 2).unwrap();
+    for (a, b, c, d) in [(0.0f32, 0.0, 0.0, 3.5f32), (0.5, -1.25, 2.0, 7.0)] {
+        // The padded grid must itself be linear: build it directly.
+        let [px, py, pz] = lattice.padded;
+        let mut data = Vec::new();
+        for z in 0..pz {
+            for y in 0..py {
+                for x in 0..px {
+                    data.push(a * x as f32 + b * y as f32 + c * z as f32 + d);
+                }
+            }
+        }
+        let mut coeffs = data.clone();
+        lifting::encode(&lattice, &mut coeffs);
+        for z in 0..pz as u32 {
+            for y in 0..py as u32 {
+                for x in 0..px as u32 {
+                    let p = [x, y, z];
+                    let i = lattice.index(p);
+                    if lattice.level_of(p) > 0 {
+                        // Interior details vanish exactly; at the boundary the
+                        // mirror rule adds a kink only in the *update*, which
+                        // changes corners, never details of a linear field.
+                        assert!(coeffs[i].abs() < 1e-3, "detail at {p:?} = {}", coeffs[i]);
+                    }
+                }
+            }
+        }
+        if a == 0.0 && b == 0.0 && c == 0.0 {
+            assert!(coeffs.iter().all(|&v| (v == d) || v.abs() < 1e-6 || (v - d).abs() < 1e-5));
+        }
+    }
+}
