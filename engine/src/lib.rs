@@ -5,7 +5,9 @@
 
 pub mod atomic_write;
 pub mod error;
+pub mod io;
 pub mod mesh;
+pub mod synthetic;
 pub mod volume;
 
 pub use error::{Error, Result};

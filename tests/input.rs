@@ -1,0 +1,812 @@
+//! Volume input: raw, NRRD, NIfTI-1, dispatch, error policies and the
+//! synthetic fields.
+
+use std::path::{Path, PathBuf};
+
+use tetralod::io::{nifti, nrrd, open_volume, raw, RawSpec};
+use tetralod::synthetic::{self, Synthetic};
+use tetralod::{Error, SampleType, Volume};
+
+const MNI: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/data/mni152_t1_2009a_1mm.nii.gz"
+);
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    // flate2 is not a dependency of the tests crate: write a stored-block
+    // gzip stream by hand (valid gzip, no compression).
+    let mut out = vec![0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 255];
+    let mut chunks = bytes.chunks(65535).peekable();
+    if bytes.is_empty() {
+        out.extend_from_slice(&[1, 0, 0, 0xff, 0xff]);
+    }
+    while let Some(c) = chunks.next() {
+        let last = chunks.peek().is_none();
+        out.push(last as u8);
+        let len = c.len() as u16;
+        out.extend_from_slice(&len.to_le_bytes());
+        out.extend_from_slice(&(!len).to_le_bytes());
+        out.extend_from_slice(c);
+    }
+    out.extend_from_slice(&crc32(bytes).to_le_bytes());
+    out.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+    out
+}
+
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xedb8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+fn message(e: &Error) -> String {
+    e.to_string()
+}
+
+fn assert_format_error(e: Error, file: &str, needles: &[&str]) {
+    let m = message(&e);
+    assert!(
+        matches!(e, Error::Format { .. }),
+        "expected a format error, got {e:?}"
+    );
+    assert!(m.contains(file), "{m:?} does not name {file}");
+    for n in needles {
+        assert!(
+            m.to_lowercase().contains(&n.to_lowercase()),
+            "{m:?} does not mention {n:?}"
+        );
+    }
+}
+
+// Values that exercise the whole range of each type.
+fn values(ty: SampleType, n: usize) -> Vec<f32> {
+    (0..n)
+        .map(|i| match ty {
+            SampleType::U8 => ((i * 37 + 11) % 256) as f32,
+            SampleType::U16 => ((i * 7919 + 3) % 65536) as f32,
+            SampleType::I16 => ((i * 7919 + 3) % 65536) as f32 - 32768.0,
+            SampleType::F32 => (i as f32 * 0.37 - 5.0) * 1.0e3f32.powi((i % 5) as i32 - 2),
+        })
+        .collect()
+}
+
+fn encode(ty: SampleType, big: bool, vals: &[f32]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for &v in vals {
+        match (ty, big) {
+            (SampleType::U8, _) => out.push(v as u8),
+            (SampleType::U16, false) => out.extend_from_slice(&(v as u16).to_le_bytes()),
+            (SampleType::U16, true) => out.extend_from_slice(&(v as u16).to_be_bytes()),
+            (SampleType::I16, false) => out.extend_from_slice(&(v as i16).to_le_bytes()),
+            (SampleType::I16, true) => out.extend_from_slice(&(v as i16).to_be_bytes()),
+            (SampleType::F32, false) => out.extend_from_slice(&v.to_le_bytes()),
+            (SampleType::F32, true) => out.extend_from_slice(&v.to_be_bytes()),
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------- raw
+
+#[test]
+fn raw_round_trip_all_types_and_byte_orders() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [5, 4, 3];
+    let n = 60;
+    for ty in [
+        SampleType::U8,
+        SampleType::U16,
+        SampleType::I16,
+        SampleType::F32,
+    ] {
+        for big in [false, true] {
+            let vals = values(ty, n);
+            let p = write(
+                dir.path(),
+                &format!("v_{}_{big}.raw", ty.name()),
+                &encode(ty, big, &vals),
+            );
+            let spec = RawSpec {
+                dims,
+                sample_type: ty,
+                big_endian: big,
+                spacing: [0.5, 1.0, 2.5],
+            };
+            let v = raw::read_raw(&p, &spec).unwrap();
+            assert_eq!(v.dims, dims);
+            assert_eq!(v.sample_type, ty);
+            assert_eq!(v.spacing, [0.5, 1.0, 2.5]);
+            assert_eq!(v.origin, [0.0; 3]);
+            assert_eq!(v.data, vals, "{} big={big}", ty.name());
+            // x fastest: sample (1, 2, 0) is index 1 + 5·2.
+            assert_eq!(v.get(1, 2, 0), vals[11]);
+            // open_volume with a spec reads the same.
+            let w = open_volume(&p, Some(&spec)).unwrap();
+            assert_eq!(w.data, v.data);
+        }
+    }
+}
+
+#[test]
+fn raw_byte_order_matters() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "be.raw", &[0x01, 0x02]);
+    let mut spec = RawSpec::new([1, 1, 1], SampleType::U16);
+    assert_eq!(raw::read_raw(&p, &spec).unwrap().data, vec![513.0]);
+    spec.big_endian = true;
+    assert_eq!(raw::read_raw(&p, &spec).unwrap().data, vec![258.0]);
+}
+
+#[test]
+fn raw_size_mismatch_is_reported_with_the_file_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = RawSpec::new([4, 4, 4], SampleType::U16); // 128 bytes
+    let short = write(dir.path(), "short_one.raw", &[0u8; 100]);
+    let e = raw::read_raw(&short, &spec).unwrap_err();
+    assert_format_error(e, "short_one.raw", &["truncated", "128", "100"]);
+    let long = write(dir.path(), "long_one.raw", &[0u8; 130]);
+    let e = raw::read_raw(&long, &spec).unwrap_err();
+    assert_format_error(e, "long_one.raw", &["too long", "128", "130"]);
+}
+
+#[test]
+fn raw_write_f32_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = synthetic::generate(Synthetic::Gaussian, 9);
+    let p = dir.path().join("out.raw");
+    raw::write_raw_f32(&p, &v).unwrap();
+    assert_eq!(std::fs::metadata(&p).unwrap().len(), 9 * 9 * 9 * 4);
+    let back = raw::read_raw(&p, &RawSpec::new([9, 9, 9], SampleType::F32)).unwrap();
+    assert_eq!(back.data, v.data);
+}
+
+#[test]
+fn nan_in_float_raw_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut vals = vec![1.0f32; 27];
+    vals[5] = f32::NAN;
+    vals[20] = f32::INFINITY;
+    let p = write(
+        dir.path(),
+        "nan.raw",
+        &encode(SampleType::F32, false, &vals),
+    );
+    let e = raw::read_raw(&p, &RawSpec::new([3, 3, 3], SampleType::F32)).unwrap_err();
+    assert_format_error(e, "nan.raw", &["non-finite", "2 non-finite", "index 5"]);
+}
+
+#[test]
+fn overflowing_dims_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "tiny.raw", &[0u8; 8]);
+    let spec = RawSpec::new([1 << 40, 1 << 40, 2], SampleType::U8);
+    let e = raw::read_raw(&p, &spec).unwrap_err();
+    assert_format_error(e, "tiny.raw", &["dims"]);
+    let spec = RawSpec::new([1 << 20, 1 << 20, 1 << 20], SampleType::F32);
+    let e = raw::read_raw(&p, &spec).unwrap_err();
+    assert_format_error(e, "tiny.raw", &["overflow"]);
+
+    let header = "NRRD0004\ntype: uchar\ndimension: 3\n\
+                  sizes: 1099511627776 1099511627776 4\nencoding: raw\n\n";
+    let p = write(dir.path(), "huge.nrrd", header.as_bytes());
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "huge.nrrd", &["dims"]);
+}
+
+#[test]
+fn missing_file_is_an_io_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["nowhere.nii.gz", "nowhere.nrrd", "nowhere.raw"] {
+        let p = dir.path().join(name);
+        let spec = RawSpec::new([2, 2, 2], SampleType::U8);
+        let e = open_volume(&p, name.ends_with(".raw").then_some(&spec)).unwrap_err();
+        assert!(matches!(e, Error::Io { .. }), "{e:?}");
+        assert!(message(&e).contains(name), "{e}");
+    }
+}
+
+#[test]
+fn unknown_extension_without_raw_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = write(dir.path(), "mystery.dat", &[0u8; 8]);
+    let e = open_volume(&p, None).unwrap_err();
+    assert_format_error(e, "mystery.dat", &["unknown format", "--dims", "--type"]);
+}
+
+// ---------------------------------------------------------------- NRRD
+
+fn nrrd_header(ty: &str, dims: [usize; 3], extra: &str) -> String {
+    format!(
+        "NRRD0004\n# a comment\ntype: {ty}\ndimension: 3\nsizes: {} {} {}\n{extra}",
+        dims[0], dims[1], dims[2]
+    )
+}
+
+#[test]
+fn nrrd_attached_raw() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [4, 3, 2];
+    let vals = values(SampleType::I16, 24);
+    let mut bytes = nrrd_header(
+        "signed short",
+        dims,
+        "endian: big\nencoding: raw\nspacings: 0.5 0.75 2\nfoo:=bar: baz\n\n",
+    )
+    .into_bytes();
+    bytes.extend(encode(SampleType::I16, true, &vals));
+    let p = write(dir.path(), "a.nrrd", &bytes);
+    let v = open_volume(&p, None).unwrap();
+    assert_eq!(v.dims, dims);
+    assert_eq!(v.sample_type, SampleType::I16);
+    assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
+    assert_eq!(v.origin, [0.0; 3]);
+    assert_eq!(v.data, vals);
+}
+
+#[test]
+fn nrrd_attached_gzip() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [5, 5, 3];
+    let vals = values(SampleType::F32, 75);
+    let mut bytes = nrrd_header("float", dims, "endian: little\nencoding: gzip\n\n").into_bytes();
+    bytes.extend(gzip(&encode(SampleType::F32, false, &vals)));
+    let p = write(dir.path(), "g.nrrd", &bytes);
+    let v = nrrd::read_nrrd(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::F32);
+    assert_eq!(v.data, vals);
+
+    // A gzip stream with too little data is truncated.
+    let mut bytes = nrrd_header("float", dims, "endian: little\nencoding: gz\n\n").into_bytes();
+    bytes.extend(gzip(&encode(SampleType::F32, false, &vals[..70])));
+    let p = write(dir.path(), "gshort.nrrd", &bytes);
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "gshort.nrrd", &["truncated"]);
+}
+
+#[test]
+fn nrrd_detached_header() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    let dims = [3, 4, 5];
+    let vals = values(SampleType::U16, 60);
+    write(
+        &dir.path().join("sub"),
+        "d.raw",
+        &encode(SampleType::U16, false, &vals),
+    );
+    // The data file is relative to the header's folder, not the working one.
+    let header = nrrd_header(
+        "uint16",
+        dims,
+        "endian: little\nencoding: raw\ndata file: d.raw\n",
+    );
+    let p = write(&dir.path().join("sub"), "d.nhdr", header.as_bytes());
+    let v = open_volume(&p, None).unwrap();
+    assert_eq!(v.sample_type, SampleType::U16);
+    assert_eq!(v.data, vals);
+
+    // `datafile` spelling, gzip, and u8.
+    let vals8 = values(SampleType::U8, 60);
+    write(
+        dir.path(),
+        "e.raw.gz",
+        &gzip(&encode(SampleType::U8, false, &vals8)),
+    );
+    let header = nrrd_header(
+        "unsigned char",
+        dims,
+        "encoding: gzip\ndatafile: e.raw.gz\n",
+    );
+    let p = write(dir.path(), "e.nhdr", header.as_bytes());
+    let (v, info) = nrrd::read_nrrd_with_info(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::U8);
+    assert_eq!(v.data, vals8);
+    assert_eq!(
+        info.data_file.as_deref(),
+        Some(dir.path().join("e.raw.gz").as_path())
+    );
+
+    // A missing data file is an I/O error naming the data file.
+    let header = nrrd_header("uchar", dims, "encoding: raw\ndata file: gone.raw\n");
+    let p = write(dir.path(), "f.nhdr", header.as_bytes());
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert!(matches!(e, Error::Io { .. }), "{e:?}");
+    assert!(message(&e).contains("gone.raw"), "{e}");
+}
+
+#[test]
+fn nrrd_space_directions_and_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [2, 2, 2];
+    let vals = values(SampleType::U8, 8);
+    let mut bytes = nrrd_header(
+        "uint8",
+        dims,
+        "space: left-posterior-superior\nspace directions: (0,0.5,0) (3,4,0) (0,0,-2)\n\
+         space origin: (-10.5,20,3.25)\nencoding: raw\nkinds: domain domain domain\n\n",
+    )
+    .into_bytes();
+    bytes.extend(encode(SampleType::U8, false, &vals));
+    let p = write(dir.path(), "s.nrrd", &bytes);
+    let (v, info) = nrrd::read_nrrd_with_info(&p).unwrap();
+    assert_eq!(v.spacing, [0.5, 5.0, 2.0]);
+    assert_eq!(v.origin, [-10.5, 20.0, 3.25]);
+    assert_eq!(v.data, vals);
+    assert_eq!(info.space.as_deref(), Some("left-posterior-superior"));
+    assert_eq!(info.space_directions.unwrap()[1], Some(vec![3.0, 4.0, 0.0]));
+}
+
+#[test]
+fn nrrd_unsupported_fields_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [2, 2, 2];
+    let p = write(
+        dir.path(),
+        "t.nrrd",
+        nrrd_header("double", dims, "endian: little\nencoding: raw\n\n").as_bytes(),
+    );
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "t.nrrd", &["type", "double", "unsupported"]);
+
+    let p = write(
+        dir.path(),
+        "e.nrrd",
+        nrrd_header("uchar", dims, "encoding: bzip2\n\n").as_bytes(),
+    );
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "e.nrrd", &["encoding", "bzip2", "unsupported"]);
+
+    let p = write(
+        dir.path(),
+        "d.nrrd",
+        b"NRRD0004\ntype: uchar\ndimension: 4\nsizes: 1 2 2 2\nencoding: raw\n\n\0\0\0\0\0\0\0\0",
+    );
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "d.nrrd", &["dimension"]);
+
+    let p = write(dir.path(), "m.nrrd", b"PNG\nfoo\n\n");
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "m.nrrd", &["NRRD"]);
+
+    // Multi-byte samples without `endian`.
+    let p = write(
+        dir.path(),
+        "n.nrrd",
+        nrrd_header("short", dims, "encoding: raw\n\n").as_bytes(),
+    );
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "n.nrrd", &["endian"]);
+
+    // Raw attached data of the wrong size.
+    let mut bytes = nrrd_header("uchar", dims, "encoding: raw\n\n").into_bytes();
+    bytes.extend([0u8; 9]);
+    let p = write(dir.path(), "l.nrrd", &bytes);
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "l.nrrd", &["too long"]);
+}
+
+#[test]
+fn nrrd_nan_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut vals = vec![0.0f32; 8];
+    vals[3] = f32::NEG_INFINITY;
+    let mut bytes =
+        nrrd_header("float", [2, 2, 2], "endian: little\nencoding: raw\n\n").into_bytes();
+    bytes.extend(encode(SampleType::F32, false, &vals));
+    let p = write(dir.path(), "nan.nrrd", &bytes);
+    let e = nrrd::read_nrrd(&p).unwrap_err();
+    assert_format_error(e, "nan.nrrd", &["1 non-finite", "index 3"]);
+}
+
+#[test]
+fn nrrd_write_read_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut v = synthetic::generate(Synthetic::Torus, 7);
+    v.spacing = [0.25, 1.5, 3.0];
+    v.origin = [-1.0, 0.125, 100.0];
+    let p = dir.path().join("rt.nrrd");
+    nrrd::write_nrrd(&p, &v).unwrap();
+    let text = std::fs::read(&p).unwrap();
+    assert!(text.starts_with(b"NRRD0004\n"));
+    let back = nrrd::read_nrrd(&p).unwrap();
+    assert_eq!(back.dims, v.dims);
+    assert_eq!(back.sample_type, SampleType::F32);
+    assert_eq!(back.spacing, v.spacing);
+    assert_eq!(back.origin, v.origin);
+    assert_eq!(back.data, v.data);
+    // Atomic write leaves no temporary behind.
+    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(names.len(), 1);
+}
+
+// ---------------------------------------------------------------- NIfTI
+
+struct Nifti {
+    dims: Vec<i16>, // dim[1..]
+    datatype: i16,
+    bitpix: i16,
+    pixdim: [f32; 3],
+    slope: f32,
+    inter: f32,
+    qform: Option<[f32; 3]>,
+    sform: Option<[f32; 3]>,
+    magic: [u8; 4],
+    big: bool,
+}
+
+impl Nifti {
+    fn new(dims: [i16; 3], datatype: i16, bitpix: i16) -> Self {
+        Nifti {
+            dims: dims.to_vec(),
+            datatype,
+            bitpix,
+            pixdim: [1.0; 3],
+            slope: 0.0,
+            inter: 0.0,
+            qform: None,
+            sform: None,
+            magic: *b"n+1\0",
+            big: false,
+        }
+    }
+
+    fn bytes(&self, data: &[u8]) -> Vec<u8> {
+        let mut h = vec![0u8; 352];
+        let big = self.big;
+        let put_i32 = |h: &mut Vec<u8>, o: usize, v: i32| {
+            let b = if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            };
+            h[o..o + 4].copy_from_slice(&b);
+        };
+        let put_i16 = |h: &mut Vec<u8>, o: usize, v: i16| {
+            let b = if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            };
+            h[o..o + 2].copy_from_slice(&b);
+        };
+        let put_f32 = |h: &mut Vec<u8>, o: usize, v: f32| {
+            let b = if big {
+                v.to_be_bytes()
+            } else {
+                v.to_le_bytes()
+            };
+            h[o..o + 4].copy_from_slice(&b);
+        };
+        put_i32(&mut h, 0, 348);
+        put_i16(&mut h, 40, self.dims.len() as i16);
+        for (i, &d) in self.dims.iter().enumerate() {
+            put_i16(&mut h, 42 + 2 * i, d);
+        }
+        put_i16(&mut h, 70, self.datatype);
+        put_i16(&mut h, 72, self.bitpix);
+        put_f32(&mut h, 76, 1.0); // qfac
+        for i in 0..3 {
+            put_f32(&mut h, 80 + 4 * i, self.pixdim[i]);
+        }
+        put_f32(&mut h, 108, 352.0);
+        put_f32(&mut h, 112, self.slope);
+        put_f32(&mut h, 116, self.inter);
+        if let Some(q) = self.qform {
+            put_i16(&mut h, 252, 1);
+            for (i, &c) in q.iter().enumerate() {
+                put_f32(&mut h, 268 + 4 * i, c);
+            }
+        }
+        if let Some(s) = self.sform {
+            put_i16(&mut h, 254, 2);
+            for (i, &c) in s.iter().enumerate() {
+                put_f32(&mut h, 280 + 16 * i + 12, c);
+            }
+        }
+        h[344..348].copy_from_slice(&self.magic);
+        h.extend_from_slice(data);
+        h
+    }
+}
+
+#[test]
+fn nifti_uint8() {
+    let dir = tempfile::tempdir().unwrap();
+    let vals = values(SampleType::U8, 4 * 3 * 2);
+    let mut n = Nifti::new([4, 3, 2], 2, 8);
+    n.pixdim = [0.5, 0.7, 1.25];
+    n.qform = Some([-90.0, 12.5, 3.0]);
+    n.sform = Some([1.0, 2.0, 3.0]); // qform wins
+    let p = write(
+        dir.path(),
+        "u8.nii",
+        &n.bytes(&encode(SampleType::U8, false, &vals)),
+    );
+    let v = open_volume(&p, None).unwrap();
+    assert_eq!(v.dims, [4, 3, 2]);
+    assert_eq!(v.sample_type, SampleType::U8);
+    assert_eq!(v.spacing, [0.5f32 as f64, 0.7f32 as f64, 1.25]);
+    assert_eq!(v.origin, [-90.0, 12.5, 3.0]);
+    assert_eq!(v.data, vals);
+}
+
+#[test]
+fn nifti_int16_big_endian_4d_gzip() {
+    let dir = tempfile::tempdir().unwrap();
+    let vals = values(SampleType::I16, 3 * 5 * 2);
+    let mut n = Nifti::new([3, 5, 2], 4, 16);
+    n.dims.push(1); // a 4-D file with one time point
+    n.big = true;
+    n.sform = Some([7.0, -8.0, 9.5]);
+    let bytes = gzip(&n.bytes(&encode(SampleType::I16, true, &vals)));
+    // Gzip is found by its magic bytes, not by the name.
+    let p = write(dir.path(), "i16.nii", &bytes);
+    let v = nifti::read_nifti(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::I16);
+    assert_eq!(v.origin, [7.0, -8.0, 9.5]);
+    assert_eq!(v.data, vals);
+    let p = write(dir.path(), "i16.nii.gz", &bytes);
+    assert_eq!(open_volume(&p, None).unwrap().data, vals);
+}
+
+#[test]
+fn nifti_float32_and_uint16() {
+    let dir = tempfile::tempdir().unwrap();
+    let vals = values(SampleType::F32, 2 * 2 * 3);
+    let n = Nifti::new([2, 2, 3], 16, 32);
+    let p = write(
+        dir.path(),
+        "f.nii",
+        &n.bytes(&encode(SampleType::F32, false, &vals)),
+    );
+    let v = nifti::read_nifti(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::F32);
+    assert_eq!(v.data, vals);
+
+    let vals = values(SampleType::U16, 12);
+    let n = Nifti::new([2, 2, 3], 512, 16);
+    let p = write(
+        dir.path(),
+        "u16.nii",
+        &n.bytes(&encode(SampleType::U16, false, &vals)),
+    );
+    let v = nifti::read_nifti(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::U16);
+    assert_eq!(v.data, vals);
+}
+
+#[test]
+fn nifti_scaling_makes_float() {
+    let dir = tempfile::tempdir().unwrap();
+    let vals = values(SampleType::I16, 8);
+    let mut n = Nifti::new([2, 2, 2], 4, 16);
+    n.slope = 0.5;
+    n.inter = -3.0;
+    let p = write(
+        dir.path(),
+        "s.nii",
+        &n.bytes(&encode(SampleType::I16, false, &vals)),
+    );
+    let v = nifti::read_nifti(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::F32);
+    let want: Vec<f32> = vals.iter().map(|x| x * 0.5 - 3.0).collect();
+    assert_eq!(v.data, want);
+
+    // (1, 0) is the identity: no scaling, type kept.
+    n.slope = 1.0;
+    n.inter = 0.0;
+    let p = write(
+        dir.path(),
+        "id.nii",
+        &n.bytes(&encode(SampleType::I16, false, &vals)),
+    );
+    let v = nifti::read_nifti(&p).unwrap();
+    assert_eq!(v.sample_type, SampleType::I16);
+    assert_eq!(v.data, vals);
+}
+
+#[test]
+fn nifti_bad_headers() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = [0u8; 8];
+    let mut n = Nifti::new([2, 2, 2], 2, 8);
+    n.magic = *b"abc\0";
+    let p = write(dir.path(), "magic.nii", &n.bytes(&data));
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "magic.nii", &["magic"]);
+
+    let n = Nifti::new([2, 2, 2], 64, 64);
+    let p = write(dir.path(), "f64.nii", &n.bytes(&[0u8; 64]));
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "f64.nii", &["datatype", "64", "float64"]);
+
+    let mut n = Nifti::new([2, 2, 2], 2, 8);
+    n.dims.push(3);
+    let p = write(dir.path(), "4d.nii", &n.bytes(&[0u8; 24]));
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "4d.nii", &["dim"]);
+
+    let n = Nifti::new([2, 2, 2], 2, 8);
+    let p = write(dir.path(), "trunc.nii", &n.bytes(&[0u8; 7]));
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "trunc.nii", &["truncated"]);
+
+    let p = write(dir.path(), "tiny.nii", &[0u8; 20]);
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "tiny.nii", &["348"]);
+
+    let mut vals = vec![0.0f32; 8];
+    vals[7] = f32::NAN;
+    let n = Nifti::new([2, 2, 2], 16, 32);
+    let p = write(
+        dir.path(),
+        "nan.nii",
+        &n.bytes(&encode(SampleType::F32, false, &vals)),
+    );
+    let e = nifti::read_nifti(&p).unwrap_err();
+    assert_format_error(e, "nan.nii", &["non-finite", "index 7"]);
+}
+
+#[test]
+fn mni_fixture() {
+    let v = open_volume(Path::new(MNI), None).unwrap();
+    assert_eq!(v.dims, [197, 233, 189]);
+    assert_eq!(v.sample_type, SampleType::U8);
+    assert_eq!(v.spacing, [1.0; 3]);
+    // sform translation of the MNI 2009a template.
+    assert_eq!(v.origin, [-98.0, -134.0, -72.0]);
+    let (lo, hi) = v.value_range();
+    assert!(lo >= 0.0 && hi <= 255.0, "{lo}..{hi}");
+    assert!(lo < hi, "all samples equal");
+    assert!(v.data.iter().all(|x| x.fract() == 0.0));
+    // The brain is in the middle, the corners are background.
+    assert!(v.get(98, 116, 94) > v.get(0, 0, 0));
+}
+
+// ---------------------------------------------------------------- synthetic
+
+#[test]
+fn synthetic_parse() {
+    assert_eq!(Synthetic::parse("sphere").unwrap(), (Synthetic::Sphere, 64));
+    assert_eq!(
+        Synthetic::parse("torus:96").unwrap(),
+        (Synthetic::Torus, 96)
+    );
+    assert_eq!(
+        Synthetic::parse("marschner-lobb:41").unwrap(),
+        (Synthetic::MarschnerLobb, 41)
+    );
+    assert_eq!(Synthetic::parse("gaussian").unwrap().0, Synthetic::Gaussian);
+    assert_eq!(
+        Synthetic::parse("noise:16").unwrap(),
+        (Synthetic::Noise, 16)
+    );
+    for bad in [
+        "cube",
+        "sphere:",
+        "sphere:x",
+        "sphere:1",
+        "torus:-3",
+        "",
+        "sphere:2097152",
+    ] {
+        let e = Synthetic::parse(bad).unwrap_err();
+        assert!(matches!(e, Error::Invalid(_)), "{bad:?}: {e:?}");
+    }
+    let e = Synthetic::parse("cube:32").unwrap_err();
+    assert!(message(&e).contains("cube"), "{e}");
+    assert!(message(&e).contains("marschner-lobb"), "{e}");
+}
+
+#[test]
+fn synthetic_volumes_have_the_documented_layout() {
+    for kind in Synthetic::ALL {
+        let v: Volume = synthetic::generate(kind, 12);
+        assert_eq!(v.dims, [12, 12, 12], "{kind}");
+        assert_eq!(v.sample_type, SampleType::F32);
+        assert_eq!(v.spacing, [1.0; 3]);
+        assert_eq!(v.origin, [0.0; 3]);
+        assert!(v.data.iter().all(|x| x.is_finite()), "{kind}");
+    }
+}
+
+#[test]
+fn sphere_radius() {
+    let size = 65;
+    let iso = 0.5;
+    let v = synthetic::generate(Synthetic::Sphere, size);
+    let r = synthetic::sphere_radius_voxels(size, iso);
+    assert_eq!(r, 16.0);
+    let c = (size - 1) / 2; // 32
+    assert!(v.get(c, c, c) > iso as f32);
+    // Along +x and -z the field crosses iso between r−1 and r+1 voxels out.
+    let r = r as usize;
+    assert!(v.get(c + r - 1, c, c) > iso as f32);
+    assert!(v.get(c + r + 1, c, c) < iso as f32);
+    assert!(v.get(c, c, c - r + 1) > iso as f32);
+    assert!(v.get(c, c, c - r - 1) < iso as f32);
+    // And at exactly r voxels it is the iso value.
+    assert!((v.get(c, c + r, c) - iso as f32).abs() < 1e-6);
+
+    // An even size has its centre between samples.
+    let size = 40;
+    let v = synthetic::generate(Synthetic::Sphere, size);
+    let r = synthetic::sphere_radius_voxels(size, 0.25); // 14.625
+    let centre = (size as f64 - 1.0) / 2.0; // 19.5
+    let inside = (centre + r - 0.5) as usize;
+    let outside = (centre + r + 0.5).ceil() as usize;
+    assert!(v.get(inside, 20, 20) > 0.25 && v.get(outside, 19, 19) < 0.25);
+}
+
+#[test]
+fn torus_shape() {
+    let size = 101;
+    let v = synthetic::generate(Synthetic::Torus, size);
+    let c = 50;
+    // The centre is outside (negative), the core circle at u = 0.55 inside.
+    assert!(v.get(c, c, c) < 0.0);
+    let core = (c as f64 + 0.55 * 50.0) as usize; // 77.5 → 77
+    assert!(v.get(core, c, c) > 0.2);
+    // The tube spans u ∈ [0.3, 0.8] on the x axis.
+    assert!(v.get(c + 14, c, c) < 0.0 && v.get(c + 16, c, c) > 0.0);
+    assert!(v.get(c + 39, c, c) > 0.0 && v.get(c + 41, c, c) < 0.0);
+}
+
+#[test]
+fn marschner_lobb_range_and_values() {
+    let v = synthetic::generate(Synthetic::MarschnerLobb, 41);
+    let (lo, hi) = v.value_range();
+    assert!(lo >= 0.0 && hi <= 1.0, "{lo}..{hi}");
+    // Nearly the full range is reached.
+    assert!(lo < 0.05 && hi > 0.95, "{lo}..{hi}");
+    // At the origin: ρ_r(0) = cos(12π) = 1, so ρ = (1 + 2α)/(2(1+α)) = 0.6.
+    assert!((v.get(20, 20, 20) - 0.6).abs() < 1e-6);
+    // At u = (0, 0, 1): (1 − 1 + 0.5)/2.5 = 0.2.
+    assert!((v.get(20, 20, 40) - 0.2).abs() < 1e-6);
+}
+
+#[test]
+fn gaussian_values() {
+    let v = synthetic::generate(Synthetic::Gaussian, 21);
+    assert!((v.get(10, 10, 10) - 1.0).abs() < 1e-7);
+    // u = (0.3, 0, 0) is one sigma out: exp(−1/2).
+    assert!((v.get(13, 10, 10) - (-0.5f32).exp()).abs() < 1e-6);
+}
+
+#[test]
+fn noise_is_deterministic_and_in_range() {
+    let a = synthetic::generate(Synthetic::Noise, 33);
+    let b = synthetic::generate(Synthetic::Noise, 33);
+    assert_eq!(a.data, b.data);
+    let (lo, hi) = a.value_range();
+    assert!(lo >= 0.0 && hi <= 1.0, "{lo}..{hi}");
+    assert!(hi - lo > 0.2, "noise is nearly constant: {lo}..{hi}");
+    // The field is defined on normalised coordinates: sample 16 of 33 and
+    // sample 32 of 65 are the same point.
+    let c = synthetic::generate(Synthetic::Noise, 65);
+    assert!((a.get(16, 8, 4) - c.get(32, 16, 8)).abs() < 1e-6);
+}
+
+#[test]
+fn open_volume_reads_what_write_nrrd_wrote_even_with_upper_case_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = synthetic::generate(Synthetic::Sphere, 6);
+    let p = dir.path().join("UP.NRRD");
+    nrrd::write_nrrd(&p, &v).unwrap();
+    assert_eq!(open_volume(&p, None).unwrap().data, v.data);
+}
