@@ -23,3 +23,68 @@ impl Mesh {
         self.triangles.len()
     }
 }
+
+pub mod obj;
+pub mod ply;
+pub mod topology;
+
+use crate::error::{Error, Result};
+use std::path::Path;
+
+impl Mesh {
+    /// Checks that the arrays agree: one normal per position (or no normals
+    /// at all), one colour per position when colours are present, and every
+    /// triangle index names an existing vertex.
+    pub fn validate(&self) -> Result<()> {
+        match self.inconsistency() {
+            None => Ok(()),
+            Some(problem) => Err(Error::invalid(problem)),
+        }
+    }
+
+    /// What `validate` complains about, as a message; `None` when consistent.
+    pub(crate) fn inconsistency(&self) -> Option<String> {
+        let n = self.positions.len();
+        if !self.normals.is_empty() && self.normals.len() != n {
+            return Some(format!(
+                "mesh has {} normals for {} positions",
+                self.normals.len(),
+                n
+            ));
+        }
+        if let Some(colors) = &self.colors {
+            if colors.len() != n {
+                return Some(format!(
+                    "mesh has {} colours for {} positions",
+                    colors.len(),
+                    n
+                ));
+            }
+        }
+        for (t, tri) in self.triangles.iter().enumerate() {
+            if let Some(&i) = tri.iter().find(|&&i| i as usize >= n) {
+                return Some(format!(
+                    "triangle {t} refers to vertex {i} but the mesh has {n} vertices"
+                ));
+            }
+        }
+        None
+    }
+}
+
+/// Writes `mesh` to `path` in the format its extension names: `.obj`
+/// (Wavefront OBJ, text) or `.ply` (binary little-endian PLY); the extension
+/// is matched without regard to case. The file is replaced atomically.
+pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<()> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("obj") => obj::write_obj(path, mesh),
+        Some("ply") => ply::write_ply(path, mesh),
+        _ => Err(Error::invalid(format!(
+            "{}: unsupported mesh file extension (supported: .obj, .ply)",
+            path.display()
+        ))),
+    }
+}
