@@ -135,3 +135,73 @@ fn linear_and_constant_fields_have_zero_details() {
         }
     }
 }
+
+#[test]
+fn table1_matches_the_reference() {
+    let r = reference();
+    let dims = [17usize, 9, 13];
+    let volume = tetralod::Volume::new(dims, tetralod::SampleType::F32, reference_input(dims)).unwrap();
+    assert!((volume.normalisation_range() - r["table1_range"].as_f64().unwrap()).abs() < 1e-4);
+    let encoded = tetralod::EncodedVolume::encode(&volume, Some(3)).unwrap();
+    let rows = tetralod::reconstruct::table1(&volume, &encoded);
+    let want = r["table1"].as_array().unwrap();
+    assert_eq!(rows.len(), want.len());
+    for (g, w) in rows.iter().zip(want) {
+        assert_eq!(g.ratio_log2 as u64, w["ratio_log2"].as_u64().unwrap());
+        for (name, got) in [("rms_without", g.rms_without), ("rms_with", g.rms_with), ("improvement", g.improvement)] {
+            let want = w[name].as_f64().unwrap();
+            assert!((got - want).abs() < 1e-5, "{name} at 2^{}: {got} vs {want}", g.ratio_log2);
+        }
+    }
+}
+
+/// Trilinear interpolation of the stride-`g` grid of `grid` at integer `p`.
+fn trilinear(lattice: &Lattice, grid: &[f32], g: usize, p: [usize; 3]) -> f64 {
+    let mut v = 0.0f64;
+    let base = p.map(|c| (c / g) * g);
+    let t = [0, 1, 2].map(|i| (p[i] - base[i]) as f64 / g as f64);
+    for corner in 0..8 {
+        let mut w = 1.0;
+        let mut q = [0u32; 3];
+        for i in 0..3 {
+            let up = corner >> i & 1 == 1;
+            w *= if up { t[i] } else { 1.0 - t[i] };
+            q[i] = (base[i] + if up { g } else { 0 }).min(lattice.padded[i] - 1) as u32;
+        }
+        if w > 0.0 {
+            v += w * grid[lattice.index(q)] as f64;
+        }
+    }
+    v
+}
+
+#[test]
+fn zero_detail_decoding_is_trilinear_interpolation() {
+    let mut rng = Rng::new(3);
+    let dims = [21usize, 14, 18];
+    let data: Vec<f32> = (0..dims.iter().product::<usize>()).map(|_| rng.uniform() as f32).collect();
+    let volume = tetralod::Volume::new(dims, tetralod::SampleType::F32, data).unwrap();
+    let encoded = tetralod::EncodedVolume::encode(&volume, Some(3)).unwrap();
+    let lattice = encoded.lattice;
+    for o in 1..=3u32 {
+        let level = 3 * (3 - o);
+        let a = encoded.approximation(level);
+        let full = tetralod::reconstruct::zero_detail_reconstruction(&encoded, level);
+        let g = 1usize << o;
+        let mut sum = 0.0;
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let brute = trilinear(&lattice, &a, g, [x, y, z]);
+                    let fast = full[lattice.index([x as u32, y as u32, z as u32])] as f64;
+                    assert!((brute - fast).abs() < 1e-4, "octave {o} at {x},{y},{z}: {brute} vs {fast}");
+                    let d = brute - volume.get(x, y, z) as f64;
+                    sum += d * d;
+                }
+            }
+        }
+        let rms = (sum / volume.len() as f64).sqrt() / volume.normalisation_range();
+        let row = tetralod::reconstruct::table1(&volume, &encoded)[(o - 1) as usize];
+        assert!((row.rms_with - rms).abs() < 1e-5);
+    }
+}

@@ -13,3 +13,7 @@ pub use mesh::Mesh;
 pub use volume::{SampleType, Volume};
 pub mod lattice;
 pub mod lifting;
+pub mod encoded;
+pub mod reconstruct;
+
+pub use encoded::EncodedVolume;

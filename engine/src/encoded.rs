@@ -1,0 +1,67 @@
+//! A volume after the wavelet transform: the lattice, the world placement
+//! and the in-place coefficient array (coarsest approximations on the
+//! stride-`2^K` grid, details everywhere else). This is what the store holds
+//! and what every consumer (reconstruction, extraction, refinement) reads.
+
+use crate::error::Result;
+use crate::lattice::{pad, Lattice};
+use crate::lifting;
+use crate::volume::{SampleType, Volume};
+
+#[derive(Clone, Debug)]
+pub struct EncodedVolume {
+    pub lattice: Lattice,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    pub sample_type: SampleType,
+    /// `(min, max)` of the original (unpadded) samples.
+    pub value_range: (f32, f32),
+    /// `lattice.padded_len()` coefficients, x fastest.
+    pub coefficients: Vec<f32>,
+}
+
+impl EncodedVolume {
+    /// Pads and encodes `volume` with `octaves` octaves (automatic rule when
+    /// `None`).
+    pub fn encode(volume: &Volume, octaves: Option<u32>) -> Result<Self> {
+        let lattice = Lattice::with_octaves(volume.dims, octaves)?;
+        let mut coefficients = pad(&lattice, &volume.data);
+        lifting::encode(&lattice, &mut coefficients);
+        Ok(EncodedVolume {
+            lattice,
+            spacing: volume.spacing,
+            origin: volume.origin,
+            sample_type: volume.sample_type,
+            value_range: volume.value_range(),
+            coefficients,
+        })
+    }
+
+    /// The padded array holding `A_level` on every vertex of level ≤ `level`
+    /// (details of finer levels elsewhere).
+    pub fn approximation(&self, level: u32) -> Vec<f32> {
+        let mut a = self.coefficients.clone();
+        lifting::decode_levels(&self.lattice, &mut a, 0, level);
+        a
+    }
+
+    /// The original-size volume reconstructed at `level`: every original
+    /// sample is the level-`level` approximation interpolated at full
+    /// resolution with all finer details set to zero (at level `3K` this is
+    /// the input, within f32 rounding).
+    pub fn reconstruct(&self, level: u32) -> Volume {
+        let full = crate::reconstruct::zero_detail_reconstruction(self, level);
+        let data = crate::lattice::unpad(&self.lattice, &full);
+        let mut v = Volume::new(self.lattice.dims, SampleType::F32, data)
+            .expect("dims were validated by the lattice");
+        v.spacing = self.spacing;
+        v.origin = self.origin;
+        v.sample_type = self.sample_type;
+        v
+    }
+
+    /// World position of a padded grid point.
+    pub fn world(&self, p: [f32; 3]) -> [f32; 3] {
+        [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)
+    }
+}
