@@ -353,7 +353,7 @@ mod tests {
         assert_eq!(l.level_of([4, 4, 8]), 2); // octave 2 face centre
         assert_eq!(l.level_of([4, 0, 8]), 3); // octave 2 edge
         assert_eq!(l.level_of([1, 1, 1]), 7);
-        assert_eq!(l.level_of([1, 2, 3]), 9);
+        assert_eq!(l.level_of([1, 2, 3]), 8); // x and z odd: face centre
         assert_eq!(l.level_of([2, 6, 1]), 9);
         for lev in 1..=9 {
             let ls = l.level_step(lev);

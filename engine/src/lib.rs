@@ -17,3 +17,6 @@ pub mod encoded;
 pub mod reconstruct;
 
 pub use encoded::EncodedVolume;
+pub mod tetrahedra;
+pub mod isosurface;
+pub mod uniform;

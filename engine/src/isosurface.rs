@@ -1,0 +1,306 @@
+//! Marching tetrahedra (DESIGN §6): triangles from tetrahedra with vertex
+//! values, edge crossings shared by key, clipping to the original box.
+//!
+//! Inside means `value ≥ iso`. A crossing is identified by the padded linear
+//! indices of its edge's two lattice vertices, so every tetrahedron around an
+//! edge produces the same mesh vertex: the surface is indexed and watertight
+//! by construction. Triangles are oriented so their counter-clockwise normal
+//! points toward lower values (away from the inside); vertex normals are the
+//! mean of `−∇f` (world units) over the tetrahedra that produce the vertex.
+
+use crate::encoded::EncodedVolume;
+use crate::lattice::Lattice;
+use crate::mesh::Mesh;
+use hashbrown::HashMap;
+
+/// An edge between two lattice vertices, as their padded linear indices,
+/// smaller first.
+pub type EdgeKey = (u64, u64);
+
+/// Collects the surface of a set of tetrahedra.
+#[derive(Default)]
+pub struct SurfaceBuilder {
+    vertex_of_edge: HashMap<EdgeKey, u32>,
+    /// Edge key of each vertex.
+    pub keys: Vec<EdgeKey>,
+    /// Positions in padded index units.
+    pub positions: Vec<[f32; 3]>,
+    /// Sums of unit `−∇f` directions in world units.
+    pub normal_sums: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// The unit normal `−∇f/|∇f|` (world units) of the linear interpolant on a
+/// tetrahedron, or zero when the field is constant on it.
+fn descent_direction(p: &[[f32; 3]; 4], v: &[f32; 4], inv_spacing: [f32; 3]) -> [f32; 3] {
+    let d = |j: usize| glam::Vec3::from(p[j]) - glam::Vec3::from(p[0]);
+    // Rows of the edge matrix: D · g = δ, so g = D⁻¹ δ.
+    let m = glam::Mat3::from_cols(d(1), d(2), d(3)).transpose();
+    let delta = glam::Vec3::new(v[1] - v[0], v[2] - v[0], v[3] - v[0]);
+    let g = m.inverse() * delta;
+    let gw = -(g * glam::Vec3::from(inv_spacing));
+    gw.normalize_or_zero().into()
+}
+
+impl SurfaceBuilder {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn crossing(
+        &mut self,
+        lattice: &Lattice,
+        a: ([u32; 3], f32),
+        b: ([u32; 3], f32),
+        iso: f32,
+        normal: [f32; 3],
+    ) -> u32 {
+        let ia = lattice.index(a.0) as u64;
+        let ib = lattice.index(b.0) as u64;
+        // Interpolate from the smaller key so every tetrahedron computes the
+        // same bits.
+        let ((lo, vlo), (hi, vhi), key) = if ia < ib {
+            (a, b, (ia, ib))
+        } else {
+            (b, a, (ib, ia))
+        };
+        let next = self.positions.len() as u32;
+        let id = *self.vertex_of_edge.entry(key).or_insert(next);
+        if id == next {
+            let t = (iso - vlo) / (vhi - vlo);
+            let pos = std::array::from_fn(|i| lo[i] as f32 + t * (hi[i] as f32 - lo[i] as f32));
+            self.keys.push(key);
+            self.positions.push(pos);
+            self.normal_sums.push(normal);
+        } else {
+            let n = &mut self.normal_sums[id as usize];
+            for i in 0..3 {
+                n[i] += normal[i];
+            }
+        }
+        id
+    }
+
+    /// Adds the surface inside one tetrahedron with vertices `p` (padded
+    /// coordinates) and values `v`.
+    pub fn add_tet(
+        &mut self,
+        lattice: &Lattice,
+        p: &[[u32; 3]; 4],
+        v: &[f32; 4],
+        iso: f32,
+        inv_spacing: [f32; 3],
+    ) {
+        let mut inside = [0usize; 4];
+        let mut outside = [0usize; 4];
+        let (mut ni, mut no) = (0, 0);
+        for j in 0..4 {
+            if v[j] >= iso {
+                inside[ni] = j;
+                ni += 1;
+            } else {
+                outside[no] = j;
+                no += 1;
+            }
+        }
+        if ni == 0 || no == 0 {
+            return;
+        }
+        let pf: [[f32; 3]; 4] = p.map(|q| q.map(|c| c as f32));
+        let normal = descent_direction(&pf, v, inv_spacing);
+        let cross = |i: usize, o: usize, s: &mut Self| {
+            s.crossing(lattice, (p[i], v[i]), (p[o], v[o]), iso, normal)
+        };
+        let mut polygon = [0u32; 4];
+        let count = match ni {
+            1 => {
+                for k in 0..3 {
+                    polygon[k] = cross(inside[0], outside[k], self);
+                }
+                3
+            }
+            3 => {
+                for k in 0..3 {
+                    polygon[k] = cross(inside[k], outside[0], self);
+                }
+                3
+            }
+            _ => {
+                let (i0, i1, o0, o1) = (inside[0], inside[1], outside[0], outside[1]);
+                polygon[0] = cross(i0, o0, self);
+                polygon[1] = cross(i0, o1, self);
+                polygon[2] = cross(i1, o1, self);
+                polygon[3] = cross(i1, o0, self);
+                4
+            }
+        };
+        // Orientation: the outside vertex with the lowest value is strictly
+        // off the surface plane; the normal must point toward it.
+        let low = outside[..no]
+            .iter()
+            .copied()
+            .min_by(|&a, &b| v[a].total_cmp(&v[b]))
+            .unwrap();
+        let a = glam::Vec3::from(self.positions[polygon[0] as usize]);
+        let b = glam::Vec3::from(self.positions[polygon[1] as usize]);
+        let c = glam::Vec3::from(self.positions[polygon[2] as usize]);
+        let flip = (b - a).cross(c - a).dot(glam::Vec3::from(pf[low]) - a) < 0.0;
+        let mut push = |t: [u32; 3]| {
+            self.triangles
+                .push(if flip { [t[0], t[2], t[1]] } else { t });
+        };
+        push([polygon[0], polygon[1], polygon[2]]);
+        if count == 4 {
+            push([polygon[0], polygon[2], polygon[3]]);
+        }
+    }
+
+    pub fn vertex(&self, key: &EdgeKey) -> Option<u32> {
+        self.vertex_of_edge.get(key).copied()
+    }
+
+    /// Appends `other`, merging its vertices whose key `shared` says may also
+    /// be in `self` (e.g. on the plane between two slabs).
+    pub fn append(&mut self, other: SurfaceBuilder, shared: impl Fn(&EdgeKey) -> bool) {
+        let mut remap = Vec::with_capacity(other.keys.len());
+        for (i, key) in other.keys.iter().enumerate() {
+            let existing = if shared(key) { self.vertex(key) } else { None };
+            match existing {
+                Some(id) => {
+                    let n = &mut self.normal_sums[id as usize];
+                    for k in 0..3 {
+                        n[k] += other.normal_sums[i][k];
+                    }
+                    remap.push(id);
+                }
+                None => {
+                    let id = self.positions.len() as u32;
+                    self.vertex_of_edge.insert(*key, id);
+                    self.keys.push(*key);
+                    self.positions.push(other.positions[i]);
+                    self.normal_sums.push(other.normal_sums[i]);
+                    remap.push(id);
+                }
+            }
+        }
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+    }
+
+    /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
+    /// normalised, positions in world units.
+    pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
+        let limit = encoded.lattice.dims.map(|n| (n - 1) as f32);
+        let (positions, normals, triangles) = clip_to_box(
+            self.positions,
+            self.normal_sums,
+            self.triangles,
+            limit,
+        );
+        let positions = positions.iter().map(|&p| encoded.world(p)).collect();
+        let normals = normals
+            .iter()
+            .map(|&n| glam::Vec3::from(n).normalize_or_zero().into())
+            .collect();
+        Mesh {
+            positions,
+            normals,
+            colors: None,
+            triangles,
+        }
+    }
+}
+
+type Clipped = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
+
+/// Clips triangles to `x_i ≤ limit_i` (the lower faces are never crossed:
+/// padding only extends the box upward) and drops unreferenced vertices.
+/// New vertices on a clip plane are keyed by the clipped edge and the axis,
+/// so triangles sharing that edge share them.
+pub fn clip_to_box(
+    mut positions: Vec<[f32; 3]>,
+    mut normals: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> Clipped {
+    let outside = |p: &[f32; 3]| (0..3).any(|i| p[i] > limit[i]);
+    if !positions.iter().any(outside) {
+        return (positions, normals, triangles);
+    }
+    let mut clip_vertex: HashMap<(u32, u32, u8), u32> = HashMap::new();
+    let mut kept = Vec::with_capacity(triangles.len());
+    let mut poly: Vec<u32> = Vec::with_capacity(8);
+    let mut next: Vec<u32> = Vec::with_capacity(8);
+    for t in triangles {
+        if !t.iter().any(|&v| outside(&positions[v as usize])) {
+            kept.push(t);
+            continue;
+        }
+        poly.clear();
+        poly.extend_from_slice(&t);
+        for axis in 0..3 {
+            let lim = limit[axis];
+            if !poly.iter().any(|&v| positions[v as usize][axis] > lim) {
+                continue;
+            }
+            next.clear();
+            for k in 0..poly.len() {
+                let a = poly[k];
+                let b = poly[(k + 1) % poly.len()];
+                let a_in = positions[a as usize][axis] <= lim;
+                let b_in = positions[b as usize][axis] <= lim;
+                if a_in {
+                    next.push(a);
+                }
+                if a_in != b_in {
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    let id = *clip_vertex.entry((lo, hi, axis as u8)).or_insert_with(|| {
+                        let (pl, ph) = (positions[lo as usize], positions[hi as usize]);
+                        let s = (lim - pl[axis]) / (ph[axis] - pl[axis]);
+                        let mut p: [f32; 3] = std::array::from_fn(|i| pl[i] + s * (ph[i] - pl[i]));
+                        p[axis] = lim;
+                        let (nl, nh) = (normals[lo as usize], normals[hi as usize]);
+                        let n = std::array::from_fn(|i| nl[i] + s * (nh[i] - nl[i]));
+                        positions.push(p);
+                        normals.push(n);
+                        (positions.len() - 1) as u32
+                    });
+                    next.push(id);
+                }
+            }
+            std::mem::swap(&mut poly, &mut next);
+            if poly.len() < 3 {
+                break;
+            }
+        }
+        for k in 1..poly.len().saturating_sub(1) {
+            kept.push([poly[0], poly[k], poly[k + 1]]);
+        }
+    }
+    compact(positions, normals, kept)
+}
+
+/// Drops vertices no triangle uses, keeping the order of the rest.
+fn compact(positions: Vec<[f32; 3]>, normals: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Clipped {
+    let mut used = vec![false; positions.len()];
+    for t in &triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    let mut remap = vec![u32::MAX; positions.len()];
+    let mut p2 = Vec::new();
+    let mut n2 = Vec::new();
+    for (i, &u) in used.iter().enumerate() {
+        if u {
+            remap[i] = p2.len() as u32;
+            p2.push(positions[i]);
+            n2.push(normals[i]);
+        }
+    }
+    let t2 = triangles
+        .into_iter()
+        .map(|t| t.map(|v| remap[v as usize]))
+        .collect();
+    (p2, n2, t2)
+}

@@ -1,0 +1,127 @@
+//! Isosurfaces of uniform levels: marching tetrahedra over every
+//! tetrahedron of the uniform level-`ℓ` mesh (DESIGN §3, §6) with vertex
+//! values `A_ℓ`, cell by cell, in parallel slabs of cells.
+
+use crate::encoded::EncodedVolume;
+use crate::isosurface::SurfaceBuilder;
+use crate::mesh::Mesh;
+use crate::tetrahedra::{CellTemplates, UniformTiling};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Figures of one extraction.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct UniformStats {
+    pub level: u32,
+    /// Cells whose value range contains the isovalue.
+    pub active_cells: usize,
+    pub cells: usize,
+    pub triangles: usize,
+    pub vertices: usize,
+    /// Seconds decoding the level's approximation.
+    pub decode_seconds: f64,
+    /// Seconds of marching tetrahedra, merging and clipping.
+    pub extract_seconds: f64,
+}
+
+/// The isosurface `value = iso` of the uniform level-`level` approximation.
+pub fn extract_uniform(encoded: &EncodedVolume, level: u32, iso: f32) -> (Mesh, UniformStats) {
+    let t0 = Instant::now();
+    let values = encoded.approximation(level);
+    let decode_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let (mesh, mut stats) = extract_from_values(encoded, &values, level, iso);
+    stats.decode_seconds = decode_seconds;
+    stats.extract_seconds = t1.elapsed().as_secs_f64();
+    (mesh, stats)
+}
+
+/// Marching tetrahedra over the uniform level-`level` mesh with vertex
+/// values taken from `values` (a padded array holding `A_level` on every
+/// vertex of level ≤ `level`).
+pub fn extract_from_values(
+    encoded: &EncodedVolume,
+    values: &[f32],
+    level: u32,
+    iso: f32,
+) -> (Mesh, UniformStats) {
+    let lattice = &encoded.lattice;
+    let tiling = UniformTiling::of_level(lattice, level);
+    let templates = CellTemplates::new();
+    let cells = tiling.cells_in_box(lattice);
+    let inv_spacing = encoded.spacing.map(|s| (1.0 / s) as f32);
+    let s = tiling.cell;
+    // Points of a cell in half-cell units that its tetrahedra use.
+    let used: Vec<[u8; 3]> = {
+        let mut u: Vec<[u8; 3]> = (0..27)
+            .map(|i| [(i % 3) as u8, (i / 3 % 3) as u8, (i / 9) as u8])
+            .filter(|p| match tiling.phase {
+                0 => p.iter().all(|&c| c != 1),
+                1 => p.iter().all(|&c| c != 1) || p.iter().all(|&c| c == 1),
+                _ => p.iter().filter(|&&c| c == 1).count() != 1,
+            })
+            .collect();
+        u.sort();
+        u
+    };
+    // Fixed slab thickness (independent of the thread count) so the output
+    // order is deterministic.
+    let slab = cells[2].div_ceil(64).max(1);
+    let slabs: Vec<(usize, usize)> = (0..cells[2])
+        .step_by(slab)
+        .map(|z0| (z0, (z0 + slab).min(cells[2])))
+        .collect();
+    let parts: Vec<(SurfaceBuilder, usize)> = slabs
+        .par_iter()
+        .map(|&(z0, z1)| {
+            let mut builder = SurfaceBuilder::new();
+            let mut active = 0;
+            let mut local = [0.0f32; 27];
+            for kz in z0..z1 {
+                for ky in 0..cells[1] {
+                    for kx in 0..cells[0] {
+                        let base = [kx as u32 * s, ky as u32 * s, kz as u32 * s];
+                        let mut lo = f32::INFINITY;
+                        let mut hi = f32::NEG_INFINITY;
+                        for p in &used {
+                            let q = std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2);
+                            let v = values[lattice.index(q)];
+                            local[(p[0] + 3 * p[1] + 9 * p[2]) as usize] = v;
+                            lo = lo.min(v);
+                            hi = hi.max(v);
+                        }
+                        if !(lo < iso && hi >= iso) {
+                            continue;
+                        }
+                        active += 1;
+                        let orientation = CellTemplates::orientation([kx, ky, kz]);
+                        for t in templates.get(orientation, tiling.phase) {
+                            let v = t.map(|p| local[(p[0] + 3 * p[1] + 9 * p[2]) as usize]);
+                            let p = t.map(|p| std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2));
+                            builder.add_tet(lattice, &p, &v, iso, inv_spacing);
+                        }
+                    }
+                }
+            }
+            (builder, active)
+        })
+        .collect();
+    let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
+    let mut active_cells = 0;
+    let mut merged = SurfaceBuilder::new();
+    for ((part, active), &(z0, _)) in parts.into_iter().zip(&slabs) {
+        active_cells += active;
+        let z = (z0 as u64) * s as u64;
+        merged.append(part, |k| k.0 / plane == z && k.1 / plane == z);
+    }
+    let mesh = merged.finish(encoded);
+    let stats = UniformStats {
+        level,
+        active_cells,
+        cells: cells.iter().product(),
+        triangles: mesh.triangle_count(),
+        vertices: mesh.vertex_count(),
+        ..Default::default()
+    };
+    (mesh, stats)
+}
