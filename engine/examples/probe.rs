@@ -50,4 +50,9 @@ fn main() {
     let (m2, _) = uniform::extract_from_values(&enc, &c, enc.lattice.finest_level(), 0.5);
     println!("ML full: {} tris {} verts {:?} active {} ext {:?}", m.triangle_count(), m.vertex_count(), edges(&m), s.active_cells, t.elapsed());
     assert_eq!(m, m2);
+    let t = std::time::Instant::now();
+    let (m3, _) = uniform::extract_from_values(&enc, &c, enc.lattice.finest_level(), 10.0);
+    println!("cull only {:?} {}", t.elapsed(), m3.triangle_count());
 }
+#[allow(dead_code)]
+fn unused() {}

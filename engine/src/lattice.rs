@@ -262,7 +262,7 @@ pub fn split_edge_of(v: [u32; 3], h: u32, odd: u8) -> ([u32; 3], [u32; 3]) {
     for i in 0..3 {
         if odd & (1 << i) != 0 {
             let lo = v[i] - h;
-            if lo % (4 * h) == 0 {
+            if lo.is_multiple_of(4 * h) {
                 e1[i] = lo;
                 e2[i] = v[i] + h;
             } else {

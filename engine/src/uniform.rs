@@ -106,6 +106,7 @@ pub fn extract_from_values(
             (builder, active)
         })
         .collect();
+    let tm = Instant::now();
     let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
     let mut active_cells = 0;
     let mut merged = SurfaceBuilder::new();
@@ -114,7 +115,9 @@ pub fn extract_from_values(
         let z = (z0 as u64) * s as u64;
         merged.append(part, |k| k.0 / plane == z && k.1 / plane == z);
     }
+    let tf = Instant::now();
     let mesh = merged.finish(encoded);
+    if std::env::var("TLOD_TIMING").is_ok() { eprintln!("merge {:?} finish {:?}", tf - tm, tf.elapsed()); }
     let stats = UniformStats {
         level,
         active_cells,
