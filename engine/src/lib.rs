@@ -15,3 +15,10 @@ pub use mesh::Mesh;
 pub use volume::{SampleType, Volume};
 pub mod lattice;
 pub mod lifting;
+pub mod encoded;
+pub mod reconstruct;
+
+pub use encoded::EncodedVolume;
+pub mod tetrahedra;
+pub mod isosurface;
+pub mod uniform;
