@@ -11,11 +11,7 @@ fn reference() -> serde_json::Value {
 }
 
 fn floats(v: &serde_json::Value) -> Vec<Option<f64>> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64())
-        .collect()
+    v.as_array().unwrap().iter().map(|x| x.as_f64()).collect()
 }
 
 fn reference_input(dims: [usize; 3]) -> Vec<f32> {
@@ -41,13 +37,19 @@ fn padding_and_encoding_match_the_reference() {
     let want = floats(&r["padded_input"]);
     assert_eq!(padded.len(), want.len());
     for (i, (&g, w)) in padded.iter().zip(&want).enumerate() {
-        assert!((g as f64 - w.unwrap()).abs() < 1e-5, "padded[{i}] = {g}, want {w:?}");
+        assert!(
+            (g as f64 - w.unwrap()).abs() < 1e-5,
+            "padded[{i}] = {g}, want {w:?}"
+        );
     }
     let mut coeffs = padded.clone();
     lifting::encode(&lattice, &mut coeffs);
     let want = floats(&r["encoded"]);
     for (i, (&g, w)) in coeffs.iter().zip(&want).enumerate() {
-        assert!((g as f64 - w.unwrap()).abs() < 2e-5, "encoded[{i}] = {g}, want {w:?}");
+        assert!(
+            (g as f64 - w.unwrap()).abs() < 2e-5,
+            "encoded[{i}] = {g}, want {w:?}"
+        );
     }
 }
 
@@ -67,11 +69,18 @@ fn approximations_match_the_reference_at_every_given_level() {
         let mut checked = 0;
         for (i, w) in want.iter().enumerate() {
             if let Some(w) = w {
-                assert!((a[i] as f64 - w).abs() < 2e-5, "A_{level}[{i}] = {}, want {w}", a[i]);
+                assert!(
+                    (a[i] as f64 - w).abs() < 2e-5,
+                    "A_{level}[{i}] = {}, want {w}",
+                    a[i]
+                );
                 checked += 1;
             }
         }
-        assert_eq!(checked, (0..=level).map(|l| lattice.vertex_count(l)).sum::<usize>());
+        assert_eq!(
+            checked,
+            (0..=level).map(|l| lattice.vertex_count(l)).sum::<usize>()
+        );
     }
 }
 
@@ -94,7 +103,11 @@ fn perfect_reconstruction_on_random_volumes() {
         lifting::encode(&lattice, &mut c);
         assert_ne!(c, padded);
         lifting::decode(&lattice, &mut c);
-        let err = c.iter().zip(&padded).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        let err = c
+            .iter()
+            .zip(&padded)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
         assert!(err < 1e-3, "dims {dims:?} K {k}: max error {err}");
     }
 }
@@ -131,7 +144,9 @@ fn linear_and_constant_fields_have_zero_details() {
             }
         }
         if a == 0.0 && b == 0.0 && c == 0.0 {
-            assert!(coeffs.iter().all(|&v| (v == d) || v.abs() < 1e-6 || (v - d).abs() < 1e-5));
+            assert!(coeffs
+                .iter()
+                .all(|&v| (v == d) || v.abs() < 1e-6 || (v - d).abs() < 1e-5));
         }
     }
 }
@@ -140,7 +155,8 @@ fn linear_and_constant_fields_have_zero_details() {
 fn table1_matches_the_reference() {
     let r = reference();
     let dims = [17usize, 9, 13];
-    let volume = tetralod::Volume::new(dims, tetralod::SampleType::F32, reference_input(dims)).unwrap();
+    let volume =
+        tetralod::Volume::new(dims, tetralod::SampleType::F32, reference_input(dims)).unwrap();
     assert!((volume.normalisation_range() - r["table1_range"].as_f64().unwrap()).abs() < 1e-4);
     let encoded = tetralod::EncodedVolume::encode(&volume, Some(3)).unwrap();
     let rows = tetralod::reconstruct::table1(&volume, &encoded);
@@ -148,9 +164,17 @@ fn table1_matches_the_reference() {
     assert_eq!(rows.len(), want.len());
     for (g, w) in rows.iter().zip(want) {
         assert_eq!(g.ratio_log2 as u64, w["ratio_log2"].as_u64().unwrap());
-        for (name, got) in [("rms_without", g.rms_without), ("rms_with", g.rms_with), ("improvement", g.improvement)] {
+        for (name, got) in [
+            ("rms_without", g.rms_without),
+            ("rms_with", g.rms_with),
+            ("improvement", g.improvement),
+        ] {
             let want = w[name].as_f64().unwrap();
-            assert!((got - want).abs() < 1e-5, "{name} at 2^{}: {got} vs {want}", g.ratio_log2);
+            assert!(
+                (got - want).abs() < 1e-5,
+                "{name} at 2^{}: {got} vs {want}",
+                g.ratio_log2
+            );
         }
     }
 }
@@ -179,7 +203,9 @@ fn trilinear(lattice: &Lattice, grid: &[f32], g: usize, p: [usize; 3]) -> f64 {
 fn zero_detail_decoding_is_trilinear_interpolation() {
     let mut rng = Rng::new(3);
     let dims = [21usize, 14, 18];
-    let data: Vec<f32> = (0..dims.iter().product::<usize>()).map(|_| rng.uniform() as f32).collect();
+    let data: Vec<f32> = (0..dims.iter().product::<usize>())
+        .map(|_| rng.uniform() as f32)
+        .collect();
     let volume = tetralod::Volume::new(dims, tetralod::SampleType::F32, data).unwrap();
     let encoded = tetralod::EncodedVolume::encode(&volume, Some(3)).unwrap();
     let lattice = encoded.lattice;
@@ -194,7 +220,10 @@ fn zero_detail_decoding_is_trilinear_interpolation() {
                 for x in 0..dims[0] {
                     let brute = trilinear(&lattice, &a, g, [x, y, z]);
                     let fast = full[lattice.index([x as u32, y as u32, z as u32])] as f64;
-                    assert!((brute - fast).abs() < 1e-4, "octave {o} at {x},{y},{z}: {brute} vs {fast}");
+                    assert!(
+                        (brute - fast).abs() < 1e-4,
+                        "octave {o} at {x},{y},{z}: {brute} vs {fast}"
+                    );
                     let d = brute - volume.get(x, y, z) as f64;
                     sum += d * d;
                 }

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 /// A fixture under tests/data.
 pub fn data_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data")
+        .join(name)
 }
 
 /// A small deterministic generator (SplitMix64) so tests need no RNG crate.

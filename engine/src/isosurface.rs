@@ -159,44 +159,61 @@ impl SurfaceBuilder {
         self.vertex_of_edge.get(key).copied()
     }
 
-    /// Appends `other`, merging its vertices whose key `shared` says may also
-    /// be in `self` (e.g. on the plane between two slabs).
-    pub fn append(&mut self, other: SurfaceBuilder, shared: impl Fn(&EdgeKey) -> bool) {
-        let mut remap = Vec::with_capacity(other.keys.len());
-        for (i, key) in other.keys.iter().enumerate() {
-            let existing = if shared(key) { self.vertex(key) } else { None };
-            match existing {
-                Some(id) => {
-                    let n = &mut self.normal_sums[id as usize];
-                    for k in 0..3 {
-                        n[k] += other.normal_sums[i][k];
+    /// Joins builders of consecutive z-slabs: slab `i` covers the planes
+    /// `bounds[i].0 ..= bounds[i].1` (padded z, `plane` samples per plane),
+    /// so only vertices on both endpoints' shared plane `bounds[i].0` can
+    /// repeat a vertex of slab `i − 1`. Only those are hashed.
+    pub fn concatenate_slabs(
+        parts: Vec<SurfaceBuilder>,
+        bounds: &[(u64, u64)],
+        plane: u64,
+    ) -> SurfaceBuilder {
+        let total: usize = parts.iter().map(|p| p.keys.len()).sum();
+        let mut out = SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys: Vec::with_capacity(total),
+            positions: Vec::with_capacity(total),
+            normal_sums: Vec::with_capacity(total),
+            triangles: Vec::with_capacity(parts.iter().map(|p| p.triangles.len()).sum()),
+        };
+        let mut previous_top: HashMap<EdgeKey, u32> = HashMap::new();
+        for (part, &(bottom, top)) in parts.into_iter().zip(bounds) {
+            let on = |k: &EdgeKey, z: u64| k.0 / plane == z && k.1 / plane == z;
+            let mut this_top = HashMap::new();
+            let mut remap = Vec::with_capacity(part.keys.len());
+            for (i, key) in part.keys.iter().enumerate() {
+                if on(key, bottom) {
+                    if let Some(&id) = previous_top.get(key) {
+                        let n = &mut out.normal_sums[id as usize];
+                        for k in 0..3 {
+                            n[k] += part.normal_sums[i][k];
+                        }
+                        remap.push(id);
+                        continue;
                     }
-                    remap.push(id);
                 }
-                None => {
-                    let id = self.positions.len() as u32;
-                    self.vertex_of_edge.insert(*key, id);
-                    self.keys.push(*key);
-                    self.positions.push(other.positions[i]);
-                    self.normal_sums.push(other.normal_sums[i]);
-                    remap.push(id);
+                let id = out.positions.len() as u32;
+                out.keys.push(*key);
+                out.positions.push(part.positions[i]);
+                out.normal_sums.push(part.normal_sums[i]);
+                if on(key, top) {
+                    this_top.insert(*key, id);
                 }
+                remap.push(id);
             }
+            out.triangles
+                .extend(part.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+            previous_top = this_top;
         }
-        self.triangles
-            .extend(other.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+        out
     }
 
     /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
     /// normalised, positions in world units.
     pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
         let limit = encoded.lattice.dims.map(|n| (n - 1) as f32);
-        let (positions, normals, triangles) = clip_to_box(
-            self.positions,
-            self.normal_sums,
-            self.triangles,
-            limit,
-        );
+        let (positions, normals, triangles) =
+            clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
         let positions = positions.iter().map(|&p| encoded.world(p)).collect();
         let normals = normals
             .iter()

@@ -307,17 +307,19 @@ pub fn pad(lattice: &Lattice, data: &[f32]) -> Vec<f32> {
     let [px, py, pz] = lattice.padded;
     let mx: Vec<usize> = (0..px).map(|j| mirror_index(j, nx)).collect();
     let mut out = vec![0.0f32; px * py * pz];
-    out.par_chunks_mut(px * py).enumerate().for_each(|(z, slab)| {
-        let sz = mirror_index(z, lattice.dims[2]);
-        for y in 0..py {
-            let sy = mirror_index(y, ny);
-            let src = &data[nx * (sy + ny * sz)..][..nx];
-            let row = &mut slab[px * y..][..px];
-            for (dst, &ix) in row.iter_mut().zip(&mx) {
-                *dst = src[ix];
+    out.par_chunks_mut(px * py)
+        .enumerate()
+        .for_each(|(z, slab)| {
+            let sz = mirror_index(z, lattice.dims[2]);
+            for y in 0..py {
+                let sy = mirror_index(y, ny);
+                let src = &data[nx * (sy + ny * sz)..][..nx];
+                let row = &mut slab[px * y..][..px];
+                for (dst, &ix) in row.iter_mut().zip(&mx) {
+                    *dst = src[ix];
+                }
             }
-        }
-    });
+        });
     out
 }
 

@@ -1,24 +1,27 @@
 //! tetralod: view-dependent adaptive isosurfaces of large volumes with
 //! cube-root-of-2 subdivision and trivariate linear B-spline wavelets.
 //!
-//! See ARCHITECTURE.md for the map of modules along the data flow.
+//! The data flow, module by module (ARCHITECTURE.md has the full map):
+//! input ([`io`], [`synthetic`]) → padding and levels ([`lattice`]) →
+//! wavelet transform ([`lifting`], [`encoded`]) → uniform reconstructions
+//! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
+//! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
 
 pub mod atomic_write;
+pub mod encoded;
 pub mod error;
 pub mod io;
+pub mod isosurface;
+pub mod lattice;
+pub mod lifting;
 pub mod mesh;
+pub mod reconstruct;
 pub mod synthetic;
+pub mod tetrahedra;
+pub mod uniform;
 pub mod volume;
 
+pub use encoded::EncodedVolume;
 pub use error::{Error, Result};
 pub use mesh::Mesh;
 pub use volume::{SampleType, Volume};
-pub mod lattice;
-pub mod lifting;
-pub mod encoded;
-pub mod reconstruct;
-
-pub use encoded::EncodedVolume;
-pub mod tetrahedra;
-pub mod isosurface;
-pub mod uniform;

@@ -191,9 +191,21 @@ fn update(lattice: &Lattice, data: &mut [f32], ls: LevelStep, sign: f32) {
                 let nx = neighbours(x, h, px);
                 let mut sum = 0.0f32;
                 for &mask in masks {
-                    let cx: &[usize] = if mask & 1 != 0 { &nx } else { std::slice::from_ref(&x) };
-                    let cy: &[usize] = if mask & 2 != 0 { &ny } else { std::slice::from_ref(&y) };
-                    let cz: &[usize] = if mask & 4 != 0 { &nz } else { std::slice::from_ref(&z) };
+                    let cx: &[usize] = if mask & 1 != 0 {
+                        &nx
+                    } else {
+                        std::slice::from_ref(&x)
+                    };
+                    let cy: &[usize] = if mask & 2 != 0 {
+                        &ny
+                    } else {
+                        std::slice::from_ref(&y)
+                    };
+                    let cz: &[usize] = if mask & 4 != 0 {
+                        &nz
+                    } else {
+                        std::slice::from_ref(&z)
+                    };
                     for &zz in cz {
                         for &yy in cy {
                             let row = px * (yy + py * zz);

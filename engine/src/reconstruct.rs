@@ -11,15 +11,17 @@ use rayon::prelude::*;
 /// Sets every coefficient of level > `level` to zero in place.
 pub fn zero_finer_details(lattice: &Lattice, data: &mut [f32], level: u32) {
     let [px, py, _] = lattice.padded;
-    data.par_chunks_mut(px * py).enumerate().for_each(|(z, slab)| {
-        for y in 0..py {
-            for x in 0..px {
-                if lattice.level_of([x as u32, y as u32, z as u32]) > level {
-                    slab[x + px * y] = 0.0;
+    data.par_chunks_mut(px * py)
+        .enumerate()
+        .for_each(|(z, slab)| {
+            for y in 0..py {
+                for x in 0..px {
+                    if lattice.level_of([x as u32, y as u32, z as u32]) > level {
+                        slab[x + px * y] = 0.0;
+                    }
                 }
             }
-        }
-    });
+        });
 }
 
 /// The full-resolution padded array obtained by decoding to `level` and

@@ -107,7 +107,14 @@ impl Default for CellTemplates {
 fn kuhn_tetrahedra(orientation: u8) -> Vec<TetTemplate> {
     let start: [u8; 3] = std::array::from_fn(|i| if orientation >> i & 1 == 1 { 2 } else { 0 });
     let toward = |c: u8| if c == 0 { 2u8 } else { 0 };
-    let perms = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    let perms = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
     perms
         .iter()
         .map(|perm| {
@@ -156,10 +163,24 @@ pub fn longest_edge<T: Copy + Into<i64>>(t: &[[T; 3]; 4]) -> (usize, usize) {
 
 /// Calls `f` with the padded coordinates of every tetrahedron of the uniform
 /// level-`level` mesh whose cell meets the original box.
-pub fn for_each_uniform_tet(lattice: &Lattice, level: u32, mut f: impl FnMut([[u32; 3]; 4])) {
+pub fn for_each_uniform_tet(lattice: &Lattice, level: u32, f: impl FnMut([[u32; 3]; 4])) {
     let tiling = UniformTiling::of_level(lattice, level);
+    for_each_tet_of_cells(tiling, tiling.cells_in_box(lattice), f);
+}
+
+/// Calls `f` with every tetrahedron of the uniform level-`level` mesh of the
+/// whole padded box.
+pub fn for_each_padded_tet(lattice: &Lattice, level: u32, f: impl FnMut([[u32; 3]; 4])) {
+    let tiling = UniformTiling::of_level(lattice, level);
+    for_each_tet_of_cells(tiling, tiling.cells(lattice), f);
+}
+
+fn for_each_tet_of_cells(
+    tiling: UniformTiling,
+    cells: [usize; 3],
+    mut f: impl FnMut([[u32; 3]; 4]),
+) {
     let templates = CellTemplates::new();
-    let cells = tiling.cells_in_box(lattice);
     for kz in 0..cells[2] {
         for ky in 0..cells[1] {
             for kx in 0..cells[0] {

@@ -77,10 +77,35 @@ pub fn extract_from_values(
             let mut builder = SurfaceBuilder::new();
             let mut active = 0;
             let mut local = [0.0f32; 27];
+            let mut row_lo = vec![0.0f32; lattice.padded[0]];
+            let mut row_hi = vec![0.0f32; lattice.padded[0]];
             for kz in z0..z1 {
                 for ky in 0..cells[1] {
+                    let y = ky * s as usize;
+                    let z = kz * s as usize;
+                    if tiling.phase == 0 {
+                        corner_row_bounds(
+                            lattice,
+                            values,
+                            y,
+                            z,
+                            s as usize,
+                            &mut row_lo,
+                            &mut row_hi,
+                        );
+                    }
                     for kx in 0..cells[0] {
-                        let base = [kx as u32 * s, ky as u32 * s, kz as u32 * s];
+                        let x = kx * s as usize;
+                        if tiling.phase == 0 {
+                            // Fast rejection from the corner bounds; phase 0
+                            // cells use no other points.
+                            let lo = row_lo[x].min(row_lo[x + s as usize]);
+                            let hi = row_hi[x].max(row_hi[x + s as usize]);
+                            if !(lo < iso && hi >= iso) {
+                                continue;
+                            }
+                        }
+                        let base = [x as u32, y as u32, z as u32];
                         let mut lo = f32::INFINITY;
                         let mut hi = f32::NEG_INFINITY;
                         for p in &used {
@@ -97,7 +122,8 @@ pub fn extract_from_values(
                         let orientation = CellTemplates::orientation([kx, ky, kz]);
                         for t in templates.get(orientation, tiling.phase) {
                             let v = t.map(|p| local[(p[0] + 3 * p[1] + 9 * p[2]) as usize]);
-                            let p = t.map(|p| std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2));
+                            let p =
+                                t.map(|p| std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2));
                             builder.add_tet(lattice, &p, &v, iso, inv_spacing);
                         }
                     }
@@ -106,18 +132,15 @@ pub fn extract_from_values(
             (builder, active)
         })
         .collect();
-    let tm = Instant::now();
+    let active_cells = parts.iter().map(|p| p.1).sum();
     let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
-    let mut active_cells = 0;
-    let mut merged = SurfaceBuilder::new();
-    for ((part, active), &(z0, _)) in parts.into_iter().zip(&slabs) {
-        active_cells += active;
-        let z = (z0 as u64) * s as u64;
-        merged.append(part, |k| k.0 / plane == z && k.1 / plane == z);
-    }
-    let tf = Instant::now();
+    let bounds: Vec<(u64, u64)> = slabs
+        .iter()
+        .map(|&(z0, z1)| (z0 as u64 * s as u64, z1 as u64 * s as u64))
+        .collect();
+    let merged =
+        SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
     let mesh = merged.finish(encoded);
-    if std::env::var("TLOD_TIMING").is_ok() { eprintln!("merge {:?} finish {:?}", tf - tm, tf.elapsed()); }
     let stats = UniformStats {
         level,
         active_cells,
@@ -127,4 +150,24 @@ pub fn extract_from_values(
         ..Default::default()
     };
     (mesh, stats)
+}
+
+/// Per x, the min and max of the four values at `(x, y|y+s, z|z+s)`: a
+/// row of cell corner bounds, computed row-wise so it vectorises.
+fn corner_row_bounds(
+    lattice: &crate::lattice::Lattice,
+    values: &[f32],
+    y: usize,
+    z: usize,
+    s: usize,
+    lo: &mut [f32],
+    hi: &mut [f32],
+) {
+    let px = lattice.padded[0];
+    let row = |yy: usize, zz: usize| &values[lattice.index([0, yy as u32, zz as u32])..][..px];
+    let (a, b, c, d) = (row(y, z), row(y + s, z), row(y, z + s), row(y + s, z + s));
+    for x in 0..px {
+        lo[x] = a[x].min(b[x]).min(c[x].min(d[x]));
+        hi[x] = a[x].max(b[x]).max(c[x].max(d[x]));
+    }
 }
