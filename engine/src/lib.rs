@@ -15,5 +15,6 @@ pub mod lattice;
 pub mod lifting;
 pub mod encoded;
 pub mod reconstruct;
+pub mod store;
 
 pub use encoded::EncodedVolume;

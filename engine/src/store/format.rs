@@ -1,0 +1,926 @@
+//! The `.tlod` file format, version 1 (DESIGN §7). All integers little endian.
+//!
+//! ```text
+//! offset  size  content
+//! 0       8     magic b"TLOD\r\n\x1a\n"
+//! 8       4     u32 format version (1)
+//! 12      4     u32 L: length of the header JSON in bytes
+//! 16      L     header, UTF-8 JSON (padded with spaces so the payload starts
+//!               at a multiple of 8)
+//! 16+L    4     u32 crc32 of the L header bytes
+//! 20+L    ...   payload: the sections the header's table describes
+//! ```
+//!
+//! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
+//! `origin`, `sample_type`, `value_range`), the `coefficient_encoding`
+//! (`"f32le"`), the `layout` (`"level-brick-morton"`, see
+//! [`crate::store::layout`]), per-level `levels` (`vertices`, `bytes`,
+//! `chunks`, `brick_cells`), the total `file_size` and the `sections` table.
+//! Every section has a `kind`, an optional `level`, an `optional` flag, an
+//! `encoding`, its absolute `offset` and `length` in the file, the `crc32` of
+//! its bytes and a chunk table (absolute `offset`, `length`, `crc32` and
+//! `vertices` per chunk; the chunks tile the section in order).
+//!
+//! Version 1 writes one `"coarsest"` section (level 0) and one `"details"`
+//! section per level `1 ..= 3K`, in level order, so the file is progressive:
+//! any prefix that holds levels `0 ..= ℓ` reconstructs level `ℓ`. A chunk
+//! holds the coefficients of its vertices (f32 little endian) in the
+//! layout's order.
+//!
+//! Extension rules: readers ignore header fields they do not know; a section
+//! of an unknown kind marked `"optional": true` is skipped, an unknown
+//! required one is refused; a known section with an unknown `encoding` is
+//! refused. A format version outside `MIN_SUPPORTED_VERSION ..=
+//! FORMAT_VERSION` is refused.
+//!
+//! Floating-point header values are JSON numbers (exactly round-tripped);
+//! non-finite ones are written as the strings `"inf"`, `"-inf"`, `"nan"`.
+
+use super::layout::{level_chunks, LevelGrid};
+use crate::atomic_write::write_atomically;
+use crate::encoded::EncodedVolume;
+use crate::error::{Error, Result};
+use crate::lattice::Lattice;
+use crate::volume::SampleType;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+/// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
+pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
+/// The version this tetralod writes.
+pub const FORMAT_VERSION: u32 = 1;
+/// The oldest version this tetralod reads.
+pub const MIN_SUPPORTED_VERSION: u32 = 1;
+/// The only coefficient encoding of version 1.
+pub const COEFFICIENT_ENCODING: &str = "f32le";
+/// The vertex order of version 1 (see [`crate::store::layout`]).
+pub const LAYOUT: &str = "level-brick-morton";
+/// Section kind of the level-0 coarsest approximations.
+pub const KIND_COARSEST: &str = "coarsest";
+/// Section kind of the details of one level `ℓ ≥ 1`.
+pub const KIND_DETAILS: &str = "details";
+
+const FORMAT_NAME: &str = "tetralod progressive store";
+const PREFIX_LEN: u64 = 16;
+const PAYLOAD_ALIGN: u64 = 8;
+
+/// What [`write_store`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StoreSummary {
+    /// Total size of the file.
+    pub bytes: u64,
+    /// Magic, version, length, header JSON and its checksum.
+    pub header_bytes: u64,
+    /// Payload bytes of each level `0 ..= 3K`.
+    pub level_bytes: Vec<u64>,
+}
+
+/// One level as the header describes it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LevelInfo {
+    pub level: u32,
+    pub vertices: usize,
+    pub bytes: u64,
+    pub chunks: usize,
+}
+
+/// One entry of a section's chunk table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChunkEntry {
+    /// Absolute offset in the file.
+    pub offset: u64,
+    pub length: u64,
+    pub crc32: u32,
+    pub vertices: usize,
+}
+
+/// One entry of the section table.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Section {
+    pub kind: String,
+    pub level: Option<u32>,
+    pub optional: bool,
+    pub encoding: String,
+    /// Absolute offset in the file.
+    pub offset: u64,
+    pub length: u64,
+    pub crc32: u32,
+    pub chunks: Vec<ChunkEntry>,
+}
+
+impl Section {
+    /// Whether this tetralod reads the section (otherwise it is an optional
+    /// extension it skips).
+    pub fn is_known(&self) -> bool {
+        self.kind == KIND_COARSEST || self.kind == KIND_DETAILS
+    }
+}
+
+/// The header of a store: everything but the coefficients.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoreHeader {
+    pub version: u32,
+    pub dims: [usize; 3],
+    pub padded: [usize; 3],
+    pub octaves: u32,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    pub sample_type: SampleType,
+    pub value_range: (f32, f32),
+    pub coefficient_encoding: String,
+    /// Levels `0 ..= 3K`.
+    pub levels: Vec<LevelInfo>,
+    pub sections: Vec<Section>,
+    /// Bytes before the payload: magic, version, length, JSON, checksum.
+    pub header_bytes: u64,
+    /// Total size of the file the header describes.
+    pub file_size: u64,
+    /// For each level, its index in `sections`.
+    level_sections: Vec<usize>,
+}
+
+impl StoreHeader {
+    /// The padded lattice of the stored volume.
+    pub fn lattice(&self) -> Lattice {
+        Lattice::new(self.dims, self.octaves).expect("validated when the header was read")
+    }
+
+    pub fn finest_level(&self) -> u32 {
+        3 * self.octaves
+    }
+
+    /// Vertices of each level `0 ..= 3K`.
+    pub fn level_vertices(&self) -> Vec<usize> {
+        self.levels.iter().map(|l| l.vertices).collect()
+    }
+
+    /// Payload bytes of each level `0 ..= 3K`.
+    pub fn level_bytes(&self) -> Vec<u64> {
+        self.levels.iter().map(|l| l.bytes).collect()
+    }
+
+    /// The section holding `level`'s coefficients.
+    pub fn level_section(&self, level: u32) -> &Section {
+        &self.sections[self.level_sections[level as usize]]
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Header JSON
+
+/// An f64 that survives JSON: a number when finite, else "inf"/"-inf"/"nan".
+#[derive(Clone, Copy, Debug)]
+struct F64(f64);
+
+impl Serialize for F64 {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let v = self.0;
+        if v.is_finite() {
+            s.serialize_f64(v)
+        } else if v.is_nan() {
+            s.serialize_str("nan")
+        } else if v > 0.0 {
+            s.serialize_str("inf")
+        } else {
+            s.serialize_str("-inf")
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for F64 {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = F64;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number or \"inf\", \"-inf\", \"nan\"")
+            }
+            fn visit_f64<E>(self, v: f64) -> std::result::Result<F64, E> {
+                Ok(F64(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> std::result::Result<F64, E> {
+                Ok(F64(v as f64))
+            }
+            fn visit_u64<E>(self, v: u64) -> std::result::Result<F64, E> {
+                Ok(F64(v as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<F64, E> {
+                match v {
+                    "inf" => Ok(F64(f64::INFINITY)),
+                    "-inf" => Ok(F64(f64::NEG_INFINITY)),
+                    "nan" => Ok(F64(f64::NAN)),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct HeaderJson {
+    format: String,
+    version: u32,
+    dims: [usize; 3],
+    padded: [usize; 3],
+    octaves: u32,
+    spacing: [F64; 3],
+    origin: [F64; 3],
+    sample_type: String,
+    value_range: [F64; 2],
+    coefficient_encoding: String,
+    layout: String,
+    levels: Vec<LevelJson>,
+    file_size: u64,
+    sections: Vec<SectionJson>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct LevelJson {
+    level: u32,
+    vertices: u64,
+    bytes: u64,
+    chunks: u64,
+    brick_cells: u32,
+}
+
+#[derive(Serialize, Deserialize)]
+struct SectionJson {
+    kind: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    level: Option<u32>,
+    #[serde(default)]
+    optional: bool,
+    #[serde(default)]
+    encoding: String,
+    offset: u64,
+    length: u64,
+    crc32: u32,
+    #[serde(default)]
+    chunks: Vec<ChunkJson>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ChunkJson {
+    offset: u64,
+    length: u64,
+    crc32: u32,
+    vertices: u64,
+}
+
+// ---------------------------------------------------------------------------
+// Writing
+
+/// One chunk's encoded bytes, ready to be written.
+struct ChunkBytes {
+    bytes: Vec<u8>,
+    crc: u32,
+    vertices: usize,
+}
+
+/// Writes `encoded` to `path` as a progressive store, atomically (a
+/// temporary file beside `path`, renamed over it once complete).
+pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary> {
+    let lattice = encoded.lattice;
+    match Lattice::new(lattice.dims, lattice.octaves) {
+        Ok(l) if l == lattice => {}
+        _ => {
+            return Err(Error::invalid(format!(
+                "{}: cannot store an encoded volume with an inconsistent lattice {:?}",
+                path.display(),
+                lattice
+            )))
+        }
+    }
+    if encoded.coefficients.len() != lattice.padded_len() {
+        return Err(Error::invalid(format!(
+            "{}: cannot store {} coefficients for a padded grid of {} points",
+            path.display(),
+            encoded.coefficients.len(),
+            lattice.padded_len()
+        )));
+    }
+
+    // Every chunk's bytes and checksum, level by level, in store order.
+    let finest = lattice.finest_level();
+    let levels: Vec<(LevelGrid, Vec<ChunkBytes>)> = (0..=finest)
+        .map(|level| {
+            let grid = LevelGrid::new(&lattice, level);
+            let chunks = level_chunks(&lattice, level);
+            let data = chunks
+                .par_iter()
+                .map(|c| {
+                    let mut buf = Vec::with_capacity(c.vertex_count * 4);
+                    grid.for_each_index(&lattice, c.brick, |i| {
+                        buf.extend_from_slice(&encoded.coefficients[i].to_le_bytes())
+                    });
+                    debug_assert_eq!(buf.len(), c.vertex_count * 4);
+                    let crc = crc32fast::hash(&buf);
+                    ChunkBytes {
+                        bytes: buf,
+                        crc,
+                        vertices: c.vertex_count,
+                    }
+                })
+                .collect();
+            (grid, data)
+        })
+        .collect();
+
+    let payload: u64 = levels
+        .iter()
+        .flat_map(|(_, d)| d.iter().map(|c| c.bytes.len() as u64))
+        .sum();
+    let header_for = |base: u64| -> HeaderJson {
+        let mut offset = base;
+        let mut sections = Vec::with_capacity(levels.len());
+        let mut level_json = Vec::with_capacity(levels.len());
+        for (grid, data) in &levels {
+            let start = offset;
+            let mut chunks = Vec::with_capacity(data.len());
+            let mut section_crc = crc32fast::Hasher::new();
+            for c in data {
+                let length = c.bytes.len() as u64;
+                chunks.push(ChunkJson {
+                    offset,
+                    length,
+                    crc32: c.crc,
+                    vertices: c.vertices as u64,
+                });
+                section_crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc, length));
+                offset += length;
+            }
+            let level = grid.level;
+            level_json.push(LevelJson {
+                level,
+                vertices: lattice.vertex_count(level) as u64,
+                bytes: offset - start,
+                chunks: data.len() as u64,
+                brick_cells: grid.brick_cells,
+            });
+            sections.push(SectionJson {
+                kind: if level == 0 {
+                    KIND_COARSEST
+                } else {
+                    KIND_DETAILS
+                }
+                .to_string(),
+                level: Some(level),
+                optional: false,
+                encoding: COEFFICIENT_ENCODING.to_string(),
+                offset: start,
+                length: offset - start,
+                crc32: section_crc.finalize(),
+                chunks,
+            });
+        }
+        let (lo, hi) = encoded.value_range;
+        HeaderJson {
+            format: FORMAT_NAME.to_string(),
+            version: FORMAT_VERSION,
+            dims: lattice.dims,
+            padded: lattice.padded,
+            octaves: lattice.octaves,
+            spacing: encoded.spacing.map(F64),
+            origin: encoded.origin.map(F64),
+            sample_type: encoded.sample_type.name().to_string(),
+            value_range: [F64(lo as f64), F64(hi as f64)],
+            coefficient_encoding: COEFFICIENT_ENCODING.to_string(),
+            layout: LAYOUT.to_string(),
+            levels: level_json,
+            file_size: base + payload,
+            sections,
+        }
+    };
+    // The header holds absolute offsets, which depend on its own length:
+    // grow the payload start until the header fits before it.
+    let to_json = |h: &HeaderJson| serde_json::to_vec(h).expect("header serialises");
+    let mut base = 0u64;
+    let mut json = to_json(&header_for(base));
+    while PREFIX_LEN + json.len() as u64 + 4 > base {
+        base = (PREFIX_LEN + json.len() as u64 + 4).next_multiple_of(PAYLOAD_ALIGN);
+        json = to_json(&header_for(base));
+    }
+    json.resize((base - PREFIX_LEN - 4) as usize, b' ');
+    let header_crc = crc32fast::hash(&json);
+    let json_len = u32::try_from(json.len()).map_err(|_| {
+        Error::invalid(format!(
+            "{}: the store header would be {} bytes, more than 4 GiB",
+            path.display(),
+            json.len()
+        ))
+    })?;
+
+    write_atomically(path, |w| {
+        w.write_all(&MAGIC)?;
+        w.write_all(&FORMAT_VERSION.to_le_bytes())?;
+        w.write_all(&json_len.to_le_bytes())?;
+        w.write_all(&json)?;
+        w.write_all(&header_crc.to_le_bytes())?;
+        for (_, data) in &levels {
+            for c in data {
+                w.write_all(&c.bytes)?;
+            }
+        }
+        Ok(())
+    })?;
+
+    Ok(StoreSummary {
+        bytes: base + payload,
+        header_bytes: base,
+        level_bytes: levels
+            .iter()
+            .map(|(_, d)| d.iter().map(|c| c.bytes.len() as u64).sum())
+            .collect(),
+    })
+}
+
+// ---------------------------------------------------------------------------
+// Reading
+
+/// Reads the header of the store at `path` (for `tetralod info`) and checks
+/// that the file is complete. The coefficients are not read.
+pub fn read_header(path: &Path) -> Result<StoreHeader> {
+    let reader = StoreReader::open(path)?;
+    reader.check_complete()?;
+    Ok(reader.header)
+}
+
+/// Reads the whole store at `path`, verifying every checksum, into the
+/// encoded volume it was written from (bit-identical coefficients).
+pub fn read_store(path: &Path) -> Result<EncodedVolume> {
+    let mut reader = StoreReader::open(path)?;
+    reader.check_complete()?;
+    let finest = reader.header.finest_level();
+    reader.read_levels(finest)
+}
+
+/// Reads only levels `0 ..= max_level` of the store at `path` (all of it when
+/// `max_level ≥ 3K`); the coefficients of finer levels are 0, so
+/// `reconstruct(max_level)` of the result equals that of the full store.
+/// Only the bytes of those levels are read, so a store whose download stopped
+/// after them can be read this way.
+pub fn read_prefix(path: &Path, max_level: u32) -> Result<EncodedVolume> {
+    let mut reader = StoreReader::open(path)?;
+    let level = max_level.min(reader.header.finest_level());
+    reader.read_levels(level)
+}
+
+/// An open store: the validated header and the file, for reading levels or
+/// single chunks on demand.
+pub struct StoreReader {
+    path: PathBuf,
+    file: File,
+    file_len: u64,
+    header: StoreHeader,
+}
+
+impl StoreReader {
+    /// Opens the store at `path` and validates its header (magic, version,
+    /// header checksum, consistency of the section table with the layout).
+    /// The payload is not read, and a file cut short after its header opens.
+    pub fn open(path: &Path) -> Result<Self> {
+        let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        let header = read_and_validate_header(path, &mut file, file_len)?;
+        Ok(StoreReader {
+            path: path.to_path_buf(),
+            file,
+            file_len,
+            header,
+        })
+    }
+
+    pub fn header(&self) -> &StoreHeader {
+        &self.header
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Size of the file on disk (may be less than the header's `file_size`
+    /// when the file was cut short).
+    pub fn file_len(&self) -> u64 {
+        self.file_len
+    }
+
+    /// Fails unless the file has exactly the size its header describes.
+    pub fn check_complete(&self) -> Result<()> {
+        let want = self.header.file_size;
+        if self.file_len < want {
+            return Err(Error::format(
+                &self.path,
+                format!(
+                    "truncated: the file has {} bytes but its header describes {} bytes",
+                    self.file_len, want
+                ),
+            ));
+        }
+        if self.file_len > want {
+            return Err(Error::format(
+                &self.path,
+                format!(
+                    "corrupted: {} unexpected bytes after the end of the store ({} bytes)",
+                    self.file_len - want,
+                    want
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn truncated_chunk(&self, level: u32, chunk: usize, c: &ChunkEntry) -> Error {
+        Error::format(
+            &self.path,
+            format!(
+                "truncated: level {level} chunk {chunk} (bytes {}..{}) extends past the end of the file ({} bytes)",
+                c.offset,
+                c.offset + c.length,
+                self.file_len
+            ),
+        )
+    }
+
+    fn checksum_error(&self, level: u32, chunk: usize) -> Error {
+        Error::format(
+            &self.path,
+            format!("corrupted: checksum mismatch in level {level} chunk {chunk}"),
+        )
+    }
+
+    /// The coefficients of chunk `chunk` of `level`, in store order (see
+    /// [`crate::store::layout::chunk_vertices`]), checksum verified.
+    pub fn read_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<f32>> {
+        if level > self.header.finest_level() {
+            return Err(Error::invalid(format!(
+                "{}: level {level} beyond the finest level {}",
+                self.path.display(),
+                self.header.finest_level()
+            )));
+        }
+        let section = self.header.level_section(level);
+        let Some(&c) = section.chunks.get(chunk) else {
+            return Err(Error::invalid(format!(
+                "{}: level {level} has {} chunks, not {}",
+                self.path.display(),
+                section.chunks.len(),
+                chunk + 1
+            )));
+        };
+        if c.offset + c.length > self.file_len {
+            return Err(self.truncated_chunk(level, chunk, &c));
+        }
+        let bytes = read_span(&mut self.file, &self.path, c.offset, c.length)?;
+        if crc32fast::hash(&bytes) != c.crc32 {
+            return Err(self.checksum_error(level, chunk));
+        }
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+
+    /// Reads levels `0 ..= max_level` (verifying their checksums) into an
+    /// encoded volume whose finer coefficients are 0.
+    pub fn read_levels(&mut self, max_level: u32) -> Result<EncodedVolume> {
+        let header = &self.header;
+        let lattice = header.lattice();
+        let max_level = max_level.min(header.finest_level());
+
+        // Every chunk must lie inside the file.
+        for level in 0..=max_level {
+            let section = header.level_section(level);
+            for (ci, c) in section.chunks.iter().enumerate() {
+                if c.offset + c.length > self.file_len {
+                    return Err(self.truncated_chunk(level, ci, c));
+                }
+            }
+        }
+        // One read of the span holding the wanted sections (contiguous in
+        // stores this tetralod writes).
+        let sections: Vec<&Section> = (0..=max_level).map(|l| header.level_section(l)).collect();
+        let start = sections.iter().map(|s| s.offset).min().unwrap_or(0);
+        let end = sections
+            .iter()
+            .map(|s| s.offset + s.length)
+            .max()
+            .unwrap_or(0);
+        let sections: Vec<Section> = sections.into_iter().cloned().collect();
+        let buf = read_span(&mut self.file, &self.path, start, end - start)?;
+
+        let out: Vec<AtomicU32> = vec![0u32; lattice.padded_len()]
+            .into_iter()
+            .map(AtomicU32::new)
+            .collect();
+        for (level, section) in (0..=max_level).zip(&sections) {
+            let grid = LevelGrid::new(&lattice, level);
+            let chunks = level_chunks(&lattice, level);
+            let results: Vec<Result<()>> = chunks
+                .par_iter()
+                .zip(section.chunks.par_iter())
+                .enumerate()
+                .map(|(ci, (info, entry))| {
+                    let from = (entry.offset - start) as usize;
+                    let bytes = &buf[from..from + entry.length as usize];
+                    if crc32fast::hash(bytes) != entry.crc32 {
+                        return Err(self.checksum_error(level, ci));
+                    }
+                    let mut values = bytes.chunks_exact(4);
+                    grid.for_each_index(&lattice, info.brick, |i| {
+                        let b = values.next().expect("chunk length was validated");
+                        out[i].store(
+                            u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                            Ordering::Relaxed,
+                        );
+                    });
+                    Ok(())
+                })
+                .collect();
+            results.into_iter().collect::<Result<Vec<()>>>()?;
+        }
+        let coefficients: Vec<f32> = out
+            .into_iter()
+            .map(|a| f32::from_bits(a.into_inner()))
+            .collect();
+
+        Ok(EncodedVolume {
+            lattice,
+            spacing: header.spacing,
+            origin: header.origin,
+            sample_type: header.sample_type,
+            value_range: header.value_range,
+            coefficients,
+        })
+    }
+}
+
+/// Reads `length` bytes at `offset`.
+fn read_span(file: &mut File, path: &Path, offset: u64, length: u64) -> Result<Vec<u8>> {
+    let mut buf = vec![0u8; length as usize];
+    file.seek(SeekFrom::Start(offset))
+        .and_then(|_| file.read_exact(&mut buf))
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                Error::format(
+                    path,
+                    format!(
+                        "truncated: the file ended while reading bytes {offset}..{}",
+                        offset + length
+                    ),
+                )
+            } else {
+                Error::io(path, e)
+            }
+        })?;
+    Ok(buf)
+}
+
+fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Result<StoreHeader> {
+    let fmt = |msg: String| Error::format(path, msg);
+    let io = |e: std::io::Error| Error::io(path, e);
+
+    // Magic, version, header length.
+    let mut prefix = [0u8; PREFIX_LEN as usize];
+    let have = (file_len.min(PREFIX_LEN)) as usize;
+    file.read_exact(&mut prefix[..have]).map_err(io)?;
+    let magic_have = have.min(MAGIC.len());
+    if prefix[..magic_have] != MAGIC[..magic_have] {
+        return Err(fmt("not a tetralod store (wrong magic bytes)".into()));
+    }
+    if file_len == 0 {
+        return Err(fmt(
+            "truncated: the file is empty (not a complete tetralod store)".into(),
+        ));
+    }
+    if (have as u64) < PREFIX_LEN {
+        return Err(fmt(format!(
+            "truncated: {file_len} bytes, too short for a tetralod store header"
+        )));
+    }
+    let version = u32::from_le_bytes(prefix[8..12].try_into().unwrap());
+    if !(MIN_SUPPORTED_VERSION..=FORMAT_VERSION).contains(&version) {
+        let supports = if MIN_SUPPORTED_VERSION == FORMAT_VERSION {
+            format!("{FORMAT_VERSION}")
+        } else {
+            format!("{MIN_SUPPORTED_VERSION} to {FORMAT_VERSION}")
+        };
+        let advice = if version > FORMAT_VERSION {
+            "re-encode the volume with this tetralod or use a newer one"
+        } else {
+            "re-encode the volume"
+        };
+        return Err(fmt(format!(
+            "format version {version} is not supported by this tetralod (supports {supports}); {advice}"
+        )));
+    }
+    let json_len = u32::from_le_bytes(prefix[12..16].try_into().unwrap()) as u64;
+    let header_bytes = PREFIX_LEN + json_len + 4;
+    if header_bytes > file_len {
+        return Err(fmt(format!(
+            "truncated: the header needs {header_bytes} bytes but the file has {file_len}"
+        )));
+    }
+    let mut json = vec![0u8; json_len as usize + 4];
+    file.read_exact(&mut json).map_err(io)?;
+    let stored_crc = u32::from_le_bytes(json[json_len as usize..].try_into().unwrap());
+    json.truncate(json_len as usize);
+    if crc32fast::hash(&json) != stored_crc {
+        return Err(fmt("corrupted: header checksum mismatch".into()));
+    }
+    let h: HeaderJson =
+        serde_json::from_slice(&json).map_err(|e| fmt(format!("corrupted header: {e}")))?;
+    validate(path, h, version, header_bytes)
+}
+
+/// Checks a parsed header against the layout this tetralod computes and
+/// turns it into a [`StoreHeader`].
+fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Result<StoreHeader> {
+    let bad = |msg: String| Error::format(path, format!("corrupted header: {msg}"));
+    if h.version != version {
+        return Err(bad(format!(
+            "it says version {} but the file is version {version}",
+            h.version
+        )));
+    }
+    let sample_type = SampleType::parse(&h.sample_type)
+        .ok_or_else(|| bad(format!("unknown sample type {:?}", h.sample_type)))?;
+    if h.coefficient_encoding != COEFFICIENT_ENCODING {
+        return Err(Error::format(
+            path,
+            format!(
+                "coefficient encoding {:?} is not supported by this tetralod (supports {COEFFICIENT_ENCODING:?})",
+                h.coefficient_encoding
+            ),
+        ));
+    }
+    if h.layout != LAYOUT {
+        return Err(Error::format(
+            path,
+            format!(
+                "vertex layout {:?} is not supported by this tetralod (supports {LAYOUT:?})",
+                h.layout
+            ),
+        ));
+    }
+    let lattice = Lattice::new(h.dims, h.octaves).map_err(|e| bad(e.to_string()))?;
+    if h.padded != lattice.padded {
+        return Err(bad(format!(
+            "padded dims {:?} do not match dims {:?} with {} octaves (expected {:?})",
+            h.padded, h.dims, h.octaves, lattice.padded
+        )));
+    }
+    let finest = lattice.finest_level();
+    if h.levels.len() != finest as usize + 1 {
+        return Err(bad(format!(
+            "{} levels listed, expected {}",
+            h.levels.len(),
+            finest + 1
+        )));
+    }
+    let mut levels = Vec::with_capacity(h.levels.len());
+    for (i, l) in h.levels.iter().enumerate() {
+        let grid = LevelGrid::new(&lattice, i as u32);
+        let vertices = lattice.vertex_count(i as u32);
+        if l.level != i as u32
+            || l.vertices != vertices as u64
+            || l.bytes != 4 * vertices as u64
+            || l.chunks != grid.chunk_count() as u64
+            || l.brick_cells != grid.brick_cells
+        {
+            return Err(bad(format!("level {i} does not match the layout")));
+        }
+        levels.push(LevelInfo {
+            level: i as u32,
+            vertices,
+            bytes: l.bytes,
+            chunks: grid.chunk_count(),
+        });
+    }
+
+    let mut level_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
+    let mut sections = Vec::with_capacity(h.sections.len());
+    for (si, s) in h.sections.into_iter().enumerate() {
+        let end = s
+            .offset
+            .checked_add(s.length)
+            .filter(|&e| e <= h.file_size && s.offset >= header_bytes)
+            .ok_or_else(|| bad(format!("section {si} lies outside the file")))?;
+        let mut chunks = Vec::with_capacity(s.chunks.len());
+        let mut at = s.offset;
+        let mut crc = crc32fast::Hasher::new();
+        for (ci, c) in s.chunks.iter().enumerate() {
+            if c.offset != at || c.length > end - at {
+                return Err(bad(format!("chunk {ci} of section {si} is out of place")));
+            }
+            at += c.length;
+            crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc32, c.length));
+            chunks.push(ChunkEntry {
+                offset: c.offset,
+                length: c.length,
+                crc32: c.crc32,
+                vertices: c.vertices as usize,
+            });
+        }
+        if !s.chunks.is_empty() && (at != end || crc.finalize() != s.crc32) {
+            return Err(bad(format!(
+                "the chunks of section {si} do not make up the section"
+            )));
+        }
+        let section = Section {
+            kind: s.kind,
+            level: s.level,
+            optional: s.optional,
+            encoding: s.encoding,
+            offset: s.offset,
+            length: s.length,
+            crc32: s.crc32,
+            chunks,
+        };
+        if !section.is_known() {
+            if section.optional {
+                sections.push(section);
+                continue;
+            }
+            return Err(Error::format(
+                path,
+                format!(
+                    "the store needs a section of kind {:?} that this tetralod does not know; use a newer tetralod",
+                    section.kind
+                ),
+            ));
+        }
+        let level = section
+            .level
+            .filter(|&l| l <= finest && ((l == 0) == (section.kind == KIND_COARSEST)))
+            .ok_or_else(|| {
+                bad(format!(
+                    "section {si} of kind {:?} has level {:?}",
+                    section.kind, section.level
+                ))
+            })?;
+        if section.encoding != COEFFICIENT_ENCODING {
+            return Err(Error::format(
+                path,
+                format!(
+                    "level {level} uses encoding {:?}, which this tetralod does not support (supports {COEFFICIENT_ENCODING:?})",
+                    section.encoding
+                ),
+            ));
+        }
+        let slot = &mut level_sections[level as usize];
+        if slot.is_some() {
+            return Err(bad(format!("level {level} is stored twice")));
+        }
+        *slot = Some(sections.len());
+        // The chunk table must follow the layout exactly.
+        let grid = LevelGrid::new(&lattice, level);
+        if section.chunks.len() != grid.chunk_count()
+            || section.length != levels[level as usize].bytes
+        {
+            return Err(bad(format!(
+                "level {level}'s chunk table does not match the layout"
+            )));
+        }
+        for (ci, (c, info)) in section
+            .chunks
+            .iter()
+            .zip(level_chunks(&lattice, level))
+            .enumerate()
+        {
+            if c.vertices != info.vertex_count || c.length != 4 * info.vertex_count as u64 {
+                return Err(bad(format!(
+                    "level {level} chunk {ci} does not match the layout"
+                )));
+            }
+        }
+        sections.push(section);
+    }
+    let level_sections = level_sections
+        .into_iter()
+        .enumerate()
+        .map(|(l, s)| s.ok_or_else(|| bad(format!("level {l} is missing"))))
+        .collect::<Result<Vec<usize>>>()?;
+
+    let f32_of = |v: F64| v.0 as f32;
+    Ok(StoreHeader {
+        version,
+        dims: h.dims,
+        padded: h.padded,
+        octaves: h.octaves,
+        spacing: h.spacing.map(|v| v.0),
+        origin: h.origin.map(|v| v.0),
+        sample_type,
+        value_range: (f32_of(h.value_range[0]), f32_of(h.value_range[1])),
+        coefficient_encoding: h.coefficient_encoding,
+        levels,
+        sections,
+        header_bytes,
+        file_size: h.file_size,
+        level_sections,
+    })
+}

@@ -1,0 +1,639 @@
+//! The progressive store `.tlod` (DESIGN §7): layout coverage, round trips,
+//! the progressive prefix, and refusal of damaged or foreign files.
+
+use std::path::{Path, PathBuf};
+use tetralod::lattice::Lattice;
+use tetralod::store::layout::{morton_key, LevelGrid};
+use tetralod::store::{
+    chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, read_header, read_prefix,
+    read_store, write_store, StoreReader,
+};
+use tetralod::{EncodedVolume, SampleType, Volume};
+
+fn field(x: usize, y: usize, z: usize) -> f32 {
+    let (x, y, z) = (x as f32, y as f32, z as f32);
+    (0.37 * x).sin() * 40.0 + (0.21 * y + 0.05 * z).cos() * 25.0 + 0.3 * x * y / (1.0 + z)
+}
+
+fn encoded(dims: [usize; 3], octaves: Option<u32>) -> EncodedVolume {
+    let mut v = Volume::from_fn(dims, SampleType::U16, field).unwrap();
+    v.spacing = [0.7, 1.0 / 3.0, 2.5e-3];
+    v.origin = [-12.345678901234567, 0.1, 1e10];
+    EncodedVolume::encode(&v, octaves).unwrap()
+}
+
+fn store_in(dir: &Path, enc: &EncodedVolume) -> PathBuf {
+    let path = dir.join("volume.tlod");
+    write_store(&path, enc).unwrap();
+    path
+}
+
+/// Asserts that `r` failed with a message naming `path` and containing every
+/// one of `needles` (case-insensitive).
+#[track_caller]
+fn assert_refused<T>(r: tetralod::Result<T>, path: &Path, needles: &[&str]) -> String {
+    let msg = match r {
+        Ok(_) => panic!(
+            "{} was accepted, expected an error with {needles:?}",
+            path.display()
+        ),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        msg.contains(&path.display().to_string()),
+        "message does not name the file: {msg}"
+    );
+    let lower = msg.to_lowercase();
+    for n in needles {
+        assert!(
+            lower.contains(&n.to_lowercase()),
+            "message lacks {n:?}: {msg}"
+        );
+    }
+    msg
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+fn header_len(bytes: &[u8]) -> usize {
+    20 + u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize
+}
+
+/// Rewrites the header JSON of the store at `path` with `edit`, moving the
+/// payload (and every offset) so the file stays consistent; `extra` bytes
+/// are appended to the payload.
+fn rewrite_header(path: &Path, extra: &[u8], edit: impl Fn(&mut serde_json::Value, u64)) {
+    let bytes = std::fs::read(path).unwrap();
+    let old_base = header_len(&bytes);
+    let json: serde_json::Value = serde_json::from_slice(&bytes[16..old_base - 4]).unwrap();
+    let old_size = bytes.len() as u64;
+    let mut base = old_base;
+    loop {
+        let delta = base as i64 - old_base as i64;
+        let mut v = json.clone();
+        let shift = |x: &mut serde_json::Value| *x = (x.as_i64().unwrap() + delta).into();
+        for s in v["sections"].as_array_mut().unwrap() {
+            shift(&mut s["offset"]);
+            for c in s["chunks"].as_array_mut().unwrap() {
+                shift(&mut c["offset"]);
+            }
+        }
+        v["file_size"] = (old_size as i64 + delta + extra.len() as i64).into();
+        edit(&mut v, (old_size as i64 + delta) as u64);
+        let mut text = serde_json::to_vec(&v).unwrap();
+        if 20 + text.len() <= base {
+            text.resize(base - 20, b' ');
+            let mut out = bytes[..12].to_vec();
+            out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+            out.extend_from_slice(&text);
+            out.extend_from_slice(&crc32fast_hash(&text).to_le_bytes());
+            out.extend_from_slice(&bytes[old_base..]);
+            out.extend_from_slice(extra);
+            std::fs::write(path, out).unwrap();
+            return;
+        }
+        base = 20 + text.len();
+    }
+}
+
+/// CRC-32 (IEEE), bitwise: the tests do not depend on the engine's crc crate.
+fn crc32fast_hash(data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xEDB8_8320
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+// ---------------------------------------------------------------------------
+// Layout
+
+fn check_layout(lattice: &Lattice) {
+    let [px, py, pz] = lattice.padded;
+    let mut seen = vec![false; lattice.padded_len()];
+    let mut verts = Vec::new();
+    for level in 0..=lattice.finest_level() {
+        let grid = LevelGrid::new(lattice, level);
+        let chunks = level_chunks(lattice, level);
+        assert_eq!(chunks.len(), grid.chunk_count());
+        // Bricks in Morton order.
+        for w in chunks.windows(2) {
+            assert!(morton_key(w[0].brick) < morton_key(w[1].brick));
+        }
+        let mut total = 0;
+        for (ci, chunk) in chunks.iter().enumerate() {
+            assert_eq!(chunk.level, level);
+            chunk_vertices(lattice, chunk, &mut verts);
+            assert_eq!(verts.len(), chunk.vertex_count);
+            assert!(chunk.vertex_count > 0, "empty chunk {ci} of level {level}");
+            total += verts.len();
+            for (i, &p) in verts.iter().enumerate() {
+                assert!((p[0] as usize) < px && (p[1] as usize) < py && (p[2] as usize) < pz);
+                assert_eq!(lattice.level_of(p), level, "{p:?} listed in level {level}");
+                let idx = lattice.index(p);
+                assert!(!seen[idx], "{p:?} listed twice");
+                seen[idx] = true;
+                let loc = locate_vertex(lattice, p);
+                assert_eq!((loc.level, loc.chunk, loc.index), (level, ci, i), "{p:?}");
+                assert_eq!(chunk_of_vertex(lattice, p), (level, ci));
+                // Nearby: inside the brick's box of cells (upper boundary
+                // points on the brick's far face).
+                for a in 0..3 {
+                    let k = p[a] / grid.stride;
+                    let lo = chunk.brick[a] * grid.brick_cells;
+                    assert!(
+                        k >= lo && k <= lo + grid.brick_cells,
+                        "{p:?} outside its brick"
+                    );
+                }
+            }
+        }
+        assert_eq!(total, lattice.vertex_count(level), "level {level}");
+    }
+    assert!(seen.iter().all(|&s| s), "some padded vertex is in no chunk");
+}
+
+#[test]
+fn layout_lists_every_padded_vertex_exactly_once_in_its_level() {
+    let cases: &[([usize; 3], u32)] = &[
+        ([17, 9, 13], 3),
+        ([37, 5, 20], 2),
+        ([2, 2, 2], 1),
+        ([9, 9, 9], 3),
+        ([97, 35, 50], 1),
+        ([65, 40, 70], 3),
+        ([33, 3, 17], 5),
+        ([5, 70, 3], 2),
+    ];
+    for &(dims, k) in cases {
+        let lattice = Lattice::new(dims, k).unwrap();
+        check_layout(&lattice);
+    }
+    assert_eq!(Lattice::new([17, 9, 13], 3).unwrap().padded, [17, 9, 17]);
+}
+
+#[test]
+fn layout_chunks_are_large_enough_where_the_level_allows() {
+    let lattice = Lattice::new([97, 97, 97], 1).unwrap();
+    for level in 0..=lattice.finest_level() {
+        let chunks = level_chunks(&lattice, level);
+        let max = chunks.iter().map(|c| c.vertex_count).max().unwrap();
+        assert!((4096..=32768).contains(&max), "level {level}: {max}");
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Round trips
+
+#[test]
+fn round_trip_is_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[([usize; 3], Option<u32>)] = &[
+        ([17, 9, 13], Some(3)),
+        ([37, 5, 20], Some(2)),
+        ([2, 2, 2], Some(1)),
+        ([33, 17, 9], None),
+        ([40, 41, 42], Some(4)),
+        ([70, 20, 35], Some(1)),
+    ];
+    for &(dims, k) in cases {
+        let enc = encoded(dims, k);
+        let path = store_in(dir.path(), &enc);
+        let back = read_store(&path).unwrap();
+        assert_eq!(back.lattice, enc.lattice);
+        assert_eq!(
+            bits(&back.coefficients),
+            bits(&enc.coefficients),
+            "{dims:?}"
+        );
+        assert_eq!(back.spacing, enc.spacing);
+        assert_eq!(back.origin, enc.origin);
+        assert_eq!(back.sample_type, enc.sample_type);
+        assert_eq!(back.value_range, enc.value_range);
+    }
+}
+
+#[test]
+fn header_fields_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([37, 5, 20], Some(2));
+    let path = dir.path().join("h.tlod");
+    let summary = write_store(&path, &enc).unwrap();
+    let h = read_header(&path).unwrap();
+    let l = enc.lattice;
+    assert_eq!(h.version, 1);
+    assert_eq!(h.dims, l.dims);
+    assert_eq!(h.padded, l.padded);
+    assert_eq!(h.octaves, l.octaves);
+    assert_eq!(h.lattice(), l);
+    assert_eq!(h.spacing, enc.spacing);
+    assert_eq!(h.origin, enc.origin);
+    assert_eq!(h.sample_type, SampleType::U16);
+    assert_eq!(h.value_range, enc.value_range);
+    assert_eq!(h.coefficient_encoding, "f32le");
+    let want: Vec<usize> = (0..=l.finest_level())
+        .map(|lv| l.vertex_count(lv))
+        .collect();
+    assert_eq!(h.level_vertices(), want);
+    assert_eq!(
+        h.level_bytes(),
+        want.iter().map(|&n| 4 * n as u64).collect::<Vec<_>>()
+    );
+    assert_eq!(summary.level_bytes, h.level_bytes());
+    let size = std::fs::metadata(&path).unwrap().len();
+    assert_eq!(h.file_size, size);
+    assert_eq!(summary.bytes, size);
+    assert_eq!(summary.header_bytes, h.header_bytes);
+    assert_eq!(h.header_bytes % 8, 0, "payload starts aligned");
+    assert_eq!(size, h.header_bytes + 4 * l.padded_len() as u64);
+
+    // Non-finite header values survive too.
+    let mut odd = enc.clone();
+    odd.value_range = (f32::NEG_INFINITY, f32::NAN);
+    odd.sample_type = SampleType::F32;
+    write_store(&path, &odd).unwrap();
+    let h = read_header(&path).unwrap();
+    assert_eq!(h.value_range.0, f32::NEG_INFINITY);
+    assert!(h.value_range.1.is_nan());
+    assert_eq!(h.sample_type, SampleType::F32);
+}
+
+#[test]
+fn levels_are_stored_coarsest_first_and_contiguous() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([40, 41, 42], Some(4));
+    let path = store_in(dir.path(), &enc);
+    let h = read_header(&path).unwrap();
+    let mut at = h.header_bytes;
+    for level in 0..=h.finest_level() {
+        let s = h.level_section(level);
+        assert_eq!(s.kind, if level == 0 { "coarsest" } else { "details" });
+        assert_eq!(s.level, Some(level));
+        assert_eq!(s.offset, at, "level {level} follows the previous one");
+        at += s.length;
+        assert_eq!(s.chunks.len(), level_chunks(&enc.lattice, level).len());
+    }
+    assert_eq!(at, h.file_size);
+}
+
+#[test]
+fn chunks_can_be_read_on_demand() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([70, 20, 35], Some(1));
+    let path = store_in(dir.path(), &enc);
+    let mut reader = StoreReader::open(&path).unwrap();
+    let lattice = enc.lattice;
+    let mut verts = Vec::new();
+    for level in 0..=lattice.finest_level() {
+        for (ci, chunk) in level_chunks(&lattice, level).iter().enumerate() {
+            let values = reader.read_chunk(level, ci).unwrap();
+            chunk_vertices(&lattice, chunk, &mut verts);
+            assert_eq!(values.len(), verts.len());
+            for (v, p) in values.iter().zip(&verts) {
+                assert_eq!(v.to_bits(), enc.coefficients[lattice.index(*p)].to_bits());
+            }
+        }
+    }
+    assert!(reader.read_chunk(lattice.finest_level() + 1, 0).is_err());
+    assert!(reader.read_chunk(0, 1 << 20).is_err());
+}
+
+// ---------------------------------------------------------------------------
+// Progressive prefix
+
+#[test]
+fn prefix_reconstructs_like_the_full_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    let path = store_in(dir.path(), &enc);
+    let full = read_store(&path).unwrap();
+    let lattice = enc.lattice;
+    for max_level in 0..=lattice.finest_level() {
+        let prefix = read_prefix(&path, max_level).unwrap();
+        for z in 0..lattice.padded[2] as u32 {
+            for y in 0..lattice.padded[1] as u32 {
+                for x in 0..lattice.padded[0] as u32 {
+                    let i = lattice.index([x, y, z]);
+                    let want = if lattice.level_of([x, y, z]) <= max_level {
+                        full.coefficients[i].to_bits()
+                    } else {
+                        0
+                    };
+                    assert_eq!(prefix.coefficients[i].to_bits(), want);
+                }
+            }
+        }
+        assert_eq!(
+            bits(&prefix.reconstruct(max_level).data),
+            bits(&full.reconstruct(max_level).data),
+            "level {max_level}"
+        );
+    }
+    // Beyond the finest level: everything.
+    let all = read_prefix(&path, 99).unwrap();
+    assert_eq!(bits(&all.coefficients), bits(&full.coefficients));
+}
+
+#[test]
+fn prefix_reads_a_store_cut_after_its_levels() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([40, 41, 42], Some(4));
+    let path = store_in(dir.path(), &enc);
+    let full = read_store(&path).unwrap();
+    let h = read_header(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let level = 5;
+    let s = h.level_section(level);
+    let cut = dir.path().join("cut.tlod");
+    std::fs::write(&cut, &bytes[..(s.offset + s.length) as usize]).unwrap();
+    let prefix = read_prefix(&cut, level).unwrap();
+    assert_eq!(
+        bits(&prefix.reconstruct(level).data),
+        bits(&full.reconstruct(level).data)
+    );
+    assert_refused(
+        read_prefix(&cut, level + 1),
+        &cut,
+        &["truncated", "level 6 chunk 0"],
+    );
+    assert_refused(read_store(&cut), &cut, &["truncated"]);
+    assert_refused(read_header(&cut), &cut, &["truncated"]);
+}
+
+// ---------------------------------------------------------------------------
+// Refusals
+
+#[test]
+fn a_flipped_payload_byte_is_a_checksum_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([40, 41, 42], Some(4));
+    let path = store_in(dir.path(), &enc);
+    let h = read_header(&path).unwrap();
+    let original = std::fs::read(&path).unwrap();
+    for level in [0, 1, 7, h.finest_level()] {
+        let s = h.level_section(level);
+        let ci = s.chunks.len() / 2;
+        let c = s.chunks[ci];
+        let mut bytes = original.clone();
+        bytes[(c.offset + c.length / 3) as usize] ^= 0x10;
+        std::fs::write(&path, &bytes).unwrap();
+        assert_refused(
+            read_store(&path),
+            &path,
+            &["checksum", &format!("level {level} chunk {ci}")],
+        );
+        let mut reader = StoreReader::open(&path).unwrap();
+        assert_refused(reader.read_chunk(level, ci), &path, &["checksum"]);
+        // Coarser prefixes do not touch the damaged chunk.
+        if level > 0 {
+            read_prefix(&path, level - 1).unwrap();
+        }
+    }
+}
+
+#[test]
+fn every_flipped_header_byte_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    let path = store_in(dir.path(), &enc);
+    let original = std::fs::read(&path).unwrap();
+    let end = header_len(&original);
+    for pos in 0..end {
+        let mut bytes = original.clone();
+        bytes[pos] ^= 0x04;
+        std::fs::write(&path, &bytes).unwrap();
+        let needles: &[&str] = match pos {
+            0..8 => &["not a tetralod store"],
+            8..12 => &["version"],
+            12..16 => &[],
+            _ => &["checksum"],
+        };
+        assert_refused(read_store(&path), &path, needles);
+        assert_refused(read_header(&path), &path, needles);
+    }
+}
+
+#[test]
+fn a_truncated_store_is_refused_at_every_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([37, 5, 20], Some(2));
+    let path = store_in(dir.path(), &enc);
+    let original = std::fs::read(&path).unwrap();
+    let hl = header_len(&original);
+    let n = original.len();
+    let cut = dir.path().join("cut.tlod");
+    for len in [
+        0,
+        1,
+        5,
+        8,
+        11,
+        12,
+        15,
+        16,
+        17,
+        hl / 2,
+        hl - 4,
+        hl - 1,
+        hl,
+        hl + 1,
+        hl + 4,
+        n / 2,
+        n - 1,
+    ] {
+        std::fs::write(&cut, &original[..len]).unwrap();
+        assert_refused(read_store(&cut), &cut, &["truncated"]);
+        assert_refused(read_header(&cut), &cut, &["truncated"]);
+        if len < hl {
+            assert_refused(read_prefix(&cut, 0), &cut, &["truncated"]);
+        }
+    }
+    // Extra bytes after the end are refused too.
+    let mut longer = original.clone();
+    longer.extend_from_slice(b"junk");
+    std::fs::write(&cut, &longer).unwrap();
+    assert_refused(read_store(&cut), &cut, &["after the end"]);
+}
+
+#[test]
+fn a_foreign_file_is_not_a_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("foreign.tlod");
+    std::fs::write(&path, b"P3\n2 2\n255\n0 0 0 255 255 255 0 0 0 1 2 3\n").unwrap();
+    assert_refused(read_store(&path), &path, &["not a tetralod store"]);
+    assert_refused(read_header(&path), &path, &["not a tetralod store"]);
+    std::fs::write(&path, b"TL").unwrap();
+    assert_refused(read_store(&path), &path, &["truncated"]);
+    std::fs::write(&path, b"XL").unwrap();
+    assert_refused(read_store(&path), &path, &["not a tetralod store"]);
+    let missing = dir.path().join("missing.tlod");
+    assert_refused(read_store(&missing), &missing, &[]);
+}
+
+#[test]
+fn other_format_versions_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    let path = store_in(dir.path(), &enc);
+    let original = std::fs::read(&path).unwrap();
+    for version in [99u32, 2, 0] {
+        let mut bytes = original.clone();
+        bytes[8..12].copy_from_slice(&version.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let msg = assert_refused(read_store(&path), &path, &["version", "supports 1"]);
+        assert!(msg.contains(&format!("version {version}")), "{msg}");
+        assert_refused(read_header(&path), &path, &["version"]);
+    }
+}
+
+#[test]
+fn unknown_sections_are_skipped_when_optional_and_refused_when_required() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    let path = dir.path().join("ext.tlod");
+    let extra = b"per-diamond errors, one day.";
+    let add =
+        |optional: bool| {
+            write_store(&path, &enc).unwrap();
+            rewrite_header(&path, extra, |v, end| {
+                v["future_field"] = "ignored".into();
+                v["sections"].as_array_mut().unwrap().push(serde_json::json!({
+                "kind": "diamond-errors", "level": 3, "optional": optional, "encoding": "f16le",
+                "offset": end, "length": extra.len(), "crc32": crc32fast_hash(extra),
+                "chunks": []
+            }));
+            });
+        };
+    add(true);
+    let back = read_store(&path).unwrap();
+    assert_eq!(bits(&back.coefficients), bits(&enc.coefficients));
+    let h = read_header(&path).unwrap();
+    assert!(h
+        .sections
+        .iter()
+        .any(|s| s.kind == "diamond-errors" && !s.is_known()));
+
+    add(false);
+    assert_refused(read_store(&path), &path, &["diamond-errors"]);
+
+    // A known section in an encoding this version does not know.
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        v["sections"][2]["encoding"] = "zstd-f32".into();
+    });
+    assert_refused(read_store(&path), &path, &["encoding", "zstd-f32"]);
+
+    // A header that no longer matches the layout.
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        v["dims"] = serde_json::json!([17, 9, 20]);
+    });
+    assert_refused(read_store(&path), &path, &["corrupted header"]);
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        v["sections"].as_array_mut().unwrap().remove(4);
+    });
+    assert_refused(read_store(&path), &path, &["level 4 is missing"]);
+}
+
+// ---------------------------------------------------------------------------
+// Atomic writes
+
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = encoded([17, 9, 13], Some(3));
+    let path = store_in(dir.path(), &first);
+    let before = std::fs::read(&path).unwrap();
+    let second = encoded([37, 5, 20], Some(2));
+
+    // The temporary file is a link to a full disk: the write itself fails.
+    #[cfg(unix)]
+    if Path::new("/dev/full").exists() {
+        let tmp = tetralod::atomic_write::temporary_name(&path);
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        assert_refused(write_store(&path, &second), &path, &[]);
+        assert!(
+            std::fs::symlink_metadata(&tmp).is_err(),
+            "temporary file left behind"
+        );
+        assert_eq!(std::fs::read(&path).unwrap(), before);
+        assert_eq!(names_in(dir.path()), vec!["volume.tlod".to_string()]);
+    }
+
+    // The rename fails: the target is a directory.
+    let target = dir.path().join("occupied");
+    std::fs::create_dir(&target).unwrap();
+    std::fs::write(target.join("keep"), b"x").unwrap();
+    assert_refused(write_store(&target, &second), &target, &[]);
+    assert_eq!(
+        names_in(dir.path()),
+        vec!["occupied".to_string(), "volume.tlod".to_string()]
+    );
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+
+    // The directory does not exist.
+    let nowhere = dir.path().join("no-such-dir").join("v.tlod");
+    assert_refused(write_store(&nowhere, &second), &nowhere, &[]);
+
+    // An inconsistent volume is refused before anything is written.
+    let mut broken = second.clone();
+    broken.coefficients.pop();
+    assert_refused(write_store(&path, &broken), &path, &["coefficients"]);
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    assert_eq!(
+        bits(&read_store(&path).unwrap().coefficients),
+        bits(&first.coefficients)
+    );
+}
+
+/// Timing on an MNI-sized volume (197×233×189): `cargo test --release --
+/// --ignored store_speed --nocapture`.
+#[test]
+#[ignore]
+fn store_speed() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = std::time::Instant::now();
+    let enc = encoded([197, 233, 189], None);
+    println!("encode {:?}", t.elapsed());
+    let path = dir.path().join("mni.tlod");
+    let t = std::time::Instant::now();
+    let s = write_store(&path, &enc).unwrap();
+    println!(
+        "write {:?} ({} bytes, header {})",
+        t.elapsed(),
+        s.bytes,
+        s.header_bytes
+    );
+    let t = std::time::Instant::now();
+    let raw = std::fs::read(&path).unwrap();
+    println!("fs::read {:?} ({} bytes)", t.elapsed(), raw.len());
+    let t = std::time::Instant::now();
+    read_header(&path).unwrap();
+    println!("read_header {:?}", t.elapsed());
+    let t = std::time::Instant::now();
+    let back = read_store(&path).unwrap();
+    println!("read {:?}", t.elapsed());
+    assert_eq!(bits(&back.coefficients), bits(&enc.coefficients));
+    let t = std::time::Instant::now();
+    read_prefix(&path, 6).unwrap();
+    println!("read prefix 6 {:?}", t.elapsed());
+}
