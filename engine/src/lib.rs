@@ -16,6 +16,7 @@ pub mod lattice;
 pub mod lifting;
 pub mod mesh;
 pub mod reconstruct;
+pub mod store;
 pub mod synthetic;
 pub mod tetrahedra;
 pub mod uniform;
