@@ -594,10 +594,10 @@ fn ascii_and_binary_readers_agree() {
     text += &format!("element face {}\n", mesh.triangles.len());
     text += "property list uchar int vertex_indices\nend_header\n";
     let colors = mesh.colors.as_ref().unwrap();
-    for i in 0..mesh.positions.len() {
-        let [x, y, z] = mesh.positions[i];
-        let [a, b, c] = mesh.normals[i];
-        let [r, g, bl] = colors[i].map(|c| (c * 255.0).round() as u8);
+    for ((p, n), col) in mesh.positions.iter().zip(&mesh.normals).zip(colors) {
+        let [x, y, z] = *p;
+        let [a, b, c] = *n;
+        let [r, g, bl] = col.map(|c| (c * 255.0).round() as u8);
         text += &format!("{x} {y} {z} {a} {b} {c} {r} {g} {bl}\n");
     }
     for t in &mesh.triangles {

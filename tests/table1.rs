@@ -11,7 +11,10 @@ fn mni_template_improves_at_every_ratio() {
     assert_eq!(volume.sample_type, SampleType::U8);
     let encoded = EncodedVolume::encode(&volume, Some(5)).unwrap();
     let rows = table1(&volume, &encoded);
-    assert_eq!(rows.iter().map(|r| r.ratio_log2).collect::<Vec<_>>(), vec![3, 6, 9, 12, 15]);
+    assert_eq!(
+        rows.iter().map(|r| r.ratio_log2).collect::<Vec<_>>(),
+        vec![3, 6, 9, 12, 15]
+    );
     for r in &rows {
         assert!(r.rms_with > 0.0 && r.rms_with < r.rms_without, "{r:?}");
         assert!(r.improvement > 0.0 && r.improvement < 1.0, "{r:?}");

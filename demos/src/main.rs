@@ -1,1 +1,54 @@
-fn main() {}
+//! The `tetralod` command line.
+
+mod commands;
+mod input;
+mod report;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "tetralod",
+    version,
+    about = "View-dependent adaptive isosurfaces of large volumes (cube-root-of-2 subdivision, linear B-spline wavelets)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The paper's Table 1 (RMS error with and without wavelets) for a volume.
+    Rms(commands::rms::Args),
+    /// Encode a volume into a progressive .tlod store.
+    Encode(commands::encode::Args),
+    /// Describe a store (or a volume, encoded in memory).
+    Info(commands::info::Args),
+    /// Reconstruct a volume from a store at a level (raw f32 or NRRD).
+    Decode(commands::decode::Args),
+    /// Extract an isosurface mesh (OBJ or PLY) at a uniform level.
+    Extract(commands::extract::Args),
+    /// Run the main job on a built-in dataset: encode, Table 1, meshes.
+    Demo(commands::demo::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Rms(a) => commands::rms::run(a),
+        Command::Encode(a) => commands::encode::run(a),
+        Command::Info(a) => commands::info::run(a),
+        Command::Decode(a) => commands::decode::run(a),
+        Command::Extract(a) => commands::extract::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("tetralod: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -94,8 +94,8 @@ impl SurfaceBuilder {
         let mut inside = [0usize; 4];
         let mut outside = [0usize; 4];
         let (mut ni, mut no) = (0, 0);
-        for j in 0..4 {
-            if v[j] >= iso {
+        for (j, &value) in v.iter().enumerate() {
+            if value >= iso {
                 inside[ni] = j;
                 ni += 1;
             } else {
@@ -185,8 +185,8 @@ impl SurfaceBuilder {
                 if on(key, bottom) {
                     if let Some(&id) = previous_top.get(key) {
                         let n = &mut out.normal_sums[id as usize];
-                        for k in 0..3 {
-                            n[k] += part.normal_sums[i][k];
+                        for (a, b) in n.iter_mut().zip(part.normal_sums[i]) {
+                            *a += b;
                         }
                         remap.push(id);
                         continue;

@@ -76,8 +76,8 @@ impl CellTemplates {
     pub fn new() -> Self {
         let tets = std::array::from_fn(|orientation| {
             let kuhn = kuhn_tetrahedra(orientation as u8);
-            let phase1: Vec<TetTemplate> = kuhn.iter().flat_map(|t| bisect(t)).collect();
-            let phase2: Vec<TetTemplate> = phase1.iter().flat_map(|t| bisect(t)).collect();
+            let phase1: Vec<TetTemplate> = kuhn.iter().flat_map(bisect).collect();
+            let phase2: Vec<TetTemplate> = phase1.iter().flat_map(bisect).collect();
             [kuhn, phase1, phase2]
         });
         CellTemplates { tets }

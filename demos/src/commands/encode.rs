@@ -1,0 +1,96 @@
+//! `tetralod encode`: a volume into a progressive store.
+
+use crate::input::InputArgs;
+use crate::report::Report;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::time::Instant;
+use tetralod::lattice::{pad, Lattice};
+use tetralod::{lifting, EncodedVolume, Result, Volume};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// The store to write (.tlod).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Encodes in memory with a progress bar over the levels (hidden when
+/// `quiet` or not a terminal).
+pub fn encode_with_progress(
+    volume: &Volume,
+    octaves: Option<u32>,
+    quiet: bool,
+) -> Result<EncodedVolume> {
+    let lattice = Lattice::with_octaves(volume.dims, octaves)?;
+    if !quiet && octaves.is_none() {
+        eprintln!(
+            "octaves: K = {} (automatic), padded to {}x{}x{}",
+            lattice.octaves, lattice.padded[0], lattice.padded[1], lattice.padded[2]
+        );
+    }
+    let levels = lattice.finest_level() as u64;
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(levels)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("encoding {bar:30} level {pos}/{len} {elapsed}")
+            .expect("valid template"),
+    );
+    let mut coefficients = pad(&lattice, &volume.data);
+    for level in (1..=lattice.finest_level()).rev() {
+        lifting::encode_level(&lattice, &mut coefficients, level);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(EncodedVolume {
+        lattice,
+        spacing: volume.spacing,
+        origin: volume.origin,
+        sample_type: volume.sample_type,
+        value_range: volume.value_range(),
+        coefficients,
+    })
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let report = Report::new(args.json);
+    let t0 = Instant::now();
+    let volume = match args.input.open()? {
+        crate::input::Source::Volume(v) => v,
+        crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+    };
+    let read_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let encoded = encode_with_progress(&volume, args.input.octaves, args.json)?;
+    let encode_seconds = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let summary = tetralod::store::write_store(&args.output, &encoded)?;
+    let write_seconds = t2.elapsed().as_secs_f64();
+    let voxels = volume.len() as f64;
+    report.say(format!(
+        "wrote {} ({} bytes, K = {}), encode {:.3} s ({:.1} Mvoxel/s), write {:.3} s",
+        args.output.display(),
+        summary.bytes,
+        encoded.lattice.octaves,
+        encode_seconds,
+        voxels / encode_seconds / 1e6,
+        write_seconds
+    ));
+    report.json(&serde_json::json!({
+        "output": args.output,
+        "octaves": encoded.lattice.octaves,
+        "dims": encoded.lattice.dims,
+        "padded_dims": encoded.lattice.padded,
+        "bytes": summary.bytes,
+        "seconds": {"read": read_seconds, "encode": encode_seconds, "write": write_seconds},
+    }));
+    Ok(())
+}

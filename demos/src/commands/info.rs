@@ -1,0 +1,128 @@
+//! `tetralod info`: what a store holds (or what encoding a volume would give).
+
+use crate::input::{is_store, InputArgs};
+use crate::report::Report;
+use tetralod::Result;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The figures `info` shows, from a store's header or an in-memory encoding.
+#[derive(serde::Serialize)]
+struct Info {
+    source: String,
+    format_version: Option<u32>,
+    dims: [usize; 3],
+    padded_dims: [usize; 3],
+    octaves: u32,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    sample_type: &'static str,
+    value_range: [f32; 2],
+    /// Per level 0 … 3K: vertices and payload bytes.
+    levels: Vec<LevelRow>,
+    payload_bytes: u64,
+    file_bytes: Option<u64>,
+}
+
+#[derive(serde::Serialize)]
+struct LevelRow {
+    level: u32,
+    vertices: usize,
+    bytes: u64,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let report = Report::new(args.json);
+    let store_path = args
+        .input
+        .input
+        .as_ref()
+        .filter(|p| args.input.synthetic.is_none() && args.input.dims.is_none() && is_store(p));
+    let info = match store_path {
+        Some(path) => {
+            let h = tetralod::store::read_header(path)?;
+            Info {
+                source: path.display().to_string(),
+                format_version: Some(h.version),
+                dims: h.dims,
+                padded_dims: h.padded,
+                octaves: h.octaves,
+                spacing: h.spacing,
+                origin: h.origin,
+                sample_type: h.sample_type.name(),
+                value_range: [h.value_range.0, h.value_range.1],
+                levels: h
+                    .levels
+                    .iter()
+                    .map(|l| LevelRow {
+                        level: l.level,
+                        vertices: l.vertices,
+                        bytes: l.bytes,
+                    })
+                    .collect(),
+                payload_bytes: h.levels.iter().map(|l| l.bytes).sum(),
+                file_bytes: Some(h.file_size),
+            }
+        }
+        None => {
+            let e = args.input.open_encoded(args.json)?;
+            let l = e.lattice;
+            let levels: Vec<LevelRow> = (0..=l.finest_level())
+                .map(|level| LevelRow {
+                    level,
+                    vertices: l.vertex_count(level),
+                    bytes: 4 * l.vertex_count(level) as u64,
+                })
+                .collect();
+            Info {
+                source: format!("{} (encoded in memory)", args.input.describe()),
+                format_version: None,
+                dims: l.dims,
+                padded_dims: l.padded,
+                octaves: l.octaves,
+                spacing: e.spacing,
+                origin: e.origin,
+                sample_type: e.sample_type.name(),
+                value_range: [e.value_range.0, e.value_range.1],
+                payload_bytes: levels.iter().map(|r| r.bytes).sum(),
+                levels,
+                file_bytes: None,
+            }
+        }
+    };
+    let [x, y, z] = info.dims;
+    let [px, py, pz] = info.padded_dims;
+    report.say(format!("source:       {}", info.source));
+    if let Some(v) = info.format_version {
+        report.say(format!("format:       tetralod store version {v}"));
+    }
+    report.say(format!("dims:         {x}x{y}x{z} {}", info.sample_type));
+    report.say(format!("padded dims:  {px}x{py}x{pz}"));
+    report.say(format!(
+        "octaves:      K = {} (levels 0 … {})",
+        info.octaves,
+        3 * info.octaves
+    ));
+    report.say(format!("spacing:      {:?}", info.spacing));
+    report.say(format!("origin:       {:?}", info.origin));
+    report.say(format!(
+        "value range:  {} … {}",
+        info.value_range[0], info.value_range[1]
+    ));
+    report.say("level   vertices        bytes");
+    for r in &info.levels {
+        report.say(format!("{:>5} {:>10} {:>12}", r.level, r.vertices, r.bytes));
+    }
+    report.say(format!("payload:      {} bytes", info.payload_bytes));
+    if let Some(b) = info.file_bytes {
+        report.say(format!("file:         {b} bytes"));
+    }
+    report.json(&serde_json::to_value(&info).expect("info serialises"));
+    Ok(())
+}

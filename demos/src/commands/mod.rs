@@ -1,0 +1,6 @@
+pub mod decode;
+pub mod demo;
+pub mod encode;
+pub mod extract;
+pub mod info;
+pub mod rms;

@@ -1,0 +1,152 @@
+//! Where a command's data comes from: a volume file, a raw file described on
+//! the command line, a built-in synthetic field, or a `.tlod` store.
+
+use std::path::{Path, PathBuf};
+use tetralod::io::RawSpec;
+use tetralod::synthetic::{self, Synthetic};
+use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
+
+/// The input options shared by every command that reads data.
+#[derive(clap::Args, Clone, Debug)]
+pub struct InputArgs {
+    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, or raw
+    /// with --dims and --type).
+    pub input: Option<PathBuf>,
+    /// A built-in field instead of a file: sphere, torus, marschner-lobb,
+    /// gaussian or noise, optionally with a size, e.g. torus:96.
+    #[arg(long, conflicts_with = "input")]
+    pub synthetic: Option<String>,
+    /// Raw input: samples per axis X,Y,Z.
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    pub dims: Option<Vec<usize>>,
+    /// Raw input: sample type u8, u16, i16 or f32.
+    #[arg(long = "type")]
+    pub sample_type: Option<String>,
+    /// Raw input: byte order, little or big.
+    #[arg(long, default_value = "little")]
+    pub endian: String,
+    /// Raw input: voxel spacing sx,sy,sz in world units.
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    pub spacing: Option<Vec<f64>>,
+    /// Octaves K of the wavelet hierarchy (default: the largest K ≤ 10
+    /// padding the volume by at most 15%).
+    #[arg(long)]
+    pub octaves: Option<u32>,
+}
+
+/// What an input turned out to be.
+pub enum Source {
+    Volume(Volume),
+    Store(Box<EncodedVolume>),
+}
+
+pub fn is_store(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("tlod"))
+        || std::fs::File::open(path)
+            .and_then(|mut f| {
+                use std::io::Read;
+                let mut magic = [0u8; 4];
+                f.read_exact(&mut magic).map(|_| magic == *b"TLOD")
+            })
+            .unwrap_or(false)
+}
+
+impl InputArgs {
+    /// A short human name of the input.
+    pub fn describe(&self) -> String {
+        match (&self.input, &self.synthetic) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(s)) => format!("synthetic {s}"),
+            (None, None) => "no input".into(),
+        }
+    }
+
+    fn raw_spec(&self) -> Result<Option<RawSpec>> {
+        match (&self.dims, &self.sample_type) {
+            (None, None) => Ok(None),
+            (Some(d), Some(t)) => {
+                let sample_type = SampleType::parse(t).ok_or_else(|| {
+                    Error::invalid(format!("--type {t}: use u8, u16, i16 or f32"))
+                })?;
+                let big_endian = match self.endian.as_str() {
+                    "little" => false,
+                    "big" => true,
+                    e => return Err(Error::invalid(format!("--endian {e}: use little or big"))),
+                };
+                let spacing = match &self.spacing {
+                    Some(s) => [s[0], s[1], s[2]],
+                    None => [1.0; 3],
+                };
+                Ok(Some(RawSpec {
+                    dims: [d[0], d[1], d[2]],
+                    sample_type,
+                    big_endian,
+                    spacing,
+                }))
+            }
+            _ => Err(Error::invalid(
+                "raw input needs both --dims X,Y,Z and --type u8|u16|i16|f32",
+            )),
+        }
+    }
+
+    /// Reads the input as it is: a volume, or a store.
+    pub fn open(&self) -> Result<Source> {
+        if let Some(name) = &self.synthetic {
+            let (kind, size) = Synthetic::parse(name)?;
+            return Ok(Source::Volume(synthetic::generate(kind, size)));
+        }
+        let path = self
+            .input
+            .as_ref()
+            .ok_or_else(|| Error::invalid("give an input file or --synthetic NAME[:SIZE]"))?;
+        let raw = self.raw_spec()?;
+        if raw.is_none() && is_store(path) {
+            return Ok(Source::Store(Box::new(tetralod::store::read_store(path)?)));
+        }
+        let mut volume = tetralod::io::open_volume(path, raw.as_ref())?;
+        if raw.is_none() {
+            if let Some(s) = &self.spacing {
+                volume.spacing = [s[0], s[1], s[2]];
+            }
+        }
+        Ok(Source::Volume(volume))
+    }
+
+    /// The input as an encoded volume: a store as read, a volume encoded in
+    /// memory (printing the octaves chosen).
+    pub fn open_encoded(&self, quiet: bool) -> Result<EncodedVolume> {
+        match self.open()? {
+            Source::Store(e) => {
+                if self.octaves.is_some_and(|k| k != e.lattice.octaves) {
+                    return Err(Error::invalid(format!(
+                        "--octaves {}: the store was encoded with {} octaves",
+                        self.octaves.unwrap(),
+                        e.lattice.octaves
+                    )));
+                }
+                Ok(*e)
+            }
+            Source::Volume(v) => {
+                let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet)?;
+                Ok(e)
+            }
+        }
+    }
+
+    /// The input as an original volume (a store is decoded at full
+    /// resolution) together with its encoding.
+    pub fn open_both(&self, quiet: bool) -> Result<(Volume, EncodedVolume)> {
+        match self.open()? {
+            Source::Store(e) => {
+                let v = e.reconstruct(e.lattice.finest_level());
+                Ok((v, *e))
+            }
+            Source::Volume(v) => {
+                let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet)?;
+                Ok((v, e))
+            }
+        }
+    }
+}

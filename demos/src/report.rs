@@ -1,0 +1,31 @@
+//! Output conventions: human text on stdout, or with `--json` one JSON
+//! object on stdout and the human text on stderr.
+
+pub struct Report {
+    json: bool,
+}
+
+impl Report {
+    pub fn new(json: bool) -> Self {
+        Report { json }
+    }
+
+    /// A line for people.
+    pub fn say(&self, line: impl AsRef<str>) {
+        if self.json {
+            eprintln!("{}", line.as_ref());
+        } else {
+            println!("{}", line.as_ref());
+        }
+    }
+
+    /// The machine-readable result (printed only with `--json`).
+    pub fn json(&self, value: &serde_json::Value) {
+        if self.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(value).expect("JSON values serialise")
+            );
+        }
+    }
+}
