@@ -17,7 +17,7 @@ pub struct InputArgs {
     #[arg(long, conflicts_with = "input")]
     pub synthetic: Option<String>,
     /// Raw input: samples per axis X,Y,Z.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',')]
     pub dims: Option<Vec<usize>>,
     /// Raw input: sample type u8, u16, i16 or f32.
     #[arg(long = "type")]
@@ -26,7 +26,7 @@ pub struct InputArgs {
     #[arg(long, default_value = "little")]
     pub endian: String,
     /// Raw input: voxel spacing sx,sy,sz in world units.
-    #[arg(long, value_delimiter = ',', num_args = 3)]
+    #[arg(long, value_delimiter = ',')]
     pub spacing: Option<Vec<f64>>,
     /// Octaves K of the wavelet hierarchy (default: the largest K ≤ 10
     /// padding the volume by at most 15%).
@@ -63,9 +63,18 @@ impl InputArgs {
     }
 
     fn raw_spec(&self) -> Result<Option<RawSpec>> {
+        if self.spacing.as_ref().is_some_and(|s| s.len() != 3) {
+            return Err(Error::invalid("--spacing needs 3 values sx,sy,sz"));
+        }
         match (&self.dims, &self.sample_type) {
             (None, None) => Ok(None),
             (Some(d), Some(t)) => {
+                if d.len() != 3 {
+                    return Err(Error::invalid(format!(
+                        "--dims needs 3 values X,Y,Z, got {}",
+                        d.len()
+                    )));
+                }
                 let sample_type = SampleType::parse(t).ok_or_else(|| {
                     Error::invalid(format!("--type {t}: use u8, u16, i16 or f32"))
                 })?;

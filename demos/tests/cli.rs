@@ -1,0 +1,291 @@
+//! The command line as a user runs it: every command on small inputs, JSON
+//! output parsed back, and bad input reported with a clear error.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn tetralod(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tetralod"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok_json(args: &[&str], dir: &Path) -> serde_json::Value {
+    let out = tetralod(args, dir);
+    assert!(
+        out.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "{args:?}: stdout is not one JSON object ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
+fn fails_with(args: &[&str], dir: &Path, needle: &str) {
+    let out = tetralod(args, dir);
+    assert!(!out.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+}
+
+fn mni() -> String {
+    concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/data/mni152_t1_2009a_1mm.nii.gz"
+    )
+    .to_string()
+}
+
+#[test]
+fn encode_info_decode_extract_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let enc = ok_json(
+        &[
+            "encode",
+            "--synthetic",
+            "torus:33",
+            "-o",
+            "t.tlod",
+            "--json",
+        ],
+        d,
+    );
+    assert_eq!(enc["octaves"], 5);
+    assert!(d.join("t.tlod").exists());
+    let info = ok_json(&["info", "t.tlod", "--json"], d);
+    assert_eq!(info["dims"], serde_json::json!([33, 33, 33]));
+    assert_eq!(info["padded_dims"], serde_json::json!([33, 33, 33]));
+    let levels = info["levels"].as_array().unwrap();
+    assert_eq!(levels.len(), 16);
+    let vertices: u64 = levels.iter().map(|l| l["vertices"].as_u64().unwrap()).sum();
+    assert_eq!(vertices, 33 * 33 * 33);
+    assert_eq!(info["file_bytes"], enc["bytes"]);
+
+    // Full-resolution decode equals the synthetic input within f32 rounding.
+    ok_json(&["decode", "t.tlod", "-o", "full.raw", "--json"], d);
+    let bytes = std::fs::read(d.join("full.raw")).unwrap();
+    let decoded: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    let original = tetralod::synthetic::generate(tetralod::synthetic::Synthetic::Torus, 33);
+    assert_eq!(decoded.len(), original.data.len());
+    let err = decoded
+        .iter()
+        .zip(&original.data)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(err < 1e-5, "decode error {err}");
+    // A coarse level decodes to NRRD that our reader reads back.
+    ok_json(
+        &[
+            "decode",
+            "t.tlod",
+            "--level",
+            "6",
+            "-o",
+            "coarse.nrrd",
+            "--json",
+        ],
+        d,
+    );
+    let coarse = tetralod::io::nrrd::read_nrrd(&d.join("coarse.nrrd")).unwrap();
+    assert_eq!(coarse.dims, [33, 33, 33]);
+
+    let ex = ok_json(
+        &["extract", "t.tlod", "--iso", "0", "-o", "t.obj", "--json"],
+        d,
+    );
+    let tris = ex["triangles"].as_u64().unwrap();
+    assert!(tris > 1000);
+    assert!(ex["seconds"]["total"].as_f64().unwrap() > 0.0);
+    let (models, _) = tobj::load_obj(
+        d.join("t.obj"),
+        &tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(models[0].mesh.indices.len() as u64, 3 * tris);
+    // Coarser levels give fewer triangles; the same volume given directly
+    // (encoded on the fly) gives the same mesh as the store.
+    let coarse = ok_json(
+        &[
+            "extract", "t.tlod", "--iso", "0", "--level", "9", "-o", "c.ply", "--json",
+        ],
+        d,
+    );
+    assert!(coarse["triangles"].as_u64().unwrap() < tris);
+    let direct = ok_json(
+        &[
+            "extract",
+            "--synthetic",
+            "torus:33",
+            "--iso",
+            "0",
+            "-o",
+            "d.obj",
+            "--json",
+        ],
+        d,
+    );
+    assert_eq!(direct["triangles"], ex["triangles"]);
+}
+
+#[test]
+fn rms_on_the_mni_template_matches_the_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = ok_json(&["rms", &mni(), "--octaves", "3", "--json"], dir.path());
+    assert_eq!(v["octaves"], 3);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0]["ratio_log2"], 3);
+    let first = rows[0]["rms_without"].as_f64().unwrap();
+    assert!((first - 0.02166).abs() < 1e-4, "{first}");
+    for r in rows {
+        assert!(r["improvement"].as_f64().unwrap() > 0.0);
+    }
+}
+
+#[test]
+fn demo_writes_meshes_and_a_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = ok_json(
+        &[
+            "demo",
+            "-o",
+            "out",
+            "--synthetic",
+            "marschner-lobb:40",
+            "--json",
+        ],
+        dir.path(),
+    );
+    let meshes = v["meshes"].as_array().unwrap();
+    assert_eq!(meshes.len(), 2);
+    assert!(meshes[0]["triangles"].as_u64().unwrap() < meshes[1]["triangles"].as_u64().unwrap());
+    for m in meshes {
+        let p = dir.path().join(m["path"].as_str().unwrap());
+        assert!(p.exists() && std::fs::metadata(&p).unwrap().len() > 0);
+    }
+    assert!(dir.path().join(v["store"].as_str().unwrap()).exists());
+    assert!(!v["rms"]["rows"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn bad_input_gets_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fails_with(
+        &["extract", "missing.nii", "--iso", "1", "-o", "x.obj"],
+        d,
+        "missing.nii",
+    );
+    std::fs::write(d.join("short.raw"), [0u8; 10]).unwrap();
+    fails_with(
+        &[
+            "encode",
+            "short.raw",
+            "--dims",
+            "4,4,4",
+            "--type",
+            "u8",
+            "-o",
+            "x.tlod",
+        ],
+        d,
+        "short.raw",
+    );
+    fails_with(&["encode", "short.raw", "-o", "x.tlod"], d, "--dims");
+    fails_with(
+        &[
+            "encode",
+            "short.raw",
+            "--dims",
+            "2,5,1",
+            "--type",
+            "u8",
+            "-o",
+            "x.tlod",
+        ],
+        d,
+        "at least 2",
+    );
+    std::fs::write(d.join("fake.tlod"), b"TLOD-not-really").unwrap();
+    fails_with(&["info", "fake.tlod"], d, "fake.tlod");
+    fails_with(
+        &[
+            "extract",
+            "--synthetic",
+            "sphere:20",
+            "--iso",
+            "0.5",
+            "--level",
+            "99",
+            "-o",
+            "x.obj",
+        ],
+        d,
+        "--level 99",
+    );
+    fails_with(
+        &[
+            "extract",
+            "--synthetic",
+            "sphere:20",
+            "--iso",
+            "0.5",
+            "-o",
+            "x.stl",
+        ],
+        d,
+        "x.stl",
+    );
+    fails_with(
+        &[
+            "extract",
+            "--synthetic",
+            "blob",
+            "--iso",
+            "0.5",
+            "-o",
+            "x.obj",
+        ],
+        d,
+        "blob",
+    );
+    // A truncated store is refused, and a failed encode leaves no store.
+    ok_json(
+        &[
+            "encode",
+            "--synthetic",
+            "sphere:20",
+            "-o",
+            "s.tlod",
+            "--json",
+        ],
+        d,
+    );
+    let bytes = std::fs::read(d.join("s.tlod")).unwrap();
+    std::fs::write(d.join("cut.tlod"), &bytes[..bytes.len() / 2]).unwrap();
+    fails_with(
+        &["extract", "cut.tlod", "--iso", "0.5", "-o", "x.obj"],
+        d,
+        "truncated",
+    );
+    assert!(!d.join("x.obj").exists());
+    assert!(!d.join("x.tlod").exists());
+}
