@@ -230,3 +230,58 @@ fn extracted_meshes_round_trip_through_obj_and_ply() {
         }
     }
 }
+
+#[test]
+fn tabulated_cell_marching_equals_per_tetrahedron_marching() {
+    // Two code paths: the tabulated per-cell extractor and the generic
+    // per-tetrahedron builder over the same uniform tetrahedra.
+    let mut volume = generate(Synthetic::Noise, 21);
+    volume.spacing = [1.0, 0.5, 2.0];
+    let encoded = EncodedVolume::encode(&volume, Some(2)).unwrap();
+    let inv_spacing = encoded.spacing.map(|s| (1.0 / s) as f32);
+    for level in 0..=encoded.lattice.finest_level() {
+        let values = encoded.approximation(level);
+        let (fast, _) = tetralod::uniform::extract_from_values(&encoded, &values, level, 0.5);
+        let mut builder = tetralod::isosurface::SurfaceBuilder::new();
+        tetralod::tetrahedra::for_each_uniform_tet(&encoded.lattice, level, |t| {
+            let v = t.map(|p| values[encoded.lattice.index(p)]);
+            builder.add_tet(&encoded.lattice, &t, &v, 0.5, inv_spacing);
+        });
+        let slow = builder.finish(&encoded);
+        assert_eq!(
+            fast.triangle_count(),
+            slow.triangle_count(),
+            "level {level}"
+        );
+        assert!(
+            canonical_triangles(&fast, 1e-4) == canonical_triangles(&slow, 1e-4),
+            "level {level}: different triangles"
+        );
+        // Same vertex normals, matched by position.
+        let mut a: Vec<_> = fast
+            .positions
+            .iter()
+            .zip(&fast.normals)
+            .map(|(p, n)| (p.map(f32::to_bits), *n))
+            .collect();
+        let mut b: Vec<_> = slow
+            .positions
+            .iter()
+            .zip(&slow.normals)
+            .map(|(p, n)| (p.map(f32::to_bits), *n))
+            .collect();
+        a.sort_by_key(|x| x.0);
+        b.sort_by_key(|x| x.0);
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0, y.0);
+            for k in 0..3 {
+                assert!(
+                    (x.1[k] - y.1[k]).abs() < 1e-3,
+                    "level {level}: normals {:?} vs {:?}",
+                    x.1,
+                    y.1
+                );
+            }
+        }
+    }
+}

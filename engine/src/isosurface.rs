@@ -12,6 +12,7 @@ use crate::encoded::EncodedVolume;
 use crate::lattice::Lattice;
 use crate::mesh::Mesh;
 use hashbrown::HashMap;
+use rayon::prelude::*;
 
 /// An edge between two lattice vertices, as their padded linear indices,
 /// smaller first.
@@ -20,7 +21,7 @@ pub type EdgeKey = (u64, u64);
 /// Collects the surface of a set of tetrahedra.
 #[derive(Default)]
 pub struct SurfaceBuilder {
-    vertex_of_edge: HashMap<EdgeKey, u32>,
+    pub(crate) vertex_of_edge: HashMap<EdgeKey, u32>,
     /// Edge key of each vertex.
     pub keys: Vec<EdgeKey>,
     /// Positions in padded index units.
@@ -161,51 +162,139 @@ impl SurfaceBuilder {
 
     /// Joins builders of consecutive z-slabs: slab `i` covers the planes
     /// `bounds[i].0 ..= bounds[i].1` (padded z, `plane` samples per plane),
-    /// so only vertices on both endpoints' shared plane `bounds[i].0` can
-    /// repeat a vertex of slab `i − 1`. Only those are hashed.
+    /// so only its vertices whose edge lies in the plane `bounds[i].0` can
+    /// repeat a vertex of slab `i − 1`; only those are looked up. Everything
+    /// else (renumbering, copying) runs in parallel over the slabs.
     pub fn concatenate_slabs(
         parts: Vec<SurfaceBuilder>,
         bounds: &[(u64, u64)],
         plane: u64,
     ) -> SurfaceBuilder {
-        let total: usize = parts.iter().map(|p| p.keys.len()).sum();
-        let mut out = SurfaceBuilder {
-            vertex_of_edge: HashMap::new(),
-            keys: Vec::with_capacity(total),
-            positions: Vec::with_capacity(total),
-            normal_sums: Vec::with_capacity(total),
-            triangles: Vec::with_capacity(parts.iter().map(|p| p.triangles.len()).sum()),
-        };
-        let mut previous_top: HashMap<EdgeKey, u32> = HashMap::new();
-        for (part, &(bottom, top)) in parts.into_iter().zip(bounds) {
-            let on = |k: &EdgeKey, z: u64| k.0 / plane == z && k.1 / plane == z;
-            let mut this_top = HashMap::new();
-            let mut remap = Vec::with_capacity(part.keys.len());
-            for (i, key) in part.keys.iter().enumerate() {
-                if on(key, bottom) {
-                    if let Some(&id) = previous_top.get(key) {
-                        let n = &mut out.normal_sums[id as usize];
-                        for (a, b) in n.iter_mut().zip(part.normal_sums[i]) {
-                            *a += b;
-                        }
-                        remap.push(id);
-                        continue;
+        let on = |k: &EdgeKey, z: u64| k.0 / plane == z && k.1 / plane == z;
+        // Each slab's top-plane vertices, by key.
+        let tops: Vec<HashMap<EdgeKey, u32>> = parts
+            .par_iter()
+            .zip(bounds)
+            .map(|(part, &(_, top))| {
+                part.keys
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, k)| on(k, top))
+                    .map(|(i, k)| (*k, i as u32))
+                    .collect()
+            })
+            .collect();
+        // For each slab, the vertices that repeat one of the slab below:
+        // (local index here, local index below).
+        let repeats: Vec<Vec<(u32, u32)>> = (0..parts.len())
+            .into_par_iter()
+            .map(|t| {
+                if t == 0 {
+                    return Vec::new();
+                }
+                let bottom = bounds[t].0;
+                parts[t]
+                    .keys
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, k)| on(k, bottom))
+                    .filter_map(|(i, k)| tops[t - 1].get(k).map(|&j| (i as u32, j)))
+                    .collect()
+            })
+            .collect();
+        let fresh: Vec<usize> = parts
+            .iter()
+            .zip(&repeats)
+            .map(|(p, r)| p.keys.len() - r.len())
+            .collect();
+        let offsets: Vec<usize> = fresh
+            .iter()
+            .scan(0, |acc, &n| {
+                let o = *acc;
+                *acc += n;
+                Some(o)
+            })
+            .collect();
+        // Global ids of the fresh vertices of each slab.
+        let mut remaps: Vec<Vec<u32>> = parts
+            .par_iter()
+            .zip(&repeats)
+            .zip(&offsets)
+            .map(|((part, rep), &offset)| {
+                let mut remap = vec![u32::MAX; part.keys.len()];
+                for &(i, _) in rep {
+                    remap[i as usize] = u32::MAX - 1;
+                }
+                let mut next = offset as u32;
+                for r in remap.iter_mut() {
+                    if *r == u32::MAX {
+                        *r = next;
+                        next += 1;
                     }
                 }
-                let id = out.positions.len() as u32;
-                out.keys.push(*key);
-                out.positions.push(part.positions[i]);
-                out.normal_sums.push(part.normal_sums[i]);
-                if on(key, top) {
-                    this_top.insert(*key, id);
-                }
-                remap.push(id);
+                remap
+            })
+            .collect();
+        for t in 1..parts.len() {
+            let (below, here) = remaps.split_at_mut(t);
+            for &(i, j) in &repeats[t] {
+                here[0][i as usize] = below[t - 1][j as usize];
             }
-            out.triangles
-                .extend(part.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
-            previous_top = this_top;
         }
-        out
+        let total: usize = fresh.iter().sum();
+        let mut keys = vec![(0u64, 0u64); total];
+        let mut positions = vec![[0.0f32; 3]; total];
+        let mut normal_sums = vec![[0.0f32; 3]; total];
+        let triangle_counts: Vec<usize> = parts.iter().map(|p| p.triangles.len()).collect();
+        let mut triangles = vec![[0u32; 3]; triangle_counts.iter().sum()];
+        {
+            let mut k_rest = keys.as_mut_slice();
+            let mut p_rest = positions.as_mut_slice();
+            let mut n_rest = normal_sums.as_mut_slice();
+            let mut t_rest = triangles.as_mut_slice();
+            let mut jobs = Vec::with_capacity(parts.len());
+            for (t, part) in parts.iter().enumerate() {
+                let (k, kr) = std::mem::take(&mut k_rest).split_at_mut(fresh[t]);
+                let (p, pr) = std::mem::take(&mut p_rest).split_at_mut(fresh[t]);
+                let (n, nr) = std::mem::take(&mut n_rest).split_at_mut(fresh[t]);
+                let (tr, trr) = std::mem::take(&mut t_rest).split_at_mut(triangle_counts[t]);
+                k_rest = kr;
+                p_rest = pr;
+                n_rest = nr;
+                t_rest = trr;
+                jobs.push((part, &remaps[t], offsets[t], k, p, n, tr));
+            }
+            jobs.into_par_iter()
+                .for_each(|(part, remap, offset, k, p, n, tr)| {
+                    for (i, &g) in remap.iter().enumerate() {
+                        let g = g as usize;
+                        if g >= offset && g < offset + k.len() {
+                            k[g - offset] = part.keys[i];
+                            p[g - offset] = part.positions[i];
+                            n[g - offset] = part.normal_sums[i];
+                        }
+                    }
+                    for (dst, src) in tr.iter_mut().zip(&part.triangles) {
+                        *dst = src.map(|v| remap[v as usize]);
+                    }
+                });
+        }
+        // Repeated vertices add their normals to the vertex they repeat.
+        for (t, rep) in repeats.iter().enumerate() {
+            for &(i, _) in rep {
+                let g = remaps[t][i as usize] as usize;
+                for c in 0..3 {
+                    normal_sums[g][c] += parts[t].normal_sums[i as usize][c];
+                }
+            }
+        }
+        SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys,
+            positions,
+            normal_sums,
+            triangles,
+        }
     }
 
     /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
@@ -214,9 +303,9 @@ impl SurfaceBuilder {
         let limit = encoded.lattice.dims.map(|n| (n - 1) as f32);
         let (positions, normals, triangles) =
             clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
-        let positions = positions.iter().map(|&p| encoded.world(p)).collect();
+        let positions = positions.par_iter().map(|&p| encoded.world(p)).collect();
         let normals = normals
-            .iter()
+            .par_iter()
             .map(|&n| glam::Vec3::from(n).normalize_or_zero().into())
             .collect();
         Mesh {

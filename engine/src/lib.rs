@@ -8,6 +8,7 @@
 //! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
 
 pub mod atomic_write;
+pub mod cell_surface;
 pub mod encoded;
 pub mod error;
 pub mod io;

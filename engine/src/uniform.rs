@@ -2,6 +2,7 @@
 //! tetrahedron of the uniform level-`ℓ` mesh (DESIGN §3, §6) with vertex
 //! values `A_ℓ`, cell by cell, in parallel slabs of cells.
 
+use crate::cell_surface::{Cell, CellTables};
 use crate::encoded::EncodedVolume;
 use crate::isosurface::SurfaceBuilder;
 use crate::mesh::Mesh;
@@ -47,23 +48,18 @@ pub fn extract_from_values(
 ) -> (Mesh, UniformStats) {
     let lattice = &encoded.lattice;
     let tiling = UniformTiling::of_level(lattice, level);
-    let templates = CellTemplates::new();
+    let tables = CellTables::new();
     let cells = tiling.cells_in_box(lattice);
-    let inv_spacing = encoded.spacing.map(|s| (1.0 / s) as f32);
     let s = tiling.cell;
-    // Points of a cell in half-cell units that its tetrahedra use.
-    let used: Vec<[u8; 3]> = {
-        let mut u: Vec<[u8; 3]> = (0..27)
-            .map(|i| [(i % 3) as u8, (i / 3 % 3) as u8, (i / 9) as u8])
-            .filter(|p| match tiling.phase {
-                0 => p.iter().all(|&c| c != 1),
-                1 => p.iter().all(|&c| c != 1) || p.iter().all(|&c| c == 1),
-                _ => p.iter().filter(|&&c| c == 1).count() != 1,
-            })
-            .collect();
-        u.sort();
-        u
-    };
+    let half = s as f32 / 2.0;
+    let gradient_scale = encoded.spacing.map(|sp| (1.0 / (half as f64 * sp)) as f32);
+    let [px, py, _] = lattice.padded;
+    // Linear offset of each local point (half-cell units) from the cell's
+    // lower corner.
+    let offsets: [u64; 27] = std::array::from_fn(|l| {
+        let p = [l % 3, l / 3 % 3, l / 9].map(|c| (c * s as usize / 2) as u64);
+        p[0] + px as u64 * (p[1] + py as u64 * p[2])
+    });
     // Fixed slab thickness (independent of the thread count) so the output
     // order is deterministic.
     let slab = cells[2].div_ceil(64).max(1);
@@ -77,8 +73,9 @@ pub fn extract_from_values(
             let mut builder = SurfaceBuilder::new();
             let mut active = 0;
             let mut local = [0.0f32; 27];
-            let mut row_lo = vec![0.0f32; lattice.padded[0]];
-            let mut row_hi = vec![0.0f32; lattice.padded[0]];
+            let mut index = [0u64; 27];
+            let mut row_lo = vec![0.0f32; px];
+            let mut row_hi = vec![0.0f32; px];
             for kz in z0..z1 {
                 for ky in 0..cells[1] {
                     let y = ky * s as usize;
@@ -105,13 +102,16 @@ pub fn extract_from_values(
                                 continue;
                             }
                         }
-                        let base = [x as u32, y as u32, z as u32];
+                        let table =
+                            tables.get(CellTemplates::orientation([kx, ky, kz]), tiling.phase);
+                        let corner = lattice.index([x as u32, y as u32, z as u32]) as u64;
                         let mut lo = f32::INFINITY;
                         let mut hi = f32::NEG_INFINITY;
-                        for p in &used {
-                            let q = std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2);
-                            let v = values[lattice.index(q)];
-                            local[(p[0] + 3 * p[1] + 9 * p[2]) as usize] = v;
+                        for &l in &table.used {
+                            let i = corner + offsets[l as usize];
+                            let v = values[i as usize];
+                            index[l as usize] = i;
+                            local[l as usize] = v;
                             lo = lo.min(v);
                             hi = hi.max(v);
                         }
@@ -119,19 +119,21 @@ pub fn extract_from_values(
                             continue;
                         }
                         active += 1;
-                        let orientation = CellTemplates::orientation([kx, ky, kz]);
-                        for t in templates.get(orientation, tiling.phase) {
-                            let v = t.map(|p| local[(p[0] + 3 * p[1] + 9 * p[2]) as usize]);
-                            let p =
-                                t.map(|p| std::array::from_fn(|i| base[i] + p[i] as u32 * s / 2));
-                            builder.add_tet(lattice, &p, &v, iso, inv_spacing);
-                        }
+                        let cell = Cell {
+                            table,
+                            values: &local,
+                            index: &index,
+                            base: [x as f32, y as f32, z as f32],
+                            half,
+                        };
+                        builder.march_cell(&cell, iso, gradient_scale);
                     }
                 }
             }
             (builder, active)
         })
         .collect();
+    let t_par = std::time::Instant::now();
     let active_cells = parts.iter().map(|p| p.1).sum();
     let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
     let bounds: Vec<(u64, u64)> = slabs
@@ -140,7 +142,11 @@ pub fn extract_from_values(
         .collect();
     let merged =
         SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
+    let t_fin = std::time::Instant::now();
     let mesh = merged.finish(encoded);
+    if std::env::var_os("TLOD_TIMING").is_some() {
+        eprintln!("merge {:?} finish {:?}", t_fin - t_par, t_fin.elapsed());
+    }
     let stats = UniformStats {
         level,
         active_cells,

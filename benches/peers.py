@@ -1,0 +1,91 @@
+#!/usr/bin/env python3
+"""Peer timings for the README: PyWavelets and VTK Flying Edges on the same
+volumes tetralod's benchmarks use. `pip install vtk PyWavelets numpy nibabel`
+is not needed beyond vtk, PyWavelets and numpy: the MNI template is read with
+gzip + numpy from its NIfTI-1 header.
+
+Usage: python3 benches/peers.py [--json]
+"""
+import gzip, json, struct, sys, time
+from pathlib import Path
+
+import numpy as np
+
+
+def marschner_lobb(n=256, alpha=0.25, fm=6.0):
+    u = np.linspace(-1.0, 1.0, n)
+    z, y, x = np.meshgrid(u, u, u, indexing="ij")  # array [z, y, x], x fastest
+    r = np.sqrt(x * x + y * y)
+    rho_r = np.cos(2 * np.pi * fm * np.cos(np.pi * r / 2))
+    v = (1 - np.sin(np.pi * z / 2) + alpha * (1 + rho_r)) / (2 * (1 + alpha))
+    return v.astype(np.float32)
+
+
+def mni():
+    path = Path(__file__).resolve().parent.parent / "tests/data/mni152_t1_2009a_1mm.nii.gz"
+    raw = gzip.decompress(path.read_bytes())
+    dims = struct.unpack("<8h", raw[40:56])
+    offset = int(struct.unpack("<f", raw[108:112])[0])
+    nx, ny, nz = dims[1], dims[2], dims[3]
+    data = np.frombuffer(raw, dtype=np.uint8, count=nx * ny * nz, offset=offset)
+    return data.reshape(nz, ny, nx).astype(np.float32)
+
+
+def best_of(f, runs=5):
+    times = []
+    out = None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t)
+    return sorted(times)[len(times) // 2], out
+
+
+def pywt_time(vol):
+    import pywt
+    t, _ = best_of(lambda: pywt.wavedecn(vol, "bior2.2", level=3))
+    return t
+
+
+def flying_edges(vol, iso):
+    import vtk
+    from vtk.util import numpy_support
+    nz, ny, nx = vol.shape
+    img = vtk.vtkImageData()
+    img.SetDimensions(nx, ny, nz)
+    arr = numpy_support.numpy_to_vtk(vol.ravel(order="C"), deep=True)
+    img.GetPointData().SetScalars(arr)
+
+    def run():
+        fe = vtk.vtkFlyingEdges3D()
+        fe.SetInputData(img)
+        fe.SetValue(0, iso)
+        fe.ComputeNormalsOn()
+        fe.Update()
+        return fe.GetOutput().GetNumberOfPolys()
+
+    t, tris = best_of(run)
+    return t, tris
+
+
+def main():
+    rows = {}
+    ml = marschner_lobb()
+    rows["marschner_lobb_256_f32"] = {
+        "pywt_wavedecn_bior2.2_level3_s": pywt_time(ml),
+        "vtk_flying_edges_iso0.5": dict(zip(("seconds", "triangles"), flying_edges(ml, 0.5))),
+    }
+    m = mni()
+    rows["mni152_u8"] = {
+        "pywt_wavedecn_bior2.2_level3_s": pywt_time(m),
+        "vtk_flying_edges_iso80": dict(zip(("seconds", "triangles"), flying_edges(m, 80.0))),
+    }
+    if "--json" in sys.argv:
+        print(json.dumps(rows, indent=2))
+    else:
+        for name, r in rows.items():
+            print(name, r)
+
+
+if __name__ == "__main__":
+    main()
