@@ -5,9 +5,11 @@
 //! input ([`io`], [`synthetic`]) → padding and levels ([`lattice`]) →
 //! wavelet transform ([`lifting`], [`encoded`]) → uniform reconstructions
 //! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
-//! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
+//! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]); the
+//! adaptive bintree's diamonds ([`diamond`]).
 
 pub mod atomic_write;
+pub mod diamond;
 pub mod encoded;
 pub mod error;
 pub mod io;
