@@ -9,6 +9,7 @@
 
 pub mod atomic_write;
 pub mod cell_surface;
+pub mod diamond;
 pub mod encoded;
 pub mod error;
 pub mod io;
