@@ -8,8 +8,10 @@
 //! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
 
 pub mod atomic_write;
+pub mod camera;
 pub mod cell_surface;
 pub mod diamond;
+pub mod diamond_meta;
 pub mod encoded;
 pub mod error;
 pub mod io;
@@ -18,6 +20,7 @@ pub mod lattice;
 pub mod lifting;
 pub mod mesh;
 pub mod reconstruct;
+pub mod selection;
 pub mod store;
 pub mod synthetic;
 pub mod tetrahedra;

@@ -1,0 +1,363 @@
+//! View-dependent selection of split diamonds (DESIGN §5): refine while the
+//! projected error exceeds τ pixels, skipping diamonds outside the frustum
+//! or whose value range excludes the isovalue, optionally stopping at a
+//! tetrahedron budget; and frame coherence by split and merge queues.
+//!
+//! The split predicate `P(v)` ("range holds the isovalue, sphere meets the
+//! frustum, projected error > τ") is monotone over the diamond DAG: the
+//! nested error, range and sphere of a child are inside its parents' (see
+//! [`crate::diamond_meta`]), so `P(child) ⇒ P(parent)`. The unbudgeted
+//! selection is therefore exactly `S* = {v : P(v)}`, which is closed under
+//! parents (the mesh conforms without extra forced splits), and the
+//! incremental update reaches it from any previous selection: merging
+//! mergeable diamonds with `¬P` to a fixed point leaves no split diamond with
+//! `¬P` (a deepest one would be mergeable), and splitting splittable
+//! diamonds with `P` to a fixed point leaves no unsplit diamond with `P` (a
+//! shallowest one would be splittable).
+
+use crate::camera::ViewParams;
+use crate::diamond::{bisect, key, root_tetrahedra, split_vertex, unkey, Diamond, Point, Tet};
+use crate::diamond_meta::DiamondMeta;
+use crate::lattice::{Lattice, VertexClass};
+use glam::DVec3;
+use hashbrown::HashSet;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// What the selection refines for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelectionParams {
+    pub iso: f32,
+    /// Pixel error bound τ; `≤ 0` refines fully wherever the isovalue can
+    /// pass and the diamond is in view.
+    pub tau: f64,
+    /// Largest number of leaf tetrahedra, if any.
+    pub budget: Option<usize>,
+}
+
+/// The figures of one selection update.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SelectionStats {
+    pub splits: usize,
+    pub merges: usize,
+    pub split_diamonds: usize,
+    pub leaf_tetrahedra: usize,
+    /// The budget stopped refinement: some diamond still exceeds τ.
+    pub budget_hit: bool,
+    /// Whether the update started from the previous selection.
+    pub incremental: bool,
+}
+
+/// Everything the predicate needs about the volume.
+pub struct Refinement<'a> {
+    pub lattice: &'a Lattice,
+    pub meta: &'a DiamondMeta,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+}
+
+impl Refinement<'_> {
+    pub fn world(&self, p: Point) -> DVec3 {
+        DVec3::new(
+            self.origin[0] + self.spacing[0] * p[0] as f64,
+            self.origin[1] + self.spacing[1] * p[1] as f64,
+            self.origin[2] + self.spacing[2] * p[2] as f64,
+        )
+    }
+
+    /// The nested sphere of `v`'s refinement domain.
+    pub fn sphere(&self, v: Point) -> (DVec3, f64) {
+        let VertexClass::Detail { octave, odd_axes } = self.lattice.class_of(v) else {
+            unreachable!("level-0 vertices are not diamonds")
+        };
+        (
+            self.world(v),
+            self.meta.radius_of(octave, odd_axes.count_ones()) as f64,
+        )
+    }
+
+    /// Whether the isovalue can pass anywhere in `v`'s refinement domain
+    /// (inside means `value ≥ iso`: some value below and some at or above).
+    pub fn range_holds(&self, v: Point, iso: f32) -> bool {
+        let i = self.lattice.index(v);
+        self.meta.range_lo[i] < iso && self.meta.range_hi[i] >= iso
+    }
+
+    /// The projected error of `v` in pixels (0 when culled by range or
+    /// frustum, infinite when the eye is inside its sphere).
+    pub fn priority(&self, v: Point, view: &ViewParams, iso: f32) -> f64 {
+        if !self.range_holds(v, iso) {
+            return 0.0;
+        }
+        let (c, r) = self.sphere(v);
+        if !view.sphere_visible(c, r) {
+            return 0.0;
+        }
+        view.projected(self.meta.error[self.lattice.index(v)] as f64, c, r)
+    }
+
+    /// The split predicate `P(v)`.
+    pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
+        if !self.range_holds(v, p.iso) {
+            return false;
+        }
+        let (c, r) = self.sphere(v);
+        if !view.sphere_visible(c, r) {
+            return false;
+        }
+        p.tau <= 0.0 || view.projected(self.meta.error[self.lattice.index(v)] as f64, c, r) > p.tau
+    }
+}
+
+/// The current set of split diamonds and its split/merge frontiers.
+#[derive(Clone, Debug, Default)]
+pub struct Selection {
+    split: HashSet<u64>,
+    /// Not split, every parent split.
+    splittable: HashSet<u64>,
+    /// Split, no child split.
+    mergeable: HashSet<u64>,
+    leaf_tets: usize,
+    roots: Vec<Tet>,
+}
+
+/// The level-1 diamonds (centres of the root cubes).
+fn level_one(lattice: &Lattice) -> Vec<Point> {
+    let side = 1u32 << lattice.octaves;
+    let mut out = Vec::new();
+    for z in 0..lattice.roots[2] as u32 {
+        for y in 0..lattice.roots[1] as u32 {
+            for x in 0..lattice.roots[0] as u32 {
+                out.push([x, y, z].map(|c| c * side + side / 2));
+            }
+        }
+    }
+    out
+}
+
+#[derive(PartialEq)]
+struct Candidate(f64, u64);
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Candidate {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.0.total_cmp(&other.0).then(other.1.cmp(&self.1))
+    }
+}
+
+impl Selection {
+    /// The coarsest selection: nothing split.
+    pub fn new(lattice: &Lattice) -> Self {
+        let roots = root_tetrahedra(lattice);
+        Selection {
+            split: HashSet::new(),
+            splittable: level_one(lattice).into_iter().map(key).collect(),
+            mergeable: HashSet::new(),
+            leaf_tets: roots.len(),
+            roots,
+        }
+    }
+
+    pub fn is_split(&self, v: Point) -> bool {
+        self.split.contains(&key(v))
+    }
+
+    pub fn split_count(&self) -> usize {
+        self.split.len()
+    }
+
+    pub fn leaf_count(&self) -> usize {
+        self.leaf_tets
+    }
+
+    /// The split diamonds (unordered).
+    pub fn split_diamonds(&self) -> impl Iterator<Item = Point> + '_ {
+        self.split.iter().map(|&k| unkey(k))
+    }
+
+    /// Splits `v` (its parents must be split).
+    fn split(&mut self, lattice: &Lattice, d: &Diamond) {
+        let k = key(d.centre);
+        debug_assert!(d.parents(lattice).iter().all(|&p| self.is_split(p)));
+        if !self.split.insert(k) {
+            return;
+        }
+        self.leaf_tets += d.tet_count();
+        self.splittable.remove(&k);
+        self.mergeable.insert(k);
+        for p in d.parents(lattice) {
+            self.mergeable.remove(&key(p));
+        }
+        for c in d.children(lattice) {
+            let cd = Diamond::new(lattice, c).expect("children are diamonds");
+            if cd.parents(lattice).iter().all(|&p| self.is_split(p)) {
+                self.splittable.insert(key(c));
+            }
+        }
+    }
+
+    /// Merges `v` (none of its children may be split).
+    fn merge(&mut self, lattice: &Lattice, d: &Diamond) {
+        let k = key(d.centre);
+        if !self.split.remove(&k) {
+            return;
+        }
+        self.leaf_tets -= d.tet_count();
+        self.mergeable.remove(&k);
+        self.splittable.insert(k);
+        for c in d.children(lattice) {
+            self.splittable.remove(&key(c));
+        }
+        for p in d.parents(lattice) {
+            let pd = Diamond::new(lattice, p).expect("parents are diamonds");
+            if pd.children(lattice).iter().all(|&c| !self.is_split(c)) {
+                self.mergeable.insert(key(p));
+            }
+        }
+    }
+
+    /// Updates the selection for a new view from the previous one.
+    pub fn update(
+        &mut self,
+        r: &Refinement,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> SelectionStats {
+        let lattice = r.lattice;
+        let mut stats = SelectionStats {
+            incremental: true,
+            ..Default::default()
+        };
+        let mut work: Vec<u64> = self
+            .mergeable
+            .iter()
+            .copied()
+            .filter(|&k| !r.wants_split(unkey(k), view, p))
+            .collect();
+        while let Some(k) = work.pop() {
+            let v = unkey(k);
+            if !self.mergeable.contains(&k) || r.wants_split(v, view, p) {
+                continue;
+            }
+            let d = Diamond::new(lattice, v).expect("split diamonds are diamonds");
+            self.merge(lattice, &d);
+            stats.merges += 1;
+            for q in d.parents(lattice) {
+                let kq = key(q);
+                if self.mergeable.contains(&kq) && !r.wants_split(q, view, p) {
+                    work.push(kq);
+                }
+            }
+        }
+        let mut work: Vec<u64> = self
+            .splittable
+            .iter()
+            .copied()
+            .filter(|&k| r.wants_split(unkey(k), view, p))
+            .collect();
+        while let Some(k) = work.pop() {
+            if !self.splittable.contains(&k) {
+                continue;
+            }
+            let d = Diamond::new(lattice, unkey(k)).expect("splittable diamonds are diamonds");
+            self.split(lattice, &d);
+            stats.splits += 1;
+            for c in d.children(lattice) {
+                let kc = key(c);
+                if self.splittable.contains(&kc) && r.wants_split(c, view, p) {
+                    work.push(kc);
+                }
+            }
+        }
+        if let Some(budget) = p.budget {
+            if self.leaf_tets > budget {
+                let prev = self.split.len();
+                *self = Selection::from_scratch(r, view, p, &mut stats);
+                stats.incremental = false;
+                stats.splits = self.split.len();
+                stats.merges = prev;
+            }
+        }
+        stats.split_diamonds = self.split.len();
+        stats.leaf_tetrahedra = self.leaf_tets;
+        stats
+    }
+
+    /// The selection for a view, refined from the coarsest mesh in order of
+    /// decreasing projected error until every diamond meets τ or the budget
+    /// would be exceeded.
+    pub fn from_scratch(
+        r: &Refinement,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) -> Self {
+        let lattice = r.lattice;
+        let mut s = Selection::new(lattice);
+        let mut heap: BinaryHeap<Candidate> = s
+            .splittable
+            .iter()
+            .map(|&k| unkey(k))
+            .filter(|&v| r.wants_split(v, view, p))
+            .map(|v| Candidate(r.priority(v, view, p.iso), key(v)))
+            .collect();
+        while let Some(Candidate(_, k)) = heap.pop() {
+            if !s.splittable.contains(&k) {
+                continue;
+            }
+            let d = Diamond::new(lattice, unkey(k)).expect("diamond");
+            if let Some(budget) = p.budget {
+                if s.leaf_tets + d.tet_count() > budget {
+                    stats.budget_hit = true;
+                    break;
+                }
+            }
+            s.split(lattice, &d);
+            stats.splits += 1;
+            for c in d.children(lattice) {
+                let kc = key(c);
+                if s.splittable.contains(&kc) && r.wants_split(c, view, p) {
+                    heap.push(Candidate(r.priority(c, view, p.iso), kc));
+                }
+            }
+        }
+        stats.split_diamonds = s.split.len();
+        stats.leaf_tetrahedra = s.leaf_tets;
+        s
+    }
+
+    /// Calls `f` with every leaf tetrahedron and its level.
+    pub fn for_each_leaf(&self, lattice: &Lattice, mut f: impl FnMut(&Tet)) {
+        let mut stack: Vec<Tet> = self.roots.clone();
+        while let Some(t) = stack.pop() {
+            let s = split_vertex(&t);
+            if lattice.level_of(s) <= lattice.finest_level() && self.split.contains(&key(s)) {
+                let [a, b] = bisect(&t);
+                stack.push(a);
+                stack.push(b);
+            } else {
+                f(&t);
+            }
+        }
+    }
+
+    /// The split set as a sorted list (for comparisons in tests).
+    pub fn sorted_keys(&self) -> Vec<u64> {
+        let mut v: Vec<u64> = self.split.iter().copied().collect();
+        v.sort_unstable();
+        v
+    }
+
+    /// The largest projected error among the unsplit diamonds that could
+    /// still be split (the splittable frontier); 0 when none remains.
+    pub fn max_frontier_error(&self, r: &Refinement, view: &ViewParams, iso: f32) -> f64 {
+        self.splittable
+            .iter()
+            .map(|&k| r.priority(unkey(k), view, iso))
+            .fold(0.0, f64::max)
+    }
+}
