@@ -3,7 +3,8 @@
 //!
 //! The data flow, module by module (ARCHITECTURE.md has the full map):
 //! input ([`io`], [`synthetic`]) → padding and levels ([`lattice`]) →
-//! wavelet transform ([`lifting`], [`encoded`]) → uniform reconstructions
+//! wavelet transform ([`lifting`], [`encoded`]) → local decoding of single
+//! vertices ([`local_decode`]) → uniform reconstructions
 //! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
 //! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
 
@@ -14,6 +15,7 @@ pub mod io;
 pub mod isosurface;
 pub mod lattice;
 pub mod lifting;
+pub mod local_decode;
 pub mod mesh;
 pub mod reconstruct;
 pub mod store;

@@ -1,0 +1,169 @@
+//! Local decoding speed: `LocalDecoder::value` for 100k random queries on a
+//! 128³ volume (K chosen automatically: 7, padded 129³).
+//!
+//! Run: `cargo bench -p tetralod-benches --bench local_decode`
+//! (optional arguments: SIZE QUERIES).
+//!
+//! Query mixes (queries are generated before timing):
+//! - `uniform-level`: level uniform in `0..=3K`, then a vertex uniform among
+//!   the vertices of level ≤ that level;
+//! - `uniform-vertex`: a vertex uniform over the padded grid, then a level
+//!   uniform in `level(p)..=3K` (most vertices are fine, as in a mesh);
+//! - `finest`: uniform vertex at level `3K` (the fully refined mesh).
+//!
+//! Each mix runs on one decoder whose cache fills over the run ("warm"), and
+//! on a sample of isolated queries with the cache cleared before each one
+//! ("cold": the cost and reads of a query that shares nothing). Times are
+//! the best of three runs.
+
+use std::time::Instant;
+
+use tetralod::lattice::Lattice;
+use tetralod::local_decode::LocalDecoder;
+use tetralod::synthetic::{generate, Synthetic};
+use tetralod::EncodedVolume;
+
+/// Timings are the best of this many runs.
+const REPEATS: usize = 3;
+
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+}
+
+fn uniform_vertex(rng: &mut Rng, lattice: &Lattice) -> [u32; 3] {
+    [0, 1, 2].map(|i| rng.below(lattice.padded[i]) as u32)
+}
+
+/// A vertex uniform among those of level ≤ `level` (rejection on the
+/// stride-`h` grid of `level`'s octave, which holds them all).
+fn vertex_up_to(rng: &mut Rng, lattice: &Lattice, level: u32) -> [u32; 3] {
+    let stride = if level == 0 {
+        1usize << lattice.octaves
+    } else {
+        lattice.level_step(level).half_stride() as usize
+    };
+    loop {
+        let p =
+            [0, 1, 2].map(|i| (rng.below((lattice.padded[i] - 1) / stride + 1) * stride) as u32);
+        if lattice.level_of(p) <= level {
+            return p;
+        }
+    }
+}
+
+fn queries(mix: &str, rng: &mut Rng, lattice: &Lattice, n: usize) -> Vec<([u32; 3], u32)> {
+    let finest = lattice.finest_level();
+    (0..n)
+        .map(|_| match mix {
+            "uniform-level" => {
+                let level = rng.below(finest as usize + 1) as u32;
+                (vertex_up_to(rng, lattice, level), level)
+            }
+            "uniform-vertex" => {
+                let p = uniform_vertex(rng, lattice);
+                let lo = lattice.level_of(p);
+                (p, lo + rng.below((finest - lo + 1) as usize) as u32)
+            }
+            _ => (uniform_vertex(rng, lattice), finest),
+        })
+        .collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    let size: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(128);
+    let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100_000);
+    let volume = generate(Synthetic::MarschnerLobb, size);
+    let t = Instant::now();
+    let encoded = EncodedVolume::encode(&volume, None).expect("encodable");
+    let encode_s = t.elapsed().as_secs_f64();
+    let lattice = encoded.lattice;
+    let finest = lattice.finest_level();
+    let t = Instant::now();
+    let full = encoded.approximation(finest);
+    let full_s = t.elapsed().as_secs_f64();
+    println!(
+        "local_decode: {size}^3 marschner-lobb, K={}, padded {:?} ({} coefficients); \
+         encode {:.3} s, full decode {:.3} s",
+        lattice.octaves,
+        lattice.padded,
+        lattice.padded_len(),
+        encode_s,
+        full_s
+    );
+    let mut rng = Rng(42);
+    for mix in ["uniform-level", "uniform-vertex", "finest"] {
+        let qs = queries(mix, &mut rng, &lattice, n);
+        // Warm: one decoder, cache shared by the whole run. Best of REPEATS
+        // runs, each with a fresh decoder.
+        let mut checksum = 0.0f64;
+        let mut warm = f64::INFINITY;
+        let mut decoder = LocalDecoder::new(&encoded);
+        for _ in 0..REPEATS {
+            decoder = LocalDecoder::new(&encoded);
+            let t = Instant::now();
+            for &(p, level) in &qs {
+                checksum += decoder.value(p, level) as f64;
+            }
+            warm = warm.min(t.elapsed().as_secs_f64());
+        }
+        println!(
+            "  {mix:>14} warm: {n} queries, {:8.1} ns/query, {:7.2} reads/query, \
+             {} coefficients read ({:.1} % of the volume), {} cached values on {} vertices",
+            warm * 1e9 / n as f64,
+            decoder.coefficient_reads() as f64 / n as f64,
+            decoder.coefficient_reads(),
+            100.0 * decoder.coefficient_reads() as f64 / lattice.padded_len() as f64,
+            decoder.cache_len(),
+            decoder.cached_vertices(),
+        );
+        // Cold: isolated queries, the cache cleared before each one.
+        let sample = &qs[..qs.len().min(10_000)];
+        let mut cold = f64::INFINITY;
+        let mut max_reads = 0;
+        for _ in 0..REPEATS {
+            decoder = LocalDecoder::new(&encoded);
+            let mut last = 0;
+            let t = Instant::now();
+            for &(p, level) in sample {
+                decoder.clear_cache();
+                checksum += decoder.value(p, level) as f64;
+                let reads = decoder.coefficient_reads();
+                max_reads = max_reads.max(reads - last);
+                last = reads;
+            }
+            cold = cold.min(t.elapsed().as_secs_f64());
+        }
+        println!(
+            "  {mix:>14} cold: {} queries, {:8.1} ns/query, {:7.2} reads/query (max {max_reads})",
+            sample.len(),
+            cold * 1e9 / sample.len() as f64,
+            decoder.coefficient_reads() as f64 / sample.len() as f64,
+        );
+        std::hint::black_box(checksum);
+    }
+    // Spot check against the full decode.
+    let mut decoder = LocalDecoder::new(&encoded);
+    let mut max_err = 0.0f32;
+    for (p, level) in queries("finest", &mut rng, &lattice, 1000) {
+        let err = (decoder.value(p, level) - full[lattice.index(p)]).abs();
+        max_err = max_err.max(err);
+    }
+    println!("  check: max |local − full decode| over 1000 finest-level vertices = {max_err}");
+    assert!(max_err <= 1e-4 * encoded.value_range.1.abs().max(1.0));
+}
