@@ -35,3 +35,83 @@ impl Rng {
         (self.next_u64() % n as u64) as usize
     }
 }
+
+/// Checks that a set of tetrahedra (padded coordinates) is a conforming
+/// mesh of the padded box: every interior face shared by exactly two
+/// tetrahedra, box faces by one, no vertex at the midpoint of an edge, and
+/// the volumes add up to the box. Returns a description of the first
+/// violation.
+pub fn check_conforming(tets: &[[[u32; 3]; 4]], padded: [usize; 3]) -> Result<(), String> {
+    use hashbrown::{HashMap, HashSet};
+    let vertices: HashSet<[u32; 3]> = tets.iter().flatten().copied().collect();
+    let mut faces: HashMap<[[u32; 3]; 3], usize> = HashMap::new();
+    let mut volume6 = 0i64;
+    for t in tets {
+        let d = |j: usize| -> [i64; 3] { std::array::from_fn(|i| t[j][i] as i64 - t[0][i] as i64) };
+        let (a, b, c) = (d(1), d(2), d(3));
+        volume6 += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+            + a[2] * (b[0] * c[1] - b[1] * c[0]))
+            .abs();
+        for skip in 0..4 {
+            let mut f: Vec<[u32; 3]> = (0..4).filter(|&i| i != skip).map(|i| t[i]).collect();
+            f.sort();
+            *faces.entry([f[0], f[1], f[2]]).or_default() += 1;
+        }
+        for a in 0..4 {
+            for b in a + 1..4 {
+                let s: [u32; 3] = std::array::from_fn(|i| t[a][i] + t[b][i]);
+                if s.iter().all(|c| c % 2 == 0) && vertices.contains(&s.map(|c| c / 2)) {
+                    return Err(format!(
+                        "hanging vertex {:?} on edge of {t:?}",
+                        s.map(|c| c / 2)
+                    ));
+                }
+            }
+        }
+    }
+    for (f, n) in faces {
+        let on_box = (0..3).any(|i| {
+            let c = f[0][i];
+            (c == 0 || c as usize == padded[i] - 1) && f.iter().all(|p| p[i] == c)
+        });
+        let want = if on_box { 1 } else { 2 };
+        if n != want {
+            return Err(format!("face {f:?} shared by {n} tetrahedra"));
+        }
+    }
+    let box6 = 6 * (0..3).map(|i| (padded[i] - 1) as i64).product::<i64>();
+    if volume6 != box6 {
+        return Err(format!("volumes add to {volume6}/6, box is {box6}/6"));
+    }
+    Ok(())
+}
+
+/// A random camera around (or inside) the box `[0, hi]`: eye at 0.2–3 box
+/// radii from the centre, looking near the centre.
+pub fn random_camera(rng: &mut Rng, hi: [f64; 3]) -> tetralod::camera::Camera {
+    let centre = hi.map(|h| h / 2.0);
+    let radius = (hi.iter().map(|h| h * h).sum::<f64>()).sqrt() / 2.0;
+    let dir = loop {
+        let d = [0, 1, 2].map(|_| 2.0 * rng.uniform() - 1.0);
+        let l = (d.iter().map(|x| x * x).sum::<f64>()).sqrt();
+        if l > 0.1 && l <= 1.0 {
+            break d.map(|x| x / l);
+        }
+    };
+    let dist = radius * (0.2 + 2.8 * rng.uniform());
+    let eye = [0, 1, 2].map(|i| centre[i] + dir[i] * dist);
+    let target = [0, 1, 2].map(|i| centre[i] + (rng.uniform() - 0.5) * 0.3 * hi[i]);
+    let up = if dir[2].abs() > 0.9 {
+        [0.0, 1.0, 0.0]
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    tetralod::camera::Camera {
+        eye,
+        target,
+        up,
+        fovy_deg: 30.0 + 40.0 * rng.uniform(),
+        width: 640 + rng.below(1280) as u32,
+        height: 480 + rng.below(600) as u32,
+    }
+}

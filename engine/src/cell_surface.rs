@@ -157,6 +157,39 @@ fn polygon_case(p: &[[f64; 3]; 4], mask: u8) -> (u8, [u8; 4]) {
     (poly.len() as u8, edges)
 }
 
+/// For each inside mask, whether the crossing polygon built in the order of
+/// [`SurfaceBuilder::add_tet`] (inside × outside vertices in ascending
+/// order) must be reversed to face the outside, for a positively oriented
+/// tetrahedron; a negatively oriented one needs the opposite.
+pub fn positive_tet_flips() -> &'static [bool; 16] {
+    static FLIPS: std::sync::OnceLock<[bool; 16]> = std::sync::OnceLock::new();
+    FLIPS.get_or_init(|| {
+        let reference = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        std::array::from_fn(|mask| {
+            let (count, edges) = polygon_case(&reference, mask as u8);
+            // Unreversed, the first three edges are (i0,o0), (i0,o1) … in
+            // ascending order; compare with the case's winding.
+            count > 0 && edges[1] != unreversed_second_edge(mask as u8)
+        })
+    })
+}
+
+/// The second polygon edge before any reversal (see [`polygon_case`]).
+fn unreversed_second_edge(mask: u8) -> u8 {
+    let inside: Vec<usize> = (0..4).filter(|&j| mask >> j & 1 == 1).collect();
+    let outside: Vec<usize> = (0..4).filter(|&j| mask >> j & 1 == 0).collect();
+    match inside.len() {
+        1 => tet_edge(inside[0], outside[1]),
+        3 => tet_edge(inside[1], outside[0]),
+        _ => tet_edge(inside[0], outside[1]),
+    }
+}
+
 /// Tables for every orientation and phase.
 pub struct CellTables {
     tables: Vec<CellTable>,
@@ -237,10 +270,7 @@ impl SurfaceBuilder {
                 }
                 ids[k] = id;
             }
-            self.triangles.push([ids[0], ids[1], ids[2]]);
-            if count == 4 {
-                self.triangles.push([ids[0], ids[2], ids[3]]);
-            }
+            self.push_polygon(&ids[..count as usize]);
         }
     }
 

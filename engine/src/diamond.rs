@@ -326,6 +326,17 @@ pub fn split_vertex(t: &Tet) -> Point {
     std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2)
 }
 
+/// The split vertex of `t`, or `None` when its longest edge has no lattice
+/// midpoint (the tetrahedra of the finest level cannot be split).
+pub fn try_split_vertex(t: &Tet) -> Option<Point> {
+    let (a, b) = longest_edge(t);
+    if (0..3).all(|i| (t[a][i] + t[b][i]).is_multiple_of(2)) {
+        Some(std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2))
+    } else {
+        None
+    }
+}
+
 /// Bisects `t` at its split vertex `m`. With `(a, b)` the longest edge's
 /// vertex indices (`a < b`), the children are `[t with t[b] := m, t with
 /// t[a] := m]`: the child holding `t[a]` first, and each child keeps `t`'s

@@ -214,7 +214,8 @@ impl DiamondMeta {
         }
         let mut radius = [[0.0f32; 3]; MAX_OCTAVES as usize];
         for (o, r) in radii.iter().enumerate() {
-            radius[o] = r.map(|x| (x * max_spacing) as f32);
+            // Rounded up so the f32 radius still bounds the f64 distances.
+            radius[o] = r.map(|x| ((x * max_spacing) as f32).next_up());
         }
         DiamondMeta {
             error,

@@ -135,25 +135,31 @@ impl SurfaceBuilder {
                 4
             }
         };
-        // Orientation: the outside vertex with the lowest value is strictly
-        // off the surface plane; the normal must point toward it.
-        let low = outside[..no]
-            .iter()
-            .copied()
-            .min_by(|&a, &b| v[a].total_cmp(&v[b]))
-            .unwrap();
-        let a = glam::Vec3::from(self.positions[polygon[0] as usize]);
-        let b = glam::Vec3::from(self.positions[polygon[1] as usize]);
-        let c = glam::Vec3::from(self.positions[polygon[2] as usize]);
-        let flip = (b - a).cross(c - a).dot(glam::Vec3::from(pf[low]) - a) < 0.0;
-        let mut push = |t: [u32; 3]| {
-            self.triangles
-                .push(if flip { [t[0], t[2], t[1]] } else { t });
-        };
-        push([polygon[0], polygon[1], polygon[2]]);
-        if count == 4 {
-            push([polygon[0], polygon[2], polygon[3]]);
+        // Orientation is combinatorial: it depends only on the inside mask
+        // and the sign of the tetrahedron's volume (exact in integers), not
+        // on where the crossings fall, so slivers are oriented correctly too.
+        let mask = (0..4).fold(0usize, |m, j| m | ((v[j] >= iso) as usize) << j);
+        let flip = crate::cell_surface::positive_tet_flips()[mask]
+            != (crate::diamond::signed_volume6(p) < 0);
+        if flip {
+            polygon[1..count].reverse();
         }
+        self.push_polygon(&polygon[..count]);
+    }
+
+    /// Appends a crossing polygon (3 or 4 vertices, wound to face the
+    /// outside). A quad is cut along the diagonal through its vertex with
+    /// the smallest edge key, so the triangles do not depend on the order in
+    /// which a tetrahedron lists its vertices.
+    pub(crate) fn push_polygon(&mut self, q: &[u32]) {
+        if q.len() == 3 {
+            self.triangles.push([q[0], q[1], q[2]]);
+            return;
+        }
+        let first = (0..4).min_by_key(|&k| self.keys[q[k] as usize]).unwrap() % 2;
+        let r = |k: usize| q[(first + k) % 4];
+        self.triangles.push([r(0), r(1), r(2)]);
+        self.triangles.push([r(0), r(2), r(3)]);
     }
 
     pub fn vertex(&self, key: &EdgeKey) -> Option<u32> {

@@ -8,6 +8,7 @@
 //! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
 //! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
 
+pub mod adaptive;
 pub mod atomic_write;
 pub mod camera;
 pub mod cell_surface;

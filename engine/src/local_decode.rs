@@ -85,6 +85,21 @@ impl CoefficientSource for EncodedVolume {
     }
 }
 
+impl<S: CoefficientSource + ?Sized> CoefficientSource for std::sync::Arc<S> {
+    fn lattice(&self) -> &Lattice {
+        (**self).lattice()
+    }
+
+    #[inline]
+    fn coefficient(&self, p: [u32; 3]) -> f32 {
+        (**self).coefficient(p)
+    }
+
+    fn in_memory(&self) -> bool {
+        (**self).in_memory()
+    }
+}
+
 impl<S: CoefficientSource + ?Sized> CoefficientSource for &S {
     fn lattice(&self) -> &Lattice {
         (**self).lattice()

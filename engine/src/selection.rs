@@ -16,7 +16,7 @@
 //! shallowest one would be splittable).
 
 use crate::camera::ViewParams;
-use crate::diamond::{bisect, key, root_tetrahedra, split_vertex, unkey, Diamond, Point, Tet};
+use crate::diamond::{bisect, key, root_tetrahedra, try_split_vertex, unkey, Diamond, Point, Tet};
 use crate::diamond_meta::DiamondMeta;
 use crate::lattice::{Lattice, VertexClass};
 use glam::DVec3;
@@ -331,11 +331,11 @@ impl Selection {
     }
 
     /// Calls `f` with every leaf tetrahedron and its level.
-    pub fn for_each_leaf(&self, lattice: &Lattice, mut f: impl FnMut(&Tet)) {
+    pub fn for_each_leaf(&self, _lattice: &Lattice, mut f: impl FnMut(&Tet)) {
         let mut stack: Vec<Tet> = self.roots.clone();
         while let Some(t) = stack.pop() {
-            let s = split_vertex(&t);
-            if lattice.level_of(s) <= lattice.finest_level() && self.split.contains(&key(s)) {
+            let split = try_split_vertex(&t).is_some_and(|s| self.split.contains(&key(s)));
+            if split {
                 let [a, b] = bisect(&t);
                 stack.push(a);
                 stack.push(b);
