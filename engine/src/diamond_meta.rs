@@ -122,6 +122,13 @@ fn map_level<T: Send>(
     out
 }
 
+/// [`sphere_radii`] in world units, rounded up so the f32 radius still
+/// bounds the f64 distances.
+fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usize] {
+    let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
+    sphere_radii(octaves).map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
+}
+
 impl DiamondMeta {
     /// Computes the bounds of every diamond of `encoded` (one decoding pass
     /// level by level, then one nesting pass finest to coarsest).
@@ -212,16 +219,23 @@ impl DiamondMeta {
                 range_hi[i] = hi;
             }
         }
-        let mut radius = [[0.0f32; 3]; MAX_OCTAVES as usize];
-        for (o, r) in radii.iter().enumerate() {
-            // Rounded up so the f32 radius still bounds the f64 distances.
-            radius[o] = r.map(|x| ((x * max_spacing) as f32).next_up());
-        }
         DiamondMeta {
             error,
             range_lo,
             range_hi,
-            radius,
+            radius: world_radii(lattice.octaves, spacing),
+        }
+    }
+
+    /// Rebuilds the bounds from stored per-vertex arrays (the sphere radii
+    /// are arithmetic and recomputed).
+    pub fn from_parts(lattice: &Lattice, spacing: [f64; 3], error: Vec<f32>, range_lo: Vec<f32>, range_hi: Vec<f32>) -> Self {
+        assert!(error.len() == lattice.padded_len() && range_lo.len() == error.len() && range_hi.len() == error.len());
+        DiamondMeta {
+            error,
+            range_lo,
+            range_hi,
+            radius: world_radii(lattice.octaves, spacing),
         }
     }
 
