@@ -289,3 +289,135 @@ fn bad_input_gets_clear_errors() {
     assert!(!d.join("x.obj").exists());
     assert!(!d.join("x.tlod").exists());
 }
+
+#[test]
+fn adaptive_extract_with_views_cameras_and_budgets() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok_json(
+        &[
+            "encode",
+            "--synthetic",
+            "marschner-lobb:41",
+            "-o",
+            "ml.tlod",
+            "--json",
+        ],
+        d,
+    );
+    let fine = ok_json(
+        &[
+            "extract",
+            "ml.tlod",
+            "--iso",
+            "0.5",
+            "--view",
+            "front",
+            "--pixel-error",
+            "0.5",
+            "-o",
+            "a.obj",
+            "--json",
+        ],
+        d,
+    );
+    let coarse = ok_json(
+        &[
+            "extract",
+            "ml.tlod",
+            "--iso",
+            "0.5",
+            "--view",
+            "front",
+            "--pixel-error",
+            "8",
+            "-o",
+            "b.ply",
+            "--json",
+        ],
+        d,
+    );
+    assert_eq!(fine["mode"], "adaptive");
+    assert!(fine["triangles"].as_u64().unwrap() > coarse["triangles"].as_u64().unwrap());
+    assert!(fine["max_projected_error"].as_f64().unwrap() <= 0.5);
+    let s = &fine["seconds"];
+    let total = s["total"].as_f64().unwrap();
+    assert!(
+        (total - s["selection"].as_f64().unwrap() - s["extraction"].as_f64().unwrap()).abs() < 1e-9
+    );
+    assert!(fine["coefficient_reads"].as_u64().unwrap() > 0);
+    // A camera file far away needs fewer triangles than the fitted view.
+    std::fs::write(d.join("far.json"), r#"{"eye": [20, -400, 20], "target": [20, 20, 20], "up": [0, 0, 1], "fovy_deg": 30, "width": 800, "height": 600}"#).unwrap();
+    let far = ok_json(
+        &[
+            "extract",
+            "ml.tlod",
+            "--iso",
+            "0.5",
+            "--camera",
+            "far.json",
+            "--pixel-error",
+            "0.5",
+            "-o",
+            "c.obj",
+            "--json",
+        ],
+        d,
+    );
+    assert!(far["triangles"].as_u64().unwrap() < fine["triangles"].as_u64().unwrap());
+    assert_eq!(far["camera"]["width"], 800);
+    // A small budget is reported as not meeting the bound.
+    let capped = ok_json(
+        &[
+            "extract",
+            "ml.tlod",
+            "--iso",
+            "0.5",
+            "--view",
+            "iso",
+            "--pixel-error",
+            "0.25",
+            "--budget",
+            "2000",
+            "-o",
+            "d.obj",
+            "--json",
+        ],
+        d,
+    );
+    assert_eq!(capped["budget_hit"], true);
+    assert!(capped["leaves"].as_u64().unwrap() <= 2000);
+    fails_with(
+        &[
+            "extract", "ml.tlod", "--iso", "0.5", "--view", "diagonal", "-o", "e.obj",
+        ],
+        d,
+        "--view diagonal",
+    );
+    std::fs::write(
+        d.join("bad.json"),
+        r#"{"eye": [0, 0, 0], "target": [0, 0, 0], "up": [0, 0, 1]}"#,
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "extract", "ml.tlod", "--iso", "0.5", "--camera", "bad.json", "-o", "e.obj",
+        ],
+        d,
+        "bad.json",
+    );
+    fails_with(
+        &[
+            "extract",
+            "ml.tlod",
+            "--iso",
+            "0.5",
+            "--camera",
+            "nothere.json",
+            "-o",
+            "e.obj",
+        ],
+        d,
+        "nothere.json",
+    );
+}

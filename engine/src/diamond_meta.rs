@@ -229,8 +229,18 @@ impl DiamondMeta {
 
     /// Rebuilds the bounds from stored per-vertex arrays (the sphere radii
     /// are arithmetic and recomputed).
-    pub fn from_parts(lattice: &Lattice, spacing: [f64; 3], error: Vec<f32>, range_lo: Vec<f32>, range_hi: Vec<f32>) -> Self {
-        assert!(error.len() == lattice.padded_len() && range_lo.len() == error.len() && range_hi.len() == error.len());
+    pub fn from_parts(
+        lattice: &Lattice,
+        spacing: [f64; 3],
+        error: Vec<f32>,
+        range_lo: Vec<f32>,
+        range_hi: Vec<f32>,
+    ) -> Self {
+        assert!(
+            error.len() == lattice.padded_len()
+                && range_lo.len() == error.len()
+                && range_hi.len() == error.len()
+        );
         DiamondMeta {
             error,
             range_lo,

@@ -1,10 +1,16 @@
-//! `tetralod extract`: an isosurface mesh at a uniform level.
+//! `tetralod extract`: an isosurface mesh, at a uniform level or adapted to
+//! a view with a screen-space error bound.
 
 use crate::input::InputArgs;
 use crate::report::Report;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
-use tetralod::{Error, Result};
+use tetralod::adaptive::AdaptiveEngine;
+use tetralod::camera::{Camera, View};
+use tetralod::diamond_meta::DiamondMeta;
+use tetralod::selection::SelectionParams;
+use tetralod::{EncodedVolume, Error, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -14,8 +20,21 @@ pub struct Args {
     #[arg(long)]
     pub iso: f32,
     /// Uniform level 0 … 3K (default 3K: full resolution).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget"])]
     pub level: Option<u32>,
+    /// View-dependent: camera JSON file (eye, target, up, fovy_deg, width, height; world units).
+    #[arg(long, conflicts_with = "view")]
+    pub camera: Option<PathBuf>,
+    /// View-dependent: a camera fitting the whole volume (1920×1080, 45°).
+    #[arg(long)]
+    pub view: Option<String>,
+    /// View-dependent: screen-space error bound τ in pixels (default 1;
+    /// 0 refines fully wherever the isovalue can pass).
+    #[arg(long)]
+    pub pixel_error: Option<f64>,
+    /// View-dependent: stop refining at this many leaf tetrahedra.
+    #[arg(long)]
+    pub budget: Option<usize>,
     /// Output mesh: .obj or .ply.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -23,7 +42,24 @@ pub struct Args {
     pub json: bool,
 }
 
+impl Args {
+    fn adaptive(&self) -> bool {
+        self.camera.is_some()
+            || self.view.is_some()
+            || self.pixel_error.is_some()
+            || self.budget.is_some()
+    }
+}
+
 pub fn run(args: Args) -> Result<()> {
+    if args.adaptive() {
+        run_adaptive(args)
+    } else {
+        run_uniform(args)
+    }
+}
+
+fn run_uniform(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let t_open = Instant::now();
     let encoded = args.input.open_encoded(args.json)?;
@@ -51,6 +87,7 @@ pub fn run(args: Args) -> Result<()> {
         args.output.display()
     ));
     report.json(&serde_json::json!({
+        "mode": "uniform",
         "triangles": mesh.triangle_count(),
         "vertices": mesh.vertex_count(),
         "level": level,
@@ -62,6 +99,94 @@ pub fn run(args: Args) -> Result<()> {
             "decode": stats.decode_seconds,
             "extract": stats.extract_seconds,
             "open": open_seconds,
+            "write": write_seconds,
+        },
+    }));
+    Ok(())
+}
+
+/// The camera of `--camera` or `--view` (default: the iso view).
+pub fn camera_for(
+    camera: &Option<PathBuf>,
+    view: &Option<String>,
+    encoded: &EncodedVolume,
+) -> Result<Camera> {
+    if let Some(path) = camera {
+        return Camera::load(path);
+    }
+    let view = View::parse(view.as_deref().unwrap_or("iso"))?;
+    let lo = encoded.origin;
+    let hi: [f64; 3] = std::array::from_fn(|i| {
+        encoded.origin[i] + encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64
+    });
+    Ok(Camera::fit(lo, hi, view, 1920, 1080, 45.0))
+}
+
+fn run_adaptive(args: Args) -> Result<()> {
+    let report = Report::new(args.json);
+    let t_open = Instant::now();
+    let encoded = args.input.open_encoded(args.json)?;
+    let t_meta = Instant::now();
+    let meta = DiamondMeta::compute(&encoded);
+    let meta_seconds = t_meta.elapsed().as_secs_f64();
+    let open_seconds = t_open.elapsed().as_secs_f64();
+    let camera = camera_for(&args.camera, &args.view, &encoded)?;
+    let tau = args.pixel_error.unwrap_or(1.0);
+    if tau.is_nan() || tau < 0.0 {
+        return Err(Error::invalid(format!("--pixel-error {tau}: must be ≥ 0")));
+    }
+    let params = SelectionParams {
+        iso: args.iso,
+        tau,
+        budget: args.budget,
+    };
+    let mut engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+    let (mesh, stats) = engine.update(&camera);
+    let t_write = Instant::now();
+    tetralod::mesh::write_mesh(&args.output, mesh)?;
+    let write_seconds = t_write.elapsed().as_secs_f64();
+    let total = stats.selection_seconds + stats.extraction_seconds;
+    report.say(format!(
+        "τ = {tau} px, iso {}: {} splits, {} leaves ({} marched), {} triangles, {} vertices, {} coefficient reads",
+        args.iso,
+        stats.selection.splits,
+        stats.selection.leaf_tetrahedra,
+        stats.active_leaves,
+        stats.triangles,
+        stats.vertices,
+        stats.coefficient_reads
+    ));
+    report.say(format!(
+        "time: selection {:.3} s, extraction {:.3} s, total {:.3} s; max projected error {:.3} px{}; wrote {}",
+        stats.selection_seconds,
+        stats.extraction_seconds,
+        total,
+        stats.max_projected_error,
+        if stats.selection.budget_hit { " (budget hit: the bound is NOT met)" } else { "" },
+        args.output.display()
+    ));
+    report.json(&serde_json::json!({
+        "mode": "adaptive",
+        "triangles": stats.triangles,
+        "vertices": stats.vertices,
+        "iso": args.iso,
+        "pixel_error": tau,
+        "budget": args.budget,
+        "budget_hit": stats.selection.budget_hit,
+        "splits": stats.selection.splits,
+        "split_diamonds": stats.selection.split_diamonds,
+        "leaves": stats.selection.leaf_tetrahedra,
+        "active_leaves": stats.active_leaves,
+        "coefficient_reads": stats.coefficient_reads,
+        "max_projected_error": stats.max_projected_error,
+        "camera": camera,
+        "output": args.output,
+        "seconds": {
+            "total": total,
+            "selection": stats.selection_seconds,
+            "extraction": stats.extraction_seconds,
+            "open": open_seconds,
+            "meta": meta_seconds,
             "write": write_seconds,
         },
     }));
