@@ -23,10 +23,12 @@ fn main() {
         let (meta_s, meta) = median_seconds(1, || DiamondMeta::compute(&encoded));
         let finest = encoded.lattice.finest_level();
         let values = encoded.approximation(finest);
-        let (uniform_s, (full, _)) =
-            median_seconds(3, || tetralod::uniform::extract_from_values(&encoded, &values, finest, iso));
+        let (uniform_s, (full, _)) = median_seconds(3, || {
+            tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
+        });
         eprintln!("{name}: metadata {meta_s:.2} s; uniform full resolution {} triangles in {uniform_s:.3} s", full.triangle_count());
-        let hi: [f64; 3] = std::array::from_fn(|i| encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64);
+        let hi: [f64; 3] =
+            std::array::from_fn(|i| encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64);
         let fit = Camera::fit([0.0; 3], hi, View::Iso, 1920, 1080, 45.0);
         // Close: inside the box near one face, looking at the centre.
         let close = Camera {
@@ -42,7 +44,11 @@ fn main() {
         let mut rows = Vec::new();
         for (view_name, cam) in [("fit", fit), ("close", close)] {
             for tau in [0.5, 1.0, 2.0, 4.0] {
-                let params = SelectionParams { iso, tau, budget: None };
+                let params = SelectionParams {
+                    iso,
+                    tau,
+                    budget: None,
+                };
                 let mut engine = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
                 let (_, s) = engine.update_from_scratch(&cam);
                 let mut step = cam;
@@ -63,11 +69,17 @@ fn main() {
                 rows.push(row);
             }
         }
-        all.insert(name.into(), serde_json::json!({
-            "metadata_s": meta_s,
-            "uniform_full": {"seconds": uniform_s, "triangles": full.triangle_count()},
-            "rows": rows,
-        }));
+        all.insert(
+            name.into(),
+            serde_json::json!({
+                "metadata_s": meta_s,
+                "uniform_full": {"seconds": uniform_s, "triangles": full.triangle_count()},
+                "rows": rows,
+            }),
+        );
     }
-    println!("{}", serde_json::to_string_pretty(&serde_json::Value::Object(all)).unwrap());
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::Value::Object(all)).unwrap()
+    );
 }

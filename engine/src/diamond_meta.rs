@@ -69,22 +69,149 @@ fn sphere_radii(octaves: u32) -> [[f64; 3]; MAX_OCTAVES as usize] {
     r
 }
 
-/// Gradient magnitude (world units) of the linear interpolant on a tet.
-fn tet_gradient(t: &[Point; 4], values: [f32; 4], spacing: [f64; 3]) -> f64 {
-    let p = t.map(|q| {
-        glam::DVec3::new(
-            q[0] as f64 * spacing[0],
-            q[1] as f64 * spacing[1],
-            q[2] as f64 * spacing[2],
-        )
-    });
-    let m = glam::DMat3::from_cols(p[1] - p[0], p[2] - p[0], p[3] - p[0]).transpose();
-    let d = glam::DVec3::new(
-        (values[1] - values[0]) as f64,
-        (values[2] - values[0]) as f64,
-        (values[3] - values[0]) as f64,
-    );
-    (m.inverse() * d).length()
+/// The vertices of a diamond's tetrahedra other than its centre, as offsets
+/// in units of `h` (interior diamond; callers drop points outside the box):
+/// cube — the 8 cell corners; face (odd axes a, b) — the 4 face corners and
+/// the 2 cell centres `±e_c`; edge (odd axis a) — `±e_a` (the split edge),
+/// the 4 face centres `±e_b`, `±e_c` and the 4 cell centres `±e_b ± e_c`.
+fn vertex_offsets(odd: u8) -> &'static [[i8; 3]] {
+    static TABLE: std::sync::OnceLock<Vec<Vec<[i8; 3]>>> = std::sync::OnceLock::new();
+    &TABLE.get_or_init(|| {
+        (0u8..8)
+            .map(|odd| {
+                let mut out = Vec::new();
+                for dz in -1i8..=1 {
+                    for dy in -1i8..=1 {
+                        for dx in -1i8..=1 {
+                            let d = [dx, dy, dz];
+                            let keep = match odd.count_ones() {
+                                // Corners.
+                                3 => d.iter().all(|&c| c != 0),
+                                // ±1 on both odd axes and 0 on the even one, or
+                                // 0 on the odd axes and ±1 on the even one.
+                                2 => {
+                                    (0..3).all(|i| (odd >> i & 1 == 1) == (d[i] != 0))
+                                        || (0..3).all(|i| (odd >> i & 1 == 1) == (d[i] == 0))
+                                }
+                                1 => {
+                                    let a = odd.trailing_zeros() as usize;
+                                    let others = (0..3).filter(|&i| i != a && d[i] != 0).count();
+                                    (d[a] != 0 && others == 0) || (d[a] == 0 && others >= 1)
+                                }
+                                _ => false,
+                            };
+                            if keep {
+                                out.push(d);
+                            }
+                        }
+                    }
+                }
+                out
+            })
+            .collect()
+    })[odd as usize]
+}
+
+/// Central-difference gradient magnitude (world units) of the level-(ℓ−1)
+/// field at the centre `v` of a diamond, from its own vertices: for each axis
+/// the difference of the two vertices at `±h` along it (averaged over the
+/// four parallel cell edges for a cube centre, the two face edges for an odd
+/// axis of a face centre); an axis whose pair the box cuts off is left out.
+fn centre_gradient(
+    lattice: &Lattice,
+    values: &[f32],
+    v: Point,
+    h: u32,
+    odd: u8,
+    spacing: [f64; 3],
+) -> f64 {
+    let get = |d: [i64; 3]| -> Option<f64> {
+        let p = [0, 1, 2].map(|i| v[i] as i64 + d[i] * h as i64);
+        lattice
+            .contains(p)
+            .then(|| values[lattice.index(p.map(|c| c as u32))] as f64)
+    };
+    let mut g2 = 0.0;
+    for axis in 0..3 {
+        // The offsets on the other axes to average over: the odd ones (a
+        // cube's or face's corners lie at ±h there), none for an edge.
+        let others: Vec<usize> = if odd >> axis & 1 == 1 {
+            (0..3).filter(|&i| i != axis && odd >> i & 1 == 1).collect()
+        } else {
+            Vec::new()
+        };
+        let mut sum = 0.0;
+        let mut n = 0;
+        for combo in 0..(1 << others.len()) {
+            let mut d = [0i64; 3];
+            for (k, &i) in others.iter().enumerate() {
+                d[i] = if combo >> k & 1 == 1 { 1 } else { -1 };
+            }
+            let mut hi = d;
+            hi[axis] = 1;
+            let mut lo = d;
+            lo[axis] = -1;
+            if let (Some(a), Some(b)) = (get(hi), get(lo)) {
+                sum += (a - b) / 2.0;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            let gi = sum / n as f64 / (h as f64 * spacing[axis]);
+            g2 += gi * gi;
+        }
+    }
+    g2.sqrt()
+}
+
+/// The children of a diamond as points (interior formulas, filtered to the
+/// box): cube — `v ± h·e_i`; face — `v ± h·e_a`, `v ± h·e_b` on its odd axes;
+/// edge — two cube centres `(v + C)/2 ± (h/2)·e_a` for each of its cell
+/// centres `C = v ± h·e_b ± h·e_c`.
+fn children_of(lattice: &Lattice, v: Point, h: u32, odd: u8, out: &mut Vec<Point>) {
+    out.clear();
+    let mut push = |p: [i64; 3]| {
+        if lattice.contains(p) {
+            out.push(p.map(|c| c as u32));
+        }
+    };
+    let vi = v.map(|c| c as i64);
+    let hi = h as i64;
+    match odd.count_ones() {
+        3 | 2 => {
+            for i in 0..3 {
+                if odd >> i & 1 == 1 {
+                    for s in [-1, 1] {
+                        let mut p = vi;
+                        p[i] += s * hi;
+                        push(p);
+                    }
+                }
+            }
+        }
+        _ => {
+            if h == 1 {
+                return;
+            }
+            let a = odd.trailing_zeros() as usize;
+            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+            for sb in [-1, 1] {
+                for sc in [-1, 1] {
+                    let mut cell = vi;
+                    cell[b] += sb * hi;
+                    cell[c] += sc * hi;
+                    if !lattice.contains(cell) {
+                        continue;
+                    }
+                    for sa in [-1, 1] {
+                        let mut p = [0, 1, 2].map(|i| (vi[i] + cell[i]) / 2);
+                        p[a] += sa * hi / 2;
+                        push(p);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Visits every vertex of `level` in parallel over z-planes and collects
@@ -129,6 +256,15 @@ fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usi
     sphere_radii(octaves).map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
 }
 
+thread_local! {
+    static CHILDREN: std::cell::RefCell<Vec<Point>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The odd axes (bit set) of a vertex of half-stride `h`.
+fn odd_axes(v: Point, h: u32) -> u8 {
+    (0..3).fold(0u8, |m, i| m | (((v[i] / h) & 1) as u8) << i)
+}
+
 impl DiamondMeta {
     /// Computes the bounds of every diamond of `encoded` (one decoding pass
     /// level by level, then one nesting pass finest to coarsest).
@@ -138,9 +274,6 @@ impl DiamondMeta {
         let spacing = encoded.spacing;
         let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
         let radii = sphere_radii(lattice.octaves);
-        let radius_of = |d: &Diamond| {
-            radii[d.half_stride.trailing_zeros() as usize][d.odd_count as usize - 1] * max_spacing
-        };
         // Pass 1: decode level by level; before decoding level ℓ the array
         // holds A_{ℓ−1} on every coarser vertex and d_v on level-ℓ vertices.
         let mut a = encoded.coefficients.clone();
@@ -149,19 +282,17 @@ impl DiamondMeta {
         let mut hull_hi = a.clone();
         for level in 1..=lattice.finest_level() {
             let values = &a;
+            let ls = lattice.level_step(level);
+            let h = ls.half_stride();
+            let octave = ls.octave as usize;
             let errors = map_level(lattice, level, |v| {
-                let d = Diamond::new(lattice, v).expect("level ≥ 1 vertex");
                 let detail = values[lattice.index(v)].abs() as f64;
-                let r = radius_of(&d);
                 if detail == 0.0 {
                     return 0.0f32;
                 }
-                let tets = d.tetrahedra();
-                let g: f64 = tets
-                    .iter()
-                    .map(|t| tet_gradient(t, t.map(|p| values[lattice.index(p)]), spacing))
-                    .sum::<f64>()
-                    / tets.len() as f64;
+                let odd = odd_axes(v, h);
+                let r = radii[octave][odd.count_ones() as usize - 1] * max_spacing;
+                let g = centre_gradient(lattice, values, v, h, odd, spacing);
                 (if g > 0.0 { (detail / g).min(r) } else { r }) as f32
             });
             for (i, e) in errors {
@@ -175,18 +306,25 @@ impl DiamondMeta {
                 hull_lo[i] = v;
                 hull_hi[i] = v;
             }
-            let h = lattice.level_step(level).half_stride() as usize;
-            let stride = 2 * h;
+            let stride = 2 * lattice.level_step(level).half_stride() as usize;
             let [px, py, pz] = lattice.padded;
-            for z in (0..pz).step_by(stride) {
-                for y in (0..py).step_by(stride) {
-                    for x in (0..px).step_by(stride) {
-                        let i = x + px * (y + py * z);
-                        hull_lo[i] = hull_lo[i].min(a[i]);
-                        hull_hi[i] = hull_hi[i].max(a[i]);
+            let plane = px * py;
+            // Corner planes are disjoint slabs of the hull arrays.
+            hull_lo
+                .par_chunks_mut(plane)
+                .zip(hull_hi.par_chunks_mut(plane))
+                .enumerate()
+                .filter(|(z, _)| z % stride == 0 && *z < pz)
+                .for_each(|(z, (lo, hi))| {
+                    for y in (0..py).step_by(stride) {
+                        for x in (0..px).step_by(stride) {
+                            let i = x + px * y;
+                            let v = a[i + plane * z];
+                            lo[i] = lo[i].min(v);
+                            hi[i] = hi[i].max(v);
+                        }
                     }
-                }
-            }
+                });
         }
         // Pass 2: nest, finest level first (children are one level finer).
         let mut error = own_error;
@@ -194,23 +332,31 @@ impl DiamondMeta {
         let mut range_hi = hull_hi.clone();
         for level in (1..=lattice.finest_level()).rev() {
             let (e_ref, lo_ref, hi_ref) = (&error, &range_lo, &range_hi);
+            let h = lattice.level_step(level).half_stride();
             let nested = map_level(lattice, level, |v| {
-                let d = Diamond::new(lattice, v).expect("level ≥ 1 vertex");
+                let odd = odd_axes(v, h);
                 let iv = lattice.index(v);
                 let mut e = e_ref[iv];
                 let mut lo = hull_lo[iv];
                 let mut hi = hull_hi[iv];
-                for u in d.vertices() {
-                    let iu = lattice.index(u);
-                    lo = lo.min(hull_lo[iu]);
-                    hi = hi.max(hull_hi[iu]);
+                for d in vertex_offsets(odd) {
+                    let p = [0, 1, 2].map(|i| v[i] as i64 + d[i] as i64 * h as i64);
+                    if lattice.contains(p) {
+                        let iu = lattice.index(p.map(|c| c as u32));
+                        lo = lo.min(hull_lo[iu]);
+                        hi = hi.max(hull_hi[iu]);
+                    }
                 }
-                for c in d.children(lattice) {
-                    let ic = lattice.index(c);
-                    e = e.max(e_ref[ic]);
-                    lo = lo.min(lo_ref[ic]);
-                    hi = hi.max(hi_ref[ic]);
-                }
+                CHILDREN.with(|buf| {
+                    let mut buf = buf.borrow_mut();
+                    children_of(lattice, v, h, odd, &mut buf);
+                    for &c in buf.iter() {
+                        let ic = lattice.index(c);
+                        e = e.max(e_ref[ic]);
+                        lo = lo.min(lo_ref[ic]);
+                        hi = hi.max(hi_ref[ic]);
+                    }
+                });
                 (e, lo, hi)
             });
             for (i, (e, lo, hi)) in nested {
