@@ -10,15 +10,19 @@
 //! three values, and edge crossings are shared by key.
 
 use crate::camera::Camera;
-use crate::diamond::{key, split_vertex, tet_level, Tet};
+use crate::diamond::{key, split_vertex, tet_level};
 use crate::diamond_meta::DiamondMeta;
 use crate::encoded::EncodedVolume;
 use crate::isosurface::SurfaceBuilder;
 use crate::local_decode::LocalDecoder;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
+use crate::diamond::unkey;
+use crate::diamond_meta::{odd_axes, vertex_offsets};
 use hashbrown::HashMap;
-use std::sync::Arc;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU8, Ordering as AtomicOrdering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Figures of one frame.
@@ -41,7 +45,10 @@ pub struct FrameStats {
 pub struct AdaptiveEngine {
     encoded: Arc<EncodedVolume>,
     meta: Arc<DiamondMeta>,
-    decoder: LocalDecoder<Arc<EncodedVolume>>,
+    /// One decoder (and cache) per worker thread, kept across frames.
+    decoders: Vec<Mutex<LocalDecoder<Arc<EncodedVolume>>>>,
+    /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
+    display_level: Vec<AtomicU8>,
     params: SelectionParams,
     selection: Selection,
     mesh: Mesh,
@@ -57,8 +64,10 @@ impl AdaptiveEngine {
     ) -> Self {
         let selection = Selection::new(&encoded.lattice);
         let cache_limit = (encoded.lattice.padded_len() / 4).max(1 << 20);
+        let workers = rayon::current_num_threads().max(1);
         AdaptiveEngine {
-            decoder: LocalDecoder::new(encoded.clone()),
+            decoders: (0..workers).map(|_| Mutex::new(LocalDecoder::new(encoded.clone()))).collect(),
+            display_level: (0..encoded.lattice.padded_len()).map(|_| AtomicU8::new(0)).collect(),
             encoded,
             meta,
             params,
@@ -142,9 +151,12 @@ impl AdaptiveEngine {
                 .max_frontier_error(&self.refinement(), &view, self.params.iso);
         let selection_seconds = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let reads_before = self.decoder.coefficient_reads();
-        if self.decoder.cache_len() > self.cache_limit {
-            self.decoder.clear_cache();
+        let reads_before = self.coefficient_reads();
+        for d in &self.decoders {
+            let mut d = d.lock().expect("decoder lock");
+            if d.cache_len() > self.cache_limit {
+                d.clear_cache();
+            }
         }
         let (mesh, active) = self.extract();
         self.mesh = mesh;
@@ -153,7 +165,7 @@ impl AdaptiveEngine {
             active_leaves: active,
             triangles: self.mesh.triangle_count(),
             vertices: self.mesh.vertex_count(),
-            coefficient_reads: self.decoder.coefficient_reads() - reads_before,
+            coefficient_reads: self.coefficient_reads() - reads_before,
             max_projected_error,
             selection_seconds,
             extraction_seconds: t1.elapsed().as_secs_f64(),
@@ -161,41 +173,82 @@ impl AdaptiveEngine {
         (&self.mesh, stats)
     }
 
-    /// The leaf tetrahedra whose range can hold the isovalue (others are
-    /// provably empty), with the display level of every leaf vertex.
-    fn active_leaves(&self) -> (Vec<Tet>, HashMap<u64, u32>) {
-        let lattice = &self.encoded.lattice;
-        let finest = lattice.finest_level();
-        let r = self.refinement();
-        let mut lambda: HashMap<u64, u32> = HashMap::new();
-        let mut active = Vec::new();
-        self.selection.for_each_leaf(lattice, |t| {
-            let level = tet_level(lattice, t);
-            for &p in t {
-                let e = lambda.entry(key(p)).or_insert(0);
-                *e = (*e).max(level);
-            }
-            // A leaf below the finest level is split by the diamond of its
-            // longest edge, whose range covers every value the leaf's
-            // vertices can show.
-            if level == finest || r.range_holds(split_vertex(t), self.params.iso) {
-                active.push(*t);
-            }
-        });
-        (active, lambda)
+    /// Coefficients read by all decoders so far.
+    fn coefficient_reads(&self) -> u64 {
+        self.decoders.iter().map(|d| d.lock().expect("decoder lock").coefficient_reads()).sum()
     }
 
+    /// `λ(x)` for every vertex: the largest level among the split diamonds
+    /// whose children contain `x` (the centre and the vertices of its
+    /// tetrahedra). That equals the finest leaf level around `x`: every leaf
+    /// was created by splitting its newest vertex's diamond, and every child
+    /// of a split diamond that holds `x` has a leaf descendant holding `x`.
+    fn compute_display_levels(&self) {
+        let lattice = &self.encoded.lattice;
+        self.display_level.par_iter().for_each(|l| l.store(0, AtomicOrdering::Relaxed));
+        self.selection.split_keys().par_iter().for_each(|&k| {
+            let c = unkey(k);
+            let level = lattice.level_of(c);
+            let h = lattice.level_step(level).half_stride();
+            let lv = level as u8;
+            self.display_level[lattice.index(c)].fetch_max(lv, AtomicOrdering::Relaxed);
+            for d in vertex_offsets(odd_axes(c, h)) {
+                let p = [0, 1, 2].map(|i| c[i] as i64 + d[i] as i64 * h as i64);
+                if lattice.contains(p) {
+                    let i = lattice.index(p.map(|x| x as u32));
+                    self.display_level[i].fetch_max(lv, AtomicOrdering::Relaxed);
+                }
+            }
+        });
+    }
+
+    /// Marches the leaves whose range can hold the isovalue (the others are
+    /// provably empty), in parallel slabs of root cubes; returns the mesh and
+    /// the number of leaves marched.
     fn extract(&mut self) -> (Mesh, usize) {
-        let (active, lambda) = self.active_leaves();
+        self.compute_display_levels();
         let lattice = self.encoded.lattice;
+        let finest = lattice.finest_level();
         let inv_spacing = self.encoded.spacing.map(|s| (1.0 / s) as f32);
         let iso = self.params.iso;
-        let mut builder = SurfaceBuilder::new();
-        for t in &active {
-            let v = t.map(|p| self.decoder.value(p, lambda[&key(p)]));
-            builder.add_tet(&lattice, t, &v, iso, inv_spacing);
-        }
-        (builder.finish(&self.encoded), active.len())
+        let r = self.refinement();
+        let roots = self.selection.roots();
+        // Roots come 6 per cube, cubes x fastest: a z-layer of cubes is a
+        // contiguous run; group layers into slabs.
+        let per_layer = 6 * lattice.roots[0] * lattice.roots[1];
+        let layers = lattice.roots[2];
+        let slab = layers.div_ceil(4 * rayon::current_num_threads().max(1)).max(1);
+        let slabs: Vec<(usize, usize)> = (0..layers).step_by(slab).map(|z0| (z0, (z0 + slab).min(layers))).collect();
+        let side = 1u64 << lattice.octaves;
+        let parts: Vec<(SurfaceBuilder, usize)> = slabs
+            .par_iter()
+            .map(|&(z0, z1)| {
+                let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
+                let mut decoder = self.decoders[worker].lock().expect("decoder lock");
+                let mut builder = SurfaceBuilder::new();
+                let mut active = 0;
+                self.selection.for_each_leaf_below(&roots[z0 * per_layer..z1 * per_layer], |t| {
+                    // A leaf below the finest level is split by the diamond
+                    // of its longest edge, whose range covers every value the
+                    // leaf's vertices can show.
+                    if tet_level(&lattice, t) < finest && !r.range_holds(split_vertex(t), iso) {
+                        return;
+                    }
+                    active += 1;
+                    let v = t.map(|p| {
+                        let level = self.display_level[lattice.index(p)].load(AtomicOrdering::Relaxed);
+                        decoder.value(p, level as u32)
+                    });
+                    builder.add_tet(&lattice, t, &v, iso, inv_spacing);
+                });
+                (builder, active)
+            })
+            .collect();
+        let active = parts.iter().map(|p| p.1).sum();
+        let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
+        let bounds: Vec<(u64, u64)> = slabs.iter().map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side)).collect();
+        let merged = SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
+        (merged.finish(&self.encoded), active)
     }
 
     /// The display level `λ(x)` of every vertex of the current leaf mesh.
@@ -214,6 +267,6 @@ impl AdaptiveEngine {
 
     /// The value the mesh shows at a vertex (through the local decoder).
     pub fn vertex_value(&mut self, p: [u32; 3], level: u32) -> f32 {
-        self.decoder.value(p, level)
+        self.decoders[0].lock().expect("decoder lock").value(p, level)
     }
 }

@@ -74,7 +74,7 @@ fn sphere_radii(octaves: u32) -> [[f64; 3]; MAX_OCTAVES as usize] {
 /// cube — the 8 cell corners; face (odd axes a, b) — the 4 face corners and
 /// the 2 cell centres `±e_c`; edge (odd axis a) — `±e_a` (the split edge),
 /// the 4 face centres `±e_b`, `±e_c` and the 4 cell centres `±e_b ± e_c`.
-fn vertex_offsets(odd: u8) -> &'static [[i8; 3]] {
+pub fn vertex_offsets(odd: u8) -> &'static [[i8; 3]] {
     static TABLE: std::sync::OnceLock<Vec<Vec<[i8; 3]>>> = std::sync::OnceLock::new();
     &TABLE.get_or_init(|| {
         (0u8..8)
@@ -261,7 +261,7 @@ thread_local! {
 }
 
 /// The odd axes (bit set) of a vertex of half-stride `h`.
-fn odd_axes(v: Point, h: u32) -> u8 {
+pub fn odd_axes(v: Point, h: u32) -> u8 {
     (0..3).fold(0u8, |m, i| m | (((v[i] / h) & 1) as u8) << i)
 }
 

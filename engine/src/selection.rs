@@ -331,8 +331,18 @@ impl Selection {
     }
 
     /// Calls `f` with every leaf tetrahedron and its level.
-    pub fn for_each_leaf(&self, _lattice: &Lattice, mut f: impl FnMut(&Tet)) {
-        let mut stack: Vec<Tet> = self.roots.clone();
+    pub fn for_each_leaf(&self, _lattice: &Lattice, f: impl FnMut(&Tet)) {
+        self.for_each_leaf_below(&self.roots, f);
+    }
+
+    /// The root tetrahedra (6 per root cube, cubes in x-fastest order).
+    pub fn roots(&self) -> &[Tet] {
+        &self.roots
+    }
+
+    /// Calls `f` with every leaf below the given root tetrahedra.
+    pub fn for_each_leaf_below(&self, roots: &[Tet], mut f: impl FnMut(&Tet)) {
+        let mut stack: Vec<Tet> = roots.to_vec();
         while let Some(t) = stack.pop() {
             let split = try_split_vertex(&t).is_some_and(|s| self.split.contains(&key(s)));
             if split {
@@ -343,6 +353,11 @@ impl Selection {
                 f(&t);
             }
         }
+    }
+
+    /// The split diamonds' keys, for parallel passes.
+    pub fn split_keys(&self) -> &HashSet<u64> {
+        &self.split
     }
 
     /// The split set as a sorted list (for comparisons in tests).
