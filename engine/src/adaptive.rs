@@ -10,7 +10,7 @@
 //! three values, and edge crossings are shared by key.
 
 use crate::camera::Camera;
-use crate::diamond::{key, split_vertex, tet_level};
+use crate::diamond::{split_vertex, tet_level};
 use crate::diamond_meta::DiamondMeta;
 use crate::encoded::EncodedVolume;
 use crate::isosurface::SurfaceBuilder;
