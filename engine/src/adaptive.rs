@@ -10,15 +10,15 @@
 //! three values, and edge crossings are shared by key.
 
 use crate::camera::Camera;
+use crate::diamond::unkey;
 use crate::diamond::{split_vertex, tet_level};
 use crate::diamond_meta::DiamondMeta;
+use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::encoded::EncodedVolume;
 use crate::isosurface::SurfaceBuilder;
 use crate::local_decode::LocalDecoder;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
-use crate::diamond::unkey;
-use crate::diamond_meta::{odd_axes, vertex_offsets};
 use hashbrown::HashMap;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU8, Ordering as AtomicOrdering};
@@ -66,8 +66,12 @@ impl AdaptiveEngine {
         let cache_limit = (encoded.lattice.padded_len() / 4).max(1 << 20);
         let workers = rayon::current_num_threads().max(1);
         AdaptiveEngine {
-            decoders: (0..workers).map(|_| Mutex::new(LocalDecoder::new(encoded.clone()))).collect(),
-            display_level: (0..encoded.lattice.padded_len()).map(|_| AtomicU8::new(0)).collect(),
+            decoders: (0..workers)
+                .map(|_| Mutex::new(LocalDecoder::new(encoded.clone())))
+                .collect(),
+            display_level: (0..encoded.lattice.padded_len())
+                .map(|_| AtomicU8::new(0))
+                .collect(),
             encoded,
             meta,
             params,
@@ -175,7 +179,10 @@ impl AdaptiveEngine {
 
     /// Coefficients read by all decoders so far.
     fn coefficient_reads(&self) -> u64 {
-        self.decoders.iter().map(|d| d.lock().expect("decoder lock").coefficient_reads()).sum()
+        self.decoders
+            .iter()
+            .map(|d| d.lock().expect("decoder lock").coefficient_reads())
+            .sum()
     }
 
     /// `λ(x)` for every vertex: the largest level among the split diamonds
@@ -185,7 +192,9 @@ impl AdaptiveEngine {
     /// of a split diamond that holds `x` has a leaf descendant holding `x`.
     fn compute_display_levels(&self) {
         let lattice = &self.encoded.lattice;
-        self.display_level.par_iter().for_each(|l| l.store(0, AtomicOrdering::Relaxed));
+        self.display_level
+            .par_iter()
+            .for_each(|l| l.store(0, AtomicOrdering::Relaxed));
         self.selection.split_keys().par_iter().for_each(|&k| {
             let c = unkey(k);
             let level = lattice.level_of(c);
@@ -217,8 +226,13 @@ impl AdaptiveEngine {
         // contiguous run; group layers into slabs.
         let per_layer = 6 * lattice.roots[0] * lattice.roots[1];
         let layers = lattice.roots[2];
-        let slab = layers.div_ceil(4 * rayon::current_num_threads().max(1)).max(1);
-        let slabs: Vec<(usize, usize)> = (0..layers).step_by(slab).map(|z0| (z0, (z0 + slab).min(layers))).collect();
+        let slab = layers
+            .div_ceil(4 * rayon::current_num_threads().max(1))
+            .max(1);
+        let slabs: Vec<(usize, usize)> = (0..layers)
+            .step_by(slab)
+            .map(|z0| (z0, (z0 + slab).min(layers)))
+            .collect();
         let side = 1u64 << lattice.octaves;
         let parts: Vec<(SurfaceBuilder, usize)> = slabs
             .par_iter()
@@ -227,27 +241,36 @@ impl AdaptiveEngine {
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut builder = SurfaceBuilder::new();
                 let mut active = 0;
-                self.selection.for_each_leaf_below(&roots[z0 * per_layer..z1 * per_layer], |t| {
-                    // A leaf below the finest level is split by the diamond
-                    // of its longest edge, whose range covers every value the
-                    // leaf's vertices can show.
-                    if tet_level(&lattice, t) < finest && !r.range_holds(split_vertex(t), iso) {
-                        return;
-                    }
-                    active += 1;
-                    let v = t.map(|p| {
-                        let level = self.display_level[lattice.index(p)].load(AtomicOrdering::Relaxed);
-                        decoder.value(p, level as u32)
+                self.selection
+                    .for_each_leaf_below(&roots[z0 * per_layer..z1 * per_layer], |t| {
+                        // A leaf below the finest level is split by the diamond
+                        // of its longest edge, whose range covers every value the
+                        // leaf's vertices can show.
+                        if tet_level(&lattice, t) < finest && !r.range_holds(split_vertex(t), iso) {
+                            return;
+                        }
+                        active += 1;
+                        let v = t.map(|p| {
+                            let level =
+                                self.display_level[lattice.index(p)].load(AtomicOrdering::Relaxed);
+                            decoder.value(p, level as u32)
+                        });
+                        builder.add_tet(&lattice, t, &v, iso, inv_spacing);
                     });
-                    builder.add_tet(&lattice, t, &v, iso, inv_spacing);
-                });
                 (builder, active)
             })
             .collect();
         let active = parts.iter().map(|p| p.1).sum();
         let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
-        let bounds: Vec<(u64, u64)> = slabs.iter().map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side)).collect();
-        let merged = SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
+        let bounds: Vec<(u64, u64)> = slabs
+            .iter()
+            .map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side))
+            .collect();
+        let merged = SurfaceBuilder::concatenate_slabs(
+            parts.into_iter().map(|p| p.0).collect(),
+            &bounds,
+            plane,
+        );
         (merged.finish(&self.encoded), active)
     }
 
@@ -267,6 +290,9 @@ impl AdaptiveEngine {
 
     /// The value the mesh shows at a vertex (through the local decoder).
     pub fn vertex_value(&mut self, p: [u32; 3], level: u32) -> f32 {
-        self.decoders[0].lock().expect("decoder lock").value(p, level)
+        self.decoders[0]
+            .lock()
+            .expect("decoder lock")
+            .value(p, level)
     }
 }

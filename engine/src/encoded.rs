@@ -4,7 +4,7 @@
 //! and what every consumer (reconstruction, extraction, refinement) reads.
 
 use crate::error::Result;
-use crate::lattice::{pad, Lattice};
+use crate::lattice::{pad_with_range, Lattice};
 use crate::lifting;
 use crate::volume::{SampleType, Volume};
 
@@ -25,14 +25,14 @@ impl EncodedVolume {
     /// `None`).
     pub fn encode(volume: &Volume, octaves: Option<u32>) -> Result<Self> {
         let lattice = Lattice::with_octaves(volume.dims, octaves)?;
-        let mut coefficients = pad(&lattice, &volume.data);
+        let (mut coefficients, value_range) = pad_with_range(&lattice, &volume.data);
         lifting::encode(&lattice, &mut coefficients);
         Ok(EncodedVolume {
             lattice,
             spacing: volume.spacing,
             origin: volume.origin,
             sample_type: volume.sample_type,
-            value_range: volume.value_range(),
+            value_range,
             coefficients,
         })
     }

@@ -302,25 +302,44 @@ pub fn mirror_index(j: usize, n: usize) -> usize {
 /// The padded copy of `data` (dims `lattice.dims`), mirror-reflected to
 /// `lattice.padded`.
 pub fn pad(lattice: &Lattice, data: &[f32]) -> Vec<f32> {
+    pad_with_range(lattice, data).0
+}
+
+/// [`pad`] and the `(min, max)` of the samples, in one pass over the data
+/// (mirroring only repeats samples, so the padded range is the original's).
+pub fn pad_with_range(lattice: &Lattice, data: &[f32]) -> (Vec<f32>, (f32, f32)) {
     use rayon::prelude::*;
     let [nx, ny, _] = lattice.dims;
     let [px, py, pz] = lattice.padded;
-    let mx: Vec<usize> = (0..px).map(|j| mirror_index(j, nx)).collect();
+    let mx: Vec<usize> = (nx..px).map(|j| mirror_index(j, nx)).collect();
     let mut out = vec![0.0f32; px * py * pz];
-    out.par_chunks_mut(px * py)
+    let range = out
+        .par_chunks_mut(px * py)
         .enumerate()
-        .for_each(|(z, slab)| {
+        .map(|(z, slab)| {
             let sz = mirror_index(z, lattice.dims[2]);
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
             for y in 0..py {
                 let sy = mirror_index(y, ny);
                 let src = &data[nx * (sy + ny * sz)..][..nx];
                 let row = &mut slab[px * y..][..px];
-                for (dst, &ix) in row.iter_mut().zip(&mx) {
+                // The original samples, then the mirrored tail.
+                row[..nx].copy_from_slice(src);
+                for (dst, &ix) in row[nx..].iter_mut().zip(&mx) {
                     *dst = src[ix];
                 }
+                for &v in src {
+                    lo = if v < lo { v } else { lo };
+                    hi = if v > hi { v } else { hi };
+                }
             }
-        });
-    out
+            (lo, hi)
+        })
+        .reduce(
+            || (f32::INFINITY, f32::NEG_INFINITY),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
+    (out, range)
 }
 
 /// The original-size copy of the unpadded part of a padded array.

@@ -121,12 +121,18 @@ impl Volume {
     /// `(min, max)` of the samples.
     pub fn value_range(&self) -> (f32, f32) {
         use rayon::prelude::*;
+        // Chunks with plain min/max loops vectorise; per-item folds do not.
         self.data
-            .par_iter()
-            .fold(
-                || (f32::INFINITY, f32::NEG_INFINITY),
-                |(lo, hi), &v| (lo.min(v), hi.max(v)),
-            )
+            .par_chunks(1 << 16)
+            .map(|c| {
+                let mut lo = f32::INFINITY;
+                let mut hi = f32::NEG_INFINITY;
+                for &v in c {
+                    lo = if v < lo { v } else { lo };
+                    hi = if v > hi { v } else { hi };
+                }
+                (lo, hi)
+            })
             .reduce(
                 || (f32::INFINITY, f32::NEG_INFINITY),
                 |a, b| (a.0.min(b.0), a.1.max(b.1)),
