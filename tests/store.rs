@@ -1,12 +1,14 @@
-//! The progressive store `.tlod` (DESIGN §7): layout coverage, round trips,
-//! the progressive prefix, and refusal of damaged or foreign files.
+//! The progressive store `.tlod` (DESIGN §7): layout coverage, round trips
+//! of coefficients and diamond metadata, the progressive prefix, and refusal
+//! of damaged, foreign or outdated files.
 
 use std::path::{Path, PathBuf};
+use tetralod::diamond_meta::{DiamondMeta, NO_DIAMOND};
 use tetralod::lattice::Lattice;
 use tetralod::store::layout::{morton_key, LevelGrid};
 use tetralod::store::{
     chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, read_header, read_prefix,
-    read_store, write_store, StoreReader,
+    read_store, read_store_with_meta, StoreReader, StoreSummary,
 };
 use tetralod::{EncodedVolume, SampleType, Volume};
 
@@ -20,6 +22,11 @@ fn encoded(dims: [usize; 3], octaves: Option<u32>) -> EncodedVolume {
     v.spacing = [0.7, 1.0 / 3.0, 2.5e-3];
     v.origin = [-12.345678901234567, 0.1, 1e10];
     EncodedVolume::encode(&v, octaves).unwrap()
+}
+
+/// Writes `enc` with its computed metadata.
+fn write_store(path: &Path, enc: &EncodedVolume) -> tetralod::Result<StoreSummary> {
+    tetralod::store::write_store(path, enc, &DiamondMeta::compute(enc))
 }
 
 fn store_in(dir: &Path, enc: &EncodedVolume) -> PathBuf {
@@ -222,6 +229,74 @@ fn round_trip_is_bit_identical() {
     }
 }
 
+fn meta_bits(m: &DiamondMeta) -> [Vec<u32>; 3] {
+    [bits(&m.error), bits(&m.range_lo), bits(&m.range_hi)]
+}
+
+#[test]
+fn diamond_metadata_round_trip_is_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: &[([usize; 3], Option<u32>)] = &[
+        ([17, 9, 13], Some(3)),
+        ([2, 2, 2], Some(1)),
+        ([33, 17, 9], None),
+        ([40, 41, 42], Some(4)),
+    ];
+    for &(dims, k) in cases {
+        let enc = encoded(dims, k);
+        let meta = DiamondMeta::compute(&enc);
+        let path = dir.path().join("m.tlod");
+        tetralod::store::write_store(&path, &enc, &meta).unwrap();
+        let (back, back_meta) = read_store_with_meta(&path).unwrap();
+        assert_eq!(bits(&back.coefficients), bits(&enc.coefficients));
+        assert_eq!(meta_bits(&back_meta), meta_bits(&meta), "{dims:?}");
+        assert_eq!(back_meta, meta);
+        // The sphere radii are recomputed alike.
+        for o in 0..enc.lattice.octaves {
+            for c in 1..=3 {
+                assert_eq!(back_meta.radius_of(o, c), meta.radius_of(o, c));
+            }
+        }
+        // read_store gives the same coefficients.
+        assert_eq!(
+            bits(&read_store(&path).unwrap().coefficients),
+            bits(&enc.coefficients)
+        );
+    }
+}
+
+#[test]
+fn diamond_metadata_chunks_can_be_read_on_demand() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([70, 20, 35], Some(1));
+    let meta = DiamondMeta::compute(&enc);
+    let path = store_in(dir.path(), &enc);
+    let mut reader = StoreReader::open(&path).unwrap();
+    let lattice = enc.lattice;
+    let mut verts = Vec::new();
+    for level in 1..=lattice.finest_level() {
+        for (ci, chunk) in level_chunks(&lattice, level).iter().enumerate() {
+            let values = reader.read_meta_chunk(level, ci).unwrap();
+            chunk_vertices(&lattice, chunk, &mut verts);
+            assert_eq!(values.len(), verts.len());
+            for (v, p) in values.iter().zip(&verts) {
+                let i = lattice.index(*p);
+                let want = [meta.error[i], meta.range_lo[i], meta.range_hi[i]];
+                assert_eq!(v.map(f32::to_bits), want.map(f32::to_bits));
+            }
+        }
+    }
+    assert_refused(
+        reader.read_meta_chunk(0, 0),
+        &path,
+        &["level 0", "no diamond"],
+    );
+    assert!(reader
+        .read_meta_chunk(lattice.finest_level() + 1, 0)
+        .is_err());
+    assert!(reader.read_meta_chunk(1, 1 << 20).is_err());
+}
+
 #[test]
 fn header_fields_round_trip() {
     let dir = tempfile::tempdir().unwrap();
@@ -230,7 +305,7 @@ fn header_fields_round_trip() {
     let summary = write_store(&path, &enc).unwrap();
     let h = read_header(&path).unwrap();
     let l = enc.lattice;
-    assert_eq!(h.version, 1);
+    assert_eq!(h.version, 2);
     assert_eq!(h.dims, l.dims);
     assert_eq!(h.padded, l.padded);
     assert_eq!(h.octaves, l.octaves);
@@ -249,12 +324,24 @@ fn header_fields_round_trip() {
         want.iter().map(|&n| 4 * n as u64).collect::<Vec<_>>()
     );
     assert_eq!(summary.level_bytes, h.level_bytes());
+    // 3 f32 of diamond metadata per vertex of every level but 0.
+    let meta_want: Vec<u64> = want
+        .iter()
+        .enumerate()
+        .map(|(lv, &n)| if lv == 0 { 0 } else { 12 * n as u64 })
+        .collect();
+    assert_eq!(h.level_meta_bytes(), meta_want);
+    assert_eq!(summary.level_meta_bytes, meta_want);
+    assert!(h.meta_section(0).is_none());
     let size = std::fs::metadata(&path).unwrap().len();
     assert_eq!(h.file_size, size);
     assert_eq!(summary.bytes, size);
     assert_eq!(summary.header_bytes, h.header_bytes);
     assert_eq!(h.header_bytes % 8, 0, "payload starts aligned");
-    assert_eq!(size, h.header_bytes + 4 * l.padded_len() as u64);
+    assert_eq!(
+        size,
+        h.header_bytes + 4 * l.padded_len() as u64 + 12 * (l.padded_len() - want[0]) as u64
+    );
 
     // Non-finite header values survive too.
     let mut odd = enc.clone();
@@ -273,14 +360,46 @@ fn levels_are_stored_coarsest_first_and_contiguous() {
     let enc = encoded([40, 41, 42], Some(4));
     let path = store_in(dir.path(), &enc);
     let h = read_header(&path).unwrap();
+    // coarsest 0, details 1, diamonds 1, details 2, diamonds 2, …
+    let order: Vec<(String, Option<u32>)> = h
+        .sections
+        .iter()
+        .map(|s| (s.kind.clone(), s.level))
+        .collect();
+    let mut want = vec![("coarsest".to_string(), Some(0))];
+    for level in 1..=h.finest_level() {
+        want.push(("details".to_string(), Some(level)));
+        want.push(("diamonds".to_string(), Some(level)));
+    }
+    assert_eq!(order, want);
     let mut at = h.header_bytes;
     for level in 0..=h.finest_level() {
+        let chunks = level_chunks(&enc.lattice, level);
         let s = h.level_section(level);
         assert_eq!(s.kind, if level == 0 { "coarsest" } else { "details" });
         assert_eq!(s.level, Some(level));
+        assert_eq!(s.encoding, "f32le");
+        assert!(!s.optional);
         assert_eq!(s.offset, at, "level {level} follows the previous one");
         at += s.length;
-        assert_eq!(s.chunks.len(), level_chunks(&enc.lattice, level).len());
+        assert_eq!(s.chunks.len(), chunks.len());
+        let Some(m) = h.meta_section(level) else {
+            assert_eq!(level, 0);
+            continue;
+        };
+        assert_eq!(m.kind, "diamonds");
+        assert_eq!(m.level, Some(level));
+        assert_eq!(m.encoding, "f32le");
+        assert!(!m.optional, "the metadata is required");
+        assert_eq!(m.offset, at, "level {level}'s metadata follows its details");
+        at += m.length;
+        // Same chunking as the details, 3 f32 per vertex.
+        assert_eq!(m.chunks.len(), chunks.len());
+        for ((mc, dc), info) in m.chunks.iter().zip(&s.chunks).zip(&chunks) {
+            assert_eq!(mc.vertices, info.vertex_count);
+            assert_eq!(dc.vertices, info.vertex_count);
+            assert_eq!(mc.length, 3 * dc.length);
+        }
     }
     assert_eq!(at, h.file_size);
 }
@@ -352,9 +471,9 @@ fn prefix_reads_a_store_cut_after_its_levels() {
     let h = read_header(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let level = 5;
-    let s = h.level_section(level);
+    let m = h.meta_section(level).unwrap();
     let cut = dir.path().join("cut.tlod");
-    std::fs::write(&cut, &bytes[..(s.offset + s.length) as usize]).unwrap();
+    std::fs::write(&cut, &bytes[..(m.offset + m.length) as usize]).unwrap();
     let prefix = read_prefix(&cut, level).unwrap();
     assert_eq!(
         bits(&prefix.reconstruct(level).data),
@@ -366,7 +485,43 @@ fn prefix_reads_a_store_cut_after_its_levels() {
         &["truncated", "level 6 chunk 0"],
     );
     assert_refused(read_store(&cut), &cut, &["truncated"]);
+    assert_refused(read_store_with_meta(&cut), &cut, &["truncated"]);
     assert_refused(read_header(&cut), &cut, &["truncated"]);
+
+    // The prefix with metadata: levels ≤ 5 as computed, finer ones no
+    // diamonds (never split).
+    let meta = DiamondMeta::compute(&enc);
+    let (pe, pm) = StoreReader::open(&cut)
+        .unwrap()
+        .read_levels_with_meta(level)
+        .unwrap();
+    assert_eq!(bits(&pe.coefficients), bits(&prefix.coefficients));
+    let l = enc.lattice;
+    for z in 0..l.padded[2] as u32 {
+        for y in 0..l.padded[1] as u32 {
+            for x in 0..l.padded[0] as u32 {
+                let i = l.index([x, y, z]);
+                let got = [pm.error[i], pm.range_lo[i], pm.range_hi[i]].map(f32::to_bits);
+                let want = if l.level_of([x, y, z]) <= level {
+                    [meta.error[i], meta.range_lo[i], meta.range_hi[i]]
+                } else {
+                    NO_DIAMOND
+                };
+                assert_eq!(got, want.map(f32::to_bits), "{:?}", [x, y, z]);
+            }
+        }
+    }
+
+    // Cut between a level's details and its metadata: that level is not
+    // there yet.
+    let s = h.level_section(level);
+    std::fs::write(&cut, &bytes[..(s.offset + s.length) as usize]).unwrap();
+    read_prefix(&cut, level - 1).unwrap();
+    assert_refused(
+        read_prefix(&cut, level),
+        &cut,
+        &["truncated", "diamond metadata of level 5 chunk 0"],
+    );
 }
 
 // ---------------------------------------------------------------------------
@@ -397,6 +552,72 @@ fn a_flipped_payload_byte_is_a_checksum_error() {
         if level > 0 {
             read_prefix(&path, level - 1).unwrap();
         }
+    }
+}
+
+#[test]
+fn a_flipped_diamond_metadata_byte_is_a_checksum_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([40, 41, 42], Some(4));
+    let path = store_in(dir.path(), &enc);
+    let h = read_header(&path).unwrap();
+    let original = std::fs::read(&path).unwrap();
+    for level in [1, 7, h.finest_level()] {
+        let s = h.meta_section(level).unwrap();
+        let ci = s.chunks.len() / 2;
+        let c = s.chunks[ci];
+        let mut bytes = original.clone();
+        bytes[(c.offset + c.length / 3) as usize] ^= 0x10;
+        std::fs::write(&path, &bytes).unwrap();
+        let needles = [
+            "corrupted",
+            "checksum",
+            &format!("diamond metadata of level {level} chunk {ci}"),
+        ];
+        // Refused whether the metadata is decoded or only verified.
+        assert_refused(read_store(&path), &path, &needles);
+        assert_refused(read_store_with_meta(&path), &path, &needles);
+        assert_refused(read_prefix(&path, level), &path, &needles);
+        let mut reader = StoreReader::open(&path).unwrap();
+        assert_refused(reader.read_meta_chunk(level, ci), &path, &needles);
+        // The coefficients of that chunk are intact, and coarser prefixes do
+        // not touch the damaged chunk.
+        reader.read_chunk(level, ci).unwrap();
+        read_prefix(&path, level - 1).unwrap();
+    }
+}
+
+#[test]
+fn a_store_truncated_inside_diamond_metadata_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([40, 41, 42], Some(4));
+    let path = store_in(dir.path(), &enc);
+    let h = read_header(&path).unwrap();
+    let original = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.tlod");
+    for level in [1, 8, h.finest_level()] {
+        let s = h.meta_section(level).unwrap();
+        let ci = s.chunks.len() / 2;
+        let c = s.chunks[ci];
+        let len = (c.offset + c.length / 2) as usize;
+        std::fs::write(&cut, &original[..len]).unwrap();
+        assert_refused(read_store(&cut), &cut, &["truncated"]);
+        assert_refused(read_store_with_meta(&cut), &cut, &["truncated"]);
+        assert_refused(read_header(&cut), &cut, &["truncated"]);
+        assert_refused(
+            read_prefix(&cut, level),
+            &cut,
+            &[
+                "truncated",
+                &format!("diamond metadata of level {level} chunk {ci}"),
+            ],
+        );
+        let mut reader = StoreReader::open(&cut).unwrap();
+        assert_refused(reader.read_meta_chunk(level, ci), &cut, &["truncated"]);
+        if ci > 0 {
+            reader.read_meta_chunk(level, 0).unwrap();
+        }
+        read_prefix(&cut, level - 1).unwrap();
     }
 }
 
@@ -485,14 +706,99 @@ fn other_format_versions_are_refused() {
     let enc = encoded([17, 9, 13], Some(3));
     let path = store_in(dir.path(), &enc);
     let original = std::fs::read(&path).unwrap();
-    for version in [99u32, 2, 0] {
+    for (version, why) in [
+        (99u32, "newer tetralod"),
+        (3, "newer tetralod"),
+        (0, "damaged"),
+    ] {
         let mut bytes = original.clone();
         bytes[8..12].copy_from_slice(&version.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
-        let msg = assert_refused(read_store(&path), &path, &["version", "supports 1"]);
-        assert!(msg.contains(&format!("version {version}")), "{msg}");
+        let msg = assert_refused(
+            read_store(&path),
+            &path,
+            &["not supported", "reads version 2", why],
+        );
+        assert!(msg.contains(&format!("format version {version} ")), "{msg}");
         assert_refused(read_header(&path), &path, &["version"]);
     }
+}
+
+/// A genuine version-1 store holding what `v2` (a version-2 store) holds
+/// but the diamond metadata: its sections, levels without `meta_bytes`,
+/// payload without the `"diamonds"` sections, version 1 in the prefix and
+/// the header.
+fn v1_from_v2(v2: &[u8]) -> Vec<u8> {
+    let old_base = header_len(v2);
+    let json: serde_json::Value = serde_json::from_slice(&v2[16..old_base - 4]).unwrap();
+    let kept: Vec<serde_json::Value> = json["sections"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["kind"] != "diamonds")
+        .cloned()
+        .collect();
+    let mut base = old_base;
+    loop {
+        let mut v = json.clone();
+        v["version"] = 1.into();
+        for l in v["levels"].as_array_mut().unwrap() {
+            l.as_object_mut().unwrap().remove("meta_bytes").unwrap();
+        }
+        let mut payload = Vec::new();
+        let mut sections = Vec::new();
+        for s in &kept {
+            let mut s = s.clone();
+            let from = s["offset"].as_u64().unwrap();
+            let to = (base + payload.len()) as u64;
+            s["offset"] = to.into();
+            for c in s["chunks"].as_array_mut().unwrap() {
+                let off = c["offset"].as_u64().unwrap();
+                c["offset"] = (off - from + to).into();
+            }
+            let len = s["length"].as_u64().unwrap() as usize;
+            payload.extend_from_slice(&v2[from as usize..from as usize + len]);
+            sections.push(s);
+        }
+        v["sections"] = sections.into();
+        v["file_size"] = ((base + payload.len()) as u64).into();
+        let mut text = serde_json::to_vec(&v).unwrap();
+        if 20 + text.len() <= base {
+            text.resize(base - 20, b' ');
+            let mut out = v2[..8].to_vec();
+            out.extend_from_slice(&1u32.to_le_bytes());
+            out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+            out.extend_from_slice(&text);
+            out.extend_from_slice(&crc32fast_hash(&text).to_le_bytes());
+            out.extend_from_slice(&payload);
+            return out;
+        }
+        base = (20 + text.len()).next_multiple_of(8);
+    }
+}
+
+#[test]
+fn a_version_1_store_is_refused_with_advice_to_re_encode() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    let v2 = std::fs::read(store_in(dir.path(), &enc)).unwrap();
+    let v1 = v1_from_v2(&v2);
+    // It is the coefficients-only layout of version 1.
+    let l = enc.lattice;
+    assert_eq!(v1.len(), header_len(&v1) + 4 * l.padded_len());
+    let path = dir.path().join("old.tlod");
+    std::fs::write(&path, &v1).unwrap();
+    let needles = [
+        "format version 1 is no longer supported",
+        "reads version 2",
+        "older tetralod",
+        "re-encode the volume with `tetralod encode`",
+    ];
+    assert_refused(read_store(&path), &path, &needles);
+    assert_refused(read_store_with_meta(&path), &path, &needles);
+    assert_refused(read_header(&path), &path, &needles);
+    assert_refused(read_prefix(&path, 0), &path, &needles);
+    assert_refused(StoreReader::open(&path).map(|_| ()), &path, &needles);
 }
 
 #[test]
@@ -526,11 +832,25 @@ fn unknown_sections_are_skipped_when_optional_and_refused_when_required() {
     assert_refused(read_store(&path), &path, &["diamond-errors"]);
 
     // A known section in an encoding this version does not know.
-    write_store(&path, &enc).unwrap();
-    rewrite_header(&path, &[], |v, _| {
-        v["sections"][2]["encoding"] = "zstd-f32".into();
-    });
-    assert_refused(read_store(&path), &path, &["encoding", "zstd-f32"]);
+    let index_of = |v: &serde_json::Value, kind: &str, level: u32| {
+        v["sections"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .position(|s| s["kind"] == kind && s["level"] == level)
+            .unwrap()
+    };
+    for (kind, what) in [
+        ("details", "level 2 uses"),
+        ("diamonds", "diamond metadata of level 2 uses"),
+    ] {
+        write_store(&path, &enc).unwrap();
+        rewrite_header(&path, &[], |v, _| {
+            let i = index_of(v, kind, 2);
+            v["sections"][i]["encoding"] = "zstd-f32".into();
+        });
+        assert_refused(read_store(&path), &path, &["encoding", "zstd-f32", what]);
+    }
 
     // A header that no longer matches the layout.
     write_store(&path, &enc).unwrap();
@@ -538,11 +858,31 @@ fn unknown_sections_are_skipped_when_optional_and_refused_when_required() {
         v["dims"] = serde_json::json!([17, 9, 20]);
     });
     assert_refused(read_store(&path), &path, &["corrupted header"]);
+    for (kind, what) in [
+        ("details", "level 4 is missing"),
+        ("diamonds", "the diamond metadata of level 4 is missing"),
+    ] {
+        write_store(&path, &enc).unwrap();
+        rewrite_header(&path, &[], |v, _| {
+            let i = index_of(v, kind, 4);
+            v["sections"].as_array_mut().unwrap().remove(i);
+        });
+        assert_refused(read_store(&path), &path, &[what]);
+    }
+    // Metadata stored twice, or for level 0.
     write_store(&path, &enc).unwrap();
     rewrite_header(&path, &[], |v, _| {
-        v["sections"].as_array_mut().unwrap().remove(4);
+        let i = index_of(v, "diamonds", 3);
+        let copy = v["sections"][i].clone();
+        v["sections"].as_array_mut().unwrap().push(copy);
     });
-    assert_refused(read_store(&path), &path, &["level 4 is missing"]);
+    assert_refused(read_store(&path), &path, &["corrupted header", "twice"]);
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        let i = index_of(v, "diamonds", 1);
+        v["sections"][i]["level"] = 0.into();
+    });
+    assert_refused(read_store(&path), &path, &["corrupted header", "diamonds"]);
 }
 
 // ---------------------------------------------------------------------------
@@ -594,10 +934,23 @@ fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
     let nowhere = dir.path().join("no-such-dir").join("v.tlod");
     assert_refused(write_store(&nowhere, &second), &nowhere, &[]);
 
-    // An inconsistent volume is refused before anything is written.
+    // An inconsistent volume or metadata is refused before anything is
+    // written.
+    let meta = DiamondMeta::compute(&second);
     let mut broken = second.clone();
     broken.coefficients.pop();
-    assert_refused(write_store(&path, &broken), &path, &["coefficients"]);
+    assert_refused(
+        tetralod::store::write_store(&path, &broken, &meta),
+        &path,
+        &["coefficients"],
+    );
+    let mut short = meta.clone();
+    short.range_hi.pop();
+    assert_refused(
+        tetralod::store::write_store(&path, &second, &short),
+        &path,
+        &["diamond metadata"],
+    );
     assert_eq!(std::fs::read(&path).unwrap(), before);
     assert_eq!(
         bits(&read_store(&path).unwrap().coefficients),
@@ -616,7 +969,10 @@ fn store_speed() {
     println!("encode {:?}", t.elapsed());
     let path = dir.path().join("mni.tlod");
     let t = std::time::Instant::now();
-    let s = write_store(&path, &enc).unwrap();
+    let meta = DiamondMeta::compute(&enc);
+    println!("metadata {:?}", t.elapsed());
+    let t = std::time::Instant::now();
+    let s = tetralod::store::write_store(&path, &enc, &meta).unwrap();
     println!(
         "write {:?} ({} bytes, header {})",
         t.elapsed(),
@@ -633,6 +989,10 @@ fn store_speed() {
     let back = read_store(&path).unwrap();
     println!("read {:?}", t.elapsed());
     assert_eq!(bits(&back.coefficients), bits(&enc.coefficients));
+    let t = std::time::Instant::now();
+    let (_, meta) = read_store_with_meta(&path).unwrap();
+    println!("read with metadata {:?}", t.elapsed());
+    assert_eq!(meta.error.len(), enc.lattice.padded_len());
     let t = std::time::Instant::now();
     read_prefix(&path, 6).unwrap();
     println!("read prefix 6 {:?}", t.elapsed());

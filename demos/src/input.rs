@@ -2,6 +2,8 @@
 //! the command line, a built-in synthetic field, or a `.tlod` store.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
+use tetralod::diamond_meta::DiamondMeta;
 use tetralod::io::RawSpec;
 use tetralod::synthetic::{self, Synthetic};
 use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
@@ -100,20 +102,41 @@ impl InputArgs {
         }
     }
 
+    /// The store the input names, if it is one (`None` for a synthetic
+    /// field or a volume file).
+    fn store_path(&self) -> Result<Option<&Path>> {
+        if self.synthetic.is_some() {
+            return Ok(None);
+        }
+        let path = self
+            .input
+            .as_ref()
+            .ok_or_else(|| Error::invalid("give an input file or --synthetic NAME[:SIZE]"))?;
+        Ok((self.raw_spec()?.is_none() && is_store(path)).then_some(path.as_path()))
+    }
+
+    /// Fails when `--octaves` contradicts the store's.
+    fn check_store_octaves(&self, e: &EncodedVolume) -> Result<()> {
+        match self.octaves {
+            Some(k) if k != e.lattice.octaves => Err(Error::invalid(format!(
+                "--octaves {k}: the store was encoded with {} octaves",
+                e.lattice.octaves
+            ))),
+            _ => Ok(()),
+        }
+    }
+
     /// Reads the input as it is: a volume, or a store.
     pub fn open(&self) -> Result<Source> {
         if let Some(name) = &self.synthetic {
             let (kind, size) = Synthetic::parse(name)?;
             return Ok(Source::Volume(synthetic::generate(kind, size)));
         }
-        let path = self
-            .input
-            .as_ref()
-            .ok_or_else(|| Error::invalid("give an input file or --synthetic NAME[:SIZE]"))?;
-        let raw = self.raw_spec()?;
-        if raw.is_none() && is_store(path) {
+        if let Some(path) = self.store_path()? {
             return Ok(Source::Store(Box::new(tetralod::store::read_store(path)?)));
         }
+        let path = self.input.as_ref().expect("store_path checked the input");
+        let raw = self.raw_spec()?;
         let mut volume = tetralod::io::open_volume(path, raw.as_ref())?;
         if raw.is_none() {
             if let Some(s) = &self.spacing {
@@ -128,13 +151,7 @@ impl InputArgs {
     pub fn open_encoded(&self, quiet: bool) -> Result<EncodedVolume> {
         match self.open()? {
             Source::Store(e) => {
-                if self.octaves.is_some_and(|k| k != e.lattice.octaves) {
-                    return Err(Error::invalid(format!(
-                        "--octaves {}: the store was encoded with {} octaves",
-                        self.octaves.unwrap(),
-                        e.lattice.octaves
-                    )));
-                }
+                self.check_store_octaves(&e)?;
                 Ok(*e)
             }
             Source::Volume(v) => {
@@ -142,6 +159,29 @@ impl InputArgs {
                 Ok(e)
             }
         }
+    }
+
+    /// The input as an encoded volume with its diamond metadata, for
+    /// adaptive refinement: a store as read (its stored metadata), a volume
+    /// encoded in memory with its metadata computed (printing how long that
+    /// took unless `quiet`).
+    #[allow(dead_code)] // for `extract --adaptive`
+    pub fn open_adaptive(&self, quiet: bool) -> Result<(EncodedVolume, DiamondMeta)> {
+        if let Some(path) = self.store_path()? {
+            let (e, meta) = tetralod::store::read_store_with_meta(path)?;
+            self.check_store_octaves(&e)?;
+            return Ok((e, meta));
+        }
+        let e = self.open_encoded(quiet)?;
+        let t = Instant::now();
+        let meta = DiamondMeta::compute(&e);
+        if !quiet {
+            eprintln!(
+                "diamond metadata: computed in {:.3} s",
+                t.elapsed().as_secs_f64()
+            );
+        }
+        Ok((e, meta))
     }
 
     /// The input as an original volume (a store is decoded at full
@@ -157,5 +197,38 @@ impl InputArgs {
                 Ok((v, e))
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(input: Option<PathBuf>, synthetic: Option<&str>) -> InputArgs {
+        InputArgs {
+            input,
+            synthetic: synthetic.map(str::to_string),
+            dims: None,
+            sample_type: None,
+            endian: "little".into(),
+            spacing: None,
+            octaves: None,
+        }
+    }
+
+    #[test]
+    fn open_adaptive_reads_stored_metadata_or_computes_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let (e, meta) = args(None, Some("torus:17")).open_adaptive(true).unwrap();
+        assert_eq!(meta, DiamondMeta::compute(&e));
+        let path = dir.path().join("t.tlod");
+        tetralod::store::write_store(&path, &e, &meta).unwrap();
+        let store = args(Some(path.clone()), None);
+        let (back, back_meta) = store.open_adaptive(true).unwrap();
+        assert_eq!(back.coefficients, e.coefficients);
+        assert_eq!(back_meta, meta);
+        let mut wrong = store.clone();
+        wrong.octaves = Some(e.lattice.octaves + 1);
+        assert!(wrong.open_adaptive(true).is_err());
     }
 }

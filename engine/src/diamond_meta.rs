@@ -38,8 +38,15 @@ use crate::lattice::{Lattice, MAX_OCTAVES};
 use crate::lifting;
 use rayon::prelude::*;
 
+/// The entry `[error, range_lo, range_hi]` of a padded index that is not a
+/// diamond centre (a level-0 vertex): no error and an empty range, so it
+/// never asks for a split. [`DiamondMeta::compute`] writes it for level-0
+/// vertices and the store (which holds no metadata for level 0) fills it in
+/// when reading, so computed and stored metadata compare equal.
+pub const NO_DIAMOND: [f32; 3] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
+
 /// The refinement bounds of every diamond, indexed by the padded linear
-/// index of its centre (entries of level-0 vertices are unused).
+/// index of its centre (entries of level-0 vertices are [`NO_DIAMOND`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DiamondMeta {
     /// Nested object-space error, world units.
@@ -219,6 +226,17 @@ impl DiamondMeta {
                 range_hi[i] = hi;
             }
         }
+        // Level-0 vertices are no diamonds: a canonical entry.
+        let k = 1usize << lattice.octaves;
+        let [px, py, pz] = lattice.padded;
+        for z in (0..pz).step_by(k) {
+            for y in (0..py).step_by(k) {
+                for x in (0..px).step_by(k) {
+                    let i = x + px * (y + py * z);
+                    [error[i], range_lo[i], range_hi[i]] = NO_DIAMOND;
+                }
+            }
+        }
         DiamondMeta {
             error,
             range_lo,
@@ -229,8 +247,18 @@ impl DiamondMeta {
 
     /// Rebuilds the bounds from stored per-vertex arrays (the sphere radii
     /// are arithmetic and recomputed).
-    pub fn from_parts(lattice: &Lattice, spacing: [f64; 3], error: Vec<f32>, range_lo: Vec<f32>, range_hi: Vec<f32>) -> Self {
-        assert!(error.len() == lattice.padded_len() && range_lo.len() == error.len() && range_hi.len() == error.len());
+    pub fn from_parts(
+        lattice: &Lattice,
+        spacing: [f64; 3],
+        error: Vec<f32>,
+        range_lo: Vec<f32>,
+        range_hi: Vec<f32>,
+    ) -> Self {
+        assert!(
+            error.len() == lattice.padded_len()
+                && range_lo.len() == error.len()
+                && range_hi.len() == error.len()
+        );
         DiamondMeta {
             error,
             range_lo,

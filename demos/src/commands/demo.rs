@@ -3,6 +3,7 @@
 use crate::report::Report;
 use std::path::PathBuf;
 use std::time::Instant;
+use tetralod::diamond_meta::DiamondMeta;
 use tetralod::reconstruct::table1;
 use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{Error, Result};
@@ -31,8 +32,9 @@ pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
     let encoded = super::encode::encode_with_progress(&volume, None, args.json)?;
     let encode_seconds = t0.elapsed().as_secs_f64();
+    let meta = DiamondMeta::compute(&encoded);
     let store = args.output.join(format!("{kind}.tlod"));
-    let summary = tetralod::store::write_store(&store, &encoded)?;
+    let summary = tetralod::store::write_store(&store, &encoded, &meta)?;
     report.say(format!(
         "encoded in {encode_seconds:.3} s, K = {}; store {} ({} bytes)",
         encoded.lattice.octaves,

@@ -5,6 +5,7 @@ use crate::report::Report;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
+use tetralod::diamond_meta::DiamondMeta;
 use tetralod::lattice::{pad, Lattice};
 use tetralod::{lifting, EncodedVolume, Result, Volume};
 
@@ -72,16 +73,22 @@ pub fn run(args: Args) -> Result<()> {
     let encoded = encode_with_progress(&volume, args.input.octaves, args.json)?;
     let encode_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let summary = tetralod::store::write_store(&args.output, &encoded)?;
-    let write_seconds = t2.elapsed().as_secs_f64();
+    let meta = DiamondMeta::compute(&encoded);
+    let meta_seconds = t2.elapsed().as_secs_f64();
+    let t3 = Instant::now();
+    let summary = tetralod::store::write_store(&args.output, &encoded, &meta)?;
+    let write_seconds = t3.elapsed().as_secs_f64();
     let voxels = volume.len() as f64;
+    let meta_bytes: u64 = summary.level_meta_bytes.iter().sum();
     report.say(format!(
-        "wrote {} ({} bytes, K = {}), encode {:.3} s ({:.1} Mvoxel/s), write {:.3} s",
+        "wrote {} ({} bytes, {} of them diamond metadata, K = {}), encode {:.3} s ({:.1} Mvoxel/s), metadata {:.3} s, write {:.3} s",
         args.output.display(),
         summary.bytes,
+        meta_bytes,
         encoded.lattice.octaves,
         encode_seconds,
         voxels / encode_seconds / 1e6,
+        meta_seconds,
         write_seconds
     ));
     report.json(&serde_json::json!({
@@ -90,7 +97,13 @@ pub fn run(args: Args) -> Result<()> {
         "dims": encoded.lattice.dims,
         "padded_dims": encoded.lattice.padded,
         "bytes": summary.bytes,
-        "seconds": {"read": read_seconds, "encode": encode_seconds, "write": write_seconds},
+        "meta_bytes": meta_bytes,
+        "seconds": {
+            "read": read_seconds,
+            "encode": encode_seconds,
+            "meta": meta_seconds,
+            "write": write_seconds,
+        },
     }));
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 use crate::input::{is_store, InputArgs};
 use crate::report::Report;
+use tetralod::store::format::{COEFFICIENT_BYTES, DIAMOND_BYTES};
 use tetralod::Result;
 
 #[derive(clap::Args)]
@@ -24,9 +25,12 @@ struct Info {
     origin: [f64; 3],
     sample_type: &'static str,
     value_range: [f32; 2],
-    /// Per level 0 … 3K: vertices and payload bytes.
+    /// Per level 0 … 3K: vertices, coefficient bytes and diamond metadata
+    /// bytes.
     levels: Vec<LevelRow>,
+    /// Coefficients and metadata together.
     payload_bytes: u64,
+    meta_bytes: u64,
     file_bytes: Option<u64>,
 }
 
@@ -35,6 +39,7 @@ struct LevelRow {
     level: u32,
     vertices: usize,
     bytes: u64,
+    meta_bytes: u64,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -64,9 +69,11 @@ pub fn run(args: Args) -> Result<()> {
                         level: l.level,
                         vertices: l.vertices,
                         bytes: l.bytes,
+                        meta_bytes: l.meta_bytes,
                     })
                     .collect(),
-                payload_bytes: h.levels.iter().map(|l| l.bytes).sum(),
+                payload_bytes: h.levels.iter().map(|l| l.bytes + l.meta_bytes).sum(),
+                meta_bytes: h.levels.iter().map(|l| l.meta_bytes).sum(),
                 file_bytes: Some(h.file_size),
             }
         }
@@ -77,7 +84,12 @@ pub fn run(args: Args) -> Result<()> {
                 .map(|level| LevelRow {
                     level,
                     vertices: l.vertex_count(level),
-                    bytes: 4 * l.vertex_count(level) as u64,
+                    bytes: COEFFICIENT_BYTES * l.vertex_count(level) as u64,
+                    meta_bytes: if level == 0 {
+                        0
+                    } else {
+                        DIAMOND_BYTES * l.vertex_count(level) as u64
+                    },
                 })
                 .collect();
             Info {
@@ -90,7 +102,8 @@ pub fn run(args: Args) -> Result<()> {
                 origin: e.origin,
                 sample_type: e.sample_type.name(),
                 value_range: [e.value_range.0, e.value_range.1],
-                payload_bytes: levels.iter().map(|r| r.bytes).sum(),
+                payload_bytes: levels.iter().map(|r| r.bytes + r.meta_bytes).sum(),
+                meta_bytes: levels.iter().map(|r| r.meta_bytes).sum(),
                 levels,
                 file_bytes: None,
             }
@@ -115,11 +128,17 @@ pub fn run(args: Args) -> Result<()> {
         "value range:  {} … {}",
         info.value_range[0], info.value_range[1]
     ));
-    report.say("level   vertices        bytes");
+    report.say("level   vertices        bytes   meta bytes");
     for r in &info.levels {
-        report.say(format!("{:>5} {:>10} {:>12}", r.level, r.vertices, r.bytes));
+        report.say(format!(
+            "{:>5} {:>10} {:>12} {:>12}",
+            r.level, r.vertices, r.bytes, r.meta_bytes
+        ));
     }
-    report.say(format!("payload:      {} bytes", info.payload_bytes));
+    report.say(format!(
+        "payload:      {} bytes ({} of them diamond metadata)",
+        info.payload_bytes, info.meta_bytes
+    ));
     if let Some(b) = info.file_bytes {
         report.say(format!("file:         {b} bytes"));
     }

@@ -1,9 +1,9 @@
-//! The `.tlod` file format, version 1 (DESIGN §7). All integers little endian.
+//! The `.tlod` file format, version 2 (DESIGN §7). All integers little endian.
 //!
 //! ```text
 //! offset  size  content
 //! 0       8     magic b"TLOD\r\n\x1a\n"
-//! 8       4     u32 format version (1)
+//! 8       4     u32 format version (2)
 //! 12      4     u32 L: length of the header JSON in bytes
 //! 16      L     header, UTF-8 JSON (padded with spaces so the payload starts
 //!               at a multiple of 8)
@@ -14,18 +14,31 @@
 //! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
 //! `origin`, `sample_type`, `value_range`), the `coefficient_encoding`
 //! (`"f32le"`), the `layout` (`"level-brick-morton"`, see
-//! [`crate::store::layout`]), per-level `levels` (`vertices`, `bytes`,
-//! `chunks`, `brick_cells`), the total `file_size` and the `sections` table.
-//! Every section has a `kind`, an optional `level`, an `optional` flag, an
+//! [`crate::store::layout`]), per-level `levels` (`vertices`, `bytes` of the
+//! coefficients, `meta_bytes` of the diamond metadata, `chunks`,
+//! `brick_cells`), the total `file_size` and the `sections` table. Every
+//! section has a `kind`, an optional `level`, an `optional` flag, an
 //! `encoding`, its absolute `offset` and `length` in the file, the `crc32` of
 //! its bytes and a chunk table (absolute `offset`, `length`, `crc32` and
 //! `vertices` per chunk; the chunks tile the section in order).
 //!
-//! Version 1 writes one `"coarsest"` section (level 0) and one `"details"`
-//! section per level `1 ..= 3K`, in level order, so the file is progressive:
-//! any prefix that holds levels `0 ..= ℓ` reconstructs level `ℓ`. A chunk
-//! holds the coefficients of its vertices (f32 little endian) in the
-//! layout's order.
+//! Version 2 writes, in this order, one `"coarsest"` section (level 0), then
+//! for each level `ℓ = 1 ..= 3K` its `"details"` section followed by its
+//! `"diamonds"` section. The file is progressive: any prefix that holds both
+//! sections of levels `1 ..= ℓ` (and level 0) reconstructs level `ℓ` and
+//! refines adaptively down to level `ℓ`.
+//!
+//! - A `"coarsest"` or `"details"` chunk holds the coefficients of its
+//!   vertices (f32 little endian, 4 bytes a vertex) in the layout's order.
+//! - A `"diamonds"` chunk holds the refinement metadata
+//!   ([`crate::diamond_meta::DiamondMeta`]) of the same vertices in the same
+//!   order, 12 bytes a vertex: nested error, range lo, range hi (f32 little
+//!   endian). Its chunk table has the same chunks as the level's details.
+//!   Level 0 has none (its vertices are no diamonds: readers fill in
+//!   [`NO_DIAMOND`]); the sphere radii are arithmetic and not stored.
+//!
+//! Version 1 (coefficients only) is no longer read: such a store must be
+//! re-encoded.
 //!
 //! Extension rules: readers ignore header fields they do not know; a section
 //! of an unknown kind marked `"optional": true` is skipped, an unknown
@@ -38,6 +51,7 @@
 
 use super::layout::{level_chunks, LevelGrid};
 use crate::atomic_write::write_atomically;
+use crate::diamond_meta::{DiamondMeta, NO_DIAMOND};
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
 use crate::lattice::Lattice;
@@ -52,17 +66,26 @@ use std::sync::atomic::{AtomicU32, Ordering};
 /// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
 pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
 /// The version this tetralod writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// The oldest version this tetralod reads.
-pub const MIN_SUPPORTED_VERSION: u32 = 1;
-/// The only coefficient encoding of version 1.
+pub const MIN_SUPPORTED_VERSION: u32 = 2;
+/// The only coefficient encoding of version 2.
 pub const COEFFICIENT_ENCODING: &str = "f32le";
-/// The vertex order of version 1 (see [`crate::store::layout`]).
+/// The only diamond metadata encoding of version 2: per vertex nested
+/// error, range lo, range hi, each f32 little endian.
+pub const DIAMONDS_ENCODING: &str = "f32le";
+/// The vertex order of version 2 (see [`crate::store::layout`]).
 pub const LAYOUT: &str = "level-brick-morton";
 /// Section kind of the level-0 coarsest approximations.
 pub const KIND_COARSEST: &str = "coarsest";
 /// Section kind of the details of one level `ℓ ≥ 1`.
 pub const KIND_DETAILS: &str = "details";
+/// Section kind of the diamond metadata of one level `ℓ ≥ 1`.
+pub const KIND_DIAMONDS: &str = "diamonds";
+/// Bytes of one vertex in a coefficient section.
+pub const COEFFICIENT_BYTES: u64 = 4;
+/// Bytes of one vertex in a `"diamonds"` section.
+pub const DIAMOND_BYTES: u64 = 12;
 
 const FORMAT_NAME: &str = "tetralod progressive store";
 const PREFIX_LEN: u64 = 16;
@@ -75,8 +98,10 @@ pub struct StoreSummary {
     pub bytes: u64,
     /// Magic, version, length, header JSON and its checksum.
     pub header_bytes: u64,
-    /// Payload bytes of each level `0 ..= 3K`.
+    /// Coefficient bytes of each level `0 ..= 3K`.
     pub level_bytes: Vec<u64>,
+    /// Diamond metadata bytes of each level `0 ..= 3K` (0 for level 0).
+    pub level_meta_bytes: Vec<u64>,
 }
 
 /// One level as the header describes it.
@@ -84,7 +109,13 @@ pub struct StoreSummary {
 pub struct LevelInfo {
     pub level: u32,
     pub vertices: usize,
+    /// Bytes of the level's coefficients (its `"coarsest"` or `"details"`
+    /// section).
     pub bytes: u64,
+    /// Bytes of the level's diamond metadata (its `"diamonds"` section; 0
+    /// for level 0).
+    pub meta_bytes: u64,
+    /// Chunks of each of the level's sections.
     pub chunks: usize,
 }
 
@@ -116,11 +147,11 @@ impl Section {
     /// Whether this tetralod reads the section (otherwise it is an optional
     /// extension it skips).
     pub fn is_known(&self) -> bool {
-        self.kind == KIND_COARSEST || self.kind == KIND_DETAILS
+        self.kind == KIND_COARSEST || self.kind == KIND_DETAILS || self.kind == KIND_DIAMONDS
     }
 }
 
-/// The header of a store: everything but the coefficients.
+/// The header of a store: everything but the coefficients and metadata.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StoreHeader {
     pub version: u32,
@@ -139,8 +170,11 @@ pub struct StoreHeader {
     pub header_bytes: u64,
     /// Total size of the file the header describes.
     pub file_size: u64,
-    /// For each level, its index in `sections`.
+    /// For each level, the index in `sections` of its coefficients.
     level_sections: Vec<usize>,
+    /// For each level `ℓ ≥ 1`, the index in `sections` of its diamond
+    /// metadata (`None` for level 0).
+    meta_sections: Vec<Option<usize>>,
 }
 
 impl StoreHeader {
@@ -158,14 +192,61 @@ impl StoreHeader {
         self.levels.iter().map(|l| l.vertices).collect()
     }
 
-    /// Payload bytes of each level `0 ..= 3K`.
+    /// Coefficient bytes of each level `0 ..= 3K`.
     pub fn level_bytes(&self) -> Vec<u64> {
         self.levels.iter().map(|l| l.bytes).collect()
+    }
+
+    /// Diamond metadata bytes of each level `0 ..= 3K` (0 for level 0).
+    pub fn level_meta_bytes(&self) -> Vec<u64> {
+        self.levels.iter().map(|l| l.meta_bytes).collect()
     }
 
     /// The section holding `level`'s coefficients.
     pub fn level_section(&self, level: u32) -> &Section {
         &self.sections[self.level_sections[level as usize]]
+    }
+
+    /// The section holding `level`'s diamond metadata (`None` for level 0).
+    pub fn meta_section(&self, level: u32) -> Option<&Section> {
+        self.meta_sections[level as usize].map(|i| &self.sections[i])
+    }
+
+    /// The sections of levels `0 ..= max_level` a reader needs, in store
+    /// order: coefficients, then (for `ℓ ≥ 1`) diamond metadata, per level.
+    fn parts(&self, max_level: u32) -> Vec<(u32, Part, &Section)> {
+        let mut out = Vec::new();
+        for level in 0..=max_level.min(self.finest_level()) {
+            out.push((level, Part::Coefficients, self.level_section(level)));
+            if let Some(s) = self.meta_section(level) {
+                out.push((level, Part::Diamonds, s));
+            }
+        }
+        out
+    }
+}
+
+/// What a known section holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Part {
+    Coefficients,
+    Diamonds,
+}
+
+impl Part {
+    /// How errors name chunk `chunk` of `level` of this part.
+    fn chunk_name(self, level: u32, chunk: usize) -> String {
+        match self {
+            Part::Coefficients => format!("level {level} chunk {chunk}"),
+            Part::Diamonds => format!("the diamond metadata of level {level} chunk {chunk}"),
+        }
+    }
+
+    fn vertex_bytes(self) -> u64 {
+        match self {
+            Part::Coefficients => COEFFICIENT_BYTES,
+            Part::Diamonds => DIAMOND_BYTES,
+        }
     }
 }
 
@@ -244,6 +325,7 @@ struct LevelJson {
     level: u32,
     vertices: u64,
     bytes: u64,
+    meta_bytes: u64,
     chunks: u64,
     brick_cells: u32,
 }
@@ -282,9 +364,53 @@ struct ChunkBytes {
     vertices: usize,
 }
 
-/// Writes `encoded` to `path` as a progressive store, atomically (a
-/// temporary file beside `path`, renamed over it once complete).
-pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary> {
+/// One section's chunks, ready to be written.
+struct SectionBytes {
+    level: u32,
+    part: Part,
+    chunks: Vec<ChunkBytes>,
+}
+
+impl SectionBytes {
+    fn len(&self) -> u64 {
+        self.chunks.iter().map(|c| c.bytes.len() as u64).sum()
+    }
+}
+
+/// The chunks of `level`, each vertex written by `put` (the padded index),
+/// `vertex_bytes` per vertex.
+fn encode_chunks(
+    lattice: &Lattice,
+    level: u32,
+    vertex_bytes: u64,
+    put: impl Fn(&mut Vec<u8>, usize) + Sync,
+) -> Vec<ChunkBytes> {
+    let grid = LevelGrid::new(lattice, level);
+    level_chunks(lattice, level)
+        .par_iter()
+        .map(|c| {
+            let mut buf = Vec::with_capacity(c.vertex_count * vertex_bytes as usize);
+            grid.for_each_index(lattice, c.brick, |i| put(&mut buf, i));
+            debug_assert_eq!(buf.len(), c.vertex_count * vertex_bytes as usize);
+            let crc = crc32fast::hash(&buf);
+            ChunkBytes {
+                bytes: buf,
+                crc,
+                vertices: c.vertex_count,
+            }
+        })
+        .collect()
+}
+
+/// Writes `encoded` and its diamond metadata `meta` (computed from it, see
+/// [`DiamondMeta::compute`]) to `path` as a progressive store, atomically (a
+/// temporary file beside `path`, renamed over it once complete). The
+/// entries of `meta` at level-0 vertices are not stored.
+pub fn write_store(
+    path: &Path,
+    encoded: &EncodedVolume,
+    meta: &DiamondMeta,
+) -> Result<StoreSummary> {
     let lattice = encoded.lattice;
     match Lattice::new(lattice.dims, lattice.octaves) {
         Ok(l) if l == lattice => {}
@@ -296,54 +422,67 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
             )))
         }
     }
-    if encoded.coefficients.len() != lattice.padded_len() {
+    let n = lattice.padded_len();
+    if encoded.coefficients.len() != n {
         return Err(Error::invalid(format!(
             "{}: cannot store {} coefficients for a padded grid of {} points",
             path.display(),
             encoded.coefficients.len(),
-            lattice.padded_len()
+            n
+        )));
+    }
+    let meta_lens = [meta.error.len(), meta.range_lo.len(), meta.range_hi.len()];
+    if meta_lens.iter().any(|&m| m != n) {
+        return Err(Error::invalid(format!(
+            "{}: cannot store diamond metadata of {meta_lens:?} entries for a padded grid of {n} points",
+            path.display(),
         )));
     }
 
-    // Every chunk's bytes and checksum, level by level, in store order.
+    // Every section's chunks, in store order: level 0, then per level its
+    // details and its diamond metadata.
     let finest = lattice.finest_level();
-    let levels: Vec<(LevelGrid, Vec<ChunkBytes>)> = (0..=finest)
-        .map(|level| {
-            let grid = LevelGrid::new(&lattice, level);
-            let chunks = level_chunks(&lattice, level);
-            let data = chunks
-                .par_iter()
-                .map(|c| {
-                    let mut buf = Vec::with_capacity(c.vertex_count * 4);
-                    grid.for_each_index(&lattice, c.brick, |i| {
-                        buf.extend_from_slice(&encoded.coefficients[i].to_le_bytes())
-                    });
-                    debug_assert_eq!(buf.len(), c.vertex_count * 4);
-                    let crc = crc32fast::hash(&buf);
-                    ChunkBytes {
-                        bytes: buf,
-                        crc,
-                        vertices: c.vertex_count,
-                    }
-                })
-                .collect();
-            (grid, data)
-        })
-        .collect();
+    let mut sections: Vec<SectionBytes> = Vec::with_capacity(2 * finest as usize + 1);
+    for level in 0..=finest {
+        let coefficients = encode_chunks(&lattice, level, COEFFICIENT_BYTES, |buf, i| {
+            buf.extend_from_slice(&encoded.coefficients[i].to_le_bytes())
+        });
+        sections.push(SectionBytes {
+            level,
+            part: Part::Coefficients,
+            chunks: coefficients,
+        });
+        if level > 0 {
+            let diamonds = encode_chunks(&lattice, level, DIAMOND_BYTES, |buf, i| {
+                buf.extend_from_slice(&meta.error[i].to_le_bytes());
+                buf.extend_from_slice(&meta.range_lo[i].to_le_bytes());
+                buf.extend_from_slice(&meta.range_hi[i].to_le_bytes());
+            });
+            sections.push(SectionBytes {
+                level,
+                part: Part::Diamonds,
+                chunks: diamonds,
+            });
+        }
+    }
+    let mut level_bytes = vec![0u64; finest as usize + 1];
+    let mut level_meta_bytes = vec![0u64; finest as usize + 1];
+    for s in &sections {
+        match s.part {
+            Part::Coefficients => level_bytes[s.level as usize] = s.len(),
+            Part::Diamonds => level_meta_bytes[s.level as usize] = s.len(),
+        }
+    }
 
-    let payload: u64 = levels
-        .iter()
-        .flat_map(|(_, d)| d.iter().map(|c| c.bytes.len() as u64))
-        .sum();
+    let payload: u64 = sections.iter().map(SectionBytes::len).sum();
     let header_for = |base: u64| -> HeaderJson {
         let mut offset = base;
-        let mut sections = Vec::with_capacity(levels.len());
-        let mut level_json = Vec::with_capacity(levels.len());
-        for (grid, data) in &levels {
+        let mut section_json = Vec::with_capacity(sections.len());
+        for s in &sections {
             let start = offset;
-            let mut chunks = Vec::with_capacity(data.len());
+            let mut chunks = Vec::with_capacity(s.chunks.len());
             let mut section_crc = crc32fast::Hasher::new();
-            for c in data {
+            for c in &s.chunks {
                 let length = c.bytes.len() as u64;
                 chunks.push(ChunkJson {
                     offset,
@@ -354,30 +493,32 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
                 section_crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc, length));
                 offset += length;
             }
-            let level = grid.level;
-            level_json.push(LevelJson {
-                level,
-                vertices: lattice.vertex_count(level) as u64,
-                bytes: offset - start,
-                chunks: data.len() as u64,
-                brick_cells: grid.brick_cells,
-            });
-            sections.push(SectionJson {
-                kind: if level == 0 {
-                    KIND_COARSEST
-                } else {
-                    KIND_DETAILS
-                }
-                .to_string(),
-                level: Some(level),
+            let (kind, encoding) = match (s.part, s.level) {
+                (Part::Coefficients, 0) => (KIND_COARSEST, COEFFICIENT_ENCODING),
+                (Part::Coefficients, _) => (KIND_DETAILS, COEFFICIENT_ENCODING),
+                (Part::Diamonds, _) => (KIND_DIAMONDS, DIAMONDS_ENCODING),
+            };
+            section_json.push(SectionJson {
+                kind: kind.to_string(),
+                level: Some(s.level),
                 optional: false,
-                encoding: COEFFICIENT_ENCODING.to_string(),
+                encoding: encoding.to_string(),
                 offset: start,
                 length: offset - start,
                 crc32: section_crc.finalize(),
                 chunks,
             });
         }
+        let level_json = (0..=finest)
+            .map(|level| LevelJson {
+                level,
+                vertices: lattice.vertex_count(level) as u64,
+                bytes: level_bytes[level as usize],
+                meta_bytes: level_meta_bytes[level as usize],
+                chunks: LevelGrid::new(&lattice, level).chunk_count() as u64,
+                brick_cells: LevelGrid::new(&lattice, level).brick_cells,
+            })
+            .collect();
         let (lo, hi) = encoded.value_range;
         HeaderJson {
             format: FORMAT_NAME.to_string(),
@@ -393,7 +534,7 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
             layout: LAYOUT.to_string(),
             levels: level_json,
             file_size: base + payload,
-            sections,
+            sections: section_json,
         }
     };
     // The header holds absolute offsets, which depend on its own length:
@@ -421,8 +562,8 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
         w.write_all(&json_len.to_le_bytes())?;
         w.write_all(&json)?;
         w.write_all(&header_crc.to_le_bytes())?;
-        for (_, data) in &levels {
-            for c in data {
+        for s in &sections {
+            for c in &s.chunks {
                 w.write_all(&c.bytes)?;
             }
         }
@@ -432,10 +573,8 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
     Ok(StoreSummary {
         bytes: base + payload,
         header_bytes: base,
-        level_bytes: levels
-            .iter()
-            .map(|(_, d)| d.iter().map(|c| c.bytes.len() as u64).sum())
-            .collect(),
+        level_bytes,
+        level_meta_bytes,
     })
 }
 
@@ -443,15 +582,16 @@ pub fn write_store(path: &Path, encoded: &EncodedVolume) -> Result<StoreSummary>
 // Reading
 
 /// Reads the header of the store at `path` (for `tetralod info`) and checks
-/// that the file is complete. The coefficients are not read.
+/// that the file is complete. The coefficients and metadata are not read.
 pub fn read_header(path: &Path) -> Result<StoreHeader> {
     let reader = StoreReader::open(path)?;
     reader.check_complete()?;
     Ok(reader.header)
 }
 
-/// Reads the whole store at `path`, verifying every checksum, into the
-/// encoded volume it was written from (bit-identical coefficients).
+/// Reads the whole store at `path`, verifying every checksum (the diamond
+/// metadata's too), into the encoded volume it was written from
+/// (bit-identical coefficients). The metadata is checked, not decoded.
 pub fn read_store(path: &Path) -> Result<EncodedVolume> {
     let mut reader = StoreReader::open(path)?;
     reader.check_complete()?;
@@ -459,11 +599,22 @@ pub fn read_store(path: &Path) -> Result<EncodedVolume> {
     reader.read_levels(finest)
 }
 
+/// Reads the whole store at `path`, verifying every checksum, into the
+/// encoded volume and the diamond metadata it was written from (both
+/// bit-identical; level-0 entries of the metadata are [`NO_DIAMOND`]).
+pub fn read_store_with_meta(path: &Path) -> Result<(EncodedVolume, DiamondMeta)> {
+    let mut reader = StoreReader::open(path)?;
+    reader.check_complete()?;
+    let finest = reader.header.finest_level();
+    reader.read_levels_with_meta(finest)
+}
+
 /// Reads only levels `0 ..= max_level` of the store at `path` (all of it when
 /// `max_level ≥ 3K`); the coefficients of finer levels are 0, so
 /// `reconstruct(max_level)` of the result equals that of the full store.
-/// Only the bytes of those levels are read, so a store whose download stopped
-/// after them can be read this way.
+/// Only the bytes of those levels (coefficients and diamond metadata, both
+/// checksum verified) are read, so a store whose download stopped after
+/// them can be read this way.
 pub fn read_prefix(path: &Path, max_level: u32) -> Result<EncodedVolume> {
     let mut reader = StoreReader::open(path)?;
     let level = max_level.min(reader.header.finest_level());
@@ -534,11 +685,12 @@ impl StoreReader {
         Ok(())
     }
 
-    fn truncated_chunk(&self, level: u32, chunk: usize, c: &ChunkEntry) -> Error {
+    fn truncated_chunk(&self, part: Part, level: u32, chunk: usize, c: &ChunkEntry) -> Error {
         Error::format(
             &self.path,
             format!(
-                "truncated: level {level} chunk {chunk} (bytes {}..{}) extends past the end of the file ({} bytes)",
+                "truncated: {} (bytes {}..{}) extends past the end of the file ({} bytes)",
+                part.chunk_name(level, chunk),
                 c.offset,
                 c.offset + c.length,
                 self.file_len
@@ -546,16 +698,18 @@ impl StoreReader {
         )
     }
 
-    fn checksum_error(&self, level: u32, chunk: usize) -> Error {
+    fn checksum_error(&self, part: Part, level: u32, chunk: usize) -> Error {
         Error::format(
             &self.path,
-            format!("corrupted: checksum mismatch in level {level} chunk {chunk}"),
+            format!(
+                "corrupted: checksum mismatch in {}",
+                part.chunk_name(level, chunk)
+            ),
         )
     }
 
-    /// The coefficients of chunk `chunk` of `level`, in store order (see
-    /// [`crate::store::layout::chunk_vertices`]), checksum verified.
-    pub fn read_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<f32>> {
+    /// The bytes of chunk `chunk` of `level`'s `part`, checksum verified.
+    fn read_chunk_bytes(&mut self, part: Part, level: u32, chunk: usize) -> Result<Vec<u8>> {
         if level > self.header.finest_level() {
             return Err(Error::invalid(format!(
                 "{}: level {level} beyond the finest level {}",
@@ -563,7 +717,15 @@ impl StoreReader {
                 self.header.finest_level()
             )));
         }
-        let section = self.header.level_section(level);
+        let section = match part {
+            Part::Coefficients => self.header.level_section(level),
+            Part::Diamonds => self.header.meta_section(level).ok_or_else(|| {
+                Error::invalid(format!(
+                    "{}: level {level} has no diamond metadata (its vertices are no diamonds)",
+                    self.path.display()
+                ))
+            })?,
+        };
         let Some(&c) = section.chunks.get(chunk) else {
             return Err(Error::invalid(format!(
                 "{}: level {level} has {} chunks, not {}",
@@ -573,51 +735,93 @@ impl StoreReader {
             )));
         };
         if c.offset + c.length > self.file_len {
-            return Err(self.truncated_chunk(level, chunk, &c));
+            return Err(self.truncated_chunk(part, level, chunk, &c));
         }
         let bytes = read_span(&mut self.file, &self.path, c.offset, c.length)?;
         if crc32fast::hash(&bytes) != c.crc32 {
-            return Err(self.checksum_error(level, chunk));
+            return Err(self.checksum_error(part, level, chunk));
         }
+        Ok(bytes)
+    }
+
+    /// The coefficients of chunk `chunk` of `level`, in store order (see
+    /// [`crate::store::layout::chunk_vertices`]), checksum verified.
+    pub fn read_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<f32>> {
+        let bytes = self.read_chunk_bytes(Part::Coefficients, level, chunk)?;
+        Ok(bytes.chunks_exact(4).map(f32_le).collect())
+    }
+
+    /// The diamond metadata `[error, range lo, range hi]` of chunk `chunk`
+    /// of `level ≥ 1`, in store order (the vertices of the same chunk of
+    /// [`StoreReader::read_chunk`]), checksum verified.
+    pub fn read_meta_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<[f32; 3]>> {
+        let bytes = self.read_chunk_bytes(Part::Diamonds, level, chunk)?;
         Ok(bytes
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .chunks_exact(DIAMOND_BYTES as usize)
+            .map(|b| [f32_le(&b[0..4]), f32_le(&b[4..8]), f32_le(&b[8..12])])
             .collect())
     }
 
-    /// Reads levels `0 ..= max_level` (verifying their checksums) into an
-    /// encoded volume whose finer coefficients are 0.
+    /// Reads levels `0 ..= max_level` (verifying the checksums of their
+    /// coefficients and diamond metadata) into an encoded volume whose finer
+    /// coefficients are 0.
     pub fn read_levels(&mut self, max_level: u32) -> Result<EncodedVolume> {
+        Ok(self.load(max_level, false)?.0)
+    }
+
+    /// Reads levels `0 ..= max_level` with their diamond metadata (all
+    /// checksums verified): the coefficients of finer levels are 0 and the
+    /// metadata entries of finer levels (and of level 0) are
+    /// [`NO_DIAMOND`], so an adaptive selection never refines past
+    /// `max_level`.
+    pub fn read_levels_with_meta(
+        &mut self,
+        max_level: u32,
+    ) -> Result<(EncodedVolume, DiamondMeta)> {
+        let (encoded, meta) = self.load(max_level, true)?;
+        Ok((encoded, meta.expect("metadata was asked for")))
+    }
+
+    fn load(
+        &mut self,
+        max_level: u32,
+        decode_meta: bool,
+    ) -> Result<(EncodedVolume, Option<DiamondMeta>)> {
         let header = &self.header;
         let lattice = header.lattice();
-        let max_level = max_level.min(header.finest_level());
+        let parts = header.parts(max_level);
 
         // Every chunk must lie inside the file.
-        for level in 0..=max_level {
-            let section = header.level_section(level);
+        for &(level, part, section) in &parts {
             for (ci, c) in section.chunks.iter().enumerate() {
                 if c.offset + c.length > self.file_len {
-                    return Err(self.truncated_chunk(level, ci, c));
+                    return Err(self.truncated_chunk(part, level, ci, c));
                 }
             }
         }
         // One read of the span holding the wanted sections (contiguous in
         // stores this tetralod writes).
-        let sections: Vec<&Section> = (0..=max_level).map(|l| header.level_section(l)).collect();
-        let start = sections.iter().map(|s| s.offset).min().unwrap_or(0);
-        let end = sections
+        let start = parts.iter().map(|p| p.2.offset).min().unwrap_or(0);
+        let end = parts
             .iter()
-            .map(|s| s.offset + s.length)
+            .map(|p| p.2.offset + p.2.length)
             .max()
             .unwrap_or(0);
-        let sections: Vec<Section> = sections.into_iter().cloned().collect();
+        let parts: Vec<(u32, Part, Section)> = parts
+            .into_iter()
+            .map(|(l, p, s)| (l, p, s.clone()))
+            .collect();
         let buf = read_span(&mut self.file, &self.path, start, end - start)?;
 
-        let out: Vec<AtomicU32> = vec![0u32; lattice.padded_len()]
-            .into_iter()
-            .map(AtomicU32::new)
-            .collect();
-        for (level, section) in (0..=max_level).zip(&sections) {
+        let atomics = |v: u32| -> Vec<AtomicU32> {
+            (0..lattice.padded_len())
+                .map(|_| AtomicU32::new(v))
+                .collect()
+        };
+        let coefficients = atomics(0);
+        let meta = decode_meta.then(|| NO_DIAMOND.map(|v| atomics(v.to_bits())));
+        for (level, part, section) in &parts {
+            let (level, part) = (*level, *part);
             let grid = LevelGrid::new(&lattice, level);
             let chunks = level_chunks(&lattice, level);
             let results: Vec<Result<()>> = chunks
@@ -628,35 +832,64 @@ impl StoreReader {
                     let from = (entry.offset - start) as usize;
                     let bytes = &buf[from..from + entry.length as usize];
                     if crc32fast::hash(bytes) != entry.crc32 {
-                        return Err(self.checksum_error(level, ci));
+                        return Err(self.checksum_error(part, level, ci));
                     }
-                    let mut values = bytes.chunks_exact(4);
-                    grid.for_each_index(&lattice, info.brick, |i| {
-                        let b = values.next().expect("chunk length was validated");
-                        out[i].store(
-                            u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-                            Ordering::Relaxed,
-                        );
-                    });
+                    let u32_at = |b: &[u8], k: usize| {
+                        u32::from_le_bytes([b[k], b[k + 1], b[k + 2], b[k + 3]])
+                    };
+                    match (part, &meta) {
+                        (Part::Coefficients, _) => {
+                            let mut values = bytes.chunks_exact(4);
+                            grid.for_each_index(&lattice, info.brick, |i| {
+                                let b = values.next().expect("chunk length was validated");
+                                coefficients[i].store(u32_at(b, 0), Ordering::Relaxed);
+                            });
+                        }
+                        (Part::Diamonds, Some(meta)) => {
+                            let mut values = bytes.chunks_exact(DIAMOND_BYTES as usize);
+                            grid.for_each_index(&lattice, info.brick, |i| {
+                                let b = values.next().expect("chunk length was validated");
+                                for (k, field) in meta.iter().enumerate() {
+                                    field[i].store(u32_at(b, 4 * k), Ordering::Relaxed);
+                                }
+                            });
+                        }
+                        // Verified, not decoded.
+                        (Part::Diamonds, None) => {}
+                    }
                     Ok(())
                 })
                 .collect();
             results.into_iter().collect::<Result<Vec<()>>>()?;
         }
-        let coefficients: Vec<f32> = out
-            .into_iter()
-            .map(|a| f32::from_bits(a.into_inner()))
-            .collect();
-
-        Ok(EncodedVolume {
+        let floats = |v: Vec<AtomicU32>| -> Vec<f32> {
+            v.into_iter()
+                .map(|a| f32::from_bits(a.into_inner()))
+                .collect()
+        };
+        let encoded = EncodedVolume {
             lattice,
             spacing: header.spacing,
             origin: header.origin,
             sample_type: header.sample_type,
             value_range: header.value_range,
-            coefficients,
-        })
+            coefficients: floats(coefficients),
+        };
+        let meta = meta.map(|[error, lo, hi]| {
+            DiamondMeta::from_parts(
+                &lattice,
+                header.spacing,
+                floats(error),
+                floats(lo),
+                floats(hi),
+            )
+        });
+        Ok((encoded, meta))
     }
+}
+
+fn f32_le(b: &[u8]) -> f32 {
+    f32::from_le_bytes([b[0], b[1], b[2], b[3]])
 }
 
 /// Reads `length` bytes at `offset`.
@@ -704,19 +937,7 @@ fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Resu
     }
     let version = u32::from_le_bytes(prefix[8..12].try_into().unwrap());
     if !(MIN_SUPPORTED_VERSION..=FORMAT_VERSION).contains(&version) {
-        let supports = if MIN_SUPPORTED_VERSION == FORMAT_VERSION {
-            format!("{FORMAT_VERSION}")
-        } else {
-            format!("{MIN_SUPPORTED_VERSION} to {FORMAT_VERSION}")
-        };
-        let advice = if version > FORMAT_VERSION {
-            "re-encode the volume with this tetralod or use a newer one"
-        } else {
-            "re-encode the volume"
-        };
-        return Err(fmt(format!(
-            "format version {version} is not supported by this tetralod (supports {supports}); {advice}"
-        )));
+        return Err(fmt(unsupported_version(version)));
     }
     let json_len = u32::from_le_bytes(prefix[12..16].try_into().unwrap()) as u64;
     let header_bytes = PREFIX_LEN + json_len + 4;
@@ -735,6 +956,31 @@ fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Resu
     let h: HeaderJson =
         serde_json::from_slice(&json).map_err(|e| fmt(format!("corrupted header: {e}")))?;
     validate(path, h, version, header_bytes)
+}
+
+/// Why a store of format `version` is refused.
+fn unsupported_version(version: u32) -> String {
+    let reads = if MIN_SUPPORTED_VERSION == FORMAT_VERSION {
+        format!("this tetralod reads version {FORMAT_VERSION}")
+    } else {
+        format!("this tetralod reads versions {MIN_SUPPORTED_VERSION} to {FORMAT_VERSION}")
+    };
+    if version > FORMAT_VERSION {
+        format!(
+            "format version {version} is not supported ({reads}): the store was written by a \
+             newer tetralod; use a newer tetralod, or re-encode the volume with `tetralod encode`"
+        )
+    } else if version >= 1 {
+        format!(
+            "format version {version} is no longer supported ({reads}): the store was written \
+             by an older tetralod; re-encode the volume with `tetralod encode`"
+        )
+    } else {
+        format!(
+            "format version {version} is not supported ({reads}): the file is damaged or was \
+             not written by tetralod"
+        )
+    }
 }
 
 /// Checks a parsed header against the layout this tetralod computes and
@@ -785,10 +1031,12 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
     let mut levels = Vec::with_capacity(h.levels.len());
     for (i, l) in h.levels.iter().enumerate() {
         let grid = LevelGrid::new(&lattice, i as u32);
-        let vertices = lattice.vertex_count(i as u32);
+        let vertices = lattice.vertex_count(i as u32) as u64;
+        let meta_bytes = if i == 0 { 0 } else { DIAMOND_BYTES * vertices };
         if l.level != i as u32
-            || l.vertices != vertices as u64
-            || l.bytes != 4 * vertices as u64
+            || l.vertices != vertices
+            || l.bytes != COEFFICIENT_BYTES * vertices
+            || l.meta_bytes != meta_bytes
             || l.chunks != grid.chunk_count() as u64
             || l.brick_cells != grid.brick_cells
         {
@@ -796,13 +1044,15 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         }
         levels.push(LevelInfo {
             level: i as u32,
-            vertices,
+            vertices: vertices as usize,
             bytes: l.bytes,
+            meta_bytes: l.meta_bytes,
             chunks: grid.chunk_count(),
         });
     }
 
     let mut level_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
+    let mut meta_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
     let mut sections = Vec::with_capacity(h.sections.len());
     for (si, s) in h.sections.into_iter().enumerate() {
         let end = s
@@ -854,6 +1104,12 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
                 ),
             ));
         }
+        let part = if section.kind == KIND_DIAMONDS {
+            Part::Diamonds
+        } else {
+            Part::Coefficients
+        };
+        // Level 0 is the coarsest section and has no diamonds.
         let level = section
             .level
             .filter(|&l| l <= finest && ((l == 0) == (section.kind == KIND_COARSEST)))
@@ -863,27 +1119,38 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
                     section.kind, section.level
                 ))
             })?;
-        if section.encoding != COEFFICIENT_ENCODING {
+        let (what, encoding, slot, want_length) = match part {
+            Part::Coefficients => (
+                format!("level {level}"),
+                COEFFICIENT_ENCODING,
+                &mut level_sections[level as usize],
+                levels[level as usize].bytes,
+            ),
+            Part::Diamonds => (
+                format!("the diamond metadata of level {level}"),
+                DIAMONDS_ENCODING,
+                &mut meta_sections[level as usize],
+                levels[level as usize].meta_bytes,
+            ),
+        };
+        if section.encoding != encoding {
             return Err(Error::format(
                 path,
                 format!(
-                    "level {level} uses encoding {:?}, which this tetralod does not support (supports {COEFFICIENT_ENCODING:?})",
+                    "{what} uses encoding {:?}, which this tetralod does not support (supports {encoding:?})",
                     section.encoding
                 ),
             ));
         }
-        let slot = &mut level_sections[level as usize];
         if slot.is_some() {
-            return Err(bad(format!("level {level} is stored twice")));
+            return Err(bad(format!("{what} is stored twice")));
         }
         *slot = Some(sections.len());
         // The chunk table must follow the layout exactly.
         let grid = LevelGrid::new(&lattice, level);
-        if section.chunks.len() != grid.chunk_count()
-            || section.length != levels[level as usize].bytes
-        {
+        if section.chunks.len() != grid.chunk_count() || section.length != want_length {
             return Err(bad(format!(
-                "level {level}'s chunk table does not match the layout"
+                "the chunk table of {what} does not match the layout"
             )));
         }
         for (ci, (c, info)) in section
@@ -892,9 +1159,12 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
             .zip(level_chunks(&lattice, level))
             .enumerate()
         {
-            if c.vertices != info.vertex_count || c.length != 4 * info.vertex_count as u64 {
+            if c.vertices != info.vertex_count
+                || c.length != part.vertex_bytes() * info.vertex_count as u64
+            {
                 return Err(bad(format!(
-                    "level {level} chunk {ci} does not match the layout"
+                    "{} does not match the layout",
+                    part.chunk_name(level, ci)
                 )));
             }
         }
@@ -905,6 +1175,9 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         .enumerate()
         .map(|(l, s)| s.ok_or_else(|| bad(format!("level {l} is missing"))))
         .collect::<Result<Vec<usize>>>()?;
+    if let Some(l) = (1..=finest as usize).find(|&l| meta_sections[l].is_none()) {
+        return Err(bad(format!("the diamond metadata of level {l} is missing")));
+    }
 
     let f32_of = |v: F64| v.0 as f32;
     Ok(StoreHeader {
@@ -922,5 +1195,6 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         header_bytes,
         file_size: h.file_size,
         level_sections,
+        meta_sections,
     })
 }

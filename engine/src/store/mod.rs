@@ -1,6 +1,7 @@
 //! The progressive store `.tlod` (DESIGN §7): an encoded volume on disk,
-//! coarsest level first, each level's coefficients together and inside a
-//! level in chunks of nearby vertices, every chunk checksummed.
+//! coarsest level first, each level's coefficients together followed by its
+//! per-diamond refinement metadata, and inside a level in chunks of nearby
+//! vertices, every chunk checksummed.
 //!
 //! - [`layout`]: the order of vertices (levels, Morton-ordered bricks,
 //!   sub-lattices) and the arithmetic that locates a vertex's chunk.
@@ -11,7 +12,7 @@ pub mod format;
 pub mod layout;
 
 pub use format::{
-    read_header, read_prefix, read_store, write_store, ChunkEntry, LevelInfo, Section, StoreHeader,
-    StoreReader, StoreSummary, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
+    read_header, read_prefix, read_store, read_store_with_meta, write_store, ChunkEntry, LevelInfo,
+    Section, StoreHeader, StoreReader, StoreSummary, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
 };
 pub use layout::{chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, ChunkInfo};
