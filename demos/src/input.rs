@@ -165,7 +165,6 @@ impl InputArgs {
     /// adaptive refinement: a store as read (its stored metadata), a volume
     /// encoded in memory with its metadata computed (printing how long that
     /// took unless `quiet`).
-    #[allow(dead_code)] // for `extract --adaptive`
     pub fn open_adaptive(&self, quiet: bool) -> Result<(EncodedVolume, DiamondMeta)> {
         if let Some(path) = self.store_path()? {
             let (e, meta) = tetralod::store::read_store_with_meta(path)?;

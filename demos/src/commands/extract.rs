@@ -8,7 +8,6 @@ use std::sync::Arc;
 use std::time::Instant;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
 use tetralod::selection::SelectionParams;
 use tetralod::{EncodedVolume, Error, Result};
 
@@ -125,10 +124,7 @@ pub fn camera_for(
 fn run_adaptive(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let t_open = Instant::now();
-    let encoded = args.input.open_encoded(args.json)?;
-    let t_meta = Instant::now();
-    let meta = DiamondMeta::compute(&encoded);
-    let meta_seconds = t_meta.elapsed().as_secs_f64();
+    let (encoded, meta) = args.input.open_adaptive(args.json)?;
     let open_seconds = t_open.elapsed().as_secs_f64();
     let camera = camera_for(&args.camera, &args.view, &encoded)?;
     let tau = args.pixel_error.unwrap_or(1.0);
@@ -186,7 +182,6 @@ fn run_adaptive(args: Args) -> Result<()> {
             "selection": stats.selection_seconds,
             "extraction": stats.extraction_seconds,
             "open": open_seconds,
-            "meta": meta_seconds,
             "write": write_seconds,
         },
     }));
