@@ -256,11 +256,14 @@ impl SurfaceBuilder {
                 [0.0; 3]
             };
             let mut ids = [0u32; 4];
+            let mut keys = [(0u64, 0u64); 4];
             for k in 0..count as usize {
                 let ce = tet.edges[poly[k] as usize] as usize;
+                let (a, b) = cell.table.edges[ce];
+                let (ia, ib) = (cell.index[a as usize], cell.index[b as usize]);
+                keys[k] = (ia.min(ib), ia.max(ib));
                 let mut id = cell_vertex[ce];
                 if id == u32::MAX {
-                    let (a, b) = cell.table.edges[ce];
                     id = self.cell_crossing(cell, a, b, iso);
                     cell_vertex[ce] = id;
                 }
@@ -270,7 +273,7 @@ impl SurfaceBuilder {
                 }
                 ids[k] = id;
             }
-            self.push_polygon(&ids[..count as usize]);
+            self.push_polygon(&ids[..count as usize], &keys[..count as usize]);
         }
     }
 

@@ -144,19 +144,22 @@ impl SurfaceBuilder {
         if flip {
             polygon[1..count].reverse();
         }
-        self.push_polygon(&polygon[..count]);
+        let keys = polygon.map(|id| self.keys[id as usize]);
+        self.push_polygon(&polygon[..count], &keys[..count]);
     }
 
     /// Appends a crossing polygon (3 or 4 vertices, wound to face the
     /// outside). A quad is cut along the diagonal through its vertex with
     /// the smallest edge key, so the triangles do not depend on the order in
     /// which a tetrahedron lists its vertices.
-    pub(crate) fn push_polygon(&mut self, q: &[u32]) {
+    /// `keys` are the polygon vertices' edge keys (the caller has them at
+    /// hand; looking them up here would miss the cache).
+    pub(crate) fn push_polygon(&mut self, q: &[u32], keys: &[EdgeKey]) {
         if q.len() == 3 {
             self.triangles.push([q[0], q[1], q[2]]);
             return;
         }
-        let first = (0..4).min_by_key(|&k| self.keys[q[k] as usize]).unwrap() % 2;
+        let first = (0..4).min_by_key(|&k| keys[k]).unwrap() % 2;
         let r = |k: usize| q[(first + k) % 4];
         self.triangles.push([r(0), r(1), r(2)]);
         self.triangles.push([r(0), r(2), r(3)]);
