@@ -52,7 +52,7 @@ fn main() {
                 let mut engine = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
                 let (_, s) = engine.update_from_scratch(&cam);
                 let mut step = cam;
-                let d = hi.iter().cloned().fold(0.0, f64::max) * 0.002;
+                let d = size.iter().cloned().fold(0.0, f64::max) * 0.002;
                 step.eye[0] += d;
                 step.target[0] += d;
                 let (_, inc) = engine.update(&step);

@@ -25,6 +25,10 @@ fn engine(volume: &Volume, octaves: Option<u32>, iso: f32, tau: f64) -> Adaptive
     )
 }
 
+fn box_lo(e: &AdaptiveEngine) -> [f64; 3] {
+    e.encoded().origin
+}
+
 fn box_hi(e: &AdaptiveEngine) -> [f64; 3] {
     let l = e.encoded().lattice;
     [0, 1, 2].map(|i| e.encoded().origin[i] + e.encoded().spacing[i] * (l.dims[i] - 1) as f64)
@@ -82,7 +86,7 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
         volume.spacing = [1.0, 1.5, 0.75];
         let iso = kind.default_iso();
         let mut e = engine(&volume, k, iso, 0.0);
-        let cam = Camera::fit([0.0; 3], box_hi(&e), View::Iso, 800, 600, 45.0);
+        let cam = Camera::fit(box_lo(&e), box_hi(&e), View::Iso, 800, 600, 45.0);
         let (mesh, stats) = e.update(&cam);
         let mesh = mesh.clone();
         assert!(!stats.selection.budget_hit);
@@ -113,7 +117,7 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
 fn triangle_count_is_monotone_in_tau() {
     let volume = generate(Synthetic::MarschnerLobb, 41);
     let mut e = engine(&volume, None, 0.5, 1.0);
-    let cam = Camera::fit([0.0; 3], box_hi(&e), View::Front, 1920, 1080, 45.0);
+    let cam = Camera::fit(box_lo(&e), box_hi(&e), View::Front, 1920, 1080, 45.0);
     let mut previous = usize::MAX;
     let mut previous_splits = usize::MAX;
     for tau in [0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0] {
@@ -147,8 +151,9 @@ fn random_views_conform_meet_tau_and_are_watertight() {
         let volume = generate(kind, size);
         let mut e = engine(&volume, None, kind.default_iso(), 1.0);
         let hi = box_hi(&e);
+        let e_lo = box_lo(&e);
         for i in 0..8 {
-            let cam = random_camera(&mut rng, hi);
+            let cam = random_camera(&mut rng, e_lo, hi);
             let tau = [0.5, 1.0, 2.0, 4.0][i % 4];
             e.set_params(SelectionParams {
                 iso: kind.default_iso(),
@@ -171,9 +176,11 @@ fn mni_template_adaptive_surfaces_are_watertight() {
     let volume = tetralod::io::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
     let mut e = engine(&volume, None, 80.0, 4.0);
     let hi = box_hi(&e);
+    let e_lo = box_lo(&e);
     let mut rng = Rng::new(5);
+    let mut total_triangles = 0;
     for i in 0..4 {
-        let cam = random_camera(&mut rng, hi);
+        let cam = random_camera(&mut rng, e_lo, hi);
         let tau = [2.0, 4.0, 8.0, 3.0][i];
         e.set_params(SelectionParams {
             iso: 80.0,
@@ -183,9 +190,11 @@ fn mni_template_adaptive_surfaces_are_watertight() {
         let (mesh, stats) = e.update(&cam);
         let mesh = mesh.clone();
         assert!(stats.triangles > 0 || stats.active_leaves == 0);
+        total_triangles += stats.triangles;
         assert_watertight(&e, &mesh, &format!("MNI camera {i}"));
         assert_meets_tau(&e, &cam, &format!("MNI camera {i}"));
     }
+    assert!(total_triangles > 10_000, "the cameras should see the head");
 }
 
 #[test]
@@ -197,11 +206,12 @@ fn incremental_updates_equal_from_scratch_selections() {
         let mut inc = engine(&volume, None, iso, 1.0);
         let mut fresh = engine(&volume, None, iso, 1.0);
         let hi = box_hi(&inc);
-        let mut cam = random_camera(&mut rng, hi);
+        let e_lo = box_lo(&inc);
+        let mut cam = random_camera(&mut rng, e_lo, hi);
         for step in 0..20 {
             // Mostly small moves, sometimes a jump, sometimes a new τ or iso.
             if step % 7 == 6 {
-                cam = random_camera(&mut rng, hi);
+                cam = random_camera(&mut rng, e_lo, hi);
             } else {
                 for c in cam.eye.iter_mut() {
                     *c += (rng.uniform() - 0.5) * 4.0;
@@ -238,7 +248,7 @@ fn incremental_updates_equal_from_scratch_selections() {
 fn budget_stops_refinement_and_says_so() {
     let volume = generate(Synthetic::MarschnerLobb, 41);
     let mut e = engine(&volume, None, 0.5, 0.25);
-    let cam = Camera::fit([0.0; 3], box_hi(&e), View::Iso, 1920, 1080, 45.0);
+    let cam = Camera::fit(box_lo(&e), box_hi(&e), View::Iso, 1920, 1080, 45.0);
     let (_, free) = e.update(&cam);
     let needed = free.selection.leaf_tetrahedra;
     assert!(!free.selection.budget_hit);
@@ -276,10 +286,11 @@ fn isovalue_culling_never_removes_surface() {
         let iso = kind.default_iso();
         let mut e = engine(&volume, None, iso, 2.0);
         let hi = box_hi(&e);
+        let e_lo = box_lo(&e);
         let finest = e.encoded().lattice.finest_level();
         let (full, _) = tetralod::uniform::extract_uniform(e.encoded(), finest, iso);
         for _ in 0..4 {
-            let cam = random_camera(&mut rng, hi);
+            let cam = random_camera(&mut rng, e_lo, hi);
             e.update(&cam);
             let lattice = e.encoded().lattice;
             let r = Refinement {
@@ -341,12 +352,13 @@ fn local_decoding_on_adaptive_meshes_equals_full_decoding() {
     let volume = generate(Synthetic::Noise, 27);
     let mut e = engine(&volume, Some(3), 0.5, 1.0);
     let hi = box_hi(&e);
+    let e_lo = box_lo(&e);
     let encoded = e.encoded().clone();
     let full: Vec<Vec<f32>> = (0..=encoded.lattice.finest_level())
         .map(|l| encoded.approximation(l))
         .collect();
     for _ in 0..4 {
-        let cam = random_camera(&mut rng, hi);
+        let cam = random_camera(&mut rng, e_lo, hi);
         e.update(&cam);
         let levels = e.display_levels();
         assert!(!levels.is_empty());

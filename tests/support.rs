@@ -86,11 +86,12 @@ pub fn check_conforming(tets: &[[[u32; 3]; 4]], padded: [usize; 3]) -> Result<()
     Ok(())
 }
 
-/// A random camera around (or inside) the box `[0, hi]`: eye at 0.2–3 box
+/// A random camera around (or inside) the box `[lo, hi]`: eye at 0.2–3 box
 /// radii from the centre, looking near the centre.
-pub fn random_camera(rng: &mut Rng, hi: [f64; 3]) -> tetralod::camera::Camera {
-    let centre = hi.map(|h| h / 2.0);
-    let radius = (hi.iter().map(|h| h * h).sum::<f64>()).sqrt() / 2.0;
+pub fn random_camera(rng: &mut Rng, lo: [f64; 3], hi: [f64; 3]) -> tetralod::camera::Camera {
+    let centre: [f64; 3] = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
+    let size: [f64; 3] = std::array::from_fn(|i| hi[i] - lo[i]);
+    let radius = (size.iter().map(|h| h * h).sum::<f64>()).sqrt() / 2.0;
     let dir = loop {
         let d = [0, 1, 2].map(|_| 2.0 * rng.uniform() - 1.0);
         let l = (d.iter().map(|x| x * x).sum::<f64>()).sqrt();
@@ -100,7 +101,7 @@ pub fn random_camera(rng: &mut Rng, hi: [f64; 3]) -> tetralod::camera::Camera {
     };
     let dist = radius * (0.2 + 2.8 * rng.uniform());
     let eye = [0, 1, 2].map(|i| centre[i] + dir[i] * dist);
-    let target = [0, 1, 2].map(|i| centre[i] + (rng.uniform() - 0.5) * 0.3 * hi[i]);
+    let target = [0, 1, 2].map(|i| centre[i] + (rng.uniform() - 0.5) * 0.3 * size[i]);
     let up = if dir[2].abs() > 0.9 {
         [0.0, 1.0, 0.0]
     } else {

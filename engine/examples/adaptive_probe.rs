@@ -16,7 +16,9 @@ fn main() {
     let t = std::time::Instant::now();
     let meta = DiamondMeta::compute(&enc);
     println!("meta {:?}", t.elapsed());
-    let hi = enc.lattice.dims.map(|n| (n - 1) as f64);
+    let lo = enc.origin;
+    let hi: [f64; 3] =
+        std::array::from_fn(|i| lo[i] + enc.spacing[i] * (enc.lattice.dims[i] - 1) as f64);
     let enc = Arc::new(enc);
     for tau in [8.0, 4.0, 2.0, 1.0, 0.5] {
         let mut e = AdaptiveEngine::new(
@@ -28,7 +30,7 @@ fn main() {
                 budget: None,
             },
         );
-        let cam = Camera::fit([0.0; 3], hi, View::Iso, 1920, 1080, 45.0);
+        let cam = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
         let (m, s) = e.update(&cam);
         println!("tau {tau}: {} tris, splits {}, leaves {}, active {}, reads {}, sel {:.3} ext {:.3} maxerr {:.2}", m.triangle_count(), s.selection.splits, s.selection.leaf_tetrahedra, s.active_leaves, s.coefficient_reads, s.selection_seconds, s.extraction_seconds, s.max_projected_error);
         let mut cam2 = cam;
