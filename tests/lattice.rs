@@ -3,30 +3,21 @@
 
 use hashbrown::{HashMap, HashSet};
 use tetralod::lattice::Lattice;
-use tetralod::tetrahedra::{for_each_padded_tet, longest_edge};
+use tetralod::tetrahedra::longest_edge;
+use tetralod_tests::{padded_points, test_lattices, uniform_tets};
 
 type Tet = [[u32; 3]; 4];
 
 fn lattices() -> Vec<Lattice> {
-    vec![
-        Lattice::new([9, 9, 9], 2).unwrap(),   // 2×2×2 roots
-        Lattice::new([17, 9, 13], 3).unwrap(), // 2×1×2 roots
-        Lattice::new([13, 5, 9], 2).unwrap(),  // 3×1×2 roots
-        Lattice::new([4, 3, 6], 1).unwrap(),   // 2×1×3 roots, K = 1
-    ]
+    test_lattices()
 }
 
 fn points(l: &Lattice) -> impl Iterator<Item = [u32; 3]> + '_ {
-    let [px, py, pz] = l.padded;
-    (0..pz).flat_map(move |z| {
-        (0..py).flat_map(move |y| (0..px).map(move |x| [x as u32, y as u32, z as u32]))
-    })
+    padded_points(l)
 }
 
 fn tets(l: &Lattice, level: u32) -> Vec<Tet> {
-    let mut out = Vec::new();
-    for_each_padded_tet(l, level, |t| out.push(t));
-    out
+    uniform_tets(l, level)
 }
 
 fn volume6(t: &Tet) -> i64 {

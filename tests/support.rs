@@ -116,3 +116,30 @@ pub fn random_camera(rng: &mut Rng, lo: [f64; 3], hi: [f64; 3]) -> tetralod::cam
         height: 480 + rng.below(600) as u32,
     }
 }
+
+/// Small lattices with several root cubes and dims that need padding, used
+/// by the brute-force bintree tests.
+pub fn test_lattices() -> Vec<tetralod::lattice::Lattice> {
+    use tetralod::lattice::Lattice;
+    vec![
+        Lattice::new([9, 9, 9], 2).unwrap(),   // 2×2×2 roots
+        Lattice::new([17, 9, 13], 3).unwrap(), // 2×1×2 roots
+        Lattice::new([13, 5, 9], 2).unwrap(),  // 3×1×2 roots
+        Lattice::new([4, 3, 6], 1).unwrap(),   // 2×1×3 roots, K = 1
+    ]
+}
+
+/// Every padded grid point, x fastest.
+pub fn padded_points(l: &tetralod::lattice::Lattice) -> impl Iterator<Item = [u32; 3]> + '_ {
+    let [px, py, pz] = l.padded;
+    (0..pz).flat_map(move |z| {
+        (0..py).flat_map(move |y| (0..px).map(move |x| [x as u32, y as u32, z as u32]))
+    })
+}
+
+/// The tetrahedra of the uniform level-`level` mesh of the padded box.
+pub fn uniform_tets(l: &tetralod::lattice::Lattice, level: u32) -> Vec<[[u32; 3]; 4]> {
+    let mut out = Vec::new();
+    tetralod::tetrahedra::for_each_padded_tet(l, level, |t| out.push(t));
+    out
+}

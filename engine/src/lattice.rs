@@ -328,10 +328,7 @@ pub fn pad_with_range(lattice: &Lattice, data: &[f32]) -> (Vec<f32>, (f32, f32))
                 for (dst, &ix) in row[nx..].iter_mut().zip(&mx) {
                     *dst = src[ix];
                 }
-                for &v in src {
-                    lo = if v < lo { v } else { lo };
-                    hi = if v > hi { v } else { hi };
-                }
+                (lo, hi) = crate::volume::min_max(src, (lo, hi));
             }
             (lo, hi)
         })

@@ -124,15 +124,7 @@ impl Volume {
         // Chunks with plain min/max loops vectorise; per-item folds do not.
         self.data
             .par_chunks(1 << 16)
-            .map(|c| {
-                let mut lo = f32::INFINITY;
-                let mut hi = f32::NEG_INFINITY;
-                for &v in c {
-                    lo = if v < lo { v } else { lo };
-                    hi = if v > hi { v } else { hi };
-                }
-                (lo, hi)
-            })
+            .map(|c| min_max(c, (f32::INFINITY, f32::NEG_INFINITY)))
             .reduce(
                 || (f32::INFINITY, f32::NEG_INFINITY),
                 |a, b| (a.0.min(b.0), a.1.max(b.1)),
@@ -156,6 +148,18 @@ impl Volume {
             }
         }
     }
+}
+
+/// `(min, max)` of `values` and the running bounds `start`, written as
+/// plain compares so the loop vectorises.
+#[inline]
+pub fn min_max(values: &[f32], start: (f32, f32)) -> (f32, f32) {
+    let (mut lo, mut hi) = start;
+    for &v in values {
+        lo = if v < lo { v } else { lo };
+        hi = if v > hi { v } else { hi };
+    }
+    (lo, hi)
 }
 
 /// `x * y * z`, refusing zero dimensions and products that overflow `usize`
