@@ -27,13 +27,17 @@ fn main() {
             tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
         });
         eprintln!("{name}: metadata {meta_s:.2} s; uniform full resolution {} triangles in {uniform_s:.3} s", full.triangle_count());
-        let hi: [f64; 3] =
+        // The world box (origin and spacing from the file header).
+        let lo = encoded.origin;
+        let size: [f64; 3] =
             std::array::from_fn(|i| encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64);
-        let fit = Camera::fit([0.0; 3], hi, View::Iso, 1920, 1080, 45.0);
+        let hi: [f64; 3] = std::array::from_fn(|i| lo[i] + size[i]);
+        let at = |f: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| lo[i] + f[i] * size[i]) };
+        let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
         // Close: inside the box near one face, looking at the centre.
         let close = Camera {
-            eye: [hi[0] * 0.5, hi[1] * 0.15, hi[2] * 0.55],
-            target: [hi[0] * 0.5, hi[1] * 0.5, hi[2] * 0.5],
+            eye: at([0.5, 0.15, 0.55]),
+            target: at([0.5, 0.5, 0.5]),
             up: [0.0, 0.0, 1.0],
             fovy_deg: 45.0,
             width: 1920,
