@@ -51,6 +51,11 @@ pub struct CellTable {
     tets: Vec<TetTable>,
     /// Cell edges as pairs of local points.
     edges: Vec<(Local, Local)>,
+    /// For cells whose points are corners only (phase 0): each edge's box,
+    /// as its lower corner `(dx, dy, dz) ∈ {0, 1}³` in cells and the axes it
+    /// spans (mask 1…7). A box holds one edge of each kind in a conforming
+    /// mesh, so `(corner, mask)` names the edge.
+    edge_boxes: Vec<([u8; 3], u8)>,
     /// The local points the tetrahedra use.
     pub used: Vec<Local>,
 }
@@ -114,7 +119,21 @@ impl CellTable {
             "cell template with {} edges",
             edges.len()
         );
-        CellTable { tets, edges, used }
+        let edge_boxes = edges
+            .iter()
+            .map(|&(a, b)| {
+                let (pa, pb) = (local_coords(a), local_coords(b));
+                let corner = [0, 1, 2].map(|i| pa[i].min(pb[i]) / 2);
+                let mask = (0..3).fold(0u8, |m, i| m | ((pa[i] != pb[i]) as u8) << i);
+                (corner, mask)
+            })
+            .collect();
+        CellTable {
+            tets,
+            edges,
+            edge_boxes,
+            used,
+        }
     }
 }
 
@@ -229,10 +248,105 @@ pub struct Cell<'a> {
     pub half: f32,
 }
 
+/// Finds the vertex of a cell edge's crossing, or records a new one.
+pub trait EdgeIndex {
+    /// The vertex of edge `cell_edge` of the current cell (padded key
+    /// `key`), or `next` after recording it as that edge's vertex.
+    fn find_or_insert(
+        &mut self,
+        table: &CellTable,
+        cell_edge: usize,
+        key: (u64, u64),
+        next: u32,
+    ) -> u32;
+}
+
+/// Any cells: a hash map by edge key.
+#[derive(Default)]
+pub struct HashEdgeIndex(hashbrown::HashMap<(u64, u64), u32>);
+
+impl EdgeIndex for HashEdgeIndex {
+    fn find_or_insert(&mut self, _: &CellTable, _: usize, key: (u64, u64), next: u32) -> u32 {
+        *self.0.entry(key).or_insert(next)
+    }
+}
+
+/// Phase-0 cells visited layer by layer: slots for the edges whose box
+/// starts in the current plane of cell corners (7 kinds) and the next one
+/// (the 3 in-plane kinds), reset as the sweep moves up. No hashing.
+pub struct PlaneEdgeIndex {
+    planes: [Vec<u32>; 2],
+    touched: [Vec<u32>; 2],
+    /// Corner points per plane row (`cells_x + 1`).
+    row: usize,
+    bottom: usize,
+    cell: usize,
+}
+
+impl PlaneEdgeIndex {
+    pub fn new(cells_x: usize, cells_y: usize) -> Self {
+        let n = (cells_x + 1) * (cells_y + 1) * 7;
+        PlaneEdgeIndex {
+            planes: [vec![u32::MAX; n], vec![u32::MAX; n]],
+            touched: [Vec::new(), Vec::new()],
+            row: cells_x + 1,
+            bottom: 0,
+            cell: 0,
+        }
+    }
+
+    /// Selects the cell `(kx, ky)` of the current layer.
+    #[inline]
+    pub fn set_cell(&mut self, kx: usize, ky: usize) {
+        self.cell = ky * self.row + kx;
+    }
+
+    /// Moves the sweep one layer up: the top plane becomes the bottom one.
+    pub fn next_layer(&mut self) {
+        let b = self.bottom;
+        for &slot in &self.touched[b] {
+            self.planes[b][slot as usize] = u32::MAX;
+        }
+        self.touched[b].clear();
+        self.bottom = 1 - b;
+    }
+}
+
+impl EdgeIndex for PlaneEdgeIndex {
+    #[inline]
+    fn find_or_insert(
+        &mut self,
+        table: &CellTable,
+        cell_edge: usize,
+        _: (u64, u64),
+        next: u32,
+    ) -> u32 {
+        let ([dx, dy, dz], mask) = table.edge_boxes[cell_edge];
+        let plane = if dz == 0 {
+            self.bottom
+        } else {
+            1 - self.bottom
+        };
+        let slot = (self.cell + dy as usize * self.row + dx as usize) * 7 + mask as usize - 1;
+        let entry = &mut self.planes[plane][slot];
+        if *entry == u32::MAX {
+            *entry = next;
+            self.touched[plane].push(slot as u32);
+        }
+        *entry
+    }
+}
+
 impl SurfaceBuilder {
     /// Marches the tetrahedra of one cell. `gradient_scale[i]` converts a
     /// gradient in half-cell units to world units (`1 / (half · spacing_i)`).
-    pub fn march_cell(&mut self, cell: &Cell, iso: f32, gradient_scale: [f32; 3]) {
+    pub fn march_cell(
+        &mut self,
+        cell: &Cell,
+        iso: f32,
+        gradient_scale: [f32; 3],
+        index: &mut impl EdgeIndex,
+    ) {
         let mut cell_vertex = [u32::MAX; MAX_CELL_EDGES];
         for tet in &cell.table.tets {
             let v = tet.vertices.map(|l| cell.values[l as usize]);
@@ -264,7 +378,7 @@ impl SurfaceBuilder {
                 keys[k] = (ia.min(ib), ia.max(ib));
                 let mut id = cell_vertex[ce];
                 if id == u32::MAX {
-                    id = self.cell_crossing(cell, a, b, iso);
+                    id = self.cell_crossing(cell, ce, a, b, iso, index);
                     cell_vertex[ce] = id;
                 }
                 let n = &mut self.normal_sums[id as usize];
@@ -277,14 +391,22 @@ impl SurfaceBuilder {
         }
     }
 
-    fn cell_crossing(&mut self, cell: &Cell, a: Local, b: Local, iso: f32) -> u32 {
+    fn cell_crossing(
+        &mut self,
+        cell: &Cell,
+        ce: usize,
+        a: Local,
+        b: Local,
+        iso: f32,
+        index: &mut impl EdgeIndex,
+    ) -> u32 {
         let (ia, ib) = (cell.index[a as usize], cell.index[b as usize]);
         // Interpolate from the endpoint with the smaller index so that every
         // cell computes the same bits.
         let (lo, hi) = if ia < ib { (a, b) } else { (b, a) };
         let key = (ia.min(ib), ia.max(ib));
         let next = self.positions.len() as u32;
-        let id = *self.vertex_of_edge.entry(key).or_insert(next);
+        let id = index.find_or_insert(cell.table, ce, key, next);
         if id == next {
             let (vl, vh) = (cell.values[lo as usize], cell.values[hi as usize]);
             let t = (iso - vl) / (vh - vl);

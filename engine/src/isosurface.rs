@@ -251,34 +251,29 @@ impl SurfaceBuilder {
             }
         }
         let total: usize = fresh.iter().sum();
-        let mut keys = vec![(0u64, 0u64); total];
         let mut positions = vec![[0.0f32; 3]; total];
         let mut normal_sums = vec![[0.0f32; 3]; total];
         let triangle_counts: Vec<usize> = parts.iter().map(|p| p.triangles.len()).collect();
         let mut triangles = vec![[0u32; 3]; triangle_counts.iter().sum()];
         {
-            let mut k_rest = keys.as_mut_slice();
             let mut p_rest = positions.as_mut_slice();
             let mut n_rest = normal_sums.as_mut_slice();
             let mut t_rest = triangles.as_mut_slice();
             let mut jobs = Vec::with_capacity(parts.len());
             for (t, part) in parts.iter().enumerate() {
-                let (k, kr) = std::mem::take(&mut k_rest).split_at_mut(fresh[t]);
                 let (p, pr) = std::mem::take(&mut p_rest).split_at_mut(fresh[t]);
                 let (n, nr) = std::mem::take(&mut n_rest).split_at_mut(fresh[t]);
                 let (tr, trr) = std::mem::take(&mut t_rest).split_at_mut(triangle_counts[t]);
-                k_rest = kr;
                 p_rest = pr;
                 n_rest = nr;
                 t_rest = trr;
-                jobs.push((part, &remaps[t], offsets[t], k, p, n, tr));
+                jobs.push((part, &remaps[t], offsets[t], p, n, tr));
             }
             jobs.into_par_iter()
-                .for_each(|(part, remap, offset, k, p, n, tr)| {
+                .for_each(|(part, remap, offset, p, n, tr)| {
                     for (i, &g) in remap.iter().enumerate() {
                         let g = g as usize;
-                        if g >= offset && g < offset + k.len() {
-                            k[g - offset] = part.keys[i];
+                        if g >= offset && g < offset + p.len() {
                             p[g - offset] = part.positions[i];
                             n[g - offset] = part.normal_sums[i];
                         }
@@ -297,9 +292,10 @@ impl SurfaceBuilder {
                 }
             }
         }
+        // The joined surface is final: its vertices need no keys any more.
         SurfaceBuilder {
             vertex_of_edge: HashMap::new(),
-            keys,
+            keys: Vec::new(),
             positions,
             normal_sums,
             triangles,
@@ -310,13 +306,14 @@ impl SurfaceBuilder {
     /// normalised, positions in world units.
     pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
         let limit = encoded.lattice.dims.map(|n| (n - 1) as f32);
-        let (positions, normals, triangles) =
+        let (mut positions, mut normals, triangles) =
             clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
-        let positions = positions.par_iter().map(|&p| encoded.world(p)).collect();
-        let normals = normals
-            .par_iter()
-            .map(|&n| glam::Vec3::from(n).normalize_or_zero().into())
-            .collect();
+        positions
+            .par_iter_mut()
+            .for_each(|p| *p = encoded.world(*p));
+        normals
+            .par_iter_mut()
+            .for_each(|n| *n = glam::Vec3::from(*n).normalize_or_zero().into());
         Mesh {
             positions,
             normals,
@@ -339,7 +336,7 @@ pub fn clip_to_box(
     limit: [f32; 3],
 ) -> Clipped {
     let outside = |p: &[f32; 3]| (0..3).any(|i| p[i] > limit[i]);
-    if !positions.iter().any(outside) {
+    if !positions.par_iter().any(outside) {
         return (positions, normals, triangles);
     }
     let mut clip_vertex: HashMap<(u32, u32, u8), u32> = HashMap::new();

@@ -2,7 +2,7 @@
 //! tetrahedron of the uniform level-`ℓ` mesh (DESIGN §3, §6) with vertex
 //! values `A_ℓ`, cell by cell, in parallel slabs of cells.
 
-use crate::cell_surface::{Cell, CellTables};
+use crate::cell_surface::{Cell, CellTables, HashEdgeIndex, PlaneEdgeIndex};
 use crate::encoded::EncodedVolume;
 use crate::isosurface::SurfaceBuilder;
 use crate::mesh::Mesh;
@@ -71,12 +71,19 @@ pub fn extract_from_values(
         .par_iter()
         .map(|&(z0, z1)| {
             let mut builder = SurfaceBuilder::new();
+            let mut hashed = HashEdgeIndex::default();
+            let mut planes = (tiling.phase == 0).then(|| PlaneEdgeIndex::new(cells[0], cells[1]));
             let mut active = 0;
             let mut local = [0.0f32; 27];
             let mut index = [0u64; 27];
             let mut row_lo = vec![0.0f32; px];
             let mut row_hi = vec![0.0f32; px];
             for kz in z0..z1 {
+                if kz > z0 {
+                    if let Some(p) = planes.as_mut() {
+                        p.next_layer();
+                    }
+                }
                 for ky in 0..cells[1] {
                     let y = ky * s as usize;
                     let z = kz * s as usize;
@@ -126,7 +133,13 @@ pub fn extract_from_values(
                             base: [x as f32, y as f32, z as f32],
                             half,
                         };
-                        builder.march_cell(&cell, iso, gradient_scale);
+                        match planes.as_mut() {
+                            Some(p) => {
+                                p.set_cell(kx, ky);
+                                builder.march_cell(&cell, iso, gradient_scale, p)
+                            }
+                            None => builder.march_cell(&cell, iso, gradient_scale, &mut hashed),
+                        }
                     }
                 }
             }
