@@ -21,7 +21,7 @@ use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use hashbrown::HashMap;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU8, Ordering as AtomicOrdering};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering as AtomicOrdering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -49,6 +49,10 @@ pub struct AdaptiveEngine {
     decoders: Vec<Mutex<LocalDecoder<Arc<EncodedVolume>>>>,
     /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
     display_level: Vec<AtomicU8>,
+    /// The last value shown at each vertex, packed as `(level + 1) << 32 |
+    /// value bits` (0: none). Values depend only on the data and the level,
+    /// so from frame to frame only vertices whose level changed are decoded.
+    shown: Vec<AtomicU64>,
     params: SelectionParams,
     selection: Selection,
     mesh: Mesh,
@@ -71,6 +75,9 @@ impl AdaptiveEngine {
                 .collect(),
             display_level: (0..encoded.lattice.padded_len())
                 .map(|_| AtomicU8::new(0))
+                .collect(),
+            shown: (0..encoded.lattice.padded_len())
+                .map(|_| AtomicU64::new(0))
                 .collect(),
             encoded,
             meta,
@@ -251,9 +258,20 @@ impl AdaptiveEngine {
                         }
                         active += 1;
                         let v = t.map(|p| {
-                            let level =
-                                self.display_level[lattice.index(p)].load(AtomicOrdering::Relaxed);
-                            decoder.value(p, level as u32)
+                            let i = lattice.index(p);
+                            let level = self.display_level[i].load(AtomicOrdering::Relaxed) as u64;
+                            let cached = self.shown[i].load(AtomicOrdering::Relaxed);
+                            if cached >> 32 == level + 1 {
+                                return f32::from_bits(cached as u32);
+                            }
+                            let value = decoder.value(p, level as u32);
+                            // Two slabs may decode a shared vertex at once;
+                            // both store the same word.
+                            self.shown[i].store(
+                                (level + 1) << 32 | value.to_bits() as u64,
+                                AtomicOrdering::Relaxed,
+                            );
+                            value
                         });
                         builder.add_tet(&lattice, t, &v, iso, inv_spacing);
                     });

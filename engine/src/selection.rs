@@ -113,6 +113,10 @@ impl Refinement<'_> {
 #[derive(Clone, Debug, Default)]
 pub struct Selection {
     split: HashSet<u64>,
+    /// The same set as bits by padded linear index: the leaf traversal tests
+    /// every tetrahedron's split vertex, and a bit test beats a hash lookup.
+    split_bits: Vec<u64>,
+    padded: [usize; 3],
     /// Not split, every parent split.
     splittable: HashSet<u64>,
     /// Split, no child split.
@@ -155,6 +159,8 @@ impl Selection {
         let roots = root_tetrahedra(lattice);
         Selection {
             split: HashSet::new(),
+            split_bits: vec![0; lattice.padded_len().div_ceil(64)],
+            padded: lattice.padded,
             splittable: level_one(lattice).into_iter().map(key).collect(),
             mergeable: HashSet::new(),
             leaf_tets: roots.len(),
@@ -162,8 +168,16 @@ impl Selection {
         }
     }
 
+    #[inline]
+    fn bit(&self, v: Point) -> (usize, u64) {
+        let i = v[0] as usize + self.padded[0] * (v[1] as usize + self.padded[1] * v[2] as usize);
+        (i / 64, 1u64 << (i % 64))
+    }
+
+    #[inline]
     pub fn is_split(&self, v: Point) -> bool {
-        self.split.contains(&key(v))
+        let (w, m) = self.bit(v);
+        self.split_bits[w] & m != 0
     }
 
     pub fn split_count(&self) -> usize {
@@ -186,6 +200,8 @@ impl Selection {
         if !self.split.insert(k) {
             return;
         }
+        let (w, m) = self.bit(d.centre);
+        self.split_bits[w] |= m;
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
         self.mergeable.insert(k);
@@ -206,6 +222,8 @@ impl Selection {
         if !self.split.remove(&k) {
             return;
         }
+        let (w, m) = self.bit(d.centre);
+        self.split_bits[w] &= !m;
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);
         self.splittable.insert(k);
@@ -344,7 +362,7 @@ impl Selection {
     pub fn for_each_leaf_below(&self, roots: &[Tet], mut f: impl FnMut(&Tet)) {
         let mut stack: Vec<Tet> = roots.to_vec();
         while let Some(t) = stack.pop() {
-            let split = try_split_vertex(&t).is_some_and(|s| self.split.contains(&key(s)));
+            let split = try_split_vertex(&t).is_some_and(|s| self.is_split(s));
             if split {
                 let [a, b] = bisect(&t);
                 stack.push(a);
