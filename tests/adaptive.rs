@@ -379,15 +379,18 @@ fn diamond_metadata_is_nested_and_bounds_every_value() {
                     continue;
                 };
                 let iv = l.index(v);
+                let (lo, hi) = meta.range(iv);
+                assert!(!meta.range_is_empty(iv) && lo <= hi, "{v:?}");
                 for c in d.children(&l) {
                     let ic = l.index(c);
                     assert!(
-                        meta.error[ic] <= meta.error[iv],
+                        meta.error(ic) <= meta.error(iv),
                         "error of child {c:?} > parent {v:?}"
                     );
+                    let (clo, chi) = meta.range(ic);
                     assert!(
-                        meta.range_lo[ic] >= meta.range_lo[iv]
-                            && meta.range_hi[ic] <= meta.range_hi[iv]
+                        clo >= lo && chi <= hi,
+                        "decoded range of child {c:?} [{clo}, {chi}] not inside {v:?}'s [{lo}, {hi}]"
                     );
                     let cd = Diamond::new(&l, c).unwrap();
                     let dist = (0..3)
@@ -415,12 +418,14 @@ fn diamond_metadata_is_nested_and_bounds_every_value() {
                     for lev in lu..=l.finest_level() {
                         let a = full[lev as usize][l.index(u)];
                         assert!(
-                            a >= meta.range_lo[iv] && a <= meta.range_hi[iv],
-                            "A_{lev}({u:?}) = {a} outside the range of {v:?}"
+                            a >= lo && a <= hi,
+                            "A_{lev}({u:?}) = {a} outside the decoded range [{lo}, {hi}] of {v:?}"
                         );
                     }
                 }
-                assert!(meta.error[iv] >= 0.0 && meta.error[iv] <= meta.radius(&d) + 1e-6);
+                // The quantized error may exceed the exact one (≤ R) by the
+                // grid's rounding.
+                assert!(meta.error(iv) >= 0.0 && meta.error(iv) <= meta.radius(&d) * 1.045 + 1e-6);
                 checked += 1;
             }
         }

@@ -229,8 +229,14 @@ fn round_trip_is_bit_identical() {
     }
 }
 
-fn meta_bits(m: &DiamondMeta) -> [Vec<u32>; 3] {
-    [bits(&m.error), bits(&m.range_lo), bits(&m.range_hi)]
+/// Every entry's decoded error and range, as bits.
+fn meta_bits(m: &DiamondMeta) -> Vec<[u32; 3]> {
+    (0..m.len())
+        .map(|i| {
+            let (lo, hi) = m.range(i);
+            [m.error(i), lo, hi].map(f32::to_bits)
+        })
+        .collect()
 }
 
 #[test]
@@ -249,7 +255,20 @@ fn diamond_metadata_round_trip_is_bit_identical() {
         tetralod::store::write_store(&path, &enc, &meta).unwrap();
         let (back, back_meta) = read_store_with_meta(&path).unwrap();
         assert_eq!(bits(&back.coefficients), bits(&enc.coefficients));
+        assert_eq!(back_meta.code_bytes(), meta.code_bytes(), "{dims:?}");
         assert_eq!(meta_bits(&back_meta), meta_bits(&meta), "{dims:?}");
+        assert_eq!(back_meta.quantization(), meta.quantization(), "{dims:?}");
+        let q = read_header(&path).unwrap().diamond_quantization;
+        assert_eq!(
+            [q.range_base, q.range_step, q.error_min].map(f64::to_bits),
+            [
+                meta.quantization().range_base,
+                meta.quantization().range_step,
+                meta.quantization().error_min
+            ]
+            .map(f64::to_bits),
+            "the header's grids are exact"
+        );
         assert_eq!(back_meta, meta);
         // The sphere radii are recomputed alike.
         for o in 0..enc.lattice.octaves {
@@ -281,8 +300,7 @@ fn diamond_metadata_chunks_can_be_read_on_demand() {
             assert_eq!(values.len(), verts.len());
             for (v, p) in values.iter().zip(&verts) {
                 let i = lattice.index(*p);
-                let want = [meta.error[i], meta.range_lo[i], meta.range_hi[i]];
-                assert_eq!(v.map(f32::to_bits), want.map(f32::to_bits));
+                assert_eq!(*v, meta.codes(i));
             }
         }
     }
@@ -315,6 +333,10 @@ fn header_fields_round_trip() {
     assert_eq!(h.sample_type, SampleType::U16);
     assert_eq!(h.value_range, enc.value_range);
     assert_eq!(h.coefficient_encoding, "f32le");
+    assert_eq!(
+        h.diamond_quantization,
+        DiamondMeta::compute(&enc).quantization()
+    );
     let want: Vec<usize> = (0..=l.finest_level())
         .map(|lv| l.vertex_count(lv))
         .collect();
@@ -324,11 +346,11 @@ fn header_fields_round_trip() {
         want.iter().map(|&n| 4 * n as u64).collect::<Vec<_>>()
     );
     assert_eq!(summary.level_bytes, h.level_bytes());
-    // 3 f32 of diamond metadata per vertex of every level but 0.
+    // 5 bytes of quantized diamond metadata per vertex of every level but 0.
     let meta_want: Vec<u64> = want
         .iter()
         .enumerate()
-        .map(|(lv, &n)| if lv == 0 { 0 } else { 12 * n as u64 })
+        .map(|(lv, &n)| if lv == 0 { 0 } else { 5 * n as u64 })
         .collect();
     assert_eq!(h.level_meta_bytes(), meta_want);
     assert_eq!(summary.level_meta_bytes, meta_want);
@@ -340,7 +362,7 @@ fn header_fields_round_trip() {
     assert_eq!(h.header_bytes % 8, 0, "payload starts aligned");
     assert_eq!(
         size,
-        h.header_bytes + 4 * l.padded_len() as u64 + 12 * (l.padded_len() - want[0]) as u64
+        h.header_bytes + 4 * l.padded_len() as u64 + 5 * (l.padded_len() - want[0]) as u64
     );
 
     // Non-finite header values survive too.
@@ -389,16 +411,16 @@ fn levels_are_stored_coarsest_first_and_contiguous() {
         };
         assert_eq!(m.kind, "diamonds");
         assert_eq!(m.level, Some(level));
-        assert_eq!(m.encoding, "f32le");
+        assert_eq!(m.encoding, "q5");
         assert!(!m.optional, "the metadata is required");
         assert_eq!(m.offset, at, "level {level}'s metadata follows its details");
         at += m.length;
-        // Same chunking as the details, 3 f32 per vertex.
+        // Same chunking as the details, 5 bytes per vertex.
         assert_eq!(m.chunks.len(), chunks.len());
         for ((mc, dc), info) in m.chunks.iter().zip(&s.chunks).zip(&chunks) {
             assert_eq!(mc.vertices, info.vertex_count);
             assert_eq!(dc.vertices, info.vertex_count);
-            assert_eq!(mc.length, 3 * dc.length);
+            assert_eq!(4 * mc.length, 5 * dc.length);
         }
     }
     assert_eq!(at, h.file_size);
@@ -501,13 +523,16 @@ fn prefix_reads_a_store_cut_after_its_levels() {
         for y in 0..l.padded[1] as u32 {
             for x in 0..l.padded[0] as u32 {
                 let i = l.index([x, y, z]);
-                let got = [pm.error[i], pm.range_lo[i], pm.range_hi[i]].map(f32::to_bits);
+                let got = pm.code_bytes()[i];
                 let want = if l.level_of([x, y, z]) <= level {
-                    [meta.error[i], meta.range_lo[i], meta.range_hi[i]]
+                    meta.code_bytes()[i]
                 } else {
                     NO_DIAMOND
                 };
-                assert_eq!(got, want.map(f32::to_bits), "{:?}", [x, y, z]);
+                assert_eq!(got, want, "{:?}", [x, y, z]);
+                if want == NO_DIAMOND {
+                    assert!(!pm.range_holds(i, 0.0) && pm.error(i) == 0.0);
+                }
             }
         }
     }
@@ -851,6 +876,47 @@ fn unknown_sections_are_skipped_when_optional_and_refused_when_required() {
         });
         assert_refused(read_store(&path), &path, &["encoding", "zstd-f32", what]);
     }
+    // The unquantized metadata of earlier builds.
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        let i = index_of(v, "diamonds", 1);
+        v["sections"][i]["encoding"] = "f32le".into();
+    });
+    assert_refused(
+        read_store_with_meta(&path),
+        &path,
+        &[
+            "diamond metadata of level 1",
+            "\"f32le\"",
+            "supports \"q5\"",
+        ],
+    );
+    // The quantization grids missing or unusable.
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |v, _| {
+        v.as_object_mut().unwrap().remove("diamond_quantization");
+    });
+    assert_refused(
+        read_header(&path),
+        &path,
+        &["diamond quantization is missing"],
+    );
+    for (field, value) in [
+        ("range_step", serde_json::json!(0.0)),
+        ("range_step", serde_json::json!("nan")),
+        ("error_min", serde_json::json!(-1.0)),
+        ("range_base", serde_json::json!("inf")),
+    ] {
+        write_store(&path, &enc).unwrap();
+        rewrite_header(&path, &[], |v, _| {
+            v["diamond_quantization"][field] = value.clone();
+        });
+        assert_refused(
+            read_header(&path),
+            &path,
+            &["corrupted header", "invalid diamond quantization"],
+        );
+    }
 
     // A header that no longer matches the layout.
     write_store(&path, &enc).unwrap();
@@ -944,8 +1010,8 @@ fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
         &path,
         &["coefficients"],
     );
-    let mut short = meta.clone();
-    short.range_hi.pop();
+    let short = DiamondMeta::compute(&encoded([17, 9, 13], Some(3)));
+    assert_ne!(short.len(), meta.len());
     assert_refused(
         tetralod::store::write_store(&path, &second, &short),
         &path,
@@ -992,7 +1058,7 @@ fn store_speed() {
     let t = std::time::Instant::now();
     let (_, meta) = read_store_with_meta(&path).unwrap();
     println!("read with metadata {:?}", t.elapsed());
-    assert_eq!(meta.error.len(), enc.lattice.padded_len());
+    assert_eq!(meta.len(), enc.lattice.padded_len());
     let t = std::time::Instant::now();
     read_prefix(&path, 6).unwrap();
     println!("read prefix 6 {:?}", t.elapsed());

@@ -71,7 +71,7 @@ fn encode_info_decode_extract_round_trip() {
     let vertices: u64 = levels.iter().map(|l| l["vertices"].as_u64().unwrap()).sum();
     assert_eq!(vertices, 33 * 33 * 33);
     assert_eq!(info["file_bytes"], enc["bytes"]);
-    // Diamond metadata: 3 f32 per vertex of every level but 0.
+    // Quantized diamond metadata: 5 bytes per vertex of every level but 0.
     assert!(enc["seconds"]["meta"].as_f64().unwrap() >= 0.0);
     let meta: Vec<u64> = levels
         .iter()
@@ -79,7 +79,7 @@ fn encode_info_decode_extract_round_trip() {
         .collect();
     assert_eq!(meta[0], 0);
     for (l, m) in levels.iter().zip(&meta).skip(1) {
-        assert_eq!(*m, 12 * l["vertices"].as_u64().unwrap());
+        assert_eq!(*m, 5 * l["vertices"].as_u64().unwrap());
     }
     assert_eq!(info["meta_bytes"], meta.iter().sum::<u64>());
     assert_eq!(enc["meta_bytes"], info["meta_bytes"]);

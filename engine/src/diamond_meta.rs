@@ -31,6 +31,16 @@
 //!   `R_cube(o) = max(√3·h, h + R_face(o))` (`h = 2^o`, index units, times
 //!   the largest spacing for world units; diamonds clipped by the box only
 //!   get smaller, so the bound stays nested).
+//!
+//! # Quantization
+//!
+//! The error and range are computed in f32/f64 ([`ExactMeta`]) and then
+//! quantized to 5 bytes a vertex, the same in memory and in a store: a u8
+//! error code on a logarithmic grid rounded up, and two u16 range codes on a
+//! uniform grid over the volume's range hull, lo rounded down and hi rounded
+//! up (see [`Quantization`]). The decoded bounds contain the exact ones, and
+//! since every rounding is monotone, nested exact bounds give nested decoded
+//! bounds: the split predicate stays monotone.
 
 use crate::diamond::{Diamond, Point};
 use crate::encoded::EncodedVolume;
@@ -38,22 +48,293 @@ use crate::lattice::{Lattice, MAX_OCTAVES};
 use crate::lifting;
 use rayon::prelude::*;
 
-/// The entry `[error, range_lo, range_hi]` of a padded index that is not a
-/// diamond centre (a level-0 vertex): no error and an empty range, so it
-/// never asks for a split. [`DiamondMeta::compute`] writes it for level-0
-/// vertices and the store (which holds no metadata for level 0) fills it in
-/// when reading, so computed and stored metadata compare equal.
-pub const NO_DIAMOND: [f32; 3] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
+/// Bytes of one vertex's quantized metadata, in memory and in a store: the
+/// error code (u8), then the range's lo and hi codes (u16 little endian).
+pub const META_CODE_BYTES: usize = 5;
 
-/// The refinement bounds of every diamond, indexed by the padded linear
-/// index of its centre (entries of level-0 vertices are [`NO_DIAMOND`]).
+/// The codes `(lo, hi)` of the empty range (of the entries that are no
+/// diamonds). No non-empty range is coded so (see [`Quantization::fit`]).
+pub const EMPTY_RANGE: (u16, u16) = (u16::MAX, 0);
+
+/// The code bytes of a padded index that is not a diamond centre (a level-0
+/// vertex): error 0 and the empty range, so it never asks for a split.
+/// [`DiamondMeta::compute`] writes it for level-0 vertices and the store
+/// (which holds no metadata for level 0) fills it in when reading, so
+/// computed and stored metadata compare equal.
+pub const NO_DIAMOND: [u8; META_CODE_BYTES] = pack(0, EMPTY_RANGE.0, EMPTY_RANGE.1);
+
+const fn pack(error: u8, lo: u16, hi: u16) -> [u8; META_CODE_BYTES] {
+    let [l0, l1] = lo.to_le_bytes();
+    let [h0, h1] = hi.to_le_bytes();
+    [error, l0, l1, h0, h1]
+}
+
+/// Error codes per octave of the logarithmic grid.
+pub const ERROR_CODES_PER_OCTAVE: u32 = 16;
+
+/// `2^(r/16)` for `r = 0 … 15`, as literals so that the error table is the
+/// same on every platform (it is rebuilt from the stored `e_min`).
+const ROOTS: [f64; 16] = [
+    1.0,
+    1.0442737824274138,
+    1.0905077326652577,
+    1.1387886347566916,
+    1.189207115002721,
+    1.241857812073484,
+    1.2968395546510096,
+    1.3542555469368927,
+    std::f64::consts::SQRT_2,
+    1.4768261459394993,
+    1.5422108254079407,
+    1.6104903319492543,
+    1.681792830507429,
+    1.7562521603732995,
+    1.8340080864093424,
+    1.9152065613971474,
+];
+
+/// The largest f32 `≤ x`.
+fn f32_down(x: f64) -> f32 {
+    let f = x as f32;
+    if f as f64 > x {
+        f.next_down()
+    } else {
+        f
+    }
+}
+
+/// The smallest f32 `≥ x`.
+fn f32_up(x: f64) -> f32 {
+    let f = x as f32;
+    if (f as f64) < x {
+        f.next_up()
+    } else {
+        f
+    }
+}
+
+/// The error grid's value of code `c ≥ 1`: `e_min·2^((c−1)/16)`, rounded up
+/// to f32.
+fn error_grid(e_min: f64, c: u8) -> f32 {
+    let k = c as i32 - 1;
+    let octave = (k / ERROR_CODES_PER_OCTAVE as i32) as u32;
+    f32_up(e_min * ROOTS[(k % ERROR_CODES_PER_OCTAVE as i32) as usize] * (1u64 << octave) as f64)
+}
+
+/// The parameters of the quantization grids of one volume's metadata.
+///
+/// - Range: u16 codes on the uniform grid `base + c·step`, `c = 0 … 65535`,
+///   decoded rounded down to f32 for a lo code and up for a hi code. A lo
+///   code is the largest whose decoded value is `≤` the true lo, a hi code
+///   the smallest whose decoded value is `≥` the true hi, so the decoded
+///   range contains the true one and the coding is monotone (nested ranges
+///   stay nested). `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where
+///   the data hold infinite values, lo code 0 decodes to `−∞`
+///   (`open_below`) and hi code 65535 to `+∞` (`open_above`).
+/// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
+///   `c ≥ 1` (code 0 is exactly 0), rounded up to f32: a code is the
+///   smallest whose value is `≥` the true error, so the decoded error
+///   overestimates by less than `2^(1/16) − 1 ≈ 4.43 %` (errors below
+///   `e_min` decode to `e_min`) and the coding is monotone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quantization {
+    /// The lowest range value, `base` (an f32 value).
+    pub range_base: f64,
+    /// The range grid's step, `> 0`.
+    pub range_step: f64,
+    /// The value of error code 1, `> 0`.
+    pub error_min: f64,
+    /// Lo code 0 decodes to `−∞`.
+    pub open_below: bool,
+    /// Hi code 65535 decodes to `+∞`.
+    pub open_above: bool,
+}
+
+impl Quantization {
+    /// The grids for the exact metadata `exact`: the range grid spans the
+    /// hull of its finite range values (of the non-empty ranges; a span
+    /// of at least `max(|base|, 1)` when they are all equal), the error grid
+    /// reaches its largest error with code 255.
+    pub fn fit(exact: &ExactMeta) -> Self {
+        let (mut lo_min, mut hi_max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut open_below, mut open_above) = (false, false);
+        let mut e_max = 0.0f64;
+        for i in 0..exact.error.len() {
+            let e = exact.error[i] as f64;
+            if e.is_finite() {
+                e_max = e_max.max(e);
+            }
+            let (lo, hi) = (exact.range_lo[i], exact.range_hi[i]);
+            if lo > hi {
+                continue;
+            }
+            for v in [lo, hi] {
+                if v.is_finite() {
+                    lo_min = lo_min.min(v as f64);
+                    hi_max = hi_max.max(v as f64);
+                }
+            }
+            open_below |= lo == f32::NEG_INFINITY;
+            open_above |= hi == f32::INFINITY;
+        }
+        if lo_min > hi_max {
+            (lo_min, hi_max) = (0.0, 0.0);
+        }
+        let base = lo_min;
+        let mut span = hi_max - base;
+        if span <= 0.0 {
+            // Constant data: any positive span keeps the codes apart.
+            span = base.abs().max(1.0);
+        }
+        let top = base + span;
+        let mut step = span / u16::MAX as f64;
+        while base + u16::MAX as f64 * step < top {
+            step = step.next_up();
+        }
+        let error_min = if e_max > 0.0 {
+            let top = 254 / ERROR_CODES_PER_OCTAVE;
+            let mut e_min =
+                e_max / (ROOTS[(254 % ERROR_CODES_PER_OCTAVE) as usize] * (1u64 << top) as f64);
+            while (error_grid(e_min, 255) as f64) < e_max {
+                e_min = e_min.next_up();
+            }
+            e_min
+        } else {
+            1.0
+        };
+        Quantization {
+            range_base: base,
+            range_step: step,
+            error_min,
+            open_below,
+            open_above,
+        }
+    }
+
+    /// Whether the parameters can be used: a finite f32 base, a finite
+    /// positive step whose top code decodes above the base, a finite
+    /// positive `e_min`.
+    pub fn is_valid(&self) -> bool {
+        let base = self.range_base;
+        base.is_finite()
+            && base as f32 as f64 == base
+            && self.range_step.is_finite()
+            && self.range_step > 0.0
+            && f32_down(base + u16::MAX as f64 * self.range_step) as f64 > base
+            && self.error_min.is_finite()
+            && self.error_min > 0.0
+    }
+
+    /// The decoded value of lo code `c` (`≤` every lo coded `c`).
+    #[inline]
+    pub fn decode_lo(&self, c: u16) -> f32 {
+        if c == 0 && self.open_below {
+            f32::NEG_INFINITY
+        } else {
+            f32_down(self.range_base + c as f64 * self.range_step)
+        }
+    }
+
+    /// The decoded value of hi code `c` (`≥` every hi coded `c`).
+    #[inline]
+    pub fn decode_hi(&self, c: u16) -> f32 {
+        if c == u16::MAX && self.open_above {
+            f32::INFINITY
+        } else {
+            f32_up(self.range_base + c as f64 * self.range_step)
+        }
+    }
+
+    /// The grid position of `x`, clamped to the codes.
+    fn estimate(&self, x: f32) -> u16 {
+        let t = (x as f64 - self.range_base) / self.range_step;
+        t.floor().clamp(0.0, u16::MAX as f64) as u16
+    }
+
+    /// The largest lo code decoding to `≤ lo` (0 for `lo` below the grid or
+    /// NaN: the widest).
+    pub fn lo_code(&self, lo: f32) -> u16 {
+        if lo.is_nan() {
+            return 0;
+        }
+        let mut c = self.estimate(lo);
+        while c > 0 && self.decode_lo(c) > lo {
+            c -= 1;
+        }
+        while c < u16::MAX && self.decode_lo(c + 1) <= lo {
+            c += 1;
+        }
+        c
+    }
+
+    /// The smallest hi code decoding to `≥ hi` (65535 for `hi` above the
+    /// grid or NaN: the widest).
+    pub fn hi_code(&self, hi: f32) -> u16 {
+        if hi.is_nan() {
+            return u16::MAX;
+        }
+        let mut c = self.estimate(hi);
+        while c < u16::MAX && self.decode_hi(c) < hi {
+            c += 1;
+        }
+        while c > 0 && self.decode_hi(c - 1) >= hi {
+            c -= 1;
+        }
+        c
+    }
+
+    /// The range codes of `[lo, hi]` ([`EMPTY_RANGE`] when `lo > hi`).
+    pub fn range_codes(&self, lo: f32, hi: f32) -> (u16, u16) {
+        if lo > hi {
+            EMPTY_RANGE
+        } else {
+            (self.lo_code(lo), self.hi_code(hi))
+        }
+    }
+
+    /// The decoding table of the error codes.
+    pub fn error_table(&self) -> [f32; 256] {
+        let mut t = [0.0f32; 256];
+        for (c, v) in t.iter_mut().enumerate().skip(1) {
+            *v = error_grid(self.error_min, c as u8);
+        }
+        t
+    }
+}
+
+/// The smallest error code of `table` decoding to `≥ e` (0 for `e ≤ 0`,
+/// 255 for NaN or errors beyond the grid).
+fn error_code(table: &[f32; 256], e: f32) -> u8 {
+    if e.is_nan() {
+        return 255;
+    }
+    if e <= 0.0 {
+        return 0;
+    }
+    (1 + table[1..].partition_point(|&t| t < e)).min(255) as u8
+}
+
+/// The metadata before quantization (f32 per vertex and field), as
+/// [`DiamondMeta::compute_exact`] computes it; entries of level-0 vertices
+/// are error 0 and the empty range `[+∞, −∞]`.
 #[derive(Clone, Debug, PartialEq)]
-pub struct DiamondMeta {
+pub struct ExactMeta {
     /// Nested object-space error, world units.
     pub error: Vec<f32>,
     /// Nested value range.
     pub range_lo: Vec<f32>,
     pub range_hi: Vec<f32>,
+}
+
+/// The refinement bounds of every diamond, indexed by the padded linear
+/// index of its centre, quantized (see [`Quantization`]): 5 bytes a vertex,
+/// laid out as in a store (entries of level-0 vertices are [`NO_DIAMOND`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DiamondMeta {
+    codes: Vec<[u8; META_CODE_BYTES]>,
+    quant: Quantization,
+    /// Decoded value of each error code.
+    error_table: [f32; 256],
     /// `R` per octave and class (index `odd_count − 1`), world units.
     radius: [[f32; 3]; MAX_OCTAVES as usize],
 }
@@ -273,9 +554,17 @@ pub fn odd_axes(v: Point, h: u32) -> u8 {
 }
 
 impl DiamondMeta {
-    /// Computes the bounds of every diamond of `encoded` (one decoding pass
-    /// level by level, then one nesting pass finest to coarsest).
+    /// Computes the bounds of every diamond of `encoded` and quantizes them
+    /// ([`DiamondMeta::compute_exact`], then [`DiamondMeta::quantize`]).
     pub fn compute(encoded: &EncodedVolume) -> Self {
+        let exact = Self::compute_exact(encoded);
+        Self::quantize(&encoded.lattice, encoded.spacing, &exact)
+    }
+
+    /// Computes the exact (unquantized) bounds of every diamond of
+    /// `encoded` (one decoding pass level by level, then one nesting pass
+    /// finest to coarsest).
+    pub fn compute_exact(encoded: &EncodedVolume) -> ExactMeta {
         let lattice = &encoded.lattice;
         let n = lattice.padded_len();
         let spacing = encoded.spacing;
@@ -379,38 +668,155 @@ impl DiamondMeta {
             for y in (0..py).step_by(k) {
                 for x in (0..px).step_by(k) {
                     let i = x + px * (y + py * z);
-                    [error[i], range_lo[i], range_hi[i]] = NO_DIAMOND;
+                    [error[i], range_lo[i], range_hi[i]] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
                 }
             }
         }
-        DiamondMeta {
+        ExactMeta {
             error,
             range_lo,
             range_hi,
+        }
+    }
+
+    /// Quantizes exact bounds on the grids [`Quantization::fit`] chooses
+    /// for them.
+    pub fn quantize(lattice: &Lattice, spacing: [f64; 3], exact: &ExactMeta) -> Self {
+        Self::quantize_with(lattice, spacing, exact, Quantization::fit(exact))
+    }
+
+    /// Quantizes exact bounds on the given grids (values beyond them get
+    /// the outermost codes, which may then not bound them).
+    pub fn quantize_with(
+        lattice: &Lattice,
+        spacing: [f64; 3],
+        exact: &ExactMeta,
+        quant: Quantization,
+    ) -> Self {
+        let n = lattice.padded_len();
+        assert!(
+            exact.error.len() == n && exact.range_lo.len() == n && exact.range_hi.len() == n,
+            "exact metadata of {} entries for a padded grid of {n} points",
+            exact.error.len()
+        );
+        assert!(quant.is_valid(), "invalid quantization {quant:?}");
+        let error_table = quant.error_table();
+        let codes = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (lo, hi) = quant.range_codes(exact.range_lo[i], exact.range_hi[i]);
+                pack(error_code(&error_table, exact.error[i]), lo, hi)
+            })
+            .collect();
+        DiamondMeta {
+            codes,
+            quant,
+            error_table,
             radius: world_radii(lattice.octaves, spacing),
         }
     }
 
-    /// Rebuilds the bounds from stored per-vertex arrays (the sphere radii
-    /// are arithmetic and recomputed).
-    pub fn from_parts(
+    /// Rebuilds the bounds from stored codes, per vertex the 5 bytes of
+    /// [`DiamondMeta::code_bytes`] (the sphere radii are arithmetic and
+    /// recomputed). Panics unless there is one entry per padded index and
+    /// `quant` is valid.
+    pub fn from_code_bytes(
         lattice: &Lattice,
         spacing: [f64; 3],
-        error: Vec<f32>,
-        range_lo: Vec<f32>,
-        range_hi: Vec<f32>,
+        quant: Quantization,
+        codes: Vec<[u8; META_CODE_BYTES]>,
     ) -> Self {
-        assert!(
-            error.len() == lattice.padded_len()
-                && range_lo.len() == error.len()
-                && range_hi.len() == error.len()
-        );
+        assert_eq!(codes.len(), lattice.padded_len());
+        assert!(quant.is_valid(), "invalid quantization {quant:?}");
         DiamondMeta {
-            error,
-            range_lo,
-            range_hi,
+            codes,
+            quant,
+            error_table: quant.error_table(),
             radius: world_radii(lattice.octaves, spacing),
         }
+    }
+
+    /// Rebuilds the bounds from per-vertex codes (see
+    /// [`DiamondMeta::from_code_bytes`]).
+    pub fn from_codes(
+        lattice: &Lattice,
+        spacing: [f64; 3],
+        quant: Quantization,
+        error_codes: &[u8],
+        lo_codes: &[u16],
+        hi_codes: &[u16],
+    ) -> Self {
+        assert!(error_codes.len() == lo_codes.len() && hi_codes.len() == lo_codes.len());
+        let codes = (0..error_codes.len())
+            .map(|i| pack(error_codes[i], lo_codes[i], hi_codes[i]))
+            .collect();
+        Self::from_code_bytes(lattice, spacing, quant, codes)
+    }
+
+    /// Entries (the padded grid's points).
+    pub fn len(&self) -> usize {
+        self.codes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.codes.is_empty()
+    }
+
+    /// The quantization grids.
+    pub fn quantization(&self) -> Quantization {
+        self.quant
+    }
+
+    /// The codes `(error, range lo, range hi)` of padded index `i`.
+    #[inline]
+    pub fn codes(&self, i: usize) -> (u8, u16, u16) {
+        let [e, l0, l1, h0, h1] = self.codes[i];
+        (
+            e,
+            u16::from_le_bytes([l0, l1]),
+            u16::from_le_bytes([h0, h1]),
+        )
+    }
+
+    /// Every entry's code bytes (error code, lo code, hi code, little
+    /// endian), as a store holds them.
+    pub fn code_bytes(&self) -> &[[u8; META_CODE_BYTES]] {
+        &self.codes
+    }
+
+    /// The decoded nested error (world units, `≥` the exact one) of padded
+    /// index `i`.
+    #[inline]
+    pub fn error(&self, i: usize) -> f32 {
+        self.error_table[self.codes[i][0] as usize]
+    }
+
+    /// Whether the range of padded index `i` is empty (no diamond).
+    #[inline]
+    pub fn range_is_empty(&self, i: usize) -> bool {
+        let (_, lo, hi) = self.codes(i);
+        (lo, hi) == EMPTY_RANGE
+    }
+
+    /// The decoded nested range `(lo, hi)` of padded index `i`, containing
+    /// the exact one; `(+∞, −∞)` when empty.
+    #[inline]
+    pub fn range(&self, i: usize) -> (f32, f32) {
+        let (_, lo, hi) = self.codes(i);
+        if (lo, hi) == EMPTY_RANGE {
+            (f32::INFINITY, f32::NEG_INFINITY)
+        } else {
+            (self.quant.decode_lo(lo), self.quant.decode_hi(hi))
+        }
+    }
+
+    /// Whether the isovalue can pass in the refinement domain of padded
+    /// index `i` by its decoded range: `lo < iso ≤ hi` (inside means
+    /// `value ≥ iso`), false when the range is empty.
+    #[inline]
+    pub fn range_holds(&self, i: usize, iso: f32) -> bool {
+        let (lo, hi) = self.range(i);
+        lo < iso && iso <= hi
     }
 
     /// The nested bounding-sphere radius (world units) of diamond `d`.

@@ -79,8 +79,7 @@ impl Refinement<'_> {
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
     /// (inside means `value ≥ iso`: some value below and some at or above).
     pub fn range_holds(&self, v: Point, iso: f32) -> bool {
-        let i = self.lattice.index(v);
-        self.meta.range_lo[i] < iso && self.meta.range_hi[i] >= iso
+        self.meta.range_holds(self.lattice.index(v), iso)
     }
 
     /// The projected error of `v` in pixels (0 when culled by range or
@@ -93,7 +92,7 @@ impl Refinement<'_> {
         if !view.sphere_visible(c, r) {
             return 0.0;
         }
-        view.projected(self.meta.error[self.lattice.index(v)] as f64, c, r)
+        view.projected(self.meta.error(self.lattice.index(v)) as f64, c, r)
     }
 
     /// The split predicate `P(v)`.
@@ -105,7 +104,7 @@ impl Refinement<'_> {
         if !view.sphere_visible(c, r) {
             return false;
         }
-        p.tau <= 0.0 || view.projected(self.meta.error[self.lattice.index(v)] as f64, c, r) > p.tau
+        p.tau <= 0.0 || view.projected(self.meta.error(self.lattice.index(v)) as f64, c, r) > p.tau
     }
 }
 

@@ -13,7 +13,10 @@
 //!
 //! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
 //! `origin`, `sample_type`, `value_range`), the `coefficient_encoding`
-//! (`"f32le"`), the `layout` (`"level-brick-morton"`, see
+//! (`"f32le"`), the `diamond_quantization` (the grids of the diamond
+//! metadata: `range_base`, `range_step`, `error_min` as exact numbers,
+//! `open_below`, `open_above`, see
+//! [`crate::diamond_meta::Quantization`]), the `layout` (`"level-brick-morton"`, see
 //! [`crate::store::layout`]), per-level `levels` (`vertices`, `bytes` of the
 //! coefficients, `meta_bytes` of the diamond metadata, `chunks`,
 //! `brick_cells`), the total `file_size` and the `sections` table. Every
@@ -32,8 +35,10 @@
 //!   vertices (f32 little endian, 4 bytes a vertex) in the layout's order.
 //! - A `"diamonds"` chunk holds the refinement metadata
 //!   ([`crate::diamond_meta::DiamondMeta`]) of the same vertices in the same
-//!   order, 12 bytes a vertex: nested error, range lo, range hi (f32 little
-//!   endian). Its chunk table has the same chunks as the level's details.
+//!   order, quantized, 5 bytes a vertex (encoding `"q5"`): the u8 code of the
+//!   nested error, then the u16 codes of the nested range's lo and hi
+//!   (little endian), decoded with the header's `diamond_quantization`. Its
+//!   chunk table has the same chunks as the level's details.
 //!   Level 0 has none (its vertices are no diamonds: readers fill in
 //!   [`NO_DIAMOND`]); the sphere radii are arithmetic and not stored.
 //!
@@ -51,7 +56,7 @@
 
 use super::layout::{level_chunks, LevelGrid};
 use crate::atomic_write::write_atomically;
-use crate::diamond_meta::{DiamondMeta, NO_DIAMOND};
+use crate::diamond_meta::{DiamondMeta, Quantization, META_CODE_BYTES, NO_DIAMOND};
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
 use crate::lattice::Lattice;
@@ -61,7 +66,7 @@ use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU8, Ordering};
 
 /// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
 pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
@@ -71,9 +76,10 @@ pub const FORMAT_VERSION: u32 = 2;
 pub const MIN_SUPPORTED_VERSION: u32 = 2;
 /// The only coefficient encoding of version 2.
 pub const COEFFICIENT_ENCODING: &str = "f32le";
-/// The only diamond metadata encoding of version 2: per vertex nested
-/// error, range lo, range hi, each f32 little endian.
-pub const DIAMONDS_ENCODING: &str = "f32le";
+/// The only diamond metadata encoding of version 2: per vertex the u8 code
+/// of the nested error, then the u16 codes of the nested range's lo and hi
+/// (little endian), see [`crate::diamond_meta::Quantization`].
+pub const DIAMONDS_ENCODING: &str = "q5";
 /// The vertex order of version 2 (see [`crate::store::layout`]).
 pub const LAYOUT: &str = "level-brick-morton";
 /// Section kind of the level-0 coarsest approximations.
@@ -85,7 +91,7 @@ pub const KIND_DIAMONDS: &str = "diamonds";
 /// Bytes of one vertex in a coefficient section.
 pub const COEFFICIENT_BYTES: u64 = 4;
 /// Bytes of one vertex in a `"diamonds"` section.
-pub const DIAMOND_BYTES: u64 = 12;
+pub const DIAMOND_BYTES: u64 = META_CODE_BYTES as u64;
 
 const FORMAT_NAME: &str = "tetralod progressive store";
 const PREFIX_LEN: u64 = 16;
@@ -163,6 +169,8 @@ pub struct StoreHeader {
     pub sample_type: SampleType,
     pub value_range: (f32, f32),
     pub coefficient_encoding: String,
+    /// The grids of the diamond metadata's codes.
+    pub diamond_quantization: Quantization,
     /// Levels `0 ..= 3K`.
     pub levels: Vec<LevelInfo>,
     pub sections: Vec<Section>,
@@ -314,10 +322,25 @@ struct HeaderJson {
     sample_type: String,
     value_range: [F64; 2],
     coefficient_encoding: String,
+    /// Optional for the parser so that a store without it is refused with
+    /// a clear message.
+    #[serde(default)]
+    diamond_quantization: Option<QuantizationJson>,
     layout: String,
     levels: Vec<LevelJson>,
     file_size: u64,
     sections: Vec<SectionJson>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct QuantizationJson {
+    range_base: F64,
+    range_step: F64,
+    error_min: F64,
+    #[serde(default)]
+    open_below: bool,
+    #[serde(default)]
+    open_above: bool,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -431,11 +454,11 @@ pub fn write_store(
             n
         )));
     }
-    let meta_lens = [meta.error.len(), meta.range_lo.len(), meta.range_hi.len()];
-    if meta_lens.iter().any(|&m| m != n) {
+    if meta.len() != n {
         return Err(Error::invalid(format!(
-            "{}: cannot store diamond metadata of {meta_lens:?} entries for a padded grid of {n} points",
+            "{}: cannot store diamond metadata of {} entries for a padded grid of {n} points",
             path.display(),
+            meta.len(),
         )));
     }
 
@@ -454,9 +477,7 @@ pub fn write_store(
         });
         if level > 0 {
             let diamonds = encode_chunks(&lattice, level, DIAMOND_BYTES, |buf, i| {
-                buf.extend_from_slice(&meta.error[i].to_le_bytes());
-                buf.extend_from_slice(&meta.range_lo[i].to_le_bytes());
-                buf.extend_from_slice(&meta.range_hi[i].to_le_bytes());
+                buf.extend_from_slice(&meta.code_bytes()[i]);
             });
             sections.push(SectionBytes {
                 level,
@@ -475,6 +496,7 @@ pub fn write_store(
     }
 
     let payload: u64 = sections.iter().map(SectionBytes::len).sum();
+    let quant = meta.quantization();
     let header_for = |base: u64| -> HeaderJson {
         let mut offset = base;
         let mut section_json = Vec::with_capacity(sections.len());
@@ -531,6 +553,13 @@ pub fn write_store(
             sample_type: encoded.sample_type.name().to_string(),
             value_range: [F64(lo as f64), F64(hi as f64)],
             coefficient_encoding: COEFFICIENT_ENCODING.to_string(),
+            diamond_quantization: Some(QuantizationJson {
+                range_base: F64(quant.range_base),
+                range_step: F64(quant.range_step),
+                error_min: F64(quant.error_min),
+                open_below: quant.open_below,
+                open_above: quant.open_above,
+            }),
             layout: LAYOUT.to_string(),
             levels: level_json,
             file_size: base + payload,
@@ -751,14 +780,21 @@ impl StoreReader {
         Ok(bytes.chunks_exact(4).map(f32_le).collect())
     }
 
-    /// The diamond metadata `[error, range lo, range hi]` of chunk `chunk`
-    /// of `level ≥ 1`, in store order (the vertices of the same chunk of
-    /// [`StoreReader::read_chunk`]), checksum verified.
-    pub fn read_meta_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<[f32; 3]>> {
+    /// The diamond metadata codes `(error, range lo, range hi)` of chunk
+    /// `chunk` of `level ≥ 1`, in store order (the vertices of the same
+    /// chunk of [`StoreReader::read_chunk`]), checksum verified; the header's
+    /// [`StoreHeader::diamond_quantization`] decodes them.
+    pub fn read_meta_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<(u8, u16, u16)>> {
         let bytes = self.read_chunk_bytes(Part::Diamonds, level, chunk)?;
         Ok(bytes
             .chunks_exact(DIAMOND_BYTES as usize)
-            .map(|b| [f32_le(&b[0..4]), f32_le(&b[4..8]), f32_le(&b[8..12])])
+            .map(|b| {
+                (
+                    b[0],
+                    u16::from_le_bytes([b[1], b[2]]),
+                    u16::from_le_bytes([b[3], b[4]]),
+                )
+            })
             .collect())
     }
 
@@ -819,7 +855,11 @@ impl StoreReader {
                 .collect()
         };
         let coefficients = atomics(0);
-        let meta = decode_meta.then(|| NO_DIAMOND.map(|v| atomics(v.to_bits())));
+        let meta: Option<Vec<[AtomicU8; META_CODE_BYTES]>> = decode_meta.then(|| {
+            (0..lattice.padded_len())
+                .map(|_| NO_DIAMOND.map(AtomicU8::new))
+                .collect()
+        });
         for (level, part, section) in &parts {
             let (level, part) = (*level, *part);
             let grid = LevelGrid::new(&lattice, level);
@@ -849,8 +889,8 @@ impl StoreReader {
                             let mut values = bytes.chunks_exact(DIAMOND_BYTES as usize);
                             grid.for_each_index(&lattice, info.brick, |i| {
                                 let b = values.next().expect("chunk length was validated");
-                                for (k, field) in meta.iter().enumerate() {
-                                    field[i].store(u32_at(b, 4 * k), Ordering::Relaxed);
+                                for (field, &v) in meta[i].iter().zip(b) {
+                                    field.store(v, Ordering::Relaxed);
                                 }
                             });
                         }
@@ -875,13 +915,15 @@ impl StoreReader {
             value_range: header.value_range,
             coefficients: floats(coefficients),
         };
-        let meta = meta.map(|[error, lo, hi]| {
-            DiamondMeta::from_parts(
+        let meta = meta.map(|codes| {
+            DiamondMeta::from_code_bytes(
                 &lattice,
                 header.spacing,
-                floats(error),
-                floats(lo),
-                floats(hi),
+                header.diamond_quantization,
+                codes
+                    .into_iter()
+                    .map(|c| c.map(AtomicU8::into_inner))
+                    .collect(),
             )
         });
         Ok((encoded, meta))
@@ -1178,6 +1220,21 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
     if let Some(l) = (1..=finest as usize).find(|&l| meta_sections[l].is_none()) {
         return Err(bad(format!("the diamond metadata of level {l} is missing")));
     }
+    let q = h
+        .diamond_quantization
+        .ok_or_else(|| bad("the diamond quantization is missing".into()))?;
+    let diamond_quantization = Quantization {
+        range_base: q.range_base.0,
+        range_step: q.range_step.0,
+        error_min: q.error_min.0,
+        open_below: q.open_below,
+        open_above: q.open_above,
+    };
+    if !diamond_quantization.is_valid() {
+        return Err(bad(format!(
+            "invalid diamond quantization {diamond_quantization:?}"
+        )));
+    }
 
     let f32_of = |v: F64| v.0 as f32;
     Ok(StoreHeader {
@@ -1190,6 +1247,7 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         sample_type,
         value_range: (f32_of(h.value_range[0]), f32_of(h.value_range[1])),
         coefficient_encoding: h.coefficient_encoding,
+        diamond_quantization,
         levels,
         sections,
         header_bytes,
