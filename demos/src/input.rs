@@ -173,7 +173,7 @@ impl InputArgs {
         }
         let e = self.open_encoded(quiet)?;
         let t = Instant::now();
-        let meta = DiamondMeta::compute(&e);
+        let meta = crate::commands::encode::meta_with_progress(&e, quiet);
         if !quiet {
             eprintln!(
                 "diamond metadata: computed in {:.3} s",

@@ -557,7 +557,13 @@ impl DiamondMeta {
     /// Computes the bounds of every diamond of `encoded` and quantizes them
     /// ([`DiamondMeta::compute_exact`], then [`DiamondMeta::quantize`]).
     pub fn compute(encoded: &EncodedVolume) -> Self {
-        let exact = Self::compute_exact(encoded);
+        Self::compute_with_progress(encoded, |_, _| {})
+    }
+
+    /// [`DiamondMeta::compute`], calling `progress(steps_done, steps)` as it
+    /// goes (two passes over the levels).
+    pub fn compute_with_progress(encoded: &EncodedVolume, progress: impl FnMut(u32, u32)) -> Self {
+        let exact = Self::compute_exact_with_progress(encoded, progress);
         Self::quantize(&encoded.lattice, encoded.spacing, &exact)
     }
 
@@ -565,7 +571,16 @@ impl DiamondMeta {
     /// `encoded` (one decoding pass level by level, then one nesting pass
     /// finest to coarsest).
     pub fn compute_exact(encoded: &EncodedVolume) -> ExactMeta {
+        Self::compute_exact_with_progress(encoded, |_, _| {})
+    }
+
+    fn compute_exact_with_progress(
+        encoded: &EncodedVolume,
+        mut progress: impl FnMut(u32, u32),
+    ) -> ExactMeta {
         let lattice = &encoded.lattice;
+        let steps = 2 * lattice.finest_level();
+        let mut done = 0;
         let n = lattice.padded_len();
         let spacing = encoded.spacing;
         let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
@@ -595,6 +610,8 @@ impl DiamondMeta {
                 own_error[i] = e;
             }
             lifting::decode_level(lattice, &mut a, level);
+            done += 1;
+            progress(done, steps);
             // Values change only at the new vertices and at this octave's
             // corners: track their hulls over the levels.
             let values = &a;
@@ -660,6 +677,8 @@ impl DiamondMeta {
                 range_lo[i] = lo;
                 range_hi[i] = hi;
             }
+            done += 1;
+            progress(done, steps);
         }
         // Level-0 vertices are no diamonds: a canonical entry.
         let k = 1usize << lattice.octaves;

@@ -24,9 +24,22 @@ impl EncodedVolume {
     /// Pads and encodes `volume` with `octaves` octaves (automatic rule when
     /// `None`).
     pub fn encode(volume: &Volume, octaves: Option<u32>) -> Result<Self> {
+        Self::encode_with_progress(volume, octaves, |_, _| {})
+    }
+
+    /// [`EncodedVolume::encode`], calling `progress(octaves_done, octaves)`
+    /// after each octave.
+    pub fn encode_with_progress(
+        volume: &Volume,
+        octaves: Option<u32>,
+        mut progress: impl FnMut(u32, u32),
+    ) -> Result<Self> {
         let lattice = Lattice::with_octaves(volume.dims, octaves)?;
         let (mut coefficients, value_range) = pad_with_range(&lattice, &volume.data);
-        lifting::encode(&lattice, &mut coefficients);
+        for octave in 0..lattice.octaves {
+            lifting::encode_octave(&lattice, &mut coefficients, octave);
+            progress(octave + 1, lattice.octaves);
+        }
         Ok(EncodedVolume {
             lattice,
             spacing: volume.spacing,

@@ -88,10 +88,18 @@ pub fn update_weight(step: Step) -> f32 {
 /// stride-`2^K` points hold level-0 approximations and every other point
 /// holds its detail.
 pub fn encode(lattice: &Lattice, data: &mut [f32]) {
-    assert_eq!(data.len(), lattice.padded_len());
     for octave in 0..lattice.octaves {
-        transform_octave(lattice, data, octave, Direction::Encode, StepSet::ALL);
+        encode_octave(lattice, data, octave);
     }
+}
+
+/// Encodes one octave (its edge, face and volume steps in one fused sweep).
+/// Octaves must be encoded in order `0, 1, …, K−1`; this is [`encode`] one
+/// octave at a time, for callers that report progress.
+pub fn encode_octave(lattice: &Lattice, data: &mut [f32], octave: u32) {
+    assert_eq!(data.len(), lattice.padded_len());
+    assert!(octave < lattice.octaves, "octave {octave} out of range");
+    transform_octave(lattice, data, octave, Direction::Encode, StepSet::ALL);
 }
 
 /// The inverse of [`encode`]: coefficients back to padded samples.

@@ -3,7 +3,6 @@
 use crate::report::Report;
 use std::path::PathBuf;
 use std::time::Instant;
-use tetralod::diamond_meta::DiamondMeta;
 use tetralod::reconstruct::table1;
 use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{Error, Result};
@@ -32,7 +31,7 @@ pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
     let encoded = super::encode::encode_with_progress(&volume, None, args.json)?;
     let encode_seconds = t0.elapsed().as_secs_f64();
-    let meta = DiamondMeta::compute(&encoded);
+    let meta = super::encode::meta_with_progress(&encoded, args.json);
     let store = args.output.join(format!("{kind}.tlod"));
     let summary = tetralod::store::write_store(&store, &encoded, &meta)?;
     report.say(format!(

@@ -6,8 +6,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
 use tetralod::diamond_meta::DiamondMeta;
-use tetralod::lattice::{pad, Lattice};
-use tetralod::{lifting, EncodedVolume, Result, Volume};
+use tetralod::lattice::Lattice;
+use tetralod::{EncodedVolume, Result, Volume};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -21,8 +21,8 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Encodes in memory with a progress bar over the levels (hidden when
-/// `quiet` or not a terminal).
+/// Encodes in memory with a progress bar over the octaves (hidden when
+/// `quiet`), printing the automatic octave choice.
 pub fn encode_with_progress(
     volume: &Volume,
     octaves: Option<u32>,
@@ -35,30 +35,37 @@ pub fn encode_with_progress(
             lattice.octaves, lattice.padded[0], lattice.padded[1], lattice.padded[2]
         );
     }
-    let levels = lattice.finest_level() as u64;
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(levels)
+        ProgressBar::new(lattice.octaves as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template("encoding {bar:30} level {pos}/{len} {elapsed}")
+        ProgressStyle::with_template("encoding {bar:30} octave {pos}/{len} {elapsed}")
             .expect("valid template"),
     );
-    let mut coefficients = pad(&lattice, &volume.data);
-    for level in (1..=lattice.finest_level()).rev() {
-        lifting::encode_level(&lattice, &mut coefficients, level);
-        bar.inc(1);
-    }
+    let encoded = EncodedVolume::encode_with_progress(volume, Some(lattice.octaves), |done, _| {
+        bar.set_position(done as u64)
+    })?;
     bar.finish_and_clear();
-    Ok(EncodedVolume {
-        lattice,
-        spacing: volume.spacing,
-        origin: volume.origin,
-        sample_type: volume.sample_type,
-        value_range: volume.value_range(),
-        coefficients,
-    })
+    Ok(encoded)
+}
+
+/// Computes the per-diamond metadata with a progress bar (hidden when
+/// `quiet`).
+pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(2 * encoded.lattice.finest_level() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("diamond bounds {bar:30} {pos}/{len} {elapsed}")
+            .expect("valid template"),
+    );
+    let meta = DiamondMeta::compute_with_progress(encoded, |done, _| bar.set_position(done as u64));
+    bar.finish_and_clear();
+    meta
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -73,7 +80,7 @@ pub fn run(args: Args) -> Result<()> {
     let encoded = encode_with_progress(&volume, args.input.octaves, args.json)?;
     let encode_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
-    let meta = DiamondMeta::compute(&encoded);
+    let meta = meta_with_progress(&encoded, args.json);
     let meta_seconds = t2.elapsed().as_secs_f64();
     let t3 = Instant::now();
     let summary = tetralod::store::write_store(&args.output, &encoded, &meta)?;
