@@ -301,6 +301,12 @@ impl PlaneEdgeIndex {
         self.cell = ky * self.row + kx;
     }
 
+    /// Resets every slot (the sweep starts again at a new bottom plane).
+    pub fn clear(&mut self) {
+        self.next_layer();
+        self.next_layer();
+    }
+
     /// Moves the sweep one layer up: the top plane becomes the bottom one.
     pub fn next_layer(&mut self) {
         let b = self.bottom;

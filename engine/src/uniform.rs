@@ -69,82 +69,89 @@ pub fn extract_from_values(
         .collect();
     let parts: Vec<(SurfaceBuilder, usize)> = slabs
         .par_iter()
-        .map(|&(z0, z1)| {
-            let mut builder = SurfaceBuilder::new();
-            let mut hashed = HashEdgeIndex::default();
-            let mut planes = (tiling.phase == 0).then(|| PlaneEdgeIndex::new(cells[0], cells[1]));
-            let mut active = 0;
-            let mut local = [0.0f32; 27];
-            let mut index = [0u64; 27];
-            let mut row_lo = vec![0.0f32; px];
-            let mut row_hi = vec![0.0f32; px];
-            for kz in z0..z1 {
-                if kz > z0 {
-                    if let Some(p) = planes.as_mut() {
-                        p.next_layer();
+        // The plane slots are a few MB: one set per worker, reused by its
+        // slabs (each slab leaves them reset).
+        .map_init(
+            || (tiling.phase == 0).then(|| PlaneEdgeIndex::new(cells[0], cells[1])),
+            |planes, &(z0, z1)| {
+                let mut builder = SurfaceBuilder::new();
+                let mut hashed = HashEdgeIndex::default();
+                let mut active = 0;
+                let mut local = [0.0f32; 27];
+                let mut index = [0u64; 27];
+                let mut row_lo = vec![0.0f32; px];
+                let mut row_hi = vec![0.0f32; px];
+                for kz in z0..z1 {
+                    if kz > z0 {
+                        if let Some(p) = planes.as_mut() {
+                            p.next_layer();
+                        }
                     }
-                }
-                for ky in 0..cells[1] {
-                    let y = ky * s as usize;
-                    let z = kz * s as usize;
-                    if tiling.phase == 0 {
-                        corner_row_bounds(
-                            lattice,
-                            values,
-                            y,
-                            z,
-                            s as usize,
-                            &mut row_lo,
-                            &mut row_hi,
-                        );
-                    }
-                    for kx in 0..cells[0] {
-                        let x = kx * s as usize;
+                    for ky in 0..cells[1] {
+                        let y = ky * s as usize;
+                        let z = kz * s as usize;
                         if tiling.phase == 0 {
-                            // Fast rejection from the corner bounds; phase 0
-                            // cells use no other points.
-                            let lo = row_lo[x].min(row_lo[x + s as usize]);
-                            let hi = row_hi[x].max(row_hi[x + s as usize]);
+                            corner_row_bounds(
+                                lattice,
+                                values,
+                                y,
+                                z,
+                                s as usize,
+                                &mut row_lo,
+                                &mut row_hi,
+                            );
+                        }
+                        for kx in 0..cells[0] {
+                            let x = kx * s as usize;
+                            if tiling.phase == 0 {
+                                // Fast rejection from the corner bounds; phase 0
+                                // cells use no other points.
+                                let lo = row_lo[x].min(row_lo[x + s as usize]);
+                                let hi = row_hi[x].max(row_hi[x + s as usize]);
+                                if !(lo < iso && hi >= iso) {
+                                    continue;
+                                }
+                            }
+                            let table =
+                                tables.get(CellTemplates::orientation([kx, ky, kz]), tiling.phase);
+                            let corner = lattice.index([x as u32, y as u32, z as u32]) as u64;
+                            let mut lo = f32::INFINITY;
+                            let mut hi = f32::NEG_INFINITY;
+                            for &l in &table.used {
+                                let i = corner + offsets[l as usize];
+                                let v = values[i as usize];
+                                index[l as usize] = i;
+                                local[l as usize] = v;
+                                lo = lo.min(v);
+                                hi = hi.max(v);
+                            }
                             if !(lo < iso && hi >= iso) {
                                 continue;
                             }
-                        }
-                        let table =
-                            tables.get(CellTemplates::orientation([kx, ky, kz]), tiling.phase);
-                        let corner = lattice.index([x as u32, y as u32, z as u32]) as u64;
-                        let mut lo = f32::INFINITY;
-                        let mut hi = f32::NEG_INFINITY;
-                        for &l in &table.used {
-                            let i = corner + offsets[l as usize];
-                            let v = values[i as usize];
-                            index[l as usize] = i;
-                            local[l as usize] = v;
-                            lo = lo.min(v);
-                            hi = hi.max(v);
-                        }
-                        if !(lo < iso && hi >= iso) {
-                            continue;
-                        }
-                        active += 1;
-                        let cell = Cell {
-                            table,
-                            values: &local,
-                            index: &index,
-                            base: [x as f32, y as f32, z as f32],
-                            half,
-                        };
-                        match planes.as_mut() {
-                            Some(p) => {
-                                p.set_cell(kx, ky);
-                                builder.march_cell(&cell, iso, gradient_scale, p)
+                            active += 1;
+                            let cell = Cell {
+                                table,
+                                values: &local,
+                                index: &index,
+                                base: [x as f32, y as f32, z as f32],
+                                half,
+                            };
+                            match planes.as_mut() {
+                                Some(p) => {
+                                    p.set_cell(kx, ky);
+                                    builder.march_cell(&cell, iso, gradient_scale, p)
+                                }
+                                None => builder.march_cell(&cell, iso, gradient_scale, &mut hashed),
                             }
-                            None => builder.march_cell(&cell, iso, gradient_scale, &mut hashed),
                         }
                     }
                 }
-            }
-            (builder, active)
-        })
+                if let Some(p) = planes.as_mut() {
+                    p.clear();
+                }
+                (builder, active)
+            },
+        )
         .collect();
     let t_par = std::time::Instant::now();
     let active_cells = parts.iter().map(|p| p.1).sum();
