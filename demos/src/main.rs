@@ -32,6 +32,8 @@ enum Command {
     Extract(commands::extract::Args),
     /// Run the main job on a built-in dataset: encode, Table 1, meshes.
     Demo(commands::demo::Args),
+    /// Measure encode, decode, extraction, view-dependent frames and memory.
+    Bench(commands::bench::Args),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Decode(a) => commands::decode::run(a),
         Command::Extract(a) => commands::extract::run(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Bench(a) => commands::bench::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -199,6 +199,40 @@ impl Camera {
     }
 }
 
+impl Camera {
+    /// Frame `frame` of an `frames`-frame orbit around the box `[lo, hi]`:
+    /// the eye circles the box centre about the z axis at the fitting
+    /// distance, 25° above the equator, always looking at the centre.
+    pub fn orbit(
+        lo: [f64; 3],
+        hi: [f64; 3],
+        frame: usize,
+        frames: usize,
+        width: u32,
+        height: u32,
+        fovy_deg: f64,
+    ) -> Camera {
+        let fit = Camera::fit(lo, hi, View::Front, width, height, fovy_deg);
+        let centre = DVec3::from(fit.target);
+        let distance = (DVec3::from(fit.eye) - centre).length();
+        let angle = std::f64::consts::TAU * frame as f64 / frames.max(1) as f64;
+        let elevation = 25f64.to_radians();
+        let dir = DVec3::new(
+            elevation.cos() * angle.sin(),
+            -elevation.cos() * angle.cos(),
+            elevation.sin(),
+        );
+        Camera {
+            eye: (centre + dir * distance).into(),
+            target: centre.into(),
+            up: [0.0, 0.0, 1.0],
+            fovy_deg,
+            width,
+            height,
+        }
+    }
+}
+
 impl ViewParams {
     /// Whether a sphere meets the view frustum (conservatively: planes only).
     pub fn sphere_visible(&self, centre: DVec3, radius: f64) -> bool {

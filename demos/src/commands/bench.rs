@@ -1,0 +1,189 @@
+//! `tetralod bench`: the README's performance table for one input, so
+//! anyone can reproduce the numbers: encode, decode, diamond bounds,
+//! full-resolution extraction, a view-dependent frame, an orbit flythrough's
+//! per-frame update, and peak memory.
+
+use crate::input::{InputArgs, Source};
+use crate::report::Report;
+use std::sync::Arc;
+use std::time::Instant;
+use tetralod::adaptive::AdaptiveEngine;
+use tetralod::camera::{Camera, View};
+use tetralod::diamond_meta::DiamondMeta;
+use tetralod::selection::SelectionParams;
+use tetralod::{lifting, EncodedVolume, Error, Result};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Isovalue (default: the middle of the value range).
+    #[arg(long)]
+    pub iso: Option<f32>,
+    /// Pixel error bound τ for the view-dependent rows.
+    #[arg(long, default_value_t = 1.0)]
+    pub pixel_error: f64,
+    /// Frames of the orbit flythrough.
+    #[arg(long, default_value_t = 60)]
+    pub frames: usize,
+    /// Repetitions of the timed steps (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..runs.max(1) {
+        let t = Instant::now();
+        last = Some(f());
+        times.push(t.elapsed().as_secs_f64());
+    }
+    (median(times), last.expect("at least one run"))
+}
+
+/// Peak resident memory so far (VmHWM), MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.frames == 0 {
+        return Err(Error::invalid("--frames must be at least 1"));
+    }
+    let report = Report::new(args.json);
+    let volume = match args.input.open()? {
+        Source::Volume(v) => v,
+        Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+    };
+    let voxels = volume.len() as f64;
+    let (encode_s, encoded) = timed(args.runs, || {
+        EncodedVolume::encode(&volume, args.input.octaves)
+    });
+    let encoded = encoded?;
+    let lattice = encoded.lattice;
+    let (decode_s, _) = timed(args.runs, || {
+        let mut c = encoded.coefficients.clone();
+        lifting::decode(&lattice, &mut c);
+        c
+    });
+    let (meta_s, meta) = timed(1, || DiamondMeta::compute(&encoded));
+    let iso = args
+        .iso
+        .unwrap_or((encoded.value_range.0 + encoded.value_range.1) / 2.0);
+    let finest = lattice.finest_level();
+    let values = encoded.approximation(finest);
+    let (extract_s, (full, _)) = timed(args.runs, || {
+        tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
+    });
+    drop(values);
+    let lo = encoded.origin;
+    let hi: [f64; 3] =
+        std::array::from_fn(|i| lo[i] + encoded.spacing[i] * (lattice.dims[i] - 1) as f64);
+    let params = SelectionParams {
+        iso,
+        tau: args.pixel_error,
+        budget: None,
+    };
+    let encoded = Arc::new(encoded);
+    let meta = Arc::new(meta);
+    let mut engine = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+    let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
+    let (_, view) = engine.update_from_scratch(&fit);
+    // The orbit: the first frame from scratch, the others incremental.
+    let mut frame_ms = Vec::new();
+    let mut selection_ms = Vec::new();
+    let mut triangles = Vec::new();
+    let mut max_error: f64 = 0.0;
+    for f in 0..args.frames {
+        let cam = Camera::orbit(lo, hi, f, args.frames, 1920, 1080, 45.0);
+        let (_, s) = engine.update(&cam);
+        if f > 0 {
+            frame_ms.push(1e3 * (s.selection_seconds + s.extraction_seconds));
+            selection_ms.push(1e3 * s.selection_seconds);
+        }
+        triangles.push(s.triangles as f64);
+        max_error = max_error.max(s.max_projected_error);
+    }
+    if frame_ms.is_empty() {
+        frame_ms.push(0.0);
+        selection_ms.push(0.0);
+    }
+    let peak = peak_rss_mib();
+    let [x, y, z] = lattice.dims;
+    report.say(format!(
+        "input: {} ({x}x{y}x{z} {}, K = {}), iso {iso}, τ = {} px, 1920x1080, 45°",
+        args.input.describe(),
+        volume.sample_type.name(),
+        lattice.octaves,
+        args.pixel_error
+    ));
+    report.say(format!(
+        "encode                 {:>9.3} s  {:>8.1} Mvoxel/s",
+        encode_s,
+        voxels / encode_s / 1e6
+    ));
+    report.say(format!(
+        "decode                 {:>9.3} s  {:>8.1} Mvoxel/s",
+        decode_s,
+        voxels / decode_s / 1e6
+    ));
+    report.say(format!("diamond bounds         {:>9.3} s", meta_s));
+    report.say(format!(
+        "full-res extraction    {:>9.3} s  {:>8} triangles",
+        extract_s,
+        full.triangle_count()
+    ));
+    report.say(format!(
+        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s)",
+        view.selection_seconds + view.extraction_seconds,
+        view.triangles,
+        view.selection_seconds,
+        view.extraction_seconds
+    ));
+    report.say(format!(
+        "orbit frame update     {:>9.1} ms median, {:.1} ms p95 (selection {:.1} ms median), {:.0} triangles median, {} frames, max projected error {:.3} px",
+        median(frame_ms.clone()),
+        percentile(frame_ms.clone(), 0.95),
+        median(selection_ms.clone()),
+        median(triangles.clone()),
+        args.frames,
+        max_error
+    ));
+    if let Some(p) = peak {
+        report.say(format!("peak RSS               {:>9.1} MiB", p));
+    }
+    report.json(&serde_json::json!({
+        "dims": lattice.dims, "octaves": lattice.octaves, "iso": iso, "pixel_error": args.pixel_error,
+        "encode": {"seconds": encode_s, "mvoxels_per_s": voxels / encode_s / 1e6},
+        "decode": {"seconds": decode_s, "mvoxels_per_s": voxels / decode_s / 1e6},
+        "diamond_bounds_seconds": meta_s,
+        "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
+        "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles},
+        "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),
+                  "selection_ms_median": median(selection_ms), "triangles_median": median(triangles), "max_projected_error": max_error},
+        "peak_rss_mib": peak,
+    }));
+    Ok(())
+}
