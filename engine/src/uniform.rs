@@ -153,7 +153,6 @@ pub fn extract_from_values(
             },
         )
         .collect();
-    let t_par = std::time::Instant::now();
     let active_cells = parts.iter().map(|p| p.1).sum();
     let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
     let bounds: Vec<(u64, u64)> = slabs
@@ -162,11 +161,7 @@ pub fn extract_from_values(
         .collect();
     let merged =
         SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
-    let t_fin = std::time::Instant::now();
     let mesh = merged.finish(encoded);
-    if std::env::var_os("TLOD_TIMING").is_some() {
-        eprintln!("merge {:?} finish {:?}", t_fin - t_par, t_fin.elapsed());
-    }
     let stats = UniformStats {
         level,
         active_cells,
