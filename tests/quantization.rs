@@ -50,8 +50,14 @@ fn assert_conservative(meta: &DiamondMeta, exact: &ExactMeta, what: &str) {
                 );
             }
             // range_holds agrees with the decoded range.
-            for iso in [lo, hi, qlo, qhi, (lo + hi) / 2.0] {
-                assert_eq!(meta.range_holds(i, iso), qlo < iso && iso <= qhi);
+            for x in [lo, hi, qlo, qhi, (lo + hi) / 2.0, 0.0, f32::INFINITY] {
+                for iso in [x, x.next_up(), x.next_down(), -x] {
+                    assert_eq!(
+                        meta.range_holds(i, iso),
+                        qlo < iso && iso <= qhi,
+                        "{what}: entry {i}: iso {iso} in [{qlo}, {qhi}]"
+                    );
+                }
             }
         }
         assert!(qe >= e, "{what}: entry {i}: error {e} decoded {qe}");

@@ -93,21 +93,26 @@ const ROOTS: [f64; 16] = [
     1.9152065613971474,
 ];
 
-/// The largest f32 `≤ x`.
+/// The largest f32 `≤ x` (both candidates computed, then selected: the
+/// rounding direction is data-dependent, a branch on it mispredicts).
+#[inline]
 fn f32_down(x: f64) -> f32 {
     let f = x as f32;
+    let d = f.next_down();
     if f as f64 > x {
-        f.next_down()
+        d
     } else {
         f
     }
 }
 
 /// The smallest f32 `≥ x`.
+#[inline]
 fn f32_up(x: f64) -> f32 {
     let f = x as f32;
+    let u = f.next_up();
     if (f as f64) < x {
-        f.next_up()
+        u
     } else {
         f
     }
@@ -125,10 +130,10 @@ fn error_grid(e_min: f64, c: u8) -> f32 {
 ///
 /// - Range: u16 codes on the uniform grid `base + c·step`, `c = 0 … 65535`,
 ///   decoded rounded down to f32 for a lo code and up for a hi code. A lo
-///   code is the largest whose decoded value is `≤` the true lo, a hi code
-///   the smallest whose decoded value is `≥` the true hi, so the decoded
-///   range contains the true one and the coding is monotone (nested ranges
-///   stay nested). `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where
+///   code is `⌊(lo − base)/step⌋` (in f64), lowered while its grid value
+///   exceeds the true lo; a hi code `⌊(hi − base)/step⌋`, raised while its
+///   grid value is below the true hi. So the decoded range contains the
+///   true one, and the coding is monotone (nested ranges stay nested). `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where
 ///   the data hold infinite values, lo code 0 decodes to `−∞`
 ///   (`open_below`) and hi code 65535 to `+∞` (`open_above`).
 /// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
@@ -231,7 +236,7 @@ impl Quantization {
         if c == 0 && self.open_below {
             f32::NEG_INFINITY
         } else {
-            f32_down(self.range_base + c as f64 * self.range_step)
+            f32_down(self.grid(c))
         }
     }
 
@@ -241,44 +246,70 @@ impl Quantization {
         if c == u16::MAX && self.open_above {
             f32::INFINITY
         } else {
-            f32_up(self.range_base + c as f64 * self.range_step)
+            f32_up(self.grid(c))
         }
     }
 
-    /// The grid position of `x`, clamped to the codes.
-    fn estimate(&self, x: f32) -> u16 {
-        let t = (x as f64 - self.range_base) / self.range_step;
-        t.floor().clamp(0.0, u16::MAX as f64) as u16
+    /// `decode_lo(c) < iso`, without rounding to f32: for an f32 `iso`,
+    /// `⌊g⌋_f32 < iso ⟺ g < iso`.
+    #[inline]
+    pub fn lo_below(&self, c: u16, iso: f32) -> bool {
+        if c == 0 && self.open_below {
+            iso > f32::NEG_INFINITY
+        } else {
+            self.grid(c) < iso as f64
+        }
     }
 
-    /// The largest lo code decoding to `≤ lo` (0 for `lo` below the grid or
-    /// NaN: the widest).
+    /// `iso ≤ decode_hi(c)`, without rounding to f32: for an f32 `iso`,
+    /// `iso ≤ ⌈g⌉_f32 ⟺ g > iso⁻` (the f32 below `iso`).
+    #[inline]
+    pub fn hi_reaches(&self, c: u16, iso: f32) -> bool {
+        if c == u16::MAX && self.open_above {
+            !iso.is_nan()
+        } else {
+            self.grid(c) > iso.next_down() as f64
+        }
+    }
+
+    /// The grid value of code `c`, before rounding to f32.
+    #[inline]
+    fn grid(&self, c: u16) -> f64 {
+        self.range_base + c as f64 * self.range_step
+    }
+
+    /// `(x − base) / step` (monotone in `x`), truncated to the codes.
+    #[inline]
+    fn position(&self, x: f32) -> u16 {
+        // Saturating: below the grid (and NaN) 0, above it 65535.
+        ((x as f64 - self.range_base) / self.range_step) as u16
+    }
+
+    /// The lo code of `lo`: the grid position rounded down, lowered while
+    /// its grid value exceeds `lo` (once at most, but where steps are finer
+    /// than f32 several codes decode alike), so that it decodes (rounded
+    /// down) to `≤ lo`. Monotone in `lo`, since both the rounded position
+    /// and the lowering are. 0 for NaN (the widest).
+    #[inline]
     pub fn lo_code(&self, lo: f32) -> u16 {
-        if lo.is_nan() {
-            return 0;
-        }
-        let mut c = self.estimate(lo);
-        while c > 0 && self.decode_lo(c) > lo {
+        let mut c = self.position(lo);
+        while c > 0 && self.grid(c) > lo as f64 {
             c -= 1;
-        }
-        while c < u16::MAX && self.decode_lo(c + 1) <= lo {
-            c += 1;
         }
         c
     }
 
-    /// The smallest hi code decoding to `≥ hi` (65535 for `hi` above the
-    /// grid or NaN: the widest).
+    /// The hi code of `hi`: the grid position, raised while its grid value
+    /// is below `hi`, so that it decodes (rounded up) to `≥ hi`. Monotone in
+    /// `hi`; 65535 for NaN (the widest).
+    #[inline]
     pub fn hi_code(&self, hi: f32) -> u16 {
         if hi.is_nan() {
             return u16::MAX;
         }
-        let mut c = self.estimate(hi);
-        while c < u16::MAX && self.decode_hi(c) < hi {
+        let mut c = self.position(hi);
+        while c < u16::MAX && self.grid(c) < hi as f64 {
             c += 1;
-        }
-        while c > 0 && self.decode_hi(c - 1) >= hi {
-            c -= 1;
         }
         c
     }
@@ -815,8 +846,8 @@ impl DiamondMeta {
     /// `value ≥ iso`), false when the range is empty.
     #[inline]
     pub fn range_holds(&self, i: usize, iso: f32) -> bool {
-        let (lo, hi) = self.range(i);
-        lo < iso && iso <= hi
+        let (_, lo, hi) = self.codes(i);
+        (lo, hi) != EMPTY_RANGE && self.quant.lo_below(lo, iso) && self.quant.hi_reaches(hi, iso)
     }
 
     /// The nested bounding-sphere radius (world units) of diamond `d`.
