@@ -53,7 +53,8 @@ use rayon::prelude::*;
 pub const META_CODE_BYTES: usize = 5;
 
 /// The codes `(lo, hi)` of the empty range (of the entries that are no
-/// diamonds). No non-empty range is coded so (see [`Quantization::fit`]).
+/// diamonds). No non-empty range is coded so: that would need
+/// `base + 65535·step ≤ lo ≤ hi ≤ base`.
 pub const EMPTY_RANGE: (u16, u16) = (u16::MAX, 0);
 
 /// The code bytes of a padded index that is not a diamond centre (a level-0
@@ -133,9 +134,10 @@ fn error_grid(e_min: f64, c: u8) -> f32 {
 ///   code is `⌊(lo − base)/step⌋` (in f64), lowered while its grid value
 ///   exceeds the true lo; a hi code `⌊(hi − base)/step⌋`, raised while its
 ///   grid value is below the true hi. So the decoded range contains the
-///   true one, and the coding is monotone (nested ranges stay nested). `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where
-///   the data hold infinite values, lo code 0 decodes to `−∞`
-///   (`open_below`) and hi code 65535 to `+∞` (`open_above`).
+///   true one, and the coding is monotone (nested ranges stay nested).
+///   `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where the data hold
+///   infinite values, lo code 0 decodes to `−∞` (`open_below`) and hi code
+///   65535 to `+∞` (`open_above`).
 /// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
 ///   `c ≥ 1` (code 0 is exactly 0), rounded up to f32: a code is the
 ///   smallest whose value is `≥` the true error, so the decoded error
@@ -186,13 +188,14 @@ impl Quantization {
             (lo_min, hi_max) = (0.0, 0.0);
         }
         let base = lo_min;
-        let mut span = hi_max - base;
-        if span <= 0.0 {
-            // Constant data: any positive span keeps the codes apart.
-            span = base.abs().max(1.0);
-        }
-        let top = base + span;
-        let mut step = span / u16::MAX as f64;
+        // Constant data: any positive span keeps the codes apart.
+        let top = if hi_max > base {
+            hi_max
+        } else {
+            base + base.abs().max(1.0)
+        };
+        // The top code's grid value reaches the top despite rounding.
+        let mut step = (top - base) / u16::MAX as f64;
         while base + u16::MAX as f64 * step < top {
             step = step.next_up();
         }
@@ -286,10 +289,10 @@ impl Quantization {
     }
 
     /// The lo code of `lo`: the grid position rounded down, lowered while
-    /// its grid value exceeds `lo` (once at most, but where steps are finer
-    /// than f32 several codes decode alike), so that it decodes (rounded
-    /// down) to `≤ lo`. Monotone in `lo`, since both the rounded position
-    /// and the lowering are. 0 for NaN (the widest).
+    /// its grid value exceeds `lo` (rarely, by one: where the f64 division
+    /// rounded up to an integer), so that it decodes (rounded down) to
+    /// `≤ lo`. Monotone in `lo`, since both the rounded position and the
+    /// lowering are. 0 for NaN (the widest).
     #[inline]
     pub fn lo_code(&self, lo: f32) -> u16 {
         let mut c = self.position(lo);
