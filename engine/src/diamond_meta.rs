@@ -132,8 +132,9 @@ fn error_grid(e_min: f64, c: u8) -> f32 {
 /// - Range: u16 codes on the uniform grid `base + c·step`, `c = 0 … 65535`,
 ///   decoded rounded down to f32 for a lo code and up for a hi code. A lo
 ///   code is `⌊(lo − base)/step⌋` (in f64), lowered while its grid value
-///   exceeds the true lo; a hi code `⌊(hi − base)/step⌋`, raised while its
-///   grid value is below the true hi. So the decoded range contains the
+///   `base + c·step` (f64) exceeds the true lo; a hi code
+///   `⌊(hi − base)/step⌋`, raised while its grid value is below the true
+///   hi. So the decoded range contains the
 ///   true one, and the coding is monotone (nested ranges stay nested).
 ///   `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where the data hold
 ///   infinite values, lo code 0 decodes to `−∞` (`open_below`) and hi code
@@ -163,27 +164,62 @@ impl Quantization {
     /// of at least `max(|base|, 1)` when they are all equal), the error grid
     /// reaches its largest error with code 255.
     pub fn fit(exact: &ExactMeta) -> Self {
-        let (mut lo_min, mut hi_max) = (f64::INFINITY, f64::NEG_INFINITY);
-        let (mut open_below, mut open_above) = (false, false);
-        let mut e_max = 0.0f64;
-        for i in 0..exact.error.len() {
-            let e = exact.error[i] as f64;
-            if e.is_finite() {
-                e_max = e_max.max(e);
-            }
-            let (lo, hi) = (exact.range_lo[i], exact.range_hi[i]);
-            if lo > hi {
-                continue;
-            }
-            for v in [lo, hi] {
-                if v.is_finite() {
-                    lo_min = lo_min.min(v as f64);
-                    hi_max = hi_max.max(v as f64);
-                }
-            }
-            open_below |= lo == f32::NEG_INFINITY;
-            open_above |= hi == f32::INFINITY;
+        /// What the grids need to know: the hull of the finite range
+        /// values, infinities at either end, the largest error.
+        #[derive(Clone, Copy)]
+        struct Hull {
+            lo_min: f32,
+            hi_max: f32,
+            open_below: bool,
+            open_above: bool,
+            e_max: f32,
         }
+        let empty = Hull {
+            lo_min: f32::INFINITY,
+            hi_max: f32::NEG_INFINITY,
+            open_below: false,
+            open_above: false,
+            e_max: 0.0,
+        };
+        let join = |a: Hull, b: Hull| Hull {
+            lo_min: a.lo_min.min(b.lo_min),
+            hi_max: a.hi_max.max(b.hi_max),
+            open_below: a.open_below | b.open_below,
+            open_above: a.open_above | b.open_above,
+            e_max: a.e_max.max(b.e_max),
+        };
+        // Branch-free per entry, so that the chunks' loops vectorise.
+        let scan = |(errors, (los, his)): (&[f32], (&[f32], &[f32]))| {
+            let mut h = empty;
+            for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
+                h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
+                let filled = lo <= hi;
+                // The lowest and highest finite values of a range lo ≤ hi.
+                let least = if lo.is_finite() { lo } else { hi };
+                let most = if hi.is_finite() { hi } else { lo };
+                let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
+                h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
+                h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
+                h.open_below |= filled & (lo == f32::NEG_INFINITY);
+                h.open_above |= filled & (hi == f32::INFINITY);
+            }
+            h
+        };
+        const CHUNK: usize = 1 << 16;
+        let hull = exact
+            .error
+            .par_chunks(CHUNK)
+            .zip(
+                exact
+                    .range_lo
+                    .par_chunks(CHUNK)
+                    .zip(exact.range_hi.par_chunks(CHUNK)),
+            )
+            .map(scan)
+            .reduce(|| empty, join);
+        let (mut lo_min, mut hi_max) = (hull.lo_min as f64, hull.hi_max as f64);
+        let (open_below, open_above) = (hull.open_below, hull.open_above);
+        let e_max = hull.e_max as f64;
         if lo_min > hi_max {
             (lo_min, hi_max) = (0.0, 0.0);
         }
@@ -288,30 +324,52 @@ impl Quantization {
         ((x as f64 - self.range_base) / self.range_step) as u16
     }
 
-    /// The lo code of `lo`: the grid position rounded down, lowered while
-    /// its grid value exceeds `lo` (rarely, by one: where the f64 division
-    /// rounded up to an integer), so that it decodes (rounded down) to
-    /// `≤ lo`. Monotone in `lo`, since both the rounded position and the
-    /// lowering are. 0 for NaN (the widest).
+    /// The lo code of `lo`: the largest code `c ≤ ⌊(lo − base)/step⌋`
+    /// whose grid value is `≤ lo`, so that it decodes (rounded down) to
+    /// `≤ lo`; monotone in `lo` (a maximum over a set growing with `lo`).
+    /// 0 for NaN (the widest).
     #[inline]
     pub fn lo_code(&self, lo: f32) -> u16 {
+        let x = lo as f64;
         let mut c = self.position(lo);
-        while c > 0 && self.grid(c) > lo as f64 {
+        // The f64 position is off by less than one code: one branchless
+        // step down (vectorises), a loop only for grids finer than f64.
+        c -= (c > 0 && self.grid(c) > x) as u16;
+        if c > 0 && self.grid(c) > x {
+            c = self.lower_slowly(c, x);
+        }
+        c
+    }
+
+    #[cold]
+    fn lower_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c > 0 && self.grid(c) > x {
             c -= 1;
         }
         c
     }
 
-    /// The hi code of `hi`: the grid position, raised while its grid value
-    /// is below `hi`, so that it decodes (rounded up) to `≥ hi`. Monotone in
-    /// `hi`; 65535 for NaN (the widest).
+    /// The hi code of `hi`: the smallest code `c ≥ ⌊(hi − base)/step⌋`
+    /// whose grid value is `≥ hi` (or 65535), so that it decodes (rounded
+    /// up) to `≥ hi`; monotone in `hi`. 65535 for NaN (the widest).
     #[inline]
     pub fn hi_code(&self, hi: f32) -> u16 {
-        if hi.is_nan() {
-            return u16::MAX;
+        let x = hi as f64;
+        let mut c = if hi.is_nan() {
+            u16::MAX
+        } else {
+            self.position(hi)
+        };
+        c += (c < u16::MAX && self.grid(c) < x) as u16;
+        if c < u16::MAX && self.grid(c) < x {
+            c = self.raise_slowly(c, x);
         }
-        let mut c = self.position(hi);
-        while c < u16::MAX && self.grid(c) < hi as f64 {
+        c
+    }
+
+    #[cold]
+    fn raise_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c < u16::MAX && self.grid(c) < x {
             c += 1;
         }
         c
