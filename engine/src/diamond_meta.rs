@@ -53,7 +53,8 @@ use rayon::prelude::*;
 pub const META_CODE_BYTES: usize = 5;
 
 /// The codes `(lo, hi)` of the empty range (of the entries that are no
-/// diamonds). No non-empty range is coded so (see [`Quantization::fit`]).
+/// diamonds). No non-empty range is coded so: that would need
+/// `base + 65535·step ≤ lo ≤ hi ≤ base`.
 pub const EMPTY_RANGE: (u16, u16) = (u16::MAX, 0);
 
 /// The code bytes of a padded index that is not a diamond centre (a level-0
@@ -93,21 +94,26 @@ const ROOTS: [f64; 16] = [
     1.9152065613971474,
 ];
 
-/// The largest f32 `≤ x`.
+/// The largest f32 `≤ x` (both candidates computed, then selected: the
+/// rounding direction is data-dependent, a branch on it mispredicts).
+#[inline]
 fn f32_down(x: f64) -> f32 {
     let f = x as f32;
+    let d = f.next_down();
     if f as f64 > x {
-        f.next_down()
+        d
     } else {
         f
     }
 }
 
 /// The smallest f32 `≥ x`.
+#[inline]
 fn f32_up(x: f64) -> f32 {
     let f = x as f32;
+    let u = f.next_up();
     if (f as f64) < x {
-        f.next_up()
+        u
     } else {
         f
     }
@@ -125,12 +131,14 @@ fn error_grid(e_min: f64, c: u8) -> f32 {
 ///
 /// - Range: u16 codes on the uniform grid `base + c·step`, `c = 0 … 65535`,
 ///   decoded rounded down to f32 for a lo code and up for a hi code. A lo
-///   code is the largest whose decoded value is `≤` the true lo, a hi code
-///   the smallest whose decoded value is `≥` the true hi, so the decoded
-///   range contains the true one and the coding is monotone (nested ranges
-///   stay nested). `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where
-///   the data hold infinite values, lo code 0 decodes to `−∞`
-///   (`open_below`) and hi code 65535 to `+∞` (`open_above`).
+///   code is `⌊(lo − base)/step⌋` (in f64), lowered while its grid value
+///   `base + c·step` (f64) exceeds the true lo; a hi code
+///   `⌊(hi − base)/step⌋`, raised while its grid value is below the true
+///   hi. So the decoded range contains the
+///   true one, and the coding is monotone (nested ranges stay nested).
+///   `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where the data hold
+///   infinite values, lo code 0 decodes to `−∞` (`open_below`) and hi code
+///   65535 to `+∞` (`open_above`).
 /// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
 ///   `c ≥ 1` (code 0 is exactly 0), rounded up to f32: a code is the
 ///   smallest whose value is `≥` the true error, so the decoded error
@@ -156,38 +164,74 @@ impl Quantization {
     /// of at least `max(|base|, 1)` when they are all equal), the error grid
     /// reaches its largest error with code 255.
     pub fn fit(exact: &ExactMeta) -> Self {
-        let (mut lo_min, mut hi_max) = (f64::INFINITY, f64::NEG_INFINITY);
-        let (mut open_below, mut open_above) = (false, false);
-        let mut e_max = 0.0f64;
-        for i in 0..exact.error.len() {
-            let e = exact.error[i] as f64;
-            if e.is_finite() {
-                e_max = e_max.max(e);
-            }
-            let (lo, hi) = (exact.range_lo[i], exact.range_hi[i]);
-            if lo > hi {
-                continue;
-            }
-            for v in [lo, hi] {
-                if v.is_finite() {
-                    lo_min = lo_min.min(v as f64);
-                    hi_max = hi_max.max(v as f64);
-                }
-            }
-            open_below |= lo == f32::NEG_INFINITY;
-            open_above |= hi == f32::INFINITY;
+        /// What the grids need to know: the hull of the finite range
+        /// values, infinities at either end, the largest error.
+        #[derive(Clone, Copy)]
+        struct Hull {
+            lo_min: f32,
+            hi_max: f32,
+            open_below: bool,
+            open_above: bool,
+            e_max: f32,
         }
+        let empty = Hull {
+            lo_min: f32::INFINITY,
+            hi_max: f32::NEG_INFINITY,
+            open_below: false,
+            open_above: false,
+            e_max: 0.0,
+        };
+        let join = |a: Hull, b: Hull| Hull {
+            lo_min: a.lo_min.min(b.lo_min),
+            hi_max: a.hi_max.max(b.hi_max),
+            open_below: a.open_below | b.open_below,
+            open_above: a.open_above | b.open_above,
+            e_max: a.e_max.max(b.e_max),
+        };
+        // Branch-free per entry, so that the chunks' loops vectorise.
+        let scan = |(errors, (los, his)): (&[f32], (&[f32], &[f32]))| {
+            let mut h = empty;
+            for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
+                h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
+                let filled = lo <= hi;
+                // The lowest and highest finite values of a range lo ≤ hi.
+                let least = if lo.is_finite() { lo } else { hi };
+                let most = if hi.is_finite() { hi } else { lo };
+                let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
+                h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
+                h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
+                h.open_below |= filled & (lo == f32::NEG_INFINITY);
+                h.open_above |= filled & (hi == f32::INFINITY);
+            }
+            h
+        };
+        const CHUNK: usize = 1 << 16;
+        let hull = exact
+            .error
+            .par_chunks(CHUNK)
+            .zip(
+                exact
+                    .range_lo
+                    .par_chunks(CHUNK)
+                    .zip(exact.range_hi.par_chunks(CHUNK)),
+            )
+            .map(scan)
+            .reduce(|| empty, join);
+        let (mut lo_min, mut hi_max) = (hull.lo_min as f64, hull.hi_max as f64);
+        let (open_below, open_above) = (hull.open_below, hull.open_above);
+        let e_max = hull.e_max as f64;
         if lo_min > hi_max {
             (lo_min, hi_max) = (0.0, 0.0);
         }
         let base = lo_min;
-        let mut span = hi_max - base;
-        if span <= 0.0 {
-            // Constant data: any positive span keeps the codes apart.
-            span = base.abs().max(1.0);
-        }
-        let top = base + span;
-        let mut step = span / u16::MAX as f64;
+        // Constant data: any positive span keeps the codes apart.
+        let top = if hi_max > base {
+            hi_max
+        } else {
+            base + base.abs().max(1.0)
+        };
+        // The top code's grid value reaches the top despite rounding.
+        let mut step = (top - base) / u16::MAX as f64;
         while base + u16::MAX as f64 * step < top {
             step = step.next_up();
         }
@@ -231,7 +275,7 @@ impl Quantization {
         if c == 0 && self.open_below {
             f32::NEG_INFINITY
         } else {
-            f32_down(self.range_base + c as f64 * self.range_step)
+            f32_down(self.grid(c))
         }
     }
 
@@ -241,44 +285,92 @@ impl Quantization {
         if c == u16::MAX && self.open_above {
             f32::INFINITY
         } else {
-            f32_up(self.range_base + c as f64 * self.range_step)
+            f32_up(self.grid(c))
         }
     }
 
-    /// The grid position of `x`, clamped to the codes.
-    fn estimate(&self, x: f32) -> u16 {
-        let t = (x as f64 - self.range_base) / self.range_step;
-        t.floor().clamp(0.0, u16::MAX as f64) as u16
+    /// `decode_lo(c) < iso`, without rounding to f32: for an f32 `iso`,
+    /// `⌊g⌋_f32 < iso ⟺ g < iso`.
+    #[inline]
+    pub fn lo_below(&self, c: u16, iso: f32) -> bool {
+        if c == 0 && self.open_below {
+            iso > f32::NEG_INFINITY
+        } else {
+            self.grid(c) < iso as f64
+        }
     }
 
-    /// The largest lo code decoding to `≤ lo` (0 for `lo` below the grid or
-    /// NaN: the widest).
+    /// `iso ≤ decode_hi(c)`, without rounding to f32: for an f32 `iso`,
+    /// `iso ≤ ⌈g⌉_f32 ⟺ g > iso⁻` (the f32 below `iso`).
+    #[inline]
+    pub fn hi_reaches(&self, c: u16, iso: f32) -> bool {
+        if c == u16::MAX && self.open_above {
+            !iso.is_nan()
+        } else {
+            self.grid(c) > iso.next_down() as f64
+        }
+    }
+
+    /// The grid value of code `c`, before rounding to f32.
+    #[inline]
+    fn grid(&self, c: u16) -> f64 {
+        self.range_base + c as f64 * self.range_step
+    }
+
+    /// `(x − base) / step` (monotone in `x`), truncated to the codes.
+    #[inline]
+    fn position(&self, x: f32) -> u16 {
+        // Saturating: below the grid (and NaN) 0, above it 65535.
+        ((x as f64 - self.range_base) / self.range_step) as u16
+    }
+
+    /// The lo code of `lo`: the largest code `c ≤ ⌊(lo − base)/step⌋`
+    /// whose grid value is `≤ lo`, so that it decodes (rounded down) to
+    /// `≤ lo`; monotone in `lo` (a maximum over a set growing with `lo`).
+    /// 0 for NaN (the widest).
+    #[inline]
     pub fn lo_code(&self, lo: f32) -> u16 {
-        if lo.is_nan() {
-            return 0;
-        }
-        let mut c = self.estimate(lo);
-        while c > 0 && self.decode_lo(c) > lo {
-            c -= 1;
-        }
-        while c < u16::MAX && self.decode_lo(c + 1) <= lo {
-            c += 1;
+        let x = lo as f64;
+        let mut c = self.position(lo);
+        // The f64 position is off by less than one code: one branchless
+        // step down (vectorises), a loop only for grids finer than f64.
+        c -= (c > 0 && self.grid(c) > x) as u16;
+        if c > 0 && self.grid(c) > x {
+            c = self.lower_slowly(c, x);
         }
         c
     }
 
-    /// The smallest hi code decoding to `≥ hi` (65535 for `hi` above the
-    /// grid or NaN: the widest).
-    pub fn hi_code(&self, hi: f32) -> u16 {
-        if hi.is_nan() {
-            return u16::MAX;
-        }
-        let mut c = self.estimate(hi);
-        while c < u16::MAX && self.decode_hi(c) < hi {
-            c += 1;
-        }
-        while c > 0 && self.decode_hi(c - 1) >= hi {
+    #[cold]
+    fn lower_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c > 0 && self.grid(c) > x {
             c -= 1;
+        }
+        c
+    }
+
+    /// The hi code of `hi`: the smallest code `c ≥ ⌊(hi − base)/step⌋`
+    /// whose grid value is `≥ hi` (or 65535), so that it decodes (rounded
+    /// up) to `≥ hi`; monotone in `hi`. 65535 for NaN (the widest).
+    #[inline]
+    pub fn hi_code(&self, hi: f32) -> u16 {
+        let x = hi as f64;
+        let mut c = if hi.is_nan() {
+            u16::MAX
+        } else {
+            self.position(hi)
+        };
+        c += (c < u16::MAX && self.grid(c) < x) as u16;
+        if c < u16::MAX && self.grid(c) < x {
+            c = self.raise_slowly(c, x);
+        }
+        c
+    }
+
+    #[cold]
+    fn raise_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c < u16::MAX && self.grid(c) < x {
+            c += 1;
         }
         c
     }
@@ -834,8 +926,8 @@ impl DiamondMeta {
     /// `value ≥ iso`), false when the range is empty.
     #[inline]
     pub fn range_holds(&self, i: usize, iso: f32) -> bool {
-        let (lo, hi) = self.range(i);
-        lo < iso && iso <= hi
+        let (_, lo, hi) = self.codes(i);
+        (lo, hi) != EMPTY_RANGE && self.quant.lo_below(lo, iso) && self.quant.hi_reaches(hi, iso)
     }
 
     /// The nested bounding-sphere radius (world units) of diamond `d`.
