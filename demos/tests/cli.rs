@@ -438,14 +438,43 @@ fn adaptive_extract_with_views_cameras_and_budgets() {
 #[test]
 fn bench_reports_every_row() {
     let dir = tempfile::tempdir().unwrap();
-    let v = ok_json(&["bench", "--synthetic", "torus:33", "--iso", "0", "--frames", "4", "--runs", "1", "--pixel-error", "2", "--json"], dir.path());
-    for key in ["encode", "decode", "full_extraction", "fitted_view", "orbit"] {
+    let v = ok_json(
+        &[
+            "bench",
+            "--synthetic",
+            "torus:33",
+            "--iso",
+            "0",
+            "--frames",
+            "4",
+            "--runs",
+            "1",
+            "--pixel-error",
+            "2",
+            "--json",
+        ],
+        dir.path(),
+    );
+    for key in [
+        "encode",
+        "decode",
+        "full_extraction",
+        "fitted_view",
+        "orbit",
+    ] {
         assert!(v[key].is_object(), "{key} missing: {v}");
     }
     assert!(v["encode"]["seconds"].as_f64().unwrap() > 0.0);
     assert!(v["full_extraction"]["triangles"].as_u64().unwrap() > 0);
     assert_eq!(v["orbit"]["frames"], 4);
     assert!(v["orbit"]["max_projected_error"].as_f64().unwrap() <= 2.0);
-    assert!(v["fitted_view"]["triangles"].as_u64().unwrap() <= v["full_extraction"]["triangles"].as_u64().unwrap());
-    fails_with(&["bench", "--synthetic", "torus:17", "--frames", "0"], dir.path(), "--frames");
+    assert!(
+        v["fitted_view"]["triangles"].as_u64().unwrap()
+            <= v["full_extraction"]["triangles"].as_u64().unwrap()
+    );
+    fails_with(
+        &["bench", "--synthetic", "torus:17", "--frames", "0"],
+        dir.path(),
+        "--frames",
+    );
 }
