@@ -32,6 +32,8 @@ enum Command {
     Extract(commands::extract::Args),
     /// Run the main job on a built-in dataset: encode, Table 1, meshes.
     Demo(commands::demo::Args),
+    /// Stream a large built-in test volume (mixing) to a raw u8 file.
+    Synth(commands::synth::Args),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Decode(a) => commands::decode::run(a),
         Command::Extract(a) => commands::extract::run(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Synth(a) => commands::synth::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

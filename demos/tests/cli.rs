@@ -434,3 +434,53 @@ fn adaptive_extract_with_views_cameras_and_budgets() {
         "nothere.json",
     );
 }
+
+#[test]
+fn synth_mixing_writes_a_raw_volume_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = ok_json(
+        &[
+            "synth", "mixing", "--dims", "33,17,25", "-o", "m.raw", "--json",
+        ],
+        d,
+    );
+    assert_eq!(out["dims"], serde_json::json!([33, 17, 25]));
+    assert_eq!(out["bytes"], 33 * 17 * 25);
+    assert!(out["seconds"].as_f64().unwrap() >= 0.0);
+    assert_eq!(out["output"], "m.raw");
+    assert_eq!(
+        std::fs::metadata(d.join("m.raw")).unwrap().len(),
+        33 * 17 * 25
+    );
+    let info = ok_json(
+        &[
+            "info", "m.raw", "--dims", "33,17,25", "--type", "u8", "--json",
+        ],
+        d,
+    );
+    assert_eq!(info["dims"], serde_json::json!([33, 17, 25]));
+    assert_eq!(info["sample_type"], "u8");
+    assert_eq!(info["value_range"], serde_json::json!([0.0, 255.0]));
+    // The human output names the command that reads it back.
+    let human = tetralod(&["synth", "mixing", "--dims", "33,17,25", "-o", "m.raw"], d);
+    assert!(human.status.success());
+    let text = String::from_utf8_lossy(&human.stdout);
+    assert!(text.contains("--dims 33,17,25 --type u8"), "{text}");
+    fails_with(
+        &["synth", "plasma", "--dims", "4,4,4", "-o", "p.raw"],
+        d,
+        "the only one is mixing",
+    );
+    fails_with(
+        &["synth", "mixing", "--dims", "4,1,4", "-o", "p.raw"],
+        d,
+        "at least 2",
+    );
+    fails_with(
+        &["synth", "mixing", "--dims", "4,4", "-o", "p.raw"],
+        d,
+        "3 values",
+    );
+    assert!(!d.join("p.raw").exists());
+}

@@ -2,7 +2,7 @@
 //! cube-root-of-2 subdivision and trivariate linear B-spline wavelets.
 //!
 //! The data flow, module by module (ARCHITECTURE.md has the full map):
-//! input ([`io`], [`synthetic`]) → padding and levels ([`lattice`]) →
+//! input ([`io`], [`synthetic`], [`mixing`]) → padding and levels ([`lattice`]) →
 //! wavelet transform ([`lifting`], [`encoded`]) → local decoding of single
 //! vertices ([`local_decode`]) → uniform reconstructions
 //! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
@@ -22,6 +22,7 @@ pub mod lattice;
 pub mod lifting;
 pub mod local_decode;
 pub mod mesh;
+pub mod mixing;
 pub mod reconstruct;
 pub mod selection;
 pub mod store;

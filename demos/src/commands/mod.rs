@@ -4,3 +4,4 @@ pub mod encode;
 pub mod extract;
 pub mod info;
 pub mod rms;
+pub mod synth;
