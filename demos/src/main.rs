@@ -34,6 +34,8 @@ enum Command {
     Demo(commands::demo::Args),
     /// Measure encode, decode, extraction, view-dependent frames and memory.
     Bench(commands::bench::Args),
+    /// Stream a large built-in test volume (mixing) to a raw u8 file.
+    Synth(commands::synth::Args),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
         Command::Extract(a) => commands::extract::run(a),
         Command::Demo(a) => commands::demo::run(a),
         Command::Bench(a) => commands::bench::run(a),
+        Command::Synth(a) => commands::synth::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
