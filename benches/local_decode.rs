@@ -26,21 +26,7 @@ use tetralod::EncodedVolume;
 /// Timings are the best of this many runs.
 const REPEATS: usize = 3;
 
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
+use tetralod::rng::SplitMix64 as Rng;
 
 fn uniform_vertex(rng: &mut Rng, lattice: &Lattice) -> [u32; 3] {
     [0, 1, 2].map(|i| rng.below(lattice.padded[i]) as u32)
@@ -106,7 +92,7 @@ fn main() {
         encode_s,
         full_s
     );
-    let mut rng = Rng(42);
+    let mut rng = Rng::new(42);
     for mix in ["uniform-level", "uniform-vertex", "finest"] {
         let qs = queries(mix, &mut rng, &lattice, n);
         // Warm: one decoder, cache shared by the whole run. Best of REPEATS

@@ -123,33 +123,12 @@ fn torus(n: u32, m: u32) -> Mesh {
     mesh
 }
 
-/// A deterministic pseudo-random sequence (splitmix64).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-
-    fn shuffle<T>(&mut self, v: &mut [T]) {
-        for i in (1..v.len()).rev() {
-            v.swap(i, self.below(i + 1));
-        }
-    }
-}
+use tetralod::rng::SplitMix64 as Rng;
 
 /// `mesh` with its vertices renumbered, its triangles reordered and each
 /// triangle's starting corner changed — the same surface.
 fn permuted(mesh: &Mesh, seed: u64) -> Mesh {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let n = mesh.positions.len();
     let mut order: Vec<usize> = (0..n).collect(); // new index -> old index
     rng.shuffle(&mut order);

@@ -24,6 +24,7 @@ pub mod local_decode;
 pub mod mesh;
 pub mod mixing;
 pub mod reconstruct;
+pub mod rng;
 pub mod selection;
 pub mod store;
 pub mod synthetic;

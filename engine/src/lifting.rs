@@ -1285,27 +1285,12 @@ mod tests {
     use super::*;
     use std::sync::Mutex;
 
-    /// SplitMix64, so the tests need no RNG crate.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-
-        /// Uniform in `[-128, 128)`.
-        fn value(&mut self) -> f32 {
-            ((self.next() >> 40) as f64 / (1u64 << 24) as f64 * 256.0 - 128.0) as f32
-        }
-    }
-
+    /// Uniform in `[-128, 128)` from the project's generator.
     fn random(lattice: &Lattice, seed: u64) -> Vec<f32> {
-        let mut rng = Rng(seed);
-        (0..lattice.padded_len()).map(|_| rng.value()).collect()
+        let mut rng = crate::rng::SplitMix64::new(seed);
+        (0..lattice.padded_len())
+            .map(|_| ((rng.next_u64() >> 40) as f64 / (1u64 << 24) as f64 * 256.0 - 128.0) as f32)
+            .collect()
     }
 
     /// Odd, even and prime dims with `K = 1 … 4`.
