@@ -200,11 +200,17 @@ fn mni_template_adaptive_surfaces_are_watertight() {
 #[test]
 fn incremental_updates_equal_from_scratch_selections() {
     let mut rng = Rng::new(23);
-    for (kind, size) in [(Synthetic::Noise, 33), (Synthetic::Torus, 40)] {
+    // K = 2 on 49³ gives 12 layers of root cubes, so frames reuse the
+    // surfaces of unchanged slabs; the others have a single slab.
+    for (kind, size, k) in [
+        (Synthetic::Noise, 33, None),
+        (Synthetic::Torus, 40, None),
+        (Synthetic::MarschnerLobb, 49, Some(2)),
+    ] {
         let volume = generate(kind, size);
         let iso = kind.default_iso();
-        let mut inc = engine(&volume, None, iso, 1.0);
-        let mut fresh = engine(&volume, None, iso, 1.0);
+        let mut inc = engine(&volume, k, iso, 1.0);
+        let mut fresh = engine(&volume, k, iso, 1.0);
         let hi = box_hi(&inc);
         let e_lo = box_lo(&inc);
         let mut cam = random_camera(&mut rng, e_lo, hi);

@@ -58,6 +58,10 @@ pub struct AdaptiveEngine {
     mesh: Mesh,
     /// Decoder cache entries beyond which the cache is cleared between frames.
     cache_limit: usize,
+    /// The surface of each slab of root cubes and its marched leaves, kept
+    /// while nothing in the slab changes; the isovalue they were made for.
+    slab_cache: Vec<(SurfaceBuilder, usize)>,
+    cached_iso: Option<f32>,
 }
 
 impl AdaptiveEngine {
@@ -85,6 +89,8 @@ impl AdaptiveEngine {
             selection,
             mesh: Mesh::default(),
             cache_limit,
+            slab_cache: Vec::new(),
+            cached_iso: None,
         }
     }
 
@@ -169,7 +175,8 @@ impl AdaptiveEngine {
                 d.clear_cache();
             }
         }
-        let (mesh, active) = self.extract();
+        let changes = self.selection.take_changes();
+        let (mesh, active) = self.extract(scratch, &changes);
         self.mesh = mesh;
         let stats = FrameStats {
             selection: selection_stats,
@@ -221,7 +228,7 @@ impl AdaptiveEngine {
     /// Marches the leaves whose range can hold the isovalue (the others are
     /// provably empty), in parallel slabs of root cubes; returns the mesh and
     /// the number of leaves marched.
-    fn extract(&mut self) -> (Mesh, usize) {
+    fn extract(&mut self, scratch: bool, changes: &[[u32; 3]]) -> (Mesh, usize) {
         self.compute_display_levels();
         let lattice = self.encoded.lattice;
         let finest = lattice.finest_level();
@@ -233,17 +240,37 @@ impl AdaptiveEngine {
         // contiguous run; group layers into slabs.
         let per_layer = 6 * lattice.roots[0] * lattice.roots[1];
         let layers = lattice.roots[2];
-        let slab = layers
-            .div_ceil(4 * rayon::current_num_threads().max(1))
-            .max(1);
+        let slab = layers.div_ceil(16).max(1);
         let slabs: Vec<(usize, usize)> = (0..layers)
             .step_by(slab)
             .map(|z0| (z0, (z0 + slab).min(layers)))
             .collect();
         let side = 1u64 << lattice.octaves;
-        let parts: Vec<(SurfaceBuilder, usize)> = slabs
-            .par_iter()
-            .map(|&(z0, z1)| {
+        let bounds: Vec<(u64, u64)> = slabs
+            .iter()
+            .map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side))
+            .collect();
+        // A split or merge changes leaves only inside its diamond and display
+        // levels only at the diamond's vertices, all within `z ± h` of its
+        // centre: only slabs meeting that range are marched again.
+        let all = scratch || self.cached_iso != Some(iso) || self.slab_cache.len() != slabs.len();
+        let mut dirty = vec![all; slabs.len()];
+        if !all {
+            for c in changes {
+                let h = lattice.level_step(lattice.level_of(*c)).half_stride() as u64;
+                let (lo, hi) = ((c[2] as u64).saturating_sub(h), c[2] as u64 + h);
+                for (t, &(z0, z1)) in bounds.iter().enumerate() {
+                    if lo <= z1 && hi >= z0 {
+                        dirty[t] = true;
+                    }
+                }
+            }
+        }
+        let fresh: Vec<(usize, (SurfaceBuilder, usize))> = (0..slabs.len())
+            .into_par_iter()
+            .filter(|&t| dirty[t])
+            .map(|t| {
+                let (z0, z1) = slabs[t];
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut builder = SurfaceBuilder::new();
@@ -275,20 +302,22 @@ impl AdaptiveEngine {
                         });
                         builder.add_tet(&lattice, t, &v, iso, inv_spacing);
                     });
-                (builder, active)
+                (t, (builder, active))
             })
             .collect();
-        let active = parts.iter().map(|p| p.1).sum();
+        if all {
+            self.slab_cache = (0..slabs.len())
+                .map(|_| (SurfaceBuilder::new(), 0))
+                .collect();
+        }
+        for (t, part) in fresh {
+            self.slab_cache[t] = part;
+        }
+        self.cached_iso = Some(iso);
+        let active = self.slab_cache.iter().map(|p| p.1).sum();
         let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
-        let bounds: Vec<(u64, u64)> = slabs
-            .iter()
-            .map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side))
-            .collect();
-        let merged = SurfaceBuilder::concatenate_slabs(
-            parts.into_iter().map(|p| p.0).collect(),
-            &bounds,
-            plane,
-        );
+        let parts: Vec<&SurfaceBuilder> = self.slab_cache.iter().map(|p| &p.0).collect();
+        let merged = SurfaceBuilder::concatenate_slabs(&parts, &bounds, plane);
         (merged.finish(&self.encoded), active)
     }
 

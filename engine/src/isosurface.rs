@@ -175,7 +175,7 @@ impl SurfaceBuilder {
     /// repeat a vertex of slab `i − 1`; only those are looked up. Everything
     /// else (renumbering, copying) runs in parallel over the slabs.
     pub fn concatenate_slabs(
-        parts: Vec<SurfaceBuilder>,
+        parts: &[&SurfaceBuilder],
         bounds: &[(u64, u64)],
         plane: u64,
     ) -> SurfaceBuilder {

@@ -122,6 +122,8 @@ pub struct Selection {
     mergeable: HashSet<u64>,
     leaf_tets: usize,
     roots: Vec<Tet>,
+    /// Centres split or merged since the last [`Selection::take_changes`].
+    changed: Vec<Point>,
 }
 
 /// The level-1 diamonds (centres of the root cubes).
@@ -164,6 +166,7 @@ impl Selection {
             mergeable: HashSet::new(),
             leaf_tets: roots.len(),
             roots,
+            changed: Vec::new(),
         }
     }
 
@@ -201,6 +204,7 @@ impl Selection {
         }
         let (w, m) = self.bit(d.centre);
         self.split_bits[w] |= m;
+        self.changed.push(d.centre);
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
         self.mergeable.insert(k);
@@ -223,6 +227,7 @@ impl Selection {
         }
         let (w, m) = self.bit(d.centre);
         self.split_bits[w] &= !m;
+        self.changed.push(d.centre);
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);
         self.splittable.insert(k);
@@ -370,6 +375,12 @@ impl Selection {
                 f(&t);
             }
         }
+    }
+
+    /// The diamonds split or merged since the previous call (a diamond may
+    /// appear twice); the leaves and display levels changed only around them.
+    pub fn take_changes(&mut self) -> Vec<Point> {
+        std::mem::take(&mut self.changed)
     }
 
     /// The split diamonds' keys, for parallel passes.

@@ -159,8 +159,11 @@ pub fn extract_from_values(
         .iter()
         .map(|&(z0, z1)| (z0 as u64 * s as u64, z1 as u64 * s as u64))
         .collect();
-    let merged =
-        SurfaceBuilder::concatenate_slabs(parts.into_iter().map(|p| p.0).collect(), &bounds, plane);
+    let merged = SurfaceBuilder::concatenate_slabs(
+        &parts.iter().map(|p| &p.0).collect::<Vec<_>>(),
+        &bounds,
+        plane,
+    );
     let mesh = merged.finish(encoded);
     let stats = UniformStats {
         level,
