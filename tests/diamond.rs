@@ -421,3 +421,25 @@ fn refining_everything_gives_the_finest_mesh_and_merging_everything_the_roots() 
         tree.check_candidates();
     }
 }
+
+#[test]
+fn arithmetic_parents_and_children_equal_the_diamonds() {
+    for l in lattices() {
+        for v in points(&l) {
+            let Some(d) = Diamond::new(&l, v) else {
+                assert!(tetralod::diamond::parents_of(&l, v).is_empty());
+                continue;
+            };
+            let mut a: Vec<Point> = tetralod::diamond::parents_of(&l, v).to_vec();
+            let mut b: Vec<Point> = d.parents(&l).to_vec();
+            a.sort();
+            b.sort();
+            assert_eq!(a, b, "parents of {v:?}");
+            let mut a: Vec<Point> = tetralod::diamond::children_of(&l, v).to_vec();
+            let mut b: Vec<Point> = d.children(&l).to_vec();
+            a.sort();
+            b.sort();
+            assert_eq!(a, b, "children of {v:?}");
+        }
+    }
+}

@@ -16,7 +16,10 @@
 //! shallowest one would be splittable).
 
 use crate::camera::ViewParams;
-use crate::diamond::{bisect, key, root_tetrahedra, try_split_vertex, unkey, Diamond, Point, Tet};
+use crate::diamond::{
+    bisect, children_of, key, parents_of, root_tetrahedra, try_split_vertex, unkey, Diamond, Point,
+    Tet,
+};
 use crate::diamond_meta::DiamondMeta;
 use crate::lattice::{Lattice, VertexClass};
 use glam::DVec3;
@@ -208,12 +211,11 @@ impl Selection {
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
         self.mergeable.insert(k);
-        for p in d.parents(lattice) {
+        for p in parents_of(lattice, d.centre) {
             self.mergeable.remove(&key(p));
         }
-        for c in d.children(lattice) {
-            let cd = Diamond::new(lattice, c).expect("children are diamonds");
-            if cd.parents(lattice).iter().all(|&p| self.is_split(p)) {
+        for c in children_of(lattice, d.centre) {
+            if parents_of(lattice, c).iter().all(|&p| self.is_split(p)) {
                 self.splittable.insert(key(c));
             }
         }
@@ -231,12 +233,11 @@ impl Selection {
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);
         self.splittable.insert(k);
-        for c in d.children(lattice) {
+        for c in children_of(lattice, d.centre) {
             self.splittable.remove(&key(c));
         }
-        for p in d.parents(lattice) {
-            let pd = Diamond::new(lattice, p).expect("parents are diamonds");
-            if pd.children(lattice).iter().all(|&c| !self.is_split(c)) {
+        for p in parents_of(lattice, d.centre) {
+            if children_of(lattice, p).iter().all(|&c| !self.is_split(c)) {
                 self.mergeable.insert(key(p));
             }
         }
