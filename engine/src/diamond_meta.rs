@@ -515,11 +515,16 @@ fn centre_gradient(
     for axis in 0..3 {
         // The offsets on the other axes to average over: the odd ones (a
         // cube's or face's corners lie at ±h there), none for an edge.
-        let others: Vec<usize> = if odd >> axis & 1 == 1 {
-            (0..3).filter(|&i| i != axis && odd >> i & 1 == 1).collect()
-        } else {
-            Vec::new()
-        };
+        // No allocation: this runs once per axis of every vertex.
+        let mut others = [0usize; 2];
+        let mut count = 0;
+        if odd >> axis & 1 == 1 {
+            for i in (0..3).filter(|&i| i != axis && odd >> i & 1 == 1) {
+                others[count] = i;
+                count += 1;
+            }
+        }
+        let others = &others[..count];
         let mut sum = 0.0;
         let mut n = 0;
         for combo in 0..(1 << others.len()) {
