@@ -6,7 +6,7 @@
 //!   "width": 1920, "height": 1080}`.
 
 use crate::error::{Error, Result};
-use glam::{DMat4, DVec3, DVec4};
+use glam::{DMat4, DVec3};
 use std::path::Path;
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -251,9 +251,4 @@ impl ViewParams {
             self.lambda_px * e / dist
         }
     }
-}
-
-/// Homogeneous helper kept for renderers.
-pub fn project(m: &DMat4, p: DVec3) -> DVec4 {
-    *m * p.extend(1.0)
 }
