@@ -28,41 +28,20 @@ const REPEATS: usize = 3;
 
 use tetralod::rng::SplitMix64 as Rng;
 
-fn uniform_vertex(rng: &mut Rng, lattice: &Lattice) -> [u32; 3] {
-    [0, 1, 2].map(|i| rng.below(lattice.padded[i]) as u32)
-}
-
-/// A vertex uniform among those of level ≤ `level` (rejection on the
-/// stride-`h` grid of `level`'s octave, which holds them all).
-fn vertex_up_to(rng: &mut Rng, lattice: &Lattice, level: u32) -> [u32; 3] {
-    let stride = if level == 0 {
-        1usize << lattice.octaves
-    } else {
-        lattice.level_step(level).half_stride() as usize
-    };
-    loop {
-        let p =
-            [0, 1, 2].map(|i| (rng.below((lattice.padded[i] - 1) / stride + 1) * stride) as u32);
-        if lattice.level_of(p) <= level {
-            return p;
-        }
-    }
-}
-
 fn queries(mix: &str, rng: &mut Rng, lattice: &Lattice, n: usize) -> Vec<([u32; 3], u32)> {
     let finest = lattice.finest_level();
     (0..n)
         .map(|_| match mix {
             "uniform-level" => {
                 let level = rng.below(finest as usize + 1) as u32;
-                (vertex_up_to(rng, lattice, level), level)
+                (rng.vertex_up_to(lattice, level), level)
             }
             "uniform-vertex" => {
-                let p = uniform_vertex(rng, lattice);
+                let p = rng.vertex(lattice);
                 let lo = lattice.level_of(p);
                 (p, lo + rng.below((finest - lo + 1) as usize) as u32)
             }
-            _ => (uniform_vertex(rng, lattice), finest),
+            _ => (rng.vertex(lattice), finest),
         })
         .collect()
 }

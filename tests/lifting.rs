@@ -3,29 +3,14 @@
 
 use tetralod::lattice::{pad, Lattice};
 use tetralod::lifting;
-use tetralod_tests::{data_path, Rng};
+use tetralod_tests::{reference_input, reference_vectors, Rng};
 
 fn reference() -> serde_json::Value {
-    let text = std::fs::read_to_string(data_path("lifting_17x9x13_K3.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
+    reference_vectors()
 }
 
 fn floats(v: &serde_json::Value) -> Vec<Option<f64>> {
     v.as_array().unwrap().iter().map(|x| x.as_f64()).collect()
-}
-
-fn reference_input(dims: [usize; 3]) -> Vec<f32> {
-    let mut out = Vec::new();
-    for z in 0..dims[2] {
-        for y in 0..dims[1] {
-            for x in 0..dims[0] {
-                let (x, y, z) = (x as f64, y as f64, z as f64);
-                let v = (0.7 * x + 0.3 * y).sin() + (0.5 * z).cos() + 0.01 * x * y * z;
-                out.push(v as f32);
-            }
-        }
-    }
-    out
 }
 
 #[test]

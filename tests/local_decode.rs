@@ -8,7 +8,7 @@ use hashbrown::HashSet;
 use tetralod::lattice::Lattice;
 use tetralod::local_decode::{CoefficientSource, LocalDecoder};
 use tetralod::{EncodedVolume, SampleType, Volume};
-use tetralod_tests::{data_path, Rng};
+use tetralod_tests::{padded_points, reference_input, reference_vectors, Rng};
 
 /// Random volumes: odd, even and prime dims, with and without padding, and
 /// pads wider than the data (repeated reflection).
@@ -32,37 +32,15 @@ fn random_volume(dims: [usize; 3], k: u32, seed: u64) -> EncodedVolume {
 }
 
 fn all_vertices(lattice: &Lattice) -> Vec<[u32; 3]> {
-    let [px, py, pz] = lattice.padded;
-    let mut out = Vec::with_capacity(lattice.padded_len());
-    for z in 0..pz as u32 {
-        for y in 0..py as u32 {
-            for x in 0..px as u32 {
-                out.push([x, y, z]);
-            }
-        }
-    }
-    out
+    padded_points(lattice).collect()
 }
 
 fn random_vertex(rng: &mut Rng, lattice: &Lattice) -> [u32; 3] {
-    [0, 1, 2].map(|i| rng.below(lattice.padded[i]) as u32)
+    rng.vertex(lattice)
 }
 
-/// A random vertex of level ≤ `level` (rejection on the stride-`h` grid of
-/// `level`'s octave, which holds every such vertex).
 fn random_vertex_up_to(rng: &mut Rng, lattice: &Lattice, level: u32) -> [u32; 3] {
-    let stride = if level == 0 {
-        1usize << lattice.octaves
-    } else {
-        lattice.level_step(level).half_stride() as usize
-    };
-    loop {
-        let p =
-            [0, 1, 2].map(|i| (rng.below((lattice.padded[i] - 1) / stride + 1) * stride) as u32);
-        if lattice.level_of(p) <= level {
-            return p;
-        }
-    }
+    rng.vertex_up_to(lattice, level)
 }
 
 fn assert_close(got: f32, want: f32, what: &str) {
@@ -144,20 +122,9 @@ fn mixed_levels_in_random_order_share_one_cache() {
 
 #[test]
 fn matches_the_reference_vectors() {
-    let text = std::fs::read_to_string(data_path("lifting_17x9x13_K3.json")).unwrap();
-    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let r = reference_vectors();
     let dims = [17usize, 9, 13];
-    let mut input = Vec::new();
-    for z in 0..dims[2] {
-        for y in 0..dims[1] {
-            for x in 0..dims[0] {
-                let (x, y, z) = (x as f64, y as f64, z as f64);
-                let v = (0.7 * x + 0.3 * y).sin() + (0.5 * z).cos() + 0.01 * x * y * z;
-                input.push(v as f32);
-            }
-        }
-    }
-    let volume = Volume::new(dims, SampleType::F32, input).unwrap();
+    let volume = Volume::new(dims, SampleType::F32, reference_input(dims)).unwrap();
     let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
     let lattice = encoded.lattice;
     assert_eq!(lattice.padded, [17, 9, 17]);

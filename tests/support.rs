@@ -119,3 +119,25 @@ pub fn uniform_tets(l: &tetralod::lattice::Lattice, level: u32) -> Vec<[[u32; 3]
     tetralod::tetrahedra::for_each_padded_tet(l, level, |t| out.push(t));
     out
 }
+
+/// The independent reference values of tests/data/lifting_17x9x13_K3.json.
+pub fn reference_vectors() -> serde_json::Value {
+    let text = std::fs::read_to_string(data_path("lifting_17x9x13_K3.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The reference input `sin(0.7x + 0.3y) + cos(0.5z) + 0.01·x·y·z` (the
+/// reference file's dims are 17×9×13), x fastest.
+pub fn reference_input(dims: [usize; 3]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(dims.iter().product());
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let (x, y, z) = (x as f64, y as f64, z as f64);
+                let v = (0.7 * x + 0.3 * y).sin() + (0.5 * z).cos() + 0.01 * x * y * z;
+                out.push(v as f32);
+            }
+        }
+    }
+    out
+}

@@ -29,6 +29,28 @@ impl SplitMix64 {
         (self.next_u64() % n as u64) as usize
     }
 
+    /// A uniform point of the padded grid.
+    pub fn vertex(&mut self, lattice: &crate::lattice::Lattice) -> [u32; 3] {
+        [0, 1, 2].map(|i| self.below(lattice.padded[i]) as u32)
+    }
+
+    /// A uniform vertex of level ≤ `level` (rejection on the stride-`h`
+    /// grid of `level`'s octave, which holds every such vertex).
+    pub fn vertex_up_to(&mut self, lattice: &crate::lattice::Lattice, level: u32) -> [u32; 3] {
+        let stride = if level == 0 {
+            1usize << lattice.octaves
+        } else {
+            lattice.level_step(level).half_stride() as usize
+        };
+        loop {
+            let p = [0, 1, 2]
+                .map(|i| (self.below((lattice.padded[i] - 1) / stride + 1) * stride) as u32);
+            if lattice.level_of(p) <= level {
+                return p;
+            }
+        }
+    }
+
     /// Fisher–Yates shuffle.
     pub fn shuffle<T>(&mut self, v: &mut [T]) {
         for i in (1..v.len()).rev() {
