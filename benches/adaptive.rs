@@ -28,10 +28,8 @@ fn main() {
         });
         eprintln!("{name}: metadata {meta_s:.2} s; uniform full resolution {} triangles in {uniform_s:.3} s", full.triangle_count());
         // The world box (origin and spacing from the file header).
-        let lo = encoded.origin;
-        let size: [f64; 3] =
-            std::array::from_fn(|i| encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64);
-        let hi: [f64; 3] = std::array::from_fn(|i| lo[i] + size[i]);
+        let (lo, hi) = encoded.world_box();
+        let size: [f64; 3] = std::array::from_fn(|i| hi[i] - lo[i]);
         let at = |f: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| lo[i] + f[i] * size[i]) };
         let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
         // Close: inside the box near one face, looking at the centre.

@@ -26,12 +26,11 @@ fn engine(volume: &Volume, octaves: Option<u32>, iso: f32, tau: f64) -> Adaptive
 }
 
 fn box_lo(e: &AdaptiveEngine) -> [f64; 3] {
-    e.encoded().origin
+    e.encoded().world_box().0
 }
 
 fn box_hi(e: &AdaptiveEngine) -> [f64; 3] {
-    let l = e.encoded().lattice;
-    [0, 1, 2].map(|i| e.encoded().origin[i] + e.encoded().spacing[i] * (l.dims[i] - 1) as f64)
+    e.encoded().world_box().1
 }
 
 fn leaves(e: &AdaptiveEngine) -> Vec<[[u32; 3]; 4]> {

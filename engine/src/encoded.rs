@@ -73,6 +73,14 @@ impl EncodedVolume {
         v
     }
 
+    /// The original box `[0, n−1]` in world units: `(lo, hi)` corners.
+    pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        let hi = std::array::from_fn(|i| {
+            self.origin[i] + self.spacing[i] * (self.lattice.dims[i] - 1) as f64
+        });
+        (self.origin, hi)
+    }
+
     /// World position of a padded grid point.
     pub fn world(&self, p: [f32; 3]) -> [f32; 3] {
         [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)

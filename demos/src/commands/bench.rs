@@ -98,9 +98,7 @@ pub fn run(args: Args) -> Result<()> {
         tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
     });
     drop(values);
-    let lo = encoded.origin;
-    let hi: [f64; 3] =
-        std::array::from_fn(|i| lo[i] + encoded.spacing[i] * (lattice.dims[i] - 1) as f64);
+    let (lo, hi) = encoded.world_box();
     let params = SelectionParams {
         iso,
         tau: args.pixel_error,

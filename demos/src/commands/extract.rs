@@ -114,10 +114,7 @@ pub fn camera_for(
         return Camera::load(path);
     }
     let view = View::parse(view.as_deref().unwrap_or("iso"))?;
-    let lo = encoded.origin;
-    let hi: [f64; 3] = std::array::from_fn(|i| {
-        encoded.origin[i] + encoded.spacing[i] * (encoded.lattice.dims[i] - 1) as f64
-    });
+    let (lo, hi) = encoded.world_box();
     Ok(Camera::fit(lo, hi, view, 1920, 1080, 45.0))
 }
 
