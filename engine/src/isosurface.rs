@@ -165,10 +165,6 @@ impl SurfaceBuilder {
         self.triangles.push([r(0), r(2), r(3)]);
     }
 
-    pub fn vertex(&self, key: &EdgeKey) -> Option<u32> {
-        self.vertex_of_edge.get(key).copied()
-    }
-
     /// Joins builders of consecutive z-slabs: slab `i` covers the planes
     /// `bounds[i].0 ..= bounds[i].1` (padded z, `plane` samples per plane),
     /// so only its vertices whose edge lies in the plane `bounds[i].0` can

@@ -185,10 +185,6 @@ impl Selection {
         self.split_bits[w] & m != 0
     }
 
-    pub fn split_count(&self) -> usize {
-        self.split.len()
-    }
-
     pub fn leaf_count(&self) -> usize {
         self.leaf_tets
     }
