@@ -53,7 +53,7 @@ pub fn run(args: Args) -> Result<()> {
     bar.finish_and_clear();
     let [x, y, z] = dims;
     report.say(format!(
-        "wrote {} : mixing layer {x}x{y}x{z} u8, {bytes} bytes in {seconds:.3} s ({:.1} MB/s)",
+        "wrote {}: mixing layer {x}x{y}x{z} u8, {bytes} bytes in {seconds:.3} s ({:.1} MB/s)",
         args.output.display(),
         bytes as f64 / seconds.max(1e-9) / 1e6
     ));
