@@ -36,6 +36,8 @@ enum Command {
     Bench(commands::bench::Args),
     /// Stream a large built-in test volume (mixing) to a raw u8 file.
     Synth(commands::synth::Args),
+    /// The paper's Figure 7: a 2D Gaussian with sqrt2-subdivision vs bilinear B-spline wavelets.
+    Fig7(commands::fig7::Args),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Synth(a) => commands::synth::run(a),
+        Command::Fig7(a) => commands::fig7::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

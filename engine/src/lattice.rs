@@ -171,20 +171,7 @@ impl Lattice {
 
     /// The class of vertex `p` (padded index coordinates).
     pub fn class_of(&self, p: [u32; 3]) -> VertexClass {
-        let t = p.iter().map(|&c| trailing_zeros(c)).min().unwrap();
-        if t >= self.octaves {
-            return VertexClass::Coarsest;
-        }
-        let mut odd_axes = 0u8;
-        for (i, &c) in p.iter().enumerate() {
-            if trailing_zeros(c) == t {
-                odd_axes |= 1 << i;
-            }
-        }
-        VertexClass::Detail {
-            octave: t,
-            odd_axes,
-        }
+        vertex_class(p, self.octaves)
     }
 
     /// The level of vertex `p`: 0 for the coarsest grid, else
@@ -255,11 +242,37 @@ impl Lattice {
     }
 }
 
-/// The split-edge rule for vertex `v` with half-stride `h` and odd axes `odd`.
-pub fn split_edge_of(v: [u32; 3], h: u32, odd: u8) -> ([u32; 3], [u32; 3]) {
+/// The class of point `p` of an `N`-dimensional sqrt(N)-of-2 hierarchy with
+/// `octaves` octaves: `t = min tz(p_i)`; coarsest when `t ≥ K`, else octave
+/// `t` with odd axes `{i : tz(p_i) = t}`. Shared by the 3D lattice and the
+/// 2D [`crate::planar`] grid: the classification does not depend on `N`.
+pub fn vertex_class<const N: usize>(p: [u32; N], octaves: u32) -> VertexClass {
+    let t = p
+        .iter()
+        .map(|&c| trailing_zeros(c))
+        .min()
+        .unwrap_or(u32::MAX);
+    if t >= octaves {
+        return VertexClass::Coarsest;
+    }
+    let mut odd_axes = 0u8;
+    for (i, &c) in p.iter().enumerate() {
+        if trailing_zeros(c) == t {
+            odd_axes |= 1 << i;
+        }
+    }
+    VertexClass::Detail {
+        octave: t,
+        odd_axes,
+    }
+}
+
+/// The split-edge rule for vertex `v` with half-stride `h` and odd axes `odd`
+/// (any dimension: the 3D diamonds and the 2D triangle bintree share it).
+pub fn split_edge_of<const N: usize>(v: [u32; N], h: u32, odd: u8) -> ([u32; N], [u32; N]) {
     let mut e1 = v;
     let mut e2 = v;
-    for i in 0..3 {
+    for i in 0..N {
         if odd & (1 << i) != 0 {
             let lo = v[i] - h;
             if lo.is_multiple_of(4 * h) {
@@ -281,6 +294,13 @@ fn trailing_zeros(c: u32) -> u32 {
     } else {
         c.trailing_zeros()
     }
+}
+
+/// [`mirror_index`] for a possibly negative index (reflection about 0 too):
+/// the neighbour rule of the lifting at the box boundary, in any dimension.
+#[inline]
+pub fn mirror_signed(j: i64, n: usize) -> usize {
+    mirror_index(j.unsigned_abs() as usize, n)
 }
 
 /// The whole-sample mirror image of padded index `j` in an axis of `n`

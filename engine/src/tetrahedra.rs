@@ -140,13 +140,17 @@ fn bisect(t: &TetTemplate) -> [TetTemplate; 2] {
     ]
 }
 
-/// The vertex pair of the longest edge (unique for these tetrahedra).
-pub fn longest_edge<T: Copy + Into<i64>>(t: &[[T; 3]; 4]) -> (usize, usize) {
+/// The vertex pair of the longest edge (unique for these tetrahedra, and for
+/// the triangles of the 2D bintree: the simplex is `M` points in `N`
+/// dimensions, so both bintrees share it).
+pub fn longest_edge<T: Copy + Into<i64>, const N: usize, const M: usize>(
+    t: &[[T; N]; M],
+) -> (usize, usize) {
     let mut best = (0, 1);
     let mut best_len = -1i64;
-    for a in 0..4 {
-        for b in a + 1..4 {
-            let len: i64 = (0..3)
+    for a in 0..M {
+        for b in a + 1..M {
+            let len: i64 = (0..N)
                 .map(|i| {
                     let d = t[a][i].into() - t[b][i].into();
                     d * d

@@ -3,6 +3,7 @@ pub mod decode;
 pub mod demo;
 pub mod encode;
 pub mod extract;
+pub mod fig7;
 pub mod info;
 pub mod rms;
 pub mod synth;
