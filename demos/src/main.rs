@@ -38,6 +38,8 @@ enum Command {
     Synth(commands::synth::Args),
     /// The paper's Figure 7: a 2D Gaussian with sqrt2-subdivision vs bilinear B-spline wavelets.
     Fig7(commands::fig7::Args),
+    /// A slice (axis-aligned or any plane) through a level of detail, as PNG.
+    Slice(commands::slice::Args),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => commands::bench::run(a),
         Command::Synth(a) => commands::synth::run(a),
         Command::Fig7(a) => commands::fig7::run(a),
+        Command::Slice(a) => commands::slice::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,6 +29,7 @@ pub mod planar;
 pub mod reconstruct;
 pub mod rng;
 pub mod selection;
+pub mod slice;
 pub mod store;
 pub mod synthetic;
 pub mod tetrahedra;

@@ -6,4 +6,5 @@ pub mod extract;
 pub mod fig7;
 pub mod info;
 pub mod rms;
+pub mod slice;
 pub mod synth;

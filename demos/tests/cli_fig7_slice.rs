@@ -62,3 +62,84 @@ fn fig7_rejects_bad_parameters() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn slice_writes_the_engine_image_and_refuses_bad_planes() {
+    use tetralod::colormap::{read_png, ColourMap, RgbImage};
+    use tetralod::slice::{slice, slice_image, LevelField, SlicePlane};
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("t.tlod");
+    let out = tetralod(
+        &["encode", "--synthetic", "torus:24", "-o", "t.tlod"],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let encoded = tetralod::store::read_store(&store).unwrap();
+    let out = tetralod(
+        &[
+            "slice",
+            "t.tlod",
+            "--level",
+            "4",
+            "--axis",
+            "y",
+            "--index",
+            "11",
+            "--side-by-side",
+            "-o",
+            "s.png",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got = read_png(&dir.path().join("s.png")).unwrap();
+    let range = encoded.value_range;
+    let range = (f64::from(range.0), f64::from(range.1));
+    let plane = SlicePlane::Axis { axis: 1, index: 11 };
+    let panels: Vec<RgbImage> = [
+        LevelField::without_wavelets(&encoded, 4).unwrap(),
+        LevelField::with_wavelets(&encoded, 4).unwrap(),
+    ]
+    .iter()
+    .map(|f| slice_image(&slice(f, plane).unwrap(), range, ColourMap::Grey))
+    .collect();
+    assert_eq!(got, RgbImage::side_by_side(&panels, 4));
+    for (args, needle) in [
+        (
+            vec![
+                "slice", "t.tlod", "--level", "4", "--plane", "1,0,0,99", "-o", "x.png",
+            ],
+            "does not cut",
+        ),
+        (
+            vec![
+                "slice", "t.tlod", "--level", "99", "--axis", "x", "--index", "1", "-o", "x.png",
+            ],
+            "level 99",
+        ),
+        (
+            vec![
+                "slice", "t.tlod", "--level", "2", "--axis", "w", "--index", "1", "-o", "x.png",
+            ],
+            "--axis w",
+        ),
+        (
+            vec!["slice", "t.tlod", "--level", "2", "-o", "x.png"],
+            "--axis",
+        ),
+    ] {
+        let out = tetralod(&args, dir.path());
+        assert!(!out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
