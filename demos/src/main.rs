@@ -1,5 +1,6 @@
 //! The `tetralod` command line.
 
+mod colour_input;
 mod commands;
 mod input;
 mod report;

@@ -13,6 +13,7 @@ pub mod atomic_write;
 pub mod camera;
 pub mod cell_surface;
 pub mod colormap;
+pub mod colour;
 pub mod diamond;
 pub mod diamond_meta;
 pub mod encoded;

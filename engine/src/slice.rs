@@ -117,7 +117,11 @@ impl LevelField {
         sum
     }
 
-    fn tetrahedral(&self, p: [f64; 3]) -> f64 {
+    /// Linear interpolation on the uniform level's tetrahedron holding `p`
+    /// (at every level, octave levels included: along a tetrahedron edge
+    /// this is the linear interpolation of its two ends, as marching
+    /// tetrahedra interpolates).
+    pub fn tetrahedral(&self, p: [f64; 3]) -> f64 {
         let l = &self.lattice;
         let side = 1u32 << l.octaves;
         let half = side / 2;

@@ -19,6 +19,10 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// RGB input (NRRD with a 3-vector axis, or interleaved raw u8 with
+    /// --dims): one store per channel, OUTPUT's NAME.{r,g,b}.tlod.
+    #[arg(long)]
+    pub rgb: bool,
 }
 
 /// Encodes in memory with a progress bar over the octaves (hidden when
@@ -69,6 +73,9 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.rgb {
+        return crate::colour_input::run_encode(&args.input, &args.output, args.json);
+    }
     let report = Report::new(args.json);
     let t0 = Instant::now();
     let volume = match args.input.open()? {

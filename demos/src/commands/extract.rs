@@ -39,6 +39,10 @@ pub struct Args {
     pub output: PathBuf,
     #[arg(long)]
     pub json: bool,
+    /// RGB input (an RGB volume, or NAME.tlod naming NAME.{r,g,b}.tlod): the
+    /// isosurface of V = max(R, G, B) at a uniform level, with vertex colours.
+    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget"])]
+    pub rgb: bool,
 }
 
 impl Args {
@@ -51,6 +55,15 @@ impl Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.rgb {
+        return crate::colour_input::run_extract(
+            &args.input,
+            args.level,
+            args.iso,
+            &args.output,
+            args.json,
+        );
+    }
     if args.adaptive() {
         run_adaptive(args)
     } else {

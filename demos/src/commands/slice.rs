@@ -38,6 +38,10 @@ pub struct Args {
     pub output: PathBuf,
     #[arg(long)]
     pub json: bool,
+    /// RGB input (an RGB volume, or NAME.tlod naming NAME.{r,g,b}.tlod): a
+    /// colour slice (--colormap is ignored).
+    #[arg(long)]
+    pub rgb: bool,
 }
 
 fn plane_of(args: &Args) -> Result<SlicePlane> {
@@ -77,6 +81,9 @@ pub fn run(args: Args) -> Result<()> {
             )))
         }
     };
+    if args.rgb {
+        return run_rgb(&args, plane);
+    }
     let encoded = args.input.open_encoded(args.json)?;
     let range = encoded.value_range;
     let range = (f64::from(range.0), f64::from(range.1));
@@ -120,6 +127,37 @@ pub fn run(args: Args) -> Result<()> {
         "slice": [size.0, size.1],
         "image": [img.width, img.height],
         "panels": kinds,
+    }));
+    Ok(())
+}
+
+fn run_rgb(args: &Args, plane: SlicePlane) -> Result<()> {
+    let report = Report::new(args.json);
+    let encoded = crate::colour_input::open_colour(&args.input, args.json)?;
+    let mut images = Vec::new();
+    if args.no_wavelets || args.side_by_side {
+        images.push(encoded.slice_image(args.level, plane, false)?);
+    }
+    if !args.no_wavelets {
+        images.push(encoded.slice_image(args.level, plane, true)?);
+    }
+    let img = if images.len() == 1 {
+        images.pop().expect("one image")
+    } else {
+        RgbImage::side_by_side(&images, 4)
+    };
+    write_png(&args.output, &img)?;
+    report.say(format!(
+        "wrote {} ({}x{} pixels, RGB, level {})",
+        args.output.display(),
+        img.width,
+        img.height,
+        args.level
+    ));
+    report.json(&serde_json::json!({
+        "output": args.output,
+        "level": args.level,
+        "image": [img.width, img.height],
     }));
     Ok(())
 }

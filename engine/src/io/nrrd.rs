@@ -51,7 +51,7 @@ pub fn read_nrrd(path: &Path) -> Result<Volume> {
 const UNSUPPORTED_TYPE: &str =
     "unsupported sample type; supported are uchar/uint8, short/int16, ushort/uint16 and float";
 const UNSUPPORTED_DIMENSION: &str =
-    "unsupported dimension; only 3-dimensional volumes are supported";
+    "unsupported dimension; supported are 3 (scalar volumes) and 4 with a first axis of size 3 (RGB)";
 const UNSUPPORTED_ENCODING: &str = "unsupported encoding; supported are raw, gzip and ascii";
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,6 +64,22 @@ enum Encoding {
 /// Reads a `.nrrd` or `.nhdr` volume and the header fields that do not fit in
 /// a [`Volume`].
 pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
+    let (volume, info, channels) = read_nrrd_channels(path)?;
+    if channels != 1 {
+        return Err(Error::format(
+            path,
+            format!("a {channels}-vector (colour) volume; read it as a colour volume (--rgb)"),
+        ));
+    }
+    Ok((volume, info))
+}
+
+/// Reads a scalar NRRD or one with a leading 3-vector axis (`dimension: 4`,
+/// `sizes: 3 X Y Z`, e.g. RGB colour): the volume of `X·channels × Y × Z`
+/// samples with the channels interleaved (channel fastest), and the number
+/// of channels (1 or 3). Spacing and directions are those of the 3 spatial
+/// axes.
+pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let fmt = |m: String| Error::format(path, m);
 
@@ -137,7 +153,7 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
             "type" => sample_type = Some(parse_type(value).ok_or_else(|| bad(UNSUPPORTED_TYPE))?),
             "dimension" => {
                 let d: usize = value.parse().map_err(|_| bad("not a number"))?;
-                if d != 3 {
+                if d != 3 && d != 4 {
                     return Err(bad(UNSUPPORTED_DIMENSION));
                 }
                 dimension = Some(d);
@@ -208,15 +224,37 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
     }
 
     let ty = sample_type.ok_or_else(|| fmt("header lacks the required field `type`".into()))?;
-    dimension.ok_or_else(|| fmt("header lacks the required field `dimension`".into()))?;
-    let sizes = sizes.ok_or_else(|| fmt("header lacks the required field `sizes`".into()))?;
-    if sizes.len() != 3 {
+    let dimension =
+        dimension.ok_or_else(|| fmt("header lacks the required field `dimension`".into()))?;
+    let mut sizes = sizes.ok_or_else(|| fmt("header lacks the required field `sizes`".into()))?;
+    if sizes.len() != dimension {
         return Err(fmt(format!(
-            "field `sizes`: {} sizes given for dimension 3",
+            "field `sizes`: {} sizes given for dimension {dimension}",
             sizes.len()
         )));
     }
-    let dims = [sizes[0], sizes[1], sizes[2]];
+    // A leading vector axis (colour): the per-axis fields of the 3 spatial
+    // axes follow it.
+    let channels = if dimension == 4 {
+        if sizes[0] != 3 {
+            return Err(fmt(format!(
+                "field `sizes`: a 4-dimensional volume needs a first (vector) axis of size 3, got {}",
+                sizes[0]
+            )));
+        }
+        sizes.remove(0);
+        if let Some(d) = directions.as_mut().filter(|d| d.len() == 4) {
+            d.remove(0);
+        }
+        if let Some(s) = spacings.as_mut().filter(|s| s.len() == 4) {
+            s.remove(0);
+        }
+        3
+    } else {
+        1
+    };
+    let dims = [sizes[0] * channels, sizes[1], sizes[2]];
+    let spatial_dims = [sizes[0], sizes[1], sizes[2]];
     let encoding =
         encoding.ok_or_else(|| fmt("header lacks the required field `encoding`".into()))?;
     let big_endian = match (big_endian, ty.bytes(), encoding) {
@@ -428,7 +466,8 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
         space_directions: directions,
         data_file: data_file.map(|_| data_path),
     };
-    Ok((volume, info))
+    debug_assert_eq!(spatial_dims[0] * channels, volume.dims[0]);
+    Ok((volume, info, channels))
 }
 
 fn skip<'a>(path: &Path, data: &'a [u8], n: usize) -> Result<&'a [u8]> {
