@@ -143,3 +143,83 @@ fn slice_writes_the_engine_image_and_refuses_bad_planes() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn rgb_encode_extract_and_slice() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 12usize;
+    let mut bytes = Vec::new();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let d2 =
+                    (x as f64 - 6.0).powi(2) + (y as f64 - 6.0).powi(2) + (z as f64 - 6.0).powi(2);
+                let b = (250.0 * (-d2 / 12.0).exp()) as u8;
+                bytes.extend([(10 * x) as u8, 40, b]);
+            }
+        }
+    }
+    std::fs::write(dir.path().join("c.rgb"), &bytes).unwrap();
+    let run = |args: &[&str]| {
+        let out = tetralod(args, dir.path());
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    run(&[
+        "encode", "--rgb", "c.rgb", "--dims", "12,12,12", "-o", "c.tlod", "--json",
+    ]);
+    for c in ["r", "g", "b"] {
+        assert!(dir.path().join(format!("c.{c}.tlod")).exists());
+    }
+    let j = run(&[
+        "extract", "--rgb", "c.tlod", "--iso", "150.5", "-o", "m.obj", "--json",
+    ]);
+    let (models, _) = tobj::load_obj(dir.path().join("m.obj"), &tobj::GPU_LOAD_OPTIONS).unwrap();
+    let m = &models[0].mesh;
+    assert_eq!(
+        m.positions.len() / 3,
+        j["vertices"].as_u64().unwrap() as usize
+    );
+    assert!(!m.positions.is_empty());
+    assert_eq!(m.vertex_color.len(), m.positions.len());
+    for k in 0..m.positions.len() / 3 {
+        // R = 10x / 255 and G = 40 / 255 at every vertex.
+        assert!((m.vertex_color[3 * k] - 10.0 * m.positions[3 * k] / 255.0).abs() < 1e-4);
+        assert!((m.vertex_color[3 * k + 1] - 40.0 / 255.0).abs() < 1e-5);
+    }
+    run(&[
+        "slice",
+        "--rgb",
+        "c.tlod",
+        "--level",
+        "3",
+        "--axis",
+        "z",
+        "--index",
+        "6",
+        "--side-by-side",
+        "-o",
+        "s.png",
+        "--json",
+    ]);
+    let img = tetralod::colormap::read_png(&dir.path().join("s.png")).unwrap();
+    assert_eq!((img.width, img.height), (2 * n + 4, n));
+    let out = tetralod(
+        &[
+            "extract",
+            "--rgb",
+            "nothere.tlod",
+            "--iso",
+            "1",
+            "-o",
+            "m.obj",
+        ],
+        dir.path(),
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothere.r.tlod"));
+}
