@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use tetralod::colormap::{write_png, ColourMap, RgbImage};
 use tetralod::fig7::{run as run_fig7, Deviation, Fig7Params};
 use tetralod::mesh::write_mesh;
-use tetralod::planar::height_field::grid_mesh;
+use tetralod::planar::height_field::{grid_mesh, HeightField};
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]
@@ -31,6 +31,10 @@ pub struct Args {
     /// Samples per axis.
     #[arg(long, default_value_t = 64)]
     pub samples: usize,
+    /// Height tolerance of the adaptive bintree mesh of (a) written beside
+    /// the panels (fig7_adaptive.obj).
+    #[arg(long, default_value_t = 0.01)]
+    pub tau: f64,
 }
 
 /// Pixels per sample in the images.
@@ -68,6 +72,13 @@ pub fn run(args: Args) -> Result<()> {
         write_png(&args.output.join(format!("fig7_{name}.png")), &img)?;
         images.push(img);
     }
+    // The crack-free adaptive height field of the original (B-spline
+    // approximations on the triangle bintree), beside the panels.
+    let mut hf = HeightField::encode([n, n], &fig.original, params.octaves)?;
+    hf.origin = origin;
+    hf.spacing = spacing;
+    let adaptive = hf.mesh(&hf.select(args.tau));
+    write_mesh(&args.output.join("fig7_adaptive.obj"), &adaptive)?;
     write_png(
         &args.output.join("fig7.png"),
         &RgbImage::side_by_side(&images, 2 * IMAGE_SCALE),
@@ -94,12 +105,19 @@ pub fn run(args: Args) -> Result<()> {
         &fig.deviation_bspline,
     ));
     report.say(format!(
-        "wrote fig7_{{a,b,c}}.obj, fig7_{{a,b,c}}.png and fig7.png in {}",
+        "adaptive height field of (a), tau {}: {} triangles (full grid: {})",
+        args.tau,
+        adaptive.triangle_count(),
+        2 * (n - 1) * (n - 1)
+    ));
+    report.say(format!(
+        "wrote fig7_{{a,b,c}}.obj, fig7_{{a,b,c}}.png, fig7.png and fig7_adaptive.obj in {}",
         args.output.display()
     ));
     report.json(&serde_json::json!({
         "b": fig.deviation_sqrt2,
         "c": fig.deviation_bspline,
+        "adaptive_triangles": adaptive.triangle_count(),
     }));
     Ok(())
 }
