@@ -23,6 +23,8 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
         String::from_utf8_lossy(&out.stderr)
     );
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let keys: Vec<&String> = json.as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["b", "c"]);
     let fig = tetralod::fig7::run(tetralod::fig7::Fig7Params::default()).unwrap();
     for (key, d) in [("b", fig.deviation_sqrt2), ("c", fig.deviation_bspline)] {
         for (name, want) in [
@@ -43,6 +45,13 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
             .unwrap();
         assert_eq!((img.width, img.height), (256, 256));
     }
+    let (adaptive, _) = tobj::load_obj(
+        dir.path().join("out/fig7_adaptive.obj"),
+        &tobj::GPU_LOAD_OPTIONS,
+    )
+    .unwrap();
+    let tris = adaptive[0].mesh.indices.len() / 3;
+    assert!(tris > 0 && tris < 2 * 63 * 63, "{tris} adaptive triangles");
     let all = tetralod::colormap::read_png(&dir.path().join("out/fig7.png")).unwrap();
     assert_eq!((all.width, all.height), (3 * 256 + 2 * 8, 256));
 }

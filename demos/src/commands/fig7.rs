@@ -117,7 +117,6 @@ pub fn run(args: Args) -> Result<()> {
     report.json(&serde_json::json!({
         "b": fig.deviation_sqrt2,
         "c": fig.deviation_bspline,
-        "adaptive_triangles": adaptive.triangle_count(),
     }));
     Ok(())
 }
