@@ -189,37 +189,35 @@ impl EncodedColour {
         Ok(EncodedColour { channels })
     }
 
-    /// The padded `V` field at `level`: the per-vertex maximum of the
-    /// channels' `A_level` (valid on the vertices of level ≤ `level`).
-    pub fn value_field(&self, level: u32) -> Vec<f32> {
-        let [r, g, b] = [0, 1, 2].map(|c| self.channels[c].approximation(level));
+    /// The three channels' level-`level` fields (`A_level`, decoded once).
+    pub fn level_fields(&self, level: u32) -> Result<[LevelField; 3]> {
+        let [r, g, b] = [0, 1, 2].map(|c| LevelField::with_wavelets(&self.channels[c], level));
+        Ok([r?, g?, b?])
+    }
+
+    /// The padded `V` field of the channels' fields: the per-vertex maximum
+    /// of their `A_level` (valid on the vertices of level ≤ `level`).
+    pub fn value_field(fields: &[LevelField; 3]) -> Vec<f32> {
+        let [r, g, b] = fields.each_ref().map(|f| &f.values);
         r.iter()
-            .zip(&g)
-            .zip(&b)
+            .zip(g)
+            .zip(b)
             .map(|((r, g), b)| r.max(*g).max(*b))
             .collect()
     }
 
     /// The isosurface `V = iso` of the uniform level `level`, coloured.
     pub fn value_isosurface(&self, level: u32, iso: f32) -> Result<Mesh> {
-        let lattice = self.channels[0].lattice;
-        if level > lattice.finest_level() {
-            return Err(Error::invalid(format!(
-                "level {level}: this volume has levels 0 to {}",
-                lattice.finest_level()
-            )));
-        }
-        let values = self.value_field(level);
+        let fields = self.level_fields(level)?;
+        let values = Self::value_field(&fields);
         let (mut mesh, _) =
             crate::uniform::extract_from_values(&self.channels[0], &values, level, iso);
-        self.colour_mesh(&mut mesh, level)?;
+        self.colour_mesh(&mut mesh, &fields);
         Ok(mesh)
     }
 
-    /// Sets every vertex's colour from the channels at `level`.
-    pub fn colour_mesh(&self, mesh: &mut Mesh, level: u32) -> Result<()> {
-        let [r, g, b] = [0, 1, 2].map(|c| LevelField::with_wavelets(&self.channels[c], level));
-        let fields = [r?, g?, b?];
+    /// Sets every vertex's colour from the channels' fields.
+    pub fn colour_mesh(&self, mesh: &mut Mesh, fields: &[LevelField; 3]) {
         let e = &self.channels[0];
         let dims = e.lattice.dims;
         let colours = mesh
@@ -237,7 +235,6 @@ impl EncodedColour {
             })
             .collect();
         mesh.colors = Some(colours);
-        Ok(())
     }
 
     /// A colour slice at `level` (with or without wavelets), white outside
