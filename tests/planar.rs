@@ -311,3 +311,77 @@ fn forced_splits_keep_any_selection_conforming() {
         check_conforming(&grid, &sel.leaves());
     }
 }
+
+#[test]
+fn view_dependent_height_fields_conform_and_follow_the_error_bound() {
+    use tetralod::camera::Camera;
+    let dims = [41, 33];
+    let mut hf = HeightField::encode(dims, &bumpy(dims), 3).unwrap();
+    hf.spacing = [0.5, 0.75]; // anisotropic, to exercise the spheres
+    let grid = hf.grid;
+    let (lo, hi) = hf.approx.value_range();
+    let eye_at = |x: f64, y: f64| Camera {
+        eye: [x, y, 6.0],
+        target: [10.0, 12.0, 0.0],
+        up: [0.0, 0.0, 1.0],
+        fovy_deg: 60.0,
+        width: 800,
+        height: 600,
+    };
+    let mut counts = Vec::new();
+    for (cam, tau) in [
+        (eye_at(-5.0, -5.0), 2.0),
+        (eye_at(-5.0, -5.0), 0.5),
+        (eye_at(-40.0, -40.0), 0.5),
+        (eye_at(30.0, 2.0), 1.0),
+    ] {
+        let sel = hf.select_for_view(&cam, tau);
+        check_conforming(&grid, &sel.leaves());
+        // Every diamond the bound asks for is split (the projected error
+        // recomputed from its formula here); others are forced ancestors.
+        let view = cam.view_params();
+        let asks = |v: [u32; 2]| {
+            let (c, r) = hf.diamond_sphere(v, (lo, hi));
+            // ρ = λ_px · e / (|c − eye| − r), written out.
+            let d = (c - glam::DVec3::from(cam.eye)).length() - r;
+            let rho = if d <= 0.0 {
+                f64::INFINITY
+            } else {
+                view.lambda_px * hf.errors.get(v) / d
+            };
+            view.sphere_visible(c, r) && rho > tau
+        };
+        for y in 0..grid.padded[1] as u32 {
+            for x in 0..grid.padded[0] as u32 {
+                if grid.level_of([x, y]) == 0 {
+                    continue;
+                }
+                if asks([x, y]) {
+                    assert!(sel.is_split([x, y]), "{x},{y} asked but not split");
+                }
+            }
+        }
+        // The sphere holds the diamond's footprint: its 4 corners.
+        for y in 0..grid.padded[1] as u32 {
+            for x in 0..grid.padded[0] as u32 {
+                if let Some(d) = Diamond2::new(&grid, [x, y]) {
+                    let (c, r) = hf.diamond_sphere([x, y], (lo, hi));
+                    for t in d.triangles() {
+                        for p in t {
+                            let w = glam::DVec3::new(
+                                hf.spacing[0] * f64::from(p[0]),
+                                hf.spacing[1] * f64::from(p[1]),
+                                hi,
+                            );
+                            assert!((w - c).length() <= r + 1e-9);
+                        }
+                    }
+                }
+            }
+        }
+        counts.push(sel.split_count());
+    }
+    // A tighter bound splits more; a farther eye fewer.
+    assert!(counts[1] > counts[0], "{counts:?}");
+    assert!(counts[2] < counts[1], "{counts:?}");
+}

@@ -242,6 +242,16 @@ impl Approximations {
         }
     }
 
+    /// The smallest and largest value any level shows anywhere.
+    pub fn value_range(&self) -> (f64, f64) {
+        self.levels
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            })
+    }
+
     /// `A_level(v)`, valid for `level ≥ level_of(v)`.
     pub fn value(&self, level: u32, v: Point2) -> f64 {
         self.levels[level as usize][self.grid.index(v)]

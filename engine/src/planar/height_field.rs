@@ -53,6 +53,44 @@ impl HeightField {
         Selection2::with_error(&self.errors, tau)
     }
 
+    /// The view-dependent selection (DESIGN §5 on the height field): a
+    /// diamond is asked to split when its sphere meets the frustum and its
+    /// projected nested error `ρ = λ_px · e / dist(eye, sphere)` exceeds
+    /// `tau_px` pixels; splits force their ancestors, so the mesh conforms
+    /// whatever the view. The sphere bounds the diamond's square footprint
+    /// (centre `v`, half-diagonal `|E2 − E1|/2`; its refinement stays inside
+    /// it) times the height field's whole value range, so it is conservative.
+    pub fn select_for_view(&self, camera: &crate::camera::Camera, tau_px: f64) -> Selection2 {
+        let view = camera.view_params();
+        let (lo, hi) = self.approx.value_range();
+        let grid = self.grid;
+        Selection2::new(&grid, |v| {
+            let (centre, radius) = self.diamond_sphere(v, (lo, hi));
+            view.sphere_visible(centre, radius)
+                && view.projected(self.errors.get(v), centre, radius) > tau_px
+        })
+    }
+
+    /// The bounding sphere [`Self::select_for_view`] uses for diamond `v`
+    /// given the value range `(lo, hi)`, in world units.
+    pub fn diamond_sphere(&self, v: Point2, (lo, hi): (f64, f64)) -> (glam::DVec3, f64) {
+        let d = super::bintree::Diamond2::new(&self.grid, v).expect("level ≥ 1");
+        // The footprint's farthest points are its corners `v ± u` (the split
+        // edge's ends) and `v ± ⊥u` (the apexes), `u = (E2 − E1)/2`.
+        let (e1, e2) = d.edge;
+        let u = [0, 1].map(|i| 0.5 * (f64::from(e2[i]) - f64::from(e1[i])));
+        let [sx, sy] = self.spacing;
+        let r2 = ((u[0] * sx).powi(2) + (u[1] * sy).powi(2))
+            .max((u[1] * sx).powi(2) + (u[0] * sy).powi(2));
+        let dz = 0.5 * (hi - lo);
+        let centre = glam::DVec3::new(
+            self.origin[0] + self.spacing[0] * f64::from(v[0]),
+            self.origin[1] + self.spacing[1] * f64::from(v[1]),
+            0.5 * (lo + hi),
+        );
+        (centre, (r2 + dz * dz).sqrt())
+    }
+
     /// The mesh of a selection: vertex `x` at `(world x, world y, A_λ(x))`.
     pub fn mesh(&self, selection: &Selection2) -> Mesh {
         let leaves = selection.leaves();
