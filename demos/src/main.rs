@@ -2,7 +2,9 @@
 
 mod commands;
 mod input;
+mod png_out;
 mod report;
+mod viewer;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -36,6 +38,8 @@ enum Command {
     Bench(commands::bench::Args),
     /// Stream a large built-in test volume (mixing) to a raw u8 file.
     Synth(commands::synth::Args),
+    /// Look at an adaptive isosurface in a window (or run a viewer script headless).
+    View(commands::view::Args),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +53,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Synth(a) => commands::synth::run(a),
+        Command::View(a) => commands::view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

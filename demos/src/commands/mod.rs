@@ -6,3 +6,4 @@ pub mod extract;
 pub mod info;
 pub mod rms;
 pub mod synth;
+pub mod view;

@@ -1,0 +1,121 @@
+//! `tetralod view`: look at an adaptive isosurface interactively, or (with
+//! `--script`) run the viewer's loop without a window and write its frames.
+
+use crate::input::InputArgs;
+use crate::report::Report;
+use crate::viewer::script;
+use crate::viewer::state::ViewerState;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tetralod::selection::SelectionParams;
+use tetralod::{Error, Result};
+use tetralod_render::{Headless, RenderOptions};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub input: InputArgs,
+    /// Isovalue (inside means value ≥ iso); +/− or the HUD slider change it.
+    #[arg(long)]
+    pub iso: f32,
+    /// Screen-space error bound τ in pixels; [ ] or the HUD change it.
+    #[arg(long, default_value_t = 1.0)]
+    pub pixel_error: f64,
+    /// Stop refining at this many leaf tetrahedra.
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// Start with the wireframe overlay on (F toggles it).
+    #[arg(long)]
+    pub wireframe: bool,
+    /// No window: run this script of actions (JSON) and write its frames.
+    #[arg(long, requires = "frames")]
+    pub script: Option<PathBuf>,
+    /// With --script: directory for the numbered PNG frames.
+    #[arg(long, requires = "script")]
+    pub frames: Option<PathBuf>,
+    /// With --script: frame size in pixels.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    #[arg(long, default_value_t = 360)]
+    pub height: u32,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.pixel_error.is_nan() || args.pixel_error < 0.0 {
+        return Err(Error::invalid(format!(
+            "--pixel-error {}: must be ≥ 0",
+            args.pixel_error
+        )));
+    }
+    let params = SelectionParams {
+        iso: args.iso,
+        tau: args.pixel_error,
+        budget: args.budget,
+    };
+    let input = args.input.clone();
+    let open = Box::new(move || input.open_adaptive(true));
+    let options = RenderOptions {
+        wireframe: args.wireframe,
+        shading: Default::default(),
+    };
+    match (&args.script, &args.frames) {
+        (Some(path), Some(dir)) => {
+            let steps = script::load(path)?;
+            let mut state = ViewerState::new(open, params, (args.width, args.height));
+            state.wireframe = args.wireframe;
+            run_script(&args, &mut state, &steps, dir, options)
+        }
+        _ => {
+            let mut state = ViewerState::new(open, params, (1280, 720));
+            state.wireframe = args.wireframe;
+            crate::viewer::window::run(state, options)
+        }
+    }
+}
+
+fn run_script(
+    args: &Args,
+    state: &mut ViewerState,
+    steps: &[script::Step],
+    dir: &std::path::Path,
+    options: RenderOptions,
+) -> Result<()> {
+    let report = Report::new(args.json);
+    std::fs::create_dir_all(dir).map_err(|e| {
+        Error::invalid(format!(
+            "{}: cannot create the frame directory: {e}",
+            dir.display()
+        ))
+    })?;
+    let mut gpu = Headless::new(args.width, args.height)
+        .map_err(|e| Error::invalid(format!("headless rendering: {e}")))?;
+    let records = script::run(state, steps, Duration::from_secs(600), |state, index| {
+        let t = Instant::now();
+        let camera = state.camera().expect("settled once, so the camera exists");
+        let opts = RenderOptions {
+            wireframe: state.wireframe,
+            ..options
+        };
+        let (pixels, _) = gpu
+            .render(&state.mesh, &camera, &opts)
+            .map_err(|e| Error::invalid(e.to_string()))?;
+        let path = dir.join(format!("frame_{index:05}.png"));
+        crate::png_out::write_rgba(&path, camera.width, camera.height, &pixels)?;
+        Ok(t.elapsed().as_secs_f64() * 1e3)
+    })?;
+    let settled = records.iter().filter(|r| r.settled).count();
+    report.say(format!(
+        "{} frames ({} settled) written to {} with {}",
+        records.len(),
+        settled,
+        dir.display(),
+        gpu.ctx.description
+    ));
+    report.json(&serde_json::json!({
+        "frames": records,
+        "renderer": &*gpu.ctx.description,
+    }));
+    Ok(())
+}

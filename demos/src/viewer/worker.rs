@@ -1,0 +1,139 @@
+//! Refinement off the render thread. The worker owns the adaptive engine:
+//! it opens the input (so the window appears at once, even while a volume
+//! is being encoded), then answers refinement requests, always the newest
+//! one — requests that queued up while it was busy are skipped, so the
+//! engine never falls behind the camera by more than one update.
+
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+use tetralod::adaptive::{AdaptiveEngine, FrameStats};
+use tetralod::camera::Camera;
+use tetralod::diamond_meta::DiamondMeta;
+use tetralod::selection::SelectionParams;
+use tetralod::{EncodedVolume, Mesh, Result};
+
+/// What the viewer asks for: a mesh for this camera, isovalue, τ, budget.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Request {
+    pub camera: Camera,
+    pub params: SelectionParams,
+}
+
+/// The volume as the worker found it once opened.
+#[derive(Clone, Copy, Debug)]
+pub struct VolumeInfo {
+    pub world_box: ([f64; 3], [f64; 3]),
+    pub value_range: (f32, f32),
+    pub dims: [usize; 3],
+    pub levels: u32,
+}
+
+pub struct Refined {
+    pub request: Request,
+    pub mesh: Arc<Mesh>,
+    pub stats: FrameStats,
+}
+
+pub enum Message {
+    Opened(VolumeInfo),
+    Failed(String),
+    Refined(Box<Refined>),
+}
+
+pub type Opener = Box<dyn FnOnce() -> Result<(EncodedVolume, DiamondMeta)> + Send>;
+
+pub struct RefineWorker {
+    requests: Option<Sender<Request>>,
+    messages: Receiver<Message>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl RefineWorker {
+    pub fn spawn(open: Opener, params: SelectionParams) -> RefineWorker {
+        let (request_tx, request_rx) = channel::<Request>();
+        let (message_tx, message_rx) = channel::<Message>();
+        let thread = std::thread::Builder::new()
+            .name("refinement".into())
+            .spawn(move || serve(open, params, request_rx, message_tx))
+            .expect("spawning the refinement thread");
+        RefineWorker {
+            requests: Some(request_tx),
+            messages: message_rx,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn request(&self, request: Request) {
+        if let Some(tx) = &self.requests {
+            // A closed channel means the worker failed; its message says why.
+            let _ = tx.send(request);
+        }
+    }
+
+    /// Every message that has arrived, without waiting.
+    pub fn poll(&self) -> Vec<Message> {
+        let mut out = Vec::new();
+        loop {
+            match self.messages.try_recv() {
+                Ok(m) => out.push(m),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => return out,
+            }
+        }
+    }
+
+    /// Waits up to `timeout` for the next message.
+    pub fn wait(&self, timeout: Duration) -> Option<Message> {
+        match self.messages.recv_timeout(timeout) {
+            Ok(m) => Some(m),
+            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
+        }
+    }
+}
+
+impl Drop for RefineWorker {
+    fn drop(&mut self) {
+        // Closing the request channel ends the worker's loop.
+        self.requests = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out: Sender<Message>) {
+    let (encoded, meta) = match open() {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = out.send(Message::Failed(e.to_string()));
+            return;
+        }
+    };
+    let info = VolumeInfo {
+        world_box: encoded.world_box(),
+        value_range: encoded.value_range,
+        dims: encoded.lattice.dims,
+        levels: encoded.lattice.finest_level(),
+    };
+    if out.send(Message::Opened(info)).is_err() {
+        return;
+    }
+    let mut engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+    while let Ok(mut request) = requests.recv() {
+        // Skip to the newest request.
+        while let Ok(newer) = requests.try_recv() {
+            request = newer;
+        }
+        engine.set_params(request.params);
+        let (mesh, stats) = engine.update(&request.camera);
+        let refined = Refined {
+            request,
+            mesh: Arc::new(mesh.clone()),
+            stats,
+        };
+        if out.send(Message::Refined(Box::new(refined))).is_err() {
+            return;
+        }
+    }
+}
