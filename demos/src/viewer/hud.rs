@@ -72,9 +72,7 @@ pub fn draw(ctx: &egui::Context, state: &ViewerState) -> Vec<Action> {
                         ui.colored_label(egui::Color32::YELLOW, "budget reached: τ not met");
                     }
                 }
-                None => {
-                    ui.label("refining…");
-                }
+                None => {}
             }
             if !state.settled() {
                 ui.label("refining…");

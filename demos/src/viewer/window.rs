@@ -14,7 +14,7 @@ use tetralod_render::wgpu;
 use tetralod_render::GpuContext;
 use winit::application::ApplicationHandler;
 use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
-use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, KeyCode, NamedKey, PhysicalKey};
 use winit::window::{Window, WindowId};
 
@@ -33,6 +33,7 @@ pub fn run(state: ViewerState, options: RenderOptions) -> Result<()> {
         dragging: false,
         cursor: None,
         last_tick: Instant::now(),
+        dirty: true,
     };
     event_loop
         .run_app(&mut app)
@@ -52,6 +53,8 @@ struct App {
     dragging: bool,
     cursor: Option<(f64, f64)>,
     last_tick: Instant,
+    /// Something (input, resize) asks for a new frame.
+    dirty: bool,
 }
 
 /// Everything tied to the window's surface.
@@ -265,10 +268,11 @@ impl Graphics {
             size_in_pixels: [self.config.width, self.config.height],
             pixels_per_point: output.pixels_per_point,
         };
-        for (id, deltas) in &output.textures_delta.set {
-            for delta in deltas {
+        let mut textures = output.textures_delta;
+        for (id, deltas) in textures.set.drain() {
+            for delta in &deltas {
                 self.egui_renderer
-                    .update_texture(&self.ctx.device, &self.ctx.queue, *id, delta);
+                    .update_texture(&self.ctx.device, &self.ctx.queue, id, delta);
             }
         }
         let extra = self.egui_renderer.update_buffers(
@@ -296,8 +300,8 @@ impl Graphics {
             self.egui_renderer
                 .render(&mut pass.forget_lifetime(), &primitives, &screen);
         }
-        for id in &output.textures_delta.free {
-            self.egui_renderer.free_texture(id);
+        for id in textures.free.drain() {
+            self.egui_renderer.free_texture(&id);
         }
         actions
     }
@@ -435,7 +439,6 @@ impl ApplicationHandler for App {
                         c.fly_keys(axes, dt);
                     }
                 }
-                self.state.step();
                 let actions = gfx.draw(&self.state, &self.options);
                 for a in actions {
                     self.state.apply(a);
@@ -445,9 +448,21 @@ impl ApplicationHandler for App {
         }
     }
 
-    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+    /// Frames are drawn only when something changed: input, a new mesh
+    /// from the worker, or held fly keys. On a software rasteriser an idle
+    /// redraw loop would take the CPU the refinement needs.
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        let fresh = self.state.step();
+        let flying = self.fly_axes() != [0.0; 3];
         if let Some(g) = &self.gfx {
-            g.window.request_redraw();
+            if fresh || self.dirty || flying {
+                g.window.request_redraw();
+                self.dirty = false;
+            }
         }
+        // Wake up now and then to collect the worker's meshes.
+        event_loop.set_control_flow(ControlFlow::WaitUntil(
+            Instant::now() + std::time::Duration::from_millis(20),
+        ));
     }
 }

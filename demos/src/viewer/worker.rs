@@ -120,20 +120,42 @@ fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out
         return;
     }
     let mut engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+    let mut first = true;
     while let Ok(mut request) = requests.recv() {
         // Skip to the newest request.
         while let Ok(newer) = requests.try_recv() {
             request = newer;
         }
-        engine.set_params(request.params);
-        let (mesh, stats) = engine.update(&request.camera);
-        let refined = Refined {
-            request,
-            mesh: Arc::new(mesh.clone()),
-            stats,
-        };
-        if out.send(Message::Refined(Box::new(refined))).is_err() {
+        if std::mem::take(&mut first) && request.params.tau < PREVIEW_TAU {
+            // Something on screen within a second: a coarse mesh first; the
+            // requested one follows incrementally from it.
+            let preview = Request {
+                params: SelectionParams {
+                    tau: PREVIEW_TAU,
+                    ..request.params
+                },
+                ..request
+            };
+            if !send_update(&mut engine, preview, &out) {
+                return;
+            }
+        }
+        if !send_update(&mut engine, request, &out) {
             return;
         }
     }
+}
+
+/// τ of the first, quick mesh (pixels).
+const PREVIEW_TAU: f64 = 8.0;
+
+fn send_update(engine: &mut AdaptiveEngine, request: Request, out: &Sender<Message>) -> bool {
+    engine.set_params(request.params);
+    let (mesh, stats) = engine.update(&request.camera);
+    let refined = Refined {
+        request,
+        mesh: Arc::new(mesh.clone()),
+        stats,
+    };
+    out.send(Message::Refined(Box::new(refined))).is_ok()
 }
