@@ -102,22 +102,29 @@ impl ViewerState {
     /// One frame of the loop: take what the worker finished, ask it for the
     /// current view if that changed. Returns whether a new mesh arrived.
     pub fn step(&mut self) -> bool {
-        let now = Instant::now();
-        if let Some(last) = self.last_frame {
-            let dt = (now - last).as_secs_f64().max(1e-6);
-            self.fps = if self.fps == 0.0 {
-                1.0 / dt
-            } else {
-                0.9 * self.fps + 0.1 / dt
-            };
-        }
-        self.last_frame = Some(now);
         let mut fresh = false;
         for message in self.worker.poll() {
             fresh |= self.receive(message);
         }
         self.send_wanted();
         fresh
+    }
+
+    /// Counts a drawn frame for the frame rate (smoothed; idle gaps, when
+    /// nothing asks for frames, are left out).
+    pub fn frame_drawn(&mut self) {
+        let now = Instant::now();
+        if let Some(last) = self.last_frame {
+            let dt = (now - last).as_secs_f64().max(1e-6);
+            if dt < 0.5 {
+                self.fps = if self.fps == 0.0 {
+                    1.0 / dt
+                } else {
+                    0.9 * self.fps + 0.1 / dt
+                };
+            }
+        }
+        self.last_frame = Some(now);
     }
 
     fn receive(&mut self, message: Message) -> bool {

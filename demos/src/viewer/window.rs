@@ -440,6 +440,7 @@ impl ApplicationHandler for App {
                     }
                 }
                 let actions = gfx.draw(&self.state, &self.options);
+                self.state.frame_drawn();
                 for a in actions {
                     self.state.apply(a);
                 }
