@@ -3,7 +3,9 @@
 mod colour_input;
 mod commands;
 mod input;
+mod png_out;
 mod report;
+mod viewer;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -41,6 +43,8 @@ enum Command {
     Fig7(commands::fig7::Args),
     /// A slice (axis-aligned or any plane) through a level of detail, as PNG.
     Slice(commands::slice::Args),
+    /// Look at an adaptive isosurface in a window (or run a viewer script headless).
+    View(commands::view::Args),
 }
 
 fn main() -> ExitCode {
@@ -56,6 +60,7 @@ fn main() -> ExitCode {
         Command::Synth(a) => commands::synth::run(a),
         Command::Fig7(a) => commands::fig7::run(a),
         Command::Slice(a) => commands::slice::run(a),
+        Command::View(a) => commands::view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

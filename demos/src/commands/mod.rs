@@ -8,3 +8,4 @@ pub mod info;
 pub mod rms;
 pub mod slice;
 pub mod synth;
+pub mod view;
