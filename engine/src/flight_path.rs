@@ -120,7 +120,12 @@ impl FlightPath {
         let n = ks.len();
         let t = t.clamp(ks[0].time, ks[n - 1].time);
         if n == 1 {
-            return ks[0].camera(width, height);
+            let k = ks[0];
+            let up = orthonormal_up(k.up, k.eye, k.target).unwrap_or(k.up);
+            return Camera {
+                up,
+                ..k.camera(width, height)
+            };
         }
         // The segment [i, i+1] holding t.
         let i = ks.partition_point(|k| k.time <= t).clamp(1, n - 1) - 1;
@@ -162,13 +167,22 @@ impl FlightPath {
     }
 
     /// An orbit of `frames` keyframes, one per frame at `fps`, each the
-    /// [`Camera::orbit`] view of the box `[lo, hi]`: sampled at the same
-    /// `fps` it gives back exactly those cameras, which keep the box in view.
-    pub fn orbit(lo: [f64; 3], hi: [f64; 3], frames: usize, fps: f64, fovy_deg: f64) -> FlightPath {
+    /// [`Camera::orbit`] view of the box `[lo, hi]` for a `width × height`
+    /// image (the fitting distance depends on the aspect): sampled at the
+    /// same `fps` and size it gives back exactly those cameras, which keep
+    /// the box in view.
+    pub fn orbit(
+        lo: [f64; 3],
+        hi: [f64; 3],
+        frames: usize,
+        fps: f64,
+        (width, height): (u32, u32),
+        fovy_deg: f64,
+    ) -> FlightPath {
         FlightPath {
             keyframes: (0..frames)
                 .map(|f| {
-                    let c = Camera::orbit(lo, hi, f, frames, 16, 9, fovy_deg);
+                    let c = Camera::orbit(lo, hi, f, frames, width, height, fovy_deg);
                     Keyframe {
                         time: f as f64 / fps,
                         eye: c.eye,
