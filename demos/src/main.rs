@@ -1,6 +1,7 @@
 //! The `tetralod` command line.
 
 mod commands;
+mod frame_render;
 mod input;
 mod report;
 
@@ -36,6 +37,12 @@ enum Command {
     Bench(commands::bench::Args),
     /// Stream a large built-in test volume (mixing) to a raw u8 file.
     Synth(commands::synth::Args),
+    /// Render the adaptive isosurface for one view to a PNG.
+    Render(commands::render::Args),
+    /// Fly along a keyframed path or an orbit: per-frame CSV, PNG frames.
+    Fly(commands::fly::Args),
+    /// Measure the screen-space error of one view against full resolution.
+    Measure(commands::measure::Args),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +56,9 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Synth(a) => commands::synth::run(a),
+        Command::Render(a) => commands::render::run(a),
+        Command::Fly(a) => commands::fly::run(a),
+        Command::Measure(a) => commands::measure::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

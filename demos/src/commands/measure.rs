@@ -1,0 +1,84 @@
+//! `tetralod measure`: the measured screen-space error of one view — the
+//! adaptive surface at τ against the full-resolution surface, ray cast
+//! through every pixel (`tetralod::screen_error` defines the distance).
+
+use super::render::{open_engine, ViewArgs};
+use crate::input::InputArgs;
+use crate::report::Report;
+use std::path::PathBuf;
+use std::time::Instant;
+use tetralod::raycast::Scene;
+use tetralod::screen_error::{full_resolution_mesh, measure};
+use tetralod::Result;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub input: InputArgs,
+    #[command(flatten)]
+    pub view_args: ViewArgs,
+    /// A standard view fitting the volume: iso, front, side or top (default iso).
+    #[arg(long, conflicts_with = "camera")]
+    pub view: Option<String>,
+    /// Camera JSON file (eye, target, up, fovy_deg, width, height; world units).
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let report = Report::new(args.json);
+    let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
+    let camera = args
+        .view_args
+        .camera(&args.camera, &args.view, engine.encoded())?;
+    camera.validate()?;
+    let t = Instant::now();
+    let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.iso);
+    let full = Scene::new(&full_mesh);
+    let reference_seconds = t.elapsed().as_secs_f64();
+    let (mesh, stats) = engine.update(&camera);
+    let t = Instant::now();
+    let adaptive = Scene::new(mesh);
+    let e = measure(&adaptive, &full, &camera);
+    let measure_seconds = t.elapsed().as_secs_f64();
+    let tau = args.view_args.pixel_error;
+    report.say(format!(
+        "τ = {tau} px, {}×{}: adaptive {} triangles, full resolution {} triangles",
+        camera.width,
+        camera.height,
+        stats.triangles,
+        full_mesh.triangle_count()
+    ));
+    report.say(format!(
+        "measured error over {} pixels both surfaces cover: p50 {:.3} px, p99 {:.3} px, max {:.3} px; one-sided {:.4} ({} pixels); p99 ≤ τ: {}{}",
+        e.both_pixels,
+        e.p50_px,
+        e.p99_px,
+        e.max_px,
+        e.one_sided_fraction,
+        e.one_sided_pixels,
+        if e.p99_px <= tau { "yes" } else { "NO" },
+        if stats.selection.budget_hit { " (budget hit: the bound is NOT met)" } else { "" },
+    ));
+    report.json(&serde_json::json!({
+        "pixel_error": tau,
+        "iso": args.view_args.iso,
+        "width": camera.width,
+        "height": camera.height,
+        "triangles": stats.triangles,
+        "full_triangles": full_mesh.triangle_count(),
+        "budget_hit": stats.selection.budget_hit,
+        "max_projected_error": stats.max_projected_error,
+        "measured": e,
+        "camera": camera,
+        "seconds": {
+            "reference": reference_seconds,
+            "selection": stats.selection_seconds,
+            "extraction": stats.extraction_seconds,
+            "measure": measure_seconds,
+        },
+    }));
+    Ok(())
+}
