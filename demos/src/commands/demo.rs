@@ -3,6 +3,7 @@
 use crate::report::Report;
 use std::path::PathBuf;
 use std::time::Instant;
+use tetralod::camera::{Camera, View};
 use tetralod::reconstruct::table1;
 use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{Error, Result};
@@ -46,6 +47,7 @@ pub fn run(args: Args) -> Result<()> {
     let finest = encoded.lattice.finest_level();
     let coarse = finest.saturating_sub(6);
     let mut meshes = Vec::new();
+    let mut full_mesh = None;
     for (name, level) in [("coarse", coarse), ("full", finest)] {
         let (mesh, stats) = tetralod::uniform::extract_uniform(&encoded, level, iso);
         let path = args.output.join(format!("{kind}-{name}-level{level}.obj"));
@@ -61,13 +63,39 @@ pub fn run(args: Args) -> Result<()> {
             "level": level, "triangles": mesh.triangle_count(),
             "vertices": mesh.vertex_count(), "path": path,
         }));
+        full_mesh = Some(mesh);
     }
+    let preview = preview(
+        &args.output.join(format!("{kind}-preview.png")),
+        &encoded,
+        &full_mesh.expect("the full level is extracted"),
+    )?;
+    report.say(format!(
+        "preview (CPU ray caster, iso view, 640×360, full level): {}",
+        preview.display()
+    ));
     report.json(&serde_json::json!({
         "dataset": format!("{kind}:{size}"),
         "octaves": encoded.lattice.octaves,
         "store": store,
         "rms": {"octaves": encoded.lattice.octaves, "rows": rows},
         "meshes": meshes,
+        "preview": preview,
     }));
     Ok(())
+}
+
+/// A PNG of the full-resolution surface from the fitted iso view, drawn by
+/// the CPU ray caster (works on any machine).
+fn preview(
+    path: &std::path::Path,
+    encoded: &tetralod::EncodedVolume,
+    mesh: &tetralod::Mesh,
+) -> Result<PathBuf> {
+    use crate::frame_render::{CpuRenderer, FrameRenderer};
+    let (lo, hi) = encoded.world_box();
+    let camera = Camera::fit(lo, hi, View::Iso, 640, 360, 45.0);
+    let image = CpuRenderer.render(mesh, &camera)?;
+    image.write_png(path)?;
+    Ok(path.to_path_buf())
 }
