@@ -382,7 +382,7 @@ fn ctrl_c_keeps_the_frames_and_rows_written() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["interrupted"], true);
     let frames = v["frames"].as_u64().unwrap() as usize;
-    assert!(frames >= 3 && frames < 100000);
+    assert!((3..100000).contains(&frames));
     let (_, rows) = read_csv(&csv);
     assert_eq!(rows.len(), frames);
     assert_eq!(
