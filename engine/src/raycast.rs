@@ -163,16 +163,19 @@ impl Scene {
             })
             .collect();
         let bvh = (!prims.is_empty()).then(|| {
-            // As obvhs' `build_cwbvh_from_tris` (fast preset), keeping the
-            // binary BVH and without its debug-build validation pass.
+            // As obvhs' `build_cwbvh_from_tris`, keeping the binary BVH and
+            // without its debug-build validation pass; the quickest PLOC
+            // settings and no reinsertion pass: a new BVH per frame, and on
+            // the MNI surface the extra optimisation cost more build time
+            // than it saved in tracing.
             let mut binary = obvhs::ploc::PlocBuilder::with_capacity(prims.len()).build(
-                obvhs::ploc::PlocSearchDistance::VeryLow,
+                obvhs::ploc::PlocSearchDistance::Minimum,
                 &prims,
                 (0..prims.len() as u32).collect(),
                 obvhs::ploc::SortPrecision::U64,
                 1,
             );
-            obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut binary, 0.02, None);
+            obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut binary, 0.0, None);
             let wide = obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&binary, 3, true, false);
             Bvhs { binary, wide }
         });
