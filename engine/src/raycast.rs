@@ -13,12 +13,15 @@
 //!
 //! # Intersection
 //!
-//! Triangles sit in an obvhs BVH: a PLOC-built binary BVH (kept for the
-//! closest-point queries of [`Scene::nearest`]) converted to a compressed
-//! 8-wide BVH for ray traversal. obvhs 0.4's wide-BVH traversal misses rays
-//! whose direction has a `-0.0` component (the traversal takes its octant
-//! from the sign bits), so every direction is built with `+0.0` in place of
-//! `-0.0` ([`positive_zero`]); `tests/raycast.rs` checks axis-aligned rays.
+//! Triangles sit in an obvhs binary BVH (PLOC-built), used both for rays
+//! and for the closest-point queries of [`Scene::nearest`]. obvhs also
+//! offers a compressed 8-wide BVH; converting to it cost more than it saved
+//! for a mesh rebuilt every frame (MNI, 0.9 M triangles at 1920×1080: 0.38 s
+//! to convert, tracing 0.49 → 0.40 s on the fitted view, 1.55 → 1.20 s
+//! close up). Its traversal also misses rays whose direction has a `-0.0`
+//! component (it takes the octant from sign bits), so directions are built
+//! with `+0.0` in place of `-0.0` ([`positive_zero`]) all the same, keeping
+//! a switch to it safe; `tests/raycast.rs` checks axis-aligned rays.
 //! The ray–triangle test is Möller–Trumbore with barycentric bounds widened
 //! by [`EDGE_SLACK`], so a ray through a shared edge is never lost between
 //! two triangles (a closest-hit caster does not mind hitting both).
@@ -28,7 +31,6 @@ use crate::image::RgbaImage;
 use crate::mesh::Mesh;
 use crate::shading::{shade, to_rgba8, BACKGROUND};
 use obvhs::bvh2::Bvh2;
-use obvhs::cwbvh::CwBvh;
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 use rayon::prelude::*;
@@ -139,12 +141,7 @@ pub struct Scene {
     normals: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
     /// `None` for a mesh without triangles.
-    bvh: Option<Bvhs>,
-}
-
-struct Bvhs {
-    binary: Bvh2,
-    wide: CwBvh,
+    bvh: Option<Bvh2>,
 }
 
 impl Scene {
@@ -163,21 +160,18 @@ impl Scene {
             })
             .collect();
         let bvh = (!prims.is_empty()).then(|| {
-            // As obvhs' `build_cwbvh_from_tris`, keeping the binary BVH and
-            // without its debug-build validation pass; the quickest PLOC
-            // settings and no reinsertion pass: a new BVH per frame, and on
-            // the MNI surface the extra optimisation cost more build time
-            // than it saved in tracing.
-            let mut binary = obvhs::ploc::PlocBuilder::with_capacity(prims.len()).build(
+            // PLOC as in obvhs' `build_bvh2_from_tris`, without its
+            // debug-build validation pass; the quickest settings and no
+            // reinsertion or leaf collapsing: a new BVH per frame, and on the
+            // MNI surface more optimisation cost more build time than it
+            // saved in tracing.
+            obvhs::ploc::PlocBuilder::with_capacity(prims.len()).build(
                 obvhs::ploc::PlocSearchDistance::Minimum,
                 &prims,
                 (0..prims.len() as u32).collect(),
                 obvhs::ploc::SortPrecision::U64,
                 1,
-            );
-            obvhs::bvh2::reinsertion::ReinsertionOptimizer::default().run(&mut binary, 0.0, None);
-            let wide = obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh(&binary, 3, true, false);
-            Bvhs { binary, wide }
+            )
         });
         Scene {
             positions: mesh.positions.clone(),
@@ -202,8 +196,8 @@ impl Scene {
         let dir = dir.map(|c| c + 0.0);
         let ray = Ray::new_inf(origin.into(), dir.into());
         let mut hit = RayHit::none();
-        let found = bvh.wide.ray_traverse(ray, &mut hit, |r, id| {
-            let tri = bvh.wide.primitive_indices[id] as usize;
+        let found = bvh.ray_traverse(ray, &mut hit, |r, id| {
+            let tri = bvh.primitive_indices[id] as usize;
             match intersect_triangle(origin, dir, self.vertices(tri)) {
                 Some((t, _, _)) if t < r.tmax => t,
                 _ => f32::INFINITY,
@@ -212,7 +206,7 @@ impl Scene {
         if !found {
             return None;
         }
-        let tri = bvh.wide.primitive_indices[hit.primitive_id as usize] as usize;
+        let tri = bvh.primitive_indices[hit.primitive_id as usize] as usize;
         let v = self.vertices(tri);
         let (t, u, w) = intersect_triangle(origin, dir, v)?;
         let point = std::array::from_fn(|k| origin[k] + t * dir[k]);
@@ -301,7 +295,7 @@ impl Scene {
         let p64 = p.map(|c| c as f64);
         let mut best: Option<([f64; 3], f64)> = None;
         let mut best_d2 = (max_distance as f64).powi(2);
-        let nodes = &bvh.binary.nodes;
+        let nodes = &bvh.nodes;
         let box_d2 = |n: usize| -> f64 {
             let a = nodes[n].aabb();
             let (lo, hi): ([f32; 3], [f32; 3]) = (a.min.into(), a.max.into());
@@ -320,7 +314,7 @@ impl Scene {
             let node = &nodes[n];
             if node.is_leaf() {
                 for s in node.first_index..node.first_index + node.prim_count {
-                    let tri = bvh.binary.primitive_indices[s as usize] as usize;
+                    let tri = bvh.primitive_indices[s as usize] as usize;
                     let q = closest_point_on_triangle(p64, self.vertices(tri));
                     let d2 = dist2(q, p64);
                     if d2 < best_d2 {
