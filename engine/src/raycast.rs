@@ -264,6 +264,9 @@ impl Scene {
         let (w, h) = (camera.width, camera.height);
         let eye = pin.eye.map(|c| c as f32);
         let mut image = RgbaImage::filled(w, h, to_rgba8(BACKGROUND));
+        if w == 0 || h == 0 {
+            return image;
+        }
         image
             .pixels
             .par_chunks_mut(4 * w as usize)
