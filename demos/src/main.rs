@@ -1,5 +1,6 @@
 //! The `tetralod` command line.
 
+mod colour_input;
 mod commands;
 mod frame_render;
 mod input;
@@ -43,6 +44,10 @@ enum Command {
     Fly(commands::fly::Args),
     /// Measure the screen-space error of one view against full resolution.
     Measure(commands::measure::Args),
+    /// The paper's Figure 7: a 2D Gaussian with sqrt2-subdivision vs bilinear B-spline wavelets.
+    Fig7(commands::fig7::Args),
+    /// A slice (axis-aligned or any plane) through a level of detail, as PNG.
+    Slice(commands::slice::Args),
 }
 
 fn main() -> ExitCode {
@@ -59,6 +64,8 @@ fn main() -> ExitCode {
         Command::Render(a) => commands::render::run(a),
         Command::Fly(a) => commands::fly::run(a),
         Command::Measure(a) => commands::measure::run(a),
+        Command::Fig7(a) => commands::fig7::run(a),
+        Command::Slice(a) => commands::slice::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
