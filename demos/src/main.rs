@@ -2,6 +2,7 @@
 
 mod colour_input;
 mod commands;
+mod frame_render;
 mod input;
 mod png_out;
 mod report;
@@ -39,6 +40,12 @@ enum Command {
     Bench(commands::bench::Args),
     /// Stream a large built-in test volume (mixing) to a raw u8 file.
     Synth(commands::synth::Args),
+    /// Render the adaptive isosurface for one view to a PNG.
+    Render(commands::render::Args),
+    /// Fly along a keyframed path or an orbit: per-frame CSV, PNG frames.
+    Fly(commands::fly::Args),
+    /// Measure the screen-space error of one view against full resolution.
+    Measure(commands::measure::Args),
     /// The paper's Figure 7: a 2D Gaussian with sqrt2-subdivision vs bilinear B-spline wavelets.
     Fig7(commands::fig7::Args),
     /// A slice (axis-aligned or any plane) through a level of detail, as PNG.
@@ -58,6 +65,9 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Synth(a) => commands::synth::run(a),
+        Command::Render(a) => commands::render::run(a),
+        Command::Fly(a) => commands::fly::run(a),
+        Command::Measure(a) => commands::measure::run(a),
         Command::Fig7(a) => commands::fig7::run(a),
         Command::Slice(a) => commands::slice::run(a),
         Command::View(a) => commands::view::run(a),
