@@ -5,12 +5,19 @@ use tetralod::camera::Camera;
 use tetralod::image::RgbaImage;
 use tetralod::raycast::Scene;
 use tetralod::{Error, Mesh};
+use tetralod_render::{Headless, RenderError, RenderOptions};
 
 /// Draws a mesh as a camera sees it, with the shared shading
 /// (`tetralod::shading`), at the camera's width × height.
 pub trait FrameRenderer {
     fn render(&mut self, mesh: &Mesh, camera: &Camera) -> Result<RgbaImage, Error>;
     fn name(&self) -> &'static str;
+    /// The renderer for people: "gpu: <adapter>" or "cpu".
+    fn describe(&self) -> String {
+        self.name().to_string()
+    }
+    /// The wireframe overlay (renderers without one ignore it).
+    fn set_wireframe(&mut self, _on: bool) {}
 }
 
 /// The CPU ray caster (`tetralod::raycast`): one primary ray per pixel
@@ -29,12 +36,63 @@ impl FrameRenderer for CpuRenderer {
     }
 }
 
-/// The renderer for frames of `width × height`: the CPU ray caster when
-/// `cpu` is set (or no other renderer is available).
+/// The wgpu renderer (`tetralod-render`), drawing offscreen with MSAA and
+/// reading the image back.
+pub struct GpuRenderer {
+    headless: Headless,
+    options: RenderOptions,
+}
+
+impl GpuRenderer {
+    pub fn new(width: u32, height: u32) -> Result<GpuRenderer, RenderError> {
+        Ok(GpuRenderer {
+            headless: Headless::new(width, height)?,
+            options: RenderOptions::default(),
+        })
+    }
+}
+
+impl FrameRenderer for GpuRenderer {
+    fn render(&mut self, mesh: &Mesh, camera: &Camera) -> Result<RgbaImage, Error> {
+        camera.validate()?;
+        mesh.validate()?;
+        let (pixels, _) = self
+            .headless
+            .render(mesh, camera, &self.options)
+            .map_err(|e| Error::invalid(e.to_string()))?;
+        Ok(RgbaImage {
+            width: camera.width,
+            height: camera.height,
+            pixels,
+        })
+    }
+
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "gpu: {}, {}× MSAA",
+            self.headless.ctx.description,
+            self.headless.sample_count()
+        )
+    }
+
+    fn set_wireframe(&mut self, on: bool) {
+        self.options.wireframe = on;
+    }
+}
+
+/// The renderer for frames of `width × height`: the wgpu renderer unless
+/// `cpu` is set; the CPU ray caster when asked for or when there is no GPU
+/// adapter at all (saying so on stderr).
 pub fn choose(cpu: bool, width: u32, height: u32) -> Box<dyn FrameRenderer> {
-    // GPU: added by the render crate — unless `cpu`, try the wgpu renderer
-    // for width × height here and fall back to the CPU one (saying so) when
-    // there is no adapter.
-    let _ = (cpu, width, height);
+    if !cpu {
+        match GpuRenderer::new(width, height) {
+            Ok(gpu) => return Box::new(gpu),
+            Err(e) => eprintln!("tetralod: {e}; rendering with the CPU ray caster instead"),
+        }
+    }
     Box::new(CpuRenderer)
 }

@@ -4,7 +4,6 @@ mod colour_input;
 mod commands;
 mod frame_render;
 mod input;
-mod png_out;
 mod report;
 mod viewer;
 

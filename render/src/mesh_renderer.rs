@@ -24,15 +24,18 @@ pub struct Shading {
 }
 
 impl Default for Shading {
+    /// The constants of `tetralod::shading`, which the CPU ray caster uses.
     fn default() -> Self {
+        use tetralod::shading as s;
         Shading {
-            ambient: 0.15,
-            diffuse: 0.75,
-            specular: 0.25,
-            shininess: 32.0,
-            base_color: [0.90, 0.82, 0.72],
-            background: [0.10, 0.10, 0.12],
-            wire_color: [0.05, 0.05, 0.05],
+            ambient: s::AMBIENT,
+            diffuse: s::DIFFUSE,
+            specular: s::SPECULAR,
+            shininess: s::SHININESS,
+            base_color: s::BASE_COLOR,
+            background: s::BACKGROUND,
+            // Blue edges: distinct from the bone surface and from the background.
+            wire_color: [0.15, 0.25, 0.55],
         }
     }
 }

@@ -179,7 +179,7 @@ pub fn run(args: Args) -> Result<()> {
     summarise(
         &report,
         &args,
-        renderer.name(),
+        &renderer.describe(),
         &rows,
         cameras.len(),
         stop.load(Ordering::SeqCst),

@@ -137,7 +137,7 @@ pub fn run(args: Args) -> Result<()> {
         "rendered {}×{} with the {} renderer in {:.3} s; wrote {}",
         camera.width,
         camera.height,
-        renderer.name(),
+        renderer.describe(),
         render_seconds,
         args.output.display()
     ));

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tetralod::selection::SelectionParams;
 use tetralod::{Error, Result};
-use tetralod_render::{Headless, RenderOptions};
+use tetralod_render::RenderOptions;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -65,7 +65,7 @@ pub fn run(args: Args) -> Result<()> {
             let steps = script::load(path)?;
             let mut state = ViewerState::new(open, params, (args.width, args.height));
             state.wireframe = args.wireframe;
-            run_script(&args, &mut state, &steps, dir, options)
+            run_script(&args, &mut state, &steps, dir)
         }
         _ => {
             let mut state = ViewerState::new(open, params, (1280, 720));
@@ -80,7 +80,6 @@ fn run_script(
     state: &mut ViewerState,
     steps: &[script::Step],
     dir: &std::path::Path,
-    options: RenderOptions,
 ) -> Result<()> {
     let report = Report::new(args.json);
     std::fs::create_dir_all(dir).map_err(|e| {
@@ -89,20 +88,13 @@ fn run_script(
             dir.display()
         ))
     })?;
-    let mut gpu = Headless::new(args.width, args.height)
-        .map_err(|e| Error::invalid(format!("headless rendering: {e}")))?;
+    let mut renderer = crate::frame_render::choose(false, args.width, args.height);
     let records = script::run(state, steps, Duration::from_secs(600), |state, index| {
         let t = Instant::now();
         let camera = state.camera().expect("settled once, so the camera exists");
-        let opts = RenderOptions {
-            wireframe: state.wireframe,
-            ..options
-        };
-        let (pixels, _) = gpu
-            .render(&state.mesh, &camera, &opts)
-            .map_err(|e| Error::invalid(e.to_string()))?;
-        let path = dir.join(format!("frame_{index:05}.png"));
-        crate::png_out::write_rgba(&path, camera.width, camera.height, &pixels)?;
+        renderer.set_wireframe(state.wireframe);
+        let image = renderer.render(&state.mesh, &camera)?;
+        image.write_png(&dir.join(format!("frame_{index:05}.png")))?;
         Ok(t.elapsed().as_secs_f64() * 1e3)
     })?;
     let settled = records.iter().filter(|r| r.settled).count();
@@ -111,11 +103,11 @@ fn run_script(
         records.len(),
         settled,
         dir.display(),
-        gpu.ctx.description
+        renderer.describe()
     ));
     report.json(&serde_json::json!({
         "frames": records,
-        "renderer": &*gpu.ctx.description,
+        "renderer": renderer.name(),
     }));
     Ok(())
 }
