@@ -53,26 +53,23 @@ pub fn draw(ctx: &egui::Context, state: &ViewerState) -> Vec<Action> {
             let [x, y, z] = info.dims;
             ui.label(format!("{x}×{y}×{z} samples, levels 0…{}", info.levels));
             ui.label(format!("{:.0} fps", state.fps));
-            match state.shown {
-                Some((_, s)) => {
-                    ui.label(format!(
-                        "{} triangles, {} leaves",
-                        s.triangles, s.selection.leaf_tetrahedra
-                    ));
-                    ui.label(format!(
-                        "selection {:.1} ms, extraction {:.1} ms",
-                        s.selection_seconds * 1e3,
-                        s.extraction_seconds * 1e3
-                    ));
-                    ui.label(format!(
-                        "max projected error {:.2} px",
-                        s.max_projected_error
-                    ));
-                    if s.selection.budget_hit {
-                        ui.colored_label(egui::Color32::YELLOW, "budget reached: τ not met");
-                    }
+            if let Some((_, s)) = state.shown {
+                ui.label(format!(
+                    "{} triangles, {} leaves",
+                    s.triangles, s.selection.leaf_tetrahedra
+                ));
+                ui.label(format!(
+                    "selection {:.1} ms, extraction {:.1} ms",
+                    s.selection_seconds * 1e3,
+                    s.extraction_seconds * 1e3
+                ));
+                ui.label(format!(
+                    "max projected error {:.2} px",
+                    s.max_projected_error
+                ));
+                if s.selection.budget_hit {
+                    ui.colored_label(egui::Color32::YELLOW, "budget reached: τ not met");
                 }
-                None => {}
             }
             if !state.settled() {
                 ui.label("refining…");

@@ -4,7 +4,7 @@
 //! one — requests that queued up while it was busy are skipped, so the
 //! engine never falls behind the camera by more than one update.
 
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -85,10 +85,7 @@ impl RefineWorker {
 
     /// Waits up to `timeout` for the next message.
     pub fn wait(&self, timeout: Duration) -> Option<Message> {
-        match self.messages.recv_timeout(timeout) {
-            Ok(m) => Some(m),
-            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
-        }
+        self.messages.recv_timeout(timeout).ok()
     }
 }
 
