@@ -1,7 +1,6 @@
 //! Images of scalar fields: a value → colour map (grey or a blue-to-yellow
 //! ramp) and an 8-bit PNG writer (written atomically).
 
-use crate::atomic_write::write_atomically;
 use crate::error::{Error, Result};
 use std::path::Path;
 
@@ -136,46 +135,25 @@ pub fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
             img.height
         )));
     }
-    write_atomically(path, |w| {
-        let mut enc = png::Encoder::new(w, img.width as u32, img.height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(&img.pixels)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
+    crate::image::write_png_bytes(
+        path,
+        img.width as u32,
+        img.height as u32,
+        png::ColorType::Rgb,
+        &img.pixels,
+    )
 }
 
-/// Reads an 8-bit RGB or grey PNG back (for tests and tools).
+/// Reads an 8-bit PNG back as RGB (for tests and tools; alpha is dropped).
 pub fn read_png(path: &Path) -> Result<RgbImage> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let decoder = png::Decoder::new(std::io::BufReader::new(file));
-    let mut reader = decoder
-        .read_info()
-        .map_err(|e| Error::format(path, format!("not a readable PNG: {e}")))?;
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| Error::format(path, format!("PNG data: {e}")))?;
-    if info.bit_depth != png::BitDepth::Eight {
-        return Err(Error::format(path, "only 8-bit PNGs are read"));
-    }
-    let (w, h) = (info.width as usize, info.height as usize);
-    let pixels = match info.color_type {
-        png::ColorType::Rgb => buf[..w * h * 3].to_vec(),
-        png::ColorType::Grayscale => buf[..w * h].iter().flat_map(|&g| [g, g, g]).collect(),
-        other => {
-            return Err(Error::format(
-                path,
-                format!("unsupported PNG colour type {other:?}"),
-            ))
-        }
-    };
+    let rgba = crate::image::RgbaImage::read_png(path)?;
     Ok(RgbImage {
-        width: w,
-        height: h,
-        pixels,
+        width: rgba.width as usize,
+        height: rgba.height as usize,
+        pixels: rgba
+            .pixels
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
     })
 }

@@ -45,16 +45,13 @@ impl RgbaImage {
     /// Writes the image as an 8-bit RGBA PNG, atomically.
     pub fn write_png(&self, path: &Path) -> Result<()> {
         self.check_size()?;
-        write_atomically(path, |w| {
-            let mut encoder = png::Encoder::new(w, self.width, self.height);
-            encoder.set_color(png::ColorType::Rgba);
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-            writer
-                .write_image_data(&self.pixels)
-                .map_err(std::io::Error::other)?;
-            writer.finish().map_err(std::io::Error::other)
-        })
+        write_png_bytes(
+            path,
+            self.width,
+            self.height,
+            png::ColorType::Rgba,
+            &self.pixels,
+        )
     }
 
     /// Reads an 8-bit RGB or RGBA PNG (RGB gets alpha 255; palette and
@@ -205,4 +202,25 @@ mod tests {
             None
         );
     }
+}
+
+/// The one PNG encoder of the crate: 8-bit samples of `color` type, rows top
+/// to bottom, written atomically.
+pub(crate) fn write_png_bytes(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    data: &[u8],
+) -> Result<()> {
+    write_atomically(path, |w| {
+        let mut encoder = png::Encoder::new(w, width, height);
+        encoder.set_color(color);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(data)
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    })
 }
