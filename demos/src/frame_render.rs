@@ -5,6 +5,7 @@ use tetralod::camera::Camera;
 use tetralod::image::RgbaImage;
 use tetralod::raycast::Scene;
 use tetralod::{Error, Mesh};
+use tetralod_render::gpu_mesh::UploadStats;
 use tetralod_render::{Headless, RenderError, RenderOptions};
 
 /// Draws a mesh as a camera sees it, with the shared shading
@@ -15,6 +16,11 @@ pub trait FrameRenderer {
     /// The renderer for people: "gpu: <adapter>" or "cpu".
     fn describe(&self) -> String {
         self.name().to_string()
+    }
+    /// KiB sent to the GPU for the last frame's mesh (the incremental
+    /// upload), for renderers that keep the mesh on a GPU.
+    fn last_upload_kib(&self) -> Option<f64> {
+        None
     }
     /// The wireframe overlay (renderers without one ignore it).
     fn set_wireframe(&mut self, _on: bool) {}
@@ -41,6 +47,7 @@ impl FrameRenderer for CpuRenderer {
 pub struct GpuRenderer {
     headless: Headless,
     options: RenderOptions,
+    last_upload: Option<UploadStats>,
 }
 
 impl GpuRenderer {
@@ -48,6 +55,7 @@ impl GpuRenderer {
         Ok(GpuRenderer {
             headless: Headless::new(width, height)?,
             options: RenderOptions::default(),
+            last_upload: None,
         })
     }
 }
@@ -56,10 +64,11 @@ impl FrameRenderer for GpuRenderer {
     fn render(&mut self, mesh: &Mesh, camera: &Camera) -> Result<RgbaImage, Error> {
         camera.validate()?;
         mesh.validate()?;
-        let (pixels, _) = self
+        let (pixels, upload) = self
             .headless
             .render(mesh, camera, &self.options)
             .map_err(|e| Error::invalid(e.to_string()))?;
+        self.last_upload = Some(upload);
         Ok(RgbaImage {
             width: camera.width,
             height: camera.height,
@@ -77,6 +86,10 @@ impl FrameRenderer for GpuRenderer {
             self.headless.ctx.description,
             self.headless.sample_count()
         )
+    }
+
+    fn last_upload_kib(&self) -> Option<f64> {
+        self.last_upload.map(|u| u.bytes_written as f64 / 1024.0)
     }
 
     fn set_wireframe(&mut self, on: bool) {

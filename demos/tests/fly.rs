@@ -115,6 +115,7 @@ fn orbit_flythrough_writes_one_png_and_one_row_per_frame() {
             "selection_ms",
             "extraction_ms",
             "render_ms",
+            "upload_kib",
             "max_projected_error_px",
             "budget_hit",
             "measured_p50_px",

@@ -55,7 +55,7 @@ pub struct Args {
 }
 
 /// The CSV columns, in order.
-pub const COLUMNS: [&str; 10] = [
+pub const COLUMNS: [&str; 11] = [
     "time_s",
     "splits",
     "merges",
@@ -64,6 +64,7 @@ pub const COLUMNS: [&str; 10] = [
     "selection_ms",
     "extraction_ms",
     "render_ms",
+    "upload_kib",
     "max_projected_error_px",
     "budget_hit",
 ];
@@ -164,6 +165,7 @@ pub fn run(args: Args) -> Result<()> {
             selection_ms: 1e3 * stats.selection_seconds,
             extraction_ms: 1e3 * stats.extraction_seconds,
             render_ms: 1e3 * render_seconds,
+            upload_kib: renderer.last_upload_kib(),
             max_projected_error: stats.max_projected_error,
             budget_hit: stats.selection.budget_hit,
             measured,
@@ -196,6 +198,8 @@ struct Row {
     selection_ms: f64,
     extraction_ms: f64,
     render_ms: f64,
+    /// KiB of mesh sent to the GPU (empty for the CPU renderer).
+    upload_kib: Option<f64>,
     max_projected_error: f64,
     budget_hit: bool,
     measured: Option<ScreenError>,
@@ -205,7 +209,7 @@ impl Row {
     fn write_csv(&self, out: &mut String) {
         let _ = write!(
             out,
-            "{:.6},{},{},{},{},{:.3},{:.3},{:.3},{:.6},{}",
+            "{:.6},{},{},{},{},{:.3},{:.3},{:.3},{},{:.6},{}",
             self.time,
             self.splits,
             self.merges,
@@ -214,6 +218,7 @@ impl Row {
             self.selection_ms,
             self.extraction_ms,
             self.render_ms,
+            self.upload_kib.map_or(String::new(), |k| format!("{k:.1}")),
             self.max_projected_error,
             self.budget_hit
         );
