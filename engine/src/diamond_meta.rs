@@ -158,53 +158,65 @@ pub struct Quantization {
     pub open_above: bool,
 }
 
+/// What the quantization grids need to know of a volume's exact metadata:
+/// the hull of the finite range values, infinities at either end, the
+/// largest error.
+#[derive(Clone, Copy, Debug)]
+pub struct MetaHull {
+    lo_min: f32,
+    hi_max: f32,
+    open_below: bool,
+    open_above: bool,
+    e_max: f32,
+}
+
+impl MetaHull {
+    pub fn empty() -> Self {
+        MetaHull {
+            lo_min: f32::INFINITY,
+            hi_max: f32::NEG_INFINITY,
+            open_below: false,
+            open_above: false,
+            e_max: 0.0,
+        }
+    }
+
+    pub fn join(a: MetaHull, b: MetaHull) -> MetaHull {
+        MetaHull {
+            lo_min: a.lo_min.min(b.lo_min),
+            hi_max: a.hi_max.max(b.hi_max),
+            open_below: a.open_below | b.open_below,
+            open_above: a.open_above | b.open_above,
+            e_max: a.e_max.max(b.e_max),
+        }
+    }
+
+    /// The hull of entries `(errors[i], los[i], his[i])`; branch-free per
+    /// entry, so that the loop vectorises.
+    pub fn scan(errors: &[f32], los: &[f32], his: &[f32]) -> MetaHull {
+        let mut h = MetaHull::empty();
+        for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
+            h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
+            let filled = lo <= hi;
+            // The lowest and highest finite values of a range lo ≤ hi.
+            let least = if lo.is_finite() { lo } else { hi };
+            let most = if hi.is_finite() { hi } else { lo };
+            let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
+            h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
+            h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
+            h.open_below |= filled & (lo == f32::NEG_INFINITY);
+            h.open_above |= filled & (hi == f32::INFINITY);
+        }
+        h
+    }
+}
+
 impl Quantization {
     /// The grids for the exact metadata `exact`: the range grid spans the
     /// hull of its finite range values (of the non-empty ranges; a span
     /// of at least `max(|base|, 1)` when they are all equal), the error grid
     /// reaches its largest error with code 255.
     pub fn fit(exact: &ExactMeta) -> Self {
-        /// What the grids need to know: the hull of the finite range
-        /// values, infinities at either end, the largest error.
-        #[derive(Clone, Copy)]
-        struct Hull {
-            lo_min: f32,
-            hi_max: f32,
-            open_below: bool,
-            open_above: bool,
-            e_max: f32,
-        }
-        let empty = Hull {
-            lo_min: f32::INFINITY,
-            hi_max: f32::NEG_INFINITY,
-            open_below: false,
-            open_above: false,
-            e_max: 0.0,
-        };
-        let join = |a: Hull, b: Hull| Hull {
-            lo_min: a.lo_min.min(b.lo_min),
-            hi_max: a.hi_max.max(b.hi_max),
-            open_below: a.open_below | b.open_below,
-            open_above: a.open_above | b.open_above,
-            e_max: a.e_max.max(b.e_max),
-        };
-        // Branch-free per entry, so that the chunks' loops vectorise.
-        let scan = |(errors, (los, his)): (&[f32], (&[f32], &[f32]))| {
-            let mut h = empty;
-            for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
-                h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
-                let filled = lo <= hi;
-                // The lowest and highest finite values of a range lo ≤ hi.
-                let least = if lo.is_finite() { lo } else { hi };
-                let most = if hi.is_finite() { hi } else { lo };
-                let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
-                h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
-                h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
-                h.open_below |= filled & (lo == f32::NEG_INFINITY);
-                h.open_above |= filled & (hi == f32::INFINITY);
-            }
-            h
-        };
         const CHUNK: usize = 1 << 16;
         let hull = exact
             .error
@@ -215,8 +227,14 @@ impl Quantization {
                     .par_chunks(CHUNK)
                     .zip(exact.range_hi.par_chunks(CHUNK)),
             )
-            .map(scan)
-            .reduce(|| empty, join);
+            .map(|(e, (lo, hi))| MetaHull::scan(e, lo, hi))
+            .reduce(MetaHull::empty, MetaHull::join);
+        Self::fit_hull(hull)
+    }
+
+    /// [`Quantization::fit`] from the hull of the metadata (gathered in any
+    /// order and chunking: it is made of minima and maxima).
+    pub fn fit_hull(hull: MetaHull) -> Self {
         let (mut lo_min, mut hi_max) = (hull.lo_min as f64, hull.hi_max as f64);
         let (open_below, open_above) = (hull.open_below, hull.open_above);
         let e_max = hull.e_max as f64;
@@ -497,9 +515,10 @@ pub fn vertex_offsets(odd: u8) -> &'static [[i8; 3]] {
 /// the difference of the two vertices at `±h` along it (averaged over the
 /// four parallel cell edges for a cube centre, the two face edges for an odd
 /// axis of a face centre); an axis whose pair the box cuts off is left out.
+///
+/// `value(p)` is the field at padded point `p`, `None` outside the box.
 fn centre_gradient(
-    lattice: &Lattice,
-    values: &[f32],
+    value: &impl Fn([i64; 3]) -> Option<f32>,
     v: Point,
     h: u32,
     odd: u8,
@@ -507,9 +526,7 @@ fn centre_gradient(
 ) -> f64 {
     let get = |d: [i64; 3]| -> Option<f64> {
         let p = [0, 1, 2].map(|i| v[i] as i64 + d[i] * h as i64);
-        lattice
-            .contains(p)
-            .then(|| values[lattice.index(p.map(|c| c as u32))] as f64)
+        value(p).map(|x| x as f64)
     };
     let mut g2 = 0.0;
     for axis in 0..3 {
@@ -650,6 +667,84 @@ pub fn odd_axes(v: Point, h: u32) -> u8 {
     (0..3).fold(0u8, |m, i| m | (((v[i] / h) & 1) as u8) << i)
 }
 
+/// The own error `e_own(v)` of the level-`ℓ` diamond centred at `v` (half
+/// stride `h`, octave `octave`) with detail `detail`, from the level-`(ℓ−1)`
+/// field `value` (see the module docs). Shared by the in-memory and the
+/// streamed computation, so both give the same bits.
+pub(crate) fn diamond_own_error(
+    value: &impl Fn([i64; 3]) -> Option<f32>,
+    v: Point,
+    h: u32,
+    detail: f32,
+    radius_index: f64,
+    spacing: [f64; 3],
+) -> f32 {
+    let detail = detail.abs() as f64;
+    if detail == 0.0 {
+        return 0.0f32;
+    }
+    let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
+    let odd = odd_axes(v, h);
+    let r = radius_index * max_spacing;
+    let g = centre_gradient(value, v, h, odd, spacing);
+    (if g > 0.0 { (detail / g).min(r) } else { r }) as f32
+}
+
+/// The nested `(error, lo, hi)` of the diamond centred at `v` (half stride
+/// `h`) from its own error `e_own`, the value hulls `hull(p)` of the
+/// vertices of its tetrahedra (`v` itself first) and the nested bounds
+/// `nested(c)` of its children (see the module docs).
+pub(crate) fn nest(
+    lattice: &Lattice,
+    v: Point,
+    h: u32,
+    e_own: f32,
+    hull: impl Fn(Point) -> (f32, f32),
+    nested: impl Fn(Point) -> (f32, f32, f32),
+) -> (f32, f32, f32) {
+    let odd = odd_axes(v, h);
+    let mut e = e_own;
+    let (mut lo, mut hi) = hull(v);
+    for d in vertex_offsets(odd) {
+        let p = [0, 1, 2].map(|i| v[i] as i64 + d[i] as i64 * h as i64);
+        if lattice.contains(p) {
+            let (l, u) = hull(p.map(|c| c as u32));
+            lo = lo.min(l);
+            hi = hi.max(u);
+        }
+    }
+    CHILDREN.with(|buf| {
+        let mut buf = buf.borrow_mut();
+        children_of(lattice, v, h, odd, &mut buf);
+        for &c in buf.iter() {
+            let (ce, cl, cu) = nested(c);
+            e = e.max(ce);
+            lo = lo.min(cl);
+            hi = hi.max(cu);
+        }
+    });
+    (e, lo, hi)
+}
+
+/// Index-unit sphere radius of a vertex of `octave` with `odd_count` odd
+/// axes (the `R` the own error is capped by).
+pub(crate) fn radius_index(octaves: u32, octave: u32, odd_count: u32) -> f64 {
+    sphere_radii(octaves)[octave as usize][odd_count as usize - 1]
+}
+
+/// The quantized code bytes of one entry (see [`Quantization`]).
+#[inline]
+pub(crate) fn entry_code(
+    quant: &Quantization,
+    error_table: &[f32; 256],
+    e: f32,
+    lo: f32,
+    hi: f32,
+) -> [u8; META_CODE_BYTES] {
+    let (l, u) = quant.range_codes(lo, hi);
+    pack(error_code(error_table, e), l, u)
+}
+
 impl DiamondMeta {
     /// Computes the bounds of every diamond of `encoded` and quantizes them
     /// ([`DiamondMeta::compute_exact`], then [`DiamondMeta::quantize`]).
@@ -680,7 +775,6 @@ impl DiamondMeta {
         let mut done = 0;
         let n = lattice.padded_len();
         let spacing = encoded.spacing;
-        let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
         let radii = sphere_radii(lattice.octaves);
         // Pass 1: decode level by level; before decoding level ℓ the array
         // holds A_{ℓ−1} on every coarser vertex and d_v on level-ℓ vertices.
@@ -693,15 +787,15 @@ impl DiamondMeta {
             let ls = lattice.level_step(level);
             let h = ls.half_stride();
             let octave = ls.octave as usize;
+            let value = |p: [i64; 3]| {
+                lattice
+                    .contains(p)
+                    .then(|| values[lattice.index(p.map(|c| c as u32))])
+            };
             let errors = map_level(lattice, level, |v| {
-                let detail = values[lattice.index(v)].abs() as f64;
-                if detail == 0.0 {
-                    return 0.0f32;
-                }
                 let odd = odd_axes(v, h);
-                let r = radii[octave][odd.count_ones() as usize - 1] * max_spacing;
-                let g = centre_gradient(lattice, values, v, h, odd, spacing);
-                (if g > 0.0 { (detail / g).min(r) } else { r }) as f32
+                let r = radii[octave][odd.count_ones() as usize - 1];
+                diamond_own_error(&value, v, h, values[lattice.index(v)], r, spacing)
             });
             for (i, e) in errors {
                 own_error[i] = e;
@@ -744,30 +838,20 @@ impl DiamondMeta {
             let (e_ref, lo_ref, hi_ref) = (&error, &range_lo, &range_hi);
             let h = lattice.level_step(level).half_stride();
             let nested = map_level(lattice, level, |v| {
-                let odd = odd_axes(v, h);
-                let iv = lattice.index(v);
-                let mut e = e_ref[iv];
-                let mut lo = hull_lo[iv];
-                let mut hi = hull_hi[iv];
-                for d in vertex_offsets(odd) {
-                    let p = [0, 1, 2].map(|i| v[i] as i64 + d[i] as i64 * h as i64);
-                    if lattice.contains(p) {
-                        let iu = lattice.index(p.map(|c| c as u32));
-                        lo = lo.min(hull_lo[iu]);
-                        hi = hi.max(hull_hi[iu]);
-                    }
-                }
-                CHILDREN.with(|buf| {
-                    let mut buf = buf.borrow_mut();
-                    children_of(lattice, v, h, odd, &mut buf);
-                    for &c in buf.iter() {
-                        let ic = lattice.index(c);
-                        e = e.max(e_ref[ic]);
-                        lo = lo.min(lo_ref[ic]);
-                        hi = hi.max(hi_ref[ic]);
-                    }
-                });
-                (e, lo, hi)
+                nest(
+                    lattice,
+                    v,
+                    h,
+                    e_ref[lattice.index(v)],
+                    |p| {
+                        let i = lattice.index(p);
+                        (hull_lo[i], hull_hi[i])
+                    },
+                    |c| {
+                        let i = lattice.index(c);
+                        (e_ref[i], lo_ref[i], hi_ref[i])
+                    },
+                )
             });
             for (i, (e, lo, hi)) in nested {
                 error[i] = e;

@@ -27,6 +27,7 @@ pub mod reconstruct;
 pub mod rng;
 pub mod selection;
 pub mod store;
+pub mod streaming;
 pub mod synthetic;
 pub mod tetrahedra;
 pub mod uniform;

@@ -236,7 +236,7 @@ impl StoreHeader {
 
 /// What a known section holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Part {
+pub(crate) enum Part {
     Coefficients,
     Diamonds,
 }
@@ -250,7 +250,7 @@ impl Part {
         }
     }
 
-    fn vertex_bytes(self) -> u64 {
+    pub(crate) fn vertex_bytes(self) -> u64 {
         match self {
             Part::Coefficients => COEFFICIENT_BYTES,
             Part::Diamonds => DIAMOND_BYTES,
@@ -394,12 +394,6 @@ struct SectionBytes {
     chunks: Vec<ChunkBytes>,
 }
 
-impl SectionBytes {
-    fn len(&self) -> u64 {
-        self.chunks.iter().map(|c| c.bytes.len() as u64).sum()
-    }
-}
-
 /// The chunks of `level`, each vertex written by `put` (the padded index),
 /// `vertex_bytes` per vertex.
 fn encode_chunks(
@@ -486,26 +480,115 @@ pub fn write_store(
             });
         }
     }
+    let summaries: Vec<SectionSummary> = sections
+        .iter()
+        .map(|s| SectionSummary {
+            level: s.level,
+            part: s.part,
+            chunks: s
+                .chunks
+                .iter()
+                .map(|c| ChunkSummary {
+                    length: c.bytes.len() as u64,
+                    crc: c.crc,
+                    vertices: c.vertices,
+                })
+                .collect(),
+        })
+        .collect();
+    let facts = VolumeFacts {
+        lattice,
+        spacing: encoded.spacing,
+        origin: encoded.origin,
+        sample_type: encoded.sample_type,
+        value_range: encoded.value_range,
+    };
+    let header = build_header(path, &facts, meta.quantization(), &summaries)?;
+    write_atomically(path, |w| {
+        w.write_all(&header.prefix)?;
+        for s in &sections {
+            for c in &s.chunks {
+                w.write_all(&c.bytes)?;
+            }
+        }
+        Ok(())
+    })?;
+    Ok(header.summary)
+}
+
+/// The sections of a store of `lattice`, in store order: level 0's
+/// coefficients, then per level `ℓ ≥ 1` its details and diamonds.
+pub(crate) fn section_order(lattice: &Lattice) -> Vec<(u32, Part)> {
+    let mut out = vec![(0, Part::Coefficients)];
+    for level in 1..=lattice.finest_level() {
+        out.push((level, Part::Coefficients));
+        out.push((level, Part::Diamonds));
+    }
+    out
+}
+
+/// One chunk as the header lists it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct ChunkSummary {
+    pub length: u64,
+    pub crc: u32,
+    pub vertices: usize,
+}
+
+/// One section's chunks as the header lists them.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) struct SectionSummary {
+    pub level: u32,
+    pub part: Part,
+    pub chunks: Vec<ChunkSummary>,
+}
+
+/// What the header says about the volume.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct VolumeFacts {
+    pub lattice: Lattice,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    pub sample_type: SampleType,
+    pub value_range: (f32, f32),
+}
+
+/// The bytes before the payload (magic, version, length, JSON, checksum)
+/// and the summary of the store they describe.
+pub(crate) struct HeaderBytes {
+    pub prefix: Vec<u8>,
+    pub summary: StoreSummary,
+}
+
+/// The header of a store whose payload is `sections` (in store order, see
+/// [`section_order`]), the same bytes whoever assembled the payload.
+pub(crate) fn build_header(
+    path: &Path,
+    facts: &VolumeFacts,
+    quant: Quantization,
+    sections: &[SectionSummary],
+) -> Result<HeaderBytes> {
+    let lattice = facts.lattice;
+    let finest = lattice.finest_level();
+    let section_len = |s: &SectionSummary| s.chunks.iter().map(|c| c.length).sum::<u64>();
     let mut level_bytes = vec![0u64; finest as usize + 1];
     let mut level_meta_bytes = vec![0u64; finest as usize + 1];
-    for s in &sections {
+    for s in sections {
         match s.part {
-            Part::Coefficients => level_bytes[s.level as usize] = s.len(),
-            Part::Diamonds => level_meta_bytes[s.level as usize] = s.len(),
+            Part::Coefficients => level_bytes[s.level as usize] = section_len(s),
+            Part::Diamonds => level_meta_bytes[s.level as usize] = section_len(s),
         }
     }
-
-    let payload: u64 = sections.iter().map(SectionBytes::len).sum();
-    let quant = meta.quantization();
+    let payload: u64 = sections.iter().map(section_len).sum();
     let header_for = |base: u64| -> HeaderJson {
         let mut offset = base;
         let mut section_json = Vec::with_capacity(sections.len());
-        for s in &sections {
+        for s in sections {
             let start = offset;
             let mut chunks = Vec::with_capacity(s.chunks.len());
             let mut section_crc = crc32fast::Hasher::new();
             for c in &s.chunks {
-                let length = c.bytes.len() as u64;
+                let length = c.length;
                 chunks.push(ChunkJson {
                     offset,
                     length,
@@ -541,16 +624,16 @@ pub fn write_store(
                 brick_cells: LevelGrid::new(&lattice, level).brick_cells,
             })
             .collect();
-        let (lo, hi) = encoded.value_range;
+        let (lo, hi) = facts.value_range;
         HeaderJson {
             format: FORMAT_NAME.to_string(),
             version: FORMAT_VERSION,
             dims: lattice.dims,
             padded: lattice.padded,
             octaves: lattice.octaves,
-            spacing: encoded.spacing.map(F64),
-            origin: encoded.origin.map(F64),
-            sample_type: encoded.sample_type.name().to_string(),
+            spacing: facts.spacing.map(F64),
+            origin: facts.origin.map(F64),
+            sample_type: facts.sample_type.name().to_string(),
             value_range: [F64(lo as f64), F64(hi as f64)],
             coefficient_encoding: COEFFICIENT_ENCODING.to_string(),
             diamond_quantization: Some(QuantizationJson {
@@ -584,26 +667,21 @@ pub fn write_store(
             json.len()
         ))
     })?;
-
-    write_atomically(path, |w| {
-        w.write_all(&MAGIC)?;
-        w.write_all(&FORMAT_VERSION.to_le_bytes())?;
-        w.write_all(&json_len.to_le_bytes())?;
-        w.write_all(&json)?;
-        w.write_all(&header_crc.to_le_bytes())?;
-        for s in &sections {
-            for c in &s.chunks {
-                w.write_all(&c.bytes)?;
-            }
-        }
-        Ok(())
-    })?;
-
-    Ok(StoreSummary {
-        bytes: base + payload,
-        header_bytes: base,
-        level_bytes,
-        level_meta_bytes,
+    let mut prefix = Vec::with_capacity(base as usize);
+    prefix.extend_from_slice(&MAGIC);
+    prefix.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    prefix.extend_from_slice(&json_len.to_le_bytes());
+    prefix.extend_from_slice(&json);
+    prefix.extend_from_slice(&header_crc.to_le_bytes());
+    debug_assert_eq!(prefix.len() as u64, base);
+    Ok(HeaderBytes {
+        prefix,
+        summary: StoreSummary {
+            bytes: base + payload,
+            header_bytes: base,
+            level_bytes,
+            level_meta_bytes,
+        },
     })
 }
 

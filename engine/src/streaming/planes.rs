@@ -1,0 +1,178 @@
+//! Full-resolution z-planes of a padded grid kept in a file, and the
+//! directory of such files beside the store being written.
+
+use crate::error::{Error, Result};
+use crate::lifting::PlaneIo;
+use std::fs::File;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+/// A directory for the spill files of one encode, beside the output (same
+/// file system, so disk space is where the user expects it). Removed with
+/// everything in it when dropped, also when the encode fails.
+pub struct SpillDir {
+    path: PathBuf,
+}
+
+impl SpillDir {
+    /// `.<name>.spill-<pid>` beside `output`.
+    pub fn beside(output: &Path) -> Result<Self> {
+        let name = output
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let path = output.with_file_name(format!(".{name}.spill-{}", std::process::id()));
+        std::fs::create_dir_all(&path).map_err(|e| Error::io(&path, e))?;
+        Ok(SpillDir { path })
+    }
+
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+}
+
+impl Drop for SpillDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// `planes` planes of `plane_len` f32 (little endian) in a file.
+pub struct PlaneFile {
+    file: File,
+    path: PathBuf,
+    plane_len: usize,
+    planes: usize,
+    /// One plane's bytes, reused.
+    bytes: Vec<u8>,
+}
+
+impl PlaneFile {
+    /// A new file of zeros.
+    pub fn create(path: PathBuf, plane_len: usize, planes: usize) -> Result<Self> {
+        let file = File::options()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        file.set_len((plane_len * planes * 4) as u64)
+            .map_err(|e| Error::io(&path, e))?;
+        Ok(PlaneFile {
+            file,
+            path,
+            plane_len,
+            planes,
+            bytes: vec![0u8; plane_len * 4],
+        })
+    }
+
+    pub fn plane_len(&self) -> usize {
+        self.plane_len
+    }
+
+    pub fn planes(&self) -> usize {
+        self.planes
+    }
+
+    fn offset(&self, z: usize) -> u64 {
+        assert!(z < self.planes, "plane {z} of {}", self.planes);
+        (z * self.plane_len * 4) as u64
+    }
+
+    pub fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
+        assert_eq!(out.len(), self.plane_len);
+        let at = self.offset(z);
+        self.file
+            .read_exact_at(&mut self.bytes, at)
+            .map_err(|e| Error::io(&self.path, e))?;
+        for (v, b) in out.iter_mut().zip(self.bytes.chunks_exact(4)) {
+            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        Ok(())
+    }
+
+    pub fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
+        assert_eq!(data.len(), self.plane_len);
+        let at = self.offset(z);
+        for (b, v) in self.bytes.chunks_exact_mut(4).zip(data) {
+            b.copy_from_slice(&v.to_le_bytes());
+        }
+        self.file
+            .write_all_at(&self.bytes, at)
+            .map_err(|e| Error::io(&self.path, e))
+    }
+
+    /// Copies every plane into `to` (same shape).
+    pub fn copy_into(&mut self, to: &mut PlaneFile) -> Result<()> {
+        assert_eq!((self.plane_len, self.planes), (to.plane_len, to.planes));
+        let mut buf = vec![0.0f32; self.plane_len];
+        for z in 0..self.planes {
+            self.read(z, &mut buf)?;
+            to.write(z, &buf)?;
+        }
+        Ok(())
+    }
+}
+
+impl PlaneIo for PlaneFile {
+    fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> Result<()> {
+        self.read(z, plane)
+    }
+    fn write_plane(&mut self, z: usize, plane: &[f32]) -> Result<()> {
+        self.write(z, plane)
+    }
+}
+
+/// A few planes of one file held in memory: the planes a sweep currently
+/// needs, loaded on demand and dropped once no longer wanted.
+pub struct Window {
+    planes: Vec<(usize, Vec<f32>)>,
+}
+
+impl Window {
+    pub fn new() -> Self {
+        Window { planes: Vec::new() }
+    }
+
+    /// Holds exactly the planes `wanted` (those inside the file), reading
+    /// the missing ones from `file`.
+    pub fn hold(&mut self, file: &mut PlaneFile, wanted: &[usize]) -> Result<()> {
+        self.planes.retain(|(z, _)| wanted.contains(z));
+        for &z in wanted {
+            if z < file.planes() && !self.planes.iter().any(|(q, _)| *q == z) {
+                let mut buf = vec![0.0f32; file.plane_len()];
+                file.read(z, &mut buf)?;
+                self.planes.push((z, buf));
+            }
+        }
+        Ok(())
+    }
+
+    /// Plane `z` (held).
+    #[inline]
+    pub fn get(&self, z: usize) -> &[f32] {
+        &self
+            .planes
+            .iter()
+            .find(|(q, _)| *q == z)
+            .unwrap_or_else(|| panic!("plane {z} is not held"))
+            .1
+    }
+
+    pub fn get_mut(&mut self, z: usize) -> &mut Vec<f32> {
+        &mut self
+            .planes
+            .iter_mut()
+            .find(|(q, _)| *q == z)
+            .unwrap_or_else(|| panic!("plane {z} is not held"))
+            .1
+    }
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Self::new()
+    }
+}

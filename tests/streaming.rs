@@ -1,0 +1,127 @@
+//! The streamed encoder (`tetralod::streaming`) writes the same store, bit
+//! for bit, as the in-memory encoder, on volumes of several shapes
+//! (including depths that are no multiple of anything, and several `K`),
+//! and leaves nothing behind but the store.
+
+use tetralod::diamond_meta::DiamondMeta;
+use tetralod::io::RawSpec;
+use tetralod::lattice::Lattice;
+use tetralod::rng::SplitMix64;
+use tetralod::store::{read_store_with_meta, write_store};
+use tetralod::streaming::{encode_to_store, streamed_bytes, RawSlices, VolumeSlices};
+use tetralod::{EncodedVolume, SampleType, Volume};
+
+/// A smooth field plus noise, so that details, ranges and errors vary.
+fn field(dims: [usize; 3], seed: u64) -> Volume {
+    let mut rng = SplitMix64::new(seed);
+    let mut v = Volume::from_fn(dims, SampleType::F32, |x, y, z| {
+        let (x, y, z) = (x as f32, y as f32, z as f32);
+        100.0 * ((0.3 * x).sin() + (0.2 * y).cos() * (0.17 * z).sin())
+    })
+    .unwrap();
+    for s in v.data.iter_mut() {
+        *s += (rng.next_u64() % 1000) as f32 / 100.0;
+    }
+    v.spacing = [1.0, 0.5, 2.0];
+    v.origin = [3.0, -1.0, 0.25];
+    v
+}
+
+fn in_memory_store(volume: &Volume, octaves: Option<u32>, path: &std::path::Path) {
+    let encoded = EncodedVolume::encode(volume, octaves).unwrap();
+    let meta = DiamondMeta::compute(&encoded);
+    write_store(path, &encoded, &meta).unwrap();
+}
+
+#[test]
+fn streamed_stores_equal_in_memory_stores() {
+    let cases: [([usize; 3], Option<u32>); 7] = [
+        ([5, 7, 3], Some(1)),
+        ([13, 17, 11], None),
+        ([31, 8, 19], Some(2)),
+        ([9, 12, 37], Some(3)),
+        ([16, 16, 16], Some(4)),
+        ([21, 6, 45], Some(2)),
+        ([40, 33, 23], None),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (t, (dims, octaves)) in cases.into_iter().enumerate() {
+        let volume = field(dims, t as u64);
+        let want = dir.path().join(format!("want{t}.tlod"));
+        let got = dir.path().join(format!("got{t}.tlod"));
+        in_memory_store(&volume, octaves, &want);
+        let lattice = Lattice::with_octaves(dims, octaves).unwrap();
+        // The smallest limit: brick buffers of one column at a time.
+        let limit = streamed_bytes(&lattice) + 4096;
+        let mut calls = 0u64;
+        let summary = encode_to_store(
+            &mut VolumeSlices::new(&volume),
+            octaves,
+            &got,
+            limit,
+            &mut |done, total| {
+                assert!(done <= total);
+                calls += 1;
+            },
+        )
+        .unwrap();
+        assert!(calls > 0);
+        let (a, b) = (std::fs::read(&want).unwrap(), std::fs::read(&got).unwrap());
+        assert_eq!(summary.bytes, a.len() as u64);
+        assert!(a == b, "{dims:?} K={octaves:?}: stores differ");
+        // Only the two stores are left in the directory.
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.'))
+            .collect();
+        assert!(names.is_empty(), "left behind: {names:?}");
+    }
+}
+
+#[test]
+fn raw_slices_stream_a_raw_file() {
+    let dims = [19, 10, 27];
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("v.raw");
+    let mut rng = SplitMix64::new(9);
+    let bytes: Vec<u8> = (0..dims.iter().product::<usize>() * 2)
+        .map(|_| rng.next_u64() as u8)
+        .collect();
+    std::fs::write(&raw, &bytes).unwrap();
+    let spec = RawSpec::new(dims, SampleType::U16);
+    let volume = tetralod::io::open_volume(&raw, Some(&spec)).unwrap();
+    let want = dir.path().join("want.tlod");
+    let got = dir.path().join("got.tlod");
+    in_memory_store(&volume, None, &want);
+    let mut src = RawSlices::open(&raw, &spec).unwrap();
+    encode_to_store(&mut src, None, &got, 64 << 20, &mut |_, _| {}).unwrap();
+    assert!(std::fs::read(&want).unwrap() == std::fs::read(&got).unwrap());
+    // And it reads back as the in-memory encoding.
+    let (enc, _) = read_store_with_meta(&got).unwrap();
+    assert_eq!(enc.sample_type, SampleType::U16);
+
+    // A raw file one byte short is refused before anything is written.
+    std::fs::write(&raw, &bytes[1..]).unwrap();
+    let err = RawSlices::open(&raw, &spec).err().unwrap().to_string();
+    assert!(err.contains("v.raw") && err.contains("truncated"), "{err}");
+}
+
+#[test]
+fn too_small_a_memory_limit_is_refused() {
+    let volume = field([30, 30, 5], 1);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.tlod");
+    let err = encode_to_store(
+        &mut VolumeSlices::new(&volume),
+        None,
+        &out,
+        1000,
+        &mut |_, _| {},
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("memory limit"), "{err}");
+    assert!(!out.exists());
+}
