@@ -102,6 +102,18 @@ impl InputArgs {
         }
     }
 
+    /// The raw file and its layout when the input is a raw volume file
+    /// (`--dims` and `--type` given), for readers that stream it.
+    pub fn raw_file(&self) -> Result<Option<(PathBuf, RawSpec)>> {
+        if self.synthetic.is_some() {
+            return Ok(None);
+        }
+        match (&self.input, self.raw_spec()?) {
+            (Some(path), Some(spec)) => Ok(Some((path.clone(), spec))),
+            _ => Ok(None),
+        }
+    }
+
     /// The store the input names, if it is one (`None` for a synthetic
     /// field or a volume file).
     fn store_path(&self) -> Result<Option<&Path>> {

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 use tetralod::diamond_meta::DiamondMeta;
 use tetralod::lattice::Lattice;
+use tetralod::streaming::{encode_to_store, in_memory_bytes, RawSlices, SliceSource, VolumeSlices};
 use tetralod::{EncodedVolume, Result, Volume};
 
 #[derive(clap::Args)]
@@ -19,6 +20,15 @@ pub struct Args {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Memory cap of encoding in MiB: volumes whose in-memory encoding
+    /// would need more are encoded streaming (slice by slice, spill files
+    /// beside the output).
+    #[arg(long, default_value_t = 256)]
+    pub memory_limit: usize,
+    /// Encode streaming whatever the size (the store is the same bit for
+    /// bit).
+    #[arg(long)]
+    pub streaming: bool,
 }
 
 /// Encodes in memory with a progress bar over the octaves (hidden when
@@ -68,13 +78,125 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
     meta
 }
 
+/// Encodes streaming with a progress bar (rate and ETA, hidden when
+/// `quiet`): raw files are read slice by slice, other inputs are read
+/// first.
+fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
+    let t0 = Instant::now();
+    let limit = args.memory_limit.saturating_mul(1 << 20);
+    let raw = match read {
+        Some(_) => None,
+        None => args.input.raw_file()?,
+    };
+    let volume;
+    let mut raw_slices;
+    let mut volume_slices;
+    let source: &mut dyn SliceSource = match &raw {
+        Some((path, spec)) => {
+            raw_slices = RawSlices::open(path, spec)?;
+            &mut raw_slices
+        }
+        None => {
+            volume = match read {
+                Some(v) => v,
+                None => match args.input.open()? {
+                    crate::input::Source::Volume(v) => v,
+                    crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+                },
+            };
+            if !args.json {
+                eprintln!(
+                    "note: streaming reads raw files slice by slice; this input was read whole"
+                );
+            }
+            volume_slices = VolumeSlices::new(&volume);
+            &mut volume_slices
+        }
+    };
+    let dims = source.dims();
+    let lattice = Lattice::with_octaves(dims, args.input.octaves)?;
+    if !args.json && args.input.octaves.is_none() {
+        eprintln!(
+            "octaves: K = {} (automatic), padded to {}x{}x{}",
+            lattice.octaves, lattice.padded[0], lattice.padded[1], lattice.padded[2]
+        );
+    }
+    let bar = if args.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(1)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "encoding (streaming) {bar:30} {percent}% {per_sec} planes, {elapsed} elapsed, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let summary = encode_to_store(
+        source,
+        Some(lattice.octaves),
+        &args.output,
+        limit,
+        &mut |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        },
+    )?;
+    bar.finish_and_clear();
+    let seconds = t0.elapsed().as_secs_f64();
+    let voxels = dims.iter().product::<usize>() as f64;
+    let meta_bytes: u64 = summary.level_meta_bytes.iter().sum();
+    report.say(format!(
+        "wrote {} ({} bytes, {} of them diamond metadata, K = {}) streaming in {:.3} s ({:.1} Mvoxel/s)",
+        args.output.display(),
+        summary.bytes,
+        meta_bytes,
+        lattice.octaves,
+        seconds,
+        voxels / seconds / 1e6,
+    ));
+    report.json(&serde_json::json!({
+        "output": args.output,
+        "octaves": lattice.octaves,
+        "dims": lattice.dims,
+        "padded_dims": lattice.padded,
+        "bytes": summary.bytes,
+        "meta_bytes": meta_bytes,
+        "streaming": true,
+        "seconds": { "total": seconds },
+    }));
+    Ok(())
+}
+
+/// Whether to encode streaming: asked for, or the in-memory encoding of a
+/// raw input would exceed the memory limit.
+fn wants_streaming(args: &Args) -> Result<bool> {
+    if args.streaming {
+        return Ok(true);
+    }
+    let limit = args.memory_limit.saturating_mul(1 << 20);
+    if let Some((_, spec)) = args.input.raw_file()? {
+        let lattice = Lattice::with_octaves(spec.dims, args.input.octaves)?;
+        return Ok(in_memory_bytes(&lattice) > limit);
+    }
+    Ok(false)
+}
+
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
+    if wants_streaming(&args)? {
+        return run_streaming(&args, &report, None);
+    }
     let t0 = Instant::now();
     let volume = match args.input.open()? {
         crate::input::Source::Volume(v) => v,
         crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
     };
+    let lattice = Lattice::with_octaves(volume.dims, args.input.octaves)?;
+    if in_memory_bytes(&lattice) > args.memory_limit.saturating_mul(1 << 20) {
+        // Read whole already (not a raw file): the transform still streams.
+        return run_streaming(&args, &report, Some(volume));
+    }
     let read_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let encoded = encode_with_progress(&volume, args.input.octaves, args.json)?;

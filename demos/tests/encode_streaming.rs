@@ -1,0 +1,111 @@
+//! `tetralod encode` streaming, as a user runs it: the streamed store equals
+//! the in-memory one byte for byte, and an encode killed midway leaves no
+//! store that opens.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn tetralod(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tetralod"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok(args: &[&str], dir: &Path) -> Output {
+    let out = tetralod(args, dir);
+    assert!(
+        out.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// A raw u8 volume with structure (the mixing layer generator).
+fn mixing(dir: &Path, dims: &str) -> String {
+    ok(&["synth", "mixing", "--dims", dims, "-o", "m.raw"], dir);
+    "m.raw".into()
+}
+
+#[test]
+fn streamed_and_in_memory_encodes_write_the_same_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let raw = mixing(d, "45,38,29");
+    let input = [raw.as_str(), "--dims", "45,38,29", "--type", "u8"];
+    let json = |extra: &[&str], out: &str| {
+        let mut a = vec!["encode"];
+        a.extend_from_slice(&input);
+        a.extend_from_slice(&["-o", out, "--json"]);
+        a.extend_from_slice(extra);
+        let o = ok(&a, d);
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    let streamed = json(&["--streaming"], "s.tlod");
+    assert_eq!(streamed["streaming"], true);
+    json(&[], "m.tlod");
+    // A limit below the in-memory need picks streaming by itself.
+    let auto = json(&["--memory-limit", "1"], "a.tlod");
+    assert_eq!(auto["streaming"], true);
+    let m = std::fs::read(d.join("m.tlod")).unwrap();
+    assert!(m == std::fs::read(d.join("s.tlod")).unwrap());
+    assert!(m == std::fs::read(d.join("a.tlod")).unwrap());
+    ok(&["info", "s.tlod"], d);
+    // Nothing left beside the stores but the input.
+    let mut names: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["a.tlod", "m.raw", "m.tlod", "s.tlod"]);
+}
+
+#[test]
+fn an_encode_killed_midway_leaves_no_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let dims = "160,160,192";
+    let raw = mixing(d, dims);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tetralod"))
+        .args([
+            "encode",
+            &raw,
+            "--dims",
+            dims,
+            "--type",
+            "u8",
+            "--streaming",
+        ])
+        .args(["-o", "big.tlod"])
+        .current_dir(d)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Midway: once the transform is done and chunks are being written.
+    let spill = d.join(format!(".big.tlod.spill-{}", child.id()));
+    let start = Instant::now();
+    while !spill.join("payload").exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the encode ended before it could be killed"
+        );
+        assert!(start.elapsed() < Duration::from_secs(60), "no progress");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!d.join("big.tlod").exists());
+    let out = tetralod(&["info", "big.tlod"], d);
+    assert!(!out.status.success());
+    // Whatever temporary file was left does not open as a store either.
+    for e in std::fs::read_dir(d).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        if name.starts_with(".big.tlod.tmp") {
+            assert!(!tetralod(&["info", &name], d).status.success());
+        }
+    }
+}
