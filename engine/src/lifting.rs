@@ -245,6 +245,10 @@ const DECODE_SCHEDULE: [Substep; 7] = [
     substep(Edge, PredictX, 4, 4),
 ];
 
+/// One iteration `j` of a wavefront: its passes, each the substeps to run
+/// with their corner planes.
+type Iteration = (usize, Vec<Vec<(Substep, usize)>>);
+
 /// The stride-`h` grid of one octave inside the padded array.
 #[derive(Clone, Copy, Debug)]
 struct Geometry {
@@ -300,11 +304,7 @@ impl Geometry {
 
     /// [`Geometry::passes`] grouped by iteration: `(j, passes of j)` for the
     /// iterations that have work, in order.
-    fn iterations(
-        &self,
-        dir: Direction,
-        steps: StepSet,
-    ) -> Vec<(usize, Vec<Vec<(Substep, usize)>>)> {
+    fn iterations(&self, dir: Direction, steps: StepSet) -> Vec<Iteration> {
         let schedule = match dir {
             Direction::Encode => &ENCODE_SCHEDULE,
             Direction::Decode => &DECODE_SCHEDULE,
@@ -627,10 +627,7 @@ fn touched_planes(passes: &[Vec<(Substep, usize)>], nz: usize) -> (usize, usize)
 
 /// For each iteration, the first plane still needed afterwards (planes
 /// below it are written back), and the ring size the schedule needs.
-fn ring_schedule(
-    iterations: &[(usize, Vec<Vec<(Substep, usize)>>)],
-    nz: usize,
-) -> (Vec<usize>, usize) {
+fn ring_schedule(iterations: &[Iteration], nz: usize) -> (Vec<usize>, usize) {
     let windows: Vec<(usize, usize)> = iterations
         .iter()
         .map(|(_, passes)| touched_planes(passes, nz))

@@ -24,7 +24,7 @@ pub(crate) fn level_rows(lattice: &Lattice, level: u32, z: usize) -> Vec<(usize,
     let ls = lattice.level_step(level);
     let h = ls.half_stride() as usize;
     let mut rows = Vec::new();
-    if z % h != 0 {
+    if !z.is_multiple_of(h) {
         return rows;
     }
     let z_odd = (z / h) % 2 == 1;
@@ -164,7 +164,7 @@ impl PlaneIo for Hulling<'_> {
         let lattice = self.lattice;
         let stride = 2 * lattice.level_step(self.level).half_stride() as usize;
         let rows = level_rows(lattice, self.level, z);
-        let corners = z % stride == 0;
+        let corners = z.is_multiple_of(stride);
         if rows.is_empty() && !corners {
             return Ok(());
         }
@@ -268,7 +268,7 @@ pub(crate) fn canonical_level0(
     hi: &mut [f32],
 ) {
     let k = 1usize << lattice.octaves;
-    if z % k != 0 {
+    if !z.is_multiple_of(k) {
         return;
     }
     let [px, py, _] = lattice.padded;
