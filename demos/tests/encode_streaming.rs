@@ -53,7 +53,20 @@ fn streamed_and_in_memory_encodes_write_the_same_store() {
     let m = std::fs::read(d.join("m.tlod")).unwrap();
     assert!(m == std::fs::read(d.join("s.tlod")).unwrap());
     assert!(m == std::fs::read(d.join("a.tlod")).unwrap());
-    ok(&["info", "s.tlod"], d);
+    // `info` gives bytes per vertex of each level and per voxel in total.
+    let info: serde_json::Value =
+        serde_json::from_slice(&ok(&["info", "s.tlod", "--json"], d).stdout).unwrap();
+    let payload = info["payload_bytes"].as_f64().unwrap();
+    let per_voxel = info["bytes_per_voxel"].as_f64().unwrap();
+    assert!((per_voxel - payload / (45.0 * 38.0 * 29.0)).abs() < 1e-9);
+    let mut sum = 0.0;
+    for row in info["levels"].as_array().unwrap() {
+        let bytes = row["bytes"].as_f64().unwrap() + row["meta_bytes"].as_f64().unwrap();
+        let vertices = row["vertices"].as_f64().unwrap();
+        assert_eq!(row["bytes_per_voxel"].as_f64().unwrap(), bytes / vertices);
+        sum += bytes;
+    }
+    assert_eq!(sum, payload);
     // Nothing left beside the stores but the input.
     let mut names: Vec<String> = std::fs::read_dir(d)
         .unwrap()

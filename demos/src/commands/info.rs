@@ -32,6 +32,8 @@ struct Info {
     payload_bytes: u64,
     meta_bytes: u64,
     file_bytes: Option<u64>,
+    /// Payload bytes per original voxel.
+    bytes_per_voxel: f64,
 }
 
 #[derive(serde::Serialize)]
@@ -40,6 +42,25 @@ struct LevelRow {
     vertices: usize,
     bytes: u64,
     meta_bytes: u64,
+    /// Coefficient and metadata bytes per vertex of the level.
+    bytes_per_voxel: f64,
+}
+
+impl LevelRow {
+    fn new(level: u32, vertices: usize, bytes: u64, meta_bytes: u64) -> Self {
+        LevelRow {
+            level,
+            vertices,
+            bytes,
+            meta_bytes,
+            bytes_per_voxel: (bytes + meta_bytes) as f64 / vertices.max(1) as f64,
+        }
+    }
+}
+
+/// Payload bytes per original voxel.
+fn per_voxel(payload: u64, dims: [usize; 3]) -> f64 {
+    payload as f64 / dims.iter().product::<usize>().max(1) as f64
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -65,33 +86,32 @@ pub fn run(args: Args) -> Result<()> {
                 levels: h
                     .levels
                     .iter()
-                    .map(|l| LevelRow {
-                        level: l.level,
-                        vertices: l.vertices,
-                        bytes: l.bytes,
-                        meta_bytes: l.meta_bytes,
-                    })
+                    .map(|l| LevelRow::new(l.level, l.vertices, l.bytes, l.meta_bytes))
                     .collect(),
                 payload_bytes: h.levels.iter().map(|l| l.bytes + l.meta_bytes).sum(),
                 meta_bytes: h.levels.iter().map(|l| l.meta_bytes).sum(),
                 file_bytes: Some(h.file_size),
+                bytes_per_voxel: per_voxel(
+                    h.levels.iter().map(|l| l.bytes + l.meta_bytes).sum(),
+                    h.dims,
+                ),
             }
         }
         None => {
             let e = args.input.open_encoded(args.json)?;
             let l = e.lattice;
             let levels: Vec<LevelRow> = (0..=l.finest_level())
-                .map(|level| LevelRow {
-                    level,
-                    vertices: l.vertex_count(level),
-                    bytes: COEFFICIENT_BYTES * l.vertex_count(level) as u64,
-                    meta_bytes: if level == 0 {
+                .map(|level| {
+                    let n = l.vertex_count(level);
+                    let meta = if level == 0 {
                         0
                     } else {
-                        DIAMOND_BYTES * l.vertex_count(level) as u64
-                    },
+                        DIAMOND_BYTES * n as u64
+                    };
+                    LevelRow::new(level, n, COEFFICIENT_BYTES * n as u64, meta)
                 })
                 .collect();
+            let payload = levels.iter().map(|r| r.bytes + r.meta_bytes).sum();
             Info {
                 source: format!("{} (encoded in memory)", args.input.describe()),
                 format_version: None,
@@ -102,10 +122,11 @@ pub fn run(args: Args) -> Result<()> {
                 origin: e.origin,
                 sample_type: e.sample_type.name(),
                 value_range: [e.value_range.0, e.value_range.1],
-                payload_bytes: levels.iter().map(|r| r.bytes + r.meta_bytes).sum(),
+                payload_bytes: payload,
                 meta_bytes: levels.iter().map(|r| r.meta_bytes).sum(),
                 levels,
                 file_bytes: None,
+                bytes_per_voxel: per_voxel(payload, l.dims),
             }
         }
     };
@@ -128,16 +149,16 @@ pub fn run(args: Args) -> Result<()> {
         "value range:  {} … {}",
         info.value_range[0], info.value_range[1]
     ));
-    report.say("level   vertices        bytes   meta bytes");
+    report.say("level   vertices        bytes   meta bytes  bytes/vertex");
     for r in &info.levels {
         report.say(format!(
-            "{:>5} {:>10} {:>12} {:>12}",
-            r.level, r.vertices, r.bytes, r.meta_bytes
+            "{:>5} {:>10} {:>12} {:>12} {:>13.2}",
+            r.level, r.vertices, r.bytes, r.meta_bytes, r.bytes_per_voxel
         ));
     }
     report.say(format!(
-        "payload:      {} bytes ({} of them diamond metadata)",
-        info.payload_bytes, info.meta_bytes
+        "payload:      {} bytes ({} of them diamond metadata), {:.2} bytes per voxel",
+        info.payload_bytes, info.meta_bytes, info.bytes_per_voxel
     ));
     if let Some(b) = info.file_bytes {
         report.say(format!("file:         {b} bytes"));
