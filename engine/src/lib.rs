@@ -16,6 +16,7 @@ pub mod diamond;
 pub mod diamond_meta;
 pub mod encoded;
 pub mod error;
+pub mod integer_lifting;
 pub mod io;
 pub mod isosurface;
 pub mod lattice;
