@@ -559,9 +559,11 @@ fn transform_octave(
 /// Full-resolution z-planes of the padded grid (`N_x·N_y` samples each, x
 /// fastest) for the streamed sweeps: the sweep reads a plane once when its
 /// window reaches it and writes it back once when the window has left it.
+/// Only the rows `y ≡ 0 (mod rows)` matter (an octave's sweep touches no
+/// other): a read must fill at least those, a write must store only those.
 pub trait PlaneIo {
-    fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> crate::Result<()>;
-    fn write_plane(&mut self, z: usize, plane: &[f32]) -> crate::Result<()>;
+    fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> crate::Result<()>;
+    fn write_plane(&mut self, z: usize, rows: usize, plane: &[f32]) -> crate::Result<()>;
 }
 
 /// [`encode_octave`] over planes kept outside memory: the same passes and
@@ -742,7 +744,7 @@ fn transform_octave_streamed(
         while next <= hi {
             let slot = next % bufs.len();
             debug_assert!(held[slot] == usize::MAX);
-            io.read_plane(next * h, &mut bufs[slot])?;
+            io.read_plane(next * h, h, &mut bufs[slot])?;
             held[slot] = next;
             next += 1;
         }
@@ -765,15 +767,15 @@ fn transform_octave_streamed(
         }
         while first < keep_from[i].min(next) {
             let slot = first % bufs.len();
-            io.write_plane(first * h, &bufs[slot])?;
+            io.write_plane(first * h, h, &bufs[slot])?;
             held[slot] = usize::MAX;
             first += 1;
         }
     }
     // Planes no iteration touched (none with this schedule) pass through.
     while next <= nz {
-        io.read_plane(next * h, &mut bufs[0])?;
-        io.write_plane(next * h, &bufs[0])?;
+        io.read_plane(next * h, h, &mut bufs[0])?;
+        io.write_plane(next * h, h, &bufs[0])?;
         next += 1;
     }
     debug_assert_eq!(first, next);
@@ -1821,18 +1823,27 @@ mod tests {
     struct Planes<'a> {
         data: &'a mut [f32],
         plane: usize,
+        px: usize,
         reads: Vec<usize>,
         writes: Vec<usize>,
     }
 
     impl PlaneIo for Planes<'_> {
-        fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> crate::Result<()> {
-            plane.copy_from_slice(&self.data[z * self.plane..][..self.plane]);
+        fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> crate::Result<()> {
+            // Only the rows asked for: the others stay garbage.
+            plane.fill(f32::NAN);
+            let px = self.px;
+            for y in (0..self.plane / px).step_by(rows) {
+                plane[y * px..][..px].copy_from_slice(&self.data[z * self.plane + y * px..][..px]);
+            }
             self.reads.push(z);
             Ok(())
         }
-        fn write_plane(&mut self, z: usize, plane: &[f32]) -> crate::Result<()> {
-            self.data[z * self.plane..][..self.plane].copy_from_slice(plane);
+        fn write_plane(&mut self, z: usize, rows: usize, plane: &[f32]) -> crate::Result<()> {
+            let px = self.px;
+            for y in (0..self.plane / px).step_by(rows) {
+                self.data[z * self.plane + y * px..][..px].copy_from_slice(&plane[y * px..][..px]);
+            }
             self.writes.push(z);
             Ok(())
         }
@@ -1851,6 +1862,7 @@ mod tests {
                 let mut io = Planes {
                     data: &mut got,
                     plane,
+                    px: lattice.padded[0],
                     reads: vec![],
                     writes: vec![],
                 };
@@ -1868,6 +1880,7 @@ mod tests {
                 let mut io = Planes {
                     data: &mut got,
                     plane,
+                    px: lattice.padded[0],
                     reads: vec![],
                     writes: vec![],
                 };

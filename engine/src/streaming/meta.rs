@@ -96,8 +96,8 @@ pub(crate) fn decode_level_with_bounds(
         if level_rows(lattice, level, z).is_empty() {
             continue;
         }
-        win.hold(&mut files.a, &around(z, h, pz))?;
-        files.e.read(z, &mut ebuf)?;
+        win.hold(&mut files.a, &around(z, h, pz), h)?;
+        files.e.read_rows(z, h, &mut ebuf)?;
         let win = &win;
         let value = |q: [i64; 3]| {
             lattice
@@ -112,7 +112,7 @@ pub(crate) fn decode_level_with_bounds(
         for (i, e) in errors {
             ebuf[i] = e;
         }
-        files.e.write(z, &ebuf)?;
+        files.e.write_rows(z, h, &ebuf)?;
         tick();
     }
     drop(win);
@@ -154,12 +154,12 @@ struct Hulling<'a> {
 }
 
 impl PlaneIo for Hulling<'_> {
-    fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> Result<()> {
-        self.files.a.read(z, plane)
+    fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> Result<()> {
+        self.files.a.read_rows(z, rows, plane)
     }
 
-    fn write_plane(&mut self, z: usize, plane: &[f32]) -> Result<()> {
-        self.files.a.write(z, plane)?;
+    fn write_plane(&mut self, z: usize, row_step: usize, plane: &[f32]) -> Result<()> {
+        self.files.a.write_rows(z, row_step, plane)?;
         (self.tick)();
         let lattice = self.lattice;
         let stride = 2 * lattice.level_step(self.level).half_stride() as usize;
@@ -171,8 +171,8 @@ impl PlaneIo for Hulling<'_> {
         let n = plane.len();
         self.lo.resize(n, 0.0);
         self.hi.resize(n, 0.0);
-        self.files.hl.read(z, &mut self.lo)?;
-        self.files.hh.read(z, &mut self.hi)?;
+        self.files.hl.read_rows(z, row_step, &mut self.lo)?;
+        self.files.hh.read_rows(z, row_step, &mut self.hi)?;
         let [px, py, _] = lattice.padded;
         for (y, x0) in rows {
             for x in (x0..px).step_by(stride) {
@@ -190,8 +190,8 @@ impl PlaneIo for Hulling<'_> {
                 }
             }
         }
-        self.files.hl.write(z, &self.lo)?;
-        self.files.hh.write(z, &self.hi)
+        self.files.hl.write_rows(z, row_step, &self.lo)?;
+        self.files.hh.write_rows(z, row_step, &self.hi)
     }
 }
 
@@ -219,11 +219,14 @@ pub(crate) fn nest_level(
         }
         let hz = around(z, h, pz);
         let cz = around(z, child_dz, pz);
-        whl.hold(&mut files.hl, &hz)?;
-        whh.hold(&mut files.hh, &hz)?;
-        we.hold(&mut files.e, &cz)?;
-        wl.hold(&mut files.a, &cz)?;
-        wh.hold(&mut files.rh, &cz)?;
+        // Rows: the vertices' and their ring's at multiples of h, the
+        // children's at multiples of the child offset.
+        let child_rows = child_dz.max(1);
+        whl.hold(&mut files.hl, &hz, h)?;
+        whh.hold(&mut files.hh, &hz, h)?;
+        we.hold(&mut files.e, &cz, child_rows)?;
+        wl.hold(&mut files.a, &cz, child_rows)?;
+        wh.hold(&mut files.rh, &cz, child_rows)?;
         let (whl_, whh_, we_, wl_, wh_) = (&whl, &whh, &we, &wl, &wh);
         let at = |p: Point| (p[2] as usize, p[0] as usize + px * p[1] as usize);
         let nested = map_plane(lattice, level, z, |v, i| {
@@ -250,9 +253,9 @@ pub(crate) fn nest_level(
                 u[i] = ui;
             }
         }
-        files.e.write(z, we.get(z))?;
-        files.a.write(z, wl.get(z))?;
-        files.rh.write(z, wh.get(z))?;
+        files.e.write_rows(z, child_rows, we.get(z))?;
+        files.a.write_rows(z, child_rows, wl.get(z))?;
+        files.rh.write_rows(z, child_rows, wh.get(z))?;
         tick();
     }
     Ok(())

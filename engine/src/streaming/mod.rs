@@ -233,12 +233,12 @@ struct Counted<'a, 'b> {
 }
 
 impl PlaneIo for Counted<'_, '_> {
-    fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> Result<()> {
-        self.file.read(z, plane)
+    fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> Result<()> {
+        self.file.read_rows(z, rows, plane)
     }
-    fn write_plane(&mut self, z: usize, plane: &[f32]) -> Result<()> {
+    fn write_plane(&mut self, z: usize, rows: usize, plane: &[f32]) -> Result<()> {
         self.progress.tick();
-        self.file.write(z, plane)
+        self.file.write_rows(z, rows, plane)
     }
 }
 
@@ -313,7 +313,7 @@ pub fn encode_to_store(
     let spill = SpillDir::beside(output)?;
     let [px, py, pz] = lattice.padded;
     let plane_len = px * py;
-    let new_file = |name: &str| PlaneFile::create(spill.file(name), plane_len, pz);
+    let new_file = |name: &str| PlaneFile::create(spill.file(name), px, plane_len, pz);
 
     // Read and pad.
     let mut a = new_file("values")?;

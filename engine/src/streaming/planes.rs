@@ -41,6 +41,7 @@ impl Drop for SpillDir {
 pub struct PlaneFile {
     file: File,
     path: PathBuf,
+    row_len: usize,
     plane_len: usize,
     planes: usize,
     /// One plane's bytes, reused.
@@ -48,8 +49,9 @@ pub struct PlaneFile {
 }
 
 impl PlaneFile {
-    /// A new file of zeros.
-    pub fn create(path: PathBuf, plane_len: usize, planes: usize) -> Result<Self> {
+    /// A new file of zeros: `planes` planes of `plane_len` samples in rows
+    /// of `row_len`.
+    pub fn create(path: PathBuf, row_len: usize, plane_len: usize, planes: usize) -> Result<Self> {
         let file = File::options()
             .read(true)
             .write(true)
@@ -62,6 +64,7 @@ impl PlaneFile {
         Ok(PlaneFile {
             file,
             path,
+            row_len,
             plane_len,
             planes,
             bytes: vec![0u8; plane_len * 4],
@@ -82,26 +85,60 @@ impl PlaneFile {
     }
 
     pub fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
+        self.read_rows(z, 1, out)
+    }
+
+    pub fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
+        self.write_rows(z, 1, data)
+    }
+
+    /// The byte spans of the rows `y ≡ 0 (mod step)` of a plane: the whole
+    /// plane for step 1, else one span a row (rows of `row_len` samples).
+    fn spans(&self, step: usize) -> Vec<(usize, usize)> {
+        if step == 1 {
+            return vec![(0, self.plane_len)];
+        }
+        let rows = self.plane_len / self.row_len;
+        (0..rows)
+            .step_by(step)
+            .map(|y| (y * self.row_len, self.row_len))
+            .collect()
+    }
+
+    /// Reads the rows `y ≡ 0 (mod step)` of plane `z` into `out` (other
+    /// rows are left as they were).
+    pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
         assert_eq!(out.len(), self.plane_len);
         let at = self.offset(z);
-        self.file
-            .read_exact_at(&mut self.bytes, at)
-            .map_err(|e| Error::io(&self.path, e))?;
-        for (v, b) in out.iter_mut().zip(self.bytes.chunks_exact(4)) {
-            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        for (start, len) in self.spans(step) {
+            let bytes = &mut self.bytes[..4 * len];
+            self.file
+                .read_exact_at(bytes, at + 4 * start as u64)
+                .map_err(|e| Error::io(&self.path, e))?;
+            for (v, b) in out[start..start + len]
+                .iter_mut()
+                .zip(bytes.chunks_exact(4))
+            {
+                *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            }
         }
         Ok(())
     }
 
-    pub fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
+    /// Writes the rows `y ≡ 0 (mod step)` of `data` as plane `z`'s.
+    pub fn write_rows(&mut self, z: usize, step: usize, data: &[f32]) -> Result<()> {
         assert_eq!(data.len(), self.plane_len);
         let at = self.offset(z);
-        for (b, v) in self.bytes.chunks_exact_mut(4).zip(data) {
-            b.copy_from_slice(&v.to_le_bytes());
+        for (start, len) in self.spans(step) {
+            let bytes = &mut self.bytes[..4 * len];
+            for (b, v) in bytes.chunks_exact_mut(4).zip(&data[start..start + len]) {
+                b.copy_from_slice(&v.to_le_bytes());
+            }
+            self.file
+                .write_all_at(bytes, at + 4 * start as u64)
+                .map_err(|e| Error::io(&self.path, e))?;
         }
-        self.file
-            .write_all_at(&self.bytes, at)
-            .map_err(|e| Error::io(&self.path, e))
+        Ok(())
     }
 
     /// Copies every plane into `to` (same shape).
@@ -117,11 +154,11 @@ impl PlaneFile {
 }
 
 impl PlaneIo for PlaneFile {
-    fn read_plane(&mut self, z: usize, plane: &mut [f32]) -> Result<()> {
-        self.read(z, plane)
+    fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> Result<()> {
+        self.read_rows(z, rows, plane)
     }
-    fn write_plane(&mut self, z: usize, plane: &[f32]) -> Result<()> {
-        self.write(z, plane)
+    fn write_plane(&mut self, z: usize, rows: usize, plane: &[f32]) -> Result<()> {
+        self.write_rows(z, rows, plane)
     }
 }
 
@@ -137,13 +174,14 @@ impl Window {
     }
 
     /// Holds exactly the planes `wanted` (those inside the file), reading
-    /// the missing ones from `file`.
-    pub fn hold(&mut self, file: &mut PlaneFile, wanted: &[usize]) -> Result<()> {
+    /// the rows `y ≡ 0 (mod rows)` of the missing ones from `file` (the
+    /// other rows are zero).
+    pub fn hold(&mut self, file: &mut PlaneFile, wanted: &[usize], rows: usize) -> Result<()> {
         self.planes.retain(|(z, _)| wanted.contains(z));
         for &z in wanted {
             if z < file.planes() && !self.planes.iter().any(|(q, _)| *q == z) {
                 let mut buf = vec![0.0f32; file.plane_len()];
-                file.read(z, &mut buf)?;
+                file.read_rows(z, rows, &mut buf)?;
                 self.planes.push((z, buf));
             }
         }
