@@ -183,12 +183,15 @@ impl SliceSource for RawSlices {
     }
 }
 
-/// Bytes the in-memory encoder needs for `dims` (volume, coefficients and
-/// the metadata's arrays), to choose between the two encoders.
+/// Bytes the in-memory encoder needs for `dims`, to choose between the two
+/// encoders: the volume (4 B a voxel), the coefficients (4 B a padded
+/// voxel), the metadata's working arrays (7 f32 arrays) and its quantized
+/// codes (5 B), rounded up to 48 B a padded voxel (256³ peaked at 747 MiB
+/// RSS, 46 B a padded voxel).
 pub fn in_memory_bytes(lattice: &Lattice) -> usize {
     let n = lattice.padded_len();
     let original: usize = lattice.dims.iter().product();
-    4 * original + 36 * n
+    4 * original + 48 * n
 }
 
 /// Bytes the streamed encoder holds for `lattice`, brick buffers aside.
