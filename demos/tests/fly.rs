@@ -191,7 +191,15 @@ fn path_flythrough_samples_the_keyframes_at_fps() {
     );
     assert_eq!(v["frames"], 11);
     let (header, rows) = read_csv(&d.join("s.csv"));
-    assert_eq!(header.len(), 10, "no measured columns without --measure");
+    assert_eq!(header.len(), 11, "no measured columns without --measure");
+    // On a GPU the first frame uploads the whole mesh; on the CPU there is
+    // no upload and the column is empty.
+    let upload = &rows[0][column(&header, "upload_kib")];
+    if v["renderer"].as_str().unwrap().starts_with("gpu") {
+        assert!(upload.parse::<f64>().unwrap() > 0.0, "{upload:?}");
+    } else {
+        assert_eq!(upload, "");
+    }
     let times: Vec<f64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
     for (k, t) in times.iter().enumerate() {
         assert!((t - k as f64 / 10.0).abs() < 1e-5);
