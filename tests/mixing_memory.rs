@@ -3,40 +3,17 @@
 //! a counting global allocator. (Its own test binary, so that no other test
 //! allocates meanwhile.)
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
 use tetralod::mixing::{mixing_value, working_set_bytes, write_mixing_raw};
-
-struct Counting;
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = CURRENT.fetch_add(layout.size(), SeqCst) + layout.size();
-            PEAK.fetch_max(now, SeqCst);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) };
-        CURRENT.fetch_sub(layout.size(), SeqCst);
-    }
-}
+use tetralod_tests::CountingAllocator;
 
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: CountingAllocator = CountingAllocator::new();
 
 /// Peak heap bytes above the level at the start of a write of `dims`.
 fn peak_growth(dims: [usize; 3]) -> usize {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.raw");
-    let base = CURRENT.load(SeqCst);
-    PEAK.store(base, SeqCst);
-    write_mixing_raw(&path, dims, |_, _| {}).unwrap();
-    let peak = PEAK.load(SeqCst) - base;
+    let peak = ALLOC.peak_growth(|| write_mixing_raw(&path, dims, |_, _| {}).unwrap());
     assert_eq!(
         std::fs::metadata(&path).unwrap().len(),
         (dims[0] * dims[1] * dims[2]) as u64

@@ -4,32 +4,12 @@
 //! global allocator. (Its own test binary, so that no other test allocates
 //! meanwhile.)
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
 use tetralod::streaming::{encode_to_store, VolumeSlices, DEFAULT_MEMORY_LIMIT};
 use tetralod::{SampleType, Volume};
-
-struct Counting;
-static CURRENT: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let p = unsafe { System.alloc(layout) };
-        if !p.is_null() {
-            let now = CURRENT.fetch_add(layout.size(), SeqCst) + layout.size();
-            PEAK.fetch_max(now, SeqCst);
-        }
-        p
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) };
-        CURRENT.fetch_sub(layout.size(), SeqCst);
-    }
-}
+use tetralod_tests::CountingAllocator;
 
 #[global_allocator]
-static ALLOC: Counting = Counting;
+static ALLOC: CountingAllocator = CountingAllocator::new();
 
 /// A field with structure at every scale, as u8.
 fn volume(dims: [usize; 3]) -> Volume {
@@ -45,17 +25,16 @@ fn volume(dims: [usize; 3]) -> Volume {
 fn peak_growth(v: &Volume) -> usize {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("s.tlod");
-    let base = CURRENT.load(SeqCst);
-    PEAK.store(base, SeqCst);
-    encode_to_store(
-        &mut VolumeSlices::new(v),
-        Some(3),
-        &out,
-        DEFAULT_MEMORY_LIMIT,
-        &mut |_, _| {},
-    )
-    .unwrap();
-    let peak = PEAK.load(SeqCst) - base;
+    let peak = ALLOC.peak_growth(|| {
+        encode_to_store(
+            &mut VolumeSlices::new(v),
+            Some(3),
+            &out,
+            DEFAULT_MEMORY_LIMIT,
+            &mut |_, _| {},
+        )
+        .unwrap();
+    });
     assert!(std::fs::metadata(&out).unwrap().len() > v.len() as u64);
     peak
 }

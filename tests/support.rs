@@ -141,3 +141,59 @@ pub fn reference_input(dims: [usize; 3]) -> Vec<f32> {
     }
     out
 }
+
+/// A global allocator that counts the bytes in use and their peak, for the
+/// tests that bound a working set. A test binary installs it with
+/// `#[global_allocator] static ALLOC: CountingAllocator = CountingAllocator::new();`
+/// (its own binary, so no other test allocates meanwhile).
+pub struct CountingAllocator {
+    current: std::sync::atomic::AtomicUsize,
+    peak: std::sync::atomic::AtomicUsize,
+}
+
+impl CountingAllocator {
+    pub const fn new() -> Self {
+        CountingAllocator {
+            current: std::sync::atomic::AtomicUsize::new(0),
+            peak: std::sync::atomic::AtomicUsize::new(0),
+        }
+    }
+
+    /// Peak heap growth (bytes) while `f` runs, above the level before it.
+    pub fn peak_growth(&self, f: impl FnOnce()) -> usize {
+        use std::sync::atomic::Ordering::SeqCst;
+        let base = self.current.load(SeqCst);
+        self.peak.store(base, SeqCst);
+        f();
+        self.peak.load(SeqCst).saturating_sub(base)
+    }
+}
+
+impl Default for CountingAllocator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator, which
+// upholds the GlobalAlloc contract; the counters are plain atomics that do
+// not allocate, so no re-entrancy arises.
+unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        use std::sync::atomic::Ordering::SeqCst;
+        // SAFETY: the caller's layout contract is passed on as is.
+        let p = unsafe { std::alloc::System.alloc(layout) };
+        if !p.is_null() {
+            let now = self.current.fetch_add(layout.size(), SeqCst) + layout.size();
+            self.peak.fetch_max(now, SeqCst);
+        }
+        p
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: `ptr` came from `alloc` above with this `layout`.
+        unsafe { std::alloc::System.dealloc(ptr, layout) };
+        self.current
+            .fetch_sub(layout.size(), std::sync::atomic::Ordering::SeqCst);
+    }
+}

@@ -1,42 +1,8 @@
 //! The command line as a user runs it: every command on small inputs, JSON
 //! output parsed back, and bad input reported with a clear error.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn tetralod(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tetralod"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn ok_json(args: &[&str], dir: &Path) -> serde_json::Value {
-    let out = tetralod(args, dir);
-    assert!(
-        out.status.success(),
-        "{args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{args:?}: stdout is not one JSON object ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
-
-fn fails_with(args: &[&str], dir: &Path, needle: &str) {
-    let out = tetralod(args, dir);
-    assert!(!out.status.success(), "{args:?} should fail");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains(needle),
-        "{args:?}: stderr {err:?} lacks {needle:?}"
-    );
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-}
+mod common;
+use common::*;
 
 fn mni() -> String {
     concat!(

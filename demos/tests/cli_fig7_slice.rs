@@ -2,16 +2,8 @@
 //! the engine's, the meshes and images are there and have the right sizes,
 //! bad parameters give clear errors.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn tetralod(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tetralod"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
+mod common;
+use common::*;
 
 #[test]
 fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {

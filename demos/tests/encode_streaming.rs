@@ -2,27 +2,12 @@
 //! the in-memory one byte for byte, and an encode killed midway leaves no
 //! store that opens.
 
+mod common;
+use common::*;
+
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn tetralod(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tetralod"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn ok(args: &[&str], dir: &Path) -> Output {
-    let out = tetralod(args, dir);
-    assert!(
-        out.status.success(),
-        "{args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// A raw u8 volume with structure (the mixing layer generator).
 fn mixing(dir: &Path, dims: &str) -> String {

@@ -4,45 +4,14 @@
 //! met unless the budget stopped it, measured error, Ctrl-C keeping what
 //! was written, and clear errors.
 
+mod common;
+use common::*;
+
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use tetralod::camera::Camera;
 use tetralod::image::RgbaImage;
 use tetralod::shading::background_rgb8;
-
-fn tetralod(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tetralod"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("the binary runs")
-}
-
-fn ok_json(args: &[&str], dir: &Path) -> serde_json::Value {
-    let out = tetralod(args, dir);
-    assert!(
-        out.status.success(),
-        "{args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{args:?}: stdout is not JSON ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
-
-fn fails_with(args: &[&str], dir: &Path, needle: &str) {
-    let out = tetralod(args, dir);
-    assert!(!out.status.success(), "{args:?} should fail");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains(needle),
-        "{args:?}: stderr {err:?} lacks {needle:?}"
-    );
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-}
 
 /// Rows of a CSV as maps from column name to field.
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {

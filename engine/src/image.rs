@@ -158,6 +158,27 @@ impl CoverageMask {
     }
 }
 
+/// The one PNG encoder of the crate: 8-bit samples of `color` type, rows top
+/// to bottom, written atomically.
+pub(crate) fn write_png_bytes(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    data: &[u8],
+) -> Result<()> {
+    write_atomically(path, |w| {
+        let mut encoder = png::Encoder::new(w, width, height);
+        encoder.set_color(color);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(data)
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,25 +223,4 @@ mod tests {
             None
         );
     }
-}
-
-/// The one PNG encoder of the crate: 8-bit samples of `color` type, rows top
-/// to bottom, written atomically.
-pub(crate) fn write_png_bytes(
-    path: &Path,
-    width: u32,
-    height: u32,
-    color: png::ColorType,
-    data: &[u8],
-) -> Result<()> {
-    write_atomically(path, |w| {
-        let mut encoder = png::Encoder::new(w, width, height);
-        encoder.set_color(color);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(data)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
 }
