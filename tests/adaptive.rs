@@ -199,8 +199,8 @@ fn mni_template_adaptive_surfaces_are_watertight() {
 #[test]
 fn incremental_updates_equal_from_scratch_selections() {
     let mut rng = Rng::new(23);
-    // K = 2 on 49³ gives 12 layers of root cubes, so frames reuse the
-    // surfaces of unchanged slabs; the others have a single slab.
+    // K = 2 on 49³ gives 12³ root cubes, so frames reuse the surfaces of
+    // unchanged cubes and join them with re-marched ones.
     for (kind, size, k) in [
         (Synthetic::Noise, 33, None),
         (Synthetic::Torus, 40, None),

@@ -15,7 +15,7 @@ use crate::diamond::{split_vertex, tet_level};
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::encoded::EncodedVolume;
-use crate::isosurface::SurfaceBuilder;
+use crate::isosurface::{EdgeKey, SurfaceBuilder};
 use crate::local_decode::LocalDecoder;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
@@ -58,9 +58,9 @@ pub struct AdaptiveEngine {
     mesh: Mesh,
     /// Decoder cache entries beyond which the cache is cleared between frames.
     cache_limit: usize,
-    /// The surface of each slab of root cubes and its marched leaves, kept
-    /// while nothing in the slab changes; the isovalue they were made for.
-    slab_cache: Vec<(SurfaceBuilder, usize)>,
+    /// The surface of each root cube and its marched leaves, kept while
+    /// nothing in the cube changes; the isovalue they were made for.
+    cube_cache: Vec<(SurfaceBuilder, usize)>,
     cached_iso: Option<f32>,
 }
 
@@ -89,7 +89,7 @@ impl AdaptiveEngine {
             selection,
             mesh: Mesh::default(),
             cache_limit,
-            slab_cache: Vec::new(),
+            cube_cache: Vec::new(),
             cached_iso: None,
         }
     }
@@ -226,57 +226,41 @@ impl AdaptiveEngine {
     }
 
     /// Marches the leaves whose range can hold the isovalue (the others are
-    /// provably empty), in parallel slabs of root cubes; returns the mesh and
-    /// the number of leaves marched.
+    /// provably empty), root cube by root cube in parallel; returns the mesh
+    /// and the number of leaves marched. Each cube's surface is kept while
+    /// nothing in it changes, so a frame re-marches only the cubes its
+    /// splits and merges touch.
     fn extract(&mut self, scratch: bool, changes: &[[u32; 3]]) -> (Mesh, usize) {
-        self.compute_display_levels();
         let lattice = self.encoded.lattice;
+        let cubes = lattice.roots[0] * lattice.roots[1] * lattice.roots[2];
+        let iso = self.params.iso;
+        let all = scratch || self.cached_iso != Some(iso) || self.cube_cache.len() != cubes;
+        let dirty = if all {
+            vec![true; cubes]
+        } else {
+            self.dirty_cubes(changes)
+        };
+        if !all && !dirty.contains(&true) {
+            // Nothing changed: the same surface.
+            let active = self.cube_cache.iter().map(|p| p.1).sum();
+            return (std::mem::take(&mut self.mesh), active);
+        }
+        self.compute_display_levels();
         let finest = lattice.finest_level();
         let inv_spacing = self.encoded.spacing.map(|s| (1.0 / s) as f32);
-        let iso = self.params.iso;
         let r = self.refinement();
         let roots = self.selection.roots();
-        // Roots come 6 per cube, cubes x fastest: a z-layer of cubes is a
-        // contiguous run; group layers into slabs.
-        let per_layer = 6 * lattice.roots[0] * lattice.roots[1];
-        let layers = lattice.roots[2];
-        let slab = layers.div_ceil(16).max(1);
-        let slabs: Vec<(usize, usize)> = (0..layers)
-            .step_by(slab)
-            .map(|z0| (z0, (z0 + slab).min(layers)))
-            .collect();
-        let side = 1u64 << lattice.octaves;
-        let bounds: Vec<(u64, u64)> = slabs
-            .iter()
-            .map(|&(z0, z1)| (z0 as u64 * side, z1 as u64 * side))
-            .collect();
-        // A split or merge changes leaves only inside its diamond and display
-        // levels only at the diamond's vertices, all within `z ± h` of its
-        // centre: only slabs meeting that range are marched again.
-        let all = scratch || self.cached_iso != Some(iso) || self.slab_cache.len() != slabs.len();
-        let mut dirty = vec![all; slabs.len()];
-        if !all {
-            for c in changes {
-                let h = lattice.level_step(lattice.level_of(*c)).half_stride() as u64;
-                let (lo, hi) = ((c[2] as u64).saturating_sub(h), c[2] as u64 + h);
-                for (t, &(z0, z1)) in bounds.iter().enumerate() {
-                    if lo <= z1 && hi >= z0 {
-                        dirty[t] = true;
-                    }
-                }
-            }
-        }
-        let fresh: Vec<(usize, (SurfaceBuilder, usize))> = (0..slabs.len())
+        let fresh: Vec<(usize, (SurfaceBuilder, usize))> = (0..cubes)
             .into_par_iter()
-            .filter(|&t| dirty[t])
-            .map(|t| {
-                let (z0, z1) = slabs[t];
+            .filter(|&c| dirty[c])
+            .map(|c| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut builder = SurfaceBuilder::new();
                 let mut active = 0;
+                // Roots come 6 per cube, cubes x fastest.
                 self.selection
-                    .for_each_leaf_below(&roots[z0 * per_layer..z1 * per_layer], |t| {
+                    .for_each_leaf_below(&roots[6 * c..6 * c + 6], |t| {
                         // A leaf below the finest level is split by the diamond
                         // of its longest edge, whose range covers every value the
                         // leaf's vertices can show.
@@ -292,7 +276,7 @@ impl AdaptiveEngine {
                                 return f32::from_bits(cached as u32);
                             }
                             let value = decoder.value(p, level as u32);
-                            // Two slabs may decode a shared vertex at once;
+                            // Two cubes may decode a shared vertex at once;
                             // both store the same word.
                             self.shown[i].store(
                                 (level + 1) << 32 | value.to_bits() as u64,
@@ -302,23 +286,65 @@ impl AdaptiveEngine {
                         });
                         builder.add_tet(&lattice, t, &v, iso, inv_spacing);
                     });
-                (t, (builder, active))
+                // The edge index is only needed while marching.
+                builder.vertex_of_edge = HashMap::new();
+                (c, (builder, active))
             })
             .collect();
         if all {
-            self.slab_cache = (0..slabs.len())
-                .map(|_| (SurfaceBuilder::new(), 0))
-                .collect();
+            self.cube_cache = (0..cubes).map(|_| (SurfaceBuilder::new(), 0)).collect();
         }
-        for (t, part) in fresh {
-            self.slab_cache[t] = part;
+        for (c, part) in fresh {
+            self.cube_cache[c] = part;
         }
         self.cached_iso = Some(iso);
-        let active = self.slab_cache.iter().map(|p| p.1).sum();
-        let plane = (lattice.padded[0] * lattice.padded[1]) as u64;
-        let parts: Vec<&SurfaceBuilder> = self.slab_cache.iter().map(|p| &p.0).collect();
-        let merged = SurfaceBuilder::concatenate_slabs(&parts, &bounds, plane);
+        let active = self.cube_cache.iter().map(|p| p.1).sum();
+        let side = 1u64 << lattice.octaves;
+        let padded = lattice.padded.map(|n| n as u64);
+        // An edge on a cube face has both ends on the same face plane.
+        let on_face = |k: &EdgeKey| {
+            let coords = |i: u64| {
+                [
+                    i % padded[0],
+                    i / padded[0] % padded[1],
+                    i / (padded[0] * padded[1]),
+                ]
+            };
+            let (a, b) = (coords(k.0), coords(k.1));
+            (0..3).any(|i| a[i] == b[i] && a[i] % side == 0)
+        };
+        let parts: Vec<&SurfaceBuilder> = self.cube_cache.iter().map(|p| &p.0).collect();
+        let merged = SurfaceBuilder::join(&parts, on_face);
         (merged.finish(&self.encoded), active)
+    }
+
+    /// The root cubes a frame's splits and merges touch: a change at a
+    /// diamond centre `c` of half-stride `h` alters leaves only inside its
+    /// diamond and display levels only at its vertices, all within `c ± h`
+    /// per axis; every cube whose closed box meets that range is re-marched.
+    fn dirty_cubes(&self, changes: &[[u32; 3]]) -> Vec<bool> {
+        let lattice = &self.encoded.lattice;
+        let m = lattice.roots;
+        let side = 1u64 << lattice.octaves;
+        let mut dirty = vec![false; m[0] * m[1] * m[2]];
+        for c in changes {
+            let h = lattice.level_step(lattice.level_of(*c)).half_stride() as u64;
+            let range = |i: usize| {
+                let (lo, hi) = ((c[i] as u64).saturating_sub(h), c[i] as u64 + h);
+                // Cube k spans [k·side, (k+1)·side].
+                let k0 = lo.div_ceil(side).saturating_sub(1) as usize;
+                let k1 = ((hi / side) as usize).min(m[i] - 1);
+                k0..=k1
+            };
+            for z in range(2) {
+                for y in range(1) {
+                    for x in range(0) {
+                        dirty[x + m[0] * (y + m[1] * z)] = true;
+                    }
+                }
+            }
+        }
+        dirty
     }
 
     /// The display level `λ(x)` of every vertex of the current leaf mesh.

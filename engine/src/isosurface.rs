@@ -298,6 +298,72 @@ impl SurfaceBuilder {
         }
     }
 
+    /// Joins the surfaces of pieces that meet on shared faces (e.g. root
+    /// cubes). A vertex whose edge key lies on a piece boundary
+    /// (`shared(key)`) may appear in several pieces: those are merged by key
+    /// (their normal sums added); every other vertex belongs to one piece.
+    /// Vertices and triangles keep the pieces' order.
+    pub fn join(
+        parts: &[&SurfaceBuilder],
+        shared: impl Fn(&EdgeKey) -> bool + Sync,
+    ) -> SurfaceBuilder {
+        // Global ids: sequential, but hashing only the shared vertices.
+        let mut first: HashMap<EdgeKey, u32> = HashMap::new();
+        let mut remaps: Vec<Vec<u32>> = Vec::with_capacity(parts.len());
+        // (global id, part, local index) of vertices seen before.
+        let mut repeats: Vec<(u32, usize, u32)> = Vec::new();
+        let mut owners: Vec<(usize, u32)> = Vec::new();
+        for (t, part) in parts.iter().enumerate() {
+            let mut remap = Vec::with_capacity(part.keys.len());
+            for (i, k) in part.keys.iter().enumerate() {
+                let next = owners.len() as u32;
+                let id = if shared(k) {
+                    *first.entry(*k).or_insert(next)
+                } else {
+                    next
+                };
+                if id == next {
+                    owners.push((t, i as u32));
+                } else {
+                    repeats.push((id, t, i as u32));
+                }
+                remap.push(id);
+            }
+            remaps.push(remap);
+        }
+        let (positions, mut normal_sums): (Vec<[f32; 3]>, Vec<[f32; 3]>) = owners
+            .par_iter()
+            .map(|&(t, i)| {
+                (
+                    parts[t].positions[i as usize],
+                    parts[t].normal_sums[i as usize],
+                )
+            })
+            .unzip();
+        for &(id, t, i) in &repeats {
+            let n = parts[t].normal_sums[i as usize];
+            for c in 0..3 {
+                normal_sums[id as usize][c] += n[c];
+            }
+        }
+        let triangles: Vec<[u32; 3]> = parts
+            .par_iter()
+            .zip(&remaps)
+            .flat_map_iter(|(part, remap)| {
+                part.triangles
+                    .iter()
+                    .map(move |tri| tri.map(|v| remap[v as usize]))
+            })
+            .collect();
+        SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys: Vec::new(),
+            positions,
+            normal_sums,
+            triangles,
+        }
+    }
+
     /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
     /// normalised, positions in world units.
     pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
