@@ -449,3 +449,23 @@ fn diamond_metadata_is_nested_and_bounds_every_value() {
     }
     assert!(checked > 1000);
 }
+
+#[test]
+fn a_frame_without_changes_keeps_the_mesh_and_a_step_matches_from_scratch() {
+    let volume = generate(Synthetic::MarschnerLobb, 49);
+    let mut e = engine(&volume, Some(2), 0.5, 1.0);
+    let mut rng = Rng::new(5);
+    let cam = random_camera(&mut rng, box_lo(&e), box_hi(&e));
+    let first = e.update(&cam).0.clone();
+    let (again, stats) = e.update(&cam);
+    assert_eq!((stats.selection.splits, stats.selection.merges), (0, 0));
+    assert_eq!(again, &first, "the same view gives the very same mesh");
+    // A small step re-marches some cubes: the joined mesh equals a
+    // from-scratch extraction.
+    let mut near = cam;
+    near.eye[0] += 0.5;
+    let stepped = e.update(&near).0.clone();
+    let mut fresh = engine(&volume, Some(2), 0.5, 1.0);
+    let scratch = fresh.update_from_scratch(&near).0.clone();
+    assert!(canonical_triangles(&stepped, 1e-3) == canonical_triangles(&scratch, 1e-3));
+}
