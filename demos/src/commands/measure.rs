@@ -2,10 +2,9 @@
 //! adaptive surface at τ against the full-resolution surface, ray cast
 //! through every pixel (`tetralod::screen_error` defines the distance).
 
-use super::render::{open_engine, ViewArgs};
+use super::render::{open_engine, CameraArgs, ViewArgs};
 use crate::input::InputArgs;
 use crate::report::Report;
-use std::path::PathBuf;
 use std::time::Instant;
 use tetralod::raycast::Scene;
 use tetralod::screen_error::{full_resolution_mesh, measure};
@@ -17,12 +16,8 @@ pub struct Args {
     pub input: InputArgs,
     #[command(flatten)]
     pub view_args: ViewArgs,
-    /// A standard view fitting the volume: iso, front, side or top (default iso).
-    #[arg(long, conflicts_with = "camera")]
-    pub view: Option<String>,
-    /// Camera JSON file (eye, target, up, fovy_deg, width, height; world units).
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
+    #[command(flatten)]
+    pub camera_args: CameraArgs,
     #[arg(long)]
     pub json: bool,
 }
@@ -30,9 +25,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args
-        .view_args
-        .camera(&args.camera, &args.view, engine.encoded())?;
+    let camera = args.view_args.camera(
+        &args.camera_args.camera,
+        &args.camera_args.view,
+        engine.encoded(),
+    )?;
     camera.validate()?;
     let t = Instant::now();
     let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.iso);

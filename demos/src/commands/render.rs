@@ -76,6 +76,17 @@ impl ViewArgs {
     }
 }
 
+/// Where the camera comes from: a standard view or a camera file.
+#[derive(clap::Args, Clone, Debug)]
+pub struct CameraArgs {
+    /// A standard view fitting the volume: iso, front, side or top (default iso).
+    #[arg(long, conflicts_with = "camera")]
+    pub view: Option<String>,
+    /// Camera JSON file (eye, target, up, fovy_deg, width, height; world units).
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+}
+
 /// An adaptive engine for the input and the options.
 pub fn open_engine(input: &InputArgs, view: &ViewArgs, quiet: bool) -> Result<AdaptiveEngine> {
     let params = view.params()?;
@@ -93,12 +104,8 @@ pub struct Args {
     pub input: InputArgs,
     #[command(flatten)]
     pub view_args: ViewArgs,
-    /// A standard view fitting the volume: iso, front, side or top (default iso).
-    #[arg(long, conflicts_with = "camera")]
-    pub view: Option<String>,
-    /// Camera JSON file (eye, target, up, fovy_deg, width, height; world units).
-    #[arg(long)]
-    pub camera: Option<PathBuf>,
+    #[command(flatten)]
+    pub camera_args: CameraArgs,
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
@@ -112,9 +119,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args
-        .view_args
-        .camera(&args.camera, &args.view, engine.encoded())?;
+    let camera = args.view_args.camera(
+        &args.camera_args.camera,
+        &args.camera_args.view,
+        engine.encoded(),
+    )?;
     camera.validate()?;
     let tau = args.view_args.pixel_error;
     let (mesh, stats) = engine.update(&camera);
