@@ -199,20 +199,62 @@ impl AdaptiveEngine {
             .sum()
     }
 
-    /// `λ(x)` for every vertex: the largest level among the split diamonds
-    /// whose children contain `x` (the centre and the vertices of its
-    /// tetrahedra). That equals the finest leaf level around `x`: every leaf
-    /// was created by splitting its newest vertex's diamond, and every child
-    /// of a split diamond that holds `x` has a leaf descendant holding `x`.
-    fn compute_display_levels(&self) {
+    /// `λ(x)` for every vertex of the cubes about to be marched (`dirty`):
+    /// the largest level among the split diamonds whose children contain `x`
+    /// (the centre and the vertices of its tetrahedra). That equals the
+    /// finest leaf level around `x`: every leaf was created by splitting its
+    /// newest vertex's diamond, and every child of a split diamond that holds
+    /// `x` has a leaf descendant holding `x`.
+    ///
+    /// Only dirty cubes read these levels (clean cubes keep their surfaces),
+    /// so only their vertices are reset, and only diamonds whose box
+    /// `c ± h` meets a dirty cube are applied; levels elsewhere may be stale
+    /// until their cube is marched again, when they are reset first.
+    fn compute_display_levels(&self, dirty: &[bool]) {
         let lattice = &self.encoded.lattice;
-        self.display_level
-            .par_iter()
-            .for_each(|l| l.store(0, AtomicOrdering::Relaxed));
+        let m = lattice.roots;
+        let side = 1usize << lattice.octaves;
+        let every = dirty.iter().all(|&d| d);
+        if every {
+            self.display_level
+                .par_iter()
+                .for_each(|l| l.store(0, AtomicOrdering::Relaxed));
+        } else {
+            // The closed box of every dirty cube, one z-plane at a time.
+            let boxes: Vec<(usize, usize)> = (0..dirty.len())
+                .filter(|&c| dirty[c])
+                .flat_map(|c| (0..=side).map(move |dz| (c, dz)))
+                .collect();
+            boxes.par_iter().for_each(|&(c, dz)| {
+                let (cx, cy, cz) = (c % m[0], c / m[0] % m[1], c / (m[0] * m[1]));
+                let z = (cz * side + dz) as u32;
+                for y in (cy * side)..=(cy * side + side) {
+                    let start = lattice.index([(cx * side) as u32, y as u32, z]);
+                    for l in &self.display_level[start..=start + side] {
+                        l.store(0, AtomicOrdering::Relaxed);
+                    }
+                }
+            });
+        }
+        let meets_dirty = |c: [u32; 3], h: u32| {
+            let range = |i: usize| {
+                let (lo, hi) = (c[i].saturating_sub(h) as usize, (c[i] + h) as usize);
+                (
+                    lo.div_ceil(side).saturating_sub(1),
+                    (hi / side).min(m[i] - 1),
+                )
+            };
+            let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
+            (z0..=z1)
+                .any(|z| (y0..=y1).any(|y| (x0..=x1).any(|x| dirty[x + m[0] * (y + m[1] * z)])))
+        };
         self.selection.split_keys().par_iter().for_each(|&k| {
             let c = unkey(k);
             let level = lattice.level_of(c);
             let h = lattice.level_step(level).half_stride();
+            if !every && !meets_dirty(c, h) {
+                return;
+            }
             let lv = level as u8;
             self.display_level[lattice.index(c)].fetch_max(lv, AtomicOrdering::Relaxed);
             for d in vertex_offsets(odd_axes(c, h)) {
@@ -245,7 +287,7 @@ impl AdaptiveEngine {
             let active = self.cube_cache.iter().map(|p| p.1).sum();
             return (std::mem::take(&mut self.mesh), active);
         }
-        self.compute_display_levels();
+        self.compute_display_levels(&dirty);
         let finest = lattice.finest_level();
         let inv_spacing = self.encoded.spacing.map(|s| (1.0 / s) as f32);
         let r = self.refinement();
