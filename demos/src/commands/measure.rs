@@ -25,12 +25,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args.view_args.camera(
-        &args.camera_args.camera,
-        &args.camera_args.view,
-        engine.encoded(),
-    )?;
-    camera.validate()?;
+    let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
     let t = Instant::now();
     let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.iso);
     let full = Scene::new(&full_mesh);

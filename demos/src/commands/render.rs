@@ -87,6 +87,15 @@ pub struct CameraArgs {
     pub camera: Option<PathBuf>,
 }
 
+impl CameraArgs {
+    /// The camera asked for (see [`ViewArgs::camera`]), checked.
+    pub fn camera(&self, view_args: &ViewArgs, encoded: &EncodedVolume) -> Result<Camera> {
+        let camera = view_args.camera(&self.camera, &self.view, encoded)?;
+        camera.validate()?;
+        Ok(camera)
+    }
+}
+
 /// An adaptive engine for the input and the options.
 pub fn open_engine(input: &InputArgs, view: &ViewArgs, quiet: bool) -> Result<AdaptiveEngine> {
     let params = view.params()?;
@@ -119,12 +128,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args.view_args.camera(
-        &args.camera_args.camera,
-        &args.camera_args.view,
-        engine.encoded(),
-    )?;
-    camera.validate()?;
+    let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
     let tau = args.view_args.pixel_error;
     let (mesh, stats) = engine.update(&camera);
     let mut renderer = choose(args.cpu, camera.width, camera.height);

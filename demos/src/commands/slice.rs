@@ -106,11 +106,7 @@ pub fn run(args: Args) -> Result<()> {
         size = (s.width, s.height);
         images.push(slice_image(&s, range, map));
     }
-    let img = if images.len() == 1 {
-        images.pop().expect("one image")
-    } else {
-        RgbImage::side_by_side(&images, 4)
-    };
+    let img = panels(images);
     write_png(&args.output, &img)?;
     report.say(format!(
         "wrote {} ({}x{} pixels, level {} of {}, {})",
@@ -141,11 +137,7 @@ fn run_rgb(args: &Args, plane: SlicePlane) -> Result<()> {
     if !args.no_wavelets {
         images.push(encoded.slice_image(args.level, plane, true)?);
     }
-    let img = if images.len() == 1 {
-        images.pop().expect("one image")
-    } else {
-        RgbImage::side_by_side(&images, 4)
-    };
+    let img = panels(images);
     write_png(&args.output, &img)?;
     report.say(format!(
         "wrote {} ({}x{} pixels, RGB, level {})",
@@ -160,4 +152,13 @@ fn run_rgb(args: &Args, plane: SlicePlane) -> Result<()> {
         "image": [img.width, img.height],
     }));
     Ok(())
+}
+
+/// One panel as it is, several side by side.
+fn panels(mut images: Vec<RgbImage>) -> RgbImage {
+    if images.len() == 1 {
+        images.pop().expect("one image")
+    } else {
+        RgbImage::side_by_side(&images, 4)
+    }
 }

@@ -88,3 +88,34 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<()> {
         ))),
     }
 }
+
+/// Unit vertex normals as the area-weighted sum of the (counter-clockwise)
+/// face normals around each vertex; zero where the sum is zero.
+pub fn area_weighted_normals(positions: &[[f32; 3]], triangles: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut sum = vec![[0f64; 3]; positions.len()];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| positions[i as usize].map(f64::from));
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        for &i in t {
+            for k in 0..3 {
+                sum[i as usize][k] += n[k];
+            }
+        }
+    }
+    sum.iter()
+        .map(|s| {
+            let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+            if len > 0.0 {
+                s.map(|x| (x / len) as f32)
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect()
+}

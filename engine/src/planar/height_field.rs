@@ -222,33 +222,12 @@ pub fn triangles_to_mesh(
     mesh
 }
 
-/// Area-weighted per-vertex normals of a mesh.
+/// Area-weighted per-vertex normals of a mesh (`+z` where they vanish: a
+/// height field faces up).
 pub fn vertex_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
-    let mut acc = vec![[0.0f64; 3]; mesh.positions.len()];
-    for t in &mesh.triangles {
-        let [a, b, c] = t.map(|i| mesh.positions[i as usize].map(f64::from));
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
-        for &i in t {
-            for k in 0..3 {
-                acc[i as usize][k] += n[k];
-            }
-        }
-    }
-    acc.iter()
-        .map(|n| {
-            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            if len > 0.0 {
-                n.map(|c| (c / len) as f32)
-            } else {
-                [0.0, 0.0, 1.0]
-            }
-        })
+    crate::mesh::area_weighted_normals(&mesh.positions, &mesh.triangles)
+        .into_iter()
+        .map(|n| if n == [0.0; 3] { [0.0, 0.0, 1.0] } else { n })
         .collect()
 }
 
