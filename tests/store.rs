@@ -8,7 +8,7 @@ use tetralod::lattice::Lattice;
 use tetralod::store::layout::{morton_key, LevelGrid};
 use tetralod::store::{
     chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, read_header, read_prefix,
-    read_store, read_store_with_meta, StoreReader, StoreSummary,
+    read_store, read_store_with_meta, StoreOptions, StoreReader, StoreSummary,
 };
 use tetralod::{EncodedVolume, SampleType, Volume};
 
@@ -32,6 +32,18 @@ fn write_store(path: &Path, enc: &EncodedVolume) -> tetralod::Result<StoreSummar
 fn store_in(dir: &Path, enc: &EncodedVolume) -> PathBuf {
     let path = dir.join("volume.tlod");
     write_store(&path, enc).unwrap();
+    path
+}
+
+/// Writes `enc` with raw fixed-size chunks (the layout the byte counts of
+/// these tests describe).
+fn write_raw_store(path: &Path, enc: &EncodedVolume) -> tetralod::Result<StoreSummary> {
+    tetralod::store::write_store_with(path, enc, &DiamondMeta::compute(enc), StoreOptions::raw())
+}
+
+fn raw_store_in(dir: &Path, enc: &EncodedVolume) -> PathBuf {
+    let path = dir.join("volume.tlod");
+    write_raw_store(&path, enc).unwrap();
     path
 }
 
@@ -320,10 +332,11 @@ fn header_fields_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([37, 5, 20], Some(2));
     let path = dir.path().join("h.tlod");
-    let summary = write_store(&path, &enc).unwrap();
+    let summary = write_raw_store(&path, &enc).unwrap();
     let h = read_header(&path).unwrap();
     let l = enc.lattice;
-    assert_eq!(h.version, 2);
+    assert_eq!(h.version, tetralod::store::FORMAT_VERSION);
+    assert_eq!(h.transform, tetralod::transform::Transform::F32);
     assert_eq!(h.dims, l.dims);
     assert_eq!(h.padded, l.padded);
     assert_eq!(h.octaves, l.octaves);
@@ -380,7 +393,7 @@ fn header_fields_round_trip() {
 fn levels_are_stored_coarsest_first_and_contiguous() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([40, 41, 42], Some(4));
-    let path = store_in(dir.path(), &enc);
+    let path = raw_store_in(dir.path(), &enc);
     let h = read_header(&path).unwrap();
     // coarsest 0, details 1, diamonds 1, details 2, diamonds 2, …
     let order: Vec<(String, Option<u32>)> = h
@@ -733,7 +746,7 @@ fn other_format_versions_are_refused() {
     let original = std::fs::read(&path).unwrap();
     for (version, why) in [
         (99u32, "newer tetralod"),
-        (3, "newer tetralod"),
+        (4, "newer tetralod"),
         (0, "damaged"),
     ] {
         let mut bytes = original.clone();
@@ -742,7 +755,7 @@ fn other_format_versions_are_refused() {
         let msg = assert_refused(
             read_store(&path),
             &path,
-            &["not supported", "reads version 2", why],
+            &["not supported", "reads versions 2 to 3", why],
         );
         assert!(msg.contains(&format!("format version {version} ")), "{msg}");
         assert_refused(read_header(&path), &path, &["version"]);
@@ -806,7 +819,7 @@ fn v1_from_v2(v2: &[u8]) -> Vec<u8> {
 fn a_version_1_store_is_refused_with_advice_to_re_encode() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([17, 9, 13], Some(3));
-    let v2 = std::fs::read(store_in(dir.path(), &enc)).unwrap();
+    let v2 = std::fs::read(raw_store_in(dir.path(), &enc)).unwrap();
     let v1 = v1_from_v2(&v2);
     // It is the coefficients-only layout of version 1.
     let l = enc.lattice;
@@ -815,7 +828,7 @@ fn a_version_1_store_is_refused_with_advice_to_re_encode() {
     std::fs::write(&path, &v1).unwrap();
     let needles = [
         "format version 1 is no longer supported",
-        "reads version 2",
+        "reads versions 2 to 3",
         "older tetralod",
         "re-encode the volume with `tetralod encode`",
     ];
@@ -888,7 +901,7 @@ fn unknown_sections_are_skipped_when_optional_and_refused_when_required() {
         &[
             "diamond metadata of level 1",
             "\"f32le\"",
-            "supports \"q5\"",
+            "supports [\"q5\"",
         ],
     );
     // The quantization grids missing or unusable.

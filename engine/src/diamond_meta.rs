@@ -45,7 +45,6 @@
 use crate::diamond::{Diamond, Point};
 use crate::encoded::EncodedVolume;
 use crate::lattice::{Lattice, MAX_OCTAVES};
-use crate::lifting;
 use rayon::prelude::*;
 
 /// Bytes of one vertex's quantized metadata, in memory and in a store: the
@@ -800,7 +799,7 @@ impl DiamondMeta {
             for (i, e) in errors {
                 own_error[i] = e;
             }
-            lifting::decode_level(lattice, &mut a, level);
+            encoded.transform.decode_level(lattice, &mut a, level);
             done += 1;
             progress(done, steps);
             // Values change only at the new vertices and at this octave's

@@ -5,7 +5,7 @@
 
 use crate::error::Result;
 use crate::lattice::{pad_with_range, Lattice};
-use crate::lifting;
+use crate::transform::Transform;
 use crate::volume::{SampleType, Volume};
 
 #[derive(Clone, Debug)]
@@ -16,8 +16,11 @@ pub struct EncodedVolume {
     pub sample_type: SampleType,
     /// `(min, max)` of the original (unpadded) samples.
     pub value_range: (f32, f32),
-    /// `lattice.padded_len()` coefficients, x fastest.
+    /// `lattice.padded_len()` coefficients, x fastest (exact integers in
+    /// [`Transform::Integer`] volumes).
     pub coefficients: Vec<f32>,
+    /// The lifting arithmetic the coefficients were made with.
+    pub transform: Transform,
 }
 
 impl EncodedVolume {
@@ -32,12 +35,24 @@ impl EncodedVolume {
     pub fn encode_with_progress(
         volume: &Volume,
         octaves: Option<u32>,
+        progress: impl FnMut(u32, u32),
+    ) -> Result<Self> {
+        Self::encode_with_transform(volume, octaves, Transform::F32, progress)
+    }
+
+    /// Encodes with the given lifting arithmetic. The integer transform
+    /// needs u8, u16 or i16 samples holding integers.
+    pub fn encode_with_transform(
+        volume: &Volume,
+        octaves: Option<u32>,
+        transform: Transform,
         mut progress: impl FnMut(u32, u32),
     ) -> Result<Self> {
+        check_transform(volume, transform)?;
         let lattice = Lattice::with_octaves(volume.dims, octaves)?;
         let (mut coefficients, value_range) = pad_with_range(&lattice, &volume.data);
         for octave in 0..lattice.octaves {
-            lifting::encode_octave(&lattice, &mut coefficients, octave);
+            transform.encode_octave(&lattice, &mut coefficients, octave);
             progress(octave + 1, lattice.octaves);
         }
         Ok(EncodedVolume {
@@ -47,6 +62,7 @@ impl EncodedVolume {
             sample_type: volume.sample_type,
             value_range,
             coefficients,
+            transform,
         })
     }
 
@@ -54,7 +70,8 @@ impl EncodedVolume {
     /// (details of finer levels elsewhere).
     pub fn approximation(&self, level: u32) -> Vec<f32> {
         let mut a = self.coefficients.clone();
-        lifting::decode_levels(&self.lattice, &mut a, 0, level);
+        self.transform
+            .decode_levels(&self.lattice, &mut a, 0, level);
         a
     }
 
@@ -85,4 +102,28 @@ impl EncodedVolume {
     pub fn world(&self, p: [f32; 3]) -> [f32; 3] {
         [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)
     }
+}
+
+/// Refuses a transform the samples cannot use: the integer one needs an
+/// integer sample type of at most 16 bits and integer values.
+pub fn check_transform(volume: &Volume, transform: Transform) -> Result<()> {
+    if !transform.supports(volume.sample_type) {
+        return Err(crate::Error::invalid(format!(
+            "the {} transform needs u8, u16 or i16 samples, not {}",
+            transform.name(),
+            volume.sample_type.name()
+        )));
+    }
+    if transform == Transform::Integer {
+        if let Some(v) = volume
+            .data
+            .iter()
+            .find(|v| v.fract() != 0.0 || v.abs() > 65535.0)
+        {
+            return Err(crate::Error::invalid(format!(
+                "the integer transform needs integer samples within 16 bits, found {v}"
+            )));
+        }
+    }
+    Ok(())
 }

@@ -24,11 +24,44 @@
 //! range, so u8, u16 and i16 volumes fit comfortably in `i32`.
 //!
 //! `A_ℓ` of the integer mode is the integer inverse transform up to level
-//! `ℓ` ([`decode_levels`]); a local decoder and the diamond metadata of an
-//! integer-mode store must follow these rules (not yet wired into the
-//! store, see the README).
+//! `ℓ` ([`decode_levels`]); the local decoder
+//! ([`crate::local_decode`]) and the diamond metadata of an integer-mode
+//! store ([`crate::transform::Transform::Integer`]) follow these rules.
+//!
+//! The kernels are generic over the sample storage ([`IntSample`]): `i32`,
+//! or `f32` holding integers (exact below `2^24`), which is how the rest of
+//! the engine keeps integer-mode coefficients, so one array type serves
+//! both transforms.
 
 use crate::lattice::{Lattice, LevelStep, Step};
+
+/// Storage of integer samples: `i32`, or `f32` holding exact integers.
+pub trait IntSample: Copy + Send + Sync {
+    fn to_i64(self) -> i64;
+    fn from_i64(v: i64) -> Self;
+}
+
+impl IntSample for i32 {
+    #[inline]
+    fn to_i64(self) -> i64 {
+        self as i64
+    }
+    #[inline]
+    fn from_i64(v: i64) -> Self {
+        v as i32
+    }
+}
+
+impl IntSample for f32 {
+    #[inline]
+    fn to_i64(self) -> i64 {
+        self as i64
+    }
+    #[inline]
+    fn from_i64(v: i64) -> Self {
+        v as f32
+    }
+}
 
 /// The update divisor `W` of a step (the inverse of its f32 weight).
 pub fn update_divisor(step: Step) -> i64 {
@@ -41,33 +74,42 @@ pub fn update_divisor(step: Step) -> i64 {
 
 /// `⌊(sum + n/2) / n⌋` for `n > 0`.
 #[inline]
-fn rounded_mean(sum: i64, n: i64) -> i64 {
+pub fn rounded_mean(sum: i64, n: i64) -> i64 {
     (sum + n / 2).div_euclid(n)
 }
 
 /// Integer samples into integer coefficients, in place (levels finest
 /// first).
-pub fn encode(lattice: &Lattice, data: &mut [i32]) {
+pub fn encode<T: IntSample>(lattice: &Lattice, data: &mut [T]) {
     for level in (1..=lattice.finest_level()).rev() {
         encode_level(lattice, data, level);
     }
 }
 
 /// The exact inverse of [`encode`].
-pub fn decode(lattice: &Lattice, data: &mut [i32]) {
+pub fn decode<T: IntSample>(lattice: &Lattice, data: &mut [T]) {
     decode_levels(lattice, data, 0, lattice.finest_level());
 }
 
 /// Decodes levels `from+1 ..= to` in place (`A_to` on the vertices of level
 /// ≤ `to` afterwards).
-pub fn decode_levels(lattice: &Lattice, data: &mut [i32], from: u32, to: u32) {
+pub fn decode_levels<T: IntSample>(lattice: &Lattice, data: &mut [T], from: u32, to: u32) {
     for level in from + 1..=to {
         decode_level(lattice, data, level);
     }
 }
 
+/// Encodes octave `octave` (its three levels, finest first).
+pub fn encode_octave<T: IntSample>(lattice: &Lattice, data: &mut [T], octave: u32) {
+    let k = lattice.octaves;
+    let coarsest = 3 * (k - 1 - octave) + 1;
+    for level in (coarsest..coarsest + 3).rev() {
+        encode_level(lattice, data, level);
+    }
+}
+
 /// Removes the vertices of `level`.
-pub fn encode_level(lattice: &Lattice, data: &mut [i32], level: u32) {
+pub fn encode_level<T: IntSample>(lattice: &Lattice, data: &mut [T], level: u32) {
     assert_eq!(data.len(), lattice.padded_len());
     let ls = lattice.level_step(level);
     for &mask in ls.step.masks() {
@@ -77,7 +119,7 @@ pub fn encode_level(lattice: &Lattice, data: &mut [i32], level: u32) {
 }
 
 /// Inserts the vertices of `level`.
-pub fn decode_level(lattice: &Lattice, data: &mut [i32], level: u32) {
+pub fn decode_level<T: IntSample>(lattice: &Lattice, data: &mut [T], level: u32) {
     assert_eq!(data.len(), lattice.padded_len());
     let ls = lattice.level_step(level);
     update(lattice, data, ls, -1);
@@ -92,7 +134,7 @@ fn axis_coords(n: usize, stride: usize, odd: bool) -> impl Iterator<Item = usize
 }
 
 /// `v += sign · ⌊(Σ corners + n/2)/n⌋` on the sub-lattice of `mask`.
-fn predict(lattice: &Lattice, data: &mut [i32], ls: LevelStep, mask: u8, sign: i32) {
+fn predict<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, mask: u8, sign: i64) {
     let h = ls.half_stride() as usize;
     let stride = 2 * h;
     let [px, py, pz] = lattice.padded;
@@ -110,9 +152,9 @@ fn predict(lattice: &Lattice, data: &mut [i32], ls: LevelStep, mask: u8, sign: i
                 let p = x + px * (y + py * z);
                 let sum: i64 = offsets
                     .iter()
-                    .map(|&o| data[(p as isize + o) as usize] as i64)
+                    .map(|&o| data[(p as isize + o) as usize].to_i64())
                     .sum();
-                data[p] += sign * rounded_mean(sum, n) as i32;
+                data[p] = T::from_i64(data[p].to_i64() + sign * rounded_mean(sum, n));
             }
         }
     }
@@ -127,7 +169,7 @@ fn neighbours(q: usize, h: usize, n: usize) -> [usize; 2] {
 }
 
 /// `○ += sign · ⌊(Σ details + W/2)/W⌋` on every stride-`2h` corner.
-fn update(lattice: &Lattice, data: &mut [i32], ls: LevelStep, sign: i32) {
+fn update<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, sign: i64) {
     let h = ls.half_stride() as usize;
     let stride = 2 * h;
     let [px, py, pz] = lattice.padded;
@@ -154,12 +196,13 @@ fn update(lattice: &Lattice, data: &mut [i32], ls: LevelStep, sign: i32) {
                     for &zz in &cz[..kz] {
                         for &yy in &cy[..ky] {
                             for &xx in &cx[..kx] {
-                                sum += data[xx + px * (yy + py * zz)] as i64;
+                                sum += data[xx + px * (yy + py * zz)].to_i64();
                             }
                         }
                     }
                 }
-                data[x + px * (y + py * z)] += sign * rounded_mean(sum, w) as i32;
+                let i = x + px * (y + py * z);
+                data[i] = T::from_i64(data[i].to_i64() + sign * rounded_mean(sum, w));
             }
         }
     }

@@ -41,6 +41,7 @@ pub mod store;
 pub mod streaming;
 pub mod synthetic;
 pub mod tetrahedra;
+pub mod transform;
 pub mod uniform;
 pub mod volume;
 

@@ -30,7 +30,10 @@
 //!
 //! The arithmetic is the one of [`lifting`](crate::lifting) in f32 with the
 //! same summation order, so the values equal the full decode
-//! ([`EncodedVolume::approximation`]) to the last bit.
+//! ([`EncodedVolume::approximation`]) to the last bit. For an integer-mode
+//! source ([`Transform::Integer`]) it is the floor-rounded arithmetic of
+//! [`integer_lifting`](crate::integer_lifting) (exact, so the order does
+//! not matter), and the values are the integer decode's.
 //!
 //! Coefficients: the decoder remembers which coefficients it has read. For
 //! a source whose reads cost more than an array access (the default, e.g.
@@ -44,8 +47,10 @@
 //! cache generation.
 
 use crate::encoded::EncodedVolume;
+use crate::integer_lifting::{rounded_mean, update_divisor};
 use crate::lattice::{Lattice, VertexClass};
 use crate::lifting::update_weight;
+use crate::transform::Transform;
 use hashbrown::HashMap;
 use smallvec::SmallVec;
 
@@ -68,6 +73,11 @@ pub trait CoefficientSource {
     fn in_memory(&self) -> bool {
         false
     }
+
+    /// The lifting arithmetic of the coefficients.
+    fn transform(&self) -> Transform {
+        Transform::F32
+    }
 }
 
 impl CoefficientSource for EncodedVolume {
@@ -82,6 +92,10 @@ impl CoefficientSource for EncodedVolume {
 
     fn in_memory(&self) -> bool {
         true
+    }
+
+    fn transform(&self) -> Transform {
+        self.transform
     }
 }
 
@@ -98,6 +112,10 @@ impl<S: CoefficientSource + ?Sized> CoefficientSource for std::sync::Arc<S> {
     fn in_memory(&self) -> bool {
         (**self).in_memory()
     }
+
+    fn transform(&self) -> Transform {
+        (**self).transform()
+    }
 }
 
 impl<S: CoefficientSource + ?Sized> CoefficientSource for &S {
@@ -112,6 +130,10 @@ impl<S: CoefficientSource + ?Sized> CoefficientSource for &S {
 
     fn in_memory(&self) -> bool {
         (**self).in_memory()
+    }
+
+    fn transform(&self) -> Transform {
+        (**self).transform()
     }
 }
 
@@ -139,6 +161,7 @@ enum ReadCache {
 struct Coefficients<S> {
     source: S,
     lattice: Lattice,
+    transform: Transform,
     cache: ReadCache,
     reads: u64,
 }
@@ -212,8 +235,28 @@ impl<S: CoefficientSource> Coefficients<S> {
             "{p:?} is no corner of level {level}"
         );
         let n = [0, 1, 2].map(|i| neighbours(p[i], h, padded[i] as u32));
+        if self.transform == Transform::Integer {
+            let mut sum = 0i64;
+            self.for_each_update_detail(ls.step.masks(), p, &n, |c| sum += c as i64);
+            let w = update_divisor(ls.step);
+            return (value as i64 - rounded_mean(sum, w)) as f32;
+        }
         let mut sum = 0.0f32;
-        for &mask in ls.step.masks() {
+        self.for_each_update_detail(ls.step.masks(), p, &n, |c| sum += c);
+        value + (-update_weight(ls.step)) * sum
+    }
+
+    /// Calls `f` with each detail of an update around the corner `p` (`n`
+    /// its neighbour coordinates per axis), in the order of
+    /// `lifting::update`.
+    fn for_each_update_detail(
+        &mut self,
+        masks: &[u8],
+        p: [u32; 3],
+        n: &[[u32; 2]; 3],
+        mut f: impl FnMut(f32),
+    ) {
+        for &mask in masks {
             let axis = |i: usize| -> &[u32] {
                 if mask & (1 << i) != 0 {
                     &n[i]
@@ -225,12 +268,11 @@ impl<S: CoefficientSource> Coefficients<S> {
             for &z in cz {
                 for &y in cy {
                     for &x in cx {
-                        sum += self.get([x, y, z]);
+                        f(self.get([x, y, z]));
                     }
                 }
             }
         }
-        value + (-update_weight(ls.step)) * sum
     }
 }
 
@@ -285,6 +327,7 @@ impl<S: CoefficientSource> LocalDecoder<S> {
                 } else {
                     ReadCache::Values(HashMap::new())
                 },
+                transform: source.transform(),
                 source,
                 lattice,
                 reads: 0,
@@ -459,6 +502,14 @@ impl<S: CoefficientSource> LocalDecoder<S> {
             }
         }
         let corners = &corners[..n];
+        if self.coefficients.transform == Transform::Integer {
+            let mut sum = 0i64;
+            for &c in corners {
+                let corner = self.vertex(c);
+                sum += self.eval(&corner, v.level) as i64;
+            }
+            return (d as i64 + rounded_mean(sum, n as i64)) as f32;
+        }
         let weight = 1.0 / corners.len() as f32;
         let mut sum = 0.0f32;
         for &c in corners {

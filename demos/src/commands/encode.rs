@@ -7,8 +7,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 use tetralod::diamond_meta::DiamondMeta;
 use tetralod::lattice::Lattice;
-use tetralod::streaming::{encode_to_store, in_memory_bytes, RawSlices, SliceSource, VolumeSlices};
-use tetralod::{EncodedVolume, Result, Volume};
+use tetralod::store::StoreOptions;
+use tetralod::streaming::{
+    encode_to_store_with, in_memory_bytes, RawSlices, SliceSource, VolumeSlices,
+};
+use tetralod::transform::Transform;
+use tetralod::{EncodedVolume, Error, Result, Volume};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,6 +37,35 @@ pub struct Args {
     /// bit).
     #[arg(long)]
     pub streaming: bool,
+    /// Lossless integer mode for u8/u16/i16 input: the reversible integer
+    /// lifting (floor rounding) and zigzag-coded integer chunks. Without
+    /// it, the f32 transform (the paper's arithmetic).
+    #[arg(long)]
+    pub integer: bool,
+    /// Store raw fixed-size chunks instead of zstd-compressed ones.
+    #[arg(long)]
+    pub raw_chunks: bool,
+    /// zstd level of compressed chunks (1 fastest … 19 smallest).
+    #[arg(long, default_value_t = tetralod::store::codec::DEFAULT_ZSTD_LEVEL,
+          value_parser = clap::value_parser!(i32).range(1..=19))]
+    pub zstd_level: i32,
+}
+
+impl Args {
+    fn store_options(&self) -> StoreOptions {
+        StoreOptions {
+            compress: !self.raw_chunks,
+            zstd_level: self.zstd_level,
+        }
+    }
+
+    fn transform(&self) -> Transform {
+        if self.integer {
+            Transform::Integer
+        } else {
+            Transform::F32
+        }
+    }
 }
 
 /// Encodes in memory with a progress bar over the octaves (hidden when
@@ -40,6 +73,16 @@ pub struct Args {
 pub fn encode_with_progress(
     volume: &Volume,
     octaves: Option<u32>,
+    quiet: bool,
+) -> Result<EncodedVolume> {
+    encode_with_transform(volume, octaves, Transform::F32, quiet)
+}
+
+/// [`encode_with_progress`] with the given lifting arithmetic.
+pub fn encode_with_transform(
+    volume: &Volume,
+    octaves: Option<u32>,
+    transform: Transform,
     quiet: bool,
 ) -> Result<EncodedVolume> {
     let lattice = Lattice::with_octaves(volume.dims, octaves)?;
@@ -58,9 +101,12 @@ pub fn encode_with_progress(
         ProgressStyle::with_template("encoding {bar:30} octave {pos}/{len} {elapsed}")
             .expect("valid template"),
     );
-    let encoded = EncodedVolume::encode_with_progress(volume, Some(lattice.octaves), |done, _| {
-        bar.set_position(done as u64)
-    })?;
+    let encoded = EncodedVolume::encode_with_transform(
+        volume,
+        Some(lattice.octaves),
+        transform,
+        |done, _| bar.set_position(done as u64),
+    )?;
     bar.finish_and_clear();
     Ok(encoded)
 }
@@ -86,6 +132,24 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 /// `quiet`): raw files are read slice by slice, other inputs are read
 /// first.
 fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
+    if args.integer {
+        return Err(Error::invalid(format!(
+            "{}: the integer mode encodes in memory only (the streaming encoder runs the f32 \
+             transform); raise --memory-limit (this volume needs about {} MiB) or drop --integer",
+            args.output.display(),
+            match &read {
+                Some(v) => Lattice::with_octaves(v.dims, args.input.octaves)
+                    .map(|l| in_memory_bytes(&l) >> 20)
+                    .unwrap_or(0),
+                None => args
+                    .input
+                    .raw_file()?
+                    .and_then(|(_, spec)| Lattice::with_octaves(spec.dims, args.input.octaves).ok())
+                    .map(|l| in_memory_bytes(&l) >> 20)
+                    .unwrap_or(0),
+            }
+        )));
+    }
     let t0 = Instant::now();
     let limit = args.memory_limit.saturating_mul(1 << 20);
     let raw = match read {
@@ -136,11 +200,12 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         )
         .expect("valid template"),
     );
-    let summary = encode_to_store(
+    let summary = encode_to_store_with(
         source,
         Some(lattice.octaves),
         &args.output,
         limit,
+        args.store_options(),
         &mut |done, total| {
             bar.set_length(total);
             bar.set_position(done);
@@ -166,6 +231,8 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         "padded_dims": lattice.padded,
         "bytes": summary.bytes,
         "meta_bytes": meta_bytes,
+        "transform": "f32",
+        "compressed": !args.raw_chunks,
         "streaming": true,
         "seconds": { "total": seconds },
     }));
@@ -206,13 +273,14 @@ pub fn run(args: Args) -> Result<()> {
     }
     let read_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let encoded = encode_with_progress(&volume, args.input.octaves, args.json)?;
+    let encoded = encode_with_transform(&volume, args.input.octaves, args.transform(), args.json)?;
     let encode_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let meta = meta_with_progress(&encoded, args.json);
     let meta_seconds = t2.elapsed().as_secs_f64();
     let t3 = Instant::now();
-    let summary = tetralod::store::write_store(&args.output, &encoded, &meta)?;
+    let summary =
+        tetralod::store::write_store_with(&args.output, &encoded, &meta, args.store_options())?;
     let write_seconds = t3.elapsed().as_secs_f64();
     let voxels = volume.len() as f64;
     let meta_bytes: u64 = summary.level_meta_bytes.iter().sum();
@@ -234,6 +302,8 @@ pub fn run(args: Args) -> Result<()> {
         "padded_dims": encoded.lattice.padded,
         "bytes": summary.bytes,
         "meta_bytes": meta_bytes,
+        "transform": encoded.transform.name(),
+        "compressed": !args.raw_chunks,
         "seconds": {
             "read": read_seconds,
             "encode": encode_seconds,

@@ -2,6 +2,7 @@
 
 use crate::input::{is_store, InputArgs};
 use crate::report::Report;
+use tetralod::store::codec;
 use tetralod::store::format::{COEFFICIENT_BYTES, DIAMOND_BYTES};
 use tetralod::Result;
 
@@ -25,6 +26,11 @@ struct Info {
     origin: [f64; 3],
     sample_type: &'static str,
     value_range: [f32; 2],
+    /// The lifting arithmetic (`f32` or `integer`).
+    transform: String,
+    /// How coefficient and metadata chunks are stored.
+    coefficient_encoding: String,
+    diamond_encoding: String,
     /// Per level 0 … 3K: vertices, coefficient bytes and diamond metadata
     /// bytes.
     levels: Vec<LevelRow>,
@@ -83,6 +89,9 @@ pub fn run(args: Args) -> Result<()> {
                 origin: h.origin,
                 sample_type: h.sample_type.name(),
                 value_range: [h.value_range.0, h.value_range.1],
+                transform: h.transform.name().to_string(),
+                coefficient_encoding: h.coefficient_encoding.clone(),
+                diamond_encoding: h.diamond_encoding.clone(),
                 levels: h
                     .levels
                     .iter()
@@ -122,6 +131,9 @@ pub fn run(args: Args) -> Result<()> {
                 origin: e.origin,
                 sample_type: e.sample_type.name(),
                 value_range: [e.value_range.0, e.value_range.1],
+                transform: e.transform.name().to_string(),
+                coefficient_encoding: format!("{} (uncompressed estimate)", codec::F32LE),
+                diamond_encoding: codec::Q5.to_string(),
                 payload_bytes: payload,
                 meta_bytes: levels.iter().map(|r| r.meta_bytes).sum(),
                 levels,
@@ -142,6 +154,10 @@ pub fn run(args: Args) -> Result<()> {
         "octaves:      K = {} (levels 0 … {})",
         info.octaves,
         3 * info.octaves
+    ));
+    report.say(format!(
+        "transform:    {} (coefficients {}, diamond metadata {})",
+        info.transform, info.coefficient_encoding, info.diamond_encoding
     ));
     report.say(format!("spacing:      {:?}", info.spacing));
     report.say(format!("origin:       {:?}", info.origin));

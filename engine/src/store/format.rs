@@ -54,32 +54,34 @@
 //! Floating-point header values are JSON numbers (exactly round-tripped);
 //! non-finite ones are written as the strings `"inf"`, `"-inf"`, `"nan"`.
 
+use super::codec;
 use super::layout::{level_chunks, LevelGrid};
 use crate::atomic_write::write_atomically;
 use crate::diamond_meta::{DiamondMeta, Quantization, META_CODE_BYTES, NO_DIAMOND};
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
 use crate::lattice::Lattice;
+use crate::transform::Transform;
 use crate::volume::SampleType;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom, Write};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU32, AtomicU8, Ordering};
 
 /// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
 pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
 /// The version this tetralod writes.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// The oldest version this tetralod reads.
 pub const MIN_SUPPORTED_VERSION: u32 = 2;
 /// The only coefficient encoding of version 2.
-pub const COEFFICIENT_ENCODING: &str = "f32le";
+pub const COEFFICIENT_ENCODING: &str = codec::F32LE;
 /// The only diamond metadata encoding of version 2: per vertex the u8 code
 /// of the nested error, then the u16 codes of the nested range's lo and hi
 /// (little endian), see [`crate::diamond_meta::Quantization`].
-pub const DIAMONDS_ENCODING: &str = "q5";
+pub const DIAMONDS_ENCODING: &str = codec::Q5;
 /// The vertex order of version 2 (see [`crate::store::layout`]).
 pub const LAYOUT: &str = "level-brick-morton";
 /// Section kind of the level-0 coarsest approximations.
@@ -169,6 +171,10 @@ pub struct StoreHeader {
     pub sample_type: SampleType,
     pub value_range: (f32, f32),
     pub coefficient_encoding: String,
+    /// The lifting arithmetic of the coefficients.
+    pub transform: Transform,
+    /// The encoding of the diamond metadata sections.
+    pub diamond_encoding: String,
     /// The grids of the diamond metadata's codes.
     pub diamond_quantization: Quantization,
     /// Levels `0 ..= 3K`.
@@ -322,6 +328,9 @@ struct HeaderJson {
     sample_type: String,
     value_range: [F64; 2],
     coefficient_encoding: String,
+    /// The lifting arithmetic (version 3; absent in version 2: `"f32"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    transform: Option<String>,
     /// Optional for the parser so that a store without it is refused with
     /// a clear message.
     #[serde(default)]
@@ -394,24 +403,23 @@ struct SectionBytes {
     chunks: Vec<ChunkBytes>,
 }
 
-/// The chunks of `level`, each vertex written by `put` (the padded index),
-/// `vertex_bytes` per vertex.
+/// The chunks of `level`, each made by `encode` from the padded indices of
+/// its vertices in store order (in parallel).
 fn encode_chunks(
     lattice: &Lattice,
     level: u32,
-    vertex_bytes: u64,
-    put: impl Fn(&mut Vec<u8>, usize) + Sync,
+    encode: impl Fn(&[usize]) -> Vec<u8> + Sync,
 ) -> Vec<ChunkBytes> {
     let grid = LevelGrid::new(lattice, level);
     level_chunks(lattice, level)
         .par_iter()
         .map(|c| {
-            let mut buf = Vec::with_capacity(c.vertex_count * vertex_bytes as usize);
-            grid.for_each_index(lattice, c.brick, |i| put(&mut buf, i));
-            debug_assert_eq!(buf.len(), c.vertex_count * vertex_bytes as usize);
-            let crc = crc32fast::hash(&buf);
+            let mut indices = Vec::with_capacity(c.vertex_count);
+            grid.for_each_index(lattice, c.brick, |i| indices.push(i));
+            let bytes = encode(&indices);
+            let crc = crc32fast::hash(&bytes);
             ChunkBytes {
-                bytes: buf,
+                bytes,
                 crc,
                 vertices: c.vertex_count,
             }
@@ -419,14 +427,64 @@ fn encode_chunks(
         .collect()
 }
 
+/// How a store's chunks are encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StoreOptions {
+    /// Compress every chunk with zstd (byte planes first, see
+    /// [`crate::store::codec`]); otherwise raw fixed-size chunks.
+    pub compress: bool,
+    pub zstd_level: i32,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        StoreOptions {
+            compress: true,
+            zstd_level: codec::DEFAULT_ZSTD_LEVEL,
+        }
+    }
+}
+
+impl StoreOptions {
+    /// Raw chunks: fixed sizes, every chunk at an offset the layout fixes
+    /// (what the streaming encoder writes while it works).
+    pub fn raw() -> Self {
+        StoreOptions {
+            compress: false,
+            ..Default::default()
+        }
+    }
+
+    /// The coefficient and metadata encodings for coefficients made by
+    /// `transform`.
+    pub fn encodings(&self, transform: Transform) -> (&'static str, &'static str) {
+        match (self.compress, transform) {
+            (false, _) => (codec::F32LE, codec::Q5),
+            (true, Transform::F32) => (codec::F32_PLANES_ZSTD, codec::Q5_PLANES_ZSTD),
+            (true, Transform::Integer) => (codec::ZIGZAG_PLANES_ZSTD, codec::Q5_PLANES_ZSTD),
+        }
+    }
+}
+
 /// Writes `encoded` and its diamond metadata `meta` (computed from it, see
-/// [`DiamondMeta::compute`]) to `path` as a progressive store, atomically (a
-/// temporary file beside `path`, renamed over it once complete). The
-/// entries of `meta` at level-0 vertices are not stored.
+/// [`DiamondMeta::compute`]) to `path` as a progressive store with the
+/// default (compressed) chunks, atomically (a temporary file beside
+/// `path`, renamed over it once complete). The entries of `meta` at
+/// level-0 vertices are not stored.
 pub fn write_store(
     path: &Path,
     encoded: &EncodedVolume,
     meta: &DiamondMeta,
+) -> Result<StoreSummary> {
+    write_store_with(path, encoded, meta, StoreOptions::default())
+}
+
+/// [`write_store`] with the chunk encoding of `options`.
+pub fn write_store_with(
+    path: &Path,
+    encoded: &EncodedVolume,
+    meta: &DiamondMeta,
+    options: StoreOptions,
 ) -> Result<StoreSummary> {
     let lattice = encoded.lattice;
     match Lattice::new(lattice.dims, lattice.octaves) {
@@ -456,13 +514,27 @@ pub fn write_store(
         )));
     }
 
+    let (coefficient_encoding, diamond_encoding) = options.encodings(encoded.transform);
+    if codec::is_integer(coefficient_encoding) {
+        if let Some(v) = encoded
+            .coefficients
+            .iter()
+            .find(|v| v.fract() != 0.0 || v.abs() >= (1u32 << 24) as f32)
+        {
+            return Err(Error::invalid(format!(
+                "{}: an integer-mode volume holds the non-integer coefficient {v}",
+                path.display()
+            )));
+        }
+    }
     // Every section's chunks, in store order: level 0, then per level its
     // details and its diamond metadata.
     let finest = lattice.finest_level();
     let mut sections: Vec<SectionBytes> = Vec::with_capacity(2 * finest as usize + 1);
     for level in 0..=finest {
-        let coefficients = encode_chunks(&lattice, level, COEFFICIENT_BYTES, |buf, i| {
-            buf.extend_from_slice(&encoded.coefficients[i].to_le_bytes())
+        let coefficients = encode_chunks(&lattice, level, |indices| {
+            let values: Vec<f32> = indices.iter().map(|&i| encoded.coefficients[i]).collect();
+            codec::encode_coefficients(coefficient_encoding, &values, options.zstd_level)
         });
         sections.push(SectionBytes {
             level,
@@ -470,8 +542,10 @@ pub fn write_store(
             chunks: coefficients,
         });
         if level > 0 {
-            let diamonds = encode_chunks(&lattice, level, DIAMOND_BYTES, |buf, i| {
-                buf.extend_from_slice(&meta.code_bytes()[i]);
+            let diamonds = encode_chunks(&lattice, level, |indices| {
+                let records: Vec<[u8; META_CODE_BYTES]> =
+                    indices.iter().map(|&i| meta.code_bytes()[i]).collect();
+                codec::encode_meta(diamond_encoding, &records, options.zstd_level)
             });
             sections.push(SectionBytes {
                 level,
@@ -502,6 +576,9 @@ pub fn write_store(
         origin: encoded.origin,
         sample_type: encoded.sample_type,
         value_range: encoded.value_range,
+        transform: encoded.transform,
+        coefficient_encoding,
+        diamond_encoding,
     };
     let header = build_header(path, &facts, meta.quantization(), &summaries)?;
     write_atomically(path, |w| {
@@ -551,6 +628,9 @@ pub(crate) struct VolumeFacts {
     pub origin: [f64; 3],
     pub sample_type: SampleType,
     pub value_range: (f32, f32),
+    pub transform: Transform,
+    pub coefficient_encoding: &'static str,
+    pub diamond_encoding: &'static str,
 }
 
 /// The bytes before the payload (magic, version, length, JSON, checksum)
@@ -599,9 +679,9 @@ pub(crate) fn build_header(
                 offset += length;
             }
             let (kind, encoding) = match (s.part, s.level) {
-                (Part::Coefficients, 0) => (KIND_COARSEST, COEFFICIENT_ENCODING),
-                (Part::Coefficients, _) => (KIND_DETAILS, COEFFICIENT_ENCODING),
-                (Part::Diamonds, _) => (KIND_DIAMONDS, DIAMONDS_ENCODING),
+                (Part::Coefficients, 0) => (KIND_COARSEST, facts.coefficient_encoding),
+                (Part::Coefficients, _) => (KIND_DETAILS, facts.coefficient_encoding),
+                (Part::Diamonds, _) => (KIND_DIAMONDS, facts.diamond_encoding),
             };
             section_json.push(SectionJson {
                 kind: kind.to_string(),
@@ -635,7 +715,8 @@ pub(crate) fn build_header(
             origin: facts.origin.map(F64),
             sample_type: facts.sample_type.name().to_string(),
             value_range: [F64(lo as f64), F64(hi as f64)],
-            coefficient_encoding: COEFFICIENT_ENCODING.to_string(),
+            coefficient_encoding: facts.coefficient_encoding.to_string(),
+            transform: Some(facts.transform.name().to_string()),
             diamond_quantization: Some(QuantizationJson {
                 range_base: F64(quant.range_base),
                 range_step: F64(quant.range_step),
@@ -700,7 +781,7 @@ pub fn read_header(path: &Path) -> Result<StoreHeader> {
 /// metadata's too), into the encoded volume it was written from
 /// (bit-identical coefficients). The metadata is checked, not decoded.
 pub fn read_store(path: &Path) -> Result<EncodedVolume> {
-    let mut reader = StoreReader::open(path)?;
+    let reader = StoreReader::open(path)?;
     reader.check_complete()?;
     let finest = reader.header.finest_level();
     reader.read_levels(finest)
@@ -710,7 +791,7 @@ pub fn read_store(path: &Path) -> Result<EncodedVolume> {
 /// encoded volume and the diamond metadata it was written from (both
 /// bit-identical; level-0 entries of the metadata are [`NO_DIAMOND`]).
 pub fn read_store_with_meta(path: &Path) -> Result<(EncodedVolume, DiamondMeta)> {
-    let mut reader = StoreReader::open(path)?;
+    let reader = StoreReader::open(path)?;
     reader.check_complete()?;
     let finest = reader.header.finest_level();
     reader.read_levels_with_meta(finest)
@@ -723,7 +804,7 @@ pub fn read_store_with_meta(path: &Path) -> Result<(EncodedVolume, DiamondMeta)>
 /// checksum verified) are read, so a store whose download stopped after
 /// them can be read this way.
 pub fn read_prefix(path: &Path, max_level: u32) -> Result<EncodedVolume> {
-    let mut reader = StoreReader::open(path)?;
+    let reader = StoreReader::open(path)?;
     let level = max_level.min(reader.header.finest_level());
     reader.read_levels(level)
 }
@@ -816,7 +897,7 @@ impl StoreReader {
     }
 
     /// The bytes of chunk `chunk` of `level`'s `part`, checksum verified.
-    fn read_chunk_bytes(&mut self, part: Part, level: u32, chunk: usize) -> Result<Vec<u8>> {
+    fn read_chunk_bytes(&self, part: Part, level: u32, chunk: usize) -> Result<Vec<u8>> {
         if level > self.header.finest_level() {
             return Err(Error::invalid(format!(
                 "{}: level {level} beyond the finest level {}",
@@ -844,7 +925,7 @@ impl StoreReader {
         if c.offset + c.length > self.file_len {
             return Err(self.truncated_chunk(part, level, chunk, &c));
         }
-        let bytes = read_span(&mut self.file, &self.path, c.offset, c.length)?;
+        let bytes = read_span(&self.file, &self.path, c.offset, c.length)?;
         if crc32fast::hash(&bytes) != c.crc32 {
             return Err(self.checksum_error(part, level, chunk));
         }
@@ -853,19 +934,37 @@ impl StoreReader {
 
     /// The coefficients of chunk `chunk` of `level`, in store order (see
     /// [`crate::store::layout::chunk_vertices`]), checksum verified.
-    pub fn read_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<f32>> {
+    pub fn read_chunk(&self, level: u32, chunk: usize) -> Result<Vec<f32>> {
         let bytes = self.read_chunk_bytes(Part::Coefficients, level, chunk)?;
-        Ok(bytes.chunks_exact(4).map(f32_le).collect())
+        let section = self.header.level_section(level);
+        codec::decode_coefficients(&section.encoding, &bytes, section.chunks[chunk].vertices)
+            .map_err(|m| self.undecodable(Part::Coefficients, level, chunk, m))
+    }
+
+    fn undecodable(&self, part: Part, level: u32, chunk: usize, why: String) -> Error {
+        Error::format(
+            &self.path,
+            format!(
+                "corrupted: {} does not decode ({why})",
+                part.chunk_name(level, chunk)
+            ),
+        )
     }
 
     /// The diamond metadata codes `(error, range lo, range hi)` of chunk
     /// `chunk` of `level ≥ 1`, in store order (the vertices of the same
     /// chunk of [`StoreReader::read_chunk`]), checksum verified; the header's
     /// [`StoreHeader::diamond_quantization`] decodes them.
-    pub fn read_meta_chunk(&mut self, level: u32, chunk: usize) -> Result<Vec<(u8, u16, u16)>> {
+    pub fn read_meta_chunk(&self, level: u32, chunk: usize) -> Result<Vec<(u8, u16, u16)>> {
         let bytes = self.read_chunk_bytes(Part::Diamonds, level, chunk)?;
-        Ok(bytes
-            .chunks_exact(DIAMOND_BYTES as usize)
+        let section = self
+            .header
+            .meta_section(level)
+            .expect("read_chunk_bytes checked that the level has metadata");
+        let records = codec::decode_meta(&section.encoding, &bytes, section.chunks[chunk].vertices)
+            .map_err(|m| self.undecodable(Part::Diamonds, level, chunk, m))?;
+        Ok(records
+            .iter()
             .map(|b| {
                 (
                     b[0],
@@ -879,7 +978,7 @@ impl StoreReader {
     /// Reads levels `0 ..= max_level` (verifying the checksums of their
     /// coefficients and diamond metadata) into an encoded volume whose finer
     /// coefficients are 0.
-    pub fn read_levels(&mut self, max_level: u32) -> Result<EncodedVolume> {
+    pub fn read_levels(&self, max_level: u32) -> Result<EncodedVolume> {
         Ok(self.load(max_level, false)?.0)
     }
 
@@ -888,16 +987,13 @@ impl StoreReader {
     /// metadata entries of finer levels (and of level 0) are
     /// [`NO_DIAMOND`], so an adaptive selection never refines past
     /// `max_level`.
-    pub fn read_levels_with_meta(
-        &mut self,
-        max_level: u32,
-    ) -> Result<(EncodedVolume, DiamondMeta)> {
+    pub fn read_levels_with_meta(&self, max_level: u32) -> Result<(EncodedVolume, DiamondMeta)> {
         let (encoded, meta) = self.load(max_level, true)?;
         Ok((encoded, meta.expect("metadata was asked for")))
     }
 
     fn load(
-        &mut self,
+        &self,
         max_level: u32,
         decode_meta: bool,
     ) -> Result<(EncodedVolume, Option<DiamondMeta>)> {
@@ -925,7 +1021,7 @@ impl StoreReader {
             .into_iter()
             .map(|(l, p, s)| (l, p, s.clone()))
             .collect();
-        let buf = read_span(&mut self.file, &self.path, start, end - start)?;
+        let buf = read_span(&self.file, &self.path, start, end - start)?;
 
         let atomics = |v: u32| -> Vec<AtomicU32> {
             (0..lattice.padded_len())
@@ -952,21 +1048,28 @@ impl StoreReader {
                     if crc32fast::hash(bytes) != entry.crc32 {
                         return Err(self.checksum_error(part, level, ci));
                     }
-                    let u32_at = |b: &[u8], k: usize| {
-                        u32::from_le_bytes([b[k], b[k + 1], b[k + 2], b[k + 3]])
-                    };
+                    let undecodable = |m| self.undecodable(part, level, ci, m);
                     match (part, &meta) {
                         (Part::Coefficients, _) => {
-                            let mut values = bytes.chunks_exact(4);
+                            let values = codec::decode_coefficients(
+                                &section.encoding,
+                                bytes,
+                                entry.vertices,
+                            )
+                            .map_err(undecodable)?;
+                            let mut values = values.into_iter();
                             grid.for_each_index(&lattice, info.brick, |i| {
-                                let b = values.next().expect("chunk length was validated");
-                                coefficients[i].store(u32_at(b, 0), Ordering::Relaxed);
+                                let v = values.next().expect("the chunk decoded to its vertices");
+                                coefficients[i].store(v.to_bits(), Ordering::Relaxed);
                             });
                         }
                         (Part::Diamonds, Some(meta)) => {
-                            let mut values = bytes.chunks_exact(DIAMOND_BYTES as usize);
+                            let records =
+                                codec::decode_meta(&section.encoding, bytes, entry.vertices)
+                                    .map_err(undecodable)?;
+                            let mut records = records.iter();
                             grid.for_each_index(&lattice, info.brick, |i| {
-                                let b = values.next().expect("chunk length was validated");
+                                let b = records.next().expect("the chunk decoded to its vertices");
                                 for (field, &v) in meta[i].iter().zip(b) {
                                     field.store(v, Ordering::Relaxed);
                                 }
@@ -992,6 +1095,7 @@ impl StoreReader {
             sample_type: header.sample_type,
             value_range: header.value_range,
             coefficients: floats(coefficients),
+            transform: header.transform,
         };
         let meta = meta.map(|codes| {
             DiamondMeta::from_code_bytes(
@@ -1008,29 +1112,51 @@ impl StoreReader {
     }
 }
 
-fn f32_le(b: &[u8]) -> f32 {
-    f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+/// Reads `length` bytes at `offset`.
+/// Reads `length` bytes at `offset` without moving a shared cursor, so that
+/// several threads can read chunks of one open store at once.
+fn read_span(file: &File, path: &Path, offset: u64, length: u64) -> Result<Vec<u8>> {
+    let mut buf = vec![0u8; length as usize];
+    read_exact_at(file, &mut buf, offset).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            Error::format(
+                path,
+                format!(
+                    "truncated: the file ended while reading bytes {offset}..{}",
+                    offset + length
+                ),
+            )
+        } else {
+            Error::io(path, e)
+        }
+    })?;
+    Ok(buf)
 }
 
-/// Reads `length` bytes at `offset`.
-fn read_span(file: &mut File, path: &Path, offset: u64, length: u64) -> Result<Vec<u8>> {
-    let mut buf = vec![0u8; length as usize];
-    file.seek(SeekFrom::Start(offset))
-        .and_then(|_| file.read_exact(&mut buf))
-        .map_err(|e| {
-            if e.kind() == std::io::ErrorKind::UnexpectedEof {
-                Error::format(
-                    path,
-                    format!(
-                        "truncated: the file ended while reading bytes {offset}..{}",
-                        offset + length
-                    ),
-                )
-            } else {
-                Error::io(path, e)
+#[cfg(unix)]
+pub(crate) fn read_exact_at(file: &File, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
+    std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
+}
+
+#[cfg(windows)]
+pub(crate) fn read_exact_at(
+    file: &File,
+    mut buf: &mut [u8],
+    mut offset: u64,
+) -> std::io::Result<()> {
+    use std::os::windows::fs::FileExt;
+    while !buf.is_empty() {
+        match file.seek_read(buf, offset) {
+            Ok(0) => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+            Ok(n) => {
+                buf = &mut buf[n..];
+                offset += n as u64;
             }
-        })?;
-    Ok(buf)
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
 }
 
 fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Result<StoreHeader> {
@@ -1115,15 +1241,33 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
     }
     let sample_type = SampleType::parse(&h.sample_type)
         .ok_or_else(|| bad(format!("unknown sample type {:?}", h.sample_type)))?;
-    if h.coefficient_encoding != COEFFICIENT_ENCODING {
+    if !codec::COEFFICIENT_ENCODINGS.contains(&h.coefficient_encoding.as_str()) {
         return Err(Error::format(
             path,
             format!(
-                "coefficient encoding {:?} is not supported by this tetralod (supports {COEFFICIENT_ENCODING:?})",
-                h.coefficient_encoding
+                "coefficient encoding {:?} is not supported by this tetralod (supports {:?})",
+                h.coefficient_encoding,
+                codec::COEFFICIENT_ENCODINGS
             ),
         ));
     }
+    let transform = match &h.transform {
+        None => Transform::F32,
+        Some(t) => Transform::parse(t).ok_or_else(|| {
+            Error::format(
+                path,
+                format!("lifting transform {t:?} is not supported by this tetralod (supports \"f32\", \"integer\")"),
+            )
+        })?,
+    };
+    if codec::is_integer(&h.coefficient_encoding) && transform != Transform::Integer {
+        return Err(bad(format!(
+            "integer coefficient encoding {:?} with the {} transform",
+            h.coefficient_encoding,
+            transform.name()
+        )));
+    }
+    let coefficient_fixed = codec::fixed_vertex_bytes(&h.coefficient_encoding);
     if h.layout != LAYOUT {
         return Err(Error::format(
             path,
@@ -1152,11 +1296,18 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
     for (i, l) in h.levels.iter().enumerate() {
         let grid = LevelGrid::new(&lattice, i as u32);
         let vertices = lattice.vertex_count(i as u32) as u64;
-        let meta_bytes = if i == 0 { 0 } else { DIAMOND_BYTES * vertices };
+        // Fixed-size encodings fix the byte counts; compressed ones are
+        // checked against their sections below.
+        let fixed_bytes = coefficient_fixed.is_none_or(|b| l.bytes == b * vertices);
+        let meta_ok = if i == 0 {
+            l.meta_bytes == 0
+        } else {
+            l.meta_bytes > 0
+        };
         if l.level != i as u32
             || l.vertices != vertices
-            || l.bytes != COEFFICIENT_BYTES * vertices
-            || l.meta_bytes != meta_bytes
+            || !fixed_bytes
+            || !meta_ok
             || l.chunks != grid.chunk_count() as u64
             || l.brick_cells != grid.brick_cells
         {
@@ -1171,6 +1322,7 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         });
     }
 
+    let mut diamond_encoding: Option<String> = None;
     let mut level_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
     let mut meta_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
     let mut sections = Vec::with_capacity(h.sections.len());
@@ -1239,28 +1391,41 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
                     section.kind, section.level
                 ))
             })?;
-        let (what, encoding, slot, want_length) = match part {
+        let (what, encodings, slot, want_length) = match part {
             Part::Coefficients => (
                 format!("level {level}"),
-                COEFFICIENT_ENCODING,
+                &[h.coefficient_encoding.as_str()][..],
                 &mut level_sections[level as usize],
                 levels[level as usize].bytes,
             ),
             Part::Diamonds => (
                 format!("the diamond metadata of level {level}"),
-                DIAMONDS_ENCODING,
+                &codec::DIAMOND_ENCODINGS[..],
                 &mut meta_sections[level as usize],
                 levels[level as usize].meta_bytes,
             ),
         };
-        if section.encoding != encoding {
+        if !encodings.contains(&section.encoding.as_str()) {
             return Err(Error::format(
                 path,
                 format!(
-                    "{what} uses encoding {:?}, which this tetralod does not support (supports {encoding:?})",
+                    "{what} uses encoding {:?}, which this tetralod does not support (supports {encodings:?})",
                     section.encoding
                 ),
             ));
+        }
+        let vertex_bytes = codec::fixed_vertex_bytes(&section.encoding);
+        if part == Part::Diamonds {
+            match &diamond_encoding {
+                None => diamond_encoding = Some(section.encoding.clone()),
+                Some(e) if *e != section.encoding => {
+                    return Err(bad(format!(
+                        "{what} uses encoding {:?}, other levels {e:?}",
+                        section.encoding
+                    )))
+                }
+                Some(_) => {}
+            }
         }
         if slot.is_some() {
             return Err(bad(format!("{what} is stored twice")));
@@ -1280,7 +1445,7 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
             .enumerate()
         {
             if c.vertices != info.vertex_count
-                || c.length != part.vertex_bytes() * info.vertex_count as u64
+                || vertex_bytes.is_some_and(|b| c.length != b * info.vertex_count as u64)
             {
                 return Err(bad(format!(
                     "{} does not match the layout",
@@ -1325,6 +1490,8 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
         sample_type,
         value_range: (f32_of(h.value_range[0]), f32_of(h.value_range[1])),
         coefficient_encoding: h.coefficient_encoding,
+        transform,
+        diamond_encoding: diamond_encoding.unwrap_or_else(|| codec::Q5.to_string()),
         diamond_quantization,
         levels,
         sections,

@@ -7,12 +7,15 @@
 //!   sub-lattices) and the arithmetic that locates a vertex's chunk.
 //! - [`format`]: the file format (magic, version, JSON header with the
 //!   section and chunk tables, payload), writing and reading.
+//! - [`codec`]: the bytes of one chunk (raw, or byte planes + zstd).
 
+pub mod codec;
 pub mod format;
 pub mod layout;
 
 pub use format::{
-    read_header, read_prefix, read_store, read_store_with_meta, write_store, ChunkEntry, LevelInfo,
-    Section, StoreHeader, StoreReader, StoreSummary, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
+    read_header, read_prefix, read_store, read_store_with_meta, write_store, write_store_with,
+    ChunkEntry, LevelInfo, Section, StoreHeader, StoreOptions, StoreReader, StoreSummary,
+    FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
 };
 pub use layout::{chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, ChunkInfo};

@@ -25,6 +25,7 @@
 
 pub mod gather;
 pub mod meta;
+mod pack;
 pub mod planes;
 
 use crate::atomic_write::write_atomically;
@@ -33,9 +34,11 @@ use crate::error::{Error, Result};
 use crate::lattice::{mirror_index, Lattice};
 use crate::lifting::{self, PlaneIo};
 use crate::store::format::{
-    build_header, section_order, ChunkSummary, Part, SectionSummary, StoreSummary, VolumeFacts,
+    build_header, section_order, ChunkSummary, Part, SectionSummary, StoreOptions, StoreSummary,
+    VolumeFacts,
 };
 use crate::store::layout::level_chunks;
+use crate::transform::Transform;
 use crate::volume::{SampleType, Volume};
 use gather::{gather_level, Coefficients, EntrySource};
 use meta::{canonical_level0, MetaFiles};
@@ -294,6 +297,27 @@ pub fn encode_to_store(
     memory_limit: usize,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<StoreSummary> {
+    encode_to_store_with(
+        source,
+        octaves,
+        output,
+        memory_limit,
+        StoreOptions::default(),
+        progress,
+    )
+}
+
+/// [`encode_to_store`] with the chunk encoding of `options` (the f32
+/// transform: the streamed sweeps run the f32 kernels). Compressed chunks
+/// are packed from the raw payload at the end ([`pack`]).
+pub fn encode_to_store_with(
+    source: &mut dyn SliceSource,
+    octaves: Option<u32>,
+    output: &Path,
+    memory_limit: usize,
+    options: StoreOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<StoreSummary> {
     let dims = source.dims();
     let lattice = Lattice::with_octaves(dims, octaves)?;
     let held = streamed_bytes(&lattice);
@@ -428,6 +452,29 @@ pub fn encode_to_store(
         .iter()
         .all(|s| s.chunks.iter().all(|c: &ChunkSummary| c.vertices > 0)));
 
+    // Compressed stores: the raw chunks re-encoded in store order.
+    let (coefficient_encoding, diamond_encoding) = options.encodings(Transform::F32);
+    let (payload, payload_path, sections, at) = if options.compress {
+        let packed_path = spill.file("packed");
+        let raw = pack::RawPayload {
+            file: &payload,
+            path: &payload_path,
+            offsets: &offsets,
+        };
+        let (packed, sections, len) = pack::pack_payload(
+            &raw,
+            &sections,
+            (coefficient_encoding, diamond_encoding),
+            options.zstd_level,
+            &packed_path,
+            budget,
+        )?;
+        drop(payload);
+        (packed, packed_path, sections, len)
+    } else {
+        (payload, payload_path, sections, at)
+    };
+
     // Header, then header and payload under a temporary name, renamed.
     let facts = VolumeFacts {
         lattice,
@@ -435,6 +482,9 @@ pub fn encode_to_store(
         origin: source.origin(),
         sample_type: source.sample_type(),
         value_range,
+        transform: Transform::F32,
+        coefficient_encoding,
+        diamond_encoding,
     };
     let header = build_header(output, &facts, quant, &sections)?;
     let mut payload = payload;

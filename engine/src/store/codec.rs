@@ -1,0 +1,276 @@
+//! How a chunk's values become bytes (the `encoding` of a store section).
+//!
+//! Every chunk is encoded on its own, so that a reader can fetch and decode
+//! any one chunk (the diamonds being split need only theirs). The
+//! compressed encodings first split the values into byte planes (all first
+//! bytes, then all second bytes, …): wavelet details are mostly small, so
+//! their high planes are nearly constant and zstd squeezes them to almost
+//! nothing, where interleaved bytes would hide that regularity.
+//!
+//! | encoding | values | bytes |
+//! |---|---|---|
+//! | `f32le` | coefficients | 4 bytes a vertex, f32 little endian |
+//! | `f32-planes-zstd` | coefficients | zstd of the 4 byte planes of the f32 bits |
+//! | `zigzag-planes-zstd` | integer coefficients | zstd of: one byte `P` (0…4), then the `P` low byte planes of the zigzag codes (`2v` for `v ≥ 0`, `−2v − 1` below) |
+//! | `q5` | diamond metadata | 5 bytes a vertex: u8 error code, u16 lo and hi codes (little endian) |
+//! | `q5-planes-zstd` | diamond metadata | zstd of the 5 byte planes of the `q5` records |
+//!
+//! `P` is the fewest planes that hold every code of the chunk (0 when all
+//! are zero). Each zstd chunk is one zstd frame holding the content size.
+
+/// Raw f32 coefficients.
+pub const F32LE: &str = "f32le";
+/// Byte planes of f32 coefficients, zstd.
+pub const F32_PLANES_ZSTD: &str = "f32-planes-zstd";
+/// Byte planes of zigzag-coded integer coefficients, zstd.
+pub const ZIGZAG_PLANES_ZSTD: &str = "zigzag-planes-zstd";
+/// Raw quantized diamond metadata.
+pub const Q5: &str = "q5";
+/// Byte planes of quantized diamond metadata, zstd.
+pub const Q5_PLANES_ZSTD: &str = "q5-planes-zstd";
+
+/// Bytes of one metadata record.
+const Q5_BYTES: usize = 5;
+
+/// The coefficient encodings this tetralod reads.
+pub const COEFFICIENT_ENCODINGS: [&str; 3] = [F32LE, F32_PLANES_ZSTD, ZIGZAG_PLANES_ZSTD];
+/// The diamond metadata encodings this tetralod reads.
+pub const DIAMOND_ENCODINGS: [&str; 2] = [Q5, Q5_PLANES_ZSTD];
+
+/// The zstd level of compressed stores unless told otherwise.
+pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
+
+/// Whether chunks of `encoding` have a fixed size (`bytes_per_vertex` each
+/// vertex), so the layout alone fixes their lengths.
+pub fn fixed_vertex_bytes(encoding: &str) -> Option<u64> {
+    match encoding {
+        F32LE => Some(4),
+        Q5 => Some(Q5_BYTES as u64),
+        _ => None,
+    }
+}
+
+/// Whether `encoding` holds only integer coefficients.
+pub fn is_integer(encoding: &str) -> bool {
+    encoding == ZIGZAG_PLANES_ZSTD
+}
+
+/// The bytes of coefficient chunk `values` in `encoding` (one of
+/// [`COEFFICIENT_ENCODINGS`]; for [`ZIGZAG_PLANES_ZSTD`] the values must be
+/// integers of at most 31 bits, which the caller guarantees).
+pub fn encode_coefficients(encoding: &str, values: &[f32], zstd_level: i32) -> Vec<u8> {
+    match encoding {
+        F32LE => values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        F32_PLANES_ZSTD => {
+            let words: Vec<u32> = values.iter().map(|v| v.to_bits()).collect();
+            compress(&planes(&words, 4), zstd_level)
+        }
+        ZIGZAG_PLANES_ZSTD => {
+            let codes: Vec<u32> = values.iter().map(|&v| zigzag(v as i32)).collect();
+            let max = codes.iter().copied().max().unwrap_or(0);
+            let p = (32 - max.leading_zeros()).div_ceil(8) as usize;
+            let mut buf = Vec::with_capacity(1 + p * codes.len());
+            buf.push(p as u8);
+            buf.extend_from_slice(&planes(&codes, p));
+            compress(&buf, zstd_level)
+        }
+        _ => unreachable!("unknown coefficient encoding {encoding:?}"),
+    }
+}
+
+/// The `vertices` coefficients of a chunk stored in `encoding`; a message
+/// saying what is wrong when the bytes do not decode to that many.
+pub fn decode_coefficients(
+    encoding: &str,
+    bytes: &[u8],
+    vertices: usize,
+) -> Result<Vec<f32>, String> {
+    match encoding {
+        F32LE => {
+            check_len(bytes.len(), 4 * vertices)?;
+            Ok(bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect())
+        }
+        F32_PLANES_ZSTD => {
+            let raw = decompress(bytes, 4 * vertices)?;
+            check_len(raw.len(), 4 * vertices)?;
+            Ok(unplanes(&raw, 4, vertices)
+                .into_iter()
+                .map(f32::from_bits)
+                .collect())
+        }
+        ZIGZAG_PLANES_ZSTD => {
+            let raw = decompress(bytes, 1 + 4 * vertices)?;
+            let Some((&p, planes)) = raw.split_first() else {
+                return Err("the chunk is empty".into());
+            };
+            if p > 4 {
+                return Err(format!("{p} byte planes (at most 4)"));
+            }
+            check_len(planes.len(), p as usize * vertices)?;
+            Ok(unplanes(planes, p as usize, vertices)
+                .into_iter()
+                .map(|c| unzigzag(c) as f32)
+                .collect())
+        }
+        _ => Err(format!("unknown coefficient encoding {encoding:?}")),
+    }
+}
+
+/// The bytes of a metadata chunk of `records` in `encoding` (one of
+/// [`DIAMOND_ENCODINGS`]).
+pub fn encode_meta(encoding: &str, records: &[[u8; Q5_BYTES]], zstd_level: i32) -> Vec<u8> {
+    let flat = records.iter().flatten().copied();
+    match encoding {
+        Q5 => flat.collect(),
+        Q5_PLANES_ZSTD => {
+            let n = records.len();
+            let mut buf = vec![0u8; Q5_BYTES * n];
+            for (i, r) in records.iter().enumerate() {
+                for (b, &v) in r.iter().enumerate() {
+                    buf[b * n + i] = v;
+                }
+            }
+            compress(&buf, zstd_level)
+        }
+        _ => unreachable!("unknown diamond encoding {encoding:?}"),
+    }
+}
+
+/// The `vertices` metadata records of a chunk stored in `encoding`.
+pub fn decode_meta(
+    encoding: &str,
+    bytes: &[u8],
+    vertices: usize,
+) -> Result<Vec<[u8; Q5_BYTES]>, String> {
+    let n = vertices;
+    match encoding {
+        Q5 => {
+            check_len(bytes.len(), Q5_BYTES * n)?;
+            Ok(bytes
+                .chunks_exact(Q5_BYTES)
+                .map(|b| [b[0], b[1], b[2], b[3], b[4]])
+                .collect())
+        }
+        Q5_PLANES_ZSTD => {
+            let raw = decompress(bytes, Q5_BYTES * n)?;
+            check_len(raw.len(), Q5_BYTES * n)?;
+            Ok((0..n)
+                .map(|i| std::array::from_fn(|b| raw[b * n + i]))
+                .collect())
+        }
+        _ => Err(format!("unknown diamond encoding {encoding:?}")),
+    }
+}
+
+fn check_len(have: usize, want: usize) -> Result<(), String> {
+    if have == want {
+        Ok(())
+    } else {
+        Err(format!("{have} bytes where the layout needs {want}"))
+    }
+}
+
+#[inline]
+fn zigzag(v: i32) -> u32 {
+    ((v << 1) ^ (v >> 31)) as u32
+}
+
+#[inline]
+fn unzigzag(c: u32) -> i32 {
+    ((c >> 1) as i32) ^ -((c & 1) as i32)
+}
+
+/// The `p` low byte planes of `words`: plane `b` holds byte `b` of every word.
+fn planes(words: &[u32], p: usize) -> Vec<u8> {
+    let n = words.len();
+    let mut out = vec![0u8; p * n];
+    for (i, &w) in words.iter().enumerate() {
+        for b in 0..p {
+            out[b * n + i] = (w >> (8 * b)) as u8;
+        }
+    }
+    out
+}
+
+/// The inverse of [`planes`] (missing high bytes are 0).
+fn unplanes(bytes: &[u8], p: usize, n: usize) -> Vec<u32> {
+    let mut out = vec![0u32; n];
+    for b in 0..p {
+        for (w, &v) in out.iter_mut().zip(&bytes[b * n..(b + 1) * n]) {
+            *w |= (v as u32) << (8 * b);
+        }
+    }
+    out
+}
+
+fn compress(bytes: &[u8], level: i32) -> Vec<u8> {
+    zstd::bulk::compress(bytes, level).expect("zstd compresses any input held in memory")
+}
+
+/// Decompresses one frame of at most `capacity` bytes.
+fn decompress(bytes: &[u8], capacity: usize) -> Result<Vec<u8>, String> {
+    zstd::bulk::decompress(bytes, capacity).map_err(|e| format!("zstd: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zigzag_round_trips() {
+        for v in [0, 1, -1, 2, -2, 255, -256, i32::MAX, i32::MIN] {
+            assert_eq!(unzigzag(zigzag(v)), v);
+        }
+        assert_eq!(zigzag(-1), 1);
+        assert_eq!(zigzag(1), 2);
+    }
+
+    #[test]
+    fn every_encoding_round_trips() {
+        let ints: Vec<f32> = (0..1000).map(|i| ((i * 37) % 601 - 300) as f32).collect();
+        let floats: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 1e3).collect();
+        for enc in COEFFICIENT_ENCODINGS {
+            let values = if is_integer(enc) { &ints } else { &floats };
+            let bytes = encode_coefficients(enc, values, DEFAULT_ZSTD_LEVEL);
+            let back = decode_coefficients(enc, &bytes, values.len()).unwrap();
+            assert_eq!(
+                back.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                values.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "{enc}"
+            );
+            assert!(decode_coefficients(enc, &bytes, values.len() + 1).is_err());
+        }
+        // All-zero chunks need no plane at all.
+        let zeros = vec![0.0f32; 4096];
+        let z = encode_coefficients(ZIGZAG_PLANES_ZSTD, &zeros, DEFAULT_ZSTD_LEVEL);
+        assert!(z.len() < 32, "{} bytes for zeros", z.len());
+        assert_eq!(
+            decode_coefficients(ZIGZAG_PLANES_ZSTD, &z, 4096).unwrap(),
+            zeros
+        );
+        let records: Vec<[u8; 5]> = (0..500u32)
+            .map(|i| [(i % 7) as u8, i as u8, (i >> 8) as u8, 3, (i % 3) as u8])
+            .collect();
+        for enc in DIAMOND_ENCODINGS {
+            let bytes = encode_meta(enc, &records, DEFAULT_ZSTD_LEVEL);
+            assert_eq!(decode_meta(enc, &bytes, records.len()).unwrap(), records);
+            assert!(decode_meta(enc, &bytes, 499).is_err());
+        }
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        for enc in COEFFICIENT_ENCODINGS {
+            assert!(
+                decode_coefficients(enc, &[1, 2, 3, 4, 5], 7).is_err(),
+                "{enc}"
+            );
+        }
+        for enc in DIAMOND_ENCODINGS {
+            assert!(decode_meta(enc, &[9; 11], 3).is_err(), "{enc}");
+        }
+    }
+}
