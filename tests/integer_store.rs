@@ -261,3 +261,28 @@ fn a_compressed_chunk_that_does_not_decode_is_refused_by_name() {
     let err = reader.read_chunk(level, 0).unwrap_err().to_string();
     assert!(err.contains("does not decode"), "{err}");
 }
+
+#[test]
+fn integer_metadata_codes_are_the_range_values_themselves() {
+    // Integer approximations have integer ranges: a step-1 grid codes them
+    // without widening (the f32 grid of the same data widens them).
+    let volume = random_volume([21, 18, 15], SampleType::U8, 12);
+    let e = EncodedVolume::encode_with_transform(&volume, Some(2), Transform::Integer, |_, _| {})
+        .unwrap();
+    let exact = DiamondMeta::compute_exact(&e);
+    let meta = DiamondMeta::compute(&e);
+    assert_eq!(meta.quantization().range_step, 1.0);
+    let mut ranges = 0;
+    for i in 0..meta.len() {
+        if exact.range_lo[i] <= exact.range_hi[i] {
+            assert_eq!(exact.range_lo[i].fract(), 0.0);
+            assert_eq!(
+                meta.range(i),
+                (exact.range_lo[i], exact.range_hi[i]),
+                "entry {i}"
+            );
+            ranges += 1;
+        }
+    }
+    assert!(ranges > 1000);
+}

@@ -45,6 +45,7 @@
 use crate::diamond::{Diamond, Point};
 use crate::encoded::EncodedVolume;
 use crate::lattice::{Lattice, MAX_OCTAVES};
+use crate::transform::Transform;
 use rayon::prelude::*;
 
 /// Bytes of one vertex's quantized metadata, in memory and in a store: the
@@ -229,6 +230,20 @@ impl Quantization {
             .map(|(e, (lo, hi))| MetaHull::scan(e, lo, hi))
             .reduce(MetaHull::empty, MetaHull::join);
         Self::fit_hull(hull)
+    }
+
+    /// [`Quantization::fit`] for metadata whose range values are all
+    /// integers (the integer transform): a range grid of step 1 when the
+    /// hull spans at most 65535, so that codes are the values themselves
+    /// and lose nothing. Their high bytes are then nearly constant, which
+    /// the compressed store squeezes out (a third smaller on MNI).
+    pub fn fit_integer(exact: &ExactMeta) -> Self {
+        let mut q = Self::fit(exact);
+        let top = q.range_base + u16::MAX as f64 * q.range_step;
+        if q.range_base.fract() == 0.0 && top - q.range_base <= u16::MAX as f64 {
+            q.range_step = 1.0;
+        }
+        q
     }
 
     /// [`Quantization::fit`] from the hull of the metadata (gathered in any
@@ -755,7 +770,11 @@ impl DiamondMeta {
     /// goes (two passes over the levels).
     pub fn compute_with_progress(encoded: &EncodedVolume, progress: impl FnMut(u32, u32)) -> Self {
         let exact = Self::compute_exact_with_progress(encoded, progress);
-        Self::quantize(&encoded.lattice, encoded.spacing, &exact)
+        let quant = match encoded.transform {
+            Transform::F32 => Quantization::fit(&exact),
+            Transform::Integer => Quantization::fit_integer(&exact),
+        };
+        Self::quantize_with(&encoded.lattice, encoded.spacing, &exact, quant)
     }
 
     /// Computes the exact (unquantized) bounds of every diamond of
