@@ -1,9 +1,9 @@
-//! The `.tlod` file format, version 2 (DESIGN §7). All integers little endian.
+//! The `.tlod` file format, version 3 (DESIGN §7). All integers little endian.
 //!
 //! ```text
 //! offset  size  content
 //! 0       8     magic b"TLOD\r\n\x1a\n"
-//! 8       4     u32 format version (2)
+//! 8       4     u32 format version (3)
 //! 12      4     u32 L: length of the header JSON in bytes
 //! 16      L     header, UTF-8 JSON (padded with spaces so the payload starts
 //!               at a multiple of 8)
@@ -12,8 +12,10 @@
 //! ```
 //!
 //! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
-//! `origin`, `sample_type`, `value_range`), the `coefficient_encoding`
-//! (`"f32le"`), the `diamond_quantization` (the grids of the diamond
+//! `origin`, `sample_type`, `value_range`), the lifting `transform`
+//! (`"f32"` or `"integer"`, see [`crate::transform`]; absent in version 2:
+//! f32), the `coefficient_encoding` (the encoding of every coefficient
+//! section, see below), the `diamond_quantization` (the grids of the diamond
 //! metadata: `range_base`, `range_step`, `error_min` as exact numbers,
 //! `open_below`, `open_above`, see
 //! [`crate::diamond_meta::Quantization`]), the `layout` (`"level-brick-morton"`, see
@@ -25,25 +27,36 @@
 //! its bytes and a chunk table (absolute `offset`, `length`, `crc32` and
 //! `vertices` per chunk; the chunks tile the section in order).
 //!
-//! Version 2 writes, in this order, one `"coarsest"` section (level 0), then
+//! Version 3 writes, in this order, one `"coarsest"` section (level 0), then
 //! for each level `ℓ = 1 ..= 3K` its `"details"` section followed by its
 //! `"diamonds"` section. The file is progressive: any prefix that holds both
 //! sections of levels `1 ..= ℓ` (and level 0) reconstructs level `ℓ` and
 //! refines adaptively down to level `ℓ`.
 //!
 //! - A `"coarsest"` or `"details"` chunk holds the coefficients of its
-//!   vertices (f32 little endian, 4 bytes a vertex) in the layout's order.
+//!   vertices in the layout's order, in the section's `encoding`
+//!   ([`crate::store::codec`]): `"f32le"` (raw, 4 bytes a vertex),
+//!   `"f32-planes-zstd"` (f32 bits in byte planes, zstd) or
+//!   `"zigzag-planes-zstd"` (integer-mode coefficients, zigzag codes in
+//!   byte planes, zstd). Compressed chunks have any length; the chunk table
+//!   gives it, and `vertices` says how many values it must decode to.
 //! - A `"diamonds"` chunk holds the refinement metadata
 //!   ([`crate::diamond_meta::DiamondMeta`]) of the same vertices in the same
-//!   order, quantized, 5 bytes a vertex (encoding `"q5"`): the u8 code of the
-//!   nested error, then the u16 codes of the nested range's lo and hi
-//!   (little endian), decoded with the header's `diamond_quantization`. Its
-//!   chunk table has the same chunks as the level's details.
+//!   order, quantized, 5 bytes a vertex: the u8 code of the nested error,
+//!   then the u16 codes of the nested range's lo and hi (little endian),
+//!   decoded with the header's `diamond_quantization`; raw (`"q5"`) or in
+//!   byte planes with zstd (`"q5-planes-zstd"`). Its chunk table has the
+//!   same chunks as the level's details.
+//! - Every chunk is encoded on its own (random access), and its CRC32 is
+//!   over its stored (compressed) bytes, so damage is found before
+//!   decompressing; a chunk that still does not decode is refused as
+//!   corrupted.
 //!   Level 0 has none (its vertices are no diamonds: readers fill in
 //!   [`NO_DIAMOND`]); the sphere radii are arithmetic and not stored.
 //!
-//! Version 1 (coefficients only) is no longer read: such a store must be
-//! re-encoded.
+//! Version 2 (raw chunks, f32 transform, no `transform` field) is still
+//! read. Version 1 (coefficients only) is no longer read: such a store must
+//! be re-encoded.
 //!
 //! Extension rules: readers ignore header fields they do not know; a section
 //! of an unknown kind marked `"optional": true` is skipped, an unknown
