@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use tetralod::io::{nifti, nrrd, open_volume, raw, RawSpec};
+use tetralod::io::{nrrd, open_volume, raw, RawSpec};
 use tetralod::synthetic::{self, Synthetic};
 use tetralod::{Error, SampleType, Volume};
 
@@ -52,6 +52,54 @@ fn crc32(bytes: &[u8]) -> u32 {
         }
     }
     !crc
+}
+
+/// Reads `p` whole ([`open_volume`]) and also slice by slice with the
+/// streamed encoder's reader: both must give the same volume, or both must
+/// fail (ascii NRRD is not streamed). Returns the whole reader's result.
+fn open_checked(p: &Path) -> tetralod::Result<Volume> {
+    use tetralod::streaming::{FileSlices, SliceSource};
+    let whole = open_volume(p, None);
+    let streamed = FileSlices::open(p).and_then(|s| {
+        let Some(mut s) = s else { return Ok(None) };
+        let [nx, ny, nz] = s.dims();
+        let mut data = vec![0.0f32; nx * ny * nz];
+        for slice in data.chunks_mut(nx * ny) {
+            s.read_slice(slice)?;
+        }
+        Ok(Some((
+            s.dims(),
+            s.sample_type(),
+            s.spacing(),
+            s.origin(),
+            data,
+        )))
+    });
+    match (&whole, streamed) {
+        (Ok(v), Ok(Some((dims, ty, spacing, origin, data)))) => {
+            assert_eq!(
+                (dims, ty, spacing, origin),
+                (v.dims, v.sample_type, v.spacing, v.origin)
+            );
+            assert!(
+                data == v.data,
+                "{}: the streamed samples differ",
+                p.display()
+            );
+        }
+        (_, Ok(None)) => {}
+        (Ok(_), Err(e)) => panic!("{}: read whole but not streamed: {e}", p.display()),
+        (Err(_), Ok(Some(_))) => panic!("{}: streamed but refused whole", p.display()),
+        (Err(_), Err(e)) => {
+            let m = e.to_string();
+            assert!(
+                m.contains(&p.file_name().unwrap().to_string_lossy().to_string())
+                    || m.contains(".raw"),
+                "{m}"
+            );
+        }
+    }
+    whole
 }
 
 fn message(e: &Error) -> String {
@@ -204,7 +252,7 @@ fn overflowing_dims_are_refused() {
     let header = "NRRD0004\ntype: uchar\ndimension: 3\n\
                   sizes: 1099511627776 1099511627776 4\nencoding: raw\n\n";
     let p = write(dir.path(), "huge.nrrd", header.as_bytes());
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "huge.nrrd", &["dims"]);
 }
 
@@ -224,7 +272,7 @@ fn missing_file_is_an_io_error_naming_it() {
 fn unknown_extension_without_raw_spec() {
     let dir = tempfile::tempdir().unwrap();
     let p = write(dir.path(), "mystery.dat", &[0u8; 8]);
-    let e = open_volume(&p, None).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "mystery.dat", &["unknown format", "--dims", "--type"]);
 }
 
@@ -250,7 +298,7 @@ fn nrrd_attached_raw() {
     .into_bytes();
     bytes.extend(encode(SampleType::I16, true, &vals));
     let p = write(dir.path(), "a.nrrd", &bytes);
-    let v = open_volume(&p, None).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.dims, dims);
     assert_eq!(v.sample_type, SampleType::I16);
     assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
@@ -266,7 +314,7 @@ fn nrrd_attached_gzip() {
     let mut bytes = nrrd_header("float", dims, "endian: little\nencoding: gzip\n\n").into_bytes();
     bytes.extend(gzip(&encode(SampleType::F32, false, &vals)));
     let p = write(dir.path(), "g.nrrd", &bytes);
-    let v = nrrd::read_nrrd(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::F32);
     assert_eq!(v.data, vals);
 
@@ -274,7 +322,7 @@ fn nrrd_attached_gzip() {
     let mut bytes = nrrd_header("float", dims, "endian: little\nencoding: gz\n\n").into_bytes();
     bytes.extend(gzip(&encode(SampleType::F32, false, &vals[..70])));
     let p = write(dir.path(), "gshort.nrrd", &bytes);
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "gshort.nrrd", &["truncated"]);
 }
 
@@ -296,7 +344,7 @@ fn nrrd_detached_header() {
         "endian: little\nencoding: raw\ndata file: d.raw\n",
     );
     let p = write(&dir.path().join("sub"), "d.nhdr", header.as_bytes());
-    let v = open_volume(&p, None).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::U16);
     assert_eq!(v.data, vals);
 
@@ -324,7 +372,7 @@ fn nrrd_detached_header() {
     // A missing data file is an I/O error naming the data file.
     let header = nrrd_header("uchar", dims, "encoding: raw\ndata file: gone.raw\n");
     let p = write(dir.path(), "f.nhdr", header.as_bytes());
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert!(matches!(e, Error::Io { .. }), "{e:?}");
     assert!(message(&e).contains("gone.raw"), "{e}");
 }
@@ -360,7 +408,7 @@ fn nrrd_unsupported_fields_are_named() {
         "t.nrrd",
         nrrd_header("double", dims, "endian: little\nencoding: raw\n\n").as_bytes(),
     );
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "t.nrrd", &["type", "double", "unsupported"]);
 
     let p = write(
@@ -368,7 +416,7 @@ fn nrrd_unsupported_fields_are_named() {
         "e.nrrd",
         nrrd_header("uchar", dims, "encoding: bzip2\n\n").as_bytes(),
     );
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "e.nrrd", &["encoding", "bzip2", "unsupported"]);
 
     let p = write(
@@ -376,11 +424,11 @@ fn nrrd_unsupported_fields_are_named() {
         "d.nrrd",
         b"NRRD0004\ntype: uchar\ndimension: 4\nsizes: 1 2 2 2\nencoding: raw\n\n\0\0\0\0\0\0\0\0",
     );
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "d.nrrd", &["dimension"]);
 
     let p = write(dir.path(), "m.nrrd", b"PNG\nfoo\n\n");
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "m.nrrd", &["NRRD"]);
 
     // Multi-byte samples without `endian`.
@@ -389,14 +437,14 @@ fn nrrd_unsupported_fields_are_named() {
         "n.nrrd",
         nrrd_header("short", dims, "encoding: raw\n\n").as_bytes(),
     );
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "n.nrrd", &["endian"]);
 
     // Raw attached data of the wrong size.
     let mut bytes = nrrd_header("uchar", dims, "encoding: raw\n\n").into_bytes();
     bytes.extend([0u8; 9]);
     let p = write(dir.path(), "l.nrrd", &bytes);
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "l.nrrd", &["too long"]);
 }
 
@@ -409,7 +457,7 @@ fn nrrd_nan_is_refused() {
         nrrd_header("float", [2, 2, 2], "endian: little\nencoding: raw\n\n").into_bytes();
     bytes.extend(encode(SampleType::F32, false, &vals));
     let p = write(dir.path(), "nan.nrrd", &bytes);
-    let e = nrrd::read_nrrd(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "nan.nrrd", &["1 non-finite", "index 3"]);
 }
 
@@ -423,7 +471,7 @@ fn nrrd_write_read_round_trip() {
     nrrd::write_nrrd(&p, &v).unwrap();
     let text = std::fs::read(&p).unwrap();
     assert!(text.starts_with(b"NRRD0004\n"));
-    let back = nrrd::read_nrrd(&p).unwrap();
+    let back = open_checked(&p).unwrap();
     assert_eq!(back.dims, v.dims);
     assert_eq!(back.sample_type, SampleType::F32);
     assert_eq!(back.spacing, v.spacing);
@@ -537,7 +585,7 @@ fn nifti_uint8() {
         "u8.nii",
         &n.bytes(&encode(SampleType::U8, false, &vals)),
     );
-    let v = open_volume(&p, None).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.dims, [4, 3, 2]);
     assert_eq!(v.sample_type, SampleType::U8);
     assert_eq!(v.spacing, [0.5f32 as f64, 0.7f32 as f64, 1.25]);
@@ -556,12 +604,12 @@ fn nifti_int16_big_endian_4d_gzip() {
     let bytes = gzip(&n.bytes(&encode(SampleType::I16, true, &vals)));
     // Gzip is found by its magic bytes, not by the name.
     let p = write(dir.path(), "i16.nii", &bytes);
-    let v = nifti::read_nifti(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::I16);
     assert_eq!(v.origin, [7.0, -8.0, 9.5]);
     assert_eq!(v.data, vals);
     let p = write(dir.path(), "i16.nii.gz", &bytes);
-    assert_eq!(open_volume(&p, None).unwrap().data, vals);
+    assert_eq!(open_checked(&p).unwrap().data, vals);
 }
 
 #[test]
@@ -574,7 +622,7 @@ fn nifti_float32_and_uint16() {
         "f.nii",
         &n.bytes(&encode(SampleType::F32, false, &vals)),
     );
-    let v = nifti::read_nifti(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::F32);
     assert_eq!(v.data, vals);
 
@@ -585,7 +633,7 @@ fn nifti_float32_and_uint16() {
         "u16.nii",
         &n.bytes(&encode(SampleType::U16, false, &vals)),
     );
-    let v = nifti::read_nifti(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::U16);
     assert_eq!(v.data, vals);
 }
@@ -602,7 +650,7 @@ fn nifti_scaling_makes_float() {
         "s.nii",
         &n.bytes(&encode(SampleType::I16, false, &vals)),
     );
-    let v = nifti::read_nifti(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::F32);
     let want: Vec<f32> = vals.iter().map(|x| x * 0.5 - 3.0).collect();
     assert_eq!(v.data, want);
@@ -615,7 +663,7 @@ fn nifti_scaling_makes_float() {
         "id.nii",
         &n.bytes(&encode(SampleType::I16, false, &vals)),
     );
-    let v = nifti::read_nifti(&p).unwrap();
+    let v = open_checked(&p).unwrap();
     assert_eq!(v.sample_type, SampleType::I16);
     assert_eq!(v.data, vals);
 }
@@ -627,27 +675,27 @@ fn nifti_bad_headers() {
     let mut n = Nifti::new([2, 2, 2], 2, 8);
     n.magic = *b"abc\0";
     let p = write(dir.path(), "magic.nii", &n.bytes(&data));
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "magic.nii", &["magic"]);
 
     let n = Nifti::new([2, 2, 2], 64, 64);
     let p = write(dir.path(), "f64.nii", &n.bytes(&[0u8; 64]));
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "f64.nii", &["datatype", "64", "float64"]);
 
     let mut n = Nifti::new([2, 2, 2], 2, 8);
     n.dims.push(3);
     let p = write(dir.path(), "4d.nii", &n.bytes(&[0u8; 24]));
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "4d.nii", &["dim"]);
 
     let n = Nifti::new([2, 2, 2], 2, 8);
     let p = write(dir.path(), "trunc.nii", &n.bytes(&[0u8; 7]));
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "trunc.nii", &["truncated"]);
 
     let p = write(dir.path(), "tiny.nii", &[0u8; 20]);
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "tiny.nii", &["348"]);
 
     let mut vals = vec![0.0f32; 8];
@@ -658,13 +706,14 @@ fn nifti_bad_headers() {
         "nan.nii",
         &n.bytes(&encode(SampleType::F32, false, &vals)),
     );
-    let e = nifti::read_nifti(&p).unwrap_err();
+    let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "nan.nii", &["non-finite", "index 7"]);
 }
 
 #[test]
 fn mni_fixture() {
-    let v = open_volume(Path::new(MNI), None).unwrap();
+    // Also streamed slice by slice through the gzip decoder.
+    let v = open_checked(Path::new(MNI)).unwrap();
     assert_eq!(v.dims, [197, 233, 189]);
     assert_eq!(v.sample_type, SampleType::U8);
     assert_eq!(v.spacing, [1.0; 3]);
@@ -808,5 +857,5 @@ fn open_volume_reads_what_write_nrrd_wrote_even_with_upper_case_name() {
     let v = synthetic::generate(Synthetic::Sphere, 6);
     let p = dir.path().join("UP.NRRD");
     nrrd::write_nrrd(&p, &v).unwrap();
-    assert_eq!(open_volume(&p, None).unwrap().data, v.data);
+    assert_eq!(open_checked(&p).unwrap().data, v.data);
 }

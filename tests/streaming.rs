@@ -8,7 +8,10 @@ use tetralod::io::RawSpec;
 use tetralod::lattice::Lattice;
 use tetralod::rng::SplitMix64;
 use tetralod::store::{read_store_with_meta, write_store};
-use tetralod::streaming::{encode_to_store, streamed_bytes, RawSlices, VolumeSlices};
+use tetralod::store::{write_store_with, StoreOptions};
+use tetralod::streaming::{
+    encode_to_store, encode_to_store_with, streamed_bytes, FileSlices, RawSlices, VolumeSlices,
+};
 use tetralod::{EncodedVolume, SampleType, Volume};
 
 /// A smooth field plus noise, so that details, ranges and errors vary.
@@ -124,4 +127,46 @@ fn too_small_a_memory_limit_is_refused() {
     .to_string();
     assert!(err.contains("memory limit"), "{err}");
     assert!(!out.exists());
+}
+
+#[test]
+fn gzip_nrrd_streams_into_the_same_store_raw_or_compressed() {
+    // A gzip NRRD read slice by slice through the decompressor gives the
+    // store of the in-memory encoding, with compressed and raw chunks.
+    let dims = [23, 18, 29];
+    let mut volume = field(dims, 7);
+    for v in volume.data.iter_mut() {
+        *v = v.round().clamp(-32768.0, 32767.0);
+    }
+    volume.sample_type = SampleType::I16;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v.nrrd");
+    let mut bytes = format!(
+        "NRRD0004\ntype: short\ndimension: 3\nsizes: {} {} {}\nendian: big\nencoding: gzip\n\
+         spacings: 1 0.5 2\nspace origin: (3,-1,0.25)\n\n",
+        dims[0], dims[1], dims[2]
+    )
+    .into_bytes();
+    let samples: Vec<u8> = volume
+        .data
+        .iter()
+        .flat_map(|&v| (v as i16).to_be_bytes())
+        .collect();
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    std::io::Write::write_all(&mut gz, &samples).unwrap();
+    bytes.extend(gz.finish().unwrap());
+    std::fs::write(&path, &bytes).unwrap();
+    let encoded = EncodedVolume::encode(&volume, Some(2)).unwrap();
+    let meta = DiamondMeta::compute(&encoded);
+    for options in [StoreOptions::default(), StoreOptions::raw()] {
+        let want = dir.path().join("want.tlod");
+        let got = dir.path().join("got.tlod");
+        write_store_with(&want, &encoded, &meta, options).unwrap();
+        let mut src = FileSlices::open(&path).unwrap().expect("gzip streams");
+        encode_to_store_with(&mut src, Some(2), &got, 64 << 20, options, &mut |_, _| {}).unwrap();
+        assert!(
+            std::fs::read(&want).unwrap() == std::fs::read(&got).unwrap(),
+            "{options:?}: the streamed store differs"
+        );
+    }
 }

@@ -114,6 +114,19 @@ impl InputArgs {
         }
     }
 
+    /// The NRRD or NIfTI file the input names, if it is one (not raw, not a
+    /// store, not synthetic): what the streamed encoder can read slice by
+    /// slice.
+    pub fn volume_file(&self) -> Result<Option<&Path>> {
+        if self.synthetic.is_some() || self.raw_spec()?.is_some() {
+            return Ok(None);
+        }
+        Ok(self
+            .input
+            .as_deref()
+            .filter(|p| !is_store(p) && tetralod::io::Format::from_path(p).is_some()))
+    }
+
     /// The store the input names, if it is one (`None` for a synthetic
     /// field or a volume file).
     fn store_path(&self) -> Result<Option<&Path>> {

@@ -23,6 +23,7 @@ fn encode_info_decode_extract_round_trip() {
             "torus:33",
             "-o",
             "t.tlod",
+            "--raw-chunks",
             "--json",
         ],
         d,
@@ -49,7 +50,9 @@ fn encode_info_decode_extract_round_trip() {
     }
     assert_eq!(info["meta_bytes"], meta.iter().sum::<u64>());
     assert_eq!(enc["meta_bytes"], info["meta_bytes"]);
-    assert_eq!(info["format_version"], 2);
+    assert_eq!(info["format_version"], 3);
+    assert_eq!(info["transform"], "f32");
+    assert_eq!(info["coefficient_encoding"], "f32le");
 
     // Full-resolution decode equals the synthetic input within f32 rounding.
     ok_json(&["decode", "t.tlod", "-o", "full.raw", "--json"], d);
@@ -122,6 +125,69 @@ fn encode_info_decode_extract_round_trip() {
         d,
     );
     assert_eq!(direct["triangles"], ex["triangles"]);
+}
+
+#[test]
+fn integer_encode_is_lossless_and_compact() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A smooth u8 field with some noise.
+    let dims = [40usize, 30, 20];
+    let samples: Vec<u8> = (0..dims.iter().product::<usize>())
+        .map(|i| {
+            let (x, y, z) = (i % 40, i / 40 % 30, i / 1200);
+            let v = 120.0 + 60.0 * ((x as f64) * 0.2).sin() * ((y + z) as f64 * 0.15).cos();
+            (v as usize + (i * 7919) % 5) as u8
+        })
+        .collect();
+    std::fs::write(d.join("v.raw"), &samples).unwrap();
+    let raw = ["v.raw", "--dims", "40,30,20", "--type", "u8"];
+    let encode = |extra: &[&str], out: &str| {
+        let mut args = vec!["encode"];
+        args.extend_from_slice(&raw);
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", out, "--json"]);
+        ok_json(&args, d)
+    };
+    let int = encode(&["--integer"], "int.tlod");
+    let f32 = encode(&[], "f32.tlod");
+    assert_eq!(int["transform"], "integer");
+    assert!(
+        int["bytes"].as_u64() < f32["bytes"].as_u64(),
+        "{int} vs {f32}"
+    );
+    let info = ok_json(&["info", "int.tlod", "--json"], d);
+    assert_eq!(info["transform"], "integer");
+    assert_eq!(info["coefficient_encoding"], "zigzag-planes-zstd");
+    assert_eq!(info["diamond_encoding"], "q5-planes-zstd");
+    assert_eq!(info["file_bytes"], int["bytes"]);
+    // The full decode is the input, exactly.
+    ok_json(&["decode", "int.tlod", "-o", "back.raw", "--json"], d);
+    let back: Vec<f32> = std::fs::read(d.join("back.raw"))
+        .unwrap()
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    assert_eq!(back.len(), samples.len());
+    assert!(back.iter().zip(&samples).all(|(&a, &b)| a == b as f32));
+    // Float input, and streaming, are refused with the reason.
+    fails_with(
+        &[
+            "encode",
+            "--synthetic",
+            "sphere:9",
+            "--integer",
+            "-o",
+            "s.tlod",
+        ],
+        d,
+        "u8, u16 or i16",
+    );
+    let mut args = vec!["encode"];
+    args.extend_from_slice(&raw);
+    args.extend_from_slice(&["--integer", "--streaming", "-o", "x.tlod"]);
+    fails_with(&args, d, "in memory only");
+    assert!(!d.join("x.tlod").exists());
 }
 
 #[test]

@@ -9,7 +9,7 @@ use tetralod::diamond_meta::DiamondMeta;
 use tetralod::lattice::Lattice;
 use tetralod::store::StoreOptions;
 use tetralod::streaming::{
-    encode_to_store_with, in_memory_bytes, RawSlices, SliceSource, VolumeSlices,
+    encode_to_store_with, in_memory_bytes, FileSlices, RawSlices, SliceSource, VolumeSlices,
 };
 use tetralod::transform::Transform;
 use tetralod::{EncodedVolume, Error, Result, Volume};
@@ -156,15 +156,25 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         Some(_) => None,
         None => args.input.raw_file()?,
     };
+    // NRRD and NIfTI (also gzip-compressed) stream too; ascii NRRD is read
+    // whole.
+    let mut file_slices = match (&read, &raw) {
+        (None, None) => match args.input.volume_file()? {
+            Some(path) => FileSlices::open(path)?,
+            None => None,
+        },
+        _ => None,
+    };
     let volume;
     let mut raw_slices;
     let mut volume_slices;
-    let source: &mut dyn SliceSource = match &raw {
-        Some((path, spec)) => {
+    let source: &mut dyn SliceSource = match (&raw, &mut file_slices) {
+        (Some((path, spec)), _) => {
             raw_slices = RawSlices::open(path, spec)?;
             &mut raw_slices
         }
-        None => {
+        (None, Some(f)) => f,
+        (None, None) => {
             volume = match read {
                 Some(v) => v,
                 None => match args.input.open()? {
@@ -174,7 +184,8 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             };
             if !args.json {
                 eprintln!(
-                    "note: streaming reads raw files slice by slice; this input was read whole"
+                    "note: streaming reads raw, NRRD and NIfTI files slice by slice; this input \
+                     was read whole"
                 );
             }
             volume_slices = VolumeSlices::new(&volume);
@@ -249,6 +260,14 @@ fn wants_streaming(args: &Args) -> Result<bool> {
     if let Some((_, spec)) = args.input.raw_file()? {
         let lattice = Lattice::with_octaves(spec.dims, args.input.octaves)?;
         return Ok(in_memory_bytes(&lattice) > limit);
+    }
+    // A NRRD or NIfTI file: its header gives the size without reading the
+    // samples.
+    if let Some(path) = args.input.volume_file()? {
+        if let Some(f) = FileSlices::open(path)? {
+            let lattice = Lattice::with_octaves(f.dims(), args.input.octaves)?;
+            return Ok(in_memory_bytes(&lattice) > limit);
+        }
     }
     Ok(false)
 }

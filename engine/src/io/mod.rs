@@ -214,3 +214,52 @@ pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io
     }
     Ok(())
 }
+
+/// The samples of a volume file as a byte stream, positioned at the first
+/// sample, for reading slice by slice ([`crate::streaming::FileSlices`]).
+pub(crate) struct SampleStream {
+    pub dims: [usize; 3],
+    /// The type on disk.
+    pub disk_type: SampleType,
+    /// The type of the volume read (f32 for scaled NIfTI data).
+    pub volume_type: SampleType,
+    pub big_endian: bool,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    /// `(slope, intercept)` applied to each sample, if any.
+    pub scale: Option<(f64, f64)>,
+    /// The file the samples come from (for messages).
+    pub data_path: std::path::PathBuf,
+    pub reader: Box<dyn std::io::Read + Send>,
+    /// Whether the stream is decompressed (its length is only known at its
+    /// end: the reader checks that nothing follows the last slice).
+    pub compressed: bool,
+    /// How messages name the data ("raw data", "voxel data after …").
+    pub what: String,
+}
+
+/// Reads bytes from `reader` until `out` holds the header of a file: up to
+/// and including the first blank line (`\n\n` or `\n\r\n`) or the end, at
+/// most `limit` bytes.
+pub(crate) fn read_until_blank_line(
+    reader: &mut impl std::io::Read,
+    out: &mut Vec<u8>,
+    limit: usize,
+) -> std::io::Result<()> {
+    let mut buf = [0u8; 8192];
+    loop {
+        let n = reader.read(&mut buf)?;
+        if n == 0 {
+            return Ok(());
+        }
+        let from = out.len().saturating_sub(3);
+        out.extend_from_slice(&buf[..n]);
+        let tail = &out[from..];
+        if tail.windows(2).any(|w| w == b"\n\n") || tail.windows(3).any(|w| w == b"\n\r\n") {
+            return Ok(());
+        }
+        if out.len() >= limit {
+            return Ok(());
+        }
+    }
+}

@@ -46,7 +46,73 @@ pub fn read_nifti(path: &Path) -> Result<Volume> {
     parse(path, &bytes)
 }
 
+/// What the header says: everything but the voxels.
+pub(crate) struct NiftiHeader {
+    pub dims: [usize; 3],
+    /// The type on disk.
+    pub ty: SampleType,
+    pub big_endian: bool,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    /// Where the voxels start.
+    pub offset: usize,
+    /// `(scl_slope, scl_inter)` when they are applied.
+    pub scale: Option<(f64, f64)>,
+}
+
+impl NiftiHeader {
+    /// The sample type of the volume read: f32 once scaled.
+    pub fn volume_type(&self) -> SampleType {
+        if self.scale.is_some() {
+            SampleType::F32
+        } else {
+            self.ty
+        }
+    }
+
+    /// Decodes voxel bytes and applies the scaling.
+    pub fn samples(&self, bytes: &[u8]) -> Vec<f32> {
+        let mut data = decode_samples(bytes, self.ty, self.big_endian);
+        if let Some((slope, inter)) = self.scale {
+            use rayon::prelude::*;
+            data.par_iter_mut()
+                .for_each(|v| *v = (*v as f64 * slope + inter) as f32);
+        }
+        data
+    }
+}
+
 fn parse(path: &Path, b: &[u8]) -> Result<Volume> {
+    let h = parse_header(path, b)?;
+    let fmt = |m: String| Error::format(path, m);
+    let (dims, ty, offset) = (h.dims, h.ty, h.offset);
+    let expected = byte_count(path, dims, ty)?;
+    let available = b.len().saturating_sub(offset);
+    if b.len() < offset || available != expected {
+        return Err(fmt(size_mismatch(
+            &format!("voxel data after vox_offset {offset}"),
+            dims,
+            ty,
+            expected as u64,
+            available as u64,
+        )));
+    }
+    let data = h.samples(&b[offset..]);
+    let ty = h.volume_type();
+    if ty == SampleType::F32 {
+        check_finite(path, dims, &data)?;
+    }
+    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, m),
+        other => other,
+    })?;
+    volume.spacing = h.spacing;
+    volume.origin = h.origin;
+    Ok(volume)
+}
+
+/// Parses the header at the start of `b` (at least its 348 bytes).
+pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
     let fmt = |m: String| Error::format(path, m);
     if b.len() < HEADER_SIZE {
         return Err(fmt(format!(
@@ -172,36 +238,15 @@ fn parse(path: &Path, b: &[u8]) -> Result<Volume> {
         return Err(fmt(format!("origin {origin:?} is not finite")));
     }
 
-    let expected = byte_count(path, dims, ty)?;
-    let available = b.len().saturating_sub(offset);
-    if b.len() < offset || available != expected {
-        return Err(fmt(size_mismatch(
-            &format!("voxel data after vox_offset {offset}"),
-            dims,
-            ty,
-            expected as u64,
-            available as u64,
-        )));
-    }
-    let mut data = decode_samples(&b[offset..], ty, big);
-    let ty = if scale {
-        use rayon::prelude::*;
-        data.par_iter_mut()
-            .for_each(|v| *v = (*v as f64 * slope + inter) as f32);
-        SampleType::F32
-    } else {
-        ty
-    };
-    if ty == SampleType::F32 {
-        check_finite(path, dims, &data)?;
-    }
-    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
-        Error::Invalid(m) => Error::format(path, m),
-        other => other,
-    })?;
-    volume.spacing = spacing;
-    volume.origin = origin;
-    Ok(volume)
+    Ok(NiftiHeader {
+        dims,
+        ty,
+        big_endian: big,
+        spacing,
+        origin,
+        offset,
+        scale: scale.then_some((slope, inter)),
+    })
 }
 
 fn datatype_name(code: i16) -> &'static str {
@@ -225,4 +270,66 @@ fn datatype_name(code: i16) -> &'static str {
         2304 => "rgba32",
         _ => "unknown",
     }
+}
+
+/// Opens the voxels of a `.nii` or `.nii.gz` file as a stream, reading only
+/// its header. An uncompressed file is checked for its exact size here, a
+/// compressed one as it is read ([`crate::streaming::FileSlices`]).
+pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
+    use std::io::BufReader;
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let mut buffered = BufReader::with_capacity(1 << 20, file);
+    let magic = std::io::BufRead::fill_buf(&mut buffered).map_err(|e| Error::io(path, e))?;
+    let compressed = magic.starts_with(&[0x1f, 0x8b]);
+    let mut reader: Box<dyn Read + Send> = if compressed {
+        Box::new(flate2::read::MultiGzDecoder::new(buffered))
+    } else {
+        Box::new(buffered)
+    };
+    let gz = |e: std::io::Error| {
+        if compressed && e.kind() != std::io::ErrorKind::UnexpectedEof {
+            Error::format(path, format!("gzip data cannot be decompressed: {e}"))
+        } else {
+            Error::io(path, e)
+        }
+    };
+    let mut header = Vec::with_capacity(HEADER_SIZE);
+    (&mut reader)
+        .take(HEADER_SIZE as u64)
+        .read_to_end(&mut header)
+        .map_err(gz)?;
+    let h = parse_header(path, &header)?;
+    let expected = byte_count(path, h.dims, h.ty)? as u64;
+    let what = format!("voxel data after vox_offset {}", h.offset);
+    if !compressed {
+        let available = file_len.saturating_sub(h.offset as u64);
+        if file_len < h.offset as u64 || available != expected {
+            return Err(Error::format(
+                path,
+                size_mismatch(&what, h.dims, h.ty, expected, available),
+            ));
+        }
+    }
+    let gap = (h.offset - HEADER_SIZE) as u64;
+    let skipped = std::io::copy(&mut (&mut reader).take(gap), &mut std::io::sink()).map_err(gz)?;
+    if skipped < gap {
+        return Err(Error::format(
+            path,
+            size_mismatch(&what, h.dims, h.ty, expected, 0),
+        ));
+    }
+    Ok(super::SampleStream {
+        dims: h.dims,
+        disk_type: h.ty,
+        volume_type: h.volume_type(),
+        big_endian: h.big_endian,
+        spacing: h.spacing,
+        origin: h.origin,
+        scale: h.scale,
+        data_path: path.to_path_buf(),
+        reader,
+        compressed,
+        what,
+    })
 }

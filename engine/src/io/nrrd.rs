@@ -81,6 +81,208 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
 /// axes.
 pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let h = parse_header(path, &bytes)?;
+    let NrrdHeader {
+        dims,
+        channels,
+        spatial_dims,
+        ty,
+        big_endian,
+        encoding,
+        spacing,
+        origin: world_origin,
+        space,
+        directions,
+        data_file,
+        byte_skip,
+        line_skip,
+        data_start: pos,
+        ended_by_blank,
+    } = h;
+    let fmt = |m: String| Error::format(path, m);
+    let n = voxel_count(path, dims)?;
+    let expected = byte_count(path, dims, ty)?;
+
+    // The data stream: after the header, or in the detached file.
+    let (data_path, stream): (PathBuf, std::borrow::Cow<[u8]>) = match &data_file {
+        Some(name) => {
+            let full = data_file_path(path, name);
+            let data = std::fs::read(&full).map_err(|e| Error::io(&full, e))?;
+            (full, data.into())
+        }
+        None => {
+            if !ended_by_blank {
+                return Err(fmt(NO_DATA.into()));
+            }
+            (
+                path.to_path_buf(),
+                std::borrow::Cow::Borrowed(&bytes[pos..]),
+            )
+        }
+    };
+    let dpath = data_path.as_path();
+    let mut stream: &[u8] = &stream;
+    for _ in 0..line_skip {
+        match stream.iter().position(|&b| b == b'\n') {
+            Some(i) => stream = &stream[i + 1..],
+            None => {
+                return Err(Error::format(
+                    dpath,
+                    format!("data is shorter than the {line_skip} lines `line skip` asks to skip"),
+                ))
+            }
+        }
+    }
+
+    let data = match encoding {
+        Encoding::Raw => {
+            let body = if byte_skip == -1 {
+                if stream.len() < expected {
+                    return Err(Error::format(
+                        dpath,
+                        size_mismatch("raw data", dims, ty, expected as u64, stream.len() as u64),
+                    ));
+                }
+                &stream[stream.len() - expected..]
+            } else {
+                skip(dpath, stream, byte_skip as usize)?
+            };
+            if body.len() != expected {
+                return Err(Error::format(
+                    dpath,
+                    size_mismatch("raw data", dims, ty, expected as u64, body.len() as u64),
+                ));
+            }
+            decode_samples(body, ty, big_endian)
+        }
+        Encoding::Gzip => {
+            if byte_skip == -1 {
+                return Err(fmt(
+                    "field `byte skip`: -1 is only allowed with raw encoding".into(),
+                ));
+            }
+            let skip_n = byte_skip as usize;
+            let want = expected
+                .checked_add(skip_n)
+                .ok_or_else(|| fmt("field `byte skip`: too large".into()))?;
+            let mut out = Vec::with_capacity(want.min(1 << 30));
+            // Read at most one byte more than needed, to tell "too long".
+            flate2::read::MultiGzDecoder::new(stream)
+                .take(want as u64 + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| {
+                    Error::format(dpath, format!("gzip data cannot be decompressed: {e}"))
+                })?;
+            let body = skip(dpath, &out, skip_n)?;
+            if body.len() != expected {
+                let actual = body.len() as u64;
+                let what = if actual > expected as u64 {
+                    "decompressed data (at least)"
+                } else {
+                    "decompressed data"
+                };
+                return Err(Error::format(
+                    dpath,
+                    size_mismatch(what, dims, ty, expected as u64, actual),
+                ));
+            }
+            decode_samples(body, ty, big_endian)
+        }
+        Encoding::Ascii => {
+            let body = skip(dpath, stream, byte_skip.max(0) as usize)?;
+            let text = std::str::from_utf8(body)
+                .map_err(|_| Error::format(dpath, "ascii data is not text"))?;
+            let mut out = Vec::with_capacity(n.min(1 << 28));
+            for token in text
+                .split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|t| !t.is_empty())
+            {
+                if out.len() == n {
+                    return Err(Error::format(
+                        dpath,
+                        format!(
+                            "ascii data is too long: more than the {n} samples of dims {}x{}x{}",
+                            dims[0], dims[1], dims[2]
+                        ),
+                    ));
+                }
+                let v: f64 = token.parse().map_err(|_| {
+                    Error::format(dpath, format!("ascii data: {token:?} is not a number"))
+                })?;
+                out.push(v as f32);
+            }
+            if out.len() != n {
+                return Err(Error::format(
+                    dpath,
+                    format!(
+                        "ascii data is truncated: {} of the {n} samples of dims {}x{}x{}",
+                        out.len(),
+                        dims[0],
+                        dims[1],
+                        dims[2]
+                    ),
+                ));
+            }
+            out
+        }
+    };
+    if ty == SampleType::F32 {
+        check_finite(dpath, dims, &data)?;
+    }
+    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, m),
+        other => other,
+    })?;
+    volume.spacing = spacing;
+    volume.origin = world_origin;
+    let info = NrrdInfo {
+        space,
+        space_directions: directions,
+        data_file: data_file.map(|_| data_path),
+    };
+    debug_assert_eq!(spatial_dims[0] * channels, volume.dims[0]);
+    Ok((volume, info, channels))
+}
+
+const NO_DATA: &str =
+    "no data: the header has no `data file` and no blank line before attached data";
+
+/// Where a detached data file named `name` in the header at `path` is.
+fn data_file_path(path: &Path, name: &str) -> PathBuf {
+    let p = Path::new(name);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        path.parent().unwrap_or(Path::new("")).join(p)
+    }
+}
+
+/// Everything a NRRD header says, checked, and where its data starts.
+struct NrrdHeader {
+    /// Samples per axis, the first multiplied by `channels`.
+    dims: [usize; 3],
+    channels: usize,
+    spatial_dims: [usize; 3],
+    ty: SampleType,
+    big_endian: bool,
+    encoding: Encoding,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    space: Option<String>,
+    directions: Option<Vec<Option<Vec<f64>>>>,
+    /// The detached data file as the header names it.
+    data_file: Option<String>,
+    byte_skip: i64,
+    line_skip: usize,
+    /// Offset of the attached data in the header's file (after the blank
+    /// line).
+    data_start: usize,
+    ended_by_blank: bool,
+}
+
+/// Parses the header at the start of `bytes` (the file at `path`, or at
+/// least its beginning through the blank line that ends the header).
+fn parse_header(path: &Path, bytes: &[u8]) -> Result<NrrdHeader> {
     let fmt = |m: String| Error::format(path, m);
 
     let mut sample_type: Option<SampleType> = None;
@@ -318,156 +520,23 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
         world_origin = [o[0], o[1], o[2]];
     }
 
-    let n = voxel_count(path, dims)?;
-    let expected = byte_count(path, dims, ty)?;
-
-    // The data stream: after the header, or in the detached file.
-    let (data_path, stream): (PathBuf, std::borrow::Cow<[u8]>) = match &data_file {
-        Some(name) => {
-            let p = Path::new(name);
-            let full = if p.is_absolute() {
-                p.to_path_buf()
-            } else {
-                path.parent().unwrap_or(Path::new("")).join(p)
-            };
-            let data = std::fs::read(&full).map_err(|e| Error::io(&full, e))?;
-            (full, data.into())
-        }
-        None => {
-            if !ended_by_blank {
-                return Err(fmt(
-                    "no data: the header has no `data file` and no blank line before attached data"
-                        .into(),
-                ));
-            }
-            (
-                path.to_path_buf(),
-                std::borrow::Cow::Borrowed(&bytes[pos..]),
-            )
-        }
-    };
-    let dpath = data_path.as_path();
-    let mut stream: &[u8] = &stream;
-    for _ in 0..line_skip {
-        match stream.iter().position(|&b| b == b'\n') {
-            Some(i) => stream = &stream[i + 1..],
-            None => {
-                return Err(Error::format(
-                    dpath,
-                    format!("data is shorter than the {line_skip} lines `line skip` asks to skip"),
-                ))
-            }
-        }
-    }
-
-    let data = match encoding {
-        Encoding::Raw => {
-            let body = if byte_skip == -1 {
-                if stream.len() < expected {
-                    return Err(Error::format(
-                        dpath,
-                        size_mismatch("raw data", dims, ty, expected as u64, stream.len() as u64),
-                    ));
-                }
-                &stream[stream.len() - expected..]
-            } else {
-                skip(dpath, stream, byte_skip as usize)?
-            };
-            if body.len() != expected {
-                return Err(Error::format(
-                    dpath,
-                    size_mismatch("raw data", dims, ty, expected as u64, body.len() as u64),
-                ));
-            }
-            decode_samples(body, ty, big_endian)
-        }
-        Encoding::Gzip => {
-            if byte_skip == -1 {
-                return Err(fmt(
-                    "field `byte skip`: -1 is only allowed with raw encoding".into(),
-                ));
-            }
-            let skip_n = byte_skip as usize;
-            let want = expected
-                .checked_add(skip_n)
-                .ok_or_else(|| fmt("field `byte skip`: too large".into()))?;
-            let mut out = Vec::with_capacity(want.min(1 << 30));
-            // Read at most one byte more than needed, to tell "too long".
-            flate2::read::MultiGzDecoder::new(stream)
-                .take(want as u64 + 1)
-                .read_to_end(&mut out)
-                .map_err(|e| {
-                    Error::format(dpath, format!("gzip data cannot be decompressed: {e}"))
-                })?;
-            let body = skip(dpath, &out, skip_n)?;
-            if body.len() != expected {
-                let actual = body.len() as u64;
-                let what = if actual > expected as u64 {
-                    "decompressed data (at least)"
-                } else {
-                    "decompressed data"
-                };
-                return Err(Error::format(
-                    dpath,
-                    size_mismatch(what, dims, ty, expected as u64, actual),
-                ));
-            }
-            decode_samples(body, ty, big_endian)
-        }
-        Encoding::Ascii => {
-            let body = skip(dpath, stream, byte_skip.max(0) as usize)?;
-            let text = std::str::from_utf8(body)
-                .map_err(|_| Error::format(dpath, "ascii data is not text"))?;
-            let mut out = Vec::with_capacity(n.min(1 << 28));
-            for token in text
-                .split(|c: char| c.is_whitespace() || c == ',')
-                .filter(|t| !t.is_empty())
-            {
-                if out.len() == n {
-                    return Err(Error::format(
-                        dpath,
-                        format!(
-                            "ascii data is too long: more than the {n} samples of dims {}x{}x{}",
-                            dims[0], dims[1], dims[2]
-                        ),
-                    ));
-                }
-                let v: f64 = token.parse().map_err(|_| {
-                    Error::format(dpath, format!("ascii data: {token:?} is not a number"))
-                })?;
-                out.push(v as f32);
-            }
-            if out.len() != n {
-                return Err(Error::format(
-                    dpath,
-                    format!(
-                        "ascii data is truncated: {} of the {n} samples of dims {}x{}x{}",
-                        out.len(),
-                        dims[0],
-                        dims[1],
-                        dims[2]
-                    ),
-                ));
-            }
-            out
-        }
-    };
-    if ty == SampleType::F32 {
-        check_finite(dpath, dims, &data)?;
-    }
-    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
-        Error::Invalid(m) => Error::format(path, m),
-        other => other,
-    })?;
-    volume.spacing = spacing;
-    volume.origin = world_origin;
-    let info = NrrdInfo {
+    Ok(NrrdHeader {
+        dims,
+        channels,
+        spatial_dims,
+        ty,
+        big_endian,
+        encoding,
+        spacing,
+        origin: world_origin,
         space,
-        space_directions: directions,
-        data_file: data_file.map(|_| data_path),
-    };
-    debug_assert_eq!(spatial_dims[0] * channels, volume.dims[0]);
-    Ok((volume, info, channels))
+        directions,
+        data_file,
+        byte_skip,
+        line_skip,
+        data_start: pos,
+        ended_by_blank,
+    })
 }
 
 fn skip<'a>(path: &Path, data: &'a [u8], n: usize) -> Result<&'a [u8]> {
@@ -554,4 +623,130 @@ pub fn write_nrrd(path: &Path, volume: &Volume) -> Result<()> {
         w.write_all(header.as_bytes())?;
         write_f32_le(w, &volume.data)
     })
+}
+
+/// Opens the samples of a scalar NRRD with raw or gzip encoding as a
+/// stream, reading only its header (`None` for ascii data, which is read
+/// whole). Raw data is checked for its exact size here, gzip data as it is
+/// read ([`crate::streaming::FileSlices`]).
+pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<super::SampleStream>> {
+    use std::io::{BufRead, BufReader, Seek, SeekFrom};
+    let fmt = |m: String| Error::format(path, m);
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut prefix = Vec::new();
+    super::read_until_blank_line(&mut file, &mut prefix, 16 << 20)
+        .map_err(|e| Error::io(path, e))?;
+    let h = parse_header(path, &prefix)?;
+    if h.channels != 1 {
+        return Err(fmt(format!(
+            "a {}-vector (colour) volume; read it as a colour volume (--rgb)",
+            h.channels
+        )));
+    }
+    if h.encoding == Encoding::Ascii {
+        return Ok(None);
+    }
+    let expected = byte_count(path, h.dims, h.ty)? as u64;
+    let (data_path, mut data, start) = match &h.data_file {
+        Some(name) => {
+            let full = data_file_path(path, name);
+            let f = std::fs::File::open(&full).map_err(|e| Error::io(&full, e))?;
+            (full, f, 0u64)
+        }
+        None => {
+            if !h.ended_by_blank {
+                return Err(fmt(NO_DATA.into()));
+            }
+            (path.to_path_buf(), file, h.data_start as u64)
+        }
+    };
+    let dpath = data_path.clone();
+    let io = |e: std::io::Error| Error::io(&dpath, e);
+    let file_len = data.metadata().map_err(io)?.len();
+    data.seek(SeekFrom::Start(start)).map_err(io)?;
+    let mut reader = BufReader::with_capacity(1 << 20, data);
+    let mut at = start;
+    for _ in 0..h.line_skip {
+        let mut line = Vec::new();
+        let n = reader.read_until(b'\n', &mut line).map_err(io)?;
+        if n == 0 || line.last() != Some(&b'\n') {
+            return Err(Error::format(
+                &data_path,
+                format!(
+                    "data is shorter than the {} lines `line skip` asks to skip",
+                    h.line_skip
+                ),
+            ));
+        }
+        at += n as u64;
+    }
+    let size_error = |what: &str, actual: u64| {
+        Error::format(
+            &data_path,
+            size_mismatch(what, h.dims, h.ty, expected, actual),
+        )
+    };
+    let reader: Box<dyn Read + Send> = match h.encoding {
+        Encoding::Raw => {
+            let left = file_len.saturating_sub(at);
+            if h.byte_skip == -1 {
+                if left < expected {
+                    return Err(size_error("raw data", left));
+                }
+                let skip = left - expected;
+                std::io::copy(&mut (&mut reader).take(skip), &mut std::io::sink()).map_err(io)?;
+            } else {
+                let skip = h.byte_skip as u64;
+                if left < skip {
+                    return Err(Error::format(
+                        &data_path,
+                        format!("data is shorter than the {skip} bytes `byte skip` asks to skip"),
+                    ));
+                }
+                if left - skip != expected {
+                    return Err(size_error("raw data", left - skip));
+                }
+                std::io::copy(&mut (&mut reader).take(skip), &mut std::io::sink()).map_err(io)?;
+            }
+            Box::new(reader)
+        }
+        Encoding::Gzip => {
+            if h.byte_skip == -1 {
+                return Err(fmt(
+                    "field `byte skip`: -1 is only allowed with raw encoding".into(),
+                ));
+            }
+            let mut gz = flate2::read::MultiGzDecoder::new(reader);
+            let skip = h.byte_skip as u64;
+            let skipped =
+                std::io::copy(&mut (&mut gz).take(skip), &mut std::io::sink()).map_err(|e| {
+                    Error::format(&data_path, format!("gzip data cannot be decompressed: {e}"))
+                })?;
+            if skipped < skip {
+                return Err(Error::format(
+                    &data_path,
+                    format!("data is shorter than the {skip} bytes `byte skip` asks to skip"),
+                ));
+            }
+            Box::new(gz)
+        }
+        Encoding::Ascii => unreachable!("returned above"),
+    };
+    Ok(Some(super::SampleStream {
+        dims: h.dims,
+        disk_type: h.ty,
+        volume_type: h.ty,
+        big_endian: h.big_endian,
+        spacing: h.spacing,
+        origin: h.origin,
+        scale: None,
+        compressed: h.encoding == Encoding::Gzip,
+        what: if h.encoding == Encoding::Gzip {
+            "decompressed data".into()
+        } else {
+            "raw data".into()
+        },
+        data_path,
+        reader,
+    }))
 }

@@ -23,6 +23,7 @@
 //! beside the output (removed afterwards, also on errors), plus the
 //! payload.
 
+mod file_slices;
 pub mod gather;
 pub mod meta;
 mod pack;
@@ -40,6 +41,7 @@ use crate::store::format::{
 use crate::store::layout::level_chunks;
 use crate::transform::Transform;
 use crate::volume::{SampleType, Volume};
+pub use file_slices::FileSlices;
 use gather::{gather_level, Coefficients, EntrySource};
 use meta::{canonical_level0, MetaFiles};
 use planes::{PlaneFile, SpillDir};
