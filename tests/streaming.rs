@@ -12,6 +12,7 @@ use tetralod::store::{write_store_with, StoreOptions};
 use tetralod::streaming::{
     encode_to_store, encode_to_store_with, streamed_bytes, FileSlices, RawSlices, VolumeSlices,
 };
+use tetralod::transform::Transform;
 use tetralod::{EncodedVolume, SampleType, Volume};
 
 /// A smooth field plus noise, so that details, ranges and errors vary.
@@ -163,10 +164,80 @@ fn gzip_nrrd_streams_into_the_same_store_raw_or_compressed() {
         let got = dir.path().join("got.tlod");
         write_store_with(&want, &encoded, &meta, options).unwrap();
         let mut src = FileSlices::open(&path).unwrap().expect("gzip streams");
-        encode_to_store_with(&mut src, Some(2), &got, 64 << 20, options, &mut |_, _| {}).unwrap();
+        encode_to_store_with(
+            &mut src,
+            Some(2),
+            &got,
+            64 << 20,
+            Transform::F32,
+            options,
+            &mut |_, _| {},
+        )
+        .unwrap();
         assert!(
             std::fs::read(&want).unwrap() == std::fs::read(&got).unwrap(),
             "{options:?}: the streamed store differs"
         );
     }
+}
+
+#[test]
+fn integer_streamed_stores_equal_in_memory_integer_stores() {
+    // The integer plane sweeps give the in-memory integer transform's
+    // coefficients and metadata, bit for bit, raw or compressed.
+    let cases: [([usize; 3], Option<u32>); 5] = [
+        ([13, 17, 11], None),
+        ([31, 8, 19], Some(2)),
+        ([9, 12, 37], Some(3)),
+        ([16, 16, 16], Some(4)),
+        ([21, 6, 45], Some(2)),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (t, (dims, octaves)) in cases.into_iter().enumerate() {
+        let mut volume = field(dims, 40 + t as u64);
+        for v in volume.data.iter_mut() {
+            *v = (v.round() + 200.0).clamp(0.0, 65535.0);
+        }
+        volume.sample_type = SampleType::U16;
+        let encoded =
+            EncodedVolume::encode_with_transform(&volume, octaves, Transform::Integer, |_, _| {})
+                .unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        for options in [StoreOptions::default(), StoreOptions::raw()] {
+            let want = dir.path().join(format!("want{t}.tlod"));
+            let got = dir.path().join(format!("got{t}.tlod"));
+            write_store_with(&want, &encoded, &meta, options).unwrap();
+            let lattice = Lattice::with_octaves(dims, octaves).unwrap();
+            encode_to_store_with(
+                &mut VolumeSlices::new(&volume),
+                octaves,
+                &got,
+                streamed_bytes(&lattice) + 4096,
+                Transform::Integer,
+                options,
+                &mut |_, _| {},
+            )
+            .unwrap();
+            assert!(
+                std::fs::read(&want).unwrap() == std::fs::read(&got).unwrap(),
+                "{dims:?} {octaves:?} {options:?}: the streamed integer store differs"
+            );
+        }
+    }
+    // Float samples are refused before anything is written.
+    let volume = field([9, 9, 9], 1);
+    let out = dir.path().join("f.tlod");
+    let err = encode_to_store_with(
+        &mut VolumeSlices::new(&volume),
+        None,
+        &out,
+        64 << 20,
+        Transform::Integer,
+        StoreOptions::default(),
+        &mut |_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("u8, u16 or i16"), "{err}");
+    assert!(!out.exists());
 }

@@ -170,7 +170,14 @@ fn integer_encode_is_lossless_and_compact() {
         .collect();
     assert_eq!(back.len(), samples.len());
     assert!(back.iter().zip(&samples).all(|(&a, &b)| a == b as f32));
-    // Float input, and streaming, are refused with the reason.
+    // Streaming gives the same store, bit for bit.
+    let streamed = encode(&["--integer", "--streaming"], "int-streamed.tlod");
+    assert_eq!(streamed["streaming"], true);
+    assert!(
+        std::fs::read(d.join("int.tlod")).unwrap()
+            == std::fs::read(d.join("int-streamed.tlod")).unwrap()
+    );
+    // Float input is refused with the reason.
     fails_with(
         &[
             "encode",
@@ -183,10 +190,19 @@ fn integer_encode_is_lossless_and_compact() {
         d,
         "u8, u16 or i16",
     );
-    let mut args = vec!["encode"];
-    args.extend_from_slice(&raw);
-    args.extend_from_slice(&["--integer", "--streaming", "-o", "x.tlod"]);
-    fails_with(&args, d, "in memory only");
+    fails_with(
+        &[
+            "encode",
+            "--synthetic",
+            "sphere:9",
+            "--integer",
+            "--streaming",
+            "-o",
+            "x.tlod",
+        ],
+        d,
+        "u8, u16 or i16",
+    );
     assert!(!d.join("x.tlod").exists());
 }
 

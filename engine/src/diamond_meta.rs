@@ -238,12 +238,17 @@ impl Quantization {
     /// and lose nothing. Their high bytes are then nearly constant, which
     /// the compressed store squeezes out (a third smaller on MNI).
     pub fn fit_integer(exact: &ExactMeta) -> Self {
-        let mut q = Self::fit(exact);
-        let top = q.range_base + u16::MAX as f64 * q.range_step;
-        if q.range_base.fract() == 0.0 && top - q.range_base <= u16::MAX as f64 {
-            q.range_step = 1.0;
+        Self::fit(exact).with_integer_grid()
+    }
+
+    /// These grids with a range step of 1 where that spans the range (see
+    /// [`Quantization::fit_integer`]).
+    pub fn with_integer_grid(mut self) -> Self {
+        let top = self.range_base + u16::MAX as f64 * self.range_step;
+        if self.range_base.fract() == 0.0 && top - self.range_base <= u16::MAX as f64 {
+            self.range_step = 1.0;
         }
-        q
+        self
     }
 
     /// [`Quantization::fit`] from the hull of the metadata (gathered in any

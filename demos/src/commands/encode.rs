@@ -132,24 +132,6 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 /// `quiet`): raw files are read slice by slice, other inputs are read
 /// first.
 fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
-    if args.integer {
-        return Err(Error::invalid(format!(
-            "{}: the integer mode encodes in memory only (the streaming encoder runs the f32 \
-             transform); raise --memory-limit (this volume needs about {} MiB) or drop --integer",
-            args.output.display(),
-            match &read {
-                Some(v) => Lattice::with_octaves(v.dims, args.input.octaves)
-                    .map(|l| in_memory_bytes(&l) >> 20)
-                    .unwrap_or(0),
-                None => args
-                    .input
-                    .raw_file()?
-                    .and_then(|(_, spec)| Lattice::with_octaves(spec.dims, args.input.octaves).ok())
-                    .map(|l| in_memory_bytes(&l) >> 20)
-                    .unwrap_or(0),
-            }
-        )));
-    }
     let t0 = Instant::now();
     let limit = args.memory_limit.saturating_mul(1 << 20);
     let raw = match read {
@@ -216,6 +198,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         Some(lattice.octaves),
         &args.output,
         limit,
+        args.transform(),
         args.store_options(),
         &mut |done, total| {
             bar.set_length(total);
@@ -242,7 +225,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         "padded_dims": lattice.padded,
         "bytes": summary.bytes,
         "meta_bytes": meta_bytes,
-        "transform": "f32",
+        "transform": args.transform().name(),
         "compressed": !args.raw_chunks,
         "streaming": true,
         "seconds": { "total": seconds },

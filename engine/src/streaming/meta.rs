@@ -16,6 +16,7 @@ use crate::diamond_meta::{diamond_own_error, nest, odd_axes, radius_index, MetaH
 use crate::error::Result;
 use crate::lattice::{Lattice, Step};
 use crate::lifting::{self, PlaneIo};
+use crate::transform::Transform;
 use rayon::prelude::*;
 
 /// The rows of plane `z` holding vertices of `level ≥ 1`: `(y, x start)`,
@@ -83,6 +84,7 @@ pub(crate) fn decode_level_with_bounds(
     lattice: &Lattice,
     spacing: [f64; 3],
     level: u32,
+    transform: Transform,
     files: &mut MetaFiles,
     tick: &mut dyn FnMut(),
 ) -> Result<()> {
@@ -124,7 +126,10 @@ pub(crate) fn decode_level_with_bounds(
         hi: Vec::new(),
         tick,
     };
-    lifting::decode_level_streamed(lattice, &mut io, level)
+    match transform {
+        Transform::F32 => lifting::decode_level_streamed(lattice, &mut io, level),
+        Transform::Integer => super::integer_sweep::decode_level_streamed(lattice, &mut io, level),
+    }
 }
 
 /// The arrays of the metadata passes, one file each.

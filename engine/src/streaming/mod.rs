@@ -25,6 +25,7 @@
 
 mod file_slices;
 pub mod gather;
+mod integer_sweep;
 pub mod meta;
 mod pack;
 pub mod planes;
@@ -304,22 +305,33 @@ pub fn encode_to_store(
         octaves,
         output,
         memory_limit,
+        Transform::F32,
         StoreOptions::default(),
         progress,
     )
 }
 
-/// [`encode_to_store`] with the chunk encoding of `options` (the f32
-/// transform: the streamed sweeps run the f32 kernels). Compressed chunks
-/// are packed from the raw payload at the end ([`pack`]).
+/// [`encode_to_store`] with the lifting arithmetic `transform` (the
+/// integer one needs u8/u16/i16 samples holding integers, checked slice by
+/// slice) and the chunk encoding of `options`. Compressed chunks are
+/// packed from the raw payload at the end ([`pack`]).
 pub fn encode_to_store_with(
     source: &mut dyn SliceSource,
     octaves: Option<u32>,
     output: &Path,
     memory_limit: usize,
+    transform: Transform,
     options: StoreOptions,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<StoreSummary> {
+    if !transform.supports(source.sample_type()) {
+        return Err(Error::invalid(format!(
+            "{}: the {} transform needs u8, u16 or i16 samples, not {}",
+            output.display(),
+            transform.name(),
+            source.sample_type().name()
+        )));
+    }
     let dims = source.dims();
     let lattice = Lattice::with_octaves(dims, octaves)?;
     let held = streamed_bytes(&lattice);
@@ -346,7 +358,16 @@ pub fn encode_to_store_with(
 
     // Read and pad.
     let mut a = new_file("values")?;
-    let value_range = read_padded(source, &lattice, &mut a, &mut progress)?;
+    let integers = transform == Transform::Integer;
+    let value_range = read_padded(source, &lattice, &mut a, integers, &mut progress)?;
+    if transform == Transform::Integer && !(value_range.0 >= -65535.0 && value_range.1 <= 65535.0) {
+        return Err(Error::invalid(format!(
+            "{}: the integer transform needs samples within 16 bits, found {} … {}",
+            output.display(),
+            value_range.0,
+            value_range.1
+        )));
+    }
 
     // Transform.
     for octave in 0..lattice.octaves {
@@ -354,7 +375,10 @@ pub fn encode_to_store_with(
             file: &mut a,
             progress: &mut progress,
         };
-        lifting::encode_octave_streamed(&lattice, &mut io, octave)?;
+        match transform {
+            Transform::F32 => lifting::encode_octave_streamed(&lattice, &mut io, octave)?,
+            Transform::Integer => integer_sweep::encode_octave_streamed(&lattice, &mut io, octave)?,
+        }
     }
 
     // The payload: every chunk at its offset relative to the payload start.
@@ -418,7 +442,7 @@ pub fn encode_to_store_with(
     let spacing = source.spacing();
     for level in 1..=lattice.finest_level() {
         let mut tick = || progress.tick();
-        meta::decode_level_with_bounds(&lattice, spacing, level, &mut files, &mut tick)?;
+        meta::decode_level_with_bounds(&lattice, spacing, level, transform, &mut files, &mut tick)?;
     }
     // Pass 2: nest, finest level first; the range starts as the hulls.
     files.hl.copy_into(&mut files.a)?;
@@ -428,6 +452,10 @@ pub fn encode_to_store_with(
         meta::nest_level(&lattice, level, &mut files, &mut tick)?;
     }
     let quant = Quantization::fit_hull(meta::meta_hull(&lattice, &mut files)?);
+    let quant = match transform {
+        Transform::F32 => quant,
+        Transform::Integer => quant.with_integer_grid(),
+    };
     let mut codes = Codes {
         files: &mut files,
         lattice,
@@ -455,7 +483,7 @@ pub fn encode_to_store_with(
         .all(|s| s.chunks.iter().all(|c: &ChunkSummary| c.vertices > 0)));
 
     // Compressed stores: the raw chunks re-encoded in store order.
-    let (coefficient_encoding, diamond_encoding) = options.encodings(Transform::F32);
+    let (coefficient_encoding, diamond_encoding) = options.encodings(transform);
     let (payload, payload_path, sections, at) = if options.compress {
         let packed_path = spill.file("packed");
         let raw = pack::RawPayload {
@@ -484,7 +512,7 @@ pub fn encode_to_store_with(
         origin: source.origin(),
         sample_type: source.sample_type(),
         value_range,
-        transform: Transform::F32,
+        transform,
         coefficient_encoding,
         diamond_encoding,
     };
@@ -513,6 +541,7 @@ fn read_padded(
     source: &mut dyn SliceSource,
     lattice: &Lattice,
     a: &mut PlaneFile,
+    integers: bool,
     progress: &mut Progress,
 ) -> Result<(f32, f32)> {
     let [nx, ny, nz] = lattice.dims;
@@ -524,6 +553,13 @@ fn read_padded(
     for z in 0..pz {
         if z < nz {
             source.read_slice(&mut slice)?;
+            if integers {
+                if let Some(v) = slice.iter().find(|v| v.fract() != 0.0) {
+                    return Err(Error::invalid(format!(
+                        "the integer transform needs integer samples, found {v} in slice z = {z}"
+                    )));
+                }
+            }
             for y in 0..py {
                 let sy = mirror_index(y, ny);
                 let src = &slice[nx * sy..][..nx];
