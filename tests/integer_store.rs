@@ -34,7 +34,11 @@ fn random_volume(dims: [usize; 3], sample_type: SampleType, seed: u64) -> Volume
         .map(|i| {
             let wave = ((i % dims[0]) as f64 * 0.3).sin() * 0.4 + 0.5;
             let noise = (rng.next_u64() % 1000) as f64 / 1000.0;
-            let t = if rng.next_u64() % 7 == 0 { noise } else { wave };
+            let t = if rng.next_u64().is_multiple_of(7) {
+                noise
+            } else {
+                wave
+            };
             (lo + ((hi - lo) as f64 * t).round() as i64) as f32
         })
         .collect();

@@ -302,7 +302,7 @@ fn diamond_metadata_chunks_can_be_read_on_demand() {
     let enc = encoded([70, 20, 35], Some(1));
     let meta = DiamondMeta::compute(&enc);
     let path = store_in(dir.path(), &enc);
-    let mut reader = StoreReader::open(&path).unwrap();
+    let reader = StoreReader::open(&path).unwrap();
     let lattice = enc.lattice;
     let mut verts = Vec::new();
     for level in 1..=lattice.finest_level() {
@@ -444,7 +444,7 @@ fn chunks_can_be_read_on_demand() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([70, 20, 35], Some(1));
     let path = store_in(dir.path(), &enc);
-    let mut reader = StoreReader::open(&path).unwrap();
+    let reader = StoreReader::open(&path).unwrap();
     let lattice = enc.lattice;
     let mut verts = Vec::new();
     for level in 0..=lattice.finest_level() {
@@ -584,7 +584,7 @@ fn a_flipped_payload_byte_is_a_checksum_error() {
             &path,
             &["checksum", &format!("level {level} chunk {ci}")],
         );
-        let mut reader = StoreReader::open(&path).unwrap();
+        let reader = StoreReader::open(&path).unwrap();
         assert_refused(reader.read_chunk(level, ci), &path, &["checksum"]);
         // Coarser prefixes do not touch the damaged chunk.
         if level > 0 {
@@ -616,7 +616,7 @@ fn a_flipped_diamond_metadata_byte_is_a_checksum_error() {
         assert_refused(read_store(&path), &path, &needles);
         assert_refused(read_store_with_meta(&path), &path, &needles);
         assert_refused(read_prefix(&path, level), &path, &needles);
-        let mut reader = StoreReader::open(&path).unwrap();
+        let reader = StoreReader::open(&path).unwrap();
         assert_refused(reader.read_meta_chunk(level, ci), &path, &needles);
         // The coefficients of that chunk are intact, and coarser prefixes do
         // not touch the damaged chunk.
@@ -650,7 +650,7 @@ fn a_store_truncated_inside_diamond_metadata_is_refused() {
                 &format!("diamond metadata of level {level} chunk {ci}"),
             ],
         );
-        let mut reader = StoreReader::open(&cut).unwrap();
+        let reader = StoreReader::open(&cut).unwrap();
         assert_refused(reader.read_meta_chunk(level, ci), &cut, &["truncated"]);
         if ci > 0 {
             reader.read_meta_chunk(level, 0).unwrap();
