@@ -514,12 +514,35 @@ fn bench_reports_every_row() {
     }
     assert!(v["encode"]["seconds"].as_f64().unwrap() > 0.0);
     assert!(v["full_extraction"]["triangles"].as_u64().unwrap() > 0);
+    // A float field: only the f32 store; its parts add up within the header.
+    let stores = v["stores"].as_array().unwrap();
+    assert_eq!(stores.len(), 1);
+    assert_eq!(stores[0]["transform"], "f32");
+    let part = |k: &str| stores[0][k].as_u64().unwrap();
+    assert!(part("coefficient_bytes") + part("meta_bytes") < part("bytes"));
     assert_eq!(v["orbit"]["frames"], 4);
     assert!(v["orbit"]["max_projected_error"].as_f64().unwrap() <= 2.0);
     assert!(
         v["fitted_view"]["triangles"].as_u64().unwrap()
             <= v["full_extraction"]["triangles"].as_u64().unwrap()
     );
+    // A u8 input gets the lossless integer store too, smaller than f32's.
+    let samples: Vec<u8> = (0..20 * 20 * 20)
+        .map(|i| ((i % 20) * 12 + (i / 400) * 3) as u8)
+        .collect();
+    std::fs::write(dir.path().join("b.raw"), &samples).unwrap();
+    let v = ok_json(
+        &[
+            "bench", "b.raw", "--dims", "20,20,20", "--type", "u8", "--iso", "100", "--frames",
+            "2", "--runs", "1", "--json",
+        ],
+        dir.path(),
+    );
+    let stores = v["stores"].as_array().unwrap();
+    assert_eq!(stores.len(), 2, "{v}");
+    assert_eq!(stores[1]["transform"], "integer");
+    assert!(stores[1]["coefficient_bytes"].as_u64() < stores[0]["coefficient_bytes"].as_u64());
+    assert_eq!(v["raw_bytes"], 8000);
     fails_with(
         &["bench", "--synthetic", "torus:17", "--frames", "0"],
         dir.path(),

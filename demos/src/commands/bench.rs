@@ -89,6 +89,7 @@ pub fn run(args: Args) -> Result<()> {
         c
     });
     let (meta_s, meta) = timed(1, || DiamondMeta::compute(&encoded));
+    let stores = store_rows(&volume, &encoded, &meta, args.input.octaves)?;
     let iso = args
         .iso
         .unwrap_or((encoded.value_range.0 + encoded.value_range.1) / 2.0);
@@ -148,6 +149,13 @@ pub fn run(args: Args) -> Result<()> {
         voxels / decode_s / 1e6
     ));
     report.say(format!("diamond bounds         {:>9.3} s", meta_s));
+    let raw_bytes = (volume.len() * volume.sample_type.bytes()) as u64;
+    for r in &stores {
+        report.say(format!(
+            "store ({:<7})        {:>9.3} s  {:>10} bytes ({} coefficients, {} metadata; raw input {raw_bytes})",
+            r.transform, r.write_seconds, r.bytes, r.coefficient_bytes, r.meta_bytes
+        ));
+    }
     report.say(format!(
         "full-res extraction    {:>9.3} s  {:>8} triangles",
         extract_s,
@@ -177,6 +185,8 @@ pub fn run(args: Args) -> Result<()> {
         "encode": {"seconds": encode_s, "mvoxels_per_s": voxels / encode_s / 1e6},
         "decode": {"seconds": decode_s, "mvoxels_per_s": voxels / decode_s / 1e6},
         "diamond_bounds_seconds": meta_s,
+        "raw_bytes": raw_bytes,
+        "stores": stores,
         "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
         "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles},
         "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),
@@ -184,4 +194,51 @@ pub fn run(args: Args) -> Result<()> {
         "peak_rss_mib": peak,
     }));
     Ok(())
+}
+
+/// One compressed store the input gives: its size and parts, and the time
+/// to write it (integer-mode encoding included for the integer row).
+#[derive(serde::Serialize)]
+struct StoreRow {
+    transform: &'static str,
+    bytes: u64,
+    coefficient_bytes: u64,
+    meta_bytes: u64,
+    write_seconds: f64,
+}
+
+/// Writes the default (compressed f32) store and, for u8/u16/i16 input,
+/// the lossless integer store, to a temporary file; reports their sizes.
+fn store_rows(
+    volume: &tetralod::Volume,
+    encoded: &EncodedVolume,
+    meta: &DiamondMeta,
+    octaves: Option<u32>,
+) -> Result<Vec<StoreRow>> {
+    use tetralod::transform::Transform;
+    let path = std::env::temp_dir().join(format!("tetralod-bench-{}.tlod", std::process::id()));
+    let mut rows = Vec::new();
+    for transform in [Transform::F32, Transform::Integer] {
+        if !transform.supports(volume.sample_type) {
+            continue;
+        }
+        let t = Instant::now();
+        let summary = if transform == Transform::F32 {
+            tetralod::store::write_store(&path, encoded, meta)
+        } else {
+            EncodedVolume::encode_with_transform(volume, octaves, transform, |_, _| {})
+                .and_then(|e| tetralod::store::write_store(&path, &e, &DiamondMeta::compute(&e)))
+        };
+        let seconds = t.elapsed().as_secs_f64();
+        let _ = std::fs::remove_file(&path);
+        let summary = summary?;
+        rows.push(StoreRow {
+            transform: transform.name(),
+            bytes: summary.bytes,
+            coefficient_bytes: summary.level_bytes.iter().sum(),
+            meta_bytes: summary.level_meta_bytes.iter().sum(),
+            write_seconds: seconds,
+        });
+    }
+    Ok(rows)
 }

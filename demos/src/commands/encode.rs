@@ -12,7 +12,7 @@ use tetralod::streaming::{
     encode_to_store_with, in_memory_bytes, FileSlices, RawSlices, SliceSource, VolumeSlices,
 };
 use tetralod::transform::Transform;
-use tetralod::{EncodedVolume, Error, Result, Volume};
+use tetralod::{EncodedVolume, Result, Volume};
 
 #[derive(clap::Args)]
 pub struct Args {
