@@ -106,4 +106,25 @@ fn an_encode_killed_midway_leaves_no_store() {
             assert!(!tetralod(&["info", &name], d).status.success());
         }
     }
+    // A killed process leaves its spill directory; the next encode of the
+    // same target removes it (and any stale temporary file).
+    assert!(spill.exists());
+    ok(
+        &[
+            "encode",
+            "--synthetic",
+            "sphere:9",
+            "--streaming",
+            "-o",
+            "big.tlod",
+        ],
+        d,
+    );
+    let left: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".big.tlod."))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(tetralod(&["info", "big.tlod"], d).status.success());
 }

@@ -16,6 +16,46 @@ pub fn temporary_name(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{}.tmp-{}", name, std::process::id()))
 }
 
+/// Removes what killed writers of `path` left beside it: entries named
+/// `.<name>.<tag>-<pid>` (`tag` e.g. `tmp` or `spill`) whose process no
+/// longer runs. A process killed with SIGKILL cannot clean up after itself;
+/// the next writer of the same target does. Only where `/proc` tells which
+/// processes run (Linux); elsewhere nothing is removed.
+pub fn remove_stale_leftovers(path: &Path, tag: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let prefix = format!(".{name}.{tag}-");
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file_name
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists() {
+            continue;
+        }
+        let p = entry.path();
+        let _ = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+    }
+}
+
 /// Calls `write` with a buffered writer on a temporary file, then renames it
 /// to `path`. On any error the temporary file is removed and `path` is left
 /// as it was.
@@ -23,6 +63,7 @@ pub fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 ) -> Result<()> {
+    remove_stale_leftovers(path, "tmp");
     let tmp = temporary_name(path);
     let result = (|| -> std::io::Result<()> {
         let file = File::create(&tmp)?;

@@ -15,8 +15,10 @@ pub struct SpillDir {
 }
 
 impl SpillDir {
-    /// `.<name>.spill-<pid>` beside `output`.
+    /// `.<name>.spill-<pid>` beside `output`, after removing the spill
+    /// directories killed encodes of `output` left there.
     pub fn beside(output: &Path) -> Result<Self> {
+        crate::atomic_write::remove_stale_leftovers(output, "spill");
         let name = output
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
