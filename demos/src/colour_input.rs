@@ -7,6 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tetralod::colour::{
     channel_store_paths, read_rgb_nrrd, read_rgb_raw, ColourVolume, EncodedColour,
 };
+use tetralod::transform::Transform;
 use tetralod::{Error, Result};
 
 /// The colour volume the input names (not channel stores).
@@ -64,13 +65,14 @@ pub fn open_colour(input: &InputArgs, quiet: bool) -> Result<EncodedColour> {
         }
     }
     let volume = open_colour_volume(input)?;
-    encode_colour(&volume, input.octaves, quiet)
+    encode_colour(&volume, input.octaves, Transform::F32, quiet)
 }
 
 /// Encodes the three channels with a progress bar (hidden when `quiet`).
 pub fn encode_colour(
     volume: &ColourVolume,
     octaves: Option<u32>,
+    transform: Transform,
     quiet: bool,
 ) -> Result<EncodedColour> {
     let bar = if quiet {
@@ -86,7 +88,12 @@ pub fn encode_colour(
     let k = octaves.unwrap_or_else(|| tetralod::lattice::Lattice::auto_octaves(volume.dims()));
     let mut channels = Vec::with_capacity(3);
     for c in &volume.channels {
-        channels.push(tetralod::EncodedVolume::encode(c, Some(k))?);
+        channels.push(tetralod::EncodedVolume::encode_with_transform(
+            c,
+            Some(k),
+            transform,
+            |_, _| {},
+        )?);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -97,10 +104,15 @@ pub fn encode_colour(
 }
 
 /// `encode --rgb`: one store per channel beside `output`.
-pub fn run_encode(input: &InputArgs, output: &std::path::Path, json: bool) -> Result<()> {
+pub fn run_encode(
+    input: &InputArgs,
+    output: &std::path::Path,
+    transform: Transform,
+    json: bool,
+) -> Result<()> {
     let report = crate::report::Report::new(json);
     let volume = open_colour_volume(input)?;
-    let encoded = encode_colour(&volume, input.octaves, json)?;
+    let encoded = encode_colour(&volume, input.octaves, transform, json)?;
     let paths = encoded.write_stores(output)?;
     let l = encoded.channels[0].lattice;
     report.say(format!(
@@ -115,6 +127,7 @@ pub fn run_encode(input: &InputArgs, output: &std::path::Path, json: bool) -> Re
     ));
     report.json(&serde_json::json!({
         "outputs": paths,
+        "transform": transform.name(),
         "octaves": l.octaves,
         "dims": l.dims,
     }));

@@ -192,6 +192,26 @@ fn rgb_encode_extract_and_slice() {
         assert!((m.vertex_color[3 * k] - 10.0 * m.positions[3 * k] / 255.0).abs() < 1e-4);
         assert!((m.vertex_color[3 * k + 1] - 40.0 / 255.0).abs() < 1e-5);
     }
+    // Lossless integer channels give the same full-resolution surface.
+    let e = run(&[
+        "encode",
+        "--rgb",
+        "c.rgb",
+        "--dims",
+        "12,12,12",
+        "--integer",
+        "-o",
+        "ci.tlod",
+        "--json",
+    ]);
+    assert_eq!(e["transform"], "integer");
+    let info = run(&["info", "ci.g.tlod", "--json"]);
+    assert_eq!(info["transform"], "integer");
+    let ji = run(&[
+        "extract", "--rgb", "ci.tlod", "--iso", "150.5", "-o", "mi.obj", "--json",
+    ]);
+    assert_eq!(ji["vertices"], j["vertices"]);
+    assert_eq!(ji["triangles"], j["triangles"]);
     run(&[
         "slice",
         "--rgb",

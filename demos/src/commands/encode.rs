@@ -257,7 +257,12 @@ fn wants_streaming(args: &Args) -> Result<bool> {
 
 pub fn run(args: Args) -> Result<()> {
     if args.rgb {
-        return crate::colour_input::run_encode(&args.input, &args.output, args.json);
+        return crate::colour_input::run_encode(
+            &args.input,
+            &args.output,
+            args.transform(),
+            args.json,
+        );
     }
     let report = Report::new(args.json);
     if wants_streaming(&args)? {
