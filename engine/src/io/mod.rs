@@ -179,15 +179,27 @@ pub(crate) fn decode_samples(bytes: &[u8], ty: SampleType, big_endian: bool) -> 
 
 /// Refuses data with NaN or ±Inf samples (see the module documentation).
 pub(crate) fn check_finite(path: &Path, dims: [usize; 3], data: &[f32]) -> Result<()> {
+    check_finite_from(path, dims, data, 0)
+}
+
+/// [`check_finite`] for the slices `z0 …` of a volume of `dims` (`data`
+/// starts at slice `z0`; positions in the message are the volume's).
+pub(crate) fn check_finite_from(
+    path: &Path,
+    dims: [usize; 3],
+    data: &[f32],
+    z0: usize,
+) -> Result<()> {
     use rayon::prelude::*;
     let bad = data.par_iter().filter(|v| !v.is_finite()).count();
     if bad == 0 {
         return Ok(());
     }
-    let first = data
+    let local = data
         .par_iter()
         .position_first(|v| !v.is_finite())
         .unwrap_or(0);
+    let first = local + z0 * dims[0] * dims[1];
     let x = first % dims[0];
     let y = (first / dims[0]) % dims[1];
     let z = first / (dims[0] * dims[1]);
@@ -196,10 +208,32 @@ pub(crate) fn check_finite(path: &Path, dims: [usize; 3], data: &[f32]) -> Resul
         format!(
             "{bad} non-finite samples (NaN or Inf) of {}; the first is at index {first} \
              (x {x}, y {y}, z {z}) = {}; non-finite data is refused",
-            data.len(),
-            data[first]
+            dims.iter().product::<usize>(),
+            data[local]
         ),
     ))
+}
+
+/// The volume of decoded samples read from `path`: float samples are
+/// checked to be finite, and a refusal names the file.
+pub(crate) fn volume_from_samples(
+    path: &Path,
+    dims: [usize; 3],
+    ty: SampleType,
+    data: Vec<f32>,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+) -> Result<Volume> {
+    if ty == SampleType::F32 {
+        check_finite(path, dims, &data)?;
+    }
+    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, m),
+        other => other,
+    })?;
+    volume.spacing = spacing;
+    volume.origin = origin;
+    Ok(volume)
 }
 
 /// Writes samples as little-endian f32, in blocks.

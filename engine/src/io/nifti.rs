@@ -22,7 +22,7 @@
 //!   [`crate::io`]).
 //! - The data must fill the file exactly from `vox_offset` to its end.
 
-use super::{byte_count, check_finite, decode_samples, size_mismatch};
+use super::{byte_count, decode_samples, size_mismatch};
 use crate::error::{Error, Result};
 use crate::volume::{SampleType, Volume};
 use std::io::Read;
@@ -98,17 +98,7 @@ fn parse(path: &Path, b: &[u8]) -> Result<Volume> {
         )));
     }
     let data = h.samples(&b[offset..]);
-    let ty = h.volume_type();
-    if ty == SampleType::F32 {
-        check_finite(path, dims, &data)?;
-    }
-    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
-        Error::Invalid(m) => Error::format(path, m),
-        other => other,
-    })?;
-    volume.spacing = h.spacing;
-    volume.origin = h.origin;
-    Ok(volume)
+    super::volume_from_samples(path, dims, h.volume_type(), data, h.spacing, h.origin)
 }
 
 /// Parses the header at the start of `b` (at least its 348 bytes).

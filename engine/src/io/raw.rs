@@ -3,7 +3,7 @@
 //! so the file must hold exactly `dims[0]·dims[1]·dims[2]·bytes` bytes.
 //! Float data with NaN or ±Inf is refused (see [`crate::io`]).
 
-use super::{byte_count, check_finite, decode_samples, size_mismatch, write_f32_le};
+use super::{byte_count, decode_samples, size_mismatch, write_f32_le};
 use crate::atomic_write::write_atomically;
 use crate::error::{Error, Result};
 use crate::volume::{SampleType, Volume};
@@ -60,15 +60,7 @@ pub fn read_raw(path: &Path, spec: &RawSpec) -> Result<Volume> {
     }
     let data = decode_samples(&bytes, ty, spec.big_endian);
     drop(bytes);
-    if ty == SampleType::F32 {
-        check_finite(path, dims, &data)?;
-    }
-    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
-        Error::Invalid(m) => Error::format(path, m),
-        other => other,
-    })?;
-    volume.spacing = spec.spacing;
-    Ok(volume)
+    super::volume_from_samples(path, dims, ty, data, spec.spacing, [0.0; 3])
 }
 
 fn check_spacing(path: &Path, spacing: [f64; 3]) -> Result<()> {

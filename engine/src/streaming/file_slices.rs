@@ -130,20 +130,7 @@ impl SliceSource for FileSlices {
                 *v = (*v as f64 * slope + inter) as f32;
             }
         }
-        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            let nx = self.stream.dims[0];
-            let bad = data.iter().filter(|v| !v.is_finite()).count();
-            return Err(Error::format(
-                &self.stream.data_path,
-                format!(
-                    "{bad} non-finite samples in slice z = {}, the first {} at x = {}, y = {}",
-                    self.z,
-                    data[k],
-                    k % nx,
-                    k / nx
-                ),
-            ));
-        }
+        crate::io::check_finite_from(&self.stream.data_path, self.stream.dims, &data, self.z)?;
         out.copy_from_slice(&data);
         self.z += 1;
         if self.z == self.stream.dims[2] && self.stream.compressed {

@@ -170,19 +170,7 @@ impl SliceSource for RawSlices {
             }
         })?;
         let data = crate::io::decode_samples(&self.bytes, ty, self.spec.big_endian);
-        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            let nx = self.spec.dims[0];
-            return Err(Error::format(
-                &self.path,
-                format!(
-                    "non-finite sample {} at x = {}, y = {}, z = {}",
-                    data[k],
-                    k % nx,
-                    k / nx,
-                    self.z
-                ),
-            ));
-        }
+        crate::io::check_finite_from(&self.path, self.spec.dims, &data, self.z)?;
         out.copy_from_slice(&data);
         self.z += 1;
         Ok(())
