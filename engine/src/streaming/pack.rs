@@ -3,9 +3,12 @@
 //! sweeps write chunks in any order) is re-encoded chunk by chunk, in store
 //! order, into a packed payload of compressed chunks.
 //!
-//! Chunks are read in batches of at most the memory budget, compressed in
-//! parallel, and appended in order, so the packed bytes are exactly the
-//! chunks [`crate::store::write_store_with`] makes in memory.
+//! Chunks are read in batches of at most a quarter of the memory budget
+//! (re-encoding a chunk holds about three more copies of it: its values,
+//! their codes, their byte planes), compressed in parallel, each raw buffer
+//! dropped as soon as it is packed, and appended in order, so the packed
+//! bytes are exactly the chunks [`crate::store::write_store_with`] makes in
+//! memory.
 
 use crate::error::{Error, Result};
 use crate::store::codec;
@@ -41,6 +44,7 @@ pub(crate) fn pack_payload(
         .truncate(true)
         .open(out_path)
         .map_err(|e| Error::io(out_path, e))?;
+    let batch_budget = (budget / 4).max(1) as u64;
     let mut packed_sections = Vec::with_capacity(sections.len());
     let mut total = 0u64;
     for (s, section) in sections.iter().enumerate() {
@@ -55,7 +59,7 @@ pub(crate) fn pack_payload(
             let mut end = start;
             let mut bytes = 0u64;
             while end < section.chunks.len()
-                && (end == start || bytes + section.chunks[end].length <= budget as u64)
+                && (end == start || bytes + section.chunks[end].length <= batch_budget)
             {
                 bytes += section.chunks[end].length;
                 end += 1;
@@ -70,14 +74,14 @@ pub(crate) fn pack_payload(
                 })
                 .collect::<Result<Vec<Vec<u8>>>>()?;
             let packed: Vec<Vec<u8>> = raws
-                .par_iter()
+                .into_par_iter()
                 .zip(&section.chunks[start..end])
                 .map(|(bytes, c)| {
                     recode(
                         section.part,
                         raw_encoding,
                         encoding,
-                        bytes,
+                        &bytes,
                         c.vertices,
                         zstd_level,
                     )
