@@ -8,22 +8,150 @@
 //! (a tetrahedron's level is its newest vertex's). One value per vertex
 //! makes the surface crack-free: two tetrahedra sharing a face see the same
 //! three values, and edge crossings are shared by key.
+//!
+//! Sources ([`VolumeSource`]): the engine runs over an encoded volume and
+//! its metadata in memory ([`InMemory`], [`AdaptiveEngine::new`]) or over a
+//! store read chunk by chunk ([`DiskVolume`], [`AdaptiveEngine::open`]),
+//! with the same selection and extraction code (static dispatch). Its
+//! per-vertex state (display levels, shown values) lives in pages allocated
+//! on first touch ([`crate::paged`]), so it costs memory only where meshes
+//! have been.
 
 use crate::camera::Camera;
 use crate::diamond::unkey;
 use crate::diamond::{split_vertex, tet_level};
+use crate::diamond::children_of;
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
+use crate::disk_volume::DiskVolume;
 use crate::encoded::EncodedVolume;
+use crate::error::{Error, Result};
 use crate::isosurface::{EdgeKey, SurfaceBuilder};
-use crate::local_decode::LocalDecoder;
+use crate::lattice::Lattice;
+use crate::local_decode::{CoefficientSource, LocalDecoder};
 use crate::mesh::Mesh;
-use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
+use crate::paged::PagedAtomics;
+use crate::selection::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
 use hashbrown::HashMap;
 use rayon::prelude::*;
+use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering as AtomicOrdering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+
+/// What the engine refines: the lattice and placement, a coefficient source
+/// for the local decoders and the diamonds' bounds for the selection.
+pub trait VolumeSource: Send + Sync {
+    type Coefficients: CoefficientSource + Send;
+    type Bounds: DiamondBounds + Sync;
+
+    fn lattice(&self) -> &Lattice;
+    fn spacing(&self) -> [f64; 3];
+    fn origin(&self) -> [f64; 3];
+    /// A handle for one decoder.
+    fn coefficient_source(&self) -> Self::Coefficients;
+    fn bounds(&self) -> &Self::Bounds;
+    /// Decoder cache entries beyond which a decoder's cache is cleared
+    /// between frames.
+    fn decoder_cache_limit(&self) -> usize {
+        (self.lattice().padded_len() / 4).max(1 << 20)
+    }
+    /// Bytes of remembered vertex values beyond which they are dropped
+    /// between frames (they are a cache: dropping costs decoding again).
+    fn shown_limit_bytes(&self) -> usize {
+        usize::MAX
+    }
+    /// Called at the start of every frame.
+    fn begin_frame(&self) {}
+    /// A read error since the last frame, if any.
+    fn take_error(&self) -> Option<Error> {
+        None
+    }
+    /// Chunks found missing during the frame (progressive reading).
+    fn missing_chunks(&self) -> usize {
+        0
+    }
+    /// Whether [`VolumeSource::prefetch_split`] does anything.
+    fn prefetches(&self) -> bool {
+        false
+    }
+    /// Asks for the data that splitting `v` (with children `children`) will
+    /// need, without waiting.
+    fn prefetch_split(&self, _v: [u32; 3], _children: &[[u32; 3]]) {}
+}
+
+/// An encoded volume and its diamond metadata, in memory.
+#[derive(Clone)]
+pub struct InMemory {
+    pub encoded: Arc<EncodedVolume>,
+    pub meta: Arc<DiamondMeta>,
+}
+
+impl VolumeSource for InMemory {
+    type Coefficients = Arc<EncodedVolume>;
+    type Bounds = DiamondMeta;
+
+    fn lattice(&self) -> &Lattice {
+        &self.encoded.lattice
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.encoded.spacing
+    }
+    fn origin(&self) -> [f64; 3] {
+        self.encoded.origin
+    }
+    fn coefficient_source(&self) -> Arc<EncodedVolume> {
+        self.encoded.clone()
+    }
+    fn bounds(&self) -> &DiamondMeta {
+        &self.meta
+    }
+}
+
+impl VolumeSource for Arc<DiskVolume> {
+    type Coefficients = Arc<DiskVolume>;
+    type Bounds = DiskVolume;
+
+    fn lattice(&self) -> &Lattice {
+        DiskVolume::lattice(self)
+    }
+    fn spacing(&self) -> [f64; 3] {
+        DiskVolume::spacing(self)
+    }
+    fn origin(&self) -> [f64; 3] {
+        DiskVolume::origin(self)
+    }
+    fn coefficient_source(&self) -> Arc<DiskVolume> {
+        self.clone()
+    }
+    fn bounds(&self) -> &DiskVolume {
+        self
+    }
+    fn decoder_cache_limit(&self) -> usize {
+        // A decoder entry costs a few tens of bytes: together the decoders
+        // stay near the chunk cache's size.
+        let workers = rayon::current_num_threads().max(1);
+        (self.cache().limit_bytes() / 32 / workers).max(1 << 14)
+    }
+    fn shown_limit_bytes(&self) -> usize {
+        self.cache().limit_bytes().max(1 << 22)
+    }
+    fn begin_frame(&self) {
+        DiskVolume::begin_frame(self)
+    }
+    fn take_error(&self) -> Option<Error> {
+        DiskVolume::take_error(self)
+    }
+    fn missing_chunks(&self) -> usize {
+        DiskVolume::missing_chunks(self)
+    }
+    fn prefetches(&self) -> bool {
+        self.is_progressive()
+    }
+    fn prefetch_split(&self, v: [u32; 3], children: &[[u32; 3]]) {
+        DiskVolume::prefetch_split(self, v, children)
+    }
+}
 
 /// Figures of one frame.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
@@ -40,19 +168,26 @@ pub struct FrameStats {
     pub max_projected_error: f64,
     pub selection_seconds: f64,
     pub extraction_seconds: f64,
+    /// Chunks a progressive frame found missing and requested: while not
+    /// 0, the selection may still change with a fixed camera (call update
+    /// again); 0 means the frame equals the blocking one. Always 0 for
+    /// blocking sources.
+    pub pending_chunks: usize,
 }
 
-pub struct AdaptiveEngine {
-    encoded: Arc<EncodedVolume>,
-    meta: Arc<DiamondMeta>,
+pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
+    volume: V,
+    lattice: Lattice,
+    spacing: [f64; 3],
+    origin: [f64; 3],
     /// One decoder (and cache) per worker thread, kept across frames.
-    decoders: Vec<Mutex<LocalDecoder<Arc<EncodedVolume>>>>,
+    decoders: Vec<Mutex<LocalDecoder<V::Coefficients>>>,
     /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
-    display_level: Vec<AtomicU8>,
+    display_level: PagedAtomics<AtomicU8>,
     /// The last value shown at each vertex, packed as `(level + 1) << 32 |
     /// value bits` (0: none). Values depend only on the data and the level,
     /// so from frame to frame only vertices whose level changed are decoded.
-    shown: Vec<AtomicU64>,
+    shown: PagedAtomics<AtomicU64>,
     params: SelectionParams,
     selection: Selection,
     mesh: Mesh,
@@ -64,34 +199,13 @@ pub struct AdaptiveEngine {
     cached_iso: Option<f32>,
 }
 
-impl AdaptiveEngine {
+impl AdaptiveEngine<InMemory> {
     pub fn new(
         encoded: Arc<EncodedVolume>,
         meta: Arc<DiamondMeta>,
         params: SelectionParams,
     ) -> Self {
-        let selection = Selection::new(&encoded.lattice);
-        let cache_limit = (encoded.lattice.padded_len() / 4).max(1 << 20);
-        let workers = rayon::current_num_threads().max(1);
-        AdaptiveEngine {
-            decoders: (0..workers)
-                .map(|_| Mutex::new(LocalDecoder::new(encoded.clone())))
-                .collect(),
-            display_level: (0..encoded.lattice.padded_len())
-                .map(|_| AtomicU8::new(0))
-                .collect(),
-            shown: (0..encoded.lattice.padded_len())
-                .map(|_| AtomicU64::new(0))
-                .collect(),
-            encoded,
-            meta,
-            params,
-            selection,
-            mesh: Mesh::default(),
-            cache_limit,
-            cube_cache: Vec::new(),
-            cached_iso: None,
-        }
+        AdaptiveEngine::over(InMemory { encoded, meta }, params)
     }
 
     /// Encodes `volume`'s metadata in memory: the convenient constructor for
@@ -99,6 +213,72 @@ impl AdaptiveEngine {
     pub fn from_encoded(encoded: EncodedVolume, params: SelectionParams) -> Self {
         let meta = DiamondMeta::compute(&encoded);
         AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params)
+    }
+
+    pub fn encoded(&self) -> &EncodedVolume {
+        &self.volume.encoded
+    }
+
+    pub fn meta(&self) -> &DiamondMeta {
+        &self.volume.meta
+    }
+
+    /// Updates the selection from the previous frame's and extracts the mesh.
+    pub fn update(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
+        let stats = self.frame(camera, false).expect("in-memory frames cannot fail");
+        (&self.mesh, stats)
+    }
+
+    /// Selects from the coarsest mesh (no frame coherence) and extracts.
+    pub fn update_from_scratch(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
+        let stats = self.frame(camera, true).expect("in-memory frames cannot fail");
+        (&self.mesh, stats)
+    }
+}
+
+impl AdaptiveEngine<Arc<DiskVolume>> {
+    /// Opens the store at `path` for refinement without loading it: only
+    /// the header is read; chunks are read on demand into a cache of at most
+    /// `cache_bytes` decoded bytes (see [`crate::disk_volume`]).
+    pub fn open(path: &Path, params: SelectionParams, cache_bytes: usize) -> Result<Self> {
+        Ok(AdaptiveEngine::over(DiskVolume::open(path, cache_bytes)?, params))
+    }
+
+    pub fn disk(&self) -> &Arc<DiskVolume> {
+        &self.volume
+    }
+
+    /// Progressive mode (see [`crate::disk_volume`]): updates never wait
+    /// for chunks beyond the coarse prefix.
+    pub fn set_progressive(&mut self, on: bool) {
+        self.volume.set_progressive(on);
+    }
+}
+
+impl<V: VolumeSource> AdaptiveEngine<V> {
+    /// An engine over any source, starting from the coarsest selection.
+    pub fn over(volume: V, params: SelectionParams) -> Self {
+        let lattice = *volume.lattice();
+        let selection = Selection::new(&lattice);
+        let cache_limit = volume.decoder_cache_limit();
+        let workers = rayon::current_num_threads().max(1);
+        AdaptiveEngine {
+            decoders: (0..workers)
+                .map(|_| Mutex::new(LocalDecoder::new(volume.coefficient_source())))
+                .collect(),
+            display_level: PagedAtomics::new(lattice.padded),
+            shown: PagedAtomics::new(lattice.padded),
+            spacing: volume.spacing(),
+            origin: volume.origin(),
+            lattice,
+            volume,
+            params,
+            selection,
+            mesh: Mesh::default(),
+            cache_limit,
+            cube_cache: Vec::new(),
+            cached_iso: None,
+        }
     }
 
     pub fn params(&self) -> SelectionParams {
@@ -110,12 +290,44 @@ impl AdaptiveEngine {
         self.params = params;
     }
 
-    pub fn encoded(&self) -> &EncodedVolume {
-        &self.encoded
+    pub fn volume(&self) -> &V {
+        &self.volume
     }
 
-    pub fn meta(&self) -> &DiamondMeta {
-        &self.meta
+    pub fn lattice(&self) -> &Lattice {
+        &self.lattice
+    }
+
+    /// The original box `[0, n−1]` in world units.
+    pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        let hi = std::array::from_fn(|i| {
+            self.origin[i] + self.spacing[i] * (self.lattice.dims[i] - 1) as f64
+        });
+        (self.origin, hi)
+    }
+
+    /// The selection's view of the source.
+    pub fn refinement(&self) -> Refinement<'_, V::Bounds> {
+        Refinement {
+            lattice: &self.lattice,
+            meta: self.volume.bounds(),
+            spacing: self.spacing,
+            origin: self.origin,
+        }
+    }
+
+    /// Updates the selection from the previous frame's and extracts the
+    /// mesh; a read error of the source (a corrupted chunk) is returned and
+    /// the frame discarded.
+    pub fn try_update(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
+        let stats = self.frame(camera, false)?;
+        Ok((&self.mesh, stats))
+    }
+
+    /// [`AdaptiveEngine::try_update`] from the coarsest mesh.
+    pub fn try_update_from_scratch(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
+        let stats = self.frame(camera, true)?;
+        Ok((&self.mesh, stats))
     }
 
     pub fn selection(&self) -> &Selection {
@@ -126,34 +338,19 @@ impl AdaptiveEngine {
         &self.mesh
     }
 
-    fn refinement(&self) -> Refinement<'_> {
-        Refinement {
-            lattice: &self.encoded.lattice,
-            meta: &self.meta,
-            spacing: self.encoded.spacing,
-            origin: self.encoded.origin,
+    fn frame(&mut self, camera: &Camera, scratch: bool) -> Result<FrameStats> {
+        self.volume.begin_frame();
+        if self.shown.allocated_bytes() > self.volume.shown_limit_bytes() {
+            self.shown = PagedAtomics::new(self.lattice.padded);
         }
-    }
-
-    /// Updates the selection from the previous frame's and extracts the mesh.
-    pub fn update(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
-        self.frame(camera, false)
-    }
-
-    /// Selects from the coarsest mesh (no frame coherence) and extracts.
-    pub fn update_from_scratch(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
-        self.frame(camera, true)
-    }
-
-    fn frame(&mut self, camera: &Camera, scratch: bool) -> (&Mesh, FrameStats) {
         let view = camera.view_params();
         let t0 = Instant::now();
         let selection_stats = {
             let r = Refinement {
-                lattice: &self.encoded.lattice,
-                meta: &self.meta,
-                spacing: self.encoded.spacing,
-                origin: self.encoded.origin,
+                lattice: &self.lattice,
+                meta: self.volume.bounds(),
+                spacing: self.spacing,
+                origin: self.origin,
             };
             if scratch {
                 let mut stats = SelectionStats::default();
@@ -163,10 +360,30 @@ impl AdaptiveEngine {
                 self.selection.update(&r, &view, &self.params)
             }
         };
-        let max_projected_error =
+        let max_projected_error = if self.volume.prefetches() {
+            // The frontier's errors, queueing the chunks of the diamonds
+            // close to the threshold (half of τ): a moving camera will split
+            // them soon.
+            let r = self.refinement();
+            let near = self.params.tau / 2.0;
+            let mut max = 0.0f64;
+            for &k in self.selection.splittable_keys() {
+                let v = unkey(k);
+                let e = r.priority(v, &view, self.params.iso);
+                max = max.max(e);
+                if e > near {
+                    self.volume.prefetch_split(v, &children_of(&self.lattice, v));
+                }
+            }
+            max
+        } else {
             self.selection
-                .max_frontier_error(&self.refinement(), &view, self.params.iso);
+                .max_frontier_error(&self.refinement(), &view, self.params.iso)
+        };
         let selection_seconds = t0.elapsed().as_secs_f64();
+        if let Some(e) = self.volume.take_error() {
+            return Err(e);
+        }
         let t1 = Instant::now();
         let reads_before = self.coefficient_reads();
         for d in &self.decoders {
@@ -177,8 +394,18 @@ impl AdaptiveEngine {
         }
         let changes = self.selection.take_changes();
         let (mesh, active) = self.extract(scratch, &changes);
+        if let Some(e) = self.volume.take_error() {
+            // Values decoded during the failed reads are wrong: forget every
+            // surface and value made from them.
+            self.cube_cache.clear();
+            self.shown = PagedAtomics::new(self.lattice.padded);
+            for d in &self.decoders {
+                d.lock().expect("decoder lock").clear_cache();
+            }
+            return Err(e);
+        }
         self.mesh = mesh;
-        let stats = FrameStats {
+        Ok(FrameStats {
             selection: selection_stats,
             active_leaves: active,
             triangles: self.mesh.triangle_count(),
@@ -187,8 +414,8 @@ impl AdaptiveEngine {
             max_projected_error,
             selection_seconds,
             extraction_seconds: t1.elapsed().as_secs_f64(),
-        };
-        (&self.mesh, stats)
+            pending_chunks: self.volume.missing_chunks(),
+        })
     }
 
     /// Coefficients read by all decoders so far.
@@ -211,30 +438,19 @@ impl AdaptiveEngine {
     /// `c ± h` meets a dirty cube are applied; levels elsewhere may be stale
     /// until their cube is marched again, when they are reset first.
     fn compute_display_levels(&self, dirty: &[bool]) {
-        let lattice = &self.encoded.lattice;
+        let lattice = &self.lattice;
         let m = lattice.roots;
         let side = 1usize << lattice.octaves;
+        // Every cube dirty: the caller starts from fresh (zero) pages.
         let every = dirty.iter().all(|&d| d);
-        if every {
-            self.display_level
-                .par_iter()
-                .for_each(|l| l.store(0, AtomicOrdering::Relaxed));
-        } else {
-            // The closed box of every dirty cube, one z-plane at a time.
-            let boxes: Vec<(usize, usize)> = (0..dirty.len())
-                .filter(|&c| dirty[c])
-                .flat_map(|c| (0..=side).map(move |dz| (c, dz)))
-                .collect();
-            boxes.par_iter().for_each(|&(c, dz)| {
-                let (cx, cy, cz) = (c % m[0], c / m[0] % m[1], c / (m[0] * m[1]));
-                let z = (cz * side + dz) as u32;
-                for y in (cy * side)..=(cy * side + side) {
-                    let start = lattice.index([(cx * side) as u32, y as u32, z]);
-                    for l in &self.display_level[start..=start + side] {
-                        l.store(0, AtomicOrdering::Relaxed);
-                    }
-                }
-            });
+        if !every {
+            // The closed box of every dirty cube.
+            for c in (0..dirty.len()).filter(|&c| dirty[c]) {
+                let lo = [c % m[0], c / m[0] % m[1], c / (m[0] * m[1])].map(|k| (k * side) as u32);
+                let hi = lo.map(|l| l + side as u32);
+                self.display_level
+                    .for_each_in_box(lo, hi, |l| l.store(0, AtomicOrdering::Relaxed));
+            }
         }
         let meets_dirty = |c: [u32; 3], h: u32| {
             let range = |i: usize| {
@@ -256,12 +472,15 @@ impl AdaptiveEngine {
                 return;
             }
             let lv = level as u8;
-            self.display_level[lattice.index(c)].fetch_max(lv, AtomicOrdering::Relaxed);
+            self.display_level
+                .entry(c)
+                .fetch_max(lv, AtomicOrdering::Relaxed);
             for d in vertex_offsets(odd_axes(c, h)) {
                 let p = [0, 1, 2].map(|i| c[i] as i64 + d[i] as i64 * h as i64);
                 if lattice.contains(p) {
-                    let i = lattice.index(p.map(|x| x as u32));
-                    self.display_level[i].fetch_max(lv, AtomicOrdering::Relaxed);
+                    self.display_level
+                        .entry(p.map(|x| x as u32))
+                        .fetch_max(lv, AtomicOrdering::Relaxed);
                 }
             }
         });
@@ -273,7 +492,7 @@ impl AdaptiveEngine {
     /// nothing in it changes, so a frame re-marches only the cubes its
     /// splits and merges touch.
     fn extract(&mut self, scratch: bool, changes: &[[u32; 3]]) -> (Mesh, usize) {
-        let lattice = self.encoded.lattice;
+        let lattice = self.lattice;
         let cubes = lattice.roots[0] * lattice.roots[1] * lattice.roots[2];
         let iso = self.params.iso;
         let all = scratch || self.cached_iso != Some(iso) || self.cube_cache.len() != cubes;
@@ -287,9 +506,12 @@ impl AdaptiveEngine {
             let active = self.cube_cache.iter().map(|p| p.1).sum();
             return (std::mem::take(&mut self.mesh), active);
         }
+        if all {
+            self.display_level = PagedAtomics::new(lattice.padded);
+        }
         self.compute_display_levels(&dirty);
         let finest = lattice.finest_level();
-        let inv_spacing = self.encoded.spacing.map(|s| (1.0 / s) as f32);
+        let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
         let r = self.refinement();
         let roots = self.selection.roots();
         let fresh: Vec<(usize, (SurfaceBuilder, usize))> = (0..cubes)
@@ -311,16 +533,22 @@ impl AdaptiveEngine {
                         }
                         active += 1;
                         let v = t.map(|p| {
-                            let i = lattice.index(p);
-                            let level = self.display_level[i].load(AtomicOrdering::Relaxed) as u64;
-                            let cached = self.shown[i].load(AtomicOrdering::Relaxed);
+                            let level = self
+                                .display_level
+                                .get(p)
+                                .map_or(0, |l| l.load(AtomicOrdering::Relaxed))
+                                as u64;
+                            let cached = self
+                                .shown
+                                .get(p)
+                                .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
                             if cached >> 32 == level + 1 {
                                 return f32::from_bits(cached as u32);
                             }
                             let value = decoder.value(p, level as u32);
                             // Two cubes may decode a shared vertex at once;
                             // both store the same word.
-                            self.shown[i].store(
+                            self.shown.entry(p).store(
                                 (level + 1) << 32 | value.to_bits() as u64,
                                 AtomicOrdering::Relaxed,
                             );
@@ -357,7 +585,10 @@ impl AdaptiveEngine {
         };
         let parts: Vec<&SurfaceBuilder> = self.cube_cache.iter().map(|p| &p.0).collect();
         let merged = SurfaceBuilder::join(&parts, on_face);
-        (merged.finish(&self.encoded), active)
+        (
+            merged.finish_placed(&self.lattice, self.spacing, self.origin),
+            active,
+        )
     }
 
     /// The root cubes a frame's splits and merges touch: a change at a
@@ -365,7 +596,7 @@ impl AdaptiveEngine {
     /// diamond and display levels only at its vertices, all within `c ± h`
     /// per axis; every cube whose closed box meets that range is re-marched.
     fn dirty_cubes(&self, changes: &[[u32; 3]]) -> Vec<bool> {
-        let lattice = &self.encoded.lattice;
+        let lattice = &self.lattice;
         let m = lattice.roots;
         let side = 1u64 << lattice.octaves;
         let mut dirty = vec![false; m[0] * m[1] * m[2]];
@@ -391,7 +622,7 @@ impl AdaptiveEngine {
 
     /// The display level `λ(x)` of every vertex of the current leaf mesh.
     pub fn display_levels(&self) -> HashMap<[u32; 3], u32> {
-        let lattice = &self.encoded.lattice;
+        let lattice = &self.lattice;
         let mut out: HashMap<[u32; 3], u32> = HashMap::new();
         self.selection.for_each_leaf(lattice, |t| {
             let level = tet_level(lattice, t);

@@ -367,12 +367,19 @@ impl SurfaceBuilder {
     /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
     /// normalised, positions in world units.
     pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
-        let limit = encoded.lattice.dims.map(|n| (n - 1) as f32);
+        self.finish_placed(&encoded.lattice, encoded.spacing, encoded.origin)
+    }
+
+    /// [`SurfaceBuilder::finish`] for a volume known by its lattice and
+    /// world placement (e.g. a store refined from disk).
+    pub fn finish_placed(self, lattice: &Lattice, spacing: [f64; 3], origin: [f64; 3]) -> Mesh {
+        let limit = lattice.dims.map(|n| (n - 1) as f32);
         let (mut positions, mut normals, triangles) =
             clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
-        positions
-            .par_iter_mut()
-            .for_each(|p| *p = encoded.world(*p));
+        // The arithmetic of `EncodedVolume::world`.
+        positions.par_iter_mut().for_each(|p| {
+            *p = [0, 1, 2].map(|i| (origin[i] + spacing[i] * p[i] as f64) as f32)
+        });
         normals
             .par_iter_mut()
             .for_each(|n| *n = glam::Vec3::from(*n).normalize_or_zero().into());

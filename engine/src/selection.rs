@@ -51,15 +51,94 @@ pub struct SelectionStats {
     pub incremental: bool,
 }
 
+/// A diamond's bounds for one isovalue, as the selection reads them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bounds {
+    /// The nested range excludes the isovalue (or the point is no diamond).
+    Culled,
+    /// The nested range holds the isovalue; the nested error (world units).
+    Holds(f32),
+    /// Not known yet: refining from disk progressively, the diamond's
+    /// metadata chunk is still being read ([`crate::disk_volume`]).
+    Pending,
+}
+
+/// Where the selection reads the refinement bounds of diamonds: the dense
+/// in-memory [`DiamondMeta`] or chunks of a store read on demand
+/// ([`crate::disk_volume::DiskVolume`]). Static dispatch: the in-memory
+/// selection costs what it did before this trait.
+pub trait DiamondBounds {
+    /// The bounds of the diamond centred at `v` for isovalue `iso`.
+    fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds;
+
+    /// The nested sphere radius (world units) of a vertex of octave
+    /// `octave` with `odd_count` odd axes.
+    fn radius_of(&self, octave: u32, odd_count: u32) -> f32;
+
+    /// Whether `v` may be split now (its predicate holds): false while the
+    /// data its split needs are not at hand (progressive refinement from
+    /// disk); the selection then leaves it unsplit this frame.
+    fn split_ready(&self, _lattice: &Lattice, _v: Point) -> bool {
+        true
+    }
+
+    /// Whether the isovalue may pass in `v`'s refinement domain, for the
+    /// extraction's leaf filter: bounds not at hand count as holding (the
+    /// leaf is marched; marching a leaf the range would have excluded
+    /// yields nothing) and are not asked for.
+    fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
+        !matches!(self.bounds(lattice, v, iso), Bounds::Culled)
+    }
+}
+
+impl DiamondBounds for DiamondMeta {
+    #[inline]
+    fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
+        let i = lattice.index(v);
+        if self.range_holds(i, iso) {
+            Bounds::Holds(self.error(i))
+        } else {
+            Bounds::Culled
+        }
+    }
+
+    #[inline]
+    fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
+        DiamondMeta::radius_of(self, octave, odd_count)
+    }
+}
+
+impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
+    #[inline]
+    fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
+        (**self).bounds(lattice, v, iso)
+    }
+
+    #[inline]
+    fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
+        (**self).radius_of(octave, odd_count)
+    }
+
+    #[inline]
+    fn split_ready(&self, lattice: &Lattice, v: Point) -> bool {
+        (**self).split_ready(lattice, v)
+    }
+
+    #[inline]
+    fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
+        (**self).may_hold(lattice, v, iso)
+    }
+}
+
 /// Everything the predicate needs about the volume.
-pub struct Refinement<'a> {
+pub struct Refinement<'a, M: DiamondBounds + ?Sized = DiamondMeta> {
     pub lattice: &'a Lattice,
-    pub meta: &'a DiamondMeta,
+    pub meta: &'a M,
     pub spacing: [f64; 3],
     pub origin: [f64; 3],
 }
 
-impl Refinement<'_> {
+impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     pub fn world(&self, p: Point) -> DVec3 {
         DVec3::new(
             self.origin[0] + self.spacing[0] * p[0] as f64,
@@ -81,33 +160,48 @@ impl Refinement<'_> {
 
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
     /// (inside means `value ≥ iso`: some value below and some at or above).
+    /// Bounds not at hand count as holding (the conservative answer).
     pub fn range_holds(&self, v: Point, iso: f32) -> bool {
-        self.meta.range_holds(self.lattice.index(v), iso)
+        self.meta.may_hold(self.lattice, v, iso)
     }
 
     /// The projected error of `v` in pixels (0 when culled by range or
-    /// frustum, infinite when the eye is inside its sphere).
+    /// frustum or not known yet, infinite when the eye is inside its sphere).
     pub fn priority(&self, v: Point, view: &ViewParams, iso: f32) -> f64 {
-        if !self.range_holds(v, iso) {
+        let Bounds::Holds(error) = self.meta.bounds(self.lattice, v, iso) else {
             return 0.0;
-        }
+        };
         let (c, r) = self.sphere(v);
         if !view.sphere_visible(c, r) {
             return 0.0;
         }
-        view.projected(self.meta.error(self.lattice.index(v)) as f64, c, r)
+        view.projected(error as f64, c, r)
     }
 
-    /// The split predicate `P(v)`.
-    pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
-        if !self.range_holds(v, p.iso) {
-            return false;
-        }
+    /// The split predicate `P(v)`, `None` while `v`'s bounds are not known.
+    pub fn predicate(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> Option<bool> {
+        let error = match self.meta.bounds(self.lattice, v, p.iso) {
+            Bounds::Culled => return Some(false),
+            Bounds::Pending => return None,
+            Bounds::Holds(e) => e,
+        };
         let (c, r) = self.sphere(v);
         if !view.sphere_visible(c, r) {
-            return false;
+            return Some(false);
         }
-        p.tau <= 0.0 || view.projected(self.meta.error(self.lattice.index(v)) as f64, c, r) > p.tau
+        Some(p.tau <= 0.0 || view.projected(error as f64, c, r) > p.tau)
+    }
+
+    /// Whether to split the unsplit `v` now: `P(v)` holds and what its split
+    /// needs is at hand.
+    pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
+        self.predicate(v, view, p) == Some(true) && self.meta.split_ready(self.lattice, v)
+    }
+
+    /// Whether to merge the split `v`: `P(v)` is known to fail (a diamond
+    /// whose bounds are not known yet stays split).
+    pub fn wants_merge(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
+        self.predicate(v, view, p) == Some(false)
     }
 }
 
@@ -240,9 +334,9 @@ impl Selection {
     }
 
     /// Updates the selection for a new view from the previous one.
-    pub fn update(
+    pub fn update<M: DiamondBounds + ?Sized>(
         &mut self,
-        r: &Refinement,
+        r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
     ) -> SelectionStats {
@@ -255,11 +349,11 @@ impl Selection {
             .mergeable
             .iter()
             .copied()
-            .filter(|&k| !r.wants_split(unkey(k), view, p))
+            .filter(|&k| r.wants_merge(unkey(k), view, p))
             .collect();
         while let Some(k) = work.pop() {
             let v = unkey(k);
-            if !self.mergeable.contains(&k) || r.wants_split(v, view, p) {
+            if !self.mergeable.contains(&k) || !r.wants_merge(v, view, p) {
                 continue;
             }
             let d = Diamond::new(lattice, v).expect("split diamonds are diamonds");
@@ -267,7 +361,7 @@ impl Selection {
             stats.merges += 1;
             for q in d.parents(lattice) {
                 let kq = key(q);
-                if self.mergeable.contains(&kq) && !r.wants_split(q, view, p) {
+                if self.mergeable.contains(&kq) && r.wants_merge(q, view, p) {
                     work.push(kq);
                 }
             }
@@ -309,8 +403,8 @@ impl Selection {
     /// The selection for a view, refined from the coarsest mesh in order of
     /// decreasing projected error until every diamond meets τ or the budget
     /// would be exceeded.
-    pub fn from_scratch(
-        r: &Refinement,
+    pub fn from_scratch<M: DiamondBounds + ?Sized>(
+        r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
         stats: &mut SelectionStats,
@@ -392,9 +486,18 @@ impl Selection {
         v
     }
 
+    /// The unsplit diamonds whose parents are all split (the candidates of
+    /// the next splits).
+    pub fn splittable_keys(&self) -> &HashSet<u64> {
+        &self.splittable
+    }
+
     /// The largest projected error among the unsplit diamonds that could
     /// still be split (the splittable frontier); 0 when none remains.
-    pub fn max_frontier_error(&self, r: &Refinement, view: &ViewParams, iso: f32) -> f64 {
+    pub fn max_frontier_error<M: DiamondBounds + ?Sized>(
+        &self,
+        r: &Refinement<M>,
+        view: &ViewParams, iso: f32) -> f64 {
         self.splittable
             .iter()
             .map(|&k| r.priority(unkey(k), view, iso))

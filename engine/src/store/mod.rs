@@ -7,7 +7,10 @@
 //!   sub-lattices) and the arithmetic that locates a vertex's chunk.
 //! - [`format`]: the file format (magic, version, JSON header with the
 //!   section and chunk tables, payload), writing and reading.
+//! - [`chunk_cache`]: a bounded cache of decoded chunks, for refining from
+//!   disk ([`crate::disk_volume`]).
 
+pub mod chunk_cache;
 pub mod format;
 pub mod layout;
 

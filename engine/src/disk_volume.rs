@@ -1,0 +1,653 @@
+//! A store opened for refinement without loading it: the header is read at
+//! open, coefficient and diamond-metadata chunks are read on demand by the
+//! diamonds being split and by the vertices being decoded, and kept in a
+//! bounded [`ChunkCache`].
+//!
+//! [`DiskVolume`] is a [`CoefficientSource`] for the local decoder (not in
+//! memory: the decoder caches the values it reads) and the
+//! [`DiamondBounds`] of the selection, so the adaptive engine runs over it
+//! unchanged ([`crate::adaptive::AdaptiveEngine::open`]). Both decode the
+//! stored bits exactly as the in-memory path does (the metadata codes with
+//! the header's quantization and the error table, the radii with the
+//! arithmetic of [`crate::diamond_meta`]), so a selection and mesh from disk
+//! equal the ones from memory to the last bit.
+//!
+//! Errors: the decoder and the selection cannot return errors, so a failed
+//! read (I/O, a checksum mismatch) is recorded, answered with a neutral
+//! value (coefficient 0, a diamond that never splits), and every later read
+//! short-cuts until the engine takes the error ([`DiskVolume::take_error`])
+//! and returns it from the frame: the frame's result is discarded, not
+//! shown.
+//!
+//! # Progressive refinement
+//!
+//! In progressive mode ([`DiskVolume::set_progressive`]) a lookup never
+//! waits for a chunk finer than the *coarse prefix* (levels `0 ..=`
+//! [`DiskVolume::prefix_level`], which fit in a quarter of the cache and are
+//! read in place when needed): a missing chunk is requested from a
+//! background loader thread (a bounded queue, newest requests first; a
+//! request past the bound drops the oldest) and the lookup answers
+//! "pending". The selection then leaves the diamond as it is this frame: a
+//! diamond whose metadata is pending is neither split nor merged, and a
+//! diamond is split only when its metadata and every coefficient chunk its
+//! split needs ([`coefficient_footprint`]) are resident. The engine reports
+//! the chunks found missing in the frame
+//! ([`crate::adaptive::FrameStats::pending_chunks`]); a frame that found
+//! none decided every diamond with full information, so it is exactly the
+//! blocking selection (the incremental update reaches the unique fixed
+//! point `S*` from any previous selection), and repeated updates with a
+//! fixed camera converge to the blocking result as long as the cache holds
+//! the frame's working set.
+//!
+//! Guarantee and limit: the selection never waits; the extraction reads the
+//! coefficients of the vertices it decodes, which were resident when their
+//! diamonds were split, but a cache smaller than the frame's working set may
+//! have evicted them since, and then they are read in place (correct, not
+//! free).
+
+use crate::diamond::Point;
+use crate::diamond_meta::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
+use crate::error::{Error, Result};
+use crate::lattice::{Lattice, VertexClass, MAX_OCTAVES};
+use crate::local_decode::CoefficientSource;
+use crate::selection::{Bounds, DiamondBounds};
+use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
+use crate::store::format::{StoreHeader, StoreReader};
+use crate::store::layout::{locate_vertex, morton_rank, LevelGrid};
+use crate::volume::SampleType;
+use hashbrown::HashSet;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, Weak};
+
+/// Requests the background loader keeps at most (older ones are dropped:
+/// the camera has moved on).
+pub const LOADER_QUEUE: usize = 4096;
+
+/// An opened store read chunk by chunk (see the module docs).
+pub struct DiskVolume {
+    /// Reads go through one lock: `StoreReader::read_chunk` took `&mut self`
+    /// when this was written. With positional (`&self`) reads the lock can
+    /// go and misses read in parallel.
+    reader: Mutex<StoreReader>,
+    path: PathBuf,
+    lattice: Lattice,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    sample_type: SampleType,
+    value_range: (f32, f32),
+    quant: Quantization,
+    error_table: [f32; 256],
+    radius: [[f32; 3]; MAX_OCTAVES as usize],
+    grids: Vec<LevelGrid>,
+    prefix_level: u32,
+    cache: ChunkCache,
+    failed: AtomicBool,
+    first_error: Mutex<Option<Error>>,
+    progressive: AtomicBool,
+    loader: Arc<LoaderQueue>,
+    loader_started: AtomicBool,
+}
+
+#[derive(Default)]
+struct QueueState {
+    keys: VecDeque<ChunkKey>,
+    queued: HashSet<ChunkKey>,
+    /// Distinct chunks found missing since the last
+    /// [`DiskVolume::begin_frame`].
+    missing: HashSet<ChunkKey>,
+    stop: bool,
+}
+
+#[derive(Default)]
+struct LoaderQueue {
+    state: Mutex<QueueState>,
+    wake: Condvar,
+}
+
+impl LoaderQueue {
+    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// Nested sphere radii per octave and class, world units: the arithmetic
+/// of `diamond_meta` (which keeps it private), checked equal to
+/// [`crate::diamond_meta::DiamondMeta::radius_of`] by the tests.
+fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usize] {
+    let mut r = [[0.0f64; 3]; MAX_OCTAVES as usize];
+    let (s2, s3) = (2f64.sqrt(), 3f64.sqrt());
+    for o in 0..octaves as usize {
+        let h = (1u64 << o) as f64;
+        let edge = if o == 0 {
+            s2 * h
+        } else {
+            (s2 * h).max(s3 / 2.0 * h + r[o - 1][2])
+        };
+        let face = (s2 * h).max(h + edge);
+        let cube = (s3 * h).max(h + face);
+        r[o] = [edge, face, cube];
+    }
+    let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
+    r.map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
+}
+
+/// The coefficient chunks that decoding the vertices of the diamond centred
+/// at `v` at its level `ℓ` can read: for every level `L ≤ ℓ` the chunks
+/// meeting the box `v ± (h_ℓ + 2·Σ_{L'=max(L,1)}^{ℓ} h_{L'} + 1)`.
+///
+/// Why that box: the diamond's vertices lie within `v ± h_ℓ`. The inverse
+/// lifting step of level `L'` (half-stride `h_{L'}`) changes a value only
+/// from values and level-`L'` details within `±2h_{L'}` (the update of a
+/// corner reads details at `±h`, the prediction of an odd point reads
+/// corners at `±h`), and the mirror rule at the box faces only folds points
+/// back closer. So `A_ℓ(x)` depends on level-`L` coefficients within
+/// `x ± 2·Σ_{L'=L}^{ℓ} h_{L'}`, which the local decoder reads and no more
+/// (checked against a recording source by the tests).
+pub fn coefficient_footprint(lattice: &Lattice, v: Point) -> Vec<ChunkKey> {
+    let mut out = Vec::new();
+    let level = lattice.level_of(v);
+    let grids: Vec<LevelGrid> = (0..=level).map(|l| LevelGrid::new(lattice, l)).collect();
+    footprint_into(lattice, &grids, v, level, &mut out);
+    out
+}
+
+fn half_stride(lattice: &Lattice, level: u32) -> u64 {
+    lattice.level_step(level).half_stride() as u64
+}
+
+fn footprint_into(
+    lattice: &Lattice,
+    grids: &[LevelGrid],
+    v: Point,
+    level: u32,
+    out: &mut Vec<ChunkKey>,
+) {
+    if level == 0 {
+        // A level-0 vertex is no diamond; its value is its coefficient.
+        let loc = locate_vertex(lattice, v);
+        out.push(ChunkKey::coefficients(0, loc.chunk));
+        return;
+    }
+    let h = half_stride(lattice, level);
+    // Σ_{L'=L}^{ℓ} 2h_{L'}, accumulated from the finest level down.
+    let mut reach = 0u64;
+    for l in (0..=level).rev() {
+        if l >= 1 {
+            reach += 2 * half_stride(lattice, l);
+        }
+        let margin = h + reach + 1;
+        let grid = &grids[l as usize];
+        let stride = grid.stride as u64;
+        let range = |i: usize| {
+            let lo = (v[i] as u64).saturating_sub(margin);
+            let hi = (v[i] as u64 + margin).min(lattice.padded[i] as u64 - 1);
+            // Cell index of a point: (p − offset)/stride with offset 0 or
+            // half, clamped to the last cell (see `locate_vertex`).
+            let cells = grid.cells[i] as u64;
+            let k0 = (lo.saturating_sub(grid.half as u64) / stride).min(cells - 1);
+            let k1 = (hi / stride).min(cells - 1);
+            let b = grid.brick_cells as u64;
+            ((k0 / b) as u32, (k1 / b) as u32)
+        };
+        let (x, y, z) = (range(0), range(1), range(2));
+        for bz in z.0..=z.1 {
+            for by in y.0..=y.1 {
+                for bx in x.0..=x.1 {
+                    out.push(ChunkKey::coefficients(
+                        l,
+                        morton_rank([bx, by, bz], grid.bricks),
+                    ));
+                }
+            }
+        }
+    }
+}
+
+impl DiskVolume {
+    /// Opens the store at `path` (reads and validates its header only) with
+    /// a cache of at most `cache_bytes` decoded bytes.
+    pub fn open(path: &Path, cache_bytes: usize) -> Result<Arc<Self>> {
+        let reader = StoreReader::open(path)?;
+        let header = reader.header().clone();
+        Ok(Arc::new(Self::from_reader(reader, &header, cache_bytes)))
+    }
+
+    fn from_reader(reader: StoreReader, header: &StoreHeader, cache_bytes: usize) -> Self {
+        let lattice = header.lattice();
+        let finest = lattice.finest_level();
+        let grids = (0..=finest).map(|l| LevelGrid::new(&lattice, l)).collect();
+        // The coarse prefix: the levels whose chunks (coefficients and
+        // metadata) fit in a quarter of the cache, at least level 0.
+        let mut prefix_level = 0;
+        let mut bytes = 0usize;
+        for info in &header.levels {
+            bytes += info.vertices * (4 + META_CODE_BYTES);
+            if bytes > cache_bytes / 4 {
+                break;
+            }
+            prefix_level = info.level;
+        }
+        let quant = header.diamond_quantization;
+        DiskVolume {
+            path: reader.path().to_path_buf(),
+            reader: Mutex::new(reader),
+            lattice,
+            spacing: header.spacing,
+            origin: header.origin,
+            sample_type: header.sample_type,
+            value_range: header.value_range,
+            quant,
+            error_table: quant.error_table(),
+            radius: world_radii(lattice.octaves, header.spacing),
+            grids,
+            prefix_level,
+            cache: ChunkCache::new(cache_bytes),
+            failed: AtomicBool::new(false),
+            first_error: Mutex::new(None),
+            progressive: AtomicBool::new(false),
+            loader: Arc::new(LoaderQueue::default()),
+            loader_started: AtomicBool::new(false),
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn lattice(&self) -> &Lattice {
+        &self.lattice
+    }
+
+    pub fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+
+    pub fn origin(&self) -> [f64; 3] {
+        self.origin
+    }
+
+    pub fn sample_type(&self) -> SampleType {
+        self.sample_type
+    }
+
+    pub fn value_range(&self) -> (f32, f32) {
+        self.value_range
+    }
+
+    /// The original box `[0, n−1]` in world units (as
+    /// [`crate::EncodedVolume::world_box`]).
+    pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        let hi = std::array::from_fn(|i| {
+            self.origin[i] + self.spacing[i] * (self.lattice.dims[i] - 1) as f64
+        });
+        (self.origin, hi)
+    }
+
+    /// The finest level of the coarse prefix (see the module docs).
+    pub fn prefix_level(&self) -> u32 {
+        self.prefix_level
+    }
+
+    pub fn cache_stats(&self) -> CacheStats {
+        self.cache.stats()
+    }
+
+    pub fn cache(&self) -> &ChunkCache {
+        &self.cache
+    }
+
+    /// Turns progressive mode on or off (see the module docs); the loader
+    /// thread starts on the first call that turns it on.
+    pub fn set_progressive(self: &Arc<Self>, on: bool) {
+        self.progressive.store(on, Ordering::Release);
+        if on && !self.loader_started.swap(true, Ordering::AcqRel) {
+            let weak = Arc::downgrade(self);
+            let queue = self.loader.clone();
+            std::thread::Builder::new()
+                .name("tetralod-chunk-loader".into())
+                .spawn(move || loader_loop(weak, queue))
+                .map_err(|e| {
+                    // Without a loader, progressive mode would never make
+                    // progress: fall back to blocking reads.
+                    self.progressive.store(false, Ordering::Release);
+                    self.record(Error::invalid(format!("cannot start the chunk loader: {e}")));
+                })
+                .ok();
+        }
+    }
+
+    pub fn is_progressive(&self) -> bool {
+        self.progressive.load(Ordering::Acquire)
+    }
+
+    /// The first read error since the last call, if any (reads resume).
+    pub fn take_error(&self) -> Option<Error> {
+        let e = self
+            .first_error
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        self.failed.store(false, Ordering::Release);
+        e
+    }
+
+    fn record(&self, e: Error) {
+        let mut slot = self.first_error.lock().unwrap_or_else(|e| e.into_inner());
+        if slot.is_none() {
+            *slot = Some(e);
+        }
+        self.failed.store(true, Ordering::Release);
+    }
+
+    fn read(&self, key: &ChunkKey) -> Result<ChunkData> {
+        let mut guard = self.reader.lock().unwrap_or_else(|e| e.into_inner());
+        let reader = &mut *guard;
+        let chunk = key.chunk as usize;
+        Ok(match key.part {
+            ChunkPart::Coefficients => ChunkData::Coefficients(reader.read_chunk(key.level, chunk)?),
+            ChunkPart::Diamonds => ChunkData::Diamonds(
+                reader
+                    .read_meta_chunk(key.level, chunk)?
+                    .into_iter()
+                    .map(|(e, lo, hi)| {
+                        let [l0, l1] = lo.to_le_bytes();
+                        let [h0, h1] = hi.to_le_bytes();
+                        [e, l0, l1, h0, h1]
+                    })
+                    .collect(),
+            ),
+        })
+    }
+
+    /// The chunk, read in place when not resident.
+    pub fn chunk(&self, key: &ChunkKey) -> Result<Arc<ChunkData>> {
+        self.cache.get_or_load(key, || self.read(key))
+    }
+
+    /// Starts the frame's count of missing chunks.
+    pub fn begin_frame(&self) {
+        self.loader.lock().missing.clear();
+    }
+
+    /// Distinct chunks found missing (and requested) since
+    /// [`DiskVolume::begin_frame`].
+    pub fn missing_chunks(&self) -> usize {
+        self.loader.lock().missing.len()
+    }
+
+    /// Requests left in the loader's queue.
+    pub fn queued_chunks(&self) -> usize {
+        self.loader.lock().keys.len()
+    }
+
+    /// Whether the progressive lookups may wait for `key`'s level.
+    #[inline]
+    fn may_wait(&self, level: u32) -> bool {
+        level <= self.prefix_level || !self.progressive.load(Ordering::Relaxed)
+    }
+
+    /// Queues `key` for the loader: in front (`urgent`, a chunk a frame
+    /// found missing) or at the back (a prefetch).
+    fn request(&self, key: ChunkKey, urgent: bool) {
+        let mut q = self.loader.lock();
+        if urgent {
+            q.missing.insert(key);
+        }
+        if q.queued.contains(&key) {
+            return;
+        }
+        if q.keys.len() >= LOADER_QUEUE {
+            if !urgent {
+                return;
+            }
+            if let Some(old) = q.keys.pop_back() {
+                q.queued.remove(&old);
+            }
+        }
+        q.queued.insert(key);
+        if urgent {
+            q.keys.push_front(key);
+        } else {
+            q.keys.push_back(key);
+        }
+        drop(q);
+        self.loader.wake.notify_one();
+    }
+
+    /// Whether `key` is resident, requesting it when not.
+    fn resident_or_request(&self, key: ChunkKey, urgent: bool) -> bool {
+        if self.cache.contains(&key) {
+            return true;
+        }
+        self.request(key, urgent);
+        false
+    }
+
+    /// Queues (at low priority) the chunks that splitting `v` and then its
+    /// children would need: `v`'s coefficient footprint and the children's
+    /// metadata chunks.
+    pub fn prefetch_split(&self, v: Point, children: &[Point]) {
+        let level = self.lattice.level_of(v);
+        let mut keys = Vec::new();
+        footprint_into(&self.lattice, &self.grids, v, level, &mut keys);
+        for &c in children {
+            let loc = locate_vertex(&self.lattice, c);
+            keys.push(ChunkKey::diamonds(loc.level, loc.chunk));
+        }
+        for key in keys {
+            if key.level > self.prefix_level && !self.cache.contains(&key) {
+                self.request(key, false);
+            }
+        }
+    }
+
+    /// The metadata codes of diamond centre `v` (`None`: pending; then
+    /// requested when `request`).
+    fn codes(&self, v: Point, request: bool) -> Option<[u8; META_CODE_BYTES]> {
+        let loc = locate_vertex(&self.lattice, v);
+        if loc.level == 0 {
+            return Some(crate::diamond_meta::NO_DIAMOND);
+        }
+        let key = ChunkKey::diamonds(loc.level, loc.chunk);
+        let data = if self.may_wait(loc.level) {
+            if self.failed.load(Ordering::Acquire) {
+                return Some(crate::diamond_meta::NO_DIAMOND);
+            }
+            match self.chunk(&key) {
+                Ok(d) => d,
+                Err(e) => {
+                    self.record(e);
+                    return Some(crate::diamond_meta::NO_DIAMOND);
+                }
+            }
+        } else {
+            match self.cache.get(&key) {
+                Some(d) => d,
+                None => {
+                    if request {
+                        self.request(key, true);
+                    }
+                    return None;
+                }
+            }
+        };
+        match data.diamonds().and_then(|d| d.get(loc.index)) {
+            Some(&c) => Some(c),
+            None => {
+                self.record(self.layout_error(&key));
+                Some(crate::diamond_meta::NO_DIAMOND)
+            }
+        }
+    }
+
+    /// `DiamondMeta::range_holds` and `DiamondMeta::error` on the codes.
+    #[inline]
+    fn decode(&self, [e, l0, l1, h0, h1]: [u8; META_CODE_BYTES], iso: f32) -> Bounds {
+        let (lo, hi) = (u16::from_le_bytes([l0, l1]), u16::from_le_bytes([h0, h1]));
+        if (lo, hi) != EMPTY_RANGE && self.quant.lo_below(lo, iso) && self.quant.hi_reaches(hi, iso)
+        {
+            Bounds::Holds(self.error_table[e as usize])
+        } else {
+            Bounds::Culled
+        }
+    }
+
+    fn layout_error(&self, key: &ChunkKey) -> Error {
+        Error::format(
+            &self.path,
+            format!(
+                "corrupted: {:?} chunk {} of level {} holds fewer vertices than the layout places in it",
+                key.part, key.chunk, key.level
+            ),
+        )
+    }
+}
+
+fn loader_loop(volume: Weak<DiskVolume>, queue: Arc<LoaderQueue>) {
+    loop {
+        let key = {
+            let mut q = queue.lock();
+            loop {
+                if q.stop {
+                    return;
+                }
+                if let Some(k) = q.keys.pop_front() {
+                    break k;
+                }
+                // Wake now and then to notice a dropped volume.
+                let (guard, _) = queue
+                    .wake
+                    .wait_timeout(q, std::time::Duration::from_millis(200))
+                    .unwrap_or_else(|e| e.into_inner());
+                q = guard;
+                if volume.strong_count() == 0 {
+                    return;
+                }
+            }
+        };
+        let Some(v) = volume.upgrade() else {
+            return;
+        };
+        if !v.cache.contains(&key) {
+            if let Err(e) = v.chunk(&key) {
+                v.record(e);
+            }
+        }
+        queue.lock().queued.remove(&key);
+    }
+}
+
+impl Drop for DiskVolume {
+    fn drop(&mut self) {
+        self.loader.lock().stop = true;
+        self.loader.wake.notify_all();
+    }
+}
+
+impl CoefficientSource for DiskVolume {
+    fn lattice(&self) -> &Lattice {
+        &self.lattice
+    }
+
+    fn coefficient(&self, p: [u32; 3]) -> f32 {
+        if self.failed.load(Ordering::Acquire) {
+            return 0.0;
+        }
+        let loc = locate_vertex(&self.lattice, p);
+        let key = ChunkKey::coefficients(loc.level, loc.chunk);
+        match self.chunk(&key) {
+            Ok(d) => match d.coefficients().and_then(|c| c.get(loc.index)) {
+                Some(&v) => v,
+                None => {
+                    self.record(self.layout_error(&key));
+                    0.0
+                }
+            },
+            Err(e) => {
+                self.record(e);
+                0.0
+            }
+        }
+    }
+
+    fn in_memory(&self) -> bool {
+        false
+    }
+}
+
+impl DiamondBounds for DiskVolume {
+    fn bounds(&self, _lattice: &Lattice, v: Point, iso: f32) -> Bounds {
+        let Some(codes) = self.codes(v, true) else {
+            return Bounds::Pending;
+        };
+        self.decode(codes, iso)
+    }
+
+    fn may_hold(&self, _lattice: &Lattice, v: Point, iso: f32) -> bool {
+        self.codes(v, false)
+            .is_none_or(|codes| !matches!(self.decode(codes, iso), Bounds::Culled))
+    }
+
+    #[inline]
+    fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
+        self.radius[octave as usize][odd_count as usize - 1]
+    }
+
+    fn split_ready(&self, lattice: &Lattice, v: Point) -> bool {
+        if !self.progressive.load(Ordering::Relaxed) {
+            return true;
+        }
+        let level = match lattice.class_of(v) {
+            VertexClass::Coarsest => return true,
+            VertexClass::Detail { .. } => lattice.level_of(v),
+        };
+        if level <= self.prefix_level {
+            return true;
+        }
+        let mut keys = Vec::new();
+        footprint_into(lattice, &self.grids, v, level, &mut keys);
+        // Request every missing one (not just the first), so they load
+        // together.
+        let mut ready = true;
+        for key in keys {
+            if key.level > self.prefix_level {
+                ready &= self.resident_or_request(key, true);
+            }
+        }
+        ready
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radii_match_the_metadata_module() {
+        use crate::diamond_meta::DiamondMeta;
+        for (dims, k, spacing) in [
+            ([9, 9, 9], 3, [1.0, 1.0, 1.0]),
+            ([17, 9, 5], 4, [0.7, 1.3, 2.5]),
+        ] {
+            let lattice = Lattice::new(dims, k).unwrap();
+            let volume = crate::volume::Volume::new(
+                dims,
+                SampleType::F32,
+                (0..dims.iter().product::<usize>()).map(|i| (i % 7) as f32).collect(),
+            )
+            .unwrap();
+            let mut volume = volume;
+            volume.spacing = spacing;
+            let enc = crate::EncodedVolume::encode(&volume, Some(k)).unwrap();
+            let meta = DiamondMeta::compute(&enc);
+            let r = world_radii(lattice.octaves, spacing);
+            for o in 0..k {
+                for c in 1..=3 {
+                    assert_eq!(r[o as usize][c - 1], meta.radius_of(o, c as u32));
+                }
+            }
+        }
+    }
+}
