@@ -18,9 +18,9 @@
 //! have been.
 
 use crate::camera::Camera;
+use crate::diamond::children_of;
 use crate::diamond::unkey;
 use crate::diamond::{split_vertex, tet_level};
-use crate::diamond::children_of;
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::disk_volume::DiskVolume;
@@ -225,13 +225,17 @@ impl AdaptiveEngine<InMemory> {
 
     /// Updates the selection from the previous frame's and extracts the mesh.
     pub fn update(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
-        let stats = self.frame(camera, false).expect("in-memory frames cannot fail");
+        let stats = self
+            .frame(camera, false)
+            .expect("in-memory frames cannot fail");
         (&self.mesh, stats)
     }
 
     /// Selects from the coarsest mesh (no frame coherence) and extracts.
     pub fn update_from_scratch(&mut self, camera: &Camera) -> (&Mesh, FrameStats) {
-        let stats = self.frame(camera, true).expect("in-memory frames cannot fail");
+        let stats = self
+            .frame(camera, true)
+            .expect("in-memory frames cannot fail");
         (&self.mesh, stats)
     }
 }
@@ -241,7 +245,10 @@ impl AdaptiveEngine<Arc<DiskVolume>> {
     /// the header is read; chunks are read on demand into a cache of at most
     /// `cache_bytes` decoded bytes (see [`crate::disk_volume`]).
     pub fn open(path: &Path, params: SelectionParams, cache_bytes: usize) -> Result<Self> {
-        Ok(AdaptiveEngine::over(DiskVolume::open(path, cache_bytes)?, params))
+        Ok(AdaptiveEngine::over(
+            DiskVolume::open(path, cache_bytes)?,
+            params,
+        ))
     }
 
     pub fn disk(&self) -> &Arc<DiskVolume> {
@@ -372,7 +379,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 let e = r.priority(v, &view, self.params.iso);
                 max = max.max(e);
                 if e > near {
-                    self.volume.prefetch_split(v, &children_of(&self.lattice, v));
+                    self.volume
+                        .prefetch_split(v, &children_of(&self.lattice, v));
                 }
             }
             max
@@ -506,7 +514,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             let active = self.cube_cache.iter().map(|p| p.1).sum();
             return (std::mem::take(&mut self.mesh), active);
         }
-        if all {
+        if dirty.iter().all(|&d| d) {
+            // Every level is recomputed: start from zero pages (which also
+            // frees the pages of vertices the mesh has left).
             self.display_level = PagedAtomics::new(lattice.padded);
         }
         self.compute_display_levels(&dirty);

@@ -58,7 +58,7 @@ use crate::volume::SampleType;
 use hashbrown::HashSet;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Condvar, Mutex, Weak};
 
 /// Requests the background loader keeps at most (older ones are dropped:
@@ -81,7 +81,7 @@ pub struct DiskVolume {
     error_table: [f32; 256],
     radius: [[f32; 3]; MAX_OCTAVES as usize],
     grids: Vec<LevelGrid>,
-    prefix_level: u32,
+    prefix_level: AtomicU32,
     cache: ChunkCache,
     failed: AtomicBool,
     first_error: Mutex<Option<Error>>,
@@ -242,7 +242,7 @@ impl DiskVolume {
             error_table: quant.error_table(),
             radius: world_radii(lattice.octaves, header.spacing),
             grids,
-            prefix_level,
+            prefix_level: AtomicU32::new(prefix_level),
             cache: ChunkCache::new(cache_bytes),
             failed: AtomicBool::new(false),
             first_error: Mutex::new(None),
@@ -287,7 +287,14 @@ impl DiskVolume {
 
     /// The finest level of the coarse prefix (see the module docs).
     pub fn prefix_level(&self) -> u32 {
+        self.prefix_level.load(Ordering::Relaxed)
+    }
+
+    /// Sets the coarse prefix (clamped to `3K`): progressive lookups wait
+    /// for chunks of levels up to it.
+    pub fn set_prefix_level(&self, level: u32) {
         self.prefix_level
+            .store(level.min(self.lattice.finest_level()), Ordering::Relaxed);
     }
 
     pub fn cache_stats(&self) -> CacheStats {
@@ -312,7 +319,9 @@ impl DiskVolume {
                     // Without a loader, progressive mode would never make
                     // progress: fall back to blocking reads.
                     self.progressive.store(false, Ordering::Release);
-                    self.record(Error::invalid(format!("cannot start the chunk loader: {e}")));
+                    self.record(Error::invalid(format!(
+                        "cannot start the chunk loader: {e}"
+                    )));
                 })
                 .ok();
         }
@@ -346,7 +355,9 @@ impl DiskVolume {
         let reader = &mut *guard;
         let chunk = key.chunk as usize;
         Ok(match key.part {
-            ChunkPart::Coefficients => ChunkData::Coefficients(reader.read_chunk(key.level, chunk)?),
+            ChunkPart::Coefficients => {
+                ChunkData::Coefficients(reader.read_chunk(key.level, chunk)?)
+            }
             ChunkPart::Diamonds => ChunkData::Diamonds(
                 reader
                     .read_meta_chunk(key.level, chunk)?
@@ -385,7 +396,7 @@ impl DiskVolume {
     /// Whether the progressive lookups may wait for `key`'s level.
     #[inline]
     fn may_wait(&self, level: u32) -> bool {
-        level <= self.prefix_level || !self.progressive.load(Ordering::Relaxed)
+        level <= self.prefix_level() || !self.progressive.load(Ordering::Relaxed)
     }
 
     /// Queues `key` for the loader: in front (`urgent`, a chunk a frame
@@ -437,7 +448,7 @@ impl DiskVolume {
             keys.push(ChunkKey::diamonds(loc.level, loc.chunk));
         }
         for key in keys {
-            if key.level > self.prefix_level && !self.cache.contains(&key) {
+            if key.level > self.prefix_level() && !self.cache.contains(&key) {
                 self.request(key, false);
             }
         }
@@ -603,7 +614,8 @@ impl DiamondBounds for DiskVolume {
             VertexClass::Coarsest => return true,
             VertexClass::Detail { .. } => lattice.level_of(v),
         };
-        if level <= self.prefix_level {
+        let prefix = self.prefix_level();
+        if level <= prefix {
             return true;
         }
         let mut keys = Vec::new();
@@ -612,7 +624,7 @@ impl DiamondBounds for DiskVolume {
         // together.
         let mut ready = true;
         for key in keys {
-            if key.level > self.prefix_level {
+            if key.level > prefix {
                 ready &= self.resident_or_request(key, true);
             }
         }
@@ -635,7 +647,9 @@ mod tests {
             let volume = crate::volume::Volume::new(
                 dims,
                 SampleType::F32,
-                (0..dims.iter().product::<usize>()).map(|i| (i % 7) as f32).collect(),
+                (0..dims.iter().product::<usize>())
+                    .map(|i| (i % 7) as f32)
+                    .collect(),
             )
             .unwrap();
             let mut volume = volume;

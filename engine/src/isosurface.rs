@@ -377,9 +377,9 @@ impl SurfaceBuilder {
         let (mut positions, mut normals, triangles) =
             clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
         // The arithmetic of `EncodedVolume::world`.
-        positions.par_iter_mut().for_each(|p| {
-            *p = [0, 1, 2].map(|i| (origin[i] + spacing[i] * p[i] as f64) as f32)
-        });
+        positions
+            .par_iter_mut()
+            .for_each(|p| *p = [0, 1, 2].map(|i| (origin[i] + spacing[i] * p[i] as f64) as f32));
         normals
             .par_iter_mut()
             .for_each(|n| *n = glam::Vec3::from(*n).normalize_or_zero().into());

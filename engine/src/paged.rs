@@ -77,7 +77,9 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
         let b0 = lo.map(|c| (c >> SHIFT) as usize);
         let b1 = hi.map(|c| (c >> SHIFT) as usize);
         let pages: Vec<[usize; 3]> = (b0[2]..=b1[2])
-            .flat_map(|z| (b0[1]..=b1[1]).flat_map(move |y| (b0[0]..=b1[0]).map(move |x| [x, y, z])))
+            .flat_map(|z| {
+                (b0[1]..=b1[1]).flat_map(move |y| (b0[0]..=b1[0]).map(move |x| [x, y, z]))
+            })
             .collect();
         pages.par_iter().for_each(|&b| {
             let page = b[0] + self.bricks[0] * (b[1] + self.bricks[1] * b[2]);

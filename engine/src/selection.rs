@@ -497,7 +497,9 @@ impl Selection {
     pub fn max_frontier_error<M: DiamondBounds + ?Sized>(
         &self,
         r: &Refinement<M>,
-        view: &ViewParams, iso: f32) -> f64 {
+        view: &ViewParams,
+        iso: f32,
+    ) -> f64 {
         self.splittable
             .iter()
             .map(|&k| r.priority(unkey(k), view, iso))

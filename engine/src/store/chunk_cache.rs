@@ -432,7 +432,10 @@ mod tests {
         cache.insert(keys[3], chunk(100, 0.0));
         assert!(!cache.contains(&keys[0]));
         assert!(cache.get(&keys[1]).is_some());
-        cache.insert(ChunkKey::diamonds(9, 0), ChunkData::Diamonds(vec![[0; 5]; 80]));
+        cache.insert(
+            ChunkKey::diamonds(9, 0),
+            ChunkData::Diamonds(vec![[0; 5]; 80]),
+        );
         assert!(cache.contains(&keys[1]), "the used chunk was evicted");
     }
 
