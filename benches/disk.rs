@@ -1,0 +1,166 @@
+//! Refinement from disk (issue #5): the MNI orbit in memory and from a
+//! store with a bounded chunk cache, and the time to the first adaptive
+//! frame from a just-opened mixing-layer store (blocking, and progressive:
+//! the first frame from the coarse prefix, then frames until nothing is
+//! missing).
+//!
+//! `cargo bench -p tetralod-benches --bench disk` (mixing store 256³ by
+//! default; `TETRALOD_BENCH_DISK_SIZE=512` for 512³, which takes minutes to
+//! generate). The store's pages are dropped from the OS page cache before
+//! each cold open (`dd iflag=nocache count=0`, advisory; reported as
+//! "cold" only when that ran).
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+use tetralod::adaptive::AdaptiveEngine;
+use tetralod::camera::{Camera, View};
+use tetralod::diamond_meta::DiamondMeta;
+use tetralod::disk_volume::DiskVolume;
+use tetralod::selection::SelectionParams;
+use tetralod::EncodedVolume;
+use tetralod_benches::dataset;
+
+const FRAMES: usize = 30;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Median selection and frame milliseconds of an orbit (the first frame,
+/// from scratch, excluded).
+fn orbit<F: FnMut(&Camera) -> tetralod::adaptive::FrameStats>(
+    lo: [f64; 3],
+    hi: [f64; 3],
+    mut update: F,
+) -> (f64, f64) {
+    let mut sel = Vec::new();
+    let mut frame = Vec::new();
+    for f in 0..FRAMES {
+        let cam = Camera::orbit(lo, hi, f, FRAMES, 1920, 1080, 45.0);
+        let s = update(&cam);
+        if f > 0 {
+            sel.push(1e3 * s.selection_seconds);
+            frame.push(1e3 * (s.selection_seconds + s.extraction_seconds));
+        }
+    }
+    (median(sel), median(frame))
+}
+
+/// Drops the file's pages from the page cache (advisory).
+fn drop_page_cache(path: &Path) -> bool {
+    std::process::Command::new("dd")
+        .arg(format!("if={}", path.display()))
+        .args(["iflag=nocache", "count=0", "status=none"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn main() {
+    let dir = tempfile_dir();
+    // MNI orbit, τ = 1, 1920×1080 (the README's `tetralod bench` orbit).
+    let (volume, iso) = dataset("mni");
+    let encoded = EncodedVolume::encode(&volume, None).unwrap();
+    let meta = DiamondMeta::compute(&encoded);
+    let store = dir.join("mni.tlod");
+    tetralod::store::write_store(&store, &encoded, &meta).unwrap();
+    let store_mib = std::fs::metadata(&store).unwrap().len() as f64 / (1 << 20) as f64;
+    let (lo, hi) = encoded.world_box();
+    let params = SelectionParams {
+        iso,
+        tau: 1.0,
+        budget: None,
+    };
+    let mut memory = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+    let (sel, frame) = orbit(lo, hi, |c| memory.update(c).1);
+    eprintln!("MNI orbit in memory: selection {sel:.1} ms, frame {frame:.1} ms (medians)");
+    drop(memory);
+    for cache_mib in [16usize, 64] {
+        let mut disk = AdaptiveEngine::open(&store, params, cache_mib << 20).unwrap();
+        let (sel, frame) = orbit(lo, hi, |c| disk.try_update(c).unwrap().1);
+        let s = disk.disk().cache_stats();
+        eprintln!(
+            "MNI orbit from disk, cache {cache_mib} MiB (store {store_mib:.0} MiB): selection {sel:.1} ms, frame {frame:.1} ms; {} chunks read ({:.0} MiB), {} evictions",
+            s.chunks_read,
+            s.bytes_read as f64 / (1 << 20) as f64,
+            s.evictions
+        );
+    }
+
+    // Time to the first adaptive frame from a just-opened mixing store.
+    let n: usize = std::env::var("TETRALOD_BENCH_DISK_SIZE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(256);
+    let raw = dir.join("mixing.raw");
+    let store = dir.join(format!("mixing{n}.tlod"));
+    let dims = [n; 3];
+    let t = Instant::now();
+    tetralod::mixing::write_mixing_raw(&raw, dims, |_, _| {}).unwrap();
+    let spec = tetralod::io::RawSpec::new(dims, tetralod::SampleType::U8);
+    let mut slices = tetralod::streaming::RawSlices::open(&raw, &spec).unwrap();
+    tetralod::streaming::encode_to_store(
+        &mut slices,
+        None,
+        &store,
+        tetralod::streaming::DEFAULT_MEMORY_LIMIT,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    std::fs::remove_file(&raw).ok();
+    let store_mib = std::fs::metadata(&store).unwrap().len() as f64 / (1 << 20) as f64;
+    eprintln!(
+        "mixing {n}³ store: {store_mib:.0} MiB, made in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    let header = tetralod::store::read_header(&store).unwrap();
+    let iso = (header.value_range.0 + header.value_range.1) / 2.0;
+    let (lo, hi) = {
+        let d = DiskVolume::open(&store, 1 << 20).unwrap();
+        d.world_box()
+    };
+    let cam = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
+    for tau in [4.0, 1.0] {
+        let params = SelectionParams {
+            iso,
+            tau,
+            budget: None,
+        };
+        for progressive in [false, true] {
+            let cold = drop_page_cache(&store);
+            let t = Instant::now();
+            let mut e = AdaptiveEngine::open(&store, params, 256 << 20).unwrap();
+            let open_s = t.elapsed().as_secs_f64();
+            e.set_progressive(progressive);
+            let (_, s) = e.try_update(&cam).unwrap();
+            let first_s = t.elapsed().as_secs_f64();
+            let first_tris = s.triangles;
+            let mut frames = 1;
+            let mut pending = s.pending_chunks;
+            while pending > 0 && frames < 10_000 {
+                let (_, s) = e.try_update(&cam).unwrap();
+                pending = s.pending_chunks;
+                frames += 1;
+            }
+            let done_s = t.elapsed().as_secs_f64();
+            let c = e.disk().cache_stats();
+            eprintln!(
+                "mixing {n}³ τ {tau} {} ({}): open {:.3} s, first frame at {first_s:.3} s ({first_tris} triangles, prefix level {}), complete after {frames} frames at {done_s:.3} s ({} triangles); {} chunks read",
+                if progressive { "progressive" } else { "blocking" },
+                if cold { "page cache dropped" } else { "warm page cache" },
+                open_s,
+                e.disk().prefix_level(),
+                e.mesh().triangle_count(),
+                c.chunks_read,
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn tempfile_dir() -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("tetralod-bench-disk-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
