@@ -589,6 +589,8 @@ impl CoefficientSource for DiskVolume {
 }
 
 impl DiamondBounds for DiskVolume {
+    const VIEW_FIRST: bool = true;
+
     fn bounds(&self, _lattice: &Lattice, v: Point, iso: f32) -> Bounds {
         let Some(codes) = self.codes(v, true) else {
             return Bounds::Pending;

@@ -68,6 +68,12 @@ pub enum Bounds {
 /// ([`crate::disk_volume::DiskVolume`]). Static dispatch: the in-memory
 /// selection costs what it did before this trait.
 pub trait DiamondBounds {
+    /// Whether the predicate tests the (arithmetic) sphere against the view
+    /// before looking the bounds up: for bounds read from disk, so that
+    /// diamonds out of view never cost a chunk read. In memory the range
+    /// test is cheaper and culls more, so it goes first.
+    const VIEW_FIRST: bool = false;
+
     /// The bounds of the diamond centred at `v` for isovalue `iso`.
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds;
 
@@ -109,6 +115,8 @@ impl DiamondBounds for DiamondMeta {
 }
 
 impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
+    const VIEW_FIRST: bool = M::VIEW_FIRST;
+
     #[inline]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
         (**self).bounds(lattice, v, iso)
@@ -168,28 +176,51 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     /// The projected error of `v` in pixels (0 when culled by range or
     /// frustum or not known yet, infinite when the eye is inside its sphere).
     pub fn priority(&self, v: Point, view: &ViewParams, iso: f32) -> f64 {
-        let Bounds::Holds(error) = self.meta.bounds(self.lattice, v, iso) else {
-            return 0.0;
-        };
-        let (c, r) = self.sphere(v);
-        if !view.sphere_visible(c, r) {
-            return 0.0;
+        match self.visible_bounds(v, view, iso) {
+            Some((Bounds::Holds(error), (c, r))) => view.projected(error as f64, c, r),
+            _ => 0.0,
         }
-        view.projected(error as f64, c, r)
+    }
+
+    /// `v`'s bounds and sphere when the sphere meets the view (`None`
+    /// otherwise), in the order [`DiamondBounds::VIEW_FIRST`] asks for;
+    /// culled bounds may come with either answer.
+    #[inline]
+    fn visible_bounds(
+        &self,
+        v: Point,
+        view: &ViewParams,
+        iso: f32,
+    ) -> Option<(Bounds, (DVec3, f64))> {
+        if M::VIEW_FIRST {
+            let sphere = self.sphere(v);
+            if !view.sphere_visible(sphere.0, sphere.1) {
+                return None;
+            }
+            Some((self.meta.bounds(self.lattice, v, iso), sphere))
+        } else {
+            let bounds = self.meta.bounds(self.lattice, v, iso);
+            if let Bounds::Culled = bounds {
+                // The sphere is not needed.
+                return Some((bounds, (DVec3::ZERO, 0.0)));
+            }
+            let sphere = self.sphere(v);
+            if !view.sphere_visible(sphere.0, sphere.1) {
+                return None;
+            }
+            Some((bounds, sphere))
+        }
     }
 
     /// The split predicate `P(v)`, `None` while `v`'s bounds are not known.
     pub fn predicate(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> Option<bool> {
-        let error = match self.meta.bounds(self.lattice, v, p.iso) {
-            Bounds::Culled => return Some(false),
-            Bounds::Pending => return None,
-            Bounds::Holds(e) => e,
-        };
-        let (c, r) = self.sphere(v);
-        if !view.sphere_visible(c, r) {
-            return Some(false);
+        match self.visible_bounds(v, view, p.iso) {
+            None | Some((Bounds::Culled, _)) => Some(false),
+            Some((Bounds::Pending, _)) => None,
+            Some((Bounds::Holds(error), (c, r))) => {
+                Some(p.tau <= 0.0 || view.projected(error as f64, c, r) > p.tau)
+            }
         }
-        Some(p.tau <= 0.0 || view.projected(error as f64, c, r) > p.tau)
     }
 
     /// Whether to split the unsplit `v` now: `P(v)` holds and what its split
