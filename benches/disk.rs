@@ -6,7 +6,8 @@
 //!
 //! `cargo bench -p tetralod-benches --bench disk` (mixing store 256³ by
 //! default; `TETRALOD_BENCH_DISK_SIZE=512` for 512³, which takes minutes to
-//! generate). The store's pages are dropped from the OS page cache before
+//! generate; `TETRALOD_BENCH_DISK_ORBIT_ONLY=1` for the in-memory orbit
+//! only). The cache is 64 MiB for the first-frame rows. The store's pages are dropped from the OS page cache before
 //! each cold open (`dd iflag=nocache count=0`, advisory; reported as
 //! "cold" only when that ran).
 
@@ -72,10 +73,46 @@ fn main() {
         tau: 1.0,
         budget: None,
     };
+    {
+        // The selection alone (no extraction): the orbit's incremental
+        // updates.
+        let r = tetralod::selection::Refinement {
+            lattice: &encoded.lattice,
+            meta: &meta,
+            spacing: encoded.spacing,
+            origin: encoded.origin,
+        };
+        let mut sel = tetralod::selection::Selection::new(&encoded.lattice);
+        let mut times = Vec::new();
+        let mut changes = 0;
+        for f in 0..FRAMES {
+            let cam = Camera::orbit(lo, hi, f, FRAMES, 1920, 1080, 45.0);
+            let view = cam.view_params();
+            let t = Instant::now();
+            let st = sel.update(&r, &view, &params);
+            if f > 0 {
+                changes += st.splits + st.merges;
+                times.push(1e3 * t.elapsed().as_secs_f64());
+            }
+        }
+        eprintln!("MNI orbit selection alone: {:.1} ms median, {changes} splits and merges, {} split at the end", median(times), sel.split_keys().len());
+        if std::env::var("TETRALOD_BENCH_DISK_SELECTION_ONLY").is_ok() {
+            for _ in 0..20 {
+                for f in 0..FRAMES {
+                    let cam = Camera::orbit(lo, hi, f, FRAMES, 1920, 1080, 45.0);
+                    sel.update(&r, &cam.view_params(), &params);
+                }
+            }
+            return;
+        }
+    }
     let mut memory = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
     let (sel, frame) = orbit(lo, hi, |c| memory.update(c).1);
     eprintln!("MNI orbit in memory: selection {sel:.1} ms, frame {frame:.1} ms (medians)");
     drop(memory);
+    if std::env::var("TETRALOD_BENCH_DISK_ORBIT_ONLY").is_ok() {
+        return;
+    }
     for cache_mib in [16usize, 64] {
         let mut disk = AdaptiveEngine::open(&store, params, cache_mib << 20).unwrap();
         let (sel, frame) = orbit(lo, hi, |c| disk.try_update(c).unwrap().1);
@@ -130,7 +167,7 @@ fn main() {
         for progressive in [false, true] {
             let cold = drop_page_cache(&store);
             let t = Instant::now();
-            let mut e = AdaptiveEngine::open(&store, params, 256 << 20).unwrap();
+            let mut e = AdaptiveEngine::open(&store, params, 64 << 20).unwrap();
             let open_s = t.elapsed().as_secs_f64();
             e.set_progressive(progressive);
             let (_, s) = e.try_update(&cam).unwrap();

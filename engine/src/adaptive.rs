@@ -361,10 +361,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             };
             if scratch {
                 let mut stats = SelectionStats::default();
-                self.selection = Selection::from_scratch(&r, &view, &self.params, &mut stats);
+                self.selection = Selection::from_scratch_over(&r, &view, &self.params, &mut stats);
                 stats
             } else {
-                self.selection.update(&r, &view, &self.params)
+                self.selection.update_over(&r, &view, &self.params)
             }
         };
         let max_projected_error = if self.volume.prefetches() {
@@ -386,7 +386,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             max
         } else {
             self.selection
-                .max_frontier_error(&self.refinement(), &view, self.params.iso)
+                .max_frontier_error_over(&self.refinement(), &view, self.params.iso)
         };
         let selection_seconds = t0.elapsed().as_secs_f64();
         if let Some(e) = self.volume.take_error() {

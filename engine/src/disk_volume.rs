@@ -48,25 +48,44 @@
 use crate::diamond::Point;
 use crate::diamond_meta::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
 use crate::error::{Error, Result};
+use crate::lattice::Step;
 use crate::lattice::{Lattice, VertexClass, MAX_OCTAVES};
 use crate::local_decode::CoefficientSource;
 use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
-use crate::store::layout::{locate_vertex, morton_rank, LevelGrid};
+use crate::store::layout::{locate_vertex, morton_rank, LevelGrid, VertexLocation};
 use crate::volume::SampleType;
 use hashbrown::HashSet;
+use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, Weak};
 
 /// Requests the background loader keeps at most (older ones are dropped:
 /// the camera has moved on).
 pub const LOADER_QUEUE: usize = 4096;
 
+/// Chunks each thread keeps at hand beside the cache (the last ones it
+/// used): consecutive lookups of the decoder and the selection mostly fall
+/// in a few chunks, and a hit here takes no lock. They may outlive their
+/// eviction from the cache, so memory exceeds the cache's limit by at most
+/// this many chunks per thread.
+pub const THREAD_CHUNKS: usize = 8;
+
+/// Distinguishes volumes in the threads' memos.
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+
+type Memo = Vec<(u64, ChunkKey, Arc<ChunkData>)>;
+
+thread_local! {
+    static MEMO: RefCell<Memo> = const { RefCell::new(Vec::new()) };
+}
+
 /// An opened store read chunk by chunk (see the module docs).
 pub struct DiskVolume {
+    id: u64,
     /// Reads go through one lock: `StoreReader::read_chunk` took `&mut self`
     /// when this was written. With positional (`&self`) reads the lock can
     /// go and misses read in parallel.
@@ -231,6 +250,7 @@ impl DiskVolume {
         }
         let quant = header.diamond_quantization;
         DiskVolume {
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             path: reader.path().to_path_buf(),
             reader: Mutex::new(reader),
             lattice,
@@ -377,6 +397,87 @@ impl DiskVolume {
         self.cache.get_or_load(key, || self.read(key))
     }
 
+    /// The chunk from this thread's memo, else `fetch`ed (from the cache or
+    /// the store) and remembered; `None` when `fetch` has none.
+    #[inline]
+    fn memo_chunk(
+        &self,
+        key: &ChunkKey,
+        fetch: impl FnOnce() -> Option<Arc<ChunkData>>,
+    ) -> Option<Arc<ChunkData>> {
+        MEMO.with(|m| {
+            let mut m = m.borrow_mut();
+            if let Some(i) = m.iter().position(|e| e.0 == self.id && e.1 == *key) {
+                // Most recent first.
+                let e = m.remove(i);
+                let data = e.2.clone();
+                m.insert(0, e);
+                return Some(data);
+            }
+            let data = fetch()?;
+            if m.len() >= THREAD_CHUNKS {
+                m.pop();
+            }
+            m.insert(0, (self.id, *key, data.clone()));
+            Some(data)
+        })
+    }
+
+    /// Forgets this thread's memo of this volume (e.g. after a failed read).
+    fn forget_memo(&self) {
+        MEMO.with(|m| m.borrow_mut().retain(|e| e.0 != self.id));
+    }
+
+    /// The chunk, read in place when not resident (errors recorded).
+    fn chunk_or_record(&self, key: &ChunkKey) -> Option<Arc<ChunkData>> {
+        self.memo_chunk(key, || match self.chunk(key) {
+            Ok(d) => Some(d),
+            Err(e) => {
+                self.record(e);
+                None
+            }
+        })
+    }
+
+    /// [`locate_vertex`] with the level grids computed once.
+    #[inline]
+    fn locate(&self, p: Point) -> VertexLocation {
+        let (level, mask) = match self.lattice.class_of(p) {
+            VertexClass::Coarsest => (0, 0u8),
+            VertexClass::Detail { octave, odd_axes } => {
+                let step = match odd_axes.count_ones() {
+                    3 => Step::Volume,
+                    2 => Step::Face,
+                    _ => Step::Edge,
+                };
+                (self.lattice.level_of_step(octave, step), odd_axes)
+            }
+        };
+        let grid = &self.grids[level as usize];
+        let k = [0, 1, 2].map(|i| {
+            let off = if mask & (1 << i) != 0 { grid.half } else { 0 };
+            (p[i] - off) / grid.stride
+        });
+        let brick = [0, 1, 2].map(|i| k[i].min(grid.cells[i] - 1) / grid.brick_cells);
+        let chunk = morton_rank(brick, grid.bricks);
+        let mut index = 0usize;
+        for &m in grid.masks {
+            let r = [0, 1, 2].map(|i| grid.k_range(m, brick[i], i));
+            let w = [0, 1, 2].map(|i| (r[i].1 - r[i].0) as usize);
+            if m == mask {
+                index += (k[0] - r[0].0) as usize
+                    + w[0] * ((k[1] - r[1].0) as usize + w[1] * (k[2] - r[2].0) as usize);
+                break;
+            }
+            index += w[0] * w[1] * w[2];
+        }
+        VertexLocation {
+            level,
+            chunk,
+            index,
+        }
+    }
+
     /// Starts the frame's count of missing chunks.
     pub fn begin_frame(&self) {
         self.loader.lock().missing.clear();
@@ -457,7 +558,7 @@ impl DiskVolume {
     /// The metadata codes of diamond centre `v` (`None`: pending; then
     /// requested when `request`).
     fn codes(&self, v: Point, request: bool) -> Option<[u8; META_CODE_BYTES]> {
-        let loc = locate_vertex(&self.lattice, v);
+        let loc = self.locate(v);
         if loc.level == 0 {
             return Some(crate::diamond_meta::NO_DIAMOND);
         }
@@ -466,15 +567,12 @@ impl DiskVolume {
             if self.failed.load(Ordering::Acquire) {
                 return Some(crate::diamond_meta::NO_DIAMOND);
             }
-            match self.chunk(&key) {
-                Ok(d) => d,
-                Err(e) => {
-                    self.record(e);
-                    return Some(crate::diamond_meta::NO_DIAMOND);
-                }
+            match self.chunk_or_record(&key) {
+                Some(d) => d,
+                None => return Some(crate::diamond_meta::NO_DIAMOND),
             }
         } else {
-            match self.cache.get(&key) {
+            match self.memo_chunk(&key, || self.cache.get(&key)) {
                 Some(d) => d,
                 None => {
                     if request {
@@ -552,6 +650,8 @@ fn loader_loop(volume: Weak<DiskVolume>, queue: Arc<LoaderQueue>) {
 
 impl Drop for DiskVolume {
     fn drop(&mut self) {
+        // Other threads' memos let go of their chunks as they fill up.
+        self.forget_memo();
         self.loader.lock().stop = true;
         self.loader.wake.notify_all();
     }
@@ -566,18 +666,15 @@ impl CoefficientSource for DiskVolume {
         if self.failed.load(Ordering::Acquire) {
             return 0.0;
         }
-        let loc = locate_vertex(&self.lattice, p);
+        let loc = self.locate(p);
         let key = ChunkKey::coefficients(loc.level, loc.chunk);
-        match self.chunk(&key) {
-            Ok(d) => match d.coefficients().and_then(|c| c.get(loc.index)) {
-                Some(&v) => v,
-                None => {
-                    self.record(self.layout_error(&key));
-                    0.0
-                }
-            },
-            Err(e) => {
-                self.record(e);
+        let Some(d) = self.chunk_or_record(&key) else {
+            return 0.0;
+        };
+        match d.coefficients().and_then(|c| c.get(loc.index)) {
+            Some(&v) => v,
+            None => {
+                self.record(self.layout_error(&key));
                 0.0
             }
         }
@@ -637,6 +734,38 @@ impl DiamondBounds for DiskVolume {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn locate_equals_the_layout_arithmetic() {
+        let dir = std::env::temp_dir().join(format!("tetralod-locate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("l.tlod");
+        let dims = [37, 20, 45];
+        let volume = crate::volume::Volume::new(
+            dims,
+            SampleType::F32,
+            (0..dims.iter().product::<usize>())
+                .map(|i| (i % 11) as f32)
+                .collect(),
+        )
+        .unwrap();
+        let enc = crate::EncodedVolume::encode(&volume, Some(2)).unwrap();
+        let meta = crate::diamond_meta::DiamondMeta::compute(&enc);
+        crate::store::write_store(&path, &enc, &meta).unwrap();
+        let disk = DiskVolume::open(&path, 1 << 20).unwrap();
+        let l = enc.lattice;
+        for z in 0..l.padded[2] as u32 {
+            for y in 0..l.padded[1] as u32 {
+                for x in 0..l.padded[0] as u32 {
+                    let p = [x, y, z];
+                    assert_eq!(disk.locate(p), locate_vertex(&l, p), "{p:?}");
+                    assert_eq!(disk.coefficient(p), enc.coefficients[l.index(p)]);
+                }
+            }
+        }
+        drop(disk);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn radii_match_the_metadata_module() {

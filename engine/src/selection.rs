@@ -98,7 +98,7 @@ pub trait DiamondBounds {
 }
 
 impl DiamondBounds for DiamondMeta {
-    #[inline]
+    #[inline(always)]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
         let i = lattice.index(v);
         if self.range_holds(i, iso) {
@@ -106,6 +106,11 @@ impl DiamondBounds for DiamondMeta {
         } else {
             Bounds::Culled
         }
+    }
+
+    #[inline(always)]
+    fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
+        self.range_holds(lattice.index(v), iso)
     }
 
     #[inline]
@@ -156,6 +161,7 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     }
 
     /// The nested sphere of `v`'s refinement domain.
+    #[inline]
     pub fn sphere(&self, v: Point) -> (DVec3, f64) {
         let VertexClass::Detail { octave, odd_axes } = self.lattice.class_of(v) else {
             unreachable!("level-0 vertices are not diamonds")
@@ -169,55 +175,66 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
     /// (inside means `value ≥ iso`: some value below and some at or above).
     /// Bounds not at hand count as holding (the conservative answer).
+    #[inline]
     pub fn range_holds(&self, v: Point, iso: f32) -> bool {
         self.meta.may_hold(self.lattice, v, iso)
     }
 
     /// The projected error of `v` in pixels (0 when culled by range or
     /// frustum or not known yet, infinite when the eye is inside its sphere).
+    #[inline]
     pub fn priority(&self, v: Point, view: &ViewParams, iso: f32) -> f64 {
-        match self.visible_bounds(v, view, iso) {
-            Some((Bounds::Holds(error), (c, r))) => view.projected(error as f64, c, r),
-            _ => 0.0,
-        }
+        self.visible_error(v, view, iso)
+            .map_or(0.0, |(error, c, r)| view.projected(error as f64, c, r))
     }
 
-    /// `v`'s bounds and sphere when the sphere meets the view (`None`
-    /// otherwise), in the order [`DiamondBounds::VIEW_FIRST`] asks for;
-    /// culled bounds may come with either answer.
-    #[inline]
-    fn visible_bounds(
+    /// `Ok(Some((error, centre, radius)))` when `v`'s range holds `iso` and
+    /// its sphere meets the view, `Ok(None)` when either fails, `Err(())`
+    /// while its bounds are pending; the tests in the order
+    /// [`DiamondBounds::VIEW_FIRST`] asks for.
+    #[inline(always)]
+    fn visible_error_or_pending(
         &self,
         v: Point,
         view: &ViewParams,
         iso: f32,
-    ) -> Option<(Bounds, (DVec3, f64))> {
+    ) -> Result<Option<(f32, DVec3, f64)>, ()> {
         if M::VIEW_FIRST {
-            let sphere = self.sphere(v);
-            if !view.sphere_visible(sphere.0, sphere.1) {
-                return None;
+            let (c, r) = self.sphere(v);
+            if !view.sphere_visible(c, r) {
+                return Ok(None);
             }
-            Some((self.meta.bounds(self.lattice, v, iso), sphere))
+            match self.meta.bounds(self.lattice, v, iso) {
+                Bounds::Holds(e) => Ok(Some((e, c, r))),
+                Bounds::Culled => Ok(None),
+                Bounds::Pending => Err(()),
+            }
         } else {
-            let bounds = self.meta.bounds(self.lattice, v, iso);
-            if let Bounds::Culled = bounds {
-                // The sphere is not needed.
-                return Some((bounds, (DVec3::ZERO, 0.0)));
+            let e = match self.meta.bounds(self.lattice, v, iso) {
+                Bounds::Holds(e) => e,
+                Bounds::Culled => return Ok(None),
+                Bounds::Pending => return Err(()),
+            };
+            let (c, r) = self.sphere(v);
+            if !view.sphere_visible(c, r) {
+                return Ok(None);
             }
-            let sphere = self.sphere(v);
-            if !view.sphere_visible(sphere.0, sphere.1) {
-                return None;
-            }
-            Some((bounds, sphere))
+            Ok(Some((e, c, r)))
         }
     }
 
+    #[inline(always)]
+    fn visible_error(&self, v: Point, view: &ViewParams, iso: f32) -> Option<(f32, DVec3, f64)> {
+        self.visible_error_or_pending(v, view, iso).unwrap_or(None)
+    }
+
     /// The split predicate `P(v)`, `None` while `v`'s bounds are not known.
+    #[inline]
     pub fn predicate(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> Option<bool> {
-        match self.visible_bounds(v, view, p.iso) {
-            None | Some((Bounds::Culled, _)) => Some(false),
-            Some((Bounds::Pending, _)) => None,
-            Some((Bounds::Holds(error), (c, r))) => {
+        match self.visible_error_or_pending(v, view, p.iso) {
+            Err(()) => None,
+            Ok(None) => Some(false),
+            Ok(Some((error, c, r))) => {
                 Some(p.tau <= 0.0 || view.projected(error as f64, c, r) > p.tau)
             }
         }
@@ -225,12 +242,14 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
 
     /// Whether to split the unsplit `v` now: `P(v)` holds and what its split
     /// needs is at hand.
+    #[inline]
     pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
         self.predicate(v, view, p) == Some(true) && self.meta.split_ready(self.lattice, v)
     }
 
     /// Whether to merge the split `v`: `P(v)` is known to fail (a diamond
     /// whose bounds are not known yet stays split).
+    #[inline]
     pub fn wants_merge(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
         self.predicate(v, view, p) == Some(false)
     }
@@ -364,8 +383,20 @@ impl Selection {
         }
     }
 
-    /// Updates the selection for a new view from the previous one.
-    pub fn update<M: DiamondBounds + ?Sized>(
+    /// Updates the selection for a new view from the previous one (the
+    /// in-memory bounds; a non-generic entry point, so that it is compiled,
+    /// and its callees inlined, in this crate whatever crate calls it).
+    pub fn update(
+        &mut self,
+        r: &Refinement,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> SelectionStats {
+        self.update_over(r, view, p)
+    }
+
+    /// [`Selection::update`] over any bounds.
+    pub fn update_over<M: DiamondBounds + ?Sized>(
         &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
@@ -420,7 +451,7 @@ impl Selection {
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
                 let prev = self.split.len();
-                *self = Selection::from_scratch(r, view, p, &mut stats);
+                *self = Selection::from_scratch_over(r, view, p, &mut stats);
                 stats.incremental = false;
                 stats.splits = self.split.len();
                 stats.merges = prev;
@@ -433,8 +464,19 @@ impl Selection {
 
     /// The selection for a view, refined from the coarsest mesh in order of
     /// decreasing projected error until every diamond meets τ or the budget
-    /// would be exceeded.
-    pub fn from_scratch<M: DiamondBounds + ?Sized>(
+    /// would be exceeded (the in-memory bounds, non-generic as
+    /// [`Selection::update`]).
+    pub fn from_scratch(
+        r: &Refinement,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) -> Self {
+        Self::from_scratch_over(r, view, p, stats)
+    }
+
+    /// [`Selection::from_scratch`] over any bounds.
+    pub fn from_scratch_over<M: DiamondBounds + ?Sized>(
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
@@ -525,7 +567,12 @@ impl Selection {
 
     /// The largest projected error among the unsplit diamonds that could
     /// still be split (the splittable frontier); 0 when none remains.
-    pub fn max_frontier_error<M: DiamondBounds + ?Sized>(
+    pub fn max_frontier_error(&self, r: &Refinement, view: &ViewParams, iso: f32) -> f64 {
+        self.max_frontier_error_over(r, view, iso)
+    }
+
+    /// [`Selection::max_frontier_error`] over any bounds.
+    pub fn max_frontier_error_over<M: DiamondBounds + ?Sized>(
         &self,
         r: &Refinement<M>,
         view: &ViewParams,
