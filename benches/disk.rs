@@ -96,15 +96,6 @@ fn main() {
             }
         }
         eprintln!("MNI orbit selection alone: {:.1} ms median, {changes} splits and merges, {} split at the end", median(times), sel.split_keys().len());
-        if std::env::var("TETRALOD_BENCH_DISK_SELECTION_ONLY").is_ok() {
-            for _ in 0..20 {
-                for f in 0..FRAMES {
-                    let cam = Camera::orbit(lo, hi, f, FRAMES, 1920, 1080, 45.0);
-                    sel.update(&r, &cam.view_params(), &params);
-                }
-            }
-            return;
-        }
     }
     let mut memory = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
     let (sel, frame) = orbit(lo, hi, |c| memory.update(c).1);

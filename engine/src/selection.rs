@@ -175,7 +175,6 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
     /// (inside means `value ≥ iso`: some value below and some at or above).
     /// Bounds not at hand count as holding (the conservative answer).
-    #[inline]
     pub fn range_holds(&self, v: Point, iso: f32) -> bool {
         self.meta.may_hold(self.lattice, v, iso)
     }
@@ -210,16 +209,21 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
                 Bounds::Pending => Err(()),
             }
         } else {
-            let e = match self.meta.bounds(self.lattice, v, iso) {
-                Bounds::Holds(e) => e,
-                Bounds::Culled => return Ok(None),
-                Bounds::Pending => return Err(()),
-            };
+            // The range first (it culls most), the error only for diamonds
+            // in view: the loads of the in-memory predicate before sources
+            // were generic.
+            if !self.range_holds(v, iso) {
+                return Ok(None);
+            }
             let (c, r) = self.sphere(v);
             if !view.sphere_visible(c, r) {
                 return Ok(None);
             }
-            Ok(Some((e, c, r)))
+            match self.meta.bounds(self.lattice, v, iso) {
+                Bounds::Holds(e) => Ok(Some((e, c, r))),
+                Bounds::Culled => Ok(None),
+                Bounds::Pending => Err(()),
+            }
         }
     }
 
