@@ -102,6 +102,7 @@ fn main() {
     eprintln!("MNI orbit in memory: selection {sel:.1} ms, frame {frame:.1} ms (medians)");
     drop(memory);
     if std::env::var("TETRALOD_BENCH_DISK_ORBIT_ONLY").is_ok() {
+        std::fs::remove_dir_all(&dir).ok();
         return;
     }
     for cache_mib in [16usize, 64] {
