@@ -7,7 +7,9 @@
 //! `cargo bench -p tetralod-benches --bench disk` (mixing store 256³ by
 //! default; `TETRALOD_BENCH_DISK_SIZE=512` for 512³, which takes minutes to
 //! generate; `TETRALOD_BENCH_DISK_ORBIT_ONLY=1` for the in-memory orbit
-//! only). The cache is 64 MiB for the first-frame rows. The store's pages are dropped from the OS page cache before
+//! only, `TETRALOD_BENCH_DISK_FIRST_ONLY=1` for the first frames only). A
+//! 1024³ store needs about 10 GB and its streamed encoding about 35 GB of
+//! spill files beside it. The cache is 64 MiB for the first-frame rows. The store's pages are dropped from the OS page cache before
 //! each cold open (`dd iflag=nocache count=0`, advisory; reported as
 //! "cold" only when that ran).
 
@@ -60,6 +62,15 @@ fn drop_page_cache(path: &Path) -> bool {
 
 fn main() {
     let dir = tempfile_dir();
+    if std::env::var("TETRALOD_BENCH_DISK_FIRST_ONLY").is_err() {
+        orbits(&dir);
+    }
+    first_frames(&dir);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The MNI orbit in memory and from disk.
+fn orbits(dir: &Path) {
     // MNI orbit, τ = 1, 1920×1080 (the README's `tetralod bench` orbit).
     let (volume, iso) = dataset("mni");
     let encoded = EncodedVolume::encode(&volume, None).unwrap();
@@ -102,7 +113,6 @@ fn main() {
     eprintln!("MNI orbit in memory: selection {sel:.1} ms, frame {frame:.1} ms (medians)");
     drop(memory);
     if std::env::var("TETRALOD_BENCH_DISK_ORBIT_ONLY").is_ok() {
-        std::fs::remove_dir_all(&dir).ok();
         return;
     }
     for cache_mib in [16usize, 64] {
@@ -116,8 +126,10 @@ fn main() {
             s.evictions
         );
     }
+}
 
-    // Time to the first adaptive frame from a just-opened mixing store.
+/// Time to the first adaptive frame from a just-opened mixing store.
+fn first_frames(dir: &Path) {
     let n: usize = std::env::var("TETRALOD_BENCH_DISK_SIZE")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -185,7 +197,6 @@ fn main() {
             );
         }
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn tempfile_dir() -> std::path::PathBuf {

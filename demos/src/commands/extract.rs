@@ -34,6 +34,10 @@ pub struct Args {
     /// View-dependent: stop refining at this many leaf tetrahedra.
     #[arg(long)]
     pub budget: Option<usize>,
+    /// View-dependent, store input: refine from disk without loading the
+    /// store, with a cache of this many MiB of decoded chunks.
+    #[arg(long, conflicts_with_all = ["level", "rgb"])]
+    pub cache_mb: Option<usize>,
     /// Output mesh: .obj or .ply.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -51,6 +55,7 @@ impl Args {
             || self.view.is_some()
             || self.pixel_error.is_some()
             || self.budget.is_some()
+            || self.cache_mb.is_some()
     }
 }
 
@@ -123,20 +128,24 @@ pub fn camera_for(
     view: &Option<String>,
     encoded: &EncodedVolume,
 ) -> Result<Camera> {
+    camera_for_box(camera, view, encoded.world_box())
+}
+
+/// [`camera_for`] for a volume's world box.
+fn camera_for_box(
+    camera: &Option<PathBuf>,
+    view: &Option<String>,
+    (lo, hi): ([f64; 3], [f64; 3]),
+) -> Result<Camera> {
     if let Some(path) = camera {
         return Camera::load(path);
     }
     let view = View::parse(view.as_deref().unwrap_or("iso"))?;
-    let (lo, hi) = encoded.world_box();
     Ok(Camera::fit(lo, hi, view, 1920, 1080, 45.0))
 }
 
 fn run_adaptive(args: Args) -> Result<()> {
     let report = Report::new(args.json);
-    let t_open = Instant::now();
-    let (encoded, meta) = args.input.open_adaptive(args.json)?;
-    let open_seconds = t_open.elapsed().as_secs_f64();
-    let camera = camera_for(&args.camera, &args.view, &encoded)?;
     let tau = args.pixel_error.unwrap_or(1.0);
     if tau.is_nan() || tau < 0.0 {
         return Err(Error::invalid(format!("--pixel-error {tau}: must be ≥ 0")));
@@ -146,8 +155,29 @@ fn run_adaptive(args: Args) -> Result<()> {
         tau,
         budget: args.budget,
     };
-    let mut engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
-    let (mesh, stats) = engine.update(&camera);
+    let t_open = Instant::now();
+    let mut disk_engine;
+    let mut memory_engine;
+    let (camera, open_seconds, (mesh, stats)) = if let Some(mb) = args.cache_mb {
+        let path = match &args.input.input {
+            Some(p) if crate::input::is_store(p) => p.clone(),
+            _ => {
+                return Err(Error::invalid(
+                    "--cache-mb refines a .tlod store from disk: give a store as the input",
+                ))
+            }
+        };
+        disk_engine = AdaptiveEngine::open(&path, params, mb.max(1) << 20)?;
+        let open_seconds = t_open.elapsed().as_secs_f64();
+        let camera = camera_for_box(&args.camera, &args.view, disk_engine.world_box())?;
+        (camera, open_seconds, disk_engine.try_update(&camera)?)
+    } else {
+        let (encoded, meta) = args.input.open_adaptive(args.json)?;
+        let open_seconds = t_open.elapsed().as_secs_f64();
+        let camera = camera_for(&args.camera, &args.view, &encoded)?;
+        memory_engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+        (camera, open_seconds, memory_engine.update(&camera))
+    };
     let t_write = Instant::now();
     tetralod::mesh::write_mesh(&args.output, mesh)?;
     let write_seconds = t_write.elapsed().as_secs_f64();
