@@ -494,3 +494,60 @@ fn synth_mixing_writes_a_raw_volume_that_reads_back() {
     );
     assert!(!d.join("p.raw").exists());
 }
+
+#[test]
+fn extract_from_disk_with_a_small_cache_writes_the_same_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok_json(
+        &[
+            "encode",
+            "--synthetic",
+            "marschner-lobb:41",
+            "-o",
+            "ml.tlod",
+            "--json",
+        ],
+        d,
+    );
+    let common = ["--iso", "0.5", "--view", "iso", "--pixel-error", "1"];
+    let memory = ok_json(
+        &[
+            &["extract", "ml.tlod"],
+            &common[..],
+            &["-o", "m.ply", "--json"],
+        ]
+        .concat(),
+        d,
+    );
+    let disk = ok_json(
+        &[
+            &["extract", "ml.tlod"],
+            &common[..],
+            &["--cache-mb", "1", "-o", "d.ply", "--json"],
+        ]
+        .concat(),
+        d,
+    );
+    assert_eq!(memory["triangles"], disk["triangles"]);
+    assert!(memory["triangles"].as_u64().unwrap() > 1000);
+    assert!(
+        std::fs::read(d.join("m.ply")).unwrap() == std::fs::read(d.join("d.ply")).unwrap(),
+        "the meshes differ"
+    );
+    fails_with(
+        &[
+            "extract",
+            "--synthetic",
+            "torus:17",
+            "--iso",
+            "0",
+            "--cache-mb",
+            "1",
+            "-o",
+            "x.ply",
+        ],
+        d,
+        "give a store as the input",
+    );
+}
