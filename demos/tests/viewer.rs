@@ -119,3 +119,54 @@ fn bad_scripts_are_refused_by_name() {
     );
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn a_store_viewed_from_disk_settles_to_the_in_memory_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let encode = Command::new(env!("CARGO_BIN_EXE_tetralod"))
+        .args([
+            "encode",
+            "--synthetic",
+            "marschner-lobb:41",
+            "-o",
+            "ml.tlod",
+        ])
+        .current_dir(d)
+        .output()
+        .unwrap();
+    assert!(encode.status.success());
+    let script = r#"[{"settle": true}, {"drag": [90, 30]}, {"settle": true}]"#;
+    std::fs::write(d.join("s.json"), script).unwrap();
+    let run = |extra: &[&str], frames: &str| -> serde_json::Value {
+        let args = [
+            &["ml.tlod", "--iso", "0.5", "--pixel-error", "1"][..],
+            extra,
+            &[
+                "--script", "s.json", "--frames", frames, "--width", "160", "--height", "120",
+                "--json",
+            ],
+        ]
+        .concat();
+        let out = view(&args, d);
+        assert!(
+            out.status.success(),
+            "view failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let memory = run(&[], "m");
+    // A cache of 1 MiB: a quarter of it is the coarse prefix, the rest is
+    // read progressively.
+    let disk = run(&["--cache-mb", "1"], "d");
+    for i in [0, 2] {
+        assert_eq!(disk["frames"][i]["settled"], true, "frame {i}");
+        assert_eq!(
+            disk["frames"][i]["triangles"], memory["frames"][i]["triangles"],
+            "frame {i}"
+        );
+        let png = |dir: &str| png_pixels(&d.join(format!("{dir}/frame_{i:05}.png")));
+        assert!(png("m") == png("d"), "frame {i} differs");
+    }
+}

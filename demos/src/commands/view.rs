@@ -5,8 +5,10 @@ use crate::input::InputArgs;
 use crate::report::Report;
 use crate::viewer::script;
 use crate::viewer::state::ViewerState;
+use crate::viewer::worker::{Opened, Opener};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
 use tetralod::{Error, Result};
 use tetralod_render::RenderOptions;
@@ -24,6 +26,11 @@ pub struct Args {
     /// Stop refining at this many leaf tetrahedra.
     #[arg(long)]
     pub budget: Option<usize>,
+    /// Store input: refine from disk without loading the store, with a
+    /// cache of this many MiB of decoded chunks (progressive: finer chunks
+    /// appear as they are read).
+    #[arg(long)]
+    pub cache_mb: Option<usize>,
     /// Start with the wireframe overlay on (F toggles it).
     #[arg(long)]
     pub wireframe: bool,
@@ -55,7 +62,18 @@ pub fn run(args: Args) -> Result<()> {
         budget: args.budget,
     };
     let input = args.input.clone();
-    let open = Box::new(move || input.open_adaptive(true));
+    let cache_mb = args.cache_mb;
+    let open: Opener = Box::new(move || match cache_mb {
+        Some(mb) => match &input.input {
+            Some(p) if crate::input::is_store(p) => {
+                Ok(Opened::Disk(DiskVolume::open(p, mb.max(1) << 20)?))
+            }
+            _ => Err(Error::invalid(
+                "--cache-mb refines a .tlod store from disk: give a store as the input",
+            )),
+        },
+        None => input.open_adaptive(true).map(|(e, m)| Opened::Memory(e, m)),
+    });
     let options = RenderOptions {
         wireframe: args.wireframe,
         shading: Default::default(),

@@ -94,9 +94,13 @@ impl ViewerState {
         })
     }
 
-    /// Whether the mesh on show was made for the current camera and settings.
+    /// Whether the mesh on show was made for the current camera and settings
+    /// (and, refining from disk, with every chunk it needed).
     pub fn settled(&self) -> bool {
-        self.wanted().is_some() && self.shown.map(|(r, _)| r) == self.wanted()
+        self.wanted().is_some()
+            && self
+                .shown
+                .is_some_and(|(r, s)| Some(r) == self.wanted() && s.pending_chunks == 0)
     }
 
     /// One frame of the loop: take what the worker finished, ask it for the

@@ -3,14 +3,21 @@
 //! is being encoded), then answers refinement requests, always the newest
 //! one — requests that queued up while it was busy are skipped, so the
 //! engine never falls behind the camera by more than one update.
+//!
+//! A store opened from disk ([`Opened::Disk`]) is refined progressively:
+//! an update never waits for chunks beyond the coarse prefix, and while a
+//! frame reports pending chunks the worker, when no newer request comes
+//! within [`PENDING_RETRY`], updates again for the same request, so finer
+//! chunks appear as they arrive.
 
-use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
+use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender, TryRecvError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
-use tetralod::adaptive::{AdaptiveEngine, FrameStats};
+use tetralod::adaptive::{AdaptiveEngine, FrameStats, VolumeSource};
 use tetralod::camera::Camera;
 use tetralod::diamond_meta::DiamondMeta;
+use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
 use tetralod::{EncodedVolume, Mesh, Result};
 
@@ -42,7 +49,17 @@ pub enum Message {
     Refined(Box<Refined>),
 }
 
-pub type Opener = Box<dyn FnOnce() -> Result<(EncodedVolume, DiamondMeta)> + Send>;
+/// The opened input: in memory, or a store read from disk chunk by chunk.
+pub enum Opened {
+    Memory(EncodedVolume, DiamondMeta),
+    Disk(Arc<DiskVolume>),
+}
+
+pub type Opener = Box<dyn FnOnce() -> Result<Opened> + Send>;
+
+/// How long the worker waits for a newer request before updating again a
+/// frame that found chunks missing.
+pub const PENDING_RETRY: Duration = Duration::from_millis(15);
 
 pub struct RefineWorker {
     requests: Option<Sender<Request>>,
@@ -100,25 +117,63 @@ impl Drop for RefineWorker {
 }
 
 fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out: Sender<Message>) {
-    let (encoded, meta) = match open() {
+    let opened = match open() {
         Ok(x) => x,
         Err(e) => {
             let _ = out.send(Message::Failed(e.to_string()));
             return;
         }
     };
-    let info = VolumeInfo {
-        world_box: encoded.world_box(),
-        value_range: encoded.value_range,
-        dims: encoded.lattice.dims,
-        levels: encoded.lattice.finest_level(),
-    };
-    if out.send(Message::Opened(info)).is_err() {
-        return;
+    match opened {
+        Opened::Memory(encoded, meta) => {
+            let info = VolumeInfo {
+                world_box: encoded.world_box(),
+                value_range: encoded.value_range,
+                dims: encoded.lattice.dims,
+                levels: encoded.lattice.finest_level(),
+            };
+            if out.send(Message::Opened(info)).is_ok() {
+                let engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+                answer(engine, requests, out);
+            }
+        }
+        Opened::Disk(disk) => {
+            let info = VolumeInfo {
+                world_box: disk.world_box(),
+                value_range: disk.value_range(),
+                dims: disk.lattice().dims,
+                levels: disk.lattice().finest_level(),
+            };
+            if out.send(Message::Opened(info)).is_ok() {
+                let mut engine = AdaptiveEngine::over(disk, params);
+                engine.set_progressive(true);
+                answer(engine, requests, out);
+            }
+        }
     }
-    let mut engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+}
+
+/// Answers requests until the channel closes (or a frame fails).
+fn answer<V: VolumeSource>(
+    mut engine: AdaptiveEngine<V>,
+    requests: Receiver<Request>,
+    out: Sender<Message>,
+) {
     let mut first = true;
-    while let Ok(mut request) = requests.recv() {
+    // The request whose last frame found chunks missing.
+    let mut incomplete: Option<Request> = None;
+    loop {
+        let mut request = match incomplete {
+            Some(r) => match requests.recv_timeout(PENDING_RETRY) {
+                Ok(newer) => newer,
+                Err(RecvTimeoutError::Timeout) => r,
+                Err(RecvTimeoutError::Disconnected) => return,
+            },
+            None => match requests.recv() {
+                Ok(r) => r,
+                Err(_) => return,
+            },
+        };
         // Skip to the newest request.
         while let Ok(newer) = requests.try_recv() {
             request = newer;
@@ -133,12 +188,13 @@ fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out
                 },
                 ..request
             };
-            if !send_update(&mut engine, preview, &out) {
+            if send_update(&mut engine, preview, &out).is_none() {
                 return;
             }
         }
-        if !send_update(&mut engine, request, &out) {
-            return;
+        match send_update(&mut engine, request, &out) {
+            None => return,
+            Some(pending) => incomplete = (pending > 0).then_some(request),
         }
     }
 }
@@ -146,13 +202,27 @@ fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out
 /// τ of the first, quick mesh (pixels).
 const PREVIEW_TAU: f64 = 8.0;
 
-fn send_update(engine: &mut AdaptiveEngine, request: Request, out: &Sender<Message>) -> bool {
+/// Updates and sends the mesh; the frame's pending chunks, `None` when the
+/// viewer is gone or the frame failed (then the viewer is told why).
+fn send_update<V: VolumeSource>(
+    engine: &mut AdaptiveEngine<V>,
+    request: Request,
+    out: &Sender<Message>,
+) -> Option<usize> {
     engine.set_params(request.params);
-    let (mesh, stats) = engine.update(&request.camera);
+    let (mesh, stats) = match engine.try_update(&request.camera) {
+        Ok(x) => x,
+        Err(e) => {
+            let _ = out.send(Message::Failed(e.to_string()));
+            return None;
+        }
+    };
     let refined = Refined {
         request,
         mesh: Arc::new(mesh.clone()),
         stats,
     };
-    out.send(Message::Refined(Box::new(refined))).is_ok()
+    out.send(Message::Refined(Box::new(refined)))
+        .is_ok()
+        .then_some(stats.pending_chunks)
 }
