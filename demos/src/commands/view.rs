@@ -72,7 +72,9 @@ pub fn run(args: Args) -> Result<()> {
                 "--cache-mb refines a .tlod store from disk: give a store as the input",
             )),
         },
-        None => input.open_adaptive(true).map(|(e, m)| Opened::Memory(e, m)),
+        None => input
+            .open_adaptive(true)
+            .map(|v| Opened::Memory(Box::new(v))),
     });
     let options = RenderOptions {
         wireframe: args.wireframe,

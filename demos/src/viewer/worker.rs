@@ -51,7 +51,7 @@ pub enum Message {
 
 /// The opened input: in memory, or a store read from disk chunk by chunk.
 pub enum Opened {
-    Memory(EncodedVolume, DiamondMeta),
+    Memory(Box<(EncodedVolume, DiamondMeta)>),
     Disk(Arc<DiskVolume>),
 }
 
@@ -125,7 +125,8 @@ fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out
         }
     };
     match opened {
-        Opened::Memory(encoded, meta) => {
+        Opened::Memory(volume) => {
+            let (encoded, meta) = *volume;
             let info = VolumeInfo {
                 world_box: encoded.world_box(),
                 value_range: encoded.value_range,
