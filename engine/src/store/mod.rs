@@ -8,7 +8,10 @@
 //! - [`format`]: the file format (magic, version, JSON header with the
 //!   section and chunk tables, payload), writing and reading.
 //! - [`codec`]: the bytes of one chunk (raw, or byte planes + zstd).
+//! - [`chunk_cache`]: a bounded cache of decoded chunks, for refining from
+//!   disk ([`crate::disk_volume`]).
 
+pub mod chunk_cache;
 pub mod codec;
 pub mod format;
 pub mod layout;
