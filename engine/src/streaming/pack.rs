@@ -3,9 +3,11 @@
 //! sweeps write chunks in any order) is re-encoded chunk by chunk, in store
 //! order, into a packed payload of compressed chunks.
 //!
-//! Chunks are read in batches of at most a quarter of the memory budget
-//! (re-encoding a chunk holds about three more copies of it: its values,
-//! their codes, their byte planes), compressed in parallel, each raw buffer
+//! Chunks are read in batches of two per thread (chunks are bricks of
+//! 4096 to 32768 vertices, so a batch is a few hundred kilobytes whatever
+//! the volume: the working set does not grow with the depth;
+//! at most a quarter of the memory budget, since re-encoding a chunk holds
+//! about three more copies of it), compressed in parallel, each raw buffer
 //! dropped as soon as it is packed, and appended in order, so the packed
 //! bytes are exactly the chunks [`crate::store::write_store_with`] makes in
 //! memory.
@@ -45,6 +47,7 @@ pub(crate) fn pack_payload(
         .open(out_path)
         .map_err(|e| Error::io(out_path, e))?;
     let batch_budget = (budget / 4).max(1) as u64;
+    let batch_chunks = 2 * rayon::current_num_threads().max(1);
     let mut packed_sections = Vec::with_capacity(sections.len());
     let mut total = 0u64;
     for (s, section) in sections.iter().enumerate() {
@@ -59,7 +62,9 @@ pub(crate) fn pack_payload(
             let mut end = start;
             let mut bytes = 0u64;
             while end < section.chunks.len()
-                && (end == start || bytes + section.chunks[end].length <= batch_budget)
+                && (end == start
+                    || (end - start < batch_chunks
+                        && bytes + section.chunks[end].length <= batch_budget))
             {
                 bytes += section.chunks[end].length;
                 end += 1;
