@@ -233,18 +233,20 @@ pub fn morton_rank(b: [u32; 3], n: [u32; 3]) -> usize {
 pub fn level_chunks(lattice: &Lattice, level: u32) -> Vec<ChunkInfo> {
     let grid = LevelGrid::new(lattice, level);
     let [bx, by, bz] = grid.bricks;
-    let mut bricks: Vec<[u32; 3]> = Vec::with_capacity(grid.chunk_count());
+    // Keys computed once per brick: a comparison sort would compute them
+    // O(n log n) times, which dominated opening a 1024³ store (0.7 s).
+    let mut bricks: Vec<(u128, [u32; 3])> = Vec::with_capacity(grid.chunk_count());
     for z in 0..bz {
         for y in 0..by {
             for x in 0..bx {
-                bricks.push([x, y, z]);
+                bricks.push((morton_key([x, y, z]), [x, y, z]));
             }
         }
     }
-    bricks.sort_unstable_by_key(|&b| morton_key(b));
+    bricks.sort_unstable_by_key(|&(key, _)| key);
     bricks
         .into_iter()
-        .map(|brick| ChunkInfo {
+        .map(|(_, brick)| ChunkInfo {
             level,
             brick,
             vertex_count: grid.brick_vertex_count(brick),
