@@ -496,7 +496,7 @@ fn synth_mixing_writes_a_raw_volume_that_reads_back() {
 }
 
 #[test]
-fn extract_from_disk_with_a_small_cache_writes_the_same_mesh() {
+fn extract_and_render_from_disk_with_a_small_cache_give_the_in_memory_results() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     ok_json(
@@ -534,6 +534,31 @@ fn extract_from_disk_with_a_small_cache_writes_the_same_mesh() {
     assert!(
         std::fs::read(d.join("m.ply")).unwrap() == std::fs::read(d.join("d.ply")).unwrap(),
         "the meshes differ"
+    );
+    let image = ["--width", "160", "--height", "120", "--cpu"];
+    ok(
+        &[
+            &["render", "ml.tlod"],
+            &common[..],
+            &image[..],
+            &["-o", "m.png"],
+        ]
+        .concat(),
+        d,
+    );
+    ok(
+        &[
+            &["render", "ml.tlod"],
+            &common[..],
+            &image[..],
+            &["--cache-mb", "1", "-o", "d.png"],
+        ]
+        .concat(),
+        d,
+    );
+    assert!(
+        std::fs::read(d.join("m.png")).unwrap() == std::fs::read(d.join("d.png")).unwrap(),
+        "the images differ"
     );
     fails_with(
         &[

@@ -57,12 +57,13 @@ impl ViewArgs {
     }
 
     /// The camera of `--camera` or of `--view` (default iso, fitted to the
-    /// volume, 45°), at the requested size.
-    pub fn camera(
+    /// volume, 45°), at the requested size, for a volume's world box
+    /// `(lo, hi)`.
+    pub fn camera_in_box(
         &self,
         camera: &Option<PathBuf>,
         view: &Option<String>,
-        encoded: &EncodedVolume,
+        (lo, hi): ([f64; 3], [f64; 3]),
     ) -> Result<Camera> {
         if let Some(path) = camera {
             let c = Camera::load(path)?;
@@ -70,7 +71,6 @@ impl ViewArgs {
             return Ok(Camera { width, height, ..c });
         }
         let view = View::parse(view.as_deref().unwrap_or("iso"))?;
-        let (lo, hi) = encoded.world_box();
         let (w, h) = self.size((1920, 1080));
         Ok(Camera::fit(lo, hi, view, w, h, 45.0))
     }
@@ -88,9 +88,18 @@ pub struct CameraArgs {
 }
 
 impl CameraArgs {
-    /// The camera asked for (see [`ViewArgs::camera`]), checked.
+    /// The camera asked for (see [`ViewArgs::camera_in_box`]), checked.
     pub fn camera(&self, view_args: &ViewArgs, encoded: &EncodedVolume) -> Result<Camera> {
-        let camera = view_args.camera(&self.camera, &self.view, encoded)?;
+        self.camera_in_box(view_args, encoded.world_box())
+    }
+
+    /// [`CameraArgs::camera`] for a volume's world box.
+    pub fn camera_in_box(
+        &self,
+        view_args: &ViewArgs,
+        world_box: ([f64; 3], [f64; 3]),
+    ) -> Result<Camera> {
+        let camera = view_args.camera_in_box(&self.camera, &self.view, world_box)?;
         camera.validate()?;
         Ok(camera)
     }
@@ -118,6 +127,10 @@ pub struct Args {
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
+    /// Store input: refine from disk without loading the store, with a
+    /// cache of this many MiB of decoded chunks.
+    #[arg(long)]
+    pub cache_mb: Option<usize>,
     /// Output image (PNG).
     #[arg(short, long)]
     pub output: PathBuf,
@@ -127,10 +140,30 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
-    let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
     let tau = args.view_args.pixel_error;
-    let (mesh, stats) = engine.update(&camera);
+    let mut disk_engine;
+    let mut memory_engine;
+    let (camera, (mesh, stats)) = if let Some(mb) = args.cache_mb {
+        let path = match &args.input.input {
+            Some(p) if crate::input::is_store(p) => p,
+            _ => {
+                return Err(Error::invalid(
+                    "--cache-mb refines a .tlod store from disk: give a store as the input",
+                ))
+            }
+        };
+        disk_engine = AdaptiveEngine::open(path, args.view_args.params()?, mb.max(1) << 20)?;
+        let camera = args
+            .camera_args
+            .camera_in_box(&args.view_args, disk_engine.world_box())?;
+        (camera, disk_engine.try_update(&camera)?)
+    } else {
+        memory_engine = open_engine(&args.input, &args.view_args, args.json)?;
+        let camera = args
+            .camera_args
+            .camera(&args.view_args, memory_engine.encoded())?;
+        (camera, memory_engine.update(&camera))
+    };
     let mut renderer = choose(args.cpu, camera.width, camera.height);
     let t = Instant::now();
     let image = renderer.render(mesh, &camera)?;
