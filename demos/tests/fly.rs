@@ -417,3 +417,63 @@ fn bad_input_gets_clear_errors() {
         "missing-cam.json",
     );
 }
+
+#[test]
+fn a_flythrough_from_disk_renders_the_in_memory_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&["encode", "--synthetic", "torus:33", "-o", "t.tlod"], d);
+    let fly = |extra: &[&str], frames: &str| {
+        let csv = format!("{frames}.csv");
+        let args = [
+            &[
+                "fly",
+                "t.tlod",
+                "--iso",
+                "0",
+                "--orbit",
+                "4",
+                "--pixel-error",
+                "1",
+                "--width",
+                "96",
+                "--height",
+                "72",
+                "--cpu",
+                "--frames",
+                frames,
+                "--stats",
+            ][..],
+            &[&csv[..]],
+            extra,
+        ]
+        .concat();
+        ok(&args, d);
+    };
+    fly(&[], "m");
+    fly(&["--cache-mb", "1"], "d");
+    let (header, memory) = read_csv(&d.join("m.csv"));
+    let (_, disk) = read_csv(&d.join("d.csv"));
+    let tri = column(&header, "triangles");
+    assert_eq!(memory.len(), 4);
+    for f in 0..4 {
+        assert_eq!(memory[f][tri], disk[f][tri], "frame {f}");
+        let png = |dir: &str| std::fs::read(d.join(format!("{dir}/frame_{f:05}.png"))).unwrap();
+        assert!(png("m") == png("d"), "frame {f} differs");
+    }
+    fails_with(
+        &[
+            "fly",
+            "t.tlod",
+            "--iso",
+            "0",
+            "--orbit",
+            "2",
+            "--cache-mb",
+            "1",
+            "--measure",
+        ],
+        d,
+        "cannot be used with",
+    );
+}

@@ -5,7 +5,7 @@
 //! Ctrl-C stops after the frame in progress; the frames and CSV rows
 //! written so far stay (the CSV is rewritten atomically after every frame).
 
-use super::render::{open_engine, ViewArgs};
+use super::render::{AnyEngine, ViewArgs};
 use crate::frame_render::choose;
 use crate::input::InputArgs;
 use crate::report::Report;
@@ -46,6 +46,11 @@ pub struct Args {
     /// full-resolution surface (ray cast; slow).
     #[arg(long)]
     pub measure: bool,
+    /// Store input: refine from disk without loading the store, with a
+    /// cache of this many MiB of decoded chunks (not with --measure, whose
+    /// reference surface needs the whole volume).
+    #[arg(long, conflicts_with = "measure")]
+    pub cache_mb: Option<usize>,
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
@@ -93,11 +98,11 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| FlightPath::load(p))
         .transpose()?;
-    let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
+    let mut engine = AnyEngine::open(&args.input, &args.view_args, args.cache_mb, args.json)?;
     let path = match (loaded, args.orbit) {
         (Some(p), _) => p,
         (None, Some(n)) => {
-            let (lo, hi) = engine.encoded().world_box();
+            let (lo, hi) = engine.world_box();
             FlightPath::orbit(lo, hi, n, args.fps, (width, height), 45.0)
         }
         (None, None) => return Err(Error::invalid("give --path FILE or --orbit N")),
@@ -108,7 +113,10 @@ pub fn run(args: Args) -> Result<()> {
     }
     let full = if args.measure {
         let t = Instant::now();
-        let mesh = full_resolution_mesh(engine.encoded(), args.view_args.iso);
+        let encoded = engine.encoded().ok_or_else(|| {
+            Error::invalid("--measure needs the volume in memory: drop --cache-mb")
+        })?;
+        let mesh = full_resolution_mesh(encoded, args.view_args.iso);
         let scene = Scene::new(&mesh);
         report.say(format!(
             "reference: full-resolution surface, {} triangles, in {:.2} s",
@@ -146,7 +154,7 @@ pub fn run(args: Args) -> Result<()> {
         if stop.load(Ordering::SeqCst) {
             break;
         }
-        let (mesh, stats) = engine.update(camera);
+        let (mesh, stats) = engine.update(camera)?;
         let t = Instant::now();
         let image = renderer.render(mesh, camera)?;
         let render_seconds = t.elapsed().as_secs_f64();

@@ -7,10 +7,11 @@ use crate::report::Report;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use tetralod::adaptive::AdaptiveEngine;
+use tetralod::adaptive::{AdaptiveEngine, FrameStats};
 use tetralod::camera::{Camera, View};
+use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
-use tetralod::{EncodedVolume, Error, Result};
+use tetralod::{EncodedVolume, Error, Mesh, Result};
 
 /// The view options shared by `render`, `measure` and `fly`.
 #[derive(clap::Args, Clone, Debug)]
@@ -105,6 +106,60 @@ impl CameraArgs {
     }
 }
 
+/// An adaptive engine over the input in memory, or over a store read from
+/// disk (`--cache-mb`).
+pub enum AnyEngine {
+    Memory(Box<AdaptiveEngine>),
+    Disk(Box<AdaptiveEngine<Arc<DiskVolume>>>),
+}
+
+impl AnyEngine {
+    /// The engine for the input: from disk with a cache of `cache_mb` MiB
+    /// when given (the input must then be a store), else in memory.
+    pub fn open(
+        input: &InputArgs,
+        view: &ViewArgs,
+        cache_mb: Option<usize>,
+        quiet: bool,
+    ) -> Result<Self> {
+        let Some(mb) = cache_mb else {
+            return Ok(AnyEngine::Memory(Box::new(open_engine(
+                input, view, quiet,
+            )?)));
+        };
+        match &input.input {
+            Some(p) if crate::input::is_store(p) => Ok(AnyEngine::Disk(Box::new(
+                AdaptiveEngine::open(p, view.params()?, mb.max(1) << 20)?,
+            ))),
+            _ => Err(Error::invalid(
+                "--cache-mb refines a .tlod store from disk: give a store as the input",
+            )),
+        }
+    }
+
+    pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        match self {
+            AnyEngine::Memory(e) => e.world_box(),
+            AnyEngine::Disk(e) => e.world_box(),
+        }
+    }
+
+    /// The encoded volume, in memory only.
+    pub fn encoded(&self) -> Option<&EncodedVolume> {
+        match self {
+            AnyEngine::Memory(e) => Some(e.encoded()),
+            AnyEngine::Disk(_) => None,
+        }
+    }
+
+    pub fn update(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
+        match self {
+            AnyEngine::Memory(e) => Ok(e.update(camera)),
+            AnyEngine::Disk(e) => e.try_update(camera),
+        }
+    }
+}
+
 /// An adaptive engine for the input and the options.
 pub fn open_engine(input: &InputArgs, view: &ViewArgs, quiet: bool) -> Result<AdaptiveEngine> {
     let params = view.params()?;
@@ -141,29 +196,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let tau = args.view_args.pixel_error;
-    let mut disk_engine;
-    let mut memory_engine;
-    let (camera, (mesh, stats)) = if let Some(mb) = args.cache_mb {
-        let path = match &args.input.input {
-            Some(p) if crate::input::is_store(p) => p,
-            _ => {
-                return Err(Error::invalid(
-                    "--cache-mb refines a .tlod store from disk: give a store as the input",
-                ))
-            }
-        };
-        disk_engine = AdaptiveEngine::open(path, args.view_args.params()?, mb.max(1) << 20)?;
-        let camera = args
-            .camera_args
-            .camera_in_box(&args.view_args, disk_engine.world_box())?;
-        (camera, disk_engine.try_update(&camera)?)
-    } else {
-        memory_engine = open_engine(&args.input, &args.view_args, args.json)?;
-        let camera = args
-            .camera_args
-            .camera(&args.view_args, memory_engine.encoded())?;
-        (camera, memory_engine.update(&camera))
-    };
+    let mut engine = AnyEngine::open(&args.input, &args.view_args, args.cache_mb, args.json)?;
+    let camera = args
+        .camera_args
+        .camera_in_box(&args.view_args, engine.world_box())?;
+    let (mesh, stats) = engine.update(&camera)?;
     let mut renderer = choose(args.cpu, camera.width, camera.height);
     let t = Instant::now();
     let image = renderer.render(mesh, &camera)?;
