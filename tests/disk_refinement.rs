@@ -200,6 +200,35 @@ fn corrupted_chunk_is_an_error(meta: bool) {
 }
 
 #[test]
+fn a_store_cut_short_opens_and_its_missing_chunks_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let volume = generate(Synthetic::Sphere, 33);
+    let p = params(Synthetic::Sphere.default_iso(), 0.0);
+    let (path, _) = store_and_memory_engine(&volume, Some(3), dir.path(), p);
+    let bytes = std::fs::read(&path).unwrap();
+    // Keep levels 0 ..= 3 (an interrupted download); finer chunks are gone.
+    let end = {
+        let reader = StoreReader::open(&path).unwrap();
+        let s = reader.header().meta_section(3).unwrap();
+        (s.offset + s.length) as usize
+    };
+    std::fs::write(&path, &bytes[..end]).unwrap();
+    let mut disk = AdaptiveEngine::open(&path, p, 1 << 20).unwrap();
+    let (lo, hi) = disk.world_box();
+    let cam = Camera::fit(lo, hi, tetralod::camera::View::Iso, 400, 300, 45.0);
+    let msg = disk.try_update(&cam).err().unwrap().to_string();
+    assert!(
+        msg.contains(&path.display().to_string()) && msg.contains("truncated"),
+        "{msg}"
+    );
+    // A view that refines no further than the prefix works.
+    disk.set_params(params(Synthetic::Sphere.default_iso(), f64::INFINITY));
+    let (_, s) = disk.try_update(&cam).unwrap();
+    assert_eq!(s.selection.split_diamonds, 0);
+    assert!(s.triangles > 0);
+}
+
+#[test]
 fn a_corrupted_coefficient_chunk_is_an_error_naming_the_file() {
     corrupted_chunk_is_an_error(false);
 }
