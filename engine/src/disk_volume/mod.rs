@@ -45,6 +45,13 @@
 //! have evicted them since, and then they are read in place (correct, not
 //! free).
 
+mod footprint;
+mod loader;
+
+pub use footprint::coefficient_footprint;
+use footprint::footprint_into;
+use loader::{loader_loop, LoaderQueue};
+
 use crate::diamond::Point;
 use crate::diamond_meta::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
 use crate::error::{Error, Result};
@@ -56,12 +63,10 @@ use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, Chu
 use crate::store::format::{StoreHeader, StoreReader};
 use crate::store::layout::{locate_vertex, morton_rank, LevelGrid, VertexLocation};
 use crate::volume::SampleType;
-use hashbrown::HashSet;
 use std::cell::RefCell;
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex, Weak};
+use std::sync::{Arc, Mutex};
 
 /// Requests the background loader keeps at most (older ones are dropped:
 /// the camera has moved on).
@@ -109,28 +114,6 @@ pub struct DiskVolume {
     loader_started: AtomicBool,
 }
 
-#[derive(Default)]
-struct QueueState {
-    keys: VecDeque<ChunkKey>,
-    queued: HashSet<ChunkKey>,
-    /// Distinct chunks found missing since the last
-    /// [`DiskVolume::begin_frame`].
-    missing: HashSet<ChunkKey>,
-    stop: bool,
-}
-
-#[derive(Default)]
-struct LoaderQueue {
-    state: Mutex<QueueState>,
-    wake: Condvar,
-}
-
-impl LoaderQueue {
-    fn lock(&self) -> std::sync::MutexGuard<'_, QueueState> {
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
-    }
-}
-
 /// Nested sphere radii per octave and class, world units: the arithmetic
 /// of `diamond_meta` (which keeps it private), checked equal to
 /// [`crate::diamond_meta::DiamondMeta::radius_of`] by the tests.
@@ -150,78 +133,6 @@ fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usi
     }
     let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
     r.map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
-}
-
-/// The coefficient chunks that decoding the vertices of the diamond centred
-/// at `v` at its level `ℓ` can read: for every level `L ≤ ℓ` the chunks
-/// meeting the box `v ± (h_ℓ + 2·Σ_{L'=max(L,1)}^{ℓ} h_{L'} + 1)`.
-///
-/// Why that box: the diamond's vertices lie within `v ± h_ℓ`. The inverse
-/// lifting step of level `L'` (half-stride `h_{L'}`) changes a value only
-/// from values and level-`L'` details within `±2h_{L'}` (the update of a
-/// corner reads details at `±h`, the prediction of an odd point reads
-/// corners at `±h`), and the mirror rule at the box faces only folds points
-/// back closer. So `A_ℓ(x)` depends on level-`L` coefficients within
-/// `x ± 2·Σ_{L'=L}^{ℓ} h_{L'}`, which the local decoder reads and no more
-/// (checked against a recording source by the tests).
-pub fn coefficient_footprint(lattice: &Lattice, v: Point) -> Vec<ChunkKey> {
-    let mut out = Vec::new();
-    let level = lattice.level_of(v);
-    let grids: Vec<LevelGrid> = (0..=level).map(|l| LevelGrid::new(lattice, l)).collect();
-    footprint_into(lattice, &grids, v, level, &mut out);
-    out
-}
-
-fn half_stride(lattice: &Lattice, level: u32) -> u64 {
-    lattice.level_step(level).half_stride() as u64
-}
-
-fn footprint_into(
-    lattice: &Lattice,
-    grids: &[LevelGrid],
-    v: Point,
-    level: u32,
-    out: &mut Vec<ChunkKey>,
-) {
-    if level == 0 {
-        // A level-0 vertex is no diamond; its value is its coefficient.
-        let loc = locate_vertex(lattice, v);
-        out.push(ChunkKey::coefficients(0, loc.chunk));
-        return;
-    }
-    let h = half_stride(lattice, level);
-    // Σ_{L'=L}^{ℓ} 2h_{L'}, accumulated from the finest level down.
-    let mut reach = 0u64;
-    for l in (0..=level).rev() {
-        if l >= 1 {
-            reach += 2 * half_stride(lattice, l);
-        }
-        let margin = h + reach + 1;
-        let grid = &grids[l as usize];
-        let stride = grid.stride as u64;
-        let range = |i: usize| {
-            let lo = (v[i] as u64).saturating_sub(margin);
-            let hi = (v[i] as u64 + margin).min(lattice.padded[i] as u64 - 1);
-            // Cell index of a point: (p − offset)/stride with offset 0 or
-            // half, clamped to the last cell (see `locate_vertex`).
-            let cells = grid.cells[i] as u64;
-            let k0 = (lo.saturating_sub(grid.half as u64) / stride).min(cells - 1);
-            let k1 = (hi / stride).min(cells - 1);
-            let b = grid.brick_cells as u64;
-            ((k0 / b) as u32, (k1 / b) as u32)
-        };
-        let (x, y, z) = (range(0), range(1), range(2));
-        for bz in z.0..=z.1 {
-            for by in y.0..=y.1 {
-                for bx in x.0..=x.1 {
-                    out.push(ChunkKey::coefficients(
-                        l,
-                        morton_rank([bx, by, bz], grid.bricks),
-                    ));
-                }
-            }
-        }
-    }
 }
 
 impl DiskVolume {
@@ -611,40 +522,6 @@ impl DiskVolume {
                 key.part, key.chunk, key.level
             ),
         )
-    }
-}
-
-fn loader_loop(volume: Weak<DiskVolume>, queue: Arc<LoaderQueue>) {
-    loop {
-        let key = {
-            let mut q = queue.lock();
-            loop {
-                if q.stop {
-                    return;
-                }
-                if let Some(k) = q.keys.pop_front() {
-                    break k;
-                }
-                // Wake now and then to notice a dropped volume.
-                let (guard, _) = queue
-                    .wake
-                    .wait_timeout(q, std::time::Duration::from_millis(200))
-                    .unwrap_or_else(|e| e.into_inner());
-                q = guard;
-                if volume.strong_count() == 0 {
-                    return;
-                }
-            }
-        };
-        let Some(v) = volume.upgrade() else {
-            return;
-        };
-        if !v.cache.contains(&key) {
-            if let Err(e) = v.chunk(&key) {
-                v.record(e);
-            }
-        }
-        queue.lock().queued.remove(&key);
     }
 }
 
