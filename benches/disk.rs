@@ -9,9 +9,10 @@
 //! generate; `TETRALOD_BENCH_DISK_ORBIT_ONLY=1` for the in-memory orbit
 //! only, `TETRALOD_BENCH_DISK_FIRST_ONLY=1` for the first frames only). A
 //! 1024³ store needs about 10 GB and its streamed encoding about 35 GB of
-//! spill files beside it. The cache is 64 MiB for the first-frame rows. The store's pages are dropped from the OS page cache before
-//! each cold open (`dd iflag=nocache count=0`, advisory; reported as
-//! "cold" only when that ran).
+//! spill files beside it. The cache is 64 MiB for the first-frame rows.
+//! The store's pages are dropped from the OS page cache before each cold
+//! open (`dd iflag=nocache count=0`, advisory; the row says whether that
+//! ran).
 
 use std::path::Path;
 use std::sync::Arc;
