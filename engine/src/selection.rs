@@ -14,6 +14,15 @@
 //! `¬P` (a deepest one would be mergeable), and splitting splittable
 //! diamonds with `P` to a fixed point leaves no unsplit diamond with `P` (a
 //! shallowest one would be splittable).
+//!
+//! The bounds come through [`DiamondBounds`]: the dense in-memory
+//! [`DiamondMeta`], or chunks of a store read on demand
+//! ([`crate::disk_volume`]). Refining progressively from disk, a diamond's
+//! bounds may be [`Bounds::Pending`]: its `P` is unknown this frame, so it
+//! is neither split nor merged (and [`DiamondBounds::split_ready`] may hold
+//! a split back while the data it needs are read). The argument above
+//! applies to every update in which no bound is pending: such an update
+//! reaches `S*`.
 
 use crate::camera::ViewParams;
 use crate::diamond::{
