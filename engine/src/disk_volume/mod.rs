@@ -308,46 +308,55 @@ impl DiskVolume {
         self.cache.get_or_load(key, || self.read(key))
     }
 
-    /// The chunk from this thread's memo, else `fetch`ed (from the cache or
-    /// the store) and remembered; `None` when `fetch` has none.
+    /// `read` of the chunk from this thread's memo, else of the chunk
+    /// `fetch`ed (from the cache or the store), which is then remembered;
+    /// `None` when `fetch` has none. A hit borrows the chunk in place: no
+    /// lock and no reference count touched, which other threads reading the
+    /// same chunk would contend for.
     #[inline]
-    fn memo_chunk(
+    fn memo_chunk<R>(
         &self,
         key: &ChunkKey,
         fetch: impl FnOnce() -> Option<Arc<ChunkData>>,
-    ) -> Option<Arc<ChunkData>> {
+        read: impl FnOnce(&ChunkData) -> R,
+    ) -> Option<R> {
         MEMO.with(|m| {
             let mut m = m.borrow_mut();
             if let Some(i) = m.iter().position(|e| e.0 == self.id && e.1 == *key) {
                 // Most recent first.
-                let e = m.remove(i);
-                let data = e.2.clone();
-                m.insert(0, e);
-                return Some(data);
+                m[..=i].rotate_right(1);
+                return Some(read(&m[0].2));
             }
             let data = fetch()?;
+            let out = read(&data);
             if m.len() >= THREAD_CHUNKS {
                 m.pop();
             }
-            m.insert(0, (self.id, *key, data.clone()));
-            Some(data)
+            m.insert(0, (self.id, *key, data));
+            Some(out)
         })
     }
 
-    /// Forgets this thread's memo of this volume (e.g. after a failed read).
+    /// Forgets this thread's memo of this volume.
     fn forget_memo(&self) {
         MEMO.with(|m| m.borrow_mut().retain(|e| e.0 != self.id));
     }
 
-    /// The chunk, read in place when not resident (errors recorded).
-    fn chunk_or_record(&self, key: &ChunkKey) -> Option<Arc<ChunkData>> {
-        self.memo_chunk(key, || match self.chunk(key) {
-            Ok(d) => Some(d),
-            Err(e) => {
-                self.record(e);
-                None
-            }
-        })
+    /// `read` of the chunk, read in place when not resident (errors
+    /// recorded: `None`).
+    #[inline]
+    fn with_chunk<R>(&self, key: &ChunkKey, read: impl FnOnce(&ChunkData) -> R) -> Option<R> {
+        self.memo_chunk(
+            key,
+            || match self.chunk(key) {
+                Ok(d) => Some(d),
+                Err(e) => {
+                    self.record(e);
+                    None
+                }
+            },
+            read,
+        )
     }
 
     /// [`locate_vertex`] with the level grids computed once.
@@ -474,17 +483,18 @@ impl DiskVolume {
             return Some(crate::diamond_meta::NO_DIAMOND);
         }
         let key = ChunkKey::diamonds(loc.level, loc.chunk);
-        let data = if self.may_wait(loc.level) {
+        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(loc.index)).copied();
+        let found = if self.may_wait(loc.level) {
             if self.failed.load(Ordering::Acquire) {
                 return Some(crate::diamond_meta::NO_DIAMOND);
             }
-            match self.chunk_or_record(&key) {
-                Some(d) => d,
+            match self.with_chunk(&key, code) {
+                Some(c) => c,
                 None => return Some(crate::diamond_meta::NO_DIAMOND),
             }
         } else {
-            match self.memo_chunk(&key, || self.cache.get(&key)) {
-                Some(d) => d,
+            match self.memo_chunk(&key, || self.cache.get(&key), code) {
+                Some(c) => c,
                 None => {
                     if request {
                         self.request(key, true);
@@ -493,8 +503,8 @@ impl DiskVolume {
                 }
             }
         };
-        match data.diamonds().and_then(|d| d.get(loc.index)) {
-            Some(&c) => Some(c),
+        match found {
+            Some(c) => Some(c),
             None => {
                 self.record(self.layout_error(&key));
                 Some(crate::diamond_meta::NO_DIAMOND)
@@ -545,15 +555,14 @@ impl CoefficientSource for DiskVolume {
         }
         let loc = self.locate(p);
         let key = ChunkKey::coefficients(loc.level, loc.chunk);
-        let Some(d) = self.chunk_or_record(&key) else {
-            return 0.0;
-        };
-        match d.coefficients().and_then(|c| c.get(loc.index)) {
-            Some(&v) => v,
-            None => {
+        let value = |d: &ChunkData| d.coefficients().and_then(|c| c.get(loc.index)).copied();
+        match self.with_chunk(&key, value) {
+            Some(Some(v)) => v,
+            Some(None) => {
                 self.record(self.layout_error(&key));
                 0.0
             }
+            None => 0.0,
         }
     }
 
