@@ -152,14 +152,40 @@ fn small_cache_engine_equals_the_in_memory_engine_on_the_mni_template() {
     let p = params(80.0, 4.0);
     let (path, mut memory) = store_and_memory_engine(&volume, None, dir.path(), p);
     let store_bytes = std::fs::metadata(&path).unwrap().len() as usize;
-    // About 1/30 of the store.
+    // About 1/40 of the decoded store (4 bytes of coefficient and 5 of
+    // metadata a vertex; the file is compressed).
     let limit = 2 << 20;
-    assert!(limit * 30 < store_bytes);
+    let decoded = 9 * memory.encoded().lattice.padded_len();
+    assert!(limit * 40 < decoded);
     let mut disk = AdaptiveEngine::open(&path, p, limit).unwrap();
     compare_over_cameras(&mut memory, &mut disk, &[4.0, 8.0, 3.0], 5, "MNI");
     let s = disk.disk().cache_stats();
     eprintln!("MNI cache: {s:?}, store {store_bytes} B");
     assert!(s.peak_bytes <= limit);
+}
+
+#[test]
+fn small_cache_engine_equals_the_in_memory_engine_on_an_integer_store() {
+    // Lossless integer coefficients: the disk engine decodes them with the
+    // integer arithmetic, as the in-memory engine does.
+    let dir = tempfile::tempdir().unwrap();
+    let f = generate(Synthetic::MarschnerLobb, 41);
+    let data = f.data.iter().map(|v| (v * 255.0).round()).collect();
+    let volume = Volume::new(f.dims, tetralod::SampleType::U8, data).unwrap();
+    let p = params(127.5, 2.0);
+    let encoded = EncodedVolume::encode_with_transform(
+        &volume,
+        Some(3),
+        tetralod::transform::Transform::Integer,
+        |_, _| {},
+    )
+    .unwrap();
+    let meta = DiamondMeta::compute(&encoded);
+    let path = dir.path().join("v.tlod");
+    tetralod::store::write_store(&path, &encoded, &meta).unwrap();
+    let mut memory = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), p);
+    let mut disk = AdaptiveEngine::open(&path, p, 4 * 20 * 1024).unwrap();
+    compare_over_cameras(&mut memory, &mut disk, &[2.0, 1.0, 0.0, 4.0], 13, "integer");
 }
 
 /// Flips one byte of a chunk of the store and checks that a frame needing

@@ -62,6 +62,7 @@ use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
 use crate::store::layout::{locate_vertex, morton_rank, LevelGrid, VertexLocation};
+use crate::transform::Transform;
 use crate::volume::SampleType;
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -91,10 +92,12 @@ thread_local! {
 /// An opened store read chunk by chunk (see the module docs).
 pub struct DiskVolume {
     id: u64,
-    /// Reads go through one lock: `StoreReader::read_chunk` took `&mut self`
-    /// when this was written. With positional (`&self`) reads the lock can
-    /// go and misses read in parallel.
-    reader: Mutex<StoreReader>,
+    /// Positional (`&self`) reads: misses on several threads read in
+    /// parallel.
+    reader: StoreReader,
+    /// The lifting arithmetic of the stored coefficients (local decoding
+    /// follows it).
+    transform: Transform,
     path: PathBuf,
     lattice: Lattice,
     spacing: [f64; 3],
@@ -163,7 +166,8 @@ impl DiskVolume {
         DiskVolume {
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             path: reader.path().to_path_buf(),
-            reader: Mutex::new(reader),
+            reader,
+            transform: header.transform,
             lattice,
             spacing: header.spacing,
             origin: header.origin,
@@ -282,8 +286,7 @@ impl DiskVolume {
     }
 
     fn read(&self, key: &ChunkKey) -> Result<ChunkData> {
-        let mut guard = self.reader.lock().unwrap_or_else(|e| e.into_inner());
-        let reader = &mut *guard;
+        let reader = &self.reader;
         let chunk = key.chunk as usize;
         Ok(match key.part {
             ChunkPart::Coefficients => {
@@ -568,6 +571,10 @@ impl CoefficientSource for DiskVolume {
 
     fn in_memory(&self) -> bool {
         false
+    }
+
+    fn transform(&self) -> Transform {
+        self.transform
     }
 }
 

@@ -179,15 +179,27 @@ pub(crate) fn decode_samples(bytes: &[u8], ty: SampleType, big_endian: bool) -> 
 
 /// Refuses data with NaN or ±Inf samples (see the module documentation).
 pub(crate) fn check_finite(path: &Path, dims: [usize; 3], data: &[f32]) -> Result<()> {
+    check_finite_from(path, dims, data, 0)
+}
+
+/// [`check_finite`] for the slices `z0 …` of a volume of `dims` (`data`
+/// starts at slice `z0`; positions in the message are the volume's).
+pub(crate) fn check_finite_from(
+    path: &Path,
+    dims: [usize; 3],
+    data: &[f32],
+    z0: usize,
+) -> Result<()> {
     use rayon::prelude::*;
     let bad = data.par_iter().filter(|v| !v.is_finite()).count();
     if bad == 0 {
         return Ok(());
     }
-    let first = data
+    let local = data
         .par_iter()
         .position_first(|v| !v.is_finite())
         .unwrap_or(0);
+    let first = local + z0 * dims[0] * dims[1];
     let x = first % dims[0];
     let y = (first / dims[0]) % dims[1];
     let z = first / (dims[0] * dims[1]);
@@ -196,10 +208,32 @@ pub(crate) fn check_finite(path: &Path, dims: [usize; 3], data: &[f32]) -> Resul
         format!(
             "{bad} non-finite samples (NaN or Inf) of {}; the first is at index {first} \
              (x {x}, y {y}, z {z}) = {}; non-finite data is refused",
-            data.len(),
-            data[first]
+            dims.iter().product::<usize>(),
+            data[local]
         ),
     ))
+}
+
+/// The volume of decoded samples read from `path`: float samples are
+/// checked to be finite, and a refusal names the file.
+pub(crate) fn volume_from_samples(
+    path: &Path,
+    dims: [usize; 3],
+    ty: SampleType,
+    data: Vec<f32>,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+) -> Result<Volume> {
+    if ty == SampleType::F32 {
+        check_finite(path, dims, &data)?;
+    }
+    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, m),
+        other => other,
+    })?;
+    volume.spacing = spacing;
+    volume.origin = origin;
+    Ok(volume)
 }
 
 /// Writes samples as little-endian f32, in blocks.
@@ -213,4 +247,53 @@ pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io
         w.write_all(&buf)?;
     }
     Ok(())
+}
+
+/// The samples of a volume file as a byte stream, positioned at the first
+/// sample, for reading slice by slice ([`crate::streaming::FileSlices`]).
+pub(crate) struct SampleStream {
+    pub dims: [usize; 3],
+    /// The type on disk.
+    pub disk_type: SampleType,
+    /// The type of the volume read (f32 for scaled NIfTI data).
+    pub volume_type: SampleType,
+    pub big_endian: bool,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    /// `(slope, intercept)` applied to each sample, if any.
+    pub scale: Option<(f64, f64)>,
+    /// The file the samples come from (for messages).
+    pub data_path: std::path::PathBuf,
+    pub reader: Box<dyn std::io::Read + Send>,
+    /// Whether the stream is decompressed (its length is only known at its
+    /// end: the reader checks that nothing follows the last slice).
+    pub compressed: bool,
+    /// How messages name the data ("raw data", "voxel data after …").
+    pub what: String,
+}
+
+/// Reads bytes from `reader` until `out` holds the header of a file: up to
+/// and including the first blank line (`\n\n` or `\n\r\n`) or the end, at
+/// most `limit` bytes.
+pub(crate) fn read_until_blank_line(
+    reader: &mut impl std::io::Read,
+    out: &mut Vec<u8>,
+    limit: usize,
+) -> std::io::Result<()> {
+    let mut buf = [0u8; 8192];
+    loop {
+        let n = reader.read(&mut buf)?;
+        if n == 0 {
+            return Ok(());
+        }
+        let from = out.len().saturating_sub(3);
+        out.extend_from_slice(&buf[..n]);
+        let tail = &out[from..];
+        if tail.windows(2).any(|w| w == b"\n\n") || tail.windows(3).any(|w| w == b"\n\r\n") {
+            return Ok(());
+        }
+        if out.len() >= limit {
+            return Ok(());
+        }
+    }
 }

@@ -23,8 +23,11 @@
 //! beside the output (removed afterwards, also on errors), plus the
 //! payload.
 
+mod file_slices;
 pub mod gather;
+mod integer_sweep;
 pub mod meta;
+mod pack;
 pub mod planes;
 
 use crate::atomic_write::write_atomically;
@@ -33,10 +36,13 @@ use crate::error::{Error, Result};
 use crate::lattice::{mirror_index, Lattice};
 use crate::lifting::{self, PlaneIo};
 use crate::store::format::{
-    build_header, section_order, ChunkSummary, Part, SectionSummary, StoreSummary, VolumeFacts,
+    build_header, section_order, ChunkSummary, Part, SectionSummary, StoreOptions, StoreSummary,
+    VolumeFacts,
 };
 use crate::store::layout::level_chunks;
+use crate::transform::Transform;
 use crate::volume::{SampleType, Volume};
+pub use file_slices::FileSlices;
 use gather::{gather_level, Coefficients, EntrySource};
 use meta::{canonical_level0, MetaFiles};
 use planes::{PlaneFile, SpillDir};
@@ -164,19 +170,7 @@ impl SliceSource for RawSlices {
             }
         })?;
         let data = crate::io::decode_samples(&self.bytes, ty, self.spec.big_endian);
-        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            let nx = self.spec.dims[0];
-            return Err(Error::format(
-                &self.path,
-                format!(
-                    "non-finite sample {} at x = {}, y = {}, z = {}",
-                    data[k],
-                    k % nx,
-                    k / nx,
-                    self.z
-                ),
-            ));
-        }
+        crate::io::check_finite_from(&self.path, self.spec.dims, &data, self.z)?;
         out.copy_from_slice(&data);
         self.z += 1;
         Ok(())
@@ -294,6 +288,38 @@ pub fn encode_to_store(
     memory_limit: usize,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<StoreSummary> {
+    encode_to_store_with(
+        source,
+        octaves,
+        output,
+        memory_limit,
+        Transform::F32,
+        StoreOptions::default(),
+        progress,
+    )
+}
+
+/// [`encode_to_store`] with the lifting arithmetic `transform` (the
+/// integer one needs u8/u16/i16 samples holding integers, checked slice by
+/// slice) and the chunk encoding of `options`. Compressed chunks are
+/// packed from the raw payload at the end ([`pack`]).
+pub fn encode_to_store_with(
+    source: &mut dyn SliceSource,
+    octaves: Option<u32>,
+    output: &Path,
+    memory_limit: usize,
+    transform: Transform,
+    options: StoreOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<StoreSummary> {
+    if !transform.supports(source.sample_type()) {
+        return Err(Error::invalid(format!(
+            "{}: the {} transform needs u8, u16 or i16 samples, not {}",
+            output.display(),
+            transform.name(),
+            source.sample_type().name()
+        )));
+    }
     let dims = source.dims();
     let lattice = Lattice::with_octaves(dims, octaves)?;
     let held = streamed_bytes(&lattice);
@@ -320,7 +346,16 @@ pub fn encode_to_store(
 
     // Read and pad.
     let mut a = new_file("values")?;
-    let value_range = read_padded(source, &lattice, &mut a, &mut progress)?;
+    let integers = transform == Transform::Integer;
+    let value_range = read_padded(source, &lattice, &mut a, integers, &mut progress)?;
+    if transform == Transform::Integer && !(value_range.0 >= -65535.0 && value_range.1 <= 65535.0) {
+        return Err(Error::invalid(format!(
+            "{}: the integer transform needs samples within 16 bits, found {} … {}",
+            output.display(),
+            value_range.0,
+            value_range.1
+        )));
+    }
 
     // Transform.
     for octave in 0..lattice.octaves {
@@ -328,7 +363,10 @@ pub fn encode_to_store(
             file: &mut a,
             progress: &mut progress,
         };
-        lifting::encode_octave_streamed(&lattice, &mut io, octave)?;
+        match transform {
+            Transform::F32 => lifting::encode_octave_streamed(&lattice, &mut io, octave)?,
+            Transform::Integer => integer_sweep::encode_octave_streamed(&lattice, &mut io, octave)?,
+        }
     }
 
     // The payload: every chunk at its offset relative to the payload start.
@@ -392,7 +430,7 @@ pub fn encode_to_store(
     let spacing = source.spacing();
     for level in 1..=lattice.finest_level() {
         let mut tick = || progress.tick();
-        meta::decode_level_with_bounds(&lattice, spacing, level, &mut files, &mut tick)?;
+        meta::decode_level_with_bounds(&lattice, spacing, level, transform, &mut files, &mut tick)?;
     }
     // Pass 2: nest, finest level first; the range starts as the hulls.
     files.hl.copy_into(&mut files.a)?;
@@ -402,6 +440,10 @@ pub fn encode_to_store(
         meta::nest_level(&lattice, level, &mut files, &mut tick)?;
     }
     let quant = Quantization::fit_hull(meta::meta_hull(&lattice, &mut files)?);
+    let quant = match transform {
+        Transform::F32 => quant,
+        Transform::Integer => quant.with_integer_grid(),
+    };
     let mut codes = Codes {
         files: &mut files,
         lattice,
@@ -428,6 +470,29 @@ pub fn encode_to_store(
         .iter()
         .all(|s| s.chunks.iter().all(|c: &ChunkSummary| c.vertices > 0)));
 
+    // Compressed stores: the raw chunks re-encoded in store order.
+    let (coefficient_encoding, diamond_encoding) = options.encodings(transform);
+    let (payload, payload_path, sections, at) = if options.compress {
+        let packed_path = spill.file("packed");
+        let raw = pack::RawPayload {
+            file: &payload,
+            path: &payload_path,
+            offsets: &offsets,
+        };
+        let (packed, sections, len) = pack::pack_payload(
+            &raw,
+            &sections,
+            (coefficient_encoding, diamond_encoding),
+            options.zstd_level,
+            &packed_path,
+            budget,
+        )?;
+        drop(payload);
+        (packed, packed_path, sections, len)
+    } else {
+        (payload, payload_path, sections, at)
+    };
+
     // Header, then header and payload under a temporary name, renamed.
     let facts = VolumeFacts {
         lattice,
@@ -435,6 +500,9 @@ pub fn encode_to_store(
         origin: source.origin(),
         sample_type: source.sample_type(),
         value_range,
+        transform,
+        coefficient_encoding,
+        diamond_encoding,
     };
     let header = build_header(output, &facts, quant, &sections)?;
     let mut payload = payload;
@@ -461,6 +529,7 @@ fn read_padded(
     source: &mut dyn SliceSource,
     lattice: &Lattice,
     a: &mut PlaneFile,
+    integers: bool,
     progress: &mut Progress,
 ) -> Result<(f32, f32)> {
     let [nx, ny, nz] = lattice.dims;
@@ -472,6 +541,13 @@ fn read_padded(
     for z in 0..pz {
         if z < nz {
             source.read_slice(&mut slice)?;
+            if integers {
+                if let Some(v) = slice.iter().find(|v| v.fract() != 0.0) {
+                    return Err(Error::invalid(format!(
+                        "the integer transform needs integer samples, found {v} in slice z = {z}"
+                    )));
+                }
+            }
             for y in 0..py {
                 let sy = mirror_index(y, ny);
                 let src = &slice[nx * sy..][..nx];
