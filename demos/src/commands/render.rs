@@ -7,10 +7,11 @@ use crate::report::Report;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
-use tetralod::adaptive::AdaptiveEngine;
+use tetralod::adaptive::{AdaptiveEngine, FrameStats};
 use tetralod::camera::{Camera, View};
+use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
-use tetralod::{EncodedVolume, Error, Result};
+use tetralod::{EncodedVolume, Error, Mesh, Result};
 
 /// The view options shared by `render`, `measure` and `fly`.
 #[derive(clap::Args, Clone, Debug)]
@@ -57,12 +58,13 @@ impl ViewArgs {
     }
 
     /// The camera of `--camera` or of `--view` (default iso, fitted to the
-    /// volume, 45°), at the requested size.
-    pub fn camera(
+    /// volume, 45°), at the requested size, for a volume's world box
+    /// `(lo, hi)`.
+    pub fn camera_in_box(
         &self,
         camera: &Option<PathBuf>,
         view: &Option<String>,
-        encoded: &EncodedVolume,
+        (lo, hi): ([f64; 3], [f64; 3]),
     ) -> Result<Camera> {
         if let Some(path) = camera {
             let c = Camera::load(path)?;
@@ -70,7 +72,6 @@ impl ViewArgs {
             return Ok(Camera { width, height, ..c });
         }
         let view = View::parse(view.as_deref().unwrap_or("iso"))?;
-        let (lo, hi) = encoded.world_box();
         let (w, h) = self.size((1920, 1080));
         Ok(Camera::fit(lo, hi, view, w, h, 45.0))
     }
@@ -88,11 +89,74 @@ pub struct CameraArgs {
 }
 
 impl CameraArgs {
-    /// The camera asked for (see [`ViewArgs::camera`]), checked.
+    /// The camera asked for (see [`ViewArgs::camera_in_box`]), checked.
     pub fn camera(&self, view_args: &ViewArgs, encoded: &EncodedVolume) -> Result<Camera> {
-        let camera = view_args.camera(&self.camera, &self.view, encoded)?;
+        self.camera_in_box(view_args, encoded.world_box())
+    }
+
+    /// [`CameraArgs::camera`] for a volume's world box.
+    pub fn camera_in_box(
+        &self,
+        view_args: &ViewArgs,
+        world_box: ([f64; 3], [f64; 3]),
+    ) -> Result<Camera> {
+        let camera = view_args.camera_in_box(&self.camera, &self.view, world_box)?;
         camera.validate()?;
         Ok(camera)
+    }
+}
+
+/// An adaptive engine over the input in memory, or over a store read from
+/// disk (`--cache-mb`).
+pub enum AnyEngine {
+    Memory(Box<AdaptiveEngine>),
+    Disk(Box<AdaptiveEngine<Arc<DiskVolume>>>),
+}
+
+impl AnyEngine {
+    /// The engine for the input: from disk with a cache of `cache_mb` MiB
+    /// when given (the input must then be a store), else in memory.
+    pub fn open(
+        input: &InputArgs,
+        view: &ViewArgs,
+        cache_mb: Option<usize>,
+        quiet: bool,
+    ) -> Result<Self> {
+        let Some(mb) = cache_mb else {
+            return Ok(AnyEngine::Memory(Box::new(open_engine(
+                input, view, quiet,
+            )?)));
+        };
+        match &input.input {
+            Some(p) if crate::input::is_store(p) => Ok(AnyEngine::Disk(Box::new(
+                AdaptiveEngine::open(p, view.params()?, mb.max(1) << 20)?,
+            ))),
+            _ => Err(Error::invalid(
+                "--cache-mb refines a .tlod store from disk: give a store as the input",
+            )),
+        }
+    }
+
+    pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
+        match self {
+            AnyEngine::Memory(e) => e.world_box(),
+            AnyEngine::Disk(e) => e.world_box(),
+        }
+    }
+
+    /// The encoded volume, in memory only.
+    pub fn encoded(&self) -> Option<&EncodedVolume> {
+        match self {
+            AnyEngine::Memory(e) => Some(e.encoded()),
+            AnyEngine::Disk(_) => None,
+        }
+    }
+
+    pub fn update(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
+        match self {
+            AnyEngine::Memory(e) => Ok(e.update(camera)),
+            AnyEngine::Disk(e) => e.try_update(camera),
+        }
     }
 }
 
@@ -118,6 +182,10 @@ pub struct Args {
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
+    /// Store input: refine from disk without loading the store, with a
+    /// cache of this many MiB of decoded chunks.
+    #[arg(long)]
+    pub cache_mb: Option<usize>,
     /// Output image (PNG).
     #[arg(short, long)]
     pub output: PathBuf,
@@ -127,10 +195,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
-    let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
     let tau = args.view_args.pixel_error;
-    let (mesh, stats) = engine.update(&camera);
+    let mut engine = AnyEngine::open(&args.input, &args.view_args, args.cache_mb, args.json)?;
+    let camera = args
+        .camera_args
+        .camera_in_box(&args.view_args, engine.world_box())?;
+    let (mesh, stats) = engine.update(&camera)?;
     let mut renderer = choose(args.cpu, camera.width, camera.height);
     let t = Instant::now();
     let image = renderer.render(mesh, &camera)?;
