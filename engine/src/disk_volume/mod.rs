@@ -55,13 +55,14 @@ use loader::{loader_loop, LoaderQueue};
 use crate::diamond::Point;
 use crate::diamond_meta::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
 use crate::error::{Error, Result};
-use crate::lattice::Step;
 use crate::lattice::{Lattice, VertexClass, MAX_OCTAVES};
 use crate::local_decode::CoefficientSource;
 use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
-use crate::store::layout::{locate_vertex, morton_rank, LevelGrid, VertexLocation};
+use crate::store::layout::{
+    locate_in_grid, locate_vertex, vertex_level_and_mask, LevelGrid, VertexLocation,
+};
 use crate::transform::Transform;
 use crate::volume::SampleType;
 use std::cell::RefCell;
@@ -365,40 +366,8 @@ impl DiskVolume {
     /// [`locate_vertex`] with the level grids computed once.
     #[inline]
     fn locate(&self, p: Point) -> VertexLocation {
-        let (level, mask) = match self.lattice.class_of(p) {
-            VertexClass::Coarsest => (0, 0u8),
-            VertexClass::Detail { octave, odd_axes } => {
-                let step = match odd_axes.count_ones() {
-                    3 => Step::Volume,
-                    2 => Step::Face,
-                    _ => Step::Edge,
-                };
-                (self.lattice.level_of_step(octave, step), odd_axes)
-            }
-        };
-        let grid = &self.grids[level as usize];
-        let k = [0, 1, 2].map(|i| {
-            let off = if mask & (1 << i) != 0 { grid.half } else { 0 };
-            (p[i] - off) / grid.stride
-        });
-        let brick = [0, 1, 2].map(|i| k[i].min(grid.cells[i] - 1) / grid.brick_cells);
-        let chunk = morton_rank(brick, grid.bricks);
-        let mut index = 0usize;
-        for &m in grid.masks {
-            let r = [0, 1, 2].map(|i| grid.k_range(m, brick[i], i));
-            let w = [0, 1, 2].map(|i| (r[i].1 - r[i].0) as usize);
-            if m == mask {
-                index += (k[0] - r[0].0) as usize
-                    + w[0] * ((k[1] - r[1].0) as usize + w[1] * (k[2] - r[2].0) as usize);
-                break;
-            }
-            index += w[0] * w[1] * w[2];
-        }
-        VertexLocation {
-            level,
-            chunk,
-            index,
-        }
+        let (level, mask) = vertex_level_and_mask(&self.lattice, p);
+        locate_in_grid(&self.grids[level as usize], p, mask)
     }
 
     /// Starts the frame's count of missing chunks.

@@ -266,7 +266,14 @@ pub fn chunk_vertices(lattice: &Lattice, chunk: &ChunkInfo, out: &mut Vec<[u32; 
 /// The level, chunk and in-chunk position of padded vertex `p`.
 pub fn locate_vertex(lattice: &Lattice, p: [u32; 3]) -> VertexLocation {
     debug_assert!((0..3).all(|i| (p[i] as usize) < lattice.padded[i]));
-    let (level, mask) = match lattice.class_of(p) {
+    let (level, mask) = vertex_level_and_mask(lattice, p);
+    locate_in_grid(&LevelGrid::new(lattice, level), p, mask)
+}
+
+/// The level of padded vertex `p` and its odd-axis mask (0 for level 0).
+#[inline]
+pub fn vertex_level_and_mask(lattice: &Lattice, p: [u32; 3]) -> (u32, u8) {
+    match lattice.class_of(p) {
         VertexClass::Coarsest => (0, 0u8),
         VertexClass::Detail { octave, odd_axes } => {
             let step = match odd_axes.count_ones() {
@@ -276,8 +283,14 @@ pub fn locate_vertex(lattice: &Lattice, p: [u32; 3]) -> VertexLocation {
             };
             (lattice.level_of_step(octave, step), odd_axes)
         }
-    };
-    let grid = LevelGrid::new(lattice, level);
+    }
+}
+
+/// [`locate_vertex`] with the grid of `p`'s level at hand (`mask` from
+/// [`vertex_level_and_mask`]): readers locating many vertices keep the
+/// grids instead of rebuilding one per vertex.
+#[inline]
+pub fn locate_in_grid(grid: &LevelGrid, p: [u32; 3], mask: u8) -> VertexLocation {
     let k = [0, 1, 2].map(|i| {
         let off = if mask & (1 << i) != 0 { grid.half } else { 0 };
         (p[i] - off) / grid.stride
@@ -296,7 +309,7 @@ pub fn locate_vertex(lattice: &Lattice, p: [u32; 3]) -> VertexLocation {
         index += grid.mask_count(m, brick);
     }
     VertexLocation {
-        level,
+        level: grid.level,
         chunk,
         index,
     }
