@@ -207,32 +207,20 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
         view: &ViewParams,
         iso: f32,
     ) -> Result<Option<(f32, DVec3, f64)>, ()> {
-        if M::VIEW_FIRST {
-            let (c, r) = self.sphere(v);
-            if !view.sphere_visible(c, r) {
-                return Ok(None);
-            }
-            match self.meta.bounds(self.lattice, v, iso) {
-                Bounds::Holds(e) => Ok(Some((e, c, r))),
-                Bounds::Culled => Ok(None),
-                Bounds::Pending => Err(()),
-            }
-        } else {
-            // The range first (it culls most), the error only for diamonds
-            // in view: the loads of the in-memory predicate before sources
-            // were generic.
-            if !self.range_holds(v, iso) {
-                return Ok(None);
-            }
-            let (c, r) = self.sphere(v);
-            if !view.sphere_visible(c, r) {
-                return Ok(None);
-            }
-            match self.meta.bounds(self.lattice, v, iso) {
-                Bounds::Holds(e) => Ok(Some((e, c, r))),
-                Bounds::Culled => Ok(None),
-                Bounds::Pending => Err(()),
-            }
+        // In memory the range goes first (it culls most; the loads of the
+        // predicate before sources were generic); from disk the view does,
+        // so that diamonds out of view read no metadata chunk.
+        if !M::VIEW_FIRST && !self.range_holds(v, iso) {
+            return Ok(None);
+        }
+        let (c, r) = self.sphere(v);
+        if !view.sphere_visible(c, r) {
+            return Ok(None);
+        }
+        match self.meta.bounds(self.lattice, v, iso) {
+            Bounds::Holds(e) => Ok(Some((e, c, r))),
+            Bounds::Culled => Ok(None),
+            Bounds::Pending => Err(()),
         }
     }
 
