@@ -210,9 +210,24 @@ fn compress(bytes: &[u8], level: i32) -> Vec<u8> {
     zstd::bulk::compress(bytes, level).expect("zstd compresses any input held in memory")
 }
 
+thread_local! {
+    /// One zstd decompression context per thread, reused: creating one per
+    /// chunk cost 3% of a first frame read from disk (chunks are small).
+    static DECOMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
 /// Decompresses one frame of at most `capacity` bytes.
 fn decompress(bytes: &[u8], capacity: usize) -> Result<Vec<u8>, String> {
-    zstd::bulk::decompress(bytes, capacity).map_err(|e| format!("zstd: {e}"))
+    DECOMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?);
+        }
+        let d = slot.as_mut().expect("created above");
+        d.decompress(bytes, capacity)
+            .map_err(|e| format!("zstd: {e}"))
+    })
 }
 
 #[cfg(test)]
@@ -272,5 +287,12 @@ mod tests {
         for enc in DIAMOND_ENCODINGS {
             assert!(decode_meta(enc, &[9; 11], 3).is_err(), "{enc}");
         }
+        // The thread's reused decompression context still works afterwards.
+        let values: Vec<f32> = (0..300).map(|i| (i % 17) as f32 - 8.0).collect();
+        let bytes = encode_coefficients(ZIGZAG_PLANES_ZSTD, &values, DEFAULT_ZSTD_LEVEL);
+        assert_eq!(
+            decode_coefficients(ZIGZAG_PLANES_ZSTD, &bytes, 300).unwrap(),
+            values
+        );
     }
 }
