@@ -207,21 +207,32 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
         view: &ViewParams,
         iso: f32,
     ) -> Result<Option<(f32, DVec3, f64)>, ()> {
-        // In memory the range goes first (it culls most; the loads of the
-        // predicate before sources were generic); from disk the view does,
-        // so that diamonds out of view read no metadata chunk.
-        if !M::VIEW_FIRST && !self.range_holds(v, iso) {
-            return Ok(None);
-        }
+        // In memory the bounds go first (the range culls most, and the
+        // error sits in the same record, so one lookup serves both); from
+        // disk the view does, so that diamonds out of view read no metadata
+        // chunk.
+        let bounds = || match self.meta.bounds(self.lattice, v, iso) {
+            Bounds::Holds(e) => Ok(Some(e)),
+            Bounds::Culled => Ok(None),
+            Bounds::Pending => Err(()),
+        };
+        let early = if M::VIEW_FIRST {
+            None
+        } else {
+            match bounds()? {
+                None => return Ok(None),
+                e => Some(e),
+            }
+        };
         let (c, r) = self.sphere(v);
         if !view.sphere_visible(c, r) {
             return Ok(None);
         }
-        match self.meta.bounds(self.lattice, v, iso) {
-            Bounds::Holds(e) => Ok(Some((e, c, r))),
-            Bounds::Culled => Ok(None),
-            Bounds::Pending => Err(()),
-        }
+        let e = match early {
+            Some(e) => e,
+            None => bounds()?,
+        };
+        Ok(e.map(|e| (e, c, r)))
     }
 
     #[inline(always)]
