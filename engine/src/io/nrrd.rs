@@ -25,7 +25,7 @@
 //! naming the file and the field. Float data with NaN or ±Inf is refused
 //! (see [`crate::io`]).
 
-use super::{byte_count, check_finite, decode_samples, size_mismatch, voxel_count, write_f32_le};
+use super::{byte_count, decode_samples, size_mismatch, voxel_count, write_f32_le};
 use crate::atomic_write::write_atomically;
 use crate::error::{Error, Result};
 use crate::volume::{SampleType, Volume};
@@ -81,7 +81,6 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
 /// axes.
 pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let h = parse_header(path, &bytes)?;
     let NrrdHeader {
         dims,
         channels,
@@ -98,7 +97,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
         line_skip,
         data_start: pos,
         ended_by_blank,
-    } = h;
+    } = parse_header(path, &bytes)?;
     let fmt = |m: String| Error::format(path, m);
     let n = voxel_count(path, dims)?;
     let expected = byte_count(path, dims, ty)?;
@@ -226,15 +225,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
             out
         }
     };
-    if ty == SampleType::F32 {
-        check_finite(dpath, dims, &data)?;
-    }
-    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
-        Error::Invalid(m) => Error::format(path, m),
-        other => other,
-    })?;
-    volume.spacing = spacing;
-    volume.origin = world_origin;
+    let volume = super::volume_from_samples(dpath, dims, ty, data, spacing, world_origin)?;
     let info = NrrdInfo {
         space,
         space_directions: directions,
