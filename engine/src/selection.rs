@@ -241,7 +241,7 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     }
 
     /// The split predicate `P(v)`, `None` while `v`'s bounds are not known.
-    #[inline]
+    #[inline(always)]
     pub fn predicate(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> Option<bool> {
         match self.visible_error_or_pending(v, view, p.iso) {
             Err(()) => None,
@@ -254,14 +254,14 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
 
     /// Whether to split the unsplit `v` now: `P(v)` holds and what its split
     /// needs is at hand.
-    #[inline]
+    #[inline(always)]
     pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
         self.predicate(v, view, p) == Some(true) && self.meta.split_ready(self.lattice, v)
     }
 
     /// Whether to merge the split `v`: `P(v)` is known to fail (a diamond
     /// whose bounds are not known yet stays split).
-    #[inline]
+    #[inline(always)]
     pub fn wants_merge(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
         self.predicate(v, view, p) == Some(false)
     }
