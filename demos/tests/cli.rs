@@ -351,10 +351,8 @@ fn bad_input_gets_clear_errors() {
     assert!(!d.join("x.tlod").exists());
 }
 
-#[test]
-fn adaptive_extract_with_views_cameras_and_budgets() {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
+/// Encodes the 41³ Marschner–Lobb field into `d/ml.tlod`.
+fn encode_marschner_lobb(d: &std::path::Path) {
     ok_json(
         &[
             "encode",
@@ -366,6 +364,13 @@ fn adaptive_extract_with_views_cameras_and_budgets() {
         ],
         d,
     );
+}
+
+#[test]
+fn adaptive_extract_with_views_cameras_and_budgets() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    encode_marschner_lobb(d);
     let fine = ok_json(
         &[
             "extract",
@@ -604,17 +609,7 @@ fn synth_mixing_writes_a_raw_volume_that_reads_back() {
 fn extract_and_render_from_disk_with_a_small_cache_give_the_in_memory_results() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok_json(
-        &[
-            "encode",
-            "--synthetic",
-            "marschner-lobb:41",
-            "-o",
-            "ml.tlod",
-            "--json",
-        ],
-        d,
-    );
+    encode_marschner_lobb(d);
     let common = ["--iso", "0.5", "--view", "iso", "--pixel-error", "1"];
     let memory = ok_json(
         &[
