@@ -7,7 +7,9 @@ use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
 use tetralod::diamond::{split_vertex, tet_level, try_split_vertex, Diamond};
 use tetralod::diamond_meta::DiamondMeta;
-use tetralod::mesh::topology::{boundary_edges_off_box, canonical_triangles, edge_report};
+use tetralod::mesh::topology::{
+    boundary_edges_off_box, canonical_triangles, edge_report, exact_surface,
+};
 use tetralod::selection::{Refinement, SelectionParams};
 use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{EncodedVolume, Mesh, Volume};
@@ -468,4 +470,58 @@ fn a_frame_without_changes_keeps_the_mesh_and_a_step_matches_from_scratch() {
     let mut fresh = engine(&volume, Some(2), 0.5, 1.0);
     let scratch = fresh.update_from_scratch(&near).0.clone();
     assert!(canonical_triangles(&stepped, 1e-3) == canonical_triangles(&scratch, 1e-3));
+}
+
+/// The mesh the engine edits in place, frame after frame, is exactly the
+/// mesh a from-scratch frame builds (positions, normals, orientation, bits),
+/// through small steps, jumps, changes of τ, of the budget and of the
+/// isovalue, on volumes whose padding makes the surface be clipped.
+#[test]
+fn the_mesh_edited_in_place_equals_the_mesh_built_from_scratch() {
+    for (n, octaves) in [(43, Some(2)), (43, Some(3)), (30, None)] {
+        let volume = generate(Synthetic::MarschnerLobb, n);
+        let mut e = engine(&volume, octaves, 0.5, 1.0);
+        let mut fresh = engine(&volume, octaves, 0.5, 1.0);
+        let (lo, hi) = (box_lo(&e), box_hi(&e));
+        let mut rng = Rng::new(n as u64 + octaves.unwrap_or(9) as u64);
+        let mut cam = random_camera(&mut rng, lo, hi);
+        for frame in 0..14 {
+            let mut p = e.params();
+            match frame {
+                4 => p.tau = 0.5,
+                7 => p.budget = Some(3000),
+                8 => p.budget = None,
+                10 => p.iso = 0.3,
+                _ => {}
+            }
+            e.set_params(p);
+            fresh.set_params(p);
+            if frame % 3 == 2 {
+                cam = random_camera(&mut rng, lo, hi);
+            } else {
+                // A small step: a few splits and merges.
+                for i in 0..3 {
+                    cam.eye[i] += 0.01 * (hi[i] - lo[i]) * (rng.uniform() - 0.5);
+                }
+            }
+            let (live, stats) = e.update(&cam);
+            let live = live.clone();
+            let (want, want_stats) = fresh.update_from_scratch(&cam);
+            let what = format!("{n}³ K={octaves:?} frame {frame}");
+            live.validate().unwrap();
+            assert_eq!(live.triangle_count(), want.triangle_count(), "{what}");
+            assert!(exact_surface(&live) == exact_surface(want), "{what}");
+            let mut used = vec![false; live.positions.len()];
+            for t in &live.triangles {
+                for &v in t {
+                    used[v as usize] = true;
+                }
+            }
+            let used = used.iter().filter(|&&u| u).count();
+            assert_eq!(stats.vertices, used, "{what}: live vertices");
+            assert_eq!(want_stats.vertices, want.vertex_count(), "{what}");
+            assert_eq!(stats.active_leaves, want_stats.active_leaves, "{what}");
+            assert_watertight(&e, &live, &what);
+        }
+    }
 }

@@ -15,6 +15,7 @@ use tetralod::diamond_meta::DiamondMeta;
 use tetralod::disk_volume::{coefficient_footprint, DiskVolume};
 use tetralod::lattice::Lattice;
 use tetralod::local_decode::{CoefficientSource, LocalDecoder};
+use tetralod::mesh::topology::exact_surface;
 use tetralod::selection::SelectionParams;
 use tetralod::store::chunk_cache::ChunkKey;
 use tetralod::store::{chunk_of_vertex, StoreReader};
@@ -46,19 +47,14 @@ fn store_and_memory_engine(
     (path, engine)
 }
 
-/// Exact equality of two meshes (positions, normals, triangles, bits).
+/// Exact equality of two meshes' surfaces (positions, normals, triangles,
+/// bits). The order of the arrays is not compared: the engine edits its
+/// mesh in place, so that order depends on the frames before.
 fn assert_same_mesh(a: &Mesh, b: &Mesh, what: &str) {
-    let bits = |m: &Mesh| -> (Vec<[u32; 3]>, Vec<[u32; 3]>) {
-        (
-            m.positions.iter().map(|p| p.map(f32::to_bits)).collect(),
-            m.normals.iter().map(|p| p.map(f32::to_bits)).collect(),
-        )
-    };
     assert_eq!(a.triangle_count(), b.triangle_count(), "{what}: triangles");
-    assert_eq!(a.triangles, b.triangles, "{what}: triangle lists");
     assert!(
-        bits(a) == bits(b),
-        "{what}: vertex positions or normals differ"
+        exact_surface(a) == exact_surface(b),
+        "{what}: triangles, vertex positions or normals differ"
     );
 }
 

@@ -19,21 +19,24 @@
 
 use crate::camera::Camera;
 use crate::diamond::children_of;
-use crate::diamond::unkey;
 use crate::diamond::{split_vertex, tet_level};
+use crate::diamond::{unkey, Point, Tet};
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::disk_volume::DiskVolume;
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
-use crate::isosurface::{EdgeKey, SurfaceBuilder};
+use crate::extraction_blocks::{BlockLayout, CubeTop, LatticeBox, BLOCK_DEPTH};
+use crate::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder};
 use crate::lattice::Lattice;
+use crate::live_mesh::{BlockSurface, LiveMesh};
 use crate::local_decode::{CoefficientSource, LocalDecoder};
 use crate::mesh::Mesh;
 use crate::paged::PagedAtomics;
 use crate::selection::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
-use hashbrown::HashMap;
+use hashbrown::{HashMap, HashSet};
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering as AtomicOrdering};
 use std::sync::{Arc, Mutex};
@@ -190,12 +193,19 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     shown: PagedAtomics<AtomicU64>,
     params: SelectionParams,
     selection: Selection,
-    mesh: Mesh,
     /// Decoder cache entries beyond which the cache is cleared between frames.
     cache_limit: usize,
-    /// The surface of each root cube and its marched leaves, kept while
-    /// nothing in the cube changes; the isovalue they were made for.
-    cube_cache: Vec<(SurfaceBuilder, usize)>,
+    /// The mesh, edited in place: a frame replaces the surfaces of the
+    /// blocks its splits and merges touched ([`crate::extraction_blocks`]).
+    live: LiveMesh,
+    layout: BlockLayout,
+    /// Leaves marched per block id, and their sum.
+    block_active: Vec<u32>,
+    active_total: usize,
+    /// The surfaces of the blocks reaching beyond the original box, joined
+    /// and clipped together as the boundary group.
+    boundary_parts: BTreeMap<u32, SurfaceBuilder>,
+    /// The isovalue the kept surfaces were made for (`None`: nothing kept).
     cached_iso: Option<f32>,
 }
 
@@ -228,7 +238,7 @@ impl AdaptiveEngine<InMemory> {
         let stats = self
             .frame(camera, false)
             .expect("in-memory frames cannot fail");
-        (&self.mesh, stats)
+        (self.live.mesh(), stats)
     }
 
     /// Selects from the coarsest mesh (no frame coherence) and extracts.
@@ -236,7 +246,7 @@ impl AdaptiveEngine<InMemory> {
         let stats = self
             .frame(camera, true)
             .expect("in-memory frames cannot fail");
-        (&self.mesh, stats)
+        (self.live.mesh(), stats)
     }
 }
 
@@ -269,21 +279,25 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let selection = Selection::new(&lattice);
         let cache_limit = volume.decoder_cache_limit();
         let workers = rayon::current_num_threads().max(1);
+        let (spacing, origin) = (volume.spacing(), volume.origin());
         AdaptiveEngine {
             decoders: (0..workers)
                 .map(|_| Mutex::new(LocalDecoder::new(volume.coefficient_source())))
                 .collect(),
             display_level: PagedAtomics::new(lattice.padded),
             shown: PagedAtomics::new(lattice.padded),
-            spacing: volume.spacing(),
-            origin: volume.origin(),
+            spacing,
+            origin,
             lattice,
             volume,
             params,
             selection,
-            mesh: Mesh::default(),
             cache_limit,
-            cube_cache: Vec::new(),
+            live: LiveMesh::new(spacing, origin),
+            layout: BlockLayout::new(&lattice),
+            block_active: Vec::new(),
+            active_total: 0,
+            boundary_parts: BTreeMap::new(),
             cached_iso: None,
         }
     }
@@ -328,21 +342,23 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// the frame discarded.
     pub fn try_update(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
         let stats = self.frame(camera, false)?;
-        Ok((&self.mesh, stats))
+        Ok((self.live.mesh(), stats))
     }
 
     /// [`AdaptiveEngine::try_update`] from the coarsest mesh.
     pub fn try_update_from_scratch(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
         let stats = self.frame(camera, true)?;
-        Ok((&self.mesh, stats))
+        Ok((self.live.mesh(), stats))
     }
 
     pub fn selection(&self) -> &Selection {
         &self.selection
     }
 
+    /// The current mesh. Between frames it may hold vertices no triangle
+    /// uses (see [`crate::live_mesh`]).
     pub fn mesh(&self) -> &Mesh {
-        &self.mesh
+        self.live.mesh()
     }
 
     fn frame(&mut self, camera: &Camera, scratch: bool) -> Result<FrameStats> {
@@ -401,23 +417,28 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             }
         }
         let changes = self.selection.take_changes();
-        let (mesh, active) = self.extract(scratch, &changes);
-        if let Some(e) = self.volume.take_error() {
-            // Values decoded during the failed reads are wrong: forget every
-            // surface and value made from them.
-            self.cube_cache.clear();
-            self.shown = PagedAtomics::new(self.lattice.padded);
-            for d in &self.decoders {
-                d.lock().expect("decoder lock").clear_cache();
+        // A budgeted update that fell back to a from-scratch selection lists
+        // only its splits as changes: rebuild every surface.
+        let rebuild = scratch || !selection_stats.incremental;
+        let active = match self.extract(rebuild, &changes) {
+            Ok(active) => active,
+            Err(e) => {
+                // Values decoded during the failed reads are wrong: forget
+                // every value made from them and rebuild every surface next
+                // frame (the mesh stays the previous frame's).
+                self.cached_iso = None;
+                self.shown = PagedAtomics::new(self.lattice.padded);
+                for d in &self.decoders {
+                    d.lock().expect("decoder lock").clear_cache();
+                }
+                return Err(e);
             }
-            return Err(e);
-        }
-        self.mesh = mesh;
+        };
         Ok(FrameStats {
             selection: selection_stats,
             active_leaves: active,
-            triangles: self.mesh.triangle_count(),
-            vertices: self.mesh.vertex_count(),
+            triangles: self.live.mesh().triangle_count(),
+            vertices: self.live.live_vertices(),
             coefficient_reads: self.coefficient_reads() - reads_before,
             max_projected_error,
             selection_seconds,
@@ -434,200 +455,324 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .sum()
     }
 
-    /// `λ(x)` for every vertex of the cubes about to be marched (`dirty`):
-    /// the largest level among the split diamonds whose children contain `x`
-    /// (the centre and the vertices of its tetrahedra). That equals the
-    /// finest leaf level around `x`: every leaf was created by splitting its
-    /// newest vertex's diamond, and every child of a split diamond that holds
-    /// `x` has a leaf descendant holding `x`.
-    ///
-    /// Only dirty cubes read these levels (clean cubes keep their surfaces),
-    /// so only their vertices are reset, and only diamonds whose box
-    /// `c ± h` meets a dirty cube are applied; levels elsewhere may be stale
-    /// until their cube is marched again, when they are reset first.
-    fn compute_display_levels(&self, dirty: &[bool]) {
+    /// `λ(x)` from the split set: the largest level among the split
+    /// diamonds having `x` as their centre or a vertex (0 when none). Tries
+    /// the levels from the finest down, each level's centres at the offsets
+    /// `−h·d` of its vertex offsets `d`.
+    fn display_level_at(&self, x: Point) -> u8 {
         let lattice = &self.lattice;
-        let m = lattice.roots;
-        let side = 1usize << lattice.octaves;
-        // Every cube dirty: the caller starts from fresh (zero) pages.
-        let every = dirty.iter().all(|&d| d);
-        if !every {
-            // The closed box of every dirty cube.
-            for c in (0..dirty.len()).filter(|&c| dirty[c]) {
-                let lo = [c % m[0], c / m[0] % m[1], c / (m[0] * m[1])].map(|k| (k * side) as u32);
-                let hi = lo.map(|l| l + side as u32);
-                self.display_level
-                    .for_each_in_box(lo, hi, |l| l.store(0, AtomicOrdering::Relaxed));
-            }
-        }
-        let meets_dirty = |c: [u32; 3], h: u32| {
-            let range = |i: usize| {
-                let (lo, hi) = (c[i].saturating_sub(h) as usize, (c[i] + h) as usize);
-                (
-                    lo.div_ceil(side).saturating_sub(1),
-                    (hi / side).min(m[i] - 1),
-                )
-            };
-            let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
-            (z0..=z1)
-                .any(|z| (y0..=y1).any(|y| (x0..=x1).any(|x| dirty[x + m[0] * (y + m[1] * z)])))
-        };
-        self.selection.split_keys().par_iter().for_each(|&k| {
-            let c = unkey(k);
-            let level = lattice.level_of(c);
-            let h = lattice.level_step(level).half_stride();
-            if !every && !meets_dirty(c, h) {
-                return;
-            }
-            let lv = level as u8;
-            self.display_level
-                .entry(c)
-                .fetch_max(lv, AtomicOrdering::Relaxed);
-            for d in vertex_offsets(odd_axes(c, h)) {
-                let p = [0, 1, 2].map(|i| c[i] as i64 + d[i] as i64 * h as i64);
-                if lattice.contains(p) {
-                    self.display_level
-                        .entry(p.map(|x| x as u32))
-                        .fetch_max(lv, AtomicOrdering::Relaxed);
-                }
-            }
-        });
-    }
-
-    /// Marches the leaves whose range can hold the isovalue (the others are
-    /// provably empty), root cube by root cube in parallel; returns the mesh
-    /// and the number of leaves marched. Each cube's surface is kept while
-    /// nothing in it changes, so a frame re-marches only the cubes its
-    /// splits and merges touch.
-    fn extract(&mut self, scratch: bool, changes: &[[u32; 3]]) -> (Mesh, usize) {
-        let lattice = self.lattice;
-        let cubes = lattice.roots[0] * lattice.roots[1] * lattice.roots[2];
-        let iso = self.params.iso;
-        let all = scratch || self.cached_iso != Some(iso) || self.cube_cache.len() != cubes;
-        let dirty = if all {
-            vec![true; cubes]
-        } else {
-            self.dirty_cubes(changes)
-        };
-        if !all && !dirty.contains(&true) {
-            // Nothing changed: the same surface.
-            let active = self.cube_cache.iter().map(|p| p.1).sum();
-            return (std::mem::take(&mut self.mesh), active);
-        }
-        if dirty.iter().all(|&d| d) {
-            // Every level is recomputed: start from zero pages (which also
-            // frees the pages of vertices the mesh has left).
-            self.display_level = PagedAtomics::new(lattice.padded);
-        }
-        self.compute_display_levels(&dirty);
-        let finest = lattice.finest_level();
-        let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
-        let r = self.refinement();
-        let roots = self.selection.roots();
-        let fresh: Vec<(usize, (SurfaceBuilder, usize))> = (0..cubes)
-            .into_par_iter()
-            .filter(|&c| dirty[c])
-            .map(|c| {
-                let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
-                let mut decoder = self.decoders[worker].lock().expect("decoder lock");
-                let mut builder = SurfaceBuilder::new();
-                let mut active = 0;
-                // Roots come 6 per cube, cubes x fastest.
-                self.selection
-                    .for_each_leaf_below(&roots[6 * c..6 * c + 6], |t| {
-                        // A leaf below the finest level is split by the diamond
-                        // of its longest edge, whose range covers every value the
-                        // leaf's vertices can show.
-                        if tet_level(&lattice, t) < finest && !r.range_holds(split_vertex(t), iso) {
-                            return;
-                        }
-                        active += 1;
-                        let v = t.map(|p| {
-                            let level = self
-                                .display_level
-                                .get(p)
-                                .map_or(0, |l| l.load(AtomicOrdering::Relaxed))
-                                as u64;
-                            let cached = self
-                                .shown
-                                .get(p)
-                                .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
-                            if cached >> 32 == level + 1 {
-                                return f32::from_bits(cached as u32);
-                            }
-                            let value = decoder.value(p, level as u32);
-                            // Two cubes may decode a shared vertex at once;
-                            // both store the same word.
-                            self.shown.entry(p).store(
-                                (level + 1) << 32 | value.to_bits() as u64,
-                                AtomicOrdering::Relaxed,
-                            );
-                            value
-                        });
-                        builder.add_tet(&lattice, t, &v, iso, inv_spacing);
-                    });
-                // The edge index is only needed while marching.
-                builder.vertex_of_edge = HashMap::new();
-                (c, (builder, active))
-            })
-            .collect();
-        if all {
-            self.cube_cache = (0..cubes).map(|_| (SurfaceBuilder::new(), 0)).collect();
-        }
-        for (c, part) in fresh {
-            self.cube_cache[c] = part;
-        }
-        self.cached_iso = Some(iso);
-        let active = self.cube_cache.iter().map(|p| p.1).sum();
-        let side = 1u64 << lattice.octaves;
-        let padded = lattice.padded.map(|n| n as u64);
-        // An edge on a cube face has both ends on the same face plane.
-        let on_face = |k: &EdgeKey| {
-            let coords = |i: u64| {
-                [
-                    i % padded[0],
-                    i / padded[0] % padded[1],
-                    i / (padded[0] * padded[1]),
-                ]
-            };
-            let (a, b) = (coords(k.0), coords(k.1));
-            (0..3).any(|i| a[i] == b[i] && a[i] % side == 0)
-        };
-        let parts: Vec<&SurfaceBuilder> = self.cube_cache.iter().map(|p| &p.0).collect();
-        let merged = SurfaceBuilder::join(&parts, on_face);
-        (
-            merged.finish_placed(&self.lattice, self.spacing, self.origin),
-            active,
-        )
-    }
-
-    /// The root cubes a frame's splits and merges touch: a change at a
-    /// diamond centre `c` of half-stride `h` alters leaves only inside its
-    /// diamond and display levels only at its vertices, all within `c ± h`
-    /// per axis; every cube whose closed box meets that range is re-marched.
-    fn dirty_cubes(&self, changes: &[[u32; 3]]) -> Vec<bool> {
-        let lattice = &self.lattice;
-        let m = lattice.roots;
-        let side = 1u64 << lattice.octaves;
-        let mut dirty = vec![false; m[0] * m[1] * m[2]];
-        for c in changes {
-            let h = lattice.level_step(lattice.level_of(*c)).half_stride() as u64;
-            let range = |i: usize| {
-                let (lo, hi) = ((c[i] as u64).saturating_sub(h), c[i] as u64 + h);
-                // Cube k spans [k·side, (k+1)·side].
-                let k0 = lo.div_ceil(side).saturating_sub(1) as usize;
-                let k1 = ((hi / side) as usize).min(m[i] - 1);
-                k0..=k1
-            };
-            for z in range(2) {
-                for y in range(1) {
-                    for x in range(0) {
-                        dirty[x + m[0] * (y + m[1] * z)] = true;
+        for level in (1..=lattice.finest_level()).rev() {
+            let ls = lattice.level_step(level);
+            let h = ls.half_stride();
+            for &odd in ls.step.masks() {
+                let centre = std::iter::once(&[0i8; 3]).chain(vertex_offsets(odd));
+                for d in centre {
+                    let c = [0, 1, 2].map(|i| x[i] as i64 - d[i] as i64 * h as i64);
+                    if !lattice.contains(c) {
+                        continue;
+                    }
+                    let c = c.map(|v| v as u32);
+                    if lattice.level_of(c) == level
+                        && odd_axes(c, h) == odd
+                        && self.selection.is_split(c)
+                    {
+                        return level as u8;
                     }
                 }
             }
         }
-        dirty
+        0
+    }
+
+    /// The points of the diamond centred at `c`: its centre and vertices.
+    fn diamond_points(&self, c: Point) -> impl Iterator<Item = Point> + '_ {
+        let lattice = &self.lattice;
+        let h = lattice.level_step(lattice.level_of(c)).half_stride();
+        std::iter::once(c).chain(vertex_offsets(odd_axes(c, h)).iter().filter_map(move |d| {
+            let p = [0, 1, 2].map(|i| c[i] as i64 + d[i] as i64 * h as i64);
+            lattice.contains(p).then(|| p.map(|x| x as u32))
+        }))
+    }
+
+    /// `λ(x)` for every vertex of the leaf mesh: the largest level among the
+    /// split diamonds whose children contain `x` (the centre and the
+    /// vertices of its tetrahedra). That equals the finest leaf level around
+    /// `x`: every leaf was created by splitting its newest vertex's diamond,
+    /// and every child of a split diamond that holds `x` has a leaf
+    /// descendant holding `x`.
+    ///
+    /// Every split diamond sets its points at once after a rebuild (`every`,
+    /// on fresh zero pages); otherwise only the points of the diamonds split
+    /// or merged since the last frame can have changed, and each is
+    /// recomputed from the split set.
+    fn compute_display_levels(&self, changes: &[Point], every: bool) {
+        if every {
+            self.selection.split_keys().par_iter().for_each(|&k| {
+                let lv = self.lattice.level_of(unkey(k)) as u8;
+                for p in self.diamond_points(unkey(k)) {
+                    self.display_level
+                        .entry(p)
+                        .fetch_max(lv, AtomicOrdering::Relaxed);
+                }
+            });
+            return;
+        }
+        let mut points: HashSet<Point> = HashSet::new();
+        for &c in changes {
+            points.extend(self.diamond_points(c));
+        }
+        points.par_iter().for_each(|&p| {
+            let lv = self.display_level_at(p);
+            self.display_level
+                .entry(p)
+                .store(lv, AtomicOrdering::Relaxed);
+        });
+    }
+
+    /// The box `c ± h` of the diamond centred at `c`.
+    fn diamond_box(&self, c: Point) -> LatticeBox {
+        let h = self
+            .lattice
+            .level_step(self.lattice.level_of(c))
+            .half_stride();
+        LatticeBox::around(c, h)
+    }
+
+    /// Marks the cubes and blocks a frame's changes touch (see
+    /// [`crate::extraction_blocks`]).
+    fn mark_changes(&self, changes: &[Point], dirty_cubes: &mut [bool], dirty: &mut [bool]) {
+        let roots = self.selection.roots();
+        let layout = self.layout;
+        for &c in changes {
+            let b = self.diamond_box(c);
+            // The diamond's tetrahedra are `level − 1` bisections below the
+            // roots.
+            let fine = self.lattice.level_of(c) > BLOCK_DEPTH;
+            for cube in layout.cubes_meeting(&b) {
+                dirty_cubes[cube] = true;
+                dirty[layout.coarse_id(cube) as usize] = true;
+                let r = &roots[6 * cube..6 * cube + 6];
+                let mut mark = |i: usize| dirty[layout.block_id(cube, i) as usize] = true;
+                if fine {
+                    for p in self.diamond_points(c) {
+                        layout.blocks_containing(r, p, &mut mark);
+                    }
+                } else {
+                    layout.blocks_meeting(r, &b, |i, _| mark(i));
+                }
+            }
+        }
+    }
+
+    /// Marches one leaf into `builder` if its range can hold the isovalue
+    /// (the others are provably empty); returns whether it did.
+    fn march_leaf(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        builder: &mut SurfaceBuilder,
+        t: &Tet,
+        inv_spacing: [f32; 3],
+    ) -> bool {
+        let lattice = &self.lattice;
+        let iso = self.params.iso;
+        // A leaf below the finest level is split by the diamond of its
+        // longest edge, whose range covers every value the leaf's vertices
+        // can show.
+        if tet_level(lattice, t) < lattice.finest_level()
+            && !self.volume.bounds().may_hold(lattice, split_vertex(t), iso)
+        {
+            return false;
+        }
+        let v = t.map(|p| {
+            let level = self
+                .display_level
+                .get(p)
+                .map_or(0, |l| l.load(AtomicOrdering::Relaxed)) as u64;
+            let cached = self
+                .shown
+                .get(p)
+                .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
+            if cached >> 32 == level + 1 {
+                return f32::from_bits(cached as u32);
+            }
+            let value = decoder.value(p, level as u32);
+            // Two blocks may decode a shared vertex at once; both store the
+            // same word.
+            self.shown.entry(p).store(
+                (level + 1) << 32 | value.to_bits() as u64,
+                AtomicOrdering::Relaxed,
+            );
+            value
+        });
+        builder.add_tet(lattice, t, &v, iso, inv_spacing);
+        true
+    }
+
+    /// Re-marches the blocks the frame's splits and merges touched (all of
+    /// them after a change of isovalue or from scratch), in parallel, and
+    /// replaces their surfaces in the live mesh; returns the number of
+    /// leaves marched in the whole mesh. The mesh is left as it was when a
+    /// read fails.
+    fn extract(&mut self, scratch: bool, changes: &[Point]) -> Result<usize> {
+        let layout = self.layout;
+        let cubes = layout.cubes();
+        let iso = self.params.iso;
+        let all = scratch || self.cached_iso != Some(iso);
+        let mut dirty_cubes = vec![all; cubes];
+        let mut dirty = vec![all; layout.id_count()];
+        if all {
+            // Every level is recomputed: start from zero pages (which also
+            // frees the pages of vertices the mesh has left).
+            self.display_level = PagedAtomics::new(self.lattice.padded);
+        } else {
+            self.mark_changes(changes, &mut dirty_cubes, &mut dirty);
+            if !dirty_cubes.contains(&true) {
+                return Ok(self.active_total);
+            }
+        }
+        self.compute_display_levels(changes, all);
+        let roots = self.selection.roots();
+        let tops: Vec<(usize, CubeTop)> = (0..cubes)
+            .into_par_iter()
+            .filter(|&c| dirty_cubes[c])
+            .map(|c| (c, CubeTop::walk(&self.selection, &roots[6 * c..6 * c + 6])))
+            .collect();
+        let mut jobs: Vec<Job> = Vec::new();
+        for (c, top) in &tops {
+            let cube_box = layout.cube_box(*c);
+            jobs.push(Job {
+                id: layout.coarse_id(*c),
+                beyond: layout.beyond(&cube_box),
+                leaves: Leaves::Coarse(&top.coarse),
+            });
+            let mut present = vec![false; layout.blocks_per_cube()];
+            for (i, t) in &top.blocks {
+                present[*i] = true;
+                let id = layout.block_id(*c, *i);
+                if dirty[id as usize] {
+                    jobs.push(Job {
+                        id,
+                        beyond: layout.beyond(&LatticeBox::of_tet(t)),
+                        leaves: Leaves::Below(*t),
+                    });
+                }
+            }
+            // Dirty blocks that are no node now: their surfaces go.
+            for (i, _) in present.iter().enumerate().filter(|(_, &p)| !p) {
+                let id = layout.block_id(*c, i);
+                if dirty[id as usize] {
+                    jobs.push(Job {
+                        id,
+                        beyond: true,
+                        leaves: Leaves::None,
+                    });
+                }
+            }
+        }
+        let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
+        let marched: Vec<(u32, bool, SurfaceBuilder, u32)> = jobs
+            .into_par_iter()
+            .map(|job| {
+                let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
+                let mut decoder = self.decoders[worker].lock().expect("decoder lock");
+                let mut builder = SurfaceBuilder::new();
+                let mut active = 0;
+                let mut leaf = |t: &Tet| {
+                    active += self.march_leaf(&mut decoder, &mut builder, t, inv_spacing) as u32;
+                };
+                match job.leaves {
+                    Leaves::Coarse(ts) => ts.iter().for_each(&mut leaf),
+                    Leaves::Below(t) => self.selection.for_each_leaf_below(&[t], leaf),
+                    Leaves::None => {}
+                }
+                // The edge index is only needed while marching.
+                builder.vertex_of_edge = HashMap::new();
+                (job.id, job.beyond, builder, active)
+            })
+            .collect();
+        if let Some(e) = self.volume.take_error() {
+            return Err(e);
+        }
+        if all {
+            self.live.clear();
+            self.block_active = vec![0; layout.id_count()];
+            self.active_total = 0;
+            self.boundary_parts.clear();
+        }
+        let mut boundary_dirty = all;
+        for (id, beyond, builder, active) in marched {
+            let i = id as usize;
+            self.active_total = self.active_total - self.block_active[i] as usize + active as usize;
+            self.block_active[i] = active;
+            if beyond {
+                // (A block that is gone is listed as beyond: it may have been.)
+                let had = if builder.triangles.is_empty() {
+                    self.boundary_parts.remove(&id).is_some()
+                } else {
+                    self.boundary_parts.insert(id, builder);
+                    true
+                };
+                boundary_dirty |= had;
+                self.live.replace(id, &BlockSurface::default());
+            } else {
+                self.live.replace(id, &block_surface(builder));
+            }
+        }
+        if boundary_dirty {
+            let surface = self.boundary_surface();
+            self.live.replace(layout.boundary_id(), &surface);
+        }
+        self.live.finish_frame();
+        self.cached_iso = Some(iso);
+        Ok(self.active_total)
+    }
+
+    /// The boundary group's surface: its blocks' surfaces joined by edge key
+    /// (block order) and clipped to the original box `[0, n − 1]`.
+    fn boundary_surface(&self) -> BlockSurface {
+        let mut index: HashMap<EdgeKey, u32> = HashMap::new();
+        let mut out = BlockSurface::default();
+        for part in self.boundary_parts.values() {
+            let remap: Vec<u32> = part
+                .keys
+                .iter()
+                .zip(&part.positions)
+                .zip(&part.normal_sums)
+                .map(|((k, p), n)| match index.get(k) {
+                    Some(&j) => {
+                        let sum = &mut out.normal_sums[j as usize];
+                        for c in 0..3 {
+                            sum[c] += n[c];
+                        }
+                        j
+                    }
+                    None => {
+                        let j = out.positions.len() as u32;
+                        index.insert(*k, j);
+                        out.keys.push(Some(*k));
+                        out.positions.push(*p);
+                        out.normal_sums.push(*n);
+                        j
+                    }
+                })
+                .collect();
+            out.triangles
+                .extend(part.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+        }
+        let limit = self.lattice.dims.map(|n| (n - 1) as f32);
+        let ((positions, normal_sums, triangles), keys) = clip_to_box_keyed(
+            out.positions,
+            out.normal_sums,
+            out.keys,
+            out.triangles,
+            limit,
+        );
+        BlockSurface {
+            keys,
+            positions,
+            normal_sums,
+            triangles,
+        }
     }
 
     /// The display level `λ(x)` of every vertex of the current leaf mesh.
@@ -650,5 +795,34 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .lock()
             .expect("decoder lock")
             .value(p, level)
+    }
+}
+
+/// The leaves of one block to march.
+enum Leaves<'a> {
+    /// A cube's leaves above the block depth.
+    Coarse(&'a [Tet]),
+    /// The leaves below a block tetrahedron.
+    Below(Tet),
+    /// None: the block is no node of the current bintree.
+    None,
+}
+
+struct Job<'a> {
+    id: u32,
+    /// The block reaches beyond the original box: its surface joins the
+    /// boundary group.
+    beyond: bool,
+    leaves: Leaves<'a>,
+}
+
+/// A block's marched surface as the live mesh takes it: every vertex keyed
+/// by its edge (blocks share vertices on their seams).
+fn block_surface(b: SurfaceBuilder) -> BlockSurface {
+    BlockSurface {
+        keys: b.keys.into_iter().map(Some).collect(),
+        positions: b.positions,
+        normal_sums: b.normal_sums,
+        triangles: b.triangles,
     }
 }

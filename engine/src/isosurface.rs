@@ -399,8 +399,31 @@ type Clipped = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
 /// New vertices on a clip plane are keyed by the clipped edge and the axis,
 /// so triangles sharing that edge share them.
 pub fn clip_to_box(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> Clipped {
+    clip_keyed(positions, normals, None, triangles, limit)
+}
+
+/// [`clip_to_box`] carrying each vertex's edge key along (`None` for the
+/// vertices the clipping makes).
+pub fn clip_to_box_keyed(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    mut keys: Vec<Option<EdgeKey>>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> (Clipped, Vec<Option<EdgeKey>>) {
+    let clipped = clip_keyed(positions, normals, Some(&mut keys), triangles, limit);
+    (clipped, keys)
+}
+
+fn clip_keyed(
     mut positions: Vec<[f32; 3]>,
     mut normals: Vec<[f32; 3]>,
+    mut keys: Option<&mut Vec<Option<EdgeKey>>>,
     triangles: Vec<[u32; 3]>,
     limit: [f32; 3],
 ) -> Clipped {
@@ -444,6 +467,9 @@ pub fn clip_to_box(
                         let n = std::array::from_fn(|i| nl[i] + s * (nh[i] - nl[i]));
                         positions.push(p);
                         normals.push(n);
+                        if let Some(k) = keys.as_deref_mut() {
+                            k.push(None);
+                        }
                         (positions.len() - 1) as u32
                     });
                     next.push(id);
@@ -458,11 +484,17 @@ pub fn clip_to_box(
             kept.push([poly[0], poly[k], poly[k + 1]]);
         }
     }
-    compact(positions, normals, kept)
+    compact(positions, normals, keys, kept)
 }
 
-/// Drops vertices no triangle uses, keeping the order of the rest.
-fn compact(positions: Vec<[f32; 3]>, normals: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Clipped {
+/// Drops vertices no triangle uses, keeping the order of the rest (and of
+/// their keys, if any).
+fn compact(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    keys: Option<&mut Vec<Option<EdgeKey>>>,
+    triangles: Vec<[u32; 3]>,
+) -> Clipped {
     let mut used = vec![false; positions.len()];
     for t in &triangles {
         for &v in t {
@@ -478,6 +510,16 @@ fn compact(positions: Vec<[f32; 3]>, normals: Vec<[f32; 3]>, triangles: Vec<[u32
             p2.push(positions[i]);
             n2.push(normals[i]);
         }
+    }
+    if let Some(k) = keys {
+        let mut w = 0;
+        for (i, &u) in used.iter().enumerate() {
+            if u {
+                k[w] = k[i];
+                w += 1;
+            }
+        }
+        k.truncate(w);
     }
     let t2 = triangles
         .into_iter()

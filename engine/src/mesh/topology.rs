@@ -161,6 +161,33 @@ pub fn canonical_triangles(mesh: &Mesh, quantum: f32) -> Vec<[[i64; 3]; 3]> {
     out
 }
 
+/// A triangle corner's position and normal bits.
+pub type CornerBits = ([u32; 3], [u32; 3]);
+
+/// Each triangle as the exact bits of its corners' positions and normals,
+/// rotated (orientation kept) so that the smallest corner comes first, and
+/// the list sorted: equal for two meshes with the very same surface whatever
+/// the order of their vertex and triangle arrays (and unused vertices).
+pub fn exact_surface(mesh: &Mesh) -> Vec<[CornerBits; 3]> {
+    let corner = |v: u32| {
+        let i = v as usize;
+        (
+            mesh.positions[i].map(f32::to_bits),
+            mesh.normals[i].map(f32::to_bits),
+        )
+    };
+    let mut out: Vec<[CornerBits; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(corner);
+            [[a, b, c], [b, c, a], [c, a, b]].into_iter().min().unwrap()
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
 /// The fraction of triangles whose geometric normal (counter-clockwise
 /// corners) has a positive dot product with the mean of their three vertex
 /// normals. Zero-area triangles never agree. An empty mesh gives 1.
