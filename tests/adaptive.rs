@@ -525,3 +525,31 @@ fn the_mesh_edited_in_place_equals_the_mesh_built_from_scratch() {
         }
     }
 }
+
+/// The extraction's leaf walk lists the selection's leaves in the order of
+/// `Selection::for_each_leaf_below`, each with its level and split vertex.
+#[test]
+fn the_extraction_leaf_walk_lists_the_leaves_with_level_and_split_vertex() {
+    let volume = generate(Synthetic::MarschnerLobb, 33);
+    let mut e = engine(&volume, Some(3), 0.5, 0.5);
+    let mut rng = Rng::new(17);
+    let cam = random_camera(&mut rng, box_lo(&e), box_hi(&e));
+    e.update(&cam);
+    let lattice = e.encoded().lattice;
+    let sel = e.selection();
+    assert!(sel.split_keys().len() > 100);
+    let mut leaves = 0;
+    for root in sel.roots() {
+        let mut want = Vec::new();
+        sel.for_each_leaf_below(&[*root], |t| want.push(*t));
+        let mut got = Vec::new();
+        tetralod::extraction_blocks::for_each_leaf(sel, *root, 0, |(t, level, split)| {
+            assert_eq!(*level, tet_level(&lattice, t));
+            assert_eq!(*split, try_split_vertex(t));
+            got.push(*t);
+        });
+        assert_eq!(got, want);
+        leaves += got.len();
+    }
+    assert_eq!(leaves, sel.leaf_count());
+}

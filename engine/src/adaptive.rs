@@ -19,14 +19,14 @@
 
 use crate::camera::Camera;
 use crate::diamond::children_of;
-use crate::diamond::{split_vertex, tet_level};
+use crate::diamond::tet_level;
 use crate::diamond::{unkey, Point, Tet};
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::disk_volume::DiskVolume;
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
-use crate::extraction_blocks::{BlockLayout, CubeTop, LatticeBox, BLOCK_DEPTH};
+use crate::extraction_blocks::{for_each_leaf, BlockLayout, CubeTop, LatticeBox, Leaf};
 use crate::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder};
 use crate::lattice::Lattice;
 use crate::live_mesh::{BlockSurface, LiveMesh};
@@ -504,8 +504,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// Every split diamond sets its points at once after a rebuild (`every`,
     /// on fresh zero pages); otherwise only the points of the diamonds split
     /// or merged since the last frame can have changed, and each is
-    /// recomputed from the split set.
-    fn compute_display_levels(&self, changes: &[Point], every: bool) {
+    /// recomputed from the split set. Returns the points whose level did
+    /// change (none after a rebuild).
+    fn compute_display_levels(&self, changes: &[Point], every: bool) -> Vec<Point> {
         if every {
             self.selection.split_keys().par_iter().for_each(|&k| {
                 let lv = self.lattice.level_of(unkey(k)) as u8;
@@ -515,18 +516,23 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                         .fetch_max(lv, AtomicOrdering::Relaxed);
                 }
             });
-            return;
+            return Vec::new();
         }
         let mut points: HashSet<Point> = HashSet::new();
         for &c in changes {
             points.extend(self.diamond_points(c));
         }
-        points.par_iter().for_each(|&p| {
-            let lv = self.display_level_at(p);
-            self.display_level
-                .entry(p)
-                .store(lv, AtomicOrdering::Relaxed);
-        });
+        points
+            .par_iter()
+            .filter(|&&p| {
+                let lv = self.display_level_at(p);
+                self.display_level
+                    .entry(p)
+                    .swap(lv, AtomicOrdering::Relaxed)
+                    != lv
+            })
+            .copied()
+            .collect()
     }
 
     /// The box `c ± h` of the diamond centred at `c`.
@@ -538,30 +544,48 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         LatticeBox::around(c, h)
     }
 
-    /// Marks the cubes and blocks a frame's changes touch (see
-    /// [`crate::extraction_blocks`]).
-    fn mark_changes(&self, changes: &[Point], dirty_cubes: &mut [bool], dirty: &mut [bool]) {
+    /// The block ids a frame's changes touch, once each (see
+    /// [`crate::extraction_blocks`]): `changes` are the diamonds split or
+    /// merged, `relevelled` the points whose display level changed.
+    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Vec<u32> {
         let roots = self.selection.roots();
         let layout = self.layout;
-        for &c in changes {
-            let b = self.diamond_box(c);
-            // The diamond's tetrahedra are `level − 1` bisections below the
-            // roots.
-            let fine = self.lattice.level_of(c) > BLOCK_DEPTH;
-            for cube in layout.cubes_meeting(&b) {
-                dirty_cubes[cube] = true;
-                dirty[layout.coarse_id(cube) as usize] = true;
+        let mut seen = vec![false; layout.id_count()];
+        let mut ids = Vec::new();
+        let mut mark = |id: u32| {
+            if !std::mem::replace(&mut seen[id as usize], true) {
+                ids.push(id);
+            }
+        };
+        let around = |p: Point, mark: &mut dyn FnMut(u32)| {
+            for cube in layout.cubes_meeting(&LatticeBox::around(p, 0)) {
                 let r = &roots[6 * cube..6 * cube + 6];
-                let mut mark = |i: usize| dirty[layout.block_id(cube, i) as usize] = true;
-                if fine {
-                    for p in self.diamond_points(c) {
-                        layout.blocks_containing(r, p, &mut mark);
-                    }
-                } else {
-                    layout.blocks_meeting(r, &b, |i, _| mark(i));
+                layout.blocks_containing(r, p, |i| mark(layout.block_id(cube, i)));
+                if layout.coarse_leaf_contains(&self.selection, r, p) {
+                    mark(layout.coarse_id(cube));
+                }
+            }
+        };
+        for &p in relevelled {
+            around(p, &mut mark);
+        }
+        for &c in changes {
+            // The diamond's tetrahedra are `level − 1` bisections below the
+            // roots: a fine one changes no coarse leaf and no block node,
+            // and each of its tetrahedra (which hold `c` on their split
+            // edge) lies in a block holding `c`.
+            if self.lattice.level_of(c) > layout.depth() {
+                around(c, &mut mark);
+            } else {
+                let b = self.diamond_box(c);
+                for cube in layout.cubes_meeting(&b) {
+                    mark(layout.coarse_id(cube));
+                    let r = &roots[6 * cube..6 * cube + 6];
+                    layout.blocks_meeting(r, &b, |i, _| mark(layout.block_id(cube, i)));
                 }
             }
         }
+        ids
     }
 
     /// Marches one leaf into `builder` if its range can hold the isovalue
@@ -570,7 +594,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         &self,
         decoder: &mut LocalDecoder<V::Coefficients>,
         builder: &mut SurfaceBuilder,
-        t: &Tet,
+        (t, level, split): &Leaf,
         inv_spacing: [f32; 3],
     ) -> bool {
         let lattice = &self.lattice;
@@ -578,10 +602,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // A leaf below the finest level is split by the diamond of its
         // longest edge, whose range covers every value the leaf's vertices
         // can show.
-        if tet_level(lattice, t) < lattice.finest_level()
-            && !self.volume.bounds().may_hold(lattice, split_vertex(t), iso)
-        {
-            return false;
+        if *level < lattice.finest_level() {
+            if let Some(m) = split {
+                if !self.volume.bounds().may_hold(lattice, *m, iso) {
+                    return false;
+                }
+            }
         }
         let v = t.map(|p| {
             let level = self
@@ -618,55 +644,76 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let cubes = layout.cubes();
         let iso = self.params.iso;
         let all = scratch || self.cached_iso != Some(iso);
-        let mut dirty_cubes = vec![all; cubes];
-        let mut dirty = vec![all; layout.id_count()];
-        if all {
+        let dirty = if all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
             self.display_level = PagedAtomics::new(self.lattice.padded);
+            Vec::new()
         } else {
-            self.mark_changes(changes, &mut dirty_cubes, &mut dirty);
-            if !dirty_cubes.contains(&true) {
+            if changes.is_empty() {
                 return Ok(self.active_total);
             }
+            let relevelled = self.compute_display_levels(changes, false);
+            self.mark_changes(changes, &relevelled)
+        };
+        if all {
+            self.compute_display_levels(changes, true);
         }
-        self.compute_display_levels(changes, all);
         let roots = self.selection.roots();
-        let tops: Vec<(usize, CubeTop)> = (0..cubes)
+        let selection = &self.selection;
+        let cube_roots = |c: usize| &roots[6 * c..6 * c + 6];
+        // Every cube's top after a rebuild; else the coarse groups marked.
+        let top_cubes: Vec<usize> = if all {
+            (0..cubes).collect()
+        } else {
+            let per = layout.blocks_per_cube() as u32 + 1;
+            dirty
+                .iter()
+                .filter(|&&id| id % per == per - 1)
+                .map(|&id| (id / per) as usize)
+                .collect()
+        };
+        let tops: Vec<(usize, CubeTop)> = top_cubes
             .into_par_iter()
-            .filter(|&c| dirty_cubes[c])
-            .map(|c| (c, CubeTop::walk(&self.selection, &roots[6 * c..6 * c + 6])))
+            .map(|c| (c, CubeTop::walk(&layout, selection, cube_roots(c))))
             .collect();
         let mut jobs: Vec<Job> = Vec::new();
         for (c, top) in &tops {
-            let cube_box = layout.cube_box(*c);
             jobs.push(Job {
                 id: layout.coarse_id(*c),
-                beyond: layout.beyond(&cube_box),
+                beyond: layout.beyond(&layout.cube_box(*c)),
                 leaves: Leaves::Coarse(&top.coarse),
             });
-            let mut present = vec![false; layout.blocks_per_cube()];
-            for (i, t) in &top.blocks {
-                present[*i] = true;
-                let id = layout.block_id(*c, *i);
-                if dirty[id as usize] {
+            if all {
+                for (i, t) in &top.blocks {
                     jobs.push(Job {
-                        id,
+                        id: layout.block_id(*c, *i),
                         beyond: layout.beyond(&LatticeBox::of_tet(t)),
                         leaves: Leaves::Below(*t),
                     });
                 }
             }
-            // Dirty blocks that are no node now: their surfaces go.
-            for (i, _) in present.iter().enumerate().filter(|(_, &p)| !p) {
-                let id = layout.block_id(*c, i);
-                if dirty[id as usize] {
-                    jobs.push(Job {
+        }
+        if !all {
+            let per = layout.blocks_per_cube() + 1;
+            for &id in &dirty {
+                let (c, local) = (id as usize / per, id as usize % per);
+                if local == per - 1 {
+                    continue;
+                }
+                jobs.push(match layout.block_node(selection, cube_roots(c), local) {
+                    Some(t) => Job {
+                        id,
+                        beyond: layout.beyond(&LatticeBox::of_tet(&t)),
+                        leaves: Leaves::Below(t),
+                    },
+                    // No node now: its surface, if any, goes.
+                    None => Job {
                         id,
                         beyond: true,
                         leaves: Leaves::None,
-                    });
-                }
+                    },
+                });
             }
         }
         let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
@@ -677,12 +724,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut builder = SurfaceBuilder::new();
                 let mut active = 0;
-                let mut leaf = |t: &Tet| {
-                    active += self.march_leaf(&mut decoder, &mut builder, t, inv_spacing) as u32;
+                let mut leaf = |l: &Leaf| {
+                    active += self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
                 };
                 match job.leaves {
-                    Leaves::Coarse(ts) => ts.iter().for_each(&mut leaf),
-                    Leaves::Below(t) => self.selection.for_each_leaf_below(&[t], leaf),
+                    Leaves::Coarse(ls) => ls.iter().for_each(&mut leaf),
+                    Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
                     Leaves::None => {}
                 }
                 // The edge index is only needed while marching.
@@ -801,7 +848,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 /// The leaves of one block to march.
 enum Leaves<'a> {
     /// A cube's leaves above the block depth.
-    Coarse(&'a [Tet]),
+    Coarse(&'a [Leaf]),
     /// The leaves below a block tetrahedron.
     Below(Tet),
     /// None: the block is no node of the current bintree.

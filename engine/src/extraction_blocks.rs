@@ -1,8 +1,8 @@
 //! The pieces the adaptive extraction keeps from frame to frame.
 //!
-//! Every root cube's six root tetrahedra are cut `BLOCK_DEPTH` times by
-//! bisection (the fixed bintree, whatever the selection), giving
-//! `6 · 2^BLOCK_DEPTH` *block tetrahedra* per cube. A block holds the leaves
+//! Every root cube's six root tetrahedra are cut `D = min(BLOCK_DEPTH, 3K)`
+//! times by bisection (the fixed bintree, whatever the selection), giving
+//! `6 · 2^D` *block tetrahedra* per cube. A block holds the leaves
 //! below its block tetrahedron (when the selection refines that deep); the
 //! leaves above that depth (coarse, mostly culled regions) form the cube's
 //! *coarse group*. A frame re-marches only the blocks a split or merge can
@@ -10,28 +10,30 @@
 //!
 //! Which blocks a change touches: splitting or merging the diamond `d`
 //! centred at `c` with half-stride `h` alters leaves only inside `d` and
-//! display levels only at its points (`c` and its vertices), all inside the
-//! closed box `c ± h`. A leaf with a point of `d` as a vertex lies in a
-//! block tetrahedron that contains that point. A leaf inside `d` lies in one
-//! of `d`'s tetrahedra; when `d` is finer than the blocks (its tetrahedra
-//! are at least `BLOCK_DEPTH` bisections below the roots) each of those lies
-//! in one block tetrahedron, which then contains that tetrahedron's
-//! vertices, points of `d`. So a fine change re-marches the blocks whose
-//! (closed) tetrahedron contains a point of `d`; a coarse one every block
-//! whose tetrahedron's bounding box meets `c ± h`. The coarse group of every
-//! cube meeting `c ± h` is re-marched too. A block whose tetrahedron is no
-//! node of the current bintree (an ancestor is unsplit) is empty.
+//! display levels (hence vertex values) only at its points (`c` and its
+//! vertices), all inside the closed box `c ± h`. A leaf with a point whose
+//! level changed as a vertex lies in a block tetrahedron, or is a coarse
+//! leaf, that contains that point. A leaf inside `d` lies in one of `d`'s
+//! tetrahedra; when `d` is finer than the blocks (its tetrahedra are at
+//! least `D` bisections below the roots) each of those lies in one block
+//! tetrahedron, which then contains `c` (on the tetrahedron's split edge).
+//! So a frame re-marches the blocks and coarse groups whose (closed)
+//! tetrahedra contain a point whose level changed or the centre of a fine
+//! change; for a coarse change, every block whose tetrahedron's bounding box
+//! meets `c ± h` and the coarse group of every cube meeting it. A block
+//! whose tetrahedron is no node of the current bintree (an ancestor is
+//! unsplit) is empty.
 
 use crate::diamond::{bisect, signed_volume6, try_split_vertex, Point, Tet};
 use crate::lattice::Lattice;
 use crate::selection::Selection;
+use crate::tetrahedra::longest_edge;
 
-/// Bisections from a root tetrahedron to a block tetrahedron: 3 halves the
-/// size (48 blocks per root cube).
-pub const BLOCK_DEPTH: u32 = 3;
-
-/// Blocks per root cube, without the coarse group.
-const PER_CUBE: usize = 6 << BLOCK_DEPTH;
+/// Bisections from a root tetrahedron to a block tetrahedron (at most):
+/// every 3 halve the size; 6 gives 384 blocks per root cube, of a quarter of
+/// its side. (Measured on the MNI orbit: 6 re-marches fewer triangles a
+/// frame than 3, whose blocks are 8 times larger.)
+pub const BLOCK_DEPTH: u32 = 6;
 
 /// Closed axis-aligned boxes on the padded lattice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -66,13 +68,15 @@ impl LatticeBox {
     }
 }
 
-/// Ids of the blocks: per cube (x fastest) its `PER_CUBE` blocks (root
+/// Ids of the blocks: per cube (x fastest) its `6 · 2^D` blocks (root
 /// tetrahedron `r`, then the bisection path, first child = bit 0), then its
 /// coarse group; after all cubes, the boundary group (see
 /// [`BlockLayout::boundary_id`]).
 #[derive(Clone, Copy, Debug)]
 pub struct BlockLayout {
     roots: [usize; 3],
+    /// `D`: bisections from a root to a block tetrahedron.
+    depth: u32,
     side: u32,
     /// The original box's upper corner `n − 1` (padded coordinates).
     limit: Point,
@@ -82,13 +86,19 @@ impl BlockLayout {
     pub fn new(lattice: &Lattice) -> Self {
         BlockLayout {
             roots: lattice.roots,
+            depth: BLOCK_DEPTH.min(lattice.finest_level()),
             side: 1u32 << lattice.octaves,
             limit: lattice.dims.map(|n| (n - 1) as u32),
         }
     }
 
     pub fn blocks_per_cube(&self) -> usize {
-        PER_CUBE
+        6 << self.depth
+    }
+
+    /// `D`: the level of the block tetrahedra.
+    pub fn depth(&self) -> u32 {
+        self.depth
     }
 
     pub fn cubes(&self) -> usize {
@@ -97,21 +107,21 @@ impl BlockLayout {
 
     /// Block ids, boundary group included.
     pub fn id_count(&self) -> usize {
-        self.cubes() * (PER_CUBE + 1) + 1
+        self.cubes() * (self.blocks_per_cube() + 1) + 1
     }
 
     pub fn block_id(&self, cube: usize, local: usize) -> u32 {
-        (cube * (PER_CUBE + 1) + local) as u32
+        (cube * (self.blocks_per_cube() + 1) + local) as u32
     }
 
     pub fn coarse_id(&self, cube: usize) -> u32 {
-        self.block_id(cube, PER_CUBE)
+        self.block_id(cube, self.blocks_per_cube())
     }
 
     /// The group that collects every block reaching beyond the original
     /// box: their surfaces are joined and clipped together.
     pub fn boundary_id(&self) -> u32 {
-        (self.cubes() * (PER_CUBE + 1)) as u32
+        (self.cubes() * (self.blocks_per_cube() + 1)) as u32
     }
 
     pub fn cube_box(&self, cube: usize) -> LatticeBox {
@@ -157,7 +167,7 @@ impl BlockLayout {
             if !LatticeBox::of_tet(&t).meets(b) {
                 continue;
             }
-            if depth == BLOCK_DEPTH {
+            if depth == self.depth {
                 f(index, &t);
                 continue;
             }
@@ -193,7 +203,7 @@ impl BlockLayout {
             if !tet_contains(&t, x) {
                 continue;
             }
-            if depth == BLOCK_DEPTH {
+            if depth == self.depth {
                 f(index);
                 continue;
             }
@@ -204,31 +214,103 @@ impl BlockLayout {
     }
 }
 
+impl BlockLayout {
+    /// Whether a leaf of the current selection above the block depth (a
+    /// leaf of the cube's coarse group) contains `x` (closed).
+    pub fn coarse_leaf_contains(&self, selection: &Selection, roots: &[Tet], x: Point) -> bool {
+        let mut stack: Vec<(Tet, u32)> = roots.iter().map(|t| (*t, 0)).collect();
+        while let Some((t, depth)) = stack.pop() {
+            if depth == self.depth || !tet_contains(&t, x) {
+                continue;
+            }
+            match try_split_vertex(&t) {
+                Some(s) if selection.is_split(s) => {
+                    let [a, c] = bisect(&t);
+                    stack.push((a, depth + 1));
+                    stack.push((c, depth + 1));
+                }
+                _ => return true,
+            }
+        }
+        false
+    }
+
+    /// The block tetrahedron of local index `local` if it is a node of the
+    /// current bintree (every ancestor split), found along its path.
+    pub fn block_node(&self, selection: &Selection, roots: &[Tet], local: usize) -> Option<Tet> {
+        let path = local & ((1 << self.depth) - 1);
+        let mut t = roots[local >> self.depth];
+        for k in (0..self.depth).rev() {
+            if !selection.is_split(try_split_vertex(&t)?) {
+                return None;
+            }
+            t = bisect(&t)[(path >> k) & 1];
+        }
+        Some(t)
+    }
+}
+
+/// A leaf as the extraction walks it: the tetrahedron, its level (its
+/// depth below the roots) and its split vertex (`None` at the finest level).
+pub type Leaf = (Tet, u32, Option<Point>);
+
+/// The longest edge's vertex indices and its midpoint, when that is a
+/// lattice point (one `longest_edge` for what `try_split_vertex` and
+/// `bisect` compute separately).
+#[inline]
+fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
+    let (a, b) = longest_edge(t);
+    (0..3)
+        .all(|i| (t[a][i] + t[b][i]).is_multiple_of(2))
+        .then(|| (a, b, std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2)))
+}
+
+/// Calls `f` with every leaf of the current selection below `t` (a node of
+/// level `level`), in the order of [`Selection::for_each_leaf_below`].
+pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, mut f: impl FnMut(&Leaf)) {
+    let mut stack: smallvec::SmallVec<[(Tet, u32); 32]> = smallvec::smallvec![(t, level)];
+    while let Some((t, level)) = stack.pop() {
+        match split_of(&t) {
+            Some((a, b, m)) if selection.is_split(m) => {
+                // The children of `bisect`, pushed in the same order.
+                let mut first = t;
+                first[b] = m;
+                let mut second = t;
+                second[a] = m;
+                stack.push((first, level + 1));
+                stack.push((second, level + 1));
+            }
+            split => f(&(t, level, split.map(|s| s.2))),
+        }
+    }
+}
+
 /// The top of one cube's current bintree: its leaves above the block depth
 /// and its block tetrahedra that are nodes.
 #[derive(Default)]
 pub struct CubeTop {
-    pub coarse: Vec<Tet>,
+    pub coarse: Vec<Leaf>,
     pub blocks: Vec<(usize, Tet)>,
 }
 
 impl CubeTop {
     /// Walks the cube's six root tetrahedra down to the block depth.
-    pub fn walk(selection: &Selection, roots: &[Tet]) -> Self {
+    pub fn walk(layout: &BlockLayout, selection: &Selection, roots: &[Tet]) -> Self {
         let mut top = CubeTop::default();
         let mut stack: Vec<(Tet, u32, usize)> =
             roots.iter().enumerate().map(|(r, t)| (*t, 0, r)).collect();
         while let Some((t, depth, index)) = stack.pop() {
-            if depth == BLOCK_DEPTH {
+            if depth == layout.depth {
                 top.blocks.push((index, t));
                 continue;
             }
-            if try_split_vertex(&t).is_some_and(|s| selection.is_split(s)) {
+            let split = try_split_vertex(&t);
+            if split.is_some_and(|s| selection.is_split(s)) {
                 let [a, c] = bisect(&t);
                 stack.push((a, depth + 1, 2 * index));
                 stack.push((c, depth + 1, 2 * index + 1));
             } else {
-                top.coarse.push(t);
+                top.coarse.push((t, depth, split));
             }
         }
         top
@@ -252,7 +334,7 @@ mod tests {
             let whole = layout.cube_box(cube);
             let mut volume = 0i64;
             layout.blocks_meeting(r, &whole, |i, t| {
-                assert!(i < PER_CUBE);
+                assert!(i < layout.blocks_per_cube());
                 assert!(seen.insert((cube, i)), "block listed twice");
                 assert!(whole.meets(&LatticeBox::of_tet(t)));
                 volume += crate::diamond::signed_volume6(t).abs();
@@ -260,13 +342,16 @@ mod tests {
             let s = layout.side as i64;
             assert_eq!(volume, 6 * s * s * s, "blocks fill the cube");
         }
-        assert_eq!(seen.len(), layout.cubes() * PER_CUBE);
+        assert_eq!(seen.len(), layout.cubes() * layout.blocks_per_cube());
         // With nothing split every block is below a coarse leaf.
         let sel = Selection::new(&lattice);
-        let top = CubeTop::walk(&sel, &roots[..6]);
+        let top = CubeTop::walk(&layout, &sel, &roots[..6]);
         assert!(top.blocks.is_empty());
         assert_eq!(
-            top.coarse.iter().map(sorted_tet).collect::<HashSet<_>>(),
+            top.coarse
+                .iter()
+                .map(|l| sorted_tet(&l.0))
+                .collect::<HashSet<_>>(),
             roots[..6].iter().map(sorted_tet).collect::<HashSet<_>>()
         );
     }

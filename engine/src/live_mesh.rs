@@ -137,57 +137,98 @@ impl LiveMesh {
     }
 
     /// Replaces the surface of `block` (an empty surface removes it).
+    ///
+    /// A re-marched block mostly produces the vertices and as many
+    /// triangles as before: its old vertices are matched by key and kept in
+    /// their slots, and its old triangle positions are overwritten, so the
+    /// global key index and the other blocks' bookkeeping are touched only
+    /// for what really changed.
     pub fn replace(&mut self, block: u32, surface: &BlockSurface) {
-        if let Some(old) = self.blocks.remove(&block) {
-            // Highest positions first: the triangle moved into a hole then
-            // never belongs to this block (its own higher ones are gone).
-            let mut positions = old.triangles;
-            positions.sort_unstable_by(|a, b| b.cmp(a));
-            for p in positions {
-                self.remove_triangle(p);
-            }
-            for s in old.slots {
-                let i = s as usize;
-                self.contributions[i].retain(|c| c.0 != block);
-                self.refs[i] -= 1;
-                if self.refs[i] == 0 {
-                    self.released.push(s);
-                } else {
-                    self.touched.push(s);
-                }
-            }
-        }
-        if surface.triangles.is_empty() {
-            return;
-        }
-        let mut entry = BlockEntry {
-            slots: Vec::with_capacity(surface.keys.len()),
-            triangles: Vec::with_capacity(surface.triangles.len()),
-        };
+        let old = self.blocks.remove(&block).unwrap_or_default();
+        let old_index: HashMap<EdgeKey, usize> = old
+            .slots
+            .iter()
+            .enumerate()
+            .filter_map(|(j, &s)| self.key_of_slot[s as usize].map(|k| (k, j)))
+            .collect();
+        let mut kept = vec![false; old.slots.len()];
+        let mut slots = Vec::with_capacity(surface.keys.len());
         for (i, key) in surface.keys.iter().enumerate() {
-            let slot = match key.and_then(|k| self.slot_of_key.get(&k).copied()) {
-                Some(s) => s,
-                None => self.allocate(*key),
+            let normal_sum = surface.normal_sums[i];
+            let slot = match key.and_then(|k| old_index.get(&k)) {
+                Some(&j) => {
+                    kept[j] = true;
+                    let s = old.slots[j];
+                    let c = &mut self.contributions[s as usize];
+                    let at = c.partition_point(|x| x.0 < block);
+                    c[at].1 = normal_sum;
+                    s
+                }
+                None => {
+                    let s = match key.and_then(|k| self.slot_of_key.get(&k).copied()) {
+                        Some(s) => s,
+                        None => self.allocate(*key),
+                    };
+                    let c = &mut self.contributions[s as usize];
+                    let at = c.partition_point(|x| x.0 < block);
+                    c.insert(at, (block, normal_sum));
+                    self.refs[s as usize] += 1;
+                    s
+                }
             };
-            let s = slot as usize;
             // Every block producing a key this frame computes the same
             // position (the same edge and values); a position from an
             // earlier frame is replaced, since a changed value re-marches
             // every block around the vertex.
-            self.mesh.positions[s] = self.world(surface.positions[i]);
-            let c = &mut self.contributions[s];
-            let at = c.partition_point(|x| x.0 < block);
-            c.insert(at, (block, surface.normal_sums[i]));
-            self.refs[s] += 1;
+            self.mesh.positions[slot as usize] = self.world(surface.positions[i]);
             self.touched.push(slot);
-            entry.slots.push(slot);
+            slots.push(slot);
+        }
+        for (j, &s) in old.slots.iter().enumerate() {
+            if kept[j] {
+                continue;
+            }
+            let i = s as usize;
+            self.contributions[i].retain(|c| c.0 != block);
+            self.refs[i] -= 1;
+            if self.refs[i] == 0 {
+                self.released.push(s);
+            } else {
+                self.touched.push(s);
+            }
+        }
+        // Keep the lowest old positions, overwritten; remove the surplus
+        // highest first (the triangle moved into a hole is then never this
+        // block's: its own higher ones are gone, the kept ones are lower).
+        let mut positions = old.triangles;
+        positions.sort_unstable();
+        let surplus = positions.split_off(positions.len().min(surface.triangles.len()));
+        for &p in surplus.iter().rev() {
+            self.remove_triangle(p);
         }
         for (index, t) in surface.triangles.iter().enumerate() {
-            entry.triangles.push(self.mesh.triangles.len() as u32);
-            self.mesh.triangles.push(t.map(|v| entry.slots[v as usize]));
-            self.triangle_owner.push((block, index as u32));
+            let t = t.map(|v| slots[v as usize]);
+            match positions.get(index) {
+                Some(&p) => {
+                    self.mesh.triangles[p as usize] = t;
+                    self.triangle_owner[p as usize] = (block, index as u32);
+                }
+                None => {
+                    positions.push(self.mesh.triangles.len() as u32);
+                    self.mesh.triangles.push(t);
+                    self.triangle_owner.push((block, index as u32));
+                }
+            }
         }
-        self.blocks.insert(block, entry);
+        if !surface.triangles.is_empty() {
+            self.blocks.insert(
+                block,
+                BlockEntry {
+                    slots,
+                    triangles: positions,
+                },
+            );
+        }
     }
 
     /// Frees the slots no block uses, normalises the normals that changed
@@ -337,6 +378,72 @@ mod tests {
                 let n = m.normals[v as usize];
                 assert!((n[2] - 1.0).abs() < 1e-6, "{n:?}");
             }
+        }
+    }
+
+    /// The corners of every triangle with their normals, sorted: the
+    /// surface whatever the slot and triangle order.
+    fn surface(m: &LiveMesh) -> Vec<[([u32; 3], [u32; 3]); 3]> {
+        let mesh = m.mesh();
+        let mut t: Vec<_> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                t.map(|v| {
+                    let i = v as usize;
+                    (
+                        mesh.positions[i].map(f32::to_bits),
+                        mesh.normals[i].map(f32::to_bits),
+                    )
+                })
+            })
+            .collect();
+        t.sort_unstable();
+        t
+    }
+
+    /// A strip with per-block normal sums, so shared vertices' normals
+    /// depend on which blocks hold them.
+    fn tilted_strip(x0: u64, n: u64, tilt: f32) -> BlockSurface {
+        let mut s = strip(x0, n);
+        for v in &mut s.normal_sums {
+            *v = [tilt, 0.0, 1.0];
+        }
+        s
+    }
+
+    #[test]
+    fn random_replacements_equal_building_the_final_set() {
+        let mut rng = crate::rng::SplitMix64::new(11);
+        let mut live = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
+        let mut state: Vec<Option<(u64, u64, f32)>> = vec![None; 30];
+        for _frame in 0..40 {
+            for _ in 0..rng.below(8) {
+                let b = rng.below(state.len());
+                state[b] = if rng.below(4) == 0 {
+                    None
+                } else {
+                    Some((
+                        rng.below(60) as u64,
+                        1 + rng.below(12) as u64,
+                        rng.below(5) as f32 * 0.25,
+                    ))
+                };
+                let s =
+                    state[b].map_or_else(BlockSurface::default, |(x, n, t)| tilted_strip(x, n, t));
+                live.replace(b as u32, &s);
+            }
+            live.finish_frame();
+            let mut fresh = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
+            for (b, st) in state.iter().enumerate() {
+                if let Some((x, n, t)) = *st {
+                    fresh.replace(b as u32, &tilted_strip(x, n, t));
+                }
+            }
+            fresh.finish_frame();
+            assert_eq!(surface(&live), surface(&fresh));
+            assert_eq!(live.live_vertices(), fresh.live_vertices());
+            live.mesh().validate().unwrap();
         }
     }
 
