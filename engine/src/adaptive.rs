@@ -385,8 +385,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             }
             max
         } else {
-            self.selection
-                .max_frontier_error_over(&self.refinement(), &view, self.params.iso)
+            // Found by the update's own pass over the frontier.
+            self.selection.last_frontier_error()
         };
         let selection_seconds = t0.elapsed().as_secs_f64();
         if let Some(e) = self.volume.take_error() {

@@ -36,6 +36,10 @@ use hashbrown::HashSet;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+mod frontier;
+
+use frontier::{Entry, Frontier, Tag};
+
 /// What the selection refines for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SelectionParams {
@@ -83,6 +87,12 @@ pub trait DiamondBounds {
     /// test is cheaper and culls more, so it goes first.
     const VIEW_FIRST: bool = false;
 
+    /// Whether [`DiamondBounds::bounds`] depends on nothing but the diamond
+    /// and the isovalue and is never [`Bounds::Pending`] (the in-memory
+    /// metadata): the selection then keeps the bounds of its frontier
+    /// diamonds across frames instead of asking again every frame.
+    const PURE: bool = false;
+
     /// The bounds of the diamond centred at `v` for isovalue `iso`.
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds;
 
@@ -107,6 +117,8 @@ pub trait DiamondBounds {
 }
 
 impl DiamondBounds for DiamondMeta {
+    const PURE: bool = true;
+
     #[inline(always)]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
         let i = lattice.index(v);
@@ -130,6 +142,7 @@ impl DiamondBounds for DiamondMeta {
 
 impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     const VIEW_FIRST: bool = M::VIEW_FIRST;
+    const PURE: bool = M::PURE;
 
     #[inline]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
@@ -283,6 +296,11 @@ pub struct Selection {
     roots: Vec<Tet>,
     /// Centres split or merged since the last [`Selection::take_changes`].
     changed: Vec<Point>,
+    /// The frontiers as dense entries, for the per-frame re-check.
+    frontier: Frontier,
+    /// The largest projected error of the splittable frontier as the last
+    /// update (or from-scratch selection) left it.
+    frontier_error: f64,
 }
 
 /// The level-1 diamonds (centres of the root cubes).
@@ -326,6 +344,8 @@ impl Selection {
             leaf_tets: roots.len(),
             roots,
             changed: Vec::new(),
+            frontier: Frontier::default(),
+            frontier_error: 0.0,
         }
     }
 
@@ -350,8 +370,10 @@ impl Selection {
         self.split.iter().map(|&k| unkey(k))
     }
 
-    /// Splits `v` (its parents must be split).
-    fn split(&mut self, lattice: &Lattice, d: &Diamond) {
+    /// Splits `v` (its parents must be split), keeping the frontier entries
+    /// if they are maintained.
+    fn split<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, d: &Diamond) {
+        let lattice = r.lattice;
         let k = key(d.centre);
         debug_assert!(d.parents(lattice).iter().all(|&p| self.is_split(p)));
         if !self.split.insert(k) {
@@ -363,18 +385,31 @@ impl Selection {
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
         self.mergeable.insert(k);
+        let iso = self.frontier.tag.map(|t| t.iso());
+        if let Some(iso) = iso {
+            self.frontier.splittable.remove(k);
+            self.frontier.mergeable.insert(Entry::new(r, d.centre, iso));
+        }
         for p in parents_of(lattice, d.centre) {
             self.mergeable.remove(&key(p));
+            if iso.is_some() {
+                self.frontier.mergeable.remove(key(p));
+            }
         }
         for c in children_of(lattice, d.centre) {
             if parents_of(lattice, c).iter().all(|&p| self.is_split(p)) {
                 self.splittable.insert(key(c));
+                if let Some(iso) = iso {
+                    self.frontier.add_splittable(r, c, iso);
+                }
             }
         }
     }
 
-    /// Merges `v` (none of its children may be split).
-    fn merge(&mut self, lattice: &Lattice, d: &Diamond) {
+    /// Merges `v` (none of its children may be split), keeping the frontier
+    /// entries if they are maintained.
+    fn merge<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, d: &Diamond) {
+        let lattice = r.lattice;
         let k = key(d.centre);
         if !self.split.remove(&k) {
             return;
@@ -385,14 +420,41 @@ impl Selection {
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);
         self.splittable.insert(k);
+        let iso = self.frontier.tag.map(|t| t.iso());
+        if let Some(iso) = iso {
+            self.frontier.mergeable.remove(k);
+            self.frontier.add_splittable(r, d.centre, iso);
+        }
         for c in children_of(lattice, d.centre) {
             self.splittable.remove(&key(c));
+            if iso.is_some() {
+                self.frontier.splittable.remove(key(c));
+            }
         }
         for p in parents_of(lattice, d.centre) {
             if children_of(lattice, p).iter().all(|&c| !self.is_split(c)) {
                 self.mergeable.insert(key(p));
+                if let Some(iso) = iso {
+                    self.frontier.mergeable.insert(Entry::new(r, p, iso));
+                }
             }
         }
+    }
+
+    /// Re-derives the frontier entries for `r` and `iso` from the frontier
+    /// sets.
+    fn rebuild_frontier<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
+        let mut f = Frontier {
+            tag: Some(Tag::of(r, iso)),
+            ..Default::default()
+        };
+        for &k in &self.splittable {
+            f.add_splittable(r, unkey(k), iso);
+        }
+        for &k in &self.mergeable {
+            f.mergeable.insert(Entry::new(r, unkey(k), iso));
+        }
+        self.frontier = f;
     }
 
     /// Updates the selection for a new view from the previous one (the
@@ -419,47 +481,76 @@ impl Selection {
             incremental: true,
             ..Default::default()
         };
+        if self.frontier.tag != Some(Tag::of(r, p.iso)) {
+            self.rebuild_frontier(r, p.iso);
+        }
+        // Merge every split diamond with ¬P, deepest first (a diamond
+        // becomes mergeable when its last split child merges).
         let mut work: Vec<u64> = self
+            .frontier
             .mergeable
+            .entries()
             .iter()
-            .copied()
-            .filter(|&k| r.wants_merge(unkey(k), view, p))
+            .filter(|e| e.test(r, view, p).0 == Some(false))
+            .map(|e| e.key)
             .collect();
         while let Some(k) = work.pop() {
-            let v = unkey(k);
-            if !self.mergeable.contains(&k) || !r.wants_merge(v, view, p) {
+            if !self.mergeable.contains(&k) {
                 continue;
             }
-            let d = Diamond::new(lattice, v).expect("split diamonds are diamonds");
-            self.merge(lattice, &d);
+            let d = Diamond::new(lattice, unkey(k)).expect("split diamonds are diamonds");
+            self.merge(r, &d);
             stats.merges += 1;
             for q in d.parents(lattice) {
                 let kq = key(q);
-                if self.mergeable.contains(&kq) && r.wants_merge(q, view, p) {
-                    work.push(kq);
+                if self.mergeable.contains(&kq) {
+                    let e = self.frontier.mergeable.get(kq).expect("mergeable entry");
+                    if e.test(r, view, p).0 == Some(false) {
+                        work.push(kq);
+                    }
                 }
             }
         }
-        let mut work: Vec<u64> = self
-            .splittable
-            .iter()
-            .copied()
-            .filter(|&k| r.wants_split(unkey(k), view, p))
-            .collect();
+        // Split every unsplit diamond with P, shallowest first; the
+        // projected errors of the diamonds left splittable give the
+        // frontier's largest error in the same pass (those pushed to `work`
+        // are all split, and the splittable diamonds without an entry are
+        // culled by range: error 0).
+        let wants = |e: &Entry, max: &mut f64| {
+            let (pred, error) = e.test(r, view, p);
+            let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key));
+            if !split {
+                *max = max.max(error);
+            }
+            split
+        };
+        let mut max = 0.0f64;
+        let mut work: Vec<u64> = Vec::new();
+        for e in self.frontier.splittable.entries() {
+            if wants(e, &mut max) {
+                work.push(e.key);
+            }
+        }
         while let Some(k) = work.pop() {
             if !self.splittable.contains(&k) {
                 continue;
             }
             let d = Diamond::new(lattice, unkey(k)).expect("splittable diamonds are diamonds");
-            self.split(lattice, &d);
+            self.split(r, &d);
             stats.splits += 1;
             for c in d.children(lattice) {
                 let kc = key(c);
-                if self.splittable.contains(&kc) && r.wants_split(c, view, p) {
-                    work.push(kc);
+                // Splittable now, and not before: `d` was one of its parents.
+                if self.splittable.contains(&kc) {
+                    if let Some(e) = self.frontier.splittable.get(kc) {
+                        if wants(e, &mut max) {
+                            work.push(kc);
+                        }
+                    }
                 }
             }
         }
+        self.frontier_error = max;
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
                 let prev = self.split.len();
@@ -514,7 +605,7 @@ impl Selection {
                     break;
                 }
             }
-            s.split(lattice, &d);
+            s.split(r, &d);
             stats.splits += 1;
             for c in d.children(lattice) {
                 let kc = key(c);
@@ -523,6 +614,16 @@ impl Selection {
                 }
             }
         }
+        // The frontier entries, derived once for the updates to come, and
+        // the frontier's largest error from them.
+        s.rebuild_frontier(r, p.iso);
+        s.frontier_error = s
+            .frontier
+            .splittable
+            .entries()
+            .iter()
+            .map(|e| e.test(r, view, p).1)
+            .fold(0.0, f64::max);
         stats.split_diamonds = s.split.len();
         stats.leaf_tetrahedra = s.leaf_tets;
         s
@@ -575,6 +676,16 @@ impl Selection {
     /// the next splits).
     pub fn splittable_keys(&self) -> &HashSet<u64> {
         &self.splittable
+    }
+
+    /// The largest projected error (pixels) of the splittable frontier for
+    /// the view and isovalue of the last update or from-scratch selection,
+    /// found during it (0 for a new selection): what
+    /// [`Selection::max_frontier_error`] gives for that view, without a
+    /// pass of its own. For bounds pending during the update, the error as
+    /// the update saw it (0).
+    pub fn last_frontier_error(&self) -> f64 {
+        self.frontier_error
     }
 
     /// The largest projected error among the unsplit diamonds that could

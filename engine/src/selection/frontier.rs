@@ -1,0 +1,205 @@
+//! The split and merge frontiers of a [`super::Selection`] as dense lists,
+//! with what the predicate needs copied into each entry.
+//!
+//! Why: every frame re-checks every frontier diamond, and looking up its
+//! bounds in the metadata arrays (millions of entries, visited in hash
+//! order) costs a cache miss per diamond. Entries hold the centre in world
+//! units, the nested radius and the nested error, so the frame's re-check
+//! is a linear scan that touches no metadata. For bounds that are a pure
+//! function of the diamond and the isovalue ([`DiamondBounds::PURE`]) the
+//! cached bounds give the same answers, bit for bit, as asking again.
+//! Splittable diamonds whose range excludes the isovalue are left out: their
+//! `P` is false, and their projected error 0, as long as the isovalue stays.
+//! Everything is re-derived when the isovalue (or the source) changes.
+//!
+//! Bounds that may be pending or read from disk are not cached: such
+//! entries ask the source every frame, as the selection always did.
+
+use super::{Bounds, DiamondBounds, Refinement, SelectionParams};
+use crate::camera::ViewParams;
+use crate::diamond::{key, unkey, Point};
+use glam::DVec3;
+use hashbrown::HashMap;
+
+/// What an entry knows about its diamond's bounds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Known {
+    /// The range holds the isovalue; `error` is the nested error.
+    Holds,
+    /// The range excludes the isovalue: `P` is false.
+    Culled,
+    /// Not cached: the source is asked every frame.
+    Ask,
+}
+
+/// One frontier diamond and what its predicate needs.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Entry {
+    centre: DVec3,
+    radius: f64,
+    pub(super) key: u64,
+    error: f32,
+    known: Known,
+}
+
+impl Entry {
+    /// The entry of `v` for isovalue `iso`: its bounds asked once for pure
+    /// sources, never for others (a disk source must not read the bounds of
+    /// diamonds out of view).
+    pub(super) fn new<M: DiamondBounds + ?Sized>(r: &Refinement<M>, v: Point, iso: f32) -> Entry {
+        let (known, error) = if M::PURE {
+            match r.meta.bounds(r.lattice, v, iso) {
+                Bounds::Holds(e) => (Known::Holds, e),
+                Bounds::Culled => (Known::Culled, 0.0),
+                Bounds::Pending => (Known::Ask, 0.0),
+            }
+        } else {
+            (Known::Ask, 0.0)
+        };
+        let (centre, radius) = if known == Known::Holds {
+            r.sphere(v)
+        } else {
+            (DVec3::ZERO, 0.0)
+        };
+        Entry {
+            centre,
+            radius,
+            key: key(v),
+            error,
+            known,
+        }
+    }
+
+    /// Whether the range is known to exclude the isovalue.
+    pub(super) fn is_culled(&self) -> bool {
+        self.known == Known::Culled
+    }
+
+    /// `P(v)` (`None` while the bounds are pending) and the projected error
+    /// in pixels ([`Refinement::priority`]): the same tests and arithmetic as
+    /// [`Refinement::predicate`], on the cached bounds where there are some.
+    #[inline(always)]
+    pub(super) fn test<M: DiamondBounds + ?Sized>(
+        &self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> (Option<bool>, f64) {
+        let (error, c, radius) = match self.known {
+            Known::Culled => return (Some(false), 0.0),
+            Known::Holds => {
+                if !view.sphere_visible(self.centre, self.radius) {
+                    return (Some(false), 0.0);
+                }
+                (self.error, self.centre, self.radius)
+            }
+            Known::Ask => match r.visible_error_or_pending(unkey(self.key), view, p.iso) {
+                Err(()) => return (None, 0.0),
+                Ok(None) => return (Some(false), 0.0),
+                Ok(Some(t)) => t,
+            },
+        };
+        let projected = view.projected(error as f64, c, radius);
+        (Some(p.tau <= 0.0 || projected > p.tau), projected)
+    }
+}
+
+/// A set of entries in a dense list (unordered), with each key's position.
+#[derive(Clone, Debug, Default)]
+pub(super) struct DenseSet {
+    items: Vec<Entry>,
+    at: HashMap<u64, u32>,
+}
+
+impl DenseSet {
+    pub(super) fn entries(&self) -> &[Entry] {
+        &self.items
+    }
+
+    pub(super) fn get(&self, k: u64) -> Option<&Entry> {
+        self.at.get(&k).map(|&i| &self.items[i as usize])
+    }
+
+    /// Adds `e`, replacing the entry of the same key if there is one.
+    pub(super) fn insert(&mut self, e: Entry) {
+        match self.at.get(&e.key) {
+            Some(&i) => self.items[i as usize] = e,
+            None => {
+                let i = u32::try_from(self.items.len()).expect("fewer than 2³² frontier diamonds");
+                self.at.insert(e.key, i);
+                self.items.push(e);
+            }
+        }
+    }
+
+    pub(super) fn remove(&mut self, k: u64) {
+        if let Some(i) = self.at.remove(&k) {
+            let i = i as usize;
+            self.items.swap_remove(i);
+            if let Some(moved) = self.items.get(i) {
+                self.at.insert(moved.key, i as u32);
+            }
+        }
+    }
+}
+
+/// What the cached entries were derived for: the isovalue and the source.
+/// A selection is normally updated against one source, but nothing stops a
+/// caller from passing another, so the source's address and placement are
+/// part of the tag too (comparing them costs nothing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Tag {
+    iso_bits: u32,
+    source: usize,
+    pure: bool,
+    placement: [u64; 6],
+}
+
+impl Tag {
+    pub(super) fn iso(&self) -> f32 {
+        f32::from_bits(self.iso_bits)
+    }
+
+    pub(super) fn of<M: DiamondBounds + ?Sized>(r: &Refinement<M>, iso: f32) -> Tag {
+        let mut placement = [0; 6];
+        for i in 0..3 {
+            placement[i] = r.spacing[i].to_bits();
+            placement[3 + i] = r.origin[i].to_bits();
+        }
+        Tag {
+            iso_bits: iso.to_bits(),
+            source: std::ptr::from_ref(r.meta).cast::<()>() as usize,
+            pure: M::PURE,
+            placement,
+        }
+    }
+}
+
+/// The selection's frontiers as entries; valid while `tag` is the current
+/// one (`None`: not maintained, re-derived by the next update).
+#[derive(Clone, Debug, Default)]
+pub(super) struct Frontier {
+    pub(super) tag: Option<Tag>,
+    /// The splittable diamonds whose range is not known to exclude the
+    /// isovalue.
+    pub(super) splittable: DenseSet,
+    /// Every mergeable diamond (one whose range excludes the isovalue merges
+    /// at once, so there are none after an update).
+    pub(super) mergeable: DenseSet,
+}
+
+impl Frontier {
+    /// Adds the entry of `v`, just made splittable (none when its range
+    /// excludes the isovalue).
+    pub(super) fn add_splittable<M: DiamondBounds + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        v: Point,
+        iso: f32,
+    ) {
+        let e = Entry::new(r, v, iso);
+        if !e.is_culled() {
+            self.splittable.insert(e);
+        }
+    }
+}
