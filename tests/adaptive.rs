@@ -5,10 +5,10 @@
 
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond::{split_vertex, tet_level, try_split_vertex, Diamond};
+use tetralod::diamond::{split_vertex, tet_level, try_split_vertex, unkey, Diamond};
 use tetralod::diamond_meta::DiamondMeta;
 use tetralod::mesh::topology::{boundary_edges_off_box, canonical_triangles, edge_report};
-use tetralod::selection::{Refinement, SelectionParams};
+use tetralod::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{EncodedVolume, Mesh, Volume};
 use tetralod_tests::{check_conforming, data_path, random_camera, Rng};
@@ -246,6 +246,102 @@ fn incremental_updates_equal_from_scratch_selections() {
                 "{kind} step {step}: meshes differ"
             );
         }
+    }
+}
+
+/// The largest projected error of the splittable frontier, asked of the
+/// bounds diamond by diamond (what the selection's own pass must match).
+fn brute_force_frontier_error(
+    sel: &Selection,
+    r: &Refinement,
+    view: &tetralod::camera::ViewParams,
+    iso: f32,
+) -> f64 {
+    sel.splittable_keys()
+        .iter()
+        .map(|&k| r.priority(unkey(k), view, iso))
+        .fold(0.0, f64::max)
+}
+
+/// Incremental updates through isovalue changes (and back to an earlier
+/// isovalue), τ changes and budgeted frames keep no stale frontier: each
+/// selection equals the from-scratch one, its split and merge counts are
+/// the differences of the split sets, and the frontier's largest error it
+/// reports equals a brute-force maximum, f64 for f64; so does the engine's.
+#[test]
+fn incremental_frontier_survives_isovalue_tau_and_budget_changes() {
+    let mut rng = Rng::new(41);
+    for (kind, size) in [(Synthetic::Torus, 33), (Synthetic::MarschnerLobb, 41)] {
+        let volume = generate(kind, size);
+        let encoded = EncodedVolume::encode(&volume, None).unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        let r = Refinement {
+            lattice: &encoded.lattice,
+            meta: &meta,
+            spacing: encoded.spacing,
+            origin: encoded.origin,
+        };
+        let (lo, hi) = encoded.world_box();
+        let base = kind.default_iso();
+        let mut sel = Selection::new(&encoded.lattice);
+        let mut eng = engine(&volume, None, base, 1.0);
+        let mut cam = random_camera(&mut rng, lo, hi);
+        let (mut culled, mut merges, mut fallbacks) = (false, 0, 0);
+        for step in 0..40 {
+            if step % 9 == 8 {
+                cam = random_camera(&mut rng, lo, hi);
+            } else {
+                for c in cam.eye.iter_mut() {
+                    *c += (rng.uniform() - 0.5) * 3.0;
+                }
+            }
+            // Isovalues change every few frames and come back.
+            let iso = base + [0.0, 0.1, 0.0, -0.15, 0.1][(step / 4) % 5];
+            let tau = [1.0, 0.5, 3.0, 1.0, 0.0, 2.0][(step / 3) % 6];
+            let budget = (step % 11 == 10).then_some(2000);
+            let p = SelectionParams { iso, tau, budget };
+            let view = cam.view_params();
+            let before = sel.sorted_keys();
+            let stats = sel.update(&r, &view, &p);
+            let mut fresh_stats = SelectionStats::default();
+            let fresh = Selection::from_scratch(&r, &view, &p, &mut fresh_stats);
+            let what = format!("{kind} step {step} iso {iso} τ {tau} budget {budget:?}");
+            let after = sel.sorted_keys();
+            let expected = fresh.sorted_keys();
+            assert!(
+                after == expected,
+                "{what}: split sets differ ({} diamonds, {} from scratch)",
+                after.len(),
+                expected.len()
+            );
+            if stats.incremental {
+                let gained = after.iter().filter(|k| before.binary_search(k).is_err());
+                let lost = before.iter().filter(|k| after.binary_search(k).is_err());
+                assert_eq!(stats.splits, gained.count(), "{what}: splits");
+                assert_eq!(stats.merges, lost.count(), "{what}: merges");
+                merges += stats.merges;
+            } else {
+                fallbacks += 1;
+            }
+            let brute = brute_force_frontier_error(&sel, &r, &view, iso);
+            assert_eq!(sel.last_frontier_error(), brute, "{what}: frontier error");
+            assert_eq!(fresh.last_frontier_error(), brute, "{what}: from scratch");
+            culled |= sel
+                .splittable_keys()
+                .iter()
+                .any(|&k| !r.range_holds(unkey(k), iso));
+
+            eng.set_params(p);
+            let (_, es) = eng.update(&cam);
+            assert_eq!(eng.selection().sorted_keys(), after, "{what}: engine");
+            let er = eng.refinement();
+            let brute = brute_force_frontier_error(eng.selection(), &er, &view, iso);
+            assert_eq!(es.max_projected_error, brute, "{what}: engine frontier error");
+        }
+        // The sequence exercised what a stale frontier would get wrong.
+        assert!(culled, "{kind}: some splittable diamond culled by range");
+        assert!(merges > 0, "{kind}: some merges");
+        assert!(fallbacks > 0, "{kind}: some budgeted fallback");
     }
 }
 

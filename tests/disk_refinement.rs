@@ -95,6 +95,11 @@ fn compare_over_cameras(
         let (d, ds) = disk.try_update(&cam).unwrap();
         let what = format!("{what} camera {i} τ {tau}");
         assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
+        // The disk bounds are asked every frame, the in-memory ones cached.
+        assert_eq!(
+            ms.max_projected_error, ds.max_projected_error,
+            "{what}: frontier error"
+        );
         assert_eq!(ds.pending_chunks, 0, "{what}: a blocking frame is complete");
         assert_same_mesh(&m, d, &what);
         assert_eq!(
