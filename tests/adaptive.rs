@@ -336,7 +336,10 @@ fn incremental_frontier_survives_isovalue_tau_and_budget_changes() {
             assert_eq!(eng.selection().sorted_keys(), after, "{what}: engine");
             let er = eng.refinement();
             let brute = brute_force_frontier_error(eng.selection(), &er, &view, iso);
-            assert_eq!(es.max_projected_error, brute, "{what}: engine frontier error");
+            assert_eq!(
+                es.max_projected_error, brute,
+                "{what}: engine frontier error"
+            );
         }
         // The sequence exercised what a stale frontier would get wrong.
         assert!(culled, "{kind}: some splittable diamond culled by range");

@@ -185,13 +185,16 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     /// The nested sphere of `v`'s refinement domain.
     #[inline]
     pub fn sphere(&self, v: Point) -> (DVec3, f64) {
+        (self.world(v), self.radius(v) as f64)
+    }
+
+    /// The nested sphere radius of `v`'s refinement domain.
+    #[inline]
+    fn radius(&self, v: Point) -> f32 {
         let VertexClass::Detail { octave, odd_axes } = self.lattice.class_of(v) else {
             unreachable!("level-0 vertices are not diamonds")
         };
-        (
-            self.world(v),
-            self.meta.radius_of(octave, odd_axes.count_ones()) as f64,
-        )
+        self.meta.radius_of(octave, odd_axes.count_ones())
     }
 
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
@@ -470,7 +473,7 @@ impl Selection {
     }
 
     /// [`Selection::update`] over any bounds.
-    pub fn update_over<M: DiamondBounds + ?Sized>(
+    pub fn update_over<M: DiamondBounds + Sync + ?Sized>(
         &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
@@ -486,14 +489,9 @@ impl Selection {
         }
         // Merge every split diamond with ¬P, deepest first (a diamond
         // becomes mergeable when its last split child merges).
-        let mut work: Vec<u64> = self
-            .frontier
-            .mergeable
-            .entries()
-            .iter()
-            .filter(|e| e.test(r, view, p).0 == Some(false))
-            .map(|e| e.key)
-            .collect();
+        let (mut work, _) = frontier::scan(self.frontier.mergeable.entries(), M::PURE, |e| {
+            (e.test(r, view, p).0 == Some(false), 0.0)
+        });
         while let Some(k) = work.pop() {
             if !self.mergeable.contains(&k) {
                 continue;
@@ -516,21 +514,15 @@ impl Selection {
         // frontier's largest error in the same pass (those pushed to `work`
         // are all split, and the splittable diamonds without an entry are
         // culled by range: error 0).
-        let wants = |e: &Entry, max: &mut f64| {
+        let wants = |e: &Entry| {
             let (pred, error) = e.test(r, view, p);
-            let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key));
-            if !split {
-                *max = max.max(error);
-            }
-            split
+            let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key()));
+            // Errors are ≥ 0, so a split diamond counting 0 leaves the
+            // maximum as it is, without a branch.
+            (split, if split { 0.0 } else { error })
         };
-        let mut max = 0.0f64;
-        let mut work: Vec<u64> = Vec::new();
-        for e in self.frontier.splittable.entries() {
-            if wants(e, &mut max) {
-                work.push(e.key);
-            }
-        }
+        let (mut work, mut max) =
+            frontier::scan(self.frontier.splittable.entries(), M::PURE, wants);
         while let Some(k) = work.pop() {
             if !self.splittable.contains(&k) {
                 continue;
@@ -543,7 +535,9 @@ impl Selection {
                 // Splittable now, and not before: `d` was one of its parents.
                 if self.splittable.contains(&kc) {
                     if let Some(e) = self.frontier.splittable.get(kc) {
-                        if wants(e, &mut max) {
+                        let (split, error) = wants(e);
+                        max = max.max(error);
+                        if split {
                             work.push(kc);
                         }
                     }
@@ -579,7 +573,7 @@ impl Selection {
     }
 
     /// [`Selection::from_scratch`] over any bounds.
-    pub fn from_scratch_over<M: DiamondBounds + ?Sized>(
+    pub fn from_scratch_over<M: DiamondBounds + Sync + ?Sized>(
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,

@@ -17,9 +17,10 @@
 
 use super::{Bounds, DiamondBounds, Refinement, SelectionParams};
 use crate::camera::ViewParams;
-use crate::diamond::{key, unkey, Point};
+use crate::diamond::{key, Point};
 use glam::DVec3;
 use hashbrown::HashMap;
+use rayon::prelude::*;
 
 /// What an entry knows about its diamond's bounds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,12 +33,15 @@ enum Known {
     Ask,
 }
 
-/// One frontier diamond and what its predicate needs.
+/// One frontier diamond and what its predicate needs, in 24 bytes (the
+/// scan reads every entry every frame; the centre in world units is
+/// recomputed from the point, the same arithmetic as [`Refinement::world`]).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Entry {
-    centre: DVec3,
-    radius: f64,
-    pub(super) key: u64,
+    point: Point,
+    /// The nested radius (world units).
+    radius: f32,
+    /// The nested error (world units) when `known` is `Holds`.
     error: f32,
     known: Known,
 }
@@ -56,18 +60,22 @@ impl Entry {
         } else {
             (Known::Ask, 0.0)
         };
-        let (centre, radius) = if known == Known::Holds {
-            r.sphere(v)
+        let radius = if known == Known::Holds {
+            r.radius(v)
         } else {
-            (DVec3::ZERO, 0.0)
+            0.0
         };
         Entry {
-            centre,
+            point: v,
             radius,
-            key: key(v),
             error,
             known,
         }
+    }
+
+    #[inline(always)]
+    pub(super) fn key(&self) -> u64 {
+        key(self.point)
     }
 
     /// Whether the range is known to exclude the isovalue.
@@ -85,23 +93,75 @@ impl Entry {
         view: &ViewParams,
         p: &SelectionParams,
     ) -> (Option<bool>, f64) {
-        let (error, c, radius) = match self.known {
-            Known::Culled => return (Some(false), 0.0),
+        match self.known {
             Known::Holds => {
-                if !view.sphere_visible(self.centre, self.radius) {
-                    return (Some(false), 0.0);
-                }
-                (self.error, self.centre, self.radius)
+                let c = r.world(self.point);
+                let radius = self.radius as f64;
+                // Every plane tested and the error projected whatever the
+                // outcome: the frontier is in no order, so branches on
+                // visibility would be mispredicted about half the time.
+                let visible = sphere_visible_all(view, c, radius);
+                let projected = view.projected(self.error as f64, c, radius);
+                let split = visible & ((p.tau <= 0.0) | (projected > p.tau));
+                (Some(split), if visible { projected } else { 0.0 })
             }
-            Known::Ask => match r.visible_error_or_pending(unkey(self.key), view, p.iso) {
-                Err(()) => return (None, 0.0),
-                Ok(None) => return (Some(false), 0.0),
-                Ok(Some(t)) => t,
+            Known::Culled => (Some(false), 0.0),
+            Known::Ask => match r.visible_error_or_pending(self.point, view, p.iso) {
+                Err(()) => (None, 0.0),
+                Ok(None) => (Some(false), 0.0),
+                Ok(Some((error, c, radius))) => {
+                    let projected = view.projected(error as f64, c, radius);
+                    (Some(p.tau <= 0.0 || projected > p.tau), projected)
+                }
             },
-        };
-        let projected = view.projected(error as f64, c, radius);
-        (Some(p.tau <= 0.0 || projected > p.tau), projected)
+        }
     }
+}
+
+/// [`ViewParams::sphere_visible`] without early exits: the same comparisons.
+#[inline(always)]
+fn sphere_visible_all(view: &ViewParams, centre: DVec3, radius: f64) -> bool {
+    view.planes
+        .iter()
+        .fold(true, |all, p| all & (p.normal.dot(centre) + p.d >= -radius))
+}
+
+/// Entries per parallel task of a scan: enough that a task outweighs its
+/// scheduling, few enough that both cores get several.
+const SCAN_CHUNK: usize = 8192;
+
+/// The keys of the entries for which `f` says yes, in entry order, and the
+/// largest of the errors `f` gives (0 if none). In parallel when `parallel`
+/// (for pure bounds: asking a disk source from worker threads would change
+/// the order of its chunk requests) and there are several chunks; the
+/// result is the same either way (the maximum does not depend on the order).
+pub(super) fn scan<F>(entries: &[Entry], parallel: bool, f: F) -> (Vec<u64>, f64)
+where
+    F: Fn(&Entry) -> (bool, f64) + Sync,
+{
+    let chunk = |part: &[Entry]| {
+        let mut keys = Vec::new();
+        let mut max = 0.0f64;
+        for e in part {
+            let (yes, error) = f(e);
+            if yes {
+                keys.push(e.key());
+            }
+            max = max.max(error);
+        }
+        (keys, max)
+    };
+    if !parallel || entries.len() <= SCAN_CHUNK {
+        return chunk(entries);
+    }
+    let parts: Vec<(Vec<u64>, f64)> = entries.par_chunks(SCAN_CHUNK).map(chunk).collect();
+    let mut keys = Vec::new();
+    let mut max = 0.0f64;
+    for (k, m) in parts {
+        keys.extend(k);
+        max = max.max(m);
+    }
+    (keys, max)
 }
 
 /// A set of entries in a dense list (unordered), with each key's position.
@@ -122,11 +182,11 @@ impl DenseSet {
 
     /// Adds `e`, replacing the entry of the same key if there is one.
     pub(super) fn insert(&mut self, e: Entry) {
-        match self.at.get(&e.key) {
+        match self.at.get(&e.key()) {
             Some(&i) => self.items[i as usize] = e,
             None => {
                 let i = u32::try_from(self.items.len()).expect("fewer than 2³² frontier diamonds");
-                self.at.insert(e.key, i);
+                self.at.insert(e.key(), i);
                 self.items.push(e);
             }
         }
@@ -137,7 +197,7 @@ impl DenseSet {
             let i = i as usize;
             self.items.swap_remove(i);
             if let Some(moved) = self.items.get(i) {
-                self.at.insert(moved.key, i as u32);
+                self.at.insert(moved.key(), i as u32);
             }
         }
     }
