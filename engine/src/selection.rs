@@ -517,8 +517,8 @@ impl Selection {
         let wants = |e: &Entry| {
             let (pred, error) = e.test(r, view, p);
             let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key()));
-            // Errors are ≥ 0, so a split diamond counting 0 leaves the
-            // maximum as it is, without a branch.
+            // The maximum starts at 0, so a split diamond counting 0
+            // leaves it as it is, without a branch.
             (split, if split { 0.0 } else { error })
         };
         let (mut work, mut max) =

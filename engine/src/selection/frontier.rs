@@ -263,3 +263,67 @@ impl Frontier {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64 as Rng;
+    use hashbrown::HashSet;
+
+    fn entry(k: u64) -> Entry {
+        Entry {
+            point: crate::diamond::unkey(k),
+            radius: 1.0,
+            error: 1.0,
+            known: Known::Holds,
+        }
+    }
+
+    #[test]
+    fn dense_set_follows_a_hash_set_through_inserts_and_removals() {
+        let mut rng = Rng::new(7);
+        let mut dense = DenseSet::default();
+        let mut reference = HashSet::new();
+        for _ in 0..5000 {
+            let k = key([rng.below(16) as u32, rng.below(16) as u32, 1]);
+            if rng.uniform() < 0.55 {
+                dense.insert(entry(k));
+                reference.insert(k);
+            } else {
+                dense.remove(k);
+                reference.remove(&k);
+            }
+            assert_eq!(dense.entries().len(), reference.len());
+        }
+        let listed: HashSet<u64> = dense.entries().iter().map(Entry::key).collect();
+        assert_eq!(listed, reference);
+        for &k in &reference {
+            assert_eq!(dense.get(k).map(Entry::key), Some(k));
+        }
+        assert!(dense.get(key([20, 20, 1])).is_none());
+    }
+
+    #[test]
+    fn parallel_scan_equals_the_sequential_one_and_a_plain_filter() {
+        let mut rng = Rng::new(3);
+        let n = 5 * SCAN_CHUNK + 17;
+        let entries: Vec<Entry> = (0..n)
+            .map(|_| entry(key([rng.below(1000) as u32, rng.below(1000) as u32, 7])))
+            .collect();
+        let f = |e: &Entry| {
+            let [x, y, _] = e.point;
+            (
+                (x + y) % 3 == 0,
+                f64::from(x * 7919 % 1013) / f64::from(y + 1),
+            )
+        };
+        let want_keys: Vec<u64> = entries.iter().filter(|e| f(e).0).map(Entry::key).collect();
+        let want_max = entries.iter().map(|e| f(e).1).fold(0.0, f64::max);
+        assert!(!want_keys.is_empty() && want_max > 0.0);
+        for parallel in [false, true] {
+            let (keys, max) = scan(&entries, parallel, f);
+            assert_eq!(keys, want_keys, "parallel {parallel}");
+            assert_eq!(max, want_max, "parallel {parallel}");
+        }
+    }
+}
