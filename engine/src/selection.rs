@@ -23,6 +23,12 @@
 //! a split back while the data it needs are read). The argument above
 //! applies to every update in which no bound is pending: such an update
 //! reaches `S*`.
+//!
+//! Each update re-checks every frontier diamond; the frontiers are kept as
+//! dense lists of entries holding what the predicate needs (module
+//! `frontier`), so that re-check is a linear scan, and the largest projected
+//! error of the splittable frontier comes out of the same scan
+//! ([`Selection::last_frontier_error`]).
 
 use crate::camera::ViewParams;
 use crate::diamond::{
