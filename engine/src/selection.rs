@@ -44,7 +44,7 @@ use std::collections::BinaryHeap;
 
 mod frontier;
 
-use frontier::{Entry, Frontier, Tag};
+use frontier::{DenseSet, Entry, Frontier, Tag};
 
 /// What the selection refines for.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -396,8 +396,10 @@ impl Selection {
         self.mergeable.insert(k);
         let iso = self.frontier.tag.map(|t| t.iso());
         if let Some(iso) = iso {
-            self.frontier.splittable.remove(k);
-            self.frontier.mergeable.insert(Entry::new(r, d.centre, iso));
+            // The entry moves, bounds and all (none: culled by range).
+            let e = self.frontier.splittable.take(k);
+            let e = e.unwrap_or_else(|| Entry::new(r, d.centre, iso));
+            self.frontier.mergeable.insert(e);
         }
         for p in parents_of(lattice, d.centre) {
             self.mergeable.remove(&key(p));
@@ -430,9 +432,13 @@ impl Selection {
         self.mergeable.remove(&k);
         self.splittable.insert(k);
         let iso = self.frontier.tag.map(|t| t.iso());
-        if let Some(iso) = iso {
-            self.frontier.mergeable.remove(k);
-            self.frontier.add_splittable(r, d.centre, iso);
+        if iso.is_some() {
+            // The entry moves, bounds and all.
+            if let Some(e) = self.frontier.mergeable.take(k) {
+                if !e.is_culled() {
+                    self.frontier.splittable.insert(e);
+                }
+            }
         }
         for c in children_of(lattice, d.centre) {
             self.splittable.remove(&key(c));
@@ -455,7 +461,8 @@ impl Selection {
     fn rebuild_frontier<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
         let mut f = Frontier {
             tag: Some(Tag::of(r, iso)),
-            ..Default::default()
+            splittable: DenseSet::with_capacity(self.splittable.len()),
+            mergeable: DenseSet::with_capacity(self.mergeable.len()),
         };
         for &k in &self.splittable {
             f.add_splittable(r, unkey(k), iso);
@@ -485,14 +492,51 @@ impl Selection {
         view: &ViewParams,
         p: &SelectionParams,
     ) -> SelectionStats {
-        let lattice = r.lattice;
         let mut stats = SelectionStats {
             incremental: true,
             ..Default::default()
         };
-        if self.frontier.tag != Some(Tag::of(r, p.iso)) {
+        let tag = Tag::of(r, p.iso);
+        if self.frontier.tag != Some(tag) && !self.split.is_empty() {
+            // A new isovalue (or source): derive the entries now.
             self.rebuild_frontier(r, p.iso);
         }
+        if self.frontier.tag == Some(tag) {
+            self.update_by_frontier(r, view, p, &mut stats);
+        } else {
+            // A new selection: every diamond the update splits is new, and
+            // keeping entries through each split would cost more than
+            // deriving them once after the update.
+            self.frontier = Frontier::default();
+            self.update_by_sets(r, view, p, &mut stats);
+            self.rebuild_frontier(r, p.iso);
+            self.frontier_error = self.splittable_error(r, view, p);
+        }
+        if let Some(budget) = p.budget {
+            if self.leaf_tets > budget {
+                let prev = self.split.len();
+                *self = Selection::from_scratch_over(r, view, p, &mut stats);
+                stats.incremental = false;
+                stats.splits = self.split.len();
+                stats.merges = prev;
+            }
+        }
+        stats.split_diamonds = self.split.len();
+        stats.leaf_tetrahedra = self.leaf_tets;
+        stats
+    }
+
+    /// The update's merges and splits, re-checking the frontier entries
+    /// (valid for `r` and `p.iso`), and the splittable frontier's largest
+    /// error found on the way.
+    fn update_by_frontier<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        let lattice = r.lattice;
         // Merge every split diamond with ¬P, deepest first (a diamond
         // becomes mergeable when its last split child merges).
         let (mut work, _) = frontier::scan(self.frontier.mergeable.entries(), M::PURE, |e| {
@@ -551,18 +595,76 @@ impl Selection {
             }
         }
         self.frontier_error = max;
-        if let Some(budget) = p.budget {
-            if self.leaf_tets > budget {
-                let prev = self.split.len();
-                *self = Selection::from_scratch_over(r, view, p, &mut stats);
-                stats.incremental = false;
-                stats.splits = self.split.len();
-                stats.merges = prev;
+    }
+
+    /// The update's merges and splits, asking the bounds of every frontier
+    /// diamond (the frontier entries are not maintained).
+    fn update_by_sets<M: DiamondBounds + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        let lattice = r.lattice;
+        let mut work: Vec<u64> = self
+            .mergeable
+            .iter()
+            .copied()
+            .filter(|&k| r.wants_merge(unkey(k), view, p))
+            .collect();
+        while let Some(k) = work.pop() {
+            let v = unkey(k);
+            if !self.mergeable.contains(&k) || !r.wants_merge(v, view, p) {
+                continue;
+            }
+            let d = Diamond::new(lattice, v).expect("split diamonds are diamonds");
+            self.merge(r, &d);
+            stats.merges += 1;
+            for q in d.parents(lattice) {
+                let kq = key(q);
+                if self.mergeable.contains(&kq) && r.wants_merge(q, view, p) {
+                    work.push(kq);
+                }
             }
         }
-        stats.split_diamonds = self.split.len();
-        stats.leaf_tetrahedra = self.leaf_tets;
-        stats
+        let mut work: Vec<u64> = self
+            .splittable
+            .iter()
+            .copied()
+            .filter(|&k| r.wants_split(unkey(k), view, p))
+            .collect();
+        while let Some(k) = work.pop() {
+            if !self.splittable.contains(&k) {
+                continue;
+            }
+            let d = Diamond::new(lattice, unkey(k)).expect("splittable diamonds are diamonds");
+            self.split(r, &d);
+            stats.splits += 1;
+            for c in d.children(lattice) {
+                let kc = key(c);
+                if self.splittable.contains(&kc) && r.wants_split(c, view, p) {
+                    work.push(kc);
+                }
+            }
+        }
+    }
+
+    /// The largest projected error of the splittable frontier, from its
+    /// entries (valid for `r` and `p.iso`; the splittable diamonds without
+    /// one are culled by range: error 0).
+    fn splittable_error<M: DiamondBounds + ?Sized>(
+        &self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> f64 {
+        self.frontier
+            .splittable
+            .entries()
+            .iter()
+            .map(|e| e.test(r, view, p).1)
+            .fold(0.0, f64::max)
     }
 
     /// The selection for a view, refined from the coarsest mesh in order of
@@ -617,13 +719,7 @@ impl Selection {
         // The frontier entries, derived once for the updates to come, and
         // the frontier's largest error from them.
         s.rebuild_frontier(r, p.iso);
-        s.frontier_error = s
-            .frontier
-            .splittable
-            .entries()
-            .iter()
-            .map(|e| e.test(r, view, p).1)
-            .fold(0.0, f64::max);
+        s.frontier_error = s.splittable_error(r, view, p);
         stats.split_diamonds = s.split.len();
         stats.leaf_tetrahedra = s.leaf_tets;
         s

@@ -172,6 +172,13 @@ pub(super) struct DenseSet {
 }
 
 impl DenseSet {
+    pub(super) fn with_capacity(n: usize) -> DenseSet {
+        DenseSet {
+            items: Vec::with_capacity(n),
+            at: HashMap::with_capacity(n),
+        }
+    }
+
     pub(super) fn entries(&self) -> &[Entry] {
         &self.items
     }
@@ -193,13 +200,17 @@ impl DenseSet {
     }
 
     pub(super) fn remove(&mut self, k: u64) {
-        if let Some(i) = self.at.remove(&k) {
-            let i = i as usize;
-            self.items.swap_remove(i);
-            if let Some(moved) = self.items.get(i) {
-                self.at.insert(moved.key(), i as u32);
-            }
+        self.take(k);
+    }
+
+    /// Removes the entry of `k` and returns it, if there is one.
+    pub(super) fn take(&mut self, k: u64) -> Option<Entry> {
+        let i = self.at.remove(&k)? as usize;
+        let e = self.items.swap_remove(i);
+        if let Some(moved) = self.items.get(i) {
+            self.at.insert(moved.key(), i as u32);
         }
+        Some(e)
     }
 }
 
