@@ -23,6 +23,12 @@
 //! a split back while the data it needs are read). The argument above
 //! applies to every update in which no bound is pending: such an update
 //! reaches `S*`.
+//!
+//! Each update re-checks every frontier diamond; the frontiers are kept as
+//! dense lists of entries holding what the predicate needs (module
+//! `frontier`), so that re-check is a linear scan, and the largest projected
+//! error of the splittable frontier comes out of the same scan
+//! ([`Selection::last_frontier_error`]).
 
 use crate::camera::ViewParams;
 use crate::diamond::{
@@ -35,6 +41,10 @@ use glam::DVec3;
 use hashbrown::HashSet;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+
+mod frontier;
+
+use frontier::{DenseSet, Entry, Frontier, Tag};
 
 /// What the selection refines for.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -83,6 +93,12 @@ pub trait DiamondBounds {
     /// test is cheaper and culls more, so it goes first.
     const VIEW_FIRST: bool = false;
 
+    /// Whether [`DiamondBounds::bounds`] depends on nothing but the diamond
+    /// and the isovalue and is never [`Bounds::Pending`] (the in-memory
+    /// metadata): the selection then keeps the bounds of its frontier
+    /// diamonds across frames instead of asking again every frame.
+    const PURE: bool = false;
+
     /// The bounds of the diamond centred at `v` for isovalue `iso`.
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds;
 
@@ -107,6 +123,8 @@ pub trait DiamondBounds {
 }
 
 impl DiamondBounds for DiamondMeta {
+    const PURE: bool = true;
+
     #[inline(always)]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
         let i = lattice.index(v);
@@ -130,6 +148,7 @@ impl DiamondBounds for DiamondMeta {
 
 impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     const VIEW_FIRST: bool = M::VIEW_FIRST;
+    const PURE: bool = M::PURE;
 
     #[inline]
     fn bounds(&self, lattice: &Lattice, v: Point, iso: f32) -> Bounds {
@@ -172,13 +191,16 @@ impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
     /// The nested sphere of `v`'s refinement domain.
     #[inline]
     pub fn sphere(&self, v: Point) -> (DVec3, f64) {
+        (self.world(v), self.radius(v) as f64)
+    }
+
+    /// The nested sphere radius of `v`'s refinement domain.
+    #[inline]
+    fn radius(&self, v: Point) -> f32 {
         let VertexClass::Detail { octave, odd_axes } = self.lattice.class_of(v) else {
             unreachable!("level-0 vertices are not diamonds")
         };
-        (
-            self.world(v),
-            self.meta.radius_of(octave, odd_axes.count_ones()) as f64,
-        )
+        self.meta.radius_of(octave, odd_axes.count_ones())
     }
 
     /// Whether the isovalue can pass anywhere in `v`'s refinement domain
@@ -283,6 +305,11 @@ pub struct Selection {
     roots: Vec<Tet>,
     /// Centres split or merged since the last [`Selection::take_changes`].
     changed: Vec<Point>,
+    /// The frontiers as dense entries, for the per-frame re-check.
+    frontier: Frontier,
+    /// The largest projected error of the splittable frontier as the last
+    /// update (or from-scratch selection) left it.
+    frontier_error: f64,
 }
 
 /// The level-1 diamonds (centres of the root cubes).
@@ -326,6 +353,8 @@ impl Selection {
             leaf_tets: roots.len(),
             roots,
             changed: Vec::new(),
+            frontier: Frontier::default(),
+            frontier_error: 0.0,
         }
     }
 
@@ -350,8 +379,10 @@ impl Selection {
         self.split.iter().map(|&k| unkey(k))
     }
 
-    /// Splits `v` (its parents must be split).
-    fn split(&mut self, lattice: &Lattice, d: &Diamond) {
+    /// Splits `v` (its parents must be split), keeping the frontier entries
+    /// if they are maintained.
+    fn split<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, d: &Diamond) {
+        let lattice = r.lattice;
         let k = key(d.centre);
         debug_assert!(d.parents(lattice).iter().all(|&p| self.is_split(p)));
         if !self.split.insert(k) {
@@ -363,18 +394,33 @@ impl Selection {
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
         self.mergeable.insert(k);
+        let iso = self.frontier.tag.map(|t| t.iso());
+        if let Some(iso) = iso {
+            // The entry moves, bounds and all (none: culled by range).
+            let e = self.frontier.splittable.take(k);
+            let e = e.unwrap_or_else(|| Entry::new(r, d.centre, iso));
+            self.frontier.mergeable.insert(e);
+        }
         for p in parents_of(lattice, d.centre) {
             self.mergeable.remove(&key(p));
+            if iso.is_some() {
+                self.frontier.mergeable.remove(key(p));
+            }
         }
         for c in children_of(lattice, d.centre) {
             if parents_of(lattice, c).iter().all(|&p| self.is_split(p)) {
                 self.splittable.insert(key(c));
+                if let Some(iso) = iso {
+                    self.frontier.add_splittable(r, c, iso);
+                }
             }
         }
     }
 
-    /// Merges `v` (none of its children may be split).
-    fn merge(&mut self, lattice: &Lattice, d: &Diamond) {
+    /// Merges `v` (none of its children may be split), keeping the frontier
+    /// entries if they are maintained.
+    fn merge<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, d: &Diamond) {
+        let lattice = r.lattice;
         let k = key(d.centre);
         if !self.split.remove(&k) {
             return;
@@ -385,14 +431,46 @@ impl Selection {
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);
         self.splittable.insert(k);
+        let iso = self.frontier.tag.map(|t| t.iso());
+        if iso.is_some() {
+            // The entry moves, bounds and all.
+            if let Some(e) = self.frontier.mergeable.take(k) {
+                if !e.is_culled() {
+                    self.frontier.splittable.insert(e);
+                }
+            }
+        }
         for c in children_of(lattice, d.centre) {
             self.splittable.remove(&key(c));
+            if iso.is_some() {
+                self.frontier.splittable.remove(key(c));
+            }
         }
         for p in parents_of(lattice, d.centre) {
             if children_of(lattice, p).iter().all(|&c| !self.is_split(c)) {
                 self.mergeable.insert(key(p));
+                if let Some(iso) = iso {
+                    self.frontier.mergeable.insert(Entry::new(r, p, iso));
+                }
             }
         }
+    }
+
+    /// Re-derives the frontier entries for `r` and `iso` from the frontier
+    /// sets.
+    fn rebuild_frontier<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
+        let mut f = Frontier {
+            tag: Some(Tag::of(r, iso)),
+            splittable: DenseSet::with_capacity(self.splittable.len()),
+            mergeable: DenseSet::with_capacity(self.mergeable.len()),
+        };
+        for &k in &self.splittable {
+            f.add_splittable(r, unkey(k), iso);
+        }
+        for &k in &self.mergeable {
+            f.mergeable.insert(Entry::new(r, unkey(k), iso));
+        }
+        self.frontier = f;
     }
 
     /// Updates the selection for a new view from the previous one (the
@@ -408,17 +486,127 @@ impl Selection {
     }
 
     /// [`Selection::update`] over any bounds.
-    pub fn update_over<M: DiamondBounds + ?Sized>(
+    pub fn update_over<M: DiamondBounds + Sync + ?Sized>(
         &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
     ) -> SelectionStats {
-        let lattice = r.lattice;
         let mut stats = SelectionStats {
             incremental: true,
             ..Default::default()
         };
+        let tag = Tag::of(r, p.iso);
+        if self.frontier.tag != Some(tag) && !self.split.is_empty() {
+            // A new isovalue (or source): derive the entries now.
+            self.rebuild_frontier(r, p.iso);
+        }
+        if self.frontier.tag == Some(tag) {
+            self.update_by_frontier(r, view, p, &mut stats);
+        } else {
+            // A new selection: every diamond the update splits is new, and
+            // keeping entries through each split would cost more than
+            // deriving them once after the update.
+            self.frontier = Frontier::default();
+            self.update_by_sets(r, view, p, &mut stats);
+            self.rebuild_frontier(r, p.iso);
+            self.frontier_error = self.splittable_error(r, view, p);
+        }
+        if let Some(budget) = p.budget {
+            if self.leaf_tets > budget {
+                let prev = self.split.len();
+                *self = Selection::from_scratch_over(r, view, p, &mut stats);
+                stats.incremental = false;
+                stats.splits = self.split.len();
+                stats.merges = prev;
+            }
+        }
+        stats.split_diamonds = self.split.len();
+        stats.leaf_tetrahedra = self.leaf_tets;
+        stats
+    }
+
+    /// The update's merges and splits, re-checking the frontier entries
+    /// (valid for `r` and `p.iso`), and the splittable frontier's largest
+    /// error found on the way.
+    fn update_by_frontier<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        let lattice = r.lattice;
+        // Merge every split diamond with ¬P, deepest first (a diamond
+        // becomes mergeable when its last split child merges).
+        let (mut work, _) = frontier::scan(self.frontier.mergeable.entries(), M::PURE, |e| {
+            (e.test(r, view, p).0 == Some(false), 0.0)
+        });
+        while let Some(k) = work.pop() {
+            if !self.mergeable.contains(&k) {
+                continue;
+            }
+            let d = Diamond::new(lattice, unkey(k)).expect("split diamonds are diamonds");
+            self.merge(r, &d);
+            stats.merges += 1;
+            for q in d.parents(lattice) {
+                let kq = key(q);
+                if self.mergeable.contains(&kq) {
+                    let e = self.frontier.mergeable.get(kq).expect("mergeable entry");
+                    if e.test(r, view, p).0 == Some(false) {
+                        work.push(kq);
+                    }
+                }
+            }
+        }
+        // Split every unsplit diamond with P, shallowest first; the
+        // projected errors of the diamonds left splittable give the
+        // frontier's largest error in the same pass (those pushed to `work`
+        // are all split, and the splittable diamonds without an entry are
+        // culled by range: error 0).
+        let wants = |e: &Entry| {
+            let (pred, error) = e.test(r, view, p);
+            let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key()));
+            // The maximum starts at 0, so a split diamond counting 0
+            // leaves it as it is, without a branch.
+            (split, if split { 0.0 } else { error })
+        };
+        let (mut work, mut max) =
+            frontier::scan(self.frontier.splittable.entries(), M::PURE, wants);
+        while let Some(k) = work.pop() {
+            if !self.splittable.contains(&k) {
+                continue;
+            }
+            let d = Diamond::new(lattice, unkey(k)).expect("splittable diamonds are diamonds");
+            self.split(r, &d);
+            stats.splits += 1;
+            for c in d.children(lattice) {
+                let kc = key(c);
+                // Splittable now, and not before: `d` was one of its parents.
+                if self.splittable.contains(&kc) {
+                    if let Some(e) = self.frontier.splittable.get(kc) {
+                        let (split, error) = wants(e);
+                        max = max.max(error);
+                        if split {
+                            work.push(kc);
+                        }
+                    }
+                }
+            }
+        }
+        self.frontier_error = max;
+    }
+
+    /// The update's merges and splits, asking the bounds of every frontier
+    /// diamond (the frontier entries are not maintained).
+    fn update_by_sets<M: DiamondBounds + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        let lattice = r.lattice;
         let mut work: Vec<u64> = self
             .mergeable
             .iter()
@@ -431,7 +619,7 @@ impl Selection {
                 continue;
             }
             let d = Diamond::new(lattice, v).expect("split diamonds are diamonds");
-            self.merge(lattice, &d);
+            self.merge(r, &d);
             stats.merges += 1;
             for q in d.parents(lattice) {
                 let kq = key(q);
@@ -451,7 +639,7 @@ impl Selection {
                 continue;
             }
             let d = Diamond::new(lattice, unkey(k)).expect("splittable diamonds are diamonds");
-            self.split(lattice, &d);
+            self.split(r, &d);
             stats.splits += 1;
             for c in d.children(lattice) {
                 let kc = key(c);
@@ -460,18 +648,23 @@ impl Selection {
                 }
             }
         }
-        if let Some(budget) = p.budget {
-            if self.leaf_tets > budget {
-                let prev = self.split.len();
-                *self = Selection::from_scratch_over(r, view, p, &mut stats);
-                stats.incremental = false;
-                stats.splits = self.split.len();
-                stats.merges = prev;
-            }
-        }
-        stats.split_diamonds = self.split.len();
-        stats.leaf_tetrahedra = self.leaf_tets;
-        stats
+    }
+
+    /// The largest projected error of the splittable frontier, from its
+    /// entries (valid for `r` and `p.iso`; the splittable diamonds without
+    /// one are culled by range: error 0).
+    fn splittable_error<M: DiamondBounds + ?Sized>(
+        &self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> f64 {
+        self.frontier
+            .splittable
+            .entries()
+            .iter()
+            .map(|e| e.test(r, view, p).1)
+            .fold(0.0, f64::max)
     }
 
     /// The selection for a view, refined from the coarsest mesh in order of
@@ -488,7 +681,7 @@ impl Selection {
     }
 
     /// [`Selection::from_scratch`] over any bounds.
-    pub fn from_scratch_over<M: DiamondBounds + ?Sized>(
+    pub fn from_scratch_over<M: DiamondBounds + Sync + ?Sized>(
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
@@ -514,7 +707,7 @@ impl Selection {
                     break;
                 }
             }
-            s.split(lattice, &d);
+            s.split(r, &d);
             stats.splits += 1;
             for c in d.children(lattice) {
                 let kc = key(c);
@@ -523,6 +716,10 @@ impl Selection {
                 }
             }
         }
+        // The frontier entries, derived once for the updates to come, and
+        // the frontier's largest error from them.
+        s.rebuild_frontier(r, p.iso);
+        s.frontier_error = s.splittable_error(r, view, p);
         stats.split_diamonds = s.split.len();
         stats.leaf_tetrahedra = s.leaf_tets;
         s
@@ -575,6 +772,16 @@ impl Selection {
     /// the next splits).
     pub fn splittable_keys(&self) -> &HashSet<u64> {
         &self.splittable
+    }
+
+    /// The largest projected error (pixels) of the splittable frontier for
+    /// the view and isovalue of the last update or from-scratch selection,
+    /// found during it (0 for a new selection): what
+    /// [`Selection::max_frontier_error`] gives for that view, without a
+    /// pass of its own. For bounds pending during the update, the error as
+    /// the update saw it (0).
+    pub fn last_frontier_error(&self) -> f64 {
+        self.frontier_error
     }
 
     /// The largest projected error among the unsplit diamonds that could
