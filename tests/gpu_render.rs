@@ -129,13 +129,14 @@ fn incremental_uploads_draw_what_a_fresh_upload_draws() {
     assert_eq!(none.bytes_written, 0, "an unchanged mesh uploads nothing");
     assert_eq!(first, again);
 
-    // Move one vertex: only its block of the vertex buffer goes up, and the
-    // image equals the one a fresh renderer draws.
+    // Move one vertex: only its block of the vertex buffer goes up (two
+    // when the vertex straddles a block boundary), and the image equals the
+    // one a fresh renderer draws.
     let i = mesh.positions.len() / 2;
     mesh.positions[i][2] += 3.0;
     let (changed, some) = h.render(&mesh, &camera, &options).unwrap();
     assert!(
-        some.bytes_written > 0 && some.bytes_written <= tetralod_render::gpu_mesh::BLOCK,
+        some.bytes_written > 0 && some.bytes_written <= 2 * tetralod_render::gpu_mesh::BLOCK,
         "{some:?}"
     );
     let mut fresh = gpu(160, 120).unwrap();

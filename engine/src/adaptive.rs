@@ -717,24 +717,35 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             }
         }
         let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
+        // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
+        // hundreds of thousands of mostly empty blocks). Only the surfaces
+        // that changed something are kept: an empty block that had nothing.
         let marched: Vec<(u32, bool, SurfaceBuilder, u32)> = jobs
-            .into_par_iter()
-            .map(|job| {
+            .par_chunks(64)
+            .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
-                let mut builder = SurfaceBuilder::new();
-                let mut active = 0;
-                let mut leaf = |l: &Leaf| {
-                    active += self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
-                };
-                match job.leaves {
-                    Leaves::Coarse(ls) => ls.iter().for_each(&mut leaf),
-                    Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
-                    Leaves::None => {}
+                let mut out = Vec::new();
+                for job in chunk {
+                    let mut builder = SurfaceBuilder::new();
+                    let mut active = 0;
+                    let mut leaf = |l: &Leaf| {
+                        active +=
+                            self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
+                    };
+                    match job.leaves {
+                        Leaves::Coarse(ls) => ls.iter().for_each(&mut leaf),
+                        Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
+                        Leaves::None => {}
+                    }
+                    if all && active == 0 {
+                        continue;
+                    }
+                    // The edge index is only needed while marching.
+                    builder.vertex_of_edge = HashMap::new();
+                    out.push((job.id, job.beyond, builder, active));
                 }
-                // The edge index is only needed while marching.
-                builder.vertex_of_edge = HashMap::new();
-                (job.id, job.beyond, builder, active)
+                out
             })
             .collect();
         if let Some(e) = self.volume.take_error() {
@@ -747,6 +758,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.boundary_parts.clear();
         }
         let mut boundary_dirty = all;
+        let mut bulk = Vec::new();
         for (id, beyond, builder, active) in marched {
             let i = id as usize;
             self.active_total = self.active_total - self.block_active[i] as usize + active as usize;
@@ -760,10 +772,19 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     true
                 };
                 boundary_dirty |= had;
-                self.live.replace(id, &BlockSurface::default());
+                if !all {
+                    self.live.replace(id, &BlockSurface::default());
+                }
+            } else if all {
+                if !builder.triangles.is_empty() {
+                    bulk.push((id, block_surface(builder)));
+                }
             } else {
                 self.live.replace(id, &block_surface(builder));
             }
+        }
+        if all {
+            self.live.rebuild(&bulk);
         }
         if boundary_dirty {
             let surface = self.boundary_surface();

@@ -21,6 +21,7 @@
 use crate::isosurface::EdgeKey;
 use crate::mesh::Mesh;
 use hashbrown::HashMap;
+use rayon::prelude::*;
 use smallvec::SmallVec;
 
 /// The surface one block contributes: positions in padded index units,
@@ -226,6 +227,104 @@ impl LiveMesh {
                 BlockEntry {
                     slots,
                     triangles: positions,
+                },
+            );
+        }
+    }
+
+    /// Replaces everything by the given block surfaces (distinct ids): the
+    /// state [`LiveMesh::replace`] would reach from an empty mesh, built in
+    /// bulk (keys matched by a parallel sort instead of one hash lookup per
+    /// vertex) for frames that rebuild every block.
+    pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
+        self.clear();
+        // Every keyed vertex as (key, block, surface index, local index),
+        // sorted: equal keys are adjacent, in block order.
+        let mut entries: Vec<(EdgeKey, u32, u32, u32)> = surfaces
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(si, (block, s))| {
+                s.keys
+                    .iter()
+                    .enumerate()
+                    .filter_map(move |(l, k)| k.map(|k| (k, *block, si as u32, l as u32)))
+            })
+            .collect();
+        entries.par_sort_unstable();
+        // Upper bounds: one slot per entry, plus the keyless vertices.
+        let vertices: usize = surfaces.iter().map(|(_, s)| s.keys.len()).sum();
+        let triangles: usize = surfaces.iter().map(|(_, s)| s.triangles.len()).sum();
+        self.mesh.positions.reserve(vertices);
+        self.key_of_slot.reserve(vertices);
+        self.refs.reserve(vertices);
+        self.contributions.reserve(vertices);
+        self.touched.reserve(vertices);
+        self.mesh.triangles.reserve(triangles);
+        self.triangle_owner.reserve(triangles);
+        self.blocks.reserve(surfaces.len());
+        let mut remaps: Vec<Vec<u32>> = surfaces
+            .iter()
+            .map(|(_, s)| vec![u32::MAX; s.keys.len()])
+            .collect();
+        let mut start = 0;
+        while start < entries.len() {
+            let key = entries[start].0;
+            let mut end = start + 1;
+            while end < entries.len() && entries[end].0 == key {
+                end += 1;
+            }
+            let slot = self.refs.len() as u32;
+            let (_, _, si, l) = entries[start];
+            let first = &surfaces[si as usize].1;
+            self.mesh
+                .positions
+                .push(self.world(first.positions[l as usize]));
+            let mut contributions = SmallVec::new();
+            for &(_, block, si, l) in &entries[start..end] {
+                remaps[si as usize][l as usize] = slot;
+                contributions.push((block, surfaces[si as usize].1.normal_sums[l as usize]));
+            }
+            self.key_of_slot.push(Some(key));
+            self.refs.push((end - start) as u32);
+            self.contributions.push(contributions);
+            self.touched.push(slot);
+            start = end;
+        }
+        self.mesh.normals = vec![[0.0; 3]; self.refs.len()];
+        // The slots so far are the distinct keys, one each.
+        let keyed = &self.key_of_slot;
+        self.slot_of_key = (0..keyed.len())
+            .into_par_iter()
+            .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
+            .collect();
+        // Vertices without a key: a slot each.
+        for (si, (block, s)) in surfaces.iter().enumerate() {
+            for (l, k) in s.keys.iter().enumerate() {
+                if k.is_none() {
+                    let slot = self.allocate(None);
+                    self.mesh.positions[slot as usize] = self.world(s.positions[l]);
+                    self.contributions[slot as usize].push((*block, s.normal_sums[l]));
+                    self.refs[slot as usize] = 1;
+                    self.touched.push(slot);
+                    remaps[si][l] = slot;
+                }
+            }
+        }
+        for ((block, s), remap) in surfaces.iter().zip(remaps) {
+            if s.triangles.is_empty() {
+                continue;
+            }
+            let first = self.mesh.triangles.len() as u32;
+            self.mesh
+                .triangles
+                .extend(s.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+            self.triangle_owner
+                .extend((0..s.triangles.len() as u32).map(|i| (*block, i)));
+            self.blocks.insert(
+                *block,
+                BlockEntry {
+                    slots: remap,
+                    triangles: (first..first + s.triangles.len() as u32).collect(),
                 },
             );
         }
@@ -444,6 +543,47 @@ mod tests {
             assert_eq!(surface(&live), surface(&fresh));
             assert_eq!(live.live_vertices(), fresh.live_vertices());
             live.mesh().validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn a_bulk_rebuild_equals_replacing_block_by_block() {
+        let mut rng = crate::rng::SplitMix64::new(5);
+        for _ in 0..20 {
+            let surfaces: Vec<(u32, BlockSurface)> = (0..rng.below(12) as u32)
+                .map(|b| {
+                    let mut s = tilted_strip(
+                        rng.below(40) as u64,
+                        1 + rng.below(9) as u64,
+                        rng.below(4) as f32 * 0.3,
+                    );
+                    // Some vertices without a key (as clipping makes).
+                    if rng.below(3) == 0 {
+                        s.keys[0] = None;
+                    }
+                    (3 * b + rng.below(3) as u32, s)
+                })
+                .collect();
+            let mut one = LiveMesh::new([0.5; 3], [1.0; 3]);
+            // A stale mesh first: rebuild forgets it.
+            one.replace(99, &strip(7, 3));
+            one.finish_frame();
+            one.rebuild(&surfaces);
+            one.finish_frame();
+            let mut by_block = LiveMesh::new([0.5; 3], [1.0; 3]);
+            for (b, s) in &surfaces {
+                by_block.replace(*b, s);
+            }
+            by_block.finish_frame();
+            assert_eq!(surface(&one), surface(&by_block));
+            assert_eq!(one.live_vertices(), by_block.live_vertices());
+            // Editing after a rebuild works as after replacing.
+            for m in [&mut one, &mut by_block] {
+                m.replace(1, &BlockSurface::default());
+                m.replace(2, &strip(20, 4));
+                m.finish_frame();
+            }
+            assert_eq!(surface(&one), surface(&by_block));
         }
     }
 

@@ -11,8 +11,10 @@
 use bytemuck::{Pod, Zeroable};
 use tetralod::Mesh;
 
-/// Bytes compared and written as one unit.
-pub const BLOCK: usize = 64 * 1024;
+/// Bytes compared as one unit (runs of differing blocks are written with
+/// one call). The engine edits its mesh in place, so an orbit step changes a
+/// few thousand scattered triangles: small blocks keep the upload near that.
+pub const BLOCK: usize = 4 * 1024;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -79,14 +81,24 @@ impl ShadowedBuffer {
         }
         let buffer = self.buffer.as_ref().expect("allocated above");
         let mut written = 0;
+        // The differing run so far, as a byte range.
+        let mut run: Option<(usize, usize)> = None;
+        let mut flush = |run: &mut Option<(usize, usize)>| {
+            if let Some((a, b)) = run.take() {
+                queue.write_buffer(buffer, a as u64, &bytes[a..b]);
+                written += b - a;
+            }
+        };
         for (block, new) in bytes.chunks(BLOCK).enumerate() {
             let start = block * BLOCK;
-            let old = self.shadow.get(start..start + new.len());
-            if old != Some(new) {
-                queue.write_buffer(buffer, start as u64, new);
-                written += new.len();
+            let end = start + new.len();
+            if self.shadow.get(start..end) == Some(new) {
+                flush(&mut run);
+            } else {
+                run = Some((run.map_or(start, |r| r.0), end));
             }
         }
+        flush(&mut run);
         self.shadow.truncate(bytes.len());
         let keep = self.shadow.len();
         self.shadow[..keep].copy_from_slice(&bytes[..keep]);
