@@ -35,6 +35,9 @@ pub struct BlockSurface {
     pub triangles: Vec<[u32; 3]>,
 }
 
+/// The `(block, normal sum)` of every block using a vertex, in block order.
+type Contributions = SmallVec<[(u32, [f32; 3]); 2]>;
+
 /// What the mesh remembers of a block: its vertices' slots and the
 /// positions of its triangles in the mesh.
 #[derive(Clone, Debug, Default)]
@@ -54,7 +57,7 @@ pub struct LiveMesh {
     /// Blocks using each slot.
     refs: Vec<u32>,
     /// `(block, normal sum)` of every block using each slot.
-    contributions: Vec<SmallVec<[(u32, [f32; 3]); 2]>>,
+    contributions: Vec<Contributions>,
     free: Vec<u32>,
     /// Owner block and index in the owner's list of every triangle.
     triangle_owner: Vec<(u32, u32)>,
@@ -279,7 +282,7 @@ impl LiveMesh {
             self.mesh
                 .positions
                 .push(self.world(first.positions[l as usize]));
-            let mut contributions = SmallVec::new();
+            let mut contributions = Contributions::new();
             for &(_, block, si, l) in &entries[start..end] {
                 remaps[si as usize][l as usize] = slot;
                 contributions.push((block, surfaces[si as usize].1.normal_sums[l as usize]));
