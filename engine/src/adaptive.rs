@@ -720,8 +720,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
         // hundreds of thousands of mostly empty blocks). Only the surfaces
         // that changed something are kept: an empty block that had nothing.
+        // Small chunks when there are few jobs (a single-cube volume has
+        // 385), so that both threads stay busy.
+        let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
         let marched: Vec<(u32, bool, SurfaceBuilder, u32)> = jobs
-            .par_chunks(64)
+            .par_chunks(chunk)
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
