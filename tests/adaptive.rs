@@ -577,7 +577,7 @@ fn a_frame_without_changes_keeps_the_mesh_and_a_step_matches_from_scratch() {
 /// isovalue, on volumes whose padding makes the surface be clipped.
 #[test]
 fn the_mesh_edited_in_place_equals_the_mesh_built_from_scratch() {
-    for (n, octaves) in [(43, Some(2)), (43, Some(3)), (30, None)] {
+    for (n, octaves) in [(43, Some(2)), (43, Some(3)), (30, None), (61, Some(4))] {
         let volume = generate(Synthetic::MarschnerLobb, n);
         let mut e = engine(&volume, octaves, 0.5, 1.0);
         let mut fresh = engine(&volume, octaves, 0.5, 1.0);

@@ -20,13 +20,14 @@
 use crate::camera::Camera;
 use crate::diamond::children_of;
 use crate::diamond::tet_level;
+use crate::diamond::Diamond;
 use crate::diamond::{unkey, Point, Tet};
 use crate::diamond_meta::DiamondMeta;
 use crate::diamond_meta::{odd_axes, vertex_offsets};
 use crate::disk_volume::DiskVolume;
 use crate::encoded::EncodedVolume;
 use crate::error::{Error, Result};
-use crate::extraction_blocks::{for_each_leaf, BlockLayout, CubeTop, LatticeBox, Leaf};
+use crate::extraction_blocks::{for_each_leaf, BlockLayout, BlockNow, LatticeBox, Leaf};
 use crate::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder};
 use crate::lattice::Lattice;
 use crate::live_mesh::{BlockSurface, LiveMesh};
@@ -199,8 +200,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// blocks its splits and merges touched ([`crate::extraction_blocks`]).
     live: LiveMesh,
     layout: BlockLayout,
-    /// Leaves marched per block id, and their sum.
-    block_active: Vec<u32>,
+    /// Leaves marched per block id (blocks with any), and their sum.
+    block_active: HashMap<u32, u32>,
     active_total: usize,
     /// The surfaces of the blocks reaching beyond the original box, joined
     /// and clipped together as the boundary group.
@@ -295,7 +296,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             cache_limit,
             live: LiveMesh::new(spacing, origin),
             layout: BlockLayout::new(&lattice),
-            block_active: Vec::new(),
+            block_active: HashMap::new(),
             active_total: 0,
             boundary_parts: BTreeMap::new(),
             cached_iso: None,
@@ -535,53 +536,37 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .collect()
     }
 
-    /// The box `c ± h` of the diamond centred at `c`.
-    fn diamond_box(&self, c: Point) -> LatticeBox {
-        let h = self
-            .lattice
-            .level_step(self.lattice.level_of(c))
-            .half_stride();
-        LatticeBox::around(c, h)
-    }
-
     /// The block ids a frame's changes touch, once each (see
     /// [`crate::extraction_blocks`]): `changes` are the diamonds split or
     /// merged, `relevelled` the points whose display level changed.
     fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Vec<u32> {
         let roots = self.selection.roots();
         let layout = self.layout;
-        let mut seen = vec![false; layout.id_count()];
+        let mut seen: HashSet<u32> = HashSet::new();
         let mut ids = Vec::new();
         let mut mark = |id: u32| {
-            if !std::mem::replace(&mut seen[id as usize], true) {
+            if seen.insert(id) {
                 ids.push(id);
             }
         };
-        let around = |p: Point, mark: &mut dyn FnMut(u32)| {
-            for cube in layout.cubes_meeting(&LatticeBox::around(p, 0)) {
-                let r = &roots[6 * cube..6 * cube + 6];
-                layout.blocks_containing(r, p, |i| mark(layout.block_id(cube, i)));
-                if layout.coarse_leaf_contains(&self.selection, r, p) {
-                    mark(layout.coarse_id(cube));
-                }
-            }
-        };
         for &p in relevelled {
-            around(p, &mut mark);
+            layout.blocks_containing(&self.selection, roots, p, &mut mark);
         }
         for &c in changes {
             // The diamond's tetrahedra are `level − 1` bisections below the
-            // roots: a fine one changes no coarse leaf and no block node,
-            // and each of its tetrahedra (which hold `c` on their split
-            // edge) lies in a block holding `c`.
+            // roots.
             if self.lattice.level_of(c) > layout.depth() {
-                around(c, &mut mark);
-            } else {
-                let b = self.diamond_box(c);
-                for cube in layout.cubes_meeting(&b) {
-                    mark(layout.coarse_id(cube));
-                    let r = &roots[6 * cube..6 * cube + 6];
-                    layout.blocks_meeting(r, &b, |i, _| mark(layout.block_id(cube, i)));
+                layout.blocks_containing(&self.selection, roots, c, &mut mark);
+                continue;
+            }
+            let d = Diamond::new(&self.lattice, c).expect("changed diamonds are diamonds");
+            for t in d.tetrahedra() {
+                if let Some((root, heap)) = layout.locate(roots, &t) {
+                    mark(layout.block_id(root, heap));
+                    if (2 * heap).ilog2() <= layout.depth() {
+                        mark(layout.block_id(root, 2 * heap));
+                        mark(layout.block_id(root, 2 * heap + 1));
+                    }
                 }
             }
         }
@@ -641,7 +626,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// read fails.
     fn extract(&mut self, scratch: bool, changes: &[Point]) -> Result<usize> {
         let layout = self.layout;
-        let cubes = layout.cubes();
         let iso = self.params.iso;
         let all = scratch || self.cached_iso != Some(iso);
         let dirty = if all {
@@ -661,60 +645,24 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         }
         let roots = self.selection.roots();
         let selection = &self.selection;
-        let cube_roots = |c: usize| &roots[6 * c..6 * c + 6];
-        // Every cube's top after a rebuild; else the coarse groups marked.
-        let top_cubes: Vec<usize> = if all {
-            (0..cubes).collect()
-        } else {
-            let per = layout.blocks_per_cube() as u32 + 1;
-            dirty
-                .iter()
-                .filter(|&&id| id % per == per - 1)
-                .map(|&id| (id / per) as usize)
-                .collect()
+        let job = |id: u32, now: BlockNow| {
+            let (beyond, leaves) = match now {
+                BlockNow::Below(t) => (layout.beyond(&LatticeBox::of_tet(&t)), Leaves::Below(t)),
+                BlockNow::Leaf(l) => (layout.beyond(&LatticeBox::of_tet(&l.0)), Leaves::One(l)),
+                // No block now: its surface, if any, goes.
+                BlockNow::Gone => (true, Leaves::None),
+            };
+            Job { id, beyond, leaves }
         };
-        let tops: Vec<(usize, CubeTop)> = top_cubes
-            .into_par_iter()
-            .map(|c| (c, CubeTop::walk(&layout, selection, cube_roots(c))))
-            .collect();
         let mut jobs: Vec<Job> = Vec::new();
-        for (c, top) in &tops {
-            jobs.push(Job {
-                id: layout.coarse_id(*c),
-                beyond: layout.beyond(&layout.cube_box(*c)),
-                leaves: Leaves::Coarse(&top.coarse),
-            });
-            if all {
-                for (i, t) in &top.blocks {
-                    jobs.push(Job {
-                        id: layout.block_id(*c, *i),
-                        beyond: layout.beyond(&LatticeBox::of_tet(t)),
-                        leaves: Leaves::Below(*t),
-                    });
-                }
-            }
-        }
-        if !all {
-            let per = layout.blocks_per_cube() + 1;
-            for &id in &dirty {
-                let (c, local) = (id as usize / per, id as usize % per);
-                if local == per - 1 {
-                    continue;
-                }
-                jobs.push(match layout.block_node(selection, cube_roots(c), local) {
-                    Some(t) => Job {
-                        id,
-                        beyond: layout.beyond(&LatticeBox::of_tet(&t)),
-                        leaves: Leaves::Below(t),
-                    },
-                    // No node now: its surface, if any, goes.
-                    None => Job {
-                        id,
-                        beyond: true,
-                        leaves: Leaves::None,
-                    },
-                });
-            }
+        if all {
+            layout.for_each_block(selection, roots, |id, now| jobs.push(job(id, now)));
+        } else {
+            jobs.extend(
+                dirty
+                    .iter()
+                    .map(|&id| job(id, layout.block_now(selection, roots, id))),
+            );
         }
         let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
         // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
@@ -737,7 +685,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                             self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
                     };
                     match job.leaves {
-                        Leaves::Coarse(ls) => ls.iter().for_each(&mut leaf),
+                        Leaves::One(l) => leaf(&l),
                         Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
                         Leaves::None => {}
                     }
@@ -756,16 +704,19 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         }
         if all {
             self.live.clear();
-            self.block_active = vec![0; layout.id_count()];
+            self.block_active.clear();
             self.active_total = 0;
             self.boundary_parts.clear();
         }
         let mut boundary_dirty = all;
         let mut bulk = Vec::new();
         for (id, beyond, builder, active) in marched {
-            let i = id as usize;
-            self.active_total = self.active_total - self.block_active[i] as usize + active as usize;
-            self.block_active[i] = active;
+            let before = if active > 0 {
+                self.block_active.insert(id, active)
+            } else {
+                self.block_active.remove(&id)
+            };
+            self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
             if beyond {
                 // (A block that is gone is listed as beyond: it may have been.)
                 let had = if builder.triangles.is_empty() {
@@ -870,21 +821,21 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 }
 
 /// The leaves of one block to march.
-enum Leaves<'a> {
-    /// A cube's leaves above the block depth.
-    Coarse(&'a [Leaf]),
+enum Leaves {
+    /// A leaf above the block depth: a block of its own.
+    One(Leaf),
     /// The leaves below a block tetrahedron.
     Below(Tet),
     /// None: the block is no node of the current bintree.
     None,
 }
 
-struct Job<'a> {
+struct Job {
     id: u32,
     /// The block reaches beyond the original box: its surface joins the
     /// boundary group.
     beyond: bool,
-    leaves: Leaves<'a>,
+    leaves: Leaves,
 }
 
 /// A block's marched surface as the live mesh takes it: every vertex keyed

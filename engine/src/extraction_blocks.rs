@@ -1,39 +1,43 @@
 //! The pieces the adaptive extraction keeps from frame to frame.
 //!
-//! Every root cube's six root tetrahedra are cut `D = min(BLOCK_DEPTH, 3K)`
-//! times by bisection (the fixed bintree, whatever the selection), giving
-//! `6 · 2^D` *block tetrahedra* per cube. A block holds the leaves
-//! below its block tetrahedron (when the selection refines that deep); the
-//! leaves above that depth (coarse, mostly culled regions) form the cube's
-//! *coarse group*. A frame re-marches only the blocks a split or merge can
-//! have changed and replaces their surfaces in the [`crate::live_mesh`].
+//! A *block* is a node of the bintree (the fixed bisection tree below each
+//! root tetrahedron) at depth at most `D`: a node at depth `D` holds every
+//! leaf below it, and a leaf above depth `D` is a block of its own. Block
+//! ids number the nodes of each root's complete tree to depth `D` in heap
+//! order (root 1, children `2h` and `2h + 1`, the first child of
+//! [`bisect`] even). `D` follows the volume: three bisections halve a
+//! side, and `D = 3(K − 2)` gives blocks of a quarter of a 16-voxel side
+//! whatever `K`, capped so that a volume has at most 2²¹ ids (17 on a single
+//! root cube: on Marschner–Lobb 256³, 18 made from-scratch frames 40% slower
+//! with their many small blocks, for about the same step times). A frame
+//! re-marches only the blocks a split or merge can have changed and
+//! replaces their surfaces in the [`crate::live_mesh`].
 //!
 //! Which blocks a change touches: splitting or merging the diamond `d`
-//! centred at `c` with half-stride `h` alters leaves only inside `d` and
-//! display levels (hence vertex values) only at its points (`c` and its
-//! vertices), all inside the closed box `c ± h`. A leaf with a point whose
-//! level changed as a vertex lies in a block tetrahedron, or is a coarse
-//! leaf, that contains that point. A leaf inside `d` lies in one of `d`'s
-//! tetrahedra; when `d` is finer than the blocks (its tetrahedra are at
-//! least `D` bisections below the roots) each of those lies in one block
-//! tetrahedron, which then contains `c` (on the tetrahedron's split edge).
-//! So a frame re-marches the blocks and coarse groups whose (closed)
-//! tetrahedra contain a point whose level changed or the centre of a fine
-//! change; for a coarse change, every block whose tetrahedron's bounding box
-//! meets `c ± h` and the coarse group of every cube meeting it. A block
-//! whose tetrahedron is no node of the current bintree (an ancestor is
-//! unsplit) is empty.
+//! centred at `c` alters leaves only inside `d` and display levels (hence
+//! vertex values) only at its points (`c` and its vertices).
+//! - A leaf with a point whose level changed as a vertex lies in a current
+//!   block that contains that point.
+//! - When `d` is finer than the blocks (its tetrahedra are at least `D`
+//!   bisections below the roots), each of its tetrahedra lies in a depth-`D`
+//!   block, which then contains `c` (on the tetrahedron's split edge).
+//! - When `d` is coarser, the blocks that appear or vanish are `d`'s
+//!   tetrahedra (leaves before a split, after a merge) and their children
+//!   (the leaves after a split, before a merge: a merged diamond has no
+//!   split child): their ids `h`, `2h`, `2h + 1`.
+//!
+//! So a frame re-marches the current blocks holding a point whose level
+//! changed or the centre of a fine change, and the ids of coarse changes'
+//! tetrahedra and their children; an id that is no block now (its node does
+//! not exist, or is split above depth `D`) loses its surface.
 
 use crate::diamond::{bisect, signed_volume6, try_split_vertex, Point, Tet};
 use crate::lattice::Lattice;
 use crate::selection::Selection;
 use crate::tetrahedra::longest_edge;
 
-/// Bisections from a root tetrahedron to a block tetrahedron (at most):
-/// every 3 halve the size; 6 gives 384 blocks per root cube, of a quarter of
-/// its side. (Measured on the MNI orbit: 6 re-marches fewer triangles a
-/// frame than 3, whose blocks are 8 times larger.)
-pub const BLOCK_DEPTH: u32 = 6;
+/// Most block ids a volume may have (`D` is lowered to fit).
+const MAX_IDS: usize = 1 << 21;
 
 /// Closed axis-aligned boxes on the padded lattice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -68,60 +72,74 @@ impl LatticeBox {
     }
 }
 
-/// Ids of the blocks: per cube (x fastest) its `6 · 2^D` blocks (root
-/// tetrahedron `r`, then the bisection path, first child = bit 0), then its
-/// coarse group; after all cubes, the boundary group (see
+/// The block ids of a volume: per root tetrahedron (6 per cube, cubes x
+/// fastest, the order of [`Selection::roots`]) the heap indices of its
+/// complete tree to depth `D`; after all roots, the boundary group (see
 /// [`BlockLayout::boundary_id`]).
 #[derive(Clone, Copy, Debug)]
 pub struct BlockLayout {
     roots: [usize; 3],
-    /// `D`: bisections from a root to a block tetrahedron.
+    /// `D`: the depth of the deepest blocks below the roots.
     depth: u32,
     side: u32,
     /// The original box's upper corner `n − 1` (padded coordinates).
     limit: Point,
 }
 
+/// What a block id is in the current bintree.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BlockNow {
+    /// A node at depth `D`: the leaves below it.
+    Below(Tet),
+    /// A leaf above depth `D`.
+    Leaf(Leaf),
+    /// No node, or a split node above depth `D`: no surface.
+    Gone,
+}
+
 impl BlockLayout {
     pub fn new(lattice: &Lattice) -> Self {
+        let cubes = lattice.roots.iter().product::<usize>();
+        let mut depth = (3 * lattice.octaves.saturating_sub(2)).min(lattice.finest_level());
+        while depth > 0 && cubes * 6 * (2usize << depth) > MAX_IDS {
+            depth -= 1;
+        }
         BlockLayout {
             roots: lattice.roots,
-            depth: BLOCK_DEPTH.min(lattice.finest_level()),
+            depth,
             side: 1u32 << lattice.octaves,
             limit: lattice.dims.map(|n| (n - 1) as u32),
         }
-    }
-
-    pub fn blocks_per_cube(&self) -> usize {
-        6 << self.depth
-    }
-
-    /// `D`: the level of the block tetrahedra.
-    pub fn depth(&self) -> u32 {
-        self.depth
     }
 
     pub fn cubes(&self) -> usize {
         self.roots[0] * self.roots[1] * self.roots[2]
     }
 
+    /// `D`: the level of the deepest blocks.
+    pub fn depth(&self) -> u32 {
+        self.depth
+    }
+
+    /// Heap indices per root (index 0 unused).
+    fn per_root(&self) -> usize {
+        2usize << self.depth
+    }
+
     /// Block ids, boundary group included.
     pub fn id_count(&self) -> usize {
-        self.cubes() * (self.blocks_per_cube() + 1) + 1
+        self.cubes() * 6 * self.per_root() + 1
     }
 
-    pub fn block_id(&self, cube: usize, local: usize) -> u32 {
-        (cube * (self.blocks_per_cube() + 1) + local) as u32
-    }
-
-    pub fn coarse_id(&self, cube: usize) -> u32 {
-        self.block_id(cube, self.blocks_per_cube())
+    /// The id of the node of heap index `heap` below root `root`.
+    pub fn block_id(&self, root: usize, heap: usize) -> u32 {
+        (root * self.per_root() + heap) as u32
     }
 
     /// The group that collects every block reaching beyond the original
     /// box: their surfaces are joined and clipped together.
     pub fn boundary_id(&self) -> u32 {
-        (self.cubes() * (self.blocks_per_cube() + 1)) as u32
+        (self.cubes() * 6 * self.per_root()) as u32
     }
 
     pub fn cube_box(&self, cube: usize) -> LatticeBox {
@@ -158,23 +176,117 @@ impl BlockLayout {
         })
     }
 
-    /// Calls `f(local index, tetrahedron)` for every block tetrahedron of
-    /// the cube whose bounding box meets `b`.
-    pub fn blocks_meeting(&self, roots: &[Tet], b: &LatticeBox, mut f: impl FnMut(usize, &Tet)) {
-        let mut stack: Vec<(Tet, u32, usize)> =
-            roots.iter().enumerate().map(|(r, t)| (*t, 0, r)).collect();
-        while let Some((t, depth, index)) = stack.pop() {
-            if !LatticeBox::of_tet(&t).meets(b) {
-                continue;
+    /// What block `id` (not the boundary group) is now, found along its
+    /// path from its root.
+    pub fn block_now(&self, selection: &Selection, roots: &[Tet], id: u32) -> BlockNow {
+        let (root, heap) = (id as usize / self.per_root(), id as usize % self.per_root());
+        let depth = heap.ilog2();
+        let mut t = roots[root];
+        for k in (0..depth).rev() {
+            match try_split_vertex(&t) {
+                Some(s) if selection.is_split(s) => t = bisect(&t)[(heap >> k) & 1],
+                _ => return BlockNow::Gone,
             }
-            if depth == self.depth {
-                f(index, &t);
-                continue;
-            }
-            let [a, c] = bisect(&t);
-            stack.push((a, depth + 1, 2 * index));
-            stack.push((c, depth + 1, 2 * index + 1));
         }
+        if depth == self.depth {
+            return BlockNow::Below(t);
+        }
+        match try_split_vertex(&t) {
+            Some(s) if selection.is_split(s) => BlockNow::Gone,
+            split => BlockNow::Leaf((t, depth, split)),
+        }
+    }
+
+    /// Calls `f(id, block)` for every current block.
+    pub fn for_each_block(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        mut f: impl FnMut(u32, BlockNow),
+    ) {
+        for (root, t) in roots.iter().enumerate() {
+            let mut stack = vec![(*t, 0u32, 1usize)];
+            while let Some((t, depth, heap)) = stack.pop() {
+                let id = self.block_id(root, heap);
+                if depth == self.depth {
+                    f(id, BlockNow::Below(t));
+                    continue;
+                }
+                match try_split_vertex(&t) {
+                    Some(s) if selection.is_split(s) => {
+                        let [a, c] = bisect(&t);
+                        stack.push((a, depth + 1, 2 * heap));
+                        stack.push((c, depth + 1, 2 * heap + 1));
+                    }
+                    split => f(id, BlockNow::Leaf((t, depth, split))),
+                }
+            }
+        }
+    }
+
+    /// Calls `f(id)` for every current block that contains `x` (closed).
+    pub fn blocks_containing(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        x: Point,
+        mut f: impl FnMut(u32),
+    ) {
+        for cube in self.cubes_meeting(&LatticeBox::around(x, 0)) {
+            for root in 6 * cube..6 * cube + 6 {
+                let mut stack = vec![(roots[root], 0u32, 1usize)];
+                while let Some((t, depth, heap)) = stack.pop() {
+                    if !tet_contains(&t, x) {
+                        continue;
+                    }
+                    if depth == self.depth {
+                        f(self.block_id(root, heap));
+                        continue;
+                    }
+                    match try_split_vertex(&t) {
+                        Some(s) if selection.is_split(s) => {
+                            let [a, c] = bisect(&t);
+                            stack.push((a, depth + 1, 2 * heap));
+                            stack.push((c, depth + 1, 2 * heap + 1));
+                        }
+                        _ => f(self.block_id(root, heap)),
+                    }
+                }
+            }
+        }
+    }
+
+    /// The root and heap index of the bintree tetrahedron `t` (any vertex
+    /// order) if it is at most `D` bisections below its root.
+    pub fn locate(&self, roots: &[Tet], t: &Tet) -> Option<(usize, usize)> {
+        let holds = |n: &Tet| t.iter().all(|&p| tet_contains(n, p));
+        let target = crate::diamond::sorted_tet(t);
+        let b = LatticeBox::of_tet(t);
+        for cube in self.cubes_meeting(&b) {
+            for root in 6 * cube..6 * cube + 6 {
+                if !holds(&roots[root]) {
+                    continue;
+                }
+                let (mut n, mut heap) = (roots[root], 1usize);
+                for _ in 0..=self.depth {
+                    if crate::diamond::sorted_tet(&n) == target {
+                        return Some((root, heap));
+                    }
+                    if try_split_vertex(&n).is_none() {
+                        break;
+                    }
+                    // The child holding all of `t`'s vertices (the other
+                    // shares at most a face with it).
+                    let [a, c] = bisect(&n);
+                    (n, heap) = if holds(&a) {
+                        (a, 2 * heap)
+                    } else {
+                        (c, 2 * heap + 1)
+                    };
+                }
+            }
+        }
+        None
     }
 }
 
@@ -191,63 +303,6 @@ pub fn tet_contains(t: &Tet, x: Point) -> bool {
             part <= 0
         }
     })
-}
-
-impl BlockLayout {
-    /// Calls `f(local index)` for every block tetrahedron of the cube that
-    /// contains `x` (closed).
-    pub fn blocks_containing(&self, roots: &[Tet], x: Point, mut f: impl FnMut(usize)) {
-        let mut stack: Vec<(Tet, u32, usize)> =
-            roots.iter().enumerate().map(|(r, t)| (*t, 0, r)).collect();
-        while let Some((t, depth, index)) = stack.pop() {
-            if !tet_contains(&t, x) {
-                continue;
-            }
-            if depth == self.depth {
-                f(index);
-                continue;
-            }
-            let [a, c] = bisect(&t);
-            stack.push((a, depth + 1, 2 * index));
-            stack.push((c, depth + 1, 2 * index + 1));
-        }
-    }
-}
-
-impl BlockLayout {
-    /// Whether a leaf of the current selection above the block depth (a
-    /// leaf of the cube's coarse group) contains `x` (closed).
-    pub fn coarse_leaf_contains(&self, selection: &Selection, roots: &[Tet], x: Point) -> bool {
-        let mut stack: Vec<(Tet, u32)> = roots.iter().map(|t| (*t, 0)).collect();
-        while let Some((t, depth)) = stack.pop() {
-            if depth == self.depth || !tet_contains(&t, x) {
-                continue;
-            }
-            match try_split_vertex(&t) {
-                Some(s) if selection.is_split(s) => {
-                    let [a, c] = bisect(&t);
-                    stack.push((a, depth + 1));
-                    stack.push((c, depth + 1));
-                }
-                _ => return true,
-            }
-        }
-        false
-    }
-
-    /// The block tetrahedron of local index `local` if it is a node of the
-    /// current bintree (every ancestor split), found along its path.
-    pub fn block_node(&self, selection: &Selection, roots: &[Tet], local: usize) -> Option<Tet> {
-        let path = local & ((1 << self.depth) - 1);
-        let mut t = roots[local >> self.depth];
-        for k in (0..self.depth).rev() {
-            if !selection.is_split(try_split_vertex(&t)?) {
-                return None;
-            }
-            t = bisect(&t)[(path >> k) & 1];
-        }
-        Some(t)
-    }
 }
 
 /// A leaf as the extraction walks it: the tetrahedron, its level (its
@@ -285,128 +340,56 @@ pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, mut f: impl FnMu
     }
 }
 
-/// The top of one cube's current bintree: its leaves above the block depth
-/// and its block tetrahedra that are nodes.
-#[derive(Default)]
-pub struct CubeTop {
-    pub coarse: Vec<Leaf>,
-    pub blocks: Vec<(usize, Tet)>,
-}
-
-impl CubeTop {
-    /// Walks the cube's six root tetrahedra down to the block depth.
-    pub fn walk(layout: &BlockLayout, selection: &Selection, roots: &[Tet]) -> Self {
-        let mut top = CubeTop::default();
-        let mut stack: Vec<(Tet, u32, usize)> =
-            roots.iter().enumerate().map(|(r, t)| (*t, 0, r)).collect();
-        while let Some((t, depth, index)) = stack.pop() {
-            if depth == layout.depth {
-                top.blocks.push((index, t));
-                continue;
-            }
-            let split = try_split_vertex(&t);
-            if split.is_some_and(|s| selection.is_split(s)) {
-                let [a, c] = bisect(&t);
-                stack.push((a, depth + 1, 2 * index));
-                stack.push((c, depth + 1, 2 * index + 1));
-            } else {
-                top.coarse.push((t, depth, split));
-            }
-        }
-        top
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::diamond::{root_tetrahedra, sorted_tet};
-    use hashbrown::HashSet;
+    use crate::diamond::root_tetrahedra;
 
     #[test]
-    fn block_tetrahedra_tile_each_cube() {
+    fn block_depth_follows_the_octaves_within_the_id_cap() {
+        for (dims, k, want) in [
+            ([17, 17, 17], 1, 0),
+            ([17, 17, 17], 2, 0),
+            ([33, 33, 33], 3, 3),
+            ([197, 233, 189], 4, 6),
+            ([257, 257, 257], 8, 17),
+            ([1025, 1025, 1025], 10, 17),
+        ] {
+            let l = Lattice::new(dims, k).unwrap();
+            let layout = BlockLayout::new(&l);
+            assert_eq!(layout.depth(), want, "{dims:?} K={k}");
+            assert!(layout.id_count() <= MAX_IDS + 1);
+        }
+    }
+
+    #[test]
+    fn blocks_found_by_walk_path_and_point_agree() {
         let lattice = Lattice::new([33, 17, 17], 3).unwrap();
         let layout = BlockLayout::new(&lattice);
         let roots = root_tetrahedra(&lattice);
-        let mut seen = HashSet::new();
-        for cube in 0..layout.cubes() {
-            let r = &roots[6 * cube..6 * cube + 6];
-            let whole = layout.cube_box(cube);
-            let mut volume = 0i64;
-            layout.blocks_meeting(r, &whole, |i, t| {
-                assert!(i < layout.blocks_per_cube());
-                assert!(seen.insert((cube, i)), "block listed twice");
-                assert!(whole.meets(&LatticeBox::of_tet(t)));
-                volume += crate::diamond::signed_volume6(t).abs();
-            });
-            let s = layout.side as i64;
-            assert_eq!(volume, 6 * s * s * s, "blocks fill the cube");
-        }
-        assert_eq!(seen.len(), layout.cubes() * layout.blocks_per_cube());
-        // With nothing split every block is below a coarse leaf.
         let sel = Selection::new(&lattice);
-        let top = CubeTop::walk(&layout, &sel, &roots[..6]);
-        assert!(top.blocks.is_empty());
-        assert_eq!(
-            top.coarse
-                .iter()
-                .map(|l| sorted_tet(&l.0))
-                .collect::<HashSet<_>>(),
-            roots[..6].iter().map(sorted_tet).collect::<HashSet<_>>()
-        );
-    }
-
-    #[test]
-    fn the_blocks_containing_a_point_are_found_by_brute_force() {
-        let lattice = Lattice::new([17, 17, 9], 3).unwrap();
-        let layout = BlockLayout::new(&lattice);
-        let roots = root_tetrahedra(&lattice);
-        let r = &roots[..6];
+        // Nothing split: every root is a leaf block.
         let mut all = Vec::new();
-        layout.blocks_meeting(r, &layout.cube_box(0), |i, t| all.push((i, *t)));
-        let mut rng = crate::rng::SplitMix64::new(3);
-        for _ in 0..200 {
-            let x = [rng.below(9), rng.below(9), rng.below(9)].map(|c| c as u32);
-            let mut got = Vec::new();
-            layout.blocks_containing(r, x, |i| got.push(i));
-            got.sort_unstable();
-            // Brute force: x is in the closed tetrahedron iff it is a convex
-            // combination of the vertices (barycentric coordinates ≥ 0).
-            let mut want: Vec<usize> = all
-                .iter()
-                .filter(|(_, t)| {
-                    let edge = |j: usize| {
-                        glam::DVec3::from(std::array::from_fn(|i| t[j][i] as f64 - t[0][i] as f64))
-                    };
-                    let m = glam::DMat3::from_cols(edge(1), edge(2), edge(3));
-                    let b = m.inverse()
-                        * glam::DVec3::from(std::array::from_fn(|i| x[i] as f64 - t[0][i] as f64));
-                    let w = [1.0 - b.x - b.y - b.z, b.x, b.y, b.z];
-                    w.iter().all(|&c| c >= -1e-9)
-                })
-                .map(|(i, _)| *i)
-                .collect();
-            want.sort_unstable();
-            assert_eq!(got, want, "{x:?}");
-            assert!(!got.is_empty(), "the blocks cover the cube");
+        layout.for_each_block(&sel, &roots, |id, b| all.push((id, b)));
+        assert_eq!(all.len(), roots.len());
+        for (id, b) in &all {
+            assert_eq!(layout.block_now(&sel, &roots, *id), *b);
+            let BlockNow::Leaf((t, 0, _)) = b else {
+                panic!("{b:?}")
+            };
+            assert_eq!(
+                layout.locate(&roots, t).map(|(r, h)| layout.block_id(r, h)),
+                Some(*id)
+            );
+            // The root holds its centroid's nearest vertex.
+            let mut found = Vec::new();
+            layout.blocks_containing(&sel, &roots, t[0], |i| found.push(i));
+            assert!(found.contains(id));
         }
-    }
-
-    #[test]
-    fn cubes_meeting_a_box_are_those_whose_closed_box_meets_it() {
-        let lattice = Lattice::new([33, 25, 17], 3).unwrap();
-        let layout = BlockLayout::new(&lattice);
-        for b in [
-            LatticeBox::around([8, 8, 8], 0),
-            LatticeBox::around([4, 4, 4], 2),
-            LatticeBox::around([12, 20, 4], 4),
-            LatticeBox::around([0, 0, 0], 8),
-        ] {
-            let got: HashSet<usize> = layout.cubes_meeting(&b).collect();
-            let want: HashSet<usize> = (0..layout.cubes())
-                .filter(|&c| layout.cube_box(c).meets(&b))
-                .collect();
-            assert_eq!(got, want, "{b:?}");
-        }
+        // Ids below a leaf are gone.
+        assert_eq!(
+            layout.block_now(&sel, &roots, layout.block_id(0, 2)),
+            BlockNow::Gone
+        );
     }
 }
