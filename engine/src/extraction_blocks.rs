@@ -197,6 +197,37 @@ impl BlockLayout {
         }
     }
 
+    /// Calls `f(id, block)` for every current block below root `root` whose
+    /// nodes on the way pass `enter`.
+    fn walk_root(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        root: usize,
+        enter: impl Fn(&Tet) -> bool,
+        f: &mut impl FnMut(u32, BlockNow),
+    ) {
+        let mut stack = vec![(roots[root], 0u32, 1usize)];
+        while let Some((t, depth, heap)) = stack.pop() {
+            if !enter(&t) {
+                continue;
+            }
+            let id = self.block_id(root, heap);
+            if depth == self.depth {
+                f(id, BlockNow::Below(t));
+                continue;
+            }
+            match try_split_vertex(&t) {
+                Some(s) if selection.is_split(s) => {
+                    let [a, c] = bisect(&t);
+                    stack.push((a, depth + 1, 2 * heap));
+                    stack.push((c, depth + 1, 2 * heap + 1));
+                }
+                split => f(id, BlockNow::Leaf((t, depth, split))),
+            }
+        }
+    }
+
     /// Calls `f(id, block)` for every current block.
     pub fn for_each_block(
         &self,
@@ -204,23 +235,8 @@ impl BlockLayout {
         roots: &[Tet],
         mut f: impl FnMut(u32, BlockNow),
     ) {
-        for (root, t) in roots.iter().enumerate() {
-            let mut stack = vec![(*t, 0u32, 1usize)];
-            while let Some((t, depth, heap)) = stack.pop() {
-                let id = self.block_id(root, heap);
-                if depth == self.depth {
-                    f(id, BlockNow::Below(t));
-                    continue;
-                }
-                match try_split_vertex(&t) {
-                    Some(s) if selection.is_split(s) => {
-                        let [a, c] = bisect(&t);
-                        stack.push((a, depth + 1, 2 * heap));
-                        stack.push((c, depth + 1, 2 * heap + 1));
-                    }
-                    split => f(id, BlockNow::Leaf((t, depth, split))),
-                }
-            }
+        for root in 0..roots.len() {
+            self.walk_root(selection, roots, root, |_| true, &mut f);
         }
     }
 
@@ -232,26 +248,10 @@ impl BlockLayout {
         x: Point,
         mut f: impl FnMut(u32),
     ) {
+        let mut found = |id: u32, _: BlockNow| f(id);
         for cube in self.cubes_meeting(&LatticeBox::around(x, 0)) {
             for root in 6 * cube..6 * cube + 6 {
-                let mut stack = vec![(roots[root], 0u32, 1usize)];
-                while let Some((t, depth, heap)) = stack.pop() {
-                    if !tet_contains(&t, x) {
-                        continue;
-                    }
-                    if depth == self.depth {
-                        f(self.block_id(root, heap));
-                        continue;
-                    }
-                    match try_split_vertex(&t) {
-                        Some(s) if selection.is_split(s) => {
-                            let [a, c] = bisect(&t);
-                            stack.push((a, depth + 1, 2 * heap));
-                            stack.push((c, depth + 1, 2 * heap + 1));
-                        }
-                        _ => f(self.block_id(root, heap)),
-                    }
-                }
+                self.walk_root(selection, roots, root, |t| tet_contains(t, x), &mut found);
             }
         }
     }
