@@ -627,7 +627,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     fn extract(&mut self, scratch: bool, changes: &[Point]) -> Result<usize> {
         let layout = self.layout;
         let iso = self.params.iso;
-        let all = scratch || self.cached_iso != Some(iso);
+        // A change touching a large part of the mesh (a new τ, the viewer's
+        // first refinement from its preview) is cheaper rebuilt in bulk than
+        // edited block by block: on MNI, refining from τ = 8 to τ = 1 took
+        // 1.2 s edited against 0.24 s rebuilt.
+        let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_keys().len();
+        let all = scratch || sweeping || self.cached_iso != Some(iso);
         let dirty = if all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
@@ -819,6 +824,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .value(p, level)
     }
 }
+
+/// A frame whose splits and merges exceed 1/`REBUILD_FRACTION` of the split
+/// diamonds rebuilds every block.
+const REBUILD_FRACTION: usize = 16;
 
 /// The leaves of one block to march.
 enum Leaves {
