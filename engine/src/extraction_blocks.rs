@@ -66,10 +66,6 @@ impl LatticeBox {
             hi: c.map(|x| x + h),
         }
     }
-
-    pub fn meets(&self, o: &LatticeBox) -> bool {
-        (0..3).all(|i| self.lo[i] <= o.hi[i] && o.lo[i] <= self.hi[i])
-    }
 }
 
 /// The block ids of a volume: per root tetrahedron (6 per cube, cubes x
@@ -140,16 +136,6 @@ impl BlockLayout {
     /// box: their surfaces are joined and clipped together.
     pub fn boundary_id(&self) -> u32 {
         (self.cubes() * 6 * self.per_root()) as u32
-    }
-
-    pub fn cube_box(&self, cube: usize) -> LatticeBox {
-        let m = self.roots;
-        let lo =
-            [cube % m[0], cube / m[0] % m[1], cube / (m[0] * m[1])].map(|k| k as u32 * self.side);
-        LatticeBox {
-            lo,
-            hi: lo.map(|l| l + self.side),
-        }
     }
 
     /// Whether a region reaches beyond the original box (its surface must
