@@ -1,17 +1,15 @@
 //! Assembling a level's chunks (bricks in Morton order, DESIGN §7) from
 //! z-planes: the bricks of one brick layer (the same `bz`) are filled plane
 //! by plane in memory, a group of brick columns at a time when the layer
-//! exceeds the budget, and written at their final offsets in the payload
-//! file, so the planes are read in z order.
+//! exceeds the budget, and handed to the [`ChunkSink`] group by group, so
+//! the planes are read in z order.
 
+use super::pack::ChunkSink;
 use super::planes::PlaneFile;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::lattice::Lattice;
-use crate::store::format::ChunkSummary;
+use crate::store::format::{ChunkSummary, Part};
 use crate::store::layout::{morton_rank, LevelGrid};
-use std::fs::File;
-use std::os::unix::fs::FileExt;
-use std::path::Path;
 
 /// Where a level's entries come from: the planes of some files, `BYTES`
 /// bytes an entry.
@@ -23,16 +21,15 @@ pub(crate) trait EntrySource {
     fn put(&self, i: usize, out: &mut [u8]);
 }
 
-/// Writes the chunks of `level` (entries from `src`) into `payload`, chunk
-/// `c` (store order) at `offsets[c]`; returns the chunk summaries in store
-/// order. At most about `budget` bytes of bricks are held at once.
+/// Hands the chunks of `level` (entries from `src`), section `section` of
+/// the store, to `sink`; returns the chunk summaries in store order. At
+/// most about `budget` bytes of bricks are held at once.
 pub(crate) fn gather_level(
     lattice: &Lattice,
     level: u32,
     src: &mut dyn EntrySource,
-    payload: &File,
-    payload_path: &Path,
-    offsets: &[u64],
+    sink: &mut ChunkSink,
+    (section, part): (usize, Part),
     budget: usize,
 ) -> Result<Vec<ChunkSummary>> {
     let grid = LevelGrid::new(lattice, level);
@@ -102,16 +99,12 @@ pub(crate) fn gather_level(
                     }
                 }
             }
-            for (b, _, buf) in &bricks {
-                let chunk = morton_rank(*b, grid.bricks);
-                payload
-                    .write_all_at(buf, offsets[chunk])
-                    .map_err(|e| Error::io(payload_path, e))?;
-                out[chunk] = Some(ChunkSummary {
-                    length: buf.len() as u64,
-                    crc: crc32fast::hash(buf),
-                    vertices: buf.len() / bytes,
-                });
+            let raw = bricks
+                .into_iter()
+                .map(|(b, _, buf)| (morton_rank(b, grid.bricks), buf))
+                .collect();
+            for (chunk, summary) in sink.put(section, part, bytes, raw)? {
+                out[chunk] = Some(summary);
             }
             x0 = x1;
         }

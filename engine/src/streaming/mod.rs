@@ -45,9 +45,10 @@ use crate::volume::{SampleType, Volume};
 pub use file_slices::FileSlices;
 use gather::{gather_level, Coefficients, EntrySource};
 use meta::{canonical_level0, MetaFiles};
+use pack::ChunkSink;
 use planes::{PlaneFile, SpillDir};
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 /// The most full-resolution planes the streamed encoder holds at once
@@ -369,26 +370,34 @@ pub fn encode_to_store_with(
         }
     }
 
-    // The payload: every chunk at its offset relative to the payload start.
-    let payload_path = spill.file("payload");
-    let payload = File::options()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .open(&payload_path)
-        .map_err(|e| Error::io(&payload_path, e))?;
+    // The payload: raw chunks at their final offsets, or compressed chunks
+    // as they complete (see [`pack`]).
     let order = section_order(&lattice);
-    let mut offsets: Vec<Vec<u64>> = Vec::with_capacity(order.len());
-    let mut at = 0u64;
-    for &(level, part) in &order {
-        let mut v = Vec::new();
-        for c in level_chunks(&lattice, level) {
-            v.push(at);
-            at += c.vertex_count as u64 * part.vertex_bytes();
+    let (coefficient_encoding, diamond_encoding) = options.encodings(transform);
+    let mut sink = if options.compress {
+        let counts: Vec<usize> = order
+            .iter()
+            .map(|&(level, _)| level_chunks(&lattice, level).len())
+            .collect();
+        ChunkSink::packed(
+            spill.file("packed"),
+            &counts,
+            (coefficient_encoding, diamond_encoding),
+            options.zstd_level,
+        )?
+    } else {
+        let mut offsets: Vec<Vec<u64>> = Vec::with_capacity(order.len());
+        let mut at = 0u64;
+        for &(level, part) in &order {
+            let mut v = Vec::new();
+            for c in level_chunks(&lattice, level) {
+                v.push(at);
+                at += c.vertex_count as u64 * part.vertex_bytes();
+            }
+            offsets.push(v);
         }
-        offsets.push(v);
-    }
+        ChunkSink::raw(spill.file("payload"), offsets)?
+    };
     let mut sections: Vec<SectionSummary> = order
         .iter()
         .map(|&(level, part)| SectionSummary {
@@ -407,9 +416,8 @@ pub fn encode_to_store_with(
                 &lattice,
                 section.level,
                 &mut src,
-                &payload,
-                &payload_path,
-                &offsets[s],
+                &mut sink,
+                (s, section.part),
                 budget,
             )?;
         }
@@ -459,9 +467,8 @@ pub fn encode_to_store_with(
                 &lattice,
                 section.level,
                 &mut codes,
-                &payload,
-                &payload_path,
-                &offsets[s],
+                &mut sink,
+                (s, section.part),
                 budget,
             )?;
         }
@@ -469,29 +476,7 @@ pub fn encode_to_store_with(
     debug_assert!(sections
         .iter()
         .all(|s| s.chunks.iter().all(|c: &ChunkSummary| c.vertices > 0)));
-
-    // Compressed stores: the raw chunks re-encoded in store order.
-    let (coefficient_encoding, diamond_encoding) = options.encodings(transform);
-    let (payload, payload_path, sections, at) = if options.compress {
-        let packed_path = spill.file("packed");
-        let raw = pack::RawPayload {
-            file: &payload,
-            path: &payload_path,
-            offsets: &offsets,
-        };
-        let (packed, sections, len) = pack::pack_payload(
-            &raw,
-            &sections,
-            (coefficient_encoding, diamond_encoding),
-            options.zstd_level,
-            &packed_path,
-            budget,
-        )?;
-        drop(payload);
-        (packed, packed_path, sections, len)
-    } else {
-        (payload, payload_path, sections, at)
-    };
+    drop(files);
 
     // Header, then header and payload under a temporary name, renamed.
     let facts = VolumeFacts {
@@ -505,16 +490,19 @@ pub fn encode_to_store_with(
         diamond_encoding,
     };
     let header = build_header(output, &facts, quant, &sections)?;
-    let mut payload = payload;
-    payload
-        .seek(SeekFrom::Start(0))
-        .map_err(|e| Error::io(&payload_path, e))?;
+    let expected: u64 = sections
+        .iter()
+        .flat_map(|s| &s.chunks)
+        .map(|c| c.length)
+        .sum();
+    let chunks: Vec<Vec<ChunkSummary>> = sections.into_iter().map(|s| s.chunks).collect();
     write_atomically(output, |w| {
         std::io::Write::write_all(w, &header.prefix)?;
-        let copied = std::io::copy(&mut payload, w)?;
-        if copied != at {
+        let copied = sink.copy_payload(&chunks, w)?;
+        if copied != expected {
             return Err(std::io::Error::other(format!(
-                "the payload has {copied} bytes, expected {at}"
+                "{}: the payload has {copied} bytes, expected {expected}",
+                sink.path().display()
             )));
         }
         Ok(())

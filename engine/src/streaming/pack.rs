@@ -1,136 +1,208 @@
-//! The last step of a compressed streamed encode: the raw payload (every
-//! chunk at the fixed offset the layout gives it, which is what lets the
-//! sweeps write chunks in any order) is re-encoded chunk by chunk, in store
-//! order, into a packed payload of compressed chunks.
+//! Where the streamed encoder puts the chunks its sweeps assemble
+//! ([`super::gather`]), which complete in brick-layer order, not in store
+//! order:
 //!
-//! Chunks are read in batches of two per thread (chunks are bricks of
-//! 4096 to 32768 vertices, so a batch is a few hundred kilobytes whatever
-//! the volume: the working set does not grow with the depth;
-//! at most a quarter of the memory budget, since re-encoding a chunk holds
-//! about three more copies of it), compressed in parallel, each raw buffer
-//! dropped as soon as it is packed, and appended in order, so the packed
-//! bytes are exactly the chunks [`crate::store::write_store_with`] makes in
-//! memory.
+//! - raw chunks go straight to their final offsets in the payload file
+//!   (the layout fixes every raw chunk's size in advance);
+//! - compressed chunks are encoded as soon as their brick group is
+//!   complete (in parallel), appended to a spill file in completion order,
+//!   and copied into the store in store order at the very end.
+//!
+//! A compressed encode therefore never writes the raw payload (9.7 GB at
+//! 1024³ against a 0.29 GB store), and the chunks are exactly the ones
+//! [`crate::store::write_store_with`] makes in memory: the same raw bytes
+//! through the same codec.
 
 use crate::error::{Error, Result};
 use crate::store::codec;
-use crate::store::format::{ChunkSummary, Part, SectionSummary};
+use crate::store::format::{read_exact_at, ChunkSummary, Part};
 use rayon::prelude::*;
 use std::fs::File;
-use std::io::Write;
-use std::path::Path;
+use std::io::{Seek, SeekFrom, Write};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
 
-/// What the packed payload needs to know about the raw one.
-pub(crate) struct RawPayload<'a> {
-    pub file: &'a File,
-    pub path: &'a Path,
-    /// Per section (store order), the offset of each raw chunk.
-    pub offsets: &'a [Vec<u64>],
+/// The raw chunks of one brick group: `(chunk index in store order, raw
+/// bytes)`.
+pub(crate) type RawChunks = Vec<(usize, Vec<u8>)>;
+
+/// The chunks of every section, in raw or compressed form.
+pub(crate) enum ChunkSink {
+    Raw {
+        file: File,
+        path: PathBuf,
+        /// Per section (store order), the offset of each raw chunk.
+        offsets: Vec<Vec<u64>>,
+    },
+    Packed {
+        file: File,
+        path: PathBuf,
+        /// Where the next chunk goes in `file`.
+        end: u64,
+        encodings: (&'static str, &'static str),
+        zstd_level: i32,
+        /// Per section and chunk, its offset in `file` (the length is in
+        /// its summary).
+        placed: Vec<Vec<u64>>,
+    },
 }
 
-/// Re-encodes every raw chunk of `sections` into `out` (created at
-/// `out_path`) with the given encodings; returns the packed sections and
-/// the packed payload's length.
-pub(crate) fn pack_payload(
-    raw: &RawPayload,
-    sections: &[SectionSummary],
-    encodings: (&'static str, &'static str),
-    zstd_level: i32,
-    out_path: &Path,
-    budget: usize,
-) -> Result<(File, Vec<SectionSummary>, u64)> {
-    let mut out = File::options()
+fn create(path: &Path) -> Result<File> {
+    File::options()
         .read(true)
         .write(true)
         .create(true)
         .truncate(true)
-        .open(out_path)
-        .map_err(|e| Error::io(out_path, e))?;
-    let batch_budget = (budget / 4).max(1) as u64;
-    let batch_chunks = 2 * rayon::current_num_threads().max(1);
-    let mut packed_sections = Vec::with_capacity(sections.len());
-    let mut total = 0u64;
-    for (s, section) in sections.iter().enumerate() {
-        let (raw_encoding, encoding) = match section.part {
-            Part::Coefficients => (codec::F32LE, encodings.0),
-            Part::Diamonds => (codec::Q5, encodings.1),
-        };
-        let mut chunks = Vec::with_capacity(section.chunks.len());
-        let mut start = 0;
-        while start < section.chunks.len() {
-            // A batch of chunks whose raw bytes fit the budget (at least one).
-            let mut end = start;
-            let mut bytes = 0u64;
-            while end < section.chunks.len()
-                && (end == start
-                    || (end - start < batch_chunks
-                        && bytes + section.chunks[end].length <= batch_budget))
-            {
-                bytes += section.chunks[end].length;
-                end += 1;
-            }
-            let raws = (start..end)
-                .map(|c| {
-                    let length = section.chunks[c].length;
-                    let mut buf = vec![0u8; length as usize];
-                    crate::store::format::read_exact_at(raw.file, &mut buf, raw.offsets[s][c])
-                        .map_err(|e| Error::io(raw.path, e))?;
-                    Ok(buf)
-                })
-                .collect::<Result<Vec<Vec<u8>>>>()?;
-            let packed: Vec<Vec<u8>> = raws
-                .into_par_iter()
-                .zip(&section.chunks[start..end])
-                .map(|(bytes, c)| {
-                    recode(
-                        section.part,
-                        raw_encoding,
-                        encoding,
-                        &bytes,
-                        c.vertices,
-                        zstd_level,
-                    )
-                })
-                .collect();
-            for (bytes, c) in packed.iter().zip(&section.chunks[start..end]) {
-                out.write_all(bytes).map_err(|e| Error::io(out_path, e))?;
-                total += bytes.len() as u64;
-                chunks.push(ChunkSummary {
-                    length: bytes.len() as u64,
-                    crc: crc32fast::hash(bytes),
-                    vertices: c.vertices,
-                });
-            }
-            start = end;
-        }
-        packed_sections.push(SectionSummary {
-            level: section.level,
-            part: section.part,
-            chunks,
-        });
+        .open(path)
+        .map_err(|e| Error::io(path, e))
+}
+
+impl ChunkSink {
+    /// Raw chunks at the fixed `offsets` (per section, per chunk) of a
+    /// payload file at `path`.
+    pub fn raw(path: PathBuf, offsets: Vec<Vec<u64>>) -> Result<Self> {
+        Ok(ChunkSink::Raw {
+            file: create(&path)?,
+            path,
+            offsets,
+        })
     }
-    out.flush().map_err(|e| Error::io(out_path, e))?;
-    Ok((out, packed_sections, total))
+
+    /// Chunks compressed with `encodings` (coefficients, diamonds) at
+    /// `zstd_level`, spilled to `path`; `chunks[s]` is the chunk count of
+    /// section `s`.
+    pub fn packed(
+        path: PathBuf,
+        chunks: &[usize],
+        encodings: (&'static str, &'static str),
+        zstd_level: i32,
+    ) -> Result<Self> {
+        Ok(ChunkSink::Packed {
+            file: create(&path)?,
+            path,
+            end: 0,
+            encodings,
+            zstd_level,
+            placed: chunks.iter().map(|&n| vec![u64::MAX; n]).collect(),
+        })
+    }
+
+    /// Stores the raw chunks of section `section` (of `part`, `bytes` a
+    /// vertex); returns their summaries (of the stored bytes).
+    pub fn put(
+        &mut self,
+        section: usize,
+        part: Part,
+        bytes: usize,
+        chunks: RawChunks,
+    ) -> Result<Vec<(usize, ChunkSummary)>> {
+        match self {
+            ChunkSink::Raw {
+                file,
+                path,
+                offsets,
+            } => chunks
+                .into_iter()
+                .map(|(c, buf)| {
+                    file.write_all_at(&buf, offsets[section][c])
+                        .map_err(|e| Error::io(path, e))?;
+                    Ok((c, summary(&buf, buf.len() / bytes)))
+                })
+                .collect(),
+            ChunkSink::Packed {
+                file,
+                path,
+                end,
+                encodings,
+                zstd_level,
+                placed,
+            } => {
+                let level = *zstd_level;
+                let encoded: Vec<(usize, usize, Vec<u8>)> = chunks
+                    .into_par_iter()
+                    .map(|(c, raw)| {
+                        let vertices = raw.len() / bytes;
+                        (c, vertices, recode(part, *encodings, &raw, vertices, level))
+                    })
+                    .collect();
+                encoded
+                    .into_iter()
+                    .map(|(c, vertices, buf)| {
+                        file.write_all_at(&buf, *end)
+                            .map_err(|e| Error::io(path, e))?;
+                        placed[section][c] = *end;
+                        *end += buf.len() as u64;
+                        Ok((c, summary(&buf, vertices)))
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// Writes the payload in store order to `out`: the chunks of
+    /// `sections` (per section, the summaries in store order). Returns the
+    /// bytes written.
+    pub fn copy_payload(
+        &self,
+        sections: &[Vec<ChunkSummary>],
+        out: &mut dyn Write,
+    ) -> std::io::Result<u64> {
+        match self {
+            ChunkSink::Raw { file, .. } => {
+                let mut file: &File = file;
+                file.seek(SeekFrom::Start(0))?;
+                let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
+                std::io::copy(&mut reader, out)
+            }
+            ChunkSink::Packed { file, placed, .. } => {
+                let mut total = 0u64;
+                let mut buf = Vec::new();
+                for (chunks, at) in sections.iter().zip(placed) {
+                    for (c, &offset) in chunks.iter().zip(at) {
+                        buf.resize(c.length as usize, 0);
+                        read_exact_at(file, &mut buf, offset)?;
+                        out.write_all(&buf)?;
+                        total += c.length;
+                    }
+                }
+                Ok(total)
+            }
+        }
+    }
+
+    /// The file the chunks are in, for error messages.
+    pub fn path(&self) -> &Path {
+        match self {
+            ChunkSink::Raw { path, .. } | ChunkSink::Packed { path, .. } => path,
+        }
+    }
+}
+
+fn summary(bytes: &[u8], vertices: usize) -> ChunkSummary {
+    ChunkSummary {
+        length: bytes.len() as u64,
+        crc: crc32fast::hash(bytes),
+        vertices,
+    }
 }
 
 /// One raw chunk in the target encoding.
 fn recode(
     part: Part,
-    raw_encoding: &str,
-    encoding: &str,
+    encodings: (&'static str, &'static str),
     bytes: &[u8],
     vertices: usize,
     zstd_level: i32,
 ) -> Vec<u8> {
-    const WRITTEN: &str = "the streamed encoder wrote this raw chunk itself";
+    const WRITTEN: &str = "the streamed encoder assembled this raw chunk itself";
     match part {
         Part::Coefficients => {
-            let values = codec::decode_coefficients(raw_encoding, bytes, vertices).expect(WRITTEN);
-            codec::encode_coefficients(encoding, &values, zstd_level)
+            let values = codec::decode_coefficients(codec::F32LE, bytes, vertices).expect(WRITTEN);
+            codec::encode_coefficients(encodings.0, &values, zstd_level)
         }
         Part::Diamonds => {
-            let records = codec::decode_meta(raw_encoding, bytes, vertices).expect(WRITTEN);
-            codec::encode_meta(encoding, &records, zstd_level)
+            let records = codec::decode_meta(codec::Q5, bytes, vertices).expect(WRITTEN);
+            codec::encode_meta(encodings.1, &records, zstd_level)
         }
     }
 }

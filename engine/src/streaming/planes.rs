@@ -39,36 +39,69 @@ impl Drop for SpillDir {
     }
 }
 
-/// `planes` planes of `plane_len` f32 (little endian) in a file.
+/// `planes` planes of `plane_len` f32 in rows of `row_len`, kept in files.
+///
+/// Most rows an encode spills hold small integers (the padded input, and in
+/// integer mode every coefficient, approximation and value hull), so a row
+/// whose every value is an integer that an `i16` holds bit for bit is
+/// stored as `i16` in a dense *narrow* file (2 bytes a sample), and any
+/// other row as f32 in a sparse *wide* file (4 bytes a sample, pages only
+/// where such rows were written). A tag per row says which file holds its
+/// current value. That halves the bytes the sweeps move on integer data, so
+/// the spill of a 1024³ encode fits the page cache instead of going to disk.
+/// Reads return exactly the bits written.
 pub struct PlaneFile {
-    file: File,
+    narrow: File,
+    wide: File,
     path: PathBuf,
     row_len: usize,
     plane_len: usize,
     planes: usize,
+    /// Per row (`z · rows + y`): whether the wide file holds it.
+    wide_rows: Vec<bool>,
     /// One plane's bytes, reused.
     bytes: Vec<u8>,
 }
 
+/// The i16 that holds `v` bit for bit, if any (not `-0.0`, NaN or
+/// fractions).
+#[inline]
+fn as_narrow(v: f32) -> Option<i16> {
+    let n = v as i16;
+    (f32::from(n).to_bits() == v.to_bits()).then_some(n)
+}
+
+fn create_sparse(path: &Path, len: u64) -> Result<File> {
+    let file = File::options()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(path)
+        .map_err(|e| Error::io(path, e))?;
+    file.set_len(len).map_err(|e| Error::io(path, e))?;
+    Ok(file)
+}
+
 impl PlaneFile {
     /// A new file of zeros: `planes` planes of `plane_len` samples in rows
-    /// of `row_len`.
+    /// of `row_len` (`path` for the narrow file, `path.wide` for the wide
+    /// one).
     pub fn create(path: PathBuf, row_len: usize, plane_len: usize, planes: usize) -> Result<Self> {
-        let file = File::options()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&path)
-            .map_err(|e| Error::io(&path, e))?;
-        file.set_len((plane_len * planes * 4) as u64)
-            .map_err(|e| Error::io(&path, e))?;
+        assert!(row_len > 0 && plane_len.is_multiple_of(row_len));
+        let samples = (plane_len * planes) as u64;
+        let narrow = create_sparse(&path, 2 * samples)?;
+        let mut wide_path = path.clone().into_os_string();
+        wide_path.push(".wide");
+        let wide = create_sparse(Path::new(&wide_path), 4 * samples)?;
         Ok(PlaneFile {
-            file,
+            narrow,
+            wide,
             path,
             row_len,
             plane_len,
             planes,
+            wide_rows: vec![false; planes * (plane_len / row_len)],
             bytes: vec![0u8; plane_len * 4],
         })
     }
@@ -81,11 +114,6 @@ impl PlaneFile {
         self.planes
     }
 
-    fn offset(&self, z: usize) -> u64 {
-        assert!(z < self.planes, "plane {z} of {}", self.planes);
-        (z * self.plane_len * 4) as u64
-    }
-
     pub fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
         self.read_rows(z, 1, out)
     }
@@ -94,34 +122,47 @@ impl PlaneFile {
         self.write_rows(z, 1, data)
     }
 
-    /// The byte spans of the rows `y ≡ 0 (mod step)` of a plane: the whole
-    /// plane for step 1, else one span a row (rows of `row_len` samples).
-    fn spans(&self, step: usize) -> Vec<(usize, usize)> {
-        if step == 1 {
-            return vec![(0, self.plane_len)];
-        }
+    /// The rows `y ≡ 0 (mod step)` of plane `z`, as runs `(first row, rows,
+    /// wide)` of consecutive rows (for step 1) stored in the same file.
+    fn runs(&self, z: usize, step: usize) -> Vec<(usize, usize, bool)> {
+        assert!(z < self.planes, "plane {z} of {}", self.planes);
         let rows = self.plane_len / self.row_len;
-        (0..rows)
-            .step_by(step)
-            .map(|y| (y * self.row_len, self.row_len))
-            .collect()
+        let tags = &self.wide_rows[z * rows..][..rows];
+        let mut runs: Vec<(usize, usize, bool)> = Vec::new();
+        for y in (0..rows).step_by(step) {
+            match runs.last_mut() {
+                Some((y0, n, w)) if step == 1 && *w == tags[y] && *y0 + *n == y => *n += 1,
+                _ => runs.push((y, 1, tags[y])),
+            }
+        }
+        runs
     }
 
     /// Reads the rows `y ≡ 0 (mod step)` of plane `z` into `out` (other
     /// rows are left as they were).
     pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
         assert_eq!(out.len(), self.plane_len);
-        let at = self.offset(z);
-        for (start, len) in self.spans(step) {
-            let bytes = &mut self.bytes[..4 * len];
-            self.file
-                .read_exact_at(bytes, at + 4 * start as u64)
-                .map_err(|e| Error::io(&self.path, e))?;
-            for (v, b) in out[start..start + len]
-                .iter_mut()
-                .zip(bytes.chunks_exact(4))
-            {
-                *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        for (y, n, wide) in self.runs(z, step) {
+            let start = y * self.row_len;
+            let len = n * self.row_len;
+            let sample = (z * self.plane_len + start) as u64;
+            let out = &mut out[start..start + len];
+            if wide {
+                let bytes = &mut self.bytes[..4 * len];
+                self.wide
+                    .read_exact_at(bytes, 4 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            } else {
+                let bytes = &mut self.bytes[..2 * len];
+                self.narrow
+                    .read_exact_at(bytes, 2 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                    *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                }
             }
         }
         Ok(())
@@ -130,15 +171,37 @@ impl PlaneFile {
     /// Writes the rows `y ≡ 0 (mod step)` of `data` as plane `z`'s.
     pub fn write_rows(&mut self, z: usize, step: usize, data: &[f32]) -> Result<()> {
         assert_eq!(data.len(), self.plane_len);
-        let at = self.offset(z);
-        for (start, len) in self.spans(step) {
-            let bytes = &mut self.bytes[..4 * len];
-            for (b, v) in bytes.chunks_exact_mut(4).zip(&data[start..start + len]) {
-                b.copy_from_slice(&v.to_le_bytes());
+        assert!(z < self.planes, "plane {z} of {}", self.planes);
+        let rows = self.plane_len / self.row_len;
+        for y in (0..rows).step_by(step) {
+            let wide = data[y * self.row_len..][..self.row_len]
+                .iter()
+                .any(|&v| as_narrow(v).is_none());
+            self.wide_rows[z * rows + y] = wide;
+        }
+        for (y, n, wide) in self.runs(z, step) {
+            let start = y * self.row_len;
+            let len = n * self.row_len;
+            let sample = (z * self.plane_len + start) as u64;
+            let data = &data[start..start + len];
+            if wide {
+                let bytes = &mut self.bytes[..4 * len];
+                for (b, v) in bytes.chunks_exact_mut(4).zip(data) {
+                    b.copy_from_slice(&v.to_le_bytes());
+                }
+                self.wide
+                    .write_all_at(bytes, 4 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+            } else {
+                let bytes = &mut self.bytes[..2 * len];
+                for (b, &v) in bytes.chunks_exact_mut(2).zip(data) {
+                    let n = as_narrow(v).expect("the row was tagged narrow");
+                    b.copy_from_slice(&n.to_le_bytes());
+                }
+                self.narrow
+                    .write_all_at(bytes, 2 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
             }
-            self.file
-                .write_all_at(bytes, at + 4 * start as u64)
-                .map_err(|e| Error::io(&self.path, e))?;
         }
         Ok(())
     }
@@ -214,5 +277,62 @@ impl Window {
 impl Default for Window {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SplitMix64 as Rng;
+
+    /// A row of random values: small integers, large ones, fractions,
+    /// `-0.0`; mostly rows of one kind so both files are used.
+    fn random_row(rng: &mut Rng, len: usize) -> Vec<f32> {
+        let kind = rng.below(4);
+        (0..len)
+            .map(|_| match (kind, rng.below(50)) {
+                (_, 0) => -0.0,
+                (0, _) => rng.below(65536) as f32 - 32768.0,
+                (1, _) => rng.below(1000) as f32 + 0.25,
+                (2, _) => 40000.0 + rng.below(10) as f32,
+                _ => rng.below(256) as f32,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rows_read_back_bit_for_bit_whichever_file_holds_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let (row_len, rows, planes) = (7, 5, 6);
+        let plane_len = row_len * rows;
+        let mut file = PlaneFile::create(dir.path().join("p"), row_len, plane_len, planes).unwrap();
+        let mut truth = vec![vec![0.0f32; plane_len]; planes];
+        let mut rng = Rng::new(7);
+        for _ in 0..200 {
+            let z = rng.below(planes);
+            let step = [1, 2, 3][rng.below(3)];
+            let mut data = vec![f32::NAN; plane_len];
+            for y in (0..rows).step_by(step) {
+                let row = random_row(&mut rng, row_len);
+                data[y * row_len..][..row_len].copy_from_slice(&row);
+                truth[z][y * row_len..][..row_len].copy_from_slice(&row);
+            }
+            file.write_rows(z, step, &data).unwrap();
+            let z = rng.below(planes);
+            let mut out = vec![0.0f32; plane_len];
+            file.read(z, &mut out).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&truth[z]), "plane {z}");
+        }
+        assert!(file.wide_rows.iter().any(|&w| w) && file.wide_rows.iter().any(|&w| !w));
+    }
+
+    #[test]
+    fn only_exact_i16_values_are_narrow() {
+        assert_eq!(as_narrow(-32768.0), Some(i16::MIN));
+        assert_eq!(as_narrow(255.0), Some(255));
+        for v in [-0.0, 0.5, 32768.0, -32769.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(as_narrow(v), None, "{v}");
+        }
     }
 }
