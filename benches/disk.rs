@@ -8,8 +8,9 @@
 //! default; `TETRALOD_BENCH_DISK_SIZE=512` for 512³, which takes minutes to
 //! generate; `TETRALOD_BENCH_DISK_ORBIT_ONLY=1` for the in-memory orbit
 //! only, `TETRALOD_BENCH_DISK_FIRST_ONLY=1` for the first frames only). A
-//! 1024³ store needs about 10 GB and its streamed encoding about 35 GB of
-//! spill files beside it. The cache is 64 MiB for the first-frame rows.
+//! 1024³ store takes about 10 minutes to encode: make it once with the CLI
+//! and pass it as `TETRALOD_BENCH_DISK_STORE=PATH`. The cache is 64 MiB
+//! for the first-frame rows (`TETRALOD_BENCH_DISK_CACHE_MB` changes it).
 //! The store's pages are dropped from the OS page cache before each cold
 //! open (`dd iflag=nocache count=0`, advisory; the row says whether that
 //! ran).
@@ -130,7 +131,13 @@ fn orbits(dir: &Path) {
 }
 
 /// Time to the first adaptive frame from a just-opened mixing store.
-fn first_frames(dir: &Path) {
+/// The mixing-layer store of the first-frame rows: the one named by
+/// `TETRALOD_BENCH_DISK_STORE` (e.g. a 1024³ store made with `tetralod
+/// synth mixing` and `tetralod encode --integer`), else one made here.
+fn first_frame_store(dir: &Path) -> std::path::PathBuf {
+    if let Some(path) = std::env::var_os("TETRALOD_BENCH_DISK_STORE") {
+        return path.into();
+    }
     let n: usize = std::env::var("TETRALOD_BENCH_DISK_SIZE")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -156,7 +163,17 @@ fn first_frames(dir: &Path) {
         "mixing {n}³ store: {store_mib:.0} MiB, made in {:.1} s",
         t.elapsed().as_secs_f64()
     );
+    store
+}
+
+fn first_frames(dir: &Path) {
+    let store = first_frame_store(dir);
+    let cache_mib: usize = std::env::var("TETRALOD_BENCH_DISK_CACHE_MB")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(64);
     let header = tetralod::store::read_header(&store).unwrap();
+    let n = header.dims[0];
     let iso = (header.value_range.0 + header.value_range.1) / 2.0;
     let (lo, hi) = {
         let d = DiskVolume::open(&store, 1 << 20).unwrap();
@@ -172,7 +189,7 @@ fn first_frames(dir: &Path) {
         for progressive in [false, true] {
             let cold = drop_page_cache(&store);
             let t = Instant::now();
-            let mut e = AdaptiveEngine::open(&store, params, 64 << 20).unwrap();
+            let mut e = AdaptiveEngine::open(&store, params, cache_mib << 20).unwrap();
             let open_s = t.elapsed().as_secs_f64();
             e.set_progressive(progressive);
             let (_, s) = e.try_update(&cam).unwrap();

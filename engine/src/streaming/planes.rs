@@ -59,16 +59,24 @@ pub struct PlaneFile {
     planes: usize,
     /// Per row (`z · rows + y`): whether the wide file holds it.
     wide_rows: Vec<bool>,
-    /// One plane's bytes, reused.
+    /// One plane's bytes, wide and narrow, reused.
     bytes: Vec<u8>,
+    narrow_bytes: Vec<u8>,
 }
 
-/// The i16 that holds `v` bit for bit, if any (not `-0.0`, NaN or
-/// fractions).
+/// Writes `data` as little-endian i16 into `out` (2 bytes a value) and
+/// returns whether every value survived bit for bit (not `-0.0`, NaN,
+/// fractions or values beyond i16). One branch-free pass: rows are written
+/// many times per encode.
 #[inline]
-fn as_narrow(v: f32) -> Option<i16> {
-    let n = v as i16;
-    (f32::from(n).to_bits() == v.to_bits()).then_some(n)
+fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
+    let mut fits = true;
+    for (b, &v) in out.chunks_exact_mut(2).zip(data) {
+        let n = v as i16;
+        fits &= f32::from(n).to_bits() == v.to_bits();
+        b.copy_from_slice(&n.to_le_bytes());
+    }
+    fits
 }
 
 fn create_sparse(path: &Path, len: u64) -> Result<File> {
@@ -103,6 +111,7 @@ impl PlaneFile {
             planes,
             wide_rows: vec![false; planes * (plane_len / row_len)],
             bytes: vec![0u8; plane_len * 4],
+            narrow_bytes: vec![0u8; plane_len * 2],
         })
     }
 
@@ -173,33 +182,31 @@ impl PlaneFile {
         assert_eq!(data.len(), self.plane_len);
         assert!(z < self.planes, "plane {z} of {}", self.planes);
         let rows = self.plane_len / self.row_len;
+        // Every row encoded narrow in one pass; the rows that do not fit
+        // are encoded again, wide, below.
         for y in (0..rows).step_by(step) {
-            let wide = data[y * self.row_len..][..self.row_len]
-                .iter()
-                .any(|&v| as_narrow(v).is_none());
-            self.wide_rows[z * rows + y] = wide;
+            let start = y * self.row_len;
+            let fits = encode_narrow(
+                &data[start..start + self.row_len],
+                &mut self.narrow_bytes[2 * start..2 * (start + self.row_len)],
+            );
+            self.wide_rows[z * rows + y] = !fits;
         }
         for (y, n, wide) in self.runs(z, step) {
             let start = y * self.row_len;
             let len = n * self.row_len;
             let sample = (z * self.plane_len + start) as u64;
-            let data = &data[start..start + len];
             if wide {
                 let bytes = &mut self.bytes[..4 * len];
-                for (b, v) in bytes.chunks_exact_mut(4).zip(data) {
+                for (b, v) in bytes.chunks_exact_mut(4).zip(&data[start..start + len]) {
                     b.copy_from_slice(&v.to_le_bytes());
                 }
                 self.wide
                     .write_all_at(bytes, 4 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
             } else {
-                let bytes = &mut self.bytes[..2 * len];
-                for (b, &v) in bytes.chunks_exact_mut(2).zip(data) {
-                    let n = as_narrow(v).expect("the row was tagged narrow");
-                    b.copy_from_slice(&n.to_le_bytes());
-                }
                 self.narrow
-                    .write_all_at(bytes, 2 * sample)
+                    .write_all_at(&self.narrow_bytes[2 * start..2 * (start + len)], 2 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
             }
         }
@@ -329,10 +336,14 @@ mod tests {
 
     #[test]
     fn only_exact_i16_values_are_narrow() {
-        assert_eq!(as_narrow(-32768.0), Some(i16::MIN));
-        assert_eq!(as_narrow(255.0), Some(255));
+        let narrow = |v: f32| {
+            let mut b = [0u8; 2];
+            encode_narrow(&[v], &mut b).then(|| i16::from_le_bytes(b))
+        };
+        assert_eq!(narrow(-32768.0), Some(i16::MIN));
+        assert_eq!(narrow(255.0), Some(255));
         for v in [-0.0, 0.5, 32768.0, -32769.0, f32::NAN, f32::INFINITY] {
-            assert_eq!(as_narrow(v), None, "{v}");
+            assert_eq!(narrow(v), None, "{v}");
         }
     }
 }
