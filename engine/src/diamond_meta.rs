@@ -47,6 +47,7 @@ use crate::encoded::EncodedVolume;
 use crate::lattice::{Lattice, MAX_OCTAVES};
 use crate::transform::Transform;
 use rayon::prelude::*;
+use smallvec::SmallVec;
 
 /// Bytes of one vertex's quantized metadata, in memory and in a store: the
 /// error code (u8), then the range's lo and hi codes (u16 little endian).
@@ -589,7 +590,7 @@ fn centre_gradient(
 /// box): cube — `v ± h·e_i`; face — `v ± h·e_a`, `v ± h·e_b` on its odd axes;
 /// edge — two cube centres `(v + C)/2 ± (h/2)·e_a` for each of its cell
 /// centres `C = v ± h·e_b ± h·e_c`.
-fn children_of(lattice: &Lattice, v: Point, h: u32, odd: u8, out: &mut Vec<Point>) {
+fn children_of(lattice: &Lattice, v: Point, h: u32, odd: u8, out: &mut SmallVec<[Point; 8]>) {
     out.clear();
     let mut push = |p: [i64; 3]| {
         if lattice.contains(p) {
@@ -677,10 +678,6 @@ fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usi
     sphere_radii(octaves).map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
 }
 
-thread_local! {
-    static CHILDREN: std::cell::RefCell<Vec<Point>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
 /// The odd axes (bit set) of a vertex of half-stride `h`.
 pub fn odd_axes(v: Point, h: u32) -> u8 {
     (0..3).fold(0u8, |m, i| m | (((v[i] / h) & 1) as u8) << i)
@@ -732,16 +729,16 @@ pub(crate) fn nest(
             hi = hi.max(u);
         }
     }
-    CHILDREN.with(|buf| {
-        let mut buf = buf.borrow_mut();
-        children_of(lattice, v, h, odd, &mut buf);
-        for &c in buf.iter() {
-            let (ce, cl, cu) = nested(c);
-            e = e.max(ce);
-            lo = lo.min(cl);
-            hi = hi.max(cu);
-        }
-    });
+    // At most 8 children: on the stack (a thread-local buffer cost 8% of a
+    // streamed encode in its accesses).
+    let mut children = SmallVec::new();
+    children_of(lattice, v, h, odd, &mut children);
+    for c in children {
+        let (ce, cl, cu) = nested(c);
+        e = e.max(ce);
+        lo = lo.min(cl);
+        hi = hi.max(cu);
+    }
     (e, lo, hi)
 }
 
