@@ -6,12 +6,14 @@
 //! 1. the wavelet transform, octave by octave, with the in-memory passes
 //!    and kernels on a ring of planes ([`crate::lifting::encode_octave_streamed`]);
 //! 2. the coefficient chunks of every level, gathered brick layer by brick
-//!    layer into a payload file at their final offsets ([`gather`]);
+//!    layer ([`gather`]) and handed to the [`pack`] sink: raw chunks at
+//!    their final offsets in a payload file, compressed chunks encoded as
+//!    their brick group completes and appended to a spill file;
 //! 3. the diamond metadata, level by level, as `DiamondMeta::compute_exact`
 //!    does it in memory ([`meta`]), then its quantization grids from the
 //!    hull of all entries, then its chunks;
-//! 4. the header, then header and payload copied into the store under a
-//!    temporary name, renamed over the target at the very end
+//! 4. the header, then header and chunks (in store order) copied into the
+//!    store under a temporary name, renamed over the target at the very end
 //!    ([`crate::atomic_write`]).
 //!
 //! Every value is computed by the same functions from the same inputs as
@@ -19,9 +21,10 @@
 //! [`crate::store::write_store`] writes for the in-memory encoding (tested).
 //! Memory: at most [`PLANES_HELD`] full-resolution planes plus the brick
 //! buffers of step 2 (bounded by the memory limit), independent of the
-//! depth. Disk: five f32 arrays of the padded size in the spill directory
-//! beside the output (removed afterwards, also on errors), plus the
-//! payload.
+//! depth. Disk: five arrays of the padded size in the spill directory
+//! beside the output (removed afterwards, also on errors), 2 bytes a
+//! sample where a row holds integers an i16 holds, else 4
+//! ([`planes::PlaneFile`]), plus the chunks.
 
 mod file_slices;
 pub mod gather;
