@@ -9,10 +9,11 @@
 //! only. Coarse parts of a mesh touch one or two vertices per brick, so
 //! smaller bricks waste less: on a 1024³ store at τ = 4, `16³` pages made
 //! the first frame take 0.8 s and 905 MB (zeroing pages), `8³` pages
-//! 0.42 s and 366 MB, for a page table of 24 bytes per 512 points. An
-//! entry never touched reads as `T::default()` (zero).
+//! 0.42 s and 366 MB. The page table is itself allocated in groups on first
+//! touch. An entry never touched reads as `T::default()` (zero).
 
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
 /// Brick edge, as a shift.
@@ -21,23 +22,36 @@ const SIDE: usize = 1 << SHIFT;
 const MASK: u32 = SIDE as u32 - 1;
 /// Entries per page.
 pub const PAGE_ENTRIES: usize = SIDE * SIDE * SIDE;
+/// Pages per group of the page table, as a shift.
+const GROUP_SHIFT: u32 = 12;
+const GROUP_PAGES: usize = 1 << GROUP_SHIFT;
 
+type Page<T> = OnceLock<Box<[T]>>;
+
+/// The page table has two levels: groups of 4096 page slots are allocated
+/// on first touch too. A flat table of a 1025³ grid is 2.1 M slots (50 MB,
+/// written when the engine opens a store, twice: display levels and shown
+/// values); the groups a frame touches are a small part of it.
 pub struct PagedAtomics<T> {
-    pages: Vec<OnceLock<Box<[T]>>>,
+    groups: Vec<OnceLock<Box<[Page<T>]>>>,
     /// Pages per axis.
     bricks: [usize; 3],
+    /// Pages allocated so far.
+    allocated: AtomicUsize,
 }
 
 impl<T: Default + Send + Sync> PagedAtomics<T> {
     /// No page allocated for a grid of `padded` points per axis (only the
-    /// page table: one entry per 512 points).
+    /// top of the page table: one slot per 4096 pages).
     pub fn new(padded: [usize; 3]) -> Self {
         let bricks = padded.map(|n| n.div_ceil(SIDE));
+        let pages = bricks[0] * bricks[1] * bricks[2];
         PagedAtomics {
-            pages: (0..bricks[0] * bricks[1] * bricks[2])
+            groups: (0..pages.div_ceil(GROUP_PAGES))
                 .map(|_| OnceLock::new())
                 .collect(),
             bricks,
+            allocated: AtomicUsize::new(0),
         }
     }
 
@@ -49,29 +63,50 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
         (page, o[0] | (o[1] << SHIFT) | (o[2] << (2 * SHIFT)))
     }
 
+    /// The slot of page `page`, if its group exists.
+    #[inline]
+    fn slot(&self, page: usize) -> Option<&Page<T>> {
+        self.groups[page >> GROUP_SHIFT]
+            .get()
+            .map(|g| &g[page & (GROUP_PAGES - 1)])
+    }
+
+    /// The page `page`, if allocated.
+    #[inline]
+    fn page(&self, page: usize) -> Option<&[T]> {
+        self.slot(page).and_then(|s| s.get()).map(|pg| &pg[..])
+    }
+
     /// The entry of `p` if its page exists (never-touched entries are zero).
     #[inline]
     pub fn get(&self, p: [u32; 3]) -> Option<&T> {
         let (page, i) = self.locate(p);
-        self.pages[page].get().map(|pg| &pg[i])
+        self.page(page).map(|pg| &pg[i])
     }
 
     /// The entry of `p`, allocating its page (zeroed) on first touch.
     #[inline]
     pub fn entry(&self, p: [u32; 3]) -> &T {
         let (page, i) = self.locate(p);
-        &self.pages[page].get_or_init(|| (0..PAGE_ENTRIES).map(|_| T::default()).collect())[i]
+        let group = self.groups[page >> GROUP_SHIFT]
+            .get_or_init(|| (0..GROUP_PAGES).map(|_| OnceLock::new()).collect());
+        &group[page & (GROUP_PAGES - 1)].get_or_init(|| {
+            self.allocated.fetch_add(1, Ordering::Relaxed);
+            (0..PAGE_ENTRIES).map(|_| T::default()).collect()
+        })[i]
     }
 
     /// Pages allocated so far.
     pub fn allocated_pages(&self) -> usize {
-        self.pages.iter().filter(|p| p.get().is_some()).count()
+        self.allocated.load(Ordering::Relaxed)
     }
 
     /// Bytes of the allocated pages and the page table.
     pub fn allocated_bytes(&self) -> usize {
+        let groups = self.groups.iter().filter(|g| g.get().is_some()).count();
         self.allocated_pages() * PAGE_ENTRIES * std::mem::size_of::<T>()
-            + self.pages.len() * std::mem::size_of::<OnceLock<Box<[T]>>>()
+            + groups * GROUP_PAGES * std::mem::size_of::<Page<T>>()
+            + self.groups.len() * std::mem::size_of::<OnceLock<Box<[Page<T>]>>>()
     }
 
     /// Calls `f` on every existing entry of the closed box `lo ..= hi`
@@ -87,7 +122,7 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
             .collect();
         pages.par_iter().for_each(|&b| {
             let page = b[0] + self.bricks[0] * (b[1] + self.bricks[1] * b[2]);
-            let Some(pg) = self.pages[page].get() else {
+            let Some(pg) = self.page(page) else {
                 return;
             };
             // The part of the box inside this brick, brick-local.
@@ -153,6 +188,27 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn pages_in_different_groups_are_independent() {
+        let a: PagedAtomics<AtomicU8> = PagedAtomics::new([1025, 1025, 1025]);
+        let far = [[0, 0, 0], [1024, 1024, 1024], [512, 7, 900], [8, 1000, 3]];
+        for (k, &p) in far.iter().enumerate() {
+            a.entry(p).store(k as u8 + 1, Ordering::Relaxed);
+        }
+        for (k, &p) in far.iter().enumerate() {
+            assert_eq!(a.get(p).unwrap().load(Ordering::Relaxed), k as u8 + 1);
+            // A neighbour in the same page reads zero; the next page is
+            // absent.
+            let q = [p[0] ^ 1, p[1], p[2]];
+            assert_eq!(a.get(q).unwrap().load(Ordering::Relaxed), 0);
+        }
+        assert!(a.get([16, 0, 0]).is_none());
+        assert_eq!(a.allocated_pages(), far.len());
+        let pages = 129usize.pow(3);
+        assert!(a.groups.iter().filter(|g| g.get().is_some()).count() == far.len());
+        assert_eq!(a.groups.len(), pages.div_ceil(GROUP_PAGES));
     }
 
     #[test]
