@@ -83,10 +83,11 @@ fn an_encode_killed_midway_leaves_no_store() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Midway: once the transform is done and chunks are being written.
+    // Midway: once the transform is done and chunks are being written
+    // (compressed chunks go to the spill directory's `packed` file).
     let spill = d.join(format!(".big.tlod.spill-{}", child.id()));
     let start = Instant::now();
-    while !spill.join("payload").exists() {
+    while !spill.join("packed").exists() {
         assert!(
             child.try_wait().unwrap().is_none(),
             "the encode ended before it could be killed"
