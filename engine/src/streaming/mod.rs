@@ -42,7 +42,7 @@ use crate::store::format::{
     build_header, section_order, ChunkSummary, Part, SectionSummary, StoreOptions, StoreSummary,
     VolumeFacts,
 };
-use crate::store::layout::level_chunks;
+use crate::store::layout::{level_chunks, LevelGrid};
 use crate::transform::Transform;
 use crate::volume::{SampleType, Volume};
 pub use file_slices::FileSlices;
@@ -380,7 +380,7 @@ pub fn encode_to_store_with(
     let mut sink = if options.compress {
         let counts: Vec<usize> = order
             .iter()
-            .map(|&(level, _)| level_chunks(&lattice, level).len())
+            .map(|&(level, _)| LevelGrid::new(&lattice, level).chunk_count())
             .collect();
         ChunkSink::packed(
             spill.file("packed"),

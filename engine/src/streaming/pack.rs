@@ -13,6 +13,7 @@
 //! [`crate::store::write_store_with`] makes in memory: the same raw bytes
 //! through the same codec.
 
+use super::planes::create_spill_file;
 use crate::error::{Error, Result};
 use crate::store::codec;
 use crate::store::format::{read_exact_at, ChunkSummary, Part};
@@ -47,22 +48,12 @@ pub(crate) enum ChunkSink {
     },
 }
 
-fn create(path: &Path) -> Result<File> {
-    File::options()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .open(path)
-        .map_err(|e| Error::io(path, e))
-}
-
 impl ChunkSink {
     /// Raw chunks at the fixed `offsets` (per section, per chunk) of a
     /// payload file at `path`.
     pub fn raw(path: PathBuf, offsets: Vec<Vec<u64>>) -> Result<Self> {
         Ok(ChunkSink::Raw {
-            file: create(&path)?,
+            file: create_spill_file(&path)?,
             path,
             offsets,
         })
@@ -78,7 +69,7 @@ impl ChunkSink {
         zstd_level: i32,
     ) -> Result<Self> {
         Ok(ChunkSink::Packed {
-            file: create(&path)?,
+            file: create_spill_file(&path)?,
             path,
             end: 0,
             encodings,

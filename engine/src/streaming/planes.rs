@@ -79,14 +79,20 @@ fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
     fits
 }
 
-fn create_sparse(path: &Path, len: u64) -> Result<File> {
-    let file = File::options()
+/// A new empty file at `path` for reading and writing (replacing any).
+pub(crate) fn create_spill_file(path: &Path) -> Result<File> {
+    File::options()
         .read(true)
         .write(true)
         .create(true)
         .truncate(true)
         .open(path)
-        .map_err(|e| Error::io(path, e))?;
+        .map_err(|e| Error::io(path, e))
+}
+
+/// [`create_spill_file`] of `len` bytes of zeros (sparse until written).
+fn create_sparse(path: &Path, len: u64) -> Result<File> {
+    let file = create_spill_file(path)?;
     file.set_len(len).map_err(|e| Error::io(path, e))?;
     Ok(file)
 }
