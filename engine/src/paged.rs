@@ -3,16 +3,22 @@
 //! values) costs memory only where the mesh has been, not the dense
 //! `padded_len` entries a store refined from disk could not afford.
 //!
-//! A page is an `8³` brick of the grid (512 entries): an adaptive mesh's
+//! Each point is kept in the grid of its own stride: a point whose
+//! coordinates are all multiples of `2^t` (and not all of `2^(t+1)`) lives
+//! in the stride-`2^t` grid, at its coordinates divided by `2^t`. An
+//! adaptive mesh's vertices of one region share a level, so they are
+//! neighbours in their stride's grid, where in the fine grid a coarse
+//! region touched one or two entries per page. On a 1024³ store at τ = 1,
+//! fine-grid `8³` pages held 104 k pages of shown values (2–3 vertices a
+//! page, 430 MB zeroed during the first frame); per-stride pages hold the
+//! same vertices in far fewer pages (numbers in the README).
+//!
+//! A page is an `8³` brick of its stride's grid (512 entries): a mesh's
 //! vertices cluster along the surface, and a brick holds a patch of it in
 //! every direction, where a run of linear indices would hold a few rows
-//! only. Coarse parts of a mesh touch one or two vertices per brick, so
-//! smaller bricks waste less: on a 1024³ store at τ = 4, `16³` pages made
-//! the first frame take 0.8 s and 905 MB (zeroing pages), `8³` pages
-//! 0.42 s and 366 MB. The page table is itself allocated in groups on first
-//! touch. An entry never touched reads as `T::default()` (zero).
+//! only. The page table is itself allocated in groups on first touch. An
+//! entry never touched reads as `T::default()` (zero).
 
-use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
@@ -28,30 +34,26 @@ const GROUP_PAGES: usize = 1 << GROUP_SHIFT;
 
 type Page<T> = OnceLock<Box<[T]>>;
 
-/// The page table has two levels: groups of 4096 page slots are allocated
-/// on first touch too. A flat table of a 1025³ grid is 2.1 M slots (50 MB,
-/// written when the engine opens a store, twice: display levels and shown
-/// values); the groups a frame touches are a small part of it.
-pub struct PagedAtomics<T> {
+/// The pages of one grid. The page table has two levels: groups of 4096
+/// page slots are allocated on first touch too. A flat table of a 1025³
+/// grid is 2.1 M slots (50 MB, written when the engine opens a store,
+/// twice: display levels and shown values); the groups a frame touches are
+/// a small part of it.
+struct Pages<T> {
     groups: Vec<OnceLock<Box<[Page<T>]>>>,
     /// Pages per axis.
     bricks: [usize; 3],
-    /// Pages allocated so far.
-    allocated: AtomicUsize,
 }
 
-impl<T: Default + Send + Sync> PagedAtomics<T> {
-    /// No page allocated for a grid of `padded` points per axis (only the
-    /// top of the page table: one slot per 4096 pages).
-    pub fn new(padded: [usize; 3]) -> Self {
-        let bricks = padded.map(|n| n.div_ceil(SIDE));
+impl<T: Default + Send + Sync> Pages<T> {
+    fn new(points: [usize; 3]) -> Self {
+        let bricks = points.map(|n| n.div_ceil(SIDE));
         let pages = bricks[0] * bricks[1] * bricks[2];
-        PagedAtomics {
+        Pages {
             groups: (0..pages.div_ceil(GROUP_PAGES))
                 .map(|_| OnceLock::new())
                 .collect(),
             bricks,
-            allocated: AtomicUsize::new(0),
         }
     }
 
@@ -63,37 +65,87 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
         (page, o[0] | (o[1] << SHIFT) | (o[2] << (2 * SHIFT)))
     }
 
-    /// The slot of page `page`, if its group exists.
     #[inline]
-    fn slot(&self, page: usize) -> Option<&Page<T>> {
+    fn get(&self, p: [u32; 3]) -> Option<&T> {
+        let (page, i) = self.locate(p);
         self.groups[page >> GROUP_SHIFT]
             .get()
-            .map(|g| &g[page & (GROUP_PAGES - 1)])
+            .and_then(|g| g[page & (GROUP_PAGES - 1)].get())
+            .map(|pg| &pg[i])
     }
 
-    /// The page `page`, if allocated.
+    /// The entry of `p`, allocating its page (zeroed) on first touch and
+    /// counting it in `allocated`.
     #[inline]
-    fn page(&self, page: usize) -> Option<&[T]> {
-        self.slot(page).and_then(|s| s.get()).map(|pg| &pg[..])
+    fn entry(&self, p: [u32; 3], allocated: &AtomicUsize) -> &T {
+        let (page, i) = self.locate(p);
+        let group = self.groups[page >> GROUP_SHIFT]
+            .get_or_init(|| (0..GROUP_PAGES).map(|_| OnceLock::new()).collect());
+        &group[page & (GROUP_PAGES - 1)].get_or_init(|| {
+            allocated.fetch_add(1, Ordering::Relaxed);
+            (0..PAGE_ENTRIES).map(|_| T::default()).collect()
+        })[i]
+    }
+
+    /// Bytes of the page table (the allocated groups and their top level).
+    fn table_bytes(&self) -> usize {
+        let groups = self.groups.iter().filter(|g| g.get().is_some()).count();
+        groups * GROUP_PAGES * std::mem::size_of::<Page<T>>()
+            + self.groups.len() * std::mem::size_of::<OnceLock<Box<[Page<T>]>>>()
+    }
+}
+
+/// Per-point atomics over a grid of `padded` points per axis, each point in
+/// the pages of its stride's grid (see the module notes).
+pub struct PagedAtomics<T> {
+    /// `strides[t]`: the points whose coordinates' common power of two is
+    /// `2^t` (the last grid also takes every coarser point).
+    strides: Vec<Pages<T>>,
+    /// Pages allocated so far, all grids together.
+    allocated: AtomicUsize,
+}
+
+impl<T: Default + Send + Sync> PagedAtomics<T> {
+    /// No page allocated for a grid of `padded` points per axis (only the
+    /// top of each page table: one slot per 4096 pages).
+    pub fn new(padded: [usize; 3]) -> Self {
+        // The coarsest stride dividing every axis' extent: a padded grid
+        // has `2^K·n + 1` points per axis.
+        let extent = padded.map(|n| n.saturating_sub(1) as u32);
+        let common = extent[0] | extent[1] | extent[2];
+        let coarsest = if common == 0 {
+            0
+        } else {
+            common.trailing_zeros()
+        };
+        let strides = (0..=coarsest)
+            .map(|t| Pages::new(extent.map(|e| (e >> t) as usize + 1)))
+            .collect();
+        PagedAtomics {
+            strides,
+            allocated: AtomicUsize::new(0),
+        }
+    }
+
+    /// The grid holding `p` and `p`'s coordinates in it.
+    #[inline]
+    fn place(&self, p: [u32; 3]) -> (&Pages<T>, [u32; 3]) {
+        let t = ((p[0] | p[1] | p[2]).trailing_zeros() as usize).min(self.strides.len() - 1);
+        (&self.strides[t], p.map(|c| c >> t))
     }
 
     /// The entry of `p` if its page exists (never-touched entries are zero).
     #[inline]
     pub fn get(&self, p: [u32; 3]) -> Option<&T> {
-        let (page, i) = self.locate(p);
-        self.page(page).map(|pg| &pg[i])
+        let (grid, q) = self.place(p);
+        grid.get(q)
     }
 
     /// The entry of `p`, allocating its page (zeroed) on first touch.
     #[inline]
     pub fn entry(&self, p: [u32; 3]) -> &T {
-        let (page, i) = self.locate(p);
-        let group = self.groups[page >> GROUP_SHIFT]
-            .get_or_init(|| (0..GROUP_PAGES).map(|_| OnceLock::new()).collect());
-        &group[page & (GROUP_PAGES - 1)].get_or_init(|| {
-            self.allocated.fetch_add(1, Ordering::Relaxed);
-            (0..PAGE_ENTRIES).map(|_| T::default()).collect()
-        })[i]
+        let (grid, q) = self.place(p);
+        grid.entry(q, &self.allocated)
     }
 
     /// Pages allocated so far.
@@ -101,114 +153,100 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
         self.allocated.load(Ordering::Relaxed)
     }
 
-    /// Bytes of the allocated pages and the page table.
+    /// Bytes of the allocated pages and the page tables.
     pub fn allocated_bytes(&self) -> usize {
-        let groups = self.groups.iter().filter(|g| g.get().is_some()).count();
         self.allocated_pages() * PAGE_ENTRIES * std::mem::size_of::<T>()
-            + groups * GROUP_PAGES * std::mem::size_of::<Page<T>>()
-            + self.groups.len() * std::mem::size_of::<OnceLock<Box<[Page<T>]>>>()
-    }
-
-    /// Calls `f` on every existing entry of the closed box `lo ..= hi`
-    /// (untouched pages are skipped: their entries are already zero), in
-    /// parallel over pages.
-    pub fn for_each_in_box(&self, lo: [u32; 3], hi: [u32; 3], f: impl Fn(&T) + Sync) {
-        let b0 = lo.map(|c| (c >> SHIFT) as usize);
-        let b1 = hi.map(|c| (c >> SHIFT) as usize);
-        let pages: Vec<[usize; 3]> = (b0[2]..=b1[2])
-            .flat_map(|z| {
-                (b0[1]..=b1[1]).flat_map(move |y| (b0[0]..=b1[0]).map(move |x| [x, y, z]))
-            })
-            .collect();
-        pages.par_iter().for_each(|&b| {
-            let page = b[0] + self.bricks[0] * (b[1] + self.bricks[1] * b[2]);
-            let Some(pg) = self.page(page) else {
-                return;
-            };
-            // The part of the box inside this brick, brick-local.
-            let r = [0, 1, 2].map(|i| {
-                let base = b[i] * SIDE;
-                let l = (lo[i] as usize).max(base) - base;
-                let h = (hi[i] as usize).min(base + SIDE - 1) - base;
-                (l, h)
-            });
-            for z in r[2].0..=r[2].1 {
-                for y in r[1].0..=r[1].1 {
-                    let row = (y << SHIFT) | (z << (2 * SHIFT));
-                    for e in &pg[row + r[0].0..=row + r[0].1] {
-                        f(e);
-                    }
-                }
-            }
-        });
+            + self.strides.iter().map(Pages::table_bytes).sum::<usize>()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::HashSet;
     use std::sync::atomic::{AtomicU8, Ordering};
+
+    /// Every point gets a distinct entry: a function of the point.
+    fn tag(p: [u32; 3]) -> u8 {
+        ((p[0] * 7 + p[1] * 13 + p[2] * 29) % 251) as u8 + 1
+    }
 
     #[test]
     fn entries_are_independent_and_zero_until_written() {
-        let padded = [37, 20, 17];
+        let padded = [37, 21, 17];
         let a: PagedAtomics<AtomicU8> = PagedAtomics::new(padded);
-        assert!(a.get([36, 19, 16]).is_none());
-        // Every point gets a distinct entry: write a function of the point.
-        let tag = |p: [u32; 3]| ((p[0] * 7 + p[1] * 13 + p[2] * 29) % 251) as u8 + 1;
-        for z in 0..17 {
-            for y in 0..20 {
-                for x in 0..37 {
-                    a.entry([x, y, z]).store(tag([x, y, z]), Ordering::Relaxed);
-                }
-            }
+        assert!(a.get([36, 20, 16]).is_none());
+        let points = || {
+            (0..17u32)
+                .flat_map(|z| (0..21u32).flat_map(move |y| (0..37u32).map(move |x| [x, y, z])))
+        };
+        for p in points().filter(|p| (p[0] + p[1] + p[2]) % 3 != 0) {
+            a.entry(p).store(tag(p), Ordering::Relaxed);
         }
-        for z in 0..17 {
-            for y in 0..20 {
-                for x in 0..37 {
-                    let v = a.get([x, y, z]).unwrap().load(Ordering::Relaxed);
-                    assert_eq!(v, tag([x, y, z]), "{x} {y} {z}");
-                }
-            }
+        for p in points() {
+            let want = if (p[0] + p[1] + p[2]) % 3 != 0 {
+                tag(p)
+            } else {
+                0
+            };
+            let got = a.get(p).map_or(0, |e| e.load(Ordering::Relaxed));
+            assert_eq!(got, want, "{p:?}");
         }
-        assert_eq!(
-            a.allocated_pages(),
-            37usize.div_ceil(SIDE) * 20usize.div_ceil(SIDE) * 17usize.div_ceil(SIDE)
-        );
-        // Zero a box; exactly its points change.
-        let (lo, hi) = ([3, 15, 2], [20, 17, 16]);
-        a.for_each_in_box(lo, hi, |e| e.store(0, Ordering::Relaxed));
-        for z in 0..17u32 {
-            for y in 0..20u32 {
-                for x in 0..37u32 {
-                    let p = [x, y, z];
-                    let inside = (0..3).all(|i| lo[i] <= p[i] && p[i] <= hi[i]);
-                    let want = if inside { 0 } else { tag(p) };
-                    assert_eq!(a.get(p).unwrap().load(Ordering::Relaxed), want);
-                }
-            }
+        // Pages counted: one per (stride, brick of that stride's grid)
+        // holding a written point; the extents 36, 20, 16 share stride 4.
+        let pages: HashSet<(u32, [u32; 3])> = points()
+            .filter(|p| (p[0] + p[1] + p[2]) % 3 != 0)
+            .map(|p| {
+                let t = (p[0] | p[1] | p[2]).trailing_zeros().min(2);
+                (t, p.map(|c| (c >> t) / 8))
+            })
+            .collect();
+        assert_eq!(a.allocated_pages(), pages.len());
+    }
+
+    #[test]
+    fn a_coarse_patch_fills_one_page_of_its_stride() {
+        // 64 vertices 16 apart (odd multiples of 8): one page, where pages
+        // of the fine grid would need 64.
+        let a: PagedAtomics<AtomicU8> = PagedAtomics::new([1025, 1025, 1025]);
+        let patch: Vec<[u32; 3]> = (0..4u32)
+            .flat_map(|k| {
+                (0..4u32)
+                    .flat_map(move |j| (0..4u32).map(move |i| [i, j, k].map(|c| 8 * (2 * c + 1))))
+            })
+            .collect();
+        for &p in &patch {
+            a.entry(p).store(tag(p), Ordering::Relaxed);
+        }
+        assert_eq!(a.allocated_pages(), 1);
+        for &p in &patch {
+            assert_eq!(a.get(p).unwrap().load(Ordering::Relaxed), tag(p));
+            // Fine points next to it are in grids never touched.
+            assert!(a.get([p[0] + 1, p[1], p[2]]).is_none());
         }
     }
 
     #[test]
-    fn pages_in_different_groups_are_independent() {
+    fn pages_in_different_grids_and_groups_are_independent() {
         let a: PagedAtomics<AtomicU8> = PagedAtomics::new([1025, 1025, 1025]);
-        let far = [[0, 0, 0], [1024, 1024, 1024], [512, 7, 900], [8, 1000, 3]];
+        let far = [
+            [0, 0, 0],
+            [1024, 1024, 1024],
+            [512, 7, 900],
+            [8, 1000, 3],
+            [1024, 0, 512],
+        ];
         for (k, &p) in far.iter().enumerate() {
             a.entry(p).store(k as u8 + 1, Ordering::Relaxed);
         }
         for (k, &p) in far.iter().enumerate() {
             assert_eq!(a.get(p).unwrap().load(Ordering::Relaxed), k as u8 + 1);
-            // A neighbour in the same page reads zero; the next page is
-            // absent.
-            let q = [p[0] ^ 1, p[1], p[2]];
-            assert_eq!(a.get(q).unwrap().load(Ordering::Relaxed), 0);
         }
+        // [0,0,0] and [1024,1024,1024] share a page of the stride-1024
+        // grid, [1024,0,512] is the stride-512 grid's; the other two are
+        // far apart in the fine grid.
+        assert_eq!(a.allocated_pages(), 4);
         assert!(a.get([16, 0, 0]).is_none());
-        assert_eq!(a.allocated_pages(), far.len());
-        let pages = 129usize.pow(3);
-        assert!(a.groups.iter().filter(|g| g.get().is_some()).count() == far.len());
-        assert_eq!(a.groups.len(), pages.div_ceil(GROUP_PAGES));
     }
 
     #[test]
@@ -217,7 +255,7 @@ mod tests {
         a.entry([1000, 3, 500]).store(1, Ordering::Relaxed);
         a.entry([1001, 4, 501]).store(2, Ordering::Relaxed);
         assert_eq!(a.allocated_pages(), 1);
-        // One page and the page table: far below one byte per point.
+        // One page and the page tables: far below one byte per point.
         assert!(a.allocated_bytes() * 16 < 1025usize.pow(3));
     }
 }

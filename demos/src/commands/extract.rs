@@ -158,6 +158,7 @@ fn run_adaptive(args: Args) -> Result<()> {
     let t_open = Instant::now();
     let mut disk_engine;
     let mut memory_engine;
+    let mut cache = None;
     let (camera, open_seconds, (mesh, stats)) = if let Some(mb) = args.cache_mb {
         let path = match &args.input.input {
             Some(p) if crate::input::is_store(p) => p.clone(),
@@ -170,7 +171,10 @@ fn run_adaptive(args: Args) -> Result<()> {
         disk_engine = AdaptiveEngine::open(&path, params, mb.max(1) << 20)?;
         let open_seconds = t_open.elapsed().as_secs_f64();
         let camera = camera_for_box(&args.camera, &args.view, disk_engine.world_box())?;
-        (camera, open_seconds, disk_engine.try_update(&camera)?)
+        let volume = Arc::clone(disk_engine.volume());
+        let frame = disk_engine.try_update(&camera)?;
+        cache = Some(volume.cache_stats());
+        (camera, open_seconds, frame)
     } else {
         let (encoded, meta) = args.input.open_adaptive(args.json)?;
         let open_seconds = t_open.elapsed().as_secs_f64();
@@ -201,7 +205,17 @@ fn run_adaptive(args: Args) -> Result<()> {
         if stats.selection.budget_hit { " (budget hit: the bound is NOT met)" } else { "" },
         args.output.display()
     ));
+    if let Some(c) = &cache {
+        report.say(format!(
+            "store chunks read: {} ({:.1} MB decoded), {} resident",
+            c.chunks_read,
+            c.bytes_read as f64 / 1e6,
+            c.resident_chunks
+        ));
+    }
     report.json(&serde_json::json!({
+        "chunks_read": cache.as_ref().map(|c| c.chunks_read),
+        "chunk_bytes_decoded": cache.as_ref().map(|c| c.bytes_read),
         "mode": "adaptive",
         "triangles": stats.triangles,
         "vertices": stats.vertices,

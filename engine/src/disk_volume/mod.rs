@@ -61,7 +61,8 @@ use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
 use crate::store::layout::{
-    locate_in_grid, locate_vertex, vertex_level_and_mask, LevelGrid, VertexLocation,
+    locate_in_grid_with, locate_vertex, morton_ranks, vertex_level_and_mask, LevelGrid,
+    VertexLocation,
 };
 use crate::transform::Transform;
 use crate::volume::SampleType;
@@ -109,6 +110,9 @@ pub struct DiskVolume {
     error_table: [f32; 256],
     radius: [[f32; 3]; MAX_OCTAVES as usize],
     grids: Vec<LevelGrid>,
+    /// Per level, each brick's chunk ([`morton_ranks`]): ranking a brick
+    /// per lookup was 8% of a first frame.
+    ranks: Vec<Box<[u32]>>,
     prefix_level: AtomicU32,
     cache: ChunkCache,
     failed: AtomicBool,
@@ -151,7 +155,8 @@ impl DiskVolume {
     fn from_reader(reader: StoreReader, header: &StoreHeader, cache_bytes: usize) -> Self {
         let lattice = header.lattice();
         let finest = lattice.finest_level();
-        let grids = (0..=finest).map(|l| LevelGrid::new(&lattice, l)).collect();
+        let grids: Vec<LevelGrid> = (0..=finest).map(|l| LevelGrid::new(&lattice, l)).collect();
+        let ranks = grids.iter().map(|g| morton_ranks(g.bricks)).collect();
         // The coarse prefix: the levels whose chunks (coefficients and
         // metadata) fit in a quarter of the cache, at least level 0.
         let mut prefix_level = 0;
@@ -178,6 +183,7 @@ impl DiskVolume {
             error_table: quant.error_table(),
             radius: world_radii(lattice.octaves, header.spacing),
             grids,
+            ranks,
             prefix_level: AtomicU32::new(prefix_level),
             cache: ChunkCache::new(cache_bytes),
             failed: AtomicBool::new(false),
@@ -367,7 +373,11 @@ impl DiskVolume {
     #[inline]
     fn locate(&self, p: Point) -> VertexLocation {
         let (level, mask) = vertex_level_and_mask(&self.lattice, p);
-        locate_in_grid(&self.grids[level as usize], p, mask)
+        let grid = &self.grids[level as usize];
+        let ranks = &self.ranks[level as usize];
+        locate_in_grid_with(grid, p, mask, |b| {
+            ranks[(b[0] + grid.bricks[0] * (b[1] + grid.bricks[1] * b[2])) as usize] as usize
+        })
     }
 
     /// Starts the frame's count of missing chunks.

@@ -229,6 +229,39 @@ pub fn morton_rank(b: [u32; 3], n: [u32; 3]) -> usize {
     rank
 }
 
+/// Every brick's [`morton_rank`] in a grid of `n` bricks, indexed by the
+/// brick's linear index `x + n_x·(y + n_y·z)`: readers that locate many
+/// vertices look chunks up here instead of ranking each vertex's brick.
+/// Filled in Morton order by walking the power-of-two cube around the grid
+/// and skipping the octants outside it, so no sort is needed.
+pub fn morton_ranks(n: [u32; 3]) -> Box<[u32]> {
+    let len = n.iter().map(|&c| c as usize).product::<usize>();
+    let mut out = vec![0u32; len].into_boxed_slice();
+    let max = n.iter().copied().max().unwrap_or(1).max(1);
+    let side = max.next_power_of_two();
+    let mut rank = 0u32;
+    fill_ranks([0; 3], side, n, &mut rank, &mut out);
+    debug_assert_eq!(rank as usize, len);
+    out
+}
+
+fn fill_ranks(origin: [u32; 3], side: u32, n: [u32; 3], rank: &mut u32, out: &mut [u32]) {
+    if side == 1 {
+        out[(origin[0] + n[0] * (origin[1] + n[1] * origin[2])) as usize] = *rank;
+        *rank += 1;
+        return;
+    }
+    let half = side / 2;
+    // Octant `c` has bit `i` set when it is the upper half along axis `i`:
+    // the digit order of `morton_rank`.
+    for c in 0..8u32 {
+        let o = [0, 1, 2].map(|i| origin[i] + ((c >> i) & 1) * half);
+        if (0..3).all(|i| o[i] < n[i]) {
+            fill_ranks(o, half, n, rank, out);
+        }
+    }
+}
+
 /// The chunks of `level` in store order.
 pub fn level_chunks(lattice: &Lattice, level: u32) -> Vec<ChunkInfo> {
     let grid = LevelGrid::new(lattice, level);
@@ -291,12 +324,24 @@ pub fn vertex_level_and_mask(lattice: &Lattice, p: [u32; 3]) -> (u32, u8) {
 /// grids instead of rebuilding one per vertex.
 #[inline]
 pub fn locate_in_grid(grid: &LevelGrid, p: [u32; 3], mask: u8) -> VertexLocation {
+    locate_in_grid_with(grid, p, mask, |brick| morton_rank(brick, grid.bricks))
+}
+
+/// [`locate_in_grid`] with the chunk of a brick found by `rank` (a table
+/// from [`morton_ranks`], or [`morton_rank`] itself).
+#[inline]
+pub fn locate_in_grid_with(
+    grid: &LevelGrid,
+    p: [u32; 3],
+    mask: u8,
+    rank: impl FnOnce([u32; 3]) -> usize,
+) -> VertexLocation {
     let k = [0, 1, 2].map(|i| {
         let off = if mask & (1 << i) != 0 { grid.half } else { 0 };
         (p[i] - off) / grid.stride
     });
     let brick = [0, 1, 2].map(|i| k[i].min(grid.cells[i] - 1) / grid.brick_cells);
-    let chunk = morton_rank(brick, grid.bricks);
+    let chunk = rank(brick);
     let mut index = 0usize;
     for &m in grid.masks {
         if m == mask {
@@ -337,8 +382,11 @@ mod tests {
                 }
             }
             all.sort_by_key(|&b| morton_key(b));
+            let table = morton_ranks(n);
             for (r, &b) in all.iter().enumerate() {
                 assert_eq!(morton_rank(b, n), r, "{b:?} in {n:?}");
+                let linear = b[0] + n[0] * (b[1] + n[1] * b[2]);
+                assert_eq!(table[linear as usize] as usize, r, "{b:?} in {n:?}");
             }
         }
     }
