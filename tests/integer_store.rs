@@ -232,23 +232,24 @@ fn a_compressed_chunk_that_does_not_decode_is_refused_by_name() {
         "{err}"
     );
     // Garbage with a matching checksum: the decoder refuses it. Rewrite the
-    // chunk's crc in the header (and the header's own crc).
+    // chunk's crc in the chunk index (8 bytes a chunk after the header: u32
+    // length, u32 crc), the index's crc and the header's own crc.
     let crc =
         crc32fast::hash(&bytes[chunk.offset as usize..(chunk.offset + chunk.length) as usize]);
     let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
     let mut json: serde_json::Value = serde_json::from_slice(&bytes[16..16 + json_len]).unwrap();
+    let index_at = 20 + json_len;
+    let entries = json["chunk_index"]["entries"].as_u64().unwrap() as usize;
     for s in json["sections"].as_array_mut().unwrap() {
         if s["kind"] == "details" && s["level"] == level {
-            s["chunks"][0]["crc32"] = crc.into();
-            // The section crc combines the chunk crcs: recompute it.
-            let mut hasher = crc32fast::Hasher::new();
-            for c in s["chunks"].as_array().unwrap() {
-                let (o, l) = (c["offset"].as_u64().unwrap(), c["length"].as_u64().unwrap());
-                hasher.update(&bytes[o as usize..(o + l) as usize]);
-            }
-            s["crc32"] = hasher.finalize().into();
+            let e = index_at + 8 * s["chunk_first"].as_u64().unwrap() as usize;
+            bytes[e + 4..e + 8].copy_from_slice(&crc.to_le_bytes());
+            // The section crc is that of its bytes.
+            let (o, l) = (s["offset"].as_u64().unwrap(), s["length"].as_u64().unwrap());
+            s["crc32"] = crc32fast::hash(&bytes[o as usize..(o + l) as usize]).into();
         }
     }
+    json["chunk_index"]["crc32"] = crc32fast::hash(&bytes[index_at..index_at + 8 * entries]).into();
     let mut text = serde_json::to_vec(&json).unwrap();
     assert!(text.len() <= json_len);
     text.resize(json_len, b' ');

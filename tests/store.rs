@@ -76,45 +76,156 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-fn header_len(bytes: &[u8]) -> usize {
+/// The end of the header JSON and its checksum: `20 + L`.
+fn json_end(bytes: &[u8]) -> usize {
     20 + u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize
 }
 
-/// Rewrites the header JSON of the store at `path` with `edit`, moving the
-/// payload (and every offset) so the file stays consistent; `extra` bytes
-/// are appended to the payload.
-fn rewrite_header(path: &Path, extra: &[u8], edit: impl Fn(&mut serde_json::Value, u64)) {
-    let bytes = std::fs::read(path).unwrap();
-    let old_base = header_len(&bytes);
-    let json: serde_json::Value = serde_json::from_slice(&bytes[16..old_base - 4]).unwrap();
-    let old_size = bytes.len() as u64;
-    let mut base = old_base;
+fn header_json(bytes: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(&bytes[16..json_end(bytes) - 4]).unwrap()
+}
+
+/// Where the payload starts: after the JSON and (version 4) the chunk
+/// index of 8 bytes a chunk.
+fn header_len(bytes: &[u8]) -> usize {
+    let entries = header_json(bytes)["chunk_index"]["entries"]
+        .as_u64()
+        .unwrap_or(0);
+    json_end(bytes) + 8 * entries as usize
+}
+
+/// The prefix, JSON and checksum of a header holding `v`, padded so that
+/// the JSON region ends at `end` or later: `(bytes, end)`, where `edit(v,
+/// delta)` moves `v`'s offsets by the payload's shift `delta`.
+fn header_bytes(
+    magic_and_version: &[u8],
+    mut end: usize,
+    old_end: usize,
+    edit: impl Fn(&mut serde_json::Value, i64),
+    v: &serde_json::Value,
+) -> (Vec<u8>, usize) {
     loop {
-        let delta = base as i64 - old_base as i64;
-        let mut v = json.clone();
-        let shift = |x: &mut serde_json::Value| *x = (x.as_i64().unwrap() + delta).into();
-        for s in v["sections"].as_array_mut().unwrap() {
-            shift(&mut s["offset"]);
-            for c in s["chunks"].as_array_mut().unwrap() {
-                shift(&mut c["offset"]);
-            }
-        }
-        v["file_size"] = (old_size as i64 + delta + extra.len() as i64).into();
-        edit(&mut v, (old_size as i64 + delta) as u64);
+        let mut v = v.clone();
+        edit(&mut v, end as i64 - old_end as i64);
         let mut text = serde_json::to_vec(&v).unwrap();
-        if 20 + text.len() <= base {
-            text.resize(base - 20, b' ');
-            let mut out = bytes[..12].to_vec();
+        if 20 + text.len() <= end {
+            text.resize(end - 20, b' ');
+            let mut out = magic_and_version.to_vec();
             out.extend_from_slice(&(text.len() as u32).to_le_bytes());
             out.extend_from_slice(&text);
             out.extend_from_slice(&crc32fast_hash(&text).to_le_bytes());
-            out.extend_from_slice(&bytes[old_base..]);
-            out.extend_from_slice(extra);
-            std::fs::write(path, out).unwrap();
-            return;
+            return (out, end);
         }
-        base = 20 + text.len();
+        end = (20 + text.len()).next_multiple_of(8);
     }
+}
+
+/// Moves every section offset of header `v` by `delta`.
+fn shift_sections(v: &mut serde_json::Value, delta: i64) {
+    let shift = |x: &mut serde_json::Value| *x = (x.as_i64().unwrap() + delta).into();
+    for s in v["sections"].as_array_mut().unwrap() {
+        shift(&mut s["offset"]);
+        // (`get_mut`: indexing a missing key would insert a null.)
+        if let Some(chunks) = s.get_mut("chunks").and_then(|c| c.as_array_mut()) {
+            for c in chunks {
+                shift(&mut c["offset"]);
+            }
+        }
+    }
+}
+
+/// Rewrites the header JSON of the store at `path` with `edit`, moving the
+/// chunk index and the payload (and every offset) so the file stays
+/// consistent; `extra` bytes are appended to the payload.
+fn rewrite_header(path: &Path, extra: &[u8], edit: impl Fn(&mut serde_json::Value, u64)) {
+    let bytes = std::fs::read(path).unwrap();
+    let old_end = json_end(&bytes);
+    let json = header_json(&bytes);
+    let old_size = bytes.len() as i64;
+    let (mut out, _) = header_bytes(
+        &bytes[..12],
+        old_end,
+        old_end,
+        |v, delta| {
+            shift_sections(v, delta);
+            v["file_size"] = (old_size + delta + extra.len() as i64).into();
+            edit(v, (old_size + delta) as u64);
+        },
+        &json,
+    );
+    out.extend_from_slice(&bytes[old_end..]);
+    out.extend_from_slice(extra);
+    std::fs::write(path, out).unwrap();
+}
+
+/// The header of version-4 store `bytes` with its sections' chunk tables
+/// written out in the JSON (`chunks`: absolute `offset`, `length`, `crc32`,
+/// `vertices`), as versions 2 and 3 kept them, and no chunk index; every
+/// offset as in `bytes` (the caller shifts them).
+fn header_with_json_chunks(bytes: &[u8]) -> serde_json::Value {
+    let mut v = header_json(bytes);
+    let index = &bytes[json_end(bytes)..header_len(bytes)];
+    let header = read_header_of(bytes);
+    v.as_object_mut().unwrap().remove("chunk_index").unwrap();
+    for (s, known) in v["sections"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .zip(&header.sections)
+    {
+        let first = s["chunk_first"].as_u64().unwrap() as usize;
+        let count = s["chunk_count"].as_u64().unwrap() as usize;
+        let mut at = s["offset"].as_u64().unwrap();
+        let chunks: Vec<serde_json::Value> = (first..first + count)
+            .zip(&known.chunks)
+            .map(|(e, c)| {
+                let length = u32::from_le_bytes(index[8 * e..8 * e + 4].try_into().unwrap());
+                let crc = u32::from_le_bytes(index[8 * e + 4..8 * e + 8].try_into().unwrap());
+                let out = serde_json::json!({
+                    "offset": at, "length": length, "crc32": crc, "vertices": c.vertices
+                });
+                at += length as u64;
+                out
+            })
+            .collect();
+        let o = s.as_object_mut().unwrap();
+        o.remove("chunk_first");
+        o.remove("chunk_count");
+        o.insert("chunks".into(), chunks.into());
+    }
+    v
+}
+
+/// The header of store `bytes`, read by tetralod from a copy on disk.
+fn read_header_of(bytes: &[u8]) -> tetralod::store::StoreHeader {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("copy.tlod");
+    std::fs::write(&path, bytes).unwrap();
+    StoreReader::open(&path).unwrap().header().clone()
+}
+
+/// A genuine version-3 store holding what version-4 store `v4` holds: the
+/// chunk tables in the JSON, no chunk index, version 3 in the prefix and
+/// the header.
+fn v3_from_v4(v4: &[u8]) -> Vec<u8> {
+    let old_start = header_len(v4);
+    let mut json = header_with_json_chunks(v4);
+    json["version"] = 3.into();
+    let mut prefix = v4[..8].to_vec();
+    prefix.extend_from_slice(&3u32.to_le_bytes());
+    let payload = &v4[old_start..];
+    let (mut out, _) = header_bytes(
+        &prefix,
+        0,
+        old_start,
+        |v, delta| {
+            shift_sections(v, delta);
+            v["file_size"] = (v4.len() as i64 + delta).into();
+        },
+        &json,
+    );
+    out.extend_from_slice(payload);
+    out
 }
 
 /// CRC-32 (IEEE), bitwise: the tests do not depend on the engine's crc crate.
@@ -746,7 +857,7 @@ fn other_format_versions_are_refused() {
     let original = std::fs::read(&path).unwrap();
     for (version, why) in [
         (99u32, "newer tetralod"),
-        (4, "newer tetralod"),
+        (5, "newer tetralod"),
         (0, "damaged"),
     ] {
         let mut bytes = original.clone();
@@ -755,20 +866,19 @@ fn other_format_versions_are_refused() {
         let msg = assert_refused(
             read_store(&path),
             &path,
-            &["not supported", "reads versions 2 to 3", why],
+            &["not supported", "reads versions 2 to 4", why],
         );
         assert!(msg.contains(&format!("format version {version} ")), "{msg}");
         assert_refused(read_header(&path), &path, &["version"]);
     }
 }
 
-/// A genuine version-1 store holding what `v2` (a version-2 store) holds
-/// but the diamond metadata: its sections, levels without `meta_bytes`,
-/// payload without the `"diamonds"` sections, version 1 in the prefix and
-/// the header.
-fn v1_from_v2(v2: &[u8]) -> Vec<u8> {
-    let old_base = header_len(v2);
-    let json: serde_json::Value = serde_json::from_slice(&v2[16..old_base - 4]).unwrap();
+/// A genuine version-1 store holding what `raw` (a store with raw chunks)
+/// holds but the diamond metadata: its sections with their chunk tables in
+/// the JSON, levels without `meta_bytes`, payload without the `"diamonds"`
+/// sections, version 1 in the prefix and the header.
+fn v1_from_raw(raw: &[u8]) -> Vec<u8> {
+    let json = header_with_json_chunks(raw);
     let kept: Vec<serde_json::Value> = json["sections"]
         .as_array()
         .unwrap()
@@ -776,42 +886,96 @@ fn v1_from_v2(v2: &[u8]) -> Vec<u8> {
         .filter(|s| s["kind"] != "diamonds")
         .cloned()
         .collect();
-    let mut base = old_base;
-    loop {
-        let mut v = json.clone();
-        v["version"] = 1.into();
-        for l in v["levels"].as_array_mut().unwrap() {
-            l.as_object_mut().unwrap().remove("meta_bytes").unwrap();
+    let mut prefix = raw[..8].to_vec();
+    prefix.extend_from_slice(&1u32.to_le_bytes());
+    // The payload of the kept sections, end to end, as offsets from its start.
+    let mut payload = Vec::new();
+    let mut relative = Vec::new();
+    for s in &kept {
+        let from = s["offset"].as_u64().unwrap();
+        let mut s = s.clone();
+        let to = payload.len() as u64;
+        s["offset"] = to.into();
+        for c in s["chunks"].as_array_mut().unwrap() {
+            let off = c["offset"].as_u64().unwrap();
+            c["offset"] = (off - from + to).into();
         }
-        let mut payload = Vec::new();
-        let mut sections = Vec::new();
-        for s in &kept {
-            let mut s = s.clone();
-            let from = s["offset"].as_u64().unwrap();
-            let to = (base + payload.len()) as u64;
-            s["offset"] = to.into();
-            for c in s["chunks"].as_array_mut().unwrap() {
-                let off = c["offset"].as_u64().unwrap();
-                c["offset"] = (off - from + to).into();
+        let len = s["length"].as_u64().unwrap() as usize;
+        payload.extend_from_slice(&raw[from as usize..from as usize + len]);
+        relative.push(s);
+    }
+    let mut v = json.clone();
+    v["version"] = 1.into();
+    for l in v["levels"].as_array_mut().unwrap() {
+        l.as_object_mut().unwrap().remove("meta_bytes").unwrap();
+    }
+    v["sections"] = relative.into();
+    let payload_len = payload.len() as i64;
+    let (mut out, _) = header_bytes(
+        &prefix,
+        0,
+        0,
+        |v, delta| {
+            shift_sections(v, delta);
+            v["file_size"] = (payload_len + delta).into();
+        },
+        &v,
+    );
+    out.extend_from_slice(&payload);
+    out
+}
+
+#[test]
+fn a_version_3_store_is_read_like_the_version_4_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([17, 9, 13], Some(3));
+    for (name, path) in [
+        ("compressed", store_in(dir.path(), &enc)),
+        ("raw", {
+            let p = dir.path().join("raw.tlod");
+            write_raw_store(&p, &enc).unwrap();
+            p
+        }),
+    ] {
+        let v4 = std::fs::read(&path).unwrap();
+        let v3 = v3_from_v4(&v4);
+        // The chunk tables moved from the index into the JSON.
+        assert!(json_end(&v3) > header_len(&v4), "{name}");
+        let old = dir.path().join("v3.tlod");
+        std::fs::write(&old, &v3).unwrap();
+        let (h3, h4) = (read_header(&old).unwrap(), read_header(&path).unwrap());
+        assert_eq!(h3.version, 3);
+        assert_eq!(h3.levels, h4.levels, "{name}");
+        let shift = h3.header_bytes - h4.header_bytes;
+        for (a, b) in h3.sections.iter().zip(&h4.sections) {
+            assert_eq!(
+                (a.length, a.crc32, a.chunks.len()),
+                (b.length, b.crc32, b.chunks.len())
+            );
+            for (x, y) in a.chunks.iter().zip(&b.chunks) {
+                assert_eq!(x.offset, y.offset + shift);
+                assert_eq!(
+                    (x.length, x.crc32, x.vertices),
+                    (y.length, y.crc32, y.vertices)
+                );
             }
-            let len = s["length"].as_u64().unwrap() as usize;
-            payload.extend_from_slice(&v2[from as usize..from as usize + len]);
-            sections.push(s);
         }
-        v["sections"] = sections.into();
-        v["file_size"] = ((base + payload.len()) as u64).into();
-        let mut text = serde_json::to_vec(&v).unwrap();
-        if 20 + text.len() <= base {
-            text.resize(base - 20, b' ');
-            let mut out = v2[..8].to_vec();
-            out.extend_from_slice(&1u32.to_le_bytes());
-            out.extend_from_slice(&(text.len() as u32).to_le_bytes());
-            out.extend_from_slice(&text);
-            out.extend_from_slice(&crc32fast_hash(&text).to_le_bytes());
-            out.extend_from_slice(&payload);
-            return out;
-        }
-        base = (20 + text.len()).next_multiple_of(8);
+        let (e3, m3) = read_store_with_meta(&old).unwrap();
+        let (e4, m4) = read_store_with_meta(&path).unwrap();
+        assert_eq!(bits(&e3.coefficients), bits(&e4.coefficients), "{name}");
+        assert_eq!(bits(&e4.coefficients), bits(&enc.coefficients), "{name}");
+        assert_eq!(meta_bits(&m3), meta_bits(&m4), "{name}");
+        // A damaged chunk table in the JSON is refused.
+        let mut json = header_json(&v3);
+        json["sections"][2]["chunks"][0]["offset"] = 7.into();
+        let (mut bad, _) = header_bytes(&v3[..12], json_end(&v3), json_end(&v3), |_, _| {}, &json);
+        bad.extend_from_slice(&v3[json_end(&v3)..]);
+        std::fs::write(&old, &bad).unwrap();
+        assert_refused(
+            read_header(&old),
+            &old,
+            &["corrupted header", "out of place"],
+        );
     }
 }
 
@@ -819,8 +983,8 @@ fn v1_from_v2(v2: &[u8]) -> Vec<u8> {
 fn a_version_1_store_is_refused_with_advice_to_re_encode() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([17, 9, 13], Some(3));
-    let v2 = std::fs::read(raw_store_in(dir.path(), &enc)).unwrap();
-    let v1 = v1_from_v2(&v2);
+    let raw = std::fs::read(raw_store_in(dir.path(), &enc)).unwrap();
+    let v1 = v1_from_raw(&raw);
     // It is the coefficients-only layout of version 1.
     let l = enc.lattice;
     assert_eq!(v1.len(), header_len(&v1) + 4 * l.padded_len());
@@ -828,7 +992,7 @@ fn a_version_1_store_is_refused_with_advice_to_re_encode() {
     std::fs::write(&path, &v1).unwrap();
     let needles = [
         "format version 1 is no longer supported",
-        "reads versions 2 to 3",
+        "reads versions 2 to 4",
         "older tetralod",
         "re-encode the volume with `tetralod encode`",
     ];

@@ -50,7 +50,7 @@ fn encode_info_decode_extract_round_trip() {
     }
     assert_eq!(info["meta_bytes"], meta.iter().sum::<u64>());
     assert_eq!(enc["meta_bytes"], info["meta_bytes"]);
-    assert_eq!(info["format_version"], 3);
+    assert_eq!(info["format_version"], 4);
     assert_eq!(info["transform"], "f32");
     assert_eq!(info["coefficient_encoding"], "f32le");
 

@@ -207,15 +207,17 @@ fn run_adaptive(args: Args) -> Result<()> {
     ));
     if let Some(c) = &cache {
         report.say(format!(
-            "store chunks read: {} ({:.1} MB decoded), {} resident",
+            "store chunks read: {} ({:.1} MB decoded in {:.3} s, all threads), {} resident",
             c.chunks_read,
             c.bytes_read as f64 / 1e6,
+            c.load_nanos as f64 * 1e-9,
             c.resident_chunks
         ));
     }
     report.json(&serde_json::json!({
         "chunks_read": cache.as_ref().map(|c| c.chunks_read),
         "chunk_bytes_decoded": cache.as_ref().map(|c| c.bytes_read),
+        "chunk_read_seconds": cache.as_ref().map(|c| c.load_nanos as f64 * 1e-9),
         "mode": "adaptive",
         "triangles": stats.triangles,
         "vertices": stats.vertices,

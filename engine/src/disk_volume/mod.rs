@@ -299,17 +299,7 @@ impl DiskVolume {
             ChunkPart::Coefficients => {
                 ChunkData::Coefficients(reader.read_chunk(key.level, chunk)?)
             }
-            ChunkPart::Diamonds => ChunkData::Diamonds(
-                reader
-                    .read_meta_chunk(key.level, chunk)?
-                    .into_iter()
-                    .map(|(e, lo, hi)| {
-                        let [l0, l1] = lo.to_le_bytes();
-                        let [h0, h1] = hi.to_le_bytes();
-                        [e, l0, l1, h0, h1]
-                    })
-                    .collect(),
-            ),
+            ChunkPart::Diamonds => ChunkData::Diamonds(reader.read_meta_planes(key.level, chunk)?),
         })
     }
 
@@ -465,7 +455,7 @@ impl DiskVolume {
             return Some(crate::diamond_meta::NO_DIAMOND);
         }
         let key = ChunkKey::diamonds(loc.level, loc.chunk);
-        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(loc.index)).copied();
+        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(loc.index));
         let found = if self.may_wait(loc.level) {
             if self.failed.load(Ordering::Acquire) {
                 return Some(crate::diamond_meta::NO_DIAMOND);

@@ -89,13 +89,70 @@ impl ChunkKey {
     }
 }
 
+/// The metadata codes of a chunk's vertices as the store keeps them, in
+/// byte planes: byte `b` of record `i` (error, lo, hi as in
+/// [`crate::diamond_meta::DiamondMeta::code_bytes`]) at `b·n + i`. Kept as
+/// decompressed: a frame looks up a few records of each chunk it reads, and
+/// interleaving every record first (then copying them twice more) made
+/// reading metadata chunks a quarter of a first frame from disk.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetaPlanes {
+    planes: Vec<u8>,
+    n: usize,
+}
+
+impl MetaPlanes {
+    /// Planes of `planes.len() / 5` records (the length must be a multiple
+    /// of 5).
+    pub fn from_planes(planes: Vec<u8>) -> Self {
+        assert!(planes.len().is_multiple_of(META_CODE_BYTES));
+        let n = planes.len() / META_CODE_BYTES;
+        MetaPlanes { planes, n }
+    }
+
+    pub fn from_records(records: &[[u8; META_CODE_BYTES]]) -> Self {
+        let n = records.len();
+        let mut planes = vec![0u8; META_CODE_BYTES * n];
+        for (i, r) in records.iter().enumerate() {
+            for (b, &v) in r.iter().enumerate() {
+                planes[b * n + i] = v;
+            }
+        }
+        MetaPlanes { planes, n }
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Record `i`, if the chunk has one.
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<[u8; META_CODE_BYTES]> {
+        (i < self.n).then(|| std::array::from_fn(|b| self.planes[b * self.n + i]))
+    }
+
+    /// Every record, in order.
+    pub fn records(&self) -> Vec<[u8; META_CODE_BYTES]> {
+        (0..self.n)
+            .map(|i| self.get(i).expect("in range"))
+            .collect()
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.planes.len()
+    }
+}
+
 /// The decoded contents of one chunk, in store order.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ChunkData {
     Coefficients(Vec<f32>),
-    /// Per vertex the metadata code bytes (error, lo, hi as in
-    /// [`crate::diamond_meta::DiamondMeta::code_bytes`]).
-    Diamonds(Vec<[u8; META_CODE_BYTES]>),
+    /// Per vertex the metadata code bytes.
+    Diamonds(MetaPlanes),
 }
 
 impl ChunkData {
@@ -103,7 +160,7 @@ impl ChunkData {
     pub fn bytes(&self) -> usize {
         match self {
             ChunkData::Coefficients(v) => std::mem::size_of_val(v.as_slice()),
-            ChunkData::Diamonds(v) => std::mem::size_of_val(v.as_slice()),
+            ChunkData::Diamonds(m) => m.bytes(),
         }
     }
 
@@ -114,7 +171,7 @@ impl ChunkData {
         }
     }
 
-    pub fn diamonds(&self) -> Option<&[[u8; META_CODE_BYTES]]> {
+    pub fn diamonds(&self) -> Option<&MetaPlanes> {
         match self {
             ChunkData::Diamonds(v) => Some(v),
             ChunkData::Coefficients(_) => None,
@@ -129,6 +186,8 @@ pub struct CacheStats {
     pub misses: u64,
     /// Chunks read from the store (misses that loaded).
     pub chunks_read: u64,
+    /// Time spent reading and decoding them, all threads together.
+    pub load_nanos: u64,
     /// Decoded bytes of the chunks read.
     pub bytes_read: u64,
     pub evictions: u64,
@@ -211,6 +270,7 @@ pub struct ChunkCache {
     hits: AtomicU64,
     misses: AtomicU64,
     chunks_read: AtomicU64,
+    load_nanos: AtomicU64,
     bytes_read: AtomicU64,
     evictions: AtomicU64,
 }
@@ -228,6 +288,7 @@ impl ChunkCache {
             hits: AtomicU64::new(0),
             misses: AtomicU64::new(0),
             chunks_read: AtomicU64::new(0),
+            load_nanos: AtomicU64::new(0),
             bytes_read: AtomicU64::new(0),
             evictions: AtomicU64::new(0),
         }
@@ -270,7 +331,10 @@ impl ChunkCache {
             return Ok(data);
         }
         self.misses.fetch_add(1, Ordering::Relaxed);
+        let t = std::time::Instant::now();
         let data = load()?;
+        self.load_nanos
+            .fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
         self.chunks_read.fetch_add(1, Ordering::Relaxed);
         self.bytes_read
             .fetch_add(data.bytes() as u64, Ordering::Relaxed);
@@ -373,6 +437,7 @@ impl ChunkCache {
             hits: self.hits.load(Ordering::Relaxed),
             misses: self.misses.load(Ordering::Relaxed),
             chunks_read: self.chunks_read.load(Ordering::Relaxed),
+            load_nanos: self.load_nanos.load(Ordering::Relaxed),
             bytes_read: self.bytes_read.load(Ordering::Relaxed),
             evictions: self.evictions.load(Ordering::Relaxed),
             resident_chunks: self.chunks.load(Ordering::Relaxed),
@@ -434,7 +499,7 @@ mod tests {
         assert!(cache.get(&keys[1]).is_some());
         cache.insert(
             ChunkKey::diamonds(9, 0),
-            ChunkData::Diamonds(vec![[0; 5]; 80]),
+            ChunkData::Diamonds(MetaPlanes::from_records(&[[0; 5]; 80])),
         );
         assert!(cache.contains(&keys[1]), "the used chunk was evicted");
     }

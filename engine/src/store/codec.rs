@@ -146,20 +146,36 @@ pub fn decode_meta(
     vertices: usize,
 ) -> Result<Vec<[u8; Q5_BYTES]>, String> {
     let n = vertices;
+    let planes = decode_meta_planes(encoding, bytes, n)?;
+    Ok((0..n)
+        .map(|i| std::array::from_fn(|b| planes[b * n + i]))
+        .collect())
+}
+
+/// The `vertices` metadata records of a chunk stored in `encoding`, in byte
+/// planes (byte `b` of record `i` at `b·vertices + i`): the compressed
+/// encoding's own order, so decoding it is decompressing only.
+pub fn decode_meta_planes(
+    encoding: &str,
+    bytes: &[u8],
+    vertices: usize,
+) -> Result<Vec<u8>, String> {
+    let n = vertices;
     match encoding {
         Q5 => {
             check_len(bytes.len(), Q5_BYTES * n)?;
-            Ok(bytes
-                .chunks_exact(Q5_BYTES)
-                .map(|b| [b[0], b[1], b[2], b[3], b[4]])
-                .collect())
+            let mut planes = vec![0u8; Q5_BYTES * n];
+            for (i, r) in bytes.chunks_exact(Q5_BYTES).enumerate() {
+                for (b, &v) in r.iter().enumerate() {
+                    planes[b * n + i] = v;
+                }
+            }
+            Ok(planes)
         }
         Q5_PLANES_ZSTD => {
             let raw = decompress(bytes, Q5_BYTES * n)?;
             check_len(raw.len(), Q5_BYTES * n)?;
-            Ok((0..n)
-                .map(|i| std::array::from_fn(|b| raw[b * n + i]))
-                .collect())
+            Ok(raw)
         }
         _ => Err(format!("unknown diamond encoding {encoding:?}")),
     }
@@ -273,6 +289,19 @@ mod tests {
             let bytes = encode_meta(enc, &records, DEFAULT_ZSTD_LEVEL);
             assert_eq!(decode_meta(enc, &bytes, records.len()).unwrap(), records);
             assert!(decode_meta(enc, &bytes, 499).is_err());
+            // The planes the cache keeps hold the same records.
+            let planes = decode_meta_planes(enc, &bytes, records.len()).unwrap();
+            let kept = crate::store::chunk_cache::MetaPlanes::from_planes(planes);
+            assert_eq!(kept.len(), records.len());
+            for (i, r) in records.iter().enumerate() {
+                assert_eq!(kept.get(i), Some(*r), "{enc} record {i}");
+            }
+            assert_eq!(kept.get(records.len()), None);
+            assert_eq!(kept.records(), records);
+            assert_eq!(
+                crate::store::chunk_cache::MetaPlanes::from_records(&records),
+                kept
+            );
         }
     }
 

@@ -1,14 +1,17 @@
-//! The `.tlod` file format, version 3 (DESIGN §7). All integers little endian.
+//! The `.tlod` file format, version 4 (DESIGN §7). All integers little endian.
 //!
 //! ```text
 //! offset  size  content
 //! 0       8     magic b"TLOD\r\n\x1a\n"
-//! 8       4     u32 format version (3)
+//! 8       4     u32 format version (4)
 //! 12      4     u32 L: length of the header JSON in bytes
 //! 16      L     header, UTF-8 JSON (padded with spaces so the payload starts
 //!               at a multiple of 8)
 //! 16+L    4     u32 crc32 of the L header bytes
-//! 20+L    ...   payload: the sections the header's table describes
+//! 20+L    8·N   the chunk index: per chunk, u32 length and u32 crc32 of its
+//!               stored bytes, sections in table order (N and the index's
+//!               crc32 are in the header's `chunk_index`)
+//! 20+L+8N ...   payload: the sections the header's table describes
 //! ```
 //!
 //! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
@@ -24,10 +27,14 @@
 //! `brick_cells`), the total `file_size` and the `sections` table. Every
 //! section has a `kind`, an optional `level`, an `optional` flag, an
 //! `encoding`, its absolute `offset` and `length` in the file, the `crc32` of
-//! its bytes and a chunk table (absolute `offset`, `length`, `crc32` and
-//! `vertices` per chunk; the chunks tile the section in order).
+//! its bytes, and `chunk_count` and `chunk_first`: its chunks are index
+//! entries `chunk_first ..` and tile the section in order from its offset
+//! (so a chunk's offset is the sum of the lengths before it). A chunk's
+//! vertex count is the layout's. A 1024³ store has 220 k chunks: as JSON
+//! objects (version 3) they made a 15.4 MB header that took most of the
+//! time to open the store; the index is 1.8 MB and is read without parsing.
 //!
-//! Version 3 writes, in this order, one `"coarsest"` section (level 0), then
+//! Version 4 writes, in this order, one `"coarsest"` section (level 0), then
 //! for each level `ℓ = 1 ..= 3K` its `"details"` section followed by its
 //! `"diamonds"` section. The file is progressive: any prefix that holds both
 //! sections of levels `1 ..= ℓ` (and level 0) reconstructs level `ℓ` and
@@ -54,8 +61,10 @@
 //!   Level 0 has none (its vertices are no diamonds: readers fill in
 //!   [`NO_DIAMOND`]); the sphere radii are arithmetic and not stored.
 //!
-//! Version 2 (raw chunks, f32 transform, no `transform` field) is still
-//! read. Version 1 (coefficients only) is no longer read: such a store must
+//! Version 3 (the same, but each section's chunk table in the JSON as
+//! `chunks`: absolute `offset`, `length`, `crc32` and `vertices` per chunk,
+//! and no chunk index) and version 2 (version 3 with raw chunks, the f32
+//! transform and no `transform` field) are still read. Version 1 (coefficients only) is no longer read: such a store must
 //! be re-encoded.
 //!
 //! Extension rules: readers ignore header fields they do not know; a section
@@ -67,6 +76,7 @@
 //! Floating-point header values are JSON numbers (exactly round-tripped);
 //! non-finite ones are written as the strings `"inf"`, `"-inf"`, `"nan"`.
 
+use super::chunk_cache::MetaPlanes;
 use super::codec;
 use super::layout::{level_chunks, LevelGrid};
 use crate::atomic_write::write_atomically;
@@ -86,7 +96,7 @@ use std::sync::atomic::{AtomicU32, AtomicU8, Ordering};
 /// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
 pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
 /// The version this tetralod writes.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 /// The oldest version this tetralod reads.
 pub const MIN_SUPPORTED_VERSION: u32 = 2;
 /// The only coefficient encoding of version 2.
@@ -352,6 +362,16 @@ struct HeaderJson {
     levels: Vec<LevelJson>,
     file_size: u64,
     sections: Vec<SectionJson>,
+    /// The binary chunk index after the header (version 4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    chunk_index: Option<ChunkIndexJson>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct ChunkIndexJson {
+    /// Entries of 8 bytes: u32 length, u32 crc32.
+    entries: u64,
+    crc32: u32,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -387,8 +407,15 @@ struct SectionJson {
     offset: u64,
     length: u64,
     crc32: u32,
-    #[serde(default)]
+    /// The chunk table in the JSON (versions 2 and 3).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     chunks: Vec<ChunkJson>,
+    /// The section's chunks in the binary chunk index (version 4): entries
+    /// `chunk_first .. chunk_first + chunk_count`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    chunk_count: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    chunk_first: Option<u64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -673,23 +700,34 @@ pub(crate) fn build_header(
         }
     }
     let payload: u64 = sections.iter().map(section_len).sum();
+    // The binary chunk index: 8 bytes a chunk, in section order.
+    let entries: usize = sections.iter().map(|s| s.chunks.len()).sum();
+    let mut index = Vec::with_capacity(8 * entries);
+    for s in sections {
+        for c in &s.chunks {
+            let length = u32::try_from(c.length).map_err(|_| {
+                Error::invalid(format!(
+                    "{}: a chunk of level {} would be {} bytes, more than 4 GiB",
+                    path.display(),
+                    s.level,
+                    c.length
+                ))
+            })?;
+            index.extend_from_slice(&length.to_le_bytes());
+            index.extend_from_slice(&c.crc.to_le_bytes());
+        }
+    }
+    let index_crc = crc32fast::hash(&index);
     let header_for = |base: u64| -> HeaderJson {
         let mut offset = base;
+        let mut first = 0u64;
         let mut section_json = Vec::with_capacity(sections.len());
         for s in sections {
             let start = offset;
-            let mut chunks = Vec::with_capacity(s.chunks.len());
             let mut section_crc = crc32fast::Hasher::new();
             for c in &s.chunks {
-                let length = c.length;
-                chunks.push(ChunkJson {
-                    offset,
-                    length,
-                    crc32: c.crc,
-                    vertices: c.vertices as u64,
-                });
-                section_crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc, length));
-                offset += length;
+                section_crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc, c.length));
+                offset += c.length;
             }
             let (kind, encoding) = match (s.part, s.level) {
                 (Part::Coefficients, 0) => (KIND_COARSEST, facts.coefficient_encoding),
@@ -704,8 +742,11 @@ pub(crate) fn build_header(
                 offset: start,
                 length: offset - start,
                 crc32: section_crc.finalize(),
-                chunks,
+                chunks: Vec::new(),
+                chunk_count: Some(s.chunks.len() as u64),
+                chunk_first: Some(first),
             });
+            first += s.chunks.len() as u64;
         }
         let level_json = (0..=finest)
             .map(|level| LevelJson {
@@ -741,18 +782,23 @@ pub(crate) fn build_header(
             levels: level_json,
             file_size: base + payload,
             sections: section_json,
+            chunk_index: Some(ChunkIndexJson {
+                entries: entries as u64,
+                crc32: index_crc,
+            }),
         }
     };
     // The header holds absolute offsets, which depend on its own length:
-    // grow the payload start until the header fits before it.
+    // grow the payload start until the header and the index fit before it.
     let to_json = |h: &HeaderJson| serde_json::to_vec(h).expect("header serialises");
+    let fixed = PREFIX_LEN + 4 + index.len() as u64;
     let mut base = 0u64;
     let mut json = to_json(&header_for(base));
-    while PREFIX_LEN + json.len() as u64 + 4 > base {
-        base = (PREFIX_LEN + json.len() as u64 + 4).next_multiple_of(PAYLOAD_ALIGN);
+    while fixed + json.len() as u64 > base {
+        base = (fixed + json.len() as u64).next_multiple_of(PAYLOAD_ALIGN);
         json = to_json(&header_for(base));
     }
-    json.resize((base - PREFIX_LEN - 4) as usize, b' ');
+    json.resize((base - fixed) as usize, b' ');
     let header_crc = crc32fast::hash(&json);
     let json_len = u32::try_from(json.len()).map_err(|_| {
         Error::invalid(format!(
@@ -767,6 +813,7 @@ pub(crate) fn build_header(
     prefix.extend_from_slice(&json_len.to_le_bytes());
     prefix.extend_from_slice(&json);
     prefix.extend_from_slice(&header_crc.to_le_bytes());
+    prefix.extend_from_slice(&index);
     debug_assert_eq!(prefix.len() as u64, base);
     Ok(HeaderBytes {
         prefix,
@@ -988,6 +1035,19 @@ impl StoreReader {
             .collect())
     }
 
+    /// [`StoreReader::read_meta_chunk`] as the store's byte planes (no
+    /// interleaving: what the adaptive engine keeps in its cache).
+    pub fn read_meta_planes(&self, level: u32, chunk: usize) -> Result<MetaPlanes> {
+        let bytes = self.read_chunk_bytes(Part::Diamonds, level, chunk)?;
+        let section = self
+            .header
+            .meta_section(level)
+            .expect("read_chunk_bytes checked that the level has metadata");
+        codec::decode_meta_planes(&section.encoding, &bytes, section.chunks[chunk].vertices)
+            .map(MetaPlanes::from_planes)
+            .map_err(|m| self.undecodable(Part::Diamonds, level, chunk, m))
+    }
+
     /// Reads levels `0 ..= max_level` (verifying the checksums of their
     /// coefficients and diamond metadata) into an encoded volume whose finer
     /// coefficients are 0.
@@ -1199,10 +1259,10 @@ fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Resu
         return Err(fmt(unsupported_version(version)));
     }
     let json_len = u32::from_le_bytes(prefix[12..16].try_into().unwrap()) as u64;
-    let header_bytes = PREFIX_LEN + json_len + 4;
-    if header_bytes > file_len {
+    let json_end = PREFIX_LEN + json_len + 4;
+    if json_end > file_len {
         return Err(fmt(format!(
-            "truncated: the header needs {header_bytes} bytes but the file has {file_len}"
+            "truncated: the header needs {json_end} bytes but the file has {file_len}"
         )));
     }
     let mut json = vec![0u8; json_len as usize + 4];
@@ -1212,9 +1272,127 @@ fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Resu
     if crc32fast::hash(&json) != stored_crc {
         return Err(fmt("corrupted: header checksum mismatch".into()));
     }
-    let h: HeaderJson =
+    let mut h: HeaderJson =
         serde_json::from_slice(&json).map_err(|e| fmt(format!("corrupted header: {e}")))?;
-    validate(path, h, version, header_bytes)
+    if version < 4 {
+        let tables = json_chunk_tables(path, &mut h)?;
+        return validate(path, h, version, json_end, tables);
+    }
+    // Version 4: the binary chunk index follows the header.
+    let bad = |msg: String| Error::format(path, format!("corrupted header: {msg}"));
+    let index = h
+        .chunk_index
+        .as_ref()
+        .ok_or_else(|| bad("the chunk index is missing".into()))?;
+    let index_len = index
+        .entries
+        .checked_mul(8)
+        .filter(|&n| n <= file_len)
+        .ok_or_else(|| bad(format!("a chunk index of {} entries", index.entries)))?;
+    let header_bytes = json_end + index_len;
+    if header_bytes > file_len {
+        return Err(fmt(format!(
+            "truncated: the header and its chunk index need {header_bytes} bytes but the file has {file_len}"
+        )));
+    }
+    let mut bytes = vec![0u8; index_len as usize];
+    file.read_exact(&mut bytes).map_err(io)?;
+    if crc32fast::hash(&bytes) != index.crc32 {
+        return Err(fmt("corrupted: chunk index checksum mismatch".into()));
+    }
+    let entries: Vec<(u64, u32)> = bytes
+        .chunks_exact(8)
+        .map(|e| {
+            let length = u32::from_le_bytes(e[..4].try_into().unwrap()) as u64;
+            (length, u32::from_le_bytes(e[4..].try_into().unwrap()))
+        })
+        .collect();
+    let tables = indexed_chunk_tables(path, &h, &entries)?;
+    validate(path, h, version, header_bytes, tables)
+}
+
+/// The chunk tables of a version 2 or 3 header (in its JSON; the chunks must
+/// tile each section in order and their checksums combine to the
+/// section's), taken out of `h`. Vertex counts are checked by `validate`.
+fn json_chunk_tables(path: &Path, h: &mut HeaderJson) -> Result<Vec<Vec<ChunkEntry>>> {
+    let bad = |msg: String| Error::format(path, format!("corrupted header: {msg}"));
+    let mut tables = Vec::with_capacity(h.sections.len());
+    for (si, s) in h.sections.iter_mut().enumerate() {
+        let end = s.offset.saturating_add(s.length);
+        let mut chunks = Vec::with_capacity(s.chunks.len());
+        let mut at = s.offset;
+        let mut crc = crc32fast::Hasher::new();
+        for (ci, c) in s.chunks.iter().enumerate() {
+            if c.offset != at || c.length > end - at {
+                return Err(bad(format!("chunk {ci} of section {si} is out of place")));
+            }
+            at += c.length;
+            crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc32, c.length));
+            chunks.push(ChunkEntry {
+                offset: c.offset,
+                length: c.length,
+                crc32: c.crc32,
+                vertices: c.vertices as usize,
+            });
+        }
+        if !s.chunks.is_empty() && (at != end || crc.finalize() != s.crc32) {
+            return Err(bad(format!(
+                "the chunks of section {si} do not make up the section"
+            )));
+        }
+        s.chunks = Vec::new();
+        tables.push(chunks);
+    }
+    Ok(tables)
+}
+
+/// The chunk tables of a version 4 header: each section's entries of the
+/// binary index, laid end to end from the section's offset (they must make
+/// up its length). The index is covered by its own checksum, so the
+/// section checksums (combinations of the chunks') are not recomputed
+/// here; every chunk's checksum is verified when it is read. Vertex counts
+/// come from the layout, in `validate`.
+fn indexed_chunk_tables(
+    path: &Path,
+    h: &HeaderJson,
+    entries: &[(u64, u32)],
+) -> Result<Vec<Vec<ChunkEntry>>> {
+    let bad = |msg: String| Error::format(path, format!("corrupted header: {msg}"));
+    let mut tables = Vec::with_capacity(h.sections.len());
+    for (si, s) in h.sections.iter().enumerate() {
+        let count = s.chunk_count.unwrap_or(0);
+        let first = s.chunk_first.unwrap_or(0);
+        let own = first
+            .checked_add(count)
+            .filter(|&e| e <= entries.len() as u64)
+            .map(|e| &entries[first as usize..e as usize])
+            .ok_or_else(|| {
+                bad(format!(
+                    "the chunks of section {si} lie outside the chunk index"
+                ))
+            })?;
+        let mut at = s.offset;
+        let chunks: Vec<ChunkEntry> = own
+            .iter()
+            .map(|&(length, crc32)| {
+                let c = ChunkEntry {
+                    offset: at,
+                    length,
+                    crc32,
+                    vertices: 0,
+                };
+                at += length;
+                c
+            })
+            .collect();
+        if count > 0 && at != s.offset.saturating_add(s.length) {
+            return Err(bad(format!(
+                "the chunks of section {si} do not make up the section"
+            )));
+        }
+        tables.push(chunks);
+    }
+    Ok(tables)
 }
 
 /// Why a store of format `version` is refused.
@@ -1244,7 +1422,13 @@ fn unsupported_version(version: u32) -> String {
 
 /// Checks a parsed header against the layout this tetralod computes and
 /// turns it into a [`StoreHeader`].
-fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Result<StoreHeader> {
+fn validate(
+    path: &Path,
+    h: HeaderJson,
+    version: u32,
+    header_bytes: u64,
+    tables: Vec<Vec<ChunkEntry>>,
+) -> Result<StoreHeader> {
     let bad = |msg: String| Error::format(path, format!("corrupted header: {msg}"));
     if h.version != version {
         return Err(bad(format!(
@@ -1339,33 +1523,11 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
     let mut level_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
     let mut meta_sections: Vec<Option<usize>> = vec![None; finest as usize + 1];
     let mut sections = Vec::with_capacity(h.sections.len());
-    for (si, s) in h.sections.into_iter().enumerate() {
-        let end = s
-            .offset
+    for (si, (s, chunks)) in h.sections.into_iter().zip(tables).enumerate() {
+        s.offset
             .checked_add(s.length)
             .filter(|&e| e <= h.file_size && s.offset >= header_bytes)
             .ok_or_else(|| bad(format!("section {si} lies outside the file")))?;
-        let mut chunks = Vec::with_capacity(s.chunks.len());
-        let mut at = s.offset;
-        let mut crc = crc32fast::Hasher::new();
-        for (ci, c) in s.chunks.iter().enumerate() {
-            if c.offset != at || c.length > end - at {
-                return Err(bad(format!("chunk {ci} of section {si} is out of place")));
-            }
-            at += c.length;
-            crc.combine(&crc32fast::Hasher::new_with_initial_len(c.crc32, c.length));
-            chunks.push(ChunkEntry {
-                offset: c.offset,
-                length: c.length,
-                crc32: c.crc32,
-                vertices: c.vertices as usize,
-            });
-        }
-        if !s.chunks.is_empty() && (at != end || crc.finalize() != s.crc32) {
-            return Err(bad(format!(
-                "the chunks of section {si} do not make up the section"
-            )));
-        }
         let section = Section {
             kind: s.kind,
             level: s.level,
@@ -1451,12 +1613,15 @@ fn validate(path: &Path, h: HeaderJson, version: u32, header_bytes: u64) -> Resu
                 "the chunk table of {what} does not match the layout"
             )));
         }
-        for (ci, (c, info)) in section
-            .chunks
-            .iter()
-            .zip(level_chunks(&lattice, level))
-            .enumerate()
-        {
+        // Version 4 leaves the vertex counts to the layout.
+        let infos = level_chunks(&lattice, level);
+        let mut section = section;
+        if version >= 4 {
+            for (c, info) in section.chunks.iter_mut().zip(&infos) {
+                c.vertices = info.vertex_count;
+            }
+        }
+        for (ci, (c, info)) in section.chunks.iter().zip(&infos).enumerate() {
             if c.vertices != info.vertex_count
                 || vertex_bytes.is_some_and(|b| c.length != b * info.vertex_count as u64)
             {

@@ -232,32 +232,40 @@ pub fn morton_rank(b: [u32; 3], n: [u32; 3]) -> usize {
 /// Every brick's [`morton_rank`] in a grid of `n` bricks, indexed by the
 /// brick's linear index `x + n_x·(y + n_y·z)`: readers that locate many
 /// vertices look chunks up here instead of ranking each vertex's brick.
-/// Filled in Morton order by walking the power-of-two cube around the grid
-/// and skipping the octants outside it, so no sort is needed.
 pub fn morton_ranks(n: [u32; 3]) -> Box<[u32]> {
     let len = n.iter().map(|&c| c as usize).product::<usize>();
     let mut out = vec![0u32; len].into_boxed_slice();
-    let max = n.iter().copied().max().unwrap_or(1).max(1);
-    let side = max.next_power_of_two();
     let mut rank = 0u32;
-    fill_ranks([0; 3], side, n, &mut rank, &mut out);
-    debug_assert_eq!(rank as usize, len);
+    for_each_in_morton_order(n, |b| {
+        out[(b[0] + n[0] * (b[1] + n[1] * b[2])) as usize] = rank;
+        rank += 1;
+    });
     out
 }
 
-fn fill_ranks(origin: [u32; 3], side: u32, n: [u32; 3], rank: &mut u32, out: &mut [u32]) {
+/// Calls `f` with every brick of a grid of `n` bricks in Morton order, by
+/// walking the power-of-two cube around the grid and skipping the octants
+/// outside it: no keys, no sort.
+pub fn for_each_in_morton_order(n: [u32; 3], mut f: impl FnMut([u32; 3])) {
+    if n.contains(&0) {
+        return;
+    }
+    let side = n.iter().copied().max().unwrap_or(1).next_power_of_two();
+    walk_octants([0; 3], side, n, &mut f);
+}
+
+fn walk_octants(origin: [u32; 3], side: u32, n: [u32; 3], f: &mut impl FnMut([u32; 3])) {
     if side == 1 {
-        out[(origin[0] + n[0] * (origin[1] + n[1] * origin[2])) as usize] = *rank;
-        *rank += 1;
+        f(origin);
         return;
     }
     let half = side / 2;
     // Octant `c` has bit `i` set when it is the upper half along axis `i`:
-    // the digit order of `morton_rank`.
+    // the digit order of `morton_key`.
     for c in 0..8u32 {
         let o = [0, 1, 2].map(|i| origin[i] + ((c >> i) & 1) * half);
         if (0..3).all(|i| o[i] < n[i]) {
-            fill_ranks(o, half, n, rank, out);
+            walk_octants(o, half, n, f);
         }
     }
 }
@@ -265,26 +273,15 @@ fn fill_ranks(origin: [u32; 3], side: u32, n: [u32; 3], rank: &mut u32, out: &mu
 /// The chunks of `level` in store order.
 pub fn level_chunks(lattice: &Lattice, level: u32) -> Vec<ChunkInfo> {
     let grid = LevelGrid::new(lattice, level);
-    let [bx, by, bz] = grid.bricks;
-    // Keys computed once per brick: a comparison sort would compute them
-    // O(n log n) times, which dominated opening a 1024³ store (0.7 s).
-    let mut bricks: Vec<(u128, [u32; 3])> = Vec::with_capacity(grid.chunk_count());
-    for z in 0..bz {
-        for y in 0..by {
-            for x in 0..bx {
-                bricks.push((morton_key([x, y, z]), [x, y, z]));
-            }
-        }
-    }
-    bricks.sort_unstable_by_key(|&(key, _)| key);
-    bricks
-        .into_iter()
-        .map(|(_, brick)| ChunkInfo {
+    let mut out = Vec::with_capacity(grid.chunk_count());
+    for_each_in_morton_order(grid.bricks, |brick| {
+        out.push(ChunkInfo {
             level,
             brick,
             vertex_count: grid.brick_vertex_count(brick),
         })
-        .collect()
+    });
+    out
 }
 
 /// Replaces `out` with the padded coordinates of `chunk`'s vertices, in
@@ -382,6 +379,9 @@ mod tests {
                 }
             }
             all.sort_by_key(|&b| morton_key(b));
+            let mut walked = Vec::new();
+            for_each_in_morton_order(n, |b| walked.push(b));
+            assert_eq!(walked, all, "{n:?}");
             let table = morton_ranks(n);
             for (r, &b) in all.iter().enumerate() {
                 assert_eq!(morton_rank(b, n), r, "{b:?} in {n:?}");
