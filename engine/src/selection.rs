@@ -113,6 +113,14 @@ pub trait DiamondBounds {
         true
     }
 
+    /// Whether the bounds may be asked from several threads at once with
+    /// the same answers in any order (never pending): true for pure bounds,
+    /// and for a disk source that waits for its chunks instead of
+    /// refining progressively.
+    fn answers_in_any_order(&self) -> bool {
+        Self::PURE
+    }
+
     /// Whether the isovalue may pass in `v`'s refinement domain, for the
     /// extraction's leaf filter: bounds not at hand count as holding (the
     /// leaf is marched; marching a leaf the range would have excluded
@@ -168,6 +176,10 @@ impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     #[inline]
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
         (**self).may_hold(lattice, v, iso)
+    }
+
+    fn answers_in_any_order(&self) -> bool {
+        (**self).answers_in_any_order()
     }
 }
 
@@ -508,7 +520,11 @@ impl Selection {
             // keeping entries through each split would cost more than
             // deriving them once after the update.
             self.frontier = Frontier::default();
-            self.update_by_sets(r, view, p, &mut stats);
+            if self.split.is_empty() && r.meta.answers_in_any_order() {
+                self.grow_from_coarsest(r, view, p, &mut stats);
+            } else {
+                self.update_by_sets(r, view, p, &mut stats);
+            }
             self.rebuild_frontier(r, p.iso);
             self.frontier_error = self.splittable_error(r, view, p);
         }
@@ -595,6 +611,115 @@ impl Selection {
             }
         }
         self.frontier_error = max;
+    }
+
+    /// [`Selection::update_by_sets`] from the coarsest mesh, level by level
+    /// and in parallel. Splitting every splittable diamond with `P` until
+    /// none is left selects, whatever the order, the diamonds `d` with
+    /// `P(d)` whose parents are all selected (a diamond is only ever tested
+    /// once every parent is split, and nothing is merged). Parents are one
+    /// level coarser than their children, so that set grows one level at a
+    /// time: the next level's diamonds are the children, with `P` and every
+    /// parent in the current level's set, of the current level's. The
+    /// frontier sets and the leaf count then follow from the split set.
+    /// The first frame of a view from disk spends most of its selection
+    /// testing diamonds, which the sequential split loop did on one core.
+    fn grow_from_coarsest<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        use rayon::prelude::*;
+        debug_assert!(self.split.is_empty() && self.mergeable.is_empty());
+        let lattice = r.lattice;
+        let mut wave: Vec<u64> = self
+            .splittable
+            .iter()
+            .copied()
+            .collect::<Vec<u64>>()
+            .into_par_iter()
+            .filter(|&k| r.wants_split(unkey(k), view, p))
+            .collect();
+        let mut selected: Vec<u64> = Vec::new();
+        while !wave.is_empty() {
+            wave.par_sort_unstable();
+            wave.dedup();
+            for &k in &wave {
+                let (w, m) = self.bit(unkey(k));
+                self.split_bits[w] |= m;
+            }
+            let this = &*self;
+            let next: Vec<u64> = wave
+                .par_iter()
+                .flat_map_iter(|&k| {
+                    children_of(lattice, unkey(k))
+                        .into_iter()
+                        .filter(move |&c| {
+                            // Tested once, from its first parent in the wave.
+                            let parents = parents_of(lattice, c);
+                            parents.iter().all(|&q| this.is_split(q))
+                                && parents.iter().map(|&q| key(q)).min() == Some(k)
+                                && r.wants_split(c, view, p)
+                        })
+                })
+                .map(key)
+                .collect();
+            selected.append(&mut wave);
+            wave = next;
+        }
+        // The frontier sets and counts of the selected diamonds.
+        let this = &*self;
+        let (tets, mergeable, splittable) = selected
+            .par_iter()
+            .map(|&k| {
+                let v = unkey(k);
+                let d = Diamond::new(lattice, v).expect("selected diamonds are diamonds");
+                let children = children_of(lattice, v);
+                let leaf = children.iter().all(|&c| !this.is_split(c));
+                let open: Vec<u64> = children
+                    .iter()
+                    .filter(|&&c| {
+                        !this.is_split(c) && {
+                            let parents = parents_of(lattice, c);
+                            parents.iter().all(|&q| this.is_split(q))
+                                && parents.iter().map(|&q| key(q)).min() == Some(k)
+                        }
+                    })
+                    .map(|&c| key(c))
+                    .collect();
+                (d.tet_count(), leaf.then_some(k), open)
+            })
+            .fold(
+                || (0usize, Vec::new(), Vec::new()),
+                |(t, mut m, mut s), (n, leaf, open)| {
+                    m.extend(leaf);
+                    s.extend(open);
+                    (t + n, m, s)
+                },
+            )
+            .reduce(
+                || (0usize, Vec::new(), Vec::new()),
+                |(t, mut m, mut s), (t2, m2, s2)| {
+                    m.extend(m2);
+                    s.extend(s2);
+                    (t + t2, m, s)
+                },
+            );
+        self.leaf_tets += tets;
+        let split_roots: Vec<u64> = (self.splittable.iter())
+            .filter(|&&k| self.is_split(unkey(k)))
+            .copied()
+            .collect();
+        for k in split_roots {
+            self.splittable.remove(&k);
+        }
+        self.splittable.extend(splittable);
+        self.mergeable.extend(mergeable);
+        self.changed.extend(selected.iter().map(|&k| unkey(k)));
+        stats.splits += selected.len();
+        self.split.extend(selected);
     }
 
     /// The update's merges and splits, asking the bounds of every frontier
@@ -801,5 +926,82 @@ impl Selection {
             .iter()
             .map(|&k| r.priority(unkey(k), view, iso))
             .fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, View};
+    use crate::synthetic::{generate, Synthetic};
+    use crate::EncodedVolume;
+
+    /// The parallel growth from the coarsest mesh selects what the
+    /// sequential split loop selects, frontier sets and counts included.
+    #[test]
+    fn growing_level_by_level_equals_the_split_loop() {
+        for (kind, size, octaves) in [
+            (Synthetic::Torus, 33, Some(3)),
+            (Synthetic::MarschnerLobb, 29, None),
+            (Synthetic::Noise, 21, Some(2)),
+        ] {
+            let mut volume = generate(kind, size);
+            volume.spacing = [1.0, 1.25, 0.8];
+            let encoded = EncodedVolume::encode(&volume, octaves).unwrap();
+            let meta = DiamondMeta::compute(&encoded);
+            let r = Refinement {
+                lattice: &encoded.lattice,
+                meta: &meta,
+                spacing: encoded.spacing,
+                origin: encoded.origin,
+            };
+            let (lo, hi) = encoded.world_box();
+            let centre: [f64; 3] = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
+            let inside = Camera {
+                eye: std::array::from_fn(|i| lo[i] + 0.3 * (hi[i] - lo[i])),
+                target: centre,
+                up: [0.0, 0.0, 1.0],
+                fovy_deg: 60.0,
+                width: 640,
+                height: 480,
+            };
+            let mut cameras = vec![inside];
+            for view in [View::Front, View::Top, View::Iso] {
+                cameras.push(Camera::fit(lo, hi, view, 800, 600, 45.0));
+            }
+            let mut compared = 0;
+            for cam in &cameras {
+                let view = cam.view_params();
+                for (iso, tau) in [
+                    (kind.default_iso(), 0.5),
+                    (kind.default_iso(), 3.0),
+                    (0.3, 1.0),
+                ] {
+                    let p = SelectionParams {
+                        iso,
+                        tau,
+                        budget: None,
+                    };
+                    let (mut a, mut b) = (Selection::new(r.lattice), Selection::new(r.lattice));
+                    let (mut sa, mut sb) = (SelectionStats::default(), SelectionStats::default());
+                    a.grow_from_coarsest(&r, &view, &p, &mut sa);
+                    b.update_by_sets(&r, &view, &p, &mut sb);
+                    let what = format!("{kind} iso {iso} τ {tau} {cam:?}");
+                    assert_eq!(a.split, b.split, "{what}");
+                    assert_eq!(a.splittable, b.splittable, "{what}");
+                    assert_eq!(a.mergeable, b.mergeable, "{what}");
+                    assert_eq!(a.leaf_tets, b.leaf_tets, "{what}");
+                    assert_eq!(a.split_bits, b.split_bits, "{what}");
+                    assert_eq!(sa.splits, sb.splits, "{what}");
+                    let mut changed = a.changed.clone();
+                    let mut want = b.changed.clone();
+                    changed.sort_unstable();
+                    want.sort_unstable();
+                    assert_eq!(changed, want, "{what}");
+                    compared += usize::from(!a.split.is_empty());
+                }
+            }
+            assert!(compared >= 6, "{kind}: too few non-trivial selections");
+        }
     }
 }

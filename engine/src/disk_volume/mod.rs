@@ -567,6 +567,11 @@ impl DiamondBounds for DiskVolume {
         self.radius[octave as usize][odd_count as usize - 1]
     }
 
+    /// Blocking lookups wait for their chunks: never pending.
+    fn answers_in_any_order(&self) -> bool {
+        !self.progressive.load(Ordering::Relaxed)
+    }
+
     fn split_ready(&self, lattice: &Lattice, v: Point) -> bool {
         if !self.progressive.load(Ordering::Relaxed) {
             return true;

@@ -64,6 +64,10 @@ pub struct LevelGrid {
     pub brick_cells: u32,
     /// Bricks per axis: `ceil(cells_i / B)`.
     pub bricks: [u32; 3],
+    /// `log2(stride)` and `log2(B)` (both powers of two): locating a vertex
+    /// shifts instead of dividing, once per coefficient a frame reads.
+    stride_shift: u32,
+    brick_shift: u32,
 }
 
 /// `B` for a level whose cells hold `masks` vertices each: the smallest
@@ -100,6 +104,7 @@ impl LevelGrid {
         let cells = lattice.padded.map(|n| ((n - 1) / stride as usize) as u32);
         let brick_cells = brick_cells_for(masks.len());
         let bricks = cells.map(|c| c.div_ceil(brick_cells));
+        debug_assert!(stride.is_power_of_two() && brick_cells.is_power_of_two());
         LevelGrid {
             level,
             stride,
@@ -108,6 +113,8 @@ impl LevelGrid {
             cells,
             brick_cells,
             bricks,
+            stride_shift: stride.trailing_zeros(),
+            brick_shift: brick_cells.trailing_zeros(),
         }
     }
 
@@ -335,9 +342,9 @@ pub fn locate_in_grid_with(
 ) -> VertexLocation {
     let k = [0, 1, 2].map(|i| {
         let off = if mask & (1 << i) != 0 { grid.half } else { 0 };
-        (p[i] - off) / grid.stride
+        (p[i] - off) >> grid.stride_shift
     });
-    let brick = [0, 1, 2].map(|i| k[i].min(grid.cells[i] - 1) / grid.brick_cells);
+    let brick = [0, 1, 2].map(|i| k[i].min(grid.cells[i] - 1) >> grid.brick_shift);
     let chunk = rank(brick);
     let mut index = 0usize;
     for &m in grid.masks {
