@@ -30,7 +30,7 @@
 //! its bytes, and `chunk_count` and `chunk_first`: its chunks are index
 //! entries `chunk_first ..` and tile the section in order from its offset
 //! (so a chunk's offset is the sum of the lengths before it). A chunk's
-//! vertex count is the layout's. A 1024³ store has 220 k chunks: as JSON
+//! vertex count is the layout's. A 1024³ store has 225 k chunks: as JSON
 //! objects (version 3) they made a 15.4 MB header that took most of the
 //! time to open the store; the index is 1.8 MB and is read without parsing.
 //!
