@@ -43,12 +43,7 @@ fn main() {
     };
     let camera = |f: usize| Camera::orbit(lo, hi, f, ORBIT, 1920, 1080, 45.0);
     {
-        let r = Refinement {
-            lattice: &encoded.lattice,
-            meta: &meta,
-            spacing: encoded.spacing,
-            origin: encoded.origin,
-        };
+        let r = Refinement::of(&encoded, &meta);
         let mut sel = Selection::new(&encoded.lattice);
         let mut times = Vec::new();
         for f in 0..frames {

@@ -60,12 +60,7 @@ fn assert_watertight(e: &AdaptiveEngine, mesh: &Mesh, what: &str) {
 /// Every leaf that could still be split is culled or meets τ.
 fn assert_meets_tau(e: &AdaptiveEngine, cam: &Camera, what: &str) {
     let view = cam.view_params();
-    let r = Refinement {
-        lattice: &e.encoded().lattice,
-        meta: e.meta(),
-        spacing: e.encoded().spacing,
-        origin: e.encoded().origin,
-    };
+    let r = Refinement::of(e.encoded(), e.meta());
     let p = e.params();
     for t in leaves(e) {
         if let Some(s) = try_split_vertex(&t) {
@@ -277,12 +272,7 @@ fn incremental_frontier_survives_isovalue_tau_and_budget_changes() {
         let volume = generate(kind, size);
         let encoded = EncodedVolume::encode(&volume, None).unwrap();
         let meta = DiamondMeta::compute(&encoded);
-        let r = Refinement {
-            lattice: &encoded.lattice,
-            meta: &meta,
-            spacing: encoded.spacing,
-            origin: encoded.origin,
-        };
+        let r = Refinement::of(&encoded, &meta);
         let (lo, hi) = encoded.world_box();
         let base = kind.default_iso();
         let mut sel = Selection::new(&encoded.lattice);
@@ -399,12 +389,7 @@ fn isovalue_culling_never_removes_surface() {
             let cam = random_camera(&mut rng, e_lo, hi);
             e.update(&cam);
             let lattice = e.encoded().lattice;
-            let r = Refinement {
-                lattice: &lattice,
-                meta: e.meta(),
-                spacing: e.encoded().spacing,
-                origin: e.encoded().origin,
-            };
+            let r = Refinement::of(e.encoded(), e.meta());
             let culled: Vec<[[f64; 3]; 4]> = leaves(&e)
                 .into_iter()
                 .filter(|t| tet_level(&lattice, t) < finest && !r.range_holds(split_vertex(t), iso))

@@ -191,7 +191,17 @@ pub struct Refinement<'a, M: DiamondBounds + ?Sized = DiamondMeta> {
     pub origin: [f64; 3],
 }
 
-impl<M: DiamondBounds + ?Sized> Refinement<'_, M> {
+impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
+    /// The refinement of an encoded volume with the bounds `meta`.
+    pub fn of(encoded: &'a crate::EncodedVolume, meta: &'a M) -> Self {
+        Refinement {
+            lattice: &encoded.lattice,
+            meta,
+            spacing: encoded.spacing,
+            origin: encoded.origin,
+        }
+    }
+
     pub fn world(&self, p: Point) -> DVec3 {
         DVec3::new(
             self.origin[0] + self.spacing[0] * p[0] as f64,
@@ -949,12 +959,7 @@ mod tests {
             volume.spacing = [1.0, 1.25, 0.8];
             let encoded = EncodedVolume::encode(&volume, octaves).unwrap();
             let meta = DiamondMeta::compute(&encoded);
-            let r = Refinement {
-                lattice: &encoded.lattice,
-                meta: &meta,
-                spacing: encoded.spacing,
-                origin: encoded.origin,
-            };
+            let r = Refinement::of(&encoded, &meta);
             let (lo, hi) = encoded.world_box();
             let centre: [f64; 3] = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
             let inside = Camera {
