@@ -654,8 +654,6 @@ impl Selection {
             .collect();
         let mut selected: Vec<u64> = Vec::new();
         while !wave.is_empty() {
-            wave.par_sort_unstable();
-            wave.dedup();
             for &k in &wave {
                 let (w, m) = self.bit(unkey(k));
                 self.split_bits[w] |= m;
@@ -667,11 +665,7 @@ impl Selection {
                     children_of(lattice, unkey(k))
                         .into_iter()
                         .filter(move |&c| {
-                            // Tested once, from its first parent in the wave.
-                            let parents = parents_of(lattice, c);
-                            parents.iter().all(|&q| this.is_split(q))
-                                && parents.iter().map(|&q| key(q)).min() == Some(k)
-                                && r.wants_split(c, view, p)
+                            this.opened_by(lattice, c, k) && r.wants_split(c, view, p)
                         })
                 })
                 .map(key)
@@ -690,13 +684,7 @@ impl Selection {
                 let leaf = children.iter().all(|&c| !this.is_split(c));
                 let open: Vec<u64> = children
                     .iter()
-                    .filter(|&&c| {
-                        !this.is_split(c) && {
-                            let parents = parents_of(lattice, c);
-                            parents.iter().all(|&q| this.is_split(q))
-                                && parents.iter().map(|&q| key(q)).min() == Some(k)
-                        }
-                    })
+                    .filter(|&&c| !this.is_split(c) && this.opened_by(lattice, c, k))
                     .map(|&c| key(c))
                     .collect();
                 (d.tet_count(), leaf.then_some(k), open)
@@ -730,6 +718,16 @@ impl Selection {
         self.changed.extend(selected.iter().map(|&k| unkey(k)));
         stats.splits += selected.len();
         self.split.extend(selected);
+    }
+
+    /// Whether every parent of `c` is split and `k` is the first of them
+    /// (smallest key): the growth meets each child once, from that parent,
+    /// so its waves and frontier lists hold no duplicates.
+    #[inline]
+    fn opened_by(&self, lattice: &Lattice, c: Point, k: u64) -> bool {
+        let parents = parents_of(lattice, c);
+        parents.iter().all(|&q| self.is_split(q))
+            && parents.iter().map(|&q| key(q)).min() == Some(k)
     }
 
     /// The update's merges and splits, asking the bounds of every frontier

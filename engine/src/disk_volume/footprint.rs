@@ -6,7 +6,7 @@
 use crate::diamond::Point;
 use crate::lattice::Lattice;
 use crate::store::chunk_cache::ChunkKey;
-use crate::store::layout::{locate_vertex, morton_rank, LevelGrid};
+use crate::store::layout::{locate_vertex, LevelIndex};
 
 /// The coefficient chunks that decoding the vertices of the diamond centred
 /// at `v` at its level `ℓ` can read: for every level `L ≤ ℓ` the chunks
@@ -23,8 +23,8 @@ use crate::store::layout::{locate_vertex, morton_rank, LevelGrid};
 pub fn coefficient_footprint(lattice: &Lattice, v: Point) -> Vec<ChunkKey> {
     let mut out = Vec::new();
     let level = lattice.level_of(v);
-    let grids: Vec<LevelGrid> = (0..=level).map(|l| LevelGrid::new(lattice, l)).collect();
-    footprint_into(lattice, &grids, v, level, &mut out);
+    let levels: Vec<LevelIndex> = (0..=level).map(|l| LevelIndex::new(lattice, l)).collect();
+    footprint_into(lattice, &levels, v, level, &mut out);
     out
 }
 
@@ -34,7 +34,7 @@ fn half_stride(lattice: &Lattice, level: u32) -> u64 {
 
 pub(super) fn footprint_into(
     lattice: &Lattice,
-    grids: &[LevelGrid],
+    levels: &[LevelIndex],
     v: Point,
     level: u32,
     out: &mut Vec<ChunkKey>,
@@ -53,7 +53,8 @@ pub(super) fn footprint_into(
             reach += 2 * half_stride(lattice, l);
         }
         let margin = h + reach + 1;
-        let grid = &grids[l as usize];
+        let index = &levels[l as usize];
+        let grid = &index.grid;
         let stride = grid.stride as u64;
         let range = |i: usize| {
             let lo = (v[i] as u64).saturating_sub(margin);
@@ -72,7 +73,7 @@ pub(super) fn footprint_into(
                 for bx in x.0..=x.1 {
                     out.push(ChunkKey::coefficients(
                         l,
-                        morton_rank([bx, by, bz], grid.bricks),
+                        index.chunk_of_brick([bx, by, bz]),
                     ));
                 }
             }

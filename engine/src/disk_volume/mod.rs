@@ -60,10 +60,7 @@ use crate::local_decode::CoefficientSource;
 use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
-use crate::store::layout::{
-    locate_in_grid_with, locate_vertex, morton_ranks, vertex_level_and_mask, LevelGrid,
-    VertexLocation,
-};
+use crate::store::layout::{vertex_level_and_mask, LevelIndex, VertexLocation};
 use crate::transform::Transform;
 use crate::volume::SampleType;
 use std::cell::RefCell;
@@ -109,10 +106,8 @@ pub struct DiskVolume {
     quant: Quantization,
     error_table: [f32; 256],
     radius: [[f32; 3]; MAX_OCTAVES as usize],
-    grids: Vec<LevelGrid>,
-    /// Per level, each brick's chunk ([`morton_ranks`]): ranking a brick
-    /// per lookup was 8% of a first frame.
-    ranks: Vec<Box<[u32]>>,
+    /// Per level, the grid and each brick's chunk.
+    levels: Vec<LevelIndex>,
     prefix_level: AtomicU32,
     cache: ChunkCache,
     failed: AtomicBool,
@@ -154,9 +149,7 @@ impl DiskVolume {
 
     fn from_reader(reader: StoreReader, header: &StoreHeader, cache_bytes: usize) -> Self {
         let lattice = header.lattice();
-        let finest = lattice.finest_level();
-        let grids: Vec<LevelGrid> = (0..=finest).map(|l| LevelGrid::new(&lattice, l)).collect();
-        let ranks = grids.iter().map(|g| morton_ranks(g.bricks)).collect();
+        let levels = LevelIndex::all(&lattice);
         // The coarse prefix: the levels whose chunks (coefficients and
         // metadata) fit in a quarter of the cache, at least level 0.
         let mut prefix_level = 0;
@@ -182,8 +175,7 @@ impl DiskVolume {
             quant,
             error_table: quant.error_table(),
             radius: world_radii(lattice.octaves, header.spacing),
-            grids,
-            ranks,
+            levels,
             prefix_level: AtomicU32::new(prefix_level),
             cache: ChunkCache::new(cache_bytes),
             failed: AtomicBool::new(false),
@@ -363,11 +355,7 @@ impl DiskVolume {
     #[inline]
     fn locate(&self, p: Point) -> VertexLocation {
         let (level, mask) = vertex_level_and_mask(&self.lattice, p);
-        let grid = &self.grids[level as usize];
-        let ranks = &self.ranks[level as usize];
-        locate_in_grid_with(grid, p, mask, |b| {
-            ranks[(b[0] + grid.bricks[0] * (b[1] + grid.bricks[1] * b[2])) as usize] as usize
-        })
+        self.levels[level as usize].locate(p, mask)
     }
 
     /// Starts the frame's count of missing chunks.
@@ -435,9 +423,9 @@ impl DiskVolume {
     pub fn prefetch_split(&self, v: Point, children: &[Point]) {
         let level = self.lattice.level_of(v);
         let mut keys = Vec::new();
-        footprint_into(&self.lattice, &self.grids, v, level, &mut keys);
+        footprint_into(&self.lattice, &self.levels, v, level, &mut keys);
         for &c in children {
-            let loc = locate_vertex(&self.lattice, c);
+            let loc = self.locate(c);
             keys.push(ChunkKey::diamonds(loc.level, loc.chunk));
         }
         for key in keys {
@@ -585,7 +573,7 @@ impl DiamondBounds for DiskVolume {
             return true;
         }
         let mut keys = Vec::new();
-        footprint_into(lattice, &self.grids, v, level, &mut keys);
+        footprint_into(lattice, &self.levels, v, level, &mut keys);
         // Request every missing one (not just the first), so they load
         // together.
         let mut ready = true;
@@ -601,6 +589,7 @@ impl DiamondBounds for DiskVolume {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::store::layout::locate_vertex;
 
     #[test]
     fn locate_equals_the_layout_arithmetic() {

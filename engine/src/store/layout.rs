@@ -250,6 +250,43 @@ pub fn morton_ranks(n: [u32; 3]) -> Box<[u32]> {
     out
 }
 
+/// A level's grid with its brick → chunk table ([`morton_ranks`]), for
+/// readers that locate many vertices: ranking a brick per lookup was 8% of
+/// a first frame from disk.
+#[derive(Clone, Debug)]
+pub struct LevelIndex {
+    pub grid: LevelGrid,
+    ranks: Box<[u32]>,
+}
+
+impl LevelIndex {
+    pub fn new(lattice: &Lattice, level: u32) -> Self {
+        let grid = LevelGrid::new(lattice, level);
+        let ranks = morton_ranks(grid.bricks);
+        LevelIndex { grid, ranks }
+    }
+
+    /// The index of every level `0 ..= 3K`.
+    pub fn all(lattice: &Lattice) -> Vec<LevelIndex> {
+        (0..=lattice.finest_level())
+            .map(|l| LevelIndex::new(lattice, l))
+            .collect()
+    }
+
+    /// The chunk of brick `b` (its [`morton_rank`]).
+    #[inline]
+    pub fn chunk_of_brick(&self, b: [u32; 3]) -> usize {
+        let n = self.grid.bricks;
+        self.ranks[(b[0] + n[0] * (b[1] + n[1] * b[2])) as usize] as usize
+    }
+
+    /// [`locate_in_grid`] by the table.
+    #[inline]
+    pub fn locate(&self, p: [u32; 3], mask: u8) -> VertexLocation {
+        locate_in_grid_with(&self.grid, p, mask, |b| self.chunk_of_brick(b))
+    }
+}
+
 /// Calls `f` with every brick of a grid of `n` bricks in Morton order, by
 /// walking the power-of-two cube around the grid and skipping the octants
 /// outside it: no keys, no sort.
