@@ -8,8 +8,7 @@ use tetralod::planar::subdivision::SqrtTwoWavelets;
 use tetralod::planar::{lifting, pad, PlanarGrid};
 use tetralod_tests::Rng;
 
-mod planar_reference;
-use planar_reference::{bilinear_from_coarse, direct_encode, sqrt2_coarsest};
+use crate::planar_reference::{bilinear_from_coarse, direct_encode, sqrt2_coarsest};
 
 /// Over/undershoot and RMS written out from their definitions on the
 /// `n × n` original part of padded arrays.

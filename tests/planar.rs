@@ -11,8 +11,7 @@ use tetralod::planar::height_field::HeightField;
 use tetralod::planar::{lifting, pad, PlanarGrid};
 use tetralod_tests::Rng;
 
-mod planar_reference;
-use planar_reference::direct_encode;
+use crate::planar_reference::direct_encode;
 
 fn random_field(dims: [usize; 2], seed: u64) -> Vec<f64> {
     let mut rng = Rng::new(seed);

@@ -1,8 +1,7 @@
 //! The command line as a user runs it: every command on small inputs, JSON
 //! output parsed back, and bad input reported with a clear error.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn mni() -> String {
     concat!(

@@ -2,8 +2,7 @@
 //! the engine's, the meshes and images are there and have the right sizes,
 //! bad parameters give clear errors.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {

@@ -2,8 +2,7 @@
 //! the in-memory one byte for byte, and an encode killed midway leaves no
 //! store that opens.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -4,8 +4,7 @@
 //! met unless the budget stopped it, measured error, Ctrl-C keeping what
 //! was written, and clear errors.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 use std::path::Path;
 use std::process::{Command, Stdio};

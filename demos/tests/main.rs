@@ -1,0 +1,10 @@
+//! The command-line tests: each module runs the built `tetralod` binary on
+//! one subject. One test binary for all of them (a binary per file spent
+//! the build linking).
+
+mod cli;
+mod cli_fig7_slice;
+mod common;
+mod encode_streaming;
+mod fly;
+mod viewer;
