@@ -1,5 +1,5 @@
 //! What every CLI test does: run the built binary in a folder, parse its
-//! JSON, check a failure's message. (Each test binary uses a subset.)
+//! JSON, check a failure's message. (Each test module uses a subset.)
 #![allow(dead_code)]
 
 use std::path::Path;
