@@ -39,6 +39,7 @@ use crate::diamond_meta::DiamondMeta;
 use crate::lattice::{Lattice, VertexClass};
 use glam::DVec3;
 use hashbrown::HashSet;
+use smallvec::SmallVec;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -646,10 +647,8 @@ impl Selection {
         let lattice = r.lattice;
         let mut wave: Vec<u64> = self
             .splittable
-            .iter()
+            .par_iter()
             .copied()
-            .collect::<Vec<u64>>()
-            .into_par_iter()
             .filter(|&k| r.wants_split(unkey(k), view, p))
             .collect();
         let mut selected: Vec<u64> = Vec::new();
@@ -682,29 +681,15 @@ impl Selection {
                 let d = Diamond::new(lattice, v).expect("selected diamonds are diamonds");
                 let children = children_of(lattice, v);
                 let leaf = children.iter().all(|&c| !this.is_split(c));
-                let open: Vec<u64> = children
+                let open: SmallVec<[u64; 8]> = children
                     .iter()
                     .filter(|&&c| !this.is_split(c) && this.opened_by(lattice, c, k))
                     .map(|&c| key(c))
                     .collect();
                 (d.tet_count(), leaf.then_some(k), open)
             })
-            .fold(
-                || (0usize, Vec::new(), Vec::new()),
-                |(t, mut m, mut s), (n, leaf, open)| {
-                    m.extend(leaf);
-                    s.extend(open);
-                    (t + n, m, s)
-                },
-            )
-            .reduce(
-                || (0usize, Vec::new(), Vec::new()),
-                |(t, mut m, mut s), (t2, m2, s2)| {
-                    m.extend(m2);
-                    s.extend(s2);
-                    (t + t2, m, s)
-                },
-            );
+            .fold(Default::default, gather)
+            .reduce(Default::default, gather);
         self.leaf_tets += tets;
         let split_roots: Vec<u64> = (self.splittable.iter())
             .filter(|&&k| self.is_split(unkey(k)))
@@ -935,6 +920,21 @@ impl Selection {
             .map(|&k| r.priority(unkey(k), view, iso))
             .fold(0.0, f64::max)
     }
+}
+
+/// Adds a selected diamond's figures (or another part's) to a part of the
+/// growth's: leaf tetrahedra, mergeable keys, splittable keys.
+fn gather(
+    (tets, mut mergeable, mut splittable): (usize, Vec<u64>, Vec<u64>),
+    (more, leaves, open): (
+        usize,
+        impl IntoIterator<Item = u64>,
+        impl IntoIterator<Item = u64>,
+    ),
+) -> (usize, Vec<u64>, Vec<u64>) {
+    mergeable.extend(leaves);
+    splittable.extend(open);
+    (tets + more, mergeable, splittable)
 }
 
 #[cfg(test)]

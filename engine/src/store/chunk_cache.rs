@@ -111,14 +111,10 @@ impl MetaPlanes {
     }
 
     pub fn from_records(records: &[[u8; META_CODE_BYTES]]) -> Self {
-        let n = records.len();
-        let mut planes = vec![0u8; META_CODE_BYTES * n];
-        for (i, r) in records.iter().enumerate() {
-            for (b, &v) in r.iter().enumerate() {
-                planes[b * n + i] = v;
-            }
+        MetaPlanes {
+            planes: super::codec::meta_planes_of(records),
+            n: records.len(),
         }
-        MetaPlanes { planes, n }
     }
 
     pub fn len(&self) -> usize {

@@ -29,6 +29,8 @@ pub const Q5: &str = "q5";
 /// Byte planes of quantized diamond metadata, zstd.
 pub const Q5_PLANES_ZSTD: &str = "q5-planes-zstd";
 
+use super::chunk_cache::MetaPlanes;
+
 /// Bytes of one metadata record.
 const Q5_BYTES: usize = 5;
 
@@ -125,16 +127,7 @@ pub fn encode_meta(encoding: &str, records: &[[u8; Q5_BYTES]], zstd_level: i32) 
     let flat = records.iter().flatten().copied();
     match encoding {
         Q5 => flat.collect(),
-        Q5_PLANES_ZSTD => {
-            let n = records.len();
-            let mut buf = vec![0u8; Q5_BYTES * n];
-            for (i, r) in records.iter().enumerate() {
-                for (b, &v) in r.iter().enumerate() {
-                    buf[b * n + i] = v;
-                }
-            }
-            compress(&buf, zstd_level)
-        }
+        Q5_PLANES_ZSTD => compress(&meta_planes_of(records), zstd_level),
         _ => unreachable!("unknown diamond encoding {encoding:?}"),
     }
 }
@@ -145,11 +138,21 @@ pub fn decode_meta(
     bytes: &[u8],
     vertices: usize,
 ) -> Result<Vec<[u8; Q5_BYTES]>, String> {
-    let n = vertices;
-    let planes = decode_meta_planes(encoding, bytes, n)?;
-    Ok((0..n)
-        .map(|i| std::array::from_fn(|b| planes[b * n + i]))
-        .collect())
+    let planes = decode_meta_planes(encoding, bytes, vertices)?;
+    Ok(MetaPlanes::from_planes(planes).records())
+}
+
+/// The byte planes of metadata `records`: byte `b` of record `i` at
+/// `b·n + i` (the order of `q5-planes-zstd` and of [`MetaPlanes`]).
+pub fn meta_planes_of(records: &[[u8; Q5_BYTES]]) -> Vec<u8> {
+    let n = records.len();
+    let mut planes = vec![0u8; Q5_BYTES * n];
+    for (i, r) in records.iter().enumerate() {
+        for (b, &v) in r.iter().enumerate() {
+            planes[b * n + i] = v;
+        }
+    }
+    planes
 }
 
 /// The `vertices` metadata records of a chunk stored in `encoding`, in byte
@@ -164,13 +167,11 @@ pub fn decode_meta_planes(
     match encoding {
         Q5 => {
             check_len(bytes.len(), Q5_BYTES * n)?;
-            let mut planes = vec![0u8; Q5_BYTES * n];
-            for (i, r) in bytes.chunks_exact(Q5_BYTES).enumerate() {
-                for (b, &v) in r.iter().enumerate() {
-                    planes[b * n + i] = v;
-                }
-            }
-            Ok(planes)
+            let records: Vec<[u8; Q5_BYTES]> = bytes
+                .chunks_exact(Q5_BYTES)
+                .map(|r| r.try_into().expect("chunks of Q5_BYTES"))
+                .collect();
+            Ok(meta_planes_of(&records))
         }
         Q5_PLANES_ZSTD => {
             let raw = decompress(bytes, Q5_BYTES * n)?;

@@ -1016,14 +1016,9 @@ impl StoreReader {
     /// chunk of [`StoreReader::read_chunk`]), checksum verified; the header's
     /// [`StoreHeader::diamond_quantization`] decodes them.
     pub fn read_meta_chunk(&self, level: u32, chunk: usize) -> Result<Vec<(u8, u16, u16)>> {
-        let bytes = self.read_chunk_bytes(Part::Diamonds, level, chunk)?;
-        let section = self
-            .header
-            .meta_section(level)
-            .expect("read_chunk_bytes checked that the level has metadata");
-        let records = codec::decode_meta(&section.encoding, &bytes, section.chunks[chunk].vertices)
-            .map_err(|m| self.undecodable(Part::Diamonds, level, chunk, m))?;
-        Ok(records
+        Ok(self
+            .read_meta_planes(level, chunk)?
+            .records()
             .iter()
             .map(|b| {
                 (
