@@ -215,6 +215,41 @@ fn first_frames(dir: &Path) {
             );
         }
     }
+    viewer_start(&store, &cam, iso, cache_mib);
+}
+
+/// What the viewer shows from a just-opened store (its worker's sequence):
+/// a τ = 8 preview, then τ = 1, progressive, updating again 15 ms after a
+/// frame that found chunks missing, until one finds none.
+fn viewer_start(store: &Path, cam: &Camera, iso: f32, cache_mib: usize) {
+    let cold = drop_page_cache(store);
+    let params = |tau| SelectionParams {
+        iso,
+        tau,
+        budget: None,
+    };
+    let t = Instant::now();
+    let mut e = AdaptiveEngine::open(store, params(8.0), cache_mib << 20).unwrap();
+    e.set_progressive(true);
+    let (_, s) = e.try_update(cam).unwrap();
+    let preview_s = t.elapsed().as_secs_f64();
+    let preview_tris = s.triangles;
+    e.set_params(params(1.0));
+    let (_, s) = e.try_update(cam).unwrap();
+    let first_s = t.elapsed().as_secs_f64();
+    let first_tris = s.triangles;
+    let (mut pending, mut frames) = (s.pending_chunks, 1);
+    while pending > 0 && frames < 10_000 {
+        std::thread::sleep(std::time::Duration::from_millis(15));
+        pending = e.try_update(cam).unwrap().1.pending_chunks;
+        frames += 1;
+    }
+    eprintln!(
+        "viewer start ({}): τ 8 preview at {preview_s:.3} s ({preview_tris} triangles), first τ 1 frame at {first_s:.3} s ({first_tris} triangles), complete after {frames} τ 1 frames at {:.3} s ({} triangles)",
+        if cold { "page cache dropped" } else { "warm page cache" },
+        t.elapsed().as_secs_f64(),
+        e.mesh().triangle_count(),
+    );
 }
 
 fn tempfile_dir() -> std::path::PathBuf {

@@ -4,7 +4,10 @@ volumes tetralod's benchmarks use. `pip install vtk PyWavelets numpy nibabel`
 is not needed beyond vtk, PyWavelets and numpy: the MNI template is read with
 gzip + numpy from its NIfTI-1 header.
 
-Usage: python3 benches/peers.py [--json]
+Usage: python3 benches/peers.py [--json] [--raw FILE --dims X,Y,Z --iso V]
+
+`--raw` adds VTK Flying Edges on a u8 raw volume (x fastest), e.g. the
+1024³ mixing layer of `tetralod synth mixing`, three runs (it is large).
 """
 import gzip, json, struct, sys, time
 from pathlib import Path
@@ -31,6 +34,23 @@ def mni():
     return data.reshape(nz, ny, nx).astype(np.float32)
 
 
+def raw_u8(path, dims):
+    nx, ny, nz = dims
+    data = np.fromfile(path, dtype=np.uint8, count=nx * ny * nz)
+    if data.size != nx * ny * nz:
+        sys.exit(f"{path}: holds {data.size} bytes, not {nx}x{ny}x{nz}")
+    return data.reshape(nz, ny, nx)
+
+
+def arg(name):
+    if name not in sys.argv:
+        return None
+    i = sys.argv.index(name)
+    if i + 1 >= len(sys.argv):
+        sys.exit(f"{name} needs a value")
+    return sys.argv[i + 1]
+
+
 def best_of(f, runs=5):
     times = []
     out = None
@@ -47,7 +67,7 @@ def pywt_time(vol):
     return t
 
 
-def flying_edges(vol, iso):
+def flying_edges(vol, iso, runs=5):
     import vtk
     from vtk.util import numpy_support
     nz, ny, nx = vol.shape
@@ -64,7 +84,7 @@ def flying_edges(vol, iso):
         fe.Update()
         return fe.GetOutput().GetNumberOfPolys()
 
-    t, tris = best_of(run)
+    t, tris = best_of(run, runs)
     return t, tris
 
 
@@ -80,6 +100,17 @@ def main():
         "pywt_wavedecn_bior2.2_level3_s": pywt_time(m),
         "vtk_flying_edges_iso80": dict(zip(("seconds", "triangles"), flying_edges(m, 80.0))),
     }
+    raw = arg("--raw")
+    if raw is not None:
+        dims = tuple(int(d) for d in (arg("--dims") or "").split(","))
+        if len(dims) != 3:
+            sys.exit("--raw needs --dims X,Y,Z")
+        iso = float(arg("--iso") or 127.5)
+        vol = raw_u8(raw, dims)
+        seconds, tris = flying_edges(vol, iso, runs=3)
+        rows[Path(raw).name] = {
+            f"vtk_flying_edges_iso{iso:g}": {"seconds": seconds, "triangles": tris}
+        }
     if "--json" in sys.argv:
         print(json.dumps(rows, indent=2))
     else:

@@ -95,16 +95,11 @@ pub fn decode_coefficients(
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect())
         }
-        F32_PLANES_ZSTD => {
-            let raw = decompress(bytes, 4 * vertices)?;
+        F32_PLANES_ZSTD => decompress_scratch(bytes, 4 * vertices, |raw| {
             check_len(raw.len(), 4 * vertices)?;
-            Ok(unplanes(&raw, 4, vertices)
-                .into_iter()
-                .map(f32::from_bits)
-                .collect())
-        }
-        ZIGZAG_PLANES_ZSTD => {
-            let raw = decompress(bytes, 1 + 4 * vertices)?;
+            Ok(unplanes(raw, 4, vertices, f32::from_bits))
+        }),
+        ZIGZAG_PLANES_ZSTD => decompress_scratch(bytes, 1 + 4 * vertices, |raw| {
             let Some((&p, planes)) = raw.split_first() else {
                 return Err("the chunk is empty".into());
             };
@@ -112,11 +107,10 @@ pub fn decode_coefficients(
                 return Err(format!("{p} byte planes (at most 4)"));
             }
             check_len(planes.len(), p as usize * vertices)?;
-            Ok(unplanes(planes, p as usize, vertices)
-                .into_iter()
-                .map(|c| unzigzag(c) as f32)
-                .collect())
-        }
+            Ok(unplanes(planes, p as usize, vertices, |c| {
+                unzigzag(c) as f32
+            }))
+        }),
         _ => Err(format!("unknown coefficient encoding {encoding:?}")),
     }
 }
@@ -212,15 +206,31 @@ fn planes(words: &[u32], p: usize) -> Vec<u8> {
     out
 }
 
-/// The inverse of [`planes`] (missing high bytes are 0).
-fn unplanes(bytes: &[u8], p: usize, n: usize) -> Vec<u32> {
-    let mut out = vec![0u32; n];
-    for b in 0..p {
-        for (w, &v) in out.iter_mut().zip(&bytes[b * n..(b + 1) * n]) {
-            *w |= (v as u32) << (8 * b);
-        }
+/// The inverse of [`planes`] (missing high bytes are 0), each word mapped
+/// by `f`.
+///
+/// The output is written once, in order, never read before: a fresh
+/// allocation's pages are then mapped by their first (write) access. Or-ing
+/// the planes into a zeroed vector read every page first, which maps the
+/// shared zero page and then copies it on the write, with a TLB shootdown
+/// of the other threads: 9% of a cold 1024³ frame's time.
+fn unplanes<T>(bytes: &[u8], p: usize, n: usize, f: impl Fn(u32) -> T) -> Vec<T> {
+    let plane = |b: usize| &bytes[b * n..(b + 1) * n];
+    match p {
+        0 => (0..n).map(|_| f(0)).collect(),
+        1 => plane(0).iter().map(|&a| f(a as u32)).collect(),
+        2 => (plane(0).iter().zip(plane(1)))
+            .map(|(&a, &b)| f(a as u32 | (b as u32) << 8))
+            .collect(),
+        3 => (plane(0).iter().zip(plane(1)).zip(plane(2)))
+            .map(|((&a, &b), &c)| f(a as u32 | (b as u32) << 8 | (c as u32) << 16))
+            .collect(),
+        _ => (plane(0).iter().zip(plane(1)).zip(plane(2)).zip(plane(3)))
+            .map(|(((&a, &b), &c), &d)| {
+                f(a as u32 | (b as u32) << 8 | (c as u32) << 16 | (d as u32) << 24)
+            })
+            .collect(),
     }
-    out
 }
 
 fn compress(bytes: &[u8], level: i32) -> Vec<u8> {
@@ -232,18 +242,50 @@ thread_local! {
     /// chunk cost 3% of a first frame read from disk (chunks are small).
     static DECOMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
         const { std::cell::RefCell::new(None) };
+    /// Each thread's buffer for the byte planes of a coefficient chunk,
+    /// which live only until they are turned into values: one buffer reused
+    /// instead of an allocation per chunk, whose fresh pages fault in and
+    /// whose release unmaps them (a TLB shootdown of the other threads).
+    static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// Decompresses one frame of at most `capacity` bytes.
-fn decompress(bytes: &[u8], capacity: usize) -> Result<Vec<u8>, String> {
+/// Runs `f` with the thread's decompression context.
+fn with_decompressor<R>(
+    f: impl FnOnce(&mut zstd::bulk::Decompressor<'static>) -> Result<R, String>,
+) -> Result<R, String> {
     DECOMPRESSOR.with(|cell| {
         let mut slot = cell.borrow_mut();
         if slot.is_none() {
             *slot = Some(zstd::bulk::Decompressor::new().map_err(|e| format!("zstd: {e}"))?);
         }
-        let d = slot.as_mut().expect("created above");
+        f(slot.as_mut().expect("created above"))
+    })
+}
+
+/// Decompresses one frame of at most `capacity` bytes.
+fn decompress(bytes: &[u8], capacity: usize) -> Result<Vec<u8>, String> {
+    with_decompressor(|d| {
         d.decompress(bytes, capacity)
             .map_err(|e| format!("zstd: {e}"))
+    })
+}
+
+/// Decompresses one frame of at most `capacity` bytes into the thread's
+/// scratch buffer and passes the bytes to `f`.
+fn decompress_scratch<R>(
+    bytes: &[u8],
+    capacity: usize,
+    f: impl FnOnce(&[u8]) -> Result<R, String>,
+) -> Result<R, String> {
+    SCRATCH.with(|cell| {
+        let mut buf = cell.borrow_mut();
+        buf.clear();
+        buf.reserve(capacity);
+        with_decompressor(|d| {
+            d.decompress_to_buffer(bytes, &mut *buf)
+                .map_err(|e| format!("zstd: {e}"))
+        })?;
+        f(&buf)
     })
 }
 
@@ -302,6 +344,45 @@ mod tests {
             assert_eq!(
                 crate::store::chunk_cache::MetaPlanes::from_records(&records),
                 kept
+            );
+        }
+    }
+
+    #[test]
+    fn every_plane_count_round_trips_through_the_reused_buffer() {
+        // Magnitudes needing 0 to 4 zigzag bytes, in decreasing chunk sizes
+        // (the thread's scratch buffer is reused, never shrunk), then
+        // increasing.
+        let widths = [0u32, 7, 15, 23, 30];
+        for (round, &bits) in widths.iter().chain(widths.iter().rev()).enumerate() {
+            let n = 5000 - 400 * round;
+            let values: Vec<f32> = (0..n as i64)
+                .map(|i| {
+                    let m = if bits == 0 {
+                        0
+                    } else {
+                        (i * 7919) % (1 << bits)
+                    };
+                    (if i % 2 == 0 { m } else { -m }) as f32
+                })
+                .collect();
+            let bytes = encode_coefficients(ZIGZAG_PLANES_ZSTD, &values, DEFAULT_ZSTD_LEVEL);
+            let back = decode_coefficients(ZIGZAG_PLANES_ZSTD, &bytes, n).unwrap();
+            assert_eq!(back, values, "{bits}-bit magnitudes, {n} values");
+            let words: Vec<u32> = values.iter().map(|v| v.to_bits()).collect();
+            let floats = encode_coefficients(F32_PLANES_ZSTD, &values, DEFAULT_ZSTD_LEVEL);
+            let back = decode_coefficients(F32_PLANES_ZSTD, &floats, n).unwrap();
+            assert_eq!(back.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), words);
+        }
+        for p in 0..=4 {
+            let mask = ((1u64 << (8 * p)) - 1) as u32;
+            let words: Vec<u32> = (0..999u32)
+                .map(|i| i.wrapping_mul(2654435761) & mask)
+                .collect();
+            assert_eq!(
+                unplanes(&planes(&words, p), p, words.len(), |w| w),
+                words,
+                "{p} planes"
             );
         }
     }
