@@ -91,7 +91,8 @@ fn compare_over_cameras(
         let (d, ds) = disk.try_update(&cam).unwrap();
         let what = format!("{what} camera {i} τ {tau}");
         assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
-        // The disk bounds are asked every frame, the in-memory ones cached.
+        // The in-memory bounds are kept in the frontier entries when they
+        // are made, the disk ones from the first frame that reads them.
         assert_eq!(
             ms.max_projected_error, ds.max_projected_error,
             "{what}: frontier error"

@@ -388,18 +388,22 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             // The frontier's errors, queueing the chunks of the diamonds
             // close to the threshold (half of τ): a moving camera will split
             // them soon.
-            let r = self.refinement();
+            let r = Refinement {
+                lattice: &self.lattice,
+                meta: self.volume.bounds(),
+                spacing: self.spacing,
+                origin: self.origin,
+            };
             let near = self.params.tau / 2.0;
             let mut max = 0.0f64;
-            for &k in self.selection.splittable_keys() {
-                let v = unkey(k);
-                let e = r.priority(v, &view, self.params.iso);
-                max = max.max(e);
-                if e > near {
-                    self.volume
-                        .prefetch_split(v, &children_of(&self.lattice, v));
-                }
-            }
+            let (volume, lattice) = (&self.volume, &self.lattice);
+            self.selection
+                .for_each_splittable_error(&r, &view, &self.params, |v, e| {
+                    max = max.max(e);
+                    if e > near {
+                        volume.prefetch_split(v, &children_of(lattice, v));
+                    }
+                });
             max
         } else {
             // Found by the update's own pass over the frontier.

@@ -566,9 +566,15 @@ impl Selection {
         let lattice = r.lattice;
         // Merge every split diamond with ¬P, deepest first (a diamond
         // becomes mergeable when its last split child merges).
-        let (mut work, _) = frontier::scan(self.frontier.mergeable.entries(), M::PURE, |e| {
-            (e.test(r, view, p).0 == Some(false), 0.0)
-        });
+        let (mut work, _) = if M::PURE {
+            frontier::scan(self.frontier.mergeable.entries(), true, |e| {
+                (e.test(r, view, p).0 == Some(false), 0.0)
+            })
+        } else {
+            frontier::scan_learning(self.frontier.mergeable.entries_mut(), |e| {
+                (e.test_and_learn(r, view, p).0 == Some(false), 0.0)
+            })
+        };
         while let Some(k) = work.pop() {
             if !self.mergeable.contains(&k) {
                 continue;
@@ -591,15 +597,20 @@ impl Selection {
         // frontier's largest error in the same pass (those pushed to `work`
         // are all split, and the splittable diamonds without an entry are
         // culled by range: error 0).
-        let wants = |e: &Entry| {
-            let (pred, error) = e.test(r, view, p);
-            let split = pred == Some(true) && r.meta.split_ready(lattice, unkey(e.key()));
+        let decide = |(pred, error): (Option<bool>, f64), v: Point| {
+            let split = pred == Some(true) && r.meta.split_ready(lattice, v);
             // The maximum starts at 0, so a split diamond counting 0
             // leaves it as it is, without a branch.
             (split, if split { 0.0 } else { error })
         };
-        let (mut work, mut max) =
-            frontier::scan(self.frontier.splittable.entries(), M::PURE, wants);
+        let wants = |e: &Entry| decide(e.test(r, view, p), unkey(e.key()));
+        let (mut work, mut max) = if M::PURE {
+            frontier::scan(self.frontier.splittable.entries(), true, wants)
+        } else {
+            frontier::scan_learning(self.frontier.splittable.entries_mut(), |e| {
+                decide(e.test_and_learn(r, view, p), unkey(e.key()))
+            })
+        };
         while let Some(k) = work.pop() {
             if !self.splittable.contains(&k) {
                 continue;
@@ -890,6 +901,36 @@ impl Selection {
     /// the next splits).
     pub fn splittable_keys(&self) -> &HashSet<u64> {
         &self.splittable
+    }
+
+    /// Calls `f` with every splittable diamond whose projected error
+    /// (pixels, [`Refinement::priority`]) is not 0, and that error: from the
+    /// frontier entries when they are kept for `r` and `p.iso` (bounds from
+    /// disk learned on the way, as in an update), else asking `r`.
+    pub fn for_each_splittable_error<M: DiamondBounds + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        mut f: impl FnMut(Point, f64),
+    ) {
+        if self.frontier.tag != Some(Tag::of(r, p.iso)) {
+            for &k in &self.splittable {
+                let e = r.priority(unkey(k), view, p.iso);
+                if e != 0.0 {
+                    f(unkey(k), e);
+                }
+            }
+            return;
+        }
+        // The splittable diamonds without an entry are culled by range
+        // (error 0).
+        for e in self.frontier.splittable.entries_mut() {
+            let (_, error) = e.test_and_learn(r, view, p);
+            if error != 0.0 {
+                f(e.point(), error);
+            }
+        }
     }
 
     /// The largest projected error (pixels) of the splittable frontier for

@@ -12,8 +12,15 @@
 //! `P` is false, and their projected error 0, as long as the isovalue stays.
 //! Everything is re-derived when the isovalue (or the source) changes.
 //!
-//! Bounds that may be pending or read from disk are not cached: such
-//! entries ask the source every frame, as the selection always did.
+//! Bounds that may be pending or read from disk are not asked for when an
+//! entry is made (a disk source must not read the metadata of diamonds out
+//! of view): such entries ask the source while their bounds are not known,
+//! and keep them from the first frame that finds them at hand
+//! ([`Entry::test_and_learn`]). Stored bounds do not change, so a learned
+//! entry answers as asking again would, bit for bit (the same arithmetic
+//! as for pure sources); on the MNI orbit from disk the selection asked the
+//! chunk cache for every frontier diamond every frame, 14 times the
+//! in-memory selection's time.
 
 use super::{Bounds, DiamondBounds, Refinement, SelectionParams};
 use crate::camera::ViewParams;
@@ -29,7 +36,8 @@ enum Known {
     Holds,
     /// The range excludes the isovalue: `P` is false.
     Culled,
-    /// Not cached: the source is asked every frame.
+    /// Not known yet: the source is asked until it answers
+    /// ([`Entry::test_and_learn`]).
     Ask,
 }
 
@@ -71,6 +79,11 @@ impl Entry {
             error,
             known,
         }
+    }
+
+    #[inline(always)]
+    pub(super) fn point(&self) -> Point {
+        self.point
     }
 
     #[inline(always)]
@@ -116,6 +129,57 @@ impl Entry {
             },
         }
     }
+}
+
+impl Entry {
+    /// [`Entry::test`], and for an entry that asks the source, the bounds
+    /// kept once they are at hand: the view is tested first (as
+    /// [`DiamondBounds::VIEW_FIRST`] sources ask), then the bounds; those
+    /// found (holding or culled) are kept, pending ones asked again next
+    /// time. The answer is the one `test` gives.
+    #[inline]
+    pub(super) fn test_and_learn<M: DiamondBounds + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> (Option<bool>, f64) {
+        if self.known == Known::Ask {
+            let (c, radius) = r.sphere(self.point);
+            if !view.sphere_visible(c, radius) {
+                return (Some(false), 0.0);
+            }
+            match r.meta.bounds(r.lattice, self.point, p.iso) {
+                Bounds::Pending => return (None, 0.0),
+                Bounds::Culled => self.known = Known::Culled,
+                Bounds::Holds(e) => {
+                    self.known = Known::Holds;
+                    self.error = e;
+                    self.radius = r.radius(self.point);
+                }
+            }
+        }
+        self.test(r, view, p)
+    }
+}
+
+/// [`scan`] sequentially over entries that may learn their bounds
+/// ([`Entry::test_and_learn`] in `f`): for sources that are not pure, whose
+/// chunk requests keep the order of the scan.
+pub(super) fn scan_learning<F>(entries: &mut [Entry], mut f: F) -> (Vec<u64>, f64)
+where
+    F: FnMut(&mut Entry) -> (bool, f64),
+{
+    let mut keys = Vec::new();
+    let mut max = 0.0f64;
+    for e in entries {
+        let (yes, error) = f(e);
+        if yes {
+            keys.push(e.key());
+        }
+        max = max.max(error);
+    }
+    (keys, max)
 }
 
 /// [`ViewParams::sphere_visible`] without early exits: the same comparisons.
@@ -181,6 +245,10 @@ impl DenseSet {
 
     pub(super) fn entries(&self) -> &[Entry] {
         &self.items
+    }
+
+    pub(super) fn entries_mut(&mut self) -> &mut [Entry] {
+        &mut self.items
     }
 
     pub(super) fn get(&self, k: u64) -> Option<&Entry> {
