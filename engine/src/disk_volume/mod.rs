@@ -438,13 +438,11 @@ impl DiskVolume {
     /// The metadata codes of diamond centre `v` (`None`: pending, and
     /// requested).
     fn codes(&self, v: Point) -> Option<[u8; META_CODE_BYTES]> {
-        let loc = self.locate(v);
-        if loc.level == 0 {
+        let Some((key, index)) = self.meta_location(v) else {
             return Some(crate::diamond_meta::NO_DIAMOND);
-        }
-        let key = ChunkKey::diamonds(loc.level, loc.chunk);
-        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(loc.index));
-        let found = if self.may_wait(loc.level) {
+        };
+        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(index));
+        let found = if self.may_wait(key.level) {
             if self.failed.load(Ordering::Acquire) {
                 return Some(crate::diamond_meta::NO_DIAMOND);
             }
@@ -473,14 +471,20 @@ impl DiskVolume {
     /// The metadata codes of diamond `v` if its chunk is resident (in this
     /// thread's memo or the cache); never reads or requests it.
     fn resident_codes(&self, v: Point) -> Option<[u8; META_CODE_BYTES]> {
-        let loc = self.locate(v);
-        if loc.level == 0 {
+        let Some((key, index)) = self.meta_location(v) else {
             return Some(crate::diamond_meta::NO_DIAMOND);
-        }
-        let key = ChunkKey::diamonds(loc.level, loc.chunk);
-        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(loc.index));
+        };
+        let code = |d: &ChunkData| d.diamonds().and_then(|d| d.get(index));
         self.memo_chunk(&key, || self.cache.get(&key), code)
             .flatten()
+    }
+
+    /// The metadata chunk of diamond `v` and `v`'s record in it; `None` for
+    /// a level-0 vertex (no diamond, no metadata).
+    #[inline]
+    fn meta_location(&self, v: Point) -> Option<(ChunkKey, usize)> {
+        let loc = self.locate(v);
+        (loc.level != 0).then(|| (ChunkKey::diamonds(loc.level, loc.chunk), loc.index))
     }
 
     /// `DiamondMeta::range_holds` and `DiamondMeta::error` on the codes.

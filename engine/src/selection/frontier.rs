@@ -166,16 +166,27 @@ impl Entry {
 /// [`scan`] sequentially over entries that may learn their bounds
 /// ([`Entry::test_and_learn`] in `f`): for sources that are not pure, whose
 /// chunk requests keep the order of the scan.
-pub(super) fn scan_learning<F>(entries: &mut [Entry], mut f: F) -> (Vec<u64>, f64)
+pub(super) fn scan_learning<F>(entries: &mut [Entry], f: F) -> (Vec<u64>, f64)
 where
     F: FnMut(&mut Entry) -> (bool, f64),
+{
+    keys_and_max(entries, f)
+}
+
+/// The keys of the entries `f` says yes to, in order, and the largest error
+/// `f` gives (0 if none).
+fn keys_and_max<E, F>(entries: impl IntoIterator<Item = E>, mut f: F) -> (Vec<u64>, f64)
+where
+    E: std::ops::Deref<Target = Entry>,
+    F: FnMut(E) -> (bool, f64),
 {
     let mut keys = Vec::new();
     let mut max = 0.0f64;
     for e in entries {
+        let k = e.key();
         let (yes, error) = f(e);
         if yes {
-            keys.push(e.key());
+            keys.push(k);
         }
         max = max.max(error);
     }
@@ -203,18 +214,7 @@ pub(super) fn scan<F>(entries: &[Entry], parallel: bool, f: F) -> (Vec<u64>, f64
 where
     F: Fn(&Entry) -> (bool, f64) + Sync,
 {
-    let chunk = |part: &[Entry]| {
-        let mut keys = Vec::new();
-        let mut max = 0.0f64;
-        for e in part {
-            let (yes, error) = f(e);
-            if yes {
-                keys.push(e.key());
-            }
-            max = max.max(error);
-        }
-        (keys, max)
-    };
+    let chunk = |part: &[Entry]| keys_and_max(part, &f);
     if !parallel || entries.len() <= SCAN_CHUNK {
         return chunk(entries);
     }
