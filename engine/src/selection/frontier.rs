@@ -18,9 +18,9 @@
 //! and keep them from the first frame that finds them at hand
 //! ([`Entry::test_and_learn`]). Stored bounds do not change, so a learned
 //! entry answers as asking again would, bit for bit (the same arithmetic
-//! as for pure sources); on the MNI orbit from disk the selection asked the
-//! chunk cache for every frontier diamond every frame, 14 times the
-//! in-memory selection's time.
+//! as for pure sources). Asking the chunk cache for every frontier diamond
+//! every frame made the MNI orbit's selection from disk 11–14 times the
+//! in-memory one's time (numbers in the README).
 
 use super::{Bounds, DiamondBounds, Refinement, SelectionParams};
 use crate::camera::ViewParams;
@@ -129,9 +129,7 @@ impl Entry {
             },
         }
     }
-}
 
-impl Entry {
     /// [`Entry::test`], and for an entry that asks the source, the bounds
     /// kept once they are at hand: the view is tested first (as
     /// [`DiamondBounds::VIEW_FIRST`] sources ask), then the bounds; those
