@@ -395,16 +395,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 origin: self.origin,
             };
             let near = self.params.tau / 2.0;
-            let mut max = 0.0f64;
             let (volume, lattice) = (&self.volume, &self.lattice);
             self.selection
-                .for_each_splittable_error(&r, &view, &self.params, |v, e| {
-                    max = max.max(e);
-                    if e > near {
-                        volume.prefetch_split(v, &children_of(lattice, v));
-                    }
-                });
-            max
+                .for_each_prefetch(&r, &view, &self.params, near, |v| {
+                    volume.prefetch_split(v, &children_of(lattice, v));
+                })
         } else {
             // Found by the update's own pass over the frontier.
             self.selection.last_frontier_error()

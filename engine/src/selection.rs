@@ -903,34 +903,42 @@ impl Selection {
         &self.splittable
     }
 
-    /// Calls `f` with every splittable diamond whose projected error
-    /// (pixels, [`Refinement::priority`]) is not 0, and that error: from the
-    /// frontier entries when they are kept for `r` and `p.iso` (bounds from
-    /// disk learned on the way, as in an update), else asking `r`.
-    pub fn for_each_splittable_error<M: DiamondBounds + ?Sized>(
+    /// The largest projected error (pixels, [`Refinement::priority`]) of
+    /// the splittable diamonds, calling `f` with those whose error exceeds
+    /// `near`: each once while it stays on the frontier, when the frontier
+    /// entries are kept for `r` and `p.iso` (bounds from disk learned on the
+    /// way, as in an update), else every time. The chunks a split needs
+    /// stay asked for (or resident) once asked for, and asking again for
+    /// each near diamond of a 1024³ frontier took 27–43 ms a frame.
+    pub fn for_each_prefetch<M: DiamondBounds + ?Sized>(
         &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
-        mut f: impl FnMut(Point, f64),
-    ) {
+        near: f64,
+        mut f: impl FnMut(Point),
+    ) -> f64 {
+        let mut max = 0.0f64;
         if self.frontier.tag != Some(Tag::of(r, p.iso)) {
             for &k in &self.splittable {
                 let e = r.priority(unkey(k), view, p.iso);
-                if e != 0.0 {
-                    f(unkey(k), e);
+                max = max.max(e);
+                if e > near {
+                    f(unkey(k));
                 }
             }
-            return;
+            return max;
         }
         // The splittable diamonds without an entry are culled by range
         // (error 0).
         for e in self.frontier.splittable.entries_mut() {
             let (_, error) = e.test_and_learn(r, view, p);
-            if error != 0.0 {
-                f(e.point(), error);
+            max = max.max(error);
+            if error > near && e.prefetch_once() {
+                f(e.point());
             }
         }
+        max
     }
 
     /// The largest projected error (pixels) of the splittable frontier for
@@ -1046,6 +1054,71 @@ mod tests {
                 }
             }
             assert!(compared >= 6, "{kind}: too few non-trivial selections");
+        }
+    }
+    /// The prefetch pass hands each near frontier diamond out once while
+    /// it stays on the frontier, and gives the frontier's largest error.
+    #[test]
+    fn prefetch_hands_out_each_near_diamond_once() {
+        let volume = generate(Synthetic::Torus, 33);
+        let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        let r = Refinement::of(&encoded, &meta);
+        let (lo, hi) = encoded.world_box();
+        let p = SelectionParams {
+            iso: Synthetic::Torus.default_iso(),
+            tau: 2.0,
+            budget: None,
+        };
+        let near = p.tau / 2.0;
+        let (a, b) = (
+            Camera::fit(lo, hi, View::Iso, 800, 600, 45.0).view_params(),
+            Camera::fit(lo, hi, View::Front, 800, 600, 45.0).view_params(),
+        );
+        let mut sel = Selection::new(r.lattice);
+        sel.update(&r, &a, &p);
+        // Brute force: every splittable diamond's priority.
+        let want = |sel: &Selection, view: &ViewParams| {
+            let mut near_keys: Vec<u64> = (sel.splittable.iter())
+                .filter(|&&k| r.priority(unkey(k), view, p.iso) > near)
+                .copied()
+                .collect();
+            near_keys.sort_unstable();
+            let max = (sel.splittable.iter())
+                .map(|&k| r.priority(unkey(k), view, p.iso))
+                .fold(0.0, f64::max);
+            (near_keys, max)
+        };
+        let (want_a, max_a) = want(&sel, &a);
+        assert!(!want_a.is_empty(), "some frontier diamond is near τ");
+        let mut got = Vec::new();
+        let max = sel.for_each_prefetch(&r, &a, &p, near, |v| got.push(key(v)));
+        got.sort_unstable();
+        assert_eq!(got, want_a);
+        assert_eq!(max, max_a);
+        // Again for the same view: nothing new, the same maximum.
+        let mut again = Vec::new();
+        let max = sel.for_each_prefetch(&r, &a, &p, near, |v| again.push(key(v)));
+        assert!(again.is_empty(), "{} handed out twice", again.len());
+        assert_eq!(max, max_a);
+        // Another view: only the near diamonds not handed out before.
+        sel.update(&r, &b, &p);
+        let (want_b, max_b) = want(&sel, &b);
+        let mut got = Vec::new();
+        let max = sel.for_each_prefetch(&r, &b, &p, near, |v| got.push(key(v)));
+        assert_eq!(max, max_b);
+        got.sort_unstable();
+        for k in &got {
+            assert!(want_b.binary_search(k).is_ok(), "{k} is not near");
+        }
+        let fresh: Vec<u64> = (want_b.iter())
+            .filter(|k| got.binary_search(k).is_err())
+            .copied()
+            .collect();
+        // Those not handed out now were handed out for the first view and
+        // stayed on the frontier.
+        for k in &fresh {
+            assert!(want_a.binary_search(k).is_ok(), "{k} was never handed out");
         }
     }
 }

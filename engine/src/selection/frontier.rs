@@ -52,6 +52,9 @@ pub(super) struct Entry {
     /// The nested error (world units) when `known` is `Holds`.
     error: f32,
     known: Known,
+    /// Whether the chunks its split needs were asked for ahead
+    /// ([`super::Selection::for_each_prefetch`]).
+    prefetched: bool,
 }
 
 impl Entry {
@@ -78,12 +81,18 @@ impl Entry {
             radius,
             error,
             known,
+            prefetched: false,
         }
     }
 
     #[inline(always)]
     pub(super) fn point(&self) -> Point {
         self.point
+    }
+
+    /// Marks the entry prefetched; whether it was not before.
+    pub(super) fn prefetch_once(&mut self) -> bool {
+        !std::mem::replace(&mut self.prefetched, true)
     }
 
     #[inline(always)]
@@ -353,6 +362,7 @@ mod tests {
             radius: 1.0,
             error: 1.0,
             known: Known::Holds,
+            prefetched: false,
         }
     }
 
