@@ -215,7 +215,8 @@ fn corrupted_chunk_is_an_error(meta: bool) {
     let mut disk = AdaptiveEngine::open(&path, p, 1 << 20).unwrap();
     let (lo, hi) = disk.world_box();
     let cam = Camera::fit(lo, hi, tetralod::camera::View::Iso, 400, 300, 45.0);
-    for attempt in 0..2 {
+    // Every later frame fails too: nothing the failed reads answered is kept.
+    for attempt in 0..4 {
         let err = disk.try_update(&cam).err().unwrap_or_else(|| {
             panic!("attempt {attempt}: a frame over a corrupted chunk succeeded")
         });

@@ -406,6 +406,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         };
         let selection_seconds = t0.elapsed().as_secs_f64();
         if let Some(e) = self.volume.take_error() {
+            // A failed read answered neutral bounds, which the frontier may
+            // have kept: ask the source again next frame.
+            self.selection.forget_bounds();
             return Err(e);
         }
         let t1 = Instant::now();
@@ -427,6 +430,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 // every value made from them and rebuild every surface next
                 // frame (the mesh stays the previous frame's).
                 self.cached_iso = None;
+                self.selection.forget_bounds();
                 self.shown = PagedAtomics::new(self.lattice.padded);
                 for d in &self.decoders {
                     d.lock().expect("decoder lock").clear_cache();

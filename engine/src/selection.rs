@@ -566,15 +566,10 @@ impl Selection {
         let lattice = r.lattice;
         // Merge every split diamond with ¬P, deepest first (a diamond
         // becomes mergeable when its last split child merges).
-        let (mut work, _) = if M::PURE {
-            frontier::scan(self.frontier.mergeable.entries(), true, |e| {
-                (e.test(r, view, p).0 == Some(false), 0.0)
-            })
-        } else {
-            frontier::scan_learning(self.frontier.mergeable.entries_mut(), |e| {
-                (e.test_and_learn(r, view, p).0 == Some(false), 0.0)
-            })
-        };
+        let (mut work, _) =
+            frontier::scan_answers(&mut self.frontier.mergeable, r, view, p, |(pred, _), _| {
+                (pred == Some(false), 0.0)
+            });
         while let Some(k) = work.pop() {
             if !self.mergeable.contains(&k) {
                 continue;
@@ -603,14 +598,11 @@ impl Selection {
             // leaves it as it is, without a branch.
             (split, if split { 0.0 } else { error })
         };
-        let wants = |e: &Entry| decide(e.test(r, view, p), unkey(e.key()));
-        let (mut work, mut max) = if M::PURE {
-            frontier::scan(self.frontier.splittable.entries(), true, wants)
-        } else {
-            frontier::scan_learning(self.frontier.splittable.entries_mut(), |e| {
-                decide(e.test_and_learn(r, view, p), unkey(e.key()))
-            })
-        };
+        let wants = |e: &Entry| decide(e.test(r, view, p), e.point());
+        let (mut work, mut max) =
+            frontier::scan_answers(&mut self.frontier.splittable, r, view, p, |a, e| {
+                decide(a, e.point())
+            });
         while let Some(k) = work.pop() {
             if !self.splittable.contains(&k) {
                 continue;
@@ -782,18 +774,16 @@ impl Selection {
     /// The largest projected error of the splittable frontier, from its
     /// entries (valid for `r` and `p.iso`; the splittable diamonds without
     /// one are culled by range: error 0).
-    fn splittable_error<M: DiamondBounds + ?Sized>(
-        &self,
+    fn splittable_error<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
     ) -> f64 {
-        self.frontier
-            .splittable
-            .entries()
-            .iter()
-            .map(|e| e.test(r, view, p).1)
-            .fold(0.0, f64::max)
+        frontier::scan_answers(&mut self.frontier.splittable, r, view, p, |(_, e), _| {
+            (false, e)
+        })
+        .1
     }
 
     /// The selection for a view, refined from the coarsest mesh in order of
@@ -901,6 +891,13 @@ impl Selection {
     /// the next splits).
     pub fn splittable_keys(&self) -> &HashSet<u64> {
         &self.splittable
+    }
+
+    /// Drops the bounds the frontier entries hold, so the next update
+    /// derives them again (asking a disk source anew): after a frame whose
+    /// reads failed, whose neutral answers the entries may have kept.
+    pub fn forget_bounds(&mut self) {
+        self.frontier = Frontier::default();
     }
 
     /// The largest projected error (pixels, [`Refinement::priority`]) of

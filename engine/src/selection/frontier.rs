@@ -150,7 +150,7 @@ impl Entry {
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
-    ) -> (Option<bool>, f64) {
+    ) -> Answer {
         if self.known == Known::Ask {
             let (c, radius) = r.sphere(self.point);
             if !view.sphere_visible(c, radius) {
@@ -170,14 +170,29 @@ impl Entry {
     }
 }
 
-/// [`scan`] sequentially over entries that may learn their bounds
-/// ([`Entry::test_and_learn`] in `f`): for sources that are not pure, whose
-/// chunk requests keep the order of the scan.
-pub(super) fn scan_learning<F>(entries: &mut [Entry], f: F) -> (Vec<u64>, f64)
+/// An entry's answer: `P` (`None` while pending) and the projected error.
+pub(super) type Answer = (Option<bool>, f64);
+
+/// [`scan`] of `set` on each entry's answer, `f(answer, entry)`: for pure
+/// bounds in parallel on the cached bounds ([`Entry::test`]); otherwise
+/// sequentially, learning bounds as they come ([`Entry::test_and_learn`]),
+/// so that the source sees its reads and requests in entry order.
+pub(super) fn scan_answers<M, F>(
+    set: &mut DenseSet,
+    r: &Refinement<M>,
+    view: &ViewParams,
+    p: &SelectionParams,
+    f: F,
+) -> (Vec<u64>, f64)
 where
-    F: FnMut(&mut Entry) -> (bool, f64),
+    M: DiamondBounds + Sync + ?Sized,
+    F: Fn(Answer, &Entry) -> (bool, f64) + Sync,
 {
-    keys_and_max(entries, f)
+    if M::PURE {
+        scan(set.entries(), true, |e| f(e.test(r, view, p), e))
+    } else {
+        keys_and_max(&mut set.items, |e| f(e.test_and_learn(r, view, p), e))
+    }
 }
 
 /// The keys of the entries `f` says yes to, in order, and the largest error
