@@ -800,7 +800,37 @@ impl Selection {
     }
 
     /// [`Selection::from_scratch`] over any bounds.
+    ///
+    /// Refining in order of error matters only where the budget stops it:
+    /// every split adds leaves, so when the whole refinement fits the budget
+    /// no prefix of it was stopped, and the order-free parallel growth
+    /// ([`Selection::grow_from_coarsest`]) selects the same diamonds (on
+    /// MNI's fitted view at τ = 1, 0.17 s against 0.43 s for the split
+    /// loop). The priority loop runs when the budget binds, and over bounds
+    /// that must be asked in order.
     pub fn from_scratch_over<M: DiamondBounds + Sync + ?Sized>(
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) -> Self {
+        if r.meta.answers_in_any_order() {
+            let mut s = Selection::new(r.lattice);
+            let mut grown = SelectionStats::default();
+            s.grow_from_coarsest(r, view, p, &mut grown);
+            if p.budget.is_none_or(|b| s.leaf_tets <= b) {
+                stats.splits += grown.splits;
+                s.finish_from_scratch(r, view, p, stats);
+                return s;
+            }
+        }
+        Self::by_priority(r, view, p, stats)
+    }
+
+    /// The refinement from the coarsest mesh in order of decreasing
+    /// projected error, stopped before the first split that would exceed
+    /// the budget.
+    fn by_priority<M: DiamondBounds + Sync + ?Sized>(
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
@@ -835,13 +865,23 @@ impl Selection {
                 }
             }
         }
-        // The frontier entries, derived once for the updates to come, and
-        // the frontier's largest error from them.
-        s.rebuild_frontier(r, p.iso);
-        s.frontier_error = s.splittable_error(r, view, p);
-        stats.split_diamonds = s.split.len();
-        stats.leaf_tetrahedra = s.leaf_tets;
+        s.finish_from_scratch(r, view, p, stats);
         s
+    }
+
+    /// The frontier entries of a new selection, derived once for the updates
+    /// to come, the frontier's largest error from them, and the counts.
+    fn finish_from_scratch<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        self.rebuild_frontier(r, p.iso);
+        self.frontier_error = self.splittable_error(r, view, p);
+        stats.split_diamonds = self.split.len();
+        stats.leaf_tetrahedra = self.leaf_tets;
     }
 
     /// Calls `f` with every leaf tetrahedron and its level.
@@ -991,9 +1031,10 @@ mod tests {
     use crate::EncodedVolume;
 
     /// The parallel growth from the coarsest mesh selects what the
-    /// sequential split loop selects, frontier sets and counts included.
+    /// sequential split loop selects, frontier sets and counts included,
+    /// and what the priority loop selects.
     #[test]
-    fn growing_level_by_level_equals_the_split_loop() {
+    fn growing_level_by_level_equals_the_split_loops() {
         for (kind, size, octaves) in [
             (Synthetic::Torus, 33, Some(3)),
             (Synthetic::MarschnerLobb, 29, None),
@@ -1047,6 +1088,20 @@ mod tests {
                     changed.sort_unstable();
                     want.sort_unstable();
                     assert_eq!(changed, want, "{what}");
+                    // The priority loop (what a binding budget runs)
+                    // selects the same; so does a from-scratch selection
+                    // whose budget the refinement just fits.
+                    let c = Selection::by_priority(&r, &view, &p, &mut SelectionStats::default());
+                    assert_eq!(c.split, a.split, "{what}");
+                    assert_eq!(c.leaf_tets, a.leaf_tets, "{what}");
+                    let fits = SelectionParams {
+                        budget: Some(a.leaf_tets),
+                        ..p
+                    };
+                    let mut sd = SelectionStats::default();
+                    let d = Selection::from_scratch_over(&r, &view, &fits, &mut sd);
+                    assert_eq!(d.split, a.split, "{what}");
+                    assert!(!sd.budget_hit, "{what}");
                     compared += usize::from(!a.split.is_empty());
                 }
             }
