@@ -635,22 +635,27 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // edited block by block: on MNI, refining from τ = 8 to τ = 1 took
         // 1.2 s edited against 0.24 s rebuilt.
         let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_keys().len();
-        let all = scratch || sweeping || self.cached_iso != Some(iso);
-        let dirty = if all {
+        let relevel_all = scratch || sweeping;
+        // A new isovalue changes every block's triangles but only the
+        // levels of the frame's splits and merges.
+        let all = relevel_all || self.cached_iso != Some(iso);
+        if !all && changes.is_empty() {
+            return Ok(self.active_total);
+        }
+        let dirty = if relevel_all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
             self.display_level = PagedAtomics::new(self.lattice.padded);
+            self.compute_display_levels(changes, true);
             Vec::new()
         } else {
-            if changes.is_empty() {
-                return Ok(self.active_total);
-            }
             let relevelled = self.compute_display_levels(changes, false);
-            self.mark_changes(changes, &relevelled)
+            if all {
+                Vec::new()
+            } else {
+                self.mark_changes(changes, &relevelled)
+            }
         };
-        if all {
-            self.compute_display_levels(changes, true);
-        }
         let roots = self.selection.roots();
         let selection = &self.selection;
         let job = |id: u32, now: BlockNow| {

@@ -7,9 +7,8 @@
 //! order (root 1, children `2h` and `2h + 1`, the first child of
 //! [`bisect`] even). `D` follows the volume: three bisections halve a
 //! side, and `D = 3(K − 2)` gives blocks of a quarter of a 16-voxel side
-//! whatever `K`, capped so that a volume has at most 2²¹ ids (17 on a single
-//! root cube: on Marschner–Lobb 256³, 18 made from-scratch frames 40% slower
-//! with their many small blocks, for about the same step times). A frame
+//! whatever `K`, capped so that a volume has at most 2¹⁸ ids (3 on MNI's
+//! 2340 root cubes, 14 on a single root cube; see [`MAX_IDS`]). A frame
 //! re-marches only the blocks a split or merge can have changed and
 //! replaces their surfaces in the [`crate::live_mesh`].
 //!
@@ -36,8 +35,16 @@ use crate::lattice::Lattice;
 use crate::selection::Selection;
 use crate::tetrahedra::longest_edge;
 
-/// Most block ids a volume may have (`D` is lowered to fit).
-const MAX_IDS: usize = 1 << 21;
+/// Most block ids a volume may have (`D` is lowered to fit): about 10⁵
+/// blocks at depth `D`. A frame that rebuilds every block pays per block
+/// (a job, a surface, the mesh's bookkeeping) on top of per leaf; with at
+/// most 2¹⁸ ids that stays small, while a camera step, which re-marches
+/// few blocks, hardly notices their size. Measured at τ = 1 on the fitted
+/// views (from 2²¹): MNI `D` 6 → 3 and Marschner–Lobb 256³ 17 → 14 made
+/// from-scratch extraction 25–30% faster (0.41 → 0.29–0.32 s and 0.67 →
+/// 0.47–0.49 s), orbit steps 4.5 → 6–7 ms and about the same; the cold
+/// 1024³ first frame (17 → 14) 0.57–0.59 → 0.49–0.52 s.
+const MAX_IDS: usize = 1 << 18;
 
 /// Closed axis-aligned boxes on the padded lattice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -337,9 +344,10 @@ mod tests {
             ([17, 17, 17], 1, 0),
             ([17, 17, 17], 2, 0),
             ([33, 33, 33], 3, 3),
-            ([197, 233, 189], 4, 6),
-            ([257, 257, 257], 8, 17),
-            ([1025, 1025, 1025], 10, 17),
+            ([65, 65, 65], 4, 6),
+            ([197, 233, 189], 4, 3),
+            ([257, 257, 257], 8, 14),
+            ([1025, 1025, 1025], 10, 14),
         ] {
             let l = Lattice::new(dims, k).unwrap();
             let layout = BlockLayout::new(&l);
