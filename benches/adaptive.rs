@@ -2,8 +2,9 @@
 //! template and Marschner–Lobb 256³ at 1920×1080, 45°, a view fitting the
 //! volume and a close view inside it, τ ∈ {0.5, 1, 2, 4}: from-scratch
 //! selection, extraction, triangles, coefficient reads, and an incremental
-//! update after a small camera step; beside them the uniform full-resolution
-//! extraction.
+//! update after a small camera step, then after an isovalue step of 1% of
+//! the value range (the viewer's slider); beside them the uniform
+//! full-resolution extraction.
 //!
 //! `cargo bench -p tetralod-benches --bench adaptive`
 
@@ -58,6 +59,13 @@ fn main() {
                 step.eye[0] += d;
                 step.target[0] += d;
                 let (_, inc) = engine.update(&step);
+                // The viewer's isovalue slider: a step of 1% of the range.
+                let span = encoded.value_range.1 - encoded.value_range.0;
+                engine.set_params(SelectionParams {
+                    iso: iso + 0.01 * span,
+                    ..params
+                });
+                let (_, iso_step) = engine.update(&step);
                 let row = serde_json::json!({
                     "view": view_name, "tau": tau,
                     "selection_s": s.selection_seconds, "extraction_s": s.extraction_seconds,
@@ -66,6 +74,8 @@ fn main() {
                     "max_projected_error": s.max_projected_error,
                     "step_selection_s": inc.selection_seconds, "step_splits": inc.selection.splits,
                     "step_merges": inc.selection.merges, "step_extraction_s": inc.extraction_seconds,
+                    "iso_step_selection_s": iso_step.selection_seconds,
+                    "iso_step_extraction_s": iso_step.extraction_seconds,
                 });
                 eprintln!("{name} {row}");
                 rows.push(row);

@@ -36,14 +36,24 @@ use crate::selection::Selection;
 use crate::tetrahedra::longest_edge;
 
 /// Most block ids a volume may have (`D` is lowered to fit): about 10⁵
-/// blocks at depth `D`. A frame that rebuilds every block pays per block
-/// (a job, a surface, the mesh's bookkeeping) on top of per leaf; with at
-/// most 2¹⁸ ids that stays small, while a camera step, which re-marches
-/// few blocks, hardly notices their size. Measured at τ = 1 on the fitted
-/// views (from 2²¹): MNI `D` 6 → 3 and Marschner–Lobb 256³ 17 → 14 made
-/// from-scratch extraction 25–30% faster (0.41 → 0.29–0.32 s and 0.67 →
-/// 0.47–0.49 s), orbit steps 4.5 → 6–7 ms and about the same; the cold
-/// 1024³ first frame (17 → 14) 0.57–0.59 → 0.49–0.52 s.
+/// blocks at depth `D`. A frame that rebuilds every block (first frame,
+/// new isovalue or τ) pays per block (a job, a surface, the mesh's
+/// bookkeeping) on top of per leaf, and a camera step pays for the leaves of
+/// the blocks it touches. Measured at τ = 1 on the fitted views, in memory,
+/// paired runs (2²¹ → 2²⁰ → 2¹⁹ → 2¹⁸):
+///
+/// | MNI (`D` 6 → 5 → 4 → 3) | 2²¹ | 2²⁰ | 2¹⁹ | 2¹⁸ |
+/// |---|---|---|---|---|
+/// | from-scratch extraction | 0.38 s | 0.34 s | 0.31 s | 0.28 s |
+/// | isovalue step | 0.35 s | 0.31 s | 0.27 s | 0.25 s |
+/// | orbit step, 1.2° (extraction) | 3.3 ms | 4.0 ms | 4.6 ms | 5.7 ms |
+/// | orbit step, 12° (frame) | 33 ms | 34 ms | 39 ms | 45 ms |
+///
+/// On Marschner–Lobb 256³ (one root cube, `D` 17 → 14) from-scratch
+/// extraction went 0.63–0.67 → 0.44–0.49 s with the orbit steps unchanged,
+/// and the cold 1024³ first frame 0.57–0.59 → 0.49–0.52 s. The isovalue
+/// slider and the first frame gain more than the small steps lose (which
+/// stay well inside a 60 Hz frame).
 const MAX_IDS: usize = 1 << 18;
 
 /// Closed axis-aligned boxes on the padded lattice.
