@@ -481,19 +481,28 @@ impl Selection {
 
     /// Re-derives the frontier entries for `r` and `iso` from the frontier
     /// sets.
-    fn rebuild_frontier<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
-        let mut f = Frontier {
-            tag: Some(Tag::of(r, iso)),
-            splittable: DenseSet::with_capacity(self.splittable.len()),
-            mergeable: DenseSet::with_capacity(self.mergeable.len()),
+    fn rebuild_frontier<M: DiamondBounds + Sync + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
+        use rayon::prelude::*;
+        // The entries are independent: derived on every core where the
+        // bounds may be asked in any order (an isovalue step on ML 256³
+        // re-derives 10⁵–10⁶ of them).
+        let derive = |keys: &HashSet<u64>| -> Vec<Entry> {
+            let entry = |&k: &u64| Entry::new(r, unkey(k), iso);
+            if r.meta.answers_in_any_order() {
+                keys.par_iter().map(entry).collect()
+            } else {
+                keys.iter().map(entry).collect()
+            }
         };
-        for &k in &self.splittable {
-            f.add_splittable(r, unkey(k), iso);
-        }
-        for &k in &self.mergeable {
-            f.mergeable.insert(Entry::new(r, unkey(k), iso));
-        }
-        self.frontier = f;
+        let mut splittable = derive(&self.splittable);
+        // A splittable diamond whose range excludes the isovalue has no
+        // entry (see `Frontier::add_splittable`).
+        splittable.retain(|e| !e.is_culled());
+        self.frontier = Frontier {
+            tag: Some(Tag::of(r, iso)),
+            splittable: DenseSet::from_entries(splittable),
+            mergeable: DenseSet::from_entries(derive(&self.mergeable)),
+        };
     }
 
     /// Updates the selection for a new view from the previous one (the

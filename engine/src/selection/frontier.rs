@@ -258,11 +258,18 @@ pub(super) struct DenseSet {
 }
 
 impl DenseSet {
-    pub(super) fn with_capacity(n: usize) -> DenseSet {
-        DenseSet {
-            items: Vec::with_capacity(n),
-            at: HashMap::with_capacity(n),
-        }
+    /// The set of `items` (distinct keys).
+    pub(super) fn from_entries(items: Vec<Entry>) -> DenseSet {
+        let at: HashMap<u64, u32> = items
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let i = u32::try_from(i).expect("fewer than 2³² frontier diamonds");
+                (e.key(), i)
+            })
+            .collect();
+        debug_assert_eq!(at.len(), items.len(), "distinct keys");
+        DenseSet { items, at }
     }
 
     pub(super) fn entries(&self) -> &[Entry] {
