@@ -559,7 +559,8 @@ fn a_frame_without_changes_keeps_the_mesh_and_a_step_matches_from_scratch() {
 /// The mesh the engine edits in place, frame after frame, is exactly the
 /// mesh a from-scratch frame builds (positions, normals, orientation, bits),
 /// through small steps, jumps, changes of τ, of the budget and of the
-/// isovalue (large and small), on volumes whose padding makes the surface be clipped.
+/// isovalue (large and small), on volumes whose padding makes the surface
+/// be clipped.
 #[test]
 fn the_mesh_edited_in_place_equals_the_mesh_built_from_scratch() {
     for (n, octaves) in [(43, Some(2)), (43, Some(3)), (30, None), (61, Some(4))] {

@@ -484,8 +484,8 @@ impl Selection {
     fn rebuild_frontier<M: DiamondBounds + Sync + ?Sized>(&mut self, r: &Refinement<M>, iso: f32) {
         use rayon::prelude::*;
         // The entries are independent: derived on every core where the
-        // bounds may be asked in any order (an isovalue step on ML 256³
-        // re-derives 10⁵–10⁶ of them).
+        // bounds may be asked in any order (a new isovalue re-derives every
+        // frontier diamond's).
         let derive = |keys: &HashSet<u64>| -> Vec<Entry> {
             let entry = |&k: &u64| Entry::new(r, unkey(k), iso);
             if r.meta.answers_in_any_order() {
@@ -551,7 +551,9 @@ impl Selection {
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
                 let prev = self.split.len();
-                *self = Selection::from_scratch_over(r, view, p, &mut stats);
+                // The unbudgeted refinement exceeds the budget: refine in
+                // order of error.
+                *self = Selection::by_priority(r, view, p, &mut stats);
                 stats.incremental = false;
                 stats.splits = self.split.len();
                 stats.merges = prev;
@@ -814,8 +816,8 @@ impl Selection {
     /// every split adds leaves, so when the whole refinement fits the budget
     /// no prefix of it was stopped, and the order-free parallel growth
     /// ([`Selection::grow_from_coarsest`]) selects the same diamonds (on
-    /// MNI's fitted view at τ = 1, 0.17 s against 0.43 s for the split
-    /// loop). The priority loop runs when the budget binds, and over bounds
+    /// MNI's fitted view at τ = 1, 0.13–0.17 s against 0.43 s for the
+    /// priority loop). The priority loop runs when the budget binds, and over bounds
     /// that must be asked in order.
     pub fn from_scratch_over<M: DiamondBounds + Sync + ?Sized>(
         r: &Refinement<M>,
