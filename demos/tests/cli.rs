@@ -512,6 +512,7 @@ fn bench_reports_every_row() {
         "decode",
         "full_extraction",
         "fitted_view",
+        "isovalue_step",
         "orbit",
     ] {
         assert!(v[key].is_object(), "{key} missing: {v}");
@@ -525,6 +526,11 @@ fn bench_reports_every_row() {
     let part = |k: &str| stores[0][k].as_u64().unwrap();
     assert!(part("coefficient_bytes") + part("meta_bytes") < part("bytes"));
     assert_eq!(v["orbit"]["frames"], 4);
+    // The isovalue step is 1% of the torus's value range above the isovalue
+    // and still meets the surface.
+    let stepped = v["isovalue_step"]["iso"].as_f64().unwrap();
+    assert!(stepped > 0.0 && stepped < 0.05, "{v}");
+    assert!(v["isovalue_step"]["triangles"].as_u64().unwrap() > 0);
     assert!(v["orbit"]["max_projected_error"].as_f64().unwrap() <= 2.0);
     assert!(
         v["fitted_view"]["triangles"].as_u64().unwrap()

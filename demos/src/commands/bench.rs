@@ -110,6 +110,14 @@ pub fn run(args: Args) -> Result<()> {
     let mut engine = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
     let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
     let (_, view) = engine.update_from_scratch(&fit);
+    // The viewer's isovalue slider: one step of 1% of the value range.
+    let stepped_iso = iso + 0.01 * (encoded.value_range.1 - encoded.value_range.0);
+    engine.set_params(SelectionParams {
+        iso: stepped_iso,
+        ..params
+    });
+    let (_, iso_step) = engine.update(&fit);
+    engine.set_params(params);
     // The orbit: the first frame from scratch, the others incremental.
     let mut frame_ms = Vec::new();
     let mut selection_ms = Vec::new();
@@ -169,6 +177,13 @@ pub fn run(args: Args) -> Result<()> {
         view.extraction_seconds
     ));
     report.say(format!(
+        "isovalue step (+1%)    {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; iso {stepped_iso})",
+        iso_step.selection_seconds + iso_step.extraction_seconds,
+        iso_step.triangles,
+        iso_step.selection_seconds,
+        iso_step.extraction_seconds
+    ));
+    report.say(format!(
         "orbit frame update     {:>9.1} ms median, {:.1} ms p95 (selection {:.1} ms median), {:.0} triangles median, {} frames, max projected error {:.3} px",
         median(frame_ms.clone()),
         percentile(frame_ms.clone(), 0.95),
@@ -189,6 +204,8 @@ pub fn run(args: Args) -> Result<()> {
         "stores": stores,
         "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
         "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles},
+        "isovalue_step": {"iso": stepped_iso, "selection_seconds": iso_step.selection_seconds,
+                          "extraction_seconds": iso_step.extraction_seconds, "triangles": iso_step.triangles},
         "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),
                   "selection_ms_median": median(selection_ms), "triangles_median": median(triangles), "max_projected_error": max_error},
         "peak_rss_mib": peak,
