@@ -690,8 +690,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut out = Vec::new();
+                let mut builder = SurfaceBuilder::new();
                 for job in chunk {
-                    let mut builder = SurfaceBuilder::new();
                     let mut active = 0;
                     let mut leaf = |l: &Leaf| {
                         active +=
@@ -706,8 +706,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                         continue;
                     }
                     // The edge index is only needed while marching.
-                    builder.vertex_of_edge = HashMap::new();
-                    out.push((job.id, job.beyond, builder, active));
+                    out.push((job.id, job.beyond, builder.take_compact(), active));
                 }
                 out
             })

@@ -48,6 +48,26 @@ impl SurfaceBuilder {
         Self::default()
     }
 
+    /// The surface built so far, in arrays of exactly its size and without
+    /// the edge index; `self` is emptied but keeps its capacity, so a
+    /// builder reused for many small surfaces grows its index and arrays
+    /// once instead of once per surface.
+    pub fn take_compact(&mut self) -> SurfaceBuilder {
+        let out = SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys: self.keys.as_slice().to_vec(),
+            positions: self.positions.as_slice().to_vec(),
+            normal_sums: self.normal_sums.as_slice().to_vec(),
+            triangles: self.triangles.as_slice().to_vec(),
+        };
+        self.vertex_of_edge.clear();
+        self.keys.clear();
+        self.positions.clear();
+        self.normal_sums.clear();
+        self.triangles.clear();
+        out
+    }
+
     fn crossing(
         &mut self,
         lattice: &Lattice,
