@@ -401,6 +401,29 @@ pub fn newest_vertex(lattice: &Lattice, t: &Tet) -> Point {
     best
 }
 
+/// How many tetrahedra the diamond centred at `v` has (0 when `v` is no
+/// diamond), without building it: a diamond whose ring lies inside the
+/// padded box (its vertices are within `h` of `v` on every axis) has the
+/// full ring, 6 tetrahedra around a cube centre, 4 around a face centre and
+/// 8 around an edge midpoint; one at the box boundary is built.
+pub fn tet_count_of(lattice: &Lattice, v: Point) -> usize {
+    let VertexClass::Detail { octave, odd_axes } = lattice.class_of(v) else {
+        return 0;
+    };
+    let h = 1i64 << octave;
+    let lo = v.map(|c| i64::from(c) - h);
+    let hi = v.map(|c| i64::from(c) + h);
+    if lattice.contains(lo) && lattice.contains(hi) {
+        match odd_axes.count_ones() {
+            3 => 6,
+            2 => 4,
+            _ => 8,
+        }
+    } else {
+        Diamond::new(lattice, v).map_or(0, |d| d.tet_count())
+    }
+}
+
 /// The midpoint of the longest edge (unique for bintree tetrahedra): the
 /// centre of the diamond that splits `t`. The edge must join points of equal
 /// coordinate parity, as every edge of a non-finest bintree tetrahedron does.
@@ -476,6 +499,28 @@ pub fn sorted_tet(t: &Tet) -> Tet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The count without building agrees with the built diamond at every
+    /// point of boxes whose boundary clips rings in every way.
+    #[test]
+    fn tet_count_without_building_equals_the_built_diamonds() {
+        for (dims, k) in [([17, 17, 17], 2), ([33, 17, 9], 3), ([21, 13, 30], 2)] {
+            let lattice = Lattice::new(dims, k).unwrap();
+            let mut clipped = 0;
+            for z in 0..lattice.padded[2] as u32 {
+                for y in 0..lattice.padded[1] as u32 {
+                    for x in 0..lattice.padded[0] as u32 {
+                        let v = [x, y, z];
+                        let built = Diamond::new(&lattice, v);
+                        let want = built.as_ref().map_or(0, |d| d.tet_count());
+                        assert_eq!(tet_count_of(&lattice, v), want, "{dims:?} {v:?}");
+                        clipped += usize::from(built.is_some_and(|d| !d.ring_closed));
+                    }
+                }
+            }
+            assert!(clipped > 0, "{dims:?}: no clipped diamond tried");
+        }
+    }
 
     #[test]
     fn key_round_trips_extremes() {

@@ -32,8 +32,8 @@
 
 use crate::camera::ViewParams;
 use crate::diamond::{
-    bisect, children_of, key, parents_of, root_tetrahedra, try_split_vertex, unkey, Diamond, Point,
-    Tet,
+    bisect, children_of, key, parents_of, root_tetrahedra, tet_count_of, try_split_vertex, unkey,
+    Diamond, Point, Tet,
 };
 use crate::diamond_meta::DiamondMeta;
 use crate::lattice::{Lattice, VertexClass};
@@ -692,7 +692,6 @@ impl Selection {
             .par_iter()
             .map(|&k| {
                 let v = unkey(k);
-                let d = Diamond::new(lattice, v).expect("selected diamonds are diamonds");
                 let children = children_of(lattice, v);
                 let leaf = children.iter().all(|&c| !this.is_split(c));
                 let open: SmallVec<[u64; 8]> = children
@@ -700,7 +699,7 @@ impl Selection {
                     .filter(|&&c| !this.is_split(c) && this.opened_by(lattice, c, k))
                     .map(|&c| key(c))
                     .collect();
-                (d.tet_count(), leaf.then_some(k), open)
+                (tet_count_of(lattice, v), leaf.then_some(k), open)
             })
             .fold(Default::default, gather)
             .reduce(Default::default, gather);
