@@ -512,7 +512,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// change (none after a rebuild).
     fn compute_display_levels(&self, changes: &[Point], every: bool) -> Vec<Point> {
         if every {
-            self.selection.split_keys().par_iter().for_each(|&k| {
+            // In key order (z slabs, then y rows): neighbouring diamonds
+            // share points and pages.
+            let mut keys: Vec<u64> = self.selection.split_keys().iter().copied().collect();
+            keys.par_sort_unstable();
+            keys.par_iter().for_each(|&k| {
                 let lv = self.lattice.level_of(unkey(k)) as u8;
                 for p in self.diamond_points(unkey(k)) {
                     self.display_level
