@@ -545,8 +545,7 @@ impl Selection {
             } else {
                 self.update_by_sets(r, view, p, &mut stats);
             }
-            self.rebuild_frontier(r, p.iso);
-            self.frontier_error = self.splittable_error(r, view, p);
+            self.derive_frontier(r, view, p);
         }
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
@@ -824,17 +823,23 @@ impl Selection {
         p: &SelectionParams,
         stats: &mut SelectionStats,
     ) -> Self {
-        if r.meta.answers_in_any_order() {
+        let grown = r.meta.answers_in_any_order().then(|| {
             let mut s = Selection::new(r.lattice);
             let mut grown = SelectionStats::default();
             s.grow_from_coarsest(r, view, p, &mut grown);
-            if p.budget.is_none_or(|b| s.leaf_tets <= b) {
+            (s, grown)
+        });
+        let s = match grown {
+            Some((mut s, grown)) if p.budget.is_none_or(|b| s.leaf_tets <= b) => {
                 stats.splits += grown.splits;
-                s.finish_from_scratch(r, view, p, stats);
-                return s;
+                s.derive_frontier(r, view, p);
+                s
             }
-        }
-        Self::by_priority(r, view, p, stats)
+            _ => Self::by_priority(r, view, p, stats),
+        };
+        stats.split_diamonds = s.split.len();
+        stats.leaf_tetrahedra = s.leaf_tets;
+        s
     }
 
     /// The refinement from the coarsest mesh in order of decreasing
@@ -875,23 +880,20 @@ impl Selection {
                 }
             }
         }
-        s.finish_from_scratch(r, view, p, stats);
+        s.derive_frontier(r, view, p);
         s
     }
 
     /// The frontier entries of a new selection, derived once for the updates
-    /// to come, the frontier's largest error from them, and the counts.
-    fn finish_from_scratch<M: DiamondBounds + Sync + ?Sized>(
+    /// to come, and the frontier's largest error from them.
+    fn derive_frontier<M: DiamondBounds + Sync + ?Sized>(
         &mut self,
         r: &Refinement<M>,
         view: &ViewParams,
         p: &SelectionParams,
-        stats: &mut SelectionStats,
     ) {
         self.rebuild_frontier(r, p.iso);
         self.frontier_error = self.splittable_error(r, view, p);
-        stats.split_diamonds = self.split.len();
-        stats.leaf_tetrahedra = self.leaf_tets;
     }
 
     /// Calls `f` with every leaf tetrahedron and its level.
