@@ -688,7 +688,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // Small chunks when there are few jobs (a single-cube volume has
         // 385), so that both threads stay busy.
         let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
-        let marched: Vec<(u32, bool, SurfaceBuilder, u32)> = jobs
+        let marched: Vec<(u32, Marched, u32)> = jobs
             .par_chunks(chunk)
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
@@ -709,8 +709,14 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     if all && active == 0 {
                         continue;
                     }
-                    // The edge index is only needed while marching.
-                    out.push((job.id, job.beyond, builder.take_compact(), active));
+                    // Taken out at its size; the edge index is only needed
+                    // while marching.
+                    let surface = if job.beyond {
+                        Marched::Beyond(builder.take_compact())
+                    } else {
+                        Marched::Inside(take_block_surface(&mut builder))
+                    };
+                    out.push((job.id, surface, active));
                 }
                 out
             })
@@ -726,31 +732,34 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         }
         let mut boundary_dirty = all;
         let mut bulk = Vec::new();
-        for (id, beyond, builder, active) in marched {
+        for (id, surface, active) in marched {
             let before = if active > 0 {
                 self.block_active.insert(id, active)
             } else {
                 self.block_active.remove(&id)
             };
             self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
-            if beyond {
-                // (A block that is gone is listed as beyond: it may have been.)
-                let had = if builder.triangles.is_empty() {
-                    self.boundary_parts.remove(&id).is_some()
-                } else {
-                    self.boundary_parts.insert(id, builder);
-                    true
-                };
-                boundary_dirty |= had;
-                if !all {
-                    self.live.replace(id, &BlockSurface::default());
+            match surface {
+                Marched::Beyond(builder) => {
+                    // (A block that is gone is listed as beyond: it may
+                    // have been.)
+                    let had = if builder.triangles.is_empty() {
+                        self.boundary_parts.remove(&id).is_some()
+                    } else {
+                        self.boundary_parts.insert(id, builder);
+                        true
+                    };
+                    boundary_dirty |= had;
+                    if !all {
+                        self.live.replace(id, &BlockSurface::default());
+                    }
                 }
-            } else if all {
-                if !builder.triangles.is_empty() {
-                    bulk.push((id, block_surface(builder)));
+                Marched::Inside(surface) if all => {
+                    if !surface.triangles.is_empty() {
+                        bulk.push((id, surface));
+                    }
                 }
-            } else {
-                self.live.replace(id, &block_surface(builder));
+                Marched::Inside(surface) => self.live.replace(id, &surface),
             }
         }
         if all {
@@ -858,13 +867,23 @@ struct Job {
     leaves: Leaves,
 }
 
-/// A block's marched surface as the live mesh takes it: every vertex keyed
-/// by its edge (blocks share vertices on their seams).
-fn block_surface(b: SurfaceBuilder) -> BlockSurface {
-    BlockSurface {
-        keys: b.keys.into_iter().map(Some).collect(),
-        positions: b.positions,
-        normal_sums: b.normal_sums,
-        triangles: b.triangles,
-    }
+/// A marched block: inside the original box as the live mesh takes it, or
+/// reaching beyond it as marched (the boundary group joins and clips those).
+enum Marched {
+    Inside(BlockSurface),
+    Beyond(SurfaceBuilder),
+}
+
+/// The surface in `b` as the live mesh takes it, every vertex keyed by its
+/// edge (blocks share vertices on their seams), copied out at its size;
+/// `b` is emptied for the next block.
+fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
+    let surface = BlockSurface {
+        keys: b.keys.iter().map(|&k| Some(k)).collect(),
+        positions: b.positions.as_slice().to_vec(),
+        normal_sums: b.normal_sums.as_slice().to_vec(),
+        triangles: b.triangles.as_slice().to_vec(),
+    };
+    b.clear();
+    surface
 }

@@ -60,12 +60,17 @@ impl SurfaceBuilder {
             normal_sums: self.normal_sums.as_slice().to_vec(),
             triangles: self.triangles.as_slice().to_vec(),
         };
+        self.clear();
+        out
+    }
+
+    /// Empties the builder, keeping its capacity.
+    pub fn clear(&mut self) {
         self.vertex_of_edge.clear();
         self.keys.clear();
         self.positions.clear();
         self.normal_sums.clear();
         self.triangles.clear();
-        out
     }
 
     fn crossing(
