@@ -11,7 +11,7 @@
 use std::sync::Arc;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
 use tetralod::EncodedVolume;
 use tetralod_benches::{dataset, median_seconds};
@@ -25,7 +25,7 @@ fn main() {
         let finest = encoded.lattice.finest_level();
         let values = encoded.approximation(finest);
         let (uniform_s, (full, _)) = median_seconds(3, || {
-            tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
+            tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso)
         });
         eprintln!("{name}: metadata {meta_s:.2} s; uniform full resolution {} triangles in {uniform_s:.3} s", full.triangle_count());
         // The world box (origin and spacing from the file header).

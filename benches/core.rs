@@ -6,7 +6,7 @@
 //! a child process of its own so its peak RSS is its own.
 
 use std::process::Command;
-use tetralod::{lifting, EncodedVolume};
+use tetralod::{wavelet::lifting, EncodedVolume};
 use tetralod_benches::{dataset, median_seconds, peak_rss_mib};
 
 fn child(name: &str, phase: &str) {
@@ -32,7 +32,7 @@ fn child(name: &str, phase: &str) {
             let finest = e.lattice.finest_level();
             let values = e.approximation(finest);
             let (t, (mesh, _)) = median_seconds(5, || {
-                tetralod::uniform::extract_from_values(&e, &values, finest, iso)
+                tetralod::surface::uniform::extract_from_values(&e, &values, finest, iso)
             });
             serde_json::json!({"seconds": t, "iso": iso, "triangles": mesh.triangle_count(), "vertices": mesh.vertex_count()})
         }

@@ -20,9 +20,9 @@ use std::sync::Arc;
 use std::time::Instant;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::disk_volume::DiskVolume;
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
+use tetralod::store::disk_volume::DiskVolume;
 use tetralod::EncodedVolume;
 use tetralod_benches::dataset;
 
@@ -146,14 +146,14 @@ fn first_frame_store(dir: &Path) -> std::path::PathBuf {
     let store = dir.join(format!("mixing{n}.tlod"));
     let dims = [n; 3];
     let t = Instant::now();
-    tetralod::mixing::write_mixing_raw(&raw, dims, |_, _| {}).unwrap();
-    let spec = tetralod::io::RawSpec::new(dims, tetralod::SampleType::U8);
-    let mut slices = tetralod::streaming::RawSlices::open(&raw, &spec).unwrap();
-    tetralod::streaming::encode_to_store(
+    tetralod::input::mixing::write_mixing_raw(&raw, dims, |_, _| {}).unwrap();
+    let spec = tetralod::input::RawSpec::new(dims, tetralod::SampleType::U8);
+    let mut slices = tetralod::store::streaming::RawSlices::open(&raw, &spec).unwrap();
+    tetralod::store::streaming::encode_to_store(
         &mut slices,
         None,
         &store,
-        tetralod::streaming::DEFAULT_MEMORY_LIMIT,
+        tetralod::store::streaming::DEFAULT_MEMORY_LIMIT,
         &mut |_, _| {},
     )
     .unwrap();

@@ -1,7 +1,7 @@
 //! Shared helpers of the benchmark binaries: datasets, timing, peak memory.
 
 use std::time::Instant;
-use tetralod::synthetic::{generate, Synthetic};
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::Volume;
 
 /// The benchmark datasets: the MNI template (tests/data) and Marschner–Lobb
@@ -14,7 +14,7 @@ pub fn dataset(name: &str) -> (Volume, f32) {
                 "/../tests/data/mni152_t1_2009a_1mm.nii.gz"
             );
             (
-                tetralod::io::open_volume(path.as_ref(), None).expect("MNI fixture"),
+                tetralod::input::open_volume(path.as_ref(), None).expect("MNI fixture"),
                 80.0,
             )
         }

@@ -6,8 +6,8 @@
 //! Run: `cargo bench -p tetralod-benches --bench lifting`.
 
 use std::time::Instant;
-use tetralod::lattice::{pad, Lattice};
-use tetralod::{lifting, SampleType, Volume};
+use tetralod::wavelet::lattice::{pad, Lattice};
+use tetralod::{wavelet::lifting, SampleType, Volume};
 
 const RUNS: usize = 5;
 

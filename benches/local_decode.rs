@@ -18,15 +18,15 @@
 
 use std::time::Instant;
 
-use tetralod::lattice::Lattice;
-use tetralod::local_decode::LocalDecoder;
-use tetralod::synthetic::{generate, Synthetic};
+use tetralod::decode::local_decode::LocalDecoder;
+use tetralod::input::synthetic::{generate, Synthetic};
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::EncodedVolume;
 
 /// Timings are the best of this many runs.
 const REPEATS: usize = 3;
 
-use tetralod::rng::SplitMix64 as Rng;
+use tetralod::input::rng::SplitMix64 as Rng;
 
 fn queries(mix: &str, rng: &mut Rng, lattice: &Lattice, n: usize) -> Vec<([u32; 3], u32)> {
     let finest = lattice.finest_level();

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::Instant;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::Camera;
-use tetralod::diamond_meta::DiamondMeta;
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::{Refinement, Selection, SelectionParams};
 use tetralod::EncodedVolume;
 use tetralod_benches::dataset;

@@ -10,11 +10,11 @@
 
 use std::sync::Arc;
 use tetralod::adaptive::AdaptiveEngine;
+use tetralod::camera::flight_path::FlightPath;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::flight_path::FlightPath;
-use tetralod::raycast::Scene;
-use tetralod::screen_error::{full_resolution_mesh, measure, percentile};
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::image::raycast::Scene;
+use tetralod::image::screen_error::{full_resolution_mesh, measure, percentile};
 use tetralod::selection::SelectionParams;
 use tetralod::EncodedVolume;
 use tetralod_benches::{dataset, median_seconds};

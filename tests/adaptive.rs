@@ -5,13 +5,13 @@
 
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::diamond::{split_vertex, tet_level, try_split_vertex, unkey, Diamond};
-use tetralod::diamond_meta::DiamondMeta;
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::mesh::topology::{
     boundary_edges_off_box, canonical_triangles, edge_report, exact_surface,
 };
 use tetralod::selection::{Refinement, Selection, SelectionParams, SelectionStats};
-use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{EncodedVolume, Mesh, Volume};
 use tetralod_tests::{check_conforming, data_path, random_camera, Rng};
 
@@ -87,7 +87,7 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
         let mesh = mesh.clone();
         assert!(!stats.selection.budget_hit);
         let finest = e.encoded().lattice.finest_level();
-        let (full, _) = tetralod::uniform::extract_uniform(e.encoded(), finest, iso);
+        let (full, _) = tetralod::surface::uniform::extract_uniform(e.encoded(), finest, iso);
         assert_eq!(mesh.triangle_count(), full.triangle_count(), "{kind}");
         assert!(
             canonical_triangles(&mesh, 1e-3) == canonical_triangles(&full, 1e-3),
@@ -101,7 +101,7 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
         let (coarse, stats) = e.update(&cam);
         let coarse = coarse.clone();
         assert_eq!(stats.selection.split_diamonds, 0);
-        let (level0, _) = tetralod::uniform::extract_uniform(e.encoded(), 0, iso);
+        let (level0, _) = tetralod::surface::uniform::extract_uniform(e.encoded(), 0, iso);
         assert!(
             canonical_triangles(&coarse, 1e-3) == canonical_triangles(&level0, 1e-3),
             "{kind}: τ = ∞ is not level 0"
@@ -169,7 +169,8 @@ fn random_views_conform_meet_tau_and_are_watertight() {
 
 #[test]
 fn mni_template_adaptive_surfaces_are_watertight() {
-    let volume = tetralod::io::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
+    let volume =
+        tetralod::input::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
     let mut e = engine(&volume, None, 80.0, 4.0);
     let hi = box_hi(&e);
     let e_lo = box_lo(&e);
@@ -384,7 +385,7 @@ fn isovalue_culling_never_removes_surface() {
         let hi = box_hi(&e);
         let e_lo = box_lo(&e);
         let finest = e.encoded().lattice.finest_level();
-        let (full, _) = tetralod::uniform::extract_uniform(e.encoded(), finest, iso);
+        let (full, _) = tetralod::surface::uniform::extract_uniform(e.encoded(), finest, iso);
         for _ in 0..4 {
             let cam = random_camera(&mut rng, e_lo, hi);
             e.update(&cam);
@@ -632,7 +633,7 @@ fn the_extraction_leaf_walk_lists_the_leaves_with_level_and_split_vertex() {
         let mut want = Vec::new();
         sel.for_each_leaf_below(&[*root], |t| want.push(*t));
         let mut got = Vec::new();
-        tetralod::extraction_blocks::for_each_leaf(sel, *root, 0, |(t, level, split)| {
+        tetralod::surface::extraction_blocks::for_each_leaf(sel, *root, 0, |(t, level, split)| {
             assert_eq!(*level, tet_level(&lattice, t));
             assert_eq!(*split, try_split_vertex(t));
             got.push(*t);

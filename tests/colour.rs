@@ -4,8 +4,8 @@
 //! with tobj and the PLY reader, the RGB readers, and colour slices.
 
 use tetralod::colour::{read_rgb_nrrd, read_rgb_raw, ColourVolume, EncodedColour};
-use tetralod::lattice::pad;
-use tetralod::slice::SlicePlane;
+use tetralod::paper::slice::SlicePlane;
+use tetralod::wavelet::lattice::pad;
 use tetralod::{EncodedVolume, SampleType, Volume};
 use tetralod_tests::Rng;
 
@@ -82,7 +82,7 @@ fn value_isosurface_is_the_isosurface_of_max_rgb() {
     assert_eq!(vol.data, cv.value_channel().data);
     let ev = EncodedVolume::encode(&vol, Some(2)).unwrap();
     let padded = pad(&ev.lattice, &vol.data);
-    let (want, _) = tetralod::uniform::extract_from_values(&ev, &padded, finest, iso);
+    let (want, _) = tetralod::surface::uniform::extract_from_values(&ev, &padded, finest, iso);
     assert_eq!(mesh.triangles, want.triangles);
     assert_eq!(mesh.vertex_count(), want.vertex_count());
     for (a, b) in mesh.positions.iter().zip(&want.positions) {
@@ -165,7 +165,7 @@ fn rgb_readers_and_colour_slices() {
         assert_eq!(a.channels[c].data, b.channels[c].data);
         assert_eq!(b.channels[c].spacing, [1.0, 2.0, 3.0]);
     }
-    let err = tetralod::io::nrrd::read_nrrd(&nrrd)
+    let err = tetralod::input::nrrd::read_nrrd(&nrrd)
         .unwrap_err()
         .to_string();
     assert!(err.contains("c.nrrd") && err.contains("colour"), "{err}");

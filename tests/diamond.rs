@@ -10,7 +10,7 @@ use tetralod::diamond::{
     bisect, key, newest_vertex, root_tetrahedra, signed_volume6, sorted_tet, split_vertex,
     tet_level, unkey, Diamond, Point, Tet,
 };
-use tetralod::lattice::Lattice;
+use tetralod::wavelet::lattice::Lattice;
 use tetralod_tests::{padded_points, test_lattices, uniform_tets, Rng};
 
 fn lattices() -> Vec<Lattice> {

@@ -6,9 +6,9 @@
 
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::selection::SelectionParams;
-use tetralod::synthetic::{generate, Synthetic};
 use tetralod::EncodedVolume;
 use tetralod_tests::CountingAllocator;
 

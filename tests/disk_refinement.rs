@@ -10,16 +10,16 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::Camera;
+use tetralod::decode::local_decode::{CoefficientSource, LocalDecoder};
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::diamond::Diamond;
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::disk_volume::{coefficient_footprint, DiskVolume};
-use tetralod::lattice::Lattice;
-use tetralod::local_decode::{CoefficientSource, LocalDecoder};
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::mesh::topology::exact_surface;
 use tetralod::selection::SelectionParams;
 use tetralod::store::chunk_cache::ChunkKey;
+use tetralod::store::disk_volume::{coefficient_footprint, DiskVolume};
 use tetralod::store::{chunk_of_vertex, StoreReader};
-use tetralod::synthetic::{generate, Synthetic};
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, Mesh, Volume};
 use tetralod_tests::{data_path, padded_points, random_camera, Rng};
 
@@ -150,7 +150,8 @@ fn small_cache_engine_equals_the_in_memory_engine_on_a_synthetic_field() {
 #[test]
 fn small_cache_engine_equals_the_in_memory_engine_on_the_mni_template() {
     let dir = tempfile::tempdir().unwrap();
-    let volume = tetralod::io::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
+    let volume =
+        tetralod::input::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
     let p = params(80.0, 4.0);
     let (path, mut memory) = store_and_memory_engine(&volume, None, dir.path(), p);
     let store_bytes = std::fs::metadata(&path).unwrap().len() as usize;
@@ -178,7 +179,7 @@ fn small_cache_engine_equals_the_in_memory_engine_on_an_integer_store() {
     let encoded = EncodedVolume::encode_with_transform(
         &volume,
         Some(3),
-        tetralod::transform::Transform::Integer,
+        tetralod::wavelet::transform::Transform::Integer,
         |_, _| {},
     )
     .unwrap();

@@ -3,9 +3,9 @@
 //! the B-spline zero-detail reconstruction is the bilinear interpolation of
 //! its coarse values.
 
-use tetralod::fig7::{self, Fig7Params};
-use tetralod::planar::subdivision::SqrtTwoWavelets;
-use tetralod::planar::{lifting, pad, PlanarGrid};
+use tetralod::paper::fig7::{self, Fig7Params};
+use tetralod::paper::planar::subdivision::SqrtTwoWavelets;
+use tetralod::paper::planar::{lifting, pad, PlanarGrid};
 use tetralod_tests::Rng;
 
 use crate::planar_reference::{bilinear_from_coarse, direct_encode, sqrt2_coarsest};

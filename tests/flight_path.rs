@@ -2,9 +2,9 @@
 //! between them, the JSON form round-trips and bad paths are refused, and
 //! the orbit path keeps the whole volume box in view.
 
+use tetralod::camera::flight_path::{orthonormal_up, FlightPath, Keyframe};
 use tetralod::camera::Camera;
-use tetralod::flight_path::{orthonormal_up, FlightPath, Keyframe};
-use tetralod::raycast::Pinhole;
+use tetralod::image::raycast::Pinhole;
 use tetralod_tests::Rng;
 
 fn random_path(rng: &mut Rng, n: usize) -> FlightPath {

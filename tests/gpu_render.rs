@@ -10,9 +10,9 @@
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
 use tetralod::image::RgbaImage;
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::selection::SelectionParams;
-use tetralod::synthetic::{generate, Synthetic};
-use tetralod::{raycast, shading, EncodedVolume, Mesh};
+use tetralod::{image::raycast, image::shading, EncodedVolume, Mesh};
 use tetralod_render::{Headless, RenderError, RenderOptions};
 
 fn gpu(width: u32, height: u32) -> Option<Headless> {
@@ -73,7 +73,8 @@ fn agree(h: &mut Headless, mesh: &Mesh, camera: &Camera, what: &str) {
 
 fn sphere() -> (EncodedVolume, Mesh) {
     let enc = EncodedVolume::encode(&generate(Synthetic::Sphere, 33), None).unwrap();
-    let (mesh, _) = tetralod::uniform::extract_uniform(&enc, enc.lattice.finest_level(), 0.5);
+    let (mesh, _) =
+        tetralod::surface::uniform::extract_uniform(&enc, enc.lattice.finest_level(), 0.5);
     (enc, mesh)
 }
 
@@ -98,7 +99,7 @@ fn gpu_images_cover_what_the_cpu_ray_caster_covers() {
     agree(&mut h, &mesh, &camera, "sphere close-up");
 
     // The MNI template's adaptive surface: thin, convoluted features.
-    let volume = tetralod::io::open_volume(
+    let volume = tetralod::input::open_volume(
         &tetralod_tests::data_path("mni152_t1_2009a_1mm.nii.gz"),
         None,
     )
@@ -157,7 +158,8 @@ fn wireframe_overlay_draws_edges_over_the_surface() {
     let Some(mut h) = gpu(320, 180) else { return };
     // A coarse level, so triangles are several pixels wide.
     let (enc, _) = sphere();
-    let (mesh, _) = tetralod::uniform::extract_uniform(&enc, enc.lattice.finest_level() - 3, 0.5);
+    let (mesh, _) =
+        tetralod::surface::uniform::extract_uniform(&enc, enc.lattice.finest_level() - 3, 0.5);
     let (lo, hi) = enc.world_box();
     let camera = Camera::fit(lo, hi, View::Iso, 320, 180, 45.0);
     let plain = render(&mut h, &mesh, &camera, &RenderOptions::default());

@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use tetralod::io::{nrrd, open_volume, raw, RawSpec};
-use tetralod::synthetic::{self, Synthetic};
+use tetralod::input::synthetic::{self, Synthetic};
+use tetralod::input::{nrrd, open_volume, raw, RawSpec};
 use tetralod::{Error, SampleType, Volume};
 
 const MNI: &str = concat!(
@@ -58,7 +58,7 @@ fn crc32(bytes: &[u8]) -> u32 {
 /// streamed encoder's reader: both must give the same volume, or both must
 /// fail (ascii NRRD is not streamed). Returns the whole reader's result.
 fn open_checked(p: &Path) -> tetralod::Result<Volume> {
-    use tetralod::streaming::{FileSlices, SliceSource};
+    use tetralod::store::streaming::{FileSlices, SliceSource};
     let whole = open_volume(p, None);
     let streamed = FileSlices::open(p).and_then(|s| {
         let Some(mut s) = s else { return Ok(None) };

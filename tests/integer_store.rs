@@ -6,16 +6,16 @@
 use std::path::Path;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::lattice::{pad, Lattice};
-use tetralod::local_decode::LocalDecoder;
+use tetralod::decode::local_decode::LocalDecoder;
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::input::synthetic::{generate, Synthetic};
 use tetralod::mesh::topology::canonical_triangles;
 use tetralod::selection::SelectionParams;
 use tetralod::store::{
     read_header, read_store, read_store_with_meta, write_store_with, StoreOptions, StoreReader,
 };
-use tetralod::synthetic::{generate, Synthetic};
-use tetralod::transform::Transform;
+use tetralod::wavelet::lattice::{pad, Lattice};
+use tetralod::wavelet::transform::Transform;
 use tetralod::{EncodedVolume, SampleType, Volume};
 use tetralod_tests::Rng;
 
@@ -142,7 +142,7 @@ fn full_refinement_of_an_integer_store_is_the_surface_of_the_original_samples() 
     let lattice: Lattice = e.lattice;
     let original = pad(&lattice, &volume.data);
     let (want, _) =
-        tetralod::uniform::extract_from_values(&e, &original, lattice.finest_level(), iso);
+        tetralod::surface::uniform::extract_from_values(&e, &original, lattice.finest_level(), iso);
     assert!(want.triangle_count() > 100);
     assert_eq!(mesh.triangle_count(), want.triangle_count());
     assert!(canonical_triangles(&mesh, 1e-3) == canonical_triangles(&want, 1e-3));

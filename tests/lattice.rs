@@ -2,8 +2,8 @@
 //! brute force: levels, counts, split edges, diamonds, conforming meshes.
 
 use hashbrown::{HashMap, HashSet};
-use tetralod::lattice::Lattice;
-use tetralod::tetrahedra::longest_edge;
+use tetralod::diamond::tetrahedra::longest_edge;
+use tetralod::wavelet::lattice::Lattice;
 use tetralod_tests::{padded_points, test_lattices, uniform_tets};
 
 type Tet = [[u32; 3]; 4];
@@ -82,7 +82,7 @@ fn split_edges_follow_the_rule_and_join_coarser_vertices() {
                 continue;
             };
             let h = match l.class_of(v) {
-                tetralod::lattice::VertexClass::Detail { octave, .. } => 1u32 << octave,
+                tetralod::wavelet::lattice::VertexClass::Detail { octave, .. } => 1u32 << octave,
                 _ => unreachable!(),
             };
             for i in 0..3 {

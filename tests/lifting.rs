@@ -1,8 +1,8 @@
 //! The lifting transform against the independent reference values in
 //! tests/data/lifting_17x9x13_K3.json, and its algebraic properties.
 
-use tetralod::lattice::{pad, Lattice};
-use tetralod::lifting;
+use tetralod::wavelet::lattice::{pad, Lattice};
+use tetralod::wavelet::lifting;
 use tetralod_tests::{reference_input, reference_vectors, Rng};
 
 fn reference() -> serde_json::Value {
@@ -144,7 +144,7 @@ fn table1_matches_the_reference() {
         tetralod::Volume::new(dims, tetralod::SampleType::F32, reference_input(dims)).unwrap();
     assert!((volume.normalisation_range() - r["table1_range"].as_f64().unwrap()).abs() < 1e-4);
     let encoded = tetralod::EncodedVolume::encode(&volume, Some(3)).unwrap();
-    let rows = tetralod::reconstruct::table1(&volume, &encoded);
+    let rows = tetralod::wavelet::reconstruct::table1(&volume, &encoded);
     let want = r["table1"].as_array().unwrap();
     assert_eq!(rows.len(), want.len());
     for (g, w) in rows.iter().zip(want) {
@@ -197,7 +197,7 @@ fn zero_detail_decoding_is_trilinear_interpolation() {
     for o in 1..=3u32 {
         let level = 3 * (3 - o);
         let a = encoded.approximation(level);
-        let full = tetralod::reconstruct::zero_detail_reconstruction(&encoded, level);
+        let full = tetralod::wavelet::reconstruct::zero_detail_reconstruction(&encoded, level);
         let g = 1usize << o;
         let mut sum = 0.0;
         for z in 0..dims[2] {
@@ -215,7 +215,7 @@ fn zero_detail_decoding_is_trilinear_interpolation() {
             }
         }
         let rms = (sum / volume.len() as f64).sqrt() / volume.normalisation_range();
-        let row = tetralod::reconstruct::table1(&volume, &encoded)[(o - 1) as usize];
+        let row = tetralod::wavelet::reconstruct::table1(&volume, &encoded)[(o - 1) as usize];
         assert!((row.rms_with - rms).abs() < 1e-5);
     }
 }

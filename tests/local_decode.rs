@@ -5,8 +5,8 @@
 use std::cell::Cell;
 
 use hashbrown::HashSet;
-use tetralod::lattice::Lattice;
-use tetralod::local_decode::{CoefficientSource, LocalDecoder};
+use tetralod::decode::local_decode::{CoefficientSource, LocalDecoder};
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, SampleType, Volume};
 use tetralod_tests::{padded_points, reference_input, reference_vectors, Rng};
 

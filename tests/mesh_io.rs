@@ -123,7 +123,7 @@ fn torus(n: u32, m: u32) -> Mesh {
     mesh
 }
 
-use tetralod::rng::SplitMix64 as Rng;
+use tetralod::input::rng::SplitMix64 as Rng;
 
 /// `mesh` with its vertices renumbered, its triangles reordered and each
 /// triangle's starting corner changed — the same surface.
@@ -740,7 +740,7 @@ fn failed_write_leaves_the_old_file_and_no_temporary() {
 
         // Block the temporary file with a folder: the write must fail and
         // leave the file as it was.
-        let tmp = tetralod::atomic_write::temporary_name(&path);
+        let tmp = tetralod::store::atomic_write::temporary_name(&path);
         std::fs::create_dir(&tmp).unwrap();
         let err = write_mesh(&path, &torus(8, 4)).unwrap_err();
         assert!(matches!(err, Error::Io { .. }), "{err}");

@@ -2,8 +2,8 @@
 //! a mixing zone between them, an interface near mid-depth, and the same
 //! shape at any resolution.
 
-use tetralod::io::raw::{read_raw, RawSpec};
-use tetralod::mixing::{mixing_value, write_mixing_raw};
+use tetralod::input::mixing::{mixing_value, write_mixing_raw};
+use tetralod::input::raw::{read_raw, RawSpec};
 use tetralod::SampleType;
 
 fn write(dims: [usize; 3]) -> Vec<u8> {

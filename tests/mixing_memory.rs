@@ -3,7 +3,7 @@
 //! a counting global allocator. (Its own test binary, so that no other test
 //! allocates meanwhile.)
 
-use tetralod::mixing::{mixing_value, working_set_bytes, write_mixing_raw};
+use tetralod::input::mixing::{mixing_value, working_set_bytes, write_mixing_raw};
 use tetralod_tests::CountingAllocator;
 
 #[global_allocator]

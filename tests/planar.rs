@@ -4,11 +4,11 @@
 //! (conforming, watertight, full refinement equal to the input grid).
 
 use hashbrown::HashMap;
-use tetralod::planar::bintree::{
+use tetralod::paper::planar::bintree::{
     root_triangles, signed_area2, split_vertex, vertex_levels, Diamond2, Selection2, Triangle,
 };
-use tetralod::planar::height_field::HeightField;
-use tetralod::planar::{lifting, pad, PlanarGrid};
+use tetralod::paper::planar::height_field::HeightField;
+use tetralod::paper::planar::{lifting, pad, PlanarGrid};
 use tetralod_tests::Rng;
 
 use crate::planar_reference::direct_encode;

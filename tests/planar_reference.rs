@@ -1,5 +1,5 @@
 //! Direct, array-of-rows implementations of the 2D schemes, written from
-//! the specification and independent of `tetralod::planar`: the reference
+//! the specification and independent of `tetralod::paper::planar`: the reference
 //! the planar and Figure 7 tests compare against.
 #![allow(dead_code)]
 

@@ -3,11 +3,11 @@
 //! rounding, and degenerate inputs (constant data, extreme magnitudes,
 //! infinities) stay conservative.
 
-use tetralod::diamond::Diamond;
-use tetralod::diamond_meta::{
+use tetralod::diamond::bounds::{
     DiamondMeta, ExactMeta, Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND,
 };
-use tetralod::lattice::Lattice;
+use tetralod::diamond::Diamond;
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, SampleType, Volume};
 use tetralod_tests::Rng;
 

@@ -6,9 +6,9 @@
 
 use glam::{DVec3, DVec4};
 use tetralod::camera::Camera;
+use tetralod::image::raycast::{Pinhole, Scene};
+use tetralod::image::shading::{background_rgb8, shade, to_rgba8};
 use tetralod::mesh::Mesh;
-use tetralod::raycast::{Pinhole, Scene};
-use tetralod::shading::{background_rgb8, shade, to_rgba8};
 use tetralod_tests::Rng;
 
 /// A UV sphere of radius `r` at `c` with outward unit normals.
@@ -311,9 +311,9 @@ fn render_covers_the_analytic_disc_and_shades_with_the_shared_formula() {
         (disagree as f64) < 0.02 * covered as f64,
         "{disagree} of {covered}"
     );
-    let centre = tetralod::raycast::pick(&mesh, &cam, 60.0, 40.0).unwrap();
+    let centre = tetralod::image::raycast::pick(&mesh, &cam, 60.0, 40.0).unwrap();
     assert!((centre[1] + 1.0).abs() < 1e-3 && centre[0].abs() < 1e-3 && centre[2].abs() < 1e-3);
-    assert!(tetralod::raycast::pick(&mesh, &cam, 1.0, 1.0).is_none());
+    assert!(tetralod::image::raycast::pick(&mesh, &cam, 1.0, 1.0).is_none());
 }
 
 /// Distance from p to a triangle by brute force: inside the plane

@@ -9,13 +9,13 @@
 use glam::DVec3;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::mesh::Mesh;
-use tetralod::raycast::{Pinhole, Scene};
-use tetralod::screen_error::{
+use tetralod::image::raycast::{Pinhole, Scene};
+use tetralod::image::screen_error::{
     full_resolution_mesh, measure, percentile, pixel_errors, ScreenError,
 };
+use tetralod::input::synthetic::{generate, Synthetic};
+use tetralod::mesh::Mesh;
 use tetralod::selection::SelectionParams;
-use tetralod::synthetic::{generate, Synthetic};
 use tetralod::{EncodedVolume, Volume};
 use tetralod_tests::data_path;
 
@@ -168,7 +168,8 @@ fn sphere_at_one_pixel_is_within_a_pixel() {
 
 #[test]
 fn mni_template_at_one_pixel_is_within_a_pixel() {
-    let volume = tetralod::io::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
+    let volume =
+        tetralod::input::open_volume(&data_path("mni152_t1_2009a_1mm.nii.gz"), None).unwrap();
     let encoded_box = {
         let e = EncodedVolume::encode(&volume, Some(1)).unwrap();
         e.world_box()

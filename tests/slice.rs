@@ -4,8 +4,8 @@
 //! levels the linear interpolation on the uniform level's tetrahedron found
 //! by brute force; arbitrary planes sample the same field.
 
-use tetralod::lattice::Lattice;
-use tetralod::slice::{free_axes, slice, LevelField, SlicePlane};
+use tetralod::paper::slice::{free_axes, slice, LevelField, SlicePlane};
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, SampleType, Volume};
 use tetralod_tests::{reference_input, uniform_tets, Rng};
 
@@ -90,7 +90,7 @@ fn octave_levels_are_trilinear_in_the_level_grid() {
     let vol = test_volume();
     let enc = encoded();
     let l = enc.lattice;
-    let padded_input = tetralod::lattice::pad(&l, &vol.data);
+    let padded_input = tetralod::wavelet::lattice::pad(&l, &vol.data);
     for o in 1..=l.octaves {
         let level = 3 * (l.octaves - o);
         let s = 1usize << o;

@@ -3,13 +3,13 @@
 //! of damaged, foreign or outdated files.
 
 use std::path::{Path, PathBuf};
-use tetralod::diamond_meta::{DiamondMeta, NO_DIAMOND};
-use tetralod::lattice::Lattice;
+use tetralod::diamond::bounds::{DiamondMeta, NO_DIAMOND};
 use tetralod::store::layout::{morton_key, LevelGrid};
 use tetralod::store::{
     chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, read_header, read_prefix,
     read_store, read_store_with_meta, StoreOptions, StoreReader, StoreSummary,
 };
+use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, SampleType, Volume};
 
 fn field(x: usize, y: usize, z: usize) -> f32 {
@@ -447,7 +447,7 @@ fn header_fields_round_trip() {
     let h = read_header(&path).unwrap();
     let l = enc.lattice;
     assert_eq!(h.version, tetralod::store::FORMAT_VERSION);
-    assert_eq!(h.transform, tetralod::transform::Transform::F32);
+    assert_eq!(h.transform, tetralod::wavelet::transform::Transform::F32);
     assert_eq!(h.dims, l.dims);
     assert_eq!(h.padded, l.padded);
     assert_eq!(h.octaves, l.octaves);
@@ -1151,7 +1151,7 @@ fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
     // The temporary file is a link to a full disk: the write itself fails.
     #[cfg(unix)]
     if Path::new("/dev/full").exists() {
-        let tmp = tetralod::atomic_write::temporary_name(&path);
+        let tmp = tetralod::store::atomic_write::temporary_name(&path);
         std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
         assert_refused(write_store(&path, &second), &path, &[]);
         assert!(

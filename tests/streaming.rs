@@ -1,18 +1,18 @@
-//! The streamed encoder (`tetralod::streaming`) writes the same store, bit
+//! The streamed encoder (`tetralod::store::streaming`) writes the same store, bit
 //! for bit, as the in-memory encoder, on volumes of several shapes
 //! (including depths that are no multiple of anything, and several `K`),
 //! and leaves nothing behind but the store.
 
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::io::RawSpec;
-use tetralod::lattice::Lattice;
-use tetralod::rng::SplitMix64;
-use tetralod::store::{read_store_with_meta, write_store};
-use tetralod::store::{write_store_with, StoreOptions};
-use tetralod::streaming::{
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::input::rng::SplitMix64;
+use tetralod::input::RawSpec;
+use tetralod::store::streaming::{
     encode_to_store, encode_to_store_with, streamed_bytes, FileSlices, RawSlices, VolumeSlices,
 };
-use tetralod::transform::Transform;
+use tetralod::store::{read_store_with_meta, write_store};
+use tetralod::store::{write_store_with, StoreOptions};
+use tetralod::wavelet::lattice::Lattice;
+use tetralod::wavelet::transform::Transform;
 use tetralod::{EncodedVolume, SampleType, Volume};
 
 /// A smooth field plus noise, so that details, ranges and errors vary.
@@ -94,7 +94,7 @@ fn raw_slices_stream_a_raw_file() {
         .collect();
     std::fs::write(&raw, &bytes).unwrap();
     let spec = RawSpec::new(dims, SampleType::U16);
-    let volume = tetralod::io::open_volume(&raw, Some(&spec)).unwrap();
+    let volume = tetralod::input::open_volume(&raw, Some(&spec)).unwrap();
     let want = dir.path().join("want.tlod");
     let got = dir.path().join("got.tlod");
     in_memory_store(&volume, None, &want);

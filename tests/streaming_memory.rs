@@ -4,7 +4,7 @@
 //! global allocator. (Its own test binary, so that no other test allocates
 //! meanwhile.)
 
-use tetralod::streaming::{encode_to_store, VolumeSlices, DEFAULT_MEMORY_LIMIT};
+use tetralod::store::streaming::{encode_to_store, VolumeSlices, DEFAULT_MEMORY_LIMIT};
 use tetralod::{SampleType, Volume};
 use tetralod_tests::CountingAllocator;
 

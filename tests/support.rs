@@ -10,7 +10,7 @@ pub fn data_path(name: &str) -> PathBuf {
 }
 
 /// The project's deterministic generator (SplitMix64).
-pub use tetralod::rng::SplitMix64 as Rng;
+pub use tetralod::input::rng::SplitMix64 as Rng;
 
 /// Checks that a set of tetrahedra (padded coordinates) is a conforming
 /// mesh of the padded box: every interior face shared by exactly two
@@ -95,8 +95,8 @@ pub fn random_camera(rng: &mut Rng, lo: [f64; 3], hi: [f64; 3]) -> tetralod::cam
 
 /// Small lattices with several root cubes and dims that need padding, used
 /// by the brute-force bintree tests.
-pub fn test_lattices() -> Vec<tetralod::lattice::Lattice> {
-    use tetralod::lattice::Lattice;
+pub fn test_lattices() -> Vec<tetralod::wavelet::lattice::Lattice> {
+    use tetralod::wavelet::lattice::Lattice;
     vec![
         Lattice::new([9, 9, 9], 2).unwrap(),   // 2×2×2 roots
         Lattice::new([17, 9, 13], 3).unwrap(), // 2×1×2 roots
@@ -106,7 +106,9 @@ pub fn test_lattices() -> Vec<tetralod::lattice::Lattice> {
 }
 
 /// Every padded grid point, x fastest.
-pub fn padded_points(l: &tetralod::lattice::Lattice) -> impl Iterator<Item = [u32; 3]> + '_ {
+pub fn padded_points(
+    l: &tetralod::wavelet::lattice::Lattice,
+) -> impl Iterator<Item = [u32; 3]> + '_ {
     let [px, py, pz] = l.padded;
     (0..pz).flat_map(move |z| {
         (0..py).flat_map(move |y| (0..px).map(move |x| [x as u32, y as u32, z as u32]))
@@ -114,9 +116,9 @@ pub fn padded_points(l: &tetralod::lattice::Lattice) -> impl Iterator<Item = [u3
 }
 
 /// The tetrahedra of the uniform level-`level` mesh of the padded box.
-pub fn uniform_tets(l: &tetralod::lattice::Lattice, level: u32) -> Vec<[[u32; 3]; 4]> {
+pub fn uniform_tets(l: &tetralod::wavelet::lattice::Lattice, level: u32) -> Vec<[[u32; 3]; 4]> {
     let mut out = Vec::new();
-    tetralod::tetrahedra::for_each_padded_tet(l, level, |t| out.push(t));
+    tetralod::diamond::tetrahedra::for_each_padded_tet(l, level, |t| out.push(t));
     out
 }
 

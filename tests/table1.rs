@@ -1,7 +1,7 @@
 //! The paper's Table 1 on the real MRI template.
 
-use tetralod::io::open_volume;
-use tetralod::reconstruct::table1;
+use tetralod::input::open_volume;
+use tetralod::wavelet::reconstruct::table1;
 use tetralod::{EncodedVolume, SampleType};
 use tetralod_tests::data_path;
 

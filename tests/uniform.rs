@@ -1,11 +1,11 @@
 //! Uniform-level isosurfaces: watertight, consistently oriented, accurate,
 //! clipped to the original box, and written/read back as OBJ and PLY.
 
+use tetralod::input::synthetic::{generate, sphere_radius_voxels, Synthetic};
 use tetralod::mesh::topology::{
     boundary_edges_off_box, canonical_triangles, edge_report, orientation_agrees_with_normals,
 };
-use tetralod::synthetic::{generate, sphere_radius_voxels, Synthetic};
-use tetralod::uniform::extract_uniform;
+use tetralod::surface::uniform::extract_uniform;
 use tetralod::{EncodedVolume, Mesh, SampleType, Volume};
 
 fn check_closed_or_box_bounded(mesh: &Mesh, encoded: &EncodedVolume, what: &str) {
@@ -176,8 +176,9 @@ fn full_resolution_uses_the_original_samples() {
     let encoded = EncodedVolume::encode(&volume, None).unwrap();
     let finest = encoded.lattice.finest_level();
     let (mesh, _) = extract_uniform(&encoded, finest, 0.5);
-    let padded = tetralod::lattice::pad(&encoded.lattice, &volume.data);
-    let (direct, _) = tetralod::uniform::extract_from_values(&encoded, &padded, finest, 0.5);
+    let padded = tetralod::wavelet::lattice::pad(&encoded.lattice, &volume.data);
+    let (direct, _) =
+        tetralod::surface::uniform::extract_from_values(&encoded, &padded, finest, 0.5);
     assert_eq!(mesh.triangle_count(), direct.triangle_count());
     assert_eq!(
         canonical_triangles(&mesh, 1e-3),
@@ -241,9 +242,10 @@ fn tabulated_cell_marching_equals_per_tetrahedron_marching() {
     let inv_spacing = encoded.spacing.map(|s| (1.0 / s) as f32);
     for level in 0..=encoded.lattice.finest_level() {
         let values = encoded.approximation(level);
-        let (fast, _) = tetralod::uniform::extract_from_values(&encoded, &values, level, 0.5);
-        let mut builder = tetralod::isosurface::SurfaceBuilder::new();
-        tetralod::tetrahedra::for_each_uniform_tet(&encoded.lattice, level, |t| {
+        let (fast, _) =
+            tetralod::surface::uniform::extract_from_values(&encoded, &values, level, 0.5);
+        let mut builder = tetralod::surface::isosurface::SurfaceBuilder::new();
+        tetralod::diamond::tetrahedra::for_each_uniform_tet(&encoded.lattice, level, |t| {
             let v = t.map(|p| values[encoded.lattice.index(p)]);
             builder.add_tet(&encoded.lattice, &t, &v, 0.5, inv_spacing);
         });

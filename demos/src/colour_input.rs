@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tetralod::colour::{
     channel_store_paths, read_rgb_nrrd, read_rgb_raw, ColourVolume, EncodedColour,
 };
-use tetralod::transform::Transform;
+use tetralod::wavelet::transform::Transform;
 use tetralod::{Error, Result};
 
 /// The colour volume the input names (not channel stores).
@@ -85,7 +85,8 @@ pub fn encode_colour(
             .expect("valid template"),
     );
     // One channel at a time, so the bar moves.
-    let k = octaves.unwrap_or_else(|| tetralod::lattice::Lattice::auto_octaves(volume.dims()));
+    let k =
+        octaves.unwrap_or_else(|| tetralod::wavelet::lattice::Lattice::auto_octaves(volume.dims()));
     let mut channels = Vec::with_capacity(3);
     for c in &volume.channels {
         channels.push(tetralod::EncodedVolume::encode_with_transform(

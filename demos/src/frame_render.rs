@@ -2,14 +2,14 @@
 //! caster behind it, and the choice between renderers.
 
 use tetralod::camera::Camera;
+use tetralod::image::raycast::Scene;
 use tetralod::image::RgbaImage;
-use tetralod::raycast::Scene;
 use tetralod::{Error, Mesh};
 use tetralod_render::gpu_mesh::UploadStats;
 use tetralod_render::{Headless, RenderError, RenderOptions};
 
 /// Draws a mesh as a camera sees it, with the shared shading
-/// (`tetralod::shading`), at the camera's width × height.
+/// (`tetralod::image::shading`), at the camera's width × height.
 pub trait FrameRenderer {
     fn render(&mut self, mesh: &Mesh, camera: &Camera) -> Result<RgbaImage, Error>;
     fn name(&self) -> &'static str;
@@ -26,7 +26,7 @@ pub trait FrameRenderer {
     fn set_wireframe(&mut self, _on: bool) {}
 }
 
-/// The CPU ray caster (`tetralod::raycast`): one primary ray per pixel
+/// The CPU ray caster (`tetralod::image::raycast`): one primary ray per pixel
 /// centre, rows in parallel. Builds the mesh's BVH each frame.
 pub struct CpuRenderer;
 

@@ -3,9 +3,9 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::io::RawSpec;
-use tetralod::synthetic::{self, Synthetic};
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::input::synthetic::{self, Synthetic};
+use tetralod::input::RawSpec;
 use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 
 /// The input options shared by every command that reads data.
@@ -124,7 +124,7 @@ impl InputArgs {
         Ok(self
             .input
             .as_deref()
-            .filter(|p| !is_store(p) && tetralod::io::Format::from_path(p).is_some()))
+            .filter(|p| !is_store(p) && tetralod::input::Format::from_path(p).is_some()))
     }
 
     /// The store the input names, if it is one (`None` for a synthetic
@@ -162,7 +162,7 @@ impl InputArgs {
         }
         let path = self.input.as_ref().expect("store_path checked the input");
         let raw = self.raw_spec()?;
-        let mut volume = tetralod::io::open_volume(path, raw.as_ref())?;
+        let mut volume = tetralod::input::open_volume(path, raw.as_ref())?;
         if raw.is_none() {
             if let Some(s) = &self.spacing {
                 volume.spacing = [s[0], s[1], s[2]];

@@ -60,7 +60,8 @@ fn encode_info_decode_extract_round_trip() {
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
         .collect();
-    let original = tetralod::synthetic::generate(tetralod::synthetic::Synthetic::Torus, 33);
+    let original =
+        tetralod::input::synthetic::generate(tetralod::input::synthetic::Synthetic::Torus, 33);
     assert_eq!(decoded.len(), original.data.len());
     let err = decoded
         .iter()
@@ -81,7 +82,7 @@ fn encode_info_decode_extract_round_trip() {
         ],
         d,
     );
-    let coarse = tetralod::io::nrrd::read_nrrd(&d.join("coarse.nrrd")).unwrap();
+    let coarse = tetralod::input::nrrd::read_nrrd(&d.join("coarse.nrrd")).unwrap();
     assert_eq!(coarse.dims, [33, 33, 33]);
 
     let ex = ok_json(

@@ -16,7 +16,7 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let keys: Vec<&String> = json.as_object().unwrap().keys().collect();
     assert_eq!(keys, ["b", "c"]);
-    let fig = tetralod::fig7::run(tetralod::fig7::Fig7Params::default()).unwrap();
+    let fig = tetralod::paper::fig7::run(tetralod::paper::fig7::Fig7Params::default()).unwrap();
     for (key, d) in [("b", fig.deviation_sqrt2), ("c", fig.deviation_bspline)] {
         for (name, want) in [
             ("overshoot", d.overshoot),
@@ -32,8 +32,9 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
         let (models, _) = tobj::load_obj(&obj, &tobj::GPU_LOAD_OPTIONS).unwrap();
         assert_eq!(models[0].mesh.positions.len(), 3 * 64 * 64);
         assert_eq!(models[0].mesh.indices.len(), 3 * 2 * 63 * 63);
-        let img = tetralod::colormap::read_png(&dir.path().join(format!("out/fig7_{panel}.png")))
-            .unwrap();
+        let img =
+            tetralod::image::colormap::read_png(&dir.path().join(format!("out/fig7_{panel}.png")))
+                .unwrap();
         assert_eq!((img.width, img.height), (256, 256));
     }
     let (adaptive, _) = tobj::load_obj(
@@ -43,7 +44,7 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
     .unwrap();
     let tris = adaptive[0].mesh.indices.len() / 3;
     assert!(tris > 0 && tris < 2 * 63 * 63, "{tris} adaptive triangles");
-    let all = tetralod::colormap::read_png(&dir.path().join("out/fig7.png")).unwrap();
+    let all = tetralod::image::colormap::read_png(&dir.path().join("out/fig7.png")).unwrap();
     assert_eq!((all.width, all.height), (3 * 256 + 2 * 8, 256));
 }
 
@@ -65,8 +66,8 @@ fn fig7_rejects_bad_parameters() {
 
 #[test]
 fn slice_writes_the_engine_image_and_refuses_bad_planes() {
-    use tetralod::colormap::{read_png, ColourMap, RgbImage};
-    use tetralod::slice::{slice, slice_image, LevelField, SlicePlane};
+    use tetralod::image::colormap::{read_png, ColourMap, RgbImage};
+    use tetralod::paper::slice::{slice, slice_image, LevelField, SlicePlane};
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("t.tlod");
     let out = tetralod(
@@ -226,7 +227,7 @@ fn rgb_encode_extract_and_slice() {
         "s.png",
         "--json",
     ]);
-    let img = tetralod::colormap::read_png(&dir.path().join("s.png")).unwrap();
+    let img = tetralod::image::colormap::read_png(&dir.path().join("s.png")).unwrap();
     assert_eq!((img.width, img.height), (2 * n + 4, n));
     let out = tetralod(
         &[

@@ -9,8 +9,8 @@ use crate::common::*;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use tetralod::camera::Camera;
+use tetralod::image::shading::background_rgb8;
 use tetralod::image::RgbaImage;
-use tetralod::shading::background_rgb8;
 
 /// Rows of a CSV as maps from column name to field.
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
@@ -226,7 +226,7 @@ fn render_matches_the_ray_caster_on_the_extracted_mesh_and_measure_reports() {
         d,
     );
     let mesh = tetralod::mesh::ply::read_ply(&d.join("m.ply")).unwrap();
-    let want = tetralod::raycast::render(&mesh, &cam);
+    let want = tetralod::image::raycast::render(&mesh, &cam);
     let got = RgbaImage::read_png(&d.join("r.png")).unwrap();
     assert!(covered(&got) > 500);
     let iou = got

@@ -15,14 +15,14 @@
 //!   `NAME.g.tlod`, `NAME.b.tlod` ([`channel_store_paths`]); the store format
 //!   is unchanged.
 
-use crate::colormap::RgbImage;
-use crate::diamond_meta::DiamondMeta;
-use crate::encoded::EncodedVolume;
+use crate::diamond::bounds::DiamondMeta;
 use crate::error::{Error, Result};
-use crate::io::nrrd::read_nrrd_channels;
+use crate::image::colormap::RgbImage;
+use crate::input::nrrd::read_nrrd_channels;
+use crate::input::volume::{SampleType, Volume};
 use crate::mesh::Mesh;
-use crate::slice::{slice, LevelField, SlicePlane};
-use crate::volume::{SampleType, Volume};
+use crate::paper::slice::{slice, LevelField, SlicePlane};
+use crate::wavelet::encoded::EncodedVolume;
 use std::path::{Path, PathBuf};
 
 /// The channel names, in order.
@@ -37,7 +37,7 @@ pub struct ColourVolume {
 impl ColourVolume {
     /// From interleaved samples `R G B R G B …` of `dims` voxels.
     pub fn from_interleaved(dims: [usize; 3], data: &[f32]) -> Result<Self> {
-        let n = crate::volume::checked_voxel_count(dims)?;
+        let n = crate::input::volume::checked_voxel_count(dims)?;
         if data.len() != 3 * n {
             return Err(Error::invalid(format!(
                 "colour volume of dims {}x{}x{} needs {} interleaved samples, got {}",
@@ -80,8 +80,8 @@ impl ColourVolume {
 
 /// Reads interleaved raw RGB u8 of `dims` voxels (exactly `3·n` bytes).
 pub fn read_rgb_raw(path: &Path, dims: [usize; 3], spacing: [f64; 3]) -> Result<ColourVolume> {
-    let n =
-        crate::volume::checked_voxel_count(dims).map_err(|e| Error::format(path, e.to_string()))?;
+    let n = crate::input::volume::checked_voxel_count(dims)
+        .map_err(|e| Error::format(path, e.to_string()))?;
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     if bytes.len() != 3 * n {
         return Err(Error::format(
@@ -145,7 +145,8 @@ pub struct EncodedColour {
 
 impl EncodedColour {
     pub fn encode(volume: &ColourVolume, octaves: Option<u32>) -> Result<Self> {
-        let k = octaves.unwrap_or_else(|| crate::lattice::Lattice::auto_octaves(volume.dims()));
+        let k = octaves
+            .unwrap_or_else(|| crate::wavelet::lattice::Lattice::auto_octaves(volume.dims()));
         let [r, g, b] = &volume.channels;
         Ok(EncodedColour {
             channels: [
@@ -211,7 +212,7 @@ impl EncodedColour {
         let fields = self.level_fields(level)?;
         let values = Self::value_field(&fields);
         let (mut mesh, _) =
-            crate::uniform::extract_from_values(&self.channels[0], &values, level, iso);
+            crate::surface::uniform::extract_from_values(&self.channels[0], &values, level, iso);
         self.colour_mesh(&mut mesh, &fields);
         Ok(mesh)
     }

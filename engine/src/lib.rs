@@ -1,55 +1,37 @@
 //! tetralod: view-dependent adaptive isosurfaces of large volumes with
 //! cube-root-of-2 subdivision and trivariate linear B-spline wavelets.
 //!
-//! The data flow, module by module (ARCHITECTURE.md has the full map):
-//! input ([`io`], [`synthetic`], [`mixing`]) → padding and levels ([`lattice`]) →
-//! wavelet transform ([`lifting`], [`encoded`]) → local decoding of single
-//! vertices ([`local_decode`]) → uniform reconstructions
-//! and Table 1 ([`reconstruct`]) → tetrahedra ([`tetrahedra`]) → marching
-//! tetrahedra ([`isosurface`], [`uniform`]) → meshes ([`mesh`]).
+//! The pipeline, module by module (ARCHITECTURE.md has the full map): a
+//! volume is read ([`input`]), padded and transformed into a wavelet
+//! hierarchy whose levels double the tetrahedra ([`wavelet`]); every
+//! diamond of the tetrahedral bintree gets conservative bounds ([`diamond`]);
+//! a camera ([`camera`]) and a pixel tolerance drive the selection of
+//! diamonds by screen-space error ([`selection`]); the selected leaves'
+//! vertices are decoded locally ([`decode`]) and marched into a crack-free
+//! surface ([`surface`]), all of it run frame to frame by
+//! [`AdaptiveEngine`] ([`adaptive`]). Encoded volumes live in the progressive
+//! store, written in memory or streamed and refined from disk ([`store`]);
+//! meshes go out as OBJ/PLY ([`mesh`]), images and measured screen errors
+//! come from the CPU ray caster ([`image`]); colour volumes are in
+//! [`colour`], the paper's 2D scheme and figures in [`paper`].
 
 pub mod adaptive;
-pub mod atomic_write;
 pub mod camera;
-pub mod cell_surface;
-pub mod colormap;
 pub mod colour;
+pub mod decode;
 pub mod diamond;
-pub mod diamond_meta;
-pub mod disk_volume;
-pub mod encoded;
-pub mod error;
-pub mod extraction_blocks;
-pub mod fig7;
-pub mod flight_path;
+mod error;
 pub mod image;
-pub mod integer_lifting;
-pub mod io;
-pub mod isosurface;
-pub mod lattice;
-pub mod lifting;
-pub mod live_mesh;
-pub mod local_decode;
+pub mod input;
 pub mod mesh;
-pub mod mixing;
-pub mod paged;
-pub mod planar;
-pub mod raycast;
-pub mod reconstruct;
-pub mod rng;
-pub mod screen_error;
+pub mod paper;
 pub mod selection;
-pub mod shading;
-pub mod slice;
 pub mod store;
-pub mod streaming;
-pub mod synthetic;
-pub mod tetrahedra;
-pub mod transform;
-pub mod uniform;
-pub mod volume;
+pub mod surface;
+pub mod wavelet;
 
-pub use encoded::EncodedVolume;
+pub use adaptive::AdaptiveEngine;
 pub use error::{Error, Result};
+pub use input::volume::{SampleType, Volume};
 pub use mesh::Mesh;
-pub use volume::{SampleType, Volume};
+pub use wavelet::encoded::EncodedVolume;

@@ -2,7 +2,7 @@
 //!
 //! One [`MeshRenderer`] draws a [`tetralod::Mesh`] for a [`tetralod::camera::Camera`]:
 //! headlight Blinn–Phong shading (two-sided, the formula of
-//! `tetralod::shading`, so GPU and CPU images agree), a depth buffer, 4× MSAA
+//! `tetralod::image::shading`, so GPU and CPU images agree), a depth buffer, 4× MSAA
 //! where the adapter supports it and an optional wireframe overlay. The same
 //! renderer draws into an offscreen target ([`Headless`], read back as an
 //! RGBA image for PNGs and tests) or into a window's surface (the viewer).

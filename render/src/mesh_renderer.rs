@@ -11,7 +11,7 @@ use tetralod::Mesh;
 
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
-/// The shading constants (see `tetralod::shading`; both renderers use them).
+/// The shading constants (see `tetralod::image::shading`; both renderers use them).
 #[derive(Clone, Copy, Debug)]
 pub struct Shading {
     pub ambient: f32,
@@ -24,9 +24,9 @@ pub struct Shading {
 }
 
 impl Default for Shading {
-    /// The constants of `tetralod::shading`, which the CPU ray caster uses.
+    /// The constants of `tetralod::image::shading`, which the CPU ray caster uses.
     fn default() -> Self {
-        use tetralod::shading as s;
+        use tetralod::image::shading as s;
         Shading {
             ambient: s::AMBIENT,
             diffuse: s::DIFFUSE,

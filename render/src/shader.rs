@@ -1,6 +1,6 @@
 //! The WGSL shaders. The shading constants are not written here: they come
 //! in the scene uniform from [`crate::mesh_renderer::Shading`], filled from
-//! `tetralod::shading`, so the GPU and the CPU ray caster shade alike.
+//! `tetralod::image::shading`, so the GPU and the CPU ray caster shade alike.
 
 pub const MESH_WGSL: &str = r#"
 struct Scene {

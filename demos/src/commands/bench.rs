@@ -9,9 +9,9 @@ use std::sync::Arc;
 use std::time::Instant;
 use tetralod::adaptive::AdaptiveEngine;
 use tetralod::camera::{Camera, View};
-use tetralod::diamond_meta::DiamondMeta;
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
-use tetralod::{lifting, EncodedVolume, Error, Result};
+use tetralod::{wavelet::lifting, EncodedVolume, Error, Result};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -96,7 +96,7 @@ pub fn run(args: Args) -> Result<()> {
     let finest = lattice.finest_level();
     let values = encoded.approximation(finest);
     let (extract_s, (full, _)) = timed(args.runs, || {
-        tetralod::uniform::extract_from_values(&encoded, &values, finest, iso)
+        tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso)
     });
     drop(values);
     let (lo, hi) = encoded.world_box();
@@ -232,7 +232,7 @@ fn store_rows(
     meta: &DiamondMeta,
     octaves: Option<u32>,
 ) -> Result<Vec<StoreRow>> {
-    use tetralod::transform::Transform;
+    use tetralod::wavelet::transform::Transform;
     let path = std::env::temp_dir().join(format!("tetralod-bench-{}.tlod", std::process::id()));
     let mut rows = Vec::new();
     for transform in [Transform::F32, Transform::Integer] {

@@ -40,8 +40,8 @@ pub fn run(args: Args) -> Result<()> {
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     match ext.as_str() {
-        "nrrd" => tetralod::io::nrrd::write_nrrd(&args.output, &volume)?,
-        "raw" => tetralod::io::raw::write_raw_f32(&args.output, &volume)?,
+        "nrrd" => tetralod::input::nrrd::write_nrrd(&args.output, &volume)?,
+        "raw" => tetralod::input::raw::write_raw_f32(&args.output, &volume)?,
         _ => {
             return Err(Error::invalid(format!(
                 "{}: unknown output format; use .nrrd or .raw",

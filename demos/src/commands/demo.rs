@@ -4,8 +4,8 @@ use crate::report::Report;
 use std::path::PathBuf;
 use std::time::Instant;
 use tetralod::camera::{Camera, View};
-use tetralod::reconstruct::table1;
-use tetralod::synthetic::{generate, Synthetic};
+use tetralod::input::synthetic::{generate, Synthetic};
+use tetralod::wavelet::reconstruct::table1;
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]
@@ -49,7 +49,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut meshes = Vec::new();
     let mut full_mesh = None;
     for (name, level) in [("coarse", coarse), ("full", finest)] {
-        let (mesh, stats) = tetralod::uniform::extract_uniform(&encoded, level, iso);
+        let (mesh, stats) = tetralod::surface::uniform::extract_uniform(&encoded, level, iso);
         let path = args.output.join(format!("{kind}-{name}-level{level}.obj"));
         tetralod::mesh::write_mesh(&path, &mesh)?;
         report.say(format!(

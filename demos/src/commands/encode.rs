@@ -5,13 +5,13 @@ use crate::report::Report;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::lattice::Lattice;
-use tetralod::store::StoreOptions;
-use tetralod::streaming::{
+use tetralod::diamond::bounds::DiamondMeta;
+use tetralod::store::streaming::{
     encode_to_store_with, in_memory_bytes, FileSlices, RawSlices, SliceSource, VolumeSlices,
 };
-use tetralod::transform::Transform;
+use tetralod::store::StoreOptions;
+use tetralod::wavelet::lattice::Lattice;
+use tetralod::wavelet::transform::Transform;
 use tetralod::{EncodedVolume, Result, Volume};
 
 #[derive(clap::Args)]

@@ -88,7 +88,7 @@ fn run_uniform(args: Args) -> Result<()> {
             "--level {level}: this volume has levels 0 … {finest}"
         )));
     }
-    let (mesh, stats) = tetralod::uniform::extract_uniform(&encoded, level, args.iso);
+    let (mesh, stats) = tetralod::surface::uniform::extract_uniform(&encoded, level, args.iso);
     let t_write = Instant::now();
     tetralod::mesh::write_mesh(&args.output, &mesh)?;
     let write_seconds = t_write.elapsed().as_secs_f64();

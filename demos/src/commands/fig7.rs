@@ -5,10 +5,10 @@
 
 use crate::report::Report;
 use std::path::PathBuf;
-use tetralod::colormap::{write_png, ColourMap, RgbImage};
-use tetralod::fig7::{run as run_fig7, Deviation, Fig7Params};
+use tetralod::image::colormap::{write_png, ColourMap, RgbImage};
 use tetralod::mesh::write_mesh;
-use tetralod::planar::height_field::{grid_mesh, HeightField};
+use tetralod::paper::fig7::{run as run_fig7, Deviation, Fig7Params};
+use tetralod::paper::planar::height_field::{grid_mesh, HeightField};
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]

@@ -16,9 +16,9 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
-use tetralod::flight_path::FlightPath;
-use tetralod::raycast::Scene;
-use tetralod::screen_error::{full_resolution_mesh, measure, percentile, ScreenError};
+use tetralod::camera::flight_path::FlightPath;
+use tetralod::image::raycast::Scene;
+use tetralod::image::screen_error::{full_resolution_mesh, measure, percentile, ScreenError};
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]
@@ -180,7 +180,7 @@ pub fn run(args: Args) -> Result<()> {
         };
         row.write_csv(&mut csv);
         if let Some(p) = &args.stats {
-            tetralod::atomic_write::write_atomically(p, |w| w.write_all(csv.as_bytes()))?;
+            tetralod::store::atomic_write::write_atomically(p, |w| w.write_all(csv.as_bytes()))?;
         }
         rows.push(row);
         progress.inc(1);

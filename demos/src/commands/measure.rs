@@ -1,13 +1,13 @@
 //! `tetralod measure`: the measured screen-space error of one view — the
 //! adaptive surface at τ against the full-resolution surface, ray cast
-//! through every pixel (`tetralod::screen_error` defines the distance).
+//! through every pixel (`tetralod::image::screen_error` defines the distance).
 
 use super::render::{open_engine, CameraArgs, ViewArgs};
 use crate::input::InputArgs;
 use crate::report::Report;
 use std::time::Instant;
-use tetralod::raycast::Scene;
-use tetralod::screen_error::{full_resolution_mesh, measure};
+use tetralod::image::raycast::Scene;
+use tetralod::image::screen_error::{full_resolution_mesh, measure};
 use tetralod::Result;
 
 #[derive(clap::Args)]

@@ -9,8 +9,8 @@ use std::sync::Arc;
 use std::time::Instant;
 use tetralod::adaptive::{AdaptiveEngine, FrameStats};
 use tetralod::camera::{Camera, View};
-use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
+use tetralod::store::disk_volume::DiskVolume;
 use tetralod::{EncodedVolume, Error, Mesh, Result};
 
 /// The view options shared by `render`, `measure` and `fly`.

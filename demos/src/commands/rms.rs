@@ -2,7 +2,7 @@
 
 use crate::input::InputArgs;
 use crate::report::Report;
-use tetralod::reconstruct::{table1, RmsRow};
+use tetralod::wavelet::reconstruct::{table1, RmsRow};
 use tetralod::Result;
 
 #[derive(clap::Args)]

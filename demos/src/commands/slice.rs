@@ -4,8 +4,8 @@
 use crate::input::InputArgs;
 use crate::report::Report;
 use std::path::PathBuf;
-use tetralod::colormap::{write_png, ColourMap, RgbImage};
-use tetralod::slice::{slice, slice_image, LevelField, SlicePlane};
+use tetralod::image::colormap::{write_png, ColourMap, RgbImage};
+use tetralod::paper::slice::{slice, slice_image, LevelField, SlicePlane};
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]

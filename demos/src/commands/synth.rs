@@ -5,7 +5,7 @@ use crate::report::Report;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::time::Instant;
-use tetralod::mixing::{check_mixing_dims, write_mixing_raw};
+use tetralod::input::mixing::{check_mixing_dims, write_mixing_raw};
 use tetralod::{Error, Result};
 
 #[derive(clap::Args)]

@@ -8,8 +8,8 @@ use crate::viewer::state::ViewerState;
 use crate::viewer::worker::{Opened, Opener};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tetralod::disk_volume::DiskVolume;
 use tetralod::selection::SelectionParams;
+use tetralod::store::disk_volume::DiskVolume;
 use tetralod::{Error, Result};
 use tetralod_render::RenderOptions;
 

@@ -16,9 +16,9 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 use tetralod::adaptive::{AdaptiveEngine, FrameStats, VolumeSource};
 use tetralod::camera::Camera;
-use tetralod::diamond_meta::DiamondMeta;
-use tetralod::disk_volume::DiskVolume;
+use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
+use tetralod::store::disk_volume::DiskVolume;
 use tetralod::{EncodedVolume, Mesh, Result};
 
 /// What the viewer asks for: a mesh for this camera, isovalue, τ, budget.

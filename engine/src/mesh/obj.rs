@@ -9,8 +9,8 @@
 //! round trip is exact.
 
 use super::Mesh;
-use crate::atomic_write::write_atomically;
 use crate::error::{Error, Result};
+use crate::store::atomic_write::write_atomically;
 use std::io::{self, Write};
 use std::path::Path;
 

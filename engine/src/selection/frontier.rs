@@ -375,7 +375,7 @@ impl Frontier {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::SplitMix64 as Rng;
+    use crate::input::rng::SplitMix64 as Rng;
     use hashbrown::HashSet;
 
     fn entry(k: u64) -> Entry {

@@ -34,7 +34,7 @@
 
 #[cfg(doc)]
 use super::format::StoreReader;
-use crate::diamond_meta::META_CODE_BYTES;
+use crate::diamond::bounds::META_CODE_BYTES;
 use crate::error::Result;
 use hashbrown::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -91,7 +91,7 @@ impl ChunkKey {
 
 /// The metadata codes of a chunk's vertices as the store keeps them, in
 /// byte planes: byte `b` of record `i` (error, lo, hi as in
-/// [`crate::diamond_meta::DiamondMeta::code_bytes`]) at `b·n + i`. Kept as
+/// [`crate::diamond::bounds::DiamondMeta::code_bytes`]) at `b·n + i`. Kept as
 /// decompressed: a frame looks up a few records of each chunk it reads, and
 /// interleaving every record first (then copying them twice more) made
 /// reading metadata chunks a quarter of a first frame from disk.

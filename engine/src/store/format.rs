@@ -16,12 +16,12 @@
 //!
 //! The header JSON holds the volume (`dims`, `padded`, `octaves`, `spacing`,
 //! `origin`, `sample_type`, `value_range`), the lifting `transform`
-//! (`"f32"` or `"integer"`, see [`crate::transform`]; absent in version 2:
+//! (`"f32"` or `"integer"`, see [`crate::wavelet::transform`]; absent in version 2:
 //! f32), the `coefficient_encoding` (the encoding of every coefficient
 //! section, see below), the `diamond_quantization` (the grids of the diamond
 //! metadata: `range_base`, `range_step`, `error_min` as exact numbers,
 //! `open_below`, `open_above`, see
-//! [`crate::diamond_meta::Quantization`]), the `layout` (`"level-brick-morton"`, see
+//! [`crate::diamond::bounds::Quantization`]), the `layout` (`"level-brick-morton"`, see
 //! [`crate::store::layout`]), per-level `levels` (`vertices`, `bytes` of the
 //! coefficients, `meta_bytes` of the diamond metadata, `chunks`,
 //! `brick_cells`), the total `file_size` and the `sections` table. Every
@@ -48,7 +48,7 @@
 //!   byte planes, zstd). Compressed chunks have any length; the chunk table
 //!   gives it, and `vertices` says how many values it must decode to.
 //! - A `"diamonds"` chunk holds the refinement metadata
-//!   ([`crate::diamond_meta::DiamondMeta`]) of the same vertices in the same
+//!   ([`crate::diamond::bounds::DiamondMeta`]) of the same vertices in the same
 //!   order, quantized, 5 bytes a vertex: the u8 code of the nested error,
 //!   then the u16 codes of the nested range's lo and hi (little endian),
 //!   decoded with the header's `diamond_quantization`; raw (`"q5"`) or in
@@ -79,13 +79,13 @@
 use super::chunk_cache::MetaPlanes;
 use super::codec;
 use super::layout::{level_chunks, LevelGrid};
-use crate::atomic_write::write_atomically;
-use crate::diamond_meta::{DiamondMeta, Quantization, META_CODE_BYTES, NO_DIAMOND};
-use crate::encoded::EncodedVolume;
+use crate::diamond::bounds::{DiamondMeta, Quantization, META_CODE_BYTES, NO_DIAMOND};
 use crate::error::{Error, Result};
-use crate::lattice::Lattice;
-use crate::transform::Transform;
-use crate::volume::SampleType;
+use crate::input::volume::SampleType;
+use crate::store::atomic_write::write_atomically;
+use crate::wavelet::encoded::EncodedVolume;
+use crate::wavelet::lattice::Lattice;
+use crate::wavelet::transform::Transform;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -103,7 +103,7 @@ pub const MIN_SUPPORTED_VERSION: u32 = 2;
 pub const COEFFICIENT_ENCODING: &str = codec::F32LE;
 /// The only diamond metadata encoding of version 2: per vertex the u8 code
 /// of the nested error, then the u16 codes of the nested range's lo and hi
-/// (little endian), see [`crate::diamond_meta::Quantization`].
+/// (little endian), see [`crate::diamond::bounds::Quantization`].
 pub const DIAMONDS_ENCODING: &str = codec::Q5;
 /// The vertex order of version 2 (see [`crate::store::layout`]).
 pub const LAYOUT: &str = "level-brick-morton";

@@ -22,7 +22,7 @@
 //! Everything is arithmetic: [`locate_vertex`] finds a vertex's level, chunk
 //! and position inside the chunk without any table or search.
 
-use crate::lattice::{Lattice, Step, VertexClass};
+use crate::wavelet::lattice::{Lattice, Step, VertexClass};
 
 /// A chunk should hold at least this many vertices (when the level is large
 /// enough); with 16³ cells a chunk holds 4096 (one mask) or 12288 (three

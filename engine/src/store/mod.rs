@@ -9,7 +9,11 @@
 //!   section and chunk tables, payload), writing and reading.
 //! - [`codec`]: the bytes of one chunk (raw, or byte planes + zstd).
 //! - [`chunk_cache`]: a bounded cache of decoded chunks, for refining from
-//!   disk ([`crate::disk_volume`]).
+//!   disk ([`crate::store::disk_volume`]).
+
+pub mod atomic_write;
+pub mod disk_volume;
+pub mod streaming;
 
 pub mod chunk_cache;
 pub mod codec;

@@ -1,0 +1,484 @@
+//! A CPU ray caster over a [`Mesh`]: the renderer for machines without a
+//! GPU, picking, and the measuring instrument of [`crate::image::screen_error`].
+//!
+//! # Camera model
+//!
+//! The pinhole of [`Camera::view_matrix`] · [`Camera::projection_matrix`]
+//! (what a GPU perspective projection produces): pixel `(i, j)` (column `i`
+//! from the left, row `j` from the top) has its centre at
+//! `NDC x = 2(i + ½)/w − 1`, `y = 1 − 2(j + ½)/h`, and its primary ray leaves
+//! the eye along `fwd + x·tan(fovy/2)·aspect·right + y·tan(fovy/2)·up`.
+//! [`Pinhole::project`] is the inverse map; tests check both against the
+//! camera's matrices.
+//!
+//! # Intersection
+//!
+//! Triangles sit in an obvhs binary BVH (PLOC-built), used both for rays
+//! and for the closest-point queries of [`Scene::nearest`]. obvhs also
+//! offers a compressed 8-wide BVH; converting to it cost more than it saved
+//! for a mesh rebuilt every frame (MNI, 0.9 M triangles at 1920×1080: 0.38 s
+//! to convert, tracing 0.49 → 0.40 s on the fitted view, 1.55 → 1.20 s
+//! close up). Its traversal also misses rays whose direction has a `-0.0`
+//! component (it takes the octant from sign bits), so directions are built
+//! with `+0.0` in place of `-0.0` ([`positive_zero`]) all the same, keeping
+//! a switch to it safe; `tests/raycast.rs` checks axis-aligned rays.
+//! The ray–triangle test is Möller–Trumbore with barycentric bounds widened
+//! by [`EDGE_SLACK`], so a ray through a shared edge is never lost between
+//! two triangles (a closest-hit caster does not mind hitting both).
+
+use crate::camera::Camera;
+use crate::image::shading::{shade, to_rgba8, BACKGROUND};
+use crate::image::RgbaImage;
+use crate::mesh::Mesh;
+use obvhs::bvh2::Bvh2;
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+use rayon::prelude::*;
+
+/// How far outside `[0, 1]` a barycentric coordinate may be and still
+/// count as a hit: a relative widening of every triangle by 1e-5, far below
+/// a pixel, that closes the f32 rounding gaps along shared edges.
+pub const EDGE_SLACK: f32 = 1e-5;
+
+/// The world-space rays of a camera, precomputed.
+#[derive(Clone, Copy, Debug)]
+pub struct Pinhole {
+    pub eye: [f64; 3],
+    /// Unit view direction, right and up vectors (right-handed basis).
+    pub forward: [f64; 3],
+    pub right: [f64; 3],
+    pub up: [f64; 3],
+    /// `tan(fovy/2)·aspect` and `tan(fovy/2)`.
+    pub tan_x: f64,
+    pub tan_y: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Pinhole {
+    pub fn new(camera: &Camera) -> Pinhole {
+        let eye = camera.eye;
+        let f = normalize(sub(camera.target, eye));
+        let r = normalize(cross(f, camera.up));
+        let u = cross(r, f);
+        let tan_y = (camera.fovy_deg.to_radians() / 2.0).tan();
+        Pinhole {
+            eye,
+            forward: f,
+            right: r,
+            up: u,
+            tan_x: tan_y * camera.aspect(),
+            tan_y,
+            width: camera.width,
+            height: camera.height,
+        }
+    }
+
+    /// `λ_px`: pixels per unit of length at unit distance along the view
+    /// axis (the same as [`crate::camera::ViewParams::lambda_px`]).
+    pub fn lambda_px(&self) -> f64 {
+        self.height as f64 / (2.0 * self.tan_y)
+    }
+
+    /// The unit direction of the ray through image point `(px, py)` in
+    /// pixels from the top-left corner (pixel `(i, j)`'s centre is
+    /// `(i + ½, j + ½)`), with `-0.0` components replaced by `+0.0`.
+    pub fn direction(&self, px: f64, py: f64) -> [f64; 3] {
+        let x = 2.0 * px / self.width as f64 - 1.0;
+        let y = 1.0 - 2.0 * py / self.height as f64;
+        let d: [f64; 3] = std::array::from_fn(|k| {
+            self.forward[k] + x * self.tan_x * self.right[k] + y * self.tan_y * self.up[k]
+        });
+        normalize(d).map(positive_zero)
+    }
+
+    /// Depth of `p` along the view axis (negative behind the eye).
+    pub fn depth(&self, p: [f64; 3]) -> f64 {
+        dot(sub(p, self.eye), self.forward)
+    }
+
+    /// Image position `(px, py)` (pixels from the top-left corner) of `p`,
+    /// `None` when `p` is not in front of the eye.
+    pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        let v = sub(p, self.eye);
+        let z = dot(v, self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let x = dot(v, self.right) / (z * self.tan_x);
+        let y = dot(v, self.up) / (z * self.tan_y);
+        Some([
+            (x + 1.0) / 2.0 * self.width as f64,
+            (1.0 - y) / 2.0 * self.height as f64,
+        ])
+    }
+}
+
+/// `-0.0` becomes `+0.0`, everything else is unchanged (IEEE: `-0 + 0 = +0`).
+pub fn positive_zero(c: f64) -> f64 {
+    c + 0.0
+}
+
+/// The nearest intersection of a ray with a mesh.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance from the ray origin (the direction is a unit vector).
+    pub t: f32,
+    /// Index of the triangle in the mesh.
+    pub triangle: u32,
+    /// Barycentric weights of the triangle's second and third vertices
+    /// (the first has `1 − u − v`).
+    pub barycentric: [f32; 2],
+    pub point: [f32; 3],
+    /// The vertex normals interpolated and normalised (the geometric
+    /// normal where the mesh has none), not flipped toward the ray.
+    pub normal: [f32; 3],
+}
+
+/// A mesh prepared for ray casting.
+pub struct Scene {
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+    /// `None` for a mesh without triangles.
+    bvh: Option<Bvh2>,
+}
+
+impl Scene {
+    /// Builds the BVHs (in parallel) over the mesh's triangles.
+    pub fn new(mesh: &Mesh) -> Scene {
+        let prims: Vec<Triangle> = mesh
+            .triangles
+            .par_iter()
+            .map(|t| {
+                let p = |k: usize| mesh.positions[t[k] as usize].into();
+                Triangle {
+                    v0: p(0),
+                    v1: p(1),
+                    v2: p(2),
+                }
+            })
+            .collect();
+        let bvh = (!prims.is_empty()).then(|| {
+            // PLOC as in obvhs' `build_bvh2_from_tris`, without its
+            // debug-build validation pass; the quickest settings and no
+            // reinsertion or leaf collapsing: a new BVH per frame, and on the
+            // MNI surface more optimisation cost more build time than it
+            // saved in tracing.
+            obvhs::ploc::PlocBuilder::with_capacity(prims.len()).build(
+                obvhs::ploc::PlocSearchDistance::Minimum,
+                &prims,
+                (0..prims.len() as u32).collect(),
+                obvhs::ploc::SortPrecision::U64,
+                1,
+            )
+        });
+        Scene {
+            positions: mesh.positions.clone(),
+            normals: mesh.normals.clone(),
+            triangles: mesh.triangles.clone(),
+            bvh,
+        }
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    fn vertices(&self, tri: usize) -> [[f32; 3]; 3] {
+        self.triangles[tri].map(|i| self.positions[i as usize])
+    }
+
+    /// The nearest hit of the ray `origin + t·dir`, `t > 0` (`dir` a unit
+    /// vector; `-0.0` components are replaced by `+0.0` here too).
+    pub fn intersect(&self, origin: [f32; 3], dir: [f32; 3]) -> Option<Hit> {
+        let bvh = self.bvh.as_ref()?;
+        let dir = dir.map(|c| c + 0.0);
+        let ray = Ray::new_inf(origin.into(), dir.into());
+        let mut hit = RayHit::none();
+        let found = bvh.ray_traverse(ray, &mut hit, |r, id| {
+            let tri = bvh.primitive_indices[id] as usize;
+            match intersect_triangle(origin, dir, self.vertices(tri)) {
+                Some((t, _, _)) if t < r.tmax => t,
+                _ => f32::INFINITY,
+            }
+        });
+        if !found {
+            return None;
+        }
+        let tri = bvh.primitive_indices[hit.primitive_id as usize] as usize;
+        let v = self.vertices(tri);
+        let (t, u, w) = intersect_triangle(origin, dir, v)?;
+        let point = std::array::from_fn(|k| origin[k] + t * dir[k]);
+        Some(Hit {
+            t,
+            triangle: tri as u32,
+            barycentric: [u, w],
+            point,
+            normal: self.normal_at(tri, u, w),
+        })
+    }
+
+    /// The interpolated vertex normal at barycentric `(u, v)` of `tri`.
+    fn normal_at(&self, tri: usize, u: f32, v: f32) -> [f32; 3] {
+        let t = self.triangles[tri];
+        let interpolated = (!self.normals.is_empty()).then(|| {
+            let n = t.map(|i| self.normals[i as usize]);
+            let w = [1.0 - u - v, u, v];
+            normalize32(std::array::from_fn(|k| {
+                w[0] * n[0][k] + w[1] * n[1][k] + w[2] * n[2][k]
+            }))
+        });
+        match interpolated {
+            Some(n) if n != [0.0; 3] => n,
+            _ => {
+                let p = self.vertices(tri);
+                let e1 = sub32(p[1], p[0]);
+                let e2 = sub32(p[2], p[0]);
+                normalize32(cross32(e1, e2))
+            }
+        }
+    }
+
+    /// One primary ray per pixel through its centre: `width·height` hits,
+    /// row 0 (the top) first, rows in parallel.
+    pub fn cast(&self, camera: &Camera) -> Vec<Option<Hit>> {
+        let pin = Pinhole::new(camera);
+        let w = camera.width as usize;
+        let eye = pin.eye.map(|c| c as f32);
+        let mut out = vec![None; w * camera.height as usize];
+        out.par_chunks_mut(w.max(1))
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, slot) in row.iter_mut().enumerate() {
+                    let d = pin.direction(i as f64 + 0.5, j as f64 + 0.5);
+                    *slot = self.intersect(eye, d.map(|c| c as f32));
+                }
+            });
+        out
+    }
+
+    /// The shaded image of the mesh seen by `camera` ([`crate::image::shading`]).
+    pub fn render(&self, camera: &Camera) -> RgbaImage {
+        let pin = Pinhole::new(camera);
+        let (w, h) = (camera.width, camera.height);
+        let eye = pin.eye.map(|c| c as f32);
+        let mut image = RgbaImage::filled(w, h, to_rgba8(BACKGROUND));
+        if w == 0 || h == 0 {
+            return image;
+        }
+        image
+            .pixels
+            .par_chunks_mut(4 * w as usize)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, px) in row.chunks_exact_mut(4).enumerate() {
+                    let d = pin.direction(i as f64 + 0.5, j as f64 + 0.5);
+                    let d = d.map(|c| c as f32);
+                    if let Some(hit) = self.intersect(eye, d) {
+                        px.copy_from_slice(&to_rgba8(shade(hit.normal, d.map(|c| -c))));
+                    }
+                }
+            });
+        image
+    }
+
+    /// The surface point under image position `(px, py)` (pixels from the
+    /// top-left corner; `(i + ½, j + ½)` is pixel `(i, j)`'s centre).
+    pub fn pick(&self, camera: &Camera, px: f64, py: f64) -> Option<Hit> {
+        let pin = Pinhole::new(camera);
+        let d = pin.direction(px, py).map(|c| c as f32);
+        self.intersect(pin.eye.map(|c| c as f32), d)
+    }
+
+    /// The point of the mesh nearest to `p` and its distance, searching
+    /// only closer than `max_distance` (`None` when nothing is).
+    pub fn nearest(&self, p: [f32; 3], max_distance: f32) -> Option<([f32; 3], f32)> {
+        let bvh = self.bvh.as_ref()?;
+        let p64 = p.map(|c| c as f64);
+        let mut best: Option<([f64; 3], f64)> = None;
+        let mut best_d2 = (max_distance as f64).powi(2);
+        let nodes = &bvh.nodes;
+        let box_d2 = |n: usize| -> f64 {
+            let a = nodes[n].aabb();
+            let (lo, hi): ([f32; 3], [f32; 3]) = (a.min.into(), a.max.into());
+            (0..3)
+                .map(|k| {
+                    let d = (lo[k] as f64 - p64[k]).max(p64[k] - hi[k] as f64).max(0.0);
+                    d * d
+                })
+                .sum()
+        };
+        let mut stack = vec![0usize];
+        while let Some(n) = stack.pop() {
+            if box_d2(n) >= best_d2 {
+                continue;
+            }
+            let node = &nodes[n];
+            if node.is_leaf() {
+                for s in node.first_index..node.first_index + node.prim_count {
+                    let tri = bvh.primitive_indices[s as usize] as usize;
+                    let q = closest_point_on_triangle(p64, self.vertices(tri));
+                    let d2 = dist2(q, p64);
+                    if d2 < best_d2 {
+                        best_d2 = d2;
+                        best = Some((q, d2));
+                    }
+                }
+            } else {
+                let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+                // Visit the nearer child first (pushed last).
+                if box_d2(a) <= box_d2(b) {
+                    stack.extend([b, a]);
+                } else {
+                    stack.extend([a, b]);
+                }
+            }
+        }
+        best.map(|(q, d2)| (q.map(|c| c as f32), d2.sqrt() as f32))
+    }
+}
+
+/// Renders `mesh` as `camera` sees it (building the BVH first).
+pub fn render(mesh: &Mesh, camera: &Camera) -> RgbaImage {
+    Scene::new(mesh).render(camera)
+}
+
+/// The surface point of `mesh` under image position `(px, py)` (see
+/// [`Scene::pick`]); builds a BVH, so keep a [`Scene`] for repeated picks.
+pub fn pick(mesh: &Mesh, camera: &Camera, px: f64, py: f64) -> Option<[f32; 3]> {
+    Scene::new(mesh).pick(camera, px, py).map(|h| h.point)
+}
+
+/// Möller–Trumbore: `(t, u, v)` of the ray's hit with the triangle, `t > 0`,
+/// barycentrics allowed [`EDGE_SLACK`] outside the triangle.
+pub fn intersect_triangle(o: [f32; 3], d: [f32; 3], v: [[f32; 3]; 3]) -> Option<(f32, f32, f32)> {
+    let e1 = sub32(v[1], v[0]);
+    let e2 = sub32(v[2], v[0]);
+    let p = cross32(d, e2);
+    let det = dot32(e1, p);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = sub32(o, v[0]);
+    let u = dot32(s, p) * inv;
+    if !(-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&u) {
+        return None;
+    }
+    let q = cross32(s, e1);
+    let w = dot32(d, q) * inv;
+    if w < -EDGE_SLACK || u + w > 1.0 + EDGE_SLACK {
+        return None;
+    }
+    let t = dot32(e2, q) * inv;
+    (t > 0.0 && t.is_finite()).then_some((t, u, w))
+}
+
+/// The point of triangle `v` nearest to `p` (Ericson, Real-Time Collision
+/// Detection §5.1.5: which Voronoi region of the triangle holds `p`).
+pub fn closest_point_on_triangle(p: [f64; 3], v: [[f32; 3]; 3]) -> [f64; 3] {
+    let [a, b, c] = v.map(|x| x.map(|c| c as f64));
+    let ab = sub(b, a);
+    let ac = sub(c, a);
+    let ap = sub(p, a);
+    let d1 = dot(ab, ap);
+    let d2 = dot(ac, ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = sub(p, b);
+    let d3 = dot(ab, bp);
+    let d4 = dot(ac, bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let t = d1 / (d1 - d3);
+        return add_scaled(a, ab, t);
+    }
+    let cp = sub(p, c);
+    let d5 = dot(ab, cp);
+    let d6 = dot(ac, cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let t = d2 / (d2 - d6);
+        return add_scaled(a, ac, t);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        let t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return add_scaled(b, sub(c, b), t);
+    }
+    let denom = va + vb + vc;
+    if denom == 0.0 {
+        // Degenerate (zero-area) triangle not caught above: its vertices
+        // are collinear; the nearest vertex is within the segment error.
+        return [a, b, c]
+            .into_iter()
+            .min_by(|x, y| dist2(*x, p).total_cmp(&dist2(*y, p)))
+            .expect("three vertices");
+    }
+    let s = vb / denom;
+    let t = vc / denom;
+    std::array::from_fn(|k| a[k] + ab[k] * s + ac[k] * t)
+}
+
+fn add_scaled(a: [f64; 3], d: [f64; 3], t: f64) -> [f64; 3] {
+    std::array::from_fn(|k| a[k] + d[k] * t)
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let l = dot(a, a).sqrt();
+    a.map(|c| c / l)
+}
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let d = sub(a, b);
+    dot(d, d)
+}
+
+fn sub32(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn dot32(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross32(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn normalize32(a: [f32; 3]) -> [f32; 3] {
+    let l = dot32(a, a).sqrt();
+    if l > 0.0 && l.is_finite() {
+        a.map(|c| c / l)
+    } else {
+        [0.0; 3]
+    }
+}

@@ -1,0 +1,304 @@
+//! Volume input (and the simple volume outputs): raw binary, NRRD and NIfTI-1.
+//!
+//! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
+//! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
+//! and anything else needs a [`RawSpec`] (dims, sample type, endianness and
+//! spacing) for [`raw::read_raw`]. When a `RawSpec` is given the file is read
+//! as raw whatever its name, because the caller said explicitly that it is.
+//!
+//! Every reader returns a [`Volume`] whose samples are `f32`, x fastest, in
+//! the voxel order of the file (no reorientation), and whose `sample_type`
+//! records the type the samples had on disk.
+//!
+//! # Policies common to all readers
+//!
+//! - **Exact sizes.** The data must hold exactly `dims` samples: a file (or a
+//!   decompressed stream) that is shorter is reported as truncated, one that
+//!   is longer as too long, both as [`Error::Format`] naming the file and the
+//!   expected and actual byte counts.
+//! - **Dimensions that overflow** (e.g. sizes of 2^40) are refused with an
+//!   [`Error::Format`] naming the file, before anything is allocated.
+//! - **Non-finite samples.** Float data containing NaN or ±Inf is refused
+//!   with an [`Error::Format`] naming the file, the number of non-finite
+//!   samples and the index (and x, y, z) of the first one. Nothing downstream
+//!   (wavelet transform, error norms, isosurface extraction) has a meaning
+//!   for such samples, and silently replacing them would invent data.
+//! - **Missing or unreadable files** are [`Error::Io`] naming the path.
+
+pub mod mixing;
+pub mod rng;
+pub mod synthetic;
+pub mod volume;
+
+pub mod nifti;
+pub mod nrrd;
+pub mod raw;
+
+pub use raw::RawSpec;
+
+use crate::error::{Error, Result};
+use crate::input::volume::{checked_voxel_count, SampleType, Volume};
+use std::path::Path;
+
+/// Reads the volume at `path`, choosing the reader by extension
+/// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1.
+/// With `raw` given the file is read as raw binary regardless of its name.
+/// Any other name without `raw` is an [`Error::Format`].
+pub fn open_volume(path: &Path, raw: Option<&RawSpec>) -> Result<Volume> {
+    // A missing file is reported as such, whatever its name.
+    std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if let Some(spec) = raw {
+        return raw::read_raw(path, spec);
+    }
+    match Format::from_path(path) {
+        Some(Format::Nrrd) => nrrd::read_nrrd(path),
+        Some(Format::Nifti) => nifti::read_nifti(path),
+        None => Err(Error::format(
+            path,
+            "unknown format; for raw data give --dims and --type",
+        )),
+    }
+}
+
+/// The self-describing formats [`open_volume`] recognises by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// `.nrrd` (attached or detached data) and `.nhdr` (detached header).
+    Nrrd,
+    /// `.nii` and `.nii.gz`.
+    Nifti,
+}
+
+impl Format {
+    /// The format a file name implies, if any (case-insensitive).
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
+        if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
+            Some(Format::Nrrd)
+        } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+            Some(Format::Nifti)
+        } else {
+            None
+        }
+    }
+}
+
+/// `checked_voxel_count`, with its error turned into a format error of `path`.
+pub(crate) fn voxel_count(path: &Path, dims: [usize; 3]) -> Result<usize> {
+    checked_voxel_count(dims).map_err(|e| match e {
+        Error::Invalid(message) => Error::format(path, message),
+        other => other,
+    })
+}
+
+/// The number of bytes `n` samples of `ty` take, refusing overflow.
+pub(crate) fn byte_count(path: &Path, dims: [usize; 3], ty: SampleType) -> Result<usize> {
+    let n = voxel_count(path, dims)?;
+    n.checked_mul(ty.bytes()).ok_or_else(|| {
+        Error::format(
+            path,
+            format!(
+                "dims {}x{}x{} of {} overflow: too many bytes to address",
+                dims[0],
+                dims[1],
+                dims[2],
+                ty.name()
+            ),
+        )
+    })
+}
+
+/// "expected N bytes, found M (truncated by K)" / "(K bytes too long)".
+pub(crate) fn size_mismatch(
+    what: &str,
+    dims: [usize; 3],
+    ty: SampleType,
+    expected: u64,
+    actual: u64,
+) -> String {
+    let verdict = if actual < expected {
+        format!("truncated: {} bytes missing", expected - actual)
+    } else {
+        format!("too long: {} bytes too many", actual - expected)
+    };
+    format!(
+        "{what} is {verdict} (dims {}x{}x{} of {} need exactly {expected} bytes, found {actual})",
+        dims[0],
+        dims[1],
+        dims[2],
+        ty.name()
+    )
+}
+
+/// Decodes `bytes` (exactly a whole number of samples of `ty`) into f32.
+pub(crate) fn decode_samples(bytes: &[u8], ty: SampleType, big_endian: bool) -> Vec<f32> {
+    use rayon::prelude::*;
+    const CHUNK: usize = 1 << 16;
+    let size = ty.bytes();
+    debug_assert_eq!(bytes.len() % size, 0);
+    let mut out = vec![0.0f32; bytes.len() / size];
+    out.par_chunks_mut(CHUNK)
+        .zip(bytes.par_chunks(CHUNK * size))
+        .for_each(|(dst, src)| {
+            let src = src.chunks_exact(size);
+            match (ty, big_endian) {
+                (SampleType::U8, _) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = s[0] as f32;
+                    }
+                }
+                (SampleType::U16, false) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = u16::from_le_bytes([s[0], s[1]]) as f32;
+                    }
+                }
+                (SampleType::U16, true) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = u16::from_be_bytes([s[0], s[1]]) as f32;
+                    }
+                }
+                (SampleType::I16, false) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = i16::from_le_bytes([s[0], s[1]]) as f32;
+                    }
+                }
+                (SampleType::I16, true) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = i16::from_be_bytes([s[0], s[1]]) as f32;
+                    }
+                }
+                (SampleType::F32, false) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = f32::from_le_bytes([s[0], s[1], s[2], s[3]]);
+                    }
+                }
+                (SampleType::F32, true) => {
+                    for (d, s) in dst.iter_mut().zip(src) {
+                        *d = f32::from_be_bytes([s[0], s[1], s[2], s[3]]);
+                    }
+                }
+            }
+        });
+    out
+}
+
+/// Refuses data with NaN or ±Inf samples (see the module documentation).
+pub(crate) fn check_finite(path: &Path, dims: [usize; 3], data: &[f32]) -> Result<()> {
+    check_finite_from(path, dims, data, 0)
+}
+
+/// [`check_finite`] for the slices `z0 …` of a volume of `dims` (`data`
+/// starts at slice `z0`; positions in the message are the volume's).
+pub(crate) fn check_finite_from(
+    path: &Path,
+    dims: [usize; 3],
+    data: &[f32],
+    z0: usize,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let bad = data.par_iter().filter(|v| !v.is_finite()).count();
+    if bad == 0 {
+        return Ok(());
+    }
+    let local = data
+        .par_iter()
+        .position_first(|v| !v.is_finite())
+        .unwrap_or(0);
+    let first = local + z0 * dims[0] * dims[1];
+    let x = first % dims[0];
+    let y = (first / dims[0]) % dims[1];
+    let z = first / (dims[0] * dims[1]);
+    Err(Error::format(
+        path,
+        format!(
+            "{bad} non-finite samples (NaN or Inf) of {}; the first is at index {first} \
+             (x {x}, y {y}, z {z}) = {}; non-finite data is refused",
+            dims.iter().product::<usize>(),
+            data[local]
+        ),
+    ))
+}
+
+/// The volume of decoded samples read from `path`: float samples are
+/// checked to be finite, and a refusal names the file.
+pub(crate) fn volume_from_samples(
+    path: &Path,
+    dims: [usize; 3],
+    ty: SampleType,
+    data: Vec<f32>,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+) -> Result<Volume> {
+    if ty == SampleType::F32 {
+        check_finite(path, dims, &data)?;
+    }
+    let mut volume = Volume::new(dims, ty, data).map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, m),
+        other => other,
+    })?;
+    volume.spacing = spacing;
+    volume.origin = origin;
+    Ok(volume)
+}
+
+/// Writes samples as little-endian f32, in blocks.
+pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io::Result<()> {
+    let mut buf = Vec::with_capacity(1 << 18);
+    for block in data.chunks(1 << 16) {
+        buf.clear();
+        for v in block {
+            buf.extend_from_slice(&v.to_le_bytes());
+        }
+        w.write_all(&buf)?;
+    }
+    Ok(())
+}
+
+/// The samples of a volume file as a byte stream, positioned at the first
+/// sample, for reading slice by slice ([`crate::store::streaming::FileSlices`]).
+pub(crate) struct SampleStream {
+    pub dims: [usize; 3],
+    /// The type on disk.
+    pub disk_type: SampleType,
+    /// The type of the volume read (f32 for scaled NIfTI data).
+    pub volume_type: SampleType,
+    pub big_endian: bool,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    /// `(slope, intercept)` applied to each sample, if any.
+    pub scale: Option<(f64, f64)>,
+    /// The file the samples come from (for messages).
+    pub data_path: std::path::PathBuf,
+    pub reader: Box<dyn std::io::Read + Send>,
+    /// Whether the stream is decompressed (its length is only known at its
+    /// end: the reader checks that nothing follows the last slice).
+    pub compressed: bool,
+    /// How messages name the data ("raw data", "voxel data after …").
+    pub what: String,
+}
+
+/// Reads bytes from `reader` until `out` holds the header of a file: up to
+/// and including the first blank line (`\n\n` or `\n\r\n`) or the end, at
+/// most `limit` bytes.
+pub(crate) fn read_until_blank_line(
+    reader: &mut impl std::io::Read,
+    out: &mut Vec<u8>,
+    limit: usize,
+) -> std::io::Result<()> {
+    let mut buf = [0u8; 8192];
+    loop {
+        let n = reader.read(&mut buf)?;
+        if n == 0 {
+            return Ok(());
+        }
+        let from = out.len().saturating_sub(3);
+        out.extend_from_slice(&buf[..n]);
+        let tail = &out[from..];
+        if tail.windows(2).any(|w| w == b"\n\n") || tail.windows(3).any(|w| w == b"\n\r\n") {
+            return Ok(());
+        }
+        if out.len() >= limit {
+            return Ok(());
+        }
+    }
+}

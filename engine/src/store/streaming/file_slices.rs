@@ -1,0 +1,141 @@
+//! Volume files read one z-slice at a time for the streamed encoder: raw
+//! and gzip NRRD (attached or detached data) and NIfTI-1 (`.nii`,
+//! `.nii.gz`), through a streaming decompressor where the data are
+//! compressed. Only the header and one slice are ever in memory.
+//!
+//! The checks are those of the whole-file readers ([`crate::input`]): exact
+//! sizes (an uncompressed file before anything is read; a compressed stream
+//! when it ends early, or when anything follows the last slice), finite
+//! float samples (checked per slice, naming x, y, z of the first bad one),
+//! and NIfTI scaling applied as the samples are read.
+
+use super::SliceSource;
+use crate::error::{Error, Result};
+use crate::input::volume::SampleType;
+use crate::input::{size_mismatch, Format, SampleStream};
+use std::io::Read;
+use std::path::Path;
+
+/// The slices of a NRRD or NIfTI file.
+pub struct FileSlices {
+    stream: SampleStream,
+    z: usize,
+    bytes: Vec<u8>,
+}
+
+impl FileSlices {
+    /// Opens `path` (NRRD or NIfTI by name, see [`crate::input::Format`]) for
+    /// reading slice by slice. `Ok(None)` when its data cannot be streamed
+    /// (ascii NRRD): read it whole instead.
+    pub fn open(path: &Path) -> Result<Option<Self>> {
+        let stream = match Format::from_path(path) {
+            Some(Format::Nrrd) => crate::input::nrrd::open_sample_stream(path)?,
+            Some(Format::Nifti) => Some(crate::input::nifti::open_sample_stream(path)?),
+            None => {
+                return Err(Error::format(
+                    path,
+                    "unknown format; for raw data give --dims and --type",
+                ))
+            }
+        };
+        Ok(stream.map(|stream| FileSlices {
+            stream,
+            z: 0,
+            bytes: Vec::new(),
+        }))
+    }
+
+    fn truncated(&self, got: u64) -> Error {
+        let s = &self.stream;
+        let slice = (s.dims[0] * s.dims[1] * s.disk_type.bytes()) as u64;
+        let total = slice * s.dims[2] as u64;
+        Error::format(
+            &s.data_path,
+            format!(
+                "{} (ended in slice z = {})",
+                size_mismatch(
+                    &s.what,
+                    s.dims,
+                    s.disk_type,
+                    total,
+                    slice * self.z as u64 + got
+                ),
+                self.z
+            ),
+        )
+    }
+
+    /// After the last slice of a compressed stream: nothing may follow.
+    fn check_end(&mut self) -> Result<()> {
+        let mut extra = [0u8; 1];
+        let s = &mut self.stream;
+        let n = s.reader.read(&mut extra).map_err(|e| {
+            Error::format(
+                &s.data_path,
+                format!("gzip data cannot be decompressed: {e}"),
+            )
+        })?;
+        if n > 0 {
+            let total = (s.dims[0] * s.dims[1] * s.dims[2] * s.disk_type.bytes()) as u64;
+            return Err(Error::format(
+                &s.data_path,
+                size_mismatch(
+                    &format!("{} (at least)", s.what),
+                    s.dims,
+                    s.disk_type,
+                    total,
+                    total + 1,
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl SliceSource for FileSlices {
+    fn dims(&self) -> [usize; 3] {
+        self.stream.dims
+    }
+    fn sample_type(&self) -> SampleType {
+        self.stream.volume_type
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.stream.spacing
+    }
+    fn origin(&self) -> [f64; 3] {
+        self.stream.origin
+    }
+    fn read_slice(&mut self, out: &mut [f32]) -> Result<()> {
+        let ty = self.stream.disk_type;
+        self.bytes.resize(out.len() * ty.bytes(), 0);
+        // Read as much as there is, to say how much was missing.
+        let mut got = 0;
+        while got < self.bytes.len() {
+            match self.stream.reader.read(&mut self.bytes[got..]) {
+                Ok(0) => return Err(self.truncated(got as u64)),
+                Ok(n) => got += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) if self.stream.compressed => {
+                    return Err(Error::format(
+                        &self.stream.data_path,
+                        format!("gzip data cannot be decompressed: {e}"),
+                    ))
+                }
+                Err(e) => return Err(Error::io(&self.stream.data_path, e)),
+            }
+        }
+        let mut data = crate::input::decode_samples(&self.bytes, ty, self.stream.big_endian);
+        if let Some((slope, inter)) = self.stream.scale {
+            for v in &mut data {
+                *v = (*v as f64 * slope + inter) as f32;
+            }
+        }
+        crate::input::check_finite_from(&self.stream.data_path, self.stream.dims, &data, self.z)?;
+        out.copy_from_slice(&data);
+        self.z += 1;
+        if self.z == self.stream.dims[2] && self.stream.compressed {
+            self.check_end()?;
+        }
+        Ok(())
+    }
+}

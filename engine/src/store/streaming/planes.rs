@@ -1,0 +1,355 @@
+//! Full-resolution z-planes of a padded grid kept in a file, and the
+//! directory of such files beside the store being written.
+
+use crate::error::{Error, Result};
+use crate::wavelet::lifting::PlaneIo;
+use std::fs::File;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+/// A directory for the spill files of one encode, beside the output (same
+/// file system, so disk space is where the user expects it). Removed with
+/// everything in it when dropped, also when the encode fails.
+pub struct SpillDir {
+    path: PathBuf,
+}
+
+impl SpillDir {
+    /// `.<name>.spill-<pid>` beside `output`, after removing the spill
+    /// directories killed encodes of `output` left there.
+    pub fn beside(output: &Path) -> Result<Self> {
+        crate::store::atomic_write::remove_stale_leftovers(output, "spill");
+        let name = output
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let path = output.with_file_name(format!(".{name}.spill-{}", std::process::id()));
+        std::fs::create_dir_all(&path).map_err(|e| Error::io(&path, e))?;
+        Ok(SpillDir { path })
+    }
+
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+}
+
+impl Drop for SpillDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// `planes` planes of `plane_len` f32 in rows of `row_len`, kept in files.
+///
+/// Most rows an encode spills hold small integers (the padded input, and in
+/// integer mode every coefficient, approximation and value hull), so a row
+/// whose every value is an integer that an `i16` holds bit for bit is
+/// stored as `i16` in a dense *narrow* file (2 bytes a sample), and any
+/// other row as f32 in a sparse *wide* file (4 bytes a sample, pages only
+/// where such rows were written). A tag per row says which file holds its
+/// current value. That halves the bytes the sweeps move on integer data, so
+/// the spill of a 1024³ encode fits the page cache instead of going to disk.
+/// Reads return exactly the bits written.
+pub struct PlaneFile {
+    narrow: File,
+    wide: File,
+    path: PathBuf,
+    row_len: usize,
+    plane_len: usize,
+    planes: usize,
+    /// Per row (`z · rows + y`): whether the wide file holds it.
+    wide_rows: Vec<bool>,
+    /// One plane's bytes, wide and narrow, reused.
+    bytes: Vec<u8>,
+    narrow_bytes: Vec<u8>,
+}
+
+/// Writes `data` as little-endian i16 into `out` (2 bytes a value) and
+/// returns whether every value survived bit for bit (not `-0.0`, NaN,
+/// fractions or values beyond i16). One branch-free pass: rows are written
+/// many times per encode.
+#[inline]
+fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
+    let mut fits = true;
+    for (b, &v) in out.chunks_exact_mut(2).zip(data) {
+        let n = v as i16;
+        fits &= f32::from(n).to_bits() == v.to_bits();
+        b.copy_from_slice(&n.to_le_bytes());
+    }
+    fits
+}
+
+/// A new empty file at `path` for reading and writing (replacing any).
+pub(crate) fn create_spill_file(path: &Path) -> Result<File> {
+    File::options()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(path)
+        .map_err(|e| Error::io(path, e))
+}
+
+/// [`create_spill_file`] of `len` bytes of zeros (sparse until written).
+fn create_sparse(path: &Path, len: u64) -> Result<File> {
+    let file = create_spill_file(path)?;
+    file.set_len(len).map_err(|e| Error::io(path, e))?;
+    Ok(file)
+}
+
+impl PlaneFile {
+    /// A new file of zeros: `planes` planes of `plane_len` samples in rows
+    /// of `row_len` (`path` for the narrow file, `path.wide` for the wide
+    /// one).
+    pub fn create(path: PathBuf, row_len: usize, plane_len: usize, planes: usize) -> Result<Self> {
+        assert!(row_len > 0 && plane_len.is_multiple_of(row_len));
+        let samples = (plane_len * planes) as u64;
+        let narrow = create_sparse(&path, 2 * samples)?;
+        let mut wide_path = path.clone().into_os_string();
+        wide_path.push(".wide");
+        let wide = create_sparse(Path::new(&wide_path), 4 * samples)?;
+        Ok(PlaneFile {
+            narrow,
+            wide,
+            path,
+            row_len,
+            plane_len,
+            planes,
+            wide_rows: vec![false; planes * (plane_len / row_len)],
+            bytes: vec![0u8; plane_len * 4],
+            narrow_bytes: vec![0u8; plane_len * 2],
+        })
+    }
+
+    pub fn plane_len(&self) -> usize {
+        self.plane_len
+    }
+
+    pub fn planes(&self) -> usize {
+        self.planes
+    }
+
+    pub fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
+        self.read_rows(z, 1, out)
+    }
+
+    pub fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
+        self.write_rows(z, 1, data)
+    }
+
+    /// The rows `y ≡ 0 (mod step)` of plane `z`, as runs `(first row, rows,
+    /// wide)` of consecutive rows (for step 1) stored in the same file.
+    fn runs(&self, z: usize, step: usize) -> Vec<(usize, usize, bool)> {
+        assert!(z < self.planes, "plane {z} of {}", self.planes);
+        let rows = self.plane_len / self.row_len;
+        let tags = &self.wide_rows[z * rows..][..rows];
+        let mut runs: Vec<(usize, usize, bool)> = Vec::new();
+        for y in (0..rows).step_by(step) {
+            match runs.last_mut() {
+                Some((y0, n, w)) if step == 1 && *w == tags[y] && *y0 + *n == y => *n += 1,
+                _ => runs.push((y, 1, tags[y])),
+            }
+        }
+        runs
+    }
+
+    /// Reads the rows `y ≡ 0 (mod step)` of plane `z` into `out` (other
+    /// rows are left as they were).
+    pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
+        assert_eq!(out.len(), self.plane_len);
+        for (y, n, wide) in self.runs(z, step) {
+            let start = y * self.row_len;
+            let len = n * self.row_len;
+            let sample = (z * self.plane_len + start) as u64;
+            let out = &mut out[start..start + len];
+            if wide {
+                let bytes = &mut self.bytes[..4 * len];
+                self.wide
+                    .read_exact_at(bytes, 4 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            } else {
+                let bytes = &mut self.bytes[..2 * len];
+                self.narrow
+                    .read_exact_at(bytes, 2 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                    *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the rows `y ≡ 0 (mod step)` of `data` as plane `z`'s.
+    pub fn write_rows(&mut self, z: usize, step: usize, data: &[f32]) -> Result<()> {
+        assert_eq!(data.len(), self.plane_len);
+        assert!(z < self.planes, "plane {z} of {}", self.planes);
+        let rows = self.plane_len / self.row_len;
+        // Every row encoded narrow in one pass; the rows that do not fit
+        // are encoded again, wide, below.
+        for y in (0..rows).step_by(step) {
+            let start = y * self.row_len;
+            let fits = encode_narrow(
+                &data[start..start + self.row_len],
+                &mut self.narrow_bytes[2 * start..2 * (start + self.row_len)],
+            );
+            self.wide_rows[z * rows + y] = !fits;
+        }
+        for (y, n, wide) in self.runs(z, step) {
+            let start = y * self.row_len;
+            let len = n * self.row_len;
+            let sample = (z * self.plane_len + start) as u64;
+            if wide {
+                let bytes = &mut self.bytes[..4 * len];
+                for (b, v) in bytes.chunks_exact_mut(4).zip(&data[start..start + len]) {
+                    b.copy_from_slice(&v.to_le_bytes());
+                }
+                self.wide
+                    .write_all_at(bytes, 4 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+            } else {
+                self.narrow
+                    .write_all_at(&self.narrow_bytes[2 * start..2 * (start + len)], 2 * sample)
+                    .map_err(|e| Error::io(&self.path, e))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Copies every plane into `to` (same shape).
+    pub fn copy_into(&mut self, to: &mut PlaneFile) -> Result<()> {
+        assert_eq!((self.plane_len, self.planes), (to.plane_len, to.planes));
+        let mut buf = vec![0.0f32; self.plane_len];
+        for z in 0..self.planes {
+            self.read(z, &mut buf)?;
+            to.write(z, &buf)?;
+        }
+        Ok(())
+    }
+}
+
+impl PlaneIo for PlaneFile {
+    fn read_plane(&mut self, z: usize, rows: usize, plane: &mut [f32]) -> Result<()> {
+        self.read_rows(z, rows, plane)
+    }
+    fn write_plane(&mut self, z: usize, rows: usize, plane: &[f32]) -> Result<()> {
+        self.write_rows(z, rows, plane)
+    }
+}
+
+/// A few planes of one file held in memory: the planes a sweep currently
+/// needs, loaded on demand and dropped once no longer wanted.
+pub struct Window {
+    planes: Vec<(usize, Vec<f32>)>,
+}
+
+impl Window {
+    pub fn new() -> Self {
+        Window { planes: Vec::new() }
+    }
+
+    /// Holds exactly the planes `wanted` (those inside the file), reading
+    /// the rows `y ≡ 0 (mod rows)` of the missing ones from `file` (the
+    /// other rows are zero).
+    pub fn hold(&mut self, file: &mut PlaneFile, wanted: &[usize], rows: usize) -> Result<()> {
+        self.planes.retain(|(z, _)| wanted.contains(z));
+        for &z in wanted {
+            if z < file.planes() && !self.planes.iter().any(|(q, _)| *q == z) {
+                let mut buf = vec![0.0f32; file.plane_len()];
+                file.read_rows(z, rows, &mut buf)?;
+                self.planes.push((z, buf));
+            }
+        }
+        Ok(())
+    }
+
+    /// Plane `z` (held).
+    #[inline]
+    pub fn get(&self, z: usize) -> &[f32] {
+        &self
+            .planes
+            .iter()
+            .find(|(q, _)| *q == z)
+            .unwrap_or_else(|| panic!("plane {z} is not held"))
+            .1
+    }
+
+    pub fn get_mut(&mut self, z: usize) -> &mut Vec<f32> {
+        &mut self
+            .planes
+            .iter_mut()
+            .find(|(q, _)| *q == z)
+            .unwrap_or_else(|| panic!("plane {z} is not held"))
+            .1
+    }
+}
+
+impl Default for Window {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::rng::SplitMix64 as Rng;
+
+    /// A row of random values: small integers, large ones, fractions,
+    /// `-0.0`; mostly rows of one kind so both files are used.
+    fn random_row(rng: &mut Rng, len: usize) -> Vec<f32> {
+        let kind = rng.below(4);
+        (0..len)
+            .map(|_| match (kind, rng.below(50)) {
+                (_, 0) => -0.0,
+                (0, _) => rng.below(65536) as f32 - 32768.0,
+                (1, _) => rng.below(1000) as f32 + 0.25,
+                (2, _) => 40000.0 + rng.below(10) as f32,
+                _ => rng.below(256) as f32,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn rows_read_back_bit_for_bit_whichever_file_holds_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let (row_len, rows, planes) = (7, 5, 6);
+        let plane_len = row_len * rows;
+        let mut file = PlaneFile::create(dir.path().join("p"), row_len, plane_len, planes).unwrap();
+        let mut truth = vec![vec![0.0f32; plane_len]; planes];
+        let mut rng = Rng::new(7);
+        for _ in 0..200 {
+            let z = rng.below(planes);
+            let step = [1, 2, 3][rng.below(3)];
+            let mut data = vec![f32::NAN; plane_len];
+            for y in (0..rows).step_by(step) {
+                let row = random_row(&mut rng, row_len);
+                data[y * row_len..][..row_len].copy_from_slice(&row);
+                truth[z][y * row_len..][..row_len].copy_from_slice(&row);
+            }
+            file.write_rows(z, step, &data).unwrap();
+            let z = rng.below(planes);
+            let mut out = vec![0.0f32; plane_len];
+            file.read(z, &mut out).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&truth[z]), "plane {z}");
+        }
+        assert!(file.wide_rows.iter().any(|&w| w) && file.wide_rows.iter().any(|&w| !w));
+    }
+
+    #[test]
+    fn only_exact_i16_values_are_narrow() {
+        let narrow = |v: f32| {
+            let mut b = [0u8; 2];
+            encode_narrow(&[v], &mut b).then(|| i16::from_le_bytes(b))
+        };
+        assert_eq!(narrow(-32768.0), Some(i16::MIN));
+        assert_eq!(narrow(255.0), Some(255));
+        for v in [-0.0, 0.5, 32768.0, -32769.0, f32::NAN, f32::INFINITY] {
+            assert_eq!(narrow(v), None, "{v}");
+        }
+    }
+}

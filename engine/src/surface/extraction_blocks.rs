@@ -1,0 +1,401 @@
+//! The pieces the adaptive extraction keeps from frame to frame.
+//!
+//! A *block* is a node of the bintree (the fixed bisection tree below each
+//! root tetrahedron) at depth at most `D`: a node at depth `D` holds every
+//! leaf below it, and a leaf above depth `D` is a block of its own. Block
+//! ids number the nodes of each root's complete tree to depth `D` in heap
+//! order (root 1, children `2h` and `2h + 1`, the first child of
+//! [`bisect`] even). `D` follows the volume: three bisections halve a
+//! side, and `D = 3(K − 2)` gives blocks of a quarter of a 16-voxel side
+//! whatever `K`, capped so that a volume has at most 2¹⁸ ids (3 on MNI's
+//! 2340 root cubes, 14 on a single root cube; see [`MAX_IDS`]). A frame
+//! re-marches only the blocks a split or merge can have changed and
+//! replaces their surfaces in the [`crate::surface::live_mesh`].
+//!
+//! Which blocks a change touches: splitting or merging the diamond `d`
+//! centred at `c` alters leaves only inside `d` and display levels (hence
+//! vertex values) only at its points (`c` and its vertices).
+//! - A leaf with a point whose level changed as a vertex lies in a current
+//!   block that contains that point.
+//! - When `d` is finer than the blocks (its tetrahedra are at least `D`
+//!   bisections below the roots), each of its tetrahedra lies in a depth-`D`
+//!   block, which then contains `c` (on the tetrahedron's split edge).
+//! - When `d` is coarser, the blocks that appear or vanish are `d`'s
+//!   tetrahedra (leaves before a split, after a merge) and their children
+//!   (the leaves after a split, before a merge: a merged diamond has no
+//!   split child): their ids `h`, `2h`, `2h + 1`.
+//!
+//! So a frame re-marches the current blocks holding a point whose level
+//! changed or the centre of a fine change, and the ids of coarse changes'
+//! tetrahedra and their children; an id that is no block now (its node does
+//! not exist, or is split above depth `D`) loses its surface.
+
+use crate::diamond::tetrahedra::longest_edge;
+use crate::diamond::{bisect, signed_volume6, try_split_vertex, Point, Tet};
+use crate::selection::Selection;
+use crate::wavelet::lattice::Lattice;
+
+/// Most block ids a volume may have (`D` is lowered to fit): about 10⁵
+/// blocks at depth `D`. A frame that rebuilds every block (first frame,
+/// new isovalue or τ) pays per block (a job, a surface, the mesh's
+/// bookkeeping) on top of per leaf, and a camera step pays for the leaves of
+/// the blocks it touches. Measured at τ = 1 on the fitted views, in memory,
+/// paired runs (extraction of a from-scratch frame and of an isovalue step
+/// of 1%, extraction of a 1.2° orbit step, whole 12° orbit frame):
+///
+/// | ids | MNI `D` | MNI scratch / isovalue | MNI 1.2° / 12° | ML 256³ `D` | ML scratch / isovalue | ML 1.2° / 12° |
+/// |---|---|---|---|---|---|---|
+/// | 2²¹ | 6 | 0.38–0.42 / 0.37–0.39 s | 3.4 / 33 ms | 17 | 0.58 / 0.57 s | 25 / 118 ms |
+/// | 2²⁰ | 5 | 0.29–0.33 / 0.28–0.31 s | 3.4–3.8 / 30–35 ms | 16 | 0.46–0.49 / 0.47 s | 27–29 / 113–118 ms |
+/// | 2¹⁹ | 4 | 0.29–0.33 / 0.28–0.33 s | 4.6–5.3 / 37–44 ms | 15 | 0.41–0.43 / 0.41–0.43 s | 28–29 / 113 ms |
+/// | 2¹⁸ | 3 | 0.26–0.29 / 0.26–0.27 s | 5.5–6.6 / 47–50 ms | 14 | 0.38–0.40 / 0.38–0.40 s | 32–35 / 125–131 ms |
+///
+/// The cold 1024³ first frame (one root cube, `D` 17 → 14 at 2¹⁸) took
+/// 0.57–0.59 → 0.49–0.52 s in one paired session and 0.66 → 0.59–0.66 s
+/// in a slower one (2²⁰: 0.67–0.68 s). 2¹⁸ favours the isovalue slider and
+/// first frames; on MNI 2²⁰ keeps the small steps as fast as 2²¹ for
+/// about 10% more per rebuild, but volumes of one root cube lose most of
+/// the gain there. The small steps stay well inside a 60 Hz frame.
+const MAX_IDS: usize = 1 << 18;
+
+/// Closed axis-aligned boxes on the padded lattice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LatticeBox {
+    pub lo: Point,
+    pub hi: Point,
+}
+
+impl LatticeBox {
+    pub fn of_tet(t: &Tet) -> Self {
+        let mut lo = t[0];
+        let mut hi = t[0];
+        for p in &t[1..] {
+            for i in 0..3 {
+                lo[i] = lo[i].min(p[i]);
+                hi[i] = hi[i].max(p[i]);
+            }
+        }
+        LatticeBox { lo, hi }
+    }
+
+    /// The box `c ± h`, cut at 0.
+    pub fn around(c: Point, h: u32) -> Self {
+        LatticeBox {
+            lo: c.map(|x| x.saturating_sub(h)),
+            hi: c.map(|x| x + h),
+        }
+    }
+}
+
+/// The block ids of a volume: per root tetrahedron (6 per cube, cubes x
+/// fastest, the order of [`Selection::roots`]) the heap indices of its
+/// complete tree to depth `D`; after all roots, the boundary group (see
+/// [`BlockLayout::boundary_id`]).
+#[derive(Clone, Copy, Debug)]
+pub struct BlockLayout {
+    roots: [usize; 3],
+    /// `D`: the depth of the deepest blocks below the roots.
+    depth: u32,
+    side: u32,
+    /// The original box's upper corner `n − 1` (padded coordinates).
+    limit: Point,
+}
+
+/// What a block id is in the current bintree.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BlockNow {
+    /// A node at depth `D`: the leaves below it.
+    Below(Tet),
+    /// A leaf above depth `D`.
+    Leaf(Leaf),
+    /// No node, or a split node above depth `D`: no surface.
+    Gone,
+}
+
+impl BlockLayout {
+    pub fn new(lattice: &Lattice) -> Self {
+        let cubes = lattice.roots.iter().product::<usize>();
+        let mut depth = (3 * lattice.octaves.saturating_sub(2)).min(lattice.finest_level());
+        while depth > 0 && cubes * 6 * (2usize << depth) > MAX_IDS {
+            depth -= 1;
+        }
+        BlockLayout {
+            roots: lattice.roots,
+            depth,
+            side: 1u32 << lattice.octaves,
+            limit: lattice.dims.map(|n| (n - 1) as u32),
+        }
+    }
+
+    pub fn cubes(&self) -> usize {
+        self.roots[0] * self.roots[1] * self.roots[2]
+    }
+
+    /// `D`: the level of the deepest blocks.
+    pub fn depth(&self) -> u32 {
+        self.depth
+    }
+
+    /// Heap indices per root (index 0 unused).
+    fn per_root(&self) -> usize {
+        2usize << self.depth
+    }
+
+    /// Block ids, boundary group included.
+    pub fn id_count(&self) -> usize {
+        self.cubes() * 6 * self.per_root() + 1
+    }
+
+    /// The id of the node of heap index `heap` below root `root`.
+    pub fn block_id(&self, root: usize, heap: usize) -> u32 {
+        (root * self.per_root() + heap) as u32
+    }
+
+    /// The group that collects every block reaching beyond the original
+    /// box: their surfaces are joined and clipped together.
+    pub fn boundary_id(&self) -> u32 {
+        (self.cubes() * 6 * self.per_root()) as u32
+    }
+
+    /// Whether a region reaches beyond the original box (its surface must
+    /// be clipped).
+    pub fn beyond(&self, b: &LatticeBox) -> bool {
+        (0..3).any(|i| b.hi[i] > self.limit[i])
+    }
+
+    /// The cubes whose closed box meets `b`.
+    pub fn cubes_meeting(&self, b: &LatticeBox) -> impl Iterator<Item = usize> + '_ {
+        let side = self.side as usize;
+        let m = self.roots;
+        let range = |i: usize| {
+            // Cube k spans [k·side, (k+1)·side].
+            let k0 = (b.lo[i] as usize).div_ceil(side).saturating_sub(1);
+            let k1 = (b.hi[i] as usize / side).min(m[i] - 1);
+            k0..=k1
+        };
+        let (xs, ys, zs) = (range(0), range(1), range(2));
+        zs.flat_map(move |z| {
+            let xs = xs.clone();
+            ys.clone()
+                .flat_map(move |y| xs.clone().map(move |x| x + m[0] * (y + m[1] * z)))
+        })
+    }
+
+    /// What block `id` (not the boundary group) is now, found along its
+    /// path from its root.
+    pub fn block_now(&self, selection: &Selection, roots: &[Tet], id: u32) -> BlockNow {
+        let (root, heap) = (id as usize / self.per_root(), id as usize % self.per_root());
+        let depth = heap.ilog2();
+        let mut t = roots[root];
+        for k in (0..depth).rev() {
+            match try_split_vertex(&t) {
+                Some(s) if selection.is_split(s) => t = bisect(&t)[(heap >> k) & 1],
+                _ => return BlockNow::Gone,
+            }
+        }
+        if depth == self.depth {
+            return BlockNow::Below(t);
+        }
+        match try_split_vertex(&t) {
+            Some(s) if selection.is_split(s) => BlockNow::Gone,
+            split => BlockNow::Leaf((t, depth, split)),
+        }
+    }
+
+    /// Calls `f(id, block)` for every current block below root `root` whose
+    /// nodes on the way pass `enter`.
+    fn walk_root(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        root: usize,
+        enter: impl Fn(&Tet) -> bool,
+        f: &mut impl FnMut(u32, BlockNow),
+    ) {
+        let mut stack = vec![(roots[root], 0u32, 1usize)];
+        while let Some((t, depth, heap)) = stack.pop() {
+            if !enter(&t) {
+                continue;
+            }
+            let id = self.block_id(root, heap);
+            if depth == self.depth {
+                f(id, BlockNow::Below(t));
+                continue;
+            }
+            match try_split_vertex(&t) {
+                Some(s) if selection.is_split(s) => {
+                    let [a, c] = bisect(&t);
+                    stack.push((a, depth + 1, 2 * heap));
+                    stack.push((c, depth + 1, 2 * heap + 1));
+                }
+                split => f(id, BlockNow::Leaf((t, depth, split))),
+            }
+        }
+    }
+
+    /// Calls `f(id, block)` for every current block.
+    pub fn for_each_block(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        mut f: impl FnMut(u32, BlockNow),
+    ) {
+        for root in 0..roots.len() {
+            self.walk_root(selection, roots, root, |_| true, &mut f);
+        }
+    }
+
+    /// Calls `f(id)` for every current block that contains `x` (closed).
+    pub fn blocks_containing(
+        &self,
+        selection: &Selection,
+        roots: &[Tet],
+        x: Point,
+        mut f: impl FnMut(u32),
+    ) {
+        let mut found = |id: u32, _: BlockNow| f(id);
+        for cube in self.cubes_meeting(&LatticeBox::around(x, 0)) {
+            for root in 6 * cube..6 * cube + 6 {
+                self.walk_root(selection, roots, root, |t| tet_contains(t, x), &mut found);
+            }
+        }
+    }
+
+    /// The root and heap index of the bintree tetrahedron `t` (any vertex
+    /// order) if it is at most `D` bisections below its root.
+    pub fn locate(&self, roots: &[Tet], t: &Tet) -> Option<(usize, usize)> {
+        let holds = |n: &Tet| t.iter().all(|&p| tet_contains(n, p));
+        let target = crate::diamond::sorted_tet(t);
+        let b = LatticeBox::of_tet(t);
+        for cube in self.cubes_meeting(&b) {
+            for root in 6 * cube..6 * cube + 6 {
+                if !holds(&roots[root]) {
+                    continue;
+                }
+                let (mut n, mut heap) = (roots[root], 1usize);
+                for _ in 0..=self.depth {
+                    if crate::diamond::sorted_tet(&n) == target {
+                        return Some((root, heap));
+                    }
+                    if try_split_vertex(&n).is_none() {
+                        break;
+                    }
+                    // The child holding all of `t`'s vertices (the other
+                    // shares at most a face with it).
+                    let [a, c] = bisect(&n);
+                    (n, heap) = if holds(&a) {
+                        (a, 2 * heap)
+                    } else {
+                        (c, 2 * heap + 1)
+                    };
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Whether the closed tetrahedron `t` contains `x` (exact, in integers).
+pub fn tet_contains(t: &Tet, x: Point) -> bool {
+    let whole = signed_volume6(t);
+    (0..4).all(|i| {
+        let mut u = *t;
+        u[i] = x;
+        let part = signed_volume6(&u);
+        if whole > 0 {
+            part >= 0
+        } else {
+            part <= 0
+        }
+    })
+}
+
+/// A leaf as the extraction walks it: the tetrahedron, its level (its
+/// depth below the roots) and its split vertex (`None` at the finest level).
+pub type Leaf = (Tet, u32, Option<Point>);
+
+/// The longest edge's vertex indices and its midpoint, when that is a
+/// lattice point (one `longest_edge` for what `try_split_vertex` and
+/// `bisect` compute separately).
+#[inline]
+fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
+    let (a, b) = longest_edge(t);
+    (0..3)
+        .all(|i| (t[a][i] + t[b][i]).is_multiple_of(2))
+        .then(|| (a, b, std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2)))
+}
+
+/// Calls `f` with every leaf of the current selection below `t` (a node of
+/// level `level`), in the order of [`Selection::for_each_leaf_below`].
+pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, mut f: impl FnMut(&Leaf)) {
+    let mut stack: smallvec::SmallVec<[(Tet, u32); 32]> = smallvec::smallvec![(t, level)];
+    while let Some((t, level)) = stack.pop() {
+        match split_of(&t) {
+            Some((a, b, m)) if selection.is_split(m) => {
+                // The children of `bisect`, pushed in the same order.
+                let mut first = t;
+                first[b] = m;
+                let mut second = t;
+                second[a] = m;
+                stack.push((first, level + 1));
+                stack.push((second, level + 1));
+            }
+            split => f(&(t, level, split.map(|s| s.2))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::diamond::root_tetrahedra;
+
+    #[test]
+    fn block_depth_follows_the_octaves_within_the_id_cap() {
+        for (dims, k, want) in [
+            ([17, 17, 17], 1, 0),
+            ([17, 17, 17], 2, 0),
+            ([33, 33, 33], 3, 3),
+            ([65, 65, 65], 4, 6),
+            ([197, 233, 189], 4, 3),
+            ([257, 257, 257], 8, 14),
+            ([1025, 1025, 1025], 10, 14),
+        ] {
+            let l = Lattice::new(dims, k).unwrap();
+            let layout = BlockLayout::new(&l);
+            assert_eq!(layout.depth(), want, "{dims:?} K={k}");
+            assert!(layout.id_count() <= MAX_IDS + 1);
+        }
+    }
+
+    #[test]
+    fn blocks_found_by_walk_path_and_point_agree() {
+        let lattice = Lattice::new([33, 17, 17], 3).unwrap();
+        let layout = BlockLayout::new(&lattice);
+        let roots = root_tetrahedra(&lattice);
+        let sel = Selection::new(&lattice);
+        // Nothing split: every root is a leaf block.
+        let mut all = Vec::new();
+        layout.for_each_block(&sel, &roots, |id, b| all.push((id, b)));
+        assert_eq!(all.len(), roots.len());
+        for (id, b) in &all {
+            assert_eq!(layout.block_now(&sel, &roots, *id), *b);
+            let BlockNow::Leaf((t, 0, _)) = b else {
+                panic!("{b:?}")
+            };
+            assert_eq!(
+                layout.locate(&roots, t).map(|(r, h)| layout.block_id(r, h)),
+                Some(*id)
+            );
+            // The root holds its centroid's nearest vertex.
+            let mut found = Vec::new();
+            layout.blocks_containing(&sel, &roots, t[0], |i| found.push(i));
+            assert!(found.contains(id));
+        }
+        // Ids below a leaf are gone.
+        assert_eq!(
+            layout.block_now(&sel, &roots, layout.block_id(0, 2)),
+            BlockNow::Gone
+        );
+    }
+}

@@ -1,0 +1,488 @@
+//! Marching tetrahedra (DESIGN §6): triangles from tetrahedra with vertex
+//! values, edge crossings shared by key, clipping to the original box.
+//!
+//! Inside means `value ≥ iso`. A crossing is identified by the padded linear
+//! indices of its edge's two lattice vertices, so every tetrahedron around an
+//! edge produces the same mesh vertex: the surface is indexed and watertight
+//! by construction. Triangles are oriented so their counter-clockwise normal
+//! points toward lower values (away from the inside); vertex normals are the
+//! mean of `−∇f` (world units) over the tetrahedra that produce the vertex.
+
+use crate::mesh::Mesh;
+use crate::wavelet::encoded::EncodedVolume;
+use crate::wavelet::lattice::Lattice;
+use hashbrown::HashMap;
+use rayon::prelude::*;
+
+/// An edge between two lattice vertices, as their padded linear indices,
+/// smaller first.
+pub type EdgeKey = (u64, u64);
+
+/// Collects the surface of a set of tetrahedra.
+#[derive(Default)]
+pub struct SurfaceBuilder {
+    pub(crate) vertex_of_edge: HashMap<EdgeKey, u32>,
+    /// Edge key of each vertex.
+    pub keys: Vec<EdgeKey>,
+    /// Positions in padded index units.
+    pub positions: Vec<[f32; 3]>,
+    /// Sums of unit `−∇f` directions in world units.
+    pub normal_sums: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// The unit normal `−∇f/|∇f|` (world units) of the linear interpolant on a
+/// tetrahedron, or zero when the field is constant on it.
+fn descent_direction(p: &[[f32; 3]; 4], v: &[f32; 4], inv_spacing: [f32; 3]) -> [f32; 3] {
+    let d = |j: usize| glam::Vec3::from(p[j]) - glam::Vec3::from(p[0]);
+    // Rows of the edge matrix: D · g = δ, so g = D⁻¹ δ.
+    let m = glam::Mat3::from_cols(d(1), d(2), d(3)).transpose();
+    let delta = glam::Vec3::new(v[1] - v[0], v[2] - v[0], v[3] - v[0]);
+    let g = m.inverse() * delta;
+    let gw = -(g * glam::Vec3::from(inv_spacing));
+    gw.normalize_or_zero().into()
+}
+
+impl SurfaceBuilder {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The surface built so far, in arrays of exactly its size and without
+    /// the edge index; `self` is emptied but keeps its capacity, so a
+    /// builder reused for many small surfaces grows its index and arrays
+    /// once instead of once per surface.
+    pub fn take_compact(&mut self) -> SurfaceBuilder {
+        let out = SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys: self.keys.as_slice().to_vec(),
+            positions: self.positions.as_slice().to_vec(),
+            normal_sums: self.normal_sums.as_slice().to_vec(),
+            triangles: self.triangles.as_slice().to_vec(),
+        };
+        self.clear();
+        out
+    }
+
+    /// Empties the builder, keeping its capacity.
+    pub fn clear(&mut self) {
+        self.vertex_of_edge.clear();
+        self.keys.clear();
+        self.positions.clear();
+        self.normal_sums.clear();
+        self.triangles.clear();
+    }
+
+    fn crossing(
+        &mut self,
+        lattice: &Lattice,
+        a: ([u32; 3], f32),
+        b: ([u32; 3], f32),
+        iso: f32,
+        normal: [f32; 3],
+    ) -> u32 {
+        let ia = lattice.index(a.0) as u64;
+        let ib = lattice.index(b.0) as u64;
+        // Interpolate from the smaller key so every tetrahedron computes the
+        // same bits.
+        let ((lo, vlo), (hi, vhi), key) = if ia < ib {
+            (a, b, (ia, ib))
+        } else {
+            (b, a, (ib, ia))
+        };
+        let next = self.positions.len() as u32;
+        let id = *self.vertex_of_edge.entry(key).or_insert(next);
+        if id == next {
+            let t = (iso - vlo) / (vhi - vlo);
+            let pos = std::array::from_fn(|i| lo[i] as f32 + t * (hi[i] as f32 - lo[i] as f32));
+            self.keys.push(key);
+            self.positions.push(pos);
+            self.normal_sums.push(normal);
+        } else {
+            let n = &mut self.normal_sums[id as usize];
+            for i in 0..3 {
+                n[i] += normal[i];
+            }
+        }
+        id
+    }
+
+    /// Adds the surface inside one tetrahedron with vertices `p` (padded
+    /// coordinates) and values `v`.
+    pub fn add_tet(
+        &mut self,
+        lattice: &Lattice,
+        p: &[[u32; 3]; 4],
+        v: &[f32; 4],
+        iso: f32,
+        inv_spacing: [f32; 3],
+    ) {
+        let mut inside = [0usize; 4];
+        let mut outside = [0usize; 4];
+        let (mut ni, mut no) = (0, 0);
+        for (j, &value) in v.iter().enumerate() {
+            if value >= iso {
+                inside[ni] = j;
+                ni += 1;
+            } else {
+                outside[no] = j;
+                no += 1;
+            }
+        }
+        if ni == 0 || no == 0 {
+            return;
+        }
+        let pf: [[f32; 3]; 4] = p.map(|q| q.map(|c| c as f32));
+        let normal = descent_direction(&pf, v, inv_spacing);
+        let cross = |i: usize, o: usize, s: &mut Self| {
+            s.crossing(lattice, (p[i], v[i]), (p[o], v[o]), iso, normal)
+        };
+        let mut polygon = [0u32; 4];
+        let count = match ni {
+            1 => {
+                for k in 0..3 {
+                    polygon[k] = cross(inside[0], outside[k], self);
+                }
+                3
+            }
+            3 => {
+                for k in 0..3 {
+                    polygon[k] = cross(inside[k], outside[0], self);
+                }
+                3
+            }
+            _ => {
+                let (i0, i1, o0, o1) = (inside[0], inside[1], outside[0], outside[1]);
+                polygon[0] = cross(i0, o0, self);
+                polygon[1] = cross(i0, o1, self);
+                polygon[2] = cross(i1, o1, self);
+                polygon[3] = cross(i1, o0, self);
+                4
+            }
+        };
+        // Orientation is combinatorial: it depends only on the inside mask
+        // and the sign of the tetrahedron's volume (exact in integers), not
+        // on where the crossings fall, so slivers are oriented correctly too.
+        let mask = (0..4).fold(0usize, |m, j| m | ((v[j] >= iso) as usize) << j);
+        let flip = crate::surface::cell_surface::positive_tet_flips()[mask]
+            != (crate::diamond::signed_volume6(p) < 0);
+        if flip {
+            polygon[1..count].reverse();
+        }
+        let keys = polygon.map(|id| self.keys[id as usize]);
+        self.push_polygon(&polygon[..count], &keys[..count]);
+    }
+
+    /// Appends a crossing polygon (3 or 4 vertices, wound to face the
+    /// outside). A quad is cut along the diagonal through its vertex with
+    /// the smallest edge key, so the triangles do not depend on the order in
+    /// which a tetrahedron lists its vertices.
+    /// `keys` are the polygon vertices' edge keys (the caller has them at
+    /// hand; looking them up here would miss the cache).
+    pub(crate) fn push_polygon(&mut self, q: &[u32], keys: &[EdgeKey]) {
+        if q.len() == 3 {
+            self.triangles.push([q[0], q[1], q[2]]);
+            return;
+        }
+        let first = (0..4).min_by_key(|&k| keys[k]).unwrap() % 2;
+        let r = |k: usize| q[(first + k) % 4];
+        self.triangles.push([r(0), r(1), r(2)]);
+        self.triangles.push([r(0), r(2), r(3)]);
+    }
+
+    /// Joins builders of consecutive z-slabs: slab `i` covers the planes
+    /// `bounds[i].0 ..= bounds[i].1` (padded z, `plane` samples per plane),
+    /// so only its vertices whose edge lies in the plane `bounds[i].0` can
+    /// repeat a vertex of slab `i − 1`; only those are looked up. Everything
+    /// else (renumbering, copying) runs in parallel over the slabs.
+    pub fn concatenate_slabs(
+        parts: &[&SurfaceBuilder],
+        bounds: &[(u64, u64)],
+        plane: u64,
+    ) -> SurfaceBuilder {
+        let on = |k: &EdgeKey, z: u64| k.0 / plane == z && k.1 / plane == z;
+        // Each slab's top-plane vertices, by key.
+        let tops: Vec<HashMap<EdgeKey, u32>> = parts
+            .par_iter()
+            .zip(bounds)
+            .map(|(part, &(_, top))| {
+                part.keys
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, k)| on(k, top))
+                    .map(|(i, k)| (*k, i as u32))
+                    .collect()
+            })
+            .collect();
+        // For each slab, the vertices that repeat one of the slab below:
+        // (local index here, local index below).
+        let repeats: Vec<Vec<(u32, u32)>> = (0..parts.len())
+            .into_par_iter()
+            .map(|t| {
+                if t == 0 {
+                    return Vec::new();
+                }
+                let bottom = bounds[t].0;
+                parts[t]
+                    .keys
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, k)| on(k, bottom))
+                    .filter_map(|(i, k)| tops[t - 1].get(k).map(|&j| (i as u32, j)))
+                    .collect()
+            })
+            .collect();
+        let fresh: Vec<usize> = parts
+            .iter()
+            .zip(&repeats)
+            .map(|(p, r)| p.keys.len() - r.len())
+            .collect();
+        let offsets: Vec<usize> = fresh
+            .iter()
+            .scan(0, |acc, &n| {
+                let o = *acc;
+                *acc += n;
+                Some(o)
+            })
+            .collect();
+        // Global ids of the fresh vertices of each slab.
+        let mut remaps: Vec<Vec<u32>> = parts
+            .par_iter()
+            .zip(&repeats)
+            .zip(&offsets)
+            .map(|((part, rep), &offset)| {
+                let mut remap = vec![u32::MAX; part.keys.len()];
+                for &(i, _) in rep {
+                    remap[i as usize] = u32::MAX - 1;
+                }
+                let mut next = offset as u32;
+                for r in remap.iter_mut() {
+                    if *r == u32::MAX {
+                        *r = next;
+                        next += 1;
+                    }
+                }
+                remap
+            })
+            .collect();
+        for t in 1..parts.len() {
+            let (below, here) = remaps.split_at_mut(t);
+            for &(i, j) in &repeats[t] {
+                here[0][i as usize] = below[t - 1][j as usize];
+            }
+        }
+        let total: usize = fresh.iter().sum();
+        let mut positions = vec![[0.0f32; 3]; total];
+        let mut normal_sums = vec![[0.0f32; 3]; total];
+        let triangle_counts: Vec<usize> = parts.iter().map(|p| p.triangles.len()).collect();
+        let mut triangles = vec![[0u32; 3]; triangle_counts.iter().sum()];
+        {
+            let mut p_rest = positions.as_mut_slice();
+            let mut n_rest = normal_sums.as_mut_slice();
+            let mut t_rest = triangles.as_mut_slice();
+            let mut jobs = Vec::with_capacity(parts.len());
+            for (t, part) in parts.iter().enumerate() {
+                let (p, pr) = std::mem::take(&mut p_rest).split_at_mut(fresh[t]);
+                let (n, nr) = std::mem::take(&mut n_rest).split_at_mut(fresh[t]);
+                let (tr, trr) = std::mem::take(&mut t_rest).split_at_mut(triangle_counts[t]);
+                p_rest = pr;
+                n_rest = nr;
+                t_rest = trr;
+                jobs.push((part, &remaps[t], offsets[t], p, n, tr));
+            }
+            jobs.into_par_iter()
+                .for_each(|(part, remap, offset, p, n, tr)| {
+                    for (i, &g) in remap.iter().enumerate() {
+                        let g = g as usize;
+                        if g >= offset && g < offset + p.len() {
+                            p[g - offset] = part.positions[i];
+                            n[g - offset] = part.normal_sums[i];
+                        }
+                    }
+                    for (dst, src) in tr.iter_mut().zip(&part.triangles) {
+                        *dst = src.map(|v| remap[v as usize]);
+                    }
+                });
+        }
+        // Repeated vertices add their normals to the vertex they repeat.
+        for (t, rep) in repeats.iter().enumerate() {
+            for &(i, _) in rep {
+                let g = remaps[t][i as usize] as usize;
+                for c in 0..3 {
+                    normal_sums[g][c] += parts[t].normal_sums[i as usize][c];
+                }
+            }
+        }
+        // The joined surface is final: its vertices need no keys any more.
+        SurfaceBuilder {
+            vertex_of_edge: HashMap::new(),
+            keys: Vec::new(),
+            positions,
+            normal_sums,
+            triangles,
+        }
+    }
+
+    /// The final mesh: clipped to the original box `[0, n_i − 1]`, normals
+    /// normalised, positions in world units.
+    pub fn finish(self, encoded: &EncodedVolume) -> Mesh {
+        self.finish_placed(&encoded.lattice, encoded.spacing, encoded.origin)
+    }
+
+    /// [`SurfaceBuilder::finish`] for a volume known by its lattice and
+    /// world placement (e.g. a store refined from disk).
+    pub fn finish_placed(self, lattice: &Lattice, spacing: [f64; 3], origin: [f64; 3]) -> Mesh {
+        let limit = lattice.dims.map(|n| (n - 1) as f32);
+        let (mut positions, mut normals, triangles) =
+            clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
+        // The arithmetic of `EncodedVolume::world`.
+        positions
+            .par_iter_mut()
+            .for_each(|p| *p = [0, 1, 2].map(|i| (origin[i] + spacing[i] * p[i] as f64) as f32));
+        normals
+            .par_iter_mut()
+            .for_each(|n| *n = glam::Vec3::from(*n).normalize_or_zero().into());
+        Mesh {
+            positions,
+            normals,
+            colors: None,
+            triangles,
+        }
+    }
+}
+
+type Clipped = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
+
+/// Clips triangles to `x_i ≤ limit_i` (the lower faces are never crossed:
+/// padding only extends the box upward) and drops unreferenced vertices.
+/// New vertices on a clip plane are keyed by the clipped edge and the axis,
+/// so triangles sharing that edge share them.
+pub fn clip_to_box(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> Clipped {
+    clip_keyed(positions, normals, None, triangles, limit)
+}
+
+/// [`clip_to_box`] carrying each vertex's edge key along (`None` for the
+/// vertices the clipping makes).
+pub fn clip_to_box_keyed(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    mut keys: Vec<Option<EdgeKey>>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> (Clipped, Vec<Option<EdgeKey>>) {
+    let clipped = clip_keyed(positions, normals, Some(&mut keys), triangles, limit);
+    (clipped, keys)
+}
+
+fn clip_keyed(
+    mut positions: Vec<[f32; 3]>,
+    mut normals: Vec<[f32; 3]>,
+    mut keys: Option<&mut Vec<Option<EdgeKey>>>,
+    triangles: Vec<[u32; 3]>,
+    limit: [f32; 3],
+) -> Clipped {
+    let outside = |p: &[f32; 3]| (0..3).any(|i| p[i] > limit[i]);
+    if !positions.par_iter().any(outside) {
+        return (positions, normals, triangles);
+    }
+    let mut clip_vertex: HashMap<(u32, u32, u8), u32> = HashMap::new();
+    let mut kept = Vec::with_capacity(triangles.len());
+    let mut poly: Vec<u32> = Vec::with_capacity(8);
+    let mut next: Vec<u32> = Vec::with_capacity(8);
+    for t in triangles {
+        if !t.iter().any(|&v| outside(&positions[v as usize])) {
+            kept.push(t);
+            continue;
+        }
+        poly.clear();
+        poly.extend_from_slice(&t);
+        for axis in 0..3 {
+            let lim = limit[axis];
+            if !poly.iter().any(|&v| positions[v as usize][axis] > lim) {
+                continue;
+            }
+            next.clear();
+            for k in 0..poly.len() {
+                let a = poly[k];
+                let b = poly[(k + 1) % poly.len()];
+                let a_in = positions[a as usize][axis] <= lim;
+                let b_in = positions[b as usize][axis] <= lim;
+                if a_in {
+                    next.push(a);
+                }
+                if a_in != b_in {
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    let id = *clip_vertex.entry((lo, hi, axis as u8)).or_insert_with(|| {
+                        let (pl, ph) = (positions[lo as usize], positions[hi as usize]);
+                        let s = (lim - pl[axis]) / (ph[axis] - pl[axis]);
+                        let mut p: [f32; 3] = std::array::from_fn(|i| pl[i] + s * (ph[i] - pl[i]));
+                        p[axis] = lim;
+                        let (nl, nh) = (normals[lo as usize], normals[hi as usize]);
+                        let n = std::array::from_fn(|i| nl[i] + s * (nh[i] - nl[i]));
+                        positions.push(p);
+                        normals.push(n);
+                        if let Some(k) = keys.as_deref_mut() {
+                            k.push(None);
+                        }
+                        (positions.len() - 1) as u32
+                    });
+                    next.push(id);
+                }
+            }
+            std::mem::swap(&mut poly, &mut next);
+            if poly.len() < 3 {
+                break;
+            }
+        }
+        for k in 1..poly.len().saturating_sub(1) {
+            kept.push([poly[0], poly[k], poly[k + 1]]);
+        }
+    }
+    compact(positions, normals, keys, kept)
+}
+
+/// Drops vertices no triangle uses, keeping the order of the rest (and of
+/// their keys, if any).
+fn compact(
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    keys: Option<&mut Vec<Option<EdgeKey>>>,
+    triangles: Vec<[u32; 3]>,
+) -> Clipped {
+    let mut used = vec![false; positions.len()];
+    for t in &triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    let mut remap = vec![u32::MAX; positions.len()];
+    let mut p2 = Vec::new();
+    let mut n2 = Vec::new();
+    for (i, &u) in used.iter().enumerate() {
+        if u {
+            remap[i] = p2.len() as u32;
+            p2.push(positions[i]);
+            n2.push(normals[i]);
+        }
+    }
+    if let Some(k) = keys {
+        let mut w = 0;
+        for (i, &u) in used.iter().enumerate() {
+            if u {
+                k[w] = k[i];
+                w += 1;
+            }
+        }
+        k.truncate(w);
+    }
+    let t2 = triangles
+        .into_iter()
+        .map(|t| t.map(|v| remap[v as usize]))
+        .collect();
+    (p2, n2, t2)
+}

@@ -1,0 +1,619 @@
+//! The adaptive engine's output mesh, kept from frame to frame and edited in
+//! place: a frame replaces the surfaces of the few blocks its splits and
+//! merges touched, so its cost follows the change, not the mesh.
+//!
+//! The mesh is made of *block surfaces* (see [`crate::surface::extraction_blocks`]),
+//! each owned by a block id. A vertex that carries an edge key (a crossing
+//! of a lattice edge) is one mesh vertex for every block that produces it,
+//! so the mesh stays indexed and watertight across block seams; its normal
+//! is the normalised sum of the blocks' normal sums, added in block order
+//! (so the result does not depend on the order blocks were replaced in).
+//!
+//! Storage:
+//! - vertices live in slots; a slot freed when no block uses it any more is
+//!   reused by a later vertex, so between frames `mesh.positions` may hold
+//!   vertices no triangle uses (they are compacted away once they exceed a
+//!   quarter of the slots);
+//! - triangles are dense: a block's removed triangles are filled by moving
+//!   the last ones (swap-remove), so a renderer that compares buffers block
+//!   by block re-uploads about what changed.
+
+use crate::mesh::Mesh;
+use crate::surface::isosurface::EdgeKey;
+use hashbrown::HashMap;
+use rayon::prelude::*;
+use smallvec::SmallVec;
+
+/// The surface one block contributes: positions in padded index units,
+/// unnormalised normal sums, local triangles, and each vertex's edge key
+/// (`None`: a vertex only this block has, e.g. made by clipping).
+#[derive(Clone, Debug, Default)]
+pub struct BlockSurface {
+    pub keys: Vec<Option<EdgeKey>>,
+    pub positions: Vec<[f32; 3]>,
+    pub normal_sums: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// The `(block, normal sum)` of every block using a vertex, in block order.
+type Contributions = SmallVec<[(u32, [f32; 3]); 2]>;
+
+/// What the mesh remembers of a block: its vertices' slots and the
+/// positions of its triangles in the mesh.
+#[derive(Clone, Debug, Default)]
+struct BlockEntry {
+    slots: Vec<u32>,
+    triangles: Vec<u32>,
+}
+
+/// See the module documentation.
+#[derive(Debug)]
+pub struct LiveMesh {
+    mesh: Mesh,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    slot_of_key: HashMap<EdgeKey, u32>,
+    key_of_slot: Vec<Option<EdgeKey>>,
+    /// Blocks using each slot.
+    refs: Vec<u32>,
+    /// `(block, normal sum)` of every block using each slot.
+    contributions: Vec<Contributions>,
+    free: Vec<u32>,
+    /// Owner block and index in the owner's list of every triangle.
+    triangle_owner: Vec<(u32, u32)>,
+    blocks: HashMap<u32, BlockEntry>,
+    /// Slots whose normal changed this frame, and slots whose last user left.
+    touched: Vec<u32>,
+    released: Vec<u32>,
+}
+
+impl LiveMesh {
+    /// An empty mesh placed in the world by `spacing` and `origin`.
+    pub fn new(spacing: [f64; 3], origin: [f64; 3]) -> Self {
+        LiveMesh {
+            mesh: Mesh::default(),
+            spacing,
+            origin,
+            slot_of_key: HashMap::new(),
+            key_of_slot: Vec::new(),
+            refs: Vec::new(),
+            contributions: Vec::new(),
+            free: Vec::new(),
+            triangle_owner: Vec::new(),
+            blocks: HashMap::new(),
+            touched: Vec::new(),
+            released: Vec::new(),
+        }
+    }
+
+    /// The mesh (world units, unit normals), valid after
+    /// [`LiveMesh::finish_frame`].
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
+    /// Vertices some block uses.
+    pub fn live_vertices(&self) -> usize {
+        self.refs.len() - self.free.len()
+    }
+
+    /// Removes everything.
+    pub fn clear(&mut self) {
+        *self = LiveMesh::new(self.spacing, self.origin);
+    }
+
+    fn world(&self, p: [f32; 3]) -> [f32; 3] {
+        // The arithmetic of `SurfaceBuilder::finish_placed`.
+        [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)
+    }
+
+    fn allocate(&mut self, key: Option<EdgeKey>) -> u32 {
+        let slot = if let Some(s) = self.free.pop() {
+            self.key_of_slot[s as usize] = key;
+            s
+        } else {
+            self.mesh.positions.push([0.0; 3]);
+            self.mesh.normals.push([0.0; 3]);
+            self.key_of_slot.push(key);
+            self.refs.push(0);
+            self.contributions.push(SmallVec::new());
+            (self.refs.len() - 1) as u32
+        };
+        if let Some(k) = key {
+            self.slot_of_key.insert(k, slot);
+        }
+        slot
+    }
+
+    fn remove_triangle(&mut self, at: u32) {
+        let last = self.mesh.triangles.len() - 1;
+        let at = at as usize;
+        if at != last {
+            self.mesh.triangles[at] = self.mesh.triangles[last];
+            let (owner, index) = self.triangle_owner[last];
+            self.triangle_owner[at] = (owner, index);
+            if let Some(b) = self.blocks.get_mut(&owner) {
+                b.triangles[index as usize] = at as u32;
+            }
+        }
+        self.mesh.triangles.pop();
+        self.triangle_owner.pop();
+    }
+
+    /// Replaces the surface of `block` (an empty surface removes it).
+    ///
+    /// A re-marched block mostly produces the vertices and as many
+    /// triangles as before: its old vertices are matched by key and kept in
+    /// their slots, and its old triangle positions are overwritten, so the
+    /// global key index and the other blocks' bookkeeping are touched only
+    /// for what really changed.
+    pub fn replace(&mut self, block: u32, surface: &BlockSurface) {
+        let old = self.blocks.remove(&block).unwrap_or_default();
+        let old_index: HashMap<EdgeKey, usize> = old
+            .slots
+            .iter()
+            .enumerate()
+            .filter_map(|(j, &s)| self.key_of_slot[s as usize].map(|k| (k, j)))
+            .collect();
+        let mut kept = vec![false; old.slots.len()];
+        let mut slots = Vec::with_capacity(surface.keys.len());
+        for (i, key) in surface.keys.iter().enumerate() {
+            let normal_sum = surface.normal_sums[i];
+            let slot = match key.and_then(|k| old_index.get(&k)) {
+                Some(&j) => {
+                    kept[j] = true;
+                    let s = old.slots[j];
+                    let c = &mut self.contributions[s as usize];
+                    let at = c.partition_point(|x| x.0 < block);
+                    c[at].1 = normal_sum;
+                    s
+                }
+                None => {
+                    let s = match key.and_then(|k| self.slot_of_key.get(&k).copied()) {
+                        Some(s) => s,
+                        None => self.allocate(*key),
+                    };
+                    let c = &mut self.contributions[s as usize];
+                    let at = c.partition_point(|x| x.0 < block);
+                    c.insert(at, (block, normal_sum));
+                    self.refs[s as usize] += 1;
+                    s
+                }
+            };
+            // Every block producing a key this frame computes the same
+            // position (the same edge and values); a position from an
+            // earlier frame is replaced, since a changed value re-marches
+            // every block around the vertex.
+            self.mesh.positions[slot as usize] = self.world(surface.positions[i]);
+            self.touched.push(slot);
+            slots.push(slot);
+        }
+        for (j, &s) in old.slots.iter().enumerate() {
+            if kept[j] {
+                continue;
+            }
+            let i = s as usize;
+            self.contributions[i].retain(|c| c.0 != block);
+            self.refs[i] -= 1;
+            if self.refs[i] == 0 {
+                self.released.push(s);
+            } else {
+                self.touched.push(s);
+            }
+        }
+        // Keep the lowest old positions, overwritten; remove the surplus
+        // highest first (the triangle moved into a hole is then never this
+        // block's: its own higher ones are gone, the kept ones are lower).
+        let mut positions = old.triangles;
+        positions.sort_unstable();
+        let surplus = positions.split_off(positions.len().min(surface.triangles.len()));
+        for &p in surplus.iter().rev() {
+            self.remove_triangle(p);
+        }
+        for (index, t) in surface.triangles.iter().enumerate() {
+            let t = t.map(|v| slots[v as usize]);
+            match positions.get(index) {
+                Some(&p) => {
+                    self.mesh.triangles[p as usize] = t;
+                    self.triangle_owner[p as usize] = (block, index as u32);
+                }
+                None => {
+                    positions.push(self.mesh.triangles.len() as u32);
+                    self.mesh.triangles.push(t);
+                    self.triangle_owner.push((block, index as u32));
+                }
+            }
+        }
+        if !surface.triangles.is_empty() {
+            self.blocks.insert(
+                block,
+                BlockEntry {
+                    slots,
+                    triangles: positions,
+                },
+            );
+        }
+    }
+
+    /// Replaces everything by the given block surfaces (distinct ids): the
+    /// state [`LiveMesh::replace`] would reach from an empty mesh, built in
+    /// bulk (keys matched by a parallel sort instead of one hash lookup per
+    /// vertex) for frames that rebuild every block.
+    pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
+        self.clear();
+        // Every keyed vertex as (key, block, surface index, local index),
+        // sorted: equal keys are adjacent, in block order.
+        let mut entries: Vec<(EdgeKey, u32, u32, u32)> = surfaces
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(si, (block, s))| {
+                s.keys
+                    .iter()
+                    .enumerate()
+                    .filter_map(move |(l, k)| k.map(|k| (k, *block, si as u32, l as u32)))
+            })
+            .collect();
+        entries.par_sort_unstable();
+        // Upper bounds: one slot per entry, plus the keyless vertices.
+        let vertices: usize = surfaces.iter().map(|(_, s)| s.keys.len()).sum();
+        let triangles: usize = surfaces.iter().map(|(_, s)| s.triangles.len()).sum();
+        self.mesh.positions.reserve(vertices);
+        self.key_of_slot.reserve(vertices);
+        self.refs.reserve(vertices);
+        self.contributions.reserve(vertices);
+        self.touched.reserve(vertices);
+        self.mesh.triangles.reserve(triangles);
+        self.triangle_owner.reserve(triangles);
+        self.blocks.reserve(surfaces.len());
+        let mut remaps: Vec<Vec<u32>> = surfaces
+            .iter()
+            .map(|(_, s)| vec![u32::MAX; s.keys.len()])
+            .collect();
+        let mut start = 0;
+        while start < entries.len() {
+            let key = entries[start].0;
+            let mut end = start + 1;
+            while end < entries.len() && entries[end].0 == key {
+                end += 1;
+            }
+            let slot = self.refs.len() as u32;
+            let (_, _, si, l) = entries[start];
+            let first = &surfaces[si as usize].1;
+            self.mesh
+                .positions
+                .push(self.world(first.positions[l as usize]));
+            let mut contributions = Contributions::new();
+            for &(_, block, si, l) in &entries[start..end] {
+                remaps[si as usize][l as usize] = slot;
+                contributions.push((block, surfaces[si as usize].1.normal_sums[l as usize]));
+            }
+            self.key_of_slot.push(Some(key));
+            self.refs.push((end - start) as u32);
+            self.contributions.push(contributions);
+            self.touched.push(slot);
+            start = end;
+        }
+        self.mesh.normals = vec![[0.0; 3]; self.refs.len()];
+        // The slots so far are the distinct keys, one each.
+        let keyed = &self.key_of_slot;
+        self.slot_of_key = (0..keyed.len())
+            .into_par_iter()
+            .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
+            .collect();
+        // Vertices without a key: a slot each.
+        for (si, (block, s)) in surfaces.iter().enumerate() {
+            for (l, k) in s.keys.iter().enumerate() {
+                if k.is_none() {
+                    let slot = self.allocate(None);
+                    self.mesh.positions[slot as usize] = self.world(s.positions[l]);
+                    self.contributions[slot as usize].push((*block, s.normal_sums[l]));
+                    self.refs[slot as usize] = 1;
+                    self.touched.push(slot);
+                    remaps[si][l] = slot;
+                }
+            }
+        }
+        for ((block, s), remap) in surfaces.iter().zip(remaps) {
+            if s.triangles.is_empty() {
+                continue;
+            }
+            let first = self.mesh.triangles.len() as u32;
+            self.mesh
+                .triangles
+                .extend(s.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+            self.triangle_owner
+                .extend((0..s.triangles.len() as u32).map(|i| (*block, i)));
+            self.blocks.insert(
+                *block,
+                BlockEntry {
+                    slots: remap,
+                    triangles: (first..first + s.triangles.len() as u32).collect(),
+                },
+            );
+        }
+    }
+
+    /// Frees the slots no block uses, normalises the normals that changed
+    /// and compacts the slots when too many are free.
+    pub fn finish_frame(&mut self) {
+        let mut released = std::mem::take(&mut self.released);
+        // A slot can be released, used again and released again in a frame.
+        released.sort_unstable();
+        released.dedup();
+        for s in released {
+            let i = s as usize;
+            if self.refs[i] != 0 {
+                continue;
+            }
+            if let Some(k) = self.key_of_slot[i].take() {
+                self.slot_of_key.remove(&k);
+            }
+            self.mesh.normals[i] = [0.0; 3];
+            self.free.push(s);
+        }
+        for s in std::mem::take(&mut self.touched) {
+            let i = s as usize;
+            if self.refs[i] == 0 {
+                continue;
+            }
+            let mut sum = [0.0f32; 3];
+            for (_, n) in &self.contributions[i] {
+                for k in 0..3 {
+                    sum[k] += n[k];
+                }
+            }
+            self.mesh.normals[i] = glam::Vec3::from(sum).normalize_or_zero().into();
+        }
+        if self.free.len() > 1024 && 4 * self.free.len() > self.refs.len() {
+            self.compact();
+        }
+    }
+
+    /// Renumbers the used slots densely, keeping their order.
+    fn compact(&mut self) {
+        let n = self.refs.len();
+        let mut remap = vec![u32::MAX; n];
+        let mut next = 0u32;
+        for i in 0..n {
+            if self.refs[i] > 0 {
+                remap[i] = next;
+                next += 1;
+            }
+        }
+        let mut w = 0;
+        for i in 0..n {
+            if self.refs[i] == 0 {
+                continue;
+            }
+            self.mesh.positions[w] = self.mesh.positions[i];
+            self.mesh.normals[w] = self.mesh.normals[i];
+            self.key_of_slot[w] = self.key_of_slot[i];
+            self.refs[w] = self.refs[i];
+            self.contributions.swap(w, i);
+            w += 1;
+        }
+        self.mesh.positions.truncate(w);
+        self.mesh.normals.truncate(w);
+        self.key_of_slot.truncate(w);
+        self.refs.truncate(w);
+        self.contributions.truncate(w);
+        self.free.clear();
+        for s in self.slot_of_key.values_mut() {
+            *s = remap[*s as usize];
+        }
+        for t in &mut self.mesh.triangles {
+            *t = t.map(|v| remap[v as usize]);
+        }
+        for b in self.blocks.values_mut() {
+            for s in &mut b.slots {
+                *s = remap[*s as usize];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A strip of `n` triangles along x, vertices keyed by their x.
+    fn strip(x0: u64, n: u64) -> BlockSurface {
+        let mut s = BlockSurface::default();
+        for x in x0..=x0 + n + 1 {
+            s.keys.push(Some((x, x + 1)));
+            s.positions.push([x as f32, (x % 2) as f32, 0.0]);
+            s.normal_sums.push([0.0, 0.0, 1.0]);
+        }
+        for i in 0..n as u32 {
+            s.triangles.push([i, i + 1, i + 2]);
+        }
+        s
+    }
+
+    /// The mesh's triangles as position triples, sorted.
+    fn triangles(m: &LiveMesh) -> Vec<[[u32; 3]; 3]> {
+        let mesh = m.mesh();
+        let mut t: Vec<_> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|v| mesh.positions[v as usize].map(f32::to_bits)))
+            .collect();
+        t.sort_unstable();
+        t
+    }
+
+    #[test]
+    fn replacing_blocks_matches_building_the_final_set() {
+        let mut live = LiveMesh::new([1.0; 3], [0.0; 3]);
+        // Overlapping strips share their keyed vertices.
+        for b in 0..6u32 {
+            live.replace(b, &strip(3 * b as u64, 4));
+        }
+        live.finish_frame();
+        let shared = live.live_vertices();
+        assert_eq!(shared, 6 * 3 + 3, "strips overlap by 3 vertices");
+        // Remove some, replace others, several frames.
+        live.replace(2, &BlockSurface::default());
+        live.replace(4, &strip(100, 2));
+        live.finish_frame();
+        live.replace(0, &strip(50, 5));
+        live.replace(2, &strip(6, 4));
+        live.finish_frame();
+        let mut fresh = LiveMesh::new([1.0; 3], [0.0; 3]);
+        for (b, s) in [
+            (0, strip(50, 5)),
+            (1, strip(3, 4)),
+            (2, strip(6, 4)),
+            (3, strip(9, 4)),
+            (4, strip(100, 2)),
+            (5, strip(15, 4)),
+        ] {
+            fresh.replace(b, &s);
+        }
+        fresh.finish_frame();
+        assert_eq!(triangles(&live), triangles(&fresh));
+        assert_eq!(live.live_vertices(), fresh.live_vertices());
+        // Every triangle refers to a used vertex with a unit normal.
+        let m = live.mesh();
+        for t in &m.triangles {
+            for &v in t {
+                let n = m.normals[v as usize];
+                assert!((n[2] - 1.0).abs() < 1e-6, "{n:?}");
+            }
+        }
+    }
+
+    /// The corners of every triangle with their normals, sorted: the
+    /// surface whatever the slot and triangle order.
+    fn surface(m: &LiveMesh) -> Vec<[([u32; 3], [u32; 3]); 3]> {
+        let mesh = m.mesh();
+        let mut t: Vec<_> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                t.map(|v| {
+                    let i = v as usize;
+                    (
+                        mesh.positions[i].map(f32::to_bits),
+                        mesh.normals[i].map(f32::to_bits),
+                    )
+                })
+            })
+            .collect();
+        t.sort_unstable();
+        t
+    }
+
+    /// A strip with per-block normal sums, so shared vertices' normals
+    /// depend on which blocks hold them.
+    fn tilted_strip(x0: u64, n: u64, tilt: f32) -> BlockSurface {
+        let mut s = strip(x0, n);
+        for v in &mut s.normal_sums {
+            *v = [tilt, 0.0, 1.0];
+        }
+        s
+    }
+
+    #[test]
+    fn random_replacements_equal_building_the_final_set() {
+        let mut rng = crate::input::rng::SplitMix64::new(11);
+        let mut live = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
+        let mut state: Vec<Option<(u64, u64, f32)>> = vec![None; 30];
+        for _frame in 0..40 {
+            for _ in 0..rng.below(8) {
+                let b = rng.below(state.len());
+                state[b] = if rng.below(4) == 0 {
+                    None
+                } else {
+                    Some((
+                        rng.below(60) as u64,
+                        1 + rng.below(12) as u64,
+                        rng.below(5) as f32 * 0.25,
+                    ))
+                };
+                let s =
+                    state[b].map_or_else(BlockSurface::default, |(x, n, t)| tilted_strip(x, n, t));
+                live.replace(b as u32, &s);
+            }
+            live.finish_frame();
+            let mut fresh = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
+            for (b, st) in state.iter().enumerate() {
+                if let Some((x, n, t)) = *st {
+                    fresh.replace(b as u32, &tilted_strip(x, n, t));
+                }
+            }
+            fresh.finish_frame();
+            assert_eq!(surface(&live), surface(&fresh));
+            assert_eq!(live.live_vertices(), fresh.live_vertices());
+            live.mesh().validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn a_bulk_rebuild_equals_replacing_block_by_block() {
+        let mut rng = crate::input::rng::SplitMix64::new(5);
+        for _ in 0..20 {
+            let surfaces: Vec<(u32, BlockSurface)> = (0..rng.below(12) as u32)
+                .map(|b| {
+                    let mut s = tilted_strip(
+                        rng.below(40) as u64,
+                        1 + rng.below(9) as u64,
+                        rng.below(4) as f32 * 0.3,
+                    );
+                    // Some vertices without a key (as clipping makes).
+                    if rng.below(3) == 0 {
+                        s.keys[0] = None;
+                    }
+                    (3 * b + rng.below(3) as u32, s)
+                })
+                .collect();
+            let mut one = LiveMesh::new([0.5; 3], [1.0; 3]);
+            // A stale mesh first: rebuild forgets it.
+            one.replace(99, &strip(7, 3));
+            one.finish_frame();
+            one.rebuild(&surfaces);
+            one.finish_frame();
+            let mut by_block = LiveMesh::new([0.5; 3], [1.0; 3]);
+            for (b, s) in &surfaces {
+                by_block.replace(*b, s);
+            }
+            by_block.finish_frame();
+            assert_eq!(surface(&one), surface(&by_block));
+            assert_eq!(one.live_vertices(), by_block.live_vertices());
+            // Editing after a rebuild works as after replacing.
+            for m in [&mut one, &mut by_block] {
+                m.replace(1, &BlockSurface::default());
+                m.replace(2, &strip(20, 4));
+                m.finish_frame();
+            }
+            assert_eq!(surface(&one), surface(&by_block));
+        }
+    }
+
+    #[test]
+    fn free_slots_are_compacted() {
+        let mut live = LiveMesh::new([1.0; 3], [0.0; 3]);
+        for b in 0..100u32 {
+            live.replace(b, &strip(1000 * b as u64, 40));
+        }
+        live.finish_frame();
+        let before = triangles(&live);
+        for b in 0..90u32 {
+            live.replace(b, &BlockSurface::default());
+        }
+        live.finish_frame();
+        // 90 of 100 blocks gone: far more than a quarter of the slots.
+        assert_eq!(live.mesh().positions.len(), live.live_vertices());
+        assert_eq!(live.live_vertices(), 10 * 42);
+        let kept: Vec<_> = before
+            .into_iter()
+            .filter(|t| t[0][0] >= f32::to_bits(90_000.0))
+            .collect();
+        assert_eq!(triangles(&live), kept);
+        for b in 0..90u32 {
+            live.replace(b, &strip(1000 * b as u64, 40));
+        }
+        live.finish_frame();
+        assert_eq!(live.mesh().triangles.len(), 100 * 40);
+    }
+}
