@@ -1,4 +1,4 @@
-//! Refinement from disk (issue #5): the MNI orbit in memory and from a
+//! Refinement from disk: the MNI orbit in memory and from a
 //! store with a bounded chunk cache, and the time to the first adaptive
 //! frame from a just-opened mixing-layer store (blocking, and progressive:
 //! the first frame from the coarse prefix, then frames until nothing is

@@ -1,4 +1,4 @@
-//! The flythrough benchmark of issue #4: a 300-frame orbit of the MNI
+//! The flythrough benchmark: a 300-frame orbit of the MNI
 //! template (1.2° a frame), 1920×1080, 45°, τ = 1, in memory. Prints the
 //! selection alone (no extraction) and the engine's per-frame update
 //! (selection + extraction), medians and p95, the first frame (from

@@ -1,4 +1,4 @@
-//! Refinement from disk (issue #5): an engine opened on a store with a small
+//! Refinement from disk: an engine opened on a store with a small
 //! chunk cache produces the same selections and meshes, bit for bit, as the
 //! in-memory engine over the same encoded volume and metadata; the cache
 //! stays within its limit; a corrupted chunk is an error naming the file;

@@ -1,4 +1,4 @@
-//! The lossless integer mode and compressed stores (issue #5, part 2): the
+//! The lossless integer mode and compressed stores: the
 //! reversible integer lifting in the store, integer local decoding, the
 //! metadata made from integer approximations, zstd chunks and their
 //! refusal when damaged.

@@ -38,24 +38,11 @@ use crate::wavelet::lattice::Lattice;
 /// Most block ids a volume may have (`D` is lowered to fit): about 10⁵
 /// blocks at depth `D`. A frame that rebuilds every block (first frame,
 /// new isovalue or τ) pays per block (a job, a surface, the mesh's
-/// bookkeeping) on top of per leaf, and a camera step pays for the leaves of
-/// the blocks it touches. Measured at τ = 1 on the fitted views, in memory,
-/// paired runs (extraction of a from-scratch frame and of an isovalue step
-/// of 1%, extraction of a 1.2° orbit step, whole 12° orbit frame):
-///
-/// | ids | MNI `D` | MNI scratch / isovalue | MNI 1.2° / 12° | ML 256³ `D` | ML scratch / isovalue | ML 1.2° / 12° |
-/// |---|---|---|---|---|---|---|
-/// | 2²¹ | 6 | 0.38–0.42 / 0.37–0.39 s | 3.4 / 33 ms | 17 | 0.58 / 0.57 s | 25 / 118 ms |
-/// | 2²⁰ | 5 | 0.29–0.33 / 0.28–0.31 s | 3.4–3.8 / 30–35 ms | 16 | 0.46–0.49 / 0.47 s | 27–29 / 113–118 ms |
-/// | 2¹⁹ | 4 | 0.29–0.33 / 0.28–0.33 s | 4.6–5.3 / 37–44 ms | 15 | 0.41–0.43 / 0.41–0.43 s | 28–29 / 113 ms |
-/// | 2¹⁸ | 3 | 0.26–0.29 / 0.26–0.27 s | 5.5–6.6 / 47–50 ms | 14 | 0.38–0.40 / 0.38–0.40 s | 32–35 / 125–131 ms |
-///
-/// The cold 1024³ first frame (one root cube, `D` 17 → 14 at 2¹⁸) took
-/// 0.57–0.59 → 0.49–0.52 s in one paired session and 0.66 → 0.59–0.66 s
-/// in a slower one (2²⁰: 0.67–0.68 s). 2¹⁸ favours the isovalue slider and
-/// first frames; on MNI 2²⁰ keeps the small steps as fast as 2²¹ for
-/// about 10% more per rebuild, but volumes of one root cube lose most of
-/// the gain there. The small steps stay well inside a 60 Hz frame.
+/// bookkeeping) on top of per leaf, while a camera step pays for the leaves
+/// of the blocks it touches: fewer, larger blocks favour small camera
+/// steps, more, smaller ones favour rebuilds. 2¹⁸ favours rebuilds (the
+/// isovalue slider, first frames) and keeps small steps well inside a
+/// 60 Hz frame; docs/BENCHMARKS.md has the measured trade-off.
 const MAX_IDS: usize = 1 << 18;
 
 /// Closed axis-aligned boxes on the padded lattice.
