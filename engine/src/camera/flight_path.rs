@@ -31,12 +31,18 @@ use crate::camera::Camera;
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// One keyframe of a path: a camera pose at a time.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Keyframe {
+    /// Time in seconds; strictly increasing along a path.
     pub time: f64,
+    /// Eye position, world units.
     pub eye: [f64; 3],
+    /// The point looked at, world units.
     pub target: [f64; 3],
+    /// Up direction (re-orthonormalised when interpolated).
     pub up: [f64; 3],
+    /// Vertical field of view in degrees (default 45).
     #[serde(default = "default_fovy")]
     pub fovy_deg: f64,
 }
@@ -45,8 +51,10 @@ fn default_fovy() -> f64 {
     45.0
 }
 
+/// A camera path: keyframes interpolated as the module doc describes.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlightPath {
+    /// The keyframes, in time order (at least one).
     pub keyframes: Vec<Keyframe>,
 }
 
@@ -64,11 +72,13 @@ impl Keyframe {
 }
 
 impl FlightPath {
+    /// Reads a path from its JSON file and validates it.
     pub fn load(path: &Path) -> Result<FlightPath> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         FlightPath::from_json(&text).map_err(|e| Error::format(path, e.to_string()))
     }
 
+    /// Parses a path from its JSON form and validates it.
     pub fn from_json(text: &str) -> Result<FlightPath> {
         let path: FlightPath = serde_json::from_str(text)
             .map_err(|e| Error::invalid(format!("flight path JSON: {e}")))?;
@@ -76,6 +86,7 @@ impl FlightPath {
         Ok(path)
     }
 
+    /// The path's JSON form, pretty-printed.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("paths serialise")
     }

@@ -11,15 +11,23 @@ use crate::error::{Error, Result};
 use glam::{DMat4, DVec3};
 use std::path::Path;
 
+/// A pinhole camera: position, look-at point, up direction, vertical field
+/// of view and viewport size (the JSON form above).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Camera {
+    /// Eye position, world units.
     pub eye: [f64; 3],
+    /// The point looked at, world units.
     pub target: [f64; 3],
+    /// Up direction (any length, not parallel to the view direction).
     pub up: [f64; 3],
+    /// Vertical field of view in degrees, in (0, 180).
     #[serde(default = "default_fovy")]
     pub fovy_deg: f64,
+    /// Viewport width in pixels.
     #[serde(default = "default_width")]
     pub width: u32,
+    /// Viewport height in pixels; the pixel tolerance is measured against it.
     #[serde(default = "default_height")]
     pub height: u32,
 }
@@ -37,13 +45,18 @@ fn default_height() -> u32 {
 /// The standard views that fit a box.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum View {
+    /// From −y, z up.
     Front,
+    /// From +x, z up.
     Side,
+    /// From +z (above), y up.
     Top,
+    /// From the (+x, −y, +z) diagonal, z up.
     Iso,
 }
 
 impl View {
+    /// Parses `front`, `side`, `top` or `iso`.
     pub fn parse(s: &str) -> Result<View> {
         match s {
             "front" => Ok(View::Front),
@@ -59,23 +72,27 @@ impl View {
 
 /// A plane `n·x + d ≥ 0` on the inside.
 #[derive(Clone, Copy, Debug)]
-pub struct Plane {
-    pub normal: DVec3,
-    pub d: f64,
+pub(crate) struct Plane {
+    /// Unit normal, pointing inside.
+    pub(crate) normal: DVec3,
+    /// Offset: `−normal·p` for a point `p` on the plane.
+    pub(crate) d: f64,
 }
 
 /// The quantities a selection needs from a camera, precomputed.
 #[derive(Clone, Debug)]
 pub struct ViewParams {
+    /// Eye position, world units.
     pub eye: DVec3,
     /// `viewport_height / (2·tan(fovy/2))`: pixels per unit of
     /// size/distance.
     pub lambda_px: f64,
     /// Left, right, bottom, top and near (at the eye) planes.
-    pub planes: [Plane; 5],
+    pub(crate) planes: [Plane; 5],
 }
 
 impl Camera {
+    /// Reads a camera from its JSON form and validates it.
     pub fn load(path: &Path) -> Result<Camera> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let cam: Camera = serde_json::from_str(&text)
@@ -85,6 +102,8 @@ impl Camera {
         Ok(cam)
     }
 
+    /// Finite coordinates, eye ≠ target, up not parallel to the view
+    /// direction, `fovy_deg` in (0, 180) and a non-empty viewport.
     pub fn validate(&self) -> Result<()> {
         let f = DVec3::from(self.target) - DVec3::from(self.eye);
         let up = DVec3::from(self.up);
@@ -117,7 +136,8 @@ impl Camera {
         Ok(())
     }
 
-    pub fn aspect(&self) -> f64 {
+    /// Viewport aspect ratio, width / height.
+    pub(crate) fn aspect(&self) -> f64 {
         self.width as f64 / self.height as f64
     }
 
@@ -135,6 +155,7 @@ impl Camera {
         DMat4::perspective_rh(self.fovy_deg.to_radians(), self.aspect(), near, far)
     }
 
+    /// The frustum planes and pixel scale of this camera, for selection.
     pub fn view_params(&self) -> ViewParams {
         let eye = DVec3::from(self.eye);
         let fwd = (DVec3::from(self.target) - eye).normalize();

@@ -59,7 +59,9 @@ use smallvec::SmallVec;
 /// `coefficient(p)` is the stored coefficient of padded grid point `p`: the
 /// coarsest approximation on the stride-`2^K` grid, the detail elsewhere.
 pub trait CoefficientSource {
+    /// The padded grid the coefficients live on.
     fn lattice(&self) -> &Lattice;
+    /// The stored coefficient of padded point `p`.
     fn coefficient(&self, p: [u32; 3]) -> f32;
 
     /// Whether a read costs no more than an array access (the coefficients
@@ -314,6 +316,8 @@ pub struct LocalDecoder<S: CoefficientSource> {
 }
 
 impl<S: CoefficientSource> LocalDecoder<S> {
+    /// A decoder over `source` with empty caches (value caching or read
+    /// marks as [`CoefficientSource::in_memory`] chooses).
     pub fn new(source: S) -> Self {
         let lattice = *source.lattice();
         LocalDecoder {
@@ -405,10 +409,12 @@ impl<S: CoefficientSource> LocalDecoder<S> {
         self.cached_values = 0;
     }
 
+    /// The coefficient source.
     pub fn source(&self) -> &S {
         &self.coefficients.source
     }
 
+    /// Gives the coefficient source back, dropping the caches.
     pub fn into_source(self) -> S {
         self.coefficients.source
     }

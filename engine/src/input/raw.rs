@@ -14,6 +14,7 @@ use std::path::Path;
 pub struct RawSpec {
     /// Samples per axis `[x, y, z]`.
     pub dims: [usize; 3],
+    /// Type of the stored samples.
     pub sample_type: SampleType,
     /// Byte order of multi-byte samples (ignored for u8).
     pub big_endian: bool,

@@ -36,6 +36,7 @@ pub const NOISE_BASE_CELLS: f64 = 4.0;
 /// Number of noise octaves.
 pub const NOISE_OCTAVES: u32 = 4;
 
+/// The synthetic fields of the module table, each a function of `u`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Synthetic {
     /// `f = 1 − |u|`: the level set `f = iso` is a sphere of radius `1 − iso`

@@ -7,13 +7,19 @@ use crate::error::{Error, Result};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SampleType {
+    /// Unsigned 8-bit.
     U8,
+    /// Unsigned 16-bit.
     U16,
+    /// Signed 16-bit.
     I16,
+    /// 32-bit IEEE float.
     F32,
 }
 
 impl SampleType {
+    /// The short name (`u8`, `u16`, `i16`, `f32`) used in files and on the
+    /// command line.
     pub fn name(self) -> &'static str {
         match self {
             SampleType::U8 => "u8",
@@ -23,6 +29,8 @@ impl SampleType {
         }
     }
 
+    /// Parses a short name or its long form (`uint8`, `int16`, `float32`,
+    /// `float`, ...); `None` for anything else.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
             "u8" | "uint8" => Some(SampleType::U8),
@@ -33,6 +41,7 @@ impl SampleType {
         }
     }
 
+    /// Bytes per sample on disk.
     pub fn bytes(self) -> usize {
         match self {
             SampleType::U8 => 1,
@@ -42,6 +51,7 @@ impl SampleType {
     }
 }
 
+/// A regular grid of scalar samples with its world placement.
 #[derive(Clone, Debug)]
 pub struct Volume {
     /// Samples per axis `[x, y, z]`.
@@ -100,19 +110,24 @@ impl Volume {
         Volume::new(dims, sample_type, data)
     }
 
+    /// Number of samples, `dims[0]·dims[1]·dims[2]`.
     pub fn len(&self) -> usize {
         self.data.len()
     }
 
+    /// Whether the volume holds no samples (never, for one built by
+    /// [`Volume::new`]).
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
     }
 
+    /// Position of sample `(x, y, z)` in `data`, x fastest.
     #[inline]
-    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+    pub(crate) fn index(&self, x: usize, y: usize, z: usize) -> usize {
         x + self.dims[0] * (y + self.dims[1] * z)
     }
 
+    /// The sample at `(x, y, z)`.
     #[inline]
     pub fn get(&self, x: usize, y: usize, z: usize) -> f32 {
         self.data[self.index(x, y, z)]

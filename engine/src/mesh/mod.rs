@@ -6,19 +6,23 @@
 /// field values.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, world units.
     pub positions: Vec<[f32; 3]>,
     /// One unit normal per position.
     pub normals: Vec<[f32; 3]>,
     /// Optional per-vertex colour, components in `[0, 1]`.
     pub colors: Option<Vec<[f32; 3]>>,
+    /// Triangles as indices into `positions`.
     pub triangles: Vec<[u32; 3]>,
 }
 
 impl Mesh {
+    /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
     }
 
+    /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }

@@ -32,15 +32,18 @@ pub const MIN_CHUNK_VERTICES: usize = 4096;
 /// One chunk of a level: a brick of cell indices and its vertex count.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ChunkInfo {
+    /// The level the chunk belongs to.
     pub level: u32,
     /// Brick coordinates (cell index `k` divided by the brick size).
     pub brick: [u32; 3],
+    /// Vertices in the chunk (all masks, boundary points included).
     pub vertex_count: usize,
 }
 
 /// Where a vertex lives in the store.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct VertexLocation {
+    /// The vertex's level.
     pub level: u32,
     /// Index of the chunk within its level (store order).
     pub chunk: usize,
@@ -51,7 +54,8 @@ pub struct VertexLocation {
 /// The sub-lattice geometry of one level.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LevelGrid {
-    pub level: u32,
+    /// The level this grid describes.
+    pub(crate) level: u32,
     /// Cell stride: `2h` for level `ℓ ≥ 1`, `2^K` for level 0.
     pub stride: u32,
     /// Offset of the odd axes: `h` for level `ℓ ≥ 1`, 0 for level 0.
@@ -255,12 +259,14 @@ pub fn morton_ranks(n: [u32; 3]) -> Box<[u32]> {
 /// a first frame from disk.
 #[derive(Clone, Debug)]
 pub struct LevelIndex {
-    pub grid: LevelGrid,
+    /// The level's sub-lattice geometry.
+    pub(crate) grid: LevelGrid,
     ranks: Box<[u32]>,
 }
 
 impl LevelIndex {
-    pub fn new(lattice: &Lattice, level: u32) -> Self {
+    /// The grid of `level` with its brick → chunk table.
+    pub(crate) fn new(lattice: &Lattice, level: u32) -> Self {
         let grid = LevelGrid::new(lattice, level);
         let ranks = morton_ranks(grid.bricks);
         LevelIndex { grid, ranks }

@@ -215,7 +215,8 @@ pub struct CellTables {
 }
 
 impl CellTables {
-    pub fn new() -> Self {
+    /// Builds the 8 × 3 tables from the cell templates.
+    pub(crate) fn new() -> Self {
         let templates = CellTemplates::new();
         let tables = (0..8)
             .flat_map(|o| (0..3).map(move |phase| (o, phase)))
@@ -224,7 +225,8 @@ impl CellTables {
         CellTables { tables }
     }
 
-    pub fn get(&self, orientation: usize, phase: u32) -> &CellTable {
+    /// The table of cell orientation `orientation` (0..8) and phase `phase` (0..3).
+    pub(crate) fn get(&self, orientation: usize, phase: u32) -> &CellTable {
         &self.tables[orientation * 3 + phase as usize]
     }
 }
@@ -237,7 +239,8 @@ impl Default for CellTables {
 
 /// One cell ready to be marched.
 pub struct Cell<'a> {
-    pub table: &'a CellTable,
+    /// The table of the cell's orientation and phase.
+    pub(crate) table: &'a CellTable,
     /// Values at the local points (indexed by local id; only `used` are set).
     pub values: &'a [f32; 27],
     /// Padded linear index of each local point.
@@ -284,7 +287,8 @@ pub struct PlaneEdgeIndex {
 }
 
 impl PlaneEdgeIndex {
-    pub fn new(cells_x: usize, cells_y: usize) -> Self {
+    /// Empty slots for a layer of `cells_x × cells_y` cells.
+    pub(crate) fn new(cells_x: usize, cells_y: usize) -> Self {
         let n = (cells_x + 1) * (cells_y + 1) * 7;
         PlaneEdgeIndex {
             planes: [vec![u32::MAX; n], vec![u32::MAX; n]],

@@ -8,7 +8,7 @@
 //! [`bisect`] even). `D` follows the volume: three bisections halve a
 //! side, and `D = 3(K − 2)` gives blocks of a quarter of a 16-voxel side
 //! whatever `K`, capped so that a volume has at most 2¹⁸ ids (3 on MNI's
-//! 2340 root cubes, 14 on a single root cube; see [`MAX_IDS`]). A frame
+//! 2340 root cubes, 14 on a single root cube; see `MAX_IDS`). A frame
 //! re-marches only the blocks a split or merge can have changed and
 //! replaces their surfaces in the [`crate::surface::live_mesh`].
 //!
@@ -61,12 +61,15 @@ const MAX_IDS: usize = 1 << 18;
 /// Closed axis-aligned boxes on the padded lattice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LatticeBox {
-    pub lo: Point,
-    pub hi: Point,
+    /// Lower corner, padded coordinates.
+    pub(crate) lo: Point,
+    /// Upper corner (inclusive), padded coordinates.
+    pub(crate) hi: Point,
 }
 
 impl LatticeBox {
-    pub fn of_tet(t: &Tet) -> Self {
+    /// The bounding box of a tetrahedron's four vertices.
+    pub(crate) fn of_tet(t: &Tet) -> Self {
         let mut lo = t[0];
         let mut hi = t[0];
         for p in &t[1..] {
@@ -113,7 +116,9 @@ pub enum BlockNow {
 }
 
 impl BlockLayout {
-    pub fn new(lattice: &Lattice) -> Self {
+    /// The layout of `lattice`: the deepest `D ≤ 3(K − 2)` whose ids fit
+    /// the id budget.
+    pub(crate) fn new(lattice: &Lattice) -> Self {
         let cubes = lattice.roots.iter().product::<usize>();
         let mut depth = (3 * lattice.octaves.saturating_sub(2)).min(lattice.finest_level());
         while depth > 0 && cubes * 6 * (2usize << depth) > MAX_IDS {
@@ -127,7 +132,8 @@ impl BlockLayout {
         }
     }
 
-    pub fn cubes(&self) -> usize {
+    /// Root cubes of the lattice, `m_x·m_y·m_z`.
+    pub(crate) fn cubes(&self) -> usize {
         self.roots[0] * self.roots[1] * self.roots[2]
     }
 

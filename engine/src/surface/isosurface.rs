@@ -28,7 +28,8 @@ pub struct SurfaceBuilder {
     pub positions: Vec<[f32; 3]>,
     /// Sums of unit `−∇f` directions in world units.
     pub normal_sums: Vec<[f32; 3]>,
-    pub triangles: Vec<[u32; 3]>,
+    /// Triangles as vertex indices, counter-clockwise seen from outside.
+    pub(crate) triangles: Vec<[u32; 3]>,
 }
 
 /// The unit normal `−∇f/|∇f|` (world units) of the linear interpolant on a
@@ -44,6 +45,7 @@ fn descent_direction(p: &[[f32; 3]; 4], v: &[f32; 4], inv_spacing: [f32; 3]) -> 
 }
 
 impl SurfaceBuilder {
+    /// An empty builder.
     pub fn new() -> Self {
         Self::default()
     }

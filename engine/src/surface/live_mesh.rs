@@ -29,10 +29,14 @@ use smallvec::SmallVec;
 /// (`None`: a vertex only this block has, e.g. made by clipping).
 #[derive(Clone, Debug, Default)]
 pub struct BlockSurface {
-    pub keys: Vec<Option<EdgeKey>>,
-    pub positions: Vec<[f32; 3]>,
-    pub normal_sums: Vec<[f32; 3]>,
-    pub triangles: Vec<[u32; 3]>,
+    /// Edge key of each vertex; `None` for a vertex of this block only.
+    pub(crate) keys: Vec<Option<EdgeKey>>,
+    /// Vertex positions, padded index units.
+    pub(crate) positions: Vec<[f32; 3]>,
+    /// Unnormalised sums of unit `−∇f` directions, world units.
+    pub(crate) normal_sums: Vec<[f32; 3]>,
+    /// Triangles as indices into this block's vertices.
+    pub(crate) triangles: Vec<[u32; 3]>,
 }
 
 /// The `(block, normal sum)` of every block using a vertex, in block order.

@@ -13,11 +13,15 @@ use std::time::Instant;
 /// Figures of one extraction.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct UniformStats {
+    /// The level extracted.
     pub level: u32,
     /// Cells whose value range contains the isovalue.
     pub active_cells: usize,
+    /// Cells of the level-`level` tiling that meet the original box.
     pub cells: usize,
+    /// Triangles of the mesh.
     pub triangles: usize,
+    /// Vertices of the mesh.
     pub vertices: usize,
     /// Seconds decoding the level's approximation.
     pub decode_seconds: f64,

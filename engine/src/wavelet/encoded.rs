@@ -8,11 +8,17 @@ use crate::input::volume::{SampleType, Volume};
 use crate::wavelet::lattice::{pad_with_range, Lattice};
 use crate::wavelet::transform::Transform;
 
+/// A wavelet-encoded volume: its lattice, world placement and the
+/// coefficient array of the whole padded grid.
 #[derive(Clone, Debug)]
 pub struct EncodedVolume {
+    /// The padded grid and octave count the coefficients live on.
     pub lattice: Lattice,
+    /// World size of one voxel step per axis.
     pub spacing: [f64; 3],
+    /// World position of sample (0, 0, 0).
     pub origin: [f64; 3],
+    /// The type of the original samples (decides the error normalisation).
     pub sample_type: SampleType,
     /// `(min, max)` of the original (unpadded) samples.
     pub value_range: (f32, f32),

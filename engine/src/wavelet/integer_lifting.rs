@@ -37,7 +37,9 @@ use crate::wavelet::lattice::{Lattice, LevelStep, Step};
 
 /// Storage of integer samples: `i32`, or `f32` holding exact integers.
 pub trait IntSample: Copy + Send + Sync {
+    /// The sample as an exact integer (f32 values truncate toward zero).
     fn to_i64(self) -> i64;
+    /// The storage of integer `v` (exact within the storage's range).
     fn from_i64(v: i64) -> Self;
 }
 

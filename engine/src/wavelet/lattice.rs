@@ -21,7 +21,12 @@ pub enum VertexClass {
     Coarsest,
     /// Inserted in octave `octave`; `odd_axes` is the bit set `A` of axes
     /// whose coordinate is an odd multiple of `h = 2^octave`.
-    Detail { octave: u32, odd_axes: u8 },
+    Detail {
+        /// The octave `o` (0 finest) that inserts the vertex.
+        octave: u32,
+        /// Bit mask over x=1, y=2, z=4 of the axes odd at stride `h`.
+        odd_axes: u8,
+    },
 }
 
 impl VertexClass {
@@ -46,7 +51,8 @@ pub enum Step {
 }
 
 impl Step {
-    pub fn odd_count(self) -> u32 {
+    /// `c = |A|` of the step's vertices: 3, 2 or 1.
+    pub(crate) fn odd_count(self) -> u32 {
         match self {
             Step::Volume => 3,
             Step::Face => 2,
@@ -76,8 +82,10 @@ impl Step {
 /// `ℓ = 3(K−1−o) + (4−c)`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct LevelStep {
-    pub octave: u32,
-    pub step: Step,
+    /// The octave `o` (0 finest).
+    pub(crate) octave: u32,
+    /// Which kind of vertex of the octave the level inserts.
+    pub(crate) step: Step,
 }
 
 impl LevelStep {
@@ -154,10 +162,12 @@ impl Lattice {
         3 * self.octaves
     }
 
+    /// Number of padded grid points, `N_x·N_y·N_z`.
     pub fn padded_len(&self) -> usize {
         self.padded[0] * self.padded[1] * self.padded[2]
     }
 
+    /// Position of padded point `p` in a padded array, x fastest.
     #[inline]
     pub fn index(&self, p: [u32; 3]) -> usize {
         p[0] as usize + self.padded[0] * (p[1] as usize + self.padded[1] * p[2] as usize)

@@ -30,7 +30,8 @@ impl Transform {
         }
     }
 
-    pub fn parse(s: &str) -> Option<Self> {
+    /// Parses `f32`, `integer` or `int`; `None` for anything else.
+    pub(crate) fn parse(s: &str) -> Option<Self> {
         match s {
             "f32" => Some(Transform::F32),
             "integer" | "int" => Some(Transform::Integer),

@@ -5,7 +5,7 @@
 //!   diagonal the split-edge rule gives its centre (a level-1 face centre).
 //! - Every vertex `v` of level ≥ 1 is the centre of one diamond: the (1 or 2)
 //!   triangles whose hypotenuse is `v`'s split edge
-//!   ([`lattice::split_edge_of`], shared with 3D). Their right-angle vertices
+//!   ([`split_edge_of`], shared with 3D). Their right-angle vertices
 //!   (apexes) are `v ± ⊥(E2 − E1)/2`; an apex of level ≥ 1 is a parent
 //!   diamond (the one whose split created that triangle); the hypotenuse
 //!   midpoints of the bisected halves, `(E_i + apex)/2`, are the children.
@@ -29,6 +29,7 @@ use crate::diamond::tetrahedra::longest_edge;
 use crate::wavelet::lattice::{split_edge_of, VertexClass};
 use smallvec::SmallVec;
 
+/// A padded grid point `(x, y)`.
 pub type Point2 = [u32; 2];
 /// A triangle, counter-clockwise in `(x, y)`.
 pub type Triangle = [Point2; 3];
@@ -67,7 +68,8 @@ pub fn bisect(t: &Triangle, m: Point2) -> [Triangle; 2] {
 /// The diamond of a vertex of level ≥ 1.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Diamond2 {
-    pub centre: Point2,
+    /// The vertex whose insertion the diamond is: its split edge's midpoint.
+    pub(crate) centre: Point2,
     /// The split edge `(E1, E2)`.
     pub edge: (Point2, Point2),
     /// The right-angle vertices of its triangles inside the padded box.
@@ -150,7 +152,8 @@ pub fn root_triangles(grid: &PlanarGrid) -> Vec<Triangle> {
 /// point (level-0 points are never split).
 #[derive(Clone, Debug)]
 pub struct Selection2 {
-    pub grid: PlanarGrid,
+    /// The grid the flags are indexed on.
+    pub(crate) grid: PlanarGrid,
     split: Vec<bool>,
 }
 
@@ -195,10 +198,12 @@ impl Selection2 {
         Selection2::new(&grid, |v| errors.get(v) > tau)
     }
 
+    /// Whether the diamond of `v` is split.
     pub fn is_split(&self, v: Point2) -> bool {
         self.split[self.grid.index(v)]
     }
 
+    /// Number of split diamonds.
     pub fn split_count(&self) -> usize {
         self.split.iter().filter(|&&s| s).count()
     }
@@ -222,7 +227,8 @@ impl Selection2 {
 /// arrays; height fields are small enough to hold all `2K+1` of them).
 #[derive(Clone, Debug)]
 pub struct Approximations {
-    pub grid: PlanarGrid,
+    /// The grid the level arrays are indexed on.
+    pub(crate) grid: PlanarGrid,
     levels: Vec<Vec<f64>>,
 }
 
@@ -261,12 +267,15 @@ impl Approximations {
 /// The nested object-space error of every diamond (see the module doc).
 #[derive(Clone, Debug)]
 pub struct NestedErrors {
-    pub grid: PlanarGrid,
+    /// The grid the errors are indexed on.
+    pub(crate) grid: PlanarGrid,
     error: Vec<f64>,
 }
 
 impl NestedErrors {
-    pub fn new(approx: &Approximations) -> Self {
+    /// Computes every diamond's error from the approximations, finest level
+    /// first (each the max of its own and its children's).
+    pub(crate) fn new(approx: &Approximations) -> Self {
         let grid = approx.grid;
         let mut error = vec![0.0f64; grid.padded_len()];
         let mut by_level: Vec<Vec<Point2>> = vec![Vec::new(); grid.finest_level() as usize + 1];
@@ -294,6 +303,7 @@ impl NestedErrors {
         NestedErrors { grid, error }
     }
 
+    /// The nested error of the diamond of `v` (0 for level-0 points).
     pub fn get(&self, v: Point2) -> f64 {
         self.error[self.grid.index(v)]
     }

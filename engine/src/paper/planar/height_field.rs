@@ -11,12 +11,15 @@ use hashbrown::HashMap;
 /// An encoded height field and everything its meshes need.
 #[derive(Clone, Debug)]
 pub struct HeightField {
+    /// The padded grid and octave count.
     pub grid: PlanarGrid,
     /// World position of sample `(0, 0)`.
     pub origin: [f64; 2],
     /// World size of one sample step per axis.
     pub spacing: [f64; 2],
+    /// `A_ℓ` of every level.
     pub approx: Approximations,
+    /// The nested error of every diamond.
     pub errors: NestedErrors,
 }
 

@@ -93,10 +93,12 @@ impl PlanarGrid {
         2 * self.octaves
     }
 
-    pub fn padded_len(&self) -> usize {
+    /// Number of padded grid points, `N_x·N_y`.
+    pub(crate) fn padded_len(&self) -> usize {
         self.padded[0] * self.padded[1]
     }
 
+    /// Position of padded point `p` in a padded array, x fastest.
     #[inline]
     pub fn index(&self, p: [u32; 2]) -> usize {
         p[0] as usize + self.padded[0] * p[1] as usize
@@ -112,7 +114,8 @@ impl PlanarGrid {
         mx + self.padded[0] * my
     }
 
-    pub fn class_of(&self, p: [u32; 2]) -> VertexClass {
+    /// The class of padded point `p` (`odd_axes` over x=1, y=2).
+    pub(crate) fn class_of(&self, p: [u32; 2]) -> VertexClass {
         lattice::vertex_class(p, self.octaves)
     }
 

@@ -18,7 +18,8 @@ use crate::error::{Error, Result};
 /// The scheme with its averaging weight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SqrtTwoWavelets {
-    pub alpha: f64,
+    /// The averaging weight `α ∈ (0, 1]` of the old vertices.
+    pub(crate) alpha: f64,
 }
 
 impl SqrtTwoWavelets {

@@ -186,26 +186,32 @@ impl DiskVolume {
         }
     }
 
+    /// The store file's path.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
+    /// The stored volume's lattice.
     pub fn lattice(&self) -> &Lattice {
         &self.lattice
     }
 
-    pub fn spacing(&self) -> [f64; 3] {
+    /// World size of one voxel step per axis.
+    pub(crate) fn spacing(&self) -> [f64; 3] {
         self.spacing
     }
 
-    pub fn origin(&self) -> [f64; 3] {
+    /// World position of sample (0, 0, 0).
+    pub(crate) fn origin(&self) -> [f64; 3] {
         self.origin
     }
 
+    /// The type of the original samples.
     pub fn sample_type(&self) -> SampleType {
         self.sample_type
     }
 
+    /// `(min, max)` of the original samples.
     pub fn value_range(&self) -> (f32, f32) {
         self.value_range
     }
@@ -231,11 +237,13 @@ impl DiskVolume {
             .store(level.min(self.lattice.finest_level()), Ordering::Relaxed);
     }
 
+    /// The chunk cache's counters.
     pub fn cache_stats(&self) -> CacheStats {
         self.cache.stats()
     }
 
-    pub fn cache(&self) -> &ChunkCache {
+    /// The cache of decoded chunks.
+    pub(crate) fn cache(&self) -> &ChunkCache {
         &self.cache
     }
 
@@ -261,7 +269,8 @@ impl DiskVolume {
         }
     }
 
-    pub fn is_progressive(&self) -> bool {
+    /// Whether progressive mode is on.
+    pub(crate) fn is_progressive(&self) -> bool {
         self.progressive.load(Ordering::Acquire)
     }
 

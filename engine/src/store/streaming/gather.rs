@@ -1,7 +1,7 @@
 //! Assembling a level's chunks (bricks in Morton order, DESIGN §7) from
 //! z-planes: the bricks of one brick layer (the same `bz`) are filled plane
 //! by plane in memory, a group of brick columns at a time when the layer
-//! exceeds the budget, and handed to the [`ChunkSink`] group by group, so
+//! exceeds the budget, and handed to the `ChunkSink` group by group, so
 //! the planes are read in z order.
 
 use super::pack::ChunkSink;

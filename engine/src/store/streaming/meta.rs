@@ -3,7 +3,7 @@
 //! `DiamondMeta::compute_exact` (decode level by level tracking the own
 //! errors and value hulls, then nest finest level first), each level one
 //! sweep over its z-planes, with the same per-vertex functions
-//! ([`diamond_own_error`], [`nest`]) on the same inputs, so the bounds are
+//! (`diamond_own_error`, `nest`) on the same inputs, so the bounds are
 //! bit-identical to the in-memory ones.
 //!
 //! Working set: a level's sweep reads a vertex's neighbours at `z ± h`

@@ -6,7 +6,7 @@
 //! 1. the wavelet transform, octave by octave, with the in-memory passes
 //!    and kernels on a ring of planes ([`crate::wavelet::lifting::encode_octave_streamed`]);
 //! 2. the coefficient chunks of every level, gathered brick layer by brick
-//!    layer ([`gather`]) and handed to the [`pack`] sink: raw chunks at
+//!    layer ([`gather`]) and handed to the `pack` sink: raw chunks at
 //!    their final offsets in a payload file, compressed chunks encoded as
 //!    their brick group completes and appended to a spill file;
 //! 3. the diamond metadata, level by level, as `DiamondMeta::compute_exact`
@@ -64,9 +64,13 @@ pub const DEFAULT_MEMORY_LIMIT: usize = 256 << 20;
 
 /// A volume read one z-slice at a time.
 pub trait SliceSource {
+    /// Samples per axis `[x, y, z]`.
     fn dims(&self) -> [usize; 3];
+    /// The type the samples had in their file.
     fn sample_type(&self) -> SampleType;
+    /// World size of one voxel step per axis.
     fn spacing(&self) -> [f64; 3];
+    /// World position of sample (0, 0, 0).
     fn origin(&self) -> [f64; 3];
     /// The next slice (`dims[0]·dims[1]` samples, x fastest), slices in z
     /// order.
@@ -80,6 +84,7 @@ pub struct VolumeSlices<'a> {
 }
 
 impl<'a> VolumeSlices<'a> {
+    /// The slices of `volume`, from z = 0.
     pub fn new(volume: &'a Volume) -> Self {
         VolumeSlices { volume, z: 0 }
     }
@@ -118,6 +123,7 @@ pub struct RawSlices {
 }
 
 impl RawSlices {
+    /// Opens the raw file at `path`, checking that its size matches `spec`.
     pub fn open(path: &Path, spec: &crate::input::RawSpec) -> Result<Self> {
         let expected = crate::input::byte_count(path, spec.dims, spec.sample_type)?;
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
@@ -306,7 +312,7 @@ pub fn encode_to_store(
 /// [`encode_to_store`] with the lifting arithmetic `transform` (the
 /// integer one needs u8/u16/i16 samples holding integers, checked slice by
 /// slice) and the chunk encoding of `options`. Compressed chunks are
-/// packed from the raw payload at the end ([`pack`]).
+/// packed from the raw payload at the end (`pack`).
 pub fn encode_to_store_with(
     source: &mut dyn SliceSource,
     octaves: Option<u32>,

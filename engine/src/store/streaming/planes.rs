@@ -28,7 +28,8 @@ impl SpillDir {
         Ok(SpillDir { path })
     }
 
-    pub fn file(&self, name: &str) -> PathBuf {
+    /// The path of spill file `name` inside the directory.
+    pub(crate) fn file(&self, name: &str) -> PathBuf {
         self.path.join(name)
     }
 }
@@ -121,19 +122,23 @@ impl PlaneFile {
         })
     }
 
-    pub fn plane_len(&self) -> usize {
+    /// Samples per plane.
+    pub(crate) fn plane_len(&self) -> usize {
         self.plane_len
     }
 
-    pub fn planes(&self) -> usize {
+    /// Number of planes.
+    pub(crate) fn planes(&self) -> usize {
         self.planes
     }
 
-    pub fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
+    /// Reads all of plane `z` into `out` (`plane_len` samples).
+    pub(crate) fn read(&mut self, z: usize, out: &mut [f32]) -> Result<()> {
         self.read_rows(z, 1, out)
     }
 
-    pub fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
+    /// Writes all of plane `z` from `data` (`plane_len` samples).
+    pub(crate) fn write(&mut self, z: usize, data: &[f32]) -> Result<()> {
         self.write_rows(z, 1, data)
     }
 
@@ -247,7 +252,8 @@ pub struct Window {
 }
 
 impl Window {
-    pub fn new() -> Self {
+    /// A window holding no planes.
+    pub(crate) fn new() -> Self {
         Window { planes: Vec::new() }
     }
 
@@ -277,7 +283,8 @@ impl Window {
             .1
     }
 
-    pub fn get_mut(&mut self, z: usize) -> &mut Vec<f32> {
+    /// Plane `z` (held), for writing.
+    pub(crate) fn get_mut(&mut self, z: usize) -> &mut Vec<f32> {
         &mut self
             .planes
             .iter_mut()
