@@ -1,4 +1,4 @@
-//! View-dependent refinement benchmarks (README "Measured"): for the MNI
+//! View-dependent refinement benchmarks: for the MNI
 //! template and Marschner–Lobb 256³ at 1920×1080, 45°, a view fitting the
 //! volume and a close view inside it, τ ∈ {0.5, 1, 2, 4}: from-scratch
 //! selection, extraction, triangles, coefficient reads, and an incremental

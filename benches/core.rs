@@ -1,4 +1,4 @@
-//! Multiresolution core benchmarks (README "Measured"): encode and decode
+//! Multiresolution core benchmarks: encode and decode
 //! throughput and peak memory, full-resolution uniform extraction, on the MNI
 //! template and Marschner–Lobb 256³ f32.
 //!

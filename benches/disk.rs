@@ -73,7 +73,7 @@ fn main() {
 
 /// The MNI orbit in memory and from disk.
 fn orbits(dir: &Path) {
-    // MNI orbit, τ = 1, 1920×1080 (the README's `tetralod bench` orbit).
+    // MNI orbit, τ = 1, 1920×1080 (as `tetralod bench`'s orbit).
     let (volume, iso) = dataset("mni");
     let encoded = EncodedVolume::encode(&volume, None).unwrap();
     let meta = DiamondMeta::compute(&encoded);

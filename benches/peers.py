@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Peer timings for the README: PyWavelets and VTK Flying Edges on the same
+"""Peer timings for docs/BENCHMARKS.md: PyWavelets and VTK Flying Edges on the same
 volumes tetralod's benchmarks use. `pip install vtk PyWavelets numpy nibabel`
 is not needed beyond vtk, PyWavelets and numpy: the MNI template is read with
 gzip + numpy from its NIfTI-1 header.

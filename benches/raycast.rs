@@ -1,4 +1,4 @@
-//! CPU ray caster and measured screen-space error (README "Measured"): the
+//! CPU ray caster and measured screen-space error: the
 //! MNI template's adaptive mesh at τ = 1 for the fitted iso view at
 //! 1920×1080, 45°: BVH build, trace + shade of one frame, and the measured
 //! p50 / p99 / max error against the full-resolution surface; then a short

@@ -11,7 +11,7 @@
 //! region touched one or two entries per page. On a 1024³ store at τ = 1,
 //! fine-grid `8³` pages held 104 k pages of shown values (2–3 vertices a
 //! page, 430 MB zeroed during the first frame); per-stride pages hold the
-//! same vertices in far fewer pages (numbers in the README).
+//! same vertices in far fewer pages (figures in docs/BENCHMARKS.md).
 //!
 //! A page is an `8³` brick of its stride's grid (512 entries): a mesh's
 //! vertices cluster along the surface, and a brick holds a patch of it in

@@ -1,5 +1,5 @@
-//! The reversible integer lifting (the lossless mode of the out-of-core
-//! issue, in the style of JPEG 2000's reversible 5/3): the masks and order
+//! The reversible integer lifting (the store's lossless mode, in the style
+//! of JPEG 2000's reversible 5/3): the masks and order
 //! of [`crate::wavelet::lifting`] (DESIGN §2) with floor rounding, on `i32` samples.
 //!
 //! # The rules
