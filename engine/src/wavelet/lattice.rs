@@ -95,27 +95,31 @@ impl LevelStep {
     }
 }
 
-/// The padded grid of a volume with a chosen number of octaves.
+/// The padded grid of a `D`-dimensional sample array with a chosen number
+/// of octaves: [`Lattice`] for volumes, `PlanarGrid` for the 2D scheme.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Lattice {
+pub struct Grid<const D: usize> {
     /// Original samples per axis.
-    pub dims: [usize; 3],
+    pub dims: [usize; D],
     /// `K`.
     pub octaves: u32,
-    /// Root cubes per axis `m_i = ceil((n_i − 1)/2^K)`.
-    pub roots: [usize; 3],
+    /// Root cells per axis `m_i = ceil((n_i − 1)/2^K)`.
+    pub roots: [usize; D],
     /// Padded samples per axis `N_i = m_i·2^K + 1`.
-    pub padded: [usize; 3],
+    pub padded: [usize; D],
 }
 
-impl Lattice {
-    /// The lattice of `dims` with `octaves` octaves (1 ≤ K ≤ MAX_OCTAVES).
-    pub fn new(dims: [usize; 3], octaves: u32) -> Result<Self> {
-        checked_voxel_count(dims)?;
+/// The padded grid of a volume with a chosen number of octaves.
+pub type Lattice = Grid<3>;
+
+impl<const D: usize> Grid<D> {
+    /// The grid of `dims` with `octaves` octaves (1 ≤ K ≤ MAX_OCTAVES),
+    /// before the caller's size checks; `cells` names what a cell holds.
+    pub(crate) fn padded_to_roots(dims: [usize; D], octaves: u32, cells: &str) -> Result<Self> {
         if dims.iter().any(|&d| d < 2) {
+            let dims = dims.map(|d| d.to_string()).join("x");
             return Err(Error::invalid(format!(
-                "dims {}x{}x{}: every axis needs at least 2 samples to hold tetrahedra",
-                dims[0], dims[1], dims[2]
+                "dims {dims}: every axis needs at least 2 samples to hold {cells}"
             )));
         }
         if !(1..=MAX_OCTAVES).contains(&octaves) {
@@ -126,13 +130,57 @@ impl Lattice {
         let side = 1usize << octaves;
         let roots = dims.map(|n| (n - 1).div_ceil(side));
         let padded = roots.map(|m| m * side + 1);
-        checked_voxel_count(padded)?;
-        Ok(Lattice {
+        Ok(Grid {
             dims,
             octaves,
             roots,
             padded,
         })
+    }
+
+    /// The finest level, `D·K`.
+    pub fn finest_level(&self) -> u32 {
+        D as u32 * self.octaves
+    }
+
+    /// Number of padded grid points, the product of `N_i`.
+    pub fn padded_len(&self) -> usize {
+        self.padded.iter().product()
+    }
+
+    /// Position of padded point `p` in a padded array, x fastest.
+    #[inline]
+    pub fn index(&self, p: [u32; D]) -> usize {
+        (0..D)
+            .rev()
+            .fold(0, |i, a| i * self.padded[a] + p[a] as usize)
+    }
+
+    /// The class of vertex `p` (padded index coordinates).
+    pub fn class_of(&self, p: [u32; D]) -> VertexClass {
+        vertex_class(p, self.octaves)
+    }
+
+    /// The level of vertex `p`: 0 for the coarsest grid, else
+    /// `D(K−1−o) + (D+1−c)` (`3(K−1−o) + (4−c)` in 3D, DESIGN §1).
+    pub fn level_of(&self, p: [u32; D]) -> u32 {
+        match self.class_of(p) {
+            VertexClass::Coarsest => 0,
+            VertexClass::Detail { octave, odd_axes } => {
+                let d = D as u32;
+                d * (self.octaves - 1 - octave) + d + 1 - odd_axes.count_ones()
+            }
+        }
+    }
+}
+
+impl Lattice {
+    /// The lattice of `dims` with `octaves` octaves (1 ≤ K ≤ MAX_OCTAVES).
+    pub fn new(dims: [usize; 3], octaves: u32) -> Result<Self> {
+        checked_voxel_count(dims)?;
+        let lattice = Grid::padded_to_roots(dims, octaves, "tetrahedra")?;
+        checked_voxel_count(lattice.padded)?;
+        Ok(lattice)
     }
 
     /// The automatic octave rule (DESIGN §1): the largest `K ≤ 10` whose
@@ -157,42 +205,10 @@ impl Lattice {
         Lattice::new(dims, octaves.unwrap_or_else(|| Lattice::auto_octaves(dims)))
     }
 
-    /// The finest level, `3K`.
-    pub fn finest_level(&self) -> u32 {
-        3 * self.octaves
-    }
-
-    /// Number of padded grid points, `N_x·N_y·N_z`.
-    pub fn padded_len(&self) -> usize {
-        self.padded[0] * self.padded[1] * self.padded[2]
-    }
-
-    /// Position of padded point `p` in a padded array, x fastest.
-    #[inline]
-    pub fn index(&self, p: [u32; 3]) -> usize {
-        p[0] as usize + self.padded[0] * (p[1] as usize + self.padded[1] * p[2] as usize)
-    }
-
     /// Whether `p` lies inside the padded grid.
     #[inline]
     pub fn contains(&self, p: [i64; 3]) -> bool {
         (0..3).all(|i| p[i] >= 0 && (p[i] as usize) < self.padded[i])
-    }
-
-    /// The class of vertex `p` (padded index coordinates).
-    pub fn class_of(&self, p: [u32; 3]) -> VertexClass {
-        vertex_class(p, self.octaves)
-    }
-
-    /// The level of vertex `p`: 0 for the coarsest grid, else
-    /// `3(K−1−o) + (4−c)`.
-    pub fn level_of(&self, p: [u32; 3]) -> u32 {
-        match self.class_of(p) {
-            VertexClass::Coarsest => 0,
-            VertexClass::Detail { octave, odd_axes } => {
-                3 * (self.octaves - 1 - octave) + 4 - odd_axes.count_ones()
-            }
-        }
     }
 
     /// The octave and step that insert the vertices of level `level ≥ 1`.

@@ -35,20 +35,11 @@ pub mod lifting;
 pub mod subdivision;
 
 use crate::error::{Error, Result};
-use crate::wavelet::lattice::{self, mirror_index, VertexClass, MAX_OCTAVES};
+use crate::wavelet::lattice::{self, mirror_index, Grid};
 
-/// The padded 2D grid of a height field with a chosen number of octaves.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PlanarGrid {
-    /// Original samples per axis `[x, y]`.
-    pub dims: [usize; 2],
-    /// `K`.
-    pub octaves: u32,
-    /// Root squares per axis `m_i = ceil((n_i − 1)/2^K)`.
-    pub roots: [usize; 2],
-    /// Padded samples per axis `N_i = m_i·2^K + 1`.
-    pub padded: [usize; 2],
-}
+/// The padded 2D grid of a height field with a chosen number of octaves
+/// (`dims`, `roots`, `padded` over `[x, y]`; root cells are squares).
+pub type PlanarGrid = Grid<2>;
 
 /// The two kinds of vertex an octave inserts, in decoding order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -62,46 +53,12 @@ pub enum PlanarStep {
 impl PlanarGrid {
     /// The grid of `dims` with `octaves` octaves (1 ≤ K ≤ MAX_OCTAVES).
     pub fn new(dims: [usize; 2], octaves: u32) -> Result<Self> {
-        if dims.iter().any(|&d| d < 2) {
-            return Err(Error::invalid(format!(
-                "dims {}x{}: every axis needs at least 2 samples to hold triangles",
-                dims[0], dims[1]
-            )));
-        }
-        if !(1..=MAX_OCTAVES).contains(&octaves) {
-            return Err(Error::invalid(format!(
-                "octaves {octaves}: choose between 1 and {MAX_OCTAVES}"
-            )));
-        }
-        let side = 1usize << octaves;
-        let roots = dims.map(|n| (n - 1).div_ceil(side));
-        let padded = roots.map(|m| m * side + 1);
-        padded[0]
-            .checked_mul(padded[1])
+        let grid = Grid::padded_to_roots(dims, octaves, "triangles")?;
+        grid.padded[0]
+            .checked_mul(grid.padded[1])
             .filter(|&n| n <= isize::MAX as usize / 4)
             .ok_or_else(|| Error::invalid(format!("dims {}x{}: too large", dims[0], dims[1])))?;
-        Ok(PlanarGrid {
-            dims,
-            octaves,
-            roots,
-            padded,
-        })
-    }
-
-    /// The finest level, `2K`.
-    pub fn finest_level(&self) -> u32 {
-        2 * self.octaves
-    }
-
-    /// Number of padded grid points, `N_x·N_y`.
-    pub(crate) fn padded_len(&self) -> usize {
-        self.padded[0] * self.padded[1]
-    }
-
-    /// Position of padded point `p` in a padded array, x fastest.
-    #[inline]
-    pub fn index(&self, p: [u32; 2]) -> usize {
-        p[0] as usize + self.padded[0] * p[1] as usize
+        Ok(grid)
     }
 
     /// The index of padded point `(x, y)` given as signed coordinates, a
@@ -112,21 +69,6 @@ impl PlanarGrid {
         let mx = lattice::mirror_signed(x, self.padded[0]);
         let my = lattice::mirror_signed(y, self.padded[1]);
         mx + self.padded[0] * my
-    }
-
-    /// The class of padded point `p` (`odd_axes` over x=1, y=2).
-    pub(crate) fn class_of(&self, p: [u32; 2]) -> VertexClass {
-        lattice::vertex_class(p, self.octaves)
-    }
-
-    /// 0 for the coarsest grid, else `2(K−1−o) + (3−c)`.
-    pub fn level_of(&self, p: [u32; 2]) -> u32 {
-        match self.class_of(p) {
-            VertexClass::Coarsest => 0,
-            VertexClass::Detail { octave, odd_axes } => {
-                2 * (self.octaves - 1 - octave) + 3 - odd_axes.count_ones()
-            }
-        }
     }
 
     /// The octave and step that insert the vertices of level `level ≥ 1`.
