@@ -29,7 +29,7 @@ pub const Q5: &str = "q5";
 /// Byte planes of quantized diamond metadata, zstd.
 pub const Q5_PLANES_ZSTD: &str = "q5-planes-zstd";
 
-use super::chunk_cache::MetaPlanes;
+use super::meta_planes::MetaPlanes;
 
 /// Bytes of one metadata record.
 const Q5_BYTES: usize = 5;
@@ -334,7 +334,7 @@ mod tests {
             assert!(decode_meta(enc, &bytes, 499).is_err());
             // The planes the cache keeps hold the same records.
             let planes = decode_meta_planes(enc, &bytes, records.len()).unwrap();
-            let kept = crate::store::chunk_cache::MetaPlanes::from_planes(planes);
+            let kept = crate::store::meta_planes::MetaPlanes::from_planes(planes);
             assert_eq!(kept.len(), records.len());
             for (i, r) in records.iter().enumerate() {
                 assert_eq!(kept.get(i), Some(*r), "{enc} record {i}");
@@ -342,7 +342,7 @@ mod tests {
             assert_eq!(kept.get(records.len()), None);
             assert_eq!(kept.records(), records);
             assert_eq!(
-                crate::store::chunk_cache::MetaPlanes::from_records(&records),
+                crate::store::meta_planes::MetaPlanes::from_records(&records),
                 kept
             );
         }

@@ -8,6 +8,8 @@
 //! - [`format`]: the file format (magic, version, JSON header with the
 //!   section and chunk tables, payload), writing and reading.
 //! - [`codec`]: the bytes of one chunk (raw, or byte planes + zstd).
+//! - [`meta_planes`]: a diamonds chunk as decoded (byte planes of its
+//!   records), what the reader hands out and the cache keeps.
 //! - [`chunk_cache`]: a bounded cache of decoded chunks, for refining from
 //!   disk ([`crate::store::disk_volume`]).
 
@@ -19,6 +21,7 @@ pub mod chunk_cache;
 pub mod codec;
 pub mod format;
 pub mod layout;
+pub mod meta_planes;
 
 pub use format::{
     read_header, read_prefix, read_store, read_store_with_meta, write_store, write_store_with,
