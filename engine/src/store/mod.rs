@@ -5,7 +5,7 @@
 //!
 //! - [`layout`]: the order of vertices (levels, Morton-ordered bricks,
 //!   sub-lattices) and the arithmetic that locates a vertex's chunk.
-//! - [`format`]: the file format (magic, version, JSON header with the
+//! - [`format`](mod@format): the file format (magic, version, JSON header with the
 //!   section and chunk tables, payload), writing and reading.
 //! - [`codec`]: the bytes of one chunk (raw, or byte planes + zstd).
 //! - [`meta_planes`]: a diamonds chunk as decoded (byte planes of its
