@@ -55,13 +55,16 @@ pub enum ChunkPart {
 /// One chunk of one section of a store.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct ChunkKey {
+    /// Coefficients or diamond metadata.
     pub part: ChunkPart,
+    /// The level the chunk belongs to.
     pub level: u32,
     /// Index of the chunk within its level (store order).
     pub chunk: u32,
 }
 
 impl ChunkKey {
+    /// The key of coefficient chunk `chunk` of `level`.
     pub fn coefficients(level: u32, chunk: usize) -> Self {
         ChunkKey {
             part: ChunkPart::Coefficients,
@@ -70,6 +73,7 @@ impl ChunkKey {
         }
     }
 
+    /// The key of diamond-metadata chunk `chunk` of `level`.
     pub fn diamonds(level: u32, chunk: usize) -> Self {
         ChunkKey {
             part: ChunkPart::Diamonds,
@@ -92,6 +96,7 @@ impl ChunkKey {
 /// The decoded contents of one chunk, in store order.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ChunkData {
+    /// Per vertex the coefficient, as f32.
     Coefficients(Vec<f32>),
     /// Per vertex the metadata code bytes.
     Diamonds(MetaPlanes),
@@ -106,6 +111,7 @@ impl ChunkData {
         }
     }
 
+    /// The coefficients, if this is a coefficient chunk.
     pub fn coefficients(&self) -> Option<&[f32]> {
         match self {
             ChunkData::Coefficients(v) => Some(v),
@@ -113,6 +119,7 @@ impl ChunkData {
         }
     }
 
+    /// The metadata planes, if this is a diamond chunk.
     pub fn diamonds(&self) -> Option<&MetaPlanes> {
         match self {
             ChunkData::Diamonds(v) => Some(v),
@@ -124,7 +131,9 @@ impl ChunkData {
 /// The cache's counters (monotone except the resident figures).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CacheStats {
+    /// Lookups that found the chunk resident.
     pub hits: u64,
+    /// Lookups that did not.
     pub misses: u64,
     /// Chunks read from the store (misses that loaded).
     pub chunks_read: u64,
@@ -132,11 +141,15 @@ pub struct CacheStats {
     pub load_nanos: u64,
     /// Decoded bytes of the chunks read.
     pub bytes_read: u64,
+    /// Chunks evicted to stay within the limit.
     pub evictions: u64,
+    /// Chunks resident now.
     pub resident_chunks: usize,
+    /// Decoded bytes resident now.
     pub resident_bytes: usize,
     /// Largest `resident_bytes` ever reached.
     pub peak_bytes: usize,
+    /// The cache's limit on resident decoded bytes.
     pub limit_bytes: usize,
 }
 
@@ -236,6 +249,7 @@ impl ChunkCache {
         }
     }
 
+    /// The limit on resident decoded bytes.
     pub fn limit_bytes(&self) -> usize {
         self.limit
     }
@@ -374,6 +388,7 @@ impl ChunkCache {
         }
     }
 
+    /// A snapshot of the counters.
     pub fn stats(&self) -> CacheStats {
         CacheStats {
             hits: self.hits.load(Ordering::Relaxed),
