@@ -40,7 +40,11 @@
 //! points, a diamond is identified by its centre.
 
 pub mod bounds;
+mod geometry;
 pub mod tetrahedra;
+
+pub(crate) use geometry::{children_at, odd_axes, vertex_offsets, SphereRadii};
+pub use geometry::{children_of, parents_of};
 
 use crate::diamond::tetrahedra::longest_edge;
 use crate::wavelet::lattice::{split_edge_of, Lattice, VertexClass};
@@ -292,93 +296,6 @@ impl Diamond {
         out.extend(self.ring.iter().copied());
         out
     }
-}
-
-/// [`Diamond::parents`] by arithmetic alone, without building the diamond:
-/// cube — the corners next to `E1` along each axis; face — the cell centres
-/// `v ± h·e_c`; edge — the face centres `v ± h·e_b`, `v ± h·e_c` (those in
-/// the box, of level ≥ 1). Hot in the selection, which asks it for every
-/// child of every split.
-pub fn parents_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 4]> {
-    let mut out = SmallVec::new();
-    let VertexClass::Detail { octave, odd_axes } = lattice.class_of(v) else {
-        return out;
-    };
-    let h = 1u32 << octave;
-    if odd_axes.count_ones() == 3 {
-        let (e1, e2) = split_edge_of(v, h, odd_axes);
-        for i in 0..3 {
-            let mut p = e1;
-            p[i] = e2[i];
-            if lattice.level_of(p) >= 1 {
-                out.push(p);
-            }
-        }
-        return out;
-    }
-    for i in 0..3 {
-        if odd_axes & (1 << i) == 0 {
-            for s in [-1i64, 1] {
-                let mut p = v.map(i64::from);
-                p[i] += s * h as i64;
-                if lattice.contains(p) {
-                    out.push(p.map(|c| c as u32));
-                }
-            }
-        }
-    }
-    out
-}
-
-/// [`Diamond::children`] by arithmetic alone (see [`parents_of`]): cube —
-/// `v ± h·e_i`; face — `v ± h·e_a`, `v ± h·e_b` on its odd axes; edge — two
-/// cube centres `(v + C)/2 ± (h/2)·e_a` for each cell centre
-/// `C = v ± h·e_b ± h·e_c` in the box; none at the finest level.
-pub fn children_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 8]> {
-    let mut out = SmallVec::new();
-    let VertexClass::Detail { octave, odd_axes } = lattice.class_of(v) else {
-        return out;
-    };
-    let h = 1i64 << octave;
-    let vi = v.map(i64::from);
-    let push = |p: [i64; 3], out: &mut SmallVec<[Point; 8]>| {
-        if lattice.contains(p) {
-            out.push(p.map(|c| c as u32));
-        }
-    };
-    if odd_axes.count_ones() >= 2 {
-        for i in 0..3 {
-            if odd_axes & (1 << i) != 0 {
-                for s in [-1, 1] {
-                    let mut p = vi;
-                    p[i] += s * h;
-                    push(p, &mut out);
-                }
-            }
-        }
-        return out;
-    }
-    if h == 1 {
-        return out;
-    }
-    let a = odd_axes.trailing_zeros() as usize;
-    let (b, c) = ((a + 1) % 3, (a + 2) % 3);
-    for sb in [-1, 1] {
-        for sc in [-1, 1] {
-            let mut cell = vi;
-            cell[b] += sb * h;
-            cell[c] += sc * h;
-            if !lattice.contains(cell) {
-                continue;
-            }
-            for sa in [-1, 1] {
-                let mut p = [0, 1, 2].map(|i| (vi[i] + cell[i]) / 2);
-                p[a] += sa * h / 2;
-                push(p, &mut out);
-            }
-        }
-    }
-    out
 }
 
 /// The level of a tetrahedron: the largest level of its vertices (root

@@ -54,14 +54,14 @@ use loader::{loader_loop, LoaderQueue};
 
 use crate::decode::local_decode::CoefficientSource;
 use crate::diamond::bounds::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
-use crate::diamond::Point;
+use crate::diamond::{Point, SphereRadii};
 use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
 use crate::selection::{Bounds, DiamondBounds};
 use crate::store::chunk_cache::{CacheStats, ChunkCache, ChunkData, ChunkKey, ChunkPart};
 use crate::store::format::{StoreHeader, StoreReader};
 use crate::store::layout::{vertex_level_and_mask, LevelIndex, VertexLocation};
-use crate::wavelet::lattice::{Lattice, VertexClass, MAX_OCTAVES};
+use crate::wavelet::lattice::{Lattice, VertexClass};
 use crate::wavelet::transform::Transform;
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -105,7 +105,8 @@ pub struct DiskVolume {
     value_range: (f32, f32),
     quant: Quantization,
     error_table: [f32; 256],
-    radius: [[f32; 3]; MAX_OCTAVES as usize],
+    /// `R` per octave and class, world units.
+    radius: SphereRadii<f32>,
     /// Per level, the grid and each brick's chunk.
     levels: Vec<LevelIndex>,
     prefix_level: AtomicU32,
@@ -115,27 +116,6 @@ pub struct DiskVolume {
     progressive: AtomicBool,
     loader: Arc<LoaderQueue>,
     loader_started: AtomicBool,
-}
-
-/// Nested sphere radii per octave and class, world units: the arithmetic
-/// of `diamond_meta` (which keeps it private), checked equal to
-/// [`crate::diamond::bounds::DiamondMeta::radius_of`] by the tests.
-fn world_radii(octaves: u32, spacing: [f64; 3]) -> [[f32; 3]; MAX_OCTAVES as usize] {
-    let mut r = [[0.0f64; 3]; MAX_OCTAVES as usize];
-    let (s2, s3) = (2f64.sqrt(), 3f64.sqrt());
-    for o in 0..octaves as usize {
-        let h = (1u64 << o) as f64;
-        let edge = if o == 0 {
-            s2 * h
-        } else {
-            (s2 * h).max(s3 / 2.0 * h + r[o - 1][2])
-        };
-        let face = (s2 * h).max(h + edge);
-        let cube = (s3 * h).max(h + face);
-        r[o] = [edge, face, cube];
-    }
-    let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
-    r.map(|r| r.map(|x| ((x * max_spacing) as f32).next_up()))
 }
 
 impl DiskVolume {
@@ -174,7 +154,7 @@ impl DiskVolume {
             value_range: header.value_range,
             quant,
             error_table: quant.error_table(),
-            radius: world_radii(lattice.octaves, header.spacing),
+            radius: SphereRadii::world_units(lattice.octaves, header.spacing),
             levels,
             prefix_level: AtomicU32::new(prefix_level),
             cache: ChunkCache::new(cache_bytes),
@@ -572,7 +552,7 @@ impl DiamondBounds for DiskVolume {
 
     #[inline]
     fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
-        self.radius[octave as usize][odd_count as usize - 1]
+        self.radius.of(octave, odd_count)
     }
 
     /// Blocking lookups wait for their chunks: never pending.
@@ -641,34 +621,5 @@ mod tests {
         }
         drop(disk);
         std::fs::remove_dir_all(&dir).ok();
-    }
-
-    #[test]
-    fn radii_match_the_metadata_module() {
-        use crate::diamond::bounds::DiamondMeta;
-        for (dims, k, spacing) in [
-            ([9, 9, 9], 3, [1.0, 1.0, 1.0]),
-            ([17, 9, 5], 4, [0.7, 1.3, 2.5]),
-        ] {
-            let lattice = Lattice::new(dims, k).unwrap();
-            let volume = crate::input::volume::Volume::new(
-                dims,
-                SampleType::F32,
-                (0..dims.iter().product::<usize>())
-                    .map(|i| (i % 7) as f32)
-                    .collect(),
-            )
-            .unwrap();
-            let mut volume = volume;
-            volume.spacing = spacing;
-            let enc = crate::EncodedVolume::encode(&volume, Some(k)).unwrap();
-            let meta = DiamondMeta::compute(&enc);
-            let r = world_radii(lattice.octaves, spacing);
-            for o in 0..k {
-                for c in 1..=3 {
-                    assert_eq!(r[o as usize][c - 1], meta.radius_of(o, c as u32));
-                }
-            }
-        }
     }
 }

@@ -11,8 +11,8 @@
 //! each array it reads: at most 15 full-resolution planes.
 
 use super::planes::{PlaneFile, Window};
-use crate::diamond::bounds::{diamond_own_error, nest, odd_axes, radius_index, MetaHull};
-use crate::diamond::Point;
+use crate::diamond::bounds::{diamond_own_error, nest, MetaHull};
+use crate::diamond::{odd_axes, Point, SphereRadii};
 use crate::error::Result;
 use crate::wavelet::lattice::{Lattice, Step};
 use crate::wavelet::lifting::{self, PlaneIo};
@@ -91,7 +91,8 @@ pub(crate) fn decode_level_with_bounds(
     let ls = lattice.level_step(level);
     let h = ls.half_stride() as usize;
     let [px, _, pz] = lattice.padded;
-    let radii = [1, 2, 3].map(|c| radius_index(lattice.octaves, ls.octave, c));
+    let radii = SphereRadii::index_units(lattice.octaves);
+    let radii = [1, 2, 3].map(|c| radii.of(ls.octave, c));
     let mut win = Window::new();
     let mut ebuf = vec![0.0f32; files.e.plane_len()];
     for z in (0..pz).step_by(h) {

@@ -1,0 +1,458 @@
+//! The 5-byte conservative form of the bounds (see the module docs of
+//! [`crate::diamond::bounds`]): the code layout, the quantization grids
+//! ([`Quantization`]) fitted to a volume's exact bounds, the codes of one
+//! entry, and the quantization of a whole table.
+
+use super::{DiamondMeta, ExactMeta};
+use crate::diamond::SphereRadii;
+use crate::wavelet::lattice::Lattice;
+use rayon::prelude::*;
+
+/// Bytes of one vertex's quantized metadata, in memory and in a store: the
+/// error code (u8), then the range's lo and hi codes (u16 little endian).
+pub const META_CODE_BYTES: usize = 5;
+
+/// The codes `(lo, hi)` of the empty range (of the entries that are no
+/// diamonds). No non-empty range is coded so: that would need
+/// `base + 65535·step ≤ lo ≤ hi ≤ base`.
+pub const EMPTY_RANGE: (u16, u16) = (u16::MAX, 0);
+
+/// The code bytes of a padded index that is not a diamond centre (a level-0
+/// vertex): error 0 and the empty range, so it never asks for a split.
+/// [`DiamondMeta::compute`] writes it for level-0 vertices and the store
+/// (which holds no metadata for level 0) fills it in when reading, so
+/// computed and stored metadata compare equal.
+pub const NO_DIAMOND: [u8; META_CODE_BYTES] = pack(0, EMPTY_RANGE.0, EMPTY_RANGE.1);
+
+pub(super) const fn pack(error: u8, lo: u16, hi: u16) -> [u8; META_CODE_BYTES] {
+    let [l0, l1] = lo.to_le_bytes();
+    let [h0, h1] = hi.to_le_bytes();
+    [error, l0, l1, h0, h1]
+}
+
+/// Error codes per octave of the logarithmic grid.
+const ERROR_CODES_PER_OCTAVE: u32 = 16;
+
+/// `2^(r/16)` for `r = 0 … 15`, as literals so that the error table is the
+/// same on every platform (it is rebuilt from the stored `e_min`).
+const ROOTS: [f64; 16] = [
+    1.0,
+    1.0442737824274138,
+    1.0905077326652577,
+    1.1387886347566916,
+    1.189207115002721,
+    1.241857812073484,
+    1.2968395546510096,
+    1.3542555469368927,
+    std::f64::consts::SQRT_2,
+    1.4768261459394993,
+    1.5422108254079407,
+    1.6104903319492543,
+    1.681792830507429,
+    1.7562521603732995,
+    1.8340080864093424,
+    1.9152065613971474,
+];
+
+/// The largest f32 `≤ x` (both candidates computed, then selected: the
+/// rounding direction is data-dependent, a branch on it mispredicts).
+#[inline]
+fn f32_down(x: f64) -> f32 {
+    let f = x as f32;
+    let d = f.next_down();
+    if f as f64 > x {
+        d
+    } else {
+        f
+    }
+}
+
+/// The smallest f32 `≥ x`.
+#[inline]
+fn f32_up(x: f64) -> f32 {
+    let f = x as f32;
+    let u = f.next_up();
+    if (f as f64) < x {
+        u
+    } else {
+        f
+    }
+}
+
+/// The error grid's value of code `c ≥ 1`: `e_min·2^((c−1)/16)`, rounded up
+/// to f32.
+fn error_grid(e_min: f64, c: u8) -> f32 {
+    let k = c as i32 - 1;
+    let octave = (k / ERROR_CODES_PER_OCTAVE as i32) as u32;
+    f32_up(e_min * ROOTS[(k % ERROR_CODES_PER_OCTAVE as i32) as usize] * (1u64 << octave) as f64)
+}
+
+/// The parameters of the quantization grids of one volume's metadata.
+///
+/// - Range: u16 codes on the uniform grid `base + c·step`, `c = 0 … 65535`,
+///   decoded rounded down to f32 for a lo code and up for a hi code. A lo
+///   code is `⌊(lo − base)/step⌋` (in f64), lowered while its grid value
+///   `base + c·step` (f64) exceeds the true lo; a hi code
+///   `⌊(hi − base)/step⌋`, raised while its grid value is below the true
+///   hi. So the decoded range contains the
+///   true one, and the coding is monotone (nested ranges stay nested).
+///   `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where the data hold
+///   infinite values, lo code 0 decodes to `−∞` (`open_below`) and hi code
+///   65535 to `+∞` (`open_above`).
+/// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
+///   `c ≥ 1` (code 0 is exactly 0), rounded up to f32: a code is the
+///   smallest whose value is `≥` the true error, so the decoded error
+///   overestimates by less than `2^(1/16) − 1 ≈ 4.43 %` (errors below
+///   `e_min` decode to `e_min`) and the coding is monotone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quantization {
+    /// The lowest range value, `base` (an f32 value).
+    pub range_base: f64,
+    /// The range grid's step, `> 0`.
+    pub range_step: f64,
+    /// The value of error code 1, `> 0`.
+    pub error_min: f64,
+    /// Lo code 0 decodes to `−∞`.
+    pub open_below: bool,
+    /// Hi code 65535 decodes to `+∞`.
+    pub open_above: bool,
+}
+
+/// What the quantization grids need to know of a volume's exact metadata:
+/// the hull of the finite range values, infinities at either end, the
+/// largest error.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MetaHull {
+    lo_min: f32,
+    hi_max: f32,
+    open_below: bool,
+    open_above: bool,
+    e_max: f32,
+}
+
+impl MetaHull {
+    /// The hull of no entries (the identity of [`MetaHull::join`]).
+    pub(crate) fn empty() -> Self {
+        MetaHull {
+            lo_min: f32::INFINITY,
+            hi_max: f32::NEG_INFINITY,
+            open_below: false,
+            open_above: false,
+            e_max: 0.0,
+        }
+    }
+
+    /// The hull of the entries of `a` and of `b`.
+    pub(crate) fn join(a: MetaHull, b: MetaHull) -> MetaHull {
+        MetaHull {
+            lo_min: a.lo_min.min(b.lo_min),
+            hi_max: a.hi_max.max(b.hi_max),
+            open_below: a.open_below | b.open_below,
+            open_above: a.open_above | b.open_above,
+            e_max: a.e_max.max(b.e_max),
+        }
+    }
+
+    /// The hull of entries `(errors[i], los[i], his[i])`; branch-free per
+    /// entry, so that the loop vectorises.
+    pub(crate) fn scan(errors: &[f32], los: &[f32], his: &[f32]) -> MetaHull {
+        let mut h = MetaHull::empty();
+        for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
+            h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
+            let filled = lo <= hi;
+            // The lowest and highest finite values of a range lo ≤ hi.
+            let least = if lo.is_finite() { lo } else { hi };
+            let most = if hi.is_finite() { hi } else { lo };
+            let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
+            h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
+            h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
+            h.open_below |= filled & (lo == f32::NEG_INFINITY);
+            h.open_above |= filled & (hi == f32::INFINITY);
+        }
+        h
+    }
+}
+
+impl Quantization {
+    /// The grids for the exact metadata `exact`: the range grid spans the
+    /// hull of its finite range values (of the non-empty ranges; a span
+    /// of at least `max(|base|, 1)` when they are all equal), the error grid
+    /// reaches its largest error with code 255.
+    pub fn fit(exact: &ExactMeta) -> Self {
+        const CHUNK: usize = 1 << 16;
+        let hull = exact
+            .error
+            .par_chunks(CHUNK)
+            .zip(
+                exact
+                    .range_lo
+                    .par_chunks(CHUNK)
+                    .zip(exact.range_hi.par_chunks(CHUNK)),
+            )
+            .map(|(e, (lo, hi))| MetaHull::scan(e, lo, hi))
+            .reduce(MetaHull::empty, MetaHull::join);
+        Self::fit_hull(hull)
+    }
+
+    /// [`Quantization::fit`] for metadata whose range values are all
+    /// integers (the integer transform): a range grid of step 1 when the
+    /// hull spans at most 65535, so that codes are the values themselves
+    /// and lose nothing. Their high bytes are then nearly constant, which
+    /// the compressed store squeezes out (a third smaller on MNI).
+    pub(crate) fn fit_integer(exact: &ExactMeta) -> Self {
+        Self::fit(exact).with_integer_grid()
+    }
+
+    /// These grids with a range step of 1 where that spans the range (see
+    /// [`Quantization::fit_integer`]).
+    pub(crate) fn with_integer_grid(mut self) -> Self {
+        let top = self.range_base + u16::MAX as f64 * self.range_step;
+        if self.range_base.fract() == 0.0 && top - self.range_base <= u16::MAX as f64 {
+            self.range_step = 1.0;
+        }
+        self
+    }
+
+    /// [`Quantization::fit`] from the hull of the metadata (gathered in any
+    /// order and chunking: it is made of minima and maxima).
+    pub(crate) fn fit_hull(hull: MetaHull) -> Self {
+        let (mut lo_min, mut hi_max) = (hull.lo_min as f64, hull.hi_max as f64);
+        let (open_below, open_above) = (hull.open_below, hull.open_above);
+        let e_max = hull.e_max as f64;
+        if lo_min > hi_max {
+            (lo_min, hi_max) = (0.0, 0.0);
+        }
+        let base = lo_min;
+        // Constant data: any positive span keeps the codes apart.
+        let top = if hi_max > base {
+            hi_max
+        } else {
+            base + base.abs().max(1.0)
+        };
+        // The top code's grid value reaches the top despite rounding.
+        let mut step = (top - base) / u16::MAX as f64;
+        while base + u16::MAX as f64 * step < top {
+            step = step.next_up();
+        }
+        let error_min = if e_max > 0.0 {
+            let top = 254 / ERROR_CODES_PER_OCTAVE;
+            let mut e_min =
+                e_max / (ROOTS[(254 % ERROR_CODES_PER_OCTAVE) as usize] * (1u64 << top) as f64);
+            while (error_grid(e_min, 255) as f64) < e_max {
+                e_min = e_min.next_up();
+            }
+            e_min
+        } else {
+            1.0
+        };
+        Quantization {
+            range_base: base,
+            range_step: step,
+            error_min,
+            open_below,
+            open_above,
+        }
+    }
+
+    /// Whether the parameters can be used: a finite f32 base, a finite
+    /// positive step whose top code decodes above the base, a finite
+    /// positive `e_min`.
+    pub fn is_valid(&self) -> bool {
+        let base = self.range_base;
+        base.is_finite()
+            && base as f32 as f64 == base
+            && self.range_step.is_finite()
+            && self.range_step > 0.0
+            && f32_down(base + u16::MAX as f64 * self.range_step) as f64 > base
+            && self.error_min.is_finite()
+            && self.error_min > 0.0
+    }
+
+    /// The decoded value of lo code `c` (`≤` every lo coded `c`).
+    #[inline]
+    pub(crate) fn decode_lo(&self, c: u16) -> f32 {
+        if c == 0 && self.open_below {
+            f32::NEG_INFINITY
+        } else {
+            f32_down(self.grid(c))
+        }
+    }
+
+    /// The decoded value of hi code `c` (`≥` every hi coded `c`).
+    #[inline]
+    pub(crate) fn decode_hi(&self, c: u16) -> f32 {
+        if c == u16::MAX && self.open_above {
+            f32::INFINITY
+        } else {
+            f32_up(self.grid(c))
+        }
+    }
+
+    /// `decode_lo(c) < iso`, without rounding to f32: for an f32 `iso`,
+    /// `⌊g⌋_f32 < iso ⟺ g < iso`.
+    #[inline]
+    pub(crate) fn lo_below(&self, c: u16, iso: f32) -> bool {
+        if c == 0 && self.open_below {
+            iso > f32::NEG_INFINITY
+        } else {
+            self.grid(c) < iso as f64
+        }
+    }
+
+    /// `iso ≤ decode_hi(c)`, without rounding to f32: for an f32 `iso`,
+    /// `iso ≤ ⌈g⌉_f32 ⟺ g > iso⁻` (the f32 below `iso`).
+    #[inline]
+    pub(crate) fn hi_reaches(&self, c: u16, iso: f32) -> bool {
+        if c == u16::MAX && self.open_above {
+            !iso.is_nan()
+        } else {
+            self.grid(c) > iso.next_down() as f64
+        }
+    }
+
+    /// The grid value of code `c`, before rounding to f32.
+    #[inline]
+    fn grid(&self, c: u16) -> f64 {
+        self.range_base + c as f64 * self.range_step
+    }
+
+    /// `(x − base) / step` (monotone in `x`), truncated to the codes.
+    #[inline]
+    fn position(&self, x: f32) -> u16 {
+        // Saturating: below the grid (and NaN) 0, above it 65535.
+        ((x as f64 - self.range_base) / self.range_step) as u16
+    }
+
+    /// The lo code of `lo`: the largest code `c ≤ ⌊(lo − base)/step⌋`
+    /// whose grid value is `≤ lo`, so that it decodes (rounded down) to
+    /// `≤ lo`; monotone in `lo` (a maximum over a set growing with `lo`).
+    /// 0 for NaN (the widest).
+    #[inline]
+    pub fn lo_code(&self, lo: f32) -> u16 {
+        let x = lo as f64;
+        let mut c = self.position(lo);
+        // The f64 position is off by less than one code: one branchless
+        // step down (vectorises), a loop only for grids finer than f64.
+        c -= (c > 0 && self.grid(c) > x) as u16;
+        if c > 0 && self.grid(c) > x {
+            c = self.lower_slowly(c, x);
+        }
+        c
+    }
+
+    #[cold]
+    fn lower_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c > 0 && self.grid(c) > x {
+            c -= 1;
+        }
+        c
+    }
+
+    /// The hi code of `hi`: the smallest code `c ≥ ⌊(hi − base)/step⌋`
+    /// whose grid value is `≥ hi` (or 65535), so that it decodes (rounded
+    /// up) to `≥ hi`; monotone in `hi`. 65535 for NaN (the widest).
+    #[inline]
+    pub fn hi_code(&self, hi: f32) -> u16 {
+        let x = hi as f64;
+        let mut c = if hi.is_nan() {
+            u16::MAX
+        } else {
+            self.position(hi)
+        };
+        c += (c < u16::MAX && self.grid(c) < x) as u16;
+        if c < u16::MAX && self.grid(c) < x {
+            c = self.raise_slowly(c, x);
+        }
+        c
+    }
+
+    #[cold]
+    fn raise_slowly(&self, mut c: u16, x: f64) -> u16 {
+        while c < u16::MAX && self.grid(c) < x {
+            c += 1;
+        }
+        c
+    }
+
+    /// The range codes of `[lo, hi]` ([`EMPTY_RANGE`] when `lo > hi`).
+    pub(crate) fn range_codes(&self, lo: f32, hi: f32) -> (u16, u16) {
+        if lo > hi {
+            EMPTY_RANGE
+        } else {
+            (self.lo_code(lo), self.hi_code(hi))
+        }
+    }
+
+    /// The decoding table of the error codes.
+    pub fn error_table(&self) -> [f32; 256] {
+        let mut t = [0.0f32; 256];
+        for (c, v) in t.iter_mut().enumerate().skip(1) {
+            *v = error_grid(self.error_min, c as u8);
+        }
+        t
+    }
+}
+
+/// The smallest error code of `table` decoding to `≥ e` (0 for `e ≤ 0`,
+/// 255 for NaN or errors beyond the grid).
+fn error_code(table: &[f32; 256], e: f32) -> u8 {
+    if e.is_nan() {
+        return 255;
+    }
+    if e <= 0.0 {
+        return 0;
+    }
+    (1 + table[1..].partition_point(|&t| t < e)).min(255) as u8
+}
+
+/// The quantized code bytes of one entry (see [`Quantization`]).
+#[inline]
+pub(crate) fn entry_code(
+    quant: &Quantization,
+    error_table: &[f32; 256],
+    e: f32,
+    lo: f32,
+    hi: f32,
+) -> [u8; META_CODE_BYTES] {
+    let (l, u) = quant.range_codes(lo, hi);
+    pack(error_code(error_table, e), l, u)
+}
+
+impl DiamondMeta {
+    /// Quantizes exact bounds on the grids [`Quantization::fit`] chooses
+    /// for them.
+    pub fn quantize(lattice: &Lattice, spacing: [f64; 3], exact: &ExactMeta) -> Self {
+        Self::quantize_with(lattice, spacing, exact, Quantization::fit(exact))
+    }
+
+    /// Quantizes exact bounds on the given grids (values beyond them get
+    /// the outermost codes, which may then not bound them).
+    pub(crate) fn quantize_with(
+        lattice: &Lattice,
+        spacing: [f64; 3],
+        exact: &ExactMeta,
+        quant: Quantization,
+    ) -> Self {
+        let n = lattice.padded_len();
+        assert!(
+            exact.error.len() == n && exact.range_lo.len() == n && exact.range_hi.len() == n,
+            "exact metadata of {} entries for a padded grid of {n} points",
+            exact.error.len()
+        );
+        assert!(quant.is_valid(), "invalid quantization {quant:?}");
+        let error_table = quant.error_table();
+        let codes = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (lo, hi) = quant.range_codes(exact.range_lo[i], exact.range_hi[i]);
+                pack(error_code(&error_table, exact.error[i]), lo, hi)
+            })
+            .collect();
+        DiamondMeta {
+            codes,
+            quant,
+            error_table,
+            radius: SphereRadii::world_units(lattice.octaves, spacing),
+        }
+    }
+}
