@@ -92,8 +92,11 @@ pub fn parents_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 4]> {
     out
 }
 
-/// [`Diamond::children`](super::Diamond::children) by arithmetic alone
-/// (see [`children_at`]); empty for level-0 vertices.
+/// [`Diamond::children`](super::Diamond::children) by arithmetic alone:
+/// cube — `v ± h·e_i`; face — `v ± h·e_a`, `v ± h·e_b` on its odd axes;
+/// edge — two cube centres `(v + C)/2 ± (h/2)·e_a` for each cell centre
+/// `C = v ± h·e_b ± h·e_c` in the box; none at the finest level nor for
+/// level-0 vertices.
 pub fn children_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 8]> {
     let VertexClass::Detail { octave, odd_axes } = lattice.class_of(v) else {
         return SmallVec::new();
@@ -101,11 +104,9 @@ pub fn children_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 8]> {
     children_at(lattice, v, 1 << octave, odd_axes)
 }
 
-/// The children of the diamond centred at `v` (half stride `h`, odd axes
-/// `odd`), filtered to the box: cube — `v ± h·e_i`; face — `v ± h·e_a`,
-/// `v ± h·e_b` on its odd axes; edge — two cube centres
-/// `(v + C)/2 ± (h/2)·e_a` for each cell centre `C = v ± h·e_b ± h·e_c` in
-/// the box; none at the finest level. At most 8: on the stack.
+/// [`children_of`] the diamond centred at `v` whose half stride `h` and odd
+/// axes `odd` are known (the bounds pass has them), filtered to the box. At
+/// most 8: on the stack.
 #[inline]
 pub(crate) fn children_at(lattice: &Lattice, v: Point, h: u32, odd: u8) -> SmallVec<[Point; 8]> {
     let mut out = SmallVec::new();

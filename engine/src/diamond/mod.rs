@@ -37,7 +37,10 @@
 //! tetrahedra ([`signed_volume6`] `> 0`) and [`bisect`] preserves the sign, so
 //! every tetrahedron of a mesh refined from [`root_tetrahedra`] is positive.
 //! No pointers and no per-tetrahedron heap objects: a tetrahedron is its four
-//! points, a diamond is identified by its centre.
+//! points, a diamond is identified by its centre. [`parents_of`] and
+//! [`children_of`] give the relations from the centre alone (module
+//! `geometry`, which also holds the nested sphere radii of DESIGN §5); the
+//! refinement bounds of every diamond are in [`bounds`].
 
 pub mod bounds;
 mod geometry;

@@ -27,7 +27,7 @@ pub struct ExactMeta {
 /// The nested `(error, lo, hi)` of the diamond centred at `v` (half stride
 /// `h`) from its own error `e_own`, the value hulls `hull(p)` of the
 /// vertices of its tetrahedra (`v` itself first) and the nested bounds
-/// `nested(c)` of its children (see the module docs).
+/// `nested(c)` of its children (see [`crate::diamond::bounds`]).
 pub(crate) fn nest(
     lattice: &Lattice,
     v: Point,
@@ -47,7 +47,7 @@ pub(crate) fn nest(
             hi = hi.max(u);
         }
     }
-    // At most 8 children: on the stack (a thread-local buffer cost 8% of a
+    // At most 8 children, on the stack (a thread-local buffer cost 8% of a
     // streamed encode in its accesses).
     for c in children_at(lattice, v, h, odd) {
         let (ce, cl, cu) = nested(c);

@@ -444,8 +444,8 @@ impl DiamondMeta {
         let codes = (0..n)
             .into_par_iter()
             .map(|i| {
-                let (lo, hi) = quant.range_codes(exact.range_lo[i], exact.range_hi[i]);
-                pack(error_code(&error_table, exact.error[i]), lo, hi)
+                let (e, lo, hi) = (exact.error[i], exact.range_lo[i], exact.range_hi[i]);
+                entry_code(&quant, &error_table, e, lo, hi)
             })
             .collect();
         DiamondMeta {
