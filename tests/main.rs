@@ -25,5 +25,6 @@ mod screen_error;
 mod slice;
 mod store;
 mod streaming;
+mod synthetic;
 mod table1;
 mod uniform;
