@@ -21,11 +21,14 @@ use crate::wavelet::lattice::Lattice;
 /// Cell side and phase of a uniform level.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct UniformTiling {
+    /// Cell side in padded index units (a power of two).
     pub cell: u32,
+    /// Bisection phase within the cell: 0 (Kuhn's 6 tetrahedra), 1 or 2.
     pub phase: u32,
 }
 
 impl UniformTiling {
+    /// The tiling of uniform level `level` (0 … 3K).
     pub fn of_level(lattice: &Lattice, level: u32) -> Self {
         use crate::wavelet::lattice::Step;
         if level == 0 {
@@ -73,6 +76,7 @@ pub struct CellTemplates {
 }
 
 impl CellTemplates {
+    /// The templates of every orientation and phase.
     pub fn new() -> Self {
         let tets = std::array::from_fn(|orientation| {
             let kuhn = kuhn_tetrahedra(orientation as u8);
