@@ -1,6 +1,7 @@
 //! The original per-step implementation of the lifting transform (one
 //! rayon pass per predict mask and per update), kept as the straightforward
-//! reference the fused wavefront is tested against. Test builds only.
+//! reference the fused wavefront is tested against; public for the lifting
+//! benchmark, which times the two against each other.
 
 use super::update_weight;
 use crate::wavelet::lattice::{Lattice, LevelStep};
