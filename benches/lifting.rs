@@ -2,14 +2,20 @@
 //! `lifting::decode`) on a 256³ Marschner–Lobb volume and on random
 //! 197×233×189 data. Prints the median (and minimum) of 5 runs and voxels
 //! per second of the median (original voxels; padded voxels in brackets).
+//! Then the fused transform against the per-step reference
+//! (`lifting::reference`) on random 256³ data, interleaved, 7 runs each.
 //!
 //! Run: `cargo bench -p tetralod-benches --bench lifting`.
 
 use std::time::Instant;
+use tetralod::input::rng::SplitMix64;
 use tetralod::wavelet::lattice::{pad, Lattice};
-use tetralod::{wavelet::lifting, SampleType, Volume};
+use tetralod::wavelet::lifting::{self, reference};
+use tetralod::{SampleType, Volume};
 
 const RUNS: usize = 5;
+/// Runs of each transform in the comparison with the per-step reference.
+const REFERENCE_RUNS: usize = 7;
 
 /// The Marschner–Lobb test signal on `[-1, 1]³` (`f_M = 6`, `α = 0.25`).
 fn marschner_lobb(n: usize) -> Volume {
@@ -82,6 +88,50 @@ fn bench(name: &str, volume: &Volume, octaves: u32) {
     );
 }
 
+/// Uniform samples in `[-128, 128)` on the whole padded lattice from the
+/// project's generator (seeded).
+fn uniform_padded(lattice: &Lattice, seed: u64) -> Vec<f32> {
+    let mut rng = SplitMix64::new(seed);
+    (0..lattice.padded_len())
+        .map(|_| ((rng.next_u64() >> 40) as f64 / (1u64 << 24) as f64 * 256.0 - 128.0) as f32)
+        .collect()
+}
+
+/// The per-step reference (`lifting::reference`) against the fused
+/// wavefront on random 256³ data (`K = 3`), the four transforms interleaved
+/// in one process so machine load hits them alike: median and minimum of
+/// `REFERENCE_RUNS` runs each.
+fn against_reference() {
+    let lattice = Lattice::new([256, 256, 256], 3).expect("valid lattice");
+    let input = uniform_padded(&lattice, 1);
+    let mut coeffs = input.clone();
+    lifting::encode(&lattice, &mut coeffs);
+    type Transform = fn(&Lattice, &mut [f32]);
+    let runs: [(&str, Transform, &[f32]); 4] = [
+        ("per-step encode", reference::encode, &input),
+        ("fused encode", lifting::encode, &input),
+        ("per-step decode", reference::decode, &coeffs),
+        ("fused decode", lifting::decode, &coeffs),
+    ];
+    let mut times = vec![Vec::new(); runs.len()];
+    let mut data = input.clone();
+    for _ in 0..REFERENCE_RUNS {
+        for (i, (_, f, from)) in runs.iter().enumerate() {
+            data.copy_from_slice(from);
+            let t = Instant::now();
+            f(&lattice, &mut data);
+            times[i].push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    println!(
+        "per-step reference against fused, random 256^3 K=3, {REFERENCE_RUNS} interleaved runs:"
+    );
+    for ((name, _, _), t) in runs.iter().zip(times) {
+        let (median, min) = median_min(t);
+        println!("  {name}: median {median:.1} ms, min {min:.1} ms");
+    }
+}
+
 fn main() {
     println!(
         "lifting benchmark: median of {RUNS} runs, {} rayon threads",
@@ -89,4 +139,5 @@ fn main() {
     );
     bench("marschner-lobb 256^3", &marschner_lobb(256), 3);
     bench("random 197x233x189", &random([197, 233, 189]), 3);
+    against_reference();
 }
