@@ -37,7 +37,7 @@
 //! each; a task runs the substeps of its pass on its rows in table order.
 //! The window of a sweep is ten planes (encoding `j … j − 9`, decoding
 //! `j + 1 … j − 8`). Why the passes are race free and equal the per-step
-//! transform: [`super::in_memory::transform_octave`].
+//! transform: [`super::passes::run_passes`].
 
 use crate::wavelet::lattice::{Lattice, Step};
 use Step::{Edge, Face, Volume};

@@ -165,11 +165,11 @@ impl RowAccess for RingRows<'_> {
     }
 }
 
-/// [`transform_octave`](super::in_memory::transform_octave) on planes read and written through `io`: the same
-/// iterations and passes, each iteration after the planes it touches have
-/// been read; a plane is written back once no later iteration touches it.
-/// Rows are the same slices at the same strides, so the same kernels run
-/// and the results are bit-identical.
+/// [`transform_octave`](super::in_memory::transform_octave) on planes read
+/// and written through `io`: the same iterations and passes, each iteration
+/// after the planes it touches have been read; a plane is written back once
+/// no later iteration touches it. Rows are the same slices at the same
+/// strides, so the same kernels run and the results are bit-identical.
 fn transform_octave_streamed(
     lattice: &Lattice,
     io: &mut impl PlaneIo,
