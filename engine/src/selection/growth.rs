@@ -1,0 +1,204 @@
+//! The selection from the coarsest mesh grown level by level and in
+//! parallel (DESIGN §5): what the sequential split loop selects when
+//! nothing stops it, for bounds that may be asked in any order.
+
+use super::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
+use crate::camera::ViewParams;
+use crate::diamond::{children_of, key, parents_of, tet_count_of, unkey, Point};
+use crate::wavelet::lattice::Lattice;
+use smallvec::SmallVec;
+
+impl Selection {
+    /// [`Selection::update_by_sets`] from the coarsest mesh, level by level
+    /// and in parallel. Splitting every splittable diamond with `P` until
+    /// none is left selects, whatever the order, the diamonds `d` with
+    /// `P(d)` whose parents are all selected (a diamond is only ever tested
+    /// once every parent is split, and nothing is merged). Parents are one
+    /// level coarser than their children, so that set grows one level at a
+    /// time: the next level's diamonds are the children, with `P` and every
+    /// parent in the current level's set, of the current level's. The
+    /// frontier sets and the leaf count then follow from the split set.
+    /// The first frame of a view from disk spends most of its selection
+    /// testing diamonds, which the sequential split loop did on one core.
+    pub(super) fn grow_from_coarsest<M: DiamondBounds + Sync + ?Sized>(
+        &mut self,
+        r: &Refinement<M>,
+        view: &ViewParams,
+        p: &SelectionParams,
+        stats: &mut SelectionStats,
+    ) {
+        use rayon::prelude::*;
+        debug_assert!(self.split.is_empty() && self.mergeable.is_empty());
+        let lattice = r.lattice;
+        let mut wave: Vec<u64> = self
+            .splittable
+            .par_iter()
+            .copied()
+            .filter(|&k| r.wants_split(unkey(k), view, p))
+            .collect();
+        let mut selected: Vec<u64> = Vec::new();
+        while !wave.is_empty() {
+            for &k in &wave {
+                let (w, m) = self.bit(unkey(k));
+                self.split_bits[w] |= m;
+            }
+            let this = &*self;
+            let next: Vec<u64> = wave
+                .par_iter()
+                .flat_map_iter(|&k| {
+                    children_of(lattice, unkey(k))
+                        .into_iter()
+                        .filter(move |&c| {
+                            this.opened_by(lattice, c, k) && r.wants_split(c, view, p)
+                        })
+                })
+                .map(key)
+                .collect();
+            selected.append(&mut wave);
+            wave = next;
+        }
+        // The frontier sets and counts of the selected diamonds.
+        let this = &*self;
+        let (tets, mergeable, splittable) = selected
+            .par_iter()
+            .map(|&k| {
+                let v = unkey(k);
+                let children = children_of(lattice, v);
+                let leaf = children.iter().all(|&c| !this.is_split(c));
+                let open: SmallVec<[u64; 8]> = children
+                    .iter()
+                    .filter(|&&c| !this.is_split(c) && this.opened_by(lattice, c, k))
+                    .map(|&c| key(c))
+                    .collect();
+                (tet_count_of(lattice, v), leaf.then_some(k), open)
+            })
+            .fold(Default::default, gather)
+            .reduce(Default::default, gather);
+        self.leaf_tets += tets;
+        let split_roots: Vec<u64> = (self.splittable.iter())
+            .filter(|&&k| self.is_split(unkey(k)))
+            .copied()
+            .collect();
+        for k in split_roots {
+            self.splittable.remove(&k);
+        }
+        self.splittable.extend(splittable);
+        self.mergeable.extend(mergeable);
+        self.changed.extend(selected.iter().map(|&k| unkey(k)));
+        stats.splits += selected.len();
+        self.split.extend(selected);
+    }
+
+    /// Whether every parent of `c` is split and `k` is the first of them
+    /// (smallest key): the growth meets each child once, from that parent,
+    /// so its waves and frontier lists hold no duplicates.
+    #[inline]
+    fn opened_by(&self, lattice: &Lattice, c: Point, k: u64) -> bool {
+        let parents = parents_of(lattice, c);
+        parents.iter().all(|&q| self.is_split(q))
+            && parents.iter().map(|&q| key(q)).min() == Some(k)
+    }
+}
+
+/// Adds a selected diamond's figures (or another part's) to a part of the
+/// growth's: leaf tetrahedra, mergeable keys, splittable keys.
+fn gather(
+    (tets, mut mergeable, mut splittable): (usize, Vec<u64>, Vec<u64>),
+    (more, leaves, open): (
+        usize,
+        impl IntoIterator<Item = u64>,
+        impl IntoIterator<Item = u64>,
+    ),
+) -> (usize, Vec<u64>, Vec<u64>) {
+    mergeable.extend(leaves);
+    splittable.extend(open);
+    (tets + more, mergeable, splittable)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::*;
+    use crate::camera::{Camera, View};
+    use crate::diamond::bounds::DiamondMeta;
+    use crate::input::synthetic::{generate, Synthetic};
+    use crate::EncodedVolume;
+
+    /// The parallel growth from the coarsest mesh selects what the
+    /// sequential split loop selects, frontier sets and counts included,
+    /// and what the priority loop selects.
+    #[test]
+    fn growing_level_by_level_equals_the_split_loops() {
+        for (kind, size, octaves) in [
+            (Synthetic::Torus, 33, Some(3)),
+            (Synthetic::MarschnerLobb, 29, None),
+            (Synthetic::Noise, 21, Some(2)),
+        ] {
+            let mut volume = generate(kind, size);
+            volume.spacing = [1.0, 1.25, 0.8];
+            let encoded = EncodedVolume::encode(&volume, octaves).unwrap();
+            let meta = DiamondMeta::compute(&encoded);
+            let r = Refinement::of(&encoded, &meta);
+            let (lo, hi) = encoded.world_box();
+            let centre: [f64; 3] = std::array::from_fn(|i| (lo[i] + hi[i]) / 2.0);
+            let inside = Camera {
+                eye: std::array::from_fn(|i| lo[i] + 0.3 * (hi[i] - lo[i])),
+                target: centre,
+                up: [0.0, 0.0, 1.0],
+                fovy_deg: 60.0,
+                width: 640,
+                height: 480,
+            };
+            let mut cameras = vec![inside];
+            for view in [View::Front, View::Top, View::Iso] {
+                cameras.push(Camera::fit(lo, hi, view, 800, 600, 45.0));
+            }
+            let mut compared = 0;
+            for cam in &cameras {
+                let view = cam.view_params();
+                for (iso, tau) in [
+                    (kind.default_iso(), 0.5),
+                    (kind.default_iso(), 3.0),
+                    (0.3, 1.0),
+                ] {
+                    let p = SelectionParams {
+                        iso,
+                        tau,
+                        budget: None,
+                    };
+                    let (mut a, mut b) = (Selection::new(r.lattice), Selection::new(r.lattice));
+                    let (mut sa, mut sb) = (SelectionStats::default(), SelectionStats::default());
+                    a.grow_from_coarsest(&r, &view, &p, &mut sa);
+                    b.update_by_sets(&r, &view, &p, &mut sb);
+                    let what = format!("{kind} iso {iso} τ {tau} {cam:?}");
+                    assert_eq!(a.split, b.split, "{what}");
+                    assert_eq!(a.splittable, b.splittable, "{what}");
+                    assert_eq!(a.mergeable, b.mergeable, "{what}");
+                    assert_eq!(a.leaf_tets, b.leaf_tets, "{what}");
+                    assert_eq!(a.split_bits, b.split_bits, "{what}");
+                    assert_eq!(sa.splits, sb.splits, "{what}");
+                    let mut changed = a.changed.clone();
+                    let mut want = b.changed.clone();
+                    changed.sort_unstable();
+                    want.sort_unstable();
+                    assert_eq!(changed, want, "{what}");
+                    // The priority loop (what a binding budget runs)
+                    // selects the same; so does a from-scratch selection
+                    // whose budget the refinement just fits.
+                    let c = Selection::by_priority(&r, &view, &p, &mut SelectionStats::default());
+                    assert_eq!(c.split, a.split, "{what}");
+                    assert_eq!(c.leaf_tets, a.leaf_tets, "{what}");
+                    let fits = SelectionParams {
+                        budget: Some(a.leaf_tets),
+                        ..p
+                    };
+                    let mut sd = SelectionStats::default();
+                    let d = Selection::from_scratch_over(&r, &view, &fits, &mut sd);
+                    assert_eq!(d.split, a.split, "{what}");
+                    assert!(!sd.budget_hit, "{what}");
+                    compared += usize::from(!a.split.is_empty());
+                }
+            }
+            assert!(compared >= 6, "{kind}: too few non-trivial selections");
+        }
+    }
+}
