@@ -1,0 +1,344 @@
+//! The block extraction (DESIGN §4 values, blocks of
+//! [`crate::surface::extraction_blocks`]): the blocks a frame's splits and
+//! merges touched (every block after a rebuild or a new isovalue) are
+//! re-marched in parallel, each leaf with the values its display levels
+//! give, and their surfaces replace the old ones in the live mesh; the
+//! blocks reaching beyond the original box are joined and clipped together
+//! as the boundary group.
+
+use super::{AdaptiveEngine, VolumeSource};
+use crate::decode::local_decode::LocalDecoder;
+use crate::decode::paged::PagedAtomics;
+use crate::diamond::{Diamond, Point, Tet};
+use crate::error::Result;
+use crate::selection::DiamondBounds;
+use crate::surface::extraction_blocks::{for_each_leaf, BlockNow, LatticeBox, Leaf};
+use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder};
+use crate::surface::live_mesh::BlockSurface;
+use hashbrown::{HashMap, HashSet};
+use rayon::prelude::*;
+use std::sync::atomic::Ordering as AtomicOrdering;
+
+impl<V: VolumeSource> AdaptiveEngine<V> {
+    /// The block ids a frame's changes touch, once each (see
+    /// [`crate::surface::extraction_blocks`]): `changes` are the diamonds split or
+    /// merged, `relevelled` the points whose display level changed.
+    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Vec<u32> {
+        let roots = self.selection.roots();
+        let layout = self.layout;
+        let mut seen: HashSet<u32> = HashSet::new();
+        let mut ids = Vec::new();
+        let mut mark = |id: u32| {
+            if seen.insert(id) {
+                ids.push(id);
+            }
+        };
+        for &p in relevelled {
+            layout.blocks_containing(&self.selection, roots, p, &mut mark);
+        }
+        for &c in changes {
+            // The diamond's tetrahedra are `level − 1` bisections below the
+            // roots.
+            if self.lattice.level_of(c) > layout.depth() {
+                layout.blocks_containing(&self.selection, roots, c, &mut mark);
+                continue;
+            }
+            let d = Diamond::new(&self.lattice, c).expect("changed diamonds are diamonds");
+            for t in d.tetrahedra() {
+                if let Some((root, heap)) = layout.locate(roots, &t) {
+                    mark(layout.block_id(root, heap));
+                    if (2 * heap).ilog2() <= layout.depth() {
+                        mark(layout.block_id(root, 2 * heap));
+                        mark(layout.block_id(root, 2 * heap + 1));
+                    }
+                }
+            }
+        }
+        ids
+    }
+
+    /// Marches one leaf into `builder` if its range can hold the isovalue
+    /// (the others are provably empty); returns whether it did.
+    fn march_leaf(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        builder: &mut SurfaceBuilder,
+        (t, level, split): &Leaf,
+        inv_spacing: [f32; 3],
+    ) -> bool {
+        let lattice = &self.lattice;
+        let iso = self.params.iso;
+        // A leaf below the finest level is split by the diamond of its
+        // longest edge, whose range covers every value the leaf's vertices
+        // can show.
+        if *level < lattice.finest_level() {
+            if let Some(m) = split {
+                if !self.volume.bounds().may_hold(lattice, *m, iso) {
+                    return false;
+                }
+            }
+        }
+        let v = t.map(|p| {
+            let level = self
+                .display_level
+                .get(p)
+                .map_or(0, |l| l.load(AtomicOrdering::Relaxed)) as u64;
+            let cached = self
+                .shown
+                .get(p)
+                .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
+            if cached >> 32 == level + 1 {
+                return f32::from_bits(cached as u32);
+            }
+            let value = decoder.value(p, level as u32);
+            // Two blocks may decode a shared vertex at once; both store the
+            // same word.
+            self.shown.entry(p).store(
+                (level + 1) << 32 | value.to_bits() as u64,
+                AtomicOrdering::Relaxed,
+            );
+            value
+        });
+        builder.add_tet(lattice, t, &v, iso, inv_spacing);
+        true
+    }
+
+    /// Re-marches the blocks the frame's splits and merges touched (all of
+    /// them after a change of isovalue or from scratch), in parallel, and
+    /// replaces their surfaces in the live mesh; returns the number of
+    /// leaves marched in the whole mesh. The mesh is left as it was when a
+    /// read fails.
+    pub(super) fn extract(&mut self, scratch: bool, changes: &[Point]) -> Result<usize> {
+        let layout = self.layout;
+        let iso = self.params.iso;
+        // A change touching a large part of the mesh (a new τ, the viewer's
+        // first refinement from its preview) is cheaper rebuilt in bulk than
+        // edited block by block: on MNI, refining from τ = 8 to τ = 1 took
+        // 1.2 s edited against 0.24 s rebuilt.
+        let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_keys().len();
+        let relevel_all = scratch || sweeping;
+        // A new isovalue changes every block's triangles but only the
+        // levels of the frame's splits and merges.
+        let all = relevel_all || self.cached_iso != Some(iso);
+        if !all && changes.is_empty() {
+            return Ok(self.active_total);
+        }
+        let dirty = if relevel_all {
+            // Every level is recomputed: start from zero pages (which also
+            // frees the pages of vertices the mesh has left).
+            self.display_level = PagedAtomics::new(self.lattice.padded);
+            self.compute_display_levels(changes, true);
+            Vec::new()
+        } else {
+            let relevelled = self.compute_display_levels(changes, false);
+            if all {
+                Vec::new()
+            } else {
+                self.mark_changes(changes, &relevelled)
+            }
+        };
+        let roots = self.selection.roots();
+        let selection = &self.selection;
+        let job = |id: u32, now: BlockNow| {
+            let (beyond, leaves) = match now {
+                BlockNow::Below(t) => (layout.beyond(&LatticeBox::of_tet(&t)), Leaves::Below(t)),
+                BlockNow::Leaf(l) => (layout.beyond(&LatticeBox::of_tet(&l.0)), Leaves::One(l)),
+                // No block now: its surface, if any, goes.
+                BlockNow::Gone => (true, Leaves::None),
+            };
+            Job { id, beyond, leaves }
+        };
+        let mut jobs: Vec<Job> = Vec::new();
+        if all {
+            layout.for_each_block(selection, roots, |id, now| jobs.push(job(id, now)));
+        } else {
+            jobs.extend(
+                dirty
+                    .iter()
+                    .map(|&id| job(id, layout.block_now(selection, roots, id))),
+            );
+        }
+        let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
+        // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
+        // hundreds of thousands of mostly empty blocks). Only the surfaces
+        // that changed something are kept: an empty block that had nothing.
+        // Small chunks when there are few jobs (a single-cube volume has
+        // 385), so that both threads stay busy.
+        let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
+        let marched: Vec<(u32, Marched, u32)> = jobs
+            .par_chunks(chunk)
+            .flat_map_iter(|chunk| {
+                let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
+                let mut decoder = self.decoders[worker].lock().expect("decoder lock");
+                let mut out = Vec::new();
+                let mut builder = SurfaceBuilder::new();
+                for job in chunk {
+                    let mut active = 0;
+                    let mut leaf = |l: &Leaf| {
+                        active +=
+                            self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
+                    };
+                    match job.leaves {
+                        Leaves::One(l) => leaf(&l),
+                        Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
+                        Leaves::None => {}
+                    }
+                    if all && active == 0 {
+                        continue;
+                    }
+                    // Taken out at its size; the edge index is only needed
+                    // while marching.
+                    let surface = if job.beyond {
+                        Marched::Beyond(builder.take_compact())
+                    } else {
+                        Marched::Inside(take_block_surface(&mut builder))
+                    };
+                    out.push((job.id, surface, active));
+                }
+                out
+            })
+            .collect();
+        if let Some(e) = self.volume.take_error() {
+            return Err(e);
+        }
+        if all {
+            self.live.clear();
+            self.block_active.clear();
+            self.active_total = 0;
+            self.boundary_parts.clear();
+        }
+        let mut boundary_dirty = all;
+        let mut bulk = Vec::new();
+        for (id, surface, active) in marched {
+            let before = if active > 0 {
+                self.block_active.insert(id, active)
+            } else {
+                self.block_active.remove(&id)
+            };
+            self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
+            match surface {
+                Marched::Beyond(builder) => {
+                    // (A block that is gone is listed as beyond: it may
+                    // have been.)
+                    let had = if builder.triangles.is_empty() {
+                        self.boundary_parts.remove(&id).is_some()
+                    } else {
+                        self.boundary_parts.insert(id, builder);
+                        true
+                    };
+                    boundary_dirty |= had;
+                    if !all {
+                        self.live.replace(id, &BlockSurface::default());
+                    }
+                }
+                Marched::Inside(surface) if all => {
+                    if !surface.triangles.is_empty() {
+                        bulk.push((id, surface));
+                    }
+                }
+                Marched::Inside(surface) => self.live.replace(id, &surface),
+            }
+        }
+        if all {
+            self.live.rebuild(&bulk);
+        }
+        if boundary_dirty {
+            let surface = self.boundary_surface();
+            self.live.replace(layout.boundary_id(), &surface);
+        }
+        self.live.finish_frame();
+        self.cached_iso = Some(iso);
+        Ok(self.active_total)
+    }
+
+    /// The boundary group's surface: its blocks' surfaces joined by edge key
+    /// (block order) and clipped to the original box `[0, n − 1]`.
+    fn boundary_surface(&self) -> BlockSurface {
+        let mut index: HashMap<EdgeKey, u32> = HashMap::new();
+        let mut out = BlockSurface::default();
+        for part in self.boundary_parts.values() {
+            let remap: Vec<u32> = part
+                .keys
+                .iter()
+                .zip(&part.positions)
+                .zip(&part.normal_sums)
+                .map(|((k, p), n)| match index.get(k) {
+                    Some(&j) => {
+                        let sum = &mut out.normal_sums[j as usize];
+                        for c in 0..3 {
+                            sum[c] += n[c];
+                        }
+                        j
+                    }
+                    None => {
+                        let j = out.positions.len() as u32;
+                        index.insert(*k, j);
+                        out.keys.push(Some(*k));
+                        out.positions.push(*p);
+                        out.normal_sums.push(*n);
+                        j
+                    }
+                })
+                .collect();
+            out.triangles
+                .extend(part.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
+        }
+        let limit = self.lattice.dims.map(|n| (n - 1) as f32);
+        let ((positions, normal_sums, triangles), keys) = clip_to_box_keyed(
+            out.positions,
+            out.normal_sums,
+            out.keys,
+            out.triangles,
+            limit,
+        );
+        BlockSurface {
+            keys,
+            positions,
+            normal_sums,
+            triangles,
+        }
+    }
+}
+
+/// A frame whose splits and merges exceed 1/`REBUILD_FRACTION` of the split
+/// diamonds rebuilds every block.
+const REBUILD_FRACTION: usize = 16;
+
+/// The leaves of one block to march.
+enum Leaves {
+    /// A leaf above the block depth: a block of its own.
+    One(Leaf),
+    /// The leaves below a block tetrahedron.
+    Below(Tet),
+    /// None: the block is no node of the current bintree.
+    None,
+}
+
+struct Job {
+    id: u32,
+    /// The block reaches beyond the original box: its surface joins the
+    /// boundary group.
+    beyond: bool,
+    leaves: Leaves,
+}
+
+/// A marched block: inside the original box as the live mesh takes it, or
+/// reaching beyond it as marched (the boundary group joins and clips those).
+enum Marched {
+    Inside(BlockSurface),
+    Beyond(SurfaceBuilder),
+}
+
+/// The surface in `b` as the live mesh takes it, every vertex keyed by its
+/// edge (blocks share vertices on their seams), copied out at its size;
+/// `b` is emptied for the next block.
+fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
+    let surface = BlockSurface {
+        keys: b.keys.iter().map(|&k| Some(k)).collect(),
+        positions: b.positions.as_slice().to_vec(),
+        normal_sums: b.normal_sums.as_slice().to_vec(),
+        triangles: b.triangles.as_slice().to_vec(),
+    };
+    b.clear();
+    surface
+}

@@ -1,0 +1,97 @@
+//! The display levels `λ(x)` of DESIGN §4: the finest level among the leaf
+//! tetrahedra around each vertex, kept per padded vertex from frame to
+//! frame and recomputed only at the points of the diamonds a frame split
+//! or merged (all of them after a rebuild).
+
+use super::{AdaptiveEngine, VolumeSource};
+use crate::diamond::bounds::{odd_axes, vertex_offsets};
+use crate::diamond::{unkey, Point};
+use hashbrown::HashSet;
+use rayon::prelude::*;
+use std::sync::atomic::Ordering as AtomicOrdering;
+
+impl<V: VolumeSource> AdaptiveEngine<V> {
+    /// `λ(x)` from the split set: the largest level among the split
+    /// diamonds having `x` as their centre or a vertex (0 when none). Tries
+    /// the levels from the finest down, each level's centres at the offsets
+    /// `−h·d` of its vertex offsets `d`.
+    fn display_level_at(&self, x: Point) -> u8 {
+        let lattice = &self.lattice;
+        for level in (1..=lattice.finest_level()).rev() {
+            let ls = lattice.level_step(level);
+            let h = ls.half_stride();
+            for &odd in ls.step.masks() {
+                let centre = std::iter::once(&[0i8; 3]).chain(vertex_offsets(odd));
+                for d in centre {
+                    let c = [0, 1, 2].map(|i| x[i] as i64 - d[i] as i64 * h as i64);
+                    if !lattice.contains(c) {
+                        continue;
+                    }
+                    let c = c.map(|v| v as u32);
+                    if lattice.level_of(c) == level
+                        && odd_axes(c, h) == odd
+                        && self.selection.is_split(c)
+                    {
+                        return level as u8;
+                    }
+                }
+            }
+        }
+        0
+    }
+
+    /// The points of the diamond centred at `c`: its centre and vertices.
+    fn diamond_points(&self, c: Point) -> impl Iterator<Item = Point> + '_ {
+        let lattice = &self.lattice;
+        let h = lattice.level_step(lattice.level_of(c)).half_stride();
+        std::iter::once(c).chain(vertex_offsets(odd_axes(c, h)).iter().filter_map(move |d| {
+            let p = [0, 1, 2].map(|i| c[i] as i64 + d[i] as i64 * h as i64);
+            lattice.contains(p).then(|| p.map(|x| x as u32))
+        }))
+    }
+
+    /// `λ(x)` for every vertex of the leaf mesh: the largest level among the
+    /// split diamonds whose children contain `x` (the centre and the
+    /// vertices of its tetrahedra). That equals the finest leaf level around
+    /// `x`: every leaf was created by splitting its newest vertex's diamond,
+    /// and every child of a split diamond that holds `x` has a leaf
+    /// descendant holding `x`.
+    ///
+    /// Every split diamond sets its points at once after a rebuild (`every`,
+    /// on fresh zero pages); otherwise only the points of the diamonds split
+    /// or merged since the last frame can have changed, and each is
+    /// recomputed from the split set. Returns the points whose level did
+    /// change (none after a rebuild).
+    pub(super) fn compute_display_levels(&self, changes: &[Point], every: bool) -> Vec<Point> {
+        if every {
+            // In key order (z slabs, then y rows): neighbouring diamonds
+            // share points and pages.
+            let mut keys: Vec<u64> = self.selection.split_keys().iter().copied().collect();
+            keys.par_sort_unstable();
+            keys.par_iter().for_each(|&k| {
+                let lv = self.lattice.level_of(unkey(k)) as u8;
+                for p in self.diamond_points(unkey(k)) {
+                    self.display_level
+                        .entry(p)
+                        .fetch_max(lv, AtomicOrdering::Relaxed);
+                }
+            });
+            return Vec::new();
+        }
+        let mut points: HashSet<Point> = HashSet::new();
+        for &c in changes {
+            points.extend(self.diamond_points(c));
+        }
+        points
+            .par_iter()
+            .filter(|&&p| {
+                let lv = self.display_level_at(p);
+                self.display_level
+                    .entry(p)
+                    .swap(lv, AtomicOrdering::Relaxed)
+                    != lv
+            })
+            .copied()
+            .collect()
+    }
+}
