@@ -16,7 +16,7 @@
 //! shallowest one would be splittable).
 //!
 //! The bounds come through [`DiamondBounds`]: the dense in-memory
-//! [`DiamondMeta`], or chunks of a store read on demand
+//! [`crate::diamond::bounds::DiamondMeta`], or chunks of a store read on demand
 //! ([`crate::store::disk_volume`]). Refining progressively from disk, a diamond's
 //! bounds may be [`Bounds::Pending`]: its `P` is unknown this frame, so it
 //! is neither split nor merged (and [`DiamondBounds::split_ready`] may hold
