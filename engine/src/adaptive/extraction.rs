@@ -112,9 +112,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let layout = self.layout;
         let iso = self.params.iso;
         // A change touching a large part of the mesh (a new τ, the viewer's
-        // first refinement from its preview) is cheaper rebuilt in bulk than
-        // edited block by block: on MNI, refining from τ = 8 to τ = 1 took
-        // 1.2 s edited against 0.24 s rebuilt.
+        // first refinement from its preview) is several times cheaper
+        // rebuilt in bulk than edited block by block.
         let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_keys().len();
         let relevel_all = scratch || sweeping;
         // A new isovalue changes every block's triangles but only the

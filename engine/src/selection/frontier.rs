@@ -19,8 +19,8 @@
 //! ([`Entry::test_and_learn`]). Stored bounds do not change, so a learned
 //! entry answers as asking again would, bit for bit (the same arithmetic
 //! as for pure sources). Asking the chunk cache for every frontier diamond
-//! every frame made the MNI orbit's selection from disk 11–14 times the
-//! in-memory one's time (numbers in the README).
+//! every frame would make a selection from disk many times slower than
+//! the in-memory one.
 
 use super::{Bounds, DiamondBounds, Refinement, SelectionParams};
 use crate::camera::ViewParams;

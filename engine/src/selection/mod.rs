@@ -252,10 +252,9 @@ impl Selection {
     /// Refining in order of error matters only where the budget stops it:
     /// every split adds leaves, so when the whole refinement fits the budget
     /// no prefix of it was stopped, and the order-free parallel growth
-    /// ([`Selection::grow_from_coarsest`]) selects the same diamonds (on
-    /// MNI's fitted view at τ = 1, 0.13–0.17 s against 0.43 s for the
-    /// priority loop). The priority loop runs when the budget binds, and over bounds
-    /// that must be asked in order.
+    /// ([`Selection::grow_from_coarsest`]) selects the same diamonds, about
+    /// three times faster. The priority loop runs when the budget binds, and
+    /// over bounds that must be asked in order.
     pub(crate) fn from_scratch_over<M: DiamondBounds + Sync + ?Sized>(
         r: &Refinement<M>,
         view: &ViewParams,
@@ -342,8 +341,8 @@ impl Selection {
     /// `near`: each once while it stays on the frontier, when the frontier
     /// entries are kept for `r` and `p.iso` (bounds from disk learned on the
     /// way, as in an update), else every time. The chunks a split needs
-    /// stay asked for (or resident) once asked for, and asking again for
-    /// each near diamond of a 1024³ frontier took 27–43 ms a frame.
+    /// stay asked for (or resident) once asked for, so asking again every
+    /// frame would only cost time.
     pub(crate) fn for_each_prefetch<M: DiamondBounds + ?Sized>(
         &mut self,
         r: &Refinement<M>,

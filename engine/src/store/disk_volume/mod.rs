@@ -550,10 +550,8 @@ impl DiamondBounds for DiskVolume {
     }
 
     /// Only from resident chunks: a chunk the selection did not need is not
-    /// read for the leaf filter alone. On the cold 1024³ τ = 1 frame the
-    /// filter then marches 1% more leaves (572 k against 566 k) and the
-    /// frame reads 19% fewer chunks (2083 against 2570, 83 against 100 MB
-    /// decoded), 5% faster, with the same mesh.
+    /// read for the leaf filter alone: a cold frame then marches a few more
+    /// leaves but reads far fewer chunks, for the same mesh.
     fn may_hold(&self, _lattice: &Lattice, v: Point, iso: f32) -> bool {
         self.resident_codes(v)
             .is_none_or(|codes| !matches!(self.decode(codes, iso), Bounds::Culled))
