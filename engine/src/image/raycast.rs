@@ -30,6 +30,7 @@ use crate::camera::Camera;
 use crate::image::shading::{shade, to_rgba8, BACKGROUND};
 use crate::image::RgbaImage;
 use crate::mesh::Mesh;
+use glam::{DVec3, Vec3};
 use obvhs::bvh2::Bvh2;
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
@@ -58,15 +59,15 @@ pub struct Pinhole {
 impl Pinhole {
     pub fn new(camera: &Camera) -> Pinhole {
         let eye = camera.eye;
-        let f = normalize(sub(camera.target, eye));
-        let r = normalize(cross(f, camera.up));
-        let u = cross(r, f);
+        let f = normalize(DVec3::from(camera.target) - DVec3::from(eye));
+        let r = normalize(f.cross(camera.up.into()));
+        let u = r.cross(f);
         let tan_y = (camera.fovy_deg.to_radians() / 2.0).tan();
         Pinhole {
             eye,
-            forward: f,
-            right: r,
-            up: u,
+            forward: f.to_array(),
+            right: r.to_array(),
+            up: u.to_array(),
             tan_x: tan_y * camera.aspect(),
             tan_y,
             width: camera.width,
@@ -89,24 +90,24 @@ impl Pinhole {
         let d: [f64; 3] = std::array::from_fn(|k| {
             self.forward[k] + x * self.tan_x * self.right[k] + y * self.tan_y * self.up[k]
         });
-        normalize(d).map(positive_zero)
+        normalize(d.into()).to_array().map(positive_zero)
     }
 
     /// Depth of `p` along the view axis (negative behind the eye).
     pub fn depth(&self, p: [f64; 3]) -> f64 {
-        dot(sub(p, self.eye), self.forward)
+        (DVec3::from(p) - DVec3::from(self.eye)).dot(self.forward.into())
     }
 
     /// Image position `(px, py)` (pixels from the top-left corner) of `p`,
     /// `None` when `p` is not in front of the eye.
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
-        let v = sub(p, self.eye);
-        let z = dot(v, self.forward);
+        let v = DVec3::from(p) - DVec3::from(self.eye);
+        let z = v.dot(self.forward.into());
         if z <= 0.0 {
             return None;
         }
-        let x = dot(v, self.right) / (z * self.tan_x);
-        let y = dot(v, self.up) / (z * self.tan_y);
+        let x = v.dot(self.right.into()) / (z * self.tan_x);
+        let y = v.dot(self.up.into()) / (z * self.tan_y);
         Some([
             (x + 1.0) / 2.0 * self.width as f64,
             (1.0 - y) / 2.0 * self.height as f64,
@@ -232,10 +233,8 @@ impl Scene {
         match interpolated {
             Some(n) if n != [0.0; 3] => n,
             _ => {
-                let p = self.vertices(tri);
-                let e1 = sub32(p[1], p[0]);
-                let e2 = sub32(p[2], p[0]);
-                normalize32(cross32(e1, e2))
+                let p = self.vertices(tri).map(Vec3::from);
+                normalize32((p[1] - p[0]).cross(p[2] - p[0]).to_array())
             }
         }
     }
@@ -295,8 +294,8 @@ impl Scene {
     /// only closer than `max_distance` (`None` when nothing is).
     pub fn nearest(&self, p: [f32; 3], max_distance: f32) -> Option<([f32; 3], f32)> {
         let bvh = self.bvh.as_ref()?;
-        let p64 = p.map(|c| c as f64);
-        let mut best: Option<([f64; 3], f64)> = None;
+        let p64 = DVec3::from(p.map(|c| c as f64));
+        let mut best: Option<(DVec3, f64)> = None;
         let mut best_d2 = (max_distance as f64).powi(2);
         let nodes = &bvh.nodes;
         let box_d2 = |n: usize| -> f64 {
@@ -318,8 +317,8 @@ impl Scene {
             if node.is_leaf() {
                 for s in node.first_index..node.first_index + node.prim_count {
                     let tri = bvh.primitive_indices[s as usize] as usize;
-                    let q = closest_point_on_triangle(p64, self.vertices(tri));
-                    let d2 = dist2(q, p64);
+                    let q = closest_point(p64, self.vertices(tri));
+                    let d2 = q.distance_squared(p64);
                     if d2 < best_d2 {
                         best_d2 = d2;
                         best = Some((q, d2));
@@ -335,7 +334,7 @@ impl Scene {
                 }
             }
         }
-        best.map(|(q, d2)| (q.map(|c| c as f32), d2.sqrt() as f32))
+        best.map(|(q, d2)| (q.to_array().map(|c| c as f32), d2.sqrt() as f32))
     }
 }
 
@@ -353,66 +352,72 @@ pub fn pick(mesh: &Mesh, camera: &Camera, px: f64, py: f64) -> Option<[f32; 3]> 
 /// Möller–Trumbore: `(t, u, v)` of the ray's hit with the triangle, `t > 0`,
 /// barycentrics allowed [`EDGE_SLACK`] outside the triangle.
 pub fn intersect_triangle(o: [f32; 3], d: [f32; 3], v: [[f32; 3]; 3]) -> Option<(f32, f32, f32)> {
-    let e1 = sub32(v[1], v[0]);
-    let e2 = sub32(v[2], v[0]);
-    let p = cross32(d, e2);
-    let det = dot32(e1, p);
+    let (o, d) = (Vec3::from(o), Vec3::from(d));
+    let [v0, v1, v2] = v.map(Vec3::from);
+    let e1 = v1 - v0;
+    let e2 = v2 - v0;
+    let p = d.cross(e2);
+    let det = e1.dot(p);
     if det == 0.0 || !det.is_finite() {
         return None;
     }
     let inv = 1.0 / det;
-    let s = sub32(o, v[0]);
-    let u = dot32(s, p) * inv;
+    let s = o - v0;
+    let u = s.dot(p) * inv;
     if !(-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&u) {
         return None;
     }
-    let q = cross32(s, e1);
-    let w = dot32(d, q) * inv;
+    let q = s.cross(e1);
+    let w = d.dot(q) * inv;
     if w < -EDGE_SLACK || u + w > 1.0 + EDGE_SLACK {
         return None;
     }
-    let t = dot32(e2, q) * inv;
+    let t = e2.dot(q) * inv;
     (t > 0.0 && t.is_finite()).then_some((t, u, w))
 }
 
 /// The point of triangle `v` nearest to `p` (Ericson, Real-Time Collision
 /// Detection §5.1.5: which Voronoi region of the triangle holds `p`).
 pub fn closest_point_on_triangle(p: [f64; 3], v: [[f32; 3]; 3]) -> [f64; 3] {
-    let [a, b, c] = v.map(|x| x.map(|c| c as f64));
-    let ab = sub(b, a);
-    let ac = sub(c, a);
-    let ap = sub(p, a);
-    let d1 = dot(ab, ap);
-    let d2 = dot(ac, ap);
+    closest_point(p.into(), v).to_array()
+}
+
+fn closest_point(p: DVec3, v: [[f32; 3]; 3]) -> DVec3 {
+    let [a, b, c] = v.map(|x| DVec3::from(x.map(|c| c as f64)));
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
     if d1 <= 0.0 && d2 <= 0.0 {
         return a;
     }
-    let bp = sub(p, b);
-    let d3 = dot(ab, bp);
-    let d4 = dot(ac, bp);
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
     if d3 >= 0.0 && d4 <= d3 {
         return b;
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let t = d1 / (d1 - d3);
-        return add_scaled(a, ab, t);
+        return a + ab * t;
     }
-    let cp = sub(p, c);
-    let d5 = dot(ab, cp);
-    let d6 = dot(ac, cp);
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
     if d6 >= 0.0 && d5 <= d6 {
         return c;
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let t = d2 / (d2 - d6);
-        return add_scaled(a, ac, t);
+        return a + ac * t;
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
         let t = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return add_scaled(b, sub(c, b), t);
+        return b + (c - b) * t;
     }
     let denom = va + vb + vc;
     if denom == 0.0 {
@@ -420,65 +425,74 @@ pub fn closest_point_on_triangle(p: [f64; 3], v: [[f32; 3]; 3]) -> [f64; 3] {
         // are collinear; the nearest vertex is within the segment error.
         return [a, b, c]
             .into_iter()
-            .min_by(|x, y| dist2(*x, p).total_cmp(&dist2(*y, p)))
+            .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
             .expect("three vertices");
     }
     let s = vb / denom;
     let t = vc / denom;
-    std::array::from_fn(|k| a[k] + ab[k] * s + ac[k] * t)
+    a + ab * s + ac * t
 }
 
-fn add_scaled(a: [f64; 3], d: [f64; 3], t: f64) -> [f64; 3] {
-    std::array::from_fn(|k| a[k] + d[k] * t)
+/// `a / |a|` (no check: the camera's vectors are non-zero).
+fn normalize(a: DVec3) -> DVec3 {
+    a / a.dot(a).sqrt()
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let l = dot(a, a).sqrt();
-    a.map(|c| c / l)
-}
-
-fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let d = sub(a, b);
-    dot(d, d)
-}
-
-fn sub32(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot32(a: [f32; 3], b: [f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross32(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
+/// `a / |a|`, or zero where `a` has no finite non-zero length.
 fn normalize32(a: [f32; 3]) -> [f32; 3] {
-    let l = dot32(a, a).sqrt();
+    let a = Vec3::from(a);
+    let l = a.dot(a).sqrt();
     if l > 0.0 && l.is_finite() {
-        a.map(|c| c / l)
+        (a / l).to_array()
     } else {
         [0.0; 3]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{DVec3, Vec3};
+
+    /// glam's `dot` and `cross` are the written-out formulas, operation for
+    /// operation (no fused multiply-add, left-to-right sums), so the ray
+    /// caster's numbers do not depend on which one computes them.
+    #[test]
+    fn glam_dot_and_cross_are_the_written_out_formulas() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 200.0 - 100.0
+        };
+        for _ in 0..10_000 {
+            let a: [f64; 3] = std::array::from_fn(|_| next());
+            let b: [f64; 3] = std::array::from_fn(|_| next());
+            let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+            let cross = [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ];
+            let (ga, gb) = (DVec3::from(a), DVec3::from(b));
+            assert_eq!(ga.dot(gb).to_bits(), dot.to_bits());
+            assert_eq!(
+                ga.cross(gb).to_array().map(f64::to_bits),
+                cross.map(f64::to_bits)
+            );
+            let (a, b) = (a.map(|c| c as f32), b.map(|c| c as f32));
+            let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+            let cross = [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ];
+            let (ga, gb) = (Vec3::from(a), Vec3::from(b));
+            assert_eq!(ga.dot(gb).to_bits(), dot.to_bits());
+            assert_eq!(
+                ga.cross(gb).to_array().map(f32::to_bits),
+                cross.map(f32::to_bits)
+            );
+        }
     }
 }

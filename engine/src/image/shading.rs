@@ -17,6 +17,8 @@
 //! must write them to a linear `Unorm` target (not an `…Srgb` one) to match.
 //! Pixels no surface covers get [`BACKGROUND`].
 
+use glam::Vec3;
+
 /// The surface colour (a pale bone tone).
 pub const BASE_COLOR: [f32; 3] = [0.86, 0.80, 0.70];
 /// Ambient weight: the colour of a surface seen exactly edge-on.
@@ -36,13 +38,13 @@ pub const BACKGROUND: [f32; 3] = [0.06, 0.07, 0.09];
 /// direction `to_eye` (both need not be unit length; a zero normal is
 /// treated as facing the eye).
 pub fn shade(normal: [f32; 3], to_eye: [f32; 3]) -> [f32; 3] {
-    let v = normalize(to_eye);
-    let n = normalize(normal);
-    let d = if n == [0.0; 3] {
+    let v = normalize(to_eye.into());
+    let n = normalize(normal.into());
+    let d = if n == Vec3::ZERO {
         1.0
     } else {
         // Two-sided: |n·v| is n flipped toward the viewer.
-        dot(n, v).abs().min(1.0)
+        n.dot(v).abs().min(1.0)
     };
     let spec = SPECULAR * d.powf(SHININESS);
     BASE_COLOR.map(|b| (b * (AMBIENT + DIFFUSE * d) + spec).clamp(0.0, 1.0))
@@ -60,16 +62,13 @@ pub fn background_rgb8() -> [u8; 3] {
     [c[0], c[1], c[2]]
 }
 
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn normalize(a: [f32; 3]) -> [f32; 3] {
-    let l = dot(a, a).sqrt();
+/// `a / |a|`, or zero where `a` has no finite non-zero length.
+fn normalize(a: Vec3) -> Vec3 {
+    let l = a.dot(a).sqrt();
     if l > 0.0 && l.is_finite() {
-        a.map(|x| x / l)
+        a / l
     } else {
-        [0.0; 3]
+        Vec3::ZERO
     }
 }
 

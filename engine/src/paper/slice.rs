@@ -22,6 +22,7 @@ use crate::error::{Error, Result};
 use crate::image::colormap::{ColourMap, RgbImage};
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
+use glam::DVec3;
 
 /// Which plane to cut.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -247,8 +248,8 @@ pub fn slice(field: &LevelField, plane: SlicePlane) -> Result<Slice> {
                         0.0
                     }
                 });
-                let r = [c[0] - p0[0], c[1] - p0[1], c[2] - p0[2]];
-                let (cu, cv) = (dot(r, u), dot(r, v));
+                let r = DVec3::from(c) - DVec3::from(p0);
+                let (cu, cv) = (r.dot(u.into()), r.dot(v.into()));
                 ext = [
                     ext[0].min(cu),
                     ext[1].max(cu),
@@ -299,30 +300,18 @@ pub fn free_axes(axis: usize) -> (usize, usize) {
     }
 }
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 /// An orthonormal basis `(u, v)` of the plane with unit normal `n`, built
 /// from the axis least aligned with `n`.
 fn plane_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
     let k = (0..3)
         .min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
         .unwrap();
-    let mut e = [0.0; 3];
+    let n = DVec3::from(n);
+    let mut e = DVec3::ZERO;
     e[k] = 1.0;
-    let u = cross(e, n);
-    let ul = dot(u, u).sqrt();
-    let u = u.map(|c| c / ul);
-    (u, cross(n, u))
+    let u = e.cross(n);
+    let u = u / u.dot(u).sqrt();
+    (u.to_array(), n.cross(u).to_array())
 }
 
 /// The image of a slice: `lo ↦` the map's low end, `hi ↦` its high end,
