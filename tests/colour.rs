@@ -175,12 +175,15 @@ fn rgb_readers_and_colour_slices() {
     let img = enc
         .slice_image(finest, SlicePlane::Axis { axis: 2, index: 5 }, true)
         .unwrap();
-    assert_eq!((img.width, img.height), (DIMS[0], DIMS[1]));
+    assert_eq!(
+        (img.width as usize, img.height as usize),
+        (DIMS[0], DIMS[1])
+    );
     for y in 0..DIMS[1] {
         for x in 0..DIMS[0] {
             let i = x + DIMS[0] * (y + DIMS[1] * 5);
             assert_eq!(
-                img.get(x, y),
+                img.rgb(x as u32, y as u32),
                 [bytes[3 * i], bytes[3 * i + 1], bytes[3 * i + 2]]
             );
         }

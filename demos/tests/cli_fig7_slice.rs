@@ -33,7 +33,7 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
         assert_eq!(models[0].mesh.positions.len(), 3 * 64 * 64);
         assert_eq!(models[0].mesh.indices.len(), 3 * 2 * 63 * 63);
         let img =
-            tetralod::image::colormap::read_png(&dir.path().join(format!("out/fig7_{panel}.png")))
+            tetralod::image::RgbaImage::read_png(&dir.path().join(format!("out/fig7_{panel}.png")))
                 .unwrap();
         assert_eq!((img.width, img.height), (256, 256));
     }
@@ -44,7 +44,7 @@ fn fig7_prints_the_engine_deviations_and_writes_meshes_and_images() {
     .unwrap();
     let tris = adaptive[0].mesh.indices.len() / 3;
     assert!(tris > 0 && tris < 2 * 63 * 63, "{tris} adaptive triangles");
-    let all = tetralod::image::colormap::read_png(&dir.path().join("out/fig7.png")).unwrap();
+    let all = tetralod::image::RgbaImage::read_png(&dir.path().join("out/fig7.png")).unwrap();
     assert_eq!((all.width, all.height), (3 * 256 + 2 * 8, 256));
 }
 
@@ -66,7 +66,8 @@ fn fig7_rejects_bad_parameters() {
 
 #[test]
 fn slice_writes_the_engine_image_and_refuses_bad_planes() {
-    use tetralod::image::colormap::{read_png, ColourMap, RgbImage};
+    use tetralod::image::colormap::ColourMap;
+    use tetralod::image::RgbaImage;
     use tetralod::paper::slice::{slice, slice_image, LevelField, SlicePlane};
     let dir = tempfile::tempdir().unwrap();
     let store = dir.path().join("t.tlod");
@@ -101,18 +102,18 @@ fn slice_writes_the_engine_image_and_refuses_bad_planes() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let got = read_png(&dir.path().join("s.png")).unwrap();
+    let got = RgbaImage::read_png(&dir.path().join("s.png")).unwrap();
     let range = encoded.value_range;
     let range = (f64::from(range.0), f64::from(range.1));
     let plane = SlicePlane::Axis { axis: 1, index: 11 };
-    let panels: Vec<RgbImage> = [
+    let panels: Vec<RgbaImage> = [
         LevelField::without_wavelets(&encoded, 4).unwrap(),
         LevelField::with_wavelets(&encoded, 4).unwrap(),
     ]
     .iter()
     .map(|f| slice_image(&slice(f, plane).unwrap(), range, ColourMap::Grey))
     .collect();
-    assert_eq!(got, RgbImage::side_by_side(&panels, 4));
+    assert_eq!(got, RgbaImage::side_by_side(&panels, 4));
     for (args, needle) in [
         (
             vec![
@@ -227,8 +228,8 @@ fn rgb_encode_extract_and_slice() {
         "s.png",
         "--json",
     ]);
-    let img = tetralod::image::colormap::read_png(&dir.path().join("s.png")).unwrap();
-    assert_eq!((img.width, img.height), (2 * n + 4, n));
+    let img = tetralod::image::RgbaImage::read_png(&dir.path().join("s.png")).unwrap();
+    assert_eq!((img.width, img.height), (2 * n as u32 + 4, n as u32));
     let out = tetralod(
         &[
             "extract",

@@ -17,7 +17,7 @@
 
 use crate::diamond::bounds::DiamondMeta;
 use crate::error::{Error, Result};
-use crate::image::colormap::RgbImage;
+use crate::image::RgbaImage;
 use crate::input::nrrd::read_nrrd_channels;
 use crate::input::volume::{SampleType, Volume};
 use crate::mesh::Mesh;
@@ -239,13 +239,13 @@ impl EncodedColour {
     }
 
     /// A colour slice at `level` (with or without wavelets), white outside
-    /// the volume.
+    /// the volume; opaque.
     pub fn slice_image(
         &self,
         level: u32,
         plane: SlicePlane,
         with_wavelets: bool,
-    ) -> Result<RgbImage> {
+    ) -> Result<RgbaImage> {
         let mut slices = Vec::with_capacity(3);
         for e in &self.channels {
             let field = if with_wavelets {
@@ -256,7 +256,7 @@ impl EncodedColour {
             slices.push(slice(&field, plane)?);
         }
         let (w, h) = (slices[0].width, slices[0].height);
-        let mut img = RgbImage::new(w, h);
+        let mut img = RgbaImage::filled(w as u32, h as u32, [0, 0, 0, 255]);
         for j in 0..h {
             for i in 0..w {
                 let k = i + w * j;
@@ -265,7 +265,7 @@ impl EncodedColour {
                 } else {
                     [0, 1, 2].map(|c| slices[c].values[k].round().clamp(0.0, 255.0) as u8)
                 };
-                img.set(i, j, c);
+                img.set_rgb(i as u32, j as u32, c);
             }
         }
         Ok(img)

@@ -5,7 +5,8 @@
 
 use crate::report::Report;
 use std::path::PathBuf;
-use tetralod::image::colormap::{write_png, ColourMap, RgbImage};
+use tetralod::image::colormap::{field_image, ColourMap};
+use tetralod::image::RgbaImage;
 use tetralod::mesh::write_mesh;
 use tetralod::paper::fig7::{run as run_fig7, Deviation, Fig7Params};
 use tetralod::paper::planar::height_field::{grid_mesh, HeightField};
@@ -38,7 +39,7 @@ pub struct Args {
 }
 
 /// Pixels per sample in the images.
-const IMAGE_SCALE: usize = 4;
+const IMAGE_SCALE: u32 = 4;
 
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
@@ -67,9 +68,9 @@ pub fn run(args: Args) -> Result<()> {
     for (name, values) in panels {
         let mesh_path = args.output.join(format!("fig7_{name}.obj"));
         write_mesh(&mesh_path, &grid_mesh([n, n], values, origin, spacing))?;
-        let img =
-            RgbImage::from_field(n, n, values, (lo, hi), ColourMap::Ramp).upscaled(IMAGE_SCALE);
-        write_png(&args.output.join(format!("fig7_{name}.png")), &img)?;
+        let side = n as u32;
+        let img = field_image(side, side, values, (lo, hi), ColourMap::Ramp).upscaled(IMAGE_SCALE);
+        img.write_rgb_png(&args.output.join(format!("fig7_{name}.png")))?;
         images.push(img);
     }
     // The crack-free adaptive height field of the original (B-spline
@@ -79,10 +80,8 @@ pub fn run(args: Args) -> Result<()> {
     hf.spacing = spacing;
     let adaptive = hf.mesh(&hf.select(args.tau));
     write_mesh(&args.output.join("fig7_adaptive.obj"), &adaptive)?;
-    write_png(
-        &args.output.join("fig7.png"),
-        &RgbImage::side_by_side(&images, 2 * IMAGE_SCALE),
-    )?;
+    RgbaImage::side_by_side(&images, 2 * IMAGE_SCALE)
+        .write_rgb_png(&args.output.join("fig7.png"))?;
     report.say(format!(
         "Figure 7: {n}x{n} Gaussian (sigma {}), K = {} (padded {}x{}), level 0 (ratio 2^{}), alpha {}",
         params.sigma,

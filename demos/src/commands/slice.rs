@@ -4,7 +4,8 @@
 use crate::input::InputArgs;
 use crate::report::Report;
 use std::path::PathBuf;
-use tetralod::image::colormap::{write_png, ColourMap, RgbImage};
+use tetralod::image::colormap::ColourMap;
+use tetralod::image::RgbaImage;
 use tetralod::paper::slice::{slice, slice_image, LevelField, SlicePlane};
 use tetralod::{Error, Result};
 
@@ -107,7 +108,7 @@ pub fn run(args: Args) -> Result<()> {
         images.push(slice_image(&s, range, map));
     }
     let img = panels(images);
-    write_png(&args.output, &img)?;
+    img.write_rgb_png(&args.output)?;
     report.say(format!(
         "wrote {} ({}x{} pixels, level {} of {}, {})",
         args.output.display(),
@@ -138,7 +139,7 @@ fn run_rgb(args: &Args, plane: SlicePlane) -> Result<()> {
         images.push(encoded.slice_image(args.level, plane, true)?);
     }
     let img = panels(images);
-    write_png(&args.output, &img)?;
+    img.write_rgb_png(&args.output)?;
     report.say(format!(
         "wrote {} ({}x{} pixels, RGB, level {})",
         args.output.display(),
@@ -155,10 +156,10 @@ fn run_rgb(args: &Args, plane: SlicePlane) -> Result<()> {
 }
 
 /// One panel as it is, several side by side.
-fn panels(mut images: Vec<RgbImage>) -> RgbImage {
+fn panels(mut images: Vec<RgbaImage>) -> RgbaImage {
     if images.len() == 1 {
         images.pop().expect("one image")
     } else {
-        RgbImage::side_by_side(&images, 4)
+        RgbaImage::side_by_side(&images, 4)
     }
 }

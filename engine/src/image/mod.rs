@@ -1,7 +1,9 @@
-//! 8-bit RGBA images: what the renderers produce and the tests compare.
+//! 8-bit RGBA images, the crate's one image type: what the renderers
+//! produce, what slices and colour maps are drawn into, what tests compare.
 //!
 //! Row 0 is the top of the image, pixels are `[r, g, b, a]` bytes, rows
-//! stored top to bottom without padding. PNG files are written through
+//! stored top to bottom without padding. Rendered images are written as RGBA
+//! PNGs, opaque pictures (slices, colour maps) as RGB PNGs, all through
 //! [`crate::store::atomic_write`] (an interrupted write never leaves half a PNG).
 
 pub mod colormap;
@@ -13,6 +15,7 @@ use crate::error::{Error, Result};
 use crate::store::atomic_write::write_atomically;
 use std::path::Path;
 
+/// An 8-bit RGBA image, row 0 at the top.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RgbaImage {
     pub width: u32,
@@ -32,6 +35,37 @@ impl RgbaImage {
         }
     }
 
+    /// Images side by side, `gap` columns of opaque white between them
+    /// (heights may differ; the shorter ones are padded with white).
+    pub fn side_by_side(images: &[RgbaImage], gap: u32) -> RgbaImage {
+        let height = images.iter().map(|i| i.height).max().unwrap_or(0);
+        let width = images.iter().map(|i| i.width).sum::<u32>()
+            + gap * images.len().saturating_sub(1) as u32;
+        let mut out = RgbaImage::filled(width, height, [255; 4]);
+        let mut x0 = 0;
+        for img in images {
+            for y in 0..img.height {
+                for x in 0..img.width {
+                    out.set_pixel(x0 + x, y, img.pixel(x, y));
+                }
+            }
+            x0 += img.width + gap;
+        }
+        out
+    }
+
+    /// Each pixel repeated `factor` times in x and y.
+    pub fn upscaled(&self, factor: u32) -> RgbaImage {
+        let mut out = RgbaImage::filled(self.width * factor, self.height * factor, [0; 4]);
+        for y in 0..out.height {
+            for x in 0..out.width {
+                out.set_pixel(x, y, self.pixel(x / factor, y / factor));
+            }
+        }
+        out
+    }
+
+    /// The `[r, g, b, a]` bytes of pixel `(x, y)`.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
         let i = 4 * (y as usize * self.width as usize + x as usize);
         [
@@ -42,9 +76,21 @@ impl RgbaImage {
         ]
     }
 
+    /// The colour of pixel `(x, y)` without its alpha.
+    pub fn rgb(&self, x: u32, y: u32) -> [u8; 3] {
+        let [r, g, b, _] = self.pixel(x, y);
+        [r, g, b]
+    }
+
+    /// Sets pixel `(x, y)` to `rgba`.
     pub fn set_pixel(&mut self, x: u32, y: u32, rgba: [u8; 4]) {
         let i = 4 * (y as usize * self.width as usize + x as usize);
         self.pixels[i..i + 4].copy_from_slice(&rgba);
+    }
+
+    /// Sets pixel `(x, y)` to the opaque colour `rgb`.
+    pub fn set_rgb(&mut self, x: u32, y: u32, [r, g, b]: [u8; 3]) {
+        self.set_pixel(x, y, [r, g, b, 255]);
     }
 
     /// Writes the image as an 8-bit RGBA PNG, atomically.
@@ -57,6 +103,18 @@ impl RgbaImage {
             png::ColorType::Rgba,
             &self.pixels,
         )
+    }
+
+    /// Writes the colour channels as an 8-bit RGB PNG (alpha dropped: for
+    /// opaque pictures such as slices and colour maps), atomically.
+    pub fn write_rgb_png(&self, path: &Path) -> Result<()> {
+        self.check_size()?;
+        let rgb: Vec<u8> = self
+            .pixels
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
+        write_png_bytes(path, self.width, self.height, png::ColorType::Rgb, &rgb)
     }
 
     /// Reads an 8-bit RGB or RGBA PNG (RGB gets alpha 255; palette and
@@ -136,10 +194,12 @@ impl RgbaImage {
 pub struct CoverageMask {
     pub width: u32,
     pub height: u32,
+    /// One flag per pixel, row 0 first.
     pub covered: Vec<bool>,
 }
 
 impl CoverageMask {
+    /// The number of covered pixels.
     pub fn count(&self) -> usize {
         self.covered.iter().filter(|&&c| c).count()
     }
@@ -165,7 +225,7 @@ impl CoverageMask {
 
 /// The one PNG encoder of the crate: 8-bit samples of `color` type, rows top
 /// to bottom, written atomically.
-pub(crate) fn write_png_bytes(
+fn write_png_bytes(
     path: &Path,
     width: u32,
     height: u32,
@@ -208,6 +268,30 @@ mod tests {
             pixels: vec![0; 3],
         };
         assert!(wrong.write_png(&dir.path().join("w.png")).is_err());
+        assert!(wrong.write_rgb_png(&dir.path().join("w.png")).is_err());
+        // RGB: the colours come back opaque.
+        let rgb = dir.path().join("rgb.png");
+        img.write_rgb_png(&rgb).unwrap();
+        let back = RgbaImage::read_png(&rgb).unwrap();
+        assert_eq!(back.rgb(4, 0), [200, 100, 50]);
+        assert_eq!(back.pixel(0, 2), [1, 2, 3, 255]);
+    }
+
+    #[test]
+    fn side_by_side_and_upscaled() {
+        let mut a = RgbaImage::filled(2, 1, [0; 4]);
+        a.set_rgb(1, 0, [9, 8, 7]);
+        let b = RgbaImage::filled(1, 2, [5; 4]);
+        let both = RgbaImage::side_by_side(&[a.clone(), b], 1);
+        assert_eq!((both.width, both.height), (4, 2));
+        assert_eq!(both.pixel(1, 0), [9, 8, 7, 255]);
+        assert_eq!(both.pixel(2, 0), [255; 4], "the gap is white");
+        assert_eq!(both.pixel(0, 1), [255; 4], "the shorter image is padded");
+        assert_eq!(both.pixel(3, 1), [5; 4]);
+        let big = a.upscaled(2);
+        assert_eq!((big.width, big.height), (4, 2));
+        assert_eq!(big.pixel(3, 1), [9, 8, 7, 255]);
+        assert_eq!(big.pixel(1, 1), [0; 4]);
     }
 
     #[test]

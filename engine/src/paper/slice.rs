@@ -19,7 +19,8 @@
 
 use crate::diamond::{bisect, try_split_vertex, Diamond, Tet};
 use crate::error::{Error, Result};
-use crate::image::colormap::{ColourMap, RgbImage};
+use crate::image::colormap::ColourMap;
+use crate::image::RgbaImage;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
 use glam::DVec3;
@@ -315,9 +316,9 @@ fn plane_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
 }
 
 /// The image of a slice: `lo ↦` the map's low end, `hi ↦` its high end,
-/// white outside the volume; row 0 is `j = 0`.
-pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbImage {
-    let mut img = RgbImage::new(s.width, s.height);
+/// white outside the volume; row 0 is `j = 0`; opaque.
+pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbaImage {
+    let mut img = RgbaImage::filled(s.width as u32, s.height as u32, [0, 0, 0, 255]);
     let span = if hi > lo { hi - lo } else { 1.0 };
     for j in 0..s.height {
         for i in 0..s.width {
@@ -327,7 +328,7 @@ pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbImage 
             } else {
                 map.colour((v - lo) / span)
             };
-            img.set(i, j, c);
+            img.set_rgb(i as u32, j as u32, c);
         }
     }
     img
