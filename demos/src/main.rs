@@ -5,6 +5,7 @@ mod commands;
 mod frame_render;
 mod input;
 mod report;
+mod view_args;
 mod viewer;
 
 use clap::{Parser, Subcommand};

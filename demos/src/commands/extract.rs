@@ -3,6 +3,7 @@
 
 use crate::input::InputArgs;
 use crate::report::Report;
+use crate::view_args::CacheArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -12,6 +13,10 @@ use tetralod::selection::SelectionParams;
 use tetralod::{EncodedVolume, Error, Result};
 
 #[derive(clap::Args)]
+#[command(
+    after_help = "Adapted to a view (instead of a uniform level): give --camera, --view, \
+--pixel-error, --budget or, with a store as the input, --cache-mb."
+)]
 pub struct Args {
     #[command(flatten)]
     pub input: InputArgs,
@@ -19,7 +24,7 @@ pub struct Args {
     #[arg(long)]
     pub iso: f32,
     /// Uniform level 0 … 3K (default 3K: full resolution).
-    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget"])]
+    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget", "cache_mb"])]
     pub level: Option<u32>,
     /// View-dependent: camera JSON file (eye, target, up, fovy_deg, width, height; world units).
     #[arg(long, conflicts_with = "view")]
@@ -34,10 +39,9 @@ pub struct Args {
     /// View-dependent: stop refining at this many leaf tetrahedra.
     #[arg(long)]
     pub budget: Option<usize>,
-    /// View-dependent, store input: refine from disk without loading the
-    /// store, with a cache of this many MiB of decoded chunks.
-    #[arg(long, conflicts_with_all = ["level", "rgb"])]
-    pub cache_mb: Option<usize>,
+    // View-dependent, with a store as the input.
+    #[command(flatten)]
+    pub cache: CacheArgs,
     /// Output mesh: .obj or .ply.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -45,7 +49,7 @@ pub struct Args {
     pub json: bool,
     /// RGB input (an RGB volume, or NAME.tlod naming NAME.{r,g,b}.tlod): the
     /// isosurface of V = max(R, G, B) at a uniform level, with vertex colours.
-    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget"])]
+    #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget", "cache_mb"])]
     pub rgb: bool,
 }
 
@@ -55,7 +59,7 @@ impl Args {
             || self.view.is_some()
             || self.pixel_error.is_some()
             || self.budget.is_some()
-            || self.cache_mb.is_some()
+            || self.cache.cache_mb.is_some()
     }
 }
 
@@ -159,29 +163,22 @@ fn run_adaptive(args: Args) -> Result<()> {
     let mut disk_engine;
     let mut memory_engine;
     let mut cache = None;
-    let (camera, open_seconds, (mesh, stats)) = if let Some(mb) = args.cache_mb {
-        let path = match &args.input.input {
-            Some(p) if crate::input::is_store(p) => p.clone(),
-            _ => {
-                return Err(Error::invalid(
-                    "--cache-mb refines a .tlod store from disk: give a store as the input",
-                ))
-            }
+    let (camera, open_seconds, (mesh, stats)) =
+        if let Some((store, bytes)) = args.cache.disk_store(&args.input)? {
+            disk_engine = AdaptiveEngine::open(store, params, bytes)?;
+            let open_seconds = t_open.elapsed().as_secs_f64();
+            let camera = camera_for_box(&args.camera, &args.view, disk_engine.world_box())?;
+            let volume = Arc::clone(disk_engine.volume());
+            let frame = disk_engine.try_update(&camera)?;
+            cache = Some(volume.cache_stats());
+            (camera, open_seconds, frame)
+        } else {
+            let (encoded, meta) = args.input.open_adaptive(args.json)?;
+            let open_seconds = t_open.elapsed().as_secs_f64();
+            let camera = camera_for(&args.camera, &args.view, &encoded)?;
+            memory_engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+            (camera, open_seconds, memory_engine.update(&camera))
         };
-        disk_engine = AdaptiveEngine::open(&path, params, mb.max(1) << 20)?;
-        let open_seconds = t_open.elapsed().as_secs_f64();
-        let camera = camera_for_box(&args.camera, &args.view, disk_engine.world_box())?;
-        let volume = Arc::clone(disk_engine.volume());
-        let frame = disk_engine.try_update(&camera)?;
-        cache = Some(volume.cache_stats());
-        (camera, open_seconds, frame)
-    } else {
-        let (encoded, meta) = args.input.open_adaptive(args.json)?;
-        let open_seconds = t_open.elapsed().as_secs_f64();
-        let camera = camera_for(&args.camera, &args.view, &encoded)?;
-        memory_engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
-        (camera, open_seconds, memory_engine.update(&camera))
-    };
     let t_write = Instant::now();
     tetralod::mesh::write_mesh(&args.output, mesh)?;
     let write_seconds = t_write.elapsed().as_secs_f64();

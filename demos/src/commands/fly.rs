@@ -5,10 +5,11 @@
 //! Ctrl-C stops after the frame in progress; the frames and CSV rows
 //! written so far stay (the CSV is rewritten atomically after every frame).
 
-use super::render::{AnyEngine, ViewArgs};
+use super::render::AnyEngine;
 use crate::frame_render::choose;
 use crate::input::InputArgs;
 use crate::report::Report;
+use crate::view_args::{CacheArgs, ViewArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -43,14 +44,12 @@ pub struct Args {
     #[arg(long)]
     pub stats: Option<PathBuf>,
     /// Also measure each frame's screen-space error against the
-    /// full-resolution surface (ray cast; slow).
-    #[arg(long)]
-    pub measure: bool,
-    /// Store input: refine from disk without loading the store, with a
-    /// cache of this many MiB of decoded chunks (not with --measure, whose
+    /// full-resolution surface (ray cast; slow; not with --cache-mb: the
     /// reference surface needs the whole volume).
-    #[arg(long, conflicts_with = "measure")]
-    pub cache_mb: Option<usize>,
+    #[arg(long, conflicts_with = "cache_mb")]
+    pub measure: bool,
+    #[command(flatten)]
+    pub cache: CacheArgs,
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
@@ -98,7 +97,7 @@ pub fn run(args: Args) -> Result<()> {
         .as_ref()
         .map(|p| FlightPath::load(p))
         .transpose()?;
-    let mut engine = AnyEngine::open(&args.input, &args.view_args, args.cache_mb, args.json)?;
+    let mut engine = AnyEngine::open(&args.input, &args.view_args, args.cache, args.json)?;
     let path = match (loaded, args.orbit) {
         (Some(p), _) => p,
         (None, Some(n)) => {
@@ -116,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
         let encoded = engine.encoded().ok_or_else(|| {
             Error::invalid("--measure needs the volume in memory: drop --cache-mb")
         })?;
-        let mesh = full_resolution_mesh(encoded, args.view_args.iso);
+        let mesh = full_resolution_mesh(encoded, args.view_args.selection.iso);
         let scene = Scene::new(&mesh);
         report.say(format!(
             "reference: full-resolution surface, {} triangles, in {:.2} s",
@@ -284,7 +283,7 @@ fn summarise(
             "measured p99 error per frame: median {:.3} px, worst {:.3} px (τ = {})",
             percentile(&p99s, 0.5),
             p99s.last().copied().unwrap_or(0.0),
-            args.view_args.pixel_error
+            args.view_args.selection.pixel_error
         ));
     }
     if let Some(p) = &args.stats {
@@ -298,7 +297,7 @@ fn summarise(
         "planned_frames": planned,
         "interrupted": stopped,
         "renderer": renderer,
-        "pixel_error": args.view_args.pixel_error,
+        "pixel_error": args.view_args.selection.pixel_error,
         "update_ms": {"median": percentile(&update, 0.5), "p95": percentile(&update, 0.95)},
         "render_ms": {"median": percentile(&render, 0.5)},
         "render_fps": render_fps,

@@ -2,9 +2,10 @@
 //! adaptive surface at τ against the full-resolution surface, ray cast
 //! through every pixel (`tetralod::image::screen_error` defines the distance).
 
-use super::render::{open_engine, CameraArgs, ViewArgs};
+use super::render::open_engine;
 use crate::input::InputArgs;
 use crate::report::Report;
+use crate::view_args::{CameraArgs, ViewArgs};
 use std::time::Instant;
 use tetralod::image::raycast::Scene;
 use tetralod::image::screen_error::{full_resolution_mesh, measure};
@@ -27,7 +28,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
     let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
     let t = Instant::now();
-    let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.iso);
+    let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.selection.iso);
     let full = Scene::new(&full_mesh);
     let reference_seconds = t.elapsed().as_secs_f64();
     let (mesh, stats) = engine.update(&camera);
@@ -35,7 +36,7 @@ pub fn run(args: Args) -> Result<()> {
     let adaptive = Scene::new(mesh);
     let e = measure(&adaptive, &full, &camera);
     let measure_seconds = t.elapsed().as_secs_f64();
-    let tau = args.view_args.pixel_error;
+    let tau = args.view_args.selection.pixel_error;
     report.say(format!(
         "τ = {tau} px, {}×{}: adaptive {} triangles, full resolution {} triangles",
         camera.width,
@@ -56,7 +57,7 @@ pub fn run(args: Args) -> Result<()> {
     ));
     report.json(&serde_json::json!({
         "pixel_error": tau,
-        "iso": args.view_args.iso,
+        "iso": args.view_args.selection.iso,
         "width": camera.width,
         "height": camera.height,
         "triangles": stats.triangles,

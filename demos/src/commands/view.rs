@@ -3,34 +3,28 @@
 
 use crate::input::InputArgs;
 use crate::report::Report;
+use crate::view_args::{CacheArgs, SelectionArgs};
 use crate::viewer::script;
 use crate::viewer::state::ViewerState;
 use crate::viewer::worker::{Opened, Opener};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-use tetralod::selection::SelectionParams;
 use tetralod::store::disk_volume::DiskVolume;
 use tetralod::{Error, Result};
 use tetralod_render::RenderOptions;
 
 #[derive(clap::Args)]
+#[command(
+    after_help = "In the window, +/− or the HUD slider change the isovalue and [ ] or the \
+HUD the pixel error; with --cache-mb the view is progressive: finer chunks appear as they are read."
+)]
 pub struct Args {
     #[command(flatten)]
     pub input: InputArgs,
-    /// Isovalue (inside means value ≥ iso); +/− or the HUD slider change it.
-    #[arg(long)]
-    pub iso: f32,
-    /// Screen-space error bound τ in pixels; [ ] or the HUD change it.
-    #[arg(long, default_value_t = 1.0)]
-    pub pixel_error: f64,
-    /// Stop refining at this many leaf tetrahedra.
-    #[arg(long)]
-    pub budget: Option<usize>,
-    /// Store input: refine from disk without loading the store, with a
-    /// cache of this many MiB of decoded chunks (progressive: finer chunks
-    /// appear as they are read).
-    #[arg(long)]
-    pub cache_mb: Option<usize>,
+    #[command(flatten)]
+    pub selection: SelectionArgs,
+    #[command(flatten)]
+    pub cache: CacheArgs,
     /// Start with the wireframe overlay on (F toggles it).
     #[arg(long)]
     pub wireframe: bool,
@@ -50,28 +44,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    if args.pixel_error.is_nan() || args.pixel_error < 0.0 {
-        return Err(Error::invalid(format!(
-            "--pixel-error {}: must be ≥ 0",
-            args.pixel_error
-        )));
-    }
-    let params = SelectionParams {
-        iso: args.iso,
-        tau: args.pixel_error,
-        budget: args.budget,
-    };
+    let params = args.selection.params()?;
     let input = args.input.clone();
-    let cache_mb = args.cache_mb;
-    let open: Opener = Box::new(move || match cache_mb {
-        Some(mb) => match &input.input {
-            Some(p) if crate::input::is_store(p) => {
-                Ok(Opened::Disk(DiskVolume::open(p, mb.max(1) << 20)?))
-            }
-            _ => Err(Error::invalid(
-                "--cache-mb refines a .tlod store from disk: give a store as the input",
-            )),
-        },
+    let cache = args.cache;
+    let open: Opener = Box::new(move || match cache.disk_store(&input)? {
+        Some((store, bytes)) => Ok(Opened::Disk(DiskVolume::open(store, bytes)?)),
         None => input
             .open_adaptive(true)
             .map(|v| Opened::Memory(Box::new(v))),
