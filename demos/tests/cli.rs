@@ -222,7 +222,7 @@ fn rms_on_the_mni_template_matches_the_library() {
 }
 
 #[test]
-fn demo_writes_meshes_and_a_store() {
+fn demo_writes_meshes_a_store_and_the_view_dependent_job() {
     let dir = tempfile::tempdir().unwrap();
     let v = ok_json(
         &[
@@ -244,6 +244,39 @@ fn demo_writes_meshes_and_a_store() {
     }
     assert!(dir.path().join(v["store"].as_str().unwrap()).exists());
     assert!(!v["rms"]["rows"].as_array().unwrap().is_empty());
+    // The fitted view at τ = 1: an OBJ with fewer triangles than the full
+    // level, the measured error within the selection's promise (p99 ≤ τ,
+    // tetralod::image::screen_error), and the comparison picture.
+    let a = &v["adaptive"];
+    let tau = a["tau_px"].as_f64().unwrap();
+    assert_eq!(tau, 1.0);
+    let (models, _) = tobj::load_obj(
+        dir.path().join(a["path"].as_str().unwrap()),
+        &tobj::GPU_LOAD_OPTIONS,
+    )
+    .unwrap();
+    let triangles: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
+    assert_eq!(triangles as u64, a["triangles"].as_u64().unwrap());
+    let full = meshes[1]["triangles"].as_u64().unwrap();
+    assert_eq!(a["full_triangles"].as_u64().unwrap(), full);
+    assert!(
+        triangles > 0 && (triangles as u64) < full,
+        "adaptive {triangles} vs full {full} triangles"
+    );
+    let p99 = a["measured"]["p99_px"].as_f64().unwrap();
+    assert!(p99 <= tau, "fitted view: measured p99 {p99} px > τ");
+    assert!(a["measured"]["both_pixels"].as_u64().unwrap() > 1000);
+    let picture =
+        tetralod::image::RgbaImage::read_png(&dir.path().join(a["comparison"].as_str().unwrap()))
+            .unwrap();
+    assert_eq!((picture.width, picture.height), (2 * 640 + 4, 360));
+    // The orbit: every frame refined, a few measured, all within τ.
+    let o = &v["orbit"];
+    assert_eq!(o["frames"], 24);
+    assert!(o["measured_frames"].as_u64().unwrap() >= 2);
+    assert!(o["update_ms"]["median"].as_f64().unwrap() > 0.0);
+    let worst = o["measured_p99_px"]["worst"].as_f64().unwrap();
+    assert!(worst <= tau, "orbit: worst measured p99 {worst} px > τ");
 }
 
 #[test]
