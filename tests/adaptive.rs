@@ -386,9 +386,17 @@ fn isovalue_culling_never_removes_surface() {
         let e_lo = box_lo(&e);
         let finest = e.encoded().lattice.finest_level();
         let (full, _) = tetralod::surface::uniform::extract_uniform(e.encoded(), finest, iso);
+        let mut culled_leaves = 0;
         for _ in 0..4 {
             let cam = random_camera(&mut rng, e_lo, hi);
-            e.update(&cam);
+            let stats = e.update(&cam).1;
+            // The engine marches only the leaves whose range holds the
+            // isovalue: some were culled, or the check below proves nothing.
+            assert!(
+                stats.active_leaves < stats.selection.leaf_tetrahedra,
+                "{kind}: all {} leaves marched, none culled",
+                stats.selection.leaf_tetrahedra
+            );
             let lattice = e.encoded().lattice;
             let r = Refinement::of(e.encoded(), e.meta());
             let culled: Vec<[[f64; 3]; 4]> = leaves(&e)
@@ -401,6 +409,7 @@ fn isovalue_culling_never_removes_surface() {
                     })
                 })
                 .collect();
+            culled_leaves += culled.len();
             for tri in &full.triangles {
                 let c: [f64; 3] = [0, 1, 2].map(|i| {
                     tri.iter()
@@ -416,6 +425,10 @@ fn isovalue_culling_never_removes_surface() {
                 }
             }
         }
+        assert!(
+            culled_leaves > 0,
+            "{kind}: the selection culled no leaf above the finest level"
+        );
     }
 }
 
