@@ -31,6 +31,7 @@ pub const CHANNELS: [&str; 3] = ["r", "g", "b"];
 /// An RGB volume as three scalar volumes (values 0 … 255).
 #[derive(Clone, Debug)]
 pub struct ColourVolume {
+    /// The red, green and blue channels, in that order.
     pub channels: [Volume; 3],
 }
 
@@ -57,6 +58,7 @@ impl ColourVolume {
         })
     }
 
+    /// Samples per axis (the same for every channel).
     pub fn dims(&self) -> [usize; 3] {
         self.channels[0].dims
     }
@@ -140,10 +142,13 @@ pub fn channel_store_paths(path: &Path) -> [PathBuf; 3] {
 /// The three channels encoded independently (one lattice for all).
 #[derive(Clone, Debug)]
 pub struct EncodedColour {
+    /// The red, green and blue channels' hierarchies, in that order.
     pub channels: [EncodedVolume; 3],
 }
 
 impl EncodedColour {
+    /// Encodes each channel with the same `octaves` (default: the
+    /// automatic choice for the volume's size).
     pub fn encode(volume: &ColourVolume, octaves: Option<u32>) -> Result<Self> {
         let k = octaves
             .unwrap_or_else(|| crate::wavelet::lattice::Lattice::auto_octaves(volume.dims()));

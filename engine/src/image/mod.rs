@@ -18,7 +18,9 @@ use std::path::Path;
 /// An 8-bit RGBA image, row 0 at the top.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RgbaImage {
+    /// Pixels per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
     /// `4·width·height` bytes, row 0 first.
     pub pixels: Vec<u8>,
@@ -192,7 +194,9 @@ impl RgbaImage {
 /// Which pixels of an image a surface covers, row 0 at the top.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CoverageMask {
+    /// Pixels per row.
     pub width: u32,
+    /// Rows.
     pub height: u32,
     /// One flag per pixel, row 0 first.
     pub covered: Vec<bool>,

@@ -44,19 +44,26 @@ pub const EDGE_SLACK: f32 = 1e-5;
 /// The world-space rays of a camera, precomputed.
 #[derive(Clone, Copy, Debug)]
 pub struct Pinhole {
+    /// The eye, where every primary ray starts.
     pub eye: [f64; 3],
-    /// Unit view direction, right and up vectors (right-handed basis).
+    /// Unit view direction (the basis `forward, right, up` is right-handed).
     pub forward: [f64; 3],
+    /// Unit vector to the right of the image.
     pub right: [f64; 3],
+    /// Unit vector up the image.
     pub up: [f64; 3],
-    /// `tan(fovy/2)·aspect` and `tan(fovy/2)`.
+    /// `tan(fovy/2)·aspect`.
     pub tan_x: f64,
+    /// `tan(fovy/2)`.
     pub tan_y: f64,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
 }
 
 impl Pinhole {
+    /// The rays of `camera` (its pose, field of view and image size).
     pub fn new(camera: &Camera) -> Pinhole {
         let eye = camera.eye;
         let f = normalize(DVec3::from(camera.target) - DVec3::from(eye));
@@ -130,6 +137,7 @@ pub struct Hit {
     /// Barycentric weights of the triangle's second and third vertices
     /// (the first has `1 − u − v`).
     pub barycentric: [f32; 2],
+    /// The hit point, `origin + t·dir`.
     pub point: [f32; 3],
     /// The vertex normals interpolated and normalised (the geometric
     /// normal where the mesh has none), not flipped toward the ray.
@@ -182,6 +190,7 @@ impl Scene {
         }
     }
 
+    /// The number of triangles in the scene.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }
@@ -317,7 +326,7 @@ impl Scene {
             if node.is_leaf() {
                 for s in node.first_index..node.first_index + node.prim_count {
                     let tri = bvh.primitive_indices[s as usize] as usize;
-                    let q = closest_point(p64, self.vertices(tri));
+                    let q = closest_point_on_triangle(p64, self.vertices(tri));
                     let d2 = q.distance_squared(p64);
                     if d2 < best_d2 {
                         best_d2 = d2;
@@ -351,7 +360,7 @@ pub fn pick(mesh: &Mesh, camera: &Camera, px: f64, py: f64) -> Option<[f32; 3]> 
 
 /// Möller–Trumbore: `(t, u, v)` of the ray's hit with the triangle, `t > 0`,
 /// barycentrics allowed [`EDGE_SLACK`] outside the triangle.
-pub fn intersect_triangle(o: [f32; 3], d: [f32; 3], v: [[f32; 3]; 3]) -> Option<(f32, f32, f32)> {
+fn intersect_triangle(o: [f32; 3], d: [f32; 3], v: [[f32; 3]; 3]) -> Option<(f32, f32, f32)> {
     let (o, d) = (Vec3::from(o), Vec3::from(d));
     let [v0, v1, v2] = v.map(Vec3::from);
     let e1 = v1 - v0;
@@ -378,11 +387,7 @@ pub fn intersect_triangle(o: [f32; 3], d: [f32; 3], v: [[f32; 3]; 3]) -> Option<
 
 /// The point of triangle `v` nearest to `p` (Ericson, Real-Time Collision
 /// Detection §5.1.5: which Voronoi region of the triangle holds `p`).
-pub fn closest_point_on_triangle(p: [f64; 3], v: [[f32; 3]; 3]) -> [f64; 3] {
-    closest_point(p.into(), v).to_array()
-}
-
-fn closest_point(p: DVec3, v: [[f32; 3]; 3]) -> DVec3 {
+fn closest_point_on_triangle(p: DVec3, v: [[f32; 3]; 3]) -> DVec3 {
     let [a, b, c] = v.map(|x| DVec3::from(x.map(|c| c as f64)));
     let ab = b - a;
     let ac = c - a;

@@ -52,15 +52,20 @@ use rayon::prelude::*;
 /// The measured error of one view.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct ScreenError {
-    /// Percentiles (nearest rank) and maximum of the per-pixel error over
-    /// the pixels both meshes cover, in pixels (0 when there are none).
+    /// Median (nearest rank) of the per-pixel error over the pixels both
+    /// meshes cover, in pixels (0 when there are none); so are the next two.
     pub p50_px: f64,
+    /// 99th percentile (nearest rank) of the per-pixel error.
     pub p99_px: f64,
+    /// Largest per-pixel error.
     pub max_px: f64,
     /// Pixels exactly one mesh covers, over the pixels either covers.
     pub one_sided_fraction: f64,
+    /// Pixels both meshes cover.
     pub both_pixels: usize,
+    /// Pixels exactly one mesh covers.
     pub one_sided_pixels: usize,
+    /// Pixels of the image.
     pub pixels: usize,
 }
 

@@ -54,7 +54,9 @@ pub struct Deviation {
 /// The three panels and their deviations.
 #[derive(Clone, Debug)]
 pub struct Fig7 {
+    /// The parameters the figure was made with.
     pub params: Fig7Params,
+    /// The padded grid of the √2-subdivision hierarchy.
     pub grid: PlanarGrid,
     /// `x` (and `y`) of sample `i`: `−1 + 2i/(n−1)`.
     pub coordinates: Vec<f64>,
@@ -64,7 +66,9 @@ pub struct Fig7 {
     pub sqrt2: Vec<f64>,
     /// (c): the bilinear B-spline reconstruction at level 0.
     pub bspline: Vec<f64>,
+    /// How far (b) departs from (a).
     pub deviation_sqrt2: Deviation,
+    /// How far (c) departs from (a).
     pub deviation_bspline: Deviation,
 }
 
@@ -104,7 +108,7 @@ pub fn deviation(original: &[f64], recon: &[f64]) -> Deviation {
 }
 
 /// Zeroes every coefficient of level > `level` (the details).
-pub fn zero_details(grid: &PlanarGrid, data: &mut [f64], level: u32) {
+fn zero_details(grid: &PlanarGrid, data: &mut [f64], level: u32) {
     for y in 0..grid.padded[1] as u32 {
         for x in 0..grid.padded[0] as u32 {
             if grid.level_of([x, y]) > level {

@@ -29,24 +29,39 @@ use glam::DVec3;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SlicePlane {
     /// The plane `p[axis] = index`.
-    Axis { axis: usize, index: usize },
+    Axis {
+        /// 0, 1 or 2 for x, y or z.
+        axis: usize,
+        /// The sample index along `axis`.
+        index: usize,
+    },
     /// The plane `normal · p = d` (voxel index units; `normal` need not be
     /// unit length).
-    Plane { normal: [f64; 3], d: f64 },
+    Plane {
+        /// The plane's normal.
+        normal: [f64; 3],
+        /// Its offset: `normal · p` on the plane.
+        d: f64,
+    },
 }
 
 /// Sampled values of a slice, x fastest, NaN outside the volume.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Slice {
+    /// Samples per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// `width·height` values, row 0 first.
     pub values: Vec<f64>,
 }
 
 /// A level of detail of one volume, ready to be sampled anywhere in its box.
 #[derive(Clone, Debug)]
 pub struct LevelField {
+    /// The volume's lattice.
     pub lattice: Lattice,
+    /// The level of detail sampled, 0 … 3K.
     pub level: u32,
     /// Padded values, valid on the vertices of level ≤ `level`.
     pub values: Vec<f32>,
