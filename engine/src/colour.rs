@@ -17,7 +17,7 @@
 
 use crate::diamond::bounds::DiamondMeta;
 use crate::error::{Error, Result};
-use crate::image::colormap::RgbImage;
+use crate::image::RgbaImage;
 use crate::input::nrrd::read_nrrd_channels;
 use crate::input::volume::{SampleType, Volume};
 use crate::mesh::Mesh;
@@ -31,6 +31,7 @@ pub const CHANNELS: [&str; 3] = ["r", "g", "b"];
 /// An RGB volume as three scalar volumes (values 0 … 255).
 #[derive(Clone, Debug)]
 pub struct ColourVolume {
+    /// The red, green and blue channels, in that order.
     pub channels: [Volume; 3],
 }
 
@@ -57,6 +58,7 @@ impl ColourVolume {
         })
     }
 
+    /// Samples per axis (the same for every channel).
     pub fn dims(&self) -> [usize; 3] {
         self.channels[0].dims
     }
@@ -140,10 +142,13 @@ pub fn channel_store_paths(path: &Path) -> [PathBuf; 3] {
 /// The three channels encoded independently (one lattice for all).
 #[derive(Clone, Debug)]
 pub struct EncodedColour {
+    /// The red, green and blue channels' hierarchies, in that order.
     pub channels: [EncodedVolume; 3],
 }
 
 impl EncodedColour {
+    /// Encodes each channel with the same `octaves` (default: the
+    /// automatic choice for the volume's size).
     pub fn encode(volume: &ColourVolume, octaves: Option<u32>) -> Result<Self> {
         let k = octaves
             .unwrap_or_else(|| crate::wavelet::lattice::Lattice::auto_octaves(volume.dims()));
@@ -239,13 +244,13 @@ impl EncodedColour {
     }
 
     /// A colour slice at `level` (with or without wavelets), white outside
-    /// the volume.
+    /// the volume; opaque.
     pub fn slice_image(
         &self,
         level: u32,
         plane: SlicePlane,
         with_wavelets: bool,
-    ) -> Result<RgbImage> {
+    ) -> Result<RgbaImage> {
         let mut slices = Vec::with_capacity(3);
         for e in &self.channels {
             let field = if with_wavelets {
@@ -256,7 +261,7 @@ impl EncodedColour {
             slices.push(slice(&field, plane)?);
         }
         let (w, h) = (slices[0].width, slices[0].height);
-        let mut img = RgbImage::new(w, h);
+        let mut img = RgbaImage::filled(w as u32, h as u32, [0, 0, 0, 255]);
         for j in 0..h {
             for i in 0..w {
                 let k = i + w * j;
@@ -265,7 +270,7 @@ impl EncodedColour {
                 } else {
                     [0, 1, 2].map(|c| slices[c].values[k].round().clamp(0.0, 255.0) as u8)
                 };
-                img.set(i, j, c);
+                img.set_rgb(i as u32, j as u32, c);
             }
         }
         Ok(img)

@@ -19,32 +19,49 @@
 
 use crate::diamond::{bisect, try_split_vertex, Diamond, Tet};
 use crate::error::{Error, Result};
-use crate::image::colormap::{ColourMap, RgbImage};
+use crate::image::colormap::ColourMap;
+use crate::image::RgbaImage;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
+use glam::DVec3;
 
 /// Which plane to cut.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SlicePlane {
     /// The plane `p[axis] = index`.
-    Axis { axis: usize, index: usize },
+    Axis {
+        /// 0, 1 or 2 for x, y or z.
+        axis: usize,
+        /// The sample index along `axis`.
+        index: usize,
+    },
     /// The plane `normal · p = d` (voxel index units; `normal` need not be
     /// unit length).
-    Plane { normal: [f64; 3], d: f64 },
+    Plane {
+        /// The plane's normal.
+        normal: [f64; 3],
+        /// Its offset: `normal · p` on the plane.
+        d: f64,
+    },
 }
 
 /// Sampled values of a slice, x fastest, NaN outside the volume.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Slice {
+    /// Samples per row.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// `width·height` values, row 0 first.
     pub values: Vec<f64>,
 }
 
 /// A level of detail of one volume, ready to be sampled anywhere in its box.
 #[derive(Clone, Debug)]
 pub struct LevelField {
+    /// The volume's lattice.
     pub lattice: Lattice,
+    /// The level of detail sampled, 0 … 3K.
     pub level: u32,
     /// Padded values, valid on the vertices of level ≤ `level`.
     pub values: Vec<f32>,
@@ -247,8 +264,8 @@ pub fn slice(field: &LevelField, plane: SlicePlane) -> Result<Slice> {
                         0.0
                     }
                 });
-                let r = [c[0] - p0[0], c[1] - p0[1], c[2] - p0[2]];
-                let (cu, cv) = (dot(r, u), dot(r, v));
+                let r = DVec3::from(c) - DVec3::from(p0);
+                let (cu, cv) = (r.dot(u.into()), r.dot(v.into()));
                 ext = [
                     ext[0].min(cu),
                     ext[1].max(cu),
@@ -299,36 +316,24 @@ pub fn free_axes(axis: usize) -> (usize, usize) {
     }
 }
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 /// An orthonormal basis `(u, v)` of the plane with unit normal `n`, built
 /// from the axis least aligned with `n`.
 fn plane_basis(n: [f64; 3]) -> ([f64; 3], [f64; 3]) {
     let k = (0..3)
         .min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
         .unwrap();
-    let mut e = [0.0; 3];
+    let n = DVec3::from(n);
+    let mut e = DVec3::ZERO;
     e[k] = 1.0;
-    let u = cross(e, n);
-    let ul = dot(u, u).sqrt();
-    let u = u.map(|c| c / ul);
-    (u, cross(n, u))
+    let u = e.cross(n);
+    let u = u / u.dot(u).sqrt();
+    (u.to_array(), n.cross(u).to_array())
 }
 
 /// The image of a slice: `lo ↦` the map's low end, `hi ↦` its high end,
-/// white outside the volume; row 0 is `j = 0`.
-pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbImage {
-    let mut img = RgbImage::new(s.width, s.height);
+/// white outside the volume; row 0 is `j = 0`; opaque.
+pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbaImage {
+    let mut img = RgbaImage::filled(s.width as u32, s.height as u32, [0, 0, 0, 255]);
     let span = if hi > lo { hi - lo } else { 1.0 };
     for j in 0..s.height {
         for i in 0..s.width {
@@ -338,7 +343,7 @@ pub fn slice_image(s: &Slice, (lo, hi): (f64, f64), map: ColourMap) -> RgbImage 
             } else {
                 map.colour((v - lo) / span)
             };
-            img.set(i, j, c);
+            img.set_rgb(i as u32, j as u32, c);
         }
     }
     img
