@@ -52,6 +52,8 @@
 //! # }
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod adaptive;
 pub mod camera;
 pub mod colour;

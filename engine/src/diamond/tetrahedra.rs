@@ -95,6 +95,7 @@ impl CellTemplates {
         (k[0] & 1) | ((k[1] & 1) << 1) | ((k[2] & 1) << 2)
     }
 
+    /// The tetrahedra of a cell of `orientation` at `phase`.
     pub fn get(&self, orientation: usize, phase: u32) -> &[TetTemplate] {
         &self.tets[orientation][phase as usize]
     }

@@ -4,7 +4,7 @@
 //! few of them at a time:
 //!
 //! 1. the wavelet transform, octave by octave, with the in-memory passes
-//!    and kernels on a ring of planes ([`crate::wavelet::lifting::encode_octave_streamed`]);
+//!    and kernels on a ring of planes (`wavelet::lifting::encode_octave_streamed`);
 //! 2. the coefficient chunks of every level, gathered brick layer by brick
 //!    layer ([`gather`]) and handed to the `pack` sink: raw chunks at
 //!    their final offsets in a payload file, compressed chunks encoded as

@@ -34,7 +34,7 @@
 //!   `lanes` (scalar), or `simd` (SSE2, or AVX when the CPU has it): at unit
 //!   stride (octave 0, 7/8 of the samples) they work on whole vectors,
 //!   storing the lanes of the other parity back unchanged.
-//! - [`reference`]: the per-step transform the fused one is tested and
+//! - [`reference`](mod@reference): the per-step transform the fused one is tested and
 //!   benchmarked against.
 
 mod in_memory;
