@@ -42,7 +42,8 @@ use crate::wavelet::lattice::Lattice;
 /// of the blocks it touches: fewer, larger blocks favour small camera
 /// steps, more, smaller ones favour rebuilds. 2¹⁸ favours rebuilds (the
 /// isovalue slider, first frames) and keeps small steps well inside a
-/// 60 Hz frame; docs/BENCHMARKS.md has the measured trade-off.
+/// 60 Hz frame (measured with `cargo bench -p tetralod-benches --bench
+/// adaptive` and `--bench orbit` against 2¹⁹…2²¹).
 const MAX_IDS: usize = 1 << 18;
 
 /// Closed axis-aligned boxes on the padded lattice.
