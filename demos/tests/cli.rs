@@ -269,7 +269,7 @@ fn demo_writes_meshes_a_store_and_the_view_dependent_job() {
     let picture =
         tetralod::image::RgbaImage::read_png(&dir.path().join(a["comparison"].as_str().unwrap()))
             .unwrap();
-    assert_eq!((picture.width, picture.height), (2 * 640 + 4, 360));
+    assert_eq!((picture.width, picture.height), (2 * 960 + 4, 540));
     // The orbit: every frame refined, a few measured, all within τ.
     let o = &v["orbit"];
     assert_eq!(o["frames"], 24);

@@ -307,7 +307,7 @@ fn demo_writes_a_preview() {
         dir.path(),
     );
     let image = RgbaImage::read_png(&dir.path().join(v["preview"].as_str().unwrap())).unwrap();
-    assert_eq!((image.width, image.height), (640, 360));
+    assert_eq!((image.width, image.height), (960, 540));
     assert!(covered(&image) > 5000, "the preview shows the sphere");
 }
 

@@ -30,8 +30,8 @@ pub struct Args {
 }
 
 /// The image size of the preview, the comparison and the orbit.
-const WIDTH: u32 = 640;
-const HEIGHT: u32 = 360;
+const WIDTH: u32 = 960;
+const HEIGHT: u32 = 540;
 /// The screen-space error bound of the view-dependent meshes, in pixels.
 const TAU: f64 = 1.0;
 /// Frames of the orbit, and every how many of them the error is measured
@@ -195,11 +195,11 @@ fn orbit(
     p99s.sort_by(f64::total_cmp);
     let worst = p99s.last().copied().unwrap_or(0.0);
     report.say(format!(
-        "orbit ({} frames, τ = {TAU} px, {WIDTH}×{HEIGHT}): update (selection + extraction) median {:.1} ms; measured p99 on {} frames: worst {worst:.3} px (≤ τ: {})",
+        "orbit ({} frames, τ = {TAU} px, {WIDTH}×{HEIGHT}): update (selection + extraction) median {:.1} ms; measured p99 on {} frames: median {:.3} px, worst {worst:.3} px",
         cameras.len(),
         percentile(&updates, 0.5),
         p99s.len(),
-        if worst <= TAU { "yes" } else { "NO" }
+        percentile(&p99s, 0.5),
     ));
     serde_json::json!({
         "frames": cameras.len(),
@@ -218,11 +218,10 @@ fn update_ms(stats: &FrameStats) -> f64 {
 /// The measured error of the fitted view, for people.
 fn measured_line(e: &ScreenError) -> String {
     format!(
-        "measured screen error against the full level ({} pixels both cover): p50 {:.3} px, p99 {:.3} px (≤ τ: {}), max {:.3} px; one-sided {:.2}% of the covered pixels",
+        "measured screen error against the full level ({} pixels both cover): p50 {:.3} px, p99 {:.3} px, max {:.3} px; one-sided {:.2}% of the covered pixels",
         e.both_pixels,
         e.p50_px,
         e.p99_px,
-        if e.p99_px <= TAU { "yes" } else { "NO" },
         e.max_px,
         100.0 * e.one_sided_fraction
     )
