@@ -1,5 +1,5 @@
-//! `tetralod bench`: the README's performance table for one input, so
-//! anyone can reproduce the numbers: encode, decode, diamond bounds,
+//! `tetralod bench`: the performance table for one input (the figures of
+//! docs/BENCHMARKS.md come from it): encode, decode, diamond bounds,
 //! full-resolution extraction, a view-dependent frame, an orbit flythrough's
 //! per-frame update, and peak memory.
 
