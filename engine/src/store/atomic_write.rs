@@ -56,6 +56,26 @@ pub fn remove_stale_leftovers(path: &Path, tag: &str) {
     }
 }
 
+/// Creates `tmp` as a new file, never through a link: an entry already at
+/// that name (a planted symlink, a file another writer left) is removed
+/// first, and if one appears again before the creation, the write fails
+/// rather than open it.
+fn create_exclusively(tmp: &Path) -> std::io::Result<File> {
+    let create = || {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(tmp)
+    };
+    match create() {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+            std::fs::remove_file(tmp)?;
+            create()
+        }
+        other => other,
+    }
+}
+
 /// Calls `write` with a buffered writer on a temporary file, then renames it
 /// to `path`. On any error the temporary file is removed and `path` is left
 /// as it was.
@@ -66,7 +86,7 @@ pub fn write_atomically(
     remove_stale_leftovers(path, "tmp");
     let tmp = temporary_name(path);
     let result = (|| -> std::io::Result<()> {
-        let file = File::create(&tmp)?;
+        let file = create_exclusively(&tmp)?;
         let mut w = BufWriter::with_capacity(1 << 20, file);
         write(&mut w)?;
         w.flush()?;
@@ -82,5 +102,37 @@ pub fn write_atomically(
             let _ = std::fs::remove_file(&tmp);
             Err(Error::io(path, e))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn a_link_planted_at_the_temporary_name_is_not_followed() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim.txt");
+        std::fs::write(&victim, b"keep me").unwrap();
+        let out = dir.path().join("out.obj");
+        std::os::unix::fs::symlink(&victim, temporary_name(&out)).unwrap();
+        write_atomically(&out, |w| w.write_all(b"mesh")).unwrap();
+        assert_eq!(std::fs::read(&victim).unwrap(), b"keep me");
+        assert_eq!(std::fs::read(&out).unwrap(), b"mesh");
+        assert!(!std::fs::symlink_metadata(&out)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert!(std::fs::symlink_metadata(temporary_name(&out)).is_err());
+    }
+
+    #[test]
+    fn a_file_left_at_the_temporary_name_is_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.ply");
+        std::fs::write(temporary_name(&out), b"left over").unwrap();
+        write_atomically(&out, |w| w.write_all(b"new")).unwrap();
+        assert_eq!(std::fs::read(&out).unwrap(), b"new");
     }
 }
