@@ -140,6 +140,19 @@ impl InputArgs {
         Ok((self.raw_spec()?.is_none() && is_store(path)).then_some(path.as_path()))
     }
 
+    /// Fails when `output` names the input file (or a link to it): writing
+    /// it would replace the user's data with the result.
+    pub fn refuse_as_output(&self, output: &Path) -> Result<()> {
+        match &self.input {
+            Some(input) if same_file(input, output) => Err(Error::invalid(format!(
+                "{}: the output would replace the input {}; choose another output name",
+                output.display(),
+                input.display()
+            ))),
+            _ => Ok(()),
+        }
+    }
+
     /// Fails when `--octaves` contradicts the store's.
     fn check_store_octaves(&self, e: &EncodedVolume) -> Result<()> {
         match self.octaves {
@@ -221,6 +234,24 @@ impl InputArgs {
                 Ok((v, e))
             }
         }
+    }
+}
+
+/// Whether `a` and `b` are one existing file (same device and inode where
+/// the platform tells, else the same canonical path).
+fn same_file(a: &Path, b: &Path) -> bool {
+    let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) else {
+        return false;
+    };
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        ma.dev() == mb.dev() && ma.ino() == mb.ino()
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (ma, mb);
+        matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y)
     }
 }
 

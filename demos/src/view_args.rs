@@ -14,7 +14,7 @@ use tetralod::{EncodedVolume, Error, Result};
 #[derive(clap::Args, Clone, Debug)]
 pub struct SelectionArgs {
     /// Isovalue (inside means value ≥ iso).
-    #[arg(long)]
+    #[arg(long, value_parser = finite_f32)]
     pub iso: f32,
     /// Screen-space error bound τ in pixels.
     #[arg(long, default_value_t = 1.0)]
@@ -143,5 +143,14 @@ impl CacheArgs {
                 "--cache-mb refines a .tlod store from disk: give a store as the input",
             )),
         }
+    }
+}
+
+/// Parses a finite `f32` (an isovalue of NaN or ±inf selects no surface).
+pub fn finite_f32(s: &str) -> std::result::Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number")),
+        Err(e) => Err(e.to_string()),
     }
 }

@@ -18,7 +18,7 @@ pub struct Args {
     #[command(flatten)]
     pub input: InputArgs,
     /// Isovalue (default: the middle of the value range).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::view_args::finite_f32)]
     pub iso: Option<f32>,
     /// Pixel error bound τ for the view-dependent rows.
     #[arg(long, default_value_t = 1.0)]
@@ -75,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let volume = match args.input.open()? {
         Source::Volume(v) => v,
-        Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+        Source::Store(e) => stored_volume(&e),
     };
     let voxels = volume.len() as f64;
     let (encode_s, encoded) = timed(args.runs, || {
@@ -226,6 +226,19 @@ struct StoreRow {
 
 /// Writes the default (compressed f32) store and, for u8/u16/i16 input,
 /// the lossless integer store, to a temporary file; reports their sizes.
+/// The volume a store holds: its full reconstruction, rounded back to
+/// integers where the input was integer (the f32 transform returns them
+/// within f32 rounding), so that the integer store row can encode it.
+fn stored_volume(e: &EncodedVolume) -> tetralod::Volume {
+    let mut volume = e.reconstruct(e.lattice.finest_level());
+    if volume.sample_type != tetralod::SampleType::F32 {
+        for v in &mut volume.data {
+            *v = v.round();
+        }
+    }
+    volume
+}
+
 fn store_rows(
     volume: &tetralod::Volume,
     encoded: &EncodedVolume,

@@ -22,6 +22,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    args.input.refuse_as_output(&args.output)?;
     let report = Report::new(args.json);
     let encoded = args.input.open_encoded(args.json)?;
     let finest = encoded.lattice.finest_level();

@@ -30,9 +30,11 @@ pub struct Args {
     pub rgb: bool,
     /// Memory cap of encoding in MiB: volumes whose in-memory encoding
     /// would need more are encoded streaming (slice by slice, spill files
-    /// beside the output).
-    #[arg(long, default_value_t = 256)]
-    pub memory_limit: usize,
+    /// beside the output) within this much memory. Default: in memory when
+    /// the encoding fits in a quarter of the memory available, else
+    /// streaming within 256 MiB.
+    #[arg(long)]
+    pub memory_limit: Option<usize>,
     /// Encode streaming whatever the size (the store is the same bit for
     /// bit).
     #[arg(long)]
@@ -51,7 +53,39 @@ pub struct Args {
     pub zstd_level: i32,
 }
 
+/// The working set of a streamed encode when `--memory-limit` is not given.
+const DEFAULT_STREAMING_BYTES: usize = 256 << 20;
+
+/// The memory the system reports available (`MemAvailable`), if it does.
+fn available_memory_bytes() -> Option<usize> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kib: usize = info
+        .lines()
+        .find_map(|l| l.strip_prefix("MemAvailable:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kib.saturating_mul(1024))
+}
+
 impl Args {
+    /// The largest in-memory encoding: `--memory-limit`, else a quarter of
+    /// the available memory (256 MiB where the system does not say).
+    fn in_memory_limit(&self) -> usize {
+        match self.memory_limit {
+            Some(mib) => mib.saturating_mul(1 << 20),
+            None => available_memory_bytes().map_or(DEFAULT_STREAMING_BYTES, |b| b / 4),
+        }
+    }
+
+    /// The working set of a streamed encode: `--memory-limit`, else 256 MiB.
+    fn streaming_budget(&self) -> usize {
+        self.memory_limit
+            .map_or(DEFAULT_STREAMING_BYTES, |mib| mib.saturating_mul(1 << 20))
+    }
+
     fn store_options(&self) -> StoreOptions {
         StoreOptions {
             compress: !self.raw_chunks,
@@ -133,7 +167,7 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 /// first.
 fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
     let t0 = Instant::now();
-    let limit = args.memory_limit.saturating_mul(1 << 20);
+    let limit = args.streaming_budget();
     let raw = match read {
         Some(_) => None,
         None => args.input.raw_file()?,
@@ -239,7 +273,7 @@ fn wants_streaming(args: &Args) -> Result<bool> {
     if args.streaming {
         return Ok(true);
     }
-    let limit = args.memory_limit.saturating_mul(1 << 20);
+    let limit = args.in_memory_limit();
     if let Some((_, spec)) = args.input.raw_file()? {
         let lattice = Lattice::with_octaves(spec.dims, args.input.octaves)?;
         return Ok(in_memory_bytes(&lattice) > limit);
@@ -256,6 +290,7 @@ fn wants_streaming(args: &Args) -> Result<bool> {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    args.input.refuse_as_output(&args.output)?;
     if args.rgb {
         return crate::colour_input::run_encode(
             &args.input,
@@ -274,7 +309,7 @@ pub fn run(args: Args) -> Result<()> {
         crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
     };
     let lattice = Lattice::with_octaves(volume.dims, args.input.octaves)?;
-    if in_memory_bytes(&lattice) > args.memory_limit.saturating_mul(1 << 20) {
+    if in_memory_bytes(&lattice) > args.in_memory_limit() {
         // Read whole already (not a raw file): the transform still streams.
         return run_streaming(&args, &report, Some(volume));
     }
@@ -311,6 +346,7 @@ pub fn run(args: Args) -> Result<()> {
         "meta_bytes": meta_bytes,
         "transform": encoded.transform.name(),
         "compressed": !args.raw_chunks,
+        "streaming": false,
         "seconds": {
             "read": read_seconds,
             "encode": encode_seconds,

@@ -21,7 +21,7 @@ pub struct Args {
     #[command(flatten)]
     pub input: InputArgs,
     /// Isovalue (inside means value ≥ iso).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::view_args::finite_f32)]
     pub iso: f32,
     /// Uniform level 0 … 3K (default 3K: full resolution).
     #[arg(long, conflicts_with_all = ["camera", "view", "pixel_error", "budget", "cache_mb"])]
