@@ -29,3 +29,16 @@ impl Report {
         }
     }
 }
+
+/// A `KEY: N kB` field of a Linux `/proc` file (`/proc/meminfo`,
+/// `/proc/self/status`), in KiB; `None` where the system does not say.
+pub fn proc_kib(file: &str, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(file).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()
+}

@@ -478,19 +478,14 @@ fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
     let before = std::fs::read(&path).unwrap();
     let second = encoded([37, 5, 20], Some(2));
 
-    // The temporary file is a link to a full disk: the write itself fails.
-    #[cfg(unix)]
-    if Path::new("/dev/full").exists() {
-        let tmp = tetralod::store::atomic_write::temporary_name(&path);
-        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
-        assert_refused(write_store(&path, &second), &path, &[]);
-        assert!(
-            std::fs::symlink_metadata(&tmp).is_err(),
-            "temporary file left behind"
-        );
-        assert_eq!(std::fs::read(&path).unwrap(), before);
-        assert_eq!(names_in(dir.path()), vec!["volume.tlod".to_string()]);
-    }
+    // The temporary name is taken by a folder (never removed, never written
+    // through): the write fails before touching the store.
+    let tmp = tetralod::store::atomic_write::temporary_name(&path);
+    std::fs::create_dir(&tmp).unwrap();
+    assert_refused(write_store(&path, &second), &path, &[]);
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    std::fs::remove_dir(&tmp).unwrap();
+    assert_eq!(names_in(dir.path()), vec!["volume.tlod".to_string()]);
 
     // The rename fails: the target is a directory.
     let target = dir.path().join("occupied");

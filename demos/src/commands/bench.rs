@@ -56,16 +56,7 @@ fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 
 /// Peak resident memory so far (VmHWM), MiB.
 fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: f64 = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb / 1024.0)
+    crate::report::proc_kib("/proc/self/status", "VmHWM").map(|kib| kib as f64 / 1024.0)
 }
 
 pub fn run(args: Args) -> Result<()> {

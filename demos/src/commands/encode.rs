@@ -58,16 +58,7 @@ const DEFAULT_STREAMING_BYTES: usize = 256 << 20;
 
 /// The memory the system reports available (`MemAvailable`), if it does.
 fn available_memory_bytes() -> Option<usize> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kib: usize = info
-        .lines()
-        .find_map(|l| l.strip_prefix("MemAvailable:"))?
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kib.saturating_mul(1024))
+    crate::report::proc_kib("/proc/meminfo", "MemAvailable").map(|kib| kib as usize * 1024)
 }
 
 impl Args {

@@ -128,6 +128,21 @@ mod tests {
     }
 
     #[test]
+    fn a_write_failing_midway_leaves_the_old_file_and_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.tlod");
+        std::fs::write(&out, b"old store").unwrap();
+        let err = write_atomically(&out, |w| {
+            w.write_all(&[7; 3 << 20])?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("disk full"), "{err}");
+        assert_eq!(std::fs::read(&out).unwrap(), b"old store");
+        assert!(std::fs::symlink_metadata(temporary_name(&out)).is_err());
+    }
+
+    #[test]
     fn a_file_left_at_the_temporary_name_is_replaced() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out.ply");
