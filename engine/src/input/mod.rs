@@ -109,6 +109,35 @@ pub(crate) fn byte_count(path: &Path, dims: [usize; 3], ty: SampleType) -> Resul
 }
 
 /// "expected N bytes, found M (truncated by K)" / "(K bytes too long)".
+/// `text` as an error message may quote it: at most 40 characters, escaped,
+/// so that a hostile file cannot pour its content into a message.
+pub(crate) fn quoted(text: &str) -> String {
+    const MAX: usize = 40;
+    let mut q: String = text
+        .chars()
+        .take(MAX)
+        .flat_map(char::escape_debug)
+        .collect();
+    if text.chars().nth(MAX).is_some() {
+        q.push('…');
+    }
+    format!("\"{q}\"")
+}
+
+/// Fails unless `path` is a regular file: a device, FIFO or folder named as
+/// data could hang a reader or feed it without end.
+pub(crate) fn check_regular_file(path: &Path) -> Result<()> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.is_file() {
+        Ok(())
+    } else {
+        Err(Error::format(
+            path,
+            "is not a regular file (a device, FIFO or folder cannot be read as data)",
+        ))
+    }
+}
+
 pub(crate) fn size_mismatch(
     what: &str,
     dims: [usize; 3],

@@ -35,15 +35,37 @@ pub const HEADER_SIZE: usize = 348;
 pub fn read_nifti(path: &Path) -> Result<Volume> {
     let file = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let bytes = if file.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&file[..])
-            .read_to_end(&mut out)
-            .map_err(|e| Error::format(path, format!("gzip data cannot be decompressed: {e}")))?;
-        out
+        inflate_bounded(path, &file)?
     } else {
         file
     };
     parse(path, &bytes)
+}
+
+/// Inflates a `.nii.gz` no further than its header says it holds: the
+/// header first, then the voxels up to their end plus one byte (to tell a
+/// file that is too long), so a small file claiming little cannot inflate
+/// to fill memory.
+fn inflate_bounded(path: &Path, file: &[u8]) -> Result<Vec<u8>> {
+    let gz =
+        |e: std::io::Error| Error::format(path, format!("gzip data cannot be decompressed: {e}"));
+    let mut decoder = flate2::read::MultiGzDecoder::new(file);
+    let mut out = Vec::new();
+    (&mut decoder)
+        .take(HEADER_SIZE as u64)
+        .read_to_end(&mut out)
+        .map_err(gz)?;
+    if out.len() < HEADER_SIZE {
+        // Too short to hold a header: `parse` says so.
+        return Ok(out);
+    }
+    let h = parse_header(path, &out)?;
+    let end = (h.offset as u64).saturating_add(byte_count(path, h.dims, h.ty)? as u64);
+    decoder
+        .take(end.saturating_add(1).saturating_sub(out.len() as u64))
+        .read_to_end(&mut out)
+        .map_err(gz)?;
+    Ok(out)
 }
 
 /// What the header says: everything but the voxels.

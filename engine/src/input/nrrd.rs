@@ -106,6 +106,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     let (data_path, stream): (PathBuf, std::borrow::Cow<[u8]>) = match &data_file {
         Some(name) => {
             let full = data_file_path(path, name);
+            super::check_regular_file(&full)?;
             let data = std::fs::read(&full).map_err(|e| Error::io(&full, e))?;
             (full, data.into())
         }
@@ -206,8 +207,21 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
                     ));
                 }
                 let v: f64 = token.parse().map_err(|_| {
-                    Error::format(dpath, format!("ascii data: {token:?} is not a number"))
+                    Error::format(
+                        dpath,
+                        format!("ascii data: {} is not a number", super::quoted(token)),
+                    )
                 })?;
+                if !ascii_sample_fits(v, ty) {
+                    return Err(Error::format(
+                        dpath,
+                        format!(
+                            "ascii data: {} is not a valid {} sample",
+                            super::quoted(token),
+                            ty.name()
+                        ),
+                    ));
+                }
                 out.push(v as f32);
             }
             if out.len() != n {
@@ -233,6 +247,18 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     };
     debug_assert_eq!(spatial_dims[0] * channels, volume.dims[0]);
     Ok((volume, info, channels))
+}
+
+/// Whether an ascii sample is a value of `ty`: an integer in range for the
+/// integer types, a finite f32 for `float`.
+fn ascii_sample_fits(v: f64, ty: SampleType) -> bool {
+    let (lo, hi) = match ty {
+        SampleType::U8 => (0.0, 255.0),
+        SampleType::U16 => (0.0, 65535.0),
+        SampleType::I16 => (-32768.0, 32767.0),
+        SampleType::F32 => return (v as f32).is_finite(),
+    };
+    v.fract() == 0.0 && (lo..=hi).contains(&v)
 }
 
 const NO_DATA: &str =
@@ -641,6 +667,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<super::SampleStre
     let (data_path, mut data, start) = match &h.data_file {
         Some(name) => {
             let full = data_file_path(path, name);
+            super::check_regular_file(&full)?;
             let f = std::fs::File::open(&full).map_err(|e| Error::io(&full, e))?;
             (full, f, 0u64)
         }
