@@ -64,10 +64,25 @@ impl InputArgs {
         }
     }
 
-    fn raw_spec(&self) -> Result<Option<RawSpec>> {
-        if self.spacing.as_ref().is_some_and(|s| s.len() != 3) {
+    /// `--spacing`, checked: three positive finite numbers.
+    pub fn spacing(&self) -> Result<Option<[f64; 3]>> {
+        let Some(s) = &self.spacing else {
+            return Ok(None);
+        };
+        if s.len() != 3 {
             return Err(Error::invalid("--spacing needs 3 values sx,sy,sz"));
         }
+        if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(Error::invalid(format!(
+                "--spacing {},{},{}: every spacing must be a positive finite number",
+                s[0], s[1], s[2]
+            )));
+        }
+        Ok(Some([s[0], s[1], s[2]]))
+    }
+
+    fn raw_spec(&self) -> Result<Option<RawSpec>> {
+        let spacing = self.spacing()?;
         match (&self.dims, &self.sample_type) {
             (None, None) => Ok(None),
             (Some(d), Some(t)) => {
@@ -85,10 +100,7 @@ impl InputArgs {
                     "big" => true,
                     e => return Err(Error::invalid(format!("--endian {e}: use little or big"))),
                 };
-                let spacing = match &self.spacing {
-                    Some(s) => [s[0], s[1], s[2]],
-                    None => [1.0; 3],
-                };
+                let spacing = spacing.unwrap_or([1.0; 3]);
                 Ok(Some(RawSpec {
                     dims: [d[0], d[1], d[2]],
                     sample_type,
@@ -177,8 +189,8 @@ impl InputArgs {
         let raw = self.raw_spec()?;
         let mut volume = tetralod::input::open_volume(path, raw.as_ref())?;
         if raw.is_none() {
-            if let Some(s) = &self.spacing {
-                volume.spacing = [s[0], s[1], s[2]];
+            if let Some(s) = self.spacing()? {
+                volume.spacing = s;
             }
         }
         Ok(Source::Volume(volume))

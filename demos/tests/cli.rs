@@ -822,3 +822,49 @@ fn a_volume_that_fits_in_memory_is_encoded_in_memory_by_default() {
             == std::fs::read(d.join("limited.tlod")).unwrap()
     );
 }
+
+#[test]
+fn spacing_is_checked_and_kept_by_both_encoders() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A small attached NRRD declaring its own spacing.
+    let mut bytes =
+        b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 9 7 5\nspacings: 1 1 1\nencoding: raw\n\n"
+            .to_vec();
+    bytes.extend((0..9 * 7 * 5).map(|i| (i * 7 % 251) as u8));
+    std::fs::write(d.join("v.nrrd"), bytes).unwrap();
+    for bad in ["0,1,1", "nan,1,1", "-1,1,1", "1,inf,1"] {
+        let spacing = format!("--spacing={bad}");
+        fails_with(
+            &["encode", "v.nrrd", &spacing, "-o", "bad.tlod"],
+            d,
+            "positive finite",
+        );
+    }
+    assert!(!d.join("bad.tlod").exists());
+    ok(
+        &["encode", "v.nrrd", "--spacing", "2,3,0.5", "-o", "m.tlod"],
+        d,
+    );
+    ok(
+        &[
+            "encode",
+            "v.nrrd",
+            "--spacing",
+            "2,3,0.5",
+            "--streaming",
+            "-o",
+            "s.tlod",
+        ],
+        d,
+    );
+    for store in ["m.tlod", "s.tlod"] {
+        let info = ok_json(&["info", store, "--json"], d);
+        assert_eq!(
+            info["spacing"],
+            serde_json::json!([2.0, 3.0, 0.5]),
+            "{store}: {info}"
+        );
+    }
+    assert!(std::fs::read(d.join("m.tlod")).unwrap() == std::fs::read(d.join("s.tlod")).unwrap());
+}

@@ -8,6 +8,7 @@ use std::time::Instant;
 use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::store::streaming::{
     encode_to_store_with, in_memory_bytes, FileSlices, RawSlices, SliceSource, VolumeSlices,
+    WithSpacing,
 };
 use tetralod::store::StoreOptions;
 use tetralod::wavelet::lattice::Lattice;
@@ -198,6 +199,15 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             volume_slices = VolumeSlices::new(&volume);
             &mut volume_slices
         }
+    };
+    // The user's --spacing applies to files that declare their own too.
+    let mut respaced;
+    let source: &mut dyn SliceSource = match args.input.spacing()? {
+        Some(spacing) => {
+            respaced = WithSpacing { source, spacing };
+            &mut respaced
+        }
+        None => source,
     };
     let dims = source.dims();
     let lattice = Lattice::with_octaves(dims, args.input.octaves)?;

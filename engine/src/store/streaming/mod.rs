@@ -77,6 +77,33 @@ pub trait SliceSource {
     fn read_slice(&mut self, out: &mut [f32]) -> Result<()>;
 }
 
+/// A slice source with another spacing: the user's `--spacing` over the one
+/// a file declares.
+pub struct WithSpacing<'a> {
+    /// The slices.
+    pub source: &'a mut dyn SliceSource,
+    /// The spacing to report instead of the source's.
+    pub spacing: [f64; 3],
+}
+
+impl SliceSource for WithSpacing<'_> {
+    fn dims(&self) -> [usize; 3] {
+        self.source.dims()
+    }
+    fn sample_type(&self) -> SampleType {
+        self.source.sample_type()
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+    fn origin(&self) -> [f64; 3] {
+        self.source.origin()
+    }
+    fn read_slice(&mut self, out: &mut [f32]) -> Result<()> {
+        self.source.read_slice(out)
+    }
+}
+
 /// The slices of a volume in memory.
 pub struct VolumeSlices<'a> {
     volume: &'a Volume,
