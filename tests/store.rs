@@ -491,15 +491,15 @@ fn header_fields_round_trip() {
         h.header_bytes + 4 * l.padded_len() as u64 + 5 * (l.padded_len() - want[0]) as u64
     );
 
-    // Non-finite header values survive too.
+    // Non-finite header values are written as such, and refused when read:
+    // no encoded volume has them.
     let mut odd = enc.clone();
     odd.value_range = (f32::NEG_INFINITY, f32::NAN);
     odd.sample_type = SampleType::F32;
     write_store(&path, &odd).unwrap();
-    let h = read_header(&path).unwrap();
-    assert_eq!(h.value_range.0, f32::NEG_INFINITY);
-    assert!(h.value_range.1.is_nan());
-    assert_eq!(h.sample_type, SampleType::F32);
+    let json = header_json(&std::fs::read(&path).unwrap());
+    assert_eq!(json["value_range"], serde_json::json!(["-inf", "nan"]));
+    assert_refused(read_header(&path), &path, &["value range -inf … NaN"]);
 }
 
 #[test]

@@ -525,3 +525,33 @@ fn a_failed_write_leaves_the_existing_store_and_no_temporary_file() {
         bits(&first.coefficients)
     );
 }
+
+#[test]
+fn a_header_whose_geometry_means_nothing_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let enc = encoded([9, 8, 7], Some(2));
+    let path = store_in(dir.path(), &enc);
+    type Edit = fn(&mut serde_json::Value);
+    let edits: [(Edit, &str); 7] = [
+        (|v| v["spacing"][0] = "nan".into(), "spacing"),
+        (|v| v["spacing"][1] = 0.0.into(), "spacing"),
+        (|v| v["spacing"][2] = (-1.0).into(), "spacing"),
+        (|v| v["origin"][0] = "inf".into(), "origin"),
+        (|v| v["value_range"][0] = "nan".into(), "value range"),
+        (|v| v["value_range"][1] = "-inf".into(), "value range"),
+        (
+            |v| v["value_range"] = serde_json::json!([5.0, 1.0]),
+            "value range",
+        ),
+    ];
+    for (edit, what) in edits {
+        write_store(&path, &enc).unwrap();
+        rewrite_header(&path, &[], |v, _| edit(v));
+        assert_refused(read_header(&path), &path, &["corrupted header", what]);
+        assert_refused(StoreReader::open(&path), &path, &[what]);
+    }
+    // The same rewrite with the written values is accepted.
+    write_store(&path, &enc).unwrap();
+    rewrite_header(&path, &[], |_, _| {});
+    assert!(read_store(&path).is_ok());
+}

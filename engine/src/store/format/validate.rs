@@ -163,6 +163,7 @@ pub(super) fn validate(
     let transform = transform(path, &h)?;
     check_integer_encoding(path, &h, transform)?;
     check_layout(path, &h)?;
+    check_geometry(path, &h)?;
     let lattice = lattice(path, &h)?;
     let levels = levels(path, &h, &lattice)?;
 
@@ -213,6 +214,27 @@ pub(super) fn validate(
         level_sections,
         meta_sections,
     })
+}
+
+/// Spacing, origin and value range must mean something: a checksum proves
+/// only that the bytes are the ones written, not that a writer was honest.
+fn check_geometry(path: &Path, h: &HeaderJson) -> Result<()> {
+    let bad = |m: String| Err(Error::format(path, format!("corrupted header: {m}")));
+    let spacing = h.spacing.map(|v| v.0);
+    if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
+        return bad(format!("spacing {spacing:?} must be positive and finite"));
+    }
+    let origin = h.origin.map(|v| v.0);
+    if origin.iter().any(|o| !o.is_finite()) {
+        return bad(format!("origin {origin:?} must be finite"));
+    }
+    let (lo, hi) = (h.value_range[0].0 as f32, h.value_range[1].0 as f32);
+    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+        return bad(format!(
+            "value range {lo} … {hi} must be finite and ordered"
+        ));
+    }
+    Ok(())
 }
 
 /// The JSON's version must be the file's.
