@@ -66,7 +66,7 @@ fn main() {
     let mut update_ms = Vec::new();
     let mut p99 = Vec::new();
     let mut triangles = Vec::new();
-    for (_, cam) in path.sample(30.0, w, h) {
+    for (_, cam) in path.sample(30.0, w, h).expect("a short orbit") {
         let (m, s) = engine.update(&cam);
         update_ms.push(1e3 * (s.selection_seconds + s.extraction_seconds));
         triangles.push(s.triangles as f64);

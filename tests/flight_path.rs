@@ -114,7 +114,7 @@ fn sampling_json_and_bad_paths() {
     }
     path.keyframes[1].time = 0.5;
     path.keyframes[2].time = 1.0;
-    let frames = path.sample(30.0, 16, 9);
+    let frames = path.sample(30.0, 16, 9).unwrap();
     assert_eq!(frames.len(), 31);
     assert_eq!(frames[15].1, path.camera_at(0.5, 16, 9));
     assert!((frames[30].0 - 1.0).abs() < 1e-12);
@@ -159,7 +159,7 @@ fn the_orbit_keeps_the_volume_box_in_view() {
         let frames = 48;
         for (w, h) in [(320u32, 180u32), (180, 320), (1920, 1080)] {
             let path = FlightPath::orbit(lo, hi, frames, 30.0, (w, h), 45.0);
-            let sampled = path.sample(30.0, w, h);
+            let sampled = path.sample(30.0, w, h).unwrap();
             assert_eq!(sampled.len(), frames);
             for (f, (_, cam)) in sampled.iter().enumerate() {
                 let want = Camera::orbit(lo, hi, f, frames, w, h, 45.0);

@@ -55,6 +55,11 @@ fn padding_rule_and_automatic_octaves() {
     assert!(Lattice::new([1, 5, 5], 1).is_err());
     assert!(Lattice::new([5, 5, 5], 0).is_err());
     assert!(Lattice::new([5, 5, 5], 11).is_err());
+    // Padding far past the volume is refused, naming the automatic choice;
+    // small lattices may pad more.
+    let e = Lattice::new([17, 17, 17], 10).unwrap_err().to_string();
+    assert!(e.contains("1025x1025x1025") && e.contains("e.g. 4"), "{e}");
+    assert!(Lattice::new([17, 17, 17], 6).is_ok());
     for dims in [
         [197usize, 233, 189],
         [100, 50, 20],
@@ -63,7 +68,8 @@ fn padding_rule_and_automatic_octaves() {
     ] {
         let k = Lattice::auto_octaves(dims);
         let n: f64 = dims.iter().map(|&d| d as f64).product();
-        let ok = |k: u32| Lattice::new(dims, k).unwrap().padded_len() as f64 <= 1.15 * n;
+        // A K whose padding is past the limits does not fit either.
+        let ok = |k: u32| Lattice::new(dims, k).is_ok_and(|l| l.padded_len() as f64 <= 1.15 * n);
         assert!(k == 1 || ok(k), "{dims:?}: K = {k}");
         assert!(
             (k + 1..=10).all(|k2| !ok(k2)),

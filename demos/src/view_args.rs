@@ -60,6 +60,12 @@ impl ViewArgs {
         if self.width == Some(0) || self.height == Some(0) {
             return Err(Error::invalid("--width and --height must be positive"));
         }
+        let max = tetralod::limits::MAX_IMAGE_SIDE;
+        if self.width.unwrap_or(0) > max || self.height.unwrap_or(0) > max {
+            return Err(Error::invalid(format!(
+                "--width and --height: at most {max} pixels per side are accepted"
+            )));
+        }
         Ok(params)
     }
 

@@ -868,3 +868,59 @@ fn spacing_is_checked_and_kept_by_both_encoders() {
     }
     assert!(std::fs::read(d.join("m.tlod")).unwrap() == std::fs::read(d.join("s.tlod")).unwrap());
 }
+
+#[test]
+fn requests_past_the_limits_are_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let path = r#"{"keyframes": [
+        {"time": 0, "eye": [60, -40, 40], "target": [8, 8, 8], "up": [0, 0, 1]},
+        {"time": 1e300, "eye": [-40, 60, 40], "target": [8, 8, 8], "up": [0, 0, 1]}]}"#;
+    std::fs::write(d.join("long.json"), path).unwrap();
+    std::fs::write(d.join("short.json"), path.replace("1e300", "1")).unwrap();
+    let sphere = ["--synthetic", "sphere:16", "--iso", "0.5"];
+    let cases: [(&[&str], &str); 7] = [
+        (
+            &["fly", "--orbit", "18446744073709551615"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--orbit", "100000000000"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--path", "short.json", "--fps", "1e300"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--path", "long.json"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &[
+                "render", "--cpu", "--width", "65536", "--height", "65536", "-o", "x.png",
+            ],
+            "at most 16384",
+        ),
+        (
+            &["measure", "--width", "100000", "--height", "10"],
+            "at most 16384",
+        ),
+        (&["rms", "--octaves", "10"], "choose fewer octaves"),
+    ];
+    for (args, needle) in cases {
+        let mut all: Vec<&str> = vec![args[0]];
+        all.extend(sphere);
+        all.extend(&args[1..]);
+        if args[0] == "rms" {
+            all.retain(|a| *a != "--iso" && *a != "0.5");
+        }
+        fails_with(&all, d, needle);
+    }
+    fails_with(
+        &["info", "--synthetic", "sphere:100000"],
+        d,
+        "over the 1024 accepted",
+    );
+    assert!(!d.join("x.png").exists());
+}

@@ -13,7 +13,8 @@
 //! store, written in memory or streamed and refined from disk ([`store`]);
 //! meshes go out as OBJ/PLY ([`mesh`]), images and measured screen errors
 //! come from the CPU ray caster ([`image`]); colour volumes are in
-//! [`colour`], the paper's 2D scheme and figures in [`paper`].
+//! [`colour`], the paper's 2D scheme and figures in [`paper`], and the largest
+//! requests accepted in [`limits`].
 //!
 //! # Example
 //!
@@ -62,6 +63,7 @@ pub mod diamond;
 mod error;
 pub mod image;
 pub mod input;
+pub mod limits;
 pub mod mesh;
 pub mod paper;
 pub mod selection;

@@ -181,7 +181,9 @@ fn orbit(
 ) -> serde_json::Value {
     let fps = 30.0;
     let path = FlightPath::orbit(lo, hi, ORBIT_FRAMES, fps, (WIDTH, HEIGHT), 45.0);
-    let cameras = path.sample(fps, WIDTH, HEIGHT);
+    let cameras = path
+        .sample(fps, WIDTH, HEIGHT)
+        .expect("the demo's orbit has few frames");
     let mut updates = Vec::with_capacity(cameras.len());
     let mut p99s = Vec::new();
     for (f, (_, camera)) in cameras.iter().enumerate() {

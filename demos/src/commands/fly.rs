@@ -101,12 +101,13 @@ pub fn run(args: Args) -> Result<()> {
     let path = match (loaded, args.orbit) {
         (Some(p), _) => p,
         (None, Some(n)) => {
+            tetralod::limits::check_frames(n as f64, &format!("--orbit {n}"))?;
             let (lo, hi) = engine.world_box();
             FlightPath::orbit(lo, hi, n, args.fps, (width, height), 45.0)
         }
         (None, None) => return Err(Error::invalid("give --path FILE or --orbit N")),
     };
-    let cameras = path.sample(args.fps, width, height);
+    let cameras = path.sample(args.fps, width, height)?;
     if let Some(dir) = &args.frames {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }

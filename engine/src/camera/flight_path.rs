@@ -165,16 +165,20 @@ impl FlightPath {
 
     /// Frames at `fps` from the first keyframe's time through the last's:
     /// `(time, camera)` for `t = t0 + k/fps`, `k = 0 … ⌊duration·fps⌋`.
-    pub fn sample(&self, fps: f64, width: u32, height: u32) -> Vec<(f64, Camera)> {
+    /// Fails when that is more than [`crate::limits::MAX_FRAMES`] frames.
+    pub fn sample(&self, fps: f64, width: u32, height: u32) -> Result<Vec<(f64, Camera)>> {
         let t0 = self.keyframes[0].time;
         // A small slack so a duration of exactly k/fps yields frame k.
-        let last = (self.duration() * fps + 1e-6).floor() as usize;
-        (0..=last)
+        let last = crate::limits::check_frames(
+            (self.duration() * fps + 1e-6).floor(),
+            &format!("a path of {} s at {fps} fps", self.duration()),
+        )?;
+        Ok((0..=last)
             .map(|k| {
                 let t = t0 + k as f64 / fps;
                 (t - t0, self.camera_at(t, width, height))
             })
-            .collect()
+            .collect())
     }
 
     /// An orbit of `frames` keyframes, one per frame at `fps`, each the

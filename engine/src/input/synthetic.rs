@@ -126,6 +126,13 @@ impl Synthetic {
                 "synthetic field {s:?}: size must be at least 2"
             )));
         }
+        let max = crate::limits::MAX_SYNTHETIC_SIZE;
+        if size > max {
+            return Err(Error::invalid(format!(
+                "synthetic field {s:?}: size {size} is over the {max} accepted \
+                 (`tetralod synth mixing` writes larger test volumes)"
+            )));
+        }
         checked_voxel_count([size; 3])?;
         Ok((kind, size))
     }

@@ -180,7 +180,28 @@ impl Lattice {
         checked_voxel_count(dims)?;
         let lattice = Grid::padded_to_roots(dims, octaves, "tetrahedra")?;
         checked_voxel_count(lattice.padded)?;
+        lattice.check_padding()?;
         Ok(lattice)
+    }
+
+    /// Fails when the padding outgrows the volume past
+    /// [`crate::limits::MAX_PADDING_RATIO`] (too many octaves for its size).
+    fn check_padding(&self) -> Result<()> {
+        use crate::limits::{MAX_PADDING_RATIO, SMALL_PADDED_SAMPLES};
+        let padded = self.padded_len();
+        let original: f64 = self.dims.iter().map(|&d| d as f64).product();
+        let ratio = padded as f64 / original;
+        if padded <= SMALL_PADDED_SAMPLES || ratio <= MAX_PADDING_RATIO {
+            return Ok(());
+        }
+        let [x, y, z] = self.dims;
+        let [px, py, pz] = self.padded;
+        Err(Error::invalid(format!(
+            "octaves {}: pads {x}x{y}x{z} to {px}x{py}x{pz}, {ratio:.0}× the samples \
+             (at most {MAX_PADDING_RATIO}× is accepted); choose fewer octaves, e.g. {}",
+            self.octaves,
+            Lattice::auto_octaves(self.dims)
+        )))
     }
 
     /// The automatic octave rule (DESIGN §1): the largest `K ≤ 10` whose

@@ -1,0 +1,37 @@
+//! The largest requests the library and the tools accept, in one place.
+//! Each limit stops a request that would exhaust memory or never finish
+//! (a typo in a size, a hostile file) with a clear error, and sits far
+//! above what a real volume, image or flythrough needs.
+
+use crate::error::{Error, Result};
+
+/// Most pixels per side of a camera or image (the GPU renderer's cap too).
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+
+/// Most frames of one flythrough (about 9 hours at 30 fps).
+pub const MAX_FRAMES: usize = 1_000_000;
+
+/// Largest built-in synthetic field per axis: `n³` f32 samples, 4 GiB at
+/// 1024 (`tetralod synth mixing` streams larger test data to a file).
+pub const MAX_SYNTHETIC_SIZE: usize = 1024;
+
+/// The most a padded lattice may outgrow its volume (padded samples over
+/// original samples), where it holds more than [`SMALL_PADDED_SAMPLES`];
+/// the automatic octave rule pads by at most 1.15×.
+pub const MAX_PADDING_RATIO: f64 = 64.0;
+
+/// Padded lattices up to this many samples are accepted whatever their
+/// padding ratio (small test volumes with many octaves).
+pub const SMALL_PADDED_SAMPLES: usize = 1 << 21;
+
+/// Fails when a flythrough of `frames` frames exceeds [`MAX_FRAMES`];
+/// `what` says where the count came from.
+pub fn check_frames(frames: f64, what: &str) -> Result<usize> {
+    if frames.is_finite() && frames >= 0.0 && frames < MAX_FRAMES as f64 {
+        Ok(frames as usize)
+    } else {
+        Err(Error::invalid(format!(
+            "{what}: {frames} frames; at most {MAX_FRAMES} are accepted"
+        )))
+    }
+}
