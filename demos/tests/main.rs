@@ -4,6 +4,7 @@
 
 mod cli;
 mod cli_fig7_slice;
+mod cli_refusals;
 mod common;
 mod encode_streaming;
 mod fly;

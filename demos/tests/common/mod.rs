@@ -46,3 +46,12 @@ pub fn fails_with(args: &[&str], dir: &Path, needle: &str) {
     );
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
 }
+
+/// The MNI template fixture.
+pub fn mni() -> String {
+    concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/data/mni152_t1_2009a_1mm.nii.gz"
+    )
+    .to_string()
+}

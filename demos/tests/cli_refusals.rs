@@ -1,0 +1,214 @@
+//! What the command line refuses, and what it keeps: outputs over inputs,
+//! non-finite isovalues, bad spacings, requests past the limits; and the
+//! encoder's memory choice and a bench of a store of integer data.
+
+use crate::common::*;
+
+#[test]
+fn an_output_naming_the_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let bytes: Vec<u8> = (0..64u8).collect();
+    std::fs::write(d.join("x.raw"), &bytes).unwrap();
+    std::os::unix::fs::symlink(d.join("x.raw"), d.join("link.raw")).unwrap();
+    let raw = ["--dims", "4,4,4", "--type", "u8"];
+    for (command, output) in [
+        ("encode", "x.raw"),
+        ("decode", "x.raw"),
+        ("decode", "link.raw"),
+    ] {
+        let mut args = vec![command, "x.raw"];
+        args.extend(raw);
+        args.extend(["-o", output]);
+        fails_with(&args, d, "would replace the input");
+        assert_eq!(std::fs::read(d.join("x.raw")).unwrap(), bytes, "{args:?}");
+    }
+    // Another name is fine.
+    let mut args = vec!["decode", "x.raw"];
+    args.extend(raw);
+    args.extend(["-o", "y.raw"]);
+    ok(&args, d);
+}
+
+#[test]
+fn a_non_finite_isovalue_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for value in ["NaN", "inf", "-inf", "1e39"] {
+        let iso = format!("--iso={value}");
+        for args in [
+            vec!["extract", "--synthetic", "sphere:8", &iso, "-o", "x.obj"],
+            vec!["measure", "--synthetic", "sphere:8", &iso],
+        ] {
+            fails_with(&args, d, "not a finite number");
+        }
+    }
+    assert!(!d.join("x.obj").exists());
+}
+
+#[test]
+fn bench_takes_an_f32_store_of_16_bit_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Signed 16-bit samples from −2250 to 2000, as in a CT scan in
+    // Hounsfield units; with K = 5 the f32 transform reconstructs some of
+    // them off the integers by f32 rounding.
+    let samples: Vec<i16> = (0..33 * 33 * 33)
+        .map(|i: i32| (-1000 + (i * 7919) % 3001 - (i % 13) * 97) as i16)
+        .collect();
+    let bytes: Vec<u8> = samples.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(d.join("ct.raw"), bytes).unwrap();
+    ok(
+        &[
+            "encode", "ct.raw", "--dims", "33,33,33", "--type", "i16", "-o", "ct.tlod",
+        ],
+        d,
+    );
+    let v = ok_json(
+        &["bench", "ct.tlod", "--frames", "2", "--runs", "1", "--json"],
+        d,
+    );
+    let transforms: Vec<&str> = v["stores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["transform"].as_str().unwrap())
+        .collect();
+    assert_eq!(transforms, ["f32", "integer"], "{v}");
+}
+
+#[test]
+fn a_volume_that_fits_in_memory_is_encoded_in_memory_by_default() {
+    // The MNI template needs about 0.5 GB in memory: more than 256 MiB, far
+    // less than a quarter of any machine with 4 GiB available.
+    let available_kib: u64 = std::fs::read_to_string("/proc/meminfo")
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix("MemAvailable:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap();
+    if available_kib < 4 << 20 {
+        eprintln!("SKIPPED: less than 4 GiB available");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let encode = |extra: &[&str], out: &str| {
+        let mni = mni();
+        let mut args = vec!["encode", mni.as_str(), "-o", out, "--json"];
+        args.extend_from_slice(extra);
+        ok_json(&args, d)
+    };
+    assert_eq!(encode(&[], "default.tlod")["streaming"], false);
+    // An explicit limit still decides, and gives the same store.
+    assert_eq!(
+        encode(&["--memory-limit", "256"], "limited.tlod")["streaming"],
+        true
+    );
+    assert!(
+        std::fs::read(d.join("default.tlod")).unwrap()
+            == std::fs::read(d.join("limited.tlod")).unwrap()
+    );
+}
+
+#[test]
+fn spacing_is_checked_and_kept_by_both_encoders() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A small attached NRRD declaring its own spacing.
+    let mut bytes =
+        b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 9 7 5\nspacings: 1 1 1\nencoding: raw\n\n"
+            .to_vec();
+    bytes.extend((0..9 * 7 * 5).map(|i| (i * 7 % 251) as u8));
+    std::fs::write(d.join("v.nrrd"), bytes).unwrap();
+    for bad in ["0,1,1", "nan,1,1", "-1,1,1", "1,inf,1"] {
+        let spacing = format!("--spacing={bad}");
+        fails_with(
+            &["encode", "v.nrrd", &spacing, "-o", "bad.tlod"],
+            d,
+            "positive finite",
+        );
+    }
+    assert!(!d.join("bad.tlod").exists());
+    ok(
+        &["encode", "v.nrrd", "--spacing", "2,3,0.5", "-o", "m.tlod"],
+        d,
+    );
+    ok(
+        &[
+            "encode",
+            "v.nrrd",
+            "--spacing",
+            "2,3,0.5",
+            "--streaming",
+            "-o",
+            "s.tlod",
+        ],
+        d,
+    );
+    for store in ["m.tlod", "s.tlod"] {
+        let info = ok_json(&["info", store, "--json"], d);
+        assert_eq!(
+            info["spacing"],
+            serde_json::json!([2.0, 3.0, 0.5]),
+            "{store}: {info}"
+        );
+    }
+    assert!(std::fs::read(d.join("m.tlod")).unwrap() == std::fs::read(d.join("s.tlod")).unwrap());
+}
+
+#[test]
+fn requests_past_the_limits_are_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let path = r#"{"keyframes": [
+        {"time": 0, "eye": [60, -40, 40], "target": [8, 8, 8], "up": [0, 0, 1]},
+        {"time": 1e300, "eye": [-40, 60, 40], "target": [8, 8, 8], "up": [0, 0, 1]}]}"#;
+    std::fs::write(d.join("long.json"), path).unwrap();
+    std::fs::write(d.join("short.json"), path.replace("1e300", "1")).unwrap();
+    let sphere = ["--synthetic", "sphere:16", "--iso", "0.5"];
+    let cases: [(&[&str], &str); 7] = [
+        (
+            &["fly", "--orbit", "18446744073709551615"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--orbit", "100000000000"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--path", "short.json", "--fps", "1e300"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &["fly", "--path", "long.json"],
+            "at most 1000000 are accepted",
+        ),
+        (
+            &[
+                "render", "--cpu", "--width", "65536", "--height", "65536", "-o", "x.png",
+            ],
+            "at most 16384",
+        ),
+        (
+            &["measure", "--width", "100000", "--height", "10"],
+            "at most 16384",
+        ),
+        (&["rms", "--octaves", "10"], "choose fewer octaves"),
+    ];
+    for (args, needle) in cases {
+        let mut all: Vec<&str> = vec![args[0]];
+        all.extend(sphere);
+        all.extend(&args[1..]);
+        if args[0] == "rms" {
+            all.retain(|a| *a != "--iso" && *a != "0.5");
+        }
+        fails_with(&all, d, needle);
+    }
+    fails_with(
+        &["info", "--synthetic", "sphere:100000"],
+        d,
+        "over the 1024 accepted",
+    );
+    assert!(!d.join("x.png").exists());
+}

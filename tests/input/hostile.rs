@@ -1,0 +1,94 @@
+//! Hostile input: values outside their type, content poured into
+//! messages, data that is not a regular file, compressed files holding more
+//! than they say.
+
+use super::*;
+
+#[test]
+fn ascii_nrrd_samples_must_be_values_of_the_type() {
+    let dir = tempfile::tempdir().unwrap();
+    for (ty, bad) in [
+        ("uchar", "nan"),
+        ("uchar", "1e400"),
+        ("uchar", "-5"),
+        ("uchar", "256"),
+        ("uchar", "3.5"),
+        ("short", "40000"),
+        ("ushort", "inf"),
+        ("float", "1e400"),
+        ("float", "nan"),
+    ] {
+        let mut text = nrrd_header(ty, [2, 2, 2], "encoding: ascii\n\n");
+        text.push_str(&format!("1 2 3 {bad} 5 6 7 8\n"));
+        let p = write(dir.path(), "a.nrrd", text.as_bytes());
+        let e = open_volume(&p, None).unwrap_err();
+        assert_format_error(e, "a.nrrd", &[bad, "is not a valid"]);
+    }
+    // In range, integral: read.
+    let text = nrrd_header("uchar", [2, 2, 2], "encoding: ascii\n\n") + "0 1 2 3 4 5 6 255.0\n";
+    let p = write(dir.path(), "ok.nrrd", text.as_bytes());
+    assert_eq!(open_volume(&p, None).unwrap().data[7], 255.0);
+}
+
+#[test]
+fn error_messages_quote_file_content_briefly() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = "HOME=/root\u{1b}[2J".repeat(200);
+    let text = nrrd_header("uchar", [2, 2, 2], "encoding: ascii\n\n") + &secret;
+    let p = write(dir.path(), "env.nrrd", text.as_bytes());
+    let m = message(&open_volume(&p, None).unwrap_err());
+    assert!(m.contains("is not a number"), "{m}");
+    assert!(m.len() < 300, "{} characters: {m}", m.len());
+    assert!(
+        !m.contains('\u{1b}'),
+        "control characters are escaped: {m:?}"
+    );
+    assert!(m.contains('…'), "{m}");
+}
+
+#[cfg(unix)]
+#[test]
+fn detached_data_must_be_a_regular_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.raw");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    let mut targets = vec![("/dev/zero".to_string(), "/dev/zero")];
+    if made.map(|s| s.success()).unwrap_or(false) {
+        targets.push(("pipe.raw".to_string(), "pipe.raw"));
+    }
+    targets.push((".".to_string(), "."));
+    for (name, needle) in targets {
+        let header = nrrd_header(
+            "uchar",
+            [2, 2, 2],
+            &format!("encoding: raw\ndata file: {name}\n"),
+        );
+        let p = write(dir.path(), "d.nhdr", header.as_bytes());
+        // Both the whole-file and the streaming reader refuse, without blocking.
+        let e = open_volume(&p, None).unwrap_err();
+        let m = message(&e);
+        assert!(
+            m.contains(needle) && m.contains("not a regular file"),
+            "{m}"
+        );
+        match tetralod::store::streaming::FileSlices::open(&p) {
+            Err(e) => assert!(message(&e).contains("not a regular file"), "{e}"),
+            Ok(_) => panic!("{name}: the streaming reader opened it"),
+        }
+    }
+}
+
+#[test]
+fn a_gzip_nifti_is_inflated_no_further_than_its_header_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = Nifti::new([4, 3, 2], 2, 8);
+    // 24 voxels, then a megabyte the header does not account for.
+    let mut voxels = vec![7u8; 24];
+    voxels.extend(std::iter::repeat_n(0u8, 1 << 20));
+    let p = write(dir.path(), "bomb.nii.gz", &gzip(&n.bytes(&voxels)));
+    let m = message(&open_volume(&p, None).unwrap_err());
+    assert!(
+        m.contains("1 bytes too many"),
+        "read past the header's size: {m}"
+    );
+}
