@@ -212,3 +212,38 @@ fn requests_past_the_limits_are_refused_at_once() {
     );
     assert!(!d.join("x.png").exists());
 }
+
+#[test]
+fn a_viewer_script_past_the_limits_is_refused_before_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("ok.json"), r#"[{"settle": true}]"#).unwrap();
+    std::fs::write(d.join("long.json"), r#"[{"frames": 4294967295}]"#).unwrap();
+    let view = |script: &str, size: [&str; 2]| {
+        vec![
+            "view".to_string(),
+            "--synthetic".into(),
+            "sphere:16".into(),
+            "--iso".into(),
+            "0.5".into(),
+            "--script".into(),
+            script.into(),
+            "--frames".into(),
+            "frames".into(),
+            "--width".into(),
+            size[0].into(),
+            "--height".into(),
+            size[1].into(),
+        ]
+    };
+    for (script, size, needle) in [
+        ("ok.json", ["0", "360"], "each must be 1"),
+        ("ok.json", ["640", "100000"], "each must be 1"),
+        ("long.json", ["64", "36"], "at most 1000000 are accepted"),
+    ] {
+        let args = view(script, size);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails_with(&args, d, needle);
+    }
+    assert!(!d.join("frames").exists());
+}

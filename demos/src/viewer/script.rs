@@ -27,12 +27,21 @@ pub enum Step {
 pub fn load(path: &Path) -> Result<Vec<Step>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
-    serde_json::from_str(&text).map_err(|e| {
+    let steps: Vec<Step> = serde_json::from_str(&text).map_err(|e| {
         Error::invalid(format!(
             "{}: not a viewer script ({e}); expected a JSON array of steps such as {{\"drag\": [10, 0]}}, {{\"settle\": true}}",
             path.display()
         ))
-    })
+    })?;
+    let frames: f64 = steps
+        .iter()
+        .map(|s| match s {
+            Step::Frames { frames } => *frames as f64,
+            _ => 1.0,
+        })
+        .sum();
+    tetralod::limits::check_frames(frames, &format!("{}", path.display()))?;
+    Ok(steps)
 }
 
 /// One frame the script produced.
