@@ -247,3 +247,42 @@ fn a_viewer_script_past_the_limits_is_refused_before_it_runs() {
     }
     assert!(!d.join("frames").exists());
 }
+
+#[test]
+fn samples_the_f32_transform_cannot_hold_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let write = |name: &str, big: f32| {
+        let mut v = vec![1.0f32; 9 * 9 * 9];
+        v[100] = big;
+        v[200] = -big;
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        std::fs::write(d.join(name), bytes).unwrap();
+    };
+    write("huge.raw", 3e38);
+    write("large.raw", 1e36);
+    let raw = ["--dims", "9,9,9", "--type", "f32"];
+    for extra in [&[][..], &["--streaming"][..]] {
+        let mut args = vec!["encode", "huge.raw"];
+        args.extend(raw);
+        args.extend(["-o", "huge.tlod"]);
+        args.extend(extra);
+        fails_with(&args, d, "rescale the data");
+        let mut args = vec!["encode", "large.raw"];
+        args.extend(raw);
+        args.extend(["-o", "large.tlod", "--json"]);
+        args.extend(extra);
+        let v = ok_json(&args, d);
+        assert_eq!(v["dims"], serde_json::json!([9, 9, 9]));
+        // What it holds decodes back finite and close.
+        ok(&["decode", "large.tlod", "-o", "back.raw"], d);
+        let back: Vec<f32> = std::fs::read(d.join("back.raw"))
+            .unwrap()
+            .chunks(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        assert!(back.iter().all(|v| v.is_finite()));
+        assert!((back[100] / 1e36 - 1.0).abs() < 1e-3, "{}", back[100]);
+    }
+    assert!(!d.join("huge.tlod").exists());
+}

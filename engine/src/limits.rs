@@ -24,6 +24,21 @@ pub const MAX_PADDING_RATIO: f64 = 64.0;
 /// padding ratio (small test volumes with many octaves).
 pub const SMALL_PADDED_SAMPLES: usize = 1 << 21;
 
+/// Largest sample magnitude the f32 transform encodes: its predict and
+/// update sums stay finite up to about 1e37, and this keeps a margin.
+pub const MAX_F32_SAMPLE: f32 = 1e36;
+
+/// Fails when a sample is past [`MAX_F32_SAMPLE`]; `at` says where.
+pub fn check_f32_samples(samples: &[f32], at: &str) -> Result<()> {
+    match samples.iter().find(|v| v.abs() > MAX_F32_SAMPLE) {
+        Some(v) => Err(Error::invalid(format!(
+            "the f32 transform encodes samples up to ±{MAX_F32_SAMPLE:e}, found {v:e}{at}; \
+             rescale the data"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Fails when a flythrough of `frames` frames exceeds [`MAX_FRAMES`];
 /// `what` says where the count came from.
 pub fn check_frames(frames: f64, what: &str) -> Result<usize> {

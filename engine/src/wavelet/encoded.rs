@@ -120,6 +120,9 @@ pub fn check_transform(volume: &Volume, transform: Transform) -> Result<()> {
             volume.sample_type.name()
         )));
     }
+    if transform == Transform::F32 {
+        crate::limits::check_f32_samples(&volume.data, "")?;
+    }
     if transform == Transform::Integer {
         if let Some(v) = volume
             .data

@@ -565,6 +565,9 @@ fn read_padded(
     for z in 0..pz {
         if z < nz {
             source.read_slice(&mut slice)?;
+            if !integers {
+                crate::limits::check_f32_samples(&slice, &format!(" in slice z = {z}"))?;
+            }
             if integers {
                 if let Some(v) = slice.iter().find(|v| v.fract() != 0.0) {
                     return Err(Error::invalid(format!(
