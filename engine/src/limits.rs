@@ -1,4 +1,5 @@
-//! The largest requests the library and the tools accept, in one place.
+//! The largest requests the library and the tools accept, in one place
+//! (image side, frames, synthetic size, padding, f32 sample magnitude).
 //! Each limit stops a request that would exhaust memory or never finish
 //! (a typo in a size, a hostile file) with a clear error, and sits far
 //! above what a real volume, image or flythrough needs.
