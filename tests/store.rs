@@ -674,3 +674,23 @@ fn prefix_reads_a_store_cut_after_its_levels() {
         &["truncated", "diamond metadata of level 5 chunk 0"],
     );
 }
+
+#[test]
+fn a_store_gives_back_its_integer_input_exactly() {
+    // 16-bit samples that the f32 transform returns off the integers (by f32
+    // rounding at K = 5): the input volume rounds them back.
+    let dims = [33usize, 33, 33];
+    let data: Vec<f32> = (0..33 * 33 * 33)
+        .map(|i: i32| (-1000 + (i * 7919) % 3001 - (i % 13) * 97) as f32)
+        .collect();
+    let v = Volume::new(dims, SampleType::I16, data.clone()).unwrap();
+    let e = EncodedVolume::encode(&v, Some(5)).unwrap();
+    let raw = e.reconstruct(e.lattice.finest_level());
+    assert!(
+        raw.data.iter().any(|x| x.fract() != 0.0),
+        "the case needs f32 rounding"
+    );
+    let back = e.input_volume();
+    assert_eq!(back.data, data);
+    assert_eq!(back.sample_type, SampleType::I16);
+}

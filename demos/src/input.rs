@@ -237,10 +237,7 @@ impl InputArgs {
     /// resolution) together with its encoding.
     pub fn open_both(&self, quiet: bool) -> Result<(Volume, EncodedVolume)> {
         match self.open()? {
-            Source::Store(e) => {
-                let v = e.reconstruct(e.lattice.finest_level());
-                Ok((v, *e))
-            }
+            Source::Store(e) => Ok((e.input_volume(), *e)),
             Source::Volume(v) => {
                 let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet)?;
                 Ok((v, e))

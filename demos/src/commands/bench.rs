@@ -66,7 +66,7 @@ pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
     let volume = match args.input.open()? {
         Source::Volume(v) => v,
-        Source::Store(e) => stored_volume(&e),
+        Source::Store(e) => e.input_volume(),
     };
     let voxels = volume.len() as f64;
     let (encode_s, encoded) = timed(args.runs, || {
@@ -217,19 +217,6 @@ struct StoreRow {
 
 /// Writes the default (compressed f32) store and, for u8/u16/i16 input,
 /// the lossless integer store, to a temporary file; reports their sizes.
-/// The volume a store holds: its full reconstruction, rounded back to
-/// integers where the input was integer (the f32 transform returns them
-/// within f32 rounding), so that the integer store row can encode it.
-fn stored_volume(e: &EncodedVolume) -> tetralod::Volume {
-    let mut volume = e.reconstruct(e.lattice.finest_level());
-    if volume.sample_type != tetralod::SampleType::F32 {
-        for v in &mut volume.data {
-            *v = v.round();
-        }
-    }
-    volume
-}
-
 fn store_rows(
     volume: &tetralod::Volume,
     encoded: &EncodedVolume,

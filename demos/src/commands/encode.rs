@@ -8,7 +8,7 @@ use std::time::Instant;
 use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::store::streaming::{
     encode_to_store_with, in_memory_bytes, FileSlices, RawSlices, SliceSource, VolumeSlices,
-    WithSpacing,
+    WithSpacing, DEFAULT_MEMORY_LIMIT,
 };
 use tetralod::store::StoreOptions;
 use tetralod::wavelet::lattice::Lattice;
@@ -54,9 +54,6 @@ pub struct Args {
     pub zstd_level: i32,
 }
 
-/// The working set of a streamed encode when `--memory-limit` is not given.
-const DEFAULT_STREAMING_BYTES: usize = 256 << 20;
-
 /// The memory the system reports available (`MemAvailable`), if it does.
 fn available_memory_bytes() -> Option<usize> {
     crate::report::proc_kib("/proc/meminfo", "MemAvailable").map(|kib| kib as usize * 1024)
@@ -68,14 +65,14 @@ impl Args {
     fn in_memory_limit(&self) -> usize {
         match self.memory_limit {
             Some(mib) => mib.saturating_mul(1 << 20),
-            None => available_memory_bytes().map_or(DEFAULT_STREAMING_BYTES, |b| b / 4),
+            None => available_memory_bytes().map_or(DEFAULT_MEMORY_LIMIT, |b| b / 4),
         }
     }
 
     /// The working set of a streamed encode: `--memory-limit`, else 256 MiB.
     fn streaming_budget(&self) -> usize {
         self.memory_limit
-            .map_or(DEFAULT_STREAMING_BYTES, |mib| mib.saturating_mul(1 << 20))
+            .map_or(DEFAULT_MEMORY_LIMIT, |mib| mib.saturating_mul(1 << 20))
     }
 
     fn store_options(&self) -> StoreOptions {
@@ -187,7 +184,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
                 Some(v) => v,
                 None => match args.input.open()? {
                     crate::input::Source::Volume(v) => v,
-                    crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+                    crate::input::Source::Store(e) => e.input_volume(),
                 },
             };
             if !args.json {
@@ -307,7 +304,7 @@ pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
     let volume = match args.input.open()? {
         crate::input::Source::Volume(v) => v,
-        crate::input::Source::Store(e) => e.reconstruct(e.lattice.finest_level()),
+        crate::input::Source::Store(e) => e.input_volume(),
     };
     let lattice = Lattice::with_octaves(volume.dims, args.input.octaves)?;
     if in_memory_bytes(&lattice) > args.in_memory_limit() {

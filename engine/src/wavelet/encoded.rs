@@ -96,6 +96,17 @@ impl EncodedVolume {
         v
     }
 
+    /// The volume this was encoded from: the level-`3K` reconstruction,
+    /// rounded back to integers where the samples were integers (the f32
+    /// transform returns them within f32 rounding; the integer one exactly).
+    pub fn input_volume(&self) -> Volume {
+        let mut v = self.reconstruct(self.lattice.finest_level());
+        if v.sample_type != SampleType::F32 {
+            v.data.iter_mut().for_each(|x| *x = x.round());
+        }
+        v
+    }
+
     /// The original box `[0, n−1]` in world units: `(lo, hi)` corners.
     pub fn world_box(&self) -> ([f64; 3], [f64; 3]) {
         let hi = std::array::from_fn(|i| {
