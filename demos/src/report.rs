@@ -15,19 +15,24 @@ impl Report {
         if self.json {
             eprintln!("{}", line.as_ref());
         } else {
-            println!("{}", line.as_ref());
+            print_out(line.as_ref());
         }
     }
 
     /// The machine-readable result (printed only with `--json`).
     pub fn json(&self, value: &serde_json::Value) {
         if self.json {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(value).expect("JSON values serialise")
-            );
+            print_out(&serde_json::to_string_pretty(value).expect("JSON values serialise"));
         }
     }
+}
+
+/// Writes a line to stdout. A reader that went away (`tetralod info … |
+/// head`) only loses the rest of the text: the command still finishes its
+/// work, and nothing panics.
+fn print_out(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout().lock(), "{line}");
 }
 
 /// A `KEY: N kB` field of a Linux `/proc` file (`/proc/meminfo`,

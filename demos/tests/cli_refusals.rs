@@ -286,3 +286,24 @@ fn samples_the_f32_transform_cannot_hold_are_refused() {
     }
     assert!(!d.join("huge.tlod").exists());
 }
+
+#[test]
+fn a_reader_that_goes_away_does_not_make_it_panic() {
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&["encode", "--synthetic", "sphere:12", "-o", "s.tlod"], d);
+    // `tetralod info s.tlod | head -0`: stdout closed before anything is read.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tetralod"))
+        .args(["info", "s.tlod"])
+        .current_dir(d)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+}
