@@ -57,14 +57,10 @@ impl ViewArgs {
     /// The selection parameters, checked (τ ≥ 0, a positive size).
     pub fn params(&self) -> Result<SelectionParams> {
         let params = self.selection.params()?;
-        if self.width == Some(0) || self.height == Some(0) {
-            return Err(Error::invalid("--width and --height must be positive"));
-        }
-        let max = tetralod::limits::MAX_IMAGE_SIDE;
-        if self.width.unwrap_or(0) > max || self.height.unwrap_or(0) > max {
-            return Err(Error::invalid(format!(
-                "--width and --height: at most {max} pixels per side are accepted"
-            )));
+        if self.width.is_some() || self.height.is_some() {
+            let (w, h) = self.size((1, 1));
+            tetralod::limits::check_image_side(w, h)
+                .map_err(|e| Error::invalid(format!("--width and --height: {e}")))?;
         }
         Ok(params)
     }

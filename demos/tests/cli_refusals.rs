@@ -188,11 +188,11 @@ fn requests_past_the_limits_are_refused_at_once() {
             &[
                 "render", "--cpu", "--width", "65536", "--height", "65536", "-o", "x.png",
             ],
-            "at most 16384",
+            "each side must be 1 … 16384",
         ),
         (
             &["measure", "--width", "100000", "--height", "10"],
-            "at most 16384",
+            "each side must be 1 … 16384",
         ),
         (&["rms", "--octaves", "10"], "choose fewer octaves"),
     ];
@@ -237,8 +237,8 @@ fn a_viewer_script_past_the_limits_is_refused_before_it_runs() {
         ]
     };
     for (script, size, needle) in [
-        ("ok.json", ["0", "360"], "each must be 1"),
-        ("ok.json", ["640", "100000"], "each must be 1"),
+        ("ok.json", ["0", "360"], "each side must be 1"),
+        ("ok.json", ["640", "100000"], "each side must be 1"),
         ("long.json", ["64", "36"], "at most 1000000 are accepted"),
     ] {
         let args = view(script, size);

@@ -9,6 +9,18 @@ use crate::error::{Error, Result};
 /// Most pixels per side of a camera or image (the GPU renderer's cap too).
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
+/// Fails unless `width × height` is a size a camera or image may have:
+/// 1 … [`MAX_IMAGE_SIDE`] pixels a side.
+pub fn check_image_side(width: u32, height: u32) -> Result<()> {
+    if (1..=MAX_IMAGE_SIDE).contains(&width) && (1..=MAX_IMAGE_SIDE).contains(&height) {
+        Ok(())
+    } else {
+        Err(Error::invalid(format!(
+            "{width}×{height} pixels: each side must be 1 … {MAX_IMAGE_SIDE}"
+        )))
+    }
+}
+
 /// Most frames of one flythrough (about 9 hours at 30 fps).
 pub const MAX_FRAMES: usize = 1_000_000;
 

@@ -59,13 +59,8 @@ pub fn run(args: Args) -> Result<()> {
     };
     match (&args.script, &args.frames) {
         (Some(path), Some(dir)) => {
-            let max = tetralod::limits::MAX_IMAGE_SIDE;
-            if !(1..=max).contains(&args.width) || !(1..=max).contains(&args.height) {
-                return Err(Error::invalid(format!(
-                    "--width {} --height {}: each must be 1 … {max} pixels",
-                    args.width, args.height
-                )));
-            }
+            tetralod::limits::check_image_side(args.width, args.height)
+                .map_err(|e| Error::invalid(format!("--width and --height: {e}")))?;
             let steps = script::load(path)?;
             let mut state = ViewerState::new(open, params, (args.width, args.height));
             state.wireframe = args.wireframe;

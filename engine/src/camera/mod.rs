@@ -130,17 +130,8 @@ impl Camera {
                 self.fovy_deg
             )));
         }
-        if self.width == 0 || self.height == 0 {
-            return Err(Error::invalid("camera: width and height must be positive"));
-        }
-        let max = crate::limits::MAX_IMAGE_SIDE;
-        if self.width > max || self.height > max {
-            return Err(Error::invalid(format!(
-                "camera: {}×{} pixels; at most {max} per side are accepted",
-                self.width, self.height
-            )));
-        }
-        Ok(())
+        crate::limits::check_image_side(self.width, self.height)
+            .map_err(|e| Error::invalid(format!("camera: {e}")))
     }
 
     /// Viewport aspect ratio, width / height.

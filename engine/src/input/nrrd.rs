@@ -212,7 +212,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
                         format!("ascii data: {} is not a number", super::quoted(token)),
                     )
                 })?;
-                if !ascii_sample_fits(v, ty) {
+                if !ty.holds(v) {
                     return Err(Error::format(
                         dpath,
                         format!(
@@ -247,18 +247,6 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     };
     debug_assert_eq!(spatial_dims[0] * channels, volume.dims[0]);
     Ok((volume, info, channels))
-}
-
-/// Whether an ascii sample is a value of `ty`: an integer in range for the
-/// integer types, a finite f32 for `float`.
-fn ascii_sample_fits(v: f64, ty: SampleType) -> bool {
-    let (lo, hi) = match ty {
-        SampleType::U8 => (0.0, 255.0),
-        SampleType::U16 => (0.0, 65535.0),
-        SampleType::I16 => (-32768.0, 32767.0),
-        SampleType::F32 => return (v as f32).is_finite(),
-    };
-    v.fract() == 0.0 && (lo..=hi).contains(&v)
 }
 
 const NO_DATA: &str =

@@ -41,6 +41,18 @@ impl SampleType {
         }
     }
 
+    /// Whether `v` is a value of this type: an integer in range for the
+    /// integer types, a finite f32 for `f32`.
+    pub fn holds(self, v: f64) -> bool {
+        let (lo, hi) = match self {
+            SampleType::U8 => (0.0, 255.0),
+            SampleType::U16 => (0.0, 65535.0),
+            SampleType::I16 => (-32768.0, 32767.0),
+            SampleType::F32 => return (v as f32).is_finite(),
+        };
+        v.fract() == 0.0 && (lo..=hi).contains(&v)
+    }
+
     /// Bytes per sample on disk.
     pub fn bytes(self) -> usize {
         match self {
