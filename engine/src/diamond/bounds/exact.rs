@@ -1,11 +1,11 @@
-//! The exact bounds pass (DESIGN §5): one decoding pass level by level
-//! (own errors and value hulls), then one nesting pass finest to coarsest,
-//! giving the unquantized [`ExactMeta`] that [`DiamondMeta::compute`]
-//! quantizes. [`nest`] is shared with the streamed computation.
+//! The exact bounds (DESIGN §5) before quantization: [`ExactMeta`], the
+//! per-vertex nesting rule [`nest`] (used by the streamed pass), and the
+//! entry points of [`DiamondMeta`] that compute and quantize them with the
+//! sweep of `super::sweep`.
 
-use super::own_error::diamond_own_error;
+use super::sweep::exact_entries;
 use super::{DiamondMeta, Quantization};
-use crate::diamond::{children_at, odd_axes, vertex_offsets, Point, SphereRadii};
+use crate::diamond::{children_at, odd_axes, vertex_offsets, Point};
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
 use crate::wavelet::transform::Transform;
@@ -58,44 +58,11 @@ pub(crate) fn nest(
     (e, lo, hi)
 }
 
-/// Visits every vertex of `level` in parallel over z-planes and collects
-/// `f(p)` with the vertex's padded index.
-fn map_level<T: Send>(
-    lattice: &Lattice,
-    level: u32,
-    f: impl Fn(Point) -> T + Sync,
-) -> Vec<(usize, T)> {
-    let ls = lattice.level_step(level);
-    let h = ls.half_stride() as usize;
-    let stride = 2 * h;
-    let mut out = Vec::new();
-    for &mask in ls.step.masks() {
-        let coords = |axis: usize| -> Vec<usize> {
-            let start = if mask >> axis & 1 == 1 { h } else { 0 };
-            (start..lattice.padded[axis]).step_by(stride).collect()
-        };
-        let (xs, ys, zs) = (coords(0), coords(1), coords(2));
-        let part: Vec<Vec<(usize, T)>> = zs
-            .par_iter()
-            .map(|&z| {
-                let mut v = Vec::with_capacity(xs.len() * ys.len());
-                for &y in &ys {
-                    for &x in &xs {
-                        let p = [x as u32, y as u32, z as u32];
-                        v.push((lattice.index(p), f(p)));
-                    }
-                }
-                v
-            })
-            .collect();
-        out.extend(part.into_iter().flatten());
-    }
-    out
-}
-
 impl DiamondMeta {
     /// Computes the bounds of every diamond of `encoded` and quantizes them
-    /// ([`DiamondMeta::compute_exact`], then [`DiamondMeta::quantize`]).
+    /// (the exact bounds of [`DiamondMeta::compute_exact`] on the grids
+    /// [`Quantization::fit`] chooses; integer grids for the integer
+    /// transform).
     pub fn compute(encoded: &EncodedVolume) -> Self {
         Self::compute_with_progress(encoded, |_, _| {})
     }
@@ -103,131 +70,24 @@ impl DiamondMeta {
     /// [`DiamondMeta::compute`], calling `progress(steps_done, steps)` as it
     /// goes (two passes over the levels).
     pub fn compute_with_progress(encoded: &EncodedVolume, progress: impl FnMut(u32, u32)) -> Self {
-        let exact = Self::compute_exact_with_progress(encoded, progress);
+        let (entries, hull) = exact_entries(encoded, progress);
+        let quant = Quantization::fit_hull(hull);
         let quant = match encoded.transform {
-            Transform::F32 => Quantization::fit(&exact),
-            Transform::Integer => Quantization::fit_integer(&exact),
+            Transform::F32 => quant,
+            Transform::Integer => quant.with_integer_grid(),
         };
-        Self::quantize_with(&encoded.lattice, encoded.spacing, &exact, quant)
+        Self::quantize_with(&encoded.lattice, encoded.spacing, &entries[..], quant)
     }
 
     /// Computes the exact (unquantized) bounds of every diamond of
     /// `encoded` (one decoding pass level by level, then one nesting pass
     /// finest to coarsest).
     pub fn compute_exact(encoded: &EncodedVolume) -> ExactMeta {
-        Self::compute_exact_with_progress(encoded, |_, _| {})
-    }
-
-    fn compute_exact_with_progress(
-        encoded: &EncodedVolume,
-        mut progress: impl FnMut(u32, u32),
-    ) -> ExactMeta {
-        let lattice = &encoded.lattice;
-        let steps = 2 * lattice.finest_level();
-        let mut done = 0;
-        let n = lattice.padded_len();
-        let spacing = encoded.spacing;
-        let radii = SphereRadii::index_units(lattice.octaves);
-        // Pass 1: decode level by level; before decoding level ℓ the array
-        // holds A_{ℓ−1} on every coarser vertex and d_v on level-ℓ vertices.
-        let mut a = encoded.coefficients.clone();
-        let mut own_error = vec![0.0f32; n];
-        let mut hull_lo = a.clone();
-        let mut hull_hi = a.clone();
-        for level in 1..=lattice.finest_level() {
-            let values = &a;
-            let ls = lattice.level_step(level);
-            let h = ls.half_stride();
-            let octave = ls.octave;
-            let value = |p: [i64; 3]| {
-                lattice
-                    .contains(p)
-                    .then(|| values[lattice.index(p.map(|c| c as u32))])
-            };
-            let errors = map_level(lattice, level, |v| {
-                let odd = odd_axes(v, h);
-                let r = radii.of(octave, odd.count_ones());
-                diamond_own_error(&value, v, h, values[lattice.index(v)], r, spacing)
-            });
-            for (i, e) in errors {
-                own_error[i] = e;
-            }
-            encoded.transform.decode_level(lattice, &mut a, level);
-            done += 1;
-            progress(done, steps);
-            // Values change only at the new vertices and at this octave's
-            // corners: track their hulls over the levels.
-            let values = &a;
-            for (i, v) in map_level(lattice, level, |p| values[lattice.index(p)]) {
-                hull_lo[i] = v;
-                hull_hi[i] = v;
-            }
-            let stride = 2 * lattice.level_step(level).half_stride() as usize;
-            let [px, py, pz] = lattice.padded;
-            let plane = px * py;
-            // Corner planes are disjoint slabs of the hull arrays.
-            hull_lo
-                .par_chunks_mut(plane)
-                .zip(hull_hi.par_chunks_mut(plane))
-                .enumerate()
-                .filter(|(z, _)| z % stride == 0 && *z < pz)
-                .for_each(|(z, (lo, hi))| {
-                    for y in (0..py).step_by(stride) {
-                        for x in (0..px).step_by(stride) {
-                            let i = x + px * y;
-                            let v = a[i + plane * z];
-                            lo[i] = lo[i].min(v);
-                            hi[i] = hi[i].max(v);
-                        }
-                    }
-                });
-        }
-        // Pass 2: nest, finest level first (children are one level finer).
-        let mut error = own_error;
-        let mut range_lo = hull_lo.clone();
-        let mut range_hi = hull_hi.clone();
-        for level in (1..=lattice.finest_level()).rev() {
-            let (e_ref, lo_ref, hi_ref) = (&error, &range_lo, &range_hi);
-            let h = lattice.level_step(level).half_stride();
-            let nested = map_level(lattice, level, |v| {
-                nest(
-                    lattice,
-                    v,
-                    h,
-                    e_ref[lattice.index(v)],
-                    |p| {
-                        let i = lattice.index(p);
-                        (hull_lo[i], hull_hi[i])
-                    },
-                    |c| {
-                        let i = lattice.index(c);
-                        (e_ref[i], lo_ref[i], hi_ref[i])
-                    },
-                )
-            });
-            for (i, (e, lo, hi)) in nested {
-                error[i] = e;
-                range_lo[i] = lo;
-                range_hi[i] = hi;
-            }
-            done += 1;
-            progress(done, steps);
-        }
-        // Level-0 vertices are no diamonds: a canonical entry.
-        let k = 1usize << lattice.octaves;
-        let [px, py, pz] = lattice.padded;
-        for z in (0..pz).step_by(k) {
-            for y in (0..py).step_by(k) {
-                for x in (0..px).step_by(k) {
-                    let i = x + px * (y + py * z);
-                    [error[i], range_lo[i], range_hi[i]] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
-                }
-            }
-        }
+        let (entries, _) = exact_entries(encoded, |_, _| {});
         ExactMeta {
-            error,
-            range_lo,
-            range_hi,
+            error: entries.par_iter().map(|e| e[0]).collect(),
+            range_lo: entries.par_iter().map(|e| e[1]).collect(),
+            range_hi: entries.par_iter().map(|e| e[2]).collect(),
         }
     }
 }

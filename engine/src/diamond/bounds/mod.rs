@@ -49,6 +49,9 @@
 mod exact;
 mod own_error;
 mod quantize;
+#[cfg(test)]
+mod reference;
+mod sweep;
 
 pub(crate) use exact::nest;
 pub use exact::ExactMeta;

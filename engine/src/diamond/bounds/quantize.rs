@@ -3,6 +3,7 @@
 //! ([`Quantization`]) fitted to a volume's exact bounds, the codes of one
 //! entry, and the quantization of a whole table.
 
+use super::sweep::Entry;
 use super::{DiamondMeta, ExactMeta};
 use crate::diamond::SphereRadii;
 use crate::wavelet::lattice::Lattice;
@@ -153,23 +154,59 @@ impl MetaHull {
         }
     }
 
-    /// The hull of entries `(errors[i], los[i], his[i])`; branch-free per
-    /// entry, so that the loop vectorises.
-    pub(crate) fn scan(errors: &[f32], los: &[f32], his: &[f32]) -> MetaHull {
+    /// The hull of entries `(error, lo, hi)`.
+    pub(crate) fn scan(entries: impl Iterator<Item = (f32, f32, f32)>) -> MetaHull {
         let mut h = MetaHull::empty();
-        for ((&e, &lo), &hi) in errors.iter().zip(los).zip(his) {
-            h.e_max = h.e_max.max(if e.is_finite() { e } else { 0.0 });
-            let filled = lo <= hi;
-            // The lowest and highest finite values of a range lo ≤ hi.
-            let least = if lo.is_finite() { lo } else { hi };
-            let most = if hi.is_finite() { hi } else { lo };
-            let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
-            h.lo_min = h.lo_min.min(finite(least, f32::INFINITY));
-            h.hi_max = h.hi_max.max(finite(most, f32::NEG_INFINITY));
-            h.open_below |= filled & (lo == f32::NEG_INFINITY);
-            h.open_above |= filled & (hi == f32::INFINITY);
+        for (e, lo, hi) in entries {
+            h.add(e, lo, hi);
         }
         h
+    }
+
+    /// Widens the hull by one entry; branch-free, so that loops over
+    /// entries vectorise.
+    #[inline]
+    pub(crate) fn add(&mut self, e: f32, lo: f32, hi: f32) {
+        self.e_max = self.e_max.max(if e.is_finite() { e } else { 0.0 });
+        let filled = lo <= hi;
+        // The lowest and highest finite values of a range lo ≤ hi.
+        let least = if lo.is_finite() { lo } else { hi };
+        let most = if hi.is_finite() { hi } else { lo };
+        let finite = |v: f32, none: f32| if filled && v.is_finite() { v } else { none };
+        self.lo_min = self.lo_min.min(finite(least, f32::INFINITY));
+        self.hi_max = self.hi_max.max(finite(most, f32::NEG_INFINITY));
+        self.open_below |= filled & (lo == f32::NEG_INFINITY);
+        self.open_above |= filled & (hi == f32::INFINITY);
+    }
+}
+
+/// Exact bounds indexed by padded vertex: [`ExactMeta`]'s three arrays or
+/// the bounds pass's interleaved entries.
+pub(crate) trait ExactBounds: Sync {
+    /// Entries.
+    fn entry_count(&self) -> usize;
+    /// `(error, lo, hi)` of entry `i`.
+    fn entry(&self, i: usize) -> (f32, f32, f32);
+}
+
+impl ExactBounds for ExactMeta {
+    fn entry_count(&self) -> usize {
+        self.error.len()
+    }
+    #[inline]
+    fn entry(&self, i: usize) -> (f32, f32, f32) {
+        (self.error[i], self.range_lo[i], self.range_hi[i])
+    }
+}
+
+impl ExactBounds for [Entry] {
+    fn entry_count(&self) -> usize {
+        self.len()
+    }
+    #[inline]
+    fn entry(&self, i: usize) -> (f32, f32, f32) {
+        let [e, lo, hi] = self[i];
+        (e, lo, hi)
     }
 }
 
@@ -179,32 +216,25 @@ impl Quantization {
     /// of at least `max(|base|, 1)` when they are all equal), the error grid
     /// reaches its largest error with code 255.
     pub fn fit(exact: &ExactMeta) -> Self {
+        Self::fit_bounds(exact)
+    }
+
+    /// [`Quantization::fit`] of any exact bounds.
+    pub(crate) fn fit_bounds<B: ExactBounds + ?Sized>(exact: &B) -> Self {
         const CHUNK: usize = 1 << 16;
-        let hull = exact
-            .error
-            .par_chunks(CHUNK)
-            .zip(
-                exact
-                    .range_lo
-                    .par_chunks(CHUNK)
-                    .zip(exact.range_hi.par_chunks(CHUNK)),
-            )
-            .map(|(e, (lo, hi))| MetaHull::scan(e, lo, hi))
+        let n = exact.entry_count();
+        let hull = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| MetaHull::scan((c * CHUNK..n.min((c + 1) * CHUNK)).map(|i| exact.entry(i))))
             .reduce(MetaHull::empty, MetaHull::join);
         Self::fit_hull(hull)
     }
 
-    /// [`Quantization::fit`] for metadata whose range values are all
-    /// integers (the integer transform): a range grid of step 1 when the
-    /// hull spans at most 65535, so that codes are the values themselves
-    /// and lose nothing. Their high bytes are then nearly constant, which
-    /// the compressed store squeezes out (a third smaller on MNI).
-    pub(crate) fn fit_integer(exact: &ExactMeta) -> Self {
-        Self::fit(exact).with_integer_grid()
-    }
-
-    /// These grids with a range step of 1 where that spans the range (see
-    /// [`Quantization::fit_integer`]).
+    /// These grids with a range step of 1 where that spans the range, for
+    /// metadata whose range values are all integers (the integer
+    /// transform): codes are then the values themselves and lose nothing.
+    /// Their high bytes are nearly constant, which the compressed store
+    /// squeezes out (a third smaller on MNI).
     pub(crate) fn with_integer_grid(mut self) -> Self {
         let top = self.range_base + u16::MAX as f64 * self.range_step;
         if self.range_base.fract() == 0.0 && top - self.range_base <= u16::MAX as f64 {
@@ -394,7 +424,8 @@ impl Quantization {
 }
 
 /// The smallest error code of `table` decoding to `≥ e` (0 for `e ≤ 0`,
-/// 255 for NaN or errors beyond the grid).
+/// 255 for NaN or errors beyond the grid): a guess from the logarithm,
+/// then exact steps along the (increasing) table.
 fn error_code(table: &[f32; 256], e: f32) -> u8 {
     if e.is_nan() {
         return 255;
@@ -402,7 +433,16 @@ fn error_code(table: &[f32; 256], e: f32) -> u8 {
     if e <= 0.0 {
         return 0;
     }
-    (1 + table[1..].partition_point(|&t| t < e)).min(255) as u8
+    let octaves = (e as f64 / table[1] as f64).log2();
+    let guess = 1.0 + (octaves * ERROR_CODES_PER_OCTAVE as f64).ceil();
+    let mut c = guess.clamp(1.0, 255.0) as usize;
+    while c > 1 && table[c - 1] >= e {
+        c -= 1;
+    }
+    while c < 255 && table[c] < e {
+        c += 1;
+    }
+    c as u8
 }
 
 /// The quantized code bytes of one entry (see [`Quantization`]).
@@ -427,24 +467,24 @@ impl DiamondMeta {
 
     /// Quantizes exact bounds on the given grids (values beyond them get
     /// the outermost codes, which may then not bound them).
-    pub(crate) fn quantize_with(
+    pub(crate) fn quantize_with<B: ExactBounds + ?Sized>(
         lattice: &Lattice,
         spacing: [f64; 3],
-        exact: &ExactMeta,
+        exact: &B,
         quant: Quantization,
     ) -> Self {
         let n = lattice.padded_len();
         assert!(
-            exact.error.len() == n && exact.range_lo.len() == n && exact.range_hi.len() == n,
+            exact.entry_count() == n,
             "exact metadata of {} entries for a padded grid of {n} points",
-            exact.error.len()
+            exact.entry_count()
         );
         assert!(quant.is_valid(), "invalid quantization {quant:?}");
         let error_table = quant.error_table();
         let codes = (0..n)
             .into_par_iter()
             .map(|i| {
-                let (e, lo, hi) = (exact.error[i], exact.range_lo[i], exact.range_hi[i]);
+                let (e, lo, hi) = exact.entry(i);
                 entry_code(&quant, &error_table, e, lo, hi)
             })
             .collect();
@@ -453,6 +493,54 @@ impl DiamondMeta {
             quant,
             error_table,
             radius: SphereRadii::world_units(lattice.octaves, spacing),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition: one more than the count of table values below `e`.
+    fn by_search(table: &[f32; 256], e: f32) -> u8 {
+        if e.is_nan() {
+            return 255;
+        }
+        if e <= 0.0 {
+            return 0;
+        }
+        (1 + table[1..].partition_point(|&t| t < e)).min(255) as u8
+    }
+
+    #[test]
+    fn error_code_is_the_smallest_code_reaching_the_error() {
+        for e_min in [1e-30, 3.7e-4, 1.0, 0.123456, 5e20] {
+            let q = Quantization {
+                range_base: 0.0,
+                range_step: 1.0,
+                error_min: e_min,
+                open_below: false,
+                open_above: false,
+            };
+            let table = q.error_table();
+            let mut probes = vec![
+                0.0,
+                -1.0,
+                f32::NAN,
+                f32::INFINITY,
+                f32::MIN_POSITIVE,
+                f32::MAX,
+            ];
+            for &t in &table[1..] {
+                probes.extend([t, t.next_up(), t.next_down(), t * 0.999, t * 1.001]);
+            }
+            for p in probes {
+                assert_eq!(
+                    error_code(&table, p),
+                    by_search(&table, p),
+                    "e_min {e_min}, e {p:e}"
+                );
+            }
         }
     }
 }

@@ -300,7 +300,10 @@ pub(crate) fn meta_hull(lattice: &Lattice, files: &mut MetaFiles) -> Result<Meta
         files.a.read(z, &mut lo)?;
         files.rh.read(z, &mut hi)?;
         canonical_level0(lattice, z, &mut e, &mut lo, &mut hi);
-        hull = MetaHull::join(hull, MetaHull::scan(&e, &lo, &hi));
+        hull = MetaHull::join(
+            hull,
+            MetaHull::scan(e.iter().zip(&lo).zip(&hi).map(|((&e, &l), &h)| (e, l, h))),
+        );
     }
     Ok(hull)
 }

@@ -1,0 +1,479 @@
+//! The bounds pass (DESIGN §5) as sweeps over flat arrays: per level, every
+//! vertex's neighbours are fixed linear offsets (one table per odd-axis
+//! mask), so a level is a parallel loop over z-planes with no hashing and
+//! no allocation per vertex. It computes exactly what the definitions in
+//! [`crate::diamond::bounds`] say, with the same floating-point operations
+//! in the same order as the per-vertex functions (`diamond_own_error`,
+//! `nest`), so the bounds are bit-identical to theirs.
+//!
+//! One array of entries `[e, lo, hi]` per padded vertex carries everything:
+//! pass 1 (decode level by level) writes each vertex's own error into `e`
+//! and its value hull over the levels into `lo`, `hi`; pass 2 (finest level
+//! first) overwrites a level's entries with their nested bounds, reading
+//! the hulls of coarser vertices (not yet nested) and the nested bounds of
+//! the children (one level finer, already nested).
+
+use super::MetaHull;
+use crate::diamond::{vertex_offsets, SphereRadii};
+use crate::wavelet::encoded::EncodedVolume;
+use crate::wavelet::lattice::Lattice;
+use rayon::prelude::*;
+
+/// `[error, range lo, range hi]` of one padded vertex.
+pub(crate) type Entry = [f32; 3];
+
+/// Box sides a vertex lies on: bit `2j` for coordinate `j = 0`, bit
+/// `2j + 1` for `j = N_j − 1`.
+type Sides = u8;
+
+/// A neighbour at a fixed linear offset, outside the box for a vertex on
+/// any of the sides `need` names. Along an axis where a vertex is odd the
+/// offsets stay inside (odd multiples of `h` are at least `h` from either
+/// end, `N_j − 1` being a multiple of `2h`); along an even one an offset
+/// of `±h` (or `±h/2` for an edge's children, whose cell is `±h` away)
+/// leaves the box exactly when the vertex is on that side.
+#[derive(Clone, Copy, Debug)]
+struct Tap {
+    delta: isize,
+    need: Sides,
+}
+
+impl Tap {
+    /// The neighbour `d · unit` (per axis) away.
+    fn new(d: [i64; 3], unit: i64, strides: [isize; 3]) -> Tap {
+        let mut delta = 0isize;
+        let mut need = 0;
+        for j in 0..3 {
+            delta += (d[j] * unit) as isize * strides[j];
+            if d[j] < 0 {
+                need |= 1 << (2 * j);
+            } else if d[j] > 0 {
+                need |= 1 << (2 * j + 1);
+            }
+        }
+        Tap { delta, need }
+    }
+
+    #[inline]
+    fn at(self, i: usize, sides: Sides) -> Option<usize> {
+        (self.need & sides == 0).then(|| i.wrapping_add_signed(self.delta))
+    }
+}
+
+/// The sides of coordinate `c` on axis `j` of a box of `n` points.
+#[inline]
+fn sides_of(c: usize, j: usize, n: usize) -> Sides {
+    ((c == 0) as u8) << (2 * j) | ((c + 1 == n) as u8) << (2 * j + 1)
+}
+
+/// The vertices of one odd-axis mask of a level: coordinates `start_j +
+/// k·2h` along each axis.
+#[derive(Clone, Copy)]
+struct MaskGrid {
+    mask: u8,
+    start: [usize; 3],
+    step: usize,
+}
+
+impl MaskGrid {
+    fn of_level(lattice: &Lattice, level: u32) -> Vec<MaskGrid> {
+        let ls = lattice.level_step(level);
+        let h = ls.half_stride() as usize;
+        ls.step
+            .masks()
+            .iter()
+            .map(|&mask| MaskGrid {
+                mask,
+                start: [0, 1, 2].map(|j| if mask >> j & 1 == 1 { h } else { 0 }),
+                step: 2 * h,
+            })
+            .collect()
+    }
+
+    /// Whether plane `z` holds vertices of this grid.
+    fn has_plane(&self, z: usize) -> bool {
+        z >= self.start[2] && (z - self.start[2]).is_multiple_of(self.step)
+    }
+
+    /// `f(index in plane, sides)` for every vertex of this grid in plane
+    /// `z` whose row lies in `rows`, row by row.
+    #[inline]
+    fn for_each_in_rows(
+        &self,
+        padded: [usize; 3],
+        z: usize,
+        rows: std::ops::Range<usize>,
+        mut f: impl FnMut(usize, Sides),
+    ) {
+        let [px, py, pz] = padded;
+        let sz = sides_of(z, 2, pz);
+        let first = self.start[1]
+            + rows.start.saturating_sub(self.start[1]).div_ceil(self.step) * self.step;
+        for y in (first..rows.end.min(py)).step_by(self.step) {
+            let syz = sz | sides_of(y, 1, py);
+            for x in (self.start[0]..px).step_by(self.step) {
+                f(x + px * y, syz | sides_of(x, 0, px));
+            }
+        }
+    }
+}
+
+/// Rows of a plane handled together: the rows a band's stencils reach in
+/// the planes around stay in cache while every mask of a level visits it.
+const BAND_ROWS: usize = 16;
+
+/// The bands of rows of a plane of `py` rows.
+fn bands(py: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..py)
+        .step_by(BAND_ROWS)
+        .map(move |y| y..(y + BAND_ROWS).min(py))
+}
+
+/// The own-error stencil of one mask (see `own_error::centre_gradient`):
+/// per axis the pairs `(+, −)` whose differences are averaged, in the
+/// order the definition sums them.
+struct GradientStencil {
+    pairs: [Vec<(Tap, Tap)>; 3],
+    /// `h · spacing_j`.
+    step: [f64; 3],
+    /// The sphere radius `R`, world units (the cap of the error).
+    radius: f64,
+}
+
+impl GradientStencil {
+    fn new(mask: u8, h: u32, strides: [isize; 3], spacing: [f64; 3], radius_index: f64) -> Self {
+        let unit = h as i64;
+        let pairs = [0, 1, 2].map(|axis| {
+            let others: Vec<usize> = if mask >> axis & 1 == 1 {
+                (0..3)
+                    .filter(|&i| i != axis && mask >> i & 1 == 1)
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            (0..1usize << others.len())
+                .map(|combo| {
+                    let mut d = [0i64; 3];
+                    for (k, &i) in others.iter().enumerate() {
+                        d[i] = if combo >> k & 1 == 1 { 1 } else { -1 };
+                    }
+                    let (mut hi, mut lo) = (d, d);
+                    hi[axis] = 1;
+                    lo[axis] = -1;
+                    (Tap::new(hi, unit, strides), Tap::new(lo, unit, strides))
+                })
+                .collect()
+        });
+        let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
+        GradientStencil {
+            pairs,
+            step: [0, 1, 2].map(|j| h as f64 * spacing[j]),
+            radius: radius_index * max_spacing,
+        }
+    }
+
+    /// `e_own = min(R, |d| / g)` of the vertex at `i` (sides `sides`) with
+    /// detail `detail`, `g` from the coarser field `values`.
+    #[inline]
+    fn own_error(&self, values: &[f32], i: usize, sides: Sides, detail: f32) -> f32 {
+        let detail = detail.abs() as f64;
+        if detail == 0.0 {
+            return 0.0;
+        }
+        let mut g2 = 0.0;
+        for axis in 0..3 {
+            let mut sum = 0.0;
+            let mut n = 0;
+            for &(hi, lo) in &self.pairs[axis] {
+                if let (Some(a), Some(b)) = (hi.at(i, sides), lo.at(i, sides)) {
+                    sum += (values[a] as f64 - values[b] as f64) / 2.0;
+                    n += 1;
+                }
+            }
+            if n > 0 {
+                let gi = sum / n as f64 / self.step[axis];
+                g2 += gi * gi;
+            }
+        }
+        let g: f64 = g2.sqrt();
+        (if g > 0.0 {
+            (detail / g).min(self.radius)
+        } else {
+            self.radius
+        }) as f32
+    }
+}
+
+/// The nesting stencil of one mask: the other vertices of the diamond's
+/// tetrahedra (`vertex_offsets`) and its children (`children_at`).
+struct NestStencil {
+    ring: Vec<Tap>,
+    children: Vec<Tap>,
+}
+
+impl NestStencil {
+    fn new(mask: u8, h: u32, strides: [isize; 3]) -> Self {
+        let unit = h as i64;
+        let ring = vertex_offsets(mask)
+            .iter()
+            .map(|d| Tap::new(d.map(i64::from), unit, strides))
+            .collect();
+        let mut children = Vec::new();
+        if mask.count_ones() >= 2 {
+            for i in (0..3).filter(|&i| mask >> i & 1 == 1) {
+                for s in [-1, 1] {
+                    let mut d = [0i64; 3];
+                    d[i] = s;
+                    children.push(Tap::new(d, unit, strides));
+                }
+            }
+        } else if h > 1 {
+            // Two cube centres in each cell `v ± h·e_b ± h·e_c` in the box,
+            // `h/2` off the cell's middle along the split edge.
+            let a = mask.trailing_zeros() as usize;
+            let (b, c) = ((a + 1) % 3, (a + 2) % 3);
+            for sb in [-1, 1] {
+                for sc in [-1, 1] {
+                    for sa in [-1, 1] {
+                        let mut d = [0i64; 3];
+                        d[a] = sa;
+                        d[b] = sb;
+                        d[c] = sc;
+                        children.push(Tap::new(d, unit / 2, strides));
+                    }
+                }
+            }
+        }
+        NestStencil { ring, children }
+    }
+}
+
+/// Entries shared by the tasks of one level's nesting, read and written
+/// through a raw pointer (see [`nest_level`] for why that is sound).
+#[derive(Clone, Copy)]
+struct SharedEntries {
+    ptr: *mut Entry,
+    len: usize,
+}
+
+// SAFETY: the pointer is only dereferenced inside `nest_level`, whose
+// tasks write disjoint entries and never read an entry another task writes.
+unsafe impl Send for SharedEntries {}
+unsafe impl Sync for SharedEntries {}
+
+impl SharedEntries {
+    /// Entry `j`.
+    ///
+    /// # Safety
+    /// No other thread writes entry `j` meanwhile.
+    #[inline]
+    unsafe fn read(self, j: usize) -> Entry {
+        assert!(j < self.len);
+        // SAFETY: in bounds (checked), and not written concurrently (the
+        // caller's promise).
+        unsafe { *self.ptr.add(j) }
+    }
+
+    /// Sets entry `i`.
+    ///
+    /// # Safety
+    /// No other thread reads or writes entry `i` meanwhile.
+    #[inline]
+    unsafe fn write(self, i: usize, e: Entry) {
+        assert!(i < self.len);
+        // SAFETY: in bounds (checked), and accessed by this thread alone
+        // (the caller's promise).
+        unsafe { *self.ptr.add(i) = e }
+    }
+}
+
+/// The exact bounds of every padded vertex of `encoded` (level-0 vertices
+/// canonical: error 0, range `[+∞, −∞]`) and their hull, calling
+/// `progress(done, steps)` after each level of the two passes.
+pub(crate) fn exact_entries(
+    encoded: &EncodedVolume,
+    mut progress: impl FnMut(u32, u32),
+) -> (Vec<Entry>, MetaHull) {
+    let lattice = &encoded.lattice;
+    let finest = lattice.finest_level();
+    let steps = 2 * finest;
+    let [px, py, _] = lattice.padded;
+    let plane = px * py;
+    let strides = [1, px as isize, plane as isize];
+    let radii = SphereRadii::index_units(lattice.octaves);
+    // Pass 1: before decoding level ℓ, `a` holds A_{ℓ−1} on every coarser
+    // vertex and d_v on level-ℓ vertices.
+    let mut a = encoded.coefficients.clone();
+    let mut entries: Vec<Entry> = a.par_iter().map(|&c| [0.0, c, c]).collect();
+    let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii);
+    hulls_and_own_errors(lattice, None, Some(&own(1)), &a, &mut entries);
+    for level in 1..=finest {
+        encoded.transform.decode_level(lattice, &mut a, level);
+        let next = (level < finest).then(|| own(level + 1));
+        hulls_and_own_errors(lattice, Some(level), next.as_ref(), &a, &mut entries);
+        progress(level, steps);
+    }
+    drop(a);
+    // Pass 2: nest, finest level first (children are one level finer).
+    let mut hull = MetaHull::empty();
+    for level in (1..=finest).rev() {
+        hull = MetaHull::join(hull, nest_level(lattice, level, strides, &mut entries));
+        progress(steps + 1 - level, steps);
+    }
+    let k = 1usize << lattice.octaves;
+    entries
+        .par_chunks_mut(plane)
+        .enumerate()
+        .filter(|(z, _)| z.is_multiple_of(k))
+        .for_each(|(_, out)| {
+            for y in (0..py).step_by(k) {
+                for x in (0..px).step_by(k) {
+                    out[x + px * y] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
+                }
+            }
+        });
+    (entries, hull)
+}
+
+/// The own-error stencils of one level's masks.
+struct OwnErrors {
+    grids: Vec<MaskGrid>,
+    stencils: Vec<GradientStencil>,
+}
+
+impl OwnErrors {
+    fn new(lattice: &Lattice, level: u32, spacing: [f64; 3], radii: &SphereRadii<f64>) -> Self {
+        let ls = lattice.level_step(level);
+        let h = ls.half_stride();
+        let [px, py, _] = lattice.padded;
+        let strides = [1, px as isize, (px * py) as isize];
+        let grids = MaskGrid::of_level(lattice, level);
+        let stencils = grids
+            .iter()
+            .map(|g| {
+                let r = radii.of(ls.octave, g.mask.count_ones());
+                GradientStencil::new(g.mask, h, strides, spacing, r)
+            })
+            .collect();
+        OwnErrors { grids, stencils }
+    }
+}
+
+/// One sweep over `a` after decoding level `decoded` (`None` before any):
+/// the hulls of that level's new vertices start at their value and the
+/// octave's corners (the stride-`2h` grid, whose values the level's update
+/// changed) widen theirs; then the own errors of the next level `own`,
+/// whose coarser field `a` now holds.
+fn hulls_and_own_errors(
+    lattice: &Lattice,
+    decoded: Option<u32>,
+    own: Option<&OwnErrors>,
+    a: &[f32],
+    entries: &mut [Entry],
+) {
+    let [px, py, _] = lattice.padded;
+    let plane = px * py;
+    let new = decoded
+        .map(|l| MaskGrid::of_level(lattice, l))
+        .unwrap_or_default();
+    let stride = decoded.map_or(0, |l| 2 * lattice.level_step(l).half_stride() as usize);
+    entries
+        .par_chunks_mut(plane)
+        .enumerate()
+        .for_each(|(z, out)| {
+            let base = z * plane;
+            let here = &a[base..base + plane];
+            for rows in bands(py) {
+                for g in new.iter().filter(|g| g.has_plane(z)) {
+                    g.for_each_in_rows(lattice.padded, z, rows.clone(), |i, _| {
+                        out[i][1] = here[i];
+                        out[i][2] = here[i];
+                    });
+                }
+                if stride > 0 && z.is_multiple_of(stride) {
+                    let first = rows.start.div_ceil(stride) * stride;
+                    for y in (first..rows.end).step_by(stride) {
+                        for x in (0..px).step_by(stride) {
+                            let i = x + px * y;
+                            out[i][1] = out[i][1].min(here[i]);
+                            out[i][2] = out[i][2].max(here[i]);
+                        }
+                    }
+                }
+                let Some(own) = own else { continue };
+                for (g, s) in own.grids.iter().zip(&own.stencils) {
+                    if g.has_plane(z) {
+                        g.for_each_in_rows(lattice.padded, z, rows.clone(), |i, sides| {
+                            out[i][0] = s.own_error(a, base + i, sides, here[i]);
+                        });
+                    }
+                }
+            }
+        });
+}
+
+/// Overwrites the entries of `level`'s vertices with their nested bounds:
+/// `e = max(e_own, children's e)`, the range the hull of the ring's hulls
+/// (and its own) and the children's ranges.
+fn nest_level(
+    lattice: &Lattice,
+    level: u32,
+    strides: [isize; 3],
+    entries: &mut [Entry],
+) -> MetaHull {
+    let h = lattice.level_step(level).half_stride();
+    let grids = MaskGrid::of_level(lattice, level);
+    let stencils: Vec<NestStencil> = grids
+        .iter()
+        .map(|g| NestStencil::new(g.mask, h, strides))
+        .collect();
+    let [px, py, pz] = lattice.padded;
+    let plane = px * py;
+    let shared = SharedEntries {
+        ptr: entries.as_mut_ptr(),
+        len: entries.len(),
+    };
+    (0..pz)
+        .into_par_iter()
+        .map(|z| {
+            let mut hull = MetaHull::empty();
+            // SAFETY (of `read` and `write` here): task z writes only the
+            // entries of the level-ℓ vertices in plane z, a set disjoint
+            // from every other task's; it reads their own entries, the
+            // ring's (vertices of the diamond's tetrahedra, of coarser
+            // levels: DESIGN §3) and the children's (level ℓ + 1), never an
+            // entry of another level-ℓ vertex. So no entry is read by one
+            // task while another writes it.
+            let read = |j: usize| unsafe { shared.read(j) };
+            for rows in bands(py) {
+                for (g, s) in grids.iter().zip(&stencils) {
+                    if !g.has_plane(z) {
+                        continue;
+                    }
+                    g.for_each_in_rows(lattice.padded, z, rows.clone(), |i, sides| {
+                        let i = z * plane + i;
+                        let [mut e, mut lo, mut hi] = read(i);
+                        for t in &s.ring {
+                            if let Some(j) = t.at(i, sides) {
+                                let [_, l, u] = read(j);
+                                lo = lo.min(l);
+                                hi = hi.max(u);
+                            }
+                        }
+                        for t in &s.children {
+                            if let Some(j) = t.at(i, sides) {
+                                let [ce, cl, cu] = read(j);
+                                e = e.max(ce);
+                                lo = lo.min(cl);
+                                hi = hi.max(cu);
+                            }
+                        }
+                        unsafe { shared.write(i, [e, lo, hi]) };
+                        hull.add(e, lo, hi);
+                    });
+                }
+            }
+            hull
+        })
+        .reduce(MetaHull::empty, MetaHull::join)
+}
