@@ -1,10 +1,13 @@
-//! Volume input (and the simple volume outputs): raw binary, NRRD and NIfTI-1.
+//! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1
+//! and TIFF stacks.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
-//! and anything else needs a [`RawSpec`] (dims, sample type, endianness and
-//! spacing) for [`raw::read_raw`]. When a `RawSpec` is given the file is read
-//! as raw whatever its name, because the caller said explicitly that it is.
+//! `.tif`, `.tiff` and folders (of TIFF slices) to `tiff::read_tiff` (with
+//! the cargo feature `tiff`), and anything else needs a [`RawSpec`] (dims,
+//! sample type, endianness and spacing) for [`raw::read_raw`]. When a
+//! `RawSpec` is given the file is read as raw whatever its name, because the
+//! caller said explicitly that it is.
 //!
 //! Every reader returns a [`Volume`] whose samples are `f32`, x fastest, in
 //! the voxel order of the file (no reorientation), and whose `sample_type`
@@ -33,6 +36,8 @@ pub mod volume;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
+#[cfg(feature = "tiff")]
+pub mod tiff;
 
 pub use raw::RawSpec;
 
@@ -41,9 +46,10 @@ use crate::input::volume::{checked_voxel_count, SampleType, Volume};
 use std::path::Path;
 
 /// Reads the volume at `path`, choosing the reader by extension
-/// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1.
-/// With `raw` given the file is read as raw binary regardless of its name.
-/// Any other name without `raw` is an [`Error::Format`].
+/// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
+/// `.tif`/`.tiff` or a folder → a TIFF stack. With `raw` given the file is
+/// read as raw binary regardless of its name. Any other name without `raw`
+/// is an [`Error::Format`].
 pub fn open_volume(path: &Path, raw: Option<&RawSpec>) -> Result<Volume> {
     // A missing file is reported as such, whatever its name.
     std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
@@ -53,6 +59,7 @@ pub fn open_volume(path: &Path, raw: Option<&RawSpec>) -> Result<Volume> {
     match Format::from_path(path) {
         Some(Format::Nrrd) => nrrd::read_nrrd(path),
         Some(Format::Nifti) => nifti::read_nifti(path),
+        Some(Format::Tiff) => read_tiff(path),
         None => Err(Error::format(
             path,
             "unknown format; for raw data give --dims and --type",
@@ -67,20 +74,63 @@ pub enum Format {
     Nrrd,
     /// `.nii` and `.nii.gz`.
     Nifti,
+    /// `.tif` and `.tiff` (pages are slices), and folders (of single-page
+    /// TIFF files, one a slice). Read with the cargo feature `tiff`.
+    Tiff,
 }
 
 impl Format {
-    /// The format a file name implies, if any (case-insensitive).
+    /// The format a file name implies, if any (case-insensitive); an
+    /// existing folder is a TIFF stack.
     pub fn from_path(path: &Path) -> Option<Format> {
+        if path.is_dir() {
+            return Some(Format::Tiff);
+        }
         let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
         if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
             Some(Format::Nrrd)
         } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
             Some(Format::Nifti)
+        } else if is_tiff_name(path) {
+            Some(Format::Tiff)
         } else {
             None
         }
     }
+}
+
+/// Whether `path` ends in `.tif` or `.tiff` (case-insensitive).
+pub(crate) fn is_tiff_name(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| {
+        let n = n.to_string_lossy().to_ascii_lowercase();
+        n.ends_with(".tif") || n.ends_with(".tiff")
+    })
+}
+
+/// The refusal of TIFF input in a build without the `tiff` feature.
+#[cfg(not(feature = "tiff"))]
+fn no_tiff(path: &Path) -> Error {
+    Error::format(
+        path,
+        "TIFF input is not available in this build (cargo feature `tiff` of tetralod)",
+    )
+}
+
+/// Reads a TIFF file or folder (see `tiff::read_tiff`).
+fn read_tiff(path: &Path) -> Result<Volume> {
+    #[cfg(feature = "tiff")]
+    return tiff::read_tiff(path);
+    #[cfg(not(feature = "tiff"))]
+    Err(no_tiff(path))
+}
+
+/// Opens a TIFF file or folder as a stream of samples, one page decoded
+/// at a time.
+pub(crate) fn open_tiff_stream(path: &Path) -> Result<SampleStream> {
+    #[cfg(feature = "tiff")]
+    return tiff::open_sample_stream(path);
+    #[cfg(not(feature = "tiff"))]
+    Err(no_tiff(path))
 }
 
 /// `checked_voxel_count`, with its error turned into a format error of `path`.
@@ -285,6 +335,9 @@ pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io
 
 /// The samples of a volume file as a byte stream, positioned at the first
 /// sample, for reading slice by slice ([`crate::store::streaming::FileSlices`]).
+/// A reader that fails with an [`Error`] of its own (a TIFF page that cannot
+/// be decoded) carries it in the `io::Error` ([`std::io::Error::other`]);
+/// [`carried_error`] takes it back out.
 pub(crate) struct SampleStream {
     pub dims: [usize; 3],
     /// The type on disk.
@@ -329,5 +382,19 @@ pub(crate) fn read_until_blank_line(
         if out.len() >= limit {
             return Ok(());
         }
+    }
+}
+
+/// The [`Error`] a [`SampleStream`]'s reader carried in `e`, or `e` itself
+/// when it carries none.
+pub(crate) fn carried_error(e: std::io::Error) -> std::result::Result<Error, std::io::Error> {
+    if !e.get_ref().is_some_and(|inner| inner.is::<Error>()) {
+        return Err(e);
+    }
+    let kind = e.kind();
+    match e.into_inner().map(|inner| inner.downcast::<Error>()) {
+        Some(Ok(carried)) => Ok(*carried),
+        Some(Err(inner)) => Err(std::io::Error::new(kind, inner)),
+        None => Err(std::io::Error::from(kind)),
     }
 }

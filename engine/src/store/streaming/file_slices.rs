@@ -1,7 +1,8 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
-//! and gzip NRRD (attached or detached data) and NIfTI-1 (`.nii`,
-//! `.nii.gz`), through a streaming decompressor where the data are
-//! compressed. Only the header and one slice are ever in memory.
+//! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`)
+//! and TIFF stacks (a page decoded at a time), through a streaming
+//! decompressor where the data are compressed. Only the header and one
+//! slice are ever in memory.
 //!
 //! The checks are those of the whole-file readers ([`crate::input`]): exact
 //! sizes (an uncompressed file before anything is read; a compressed stream
@@ -16,7 +17,7 @@ use crate::input::{size_mismatch, Format, SampleStream};
 use std::io::Read;
 use std::path::Path;
 
-/// The slices of a NRRD or NIfTI file.
+/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices).
 pub struct FileSlices {
     stream: SampleStream,
     z: usize,
@@ -24,13 +25,14 @@ pub struct FileSlices {
 }
 
 impl FileSlices {
-    /// Opens `path` (NRRD or NIfTI by name, see [`crate::input::Format`]) for
+    /// Opens `path` (NRRD, NIfTI or TIFF by name, see [`crate::input::Format`]) for
     /// reading slice by slice. `Ok(None)` when its data cannot be streamed
     /// (ascii NRRD): read it whole instead.
     pub fn open(path: &Path) -> Result<Option<Self>> {
         let stream = match Format::from_path(path) {
             Some(Format::Nrrd) => crate::input::nrrd::open_sample_stream(path)?,
             Some(Format::Nifti) => Some(crate::input::nifti::open_sample_stream(path)?),
+            Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
             None => {
                 return Err(Error::format(
                     path,
@@ -63,6 +65,21 @@ impl FileSlices {
                 self.z
             ),
         )
+    }
+
+    /// A failed read of the stream: the error its reader carried (a TIFF
+    /// page naming its file and page), a decompressor's as a format error,
+    /// else an I/O error.
+    fn read_error(&self, e: std::io::Error) -> Error {
+        let s = &self.stream;
+        match crate::input::carried_error(e) {
+            Ok(carried) => carried,
+            Err(e) if s.compressed => Error::format(
+                &s.data_path,
+                format!("gzip data cannot be decompressed: {e}"),
+            ),
+            Err(e) => Error::io(&s.data_path, e),
+        }
     }
 
     /// After the last slice of a compressed stream: nothing may follow.
@@ -115,13 +132,7 @@ impl SliceSource for FileSlices {
                 Ok(0) => return Err(self.truncated(got as u64)),
                 Ok(n) => got += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) if self.stream.compressed => {
-                    return Err(Error::format(
-                        &self.stream.data_path,
-                        format!("gzip data cannot be decompressed: {e}"),
-                    ))
-                }
-                Err(e) => return Err(Error::io(&self.stream.data_path, e)),
+                Err(e) => return Err(self.read_error(e)),
             }
         }
         let mut data = crate::input::decode_samples(&self.bytes, ty, self.stream.big_endian);
