@@ -1,4 +1,4 @@
-//! Volume input: raw, NRRD, NIfTI-1, dispatch and error policies.
+//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, dispatch and error policies.
 
 use std::path::{Path, PathBuf};
 
@@ -7,6 +7,7 @@ use tetralod::input::{nrrd, open_volume, raw, RawSpec};
 use tetralod::{Error, SampleType, Volume};
 
 mod hostile;
+mod tiff;
 
 const MNI: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -1,10 +1,13 @@
 //! The streamed encoder's working set does not grow with the depth: the
 //! peak heap growth while encoding a volume 8× deeper is at most 1.5× as
-//! large (and well below one copy of the volume), measured with a counting
-//! global allocator. (Its own test binary, so that no other test allocates
+//! large (and well below one copy of the volume), also when the volume is
+//! read page by page from a TIFF file, measured with a counting global
+//! allocator. (Its own test binary, so that no other test allocates
 //! meanwhile.)
 
-use tetralod::store::streaming::{encode_to_store, VolumeSlices, DEFAULT_MEMORY_LIMIT};
+use tetralod::store::streaming::{
+    encode_to_store, FileSlices, SliceSource, VolumeSlices, DEFAULT_MEMORY_LIMIT,
+};
 use tetralod::{SampleType, Volume};
 use tetralod_tests::CountingAllocator;
 
@@ -23,20 +26,31 @@ fn volume(dims: [usize; 3]) -> Volume {
 /// Peak heap bytes above the level at the start of a streamed encode (the
 /// input volume itself is allocated before).
 fn peak_growth(v: &Volume) -> usize {
+    streamed_peak(&mut VolumeSlices::new(v), v.len())
+}
+
+fn streamed_peak(source: &mut dyn SliceSource, voxels: usize) -> usize {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("s.tlod");
     let peak = ALLOC.peak_growth(|| {
-        encode_to_store(
-            &mut VolumeSlices::new(v),
-            Some(3),
-            &out,
-            DEFAULT_MEMORY_LIMIT,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        encode_to_store(source, Some(3), &out, DEFAULT_MEMORY_LIMIT, &mut |_, _| {}).unwrap();
     });
-    assert!(std::fs::metadata(&out).unwrap().len() > v.len() as u64);
+    assert!(std::fs::metadata(&out).unwrap().len() > voxels as u64);
     peak
+}
+
+/// Writes `v` (u8 samples) as a multi-page LZW TIFF.
+fn write_tiff(v: &Volume, path: &std::path::Path) {
+    use tiff::encoder::{colortype::Gray8, Compression, TiffEncoder};
+    let mut enc = TiffEncoder::new(std::fs::File::create(path).unwrap())
+        .unwrap()
+        .with_compression(Compression::Lzw);
+    let [nx, ny, _] = v.dims;
+    for page in v.data.chunks(nx * ny) {
+        let bytes: Vec<u8> = page.iter().map(|&s| s as u8).collect();
+        enc.write_image::<Gray8>(nx as u32, ny as u32, &bytes)
+            .unwrap();
+    }
 }
 
 #[test]
@@ -56,4 +70,17 @@ fn peak_memory_of_streamed_encoding_does_not_grow_with_depth() {
     // voxel).
     let voxels = deep_volume.len();
     assert!(deep < voxels, "peak {deep} B for {voxels} voxels");
+    // Read page by page from a TIFF file: the same bounds.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("deep.tif");
+    write_tiff(&deep_volume, &path);
+    drop(deep_volume);
+    let mut pages = FileSlices::open(&path).unwrap().unwrap();
+    let tiff = streamed_peak(&mut pages, voxels);
+    eprintln!("peak heap growth: depth 320 from TIFF {tiff} B");
+    assert!(
+        tiff as f64 <= 1.5 * shallow as f64,
+        "peak heap growth {tiff} B at depth 320 from TIFF vs {shallow} B at depth 40"
+    );
+    assert!(tiff < voxels, "peak {tiff} B for {voxels} voxels from TIFF");
 }
