@@ -11,8 +11,9 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 /// The input options shared by every command that reads data.
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
-    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, or raw
-    /// with --dims and --type).
+    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
+    /// multi-page .tif/.tiff, a folder of TIFF slices, or raw with --dims and
+    /// --type).
     pub input: Option<PathBuf>,
     /// A built-in field instead of a file: sphere, torus, marschner-lobb,
     /// gaussian or noise, optionally with a size, e.g. torus:96.
@@ -27,7 +28,8 @@ pub struct InputArgs {
     /// Raw input: byte order, little or big.
     #[arg(long, default_value = "little")]
     pub endian: String,
-    /// Raw input: voxel spacing sx,sy,sz in world units.
+    /// Voxel spacing sx,sy,sz in world units: of raw input, or instead of
+    /// the one a file declares.
     #[arg(long, value_delimiter = ',')]
     pub spacing: Option<Vec<f64>>,
     /// Octaves K of the wavelet hierarchy (default: the largest K ≤ 10
@@ -126,9 +128,9 @@ impl InputArgs {
         }
     }
 
-    /// The NRRD or NIfTI file the input names, if it is one (not raw, not a
-    /// store, not synthetic): what the streamed encoder can read slice by
-    /// slice.
+    /// The NRRD, NIfTI or TIFF file (or folder of TIFF slices) the input
+    /// names, if it is one (not raw, not a store, not synthetic): what the
+    /// streamed encoder can read slice by slice.
     pub fn volume_file(&self) -> Result<Option<&Path>> {
         if self.synthetic.is_some() || self.raw_spec()?.is_some() {
             return Ok(None);

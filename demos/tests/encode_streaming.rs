@@ -1,6 +1,6 @@
 //! `tetralod encode` streaming, as a user runs it: the streamed store equals
-//! the in-memory one byte for byte, and an encode killed midway leaves no
-//! store that opens.
+//! the in-memory one byte for byte (raw and TIFF input), and an encode
+//! killed midway leaves no store that opens.
 
 use crate::common::*;
 
@@ -127,4 +127,61 @@ fn an_encode_killed_midway_leaves_no_store() {
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
     assert!(tetralod(&["info", "big.tlod"], d).status.success());
+}
+
+/// Writes a TIFF of `dims[2]` u16 pages (LZW, 2 pixels a unit) as `path`.
+fn tiff_stack(path: &Path, dims: [u32; 3]) {
+    use tiff::encoder::{colortype::Gray16, Compression, Rational, TiffEncoder};
+    let file = std::fs::File::create(path).unwrap();
+    let mut enc = TiffEncoder::new(file)
+        .unwrap()
+        .with_compression(Compression::Lzw);
+    for z in 0..dims[2] {
+        let page: Vec<u16> = (0..dims[0] * dims[1])
+            .map(|i| ((i * 131 + z * 977) % 4099) as u16)
+            .collect();
+        let mut image = enc.new_image::<Gray16>(dims[0], dims[1]).unwrap();
+        image.x_resolution(Rational { n: 2, d: 1 });
+        image.y_resolution(Rational { n: 2, d: 1 });
+        image.write_data(&page).unwrap();
+    }
+}
+
+#[test]
+fn tiff_stacks_stream_into_the_in_memory_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    tiff_stack(&d.join("stack.tif"), [21, 17, 13]);
+    std::fs::create_dir(d.join("slices")).unwrap();
+    for z in 1..=11 {
+        tiff_stack(&d.join(format!("slices/s{z}.tiff")), [9, 14, 1]);
+    }
+    let encode = |input: &str, extra: &[&str], out: &str| {
+        let mut a = vec!["encode", input, "-o", out, "--json"];
+        a.extend_from_slice(extra);
+        ok_json(&a, d)
+    };
+    let spacing = |store: &str| ok_json(&["info", store, "--json"], d)["spacing"].clone();
+    for input in ["stack.tif", "slices"] {
+        assert_eq!(encode(input, &["--streaming"], "s.tlod")["streaming"], true);
+        assert_eq!(encode(input, &[], "m.tlod")["streaming"], false);
+        let m = std::fs::read(d.join("m.tlod")).unwrap();
+        assert!(m == std::fs::read(d.join("s.tlod")).unwrap(), "{input}");
+        assert_eq!(spacing("s.tlod"), serde_json::json!([0.5, 0.5, 0.5]));
+        // --spacing replaces the file's, streamed or not.
+        let over = ["--spacing", "1,2,3"];
+        encode(input, &[&over[..], &["--streaming"]].concat(), "s.tlod");
+        encode(input, &over, "m.tlod");
+        let m = std::fs::read(d.join("m.tlod")).unwrap();
+        assert!(m == std::fs::read(d.join("s.tlod")).unwrap(), "{input}");
+        assert_eq!(spacing("s.tlod"), serde_json::json!([1.0, 2.0, 3.0]));
+    }
+    // A folder without TIFF files is refused, streamed or not.
+    std::fs::create_dir(d.join("empty")).unwrap();
+    for extra in [&["--streaming"][..], &[]] {
+        let mut a = vec!["encode", "empty", "-o", "e.tlod"];
+        a.extend_from_slice(extra);
+        fails_with(&a, d, "must hold .tif or .tiff files");
+    }
+    assert!(!d.join("e.tlod").exists());
 }

@@ -152,8 +152,8 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 }
 
 /// Encodes streaming with a progress bar (rate and ETA, hidden when
-/// `quiet`): raw files are read slice by slice, other inputs are read
-/// first.
+/// `quiet`): raw, NRRD, NIfTI and TIFF files are read slice by slice, other
+/// inputs are read first.
 fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
     let t0 = Instant::now();
     let limit = args.streaming_budget();
@@ -161,7 +161,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         Some(_) => None,
         None => args.input.raw_file()?,
     };
-    // NRRD and NIfTI (also gzip-compressed) stream too; ascii NRRD is read
+    // NRRD, NIfTI (also gzip-compressed) and TIFF stream too; ascii NRRD is read
     // whole.
     let mut file_slices = match (&read, &raw) {
         (None, None) => match args.input.volume_file()? {
@@ -189,7 +189,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             };
             if !args.json {
                 eprintln!(
-                    "note: streaming reads raw, NRRD and NIfTI files slice by slice; this input \
+                    "note: streaming reads raw, NRRD, NIfTI and TIFF files slice by slice; this input \
                      was read whole"
                 );
             }
@@ -276,8 +276,8 @@ fn wants_streaming(args: &Args) -> Result<bool> {
         let lattice = Lattice::with_octaves(spec.dims, args.input.octaves)?;
         return Ok(in_memory_bytes(&lattice) > limit);
     }
-    // A NRRD or NIfTI file: its header gives the size without reading the
-    // samples.
+    // A NRRD, NIfTI or TIFF file: its headers give the size without reading
+    // the samples.
     if let Some(path) = args.input.volume_file()? {
         if let Some(f) = FileSlices::open(path)? {
             let lattice = Lattice::with_octaves(f.dims(), args.input.octaves)?;
