@@ -551,6 +551,15 @@ fn bench_reports_every_row() {
     assert_eq!(stores[0]["transform"], "f32");
     let part = |k: &str| stores[0][k].as_u64().unwrap();
     assert!(part("coefficient_bytes") + part("meta_bytes") < part("bytes"));
+    // Every phase of making the store is timed; lifting and bounds are the
+    // rows above.
+    let phases = &stores[0]["seconds"];
+    for k in ["lifting", "bounds", "compression", "write"] {
+        assert!(phases[k].as_f64().unwrap() > 0.0, "{k}: {v}");
+    }
+    assert_eq!(phases["lifting"], v["encode"]["seconds"]);
+    assert_eq!(phases["bounds"], v["diamond_bounds_seconds"]);
+    assert!(v["read_seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(v["orbit"]["frames"], 4);
     // The isovalue step is 1% of the torus's value range above the isovalue
     // and still meets the surface.

@@ -64,10 +64,12 @@ pub fn run(args: Args) -> Result<()> {
         return Err(Error::invalid("--frames must be at least 1"));
     }
     let report = Report::new(args.json);
+    let t = Instant::now();
     let volume = match args.input.open()? {
         Source::Volume(v) => v,
         Source::Store(e) => e.input_volume(),
     };
+    let read_s = t.elapsed().as_secs_f64();
     let voxels = volume.len() as f64;
     let (encode_s, encoded) = timed(args.runs, || {
         EncodedVolume::encode(&volume, args.input.octaves)
@@ -80,7 +82,13 @@ pub fn run(args: Args) -> Result<()> {
         c
     });
     let (meta_s, meta) = timed(1, || DiamondMeta::compute(&encoded));
-    let stores = store_rows(&volume, &encoded, &meta, args.input.octaves)?;
+    let phases = Phases {
+        lifting: encode_s,
+        bounds: meta_s,
+        compression: 0.0,
+        write: 0.0,
+    };
+    let stores = store_rows(&volume, (&encoded, &meta, phases), args.input.octaves)?;
     let iso = args
         .iso
         .unwrap_or((encoded.value_range.0 + encoded.value_range.1) / 2.0);
@@ -137,6 +145,7 @@ pub fn run(args: Args) -> Result<()> {
         lattice.octaves,
         args.pixel_error
     ));
+    report.say(format!("read                   {:>9.3} s", read_s));
     report.say(format!(
         "encode                 {:>9.3} s  {:>8.1} Mvoxel/s",
         encode_s,
@@ -150,9 +159,18 @@ pub fn run(args: Args) -> Result<()> {
     report.say(format!("diamond bounds         {:>9.3} s", meta_s));
     let raw_bytes = (volume.len() * volume.sample_type.bytes()) as u64;
     for r in &stores {
+        let p = &r.seconds;
         report.say(format!(
-            "store ({:<7})        {:>9.3} s  {:>10} bytes ({} coefficients, {} metadata; raw input {raw_bytes})",
-            r.transform, r.write_seconds, r.bytes, r.coefficient_bytes, r.meta_bytes
+            "store ({:<7})        {:>9.3} s  {:>10} bytes ({} coefficients, {} metadata; raw input {raw_bytes}): read {read_s:.3} s, lifting {:.3} s, bounds {:.3} s, compression {:.3} s, write {:.3} s",
+            r.transform,
+            read_s + p.total(),
+            r.bytes,
+            r.coefficient_bytes,
+            r.meta_bytes,
+            p.lifting,
+            p.bounds,
+            p.compression,
+            p.write
         ));
     }
     report.say(format!(
@@ -188,6 +206,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     report.json(&serde_json::json!({
         "dims": lattice.dims, "octaves": lattice.octaves, "iso": iso, "pixel_error": args.pixel_error,
+        "read_seconds": read_s,
         "encode": {"seconds": encode_s, "mvoxels_per_s": voxels / encode_s / 1e6},
         "decode": {"seconds": decode_s, "mvoxels_per_s": voxels / decode_s / 1e6},
         "diamond_bounds_seconds": meta_s,
@@ -204,25 +223,42 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The phases of encoding a volume into a store, seconds.
+#[derive(Clone, Copy, serde::Serialize)]
+struct Phases {
+    lifting: f64,
+    bounds: f64,
+    compression: f64,
+    write: f64,
+}
+
+impl Phases {
+    fn total(&self) -> f64 {
+        self.lifting + self.bounds + self.compression + self.write
+    }
+}
+
 /// One compressed store the input gives: its size and parts, and the time
-/// to write it (integer-mode encoding included for the integer row).
+/// of each phase of making it from the volume read.
 #[derive(serde::Serialize)]
 struct StoreRow {
     transform: &'static str,
     bytes: u64,
     coefficient_bytes: u64,
     meta_bytes: u64,
-    write_seconds: f64,
+    seconds: Phases,
 }
 
-/// Writes the default (compressed f32) store and, for u8/u16/i16 input,
-/// the lossless integer store, to a temporary file; reports their sizes.
+/// Writes the default (compressed) f32 store of `f32_encoding` (the
+/// volume's encoding, its bounds and their times) and, for u8/u16/i16
+/// input, the lossless integer store, to a temporary file; reports their
+/// sizes and the time of each phase.
 fn store_rows(
     volume: &tetralod::Volume,
-    encoded: &EncodedVolume,
-    meta: &DiamondMeta,
+    f32_encoding: (&EncodedVolume, &DiamondMeta, Phases),
     octaves: Option<u32>,
 ) -> Result<Vec<StoreRow>> {
+    use tetralod::store::{encode_store, StoreOptions};
     use tetralod::wavelet::transform::Transform;
     let path = std::env::temp_dir().join(format!("tetralod-bench-{}.tlod", std::process::id()));
     let mut rows = Vec::new();
@@ -230,14 +266,32 @@ fn store_rows(
         if !transform.supports(volume.sample_type) {
             continue;
         }
-        let t = Instant::now();
-        let summary = if transform == Transform::F32 {
-            tetralod::store::write_store(&path, encoded, meta)
+        let integer;
+        let (encoded, meta, mut phases) = if transform == Transform::F32 {
+            f32_encoding
         } else {
-            EncodedVolume::encode_with_transform(volume, octaves, transform, |_, _| {})
-                .and_then(|e| tetralod::store::write_store(&path, &e, &DiamondMeta::compute(&e)))
+            let t = Instant::now();
+            let encoded =
+                EncodedVolume::encode_with_transform(volume, octaves, transform, |_, _| {})?;
+            let lifting = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let meta = DiamondMeta::compute(&encoded);
+            let bounds = t.elapsed().as_secs_f64();
+            integer = (encoded, meta);
+            let phases = Phases {
+                lifting,
+                bounds,
+                compression: 0.0,
+                write: 0.0,
+            };
+            (&integer.0, &integer.1, phases)
         };
-        let seconds = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let bytes = encode_store(&path, encoded, meta, StoreOptions::default())?;
+        phases.compression = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let summary = bytes.write(&path);
+        phases.write = t.elapsed().as_secs_f64();
         let _ = std::fs::remove_file(&path);
         let summary = summary?;
         rows.push(StoreRow {
@@ -245,7 +299,7 @@ fn store_rows(
             bytes: summary.bytes,
             coefficient_bytes: summary.level_bytes.iter().sum(),
             meta_bytes: summary.level_meta_bytes.iter().sum(),
-            write_seconds: seconds,
+            seconds: phases,
         });
     }
     Ok(rows)

@@ -134,6 +134,23 @@ pub fn encode_with_transform(
     Ok(encoded)
 }
 
+/// Runs `f` under a spinner naming the phase `what` (hidden when `quiet`).
+fn with_spinner<T>(what: &str, quiet: bool, f: impl FnOnce() -> T) -> T {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new_spinner()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} {elapsed}").expect("valid template"),
+    );
+    bar.set_message(what.to_string());
+    bar.enable_steady_tick(std::time::Duration::from_millis(100));
+    let out = f();
+    bar.finish_and_clear();
+    out
+}
+
 /// Computes the per-diamond metadata with a progress bar (hidden when
 /// `quiet`).
 pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
@@ -319,20 +336,26 @@ pub fn run(args: Args) -> Result<()> {
     let meta = meta_with_progress(&encoded, args.json);
     let meta_seconds = t2.elapsed().as_secs_f64();
     let t3 = Instant::now();
-    let summary =
-        tetralod::store::write_store_with(&args.output, &encoded, &meta, args.store_options())?;
-    let write_seconds = t3.elapsed().as_secs_f64();
+    let bytes = with_spinner("compressing", args.json, || {
+        tetralod::store::encode_store(&args.output, &encoded, &meta, args.store_options())
+    })?;
+    let compress_seconds = t3.elapsed().as_secs_f64();
+    let t4 = Instant::now();
+    let summary = with_spinner("writing", args.json, || bytes.write(&args.output))?;
+    let write_seconds = t4.elapsed().as_secs_f64();
     let voxels = volume.len() as f64;
     let meta_bytes: u64 = summary.level_meta_bytes.iter().sum();
     report.say(format!(
-        "wrote {} ({} bytes, {} of them diamond metadata, K = {}), encode {:.3} s ({:.1} Mvoxel/s), metadata {:.3} s, write {:.3} s",
+        "wrote {} ({} bytes, {} of them diamond metadata, K = {}): read {:.3} s, lifting {:.3} s ({:.1} Mvoxel/s), bounds {:.3} s, compression {:.3} s, write {:.3} s",
         args.output.display(),
         summary.bytes,
         meta_bytes,
         encoded.lattice.octaves,
+        read_seconds,
         encode_seconds,
         voxels / encode_seconds / 1e6,
         meta_seconds,
+        compress_seconds,
         write_seconds
     ));
     report.json(&serde_json::json!({
@@ -349,6 +372,7 @@ pub fn run(args: Args) -> Result<()> {
             "read": read_seconds,
             "encode": encode_seconds,
             "meta": meta_seconds,
+            "compress": compress_seconds,
             "write": write_seconds,
         },
     }));

@@ -233,11 +233,28 @@ fn unplanes<T>(bytes: &[u8], p: usize, n: usize, f: impl Fn(u32) -> T) -> Vec<T>
     }
 }
 
+/// One zstd frame of `bytes` at `level`, with the thread's compression
+/// context (the same frame a fresh context gives: zstd's output depends on
+/// the parameters only).
 fn compress(bytes: &[u8], level: i32) -> Vec<u8> {
-    zstd::bulk::compress(bytes, level).expect("zstd compresses any input held in memory")
+    COMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        let stale = slot.as_ref().is_none_or(|(l, _)| *l != level);
+        if stale {
+            let c = zstd::bulk::Compressor::new(level).expect("a zstd context for a valid level");
+            *slot = Some((level, c));
+        }
+        let (_, c) = slot.as_mut().expect("created above");
+        c.compress(bytes)
+            .expect("zstd compresses any input held in memory")
+    })
 }
 
 thread_local! {
+    /// One zstd compression context per thread and its level, reused across
+    /// the small chunks of a store instead of one allocated per chunk.
+    static COMPRESSOR: std::cell::RefCell<Option<(i32, zstd::bulk::Compressor<'static>)>> =
+        const { std::cell::RefCell::new(None) };
     /// One zstd decompression context per thread, reused: creating one per
     /// chunk cost 3% of a first frame read from disk (chunks are small).
     static DECOMPRESSOR: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =

@@ -534,6 +534,8 @@ mod tests {
             for &t in &table[1..] {
                 probes.extend([t, t.next_up(), t.next_down(), t * 0.999, t * 1.001]);
             }
+            // Between the codes and far outside the grid.
+            probes.extend((0..6000).map(|k| (e_min * 2f64.powf(k as f64 / 250.0 - 8.0)) as f32));
             for p in probes {
                 assert_eq!(
                     error_code(&table, p),

@@ -94,7 +94,9 @@ pub use header::{ChunkEntry, LevelInfo, Section, StoreHeader};
 pub(crate) use read::read_exact_at;
 pub use read::{read_header, read_prefix, read_store, read_store_with_meta, StoreReader};
 pub(crate) use write::{build_header, section_order, ChunkSummary, SectionSummary, VolumeFacts};
-pub use write::{write_store, write_store_with, StoreOptions, StoreSummary};
+pub use write::{
+    encode_store, write_store, write_store_with, StoreBytes, StoreOptions, StoreSummary,
+};
 
 use super::codec;
 use crate::diamond::bounds::META_CODE_BYTES;

@@ -94,12 +94,30 @@ pub fn write_store_with(
     meta: &DiamondMeta,
     options: StoreOptions,
 ) -> Result<StoreSummary> {
+    encode_store(path, encoded, meta, options)?.write(path)
+}
+
+/// A store encoded in memory (header and chunks), ready to be written:
+/// [`encode_store`] and [`StoreBytes::write`] are the two phases of
+/// [`write_store_with`] (compression, then the file).
+pub struct StoreBytes {
+    header: HeaderBytes,
+    sections: Vec<SectionBytes>,
+}
+
+/// Encodes the chunks of `encoded` and `meta` with `options` (in parallel)
+/// and assembles the header; `path` names the store in errors.
+pub fn encode_store(
+    path: &Path,
+    encoded: &EncodedVolume,
+    meta: &DiamondMeta,
+    options: StoreOptions,
+) -> Result<StoreBytes> {
     check_storable(path, encoded, meta)?;
     let (coefficient_encoding, diamond_encoding) = options.encodings(encoded.transform);
     if codec::is_integer(coefficient_encoding) {
         check_integer_coefficients(path, encoded)?;
     }
-    let lattice = encoded.lattice;
     let sections = encode_sections(
         encoded,
         meta,
@@ -109,7 +127,7 @@ pub fn write_store_with(
     );
     let summaries: Vec<SectionSummary> = sections.iter().map(SectionBytes::summary).collect();
     let facts = VolumeFacts {
-        lattice,
+        lattice: encoded.lattice,
         spacing: encoded.spacing,
         origin: encoded.origin,
         sample_type: encoded.sample_type,
@@ -119,16 +137,29 @@ pub fn write_store_with(
         diamond_encoding,
     };
     let header = build_header(path, &facts, meta.quantization(), &summaries)?;
-    write_atomically(path, |w| {
-        w.write_all(&header.prefix)?;
-        for s in &sections {
-            for c in &s.chunks {
-                w.write_all(&c.bytes)?;
+    Ok(StoreBytes { header, sections })
+}
+
+impl StoreBytes {
+    /// What the store holds, as [`write_store`] reports it.
+    pub fn summary(&self) -> &StoreSummary {
+        &self.header.summary
+    }
+
+    /// Writes the store to `path` atomically (a temporary file beside it,
+    /// renamed over it once complete).
+    pub fn write(self, path: &Path) -> Result<StoreSummary> {
+        write_atomically(path, |w| {
+            w.write_all(&self.header.prefix)?;
+            for s in &self.sections {
+                for c in &s.chunks {
+                    w.write_all(&c.bytes)?;
+                }
             }
-        }
-        Ok(())
-    })?;
-    Ok(header.summary)
+            Ok(())
+        })?;
+        Ok(self.header.summary)
+    }
 }
 
 /// Fails unless `encoded` has a consistent lattice and `encoded` and `meta`
