@@ -77,7 +77,7 @@ pub use diamond::bounds::DiamondMeta;
 pub use error::{Error, Result};
 pub use input::synthetic::Synthetic;
 pub use input::volume::{SampleType, Volume};
-pub use input::{open_volume, RawSpec};
+pub use input::{open_volume, open_volume_with, ArraySelection, RawSpec};
 pub use mesh::{write_mesh, Mesh};
 pub use selection::SelectionParams;
 pub use store::{read_store, write_store, StoreReader};

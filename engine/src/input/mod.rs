@@ -1,13 +1,16 @@
-//! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1
-//! and TIFF stacks.
+//! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
+//! TIFF stacks and Zarr arrays.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
-//! `.tif`, `.tiff` and folders (of TIFF slices) to `tiff::read_tiff` (with
-//! the cargo feature `tiff`), and anything else needs a [`RawSpec`] (dims,
-//! sample type, endianness and spacing) for [`raw::read_raw`]. When a
-//! `RawSpec` is given the file is read as raw whatever its name, because the
-//! caller said explicitly that it is.
+//! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
+//! cargo feature `zarr`), `.tif`, `.tiff` and other folders (of TIFF
+//! slices) to `tiff::read_tiff` (with the cargo feature `tiff`), and
+//! anything else needs a [`RawSpec`] (dims, sample type, endianness and
+//! spacing) for [`raw::read_raw`]. When a `RawSpec` is given the file is
+//! read as raw whatever its name, because the caller said explicitly that
+//! it is. [`open_volume_with`] also takes an [`ArraySelection`]: which
+//! array, channel and timepoint of a Zarr image to read.
 //!
 //! Every reader returns a [`Volume`] whose samples are `f32`, x fastest, in
 //! the voxel order of the file (no reorientation), and whose `sample_type`
@@ -38,6 +41,8 @@ pub mod nrrd;
 pub mod raw;
 #[cfg(feature = "tiff")]
 pub mod tiff;
+#[cfg(feature = "zarr")]
+pub mod zarr;
 
 pub use raw::RawSpec;
 
@@ -47,23 +52,68 @@ use std::path::Path;
 
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
-/// `.tif`/`.tiff` or a folder → a TIFF stack. With `raw` given the file is
-/// read as raw binary regardless of its name. Any other name without `raw`
-/// is an [`Error::Format`].
+/// `.zarr` or a folder of Zarr metadata → Zarr, `.tif`/`.tiff` or another
+/// folder → a TIFF stack. With `raw` given the file is read as raw binary
+/// regardless of its name. Any other name without `raw` is an
+/// [`Error::Format`].
 pub fn open_volume(path: &Path, raw: Option<&RawSpec>) -> Result<Volume> {
+    open_volume_with(path, raw, &ArraySelection::default())
+}
+
+/// [`open_volume`] of the array, channel and timepoint `selection` picks in
+/// a Zarr image; a selection other than the default is refused elsewhere.
+pub fn open_volume_with(
+    path: &Path,
+    raw: Option<&RawSpec>,
+    selection: &ArraySelection,
+) -> Result<Volume> {
     // A missing file is reported as such, whatever its name.
     std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    let format = if raw.is_some() {
+        None
+    } else {
+        Format::from_path(path)
+    };
+    selection.check_applies(path, format)?;
     if let Some(spec) = raw {
         return raw::read_raw(path, spec);
     }
-    match Format::from_path(path) {
+    match format {
         Some(Format::Nrrd) => nrrd::read_nrrd(path),
         Some(Format::Nifti) => nifti::read_nifti(path),
         Some(Format::Tiff) => read_tiff(path),
+        Some(Format::Zarr) => read_zarr(path, selection),
         None => Err(Error::format(
             path,
             "unknown format; for raw data give --dims and --type",
         )),
+    }
+}
+
+/// Which array of a Zarr hierarchy to read, and which channel and
+/// timepoint of it (see `zarr`); the default is the full resolution of the
+/// first OME-NGFF multiscale, channel 0, timepoint 0.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ArraySelection {
+    /// The array's path inside the group (`None`: the default dataset).
+    pub dataset: Option<String>,
+    /// The index on the channel axis (`None`: 0).
+    pub channel: Option<usize>,
+    /// The index on the time axis (`None`: 0).
+    pub timepoint: Option<usize>,
+}
+
+impl ArraySelection {
+    /// Fails when a dataset, channel or timepoint is chosen in a file of
+    /// another format than Zarr (`format`).
+    pub(crate) fn check_applies(&self, path: &Path, format: Option<Format>) -> Result<()> {
+        if format == Some(Format::Zarr) || *self == ArraySelection::default() {
+            return Ok(());
+        }
+        Err(Error::invalid(format!(
+            "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
+            path.display()
+        )))
     }
 }
 
@@ -77,16 +127,27 @@ pub enum Format {
     /// `.tif` and `.tiff` (pages are slices), and folders (of single-page
     /// TIFF files, one a slice). Read with the cargo feature `tiff`.
     Tiff,
+    /// `.zarr`, and folders holding `.zarray`, `.zgroup`, `.zattrs` or
+    /// `zarr.json` (Zarr v2 or v3, OME-NGFF). Read with the cargo feature
+    /// `zarr`.
+    Zarr,
 }
 
 impl Format {
-    /// The format a file name implies, if any (case-insensitive); an
-    /// existing folder is a TIFF stack.
+    /// The format a file name implies, if any (case-insensitive); a folder
+    /// of Zarr metadata is Zarr, any other existing folder a TIFF stack.
     pub fn from_path(path: &Path) -> Option<Format> {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_ascii_lowercase());
+        let zarr_name = name.as_deref().is_some_and(|n| n.ends_with(".zarr"));
+        if zarr_name || (path.is_dir() && is_zarr_folder(path)) {
+            return Some(Format::Zarr);
+        }
         if path.is_dir() {
             return Some(Format::Tiff);
         }
-        let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
+        let name = name?;
         if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
             Some(Format::Nrrd)
         } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
@@ -114,6 +175,51 @@ fn no_tiff(path: &Path) -> Error {
         path,
         "TIFF input is not available in this build (cargo feature `tiff` of tetralod)",
     )
+}
+
+/// Whether the folder `dir` holds Zarr metadata (`.zarray`, `.zgroup`,
+/// `.zattrs` or `zarr.json`).
+fn is_zarr_folder(dir: &Path) -> bool {
+    [".zarray", ".zgroup", ".zattrs", "zarr.json"]
+        .iter()
+        .any(|name| dir.join(name).is_file())
+}
+
+/// The refusal of Zarr input in a build without the `zarr` feature.
+#[cfg(not(feature = "zarr"))]
+fn no_zarr(path: &Path) -> Error {
+    Error::format(
+        path,
+        "Zarr input is not available in this build (cargo feature `zarr` of tetralod)",
+    )
+}
+
+/// Reads the array `selection` picks in a Zarr folder (see
+/// `zarr::read_zarr`).
+fn read_zarr(path: &Path, selection: &ArraySelection) -> Result<Volume> {
+    #[cfg(feature = "zarr")]
+    return zarr::read_zarr(path, selection);
+    #[cfg(not(feature = "zarr"))]
+    Err({
+        let _ = selection;
+        no_zarr(path)
+    })
+}
+
+/// Opens the array `selection` picks in a Zarr folder as a stream of
+/// samples, a slab of chunks (at most `memory_limit / 8` bytes) at a time.
+pub(crate) fn open_zarr_stream(
+    path: &Path,
+    selection: &ArraySelection,
+    memory_limit: usize,
+) -> Result<SampleStream> {
+    #[cfg(feature = "zarr")]
+    return zarr::open_sample_stream(path, selection, memory_limit);
+    #[cfg(not(feature = "zarr"))]
+    Err({
+        let _ = (selection, memory_limit);
+        no_zarr(path)
+    })
 }
 
 /// Reads a TIFF file or folder (see `tiff::read_tiff`).

@@ -1,8 +1,9 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
-//! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`)
-//! and TIFF stacks (a page decoded at a time), through a streaming
-//! decompressor where the data are compressed. Only the header and one
-//! slice are ever in memory.
+//! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`),
+//! TIFF stacks (a page decoded at a time) and Zarr arrays (a z-slab of
+//! chunks at a time, at most an eighth of the memory limit), through a
+//! streaming decompressor where the data are compressed. Only the header
+//! and one slice (or slab) are ever in memory.
 //!
 //! The checks are those of the whole-file readers ([`crate::input`]): exact
 //! sizes (an uncompressed file before anything is read; a compressed stream
@@ -13,11 +14,12 @@
 use super::SliceSource;
 use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
-use crate::input::{size_mismatch, Format, SampleStream};
+use crate::input::{size_mismatch, ArraySelection, Format, SampleStream};
 use std::io::Read;
 use std::path::Path;
 
-/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices).
+/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices), or
+/// of a Zarr array.
 pub struct FileSlices {
     stream: SampleStream,
     z: usize,
@@ -25,14 +27,36 @@ pub struct FileSlices {
 }
 
 impl FileSlices {
-    /// Opens `path` (NRRD, NIfTI or TIFF by name, see [`crate::input::Format`]) for
-    /// reading slice by slice. `Ok(None)` when its data cannot be streamed
-    /// (ascii NRRD): read it whole instead.
+    /// Opens `path` (NRRD, NIfTI, TIFF or Zarr by name, see
+    /// [`crate::input::Format`]) for reading slice by slice. `Ok(None)` when
+    /// its data cannot be streamed (ascii NRRD): read it whole instead.
     pub fn open(path: &Path) -> Result<Option<Self>> {
-        let stream = match Format::from_path(path) {
+        Self::open_with(
+            path,
+            &ArraySelection::default(),
+            super::DEFAULT_MEMORY_LIMIT,
+        )
+    }
+
+    /// [`FileSlices::open`] of the array, channel and timepoint `selection`
+    /// picks in a Zarr image, read in slabs of at most `memory_limit / 8`
+    /// bytes.
+    pub fn open_with(
+        path: &Path,
+        selection: &ArraySelection,
+        memory_limit: usize,
+    ) -> Result<Option<Self>> {
+        let format = Format::from_path(path);
+        selection.check_applies(path, format)?;
+        let stream = match format {
             Some(Format::Nrrd) => crate::input::nrrd::open_sample_stream(path)?,
             Some(Format::Nifti) => Some(crate::input::nifti::open_sample_stream(path)?),
             Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
+            Some(Format::Zarr) => Some(crate::input::open_zarr_stream(
+                path,
+                selection,
+                memory_limit,
+            )?),
             None => {
                 return Err(Error::format(
                     path,

@@ -1,0 +1,178 @@
+//! Chunk decoding: a chunk file decompressed (zlib, gzip, zstd, in a chain)
+//! to exactly the bytes of its chunk, and its axes brought to C order.
+
+use super::super::check_regular_file;
+use super::metadata::{ArrayMeta, Compressor};
+use crate::error::{Error, Result};
+use std::io::Read;
+use std::path::Path;
+
+/// Reads the chunk file `file` of `meta`: `Ok(None)` when it does not
+/// exist (its samples are the fill value), else its decoded bytes, exactly
+/// [`ArrayMeta::chunk_bytes`] of them, in C order (the byte order of each
+/// sample still that of the array).
+pub(super) fn read_chunk(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>>> {
+    let info = match std::fs::metadata(file) {
+        Ok(info) => info,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::io(file, e)),
+    };
+    if !info.is_file() {
+        return check_regular_file(file).map(|_| None);
+    }
+    let want = meta.chunk_bytes();
+    let len = info.len();
+    let bytes = if meta.compressors.is_empty() {
+        // Uncompressed: the size is known before anything is read.
+        if len != want as u64 {
+            return Err(Error::format(file, wrong_size(meta, want, len)));
+        }
+        std::fs::read(file).map_err(|e| Error::io(file, e))?
+    } else {
+        decompress(meta, file, len, want)?
+    };
+    if bytes.len() != want {
+        return Err(Error::format(
+            file,
+            wrong_size(meta, want, bytes.len() as u64),
+        ));
+    }
+    Ok(Some(match &meta.order {
+        None => bytes,
+        Some(order) => to_c_order(&bytes, &meta.chunks, order, meta.ty.bytes()),
+    }))
+}
+
+/// "chunk is truncated / too long: a chunk of … is exactly N bytes, the
+/// file holds M" (or "it decompresses to M", "to more").
+fn wrong_size(meta: &ArrayMeta, want: usize, got: u64) -> String {
+    let verdict = if got < want as u64 {
+        "truncated"
+    } else {
+        "too long"
+    };
+    let found = match (meta.compressors.is_empty(), got > want as u64) {
+        (true, _) => format!("the file holds {got}"),
+        (false, false) => format!("it decompresses to {got}"),
+        (false, true) => "it decompresses to more".to_string(),
+    };
+    let shape: Vec<String> = meta.chunks.iter().map(u64::to_string).collect();
+    format!(
+        "chunk is {verdict}: a chunk of {} samples of {} is exactly {want} bytes, {found}",
+        shape.join("x"),
+        meta.ty.name(),
+    )
+}
+
+/// Decompresses `file` through the compressors of `meta` (the last applied
+/// undone first), reading at most `want + 1` decoded bytes: a chunk that
+/// decodes to more is refused without inflating the rest.
+fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Vec<u8>> {
+    let f = std::fs::File::open(file).map_err(|e| Error::io(file, e))?;
+    let mut reader: Box<dyn Read> = Box::new(std::io::BufReader::with_capacity(1 << 16, f));
+    for c in meta.compressors.iter().rev() {
+        reader = match c {
+            Compressor::Zlib => Box::new(flate2::read::ZlibDecoder::new(reader)),
+            Compressor::Gzip => Box::new(flate2::read::GzDecoder::new(reader)),
+            Compressor::Zstd => {
+                Box::new(zstd::stream::read::Decoder::new(reader).map_err(|e| Error::io(file, e))?)
+            }
+        };
+    }
+    // Grown as data arrive: a small file claiming a large chunk allocates
+    // only what it decodes to.
+    let mut out = Vec::with_capacity(want.min(len.saturating_mul(64) as usize) + 1);
+    reader
+        .take(want as u64 + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| {
+            let names: Vec<&str> = meta.compressors.iter().map(|c| c.name()).collect();
+            let reason = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                "it ends early".to_string()
+            } else {
+                e.to_string()
+            };
+            Error::format(
+                file,
+                format!(
+                    "chunk cannot be decompressed ({}): {reason}",
+                    names.join(", then ")
+                ),
+            )
+        })?;
+    if out.len() != want {
+        return Err(Error::format(
+            file,
+            wrong_size(meta, want, out.len() as u64),
+        ));
+    }
+    Ok(out)
+}
+
+/// The samples of a chunk stored with its axes in `order` (`order[k]` is
+/// the array axis of stored axis k), rearranged in C order of `shape`.
+pub(super) fn to_c_order(src: &[u8], shape: &[u64], order: &[usize], size: usize) -> Vec<u8> {
+    let n = shape.len();
+    // C strides of the array's axes, in samples.
+    let mut stride = vec![1usize; n];
+    for a in (0..n.saturating_sub(1)).rev() {
+        stride[a] = stride[a + 1] * shape[a + 1] as usize;
+    }
+    // The stored shape, and the destination stride of each stored axis.
+    let stored: Vec<usize> = order.iter().map(|&a| shape[a] as usize).collect();
+    let step: Vec<usize> = order.iter().map(|&a| stride[a]).collect();
+    let mut out = vec![0u8; src.len()];
+    let mut index = vec![0usize; n];
+    let mut at = 0usize;
+    for sample in src.chunks_exact(size) {
+        out[at * size..(at + 1) * size].copy_from_slice(sample);
+        // The next stored index, last axis fastest.
+        for k in (0..n).rev() {
+            index[k] += 1;
+            at += step[k];
+            if index[k] < stored[k] {
+                break;
+            }
+            at -= step[k] * stored[k];
+            index[k] = 0;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::to_c_order;
+
+    #[test]
+    fn fortran_order_and_transposes_come_back_to_c_order() {
+        // A 2x3x4 array, values = C index.
+        let shape = [2u64, 3, 4];
+        let c: Vec<u8> = (0..24).collect();
+        // Stored in F order: the first axis fastest.
+        let mut f = Vec::new();
+        for x in 0..4 {
+            for y in 0..3 {
+                for z in 0..2 {
+                    f.push(c[z * 12 + y * 4 + x]);
+                }
+            }
+        }
+        assert_eq!(to_c_order(&f, &shape, &[2, 1, 0], 1), c);
+        // Stored as (y, x, z).
+        let mut t = Vec::new();
+        for y in 0..3 {
+            for x in 0..4 {
+                for z in 0..2 {
+                    t.push(c[z * 12 + y * 4 + x]);
+                }
+            }
+        }
+        assert_eq!(to_c_order(&t, &shape, &[1, 2, 0], 1), c);
+        // Two-byte samples move whole.
+        let wide: Vec<u8> = f.iter().flat_map(|&v| [v, 100 + v]).collect();
+        let back = to_c_order(&wide, &shape, &[2, 1, 0], 2);
+        let want: Vec<u8> = c.iter().flat_map(|&v| [v, 100 + v]).collect();
+        assert_eq!(back, want);
+    }
+}
