@@ -1,4 +1,5 @@
-//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, dispatch and error policies.
+//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, Zarr, dispatch and error
+//! policies.
 
 use std::path::{Path, PathBuf};
 
@@ -8,6 +9,7 @@ use tetralod::{Error, SampleType, Volume};
 
 mod hostile;
 mod tiff;
+mod zarr;
 
 const MNI: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -592,7 +592,7 @@ fn small_files_claiming_huge_pages_are_refused_before_decoding() {
 }
 
 /// The store of the in-memory encoding of `volume`.
-fn in_memory_store(volume: &Volume, options: StoreOptions) -> Vec<u8> {
+pub(super) fn in_memory_store(volume: &Volume, options: StoreOptions) -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.tlod");
     let encoded = EncodedVolume::encode(volume, Some(2)).unwrap();

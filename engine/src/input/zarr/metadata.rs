@@ -90,7 +90,8 @@ impl ArrayMeta {
 /// A node of a Zarr hierarchy.
 pub(super) enum Node {
     Array(ArrayMeta),
-    /// A group: its metadata file and attributes (empty when it has none).
+    /// A group: the file of its attributes (of its metadata where it has
+    /// none) and its attributes (empty when it has none).
     Group {
         file: PathBuf,
         attributes: Map<String, Value>,
@@ -134,10 +135,9 @@ pub(super) fn read_node(dir: &Path) -> Result<Node> {
     if zgroup.exists() {
         let group = read_json(&zgroup)?;
         check_format(&zgroup, &group, 2)?;
-        return Ok(Node::Group {
-            file: zgroup,
-            attributes,
-        });
+        // Messages about the attributes name the file that holds them.
+        let file = if zattrs.exists() { zattrs } else { zgroup };
+        return Ok(Node::Group { file, attributes });
     }
     if zattrs.exists() {
         return Ok(Node::Group {

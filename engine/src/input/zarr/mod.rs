@@ -362,15 +362,17 @@ fn layout(meta: &ArrayMeta, axes: &[Axis], selection: &ArraySelection) -> Result
         let index = chosen.unwrap_or(0) as u64;
         match found.first() {
             Some(&a) if index < meta.shape[a] => fixed[a] = index,
-            Some(&a) => return Err(Error::format(
-                file,
-                format!(
+            Some(&a) => {
+                return Err(Error::format(
+                    file,
+                    format!(
                     "{what} {index} is out of range: the array has {} {what}s (axis {}, 0 … {})",
                     meta.shape[a],
                     quoted(&axes[a].name),
                     meta.shape[a].saturating_sub(1)
                 ),
-            )),
+                ))
+            }
             None if index > 0 => {
                 return Err(Error::format(
                     file,
@@ -510,7 +512,7 @@ impl Slabs {
             key[a] = kz as u64;
         }
         let fill = fill_bytes(meta.ty, meta.fill);
-        self.bytes.resize(slices * ny * nx * size, 0);
+        let mut sized = false;
         let grid: Vec<(usize, usize)> = (0..ny.div_ceil(cy))
             .flat_map(|ky| (0..nx.div_ceil(cx)).map(move |kx| (ky, kx)))
             .collect();
@@ -526,8 +528,14 @@ impl Slabs {
                     codecs::read_chunk(meta, &file).map(|c| (file, c))
                 })
                 .collect();
-            for (&(ky, kx), read) in group.iter().zip(chunks) {
-                let (file, data) = read?;
+            // The first failure in grid order; the slab allocated only once
+            // chunks have been read (a bad chunk is refused before).
+            let chunks = chunks.into_iter().collect::<Result<Vec<_>>>()?;
+            if !sized {
+                self.bytes.resize(slices * ny * nx * size, 0);
+                sized = true;
+            }
+            for (&(ky, kx), (file, data)) in group.iter().zip(chunks) {
                 if data.is_none() && !meta.fill.is_finite() {
                     return Err(Error::format(
                         &file,
