@@ -5,15 +5,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::input::synthetic::{self, Synthetic};
-use tetralod::input::RawSpec;
+use tetralod::input::{ArraySelection, RawSpec};
 use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 
 /// The input options shared by every command that reads data.
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
     /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
-    /// multi-page .tif/.tiff, a folder of TIFF slices, or raw with --dims and
-    /// --type).
+    /// multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
+    /// folder, or raw with --dims and --type).
     pub input: Option<PathBuf>,
     /// A built-in field instead of a file: sphere, torus, marschner-lobb,
     /// gaussian or noise, optionally with a size, e.g. torus:96.
@@ -36,6 +36,16 @@ pub struct InputArgs {
     /// padding the volume by at most 15%).
     #[arg(long)]
     pub octaves: Option<u32>,
+    /// Zarr input: the array to read, a path inside the group (default: the
+    /// full resolution of the first OME-NGFF multiscale).
+    #[arg(long)]
+    pub dataset: Option<String>,
+    /// Zarr input: the index on the channel axis (default 0).
+    #[arg(long)]
+    pub channel: Option<usize>,
+    /// Zarr input: the index on the time axis (default 0).
+    #[arg(long)]
+    pub timepoint: Option<usize>,
 }
 
 /// What an input turned out to be.
@@ -63,6 +73,16 @@ impl InputArgs {
             (Some(p), _) => p.display().to_string(),
             (None, Some(s)) => format!("synthetic {s}"),
             (None, None) => "no input".into(),
+        }
+    }
+
+    /// `--dataset`, `--channel` and `--timepoint`: what to read of a Zarr
+    /// image.
+    pub fn selection(&self) -> ArraySelection {
+        ArraySelection {
+            dataset: self.dataset.clone(),
+            channel: self.channel,
+            timepoint: self.timepoint,
         }
     }
 
@@ -128,9 +148,9 @@ impl InputArgs {
         }
     }
 
-    /// The NRRD, NIfTI or TIFF file (or folder of TIFF slices) the input
-    /// names, if it is one (not raw, not a store, not synthetic): what the
-    /// streamed encoder can read slice by slice.
+    /// The NRRD, NIfTI, TIFF file (or folder of TIFF slices) or Zarr folder
+    /// the input names, if it is one (not raw, not a store, not synthetic):
+    /// what the streamed encoder can read slice by slice.
     pub fn volume_file(&self) -> Result<Option<&Path>> {
         if self.synthetic.is_some() || self.raw_spec()?.is_some() {
             return Ok(None);
@@ -167,6 +187,18 @@ impl InputArgs {
         }
     }
 
+    /// Fails when a Zarr selection is given for an input that is not Zarr
+    /// (a store or a synthetic field).
+    pub fn refuse_selection(&self) -> Result<()> {
+        if self.selection() == ArraySelection::default() {
+            return Ok(());
+        }
+        Err(Error::invalid(format!(
+            "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
+            self.describe()
+        )))
+    }
+
     /// Fails when `--octaves` contradicts the store's.
     fn check_store_octaves(&self, e: &EncodedVolume) -> Result<()> {
         match self.octaves {
@@ -181,15 +213,17 @@ impl InputArgs {
     /// Reads the input as it is: a volume, or a store.
     pub fn open(&self) -> Result<Source> {
         if let Some(name) = &self.synthetic {
+            self.refuse_selection()?;
             let (kind, size) = Synthetic::parse(name)?;
             return Ok(Source::Volume(synthetic::generate(kind, size)));
         }
         if let Some(path) = self.store_path()? {
+            self.refuse_selection()?;
             return Ok(Source::Store(Box::new(tetralod::store::read_store(path)?)));
         }
         let path = self.input.as_ref().expect("store_path checked the input");
         let raw = self.raw_spec()?;
-        let mut volume = tetralod::input::open_volume(path, raw.as_ref())?;
+        let mut volume = tetralod::input::open_volume_with(path, raw.as_ref(), &self.selection())?;
         if raw.is_none() {
             if let Some(s) = self.spacing()? {
                 volume.spacing = s;
@@ -219,6 +253,7 @@ impl InputArgs {
     /// took unless `quiet`).
     pub fn open_adaptive(&self, quiet: bool) -> Result<(EncodedVolume, DiamondMeta)> {
         if let Some(path) = self.store_path()? {
+            self.refuse_selection()?;
             let (e, meta) = tetralod::store::read_store_with_meta(path)?;
             self.check_store_octaves(&e)?;
             return Ok((e, meta));
@@ -278,6 +313,9 @@ mod tests {
             endian: "little".into(),
             spacing: None,
             octaves: None,
+            dataset: None,
+            channel: None,
+            timepoint: None,
         }
     }
 

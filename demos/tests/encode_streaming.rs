@@ -1,5 +1,5 @@
 //! `tetralod encode` streaming, as a user runs it: the streamed store equals
-//! the in-memory one byte for byte (raw and TIFF input), and an encode
+//! the in-memory one byte for byte (raw, TIFF and Zarr input), and an encode
 //! killed midway leaves no store that opens.
 
 use crate::common::*;
@@ -184,4 +184,128 @@ fn tiff_stacks_stream_into_the_in_memory_store() {
         fails_with(&a, d, "must hold .tif or .tiff files");
     }
     assert!(!d.join("e.tlod").exists());
+}
+
+/// Writes an OME-Zarr 0.4 image `img.zarr` in `dir`: the group, and its
+/// dataset `0` of u16 samples over (c, z, y, x) = (2, 29, 38, 45) in
+/// uncompressed chunks of (1, 5, 8, 8), of which chunk 0/1/1/1 is not
+/// stored (fill value 3); scale (z, y, x) = (2, 0.5, 0.5).
+fn ome_zarr(dir: &Path) {
+    let img = dir.join("img.zarr");
+    let json = |path: &str, v: serde_json::Value| {
+        let p = img.join(path);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, v.to_string()).unwrap();
+    };
+    json(".zgroup", serde_json::json!({"zarr_format": 2}));
+    json(
+        ".zattrs",
+        serde_json::json!({"multiscales": [{
+            "version": "0.4",
+            "axes": [{"name": "c", "type": "channel"}, {"name": "z", "type": "space"},
+                     {"name": "y", "type": "space"}, {"name": "x", "type": "space"}],
+            "datasets": [{"path": "0", "coordinateTransformations": [
+                {"type": "scale", "scale": [1.0, 2.0, 0.5, 0.5]}]}],
+        }]}),
+    );
+    let shape = [2usize, 29, 38, 45];
+    let chunks = [1usize, 5, 8, 8];
+    json(
+        "0/.zarray",
+        serde_json::json!({"zarr_format": 2, "shape": shape, "chunks": chunks, "dtype": "<u2",
+            "compressor": null, "fill_value": 3, "order": "C", "filters": null,
+            "dimension_separator": "/"}),
+    );
+    for c in 0..2 {
+        for kz in 0..shape[1].div_ceil(5) {
+            for ky in 0..shape[2].div_ceil(8) {
+                for kx in 0..shape[3].div_ceil(8) {
+                    if (c, kz, ky, kx) == (0, 1, 1, 1) {
+                        continue;
+                    }
+                    let mut bytes = Vec::new();
+                    for z in kz * 5..kz * 5 + 5 {
+                        for y in ky * 8..ky * 8 + 8 {
+                            for x in kx * 8..kx * 8 + 8 {
+                                let v = 10 + (c * 5000 + z * 311 + y * 37 + x * 7) % 4099;
+                                bytes.extend_from_slice(&(v as u16).to_le_bytes());
+                            }
+                        }
+                    }
+                    let p = img.join(format!("0/{c}/{kz}/{ky}/{kx}"));
+                    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+                    std::fs::write(p, bytes).unwrap();
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn ome_zarr_images_stream_into_the_in_memory_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ome_zarr(d);
+    let info = ok_json(&["info", "img.zarr", "--json"], d);
+    assert_eq!(info["dims"], serde_json::json!([45, 38, 29]));
+    assert_eq!(info["sample_type"], "u16");
+    assert_eq!(info["spacing"], serde_json::json!([0.5, 0.5, 2.0]));
+    // The missing chunk holds the fill value, channel 1 other samples.
+    let range = |extra: &[&str]| {
+        let mut a = vec!["info", "img.zarr", "--json"];
+        a.extend_from_slice(extra);
+        ok_json(&a, d)["value_range"].clone()
+    };
+    assert_eq!(range(&[])[0], 3.0);
+    assert_ne!(range(&["--channel", "1"]), range(&[]));
+    let encode = |extra: &[&str], out: &str| {
+        let mut a = vec!["encode", "img.zarr", "-o", out, "--json"];
+        a.extend_from_slice(extra);
+        ok_json(&a, d)
+    };
+    for channel in ["0", "1"] {
+        let c = ["--channel", channel];
+        assert_eq!(
+            encode(&[&c[..], &["--streaming"]].concat(), "s.tlod")["streaming"],
+            true
+        );
+        assert_eq!(encode(&c, "m.tlod")["streaming"], false);
+        let auto = encode(&[&c[..], &["--memory-limit", "1"]].concat(), "a.tlod");
+        assert_eq!(auto["streaming"], true);
+        let m = std::fs::read(d.join("m.tlod")).unwrap();
+        assert!(
+            m == std::fs::read(d.join("s.tlod")).unwrap(),
+            "channel {channel}"
+        );
+        assert!(
+            m == std::fs::read(d.join("a.tlod")).unwrap(),
+            "channel {channel}"
+        );
+        let info = ok_json(&["info", "s.tlod", "--json"], d);
+        assert_eq!(info["spacing"], serde_json::json!([0.5, 0.5, 2.0]));
+    }
+    // The dataset named, or the array itself: the same store.
+    encode(&["--dataset", "0", "--streaming"], "d.tlod");
+    encode(&["--channel", "0"], "m.tlod");
+    let m = std::fs::read(d.join("m.tlod")).unwrap();
+    assert!(m == std::fs::read(d.join("d.tlod")).unwrap());
+    // Refusals, streamed or not.
+    for extra in [&["--streaming"][..], &[]] {
+        let run = |args: &[&str], needle: &str| {
+            let mut a = vec!["encode", "img.zarr", "-o", "e.tlod"];
+            a.extend_from_slice(args);
+            a.extend_from_slice(extra);
+            fails_with(&a, d, needle);
+        };
+        run(&["--channel", "2"], "channel 2 is out of range");
+        run(&["--timepoint", "1"], "no timepoint axis");
+        run(&["--dataset", "1"], "no array or group \"1\"");
+    }
+    assert!(!d.join("e.tlod").exists());
+    fails_with(
+        &["info", "--synthetic", "sphere:9", "--channel", "1"],
+        d,
+        "Zarr input only",
+    );
+    fails_with(&["info", "s.tlod", "--dataset", "0"], d, "Zarr input only");
 }

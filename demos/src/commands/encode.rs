@@ -169,8 +169,8 @@ pub fn meta_with_progress(encoded: &EncodedVolume, quiet: bool) -> DiamondMeta {
 }
 
 /// Encodes streaming with a progress bar (rate and ETA, hidden when
-/// `quiet`): raw, NRRD, NIfTI and TIFF files are read slice by slice, other
-/// inputs are read first.
+/// `quiet`): raw, NRRD, NIfTI, TIFF and Zarr files are read slice by slice,
+/// other inputs are read first.
 fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<()> {
     let t0 = Instant::now();
     let limit = args.streaming_budget();
@@ -178,11 +178,11 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         Some(_) => None,
         None => args.input.raw_file()?,
     };
-    // NRRD, NIfTI (also gzip-compressed) and TIFF stream too; ascii NRRD is read
-    // whole.
+    // NRRD, NIfTI (also gzip-compressed), TIFF and Zarr stream too; ascii NRRD
+    // is read whole.
     let mut file_slices = match (&read, &raw) {
         (None, None) => match args.input.volume_file()? {
-            Some(path) => FileSlices::open(path)?,
+            Some(path) => FileSlices::open_with(path, &args.input.selection(), limit)?,
             None => None,
         },
         _ => None,
@@ -206,8 +206,8 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             };
             if !args.json {
                 eprintln!(
-                    "note: streaming reads raw, NRRD, NIfTI and TIFF files slice by slice; this input \
-                     was read whole"
+                    "note: streaming reads raw, NRRD, NIfTI, TIFF and Zarr files slice by slice; \
+                     this input was read whole"
                 );
             }
             volume_slices = VolumeSlices::new(&volume);
@@ -293,10 +293,11 @@ fn wants_streaming(args: &Args) -> Result<bool> {
         let lattice = Lattice::with_octaves(spec.dims, args.input.octaves)?;
         return Ok(in_memory_bytes(&lattice) > limit);
     }
-    // A NRRD, NIfTI or TIFF file: its headers give the size without reading
-    // the samples.
+    // A NRRD, NIfTI, TIFF or Zarr file: its headers give the size without
+    // reading the samples.
     if let Some(path) = args.input.volume_file()? {
-        if let Some(f) = FileSlices::open(path)? {
+        let selection = args.input.selection();
+        if let Some(f) = FileSlices::open_with(path, &selection, args.streaming_budget())? {
             let lattice = Lattice::with_octaves(f.dims(), args.input.octaves)?;
             return Ok(in_memory_bytes(&lattice) > limit);
         }

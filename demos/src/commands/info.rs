@@ -78,6 +78,7 @@ pub fn run(args: Args) -> Result<()> {
         .filter(|p| args.input.synthetic.is_none() && args.input.dims.is_none() && is_store(p));
     let info = match store_path {
         Some(path) => {
+            args.input.refuse_selection()?;
             let h = tetralod::store::read_header(path)?;
             Info {
                 source: path.display().to_string(),
