@@ -1,8 +1,8 @@
 //! The streamed encoder's working set does not grow with the depth: the
 //! peak heap growth while encoding a volume 8× deeper is at most 1.5× as
 //! large (and well below one copy of the volume), also when the volume is
-//! read page by page from a TIFF file, measured with a counting global
-//! allocator. (Its own test binary, so that no other test allocates
+//! read page by page from a TIFF file or a slab of chunks at a time from a
+//! Zarr array, measured with a counting global allocator. (Its own test binary, so that no other test allocates
 //! meanwhile.)
 
 use tetralod::store::streaming::{
@@ -53,6 +53,39 @@ fn write_tiff(v: &Volume, path: &std::path::Path) {
     }
 }
 
+/// Writes `v` (u8 samples) as a Zarr v2 array of zlib chunks of 32³.
+fn write_zarr(v: &Volume, dir: &std::path::Path) {
+    use std::io::Write;
+    let [nx, ny, nz] = v.dims;
+    let c = 32;
+    std::fs::create_dir_all(dir).unwrap();
+    let meta = serde_json::json!({"zarr_format": 2, "shape": [nz, ny, nx], "chunks": [c, c, c],
+        "dtype": "|u1", "compressor": {"id": "zlib", "level": 1}, "fill_value": 0,
+        "order": "C", "filters": null});
+    std::fs::write(dir.join(".zarray"), meta.to_string()).unwrap();
+    for kz in 0..nz.div_ceil(c) {
+        for ky in 0..ny.div_ceil(c) {
+            for kx in 0..nx.div_ceil(c) {
+                let mut chunk = vec![0u8; c * c * c];
+                for z in 0..c {
+                    for y in 0..c {
+                        for x in 0..c {
+                            let (gx, gy, gz) = (kx * c + x, ky * c + y, kz * c + z);
+                            if gx < nx && gy < ny && gz < nz {
+                                chunk[(z * c + y) * c + x] = v.get(gx, gy, gz) as u8;
+                            }
+                        }
+                    }
+                }
+                let mut e =
+                    flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+                e.write_all(&chunk).unwrap();
+                std::fs::write(dir.join(format!("{kz}.{ky}.{kx}")), e.finish().unwrap()).unwrap();
+            }
+        }
+    }
+}
+
 #[test]
 fn peak_memory_of_streamed_encoding_does_not_grow_with_depth() {
     let shallow_volume = volume([96, 80, 40]);
@@ -74,6 +107,10 @@ fn peak_memory_of_streamed_encoding_does_not_grow_with_depth() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("deep.tif");
     write_tiff(&deep_volume, &path);
+    let zarr = dir.path().join("deep.zarr");
+    write_zarr(&deep_volume, &zarr);
+    let shallow_zarr = dir.path().join("shallow.zarr");
+    write_zarr(&shallow_volume, &shallow_zarr);
     drop(deep_volume);
     let mut pages = FileSlices::open(&path).unwrap().unwrap();
     let tiff = streamed_peak(&mut pages, voxels);
@@ -83,4 +120,16 @@ fn peak_memory_of_streamed_encoding_does_not_grow_with_depth() {
         "peak heap growth {tiff} B at depth 320 from TIFF vs {shallow} B at depth 40"
     );
     assert!(tiff < voxels, "peak {tiff} B for {voxels} voxels from TIFF");
+    // A slab of chunks at a time from a Zarr array (chunks decoded on every
+    // thread): 8× deeper, at most 1.5× the peak, as from memory.
+    let mut slabs = FileSlices::open(&shallow_zarr).unwrap().unwrap();
+    let shallow_from_zarr = streamed_peak(&mut slabs, shallow_volume.len());
+    let mut slabs = FileSlices::open(&zarr).unwrap().unwrap();
+    let peak = streamed_peak(&mut slabs, voxels);
+    eprintln!("peak heap growth from Zarr: depth 40 {shallow_from_zarr} B, depth 320 {peak} B");
+    assert!(
+        peak as f64 <= 1.5 * shallow_from_zarr as f64,
+        "peak heap growth {peak} B at depth 320 from Zarr vs {shallow_from_zarr} B at depth 40"
+    );
+    assert!(peak < voxels, "peak {peak} B for {voxels} voxels from Zarr");
 }

@@ -68,15 +68,18 @@ fn wrong_size(meta: &ArrayMeta, want: usize, got: u64) -> String {
 /// undone first), reading at most `want + 1` decoded bytes: a chunk that
 /// decodes to more is refused without inflating the rest.
 fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Vec<u8>> {
-    let f = std::fs::File::open(file).map_err(|e| Error::io(file, e))?;
-    let mut reader: Box<dyn Read> = Box::new(std::io::BufReader::with_capacity(1 << 16, f));
+    // The stored chunk in memory (no larger than the file), read through
+    // small buffers by the decompressors.
+    let stored = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+    let mut reader: Box<dyn Read + '_> = Box::new(&stored[..]);
     for c in meta.compressors.iter().rev() {
+        let input = std::io::BufReader::new(reader);
         reader = match c {
-            Compressor::Zlib => Box::new(flate2::read::ZlibDecoder::new(reader)),
-            Compressor::Gzip => Box::new(flate2::read::GzDecoder::new(reader)),
-            Compressor::Zstd => {
-                Box::new(zstd::stream::read::Decoder::new(reader).map_err(|e| Error::io(file, e))?)
-            }
+            Compressor::Zlib => Box::new(flate2::bufread::ZlibDecoder::new(input)),
+            Compressor::Gzip => Box::new(flate2::bufread::GzDecoder::new(input)),
+            Compressor::Zstd => Box::new(
+                zstd::stream::read::Decoder::with_buffer(input).map_err(|e| Error::io(file, e))?,
+            ),
         };
     }
     // Grown as data arrive: a small file claiming a large chunk allocates

@@ -422,6 +422,8 @@ struct Slabs {
     origin: [f64; 3],
     /// The most slices a slab holds.
     depth: usize,
+    /// The bytes a slab may take.
+    budget: usize,
     /// The next slice.
     z: usize,
     /// The slab read last.
@@ -472,6 +474,7 @@ impl Slabs {
             spacing,
             origin,
             depth: (slab_bytes / slice).max(1),
+            budget: slab_bytes,
             z: 0,
             bytes: Vec::new(),
         })
@@ -516,7 +519,10 @@ impl Slabs {
         let grid: Vec<(usize, usize)> = (0..ny.div_ceil(cy))
             .flat_map(|ky| (0..nx.div_ceil(cx)).map(move |kx| (ky, kx)))
             .collect();
-        let batch = rayon::current_num_threads().max(1);
+        // Chunks decoded in parallel, as many as the slab's budget holds.
+        let batch = rayon::current_num_threads()
+            .min(self.budget / meta.chunk_bytes().max(1))
+            .max(1);
         for group in grid.chunks(batch) {
             let chunks: Vec<Result<(PathBuf, Option<Vec<u8>>)>> = group
                 .par_iter()
