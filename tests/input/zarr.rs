@@ -371,6 +371,18 @@ fn v3_arrays_of_every_type_byte_order_codec_and_key_encoding() {
             }
         }
     }
+    // A folder of Zarr metadata is Zarr whatever its name, a .zarr name
+    // whatever the case (even before it exists); other folders are TIFF.
+    use tetralod::input::Format;
+    assert_eq!(
+        Format::from_path(&dir.path().join("u8-false-0")),
+        Some(Format::Zarr)
+    );
+    assert_eq!(
+        Format::from_path(Path::new("no/such/IMAGE.OME.ZARR")),
+        Some(Format::Zarr)
+    );
+    assert_eq!(Format::from_path(dir.path()), Some(Format::Tiff));
     // The chunk names really were those: c/0/0/0, c.0.0.0, 0.0.0, 0/0/0.
     let names = ["c/1/2/3", "c.1.2.3", "1.2.3", "1/2/3"];
     for (i, name) in names.iter().enumerate() {
@@ -599,6 +611,18 @@ fn ngff_0_5_channels_and_timepoints_of_a_5d_array() {
             assert_eq!(v.origin, [30.0, 20.0, 10.0]);
         }
     }
+    // A bioformats2raw layout around it: its image 0 by default.
+    let b2r = dir.path().join("b2r.zarr");
+    write_json(
+        &b2r.join("zarr.json"),
+        &json!({"zarr_format": 3, "node_type": "group",
+                "attributes": {"ome": {"version": "0.5", "bioformats2raw.layout": 3}}}),
+    );
+    std::fs::rename(&img, b2r.join("0")).unwrap();
+    let v = open_default(&b2r).unwrap();
+    check(&v, SampleType::I16, [7, 6, 5], &seen[..slab]);
+    assert_eq!(v.spacing, [0.5, 0.5, 3.0]);
+    std::fs::rename(b2r.join("0"), &img).unwrap();
     // Channel 0, timepoint 0 by default.
     check(
         &open_default(&img).unwrap(),
@@ -869,6 +893,23 @@ fn unsupported_metadata_is_refused_naming_the_file() {
     refused(&v3, "v3.zarr/zarr.json", &["not valid JSON", "starts"]);
     std::fs::write(&file, b"[3]").unwrap();
     refused(&v3, "v3.zarr/zarr.json", &["JSON object"]);
+    // A small folder describing a volume larger than memory (its chunks
+    // not stored), whole and streamed.
+    let p = v2_with(
+        d,
+        "vast.zarr",
+        json!({"shape": [1, 1 << 29, 1 << 30], "chunks": [1, 1024, 1024], "dtype": "|u1"}),
+    );
+    std::fs::remove_file(p.join("0.0.0")).unwrap();
+    let e = open_volume(&p, None).unwrap_err();
+    assert_format_error(e, "vast.zarr", &["more than can be allocated"]);
+    let mut s = FileSlices::open(&p).unwrap().unwrap();
+    let e = s.read_slice(&mut [0.0; 4]).unwrap_err();
+    assert_format_error(
+        e,
+        "vast.zarr/.zarray",
+        &["slab of 1 slices", "more than can be allocated"],
+    );
     // A .zarr folder without metadata, and a group without multiscales.
     let empty = d.join("empty.zarr");
     std::fs::create_dir(&empty).unwrap();

@@ -65,7 +65,20 @@ pub fn read_zarr(path: &Path, selection: &ArraySelection) -> Result<Volume> {
     let mut slabs = Slabs::open(path, selection, usize::MAX)?;
     let [nx, ny, nz] = slabs.dims;
     let n = voxel_count(path, slabs.dims)?;
-    let mut data = vec![0.0f32; n];
+    // Chunks not stored cost nothing on disk: a small folder can describe
+    // a volume larger than memory, refused here rather than aborting.
+    let mut data = Vec::new();
+    data.try_reserve_exact(n).map_err(|_| {
+        Error::format(
+            path,
+            format!(
+                "the array of {nx}x{ny}x{nz} samples needs {} MiB as f32, more than can be \
+                 allocated",
+                (n as u64 * 4) >> 20
+            ),
+        )
+    })?;
+    data.resize(n, 0.0f32);
     while slabs.z < nz {
         let z0 = slabs.z;
         let slices = slabs.next_slab()?;
@@ -144,7 +157,13 @@ fn default_dataset(
         return relative_parts(file, &m.datasets[0].0, "the multiscale dataset path");
     }
     // bioformats2raw: the images are the groups 0, 1, … of the root.
-    if attributes.contains_key("bioformats2raw.layout") && dir.join("0").is_dir() {
+    let layout =
+        |a: &serde_json::Map<String, serde_json::Value>| a.contains_key("bioformats2raw.layout");
+    let v3_layout = attributes
+        .get("ome")
+        .and_then(|o| o.as_object())
+        .is_some_and(layout);
+    if (layout(attributes) || v3_layout) && dir.join("0").is_dir() {
         return Ok(vec!["0".into()]);
     }
     let mut children: Vec<String> = std::fs::read_dir(dir)
@@ -516,14 +535,17 @@ impl Slabs {
         }
         let fill = fill_bytes(meta.ty, meta.fill);
         let mut sized = false;
-        let grid: Vec<(usize, usize)> = (0..ny.div_ceil(cy))
-            .flat_map(|ky| (0..nx.div_ceil(cx)).map(move |kx| (ky, kx)))
-            .collect();
+        // The chunks of the slab's row, y then x, a batch at a time.
+        let columns = nx.div_ceil(cx);
+        let count = ny.div_ceil(cy) * columns;
         // Chunks decoded in parallel, as many as the slab's budget holds.
         let batch = rayon::current_num_threads()
             .min(self.budget / meta.chunk_bytes().max(1))
             .max(1);
-        for group in grid.chunks(batch) {
+        for first in (0..count).step_by(batch) {
+            let group: Vec<(usize, usize)> = (first..count.min(first + batch))
+                .map(|i| (i / columns, i % columns))
+                .collect();
             let chunks: Vec<Result<(PathBuf, Option<Vec<u8>>)>> = group
                 .par_iter()
                 .map(|&(ky, kx)| {
@@ -538,7 +560,24 @@ impl Slabs {
             // chunks have been read (a bad chunk is refused before).
             let chunks = chunks.into_iter().collect::<Result<Vec<_>>>()?;
             if !sized {
-                self.bytes.resize(slices * ny * nx * size, 0);
+                let want = (slices * ny * nx)
+                    .checked_mul(size)
+                    .filter(|&b| b <= isize::MAX as usize);
+                let reserved = want.is_some_and(|b| {
+                    let more = b.saturating_sub(self.bytes.len());
+                    self.bytes.try_reserve_exact(more).is_ok()
+                });
+                let Some(want) = want.filter(|_| reserved) else {
+                    return Err(Error::format(
+                        &meta.file,
+                        format!(
+                            "a slab of {slices} slices of {nx}x{ny} samples of {} is more \
+                             than can be allocated",
+                            meta.ty.name()
+                        ),
+                    ));
+                };
+                self.bytes.resize(want, 0);
                 sized = true;
             }
             for (&(ky, kx), (file, data)) in group.iter().zip(chunks) {
