@@ -21,8 +21,9 @@
 //! chunk grids, chunks over 1 GiB decoded, a chunk whose file is not a
 //! regular file or does not decode to exactly its chunk's bytes (too short
 //! or too long: decompression stops one byte past the chunk's size), a
-//! missing chunk whose fill value is not finite, and metadata that is not
-//! valid JSON or lacks a required field.
+//! missing chunk whose fill value is not finite, a volume (or streamed
+//! slab) larger than can be allocated, and metadata that is not valid JSON
+//! or lacks a required field.
 //!
 //! **Which array.** A group's array is its first OME-NGFF multiscale's
 //! first dataset (the full resolution), `multiscales` of `.zattrs` (NGFF
