@@ -160,10 +160,44 @@ fn path_flythrough_samples_the_keyframes_at_fps() {
     assert_eq!(v["frames"], 11);
     let (header, rows) = read_csv(&d.join("s.csv"));
     assert_eq!(header.len(), 11, "no measured columns without --measure");
+    // Without --frames or --render the frames are refined, not rendered.
+    assert!(v["renderer"].is_null() && v["render_ms"].is_null(), "{v}");
+    assert!(rows
+        .iter()
+        .all(|r| r[column(&header, "render_ms")].is_empty()));
+    let rendered = ok_json(
+        &[
+            "fly",
+            "--synthetic",
+            "torus:33",
+            "--iso",
+            "0",
+            "--path",
+            "path.json",
+            "--fps",
+            "2",
+            "--width",
+            "64",
+            "--height",
+            "48",
+            "--stats",
+            "r.csv",
+            "--render",
+            "--json",
+        ],
+        d,
+    );
+    let (header_r, rows_r) = read_csv(&d.join("r.csv"));
+    assert_eq!(header_r, header);
+    assert_eq!(rows_r.len(), 3);
+    for r in &rows_r {
+        assert!(r[column(&header, "render_ms")].parse::<f64>().unwrap() > 0.0);
+    }
+    assert!(rendered["render_ms"]["median"].as_f64().unwrap() > 0.0);
     // On a GPU the first frame uploads the whole mesh; on the CPU there is
     // no upload and the column is empty.
-    let upload = &rows[0][column(&header, "upload_kib")];
-    if v["renderer"].as_str().unwrap().starts_with("gpu") {
+    let upload = &rows_r[0][column(&header, "upload_kib")];
+    if rendered["renderer"].as_str().unwrap().starts_with("gpu") {
         assert!(upload.parse::<f64>().unwrap() > 0.0, "{upload:?}");
     } else {
         assert_eq!(upload, "");

@@ -50,6 +50,10 @@ pub struct Args {
     pub measure: bool,
     #[command(flatten)]
     pub cache: CacheArgs,
+    /// Render every frame (to time the renderer) without writing it;
+    /// implied by --frames. Without either, frames are refined only.
+    #[arg(long)]
+    pub render: bool,
     /// Use the CPU ray caster even where a GPU is available.
     #[arg(long)]
     pub cpu: bool,
@@ -134,7 +138,8 @@ pub fn run(args: Args) -> Result<()> {
             eprintln!("tetralod: warning: Ctrl-C handler not installed ({e}); an interrupt loses the frame in progress");
         }
     }
-    let mut renderer = choose(args.cpu, width, height);
+    let mut renderer =
+        (args.render || args.frames.is_some()).then(|| choose(args.cpu, width, height));
     let mut header: Vec<&str> = COLUMNS.to_vec();
     if args.measure {
         header.extend(MEASURED_COLUMNS);
@@ -155,11 +160,16 @@ pub fn run(args: Args) -> Result<()> {
             break;
         }
         let (mesh, stats) = engine.update(camera)?;
-        let t = Instant::now();
-        let image = renderer.render(mesh, camera)?;
-        let render_seconds = t.elapsed().as_secs_f64();
-        if let Some(dir) = &args.frames {
-            image.write_png(&dir.join(format!("frame_{f:05}.png")))?;
+        let mut render_ms = None;
+        let mut upload_kib = None;
+        if let Some(renderer) = renderer.as_mut() {
+            let t = Instant::now();
+            let image = renderer.render(mesh, camera)?;
+            render_ms = Some(1e3 * t.elapsed().as_secs_f64());
+            upload_kib = renderer.last_upload_kib();
+            if let Some(dir) = &args.frames {
+                image.write_png(&dir.join(format!("frame_{f:05}.png")))?;
+            }
         }
         let measured = full
             .as_ref()
@@ -172,8 +182,8 @@ pub fn run(args: Args) -> Result<()> {
             triangles: stats.triangles,
             selection_ms: 1e3 * stats.selection_seconds,
             extraction_ms: 1e3 * stats.extraction_seconds,
-            render_ms: 1e3 * render_seconds,
-            upload_kib: renderer.last_upload_kib(),
+            render_ms,
+            upload_kib,
             max_projected_error: stats.max_projected_error,
             budget_hit: stats.selection.budget_hit,
             measured,
@@ -189,7 +199,7 @@ pub fn run(args: Args) -> Result<()> {
     summarise(
         &report,
         &args,
-        &renderer.describe(),
+        renderer.as_ref().map(|r| r.describe()).as_deref(),
         &rows,
         cameras.len(),
         stop.load(Ordering::SeqCst),
@@ -205,7 +215,8 @@ struct Row {
     triangles: usize,
     selection_ms: f64,
     extraction_ms: f64,
-    render_ms: f64,
+    /// Empty when frames are not rendered.
+    render_ms: Option<f64>,
     /// KiB of mesh sent to the GPU (empty for the CPU renderer).
     upload_kib: Option<f64>,
     max_projected_error: f64,
@@ -217,7 +228,7 @@ impl Row {
     fn write_csv(&self, out: &mut String) {
         let _ = write!(
             out,
-            "{:.6},{},{},{},{},{:.3},{:.3},{:.3},{},{:.6},{}",
+            "{:.6},{},{},{},{},{:.3},{:.3},{},{},{:.6},{}",
             self.time,
             self.splits,
             self.merges,
@@ -225,7 +236,7 @@ impl Row {
             self.triangles,
             self.selection_ms,
             self.extraction_ms,
-            self.render_ms,
+            self.render_ms.map_or(String::new(), |t| format!("{t:.3}")),
             self.upload_kib.map_or(String::new(), |k| format!("{k:.1}")),
             self.max_projected_error,
             self.budget_hit
@@ -250,13 +261,13 @@ fn sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
 fn summarise(
     report: &Report,
     args: &Args,
-    renderer: &str,
+    renderer: Option<&str>,
     rows: &[Row],
     planned: usize,
     stopped: bool,
 ) {
     let update = sorted(rows.iter().map(|r| r.selection_ms + r.extraction_ms));
-    let render = sorted(rows.iter().map(|r| r.render_ms));
+    let render = sorted(rows.iter().filter_map(|r| r.render_ms));
     let triangles = sorted(rows.iter().map(|r| r.triangles as f64));
     let budget_frames = rows.iter().filter(|r| r.budget_hit).count();
     let worst_bound = rows
@@ -265,19 +276,22 @@ fn summarise(
         .map(|r| r.max_projected_error)
         .fold(0.0, f64::max);
     let p99s = sorted(rows.iter().filter_map(|r| r.measured.map(|m| m.p99_px)));
-    let render_fps = if render.is_empty() {
-        0.0
-    } else {
-        1e3 * rows.len() as f64 / render.iter().sum::<f64>()
+    let render_fps =
+        (!render.is_empty()).then(|| 1e3 * render.len() as f64 / render.iter().sum::<f64>());
+    let rendering = match (renderer, render_fps) {
+        (Some(name), Some(fps)) => format!(
+            "render ({name}) median {:.1} ms ({fps:.2} fps)",
+            percentile(&render, 0.5)
+        ),
+        _ => "not rendered (--frames DIR or --render renders)".to_string(),
     };
     report.say(format!(
-        "{} of {planned} frames{}: update (selection + extraction) median {:.2} ms, p95 {:.2} ms; triangles median {:.0}; render ({renderer}) median {:.1} ms ({render_fps:.2} fps); max projected error {worst_bound:.3} px outside {budget_frames} budget-stopped frames",
+        "{} of {planned} frames{}: update (selection + extraction) median {:.2} ms, p95 {:.2} ms; triangles median {:.0}; {rendering}; max projected error {worst_bound:.3} px outside {budget_frames} budget-stopped frames",
         rows.len(),
         if stopped { " (interrupted)" } else { "" },
         percentile(&update, 0.5),
         percentile(&update, 0.95),
         percentile(&triangles, 0.5),
-        percentile(&render, 0.5),
     ));
     if !p99s.is_empty() {
         report.say(format!(
@@ -300,7 +314,7 @@ fn summarise(
         "renderer": renderer,
         "pixel_error": args.view_args.selection.pixel_error,
         "update_ms": {"median": percentile(&update, 0.5), "p95": percentile(&update, 0.95)},
-        "render_ms": {"median": percentile(&render, 0.5)},
+        "render_ms": render_fps.map(|_| serde_json::json!({"median": percentile(&render, 0.5)})),
         "render_fps": render_fps,
         "triangles_median": percentile(&triangles, 0.5),
         "budget_hit_frames": budget_frames,
