@@ -143,6 +143,17 @@ fn sampling_json_and_bad_paths() {
         let err = FlightPath::from_json(bad).unwrap_err().to_string();
         assert!(err.contains(needle), "{err:?} lacks {needle:?}");
     }
+    // Valid keyframes whose path runs the eye through the target: the
+    // sampling names the frame and its time.
+    let through = FlightPath::from_json(
+        r#"{"keyframes": [{"time": 0, "eye": [-10,0,0], "target": [0,0,0], "up": [0,0,1]},
+                          {"time": 1, "eye": [10,0,0], "target": [0,0,0], "up": [0,0,1]}]}"#,
+    )
+    .unwrap();
+    let err = through.sample(10.0, 16, 9).unwrap_err().to_string();
+    for needle in ["frame 5 ", "t = 0.5", "eye and target coincide"] {
+        assert!(err.contains(needle), "{err:?} lacks {needle:?}");
+    }
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("p.json");
     std::fs::write(&file, r#"{"keyframes": 3}"#).unwrap();

@@ -161,6 +161,21 @@ impl InputArgs {
             .filter(|p| !is_store(p) && tetralod::input::Format::from_path(p).is_some()))
     }
 
+    /// `result`, with a parameter error (what encoding the volume refused:
+    /// its samples, its size for the octaves) turned into an error of the
+    /// input file, so that the message names it.
+    pub fn name_errors<T>(&self, result: Result<T>) -> Result<T> {
+        match (result, &self.input) {
+            (Err(Error::Invalid(message)), Some(path)) if self.synthetic.is_none() => {
+                Err(Error::Format {
+                    path: path.clone(),
+                    message,
+                })
+            }
+            (other, _) => other,
+        }
+    }
+
     /// The store the input names, if it is one (`None` for a synthetic
     /// field or a volume file).
     fn store_path(&self) -> Result<Option<&Path>> {
@@ -240,10 +255,11 @@ impl InputArgs {
                 self.check_store_octaves(&e)?;
                 Ok(*e)
             }
-            Source::Volume(v) => {
-                let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet)?;
-                Ok(e)
-            }
+            Source::Volume(v) => self.name_errors(crate::commands::encode::encode_with_progress(
+                &v,
+                self.octaves,
+                quiet,
+            )),
         }
     }
 
@@ -276,8 +292,8 @@ impl InputArgs {
         match self.open()? {
             Source::Store(e) => Ok((e.input_volume(), *e)),
             Source::Volume(v) => {
-                let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet)?;
-                Ok((v, e))
+                let e = crate::commands::encode::encode_with_progress(&v, self.octaves, quiet);
+                Ok((v, self.name_errors(e)?))
             }
         }
     }

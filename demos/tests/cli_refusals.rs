@@ -267,7 +267,9 @@ fn samples_the_f32_transform_cannot_hold_are_refused() {
         args.extend(raw);
         args.extend(["-o", "huge.tlod"]);
         args.extend(extra);
+        // The message names the file, in memory and streaming.
         fails_with(&args, d, "rescale the data");
+        fails_with(&args, d, "huge.raw: ");
         let mut args = vec!["encode", "large.raw"];
         args.extend(raw);
         args.extend(["-o", "large.tlod", "--json"]);
@@ -285,6 +287,21 @@ fn samples_the_f32_transform_cannot_hold_are_refused() {
         assert!((back[100] / 1e36 - 1.0).abs() < 1e-3, "{}", back[100]);
     }
     assert!(!d.join("huge.tlod").exists());
+    // Volumes the integer transform or the octaves refuse name the file too.
+    let mut args = vec!["encode", "large.raw"];
+    args.extend(raw);
+    fails_with(
+        &[&args[..], &["--integer", "-o", "i.tlod"]].concat(),
+        d,
+        "large.raw: ",
+    );
+    let mut args = vec!["extract", "large.raw", "--iso", "0"];
+    args.extend(raw);
+    fails_with(
+        &[&args[..], &["--octaves", "9", "-o", "m.ply"]].concat(),
+        d,
+        "large.raw: octaves 9",
+    );
 }
 
 #[test]

@@ -79,6 +79,44 @@ fn detached_data_must_be_a_regular_file() {
 }
 
 #[test]
+fn a_header_longer_than_the_limit_is_refused_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    // 17 MiB of comments before the fields: whole and streamed, the reader
+    // says the header is too long (not that a field is missing).
+    let mut text = String::from("NRRD0004\n");
+    let comment = format!("# {}\n", "x".repeat(1000));
+    while text.len() < (17 << 20) {
+        text.push_str(&comment);
+    }
+    text.push_str("type: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n");
+    let mut bytes = text.into_bytes();
+    bytes.extend_from_slice(&[7u8; 8]);
+    let p = write(dir.path(), "long.nrrd", &bytes);
+    let m = message(&open_volume(&p, None).unwrap_err());
+    assert!(
+        m.contains("longer than 16 MiB") && m.contains("long.nrrd"),
+        "{m}"
+    );
+    match tetralod::store::streaming::FileSlices::open(&p) {
+        Err(e) => assert!(message(&e).contains("longer than 16 MiB"), "{e}"),
+        Ok(_) => panic!("the streaming reader opened it"),
+    }
+    // Just under the limit is read.
+    let mut text = String::from("NRRD0004\n");
+    while text.len() + comment.len() < (16 << 20) - 100 {
+        text.push_str(&comment);
+    }
+    text.push_str("type: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n");
+    let mut bytes = text.into_bytes();
+    bytes.extend_from_slice(&[7u8; 8]);
+    let p = write(dir.path(), "fits.nrrd", &bytes);
+    assert_eq!(open_volume(&p, None).unwrap().data, vec![7.0; 8]);
+    assert!(tetralod::store::streaming::FileSlices::open(&p)
+        .unwrap()
+        .is_some());
+}
+
+#[test]
 fn a_gzip_nifti_is_inflated_no_further_than_its_header_says() {
     let dir = tempfile::tempdir().unwrap();
     let n = Nifti::new([4, 3, 2], 2, 8);

@@ -185,12 +185,16 @@ fn other_format_versions_are_refused() {
     let enc = encoded([17, 9, 13], Some(3));
     let path = store_in(dir.path(), &enc);
     let original = std::fs::read(&path).unwrap();
+    // The version in the prefix and in the header agree: a store of
+    // another version.
     for (version, why) in [
         (99u32, "newer tetralod"),
         (5, "newer tetralod"),
         (0, "damaged"),
     ] {
-        let mut bytes = original.clone();
+        std::fs::write(&path, &original).unwrap();
+        rewrite_header(&path, &[], |v, _| v["version"] = version.into());
+        let mut bytes = std::fs::read(&path).unwrap();
         bytes[8..12].copy_from_slice(&version.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
         let msg = assert_refused(
@@ -200,6 +204,24 @@ fn other_format_versions_are_refused() {
         );
         assert!(msg.contains(&format!("format version {version} ")), "{msg}");
         assert_refused(read_header(&path), &path, &["version"]);
+    }
+    // A damaged prefix (a flipped bit) beside an intact header saying 4 is
+    // damage, not a newer tetralod.
+    for version in [0u32, 5, 6, 0x104, 4 | 1 << 31] {
+        let mut bytes = original.clone();
+        bytes[8..12].copy_from_slice(&version.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let msg = assert_refused(
+            read_store(&path),
+            &path,
+            &[
+                "corrupted",
+                "damaged",
+                &format!("format version {version} "),
+                "says 4",
+            ],
+        );
+        assert!(!msg.contains("newer"), "{msg}");
     }
 }
 

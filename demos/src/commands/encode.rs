@@ -224,7 +224,9 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         None => source,
     };
     let dims = source.dims();
-    let lattice = Lattice::with_octaves(dims, args.input.octaves)?;
+    let lattice = args
+        .input
+        .name_errors(Lattice::with_octaves(dims, args.input.octaves))?;
     if !args.json && args.input.octaves.is_none() {
         eprintln!(
             "octaves: K = {} (automatic), padded to {}x{}x{}",
@@ -242,7 +244,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
         )
         .expect("valid template"),
     );
-    let summary = encode_to_store_with(
+    let summary = args.input.name_errors(encode_to_store_with(
         source,
         Some(lattice.octaves),
         &args.output,
@@ -253,7 +255,7 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             bar.set_length(total);
             bar.set_position(done);
         },
-    )?;
+    ))?;
     bar.finish_and_clear();
     let seconds = t0.elapsed().as_secs_f64();
     let voxels = dims.iter().product::<usize>() as f64;
@@ -324,14 +326,21 @@ pub fn run(args: Args) -> Result<()> {
         crate::input::Source::Volume(v) => v,
         crate::input::Source::Store(e) => e.input_volume(),
     };
-    let lattice = Lattice::with_octaves(volume.dims, args.input.octaves)?;
+    let lattice = args
+        .input
+        .name_errors(Lattice::with_octaves(volume.dims, args.input.octaves))?;
     if in_memory_bytes(&lattice) > args.in_memory_limit() {
         // Read whole already (not a raw file): the transform still streams.
         return run_streaming(&args, &report, Some(volume));
     }
     let read_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let encoded = encode_with_transform(&volume, args.input.octaves, args.transform(), args.json)?;
+    let encoded = args.input.name_errors(encode_with_transform(
+        &volume,
+        args.input.octaves,
+        args.transform(),
+        args.json,
+    ))?;
     let encode_seconds = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let meta = meta_with_progress(&encoded, args.json);

@@ -165,7 +165,9 @@ impl FlightPath {
 
     /// Frames at `fps` from the first keyframe's time through the last's:
     /// `(time, camera)` for `t = t0 + k/fps`, `k = 0 … ⌊duration·fps⌋`.
-    /// Fails when that is more than [`crate::limits::MAX_FRAMES`] frames.
+    /// Fails when that is more than [`crate::limits::MAX_FRAMES`] frames, or
+    /// naming the first frame (and its time) whose camera is invalid (the
+    /// path passes its eye through its target, say).
     pub fn sample(&self, fps: f64, width: u32, height: u32) -> Result<Vec<(f64, Camera)>> {
         let t0 = self.keyframes[0].time;
         // A small slack so a duration of exactly k/fps yields frame k.
@@ -173,12 +175,16 @@ impl FlightPath {
             (self.duration() * fps + 1e-6).floor(),
             &format!("a path of {} s at {fps} fps", self.duration()),
         )?;
-        Ok((0..=last)
+        (0..=last)
             .map(|k| {
                 let t = t0 + k as f64 / fps;
-                (t - t0, self.camera_at(t, width, height))
+                let camera = self.camera_at(t, width, height);
+                camera.validate().map_err(|e| {
+                    Error::invalid(format!("frame {k} (t = {:.6} s of the path): {e}", t - t0))
+                })?;
+                Ok((t - t0, camera))
             })
-            .collect())
+            .collect()
     }
 
     /// An orbit of `frames` keyframes, one per frame at `fps`, each the

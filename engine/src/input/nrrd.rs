@@ -310,6 +310,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<NrrdHeader> {
     let mut ended_by_blank = false;
     let mut line_no = 0usize;
     while pos < bytes.len() {
+        if pos > crate::limits::MAX_HEADER_BYTES {
+            return Err(fmt(format!(
+                "the header is longer than {} MiB, the most a NRRD header may take",
+                crate::limits::MAX_HEADER_BYTES >> 20
+            )));
+        }
         let end = bytes[pos..]
             .iter()
             .position(|&b| b == b'\n')
@@ -639,7 +645,8 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<super::SampleStre
     let fmt = |m: String| Error::format(path, m);
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut prefix = Vec::new();
-    super::read_until_blank_line(&mut file, &mut prefix, 16 << 20)
+    // One byte past the limit, for parse_header to tell a header too long.
+    super::read_until_blank_line(&mut file, &mut prefix, crate::limits::MAX_HEADER_BYTES + 2)
         .map_err(|e| Error::io(path, e))?;
     let h = parse_header(path, &prefix)?;
     if h.channels != 1 {

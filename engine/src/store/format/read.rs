@@ -7,7 +7,7 @@ use super::header::{ChunkEntry, HeaderJson, Section, StoreHeader};
 use super::validate::{
     check_version, corrupted_header, indexed_chunk_tables, json_chunk_tables, validate,
 };
-use super::{Part, MAGIC, PREFIX_LEN};
+use super::{Part, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION, PREFIX_LEN};
 use crate::diamond::bounds::{DiamondMeta, META_CODE_BYTES, NO_DIAMOND};
 use crate::error::{Error, Result};
 use crate::store::codec;
@@ -465,7 +465,7 @@ pub(crate) fn read_exact_at(
 fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Result<StoreHeader> {
     let (version, json_len) = read_fixed_prefix(path, file, file_len)?;
     let json_end = PREFIX_LEN + json_len + 4;
-    let mut h = read_header_json(path, file, file_len, json_len)?;
+    let mut h: HeaderJson = read_header_json(path, file, file_len, json_len)?;
     if version < 4 {
         let tables = json_chunk_tables(path, &mut h)?;
         return validate(path, h, version, json_end, tables);
@@ -500,19 +500,45 @@ fn read_fixed_prefix(path: &Path, file: &mut File, file_len: u64) -> Result<(u32
         )));
     }
     let version = u32::from_le_bytes(prefix[8..12].try_into().unwrap());
-    check_version(path, version)?;
     let json_len = u32::from_le_bytes(prefix[12..16].try_into().unwrap()) as u64;
+    if let Err(unsupported) = check_version(path, version) {
+        return Err(damaged_version(path, file, file_len, version, json_len).unwrap_or(unsupported));
+    }
     Ok((version, json_len))
+}
+
+/// The error of a prefix whose `version` this tetralod does not read but
+/// whose intact header JSON (checksum verified) names a version it does:
+/// the prefix is damaged, not from a newer tetralod. `None` otherwise.
+fn damaged_version(
+    path: &Path,
+    file: &mut File,
+    file_len: u64,
+    version: u32,
+    json_len: u64,
+) -> Option<Error> {
+    let json = read_header_json::<serde_json::Value>(path, file, file_len, json_len).ok()?;
+    let stated = json.get("version")?.as_u64()?;
+    let readable = (MIN_SUPPORTED_VERSION as u64..=FORMAT_VERSION as u64).contains(&stated);
+    (readable && stated != version as u64).then(|| {
+        Error::format(
+            path,
+            format!(
+                "corrupted: format version {version} in the prefix, but the header (its \
+                 checksum intact) says {stated}: the file is damaged"
+            ),
+        )
+    })
 }
 
 /// The header JSON of `json_len` bytes after the prefix, checksum verified
 /// and parsed.
-fn read_header_json(
+fn read_header_json<H: serde::de::DeserializeOwned>(
     path: &Path,
     file: &mut File,
     file_len: u64,
     json_len: u64,
-) -> Result<HeaderJson> {
+) -> Result<H> {
     let fmt = |msg: String| Error::format(path, msg);
     let json_end = PREFIX_LEN + json_len + 4;
     if json_end > file_len {
