@@ -698,6 +698,19 @@ fn nifti_bad_headers() {
     let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "trunc.nii", &["truncated"]);
 
+    // Offsets no file reaches, or not whole, are refused as written.
+    for (offset, shown) in [
+        (3e38f32, "3e38"),
+        (f32::INFINITY, "inf"),
+        (352.5, "3.525e2"),
+    ] {
+        let mut bytes = Nifti::new([2, 2, 2], 2, 8).bytes(&data);
+        bytes[108..112].copy_from_slice(&offset.to_le_bytes());
+        let p = write(dir.path(), "offset.nii", &bytes);
+        let e = open_checked(&p).unwrap_err();
+        assert_format_error(e, "offset.nii", &["vox_offset", shown]);
+    }
+
     let p = write(dir.path(), "tiny.nii", &[0u8; 20]);
     let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "tiny.nii", &["348"]);

@@ -222,9 +222,11 @@ pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
     }
 
     let vox_offset = f32_at(108);
-    if !(vox_offset.is_finite() && vox_offset >= HEADER_SIZE as f32 && vox_offset.fract() == 0.0) {
+    // Below 2^53 the offset converts to a byte count exactly.
+    let addressable = vox_offset < (1u64 << 53) as f32;
+    if !(vox_offset >= HEADER_SIZE as f32 && addressable && vox_offset.fract() == 0.0) {
         return Err(fmt(format!(
-            "field `vox_offset`: {vox_offset} must be a whole number of at least {HEADER_SIZE}"
+            "field `vox_offset`: {vox_offset:e} must be a whole number from {HEADER_SIZE} to 2^53"
         )));
     }
     let offset = vox_offset as usize;
