@@ -13,7 +13,8 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 pub struct InputArgs {
     /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
     /// multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
-    /// folder, or raw with --dims and --type).
+    /// folder, a folder of DICOM files or one of them, or raw with --dims
+    /// and --type).
     pub input: Option<PathBuf>,
     /// A built-in field instead of a file: sphere, torus, marschner-lobb,
     /// gaussian or noise, optionally with a size, e.g. torus:96.
@@ -46,6 +47,10 @@ pub struct InputArgs {
     /// Zarr input: the index on the time axis (default 0).
     #[arg(long)]
     pub timepoint: Option<usize>,
+    /// DICOM input: the SeriesInstanceUID of the series to read, when a
+    /// folder holds several.
+    #[arg(long)]
+    pub series: Option<String>,
 }
 
 /// What an input turned out to be.
@@ -77,12 +82,13 @@ impl InputArgs {
     }
 
     /// `--dataset`, `--channel` and `--timepoint`: what to read of a Zarr
-    /// image.
+    /// image; `--series`: which series of a DICOM folder.
     pub fn selection(&self) -> ArraySelection {
         ArraySelection {
             dataset: self.dataset.clone(),
             channel: self.channel,
             timepoint: self.timepoint,
+            series: self.series.clone(),
         }
     }
 
@@ -202,9 +208,15 @@ impl InputArgs {
         }
     }
 
-    /// Fails when a Zarr selection is given for an input that is not Zarr
-    /// (a store or a synthetic field).
+    /// Fails when a Zarr or DICOM selection is given for an input that is
+    /// neither (a store or a synthetic field).
     pub fn refuse_selection(&self) -> Result<()> {
+        if self.series.is_some() {
+            return Err(Error::invalid(format!(
+                "{}: --series chooses inside DICOM input only",
+                self.describe()
+            )));
+        }
         if self.selection() == ArraySelection::default() {
             return Ok(());
         }
@@ -332,6 +344,7 @@ mod tests {
             dataset: None,
             channel: None,
             timepoint: None,
+            series: None,
         }
     }
 

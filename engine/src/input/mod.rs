@@ -1,16 +1,19 @@
 //! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
-//! TIFF stacks and Zarr arrays.
+//! TIFF stacks, Zarr arrays and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
-//! cargo feature `zarr`), `.tif`, `.tiff` and other folders (of TIFF
-//! slices) to `tiff::read_tiff` (with the cargo feature `tiff`), and
+//! cargo feature `zarr`), `.dcm` files, files with the DICOM magic and
+//! folders of them to `dicom::read_dicom` (with the cargo feature `dicom`),
+//! `.tif`, `.tiff` and other folders (of TIFF slices) to `tiff::read_tiff`
+//! (with the cargo feature `tiff`), and
 //! anything else needs a [`RawSpec`] (dims, sample type, endianness and
 //! spacing) for [`raw::read_raw`]. When a `RawSpec` is given the file is
 //! read as raw whatever its name, because the caller said explicitly that
 //! it is. [`open_volume_with`] also takes an [`ArraySelection`]: which
-//! array, channel and timepoint of a Zarr image to read.
+//! array, channel and timepoint of a Zarr image to read, which series of a
+//! DICOM folder.
 //!
 //! Every reader returns a [`Volume`] whose samples are `f32`, x fastest, in
 //! the voxel order of the file (no reorientation), and whose `sample_type`
@@ -36,6 +39,8 @@ pub mod rng;
 pub mod synthetic;
 pub mod volume;
 
+#[cfg(feature = "dicom")]
+pub mod dicom;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
@@ -52,8 +57,9 @@ use std::path::Path;
 
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
-/// `.zarr` or a folder of Zarr metadata → Zarr, `.tif`/`.tiff` or another
-/// folder → a TIFF stack. With `raw` given the file is read as raw binary
+/// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
+/// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
+/// or another folder → a TIFF stack. With `raw` given the file is read as raw binary
 /// regardless of its name. Any other name without `raw` is an
 /// [`Error::Format`].
 pub fn open_volume(path: &Path, raw: Option<&RawSpec>) -> Result<Volume> {
@@ -83,6 +89,7 @@ pub fn open_volume_with(
         Some(Format::Nifti) => nifti::read_nifti(path),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
+        Some(Format::Dicom) => read_dicom(path, selection),
         None => Err(Error::format(
             path,
             "unknown format; for raw data give --dims and --type",
@@ -92,7 +99,8 @@ pub fn open_volume_with(
 
 /// Which array of a Zarr hierarchy to read, and which channel and
 /// timepoint of it (see `zarr`); the default is the full resolution of the
-/// first OME-NGFF multiscale, channel 0, timepoint 0.
+/// first OME-NGFF multiscale, channel 0, timepoint 0. For DICOM, which
+/// series of a folder (see `dicom`; the default: the only one).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct ArraySelection {
     /// The array's path inside the group (`None`: the default dataset).
@@ -101,19 +109,30 @@ pub struct ArraySelection {
     pub channel: Option<usize>,
     /// The index on the time axis (`None`: 0).
     pub timepoint: Option<usize>,
+    /// The SeriesInstanceUID of a DICOM series (`None`: the folder's only
+    /// series, or the series of the file named).
+    pub series: Option<String>,
 }
 
 impl ArraySelection {
     /// Fails when a dataset, channel or timepoint is chosen in a file of
-    /// another format than Zarr (`format`).
+    /// another format than Zarr (`format`), or a series in another format
+    /// than DICOM.
     pub(crate) fn check_applies(&self, path: &Path, format: Option<Format>) -> Result<()> {
-        if format == Some(Format::Zarr) || *self == ArraySelection::default() {
-            return Ok(());
+        let zarr = self.dataset.is_some() || self.channel.is_some() || self.timepoint.is_some();
+        if zarr && format != Some(Format::Zarr) {
+            return Err(Error::invalid(format!(
+                "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
+                path.display()
+            )));
         }
-        Err(Error::invalid(format!(
-            "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
-            path.display()
-        )))
+        if self.series.is_some() && format != Some(Format::Dicom) {
+            return Err(Error::invalid(format!(
+                "{}: --series chooses inside DICOM input only",
+                path.display()
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -131,11 +150,17 @@ pub enum Format {
     /// `zarr.json` (Zarr v2 or v3, OME-NGFF). Read with the cargo feature
     /// `zarr`.
     Zarr,
+    /// `.dcm` files and files with the DICOM magic (a slice of a series),
+    /// and folders whose first files have it (see [`is_dicom_folder`]).
+    /// Read with the cargo feature `dicom`.
+    Dicom,
 }
 
 impl Format {
     /// The format a file name implies, if any (case-insensitive); a folder
-    /// of Zarr metadata is Zarr, any other existing folder a TIFF stack.
+    /// of Zarr metadata is Zarr, a folder of DICOM files a DICOM series, any
+    /// other existing folder a TIFF stack. A file of another name is DICOM
+    /// when it has the DICOM magic.
     pub fn from_path(path: &Path) -> Option<Format> {
         let name = path
             .file_name()
@@ -145,7 +170,11 @@ impl Format {
             return Some(Format::Zarr);
         }
         if path.is_dir() {
-            return Some(Format::Tiff);
+            return Some(if is_dicom_folder(path) {
+                Format::Dicom
+            } else {
+                Format::Tiff
+            });
         }
         let name = name?;
         if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
@@ -154,6 +183,8 @@ impl Format {
             Some(Format::Nifti)
         } else if is_tiff_name(path) {
             Some(Format::Tiff)
+        } else if name.ends_with(".dcm") || (path.is_file() && has_dicom_magic(path)) {
+            Some(Format::Dicom)
         } else {
             None
         }
@@ -175,6 +206,73 @@ fn no_tiff(path: &Path) -> Error {
         path,
         "TIFF input is not available in this build (cargo feature `tiff` of tetralod)",
     )
+}
+
+/// Whether the file at `path` starts with the DICOM preamble: 128 bytes,
+/// then `DICM`.
+pub(crate) fn has_dicom_magic(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 132];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head[128..] == b"DICM"
+}
+
+/// How many files [`is_dicom_folder`] looks at.
+const DICOM_PROBES: usize = 4;
+
+/// Whether the folder `dir` is a DICOM series: one of its first few
+/// regular files in natural order (hidden names and `DICOMDIR` skipped)
+/// has the DICOM magic. Only those few files are opened.
+pub fn is_dicom_folder(dir: &Path) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    let mut names: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.') && !n.eq_ignore_ascii_case("DICOMDIR"))
+        .collect();
+    names.sort_by(|a, b| natural_cmp(a, b));
+    names
+        .iter()
+        .map(|n| dir.join(n))
+        .filter(|p| p.is_file())
+        .take(DICOM_PROBES)
+        .any(|p| has_dicom_magic(&p))
+}
+
+/// The refusal of DICOM input in a build without the `dicom` feature.
+#[cfg(not(feature = "dicom"))]
+fn no_dicom(path: &Path) -> Error {
+    Error::format(
+        path,
+        "DICOM input is not available in this build (cargo feature `dicom` of tetralod)",
+    )
+}
+
+/// Reads the DICOM series `selection` picks (see `dicom::read_dicom`).
+fn read_dicom(path: &Path, selection: &ArraySelection) -> Result<Volume> {
+    #[cfg(feature = "dicom")]
+    return dicom::read_dicom(path, selection);
+    #[cfg(not(feature = "dicom"))]
+    Err({
+        let _ = selection;
+        no_dicom(path)
+    })
+}
+
+/// Opens the DICOM series `selection` picks as a stream of samples, one
+/// file read at a time.
+pub(crate) fn open_dicom_stream(path: &Path, selection: &ArraySelection) -> Result<SampleStream> {
+    #[cfg(feature = "dicom")]
+    return dicom::open_sample_stream(path, selection);
+    #[cfg(not(feature = "dicom"))]
+    Err({
+        let _ = selection;
+        no_dicom(path)
+    })
 }
 
 /// Whether the folder `dir` holds Zarr metadata (`.zarray`, `.zgroup`,
@@ -237,6 +335,41 @@ pub(crate) fn open_tiff_stream(path: &Path) -> Result<SampleStream> {
     return tiff::open_sample_stream(path);
     #[cfg(not(feature = "tiff"))]
     Err(no_tiff(path))
+}
+
+/// Natural order: runs of digits compare by their value (`2` < `10`),
+/// everything else by character; ties (`01` and `1`) by the plain order.
+pub(crate) fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    use std::cmp::Ordering;
+    let (mut x, mut y) = (a.as_bytes(), b.as_bytes());
+    while !x.is_empty() && !y.is_empty() {
+        let (dx, dy) = (digits(x), digits(y));
+        let order = if dx > 0 && dy > 0 {
+            let (nx, ny) = (trim_zeros(&x[..dx]), trim_zeros(&y[..dy]));
+            let order = nx.len().cmp(&ny.len()).then_with(|| nx.cmp(ny));
+            x = &x[dx..];
+            y = &y[dy..];
+            order
+        } else {
+            let order = x[0].cmp(&y[0]);
+            x = &x[1..];
+            y = &y[1..];
+            order
+        };
+        if order != Ordering::Equal {
+            return order;
+        }
+    }
+    x.len().cmp(&y.len()).then_with(|| a.cmp(b))
+}
+
+fn digits(s: &[u8]) -> usize {
+    s.iter().take_while(|c| c.is_ascii_digit()).count()
+}
+
+fn trim_zeros(s: &[u8]) -> &[u8] {
+    let zeros = s.iter().take_while(|&&c| c == b'0').count();
+    &s[zeros.min(s.len().saturating_sub(1))..]
 }
 
 /// `checked_voxel_count`, with its error turned into a format error of `path`.
@@ -502,5 +635,36 @@ pub(crate) fn carried_error(e: std::io::Error) -> std::result::Result<Error, std
         Some(Ok(carried)) => Ok(*carried),
         Some(Err(inner)) => Err(std::io::Error::new(kind, inner)),
         None => Err(std::io::Error::from(kind)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::natural_cmp;
+
+    #[test]
+    fn natural_order_compares_numbers_by_value() {
+        let mut names = vec![
+            "slice_10.tif",
+            "slice_2.tif",
+            "slice_1.tif",
+            "slice_02.tif",
+            "Slice_3.tif",
+            "slice_1a.tif",
+            "a.tif",
+        ];
+        names.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(
+            names,
+            [
+                "Slice_3.tif",
+                "a.tif",
+                "slice_1.tif",
+                "slice_1a.tif",
+                "slice_02.tif",
+                "slice_2.tif",
+                "slice_10.tif"
+            ]
+        );
     }
 }

@@ -29,13 +29,12 @@
 //! are ImageJ stacks saved as one page followed by raw data (`images=` more
 //! than the pages found).
 
-use super::{check_regular_file, is_tiff_name, voxel_count, SampleStream};
+use super::{check_regular_file, is_tiff_name, natural_cmp, voxel_count, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use ::tiff::decoder::{ifd::Value, Decoder, DecodingResult, DecodingSampleType, Limits};
 use ::tiff::tags::{CompressionMethod, SampleFormat, Tag};
 use ::tiff::{ColorType, TiffError, TiffFormatError};
-use std::cmp::Ordering;
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -103,40 +102,6 @@ pub fn stack_files(dir: &Path) -> Result<Vec<PathBuf>> {
     }
     files.sort_by(|a, b| natural_cmp(&a.0, &b.0));
     Ok(files.into_iter().map(|(_, p)| p).collect())
-}
-
-/// Natural order: runs of digits compare by their value (`2` < `10`),
-/// everything else by character; ties (`01` and `1`) by the plain order.
-fn natural_cmp(a: &str, b: &str) -> Ordering {
-    let (mut x, mut y) = (a.as_bytes(), b.as_bytes());
-    while !x.is_empty() && !y.is_empty() {
-        let (dx, dy) = (digits(x), digits(y));
-        let order = if dx > 0 && dy > 0 {
-            let (nx, ny) = (trim_zeros(&x[..dx]), trim_zeros(&y[..dy]));
-            let order = nx.len().cmp(&ny.len()).then_with(|| nx.cmp(ny));
-            x = &x[dx..];
-            y = &y[dy..];
-            order
-        } else {
-            let order = x[0].cmp(&y[0]);
-            x = &x[1..];
-            y = &y[1..];
-            order
-        };
-        if order != Ordering::Equal {
-            return order;
-        }
-    }
-    x.len().cmp(&y.len()).then_with(|| a.cmp(b))
-}
-
-fn digits(s: &[u8]) -> usize {
-    s.iter().take_while(|c| c.is_ascii_digit()).count()
-}
-
-fn trim_zeros(s: &[u8]) -> &[u8] {
-    let zeros = s.iter().take_while(|&&c| c == b'0').count();
-    &s[zeros.min(s.len().saturating_sub(1))..]
 }
 
 /// Where a page is, for messages: its file, its index there, its slice.
@@ -731,35 +696,4 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
         compressed: false,
         what: "TIFF pixel data".into(),
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::natural_cmp;
-
-    #[test]
-    fn natural_order_compares_numbers_by_value() {
-        let mut names = vec![
-            "slice_10.tif",
-            "slice_2.tif",
-            "slice_1.tif",
-            "slice_02.tif",
-            "Slice_3.tif",
-            "slice_1a.tif",
-            "a.tif",
-        ];
-        names.sort_by(|a, b| natural_cmp(a, b));
-        assert_eq!(
-            names,
-            [
-                "Slice_3.tif",
-                "a.tif",
-                "slice_1.tif",
-                "slice_1a.tif",
-                "slice_02.tif",
-                "slice_2.tif",
-                "slice_10.tif"
-            ]
-        );
-    }
 }

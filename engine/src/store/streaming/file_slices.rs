@@ -1,7 +1,8 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
 //! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`),
-//! TIFF stacks (a page decoded at a time) and Zarr arrays (a z-slab of
-//! chunks at a time, at most an eighth of the memory limit), through a
+//! TIFF stacks (a page decoded at a time), DICOM series (a file at a time)
+//! and Zarr arrays (a z-slab of chunks at a time, at most an eighth of the
+//! memory limit), through a
 //! streaming decompressor where the data are compressed. Only the header
 //! and one slice (or slab) are ever in memory.
 //!
@@ -18,8 +19,8 @@ use crate::input::{size_mismatch, ArraySelection, Format, SampleStream};
 use std::io::Read;
 use std::path::Path;
 
-/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices), or
-/// of a Zarr array.
+/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices), of
+/// a DICOM series, or of a Zarr array.
 pub struct FileSlices {
     stream: SampleStream,
     z: usize,
@@ -27,7 +28,7 @@ pub struct FileSlices {
 }
 
 impl FileSlices {
-    /// Opens `path` (NRRD, NIfTI, TIFF or Zarr by name, see
+    /// Opens `path` (NRRD, NIfTI, TIFF, DICOM or Zarr by name, see
     /// [`crate::input::Format`]) for reading slice by slice. `Ok(None)` when
     /// its data cannot be streamed (ascii NRRD): read it whole instead.
     pub fn open(path: &Path) -> Result<Option<Self>> {
@@ -40,7 +41,7 @@ impl FileSlices {
 
     /// [`FileSlices::open`] of the array, channel and timepoint `selection`
     /// picks in a Zarr image, read in slabs of at most `memory_limit / 8`
-    /// bytes.
+    /// bytes, or of the series it picks in a DICOM folder.
     pub fn open_with(
         path: &Path,
         selection: &ArraySelection,
@@ -57,6 +58,7 @@ impl FileSlices {
                 selection,
                 memory_limit,
             )?),
+            Some(Format::Dicom) => Some(crate::input::open_dicom_stream(path, selection)?),
             None => {
                 return Err(Error::format(
                     path,
