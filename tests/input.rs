@@ -1,4 +1,4 @@
-//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, Zarr, dispatch and error
+//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, Zarr, DICOM, dispatch and error
 //! policies.
 
 use std::path::{Path, PathBuf};
@@ -7,6 +7,7 @@ use tetralod::input::synthetic::{self, Synthetic};
 use tetralod::input::{nrrd, open_volume, raw, RawSpec};
 use tetralod::{Error, SampleType, Volume};
 
+mod dicom;
 mod hostile;
 mod tiff;
 mod zarr;

@@ -7,8 +7,8 @@
 //!   with the magic), which stands for its series in its folder.
 //! - Several series in a folder: `ArraySelection::series` (the CLI's
 //!   `--series UID`) chooses one; without it the refusal lists each series'
-//!   UID, slice count and description. Files without pixel data (reports,
-//!   presentation states) are not images and are left out.
+//!   UID, slice count and description. Files without pixel data or image
+//!   size (reports, presentation states) are not images and are left out.
 //! - Transfer syntaxes: Implicit VR Little Endian, Explicit VR Little and
 //!   Big Endian. Compressed ones (JPEG, JPEG-LS, JPEG 2000, HTJ2K, RLE,
 //!   deflate, MPEG) are refused naming the UID and its name.
@@ -178,9 +178,9 @@ impl Pixels {
             bits_stored,
             signed,
         };
-        let (_, len) = h
-            .pixels
-            .ok_or_else(|| err("no pixel data (7FE0,0010)".into()))?;
+        let (_, len) = h.pixels.ok_or_else(|| {
+            err("no pixel data (7FE0,0010): an image without pixels, or truncated".into())
+        })?;
         let need = p.bytes() as u64;
         // 8-bit data of an odd length are padded to an even one.
         if len != need && !(len == need + 1 && need % 2 == 1) {
@@ -252,7 +252,8 @@ impl Series {
         let mut groups: Vec<(String, Vec<Header>)> = Vec::new();
         for file in dicom_files(&dir)? {
             let h = parse::read_header(&file)?;
-            if h.pixels.is_none() {
+            // Not an image (a report, a presentation state).
+            if h.pixels.is_none() && h.rows.is_none() {
                 continue;
             }
             let uid = h.series_uid.clone().unwrap_or_default();

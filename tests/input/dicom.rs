@@ -1,0 +1,904 @@
+//! DICOM series: folders of single-frame images written here (preamble,
+//! DICM, the file meta group, then the data set in implicit or explicit VR),
+//! read whole and slice by slice and compared voxel by voxel with the
+//! rescaled samples they were written from; series chosen by UID; refusals
+//! naming the files.
+
+use super::*;
+use tetralod::input::{open_volume_with, ArraySelection, Format};
+use tetralod::store::streaming::{encode_to_store_with, FileSlices, SliceSource};
+use tetralod::store::StoreOptions;
+use tetralod::wavelet::transform::Transform;
+
+const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
+const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
+const EXPLICIT_BE: &str = "1.2.840.10008.1.2.2";
+
+/// One slice file to write.
+#[derive(Clone)]
+struct Slice {
+    syntax: &'static str,
+    series: String,
+    description: Option<String>,
+    position: Option<[f64; 3]>,
+    orientation: [f64; 6],
+    pixel_spacing: [f64; 2],
+    columns: u16,
+    rows: u16,
+    bits_allocated: u16,
+    bits_stored: u16,
+    signed: bool,
+    samples_per_pixel: u16,
+    slope: f64,
+    intercept: f64,
+    instance: i64,
+    /// The stored values, x fastest.
+    stored: Vec<i64>,
+    /// A sequence of undefined length (items nested) before the pixels.
+    sequence: bool,
+}
+
+impl Slice {
+    fn big(&self) -> bool {
+        self.syntax == EXPLICIT_BE
+    }
+    fn explicit(&self) -> bool {
+        self.syntax != IMPLICIT_LE
+    }
+}
+
+fn tag_bytes(out: &mut Vec<u8>, group: u16, elem: u16, big: bool) {
+    if big {
+        out.extend_from_slice(&group.to_be_bytes());
+        out.extend_from_slice(&elem.to_be_bytes());
+    } else {
+        out.extend_from_slice(&group.to_le_bytes());
+        out.extend_from_slice(&elem.to_le_bytes());
+    }
+}
+
+fn u32_bytes(v: u32, big: bool) -> [u8; 4] {
+    if big {
+        v.to_be_bytes()
+    } else {
+        v.to_le_bytes()
+    }
+}
+
+/// Writes one element; `len` overrides the length written (hostile files).
+fn element(
+    out: &mut Vec<u8>,
+    tag: (u16, u16),
+    vr: &str,
+    value: &[u8],
+    explicit: bool,
+    big: bool,
+    len: Option<u32>,
+) {
+    let mut value = value.to_vec();
+    if value.len() % 2 == 1 {
+        value.push(if vr == "UI" || vr == "OB" { 0 } else { b' ' });
+    }
+    let len = len.unwrap_or(value.len() as u32);
+    tag_bytes(out, tag.0, tag.1, big);
+    if explicit {
+        out.extend_from_slice(vr.as_bytes());
+        if matches!(vr, "OB" | "OW" | "SQ" | "UN" | "UT") {
+            out.extend_from_slice(&[0, 0]);
+            out.extend_from_slice(&u32_bytes(len, big));
+        } else if big {
+            out.extend_from_slice(&(len as u16).to_be_bytes());
+        } else {
+            out.extend_from_slice(&(len as u16).to_le_bytes());
+        }
+    } else {
+        out.extend_from_slice(&u32_bytes(len, big));
+    }
+    out.extend_from_slice(&value);
+}
+
+fn us(v: u16, big: bool) -> Vec<u8> {
+    if big {
+        v.to_be_bytes().to_vec()
+    } else {
+        v.to_le_bytes().to_vec()
+    }
+}
+
+fn ds(values: &[f64]) -> Vec<u8> {
+    values
+        .iter()
+        .map(|v| format!("{v:.6}"))
+        .collect::<Vec<_>>()
+        .join("\\")
+        .into_bytes()
+}
+
+/// The file meta group (explicit VR little endian) after the preamble.
+fn preamble(syntax: &str) -> Vec<u8> {
+    let mut out = vec![0u8; 128];
+    out.extend_from_slice(b"DICM");
+    let mut meta = Vec::new();
+    let e = |m: &mut Vec<u8>, tag, vr, v: &[u8]| element(m, tag, vr, v, true, false, None);
+    e(&mut meta, (0x0002, 0x0001), "OB", &[0, 1]);
+    e(
+        &mut meta,
+        (0x0002, 0x0002),
+        "UI",
+        b"1.2.840.10008.5.1.4.1.1.2",
+    );
+    e(&mut meta, (0x0002, 0x0003), "UI", b"1.2.3.4.5.6.7");
+    e(&mut meta, (0x0002, 0x0010), "UI", syntax.as_bytes());
+    element(
+        &mut out,
+        (0x0002, 0x0000),
+        "UL",
+        &(meta.len() as u32).to_le_bytes(),
+        true,
+        false,
+        None,
+    );
+    out.extend_from_slice(&meta);
+    out
+}
+
+/// A sequence of undefined length holding an item of undefined length
+/// (with a nested sequence of undefined length) and an item of defined
+/// length.
+fn sequence(out: &mut Vec<u8>, explicit: bool, big: bool) {
+    let delimiter = |out: &mut Vec<u8>, elem: u16| {
+        tag_bytes(out, 0xFFFE, elem, big);
+        out.extend_from_slice(&u32_bytes(0, big));
+    };
+    let undefined = |out: &mut Vec<u8>, tag: (u16, u16)| {
+        element(out, tag, "SQ", &[], explicit, big, Some(0xFFFF_FFFF));
+    };
+    let item_start = |out: &mut Vec<u8>, len: u32| {
+        tag_bytes(out, 0xFFFE, 0xE000, big);
+        out.extend_from_slice(&u32_bytes(len, big));
+    };
+    undefined(out, (0x0008, 0x1140));
+    item_start(out, 0xFFFF_FFFF);
+    element(
+        out,
+        (0x0008, 0x1150),
+        "UI",
+        b"1.2.840.10008.5.1.4.1.1.2",
+        explicit,
+        big,
+        None,
+    );
+    undefined(out, (0x0008, 0x9215));
+    item_start(out, 0xFFFF_FFFF);
+    element(out, (0x0008, 0x0100), "SH", b"121311", explicit, big, None);
+    delimiter(out, 0xE00D);
+    delimiter(out, 0xE0DD);
+    delimiter(out, 0xE00D);
+    // Defined length, holding bytes that look like a delimiter.
+    let mut defined = Vec::new();
+    element(
+        &mut defined,
+        (0x0008, 0x1155),
+        "UI",
+        &[0xFE, 0xFF, 0xDD, 0xE0],
+        explicit,
+        big,
+        None,
+    );
+    item_start(out, defined.len() as u32);
+    out.extend_from_slice(&defined);
+    delimiter(out, 0xE0DD);
+}
+
+fn dicom_file(s: &Slice) -> Vec<u8> {
+    let (explicit, big) = (s.explicit(), s.big());
+    let mut out = preamble(s.syntax);
+    let mut e = |tag, vr, v: &[u8]| element(&mut out, tag, vr, v, explicit, big, None);
+    e((0x0008, 0x0060), "CS", b"CT");
+    if let Some(d) = &s.description {
+        e((0x0008, 0x103E), "LO", d.as_bytes());
+    }
+    if s.sequence {
+        sequence(&mut out, explicit, big);
+    }
+    let mut e = |tag, vr, v: &[u8]| element(&mut out, tag, vr, v, explicit, big, None);
+    // A private element the reader skips.
+    e((0x0019, 0x1010), "OB", &[7u8; 301]);
+    e((0x0020, 0x000E), "UI", s.series.as_bytes());
+    e((0x0020, 0x0013), "IS", s.instance.to_string().as_bytes());
+    if let Some(p) = s.position {
+        e((0x0020, 0x0032), "DS", &ds(&p));
+    }
+    e((0x0020, 0x0037), "DS", &ds(&s.orientation));
+    e((0x0028, 0x0002), "US", &us(s.samples_per_pixel, big));
+    e((0x0028, 0x0004), "CS", b"MONOCHROME2");
+    e((0x0028, 0x0010), "US", &us(s.rows, big));
+    e((0x0028, 0x0011), "US", &us(s.columns, big));
+    e((0x0028, 0x0030), "DS", &ds(&s.pixel_spacing));
+    e((0x0028, 0x0100), "US", &us(s.bits_allocated, big));
+    e((0x0028, 0x0101), "US", &us(s.bits_stored, big));
+    e((0x0028, 0x0102), "US", &us(s.bits_stored - 1, big));
+    e((0x0028, 0x0103), "US", &us(s.signed as u16, big));
+    e((0x0028, 0x1052), "DS", &ds(&[s.intercept]));
+    e((0x0028, 0x1053), "DS", &ds(&[s.slope]));
+    let mut pixels = Vec::new();
+    for &v in &s.stored {
+        if s.bits_allocated == 8 {
+            pixels.push(v as u8);
+        } else {
+            pixels.extend_from_slice(&us(v as u16, big));
+        }
+    }
+    let vr = if s.bits_allocated == 8 { "OB" } else { "OW" };
+    e((0x7FE0, 0x0010), vr, &pixels);
+    out
+}
+
+/// A series of `dims` whose stored values come from `stored(x, y, z)`.
+struct Series {
+    slices: Vec<Slice>,
+    dims: [usize; 3],
+    dz: f64,
+}
+
+fn unit(v: [f64; 3]) -> [f64; 3] {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    v.map(|x| x / n)
+}
+
+/// An oblique orientation: rows turned by 0.3 rad about z, columns tilted
+/// 0.2 rad out of the plane; and its normal.
+fn oblique() -> ([f64; 6], [f64; 3]) {
+    let (a, b) = (0.3f64, 0.2f64);
+    let r = [a.cos(), a.sin(), 0.0];
+    let c = [-a.sin() * b.cos(), a.cos() * b.cos(), b.sin()];
+    let n = unit([
+        r[1] * c[2] - r[2] * c[1],
+        r[2] * c[0] - r[0] * c[2],
+        r[0] * c[1] - r[1] * c[0],
+    ]);
+    ([r[0], r[1], r[2], c[0], c[1], c[2]], n)
+}
+
+const ORIGIN: [f64; 3] = [-120.5, 33.25, 7.0];
+
+fn series(
+    syntax: &'static str,
+    dims: [usize; 3],
+    bits: (u16, u16, bool),
+    rescale: (f64, f64),
+    stored: impl Fn(usize, usize, usize) -> i64,
+) -> Series {
+    let (orientation, n) = oblique();
+    let dz = 1.25;
+    let slices = (0..dims[2])
+        .map(|z| Slice {
+            syntax,
+            series: "1.2.826.0.1.3680043.2.1125.1".into(),
+            description: Some("CT head".into()),
+            position: Some([0, 1, 2].map(|i| ORIGIN[i] + z as f64 * dz * n[i])),
+            orientation,
+            pixel_spacing: [0.6, 0.45],
+            columns: dims[0] as u16,
+            rows: dims[1] as u16,
+            bits_allocated: bits.0,
+            bits_stored: bits.1,
+            signed: bits.2,
+            samples_per_pixel: 1,
+            slope: rescale.0,
+            intercept: rescale.1,
+            // Instance numbers that would give the wrong order.
+            instance: ((z * 7) % dims[2]) as i64 + 1,
+            stored: (0..dims[0] * dims[1])
+                .map(|i| stored(i % dims[0], i / dims[0], z))
+                .collect(),
+            sequence: z.is_multiple_of(2),
+        })
+        .collect();
+    Series { slices, dims, dz }
+}
+
+/// Writes the slices into `dir` under shuffled names (some `.dcm`, some
+/// without extension), beside files that are not DICOM.
+fn write_series(dir: &Path, s: &Series) {
+    std::fs::create_dir_all(dir).unwrap();
+    let n = s.slices.len();
+    for (z, slice) in s.slices.iter().enumerate() {
+        let k = n - 1 - z;
+        let name = if k.is_multiple_of(2) {
+            format!("IM{k:04}")
+        } else {
+            format!("slice{k}.dcm")
+        };
+        write(dir, &name, &dicom_file(slice));
+    }
+    write(dir, "readme.txt", b"not a slice");
+    write(dir, ".hidden", b"neither");
+    write(dir, "DICOMDIR", &preamble(EXPLICIT_LE));
+}
+
+/// The rescaled sample of `s` at `(x, y, z)`.
+fn expected(s: &Series) -> Vec<f32> {
+    s.slices
+        .iter()
+        .flat_map(|sl| {
+            sl.stored
+                .iter()
+                .map(|&v| (v as f64 * sl.slope + sl.intercept) as f32)
+        })
+        .collect()
+}
+
+/// Reads `p` whole and streamed with `selection`; both must agree.
+fn open_dicom(p: &Path, selection: &ArraySelection) -> tetralod::Result<Volume> {
+    let whole = open_volume_with(p, None, selection);
+    let streamed = FileSlices::open_with(p, selection, 1 << 20).and_then(|s| {
+        let mut s = s.expect("DICOM streams");
+        let [nx, ny, nz] = s.dims();
+        let mut data = vec![0.0f32; nx * ny * nz];
+        for slice in data.chunks_mut(nx * ny) {
+            s.read_slice(slice)?;
+        }
+        Ok((s.dims(), s.sample_type(), s.spacing(), s.origin(), data))
+    });
+    match (&whole, streamed) {
+        (Ok(v), Ok((dims, ty, spacing, origin, data))) => {
+            assert_eq!(
+                (dims, ty, spacing, origin),
+                (v.dims, v.sample_type, v.spacing, v.origin)
+            );
+            assert!(
+                data == v.data,
+                "{}: the streamed samples differ",
+                p.display()
+            );
+        }
+        (Ok(_), Err(e)) => panic!("{}: read whole but not streamed: {e}", p.display()),
+        (Err(_), Ok(_)) => panic!("{}: streamed but refused whole", p.display()),
+        (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+    }
+    whole
+}
+
+fn open_default(p: &Path) -> tetralod::Result<Volume> {
+    open_dicom(p, &ArraySelection::default())
+}
+
+fn check(v: &Volume, s: &Series, ty: SampleType) {
+    assert_eq!(v.dims, s.dims);
+    assert_eq!(v.sample_type, ty);
+    let want = expected(s);
+    for (i, (a, b)) in v.data.iter().zip(&want).enumerate() {
+        assert_eq!(
+            a,
+            b,
+            "sample {i} (x {}, y {})",
+            i % s.dims[0],
+            i / s.dims[0] % s.dims[1]
+        );
+    }
+    assert_eq!(v.data.len(), want.len());
+    let [sx, sy, sz] = v.spacing;
+    assert_eq!([sx, sy], [0.45, 0.6], "x = column spacing, y = row spacing");
+    assert!((sz - s.dz).abs() < 1e-5, "z spacing {sz}");
+    for i in 0..3 {
+        assert!(
+            (v.origin[i] - ORIGIN[i]).abs() < 1e-5,
+            "origin {:?}",
+            v.origin
+        );
+    }
+}
+
+/// A value pattern that differs along every axis.
+fn pattern(lo: i64, hi: i64) -> impl Fn(usize, usize, usize) -> i64 {
+    move |x, y, z| lo + ((x * 7919 + y * 104_729 + z * 1_299_709) as i64 % (hi - lo + 1))
+}
+
+#[test]
+fn ct_series_are_ordered_by_position_and_rescaled_into_the_narrowest_type() {
+    let dir = tempfile::tempdir().unwrap();
+    // Unsigned 12 of 16 bits with intercept −1024: i16 from the declared
+    // range, in every syntax.
+    for (k, syntax) in [EXPLICIT_LE, IMPLICIT_LE, EXPLICIT_BE]
+        .into_iter()
+        .enumerate()
+    {
+        let s = series(
+            syntax,
+            [7, 5, 9],
+            (16, 12, false),
+            (1.0, -1024.0),
+            pattern(0, 4095),
+        );
+        let folder = dir.path().join(format!("ct{k}"));
+        write_series(&folder, &s);
+        assert_eq!(Format::from_path(&folder), Some(Format::Dicom));
+        let v = open_default(&folder).unwrap();
+        check(&v, &s, SampleType::I16);
+        assert!(v.data.iter().any(|&x| x < 0.0));
+    }
+    // Signed 16-bit, no rescale: i16.
+    let s = series(
+        IMPLICIT_LE,
+        [6, 4, 5],
+        (16, 16, true),
+        (1.0, 0.0),
+        pattern(-32768, 32767),
+    );
+    write_series(&dir.path().join("signed"), &s);
+    check(
+        &open_default(&dir.path().join("signed")).unwrap(),
+        &s,
+        SampleType::I16,
+    );
+    // Unsigned 16 of 16 bits with intercept −1024 does not fit i16 by its
+    // range, but these values do.
+    let s = series(
+        EXPLICIT_LE,
+        [6, 4, 5],
+        (16, 16, false),
+        (1.0, -1024.0),
+        pattern(0, 30000),
+    );
+    write_series(&dir.path().join("found"), &s);
+    check(
+        &open_default(&dir.path().join("found")).unwrap(),
+        &s,
+        SampleType::I16,
+    );
+    // … and these do not (a value past 32767 + 1024): f32.
+    let s = series(
+        EXPLICIT_LE,
+        [6, 4, 5],
+        (16, 16, false),
+        (1.0, -1024.0),
+        pattern(0, 65535),
+    );
+    write_series(&dir.path().join("wide"), &s);
+    check(
+        &open_default(&dir.path().join("wide")).unwrap(),
+        &s,
+        SampleType::F32,
+    );
+    // Unsigned 16-bit without rescale: u16; 8-bit (an odd pixel count,
+    // padded): u8.
+    let s = series(
+        EXPLICIT_BE,
+        [6, 4, 5],
+        (16, 16, false),
+        (1.0, 0.0),
+        pattern(0, 65535),
+    );
+    write_series(&dir.path().join("u16"), &s);
+    check(
+        &open_default(&dir.path().join("u16")).unwrap(),
+        &s,
+        SampleType::U16,
+    );
+    let s = series(
+        IMPLICIT_LE,
+        [5, 3, 4],
+        (8, 8, false),
+        (1.0, 0.0),
+        pattern(0, 255),
+    );
+    write_series(&dir.path().join("u8"), &s);
+    check(
+        &open_default(&dir.path().join("u8")).unwrap(),
+        &s,
+        SampleType::U8,
+    );
+    // A slope other than 1: f32, values rescaled.
+    let s = series(
+        EXPLICIT_LE,
+        [6, 4, 5],
+        (16, 12, true),
+        (0.25, 3.5),
+        pattern(-2048, 2047),
+    );
+    write_series(&dir.path().join("slope"), &s);
+    check(
+        &open_default(&dir.path().join("slope")).unwrap(),
+        &s,
+        SampleType::F32,
+    );
+    // Stored bits above BitsStored are masked off, the sign taken from
+    // the high bit.
+    let mut s = series(
+        EXPLICIT_LE,
+        [4, 3, 3],
+        (16, 12, true),
+        (1.0, 0.0),
+        pattern(-2048, 2047),
+    );
+    let clean = expected(&s);
+    for sl in &mut s.slices {
+        for v in &mut sl.stored {
+            *v = (*v & 0x0FFF) | 0xA000;
+        }
+    }
+    write_series(&dir.path().join("masked"), &s);
+    let v = open_default(&dir.path().join("masked")).unwrap();
+    assert!(v.data == clean);
+}
+
+#[test]
+fn a_file_of_a_series_reads_its_series_and_several_series_need_a_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("study");
+    let a = series(
+        EXPLICIT_LE,
+        [6, 4, 5],
+        (16, 12, false),
+        (1.0, -1024.0),
+        pattern(0, 4095),
+    );
+    let mut b = series(
+        IMPLICIT_LE,
+        [3, 3, 4],
+        (8, 8, false),
+        (1.0, 0.0),
+        pattern(0, 255),
+    );
+    for s in &mut b.slices {
+        s.series = "1.2.3.99".into();
+        s.description = None;
+    }
+    write_series(&folder, &a);
+    for (z, s) in b.slices.iter().enumerate() {
+        write(&folder, &format!("b{z}"), &dicom_file(s));
+    }
+    assert_format_error(
+        open_default(&folder).unwrap_err(),
+        "study",
+        &[
+            "2 series",
+            "--series",
+            "\"1.2.826.0.1.3680043.2.1125.1\" (5 slices) \"CT head\"",
+            "\"1.2.3.99\" (4 slices)",
+        ],
+    );
+    let pick = |uid: &str| ArraySelection {
+        series: Some(uid.into()),
+        ..ArraySelection::default()
+    };
+    check(
+        &open_dicom(&folder, &pick("1.2.826.0.1.3680043.2.1125.1")).unwrap(),
+        &a,
+        SampleType::I16,
+    );
+    let v = open_dicom(&folder, &pick("1.2.3.99")).unwrap();
+    assert_eq!(v.dims, [3, 3, 4]);
+    assert!(v.data == expected(&b));
+    assert_format_error(
+        open_dicom(&folder, &pick("9.9")).unwrap_err(),
+        "study",
+        &["no images of the series \"9.9\"", "\"1.2.3.99\" (4 slices)"],
+    );
+    // One file stands for its series.
+    let file = folder.join("b2");
+    assert_eq!(Format::from_path(&file), Some(Format::Dicom));
+    assert!(open_default(&file).unwrap().data == expected(&b));
+    assert_format_error(
+        open_dicom(&file, &pick("1.2.826.0.1.3680043.2.1125.1")).unwrap_err(),
+        "b2",
+        &["belongs to series \"1.2.3.99\""],
+    );
+    // --series for a file of another format.
+    let raw = write(dir.path(), "v.nrrd", b"NRRD0004\n");
+    let e = open_volume_with(&raw, None, &pick("1.2.3.99")).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("--series chooses inside DICOM input only"),
+        "{e}"
+    );
+    // A folder of TIFF slices and README files is still not DICOM.
+    let other = dir.path().join("other");
+    std::fs::create_dir(&other).unwrap();
+    write(&other, "a.txt", b"text");
+    assert_eq!(Format::from_path(&other), Some(Format::Tiff));
+}
+
+#[test]
+fn a_single_slice_takes_its_z_spacing_from_the_slice_thickness_or_x() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = series(
+        EXPLICIT_LE,
+        [4, 3, 1],
+        (16, 16, false),
+        (1.0, 0.0),
+        pattern(0, 999),
+    );
+    s.slices[0].position = None;
+    let folder = dir.path().join("one");
+    write_series(&folder, &s);
+    let v = open_default(&folder).unwrap();
+    assert_eq!(v.dims, [4, 3, 1]);
+    assert_eq!(v.spacing, [0.45, 0.6, 0.45]);
+    assert_eq!(v.origin, [0.0; 3]);
+}
+
+/// Writes `s` with `edit` applied to its slices, and expects a refusal
+/// naming `file` and mentioning `needles`.
+fn refused(s: &Series, edit: impl Fn(usize, &mut Slice), file: &str, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    for (z, slice) in s.slices.iter().enumerate() {
+        let mut slice = slice.clone();
+        edit(z, &mut slice);
+        write(dir.path(), &format!("s{z}.dcm"), &dicom_file(&slice));
+    }
+    assert_format_error(open_default(dir.path()).unwrap_err(), file, needles);
+}
+
+#[test]
+fn irregular_mixed_and_compressed_series_are_refused_naming_the_files() {
+    let s = series(
+        EXPLICIT_LE,
+        [4, 3, 6],
+        (16, 12, false),
+        (1.0, -1024.0),
+        pattern(0, 4095),
+    );
+    let (_, n) = oblique();
+    let at = |z: f64| Some([0, 1, 2].map(|i| ORIGIN[i] + z * 1.25 * n[i]));
+    refused(
+        &s,
+        |z, sl| {
+            if z == 0 {
+                sl.syntax = "1.2.840.10008.1.2.4.90";
+            }
+        },
+        "s0.dcm",
+        &[
+            "1.2.840.10008.1.2.4.90",
+            "JPEG 2000 Lossless",
+            "not supported",
+        ],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 0 {
+                sl.syntax = "1.2.840.10008.1.2.5";
+            }
+        },
+        "s0.dcm",
+        &["RLE Lossless"],
+    );
+    // Slice 4 a tenth of a spacing off.
+    refused(
+        &s,
+        |z, sl| {
+            if z == 4 {
+                sl.position = at(4.1);
+            }
+        },
+        "dcm",
+        &["uneven slice spacing", "\"s4.dcm\"", "deviation"],
+    );
+    // Slices from 3 on one spacing further: slice 3 missing.
+    refused(
+        &s,
+        |z, sl| {
+            if z >= 3 {
+                sl.position = at(z as f64 + 1.0);
+            }
+        },
+        "s3.dcm",
+        &["a gap", "1 slice(s) missing", "\"s2.dcm\" and \"s3.dcm\""],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 5 {
+                sl.position = at(2.0);
+            }
+        },
+        "s",
+        &["duplicate slice position", "\"s2.dcm\"", "\"s5.dcm\""],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 2 {
+                sl.columns = 3;
+                sl.stored.truncate(9);
+            }
+        },
+        "s2.dcm",
+        &["3x3 pixels", "4x3", "same size"],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 1 {
+                sl.orientation = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+            }
+        },
+        "s1.dcm",
+        &["ImageOrientationPatient"],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 1 {
+                sl.bits_stored = 16;
+            }
+        },
+        "s1.dcm",
+        &["pixel format"],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 3 {
+                let (orientation, _) = oblique();
+                let p = at(3.0).unwrap();
+                sl.position = Some([0, 1, 2].map(|i| p[i] + 0.5 * orientation[i]));
+            }
+        },
+        "s3.dcm",
+        &["shifted", "within its plane"],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 0 {
+                sl.samples_per_pixel = 3;
+            }
+        },
+        "s0.dcm",
+        &["3 samples a pixel"],
+    );
+    refused(
+        &s,
+        |z, sl| {
+            if z == 2 {
+                sl.position = None;
+            }
+        },
+        "s2.dcm",
+        &["no ImagePositionPatient"],
+    );
+}
+
+#[test]
+fn truncated_and_hostile_files_are_refused_naming_the_file() {
+    let s = series(
+        EXPLICIT_LE,
+        [4, 3, 3],
+        (16, 12, false),
+        (1.0, -1024.0),
+        pattern(0, 4095),
+    );
+    let write_all = |dir: &Path, last: Vec<u8>| {
+        for (z, slice) in s.slices.iter().enumerate().take(2) {
+            write(dir, &format!("s{z}.dcm"), &dicom_file(slice));
+        }
+        write(dir, "s2.dcm", &last);
+    };
+    let full = dicom_file(&s.slices[2]);
+    // Cut inside the pixel data, inside the file meta group, inside an
+    // element's header.
+    for cut in [full.len() - 5, 200, 140] {
+        let dir = tempfile::tempdir().unwrap();
+        write_all(dir.path(), full[..cut].to_vec());
+        assert_format_error(
+            open_default(dir.path()).unwrap_err(),
+            "s2.dcm",
+            &["truncated"],
+        );
+    }
+    // Cut just before the pixel data: an image without pixels.
+    let dir = tempfile::tempdir().unwrap();
+    write_all(dir.path(), full[..full.len() - 12 - 24].to_vec());
+    assert_format_error(
+        open_default(dir.path()).unwrap_err(),
+        "s2.dcm",
+        &["no pixel data"],
+    );
+    // A length field claiming more than the file: the reader allocates
+    // nothing for it.
+    for (vr, len) in [("LO", 0xFFF0u32), ("OB", 0x7FFF_FFF0)] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut bytes = preamble(EXPLICIT_LE);
+        element(
+            &mut bytes,
+            (0x0008, 0x103E),
+            vr,
+            b"abcd",
+            true,
+            false,
+            Some(len),
+        );
+        bytes.extend_from_slice(&full[full.len() - 40..]);
+        write_all(dir.path(), bytes);
+        assert_format_error(
+            open_default(dir.path()).unwrap_err(),
+            "s2.dcm",
+            &["truncated", "(0008,103E)", &format!("claims {len} bytes")],
+        );
+    }
+    // An explicit VR file whose elements have no VR.
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = preamble(EXPLICIT_LE);
+    element(
+        &mut bytes,
+        (0x0008, 0x0060),
+        "CS",
+        b"CT",
+        false,
+        false,
+        None,
+    );
+    write_all(dir.path(), bytes);
+    assert_format_error(
+        open_default(dir.path()).unwrap_err(),
+        "s2.dcm",
+        &["no value representation"],
+    );
+    // No transfer syntax.
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = vec![0u8; 128];
+    bytes.extend_from_slice(b"DICM");
+    write_all(dir.path(), bytes);
+    assert_format_error(
+        open_default(dir.path()).unwrap_err(),
+        "s2.dcm",
+        &["no transfer syntax"],
+    );
+    // Pixel data shorter than the image.
+    refused(
+        &s,
+        |z, sl| {
+            if z == 1 {
+                sl.stored.truncate(10);
+            }
+        },
+        "s1.dcm",
+        &["20 bytes of pixel data", "need 24"],
+    );
+}
+
+#[test]
+fn streamed_dicom_encodes_equal_in_memory_encodes() {
+    let dir = tempfile::tempdir().unwrap();
+    for (k, (bits, rescale, range)) in [
+        ((16, 12, false), (1.0, -1024.0), (0, 4095)),
+        ((16, 16, false), (1.0, -1024.0), (0, 30000)),
+        ((16, 12, true), (0.5, 1.0), (-2048, 2047)),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let s = series(
+            EXPLICIT_LE,
+            [13, 11, 17],
+            bits,
+            rescale,
+            pattern(range.0, range.1),
+        );
+        let folder = dir.path().join(format!("s{k}"));
+        write_series(&folder, &s);
+        let volume = open_volume(&folder, None).unwrap();
+        for options in [StoreOptions::default(), StoreOptions::raw()] {
+            let out = dir.path().join("s.tlod");
+            let mut source = FileSlices::open(&folder).unwrap().expect("DICOM streams");
+            encode_to_store_with(
+                &mut source,
+                Some(2),
+                &out,
+                64 << 20,
+                Transform::F32,
+                options,
+                &mut |_, _| {},
+            )
+            .unwrap();
+            assert!(
+                super::tiff::in_memory_store(&volume, options) == std::fs::read(&out).unwrap(),
+                "{k}, {options:?}: the streamed store differs"
+            );
+        }
+    }
+}
