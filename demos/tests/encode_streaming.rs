@@ -1,5 +1,5 @@
 //! `tetralod encode` streaming, as a user runs it: the streamed store equals
-//! the in-memory one byte for byte (raw, TIFF and Zarr input), and an encode
+//! the in-memory one byte for byte (raw, TIFF, Zarr and DICOM input), and an encode
 //! killed midway leaves no store that opens.
 
 use crate::common::*;
@@ -308,4 +308,113 @@ fn ome_zarr_images_stream_into_the_in_memory_store() {
         "Zarr input only",
     );
     fails_with(&["info", "s.tlod", "--dataset", "0"], d, "Zarr input only");
+}
+
+/// A DICOM file in explicit VR little endian: slice `z` of the series
+/// `uid`, `dims[0]` columns by `dims[1]` rows of unsigned 12-bit samples
+/// with intercept −1024, 0.5 mm pixels, slices 2 mm apart along z.
+fn dicom_slice(uid: &str, dims: [usize; 2], z: usize) -> Vec<u8> {
+    fn element(out: &mut Vec<u8>, tag: (u16, u16), vr: &str, value: &[u8]) {
+        let mut value = value.to_vec();
+        if value.len() % 2 == 1 {
+            value.push(if vr == "UI" { 0 } else { b' ' });
+        }
+        out.extend_from_slice(&tag.0.to_le_bytes());
+        out.extend_from_slice(&tag.1.to_le_bytes());
+        out.extend_from_slice(vr.as_bytes());
+        if vr == "OW" {
+            out.extend_from_slice(&[0, 0]);
+            out.extend_from_slice(&(value.len() as u32).to_le_bytes());
+        } else {
+            out.extend_from_slice(&(value.len() as u16).to_le_bytes());
+        }
+        out.extend_from_slice(&value);
+    }
+    let mut out = vec![0u8; 128];
+    out.extend_from_slice(b"DICM");
+    element(&mut out, (0x0002, 0x0010), "UI", b"1.2.840.10008.1.2.1");
+    let position = format!("-10\\20\\{}", 2 * z);
+    let us = |v: usize| (v as u16).to_le_bytes();
+    for (tag, vr, value) in [
+        ((0x0020, 0x000E), "UI", uid.as_bytes().to_vec()),
+        ((0x0020, 0x0032), "DS", position.into_bytes()),
+        ((0x0020, 0x0037), "DS", b"1\\0\\0\\0\\1\\0".to_vec()),
+        ((0x0028, 0x0010), "US", us(dims[1]).to_vec()),
+        ((0x0028, 0x0011), "US", us(dims[0]).to_vec()),
+        ((0x0028, 0x0030), "DS", b"0.5\\0.5".to_vec()),
+        ((0x0028, 0x0100), "US", us(16).to_vec()),
+        ((0x0028, 0x0101), "US", us(12).to_vec()),
+        ((0x0028, 0x0102), "US", us(11).to_vec()),
+        ((0x0028, 0x0103), "US", us(0).to_vec()),
+        ((0x0028, 0x1052), "DS", b"-1024".to_vec()),
+        ((0x0028, 0x1053), "DS", b"1".to_vec()),
+    ] {
+        element(&mut out, tag, vr, &value);
+    }
+    let pixels: Vec<u8> = (0..dims[0] * dims[1])
+        .flat_map(|i| (((i * 131 + z * 977) % 4096) as u16).to_le_bytes())
+        .collect();
+    element(&mut out, (0x7FE0, 0x0010), "OW", &pixels);
+    out
+}
+
+#[test]
+fn dicom_series_stream_into_the_in_memory_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("ct")).unwrap();
+    for z in 0..29 {
+        // Names in the reverse order of the slices.
+        let name = format!("ct/IM{}", 40 - z);
+        std::fs::write(d.join(name), dicom_slice("1.2.3.4", [45, 38], z)).unwrap();
+    }
+    let info = ok_json(&["info", "ct", "--json"], d);
+    assert_eq!(info["dims"], serde_json::json!([45, 38, 29]));
+    assert_eq!(info["sample_type"], "i16");
+    assert_eq!(info["spacing"], serde_json::json!([0.5, 0.5, 2.0]));
+    assert_eq!(info["value_range"][0], -1024.0);
+    let encode = |input: &str, extra: &[&str], out: &str| {
+        let mut a = vec!["encode", input, "-o", out, "--json"];
+        a.extend_from_slice(extra);
+        ok_json(&a, d)
+    };
+    assert_eq!(encode("ct", &["--streaming"], "s.tlod")["streaming"], true);
+    assert_eq!(encode("ct", &[], "m.tlod")["streaming"], false);
+    let auto = encode("ct/IM12", &["--memory-limit", "1"], "a.tlod");
+    assert_eq!(auto["streaming"], true);
+    let m = std::fs::read(d.join("m.tlod")).unwrap();
+    assert!(m == std::fs::read(d.join("s.tlod")).unwrap());
+    assert!(m == std::fs::read(d.join("a.tlod")).unwrap());
+    // A second series: --series chooses, its absence is refused.
+    for z in 0..4 {
+        let name = format!("ct/other{z}.dcm");
+        std::fs::write(d.join(name), dicom_slice("1.2.3.5", [5, 6], z)).unwrap();
+    }
+    for extra in [&["--streaming"][..], &[]] {
+        let mut a = vec!["encode", "ct"];
+        a.extend_from_slice(extra);
+        fails_with(
+            &[&a[..], &["-o", "e.tlod"]].concat(),
+            d,
+            "\"1.2.3.5\" (4 slices)",
+        );
+        ok(
+            &[&a[..], &["--series", "1.2.3.4", "-o", "c.tlod"]].concat(),
+            d,
+        );
+        assert!(m == std::fs::read(d.join("c.tlod")).unwrap());
+    }
+    assert!(!d.join("e.tlod").exists());
+    let info = ok_json(&["info", "ct", "--series", "1.2.3.5", "--json"], d);
+    assert_eq!(info["dims"], serde_json::json!([5, 6, 4]));
+    fails_with(
+        &["info", "--synthetic", "sphere:9", "--series", "1.2.3.5"],
+        d,
+        "DICOM input only",
+    );
+    fails_with(
+        &["info", "s.tlod", "--series", "1.2.3.5"],
+        d,
+        "DICOM input only",
+    );
 }
