@@ -51,6 +51,10 @@ pub struct InputArgs {
     /// folder holds several.
     #[arg(long)]
     pub series: Option<String>,
+    /// NRRD input: read a detached data file outside the header's folder
+    /// (refused by default: a header can name any file you can read).
+    #[arg(long)]
+    pub data_anywhere: bool,
 }
 
 /// What an input turned out to be.
@@ -89,6 +93,7 @@ impl InputArgs {
             channel: self.channel,
             timepoint: self.timepoint,
             series: self.series.clone(),
+            data_anywhere: self.data_anywhere,
         }
     }
 
@@ -217,7 +222,7 @@ impl InputArgs {
                 self.describe()
             )));
         }
-        if self.selection() == ArraySelection::default() {
+        if self.dataset.is_none() && self.channel.is_none() && self.timepoint.is_none() {
             return Ok(());
         }
         Err(Error::invalid(format!(

@@ -324,3 +324,36 @@ fn a_reader_that_goes_away_does_not_make_it_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(out.status.success(), "{:?}: {err}", out.status);
 }
+
+#[test]
+fn nrrd_data_outside_the_header_folder_needs_data_anywhere() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir_all(d.join("h")).unwrap();
+    std::fs::write(d.join("d.raw"), [9u8; 27]).unwrap();
+    std::fs::write(
+        d.join("h/v.nhdr"),
+        "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 3 3 3\nencoding: raw\ndata file: ../d.raw\n",
+    )
+    .unwrap();
+    fails_with(&["info", "h/v.nhdr"], d, "--data-anywhere");
+    fails_with(
+        &["encode", "h/v.nhdr", "-o", "v.tlod", "--streaming"],
+        d,
+        "outside the header's folder",
+    );
+    let v = ok_json(&["info", "h/v.nhdr", "--data-anywhere", "--json"], d);
+    assert_eq!(v["dims"], serde_json::json!([3, 3, 3]));
+    ok(
+        &[
+            "encode",
+            "h/v.nhdr",
+            "--data-anywhere",
+            "-o",
+            "v.tlod",
+            "--streaming",
+        ],
+        d,
+    );
+    assert!(d.join("v.tlod").exists());
+}

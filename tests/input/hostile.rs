@@ -79,6 +79,65 @@ fn detached_data_must_be_a_regular_file() {
 }
 
 #[test]
+fn detached_data_outside_the_header_folder_needs_data_anywhere() {
+    use tetralod::store::streaming::FileSlices;
+    let root = tempfile::tempdir().unwrap();
+    let (hdr_dir, other) = (root.path().join("h"), root.path().join("other"));
+    std::fs::create_dir_all(hdr_dir.join("sub")).unwrap();
+    std::fs::create_dir_all(&other).unwrap();
+    let samples = [1u8, 2, 3, 4, 5, 6, 7, 8];
+    write(&other, "d.raw", &samples);
+    write(&hdr_dir.join("sub"), "d.raw", &samples);
+    let link = hdr_dir.join("link.raw");
+    std::os::unix::fs::symlink(other.join("d.raw"), &link).unwrap();
+    let absolute = other.join("d.raw").display().to_string();
+    let anywhere = tetralod::ArraySelection {
+        data_anywhere: true,
+        ..Default::default()
+    };
+    let want: Vec<f32> = samples.iter().map(|&v| v as f32).collect();
+    for (name, inside) in [
+        ("sub/d.raw", true),
+        ("../other/d.raw", false),
+        (absolute.as_str(), false),
+        ("link.raw", false),
+    ] {
+        let header = nrrd_header(
+            "uchar",
+            [2, 2, 2],
+            &format!("encoding: raw\ndata file: {name}\n"),
+        );
+        let p = write(&hdr_dir, "d.nhdr", header.as_bytes());
+        let whole = open_volume(&p, None);
+        let streamed = FileSlices::open(&p);
+        if inside {
+            assert_eq!(whole.unwrap().data, want);
+            assert!(streamed.unwrap().is_some());
+        } else {
+            for e in [whole.unwrap_err(), streamed.err().unwrap()] {
+                let m = message(&e);
+                assert!(
+                    m.contains("d.nhdr") && m.contains("outside the header's folder"),
+                    "{m}"
+                );
+                assert!(m.contains("--data-anywhere"), "{m}");
+            }
+        }
+        // Allowed, every one reads the same samples.
+        assert_eq!(
+            tetralod::open_volume_with(&p, None, &anywhere)
+                .unwrap()
+                .data,
+            want,
+            "{name}"
+        );
+        assert!(FileSlices::open_with(&p, &anywhere, 1 << 20)
+            .unwrap()
+            .is_some());
+    }
+}
+
+#[test]
 fn a_header_longer_than_the_limit_is_refused_as_such() {
     let dir = tempfile::tempdir().unwrap();
     // 17 MiB of comments before the fields: whole and streamed, the reader

@@ -85,7 +85,7 @@ pub fn open_volume_with(
         return raw::read_raw(path, spec);
     }
     match format {
-        Some(Format::Nrrd) => nrrd::read_nrrd(path),
+        Some(Format::Nrrd) => nrrd::read_nrrd_with(path, selection.data_anywhere),
         Some(Format::Nifti) => nifti::read_nifti(path),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
@@ -112,6 +112,10 @@ pub struct ArraySelection {
     /// The SeriesInstanceUID of a DICOM series (`None`: the folder's only
     /// series, or the series of the file named).
     pub series: Option<String>,
+    /// NRRD: read a detached data file that lies outside the header's
+    /// folder (refused by default: a header from someone else could name
+    /// any file the user can read).
+    pub data_anywhere: bool,
 }
 
 impl ArraySelection {

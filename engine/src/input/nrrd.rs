@@ -1,7 +1,10 @@
 //! NRRD (<https://teem.sourceforge.net/nrrd/format.html>): `.nrrd` with the
 //! data attached after the header's blank line, and `.nhdr` (or `.nrrd`)
 //! headers whose `data file:` (also spelt `datafile:`) names a detached file,
-//! relative to the header's folder unless absolute.
+//! relative to the header's folder unless absolute. The data file must be a
+//! regular file inside the header's folder (links resolved): a header from
+//! someone else could otherwise turn any readable file into a volume;
+//! [`read_nrrd_with`] (`--data-anywhere`) lifts the folder rule.
 //!
 //! Supported fields:
 //!
@@ -45,7 +48,28 @@ pub struct NrrdInfo {
 
 /// Reads a `.nrrd` or `.nhdr` volume.
 pub fn read_nrrd(path: &Path) -> Result<Volume> {
-    read_nrrd_with_info(path).map(|(v, _)| v)
+    read_nrrd_with(path, false)
+}
+
+/// [`read_nrrd`], reading a detached data file outside the header's folder
+/// too when `data_anywhere` (see [`crate::input::ArraySelection`]).
+pub fn read_nrrd_with(path: &Path, data_anywhere: bool) -> Result<Volume> {
+    read_nrrd_channels_with(path, data_anywhere).and_then(|(v, _, channels)| {
+        scalar(path, channels)?;
+        Ok(v)
+    })
+}
+
+/// Fails unless a NRRD of `channels` channels is a scalar volume.
+fn scalar(path: &Path, channels: usize) -> Result<()> {
+    if channels == 1 {
+        Ok(())
+    } else {
+        Err(Error::format(
+            path,
+            format!("a {channels}-vector (colour) volume; read it as a colour volume (--rgb)"),
+        ))
+    }
 }
 
 const UNSUPPORTED_TYPE: &str =
@@ -65,12 +89,7 @@ enum Encoding {
 /// a [`Volume`].
 pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
     let (volume, info, channels) = read_nrrd_channels(path)?;
-    if channels != 1 {
-        return Err(Error::format(
-            path,
-            format!("a {channels}-vector (colour) volume; read it as a colour volume (--rgb)"),
-        ));
-    }
+    scalar(path, channels)?;
     Ok((volume, info))
 }
 
@@ -80,6 +99,12 @@ pub fn read_nrrd_with_info(path: &Path) -> Result<(Volume, NrrdInfo)> {
 /// of channels (1 or 3). Spacing and directions are those of the 3 spatial
 /// axes.
 pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
+    read_nrrd_channels_with(path, false)
+}
+
+/// [`read_nrrd_channels`], reading a detached data file outside the
+/// header's folder too when `data_anywhere`.
+fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, NrrdInfo, usize)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let NrrdHeader {
         dims,
@@ -105,8 +130,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
     // The data stream: after the header, or in the detached file.
     let (data_path, stream): (PathBuf, std::borrow::Cow<[u8]>) = match &data_file {
         Some(name) => {
-            let full = data_file_path(path, name);
-            super::check_regular_file(&full)?;
+            let full = data_file_path(path, name, data_anywhere)?;
             let data = std::fs::read(&full).map_err(|e| Error::io(&full, e))?;
             (full, data.into())
         }
@@ -252,13 +276,39 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
 const NO_DATA: &str =
     "no data: the header has no `data file` and no blank line before attached data";
 
-/// Where a detached data file named `name` in the header at `path` is.
-fn data_file_path(path: &Path, name: &str) -> PathBuf {
+/// Where a detached data file named `name` in the header at `path` is:
+/// a regular file, inside the header's folder unless `data_anywhere`.
+fn data_file_path(path: &Path, name: &str, data_anywhere: bool) -> Result<PathBuf> {
+    let folder = path.parent().unwrap_or(Path::new(""));
     let p = Path::new(name);
-    if p.is_absolute() {
+    let full = if p.is_absolute() {
         p.to_path_buf()
     } else {
-        path.parent().unwrap_or(Path::new("")).join(p)
+        folder.join(p)
+    };
+    super::check_regular_file(&full)?;
+    if data_anywhere {
+        return Ok(full);
+    }
+    // Links resolved: what is read must lie inside the header's folder.
+    let canonical = |q: &Path| std::fs::canonicalize(q).map_err(|e| Error::io(q, e));
+    let folder = canonical(if folder.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        folder
+    })?;
+    if canonical(&full)?.starts_with(&folder) {
+        Ok(full)
+    } else {
+        Err(Error::format(
+            path,
+            format!(
+                "the data file {} lies outside the header's folder {}; a header can name any \
+                 file, so reading it needs --data-anywhere",
+                super::quoted(name),
+                folder.display()
+            ),
+        ))
     }
 }
 
@@ -640,7 +690,10 @@ pub fn write_nrrd(path: &Path, volume: &Volume) -> Result<()> {
 /// stream, reading only its header (`None` for ascii data, which is read
 /// whole). Raw data is checked for its exact size here, gzip data as it is
 /// read ([`crate::store::streaming::FileSlices`]).
-pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<super::SampleStream>> {
+pub(crate) fn open_sample_stream(
+    path: &Path,
+    data_anywhere: bool,
+) -> Result<Option<super::SampleStream>> {
     use std::io::{BufRead, BufReader, Seek, SeekFrom};
     let fmt = |m: String| Error::format(path, m);
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
@@ -661,8 +714,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<super::SampleStre
     let expected = byte_count(path, h.dims, h.ty)? as u64;
     let (data_path, mut data, start) = match &h.data_file {
         Some(name) => {
-            let full = data_file_path(path, name);
-            super::check_regular_file(&full)?;
+            let full = data_file_path(path, name, data_anywhere)?;
             let f = std::fs::File::open(&full).map_err(|e| Error::io(&full, e))?;
             (full, f, 0u64)
         }

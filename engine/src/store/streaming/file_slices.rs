@@ -50,7 +50,9 @@ impl FileSlices {
         let format = Format::from_path(path);
         selection.check_applies(path, format)?;
         let stream = match format {
-            Some(Format::Nrrd) => crate::input::nrrd::open_sample_stream(path)?,
+            Some(Format::Nrrd) => {
+                crate::input::nrrd::open_sample_stream(path, selection.data_anywhere)?
+            }
             Some(Format::Nifti) => Some(crate::input::nifti::open_sample_stream(path)?),
             Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
             Some(Format::Zarr) => Some(crate::input::open_zarr_stream(
