@@ -1,0 +1,21 @@
+//! NRRD headers with attached data (raw, gzip, ascii), and detached headers
+//! naming a data file beside them: whole and streamed.
+#![no_main]
+mod common;
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    // The first byte picks attached (.nrrd) or detached (.nhdr + d.raw,
+    // the rest split at its half).
+    let Some((&how, rest)) = data.split_first() else {
+        return;
+    };
+    if how & 1 == 0 {
+        let p = common::file(Some("n"), "v.nrrd", rest);
+        common::read_both(&p);
+    } else {
+        let (header, raw) = rest.split_at(rest.len() / 2);
+        common::file(Some("n"), "d.raw", raw);
+        let p = common::scratch().join("n").join("v.nhdr");
+        std::fs::write(&p, header).expect("a scratch file");
+        common::read_both(&p);
+    }
+});

@@ -1,0 +1,149 @@
+#!/usr/bin/env python3
+"""Writes the fuzz targets' seed corpus (small valid inputs) into
+fuzz/corpus/TARGET/; the store seed needs a tetralod binary:
+`python3 fuzz/seeds.py [path/to/tetralod]`."""
+import gzip, json, os, struct, subprocess, sys, tempfile
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
+
+
+def put(target, name, data):
+    d = os.path.join(ROOT, target)
+    os.makedirs(d, exist_ok=True)
+    with open(os.path.join(d, name), "wb") as f:
+        f.write(data)
+
+
+def nrrd():
+    body = bytes(range(8))
+    head = b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nspacings: 1 2 3\n"
+    put("nrrd", "raw", b"\x00" + head + b"encoding: raw\n\n" + body)
+    put("nrrd", "gzip", b"\x00" + head + b"encoding: gzip\n\n" + gzip.compress(body))
+    put("nrrd", "ascii", b"\x00" + head + b"encoding: ascii\n\n" + b"0 1 2 3 4 5 6 7\n")
+    hdr = head + b"encoding: raw\ndata file: d.raw\n"
+    # Detached: header and data split at the middle of the rest.
+    pad = body * ((len(hdr) + len(body) - 1) // len(body))
+    put("nrrd", "detached", b"\x01" + hdr + pad[: len(hdr)])
+
+
+def nifti(dims=(2, 2, 2), datatype=2, bitpix=8, data=bytes(range(8))):
+    h = bytearray(352)
+    struct.pack_into("<i", h, 0, 348)
+    struct.pack_into("<8h", h, 40, 3, *dims, 1, 1, 1, 1)
+    struct.pack_into("<hh", h, 70, datatype, bitpix)
+    struct.pack_into("<4f", h, 76, 1.0, 1.0, 1.0, 1.0)
+    struct.pack_into("<f", h, 108, 352.0)
+    struct.pack_into("<f", h, 112, 1.0)
+    h[344:348] = b"n+1\0"
+    f = bytes(h) + data
+    put("nifti", "plain", b"\x00" + f)
+    put("nifti", "gzip", b"\x01" + gzip.compress(f))
+
+
+def tiff(pages=2, w=3, h=2):
+    """A little-endian multi-page u8 TIFF, uncompressed."""
+    out = bytearray(b"II*\x00\x00\x00\x00\x00")
+    ifd_offsets = []
+    for p in range(pages):
+        data = bytes((p * 16 + i) % 256 for i in range(w * h))
+        strip = len(out)
+        out += data
+        if len(out) % 2:
+            out += b"\0"
+        ifd_offsets.append(len(out))
+        tags = [(256, 3, 1, w), (257, 3, 1, h), (258, 3, 1, 8), (259, 3, 1, 1),
+                (262, 3, 1, 1), (273, 4, 1, strip), (277, 3, 1, 1),
+                (278, 3, 1, h), (279, 4, 1, w * h)]
+        out += struct.pack("<H", len(tags))
+        for tag, ty, n, v in tags:
+            out += struct.pack("<HHI", tag, ty, n) + (struct.pack("<HH", v, 0) if ty == 3 else struct.pack("<I", v))
+        out += b"\0\0\0\0"  # next IFD, patched below
+    struct.pack_into("<I", out, 4, ifd_offsets[0])
+    for a, b in zip(ifd_offsets, ifd_offsets[1:]):
+        n = struct.unpack_from("<H", out, a)[0]
+        struct.pack_into("<I", out, a + 2 + 12 * n, b)
+    put("tiff", "two-pages", bytes(out))
+
+
+def element(group, elem, vr, value):
+    if isinstance(value, str):
+        value = value.encode()
+        if len(value) % 2:
+            value += b" "
+    if vr in (b"OB", b"OW", b"SQ", b"UN", b"UT"):
+        return struct.pack("<HH2sHI", group, elem, vr, 0, len(value)) + value
+    return struct.pack("<HH2sH", group, elem, vr, len(value)) + value
+
+
+def dicom(z=0.0, rows=2, cols=3):
+    ts = "1.2.840.10008.1.2.1\0"
+    meta = element(0x0002, 0x0010, b"UI", ts)
+    meta = element(0x0002, 0x0000, b"UL", struct.pack("<I", len(meta))) + meta
+    ds = b"".join([
+        element(0x0008, 0x0060, b"CS", "CT"),
+        element(0x0018, 0x0050, b"DS", "1"),
+        element(0x0020, 0x000E, b"UI", "1.2.3.4\0"),
+        element(0x0020, 0x0013, b"IS", "1"),
+        element(0x0020, 0x0032, b"DS", f"0\\0\\{z}"),
+        element(0x0020, 0x0037, b"DS", "1\\0\\0\\0\\1\\0"),
+        element(0x0028, 0x0002, b"US", struct.pack("<H", 1)),
+        element(0x0028, 0x0004, b"CS", "MONOCHROME2"),
+        element(0x0028, 0x0010, b"US", struct.pack("<H", rows)),
+        element(0x0028, 0x0011, b"US", struct.pack("<H", cols)),
+        element(0x0028, 0x0030, b"DS", "0.5\\0.5"),
+        element(0x0028, 0x0100, b"US", struct.pack("<H", 16)),
+        element(0x0028, 0x0101, b"US", struct.pack("<H", 12)),
+        element(0x0028, 0x0102, b"US", struct.pack("<H", 11)),
+        element(0x0028, 0x0103, b"US", struct.pack("<H", 1)),
+        element(0x0028, 0x1052, b"DS", "-1024"),
+        element(0x0028, 0x1053, b"DS", "1"),
+        element(0x7FE0, 0x0010, b"OW", struct.pack(f"<{rows*cols}h", *range(rows * cols))),
+    ])
+    f = b"\0" * 128 + b"DICM" + meta + ds
+    put("dicom", "one-slice", b"\x00" + f)
+    put("dicom", "two-slices", b"\x01" + f)
+
+
+def zarr():
+    v2 = json.dumps({"zarr_format": 2, "shape": [2, 3, 4], "chunks": [2, 3, 4],
+                     "dtype": "<u2", "compressor": None, "fill_value": 0,
+                     "order": "C", "filters": None}).encode()
+    put("zarr", "v2", struct.pack("<H", len(v2)) + v2 + struct.pack("<24H", *range(24)))
+    v3 = json.dumps({"zarr_format": 3, "node_type": "array", "shape": [2, 3, 4],
+                     "data_type": "uint8", "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": [2, 3, 4]}},
+                     "chunk_key_encoding": {"name": "default"}, "fill_value": 0,
+                     "codecs": [{"name": "bytes", "configuration": {"endian": "little"}}]}).encode()
+    put("zarr", "v3", struct.pack("<H", len(v3) | 0x8000) + v3 + bytes(range(24)))
+
+
+def small():
+    cam = {"eye": [10, -30, 20], "target": [8, 8, 8], "up": [0, 0, 1], "fovy_deg": 45, "width": 64, "height": 48}
+    put("camera_json", "camera", json.dumps(cam).encode())
+    path = {"keyframes": [{"time": 0, "eye": [16, -60, 20], "target": [16, 16, 16], "up": [0, 0, 1]},
+                          {"time": 1, "eye": [70, 16, 30], "target": [16, 16, 16], "up": [0, 0, 1], "fovy_deg": 30}]}
+    put("flight_path", "path", b"\x09" + json.dumps(path).encode())
+    ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
+    put("ply", "triangle", ply)
+    put("raw", "u8", bytes([2, 2, 2, 0]) + bytes(range(8)))
+
+
+def store(binary):
+    with tempfile.TemporaryDirectory() as d:
+        raw = os.path.join(d, "v.raw")
+        with open(raw, "wb") as f:
+            f.write(bytes((x * y + z) % 256 for z in range(9) for y in range(9) for x in range(9)))
+        u8 = [raw, "--dims", "9,9,9", "--type", "u8"]
+        for name, extra in [("f32", []), ("integer", ["--integer"]), ("raw-chunks", ["--raw-chunks"])]:
+            out = os.path.join(d, name + ".tlod")
+            subprocess.run([binary, "encode", *u8, "-o", out, "--json", *extra],
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            put("store", name, open(out, "rb").read())
+        out = os.path.join(d, "m.ply")
+        subprocess.run([binary, "extract", "--synthetic", "sphere:9", "--iso", "0", "-o", out],
+                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        put("ply", "binary", open(out, "rb").read())
+
+
+nrrd(); nifti(); tiff(); dicom(); zarr(); small()
+if len(sys.argv) > 1:
+    store(sys.argv[1])
