@@ -14,6 +14,8 @@ fi
 if [ ! -x "$venv/bin/python" ]; then
   "$python" -m venv "$venv"
 fi
+# The venv's tools first on PATH (maturin's build hook runs `maturin`).
+export PATH="$venv/bin:$PATH"
 "$venv/bin/python" -m pip install -q --disable-pip-version-check maturin numpy pytest
 # The venv's maturin builds it (no isolated build environment to download).
 "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-build-isolation \

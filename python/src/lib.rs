@@ -15,7 +15,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use tetralod::surface::uniform::{extract_uniform, UniformStats};
 use tetralod::{
     AdaptiveEngine, DiamondMeta, EncodedVolume, Error, FrameStats, SampleType, SelectionParams,
@@ -202,6 +202,8 @@ fn is_store(path: &Path) -> bool {
 pub struct Store {
     encoded: Arc<EncodedVolume>,
     meta: Arc<DiamondMeta>,
+    /// The engine of the last incremental extraction, kept for the next.
+    engine: Mutex<Option<AdaptiveEngine>>,
 }
 
 impl Store {
@@ -209,6 +211,7 @@ impl Store {
         Store {
             encoded: Arc::new(encoded),
             meta: Arc::new(meta),
+            engine: Mutex::new(None),
         }
     }
 
@@ -279,6 +282,7 @@ fn adaptive_stats<'py>(
     d.set_item("splits", s.selection.splits)?;
     d.set_item("split_diamonds", s.selection.split_diamonds)?;
     d.set_item("budget_hit", s.selection.budget_hit)?;
+    d.set_item("incremental", s.selection.incremental)?;
     d.set_item("coefficient_reads", s.coefficient_reads)?;
     d.set_item("max_projected_error", s.max_projected_error)?;
     d.set_item("selection_seconds", s.selection_seconds)?;
@@ -385,8 +389,14 @@ impl Store {
     /// `camera`, `pixel_error` or `budget` is given): refined for `camera`
     /// (default `Camera.fit(store)`) until every diamond's projected error
     /// is at most `pixel_error` pixels (default 1; 0 refines fully wherever
-    /// the surface can pass), or until `budget` leaf tetrahedra.
-    #[pyo3(signature = (iso, level=None, camera=None, pixel_error=None, budget=None))]
+    /// the surface can pass), or until `budget` leaf tetrahedra. Each call
+    /// selects from scratch unless `incremental=True`: then the selection
+    /// of the store's previous incremental call is split and merged to the
+    /// new camera and parameters and only the parts of the mesh that
+    /// changed are re-marched (the same selection, much faster for small
+    /// camera moves, as in a viewer).
+    #[pyo3(signature = (iso, level=None, camera=None, pixel_error=None, budget=None, incremental=false))]
+    #[allow(clippy::too_many_arguments)]
     fn extract(
         &self,
         py: Python<'_>,
@@ -395,23 +405,30 @@ impl Store {
         camera: Option<PyRef<'_, Camera>>,
         pixel_error: Option<f64>,
         budget: Option<usize>,
+        incremental: bool,
     ) -> PyResult<Mesh> {
         let iso32 = iso as f32;
         if !iso32.is_finite() {
             return Err(invalid(format!("iso {iso}: must be a finite float32")));
         }
-        let adaptive = camera.is_some() || pixel_error.is_some() || budget.is_some();
+        let adaptive = camera.is_some() || pixel_error.is_some() || budget.is_some() || incremental;
         if adaptive {
             if level.is_some() {
                 return Err(invalid(
-                    "level is for uniform extraction; camera, pixel_error and budget for adaptive",
+                    "level is for uniform extraction; camera, pixel_error, budget and \
+                     incremental for adaptive",
                 ));
             }
             let camera = match camera {
                 Some(c) => c.inner,
                 None => fit_camera(&self.encoded, "iso", 1920, 1080, 45.0)?,
             };
-            self.extract_adaptive(py, iso32, camera, pixel_error.unwrap_or(1.0), budget)
+            let params = SelectionParams {
+                iso: iso32,
+                tau: pixel_error.unwrap_or(1.0),
+                budget,
+            };
+            self.extract_adaptive(py, params, camera, incremental)
         } else {
             let level = level.unwrap_or(self.finest());
             self.check_level(level)?;
@@ -459,19 +476,34 @@ impl Store {
     fn extract_adaptive(
         &self,
         py: Python<'_>,
-        iso: f32,
+        params: SelectionParams,
         camera: tetralod::Camera,
-        tau: f64,
-        budget: Option<usize>,
+        incremental: bool,
     ) -> PyResult<Mesh> {
+        let tau = params.tau;
         if tau.is_nan() || tau < 0.0 {
             return Err(invalid(format!("pixel_error {tau}: must be ≥ 0")));
         }
-        let params = SelectionParams { iso, tau, budget };
-        let (encoded, meta) = (Arc::clone(&self.encoded), Arc::clone(&self.meta));
         let ((v, f, n), stats) = py.allow_threads(|| {
-            let mut engine = AdaptiveEngine::new(encoded, meta, params);
-            let (mesh, stats) = engine.update_from_scratch(&camera);
+            let new_engine = || {
+                let (encoded, meta) = (Arc::clone(&self.encoded), Arc::clone(&self.meta));
+                AdaptiveEngine::new(encoded, meta, params)
+            };
+            if !incremental {
+                let mut engine = new_engine();
+                let (mesh, stats) = engine.update_from_scratch(&camera);
+                return (mesh_arrays(mesh), stats);
+            }
+            let mut kept = self.engine.lock().unwrap_or_else(|poisoned| {
+                // A panic left the engine half updated: start afresh.
+                self.engine.clear_poison();
+                let mut kept = poisoned.into_inner();
+                *kept = None;
+                kept
+            });
+            let engine = kept.get_or_insert_with(new_engine);
+            engine.set_params(params);
+            let (mesh, stats) = engine.update(&camera);
             (mesh_arrays(mesh), stats)
         });
         Mesh::new(py, v, f, n, adaptive_stats(py, &stats, &params)?)

@@ -186,6 +186,21 @@ def test_adaptive_mesh_meets_its_pixel_error_with_fewer_triangles(sphere):
     assert default.stats["pixel_error"] == 1.0 and len(default.faces) > 0
 
 
+def test_incremental_extraction_reaches_the_selection_from_scratch():
+    field, centre = distance_field((33, 33, 33))
+    store = tetralod.encode(field)  # its own: the kept engine is the store's
+    cameras = [tetralod.Camera(eye=centre + d, target=centre, width=640, height=480)
+               for d in ([60.0, -50.0, 40.0], [45.0, -30.0, 70.0], [90.0, 0.0, -80.0])]
+    for camera in cameras:
+        for iso in (10.0, 11.0):
+            step = store.extract(iso, camera=camera, pixel_error=0.5, incremental=True)
+            fresh = store.extract(iso, camera=camera, pixel_error=0.5)
+            assert step.stats["incremental"] and not fresh.stats["incremental"]
+            assert step.stats["leaf_tetrahedra"] == fresh.stats["leaf_tetrahedra"]
+            assert len(step.faces) == len(fresh.faces)
+            assert step.stats["max_projected_error"] <= 0.5
+
+
 def test_budget_stops_refinement(sphere):
     store, _ = sphere
     mesh = store.extract(10.0, budget=200)

@@ -22,6 +22,19 @@ the same order: ``spacing`` and ``origin`` (like napari's ``scale`` and
 ``origin + spacing * index``. So ``viewer.add_surface((mesh.vertices,
 mesh.faces))`` lines up with ``viewer.add_image(array, scale=spacing)``.
 
+Extraction
+----------
+``store.extract(iso)`` is the uniform mesh at the finest level (``level=L``
+for a coarser one, 0 … ``store.finest_level``). Giving ``camera``,
+``pixel_error`` (default 1) or ``budget`` makes it view-dependent: refined
+until every diamond in view projects to at most ``pixel_error`` pixels on
+the camera's viewport (``Camera.fit(store)`` by default).
+``incremental=True`` updates the store's previous incremental selection
+instead of selecting from scratch (the same result, faster for the small
+camera moves of a viewer). ``Mesh.stats`` reports triangles, vertices, leaf
+tetrahedra, the largest projected error, whether a budget stopped the
+refinement and the seconds spent.
+
 Samples and transforms
 ----------------------
 uint8, uint16, int16 and float32 arrays are encoded as they are; float64
