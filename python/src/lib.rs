@@ -33,18 +33,33 @@ fn py_err(e: Error) -> PyErr {
     let message = e.to_string();
     match e {
         Error::Io { path, source } => {
-            let args = (
-                source.raw_os_error().unwrap_or(0),
-                message,
-                path.display().to_string(),
-            );
-            match source.kind() {
-                std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(args),
-                std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(args),
-                _ => PyOSError::new_err(args),
-            }
+            let kind = source.kind();
+            // An operating system error: OSError(errno, strerror, filename),
+            // which Python prints as "[Errno 2] No such file or directory:
+            // 'path'"; other I/O errors keep the engine's message.
+            let Some(errno) = source.raw_os_error() else {
+                return os_error(kind, message);
+            };
+            let text = source.to_string();
+            let strerror = match text.find(" (os error") {
+                Some(i) => text[..i].to_string(),
+                None => text,
+            };
+            os_error(kind, (errno, strerror, path.display().to_string()))
         }
         Error::Format { .. } | Error::Invalid(_) => PyValueError::new_err(message),
+    }
+}
+
+/// The `OSError` subclass of `kind`, with `args`.
+fn os_error<A>(kind: std::io::ErrorKind, args: A) -> PyErr
+where
+    A: pyo3::PyErrArguments + 'static,
+{
+    match kind {
+        std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(args),
+        std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(args),
+        _ => PyOSError::new_err(args),
     }
 }
 

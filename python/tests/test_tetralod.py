@@ -104,6 +104,9 @@ def test_uniform_mesh_lies_on_the_sphere(sphere):
     assert mesh.stats["mode"] == "uniform"
     assert mesh.stats["level"] == store.finest_level
     assert mesh.stats["triangles"] == len(f) and mesh.stats["vertices"] == len(v)
+    vertices, faces = mesh.surface()  # napari's (vertices, faces)
+    assert vertices is v and faces is f
+    assert repr(mesh) == f"Mesh({len(v)} vertices, {len(f)} faces)"
 
 
 def test_normals_point_to_lower_values_and_faces_turn_counter_clockwise(sphere):
@@ -289,6 +292,7 @@ def test_missing_file_is_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError) as e:
         tetralod.open(missing)
     assert e.value.filename == str(missing) and str(missing) in str(e.value)
+    assert e.value.strerror == "No such file or directory"
 
 
 @pytest.mark.parametrize("name", ["garbage.tlod", "garbage.nrrd", "garbage.bin"])
