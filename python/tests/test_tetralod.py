@@ -211,6 +211,30 @@ def test_budget_stops_refinement(sphere):
     assert len(mesh.faces) < len(store.extract(10.0).faces)
 
 
+def test_encoding_releases_the_gil():
+    import threading
+    import time
+
+    field, _ = distance_field((129, 129, 129))
+    done = {}
+
+    def work():
+        t = time.perf_counter()
+        done["store"] = tetralod.encode(field)
+        done["seconds"] = time.perf_counter() - t
+
+    worker = threading.Thread(target=work)
+    last, gap = time.perf_counter(), 0.0
+    worker.start()
+    while worker.is_alive():
+        now = time.perf_counter()
+        gap, last = max(gap, now - last), now
+    worker.join()
+    # Holding the GIL, the encoding would stall this loop throughout.
+    assert gap < 0.5 * done["seconds"], (gap, done["seconds"])
+    assert done["store"].shape == field.shape
+
+
 # Cameras.
 
 
