@@ -742,7 +742,7 @@ fn encode(
 }
 
 /// Opens `path`: a tetralod store (.tlod), or a volume file the engine
-/// reads (NRRD, NIfTI, TIFF, Zarr), encoded in memory.
+/// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory.
 #[pyfunction]
 fn open(py: Python<'_>, path: PathBuf) -> PyResult<Store> {
     py.allow_threads(|| open_path(&path)).map_err(py_err)
@@ -758,7 +758,8 @@ fn open_path(path: &Path) -> tetralod::Result<Store> {
         return Err(Error::Format {
             path: path.to_path_buf(),
             message: "neither a tetralod store nor a volume file tetralod reads \
-                      (.nrrd, .nhdr, .nii, .nii.gz, .tif, .tiff, a folder of TIFF slices, Zarr); \
+                      (.nrrd, .nhdr, .nii, .nii.gz, .tif, .tiff, .dcm, a folder of TIFF or DICOM \
+                      slices, Zarr); \
                       read raw samples with numpy and pass the array to tetralod.encode"
                 .into(),
         });
