@@ -81,3 +81,36 @@ fn frustum_and_projected_error_follow_their_formulas() {
     };
     assert!(bad.validate().is_err());
 }
+
+#[test]
+fn cameras_beyond_the_coordinate_limit_are_refused() {
+    let ok = Camera {
+        eye: [10.0, -30.0, 20.0],
+        target: [8.0, 8.0, 8.0],
+        up: [0.0, 0.0, 1.0],
+        fovy_deg: 45.0,
+        width: 64,
+        height: 48,
+    };
+    ok.validate().unwrap();
+    for far in [1e308, -1e308, 1e16] {
+        for which in 0..2 {
+            let mut c = ok.clone();
+            if which == 0 {
+                c.eye[1] = far;
+            } else {
+                c.target[2] = far;
+            }
+            let m = c.validate().unwrap_err().to_string();
+            assert!(
+                m.contains("beyond") && m.contains(&format!("{far:e}")),
+                "{m}"
+            );
+        }
+    }
+    // Far but inside the limit: a valid camera with a finite view matrix.
+    let mut c = ok.clone();
+    c.eye = [1e15, -1e15, 1e15];
+    c.validate().unwrap();
+    assert!(c.view_matrix().is_finite());
+}

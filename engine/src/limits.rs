@@ -1,6 +1,6 @@
 //! The largest requests the library and the tools accept, in one place
 //! (image side, frames, synthetic size, padding, f32 sample magnitude, text
-//! header length).
+//! header length, camera coordinates).
 //! Each limit stops a request that would exhaust memory or never finish
 //! (a typo in a size, a hostile file) with a clear error, and sits far
 //! above what a real volume, image or flythrough needs.
@@ -41,6 +41,11 @@ pub const SMALL_PADDED_SAMPLES: usize = 1 << 21;
 /// Largest sample magnitude the f32 transform encodes: its predict and
 /// update sums stay finite up to about 1e37, and this keeps a margin.
 pub const MAX_F32_SAMPLE: f32 = 1e36;
+
+/// The largest magnitude of a camera's eye or target coordinates (world
+/// units): far beyond any volume's box, and far enough from f64's range
+/// that view directions and projections stay finite.
+pub const MAX_CAMERA_COORDINATE: f64 = 1e15;
 
 /// The longest text header a volume file may have (NRRD), bytes: the
 /// readers refuse longer ones instead of scanning a huge file for its end.

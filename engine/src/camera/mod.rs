@@ -116,6 +116,12 @@ impl Camera {
         if !finite {
             return Err(Error::invalid("camera: coordinates must be finite"));
         }
+        let max = crate::limits::MAX_CAMERA_COORDINATE;
+        if let Some(c) = self.eye.iter().chain(&self.target).find(|c| c.abs() > max) {
+            return Err(Error::invalid(format!(
+                "camera: coordinate {c:e} is beyond ±{max:e}, the farthest a camera may be"
+            )));
+        }
         if f.length() == 0.0 {
             return Err(Error::invalid("camera: eye and target coincide"));
         }
