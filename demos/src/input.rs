@@ -350,6 +350,7 @@ mod tests {
             channel: None,
             timepoint: None,
             series: None,
+            data_anywhere: false,
         }
     }
 
