@@ -157,11 +157,13 @@ def cases(out):
 
 
 def refused(out):
-    """Series that must be refused, naming one of their files: (folder, why)."""
+    """Series that must be refused: (folder, words the refusal must hold, whether it
+    must name one of the files)."""
     rng = np.random.default_rng(7)
     write_series(os.path.join(out, "uneven"),
                  series_spec(gaps=[2.5, 2.5, 2.5, 3.5, 2.5, 2.5], shape=(7, 8, 9)), rng)
-    return [("uneven", "spacing"), ("two_series", "series")]
+    return [("uneven", ["uneven slice spacing"], True),
+            ("two_series", ["holds 2 series", "--series", '"first"', '"second"'], False)]
 
 
 def run(args):
@@ -215,11 +217,11 @@ def check(tetralod, out, folder, name, data, spacing, origin, ty, args):
     return not problems
 
 
-def check_refused(tetralod, out, folder, why):
+def check_refused(tetralod, out, folder, words, names_file):
     path = os.path.join(out, folder)
     r = run([tetralod, "info", path, "--json"])
-    names = os.listdir(path)
-    ok = r.returncode != 0 and why in r.stderr and any(n in r.stderr for n in names)
+    named = any(n in r.stderr for n in os.listdir(path)) or not names_file
+    ok = r.returncode != 0 and all(w in r.stderr for w in words) and named
     print(f"{'ok' if ok else 'NOT REFUSED'}  {folder} refused: {r.stderr.strip()[:200]}")
     return ok
 

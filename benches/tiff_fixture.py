@@ -70,7 +70,7 @@ def stacks(out):
     add("big_u16_lzw_strips.tif", field((6, 33, 31), "uint16", 9), [1.0, 1.0, 1.0],
         bigtiff=True, compression="lzw", rowsperstrip=5)
     add("f32_deflate_tiles.tif", field((4, 32, 48), "float32", 10), [1.0, 1.0, 1.0],
-        compression="zlib", tile=(16, 32))
+        compression="zlib", tile=(16, 32), photometric="minisblack")
     white = field(shape, "uint8", 11)
     add("u8_miniswhite.tif", white, [1.0, 1.0, 1.0], want=255 - white,
         photometric="miniswhite")

@@ -1,0 +1,127 @@
+#!/usr/bin/env bash
+# Streamed encodes of one volume read from each input format, beside the
+# raw-file encode of the same volume: the "Input formats" figures of
+# docs/BENCHMARKS.md.
+#
+# Usage: benches/formats.sh TETRALOD_BINARY OUT_DIR
+#   N=256 for a 256³ volume instead of 512³.
+#   PYTHON=interpreter with numpy, tifffile, zarr 2 and pydicom (default python3):
+#     python3 -m venv /tmp/fv && /tmp/fv/bin/pip install numpy tifffile "zarr<3" pydicom
+#
+# Writes the mixing layer (`tetralod synth mixing`, u8) as a raw file, then
+# converts it with tifffile, zarr-python and pydicom into a multi-page TIFF
+# (uncompressed), a folder of single-page TIFF slices, an OME-Zarr 0.4
+# image (Zarr v2, chunks 64³, zstd) and a DICOM series (explicit VR little
+# endian, 8-bit); every one has spacing 1 and origin 0, as the raw file.
+# Each is encoded streamed (`encode INPUT --streaming --integer`, default
+# memory limit), timed as a whole process with /usr/bin/time (wall seconds,
+# peak RSS), and its store compared byte for byte with the raw file's.
+# Prints a Markdown table and writes OUT_DIR/formats.json.
+set -euo pipefail
+BIN=${1:?usage: benches/formats.sh TETRALOD_BINARY OUT_DIR}
+OUT=${2:?usage: benches/formats.sh TETRALOD_BINARY OUT_DIR}
+N=${N:-512}
+PY=${PYTHON:-python3}
+mkdir -p "$OUT"
+RAW="$OUT/mixing$N.raw"
+
+echo "== mixing layer ${N}³ u8" >&2
+"$BIN" synth mixing --dims "$N,$N,$N" -o "$RAW" >/dev/null 2>&1
+
+echo "== conversions (tifffile, zarr-python, pydicom)" >&2
+rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom"
+"$PY" - "$RAW" "$N" "$OUT" <<'PY'
+import os, sys
+import numpy as np
+import numcodecs, tifffile, zarr
+from pydicom.dataset import Dataset, FileMetaDataset
+from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
+
+raw, n, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+v = np.fromfile(raw, dtype=np.uint8).reshape(n, n, n)  # z, y, x
+tifffile.imwrite(os.path.join(out, "stack.tif"), v, bigtiff=v.nbytes > 2**31)
+os.makedirs(os.path.join(out, "slices"))
+for z in range(n):
+    tifffile.imwrite(os.path.join(out, "slices", f"slice_{z:04d}.tif"), v[z])
+root = zarr.open_group(os.path.join(out, "ome.zarr"), mode="w")
+a = root.create_dataset("0", shape=v.shape, chunks=(64, 64, 64), dtype="u1",
+                        compressor=numcodecs.Zstd(level=3))
+a[...] = v
+root.attrs["multiscales"] = [{
+    "version": "0.4",
+    "axes": [{"name": c, "type": "space"} for c in "zyx"],
+    "datasets": [{"path": "0", "coordinateTransformations": [
+        {"type": "scale", "scale": [1.0, 1.0, 1.0]}]}],
+}]
+os.makedirs(os.path.join(out, "dicom"))
+series, study = generate_uid(), generate_uid()
+for z in range(n):
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = CTImageStorage
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID = CTImageStorage
+    ds.SOPInstanceUID = meta.MediaStorageSOPInstanceUID
+    ds.Modality = "CT"
+    ds.StudyInstanceUID, ds.SeriesInstanceUID = study, series
+    ds.InstanceNumber = z + 1
+    ds.ImagePositionPatient = [0.0, 0.0, float(z)]
+    ds.ImageOrientationPatient = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+    ds.PixelSpacing = [1.0, 1.0]
+    ds.SamplesPerPixel = 1
+    ds.PhotometricInterpretation = "MONOCHROME2"
+    ds.Rows = ds.Columns = n
+    ds.BitsAllocated = ds.BitsStored = 8
+    ds.HighBit = 7
+    ds.PixelRepresentation = 0
+    ds.PixelData = v[z].tobytes()
+    ds["PixelData"].VR = "OB"
+    ds.save_as(os.path.join(out, "dicom", f"IM{z:04d}.dcm"), enforce_file_format=True)
+PY
+
+# encode NAME ARGS...: streamed integer encode, whole process; prints
+# "NAME wall_s peak_kib".
+encode() {
+  local name=$1
+  shift
+  /usr/bin/time -f '%e %M' -o "$OUT/$name.time" \
+    "$BIN" encode "$@" -o "$OUT/$name.tlod" --streaming --integer >/dev/null 2>&1
+  echo "$name $(cat "$OUT/$name.time")"
+}
+
+echo "== streamed encodes" >&2
+{
+  encode raw "$RAW" --dims "$N,$N,$N" --type u8
+  encode tiff "$OUT/stack.tif"
+  encode tiff_slices "$OUT/slices"
+  encode ome_zarr "$OUT/ome.zarr"
+  encode dicom "$OUT/dicom"
+} > "$OUT/times.txt"
+
+"$PY" - "$OUT" "$N" <<'PY'
+import filecmp, json, os, sys
+out, n = sys.argv[1], int(sys.argv[2])
+labels = {"raw": "raw file (`--dims --type u8`)", "tiff": "multi-page TIFF, uncompressed",
+          "tiff_slices": "folder of TIFF slices, uncompressed",
+          "ome_zarr": "OME-Zarr 0.4 (Zarr v2, 64³ chunks, zstd)",
+          "dicom": "DICOM series, explicit VR LE, 8-bit"}
+rows = []
+for line in open(os.path.join(out, "times.txt")):
+    name, wall, kib = line.split()
+    same = filecmp.cmp(os.path.join(out, "raw.tlod"), os.path.join(out, name + ".tlod"),
+                       shallow=False)
+    rows.append({"format": name, "wall_s": float(wall),
+                 "mvoxel_per_s": n**3 / 1e6 / max(float(wall), 1e-9),
+                 "peak_rss_mib": int(kib) / 1024, "store_identical": same})
+json.dump({"dims": [n, n, n], "rows": rows}, open(os.path.join(out, "formats.json"), "w"),
+          indent=1)
+print(f"| {n}³ mixing layer, streamed `--integer` encode | wall s | Mvoxel/s | peak RSS MiB "
+      "| store identical to the raw file's |")
+print("|---|---|---|---|---|")
+for r in rows:
+    same = "—" if r["format"] == "raw" else ("yes" if r["store_identical"] else "**no**")
+    print(f"| {labels[r['format']]} | {r['wall_s']:.1f} | {r['mvoxel_per_s']:.1f} "
+          f"| {r['peak_rss_mib']:.0f} | {same} |")
+PY
