@@ -653,3 +653,145 @@ fn streamed_tiff_encodes_equal_in_memory_encodes() {
         }
     }
 }
+
+/// A TIFF written by hand, little- or big-endian: `dims[2]` pages of u16
+/// pixels in LZW tiles of `tile` pixels (edge tiles padded with the edge
+/// pixels), the horizontal predictor applied or not; each page's tiles,
+/// then their offsets and byte counts, then its directory.
+fn hand_made_tiled_tiff(
+    dims: [usize; 3],
+    tile: [usize; 2],
+    data: &[u16],
+    horizontal: bool,
+    big: bool,
+) -> Vec<u8> {
+    use ::tiff::encoder::compression::{CompressionAlgorithm, Lzw};
+    let u16b = |v: u16| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let u32b = |v: u32| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let mut out = if big { b"MM\0*" } else { b"II*\0" }.to_vec();
+    out.extend_from_slice(&[0; 4]);
+    // Where the offset of the next directory goes.
+    let mut link = 4;
+    let [nx, ny, nz] = dims;
+    let [tw, th] = tile;
+    for z in 0..nz {
+        let (mut offsets, mut counts) = (Vec::new(), Vec::new());
+        for ty in 0..ny.div_ceil(th) {
+            for tx in 0..nx.div_ceil(tw) {
+                let mut bytes = Vec::new();
+                for y in 0..th {
+                    let mut prev = 0u16;
+                    for x in 0..tw {
+                        let (gx, gy) = ((tx * tw + x).min(nx - 1), (ty * th + y).min(ny - 1));
+                        let v = data[(z * ny + gy) * nx + gx];
+                        bytes.extend_from_slice(&u16b(if horizontal {
+                            v.wrapping_sub(prev)
+                        } else {
+                            v
+                        }));
+                        prev = v;
+                    }
+                }
+                offsets.push(out.len() as u32);
+                counts.push(Lzw.write_to(&mut out, &bytes).unwrap() as u32);
+            }
+        }
+        assert!(offsets.len() > 1, "one tile: its offset would be inline");
+        if out.len() % 2 == 1 {
+            out.push(0);
+        }
+        let arrays = out.len() as u32;
+        for v in offsets.iter().chain(&counts) {
+            out.extend_from_slice(&u32b(*v));
+        }
+        let n = offsets.len() as u32;
+        let ifd = out.len() as u32;
+        out[link..link + 4].copy_from_slice(&u32b(ifd));
+        let (short, long) = (3u16, 4u16);
+        let entries = [
+            (256u16, long, 1, nx as u32),
+            (257, long, 1, ny as u32),
+            (258, short, 1, 16),
+            (259, short, 1, 5),
+            (262, short, 1, 1),
+            (277, short, 1, 1),
+            (317, short, 1, if horizontal { 2 } else { 1 }),
+            (322, long, 1, tw as u32),
+            (323, long, 1, th as u32),
+            (324, long, n, arrays),
+            (325, long, n, arrays + 4 * n),
+            (339, short, 1, 1),
+        ];
+        out.extend_from_slice(&u16b(entries.len() as u16));
+        for (tag, ty, count, value) in entries {
+            out.extend_from_slice(&u16b(tag));
+            out.extend_from_slice(&u16b(ty));
+            out.extend_from_slice(&u32b(count));
+            if ty == short {
+                out.extend_from_slice(&u16b(value as u16));
+                out.extend_from_slice(&[0, 0]);
+            } else {
+                out.extend_from_slice(&u32b(value));
+            }
+        }
+        link = out.len();
+        out.extend_from_slice(&[0; 4]);
+    }
+    out
+}
+
+#[test]
+fn lzw_tiles_are_read_whatever_their_size_predictor_and_byte_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut refused_by_the_tiff_crate = 0;
+    for (dims, tile) in [
+        ([37, 40, 5], [16, 16]),
+        ([48, 32, 3], [16, 16]),
+        ([50, 33, 3], [32, 16]),
+        ([21, 47, 4], [16, 32]),
+    ] {
+        let [nx, ny, _] = dims;
+        // Smooth, with a little noise: long and short LZW strings.
+        let data: Vec<u16> = (0..dims.iter().product::<usize>())
+            .map(|i| {
+                let (x, y, z) = (i % nx, i / nx % ny, i / (nx * ny));
+                let s = ((x + y + z) as f32 * 0.2).sin() * 0.45 + 0.5;
+                (s * 65535.0) as u16 ^ ((i.wrapping_mul(2654435761) >> 7) & 3) as u16
+            })
+            .collect();
+        let want: Vec<f32> = data.iter().map(|&v| v as f32).collect();
+        for horizontal in [false, true] {
+            for big in [false, true] {
+                let case = format!("{dims:?}, tiles {tile:?}, predictor {horizontal}, big {big}");
+                let bytes = hand_made_tiled_tiff(dims, tile, &data, horizontal, big);
+                let p = write(dir.path(), "tiles.tif", &bytes);
+                let v = open_checked(&p).unwrap_or_else(|e| panic!("{case}: {e}"));
+                assert_volume(&v, SampleType::U16, dims, &want, [1.0; 3]);
+                let mut dec = ::tiff::decoder::Decoder::new(Cursor::new(&bytes)).unwrap();
+                let mut whole = dec.read_image().is_ok();
+                while whole && dec.more_images() {
+                    whole = dec.next_image().is_ok() && dec.read_image().is_ok();
+                }
+                refused_by_the_tiff_crate += usize::from(!whole);
+            }
+        }
+    }
+    // The case this reader decodes LZW for: if the tiff crate reads them
+    // all, its own LZW reader may be used again.
+    assert!(
+        refused_by_the_tiff_crate > 0,
+        "the tiff crate's read_image reads every one of these LZW tiles"
+    );
+}

@@ -550,6 +550,160 @@ fn file_name(path: &Path) -> String {
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
+/// The Compression tag's code for LZW.
+const LZW: u16 = 5;
+
+/// Decodes the current page, LZW-compressed, a strip or tile at a time into
+/// `page` (one greyscale sample a pixel of `ty`, checked before). The tiff
+/// crate's own LZW reader (0.11 with weezl 0.1) refuses valid tiles that it
+/// reads a row at a time, as a stream ending early, when a row fills its
+/// buffer just before the end code; here each chunk is decoded into one
+/// buffer of its size. Horizontal and floating-point predictors, both byte
+/// orders and WhiteIsZero are applied as by the tiff crate.
+fn read_lzw_page(
+    dec: &mut TiffDecoder,
+    at: &Place,
+    ty: SampleType,
+    page: &mut DecodingResult,
+) -> Result<()> {
+    use ::tiff::decoder::ChunkType;
+    use ::tiff::tags::ByteOrder;
+    let (w, h) = dec.dimensions().map_err(|e| at.tiff_error(e))?;
+    let (w, h) = (w as usize, h as usize);
+    let mut tag = |tag: Tag| {
+        dec.find_tag_unsigned::<u32>(tag)
+            .map_err(|e| at.tiff_error(e))
+    };
+    let predictor = tag(Tag::Predictor)?.unwrap_or(1);
+    let white_is_zero = tag(Tag::PhotometricInterpretation)? == Some(0);
+    let tiled = matches!(dec.get_chunk_type(), ChunkType::Tile);
+    let (offsets_tag, counts_tag, kind) = if tiled {
+        (Tag::TileOffsets, Tag::TileByteCounts, "tile")
+    } else {
+        (Tag::StripOffsets, Tag::StripByteCounts, "strip")
+    };
+    let mut list = |tag: Tag| -> Result<Vec<u64>> {
+        dec.find_tag_unsigned_vec::<u64>(tag)
+            .map_err(|e| at.tiff_error(e))?
+            .ok_or_else(|| at.error(format!("the required tag {tag:?} is missing")))
+    };
+    let offsets = list(offsets_tag)?;
+    let counts = list(counts_tag)?;
+    let (cw, ch) = dec.chunk_dimensions();
+    let (cw, ch) = (cw as usize, (ch as usize).min(h).max(1));
+    let (across, down) = (w.div_ceil(cw.max(1)), h.div_ceil(ch));
+    if cw == 0 || offsets.len() != across * down || counts.len() != offsets.len() {
+        return Err(at.error(format!(
+            "{} {kind}s of {cw}x{ch} pixels for a page of {w}x{h}",
+            offsets.len()
+        )));
+    }
+    let bytes = ty.bytes();
+    if predictor == 3 && ty != SampleType::F32 {
+        return Err(at.error("the floating-point predictor on integer samples"));
+    }
+    if !matches!(predictor, 1..=3) {
+        return Err(at.error(format!(
+            "predictor {predictor} is not supported; supported are none, horizontal and \
+             floating point"
+        )));
+    }
+    let big = dec.byte_order() == ByteOrder::BigEndian;
+    let mut file = File::open(at.file).map_err(|e| Error::io(at.file, e))?;
+    let mut bits = vec![0u32; w * h];
+    let mut compressed = Vec::new();
+    let mut chunk = Vec::new();
+    let mut row_bits = vec![0u32; cw];
+    for (i, (&offset, &count)) in offsets.iter().zip(&counts).enumerate() {
+        let (x0, y0) = ((i % across) * cw, (i / across) * ch);
+        let (cols, rows) = (cw.min(w - x0), ch.min(h - y0));
+        compressed.resize(count as usize, 0);
+        use std::io::{Seek, SeekFrom};
+        file.seek(SeekFrom::Start(offset))
+            .and_then(|_| file.read_exact(&mut compressed))
+            .map_err(|e| Error::io(at.file, e))?;
+        chunk.clear();
+        chunk.resize(cw * rows * bytes, 0);
+        let mut lzw = weezl::decode::Configuration::with_tiff_size_switch(weezl::BitOrder::Msb, 8)
+            .with_yield_on_full_buffer(true)
+            .build();
+        let (mut input, mut filled) = (&compressed[..], 0);
+        while filled < chunk.len() {
+            let r = lzw.decode_bytes(input, &mut chunk[filled..]);
+            input = &input[r.consumed_in..];
+            filled += r.consumed_out;
+            match r.status {
+                Ok(weezl::LzwStatus::Ok) if r.consumed_in + r.consumed_out > 0 => {}
+                Ok(_) => break,
+                Err(e) => return Err(at.error(format!("LZW {kind} {i}: {e}"))),
+            }
+        }
+        if filled < chunk.len() {
+            return Err(at.error(format!(
+                "LZW {kind} {i} holds {filled} bytes of the {} of its {cols}x{rows} pixels",
+                chunk.len()
+            )));
+        }
+        for (r, row) in chunk.chunks_mut(cw * bytes).enumerate() {
+            if predictor == 3 {
+                for k in 1..row.len() {
+                    row[k] = row[k].wrapping_add(row[k - 1]);
+                }
+                for (x, v) in row_bits.iter_mut().enumerate() {
+                    *v =
+                        u32::from_be_bytes([row[x], row[cw + x], row[2 * cw + x], row[3 * cw + x]]);
+                }
+            } else {
+                for (v, s) in row_bits.iter_mut().zip(row.chunks_exact(bytes)) {
+                    *v = match (bytes, big) {
+                        (1, _) => s[0] as u32,
+                        (2, false) => u16::from_le_bytes([s[0], s[1]]) as u32,
+                        (2, true) => u16::from_be_bytes([s[0], s[1]]) as u32,
+                        (_, false) => u32::from_le_bytes([s[0], s[1], s[2], s[3]]),
+                        (_, true) => u32::from_be_bytes([s[0], s[1], s[2], s[3]]),
+                    };
+                }
+                if predictor == 2 {
+                    let mask = if bytes == 4 {
+                        u32::MAX
+                    } else {
+                        (1u32 << (8 * bytes)) - 1
+                    };
+                    for x in 1..cw {
+                        row_bits[x] = row_bits[x].wrapping_add(row_bits[x - 1]) & mask;
+                    }
+                }
+            }
+            let start = (y0 + r) * w + x0;
+            bits[start..start + cols].copy_from_slice(&row_bits[..cols]);
+        }
+    }
+    let invert = |v: u32, max: u32| if white_is_zero { max - v } else { v };
+    *page = match ty {
+        SampleType::U8 => DecodingResult::U8(bits.iter().map(|&v| invert(v, 255) as u8).collect()),
+        SampleType::U16 => {
+            DecodingResult::U16(bits.iter().map(|&v| invert(v, 65535) as u16).collect())
+        }
+        SampleType::I16 if white_is_zero => {
+            return Err(at.error("WhiteIsZero signed samples are not supported"))
+        }
+        SampleType::I16 => DecodingResult::I16(bits.iter().map(|&v| v as u16 as i16).collect()),
+        SampleType::F32 => DecodingResult::F32(
+            bits.iter()
+                .map(|&v| {
+                    let f = f32::from_bits(v);
+                    if white_is_zero {
+                        1.0 - f
+                    } else {
+                        f
+                    }
+                })
+                .collect(),
+        ),
+    };
+    Ok(())
+}
+
 /// The pages of a checked stack, decoded one at a time.
 struct Pages {
     files: Vec<PathBuf>,
@@ -603,8 +757,15 @@ impl Pages {
         if [w as usize, h as usize] != [self.dims[0], self.dims[1]] {
             return Err(at.error("the page changed size since the stack was checked"));
         }
-        dec.read_image_to_buffer(&mut self.page)
+        let compression = dec
+            .find_tag_unsigned::<u16>(Tag::Compression)
             .map_err(|e| at.tiff_error(e))?;
+        if compression == Some(LZW) {
+            read_lzw_page(dec, &at, self.ty, &mut self.page)?;
+        } else {
+            dec.read_image_to_buffer(&mut self.page)
+                .map_err(|e| at.tiff_error(e))?;
+        }
         let (got, ty) = match &self.page {
             DecodingResult::U8(v) => (v.len(), SampleType::U8),
             DecodingResult::U16(v) => (v.len(), SampleType::U16),
