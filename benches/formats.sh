@@ -122,6 +122,6 @@ print(f"| {n}³ mixing layer, streamed `--integer` encode | wall s | Mvoxel/s | 
 print("|---|---|---|---|---|")
 for r in rows:
     same = "—" if r["format"] == "raw" else ("yes" if r["store_identical"] else "**no**")
-    print(f"| {labels[r['format']]} | {r['wall_s']:.1f} | {r['mvoxel_per_s']:.1f} "
+    print(f"| {labels[r['format']]} | {r['wall_s']:.2f} | {r['mvoxel_per_s']:.1f} "
           f"| {r['peak_rss_mib']:.0f} | {same} |")
 PY
