@@ -7,7 +7,8 @@ against an independent writer (not run by CI).
 
 Writes, in OUT_DIR, multi-page TIFF and BigTIFF files and folders of
 single-page slices (u8, u16, i16 and f32; uncompressed, LZW, Deflate and
-PackBits; strips and tiles; the horizontal predictor; ImageJ spacing and
+PackBits; strips and tiles; the horizontal and floating-point predictors;
+big-endian files; ImageJ spacing and
 resolution tags; WhiteIsZero) and beside each the samples tetralod must
 read, as little-endian f32, x fastest (`NAME.f32`), with the spacing and
 sample type it must report (`NAME.json`). With `--tetralod`, each fixture
@@ -71,6 +72,18 @@ def stacks(out):
         bigtiff=True, compression="lzw", rowsperstrip=5)
     add("f32_deflate_tiles.tif", field((4, 32, 48), "float32", 10), [1.0, 1.0, 1.0],
         compression="zlib", tile=(16, 32), photometric="minisblack")
+    # LZW tiles and strips through every path of the LZW decoding: the
+    # floating-point predictor, big-endian files, signed samples, WhiteIsZero.
+    add("f32_lzw_fpredictor_tiles.tif", field((3, 40, 37), "float32", 13), [1.0, 1.0, 1.0],
+        compression="lzw", predictor=3, tile=(16, 16), photometric="minisblack")
+    add("u16be_lzw_predictor_tiles.tif", field((3, 40, 37), ">u2", 14), [1.0, 1.0, 1.0],
+        compression="lzw", predictor=True, tile=(16, 16), photometric="minisblack",
+        byteorder=">")
+    add("i16_lzw_predictor_strips.tif", field(shape, "int16", 15), [1.0, 1.0, 1.0],
+        compression="lzw", predictor=True, rowsperstrip=4)
+    white16 = field((3, 40, 37), "uint16", 16)
+    add("u16_lzw_miniswhite_tiles.tif", white16, [1.0, 1.0, 1.0], want=65535 - white16,
+        compression="lzw", tile=(16, 16), photometric="miniswhite")
     white = field(shape, "uint8", 11)
     add("u8_miniswhite.tif", white, [1.0, 1.0, 1.0], want=255 - white,
         photometric="miniswhite")
@@ -105,7 +118,7 @@ def refused(out):
     return ["rgb.tif", "hyperstack.tif"]
 
 
-TYPE = {"uint8": "u8", "uint16": "u16", "int16": "i16", "float32": "f32"}
+TYPE = {"uint8": "u8", "uint16": "u16", "int16": "i16", "float32": "f32", ">u2": "u16"}
 
 
 def run(args):
