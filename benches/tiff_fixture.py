@@ -8,15 +8,15 @@ against an independent writer (not run by CI).
 Writes, in OUT_DIR, multi-page TIFF and BigTIFF files and folders of
 single-page slices (u8, u16, i16 and f32; uncompressed, LZW, Deflate and
 PackBits; strips and tiles; the horizontal and floating-point predictors;
-big-endian files; ImageJ spacing and
-resolution tags; WhiteIsZero) and beside each the samples tetralod must
-read, as little-endian f32, x fastest (`NAME.f32`), with the spacing and
-sample type it must report (`NAME.json`). With `--tetralod`, each fixture
-is described (`info --json`: dims, spacing, origin, sample type), encoded
-losslessly (`encode --integer`, or f32 for float data) in memory and
-streamed (`--streaming`, which must write the same store) and decoded, and
-the decoded samples are compared with those. Files tetralod must refuse
-(RGB, an ImageJ hyperstack) are checked to fail naming the file.
+big-endian files; ImageJ spacing and resolution tags; WhiteIsZero) and
+beside each the samples tetralod must read, as little-endian f32, x
+fastest (`NAME.f32`), with the spacing and sample type it must report
+(`NAME.json`). With `--tetralod`, each fixture is described (`info
+--json`: dims, spacing, origin, sample type), encoded losslessly (`encode
+--integer`, or f32 for float data) in memory and streamed (`--streaming`,
+which must write the same store) and decoded, and the decoded samples are
+compared with those. Files tetralod must refuse (RGB, an ImageJ
+hyperstack) are checked to fail naming the file.
 """
 
 import argparse
