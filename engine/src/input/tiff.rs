@@ -555,11 +555,11 @@ const LZW: u16 = 5;
 
 /// Decodes the current page, LZW-compressed, a strip or tile at a time into
 /// `page` (one greyscale sample a pixel of `ty`, checked before). The tiff
-/// crate's own LZW reader (0.11 with weezl 0.1) refuses valid tiles that it
-/// reads a row at a time, as a stream ending early, when a row fills its
-/// buffer just before the end code; here each chunk is decoded into one
-/// buffer of its size. Horizontal and floating-point predictors, both byte
-/// orders and WhiteIsZero are applied as by the tiff crate.
+/// crate's own LZW reader (0.11 with weezl 0.1) refuses some valid tiles,
+/// which it reads a row at a time, as streams without an end code
+/// (`UnexpectedEof`); here each chunk is decoded whole into one buffer of
+/// its size. Horizontal and floating-point predictors, both byte orders and
+/// WhiteIsZero are applied as by the tiff crate.
 fn read_lzw_page(
     dec: &mut TiffDecoder,
     at: &Place,
