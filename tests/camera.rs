@@ -95,7 +95,7 @@ fn cameras_beyond_the_coordinate_limit_are_refused() {
     ok.validate().unwrap();
     for far in [1e308, -1e308, 1e16] {
         for which in 0..2 {
-            let mut c = ok.clone();
+            let mut c = ok;
             if which == 0 {
                 c.eye[1] = far;
             } else {
@@ -109,7 +109,7 @@ fn cameras_beyond_the_coordinate_limit_are_refused() {
         }
     }
     // Far but inside the limit: a valid camera with a finite view matrix.
-    let mut c = ok.clone();
+    let mut c = ok;
     c.eye = [1e15, -1e15, 1e15];
     c.validate().unwrap();
     assert!(c.view_matrix().is_finite());
