@@ -785,8 +785,8 @@ fn unsupported_metadata_is_refused_naming_the_file() {
     let cases: Vec<(&str, Value, Vec<&str>)> = vec![
         (
             "blosc.zarr",
-            json!({"compressor": {"id": "blosc", "cname": "lz4"}}),
-            vec!["codec \"blosc\"", "not supported"],
+            json!({"compressor": {"id": "blosc", "cname": "snappy"}}),
+            vec!["Blosc compressor \"snappy\"", "not supported", "lz4"],
         ),
         (
             "lz4.zarr",
@@ -849,8 +849,8 @@ fn unsupported_metadata_is_refused_naming_the_file() {
             vec!["\"sharding_indexed\"", "shards"],
         ),
         (
-            json!({"codecs": [{"name": "bytes"}, {"name": "blosc", "configuration": {}}]}),
-            vec!["\"blosc\""],
+            json!({"codecs": [{"name": "bytes"}, {"name": "blosc", "configuration": {"cname": "blosclz"}}]}),
+            vec!["\"blosclz\"", "not supported"],
         ),
         (
             json!({"codecs": [{"name": "gzip"}, {"name": "bytes"}]}),

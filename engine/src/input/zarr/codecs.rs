@@ -1,8 +1,8 @@
-//! Chunk decoding: a chunk file decompressed (zlib, gzip, zstd, in a chain)
-//! to exactly the bytes of its chunk, and its axes brought to C order.
+//! Chunk decoding: a chunk file decompressed (zlib, gzip, zstd, Blosc, in
+//! a chain) to exactly the bytes of its chunk, and its axes brought to C order.
 
 use super::super::check_regular_file;
-use super::metadata::{ArrayMeta, Compressor};
+use super::metadata::{ArrayMeta, Compressor, MAX_CHUNK_BYTES};
 use crate::error::{Error, Result};
 use std::io::Read;
 use std::path::Path;
@@ -66,13 +66,66 @@ fn wrong_size(meta: &ArrayMeta, want: usize, got: u64) -> String {
 
 /// Decompresses `file` through the compressors of `meta` (the last applied
 /// undone first), reading at most `want + 1` decoded bytes: a chunk that
-/// decodes to more is refused without inflating the rest.
+/// decodes to more is refused without inflating the rest. A Blosc frame's
+/// header gives its decoded size, checked before it is decoded.
 fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Vec<u8>> {
     // The stored chunk in memory (no larger than the file), read through
     // small buffers by the decompressors.
-    let stored = std::fs::read(file).map_err(|e| Error::io(file, e))?;
-    let mut reader: Box<dyn Read + '_> = Box::new(&stored[..]);
-    for c in meta.compressors.iter().rev() {
+    let mut data = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+    let mut end = meta.compressors.len();
+    while end > 0 {
+        // The innermost stage decodes to the chunk; an outer one to the
+        // input of the next (bounded by the largest chunk).
+        if meta.compressors[end - 1] == Compressor::Blosc {
+            let limit = if end == 1 {
+                want
+            } else {
+                MAX_CHUNK_BYTES as usize
+            };
+            data = super::blosc::decode(&data, limit).map_err(|reason| {
+                Error::format(
+                    file,
+                    format!("chunk cannot be decompressed (blosc): {reason}"),
+                )
+            })?;
+            end -= 1;
+            continue;
+        }
+        // A run of streamed compressors.
+        let mut start = end - 1;
+        while start > 0 && meta.compressors[start - 1] != Compressor::Blosc {
+            start -= 1;
+        }
+        let run = &meta.compressors[start..end];
+        let limit = if start == 0 {
+            want
+        } else {
+            MAX_CHUNK_BYTES as usize
+        };
+        data = stream_decompress(meta, file, &data, run, len, limit)?;
+        end = start;
+    }
+    if data.len() != want {
+        return Err(Error::format(
+            file,
+            wrong_size(meta, want, data.len() as u64),
+        ));
+    }
+    Ok(data)
+}
+
+/// Decodes `stored` through the streamed compressors `run` (the last
+/// applied undone first), at most `limit + 1` bytes of it.
+fn stream_decompress(
+    meta: &ArrayMeta,
+    file: &Path,
+    stored: &[u8],
+    run: &[Compressor],
+    len: u64,
+    limit: usize,
+) -> Result<Vec<u8>> {
+    let mut reader: Box<dyn Read + '_> = Box::new(stored);
+    for c in run.iter().rev() {
         let input = std::io::BufReader::new(reader);
         reader = match c {
             Compressor::Zlib => Box::new(flate2::bufread::ZlibDecoder::new(input)),
@@ -80,13 +133,14 @@ fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Ve
             Compressor::Zstd => Box::new(
                 zstd::stream::read::Decoder::with_buffer(input).map_err(|e| Error::io(file, e))?,
             ),
+            Compressor::Blosc => unreachable!("Blosc frames are decoded whole"),
         };
     }
     // Grown as data arrive: a small file claiming a large chunk allocates
     // only what it decodes to.
-    let mut out = Vec::with_capacity(want.min(len.saturating_mul(64) as usize) + 1);
+    let mut out = Vec::with_capacity(limit.min(len.saturating_mul(64) as usize) + 1);
     reader
-        .take(want as u64 + 1)
+        .take(limit as u64 + 1)
         .read_to_end(&mut out)
         .map_err(|e| {
             let names: Vec<&str> = meta.compressors.iter().map(|c| c.name()).collect();
@@ -103,12 +157,6 @@ fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Ve
                 ),
             )
         })?;
-    if out.len() != want {
-        return Err(Error::format(
-            file,
-            wrong_size(meta, want, out.len() as u64),
-        ));
-    }
     Ok(out)
 }
 

@@ -20,6 +20,8 @@ pub(super) enum Compressor {
     Zlib,
     Gzip,
     Zstd,
+    /// A Blosc1 frame (its header says how it was compressed).
+    Blosc,
 }
 
 impl Compressor {
@@ -28,6 +30,7 @@ impl Compressor {
             Compressor::Zlib => "zlib",
             Compressor::Gzip => "gzip",
             Compressor::Zstd => "zstd",
+            Compressor::Blosc => "blosc",
         }
     }
 }
@@ -443,17 +446,33 @@ fn read_v2_array(dir: &Path, file: &Path) -> Result<ArrayMeta> {
 /// The message refusing codec `name`.
 fn unsupported_codec(file: &Path, name: &str) -> Error {
     let hint = match name {
-        "blosc" => " (Blosc needs the C library; rewrite the array with zstd, gzip or zlib, e.g. numcodecs.Zstd)",
         "sharding_indexed" => " (sharded arrays are not read; rewrite the array without shards)",
         _ => "",
     };
     Error::format(
         file,
         format!(
-            "codec {} is not supported{hint}; supported are none, zlib, gzip and zstd",
+            "codec {} is not supported{hint}; supported are none, zlib, gzip, zstd and blosc",
             quoted(name)
         ),
     )
+}
+
+/// A Blosc codec with compressor `cname` (v2 `compressor`, v3
+/// `configuration`): blosclz and snappy are refused here, before any chunk
+/// is read (each chunk's header names its compressor again).
+fn blosc_config(file: &Path, cname: Option<&Value>) -> Result<Compressor> {
+    match cname.and_then(Value::as_str) {
+        None | Some("lz4" | "lz4hc" | "zstd" | "zlib") => Ok(Compressor::Blosc),
+        Some(other) => Err(Error::format(
+            file,
+            format!(
+                "Blosc compressor {} is not supported; supported inside Blosc are lz4, lz4hc, \
+                 zstd and zlib",
+                quoted(other)
+            ),
+        )),
+    }
 }
 
 /// A v2 `compressor` object.
@@ -463,6 +482,7 @@ fn v2_compressor(file: &Path, c: &Value) -> Result<Compressor> {
         "zlib" => Ok(Compressor::Zlib),
         "gzip" => Ok(Compressor::Gzip),
         "zstd" => Ok(Compressor::Zstd),
+        "blosc" => blosc_config(file, c.get("cname")),
         other => Err(unsupported_codec(file, other)),
     }
 }
@@ -653,7 +673,10 @@ fn v3_codecs(
             }
             "gzip" if big_endian.is_some() => compressors.push(Compressor::Gzip),
             "zstd" if big_endian.is_some() => compressors.push(Compressor::Zstd),
-            "transpose" | "bytes" | "gzip" | "zstd" => {
+            "blosc" if big_endian.is_some() => {
+                compressors.push(blosc_config(file, config.and_then(|c| c.get("cname")))?)
+            }
+            "transpose" | "bytes" | "gzip" | "zstd" | "blosc" => {
                 return Err(Error::format(
                     file,
                     format!(

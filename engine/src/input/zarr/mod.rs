@@ -9,16 +9,19 @@
 //!
 //! **Accepted.** Zarr v2 (`.zarray`, with `.zattrs`; groups `.zgroup`):
 //! C or F order, dimension separator `.` or `/`, compressor none, `zlib`,
-//! `gzip` or `zstd`, no filters. Zarr v3 (`zarr.json`, node type array or
-//! group): a regular chunk grid, chunk keys `default` (`c/0/0/0`) or `v2`
-//! with either separator, codecs `transpose`, `bytes` (either endian), then
-//! `gzip` and `zstd`. Data types uint8, uint16, int16 and float32, either
+//! `gzip`, `zstd` or `blosc`, no filters. Zarr v3 (`zarr.json`, node type
+//! array or group): a regular chunk grid, chunk keys `default` (`c/0/0/0`)
+//! or `v2` with either separator, codecs `transpose`, `bytes` (either
+//! endian), then `gzip`, `zstd` and `blosc`. Blosc chunks (Blosc1 frames,
+//! decoded in Rust) may be compressed with lz4, lz4hc, zstd or zlib and
+//! byte-shuffled, bit-shuffled or not. Data types uint8, uint16, int16 and float32, either
 //! byte order. Chunks that are not stored hold the fill value (`null` is 0).
 //!
 //! **Refused**, naming the file: other data types (int8, uint32, int32,
-//! float64, …, which a volume does not hold), filters, Blosc and any other
-//! codec, sharding (`sharding_indexed`), storage transformers, irregular
-//! chunk grids, chunks over 1 GiB decoded, a chunk whose file is not a
+//! float64, …, which a volume does not hold), filters, Blosc chunks
+//! compressed with blosclz or snappy, Blosc2 frames, any other codec,
+//! sharding (`sharding_indexed`), storage transformers, irregular chunk
+//! grids, chunks over 1 GiB decoded, a chunk whose file is not a
 //! regular file or does not decode to exactly its chunk's bytes (too short
 //! or too long: decompression stops one byte past the chunk's size), a
 //! missing chunk whose fill value is not finite, a volume (or streamed
@@ -48,6 +51,7 @@
 //! formats). An array named directly takes them from the multiscales of
 //! the group folder around it, if it is listed there.
 
+mod blosc;
 mod codecs;
 mod metadata;
 mod ngff;
