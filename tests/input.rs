@@ -7,6 +7,7 @@ use tetralod::input::synthetic::{self, Synthetic};
 use tetralod::input::{nrrd, open_volume, raw, RawSpec};
 use tetralod::{Error, SampleType, Volume};
 
+mod blosc;
 mod dicom;
 mod hostile;
 mod tiff;

@@ -148,7 +148,7 @@ pub(super) fn decode(frame: &[u8], limit: usize) -> Result<Vec<u8>, String> {
             && typesize <= MAX_SPLITS
             && bsize / typesize >= MIN_SPLIT_ELEMENTS;
         let nsplits = if split { typesize } else { 1 };
-        if bsize % nsplits != 0 {
+        if !bsize.is_multiple_of(nsplits) {
             return Err(format!(
                 "Blosc block {j} of {bsize} bytes cannot be split into {nsplits} streams"
             ));
@@ -266,7 +266,7 @@ fn transpose8(mut x: u64) -> u64 {
 /// elements and leave the others as they are.
 fn bit_unshuffle(src: &[u8], dest: &mut [u8], typesize: usize) {
     let n = src.len() / typesize;
-    if n % 8 != 0 {
+    if !n.is_multiple_of(8) {
         dest.copy_from_slice(src);
         return;
     }
