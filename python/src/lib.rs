@@ -578,6 +578,42 @@ impl Mesh {
     fn surface<'py>(&self, py: Python<'py>) -> (Py<PyArray2<f32>>, Py<PyArray2<u32>>) {
         (self.vertices.clone_ref(py), self.faces.clone_ref(py))
     }
+
+    /// Writes the mesh as OBJ or binary PLY (by `path`'s extension), in
+    /// the engine's (x, y, z) order as the CLI writes meshes, atomically.
+    fn write(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let mesh = self.engine_mesh(py)?;
+        py.allow_threads(|| tetralod::write_mesh(&path, &mesh))
+            .map_err(py_err)
+    }
+}
+
+impl Mesh {
+    /// The engine's mesh these arrays show: (x, y, z) again, and the
+    /// winding the axis swap reversed turned back (see `mesh_arrays`).
+    fn engine_mesh(&self, py: Python<'_>) -> PyResult<tetralod::Mesh> {
+        let rows = |a: &Py<PyArray2<f32>>| -> PyResult<Vec<[f32; 3]>> {
+            let a = a.bind(py).readonly();
+            let a = a.as_array();
+            Ok(a.rows()
+                .into_iter()
+                .map(|r| swap([r[0], r[1], r[2]]))
+                .collect())
+        };
+        let faces = self.faces.bind(py).readonly();
+        let triangles = faces
+            .as_array()
+            .rows()
+            .into_iter()
+            .map(|t| [t[0], t[2], t[1]])
+            .collect();
+        Ok(tetralod::Mesh {
+            positions: rows(&self.vertices)?,
+            normals: rows(&self.normals)?,
+            colors: None,
+            triangles,
+        })
+    }
 }
 
 /// The camera of `view` fitted to the encoded volume's box.

@@ -385,3 +385,25 @@ def test_invalid_extraction_parameters_are_refused(sphere):
 def test_too_many_octaves_are_refused():
     with pytest.raises(ValueError):
         tetralod.encode(np.zeros((4, 4, 4), np.float32), octaves=40)
+
+
+def test_a_mesh_written_as_obj_holds_its_vertices_in_x_y_z_order(sphere, tmp_path):
+    store, _ = sphere
+    mesh = store.extract(10.0)
+    path = tmp_path / "m.obj"
+    mesh.write(str(path))
+    lines = path.read_text().splitlines()
+    v = np.array([[float(c) for c in l.split()[1:4]] for l in lines if l.startswith("v ")])
+    f = [l.split()[1:] for l in lines if l.startswith("f ")]
+    assert v.shape == mesh.vertices.shape
+    np.testing.assert_allclose(v, mesh.vertices[:, ::-1], rtol=1e-6, atol=1e-5)
+    # OBJ indices are 1-based, the winding is the engine's (x, y, z) one:
+    # the reverse of the (z, y, x) faces.
+    first = [int(c.split("/")[0]) - 1 for c in f[0]]
+    assert len(f) == len(mesh.faces)
+    assert first == [int(mesh.faces[0][0]), int(mesh.faces[0][2]), int(mesh.faces[0][1])]
+    ply = tmp_path / "m.ply"
+    mesh.write(str(ply))
+    assert ply.read_bytes().startswith(b"ply\n")
+    with pytest.raises(ValueError):
+        mesh.write(str(tmp_path / "m.stl"))
