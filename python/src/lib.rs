@@ -777,6 +777,35 @@ fn encode(
     .map_err(py_err)
 }
 
+/// The paper's Table 1 for `array`: per octave (ratios `2^3 … 2^{3K}`),
+/// the RMS error of the coarse approximation without wavelets (subsampling)
+/// and with them, as fractions of the value range; one dict a row.
+#[pyfunction]
+#[pyo3(signature = (array, octaves=None))]
+fn rms<'py>(
+    py: Python<'py>,
+    array: &Bound<'py, PyAny>,
+    octaves: Option<u32>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let volume = volume_of(array, [1.0; 3], [0.0; 3])?;
+    let rows = py
+        .allow_threads(|| {
+            let encoded = EncodedVolume::encode(&volume, octaves)?;
+            Ok(tetralod::wavelet::reconstruct::table1(&volume, &encoded))
+        })
+        .map_err(py_err)?;
+    rows.iter()
+        .map(|r| {
+            let d = PyDict::new(py);
+            d.set_item("ratio_log2", r.ratio_log2)?;
+            d.set_item("rms_without", r.rms_without)?;
+            d.set_item("rms_with", r.rms_with)?;
+            d.set_item("improvement", r.improvement)?;
+            Ok(d)
+        })
+        .collect()
+}
+
 /// Opens `path`: a tetralod store (.tlod), or a volume file the engine
 /// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory.
 #[pyfunction]
@@ -819,6 +848,7 @@ fn _tetralod(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Camera>()?;
     m.add_function(wrap_pyfunction!(encode, m)?)?;
     m.add_function(wrap_pyfunction!(open, m)?)?;
+    m.add_function(wrap_pyfunction!(rms, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -407,3 +407,21 @@ def test_a_mesh_written_as_obj_holds_its_vertices_in_x_y_z_order(sphere, tmp_pat
     assert ply.read_bytes().startswith(b"ply\n")
     with pytest.raises(ValueError):
         mesh.write(str(tmp_path / "m.stl"))
+
+
+def test_table1_rows_follow_the_octaves_and_wavelets_beat_subsampling():
+    field, _ = distance_field((33, 33, 33))
+    rng = np.random.default_rng(5)
+    rough = (field + rng.normal(0.0, 0.5, field.shape)).astype(np.float32)
+    rows = tetralod.rms(rough, octaves=3)
+    assert [r["ratio_log2"] for r in rows] == [3, 6, 9]
+    for r in rows:
+        assert 0.0 < r["rms_with"] < r["rms_without"] < 1.0, r
+        assert abs(r["improvement"] - (1 - r["rms_with"] / r["rms_without"])) < 1e-12
+    # Coarser approximations are worse.
+    assert rows[0]["rms_with"] < rows[1]["rms_with"] < rows[2]["rms_with"]
+    # A constant volume is approximated exactly at every ratio.
+    flat = tetralod.rms(np.full((17, 17, 17), 3.0, np.float32), octaves=2)
+    assert all(r["rms_with"] == 0.0 and r["rms_without"] == 0.0 for r in flat)
+    with pytest.raises(ValueError):
+        tetralod.rms(np.zeros((4, 4), np.float32))
