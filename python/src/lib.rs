@@ -438,11 +438,7 @@ impl Store {
                 Some(c) => c.inner,
                 None => fit_camera(&self.encoded, "iso", 1920, 1080, 45.0)?,
             };
-            let params = SelectionParams {
-                iso: iso32,
-                tau: pixel_error.unwrap_or(1.0),
-                budget,
-            };
+            let params = selection_params(iso, pixel_error.unwrap_or(1.0), budget)?;
             self.extract_adaptive(py, params, camera, incremental)
         } else {
             let level = level.unwrap_or(self.finest());
@@ -454,6 +450,19 @@ impl Store {
             });
             Mesh::new(py, v, f, n, uniform_stats(py, &stats)?)
         }
+    }
+
+    /// A view-dependent engine over this store for frame-to-frame
+    /// refinement: `engine.update(camera)` splits and merges from the
+    /// previous frame's selection instead of starting afresh.
+    #[pyo3(signature = (iso, pixel_error=1.0, budget=None))]
+    fn engine(&self, iso: f64, pixel_error: f64, budget: Option<usize>) -> PyResult<Engine> {
+        let params = selection_params(iso, pixel_error, budget)?;
+        let (encoded, meta) = (Arc::clone(&self.encoded), Arc::clone(&self.meta));
+        Ok(Engine {
+            engine: Mutex::new(AdaptiveEngine::new(encoded, meta, params)),
+            params: Mutex::new(params),
+        })
     }
 
     /// Writes the store to `path` (a .tlod file; written atomically: a
@@ -495,10 +504,6 @@ impl Store {
         camera: tetralod::Camera,
         incremental: bool,
     ) -> PyResult<Mesh> {
-        let tau = params.tau;
-        if tau.is_nan() || tau < 0.0 {
-            return Err(invalid(format!("pixel_error {tau}: must be ≥ 0")));
-        }
         let ((v, f, n), stats) = py.allow_threads(|| {
             let new_engine = || {
                 let (encoded, meta) = (Arc::clone(&self.encoded), Arc::clone(&self.meta));
@@ -517,6 +522,62 @@ impl Store {
                 kept
             });
             let engine = kept.get_or_insert_with(new_engine);
+            engine.set_params(params);
+            let (mesh, stats) = engine.update(&camera);
+            (mesh_arrays(mesh), stats)
+        });
+        Mesh::new(py, v, f, n, adaptive_stats(py, &stats, &params)?)
+    }
+}
+
+/// Checked selection parameters: a finite float32 isovalue, `τ ≥ 0`.
+fn selection_params(iso: f64, tau: f64, budget: Option<usize>) -> PyResult<SelectionParams> {
+    let iso32 = iso as f32;
+    if !iso32.is_finite() {
+        return Err(invalid(format!("iso {iso}: must be a finite float32")));
+    }
+    if tau.is_nan() || tau < 0.0 {
+        return Err(invalid(format!("pixel_error {tau}: must be ≥ 0")));
+    }
+    Ok(SelectionParams {
+        iso: iso32,
+        tau,
+        budget,
+    })
+}
+
+/// A view-dependent engine refining one store frame to frame (from
+/// `Store.engine`): each `update` starts from the previous selection.
+#[pyclass(frozen, module = "tetralod")]
+pub struct Engine {
+    engine: Mutex<AdaptiveEngine>,
+    params: Mutex<SelectionParams>,
+}
+
+#[pymethods]
+impl Engine {
+    /// The mesh for `camera`, refined from the previous frame; `iso` and
+    /// `pixel_error` change the selection's parameters from this frame on.
+    #[pyo3(signature = (camera, iso=None, pixel_error=None))]
+    fn update(
+        &self,
+        py: Python<'_>,
+        camera: PyRef<'_, Camera>,
+        iso: Option<f64>,
+        pixel_error: Option<f64>,
+    ) -> PyResult<Mesh> {
+        let camera = camera.inner;
+        let params = {
+            let mut p = self.params.lock().unwrap_or_else(|e| e.into_inner());
+            *p = selection_params(
+                iso.unwrap_or(p.iso as f64),
+                pixel_error.unwrap_or(p.tau),
+                p.budget,
+            )?;
+            *p
+        };
+        let ((v, f, n), stats) = py.allow_threads(|| {
+            let mut engine = self.engine.lock().unwrap_or_else(|e| e.into_inner());
             engine.set_params(params);
             let (mesh, stats) = engine.update(&camera);
             (mesh_arrays(mesh), stats)
@@ -846,6 +907,7 @@ fn _tetralod(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Store>()?;
     m.add_class::<Mesh>()?;
     m.add_class::<Camera>()?;
+    m.add_class::<Engine>()?;
     m.add_function(wrap_pyfunction!(encode, m)?)?;
     m.add_function(wrap_pyfunction!(open, m)?)?;
     m.add_function(wrap_pyfunction!(rms, m)?)?;

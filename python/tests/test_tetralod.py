@@ -425,3 +425,27 @@ def test_table1_rows_follow_the_octaves_and_wavelets_beat_subsampling():
     assert all(r["rms_with"] == 0.0 and r["rms_without"] == 0.0 for r in flat)
     with pytest.raises(ValueError):
         tetralod.rms(np.zeros((4, 4), np.float32))
+
+
+def test_an_engine_refines_frame_to_frame_to_the_selection_from_scratch():
+    field, centre = distance_field((33, 33, 33))
+    store = tetralod.encode(field)
+    engine = store.engine(10.0, pixel_error=0.5)
+    cameras = [tetralod.Camera(eye=centre + d, target=centre, width=640, height=480)
+               for d in ([60.0, -50.0, 40.0], [45.0, -30.0, 70.0], [90.0, 0.0, -80.0])]
+    for k, camera in enumerate(cameras):
+        step = engine.update(camera)
+        fresh = store.extract(10.0, camera=camera, pixel_error=0.5)
+        assert step.stats["leaf_tetrahedra"] == fresh.stats["leaf_tetrahedra"]
+        assert len(step.faces) == len(fresh.faces)
+        assert step.stats["max_projected_error"] <= 0.5
+        if k > 0:
+            assert step.stats["incremental"]
+    # A new isovalue and τ apply from the next frame on.
+    moved = engine.update(cameras[0], iso=11.0, pixel_error=2.0)
+    fresh = store.extract(11.0, camera=cameras[0], pixel_error=2.0)
+    assert len(moved.faces) == len(fresh.faces)
+    with pytest.raises(ValueError):
+        engine.update(cameras[0], iso=float("nan"))
+    with pytest.raises(ValueError):
+        store.engine(10.0, pixel_error=-1.0)

@@ -35,6 +35,8 @@ camera moves of a viewer). ``Mesh.stats`` reports triangles, vertices, leaf
 tetrahedra, the largest projected error, whether a budget stopped the
 refinement and the seconds spent. ``Mesh.write(path)`` writes it as OBJ or
 binary PLY in the engine's (x, y, z) order, as the command line does.
+``store.engine(iso, pixel_error=1.0)`` gives an ``Engine`` whose
+``update(camera)`` refines from the previous frame (a flythrough, a viewer).
 ``rms(array, octaves=None)`` is the paper's Table 1: per octave, the RMS
 error of the coarse approximation without wavelets and with them.
 
@@ -57,9 +59,9 @@ is missing), with the file's name. Encoding and extraction release the GIL.
 import numpy as _np
 
 from . import _tetralod
-from ._tetralod import Camera, Mesh, Store, __version__, open, rms
+from ._tetralod import Camera, Engine, Mesh, Store, __version__, open, rms
 
-__all__ = ["encode", "open", "rms", "Store", "Mesh", "Camera", "__version__"]
+__all__ = ["encode", "open", "rms", "Store", "Engine", "Mesh", "Camera", "__version__"]
 
 
 def encode(array, spacing=(1.0, 1.0, 1.0), integer=None, path=None, octaves=None,
