@@ -13,8 +13,7 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
         if let Some(b) = second.last_mut() {
             *b ^= how;
         }
-        std::fs::write(common::scratch().join("d").join("b.dcm"), second)
-            .expect("a scratch file");
+        std::fs::write(common::scratch().join("d").join("b.dcm"), second).expect("a scratch file");
     }
     common::read_both(&p);
     common::read_both(p.parent().expect("a folder"));

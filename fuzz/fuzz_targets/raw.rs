@@ -8,7 +8,12 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let [a, b, c, t, rest @ ..] = data else {
         return;
     };
-    let ty = [SampleType::U8, SampleType::U16, SampleType::I16, SampleType::F32][(*t & 3) as usize];
+    let ty = [
+        SampleType::U8,
+        SampleType::U16,
+        SampleType::I16,
+        SampleType::F32,
+    ][(*t & 3) as usize];
     let spec = RawSpec {
         dims: [*a as usize, *b as usize, *c as usize],
         sample_type: ty,
