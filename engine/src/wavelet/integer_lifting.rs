@@ -74,10 +74,16 @@ pub fn update_divisor(step: Step) -> i64 {
     }
 }
 
-/// `⌊(sum + n/2) / n⌋` for `n > 0`.
+/// `⌊(sum + n/2) / n⌋` for `n > 0`: an arithmetic shift for the powers of
+/// two every lifting step divides by (floor division, as `div_euclid`, at
+/// a fraction of an integer division's cost).
 #[inline]
 pub fn rounded_mean(sum: i64, n: i64) -> i64 {
-    (sum + n / 2).div_euclid(n)
+    if n & (n - 1) == 0 {
+        (sum + n / 2) >> n.trailing_zeros()
+    } else {
+        (sum + n / 2).div_euclid(n)
+    }
 }
 
 /// Integer samples into integer coefficients, in place (levels finest
@@ -265,8 +271,8 @@ mod tests {
     #[test]
     fn rounding_is_floor_of_mean_plus_half() {
         // Against the real-number formula ⌊sum/n + 1/2⌋.
-        for n in [2i64, 4, 8, 16, 64] {
-            for sum in -300..300 {
+        for n in [1i64, 2, 3, 4, 6, 8, 16, 64] {
+            for sum in (-300..300).chain([i32::MIN as i64 * 64, i32::MAX as i64 * 64]) {
                 let want = (sum as f64 / n as f64 + 0.5).floor() as i64;
                 assert_eq!(rounded_mean(sum, n), want, "sum {sum} n {n}");
             }
