@@ -64,10 +64,27 @@ fn crc32(bytes: &[u8]) -> u32 {
 /// streamed encoder's reader: both must give the same volume, or both must
 /// fail (ascii NRRD is not streamed). Returns the whole reader's result.
 fn open_checked(p: &Path) -> tetralod::Result<Volume> {
+    let limit = tetralod::store::streaming::DEFAULT_MEMORY_LIMIT;
+    open_both_ways(p, &tetralod::ArraySelection::default(), limit, false)
+}
+
+/// [`open_checked`] of the array `selection` picks, the stream reading
+/// slabs within `memory_limit` bytes. `strict` (DICOM, Zarr): the format
+/// always streams, and both readers refuse a file with the same error;
+/// otherwise the streamed error need only name the file.
+fn open_both_ways(
+    p: &Path,
+    selection: &tetralod::ArraySelection,
+    memory_limit: usize,
+    strict: bool,
+) -> tetralod::Result<Volume> {
     use tetralod::store::streaming::{FileSlices, SliceSource};
-    let whole = open_volume(p, None);
-    let streamed = FileSlices::open(p).and_then(|s| {
-        let Some(mut s) = s else { return Ok(None) };
+    let whole = tetralod::open_volume_with(p, None, selection);
+    let streamed = FileSlices::open_with(p, selection, memory_limit).and_then(|s| {
+        let Some(mut s) = s else {
+            assert!(!strict, "{}: does not stream", p.display());
+            return Ok(None);
+        };
         let [nx, ny, nz] = s.dims();
         let mut data = vec![0.0f32; nx * ny * nz];
         for slice in data.chunks_mut(nx * ny) {
@@ -96,6 +113,7 @@ fn open_checked(p: &Path) -> tetralod::Result<Volume> {
         (_, Ok(None)) => {}
         (Ok(_), Err(e)) => panic!("{}: read whole but not streamed: {e}", p.display()),
         (Err(_), Ok(Some(_))) => panic!("{}: streamed but refused whole", p.display()),
+        (Err(a), Err(b)) if strict => assert_eq!(a.to_string(), b.to_string()),
         (Err(_), Err(e)) => {
             let m = e.to_string();
             assert!(
@@ -106,6 +124,36 @@ fn open_checked(p: &Path) -> tetralod::Result<Volume> {
         }
     }
     whole
+}
+
+/// The store of the in-memory encoding of `volume` (K = 2).
+fn in_memory_store(volume: &Volume, options: tetralod::store::StoreOptions) -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.tlod");
+    let encoded = tetralod::EncodedVolume::encode(volume, Some(2)).unwrap();
+    let meta = tetralod::DiamondMeta::compute(&encoded);
+    tetralod::store::write_store_with(&path, &encoded, &meta, options).unwrap();
+    std::fs::read(path).unwrap()
+}
+
+/// The store of the streamed encoding (K = 2) of the slices of `source`.
+fn streamed_store(
+    source: &mut tetralod::store::streaming::FileSlices,
+    options: tetralod::store::StoreOptions,
+) -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.tlod");
+    tetralod::store::streaming::encode_to_store_with(
+        source,
+        Some(2),
+        &out,
+        64 << 20,
+        tetralod::Transform::F32,
+        options,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    std::fs::read(out).unwrap()
 }
 
 fn message(e: &Error) -> String {

@@ -6,9 +6,8 @@
 
 use super::*;
 use tetralod::input::{open_volume_with, ArraySelection, Format};
-use tetralod::store::streaming::{encode_to_store_with, FileSlices, SliceSource};
+use tetralod::store::streaming::FileSlices;
 use tetralod::store::StoreOptions;
-use tetralod::wavelet::transform::Transform;
 
 const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
@@ -331,33 +330,7 @@ fn expected(s: &Series) -> Vec<f32> {
 
 /// Reads `p` whole and streamed with `selection`; both must agree.
 fn open_dicom(p: &Path, selection: &ArraySelection) -> tetralod::Result<Volume> {
-    let whole = open_volume_with(p, None, selection);
-    let streamed = FileSlices::open_with(p, selection, 1 << 20).and_then(|s| {
-        let mut s = s.expect("DICOM streams");
-        let [nx, ny, nz] = s.dims();
-        let mut data = vec![0.0f32; nx * ny * nz];
-        for slice in data.chunks_mut(nx * ny) {
-            s.read_slice(slice)?;
-        }
-        Ok((s.dims(), s.sample_type(), s.spacing(), s.origin(), data))
-    });
-    match (&whole, streamed) {
-        (Ok(v), Ok((dims, ty, spacing, origin, data))) => {
-            assert_eq!(
-                (dims, ty, spacing, origin),
-                (v.dims, v.sample_type, v.spacing, v.origin)
-            );
-            assert!(
-                data == v.data,
-                "{}: the streamed samples differ",
-                p.display()
-            );
-        }
-        (Ok(_), Err(e)) => panic!("{}: read whole but not streamed: {e}", p.display()),
-        (Err(_), Ok(_)) => panic!("{}: streamed but refused whole", p.display()),
-        (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
-    }
-    whole
+    super::open_both_ways(p, selection, 1 << 20, true)
 }
 
 fn open_default(p: &Path) -> tetralod::Result<Volume> {
@@ -883,20 +856,10 @@ fn streamed_dicom_encodes_equal_in_memory_encodes() {
         write_series(&folder, &s);
         let volume = open_volume(&folder, None).unwrap();
         for options in [StoreOptions::default(), StoreOptions::raw()] {
-            let out = dir.path().join("s.tlod");
             let mut source = FileSlices::open(&folder).unwrap().expect("DICOM streams");
-            encode_to_store_with(
-                &mut source,
-                Some(2),
-                &out,
-                64 << 20,
-                Transform::F32,
-                options,
-                &mut |_, _| {},
-            )
-            .unwrap();
             assert!(
-                super::tiff::in_memory_store(&volume, options) == std::fs::read(&out).unwrap(),
+                super::in_memory_store(&volume, options)
+                    == super::streamed_store(&mut source, options),
                 "{k}, {options:?}: the streamed store differs"
             );
         }

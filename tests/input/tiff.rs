@@ -9,11 +9,8 @@ use ::tiff::encoder::{
 };
 use ::tiff::tags::{ResolutionUnit, Tag};
 use std::io::{Cursor, Seek, Write};
-use tetralod::diamond::bounds::DiamondMeta;
-use tetralod::store::streaming::{encode_to_store_with, FileSlices};
-use tetralod::store::{write_store_with, StoreOptions};
-use tetralod::wavelet::transform::Transform;
-use tetralod::EncodedVolume;
+use tetralod::store::streaming::FileSlices;
+use tetralod::store::StoreOptions;
 
 /// How a fixture is written.
 #[derive(Clone)]
@@ -591,32 +588,10 @@ fn small_files_claiming_huge_pages_are_refused_before_decoding() {
     );
 }
 
-/// The store of the in-memory encoding of `volume`.
-pub(super) fn in_memory_store(volume: &Volume, options: StoreOptions) -> Vec<u8> {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("m.tlod");
-    let encoded = EncodedVolume::encode(volume, Some(2)).unwrap();
-    let meta = DiamondMeta::compute(&encoded);
-    write_store_with(&path, &encoded, &meta, options).unwrap();
-    std::fs::read(path).unwrap()
-}
-
 /// The store of the streamed encoding of the TIFF file or folder `path`.
 fn streamed_store(path: &Path, options: StoreOptions) -> Vec<u8> {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("s.tlod");
     let mut source = FileSlices::open(path).unwrap().expect("TIFF streams");
-    encode_to_store_with(
-        &mut source,
-        Some(2),
-        &out,
-        64 << 20,
-        Transform::F32,
-        options,
-        &mut |_, _| {},
-    )
-    .unwrap();
-    std::fs::read(out).unwrap()
+    super::streamed_store(&mut source, options)
 }
 
 #[test]
@@ -646,7 +621,7 @@ fn streamed_tiff_encodes_equal_in_memory_encodes() {
         let volume = open_volume(&path, None).unwrap();
         for options in [StoreOptions::default(), StoreOptions::raw()] {
             assert!(
-                in_memory_store(&volume, options) == streamed_store(&path, options),
+                super::in_memory_store(&volume, options) == streamed_store(&path, options),
                 "{}, {options:?}: the streamed store differs",
                 path.display()
             );

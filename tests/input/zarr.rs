@@ -7,9 +7,8 @@ use super::*;
 use serde_json::{json, Value};
 use std::io::Write;
 use tetralod::input::{open_volume_with, ArraySelection};
-use tetralod::store::streaming::{encode_to_store_with, FileSlices, SliceSource};
+use tetralod::store::streaming::{FileSlices, SliceSource};
 use tetralod::store::StoreOptions;
-use tetralod::wavelet::transform::Transform;
 
 /// How an array is written.
 #[derive(Clone)]
@@ -258,33 +257,7 @@ fn write_array(
 /// chunk is decoded for each of its slices) with `selection`: both must
 /// agree. Returns the whole reader's result.
 fn open_zarr(p: &Path, selection: &ArraySelection) -> tetralod::Result<Volume> {
-    let whole = open_volume_with(p, None, selection);
-    let streamed = FileSlices::open_with(p, selection, 1).and_then(|s| {
-        let mut s = s.expect("Zarr streams");
-        let [nx, ny, nz] = s.dims();
-        let mut data = vec![0.0f32; nx * ny * nz];
-        for slice in data.chunks_mut(nx * ny) {
-            s.read_slice(slice)?;
-        }
-        Ok((s.dims(), s.sample_type(), s.spacing(), s.origin(), data))
-    });
-    match (&whole, streamed) {
-        (Ok(v), Ok((dims, ty, spacing, origin, data))) => {
-            assert_eq!(
-                (dims, ty, spacing, origin),
-                (v.dims, v.sample_type, v.spacing, v.origin)
-            );
-            assert!(
-                data == v.data,
-                "{}: the streamed samples differ",
-                p.display()
-            );
-        }
-        (Ok(_), Err(e)) => panic!("{}: read whole but not streamed: {e}", p.display()),
-        (Err(_), Ok(_)) => panic!("{}: streamed but refused whole", p.display()),
-        (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
-    }
-    whole
+    super::open_both_ways(p, selection, 1, true)
 }
 
 fn open_default(p: &Path) -> tetralod::Result<Volume> {
@@ -1071,22 +1044,12 @@ fn streamed_zarr_encodes_equal_in_memory_encodes() {
     assert_eq!(volume.spacing, [0.5, 0.5, 2.0]);
     for options in [StoreOptions::default(), StoreOptions::raw()] {
         for limit in [64 << 20, 8 * 23 * 18 * 2 * 3] {
-            let out = dir.path().join("s.tlod");
             let mut source = FileSlices::open_with(&img, &ArraySelection::default(), limit)
                 .unwrap()
                 .unwrap();
-            encode_to_store_with(
-                &mut source,
-                Some(2),
-                &out,
-                64 << 20,
-                Transform::F32,
-                options,
-                &mut |_, _| {},
-            )
-            .unwrap();
             assert!(
-                super::tiff::in_memory_store(&volume, options) == std::fs::read(&out).unwrap(),
+                super::in_memory_store(&volume, options)
+                    == super::streamed_store(&mut source, options),
                 "{options:?}, slabs of {limit} B: the streamed store differs"
             );
         }
