@@ -22,14 +22,14 @@ same store) and decoded, and the decoded samples are compared with those.
 """
 
 import argparse
-import filecmp
 import json
 import os
-import subprocess
 import sys
-import tempfile
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fixture_check import round_trip, run  # noqa: E402
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.uid import (
     CTImageStorage,
@@ -166,10 +166,6 @@ def refused(out):
             ("two_series", ["holds 2 series", "--series", '"first"', '"second"'], False)]
 
 
-def run(args):
-    return subprocess.run(args, capture_output=True, text=True)
-
-
 def check(tetralod, out, folder, name, data, spacing, origin, ty, args):
     """Describes, encodes (in memory and streamed), decodes, compares."""
     problems = []
@@ -187,31 +183,7 @@ def check(tetralod, out, folder, name, data, spacing, origin, ty, args):
             problems.append(f"origin {got['origin']}, want {origin}")
         if got["sample_type"] != ty:
             problems.append(f"sample type {got['sample_type']}, want {ty}")
-    with tempfile.TemporaryDirectory() as tmp:
-        stores = [os.path.join(tmp, "m.tlod"), os.path.join(tmp, "s.tlod")]
-        decoded = os.path.join(tmp, "d.raw")
-        integer = [] if ty == "f32" else ["--integer"]
-        for store, streaming in zip(stores, [[], ["--streaming"]]):
-            r = run([tetralod, "encode", path, "-o", store] + integer + streaming + args)
-            if r.returncode != 0:
-                problems.append(f"encode {' '.join(streaming)} failed: {r.stderr.strip()}")
-        if not problems:
-            if not filecmp.cmp(stores[0], stores[1], shallow=False):
-                problems.append("streamed store differs from the in-memory one")
-            r = run([tetralod, "decode", stores[1], "-o", decoded])
-            if r.returncode != 0:
-                problems.append("decode failed: " + r.stderr.strip())
-            else:
-                got = np.fromfile(decoded, dtype="<f4")
-                want = data.astype(np.float32).ravel()
-                if got.shape != want.shape:
-                    problems.append(f"{got.size} samples decoded, want {want.size}")
-                elif ty == "f32":
-                    if not np.allclose(got, want, rtol=1e-5, atol=1e-3):
-                        problems.append(f"samples differ by {np.abs(got - want).max()}")
-                elif not np.array_equal(got, want):
-                    n = int((got != want).sum())
-                    problems.append(f"{n} samples differ, first at {np.argmax(got != want)}")
+    problems += round_trip(tetralod, path, data, ty == "f32", args)
     print(f"{'ok' if not problems else 'DIFFERS'}  {name} {' '.join(args)}  "
           f"{'; '.join(problems)}")
     return not problems

@@ -20,14 +20,14 @@ hyperstack) are checked to fail naming the file.
 """
 
 import argparse
-import filecmp
 import json
 import os
-import subprocess
 import sys
-import tempfile
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fixture_check import round_trip, run  # noqa: E402
 import tifffile
 
 
@@ -121,10 +121,6 @@ def refused(out):
 TYPE = {"uint8": "u8", "uint16": "u16", "int16": "i16", "float32": "f32", ">u2": "u16"}
 
 
-def run(args):
-    return subprocess.run(args, capture_output=True, text=True)
-
-
 def check(tetralod, out, name, data, spacing, dtype):
     """Describes, encodes (in memory and streamed), decodes, compares."""
     problems = []
@@ -142,31 +138,7 @@ def check(tetralod, out, name, data, spacing, dtype):
             problems.append(f"origin {got['origin']}, want 0")
         if got["sample_type"] != TYPE[str(dtype)]:
             problems.append(f"sample type {got['sample_type']}, want {TYPE[str(dtype)]}")
-    with tempfile.TemporaryDirectory() as tmp:
-        stores = [os.path.join(tmp, "m.tlod"), os.path.join(tmp, "s.tlod")]
-        decoded = os.path.join(tmp, "d.raw")
-        integer = [] if data.dtype.kind == "f" else ["--integer"]
-        for store, streaming in zip(stores, [[], ["--streaming"]]):
-            r = run([tetralod, "encode", path, "-o", store] + integer + streaming)
-            if r.returncode != 0:
-                problems.append(f"encode {' '.join(streaming)} failed: {r.stderr.strip()}")
-        if not problems:
-            if not filecmp.cmp(stores[0], stores[1], shallow=False):
-                problems.append("streamed store differs from the in-memory one")
-            r = run([tetralod, "decode", stores[1], "-o", decoded])
-            if r.returncode != 0:
-                problems.append("decode failed: " + r.stderr.strip())
-            else:
-                got = np.fromfile(decoded, dtype="<f4")
-                want = data.astype(np.float32).ravel()
-                if got.shape != want.shape:
-                    problems.append(f"{got.size} samples decoded, want {want.size}")
-                elif data.dtype.kind == "f":
-                    if not np.allclose(got, want, rtol=1e-5, atol=1e-3):
-                        problems.append(f"samples differ by {np.abs(got - want).max()}")
-                elif not np.array_equal(got, want):
-                    n = int((got != want).sum())
-                    problems.append(f"{n} samples differ, first at {np.argmax(got != want)}")
+    problems += round_trip(tetralod, path, data, data.dtype.kind == "f")
     print(f"{'ok' if not problems else 'DIFFERS'}  {name}  {'; '.join(problems)}")
     return not problems
 
