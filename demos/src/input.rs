@@ -216,19 +216,7 @@ impl InputArgs {
     /// Fails when a Zarr or DICOM selection is given for an input that is
     /// neither (a store or a synthetic field).
     pub fn refuse_selection(&self) -> Result<()> {
-        if self.series.is_some() {
-            return Err(Error::invalid(format!(
-                "{}: --series chooses inside DICOM input only",
-                self.describe()
-            )));
-        }
-        if self.dataset.is_none() && self.channel.is_none() && self.timepoint.is_none() {
-            return Ok(());
-        }
-        Err(Error::invalid(format!(
-            "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
-            self.describe()
-        )))
+        self.selection().check_applies_to(&self.describe(), None)
     }
 
     /// Fails when `--octaves` contradicts the store's.

@@ -123,17 +123,22 @@ impl ArraySelection {
     /// another format than Zarr (`format`), or a series in another format
     /// than DICOM.
     pub(crate) fn check_applies(&self, path: &Path, format: Option<Format>) -> Result<()> {
+        self.check_applies_to(&path.display().to_string(), format)
+    }
+
+    /// [`ArraySelection::check_applies`] for the input described as `what`
+    /// (a file, a store, a synthetic field: `format` `None` for the last
+    /// two, where no choice applies).
+    pub fn check_applies_to(&self, what: &str, format: Option<Format>) -> Result<()> {
         let zarr = self.dataset.is_some() || self.channel.is_some() || self.timepoint.is_some();
         if zarr && format != Some(Format::Zarr) {
             return Err(Error::invalid(format!(
-                "{}: --dataset, --channel and --timepoint choose inside Zarr input only",
-                path.display()
+                "{what}: --dataset, --channel and --timepoint choose inside Zarr input only"
             )));
         }
         if self.series.is_some() && format != Some(Format::Dicom) {
             return Err(Error::invalid(format!(
-                "{}: --series chooses inside DICOM input only",
-                path.display()
+                "{what}: --series chooses inside DICOM input only"
             )));
         }
         Ok(())
