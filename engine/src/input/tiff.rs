@@ -267,24 +267,36 @@ fn colour_name(c: ColorType) -> String {
 }
 
 /// The bytes of the current page's strips or tiles, checked to lie inside
+
+/// The offset and byte-count tags of a page's tiles or strips, and what
+/// a chunk is called in messages.
+fn chunk_tags(tiled: bool) -> (Tag, Tag, &'static str) {
+    if tiled {
+        (Tag::TileOffsets, Tag::TileByteCounts, "tile")
+    } else {
+        (Tag::StripOffsets, Tag::StripByteCounts, "strip")
+    }
+}
+
+/// The offsets and byte counts of a page's tiles or strips, both required.
+fn chunk_table(dec: &mut TiffDecoder, at: &Place, tiled: bool) -> Result<(Vec<u64>, Vec<u64>)> {
+    let (offsets_tag, counts_tag, _) = chunk_tags(tiled);
+    let mut list = |tag: Tag| -> Result<Vec<u64>> {
+        dec.find_tag_unsigned_vec::<u64>(tag)
+            .map_err(|e| at.tiff_error(e))?
+            .ok_or_else(|| at.error(format!("the required tag {tag:?} is missing")))
+    };
+    Ok((list(offsets_tag)?, list(counts_tag)?))
+}
+
 /// the file.
 fn stored_bytes(dec: &mut TiffDecoder, at: &Place, file_len: u64) -> Result<u64> {
     let tiled = dec
         .find_tag(Tag::TileOffsets)
         .map_err(|e| at.tiff_error(e))?
         .is_some();
-    let (offsets_tag, counts_tag) = if tiled {
-        (Tag::TileOffsets, Tag::TileByteCounts)
-    } else {
-        (Tag::StripOffsets, Tag::StripByteCounts)
-    };
-    let mut list = |tag: Tag| -> Result<Vec<u64>> {
-        dec.find_tag_unsigned_vec::<u64>(tag)
-            .map_err(|e| at.tiff_error(e))?
-            .ok_or_else(|| at.error(format!("the required tag {tag:?} is missing")))
-    };
-    let offsets = list(offsets_tag)?;
-    let counts = list(counts_tag)?;
+    let (offsets_tag, counts_tag, _) = chunk_tags(tiled);
+    let (offsets, counts) = chunk_table(dec, at, tiled)?;
     if offsets.len() != counts.len() {
         return Err(at.error(format!(
             "{} {offsets_tag:?} but {} {counts_tag:?}",
@@ -577,18 +589,8 @@ fn read_lzw_page(
     let predictor = tag(Tag::Predictor)?.unwrap_or(1);
     let white_is_zero = tag(Tag::PhotometricInterpretation)? == Some(0);
     let tiled = matches!(dec.get_chunk_type(), ChunkType::Tile);
-    let (offsets_tag, counts_tag, kind) = if tiled {
-        (Tag::TileOffsets, Tag::TileByteCounts, "tile")
-    } else {
-        (Tag::StripOffsets, Tag::StripByteCounts, "strip")
-    };
-    let mut list = |tag: Tag| -> Result<Vec<u64>> {
-        dec.find_tag_unsigned_vec::<u64>(tag)
-            .map_err(|e| at.tiff_error(e))?
-            .ok_or_else(|| at.error(format!("the required tag {tag:?} is missing")))
-    };
-    let offsets = list(offsets_tag)?;
-    let counts = list(counts_tag)?;
+    let (_, _, kind) = chunk_tags(tiled);
+    let (offsets, counts) = chunk_table(dec, at, tiled)?;
     let (cw, ch) = dec.chunk_dimensions();
     let (cw, ch) = (cw as usize, (ch as usize).min(h).max(1));
     let (across, down) = (w.div_ceil(cw.max(1)), h.div_ceil(ch));
