@@ -266,8 +266,6 @@ fn colour_name(c: ColorType) -> String {
     }
 }
 
-/// The bytes of the current page's strips or tiles, checked to lie inside
-
 /// The offset and byte-count tags of a page's tiles or strips, and what
 /// a chunk is called in messages.
 fn chunk_tags(tiled: bool) -> (Tag, Tag, &'static str) {
@@ -289,6 +287,7 @@ fn chunk_table(dec: &mut TiffDecoder, at: &Place, tiled: bool) -> Result<(Vec<u6
     Ok((list(offsets_tag)?, list(counts_tag)?))
 }
 
+/// The bytes of the current page's strips or tiles, checked to lie inside
 /// the file.
 fn stored_bytes(dec: &mut TiffDecoder, at: &Place, file_len: u64) -> Result<u64> {
     let tiled = dec
