@@ -7,7 +7,8 @@ against the reference implementation (not run by CI).
 
 Writes, in OUT_DIR, Zarr v2 and v3 arrays and OME-NGFF 0.4/0.5 images
 (every codec tetralod reads, edge chunks, chunks left out as fill values,
-big-endian samples, a 5-D image) and beside each the samples tetralod must
+big-endian samples, sharded arrays, uint32/int32/float64 samples, a 5-D
+image) and beside each the samples tetralod must
 read, as little-endian f32, x fastest (`NAME.f32`). With `--tetralod`, each
 fixture is encoded losslessly (`encode --integer`, or f32 for float data)
 and decoded, and the decoded samples are compared with those.
@@ -22,7 +23,7 @@ import tempfile
 
 import numpy as np
 import zarr
-from zarr.codecs import BytesCodec, GzipCodec, TransposeCodec, ZstdCodec
+from zarr.codecs import BytesCodec, GzipCodec, ShardingCodec, TransposeCodec, ZstdCodec
 
 
 def field(shape, dtype, seed):
@@ -97,6 +98,47 @@ def v3_arrays(out):
     return cases
 
 
+def sharded_arrays(out):
+    """v3 arrays of shards (zarr-python's default: index at the end with
+    its CRC-32C; and at the start, without it), partial edge shards, a
+    missing inner chunk."""
+    cases = []
+    for name, dtype, serializer in [
+        ("v3_sharded_u16", "uint16", None),
+        ("v3_sharded_i16_start", "int16", ShardingCodec(
+            chunk_shape=(2, 3, 4),
+            codecs=[TransposeCodec(order=(2, 0, 1)), BytesCodec(endian="big"),
+                    GzipCodec(level=1)],
+            index_codecs=[BytesCodec()], index_location="start")),
+    ]:
+        shape = (9, 14, 19)
+        data = blank_chunk(field(shape, dtype, 30 + len(cases)), (2, 3, 4), 5)
+        kwargs = ({"chunks": (2, 3, 4), "shards": (4, 6, 8)} if serializer is None
+                  else {"chunks": (4, 6, 8), "serializer": serializer, "compressors": None})
+        a = zarr.create_array(os.path.join(out, name + ".zarr"), shape=shape, dtype=dtype,
+                              zarr_format=3, fill_value=5, **kwargs)
+        a[...] = data
+        cases.append((name + ".zarr", data, []))
+    return cases
+
+
+def wide_arrays(out):
+    """uint32, int32 and float64 arrays, which tetralod reads as float32."""
+    cases = []
+    idx = np.indices((7, 12, 10)).sum(axis=0)
+    for name, dtype, zarr_format, values in [
+        ("v2_u32", "<u4", 2, (np.sin(idx * 0.3) + 1.5) * 1.0e9),
+        ("v3_i32", "int32", 3, np.sin(idx * 0.2) * 2.0e9),
+        ("v3_f64", "float64", 3, np.cos(idx * 0.25) * 1.0e5 + 0.1),
+    ]:
+        data = values.astype(dtype)
+        a = zarr.create_array(os.path.join(out, name + ".zarr"), shape=data.shape,
+                              chunks=(4, 5, 6), dtype=dtype, zarr_format=zarr_format)
+        a[...] = data
+        cases.append((name + ".zarr", data, []))
+    return cases
+
+
 def ngff_images(out):
     """NGFF 0.4 (v2, z y x, two levels) and 0.5 (v3, t c z y x)."""
     cases = []
@@ -148,7 +190,8 @@ def check(tetralod, out, name, data, args):
     with tempfile.TemporaryDirectory() as tmp:
         store = os.path.join(tmp, "s.tlod")
         decoded = os.path.join(tmp, "d.raw")
-        integer = [] if data.dtype.kind == "f" else ["--integer"]
+        # The 16-bit integer types are encoded losslessly, the rest as f32.
+        integer = ["--integer"] if data.dtype.itemsize <= 2 and data.dtype.kind != "f" else []
         subprocess.run([tetralod, "encode", os.path.join(out, name), "-o", store, "--json"]
                        + integer + args, check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL)
@@ -156,8 +199,10 @@ def check(tetralod, out, name, data, args):
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         got = np.fromfile(decoded, dtype="<f4")
     want = data.astype(np.float32).ravel()
-    if data.dtype.kind == "f":
-        ok = got.shape == want.shape and np.allclose(got, want, rtol=1e-5, atol=1e-3)
+    if not integer:
+        # The f32 transform's rounding, relative to the data's range.
+        atol = 1e-6 * float(np.abs(want).max()) + 1e-3
+        ok = got.shape == want.shape and np.allclose(got, want, rtol=1e-5, atol=atol)
     else:
         ok = got.shape == want.shape and np.array_equal(got, want)
     print(f"{'ok' if ok else 'DIFFERS'}  {name} {' '.join(args)}")
@@ -170,7 +215,8 @@ def main():
     p.add_argument("--tetralod", help="the tetralod binary to check")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    cases = v2_arrays(a.out) + v3_arrays(a.out) + ngff_images(a.out)
+    cases = (v2_arrays(a.out) + v3_arrays(a.out) + sharded_arrays(a.out) + wide_arrays(a.out)
+             + ngff_images(a.out))
     for i, (name, data, args) in enumerate(cases):
         stem = name.removesuffix(".zarr") + "".join(args).replace("--", "_")
         data.astype("<f4").tofile(os.path.join(a.out, stem + ".f32"))

@@ -244,6 +244,9 @@ impl InputArgs {
         let path = self.input.as_ref().expect("store_path checked the input");
         let raw = self.raw_spec()?;
         let mut volume = tetralod::input::open_volume_with(path, raw.as_ref(), &self.selection())?;
+        if let Some(note) = &volume.conversion {
+            eprintln!("note: {}: {note}", path.display());
+        }
         if raw.is_none() {
             if let Some(s) = self.spacing()? {
                 volume.spacing = s;

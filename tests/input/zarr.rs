@@ -28,6 +28,21 @@ struct Spec {
     /// Chunks (by grid index) not written.
     skip: Vec<Vec<usize>>,
     dimension_names: Option<Vec<&'static str>>,
+    /// A data type the volume holds as float32 (`uint32`, `int32`,
+    /// `float64`); `ty` is then F32.
+    wide: Option<&'static str>,
+    /// v3: the chunks of `chunks` are shards of inner chunks.
+    shard: Option<ShardSpec>,
+}
+
+/// How a sharded array's shards are written.
+#[derive(Clone)]
+struct ShardSpec {
+    inner: Vec<usize>,
+    index_at_end: bool,
+    crc: bool,
+    /// Inner chunks (by global grid index) not written.
+    skip: Vec<Vec<usize>>,
 }
 
 impl Spec {
@@ -43,15 +58,14 @@ impl Spec {
             fill: json!(0),
             skip: Vec::new(),
             dimension_names: None,
+            wide: None,
+            shard: None,
         }
-    }
-
-    fn fill_f32(&self) -> f32 {
-        self.fill.as_f64().unwrap_or(0.0) as f32
     }
 }
 
-fn v2_dtype(ty: SampleType, big: bool) -> String {
+fn v2_dtype(spec: &Spec) -> String {
+    let (ty, big) = (spec.ty, spec.big);
     let e = if ty == SampleType::U8 {
         '|'
     } else if big {
@@ -59,17 +73,23 @@ fn v2_dtype(ty: SampleType, big: bool) -> String {
     } else {
         '<'
     };
-    let t = match ty {
-        SampleType::U8 => "u1",
-        SampleType::U16 => "u2",
-        SampleType::I16 => "i2",
-        SampleType::F32 => "f4",
+    let t = match (spec.wide, ty) {
+        (Some("uint32"), _) => "u4",
+        (Some("int32"), _) => "i4",
+        (Some("float64"), _) => "f8",
+        (_, SampleType::U8) => "u1",
+        (_, SampleType::U16) => "u2",
+        (_, SampleType::I16) => "i2",
+        (_, SampleType::F32) => "f4",
     };
     format!("{e}{t}")
 }
 
-fn v3_type(ty: SampleType) -> &'static str {
-    match ty {
+fn v3_type(spec: &Spec) -> &'static str {
+    if let Some(wide) = spec.wide {
+        return wide;
+    }
+    match spec.ty {
         SampleType::U8 => "uint8",
         SampleType::U16 => "uint16",
         SampleType::I16 => "int16",
@@ -139,6 +159,44 @@ fn chunk_name(spec: &Spec, key: &[usize]) -> String {
     }
 }
 
+/// The samples `vals` as the stored bytes of `spec`'s data type.
+fn encode_stored(spec: &Spec, vals: &[f64]) -> Vec<u8> {
+    let Some(wide) = spec.wide else {
+        let vals: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
+        return encode(spec.ty, spec.big, &vals);
+    };
+    let mut out = Vec::new();
+    for &v in vals {
+        let mut b = match wide {
+            "uint32" => (v as u32).to_le_bytes().to_vec(),
+            "int32" => (v as i32).to_le_bytes().to_vec(),
+            "float64" => v.to_le_bytes().to_vec(),
+            other => panic!("{other}"),
+        };
+        if spec.big {
+            b.reverse();
+        }
+        out.extend(b);
+    }
+    out
+}
+
+/// CRC-32C (Castagnoli, reflected polynomial 0x82F63B78), bit by bit.
+fn crc32c(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 {
+                (crc >> 1) ^ 0x82F6_3B78
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
 /// Writes the array `data` (C order over `shape`) as the Zarr array `dir`
 /// with chunks of `chunks`; returns the samples a reader must see (the
 /// fill value where a chunk is skipped).
@@ -149,6 +207,22 @@ fn write_array(
     data: &[f32],
     spec: &Spec,
 ) -> Vec<f32> {
+    let wide: Vec<f64> = data.iter().map(|&v| v as f64).collect();
+    write_array_f64(dir, shape, chunks, &wide, spec)
+        .into_iter()
+        .map(|v| v as f32)
+        .collect()
+}
+
+/// [`write_array`] of f64 samples, for the data types wider than float32;
+/// returns the samples as stored (before any conversion to float32).
+fn write_array_f64(
+    dir: &Path,
+    shape: &[usize],
+    chunks: &[usize],
+    data: &[f64],
+    spec: &Spec,
+) -> Vec<f64> {
     std::fs::create_dir_all(dir).unwrap();
     let n = shape.len();
     let compressor = spec.compressor;
@@ -162,12 +236,24 @@ fn write_array(
         if let Some(c) = compressor {
             codecs.push(json!({"name": c, "configuration": {"level": 1}}));
         }
+        if let Some(s) = &spec.shard {
+            let mut index = vec![json!({"name": "bytes", "configuration": {"endian": "little"}})];
+            if s.crc {
+                index.push(json!({"name": "crc32c"}));
+            }
+            codecs = vec![json!({"name": "sharding_indexed", "configuration": {
+                "chunk_shape": s.inner,
+                "codecs": codecs,
+                "index_codecs": index,
+                "index_location": if s.index_at_end { "end" } else { "start" },
+            }})];
+        }
         let key = if spec.v2_keys { "v2" } else { "default" };
         let mut meta = json!({
             "zarr_format": 3,
             "node_type": "array",
             "shape": shape,
-            "data_type": v3_type(spec.ty),
+            "data_type": v3_type(spec),
             "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": chunks}},
             "chunk_key_encoding": {"name": key,
                 "configuration": {"separator": spec.separator.to_string()}},
@@ -194,7 +280,7 @@ fn write_array(
                 "zarr_format": 2,
                 "shape": shape,
                 "chunks": chunks,
-                "dtype": v2_dtype(spec.ty, spec.big),
+                "dtype": v2_dtype(spec),
                 "compressor": compressor,
                 "fill_value": spec.fill,
                 "order": order,
@@ -203,20 +289,39 @@ fn write_array(
             }),
         );
     }
+    // The grid of chunks as stored: inner chunks of a sharded array.
+    let cells: Vec<usize> = spec
+        .shard
+        .as_ref()
+        .map_or(chunks.to_vec(), |s| s.inner.clone());
+    let skipped = |key: &Vec<usize>| match &spec.shard {
+        None => spec.skip.contains(key),
+        Some(s) => s.skip.contains(key),
+    };
     let grid: Vec<usize> = shape
         .iter()
-        .zip(chunks)
+        .zip(&cells)
         .map(|(s, c)| s.div_ceil(*c))
         .collect();
     let stride = strides(shape);
     let mut seen = data.to_vec();
+    // A number, or the hex bits of a float64 or float32 (v3).
+    let fill = match spec.fill.as_str() {
+        Some(h) if h.len() == 18 => f64::from_bits(u64::from_str_radix(&h[2..], 16).unwrap()),
+        Some(h) if h.len() == 10 => {
+            f32::from_bits(u32::from_str_radix(&h[2..], 16).unwrap()) as f64
+        }
+        _ => spec.fill.as_f64().unwrap_or(0.0),
+    };
     let order: Vec<usize> = spec.order.clone().unwrap_or((0..n).collect());
-    let stored: Vec<usize> = order.iter().map(|&a| chunks[a]).collect();
+    let stored: Vec<usize> = order.iter().map(|&a| cells[a]).collect();
+    // The stored bytes of each chunk written, by grid index.
+    let mut written = std::collections::HashMap::new();
     for key in indices(&grid) {
         let at = |local: &[usize]| -> Option<usize> {
             let mut i = 0;
             for a in 0..n {
-                let g = key[a] * chunks[a] + local[a];
+                let g = key[a] * cells[a] + local[a];
                 if g >= shape[a] {
                     return None;
                 }
@@ -224,10 +329,10 @@ fn write_array(
             }
             Some(i)
         };
-        if spec.skip.contains(&key) {
-            for local in indices(chunks) {
+        if skipped(&key) {
+            for local in indices(&cells) {
                 if let Some(i) = at(&local) {
-                    seen[i] = spec.fill_f32();
+                    seen[i] = fill;
                 }
             }
             continue;
@@ -245,10 +350,53 @@ fn write_array(
             }
             samples.push(at(&local).map_or(edge, |i| data[i]));
         }
-        let bytes = compress(compressor, &encode(spec.ty, spec.big, &samples));
-        let file = dir.join(chunk_name(spec, &key));
-        std::fs::create_dir_all(file.parent().unwrap()).unwrap();
-        std::fs::write(file, bytes).unwrap();
+        written.insert(key, compress(compressor, &encode_stored(spec, &samples)));
+    }
+    match &spec.shard {
+        None => {
+            for (key, bytes) in written {
+                let file = dir.join(chunk_name(spec, &key));
+                std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+                std::fs::write(file, bytes).unwrap();
+            }
+        }
+        Some(s) => {
+            let per: Vec<usize> = chunks.iter().zip(&s.inner).map(|(c, i)| c / i).collect();
+            let shards: Vec<usize> = shape
+                .iter()
+                .zip(chunks)
+                .map(|(s, c)| s.div_ceil(*c))
+                .collect();
+            let index_len = indices(&per).len() * 16 + if s.crc { 4 } else { 0 };
+            for shard in indices(&shards) {
+                let mut body = Vec::new();
+                let mut index = Vec::new();
+                let start = if s.index_at_end { 0 } else { index_len };
+                for local in indices(&per) {
+                    let key: Vec<usize> = (0..n).map(|a| shard[a] * per[a] + local[a]).collect();
+                    match written.get(&key) {
+                        Some(bytes) => {
+                            index.extend(((start + body.len()) as u64).to_le_bytes());
+                            index.extend((bytes.len() as u64).to_le_bytes());
+                            body.extend_from_slice(bytes);
+                        }
+                        None => index.extend([0xFF; 16]),
+                    }
+                }
+                if s.crc {
+                    let crc = crc32c(&index);
+                    index.extend(crc.to_le_bytes());
+                }
+                let file_bytes = if s.index_at_end {
+                    [body, index].concat()
+                } else {
+                    [index, body].concat()
+                };
+                let file = dir.join(chunk_name(spec, &shard));
+                std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+                std::fs::write(file, file_bytes).unwrap();
+            }
+        }
     }
     seen
 }
@@ -767,12 +915,12 @@ fn unsupported_metadata_is_refused_naming_the_file() {
             vec!["codec \"lz4\""],
         ),
         (
-            "f8.zarr",
-            json!({"dtype": "<f8"}),
-            vec!["\"<f8\"", "not supported", "uint16"],
+            "c8.zarr",
+            json!({"dtype": "<c8"}),
+            vec!["\"<c8\"", "not supported", "uint16", "float64"],
         ),
         ("i1.zarr", json!({"dtype": "|i1"}), vec!["\"|i1\""]),
-        ("u4.zarr", json!({"dtype": ">u4"}), vec!["\">u4\""]),
+        ("u8.zarr", json!({"dtype": ">u8"}), vec!["\">u8\""]),
         (
             "filters.zarr",
             json!({"filters": [{"id": "delta", "dtype": "<u2"}]}),
@@ -782,7 +930,7 @@ fn unsupported_metadata_is_refused_naming_the_file() {
         (
             "fill.zarr",
             json!({"fill_value": 70000}),
-            vec!["fill_value", "u16"],
+            vec!["fill_value", "uint16"],
         ),
         (
             "huge.zarr",
@@ -819,7 +967,7 @@ fn unsupported_metadata_is_refused_naming_the_file() {
     let cases: Vec<(Value, Vec<&str>)> = vec![
         (
             json!({"codecs": [{"name": "sharding_indexed", "configuration": {}}]}),
-            vec!["\"sharding_indexed\"", "shards"],
+            vec!["sharding codec's chunk_shape"],
         ),
         (
             json!({"codecs": [{"name": "bytes"}, {"name": "blosc", "configuration": {"cname": "blosclz"}}]}),
@@ -838,7 +986,7 @@ fn unsupported_metadata_is_refused_naming_the_file() {
             json!({"data_type": "int8"}),
             vec!["\"int8\"", "not supported"],
         ),
-        (json!({"data_type": "float64"}), vec!["\"float64\""]),
+        (json!({"data_type": "uint64"}), vec!["\"uint64\""]),
         (
             json!({"chunk_grid": {"name": "rectilinear"}}),
             vec!["\"regular\""],
@@ -1055,3 +1203,5 @@ fn streamed_zarr_encodes_equal_in_memory_encodes() {
         }
     }
 }
+
+mod wide_and_sharded;

@@ -195,7 +195,12 @@ fn run_streaming(args: &Args, report: &Report, read: Option<Volume>) -> Result<(
             raw_slices = RawSlices::open(path, spec)?;
             &mut raw_slices
         }
-        (None, Some(f)) => f,
+        (None, Some(f)) => {
+            if let (Some(note), Some(path)) = (f.conversion(), args.input.volume_file()?) {
+                eprintln!("note: {}: {note}", path.display());
+            }
+            f
+        }
         (None, None) => {
             volume = match read {
                 Some(v) => v,

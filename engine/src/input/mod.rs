@@ -592,6 +592,9 @@ pub(crate) struct SampleStream {
     pub disk_type: SampleType,
     /// The type of the volume read (f32 for scaled NIfTI data).
     pub volume_type: SampleType,
+    /// How the file's samples become the volume's, when they are converted
+    /// (see [`Volume::conversion`]).
+    pub conversion: Option<String>,
     pub big_endian: bool,
     pub spacing: [f64; 3],
     pub origin: [f64; 3],

@@ -337,6 +337,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
         dims: h.dims,
         disk_type: h.ty,
         volume_type: h.volume_type(),
+        conversion: None,
         big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,

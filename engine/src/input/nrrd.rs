@@ -801,6 +801,7 @@ pub(crate) fn open_sample_stream(
         dims: h.dims,
         disk_type: h.ty,
         volume_type: h.ty,
+        conversion: None,
         big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,

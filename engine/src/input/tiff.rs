@@ -845,6 +845,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
         dims: stack.dims,
         disk_type: stack.ty,
         volume_type: stack.ty,
+        conversion: None,
         big_endian: false,
         spacing: stack.spacing,
         origin: [0.0; 3],

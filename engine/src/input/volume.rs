@@ -76,6 +76,10 @@ pub struct Volume {
     pub sample_type: SampleType,
     /// `dims[0] * dims[1] * dims[2]` samples, x fastest.
     pub data: Vec<f32>,
+    /// How the file's samples were converted to `sample_type`, when they
+    /// were (a Zarr array of uint32, int32 or float64 is read as float32):
+    /// a note for the user.
+    pub conversion: Option<String>,
 }
 
 impl Volume {
@@ -99,6 +103,7 @@ impl Volume {
             origin: [0.0; 3],
             sample_type,
             data,
+            conversion: None,
         })
     }
 

@@ -666,6 +666,7 @@ pub(crate) fn open_sample_stream(path: &Path, selection: &ArraySelection) -> Res
         dims: series.dims,
         disk_type: ty,
         volume_type: ty,
+        conversion: None,
         big_endian: false,
         spacing: series.spacing,
         origin: series.origin,

@@ -1,17 +1,157 @@
-//! Chunk decoding: a chunk file decompressed (zlib, gzip, zstd, Blosc, in
-//! a chain) to exactly the bytes of its chunk, and its axes brought to C order.
+//! Chunk decoding: a chunk file, or an inner chunk of a shard found by the
+//! shard's index, decompressed (zlib, gzip, zstd, Blosc, in a chain) to
+//! exactly the bytes of its chunk, and its axes brought to C order.
 
 use super::super::check_regular_file;
-use super::metadata::{ArrayMeta, Compressor, MAX_CHUNK_BYTES};
+use super::metadata::{ArrayMeta, Compressor, Shard, MAX_CHUNK_BYTES};
 use crate::error::{Error, Result};
-use std::io::Read;
-use std::path::Path;
+use std::collections::HashMap;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
-/// Reads the chunk file `file` of `meta`: `Ok(None)` when it does not
-/// exist (its samples are the fill value), else its decoded bytes, exactly
-/// [`ArrayMeta::chunk_bytes`] of them, in C order (the byte order of each
-/// sample still that of the array).
-pub(super) fn read_chunk(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>>> {
+/// The shard indices read for one slab, by shard file (`None`: the shard
+/// is not stored), so that each is read once however many of its chunks
+/// the slab needs.
+#[derive(Default)]
+pub(super) struct ShardIndices(Mutex<HashMap<PathBuf, Option<Arc<Vec<u64>>>>>);
+
+/// Reads the chunk at grid index `key` of `meta` (an inner chunk of a
+/// shard for a sharded array): the file that holds it, and `None` when it
+/// is not stored (its samples are the fill value), else its decoded bytes,
+/// exactly [`ArrayMeta::chunk_bytes`] of them, in C order (the byte order
+/// of each sample still that of the array).
+pub(super) fn read_chunk(
+    meta: &ArrayMeta,
+    key: &[u64],
+    shards: &ShardIndices,
+) -> Result<(PathBuf, Option<Vec<u8>>)> {
+    let Some(shard) = &meta.shard else {
+        let file = meta.dir.join(meta.key.name(key));
+        let chunk = read_chunk_file(meta, &file)?;
+        return Ok((file, chunk));
+    };
+    let outer: Vec<u64> = key
+        .iter()
+        .zip(&shard.per_shard)
+        .map(|(k, n)| k / n)
+        .collect();
+    let file = meta.dir.join(meta.key.name(&outer));
+    let cached = shards.0.lock().expect("no panics").get(&file).cloned();
+    let index = match cached {
+        Some(index) => index,
+        None => {
+            let index = read_shard_index(shard, &file)?.map(Arc::new);
+            let mut map = shards.0.lock().expect("no panics");
+            map.insert(file.clone(), index.clone());
+            index
+        }
+    };
+    let Some(index) = index else {
+        return Ok((file, None));
+    };
+    // The chunk's place in its shard, C order.
+    let at = key
+        .iter()
+        .zip(&shard.per_shard)
+        .fold(0u64, |acc, (k, n)| acc * n + k % n) as usize;
+    let (offset, len) = (index[2 * at], index[2 * at + 1]);
+    if (offset, len) == (u64::MAX, u64::MAX) {
+        return Ok((file, None));
+    }
+    let inner = |e: Error| match e {
+        Error::Format { path, message } => Error::Format {
+            path,
+            message: format!("inner chunk {key:?}: {message}"),
+        },
+        other => other,
+    };
+    let mut f = std::fs::File::open(&file).map_err(|e| Error::io(&file, e))?;
+    f.seek(SeekFrom::Start(offset))
+        .map_err(|e| Error::io(&file, e))?;
+    let mut data = Vec::new();
+    data.try_reserve_exact(len as usize)
+        .map_err(|_| Error::format(&file, format!("inner chunk {key:?}: {len} bytes")))?;
+    f.take(len)
+        .read_to_end(&mut data)
+        .map_err(|e| Error::io(&file, e))?;
+    if data.len() as u64 != len {
+        return Err(Error::format(
+            &file,
+            format!(
+                "inner chunk {key:?}: the shard ends before the chunk's {len} bytes at {offset}"
+            ),
+        ));
+    }
+    let chunk = decode_stored(meta, &file, data).map_err(inner)?;
+    Ok((file, Some(chunk)))
+}
+
+/// The index of the shard file `file`: `(offset, length)` of each chunk,
+/// checked to lie in the file (and against its CRC-32C); `None` when the
+/// shard is not stored.
+fn read_shard_index(shard: &Shard, file: &Path) -> Result<Option<Vec<u64>>> {
+    let info = match std::fs::metadata(file) {
+        Ok(info) => info,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::io(file, e)),
+    };
+    if !info.is_file() {
+        return check_regular_file(file).map(|_| None);
+    }
+    let size = info.len();
+    let bytes = shard.index_bytes();
+    if size < bytes {
+        return Err(Error::format(
+            file,
+            format!(
+                "shard is truncated: its index of {} chunks takes {bytes} bytes, the file holds \
+                 {size}",
+                shard.chunks()
+            ),
+        ));
+    }
+    let mut f = std::fs::File::open(file).map_err(|e| Error::io(file, e))?;
+    let start = if shard.index_at_end { size - bytes } else { 0 };
+    f.seek(SeekFrom::Start(start))
+        .map_err(|e| Error::io(file, e))?;
+    let mut raw = vec![0u8; bytes as usize];
+    f.read_exact(&mut raw).map_err(|e| Error::io(file, e))?;
+    let entries = (shard.chunks() * 16) as usize;
+    if shard.index_crc {
+        let stored = u32::from_le_bytes(raw[entries..].try_into().expect("4 bytes"));
+        if crc32c::crc32c(&raw[..entries]) != stored {
+            return Err(Error::format(
+                file,
+                "shard index is damaged: its CRC-32C does not match",
+            ));
+        }
+    }
+    let index: Vec<u64> = raw[..entries]
+        .chunks_exact(8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .collect();
+    for (i, pair) in index.chunks_exact(2).enumerate() {
+        let (offset, len) = (pair[0], pair[1]);
+        if (offset, len) == (u64::MAX, u64::MAX) {
+            continue;
+        }
+        let inside = offset.checked_add(len).is_some_and(|end| end <= size);
+        if !inside || len > MAX_CHUNK_BYTES {
+            return Err(Error::format(
+                file,
+                format!(
+                    "shard index is damaged: chunk {i} of the shard is {len} bytes at {offset}, \
+                     past the file's {size} bytes"
+                ),
+            ));
+        }
+    }
+    Ok(Some(index))
+}
+
+/// Reads the chunk file `file` of `meta` (see [`read_chunk`]).
+fn read_chunk_file(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>>> {
     let info = match std::fs::metadata(file) {
         Ok(info) => info,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -21,15 +161,22 @@ pub(super) fn read_chunk(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>
         return check_regular_file(file).map(|_| None);
     }
     let want = meta.chunk_bytes();
-    let len = info.len();
-    let bytes = if meta.compressors.is_empty() {
+    if meta.compressors.is_empty() && info.len() != want as u64 {
         // Uncompressed: the size is known before anything is read.
-        if len != want as u64 {
-            return Err(Error::format(file, wrong_size(meta, want, len)));
-        }
-        std::fs::read(file).map_err(|e| Error::io(file, e))?
+        return Err(Error::format(file, wrong_size(meta, want, info.len())));
+    }
+    let data = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+    decode_stored(meta, file, data).map(Some)
+}
+
+/// The stored bytes `data` of a chunk (from `file`) decoded to the chunk's
+/// bytes, in C order.
+fn decode_stored(meta: &ArrayMeta, file: &Path, data: Vec<u8>) -> Result<Vec<u8>> {
+    let want = meta.chunk_bytes();
+    let bytes = if meta.compressors.is_empty() {
+        data
     } else {
-        decompress(meta, file, len, want)?
+        decompress(meta, file, data, want)?
     };
     if bytes.len() != want {
         return Err(Error::format(
@@ -37,10 +184,10 @@ pub(super) fn read_chunk(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>
             wrong_size(meta, want, bytes.len() as u64),
         ));
     }
-    Ok(Some(match &meta.order {
+    Ok(match &meta.order {
         None => bytes,
-        Some(order) => to_c_order(&bytes, &meta.chunks, order, meta.ty.bytes()),
-    }))
+        Some(order) => to_c_order(&bytes, &meta.chunks, order, meta.dtype.bytes()),
+    })
 }
 
 /// "chunk is truncated / too long: a chunk of … is exactly N bytes, the
@@ -60,7 +207,7 @@ fn wrong_size(meta: &ArrayMeta, want: usize, got: u64) -> String {
     format!(
         "chunk is {verdict}: a chunk of {} samples of {} is exactly {want} bytes, {found}",
         shape.join("x"),
-        meta.ty.name(),
+        meta.dtype.name(),
     )
 }
 
@@ -68,10 +215,8 @@ fn wrong_size(meta: &ArrayMeta, want: usize, got: u64) -> String {
 /// undone first), reading at most `want + 1` decoded bytes: a chunk that
 /// decodes to more is refused without inflating the rest. A Blosc frame's
 /// header gives its decoded size, checked before it is decoded.
-fn decompress(meta: &ArrayMeta, file: &Path, len: u64, want: usize) -> Result<Vec<u8>> {
-    // The stored chunk in memory (no larger than the file), read through
-    // small buffers by the decompressors.
-    let mut data = std::fs::read(file).map_err(|e| Error::io(file, e))?;
+fn decompress(meta: &ArrayMeta, file: &Path, mut data: Vec<u8>, want: usize) -> Result<Vec<u8>> {
+    let len = data.len() as u64;
     let mut end = meta.compressors.len();
     while end > 0 {
         // The innermost stage decodes to the chunk; an outer one to the

@@ -13,6 +13,94 @@ const MAX_METADATA_BYTES: u64 = 64 << 20;
 /// The largest decoded chunk: 1 GiB (a chunk is decoded whole).
 pub(super) const MAX_CHUNK_BYTES: u64 = 1 << 30;
 
+/// A Zarr data type the reader takes: the engine's sample types, and the
+/// wider integer and float types, whose samples are read as float32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum DataType {
+    Sample(SampleType),
+    U32,
+    I32,
+    F64,
+}
+
+impl DataType {
+    /// Bytes of one stored sample.
+    pub(super) fn bytes(self) -> usize {
+        match self {
+            DataType::Sample(t) => t.bytes(),
+            DataType::U32 | DataType::I32 => 4,
+            DataType::F64 => 8,
+        }
+    }
+
+    /// The type of the volume's samples (float32 for the wider types).
+    pub(super) fn sample_type(self) -> SampleType {
+        match self {
+            DataType::Sample(t) => t,
+            _ => SampleType::F32,
+        }
+    }
+
+    /// The Zarr v3 name.
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            DataType::Sample(SampleType::U8) => "uint8",
+            DataType::Sample(SampleType::U16) => "uint16",
+            DataType::Sample(SampleType::I16) => "int16",
+            DataType::Sample(SampleType::F32) => "float32",
+            DataType::U32 => "uint32",
+            DataType::I32 => "int32",
+            DataType::F64 => "float64",
+        }
+    }
+
+    /// How the samples become float32, for the types that are converted.
+    pub(super) fn conversion(self) -> Option<String> {
+        let note = match self {
+            DataType::Sample(_) => return None,
+            DataType::U32 | DataType::I32 => {
+                "exactly up to magnitude 2^24 = 16777216, larger \
+                 values rounded to the nearest float32 (24 significant bits)"
+            }
+            DataType::F64 => {
+                "rounded to the nearest float32 (24 significant bits); values \
+                 beyond float32's range are refused as non-finite"
+            }
+        };
+        Some(format!(
+            "{} samples are read as float32: {note}",
+            self.name()
+        ))
+    }
+
+    /// Whether `v` is a value of this type.
+    fn holds(self, v: f64) -> bool {
+        match self {
+            DataType::Sample(t) => t == SampleType::F32 || t.holds(v),
+            DataType::U32 => v.fract() == 0.0 && (0.0..=u32::MAX as f64).contains(&v),
+            DataType::I32 => v.fract() == 0.0 && (i32::MIN as f64..=i32::MAX as f64).contains(&v),
+            DataType::F64 => true,
+        }
+    }
+
+    fn is_float(self) -> bool {
+        matches!(self, DataType::Sample(SampleType::F32) | DataType::F64)
+    }
+
+    /// Sample `s` (this type's bytes, little endian) as the little-endian
+    /// bytes of the volume's sample type, written into `out`.
+    #[inline]
+    pub(super) fn convert(self, s: &[u8], out: &mut [u8]) {
+        let v = match self {
+            DataType::Sample(_) => return out.copy_from_slice(s),
+            DataType::U32 => u32::from_le_bytes([s[0], s[1], s[2], s[3]]) as f32,
+            DataType::I32 => i32::from_le_bytes([s[0], s[1], s[2], s[3]]) as f32,
+            DataType::F64 => f64::from_le_bytes(s[..8].try_into().expect("8 bytes")) as f32,
+        };
+        out.copy_from_slice(&v.to_le_bytes());
+    }
+}
+
 /// A bytes-to-bytes codec of the chunks, in the order they were applied
 /// when writing (decoding undoes them from the last).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,6 +147,31 @@ impl ChunkKey {
     }
 }
 
+/// How the inner chunks of a sharded array (`sharding_indexed`) are stored:
+/// each shard file holds `per_shard` chunks per axis and an index of one
+/// `(offset, length)` pair of little-endian `u64` per chunk, in C order
+/// (`u64::MAX` twice for a chunk not stored).
+#[derive(Clone, Debug)]
+pub(super) struct Shard {
+    pub per_shard: Vec<u64>,
+    /// The index is at the end of the file (else at its start).
+    pub index_at_end: bool,
+    /// The index is followed by its CRC-32C, little endian.
+    pub index_crc: bool,
+}
+
+impl Shard {
+    /// Inner chunks in one shard.
+    pub(super) fn chunks(&self) -> u64 {
+        self.per_shard.iter().product()
+    }
+
+    /// Bytes of a shard's index.
+    pub(super) fn index_bytes(&self) -> u64 {
+        self.chunks() * 16 + if self.index_crc { 4 } else { 0 }
+    }
+}
+
 /// A Zarr array as its metadata describes it.
 #[derive(Clone, Debug)]
 pub(super) struct ArrayMeta {
@@ -69,7 +182,7 @@ pub(super) struct ArrayMeta {
     pub dir: PathBuf,
     pub shape: Vec<u64>,
     pub chunks: Vec<u64>,
-    pub ty: SampleType,
+    pub dtype: DataType,
     pub big_endian: bool,
     /// The value of samples in chunks that are not stored.
     pub fill: f64,
@@ -78,6 +191,8 @@ pub(super) struct ArrayMeta {
     pub order: Option<Vec<usize>>,
     pub compressors: Vec<Compressor>,
     pub key: ChunkKey,
+    /// Whether the chunks (of `chunks`) are stored in shards, and how.
+    pub shard: Option<Shard>,
     /// v3 `dimension_names`.
     pub dimension_names: Option<Vec<String>>,
 }
@@ -86,7 +201,7 @@ impl ArrayMeta {
     /// Bytes of one decoded chunk (checked against [`MAX_CHUNK_BYTES`] when
     /// the metadata was read).
     pub(super) fn chunk_bytes(&self) -> usize {
-        self.chunks.iter().product::<u64>() as usize * self.ty.bytes()
+        self.chunks.iter().product::<u64>() as usize * self.dtype.bytes()
     }
 }
 
@@ -235,7 +350,7 @@ fn sizes(file: &Path, v: &Value, what: &str) -> Result<Vec<u64>> {
 
 /// Checks shape and chunk shape: the same number of axes (at least 2),
 /// chunks of at least one sample and at most [`MAX_CHUNK_BYTES`].
-fn check_shapes(file: &Path, shape: &[u64], chunks: &[u64], ty: SampleType) -> Result<()> {
+fn check_shapes(file: &Path, shape: &[u64], chunks: &[u64], ty: DataType) -> Result<()> {
     if shape.len() != chunks.len() {
         return Err(Error::format(
             file,
@@ -284,7 +399,8 @@ fn unsupported_type(file: &Path, name: &str) -> Error {
     Error::format(
         file,
         format!(
-            "data type {} is not supported; supported are uint8, uint16, int16 and float32",
+            "data type {} is not supported; supported are uint8, uint16, int16 and float32, \
+             and uint32, int32 and float64 (read as float32)",
             quoted(name)
         ),
     )
@@ -292,7 +408,7 @@ fn unsupported_type(file: &Path, name: &str) -> Error {
 
 /// A v2 `dtype` (`<u2`, `>f4`, `|u1`): the sample type and whether it is
 /// big-endian.
-fn v2_dtype(file: &Path, v: &Value) -> Result<(SampleType, bool)> {
+fn v2_dtype(file: &Path, v: &Value) -> Result<(DataType, bool)> {
     let Some(s) = v.as_str() else {
         return Err(Error::format(
             file,
@@ -309,30 +425,39 @@ fn v2_dtype(file: &Path, v: &Value) -> Result<(SampleType, bool)> {
         _ => (false, s),
     };
     let ty = match rest {
-        "u1" => SampleType::U8,
-        "u2" => SampleType::U16,
-        "i2" => SampleType::I16,
-        "f4" => SampleType::F32,
+        "u1" => DataType::Sample(SampleType::U8),
+        "u2" => DataType::Sample(SampleType::U16),
+        "i2" => DataType::Sample(SampleType::I16),
+        "f4" => DataType::Sample(SampleType::F32),
+        "u4" => DataType::U32,
+        "i4" => DataType::I32,
+        "f8" => DataType::F64,
         _ => return Err(unsupported_type(file, s)),
     };
     Ok((ty, big))
 }
 
 /// A v3 `data_type`.
-fn v3_data_type(file: &Path, v: &Value) -> Result<SampleType> {
-    match v.as_str() {
-        Some("uint8") => Ok(SampleType::U8),
-        Some("uint16") => Ok(SampleType::U16),
-        Some("int16") => Ok(SampleType::I16),
-        Some("float32") => Ok(SampleType::F32),
-        Some(other) => Err(unsupported_type(file, other)),
-        None => Err(unsupported_type(file, &v.to_string())),
-    }
+fn v3_data_type(file: &Path, v: &Value) -> Result<DataType> {
+    const TYPES: [DataType; 7] = [
+        DataType::Sample(SampleType::U8),
+        DataType::Sample(SampleType::U16),
+        DataType::Sample(SampleType::I16),
+        DataType::Sample(SampleType::F32),
+        DataType::U32,
+        DataType::I32,
+        DataType::F64,
+    ];
+    let name = v.as_str();
+    TYPES
+        .into_iter()
+        .find(|t| Some(t.name()) == name)
+        .ok_or_else(|| unsupported_type(file, name.unwrap_or(&v.to_string())))
 }
 
 /// The fill value: a number of the type, `null` (0, in v2), or for floats
 /// `"NaN"`, `"Infinity"`, `"-Infinity"` or (v3) the hex bits `"0x…"`.
-fn fill_value(file: &Path, v: &Value, ty: SampleType) -> Result<f64> {
+fn fill_value(file: &Path, v: &Value, ty: DataType) -> Result<f64> {
     let bad = |why: &str| {
         Error::format(
             file,
@@ -343,10 +468,15 @@ fn fill_value(file: &Path, v: &Value, ty: SampleType) -> Result<f64> {
         Value::Null => 0.0,
         Value::Number(n) => n.as_f64().ok_or_else(|| bad("is not a number"))?,
         Value::Bool(b) => *b as u8 as f64,
-        Value::String(s) if ty == SampleType::F32 => match s.as_str() {
+        Value::String(s) if ty.is_float() => match s.as_str() {
             "NaN" => f64::NAN,
             "Infinity" => f64::INFINITY,
             "-Infinity" => f64::NEG_INFINITY,
+            hex if hex.starts_with("0x") && ty == DataType::F64 => {
+                u64::from_str_radix(&hex[2..], 16)
+                    .map(f64::from_bits)
+                    .map_err(|_| bad("is not the hex bits of a float64"))?
+            }
             hex if hex.starts_with("0x") => u32::from_str_radix(&hex[2..], 16)
                 .map(|bits| f32::from_bits(bits) as f64)
                 .map_err(|_| bad("is not the hex bits of a float32"))?,
@@ -358,7 +488,7 @@ fn fill_value(file: &Path, v: &Value, ty: SampleType) -> Result<f64> {
         },
         _ => return Err(bad(&format!("is not a value of {}", ty.name()))),
     };
-    if ty != SampleType::F32 && !ty.holds(value) {
+    if !ty.holds(value) {
         return Err(bad(&format!("is not a value of {}", ty.name())));
     }
     Ok(value)
@@ -430,7 +560,7 @@ fn read_v2_array(dir: &Path, file: &Path) -> Result<ArrayMeta> {
         dir: dir.to_path_buf(),
         shape,
         chunks,
-        ty,
+        dtype: ty,
         big_endian: big_endian && ty.bytes() > 1,
         fill,
         order,
@@ -439,20 +569,18 @@ fn read_v2_array(dir: &Path, file: &Path) -> Result<ArrayMeta> {
             prefix: None,
             separator,
         },
+        shard: None,
         dimension_names: None,
     })
 }
 
 /// The message refusing codec `name`.
 fn unsupported_codec(file: &Path, name: &str) -> Error {
-    let hint = match name {
-        "sharding_indexed" => " (sharded arrays are not read; rewrite the array without shards)",
-        _ => "",
-    };
     Error::format(
         file,
         format!(
-            "codec {} is not supported{hint}; supported are none, zlib, gzip, zstd and blosc",
+            "codec {} is not supported; supported are none, zlib, gzip, zstd, blosc, \
+             transpose, bytes and sharding_indexed",
             quoted(name)
         ),
     )
@@ -542,7 +670,6 @@ fn read_v3(dir: &Path, file: &Path) -> Result<Node> {
             .unwrap_or(&Value::Null),
         "chunk_grid's chunk_shape",
     )?;
-    check_shapes(file, &shape, &chunks, ty)?;
     let key = v3_chunk_key(file, field(file, &doc, "chunk_key_encoding")?)?;
     let fill = fill_value(file, field(file, &doc, "fill_value")?, ty)?;
     if let Some(t) = doc.get("storage_transformers") {
@@ -553,8 +680,31 @@ fn read_v3(dir: &Path, file: &Path) -> Result<Node> {
             ));
         }
     }
-    let (order, big_endian, compressors) =
-        v3_codecs(file, field(file, &doc, "codecs")?, shape.len(), ty)?;
+    let chain = v3_codecs(file, field(file, &doc, "codecs")?, shape.len(), ty, true)?;
+    // A sharded array is read as its grid of inner chunks.
+    let (chunks, shard) = match chain.shard {
+        None => (chunks, None),
+        Some((inner, mut shard)) => {
+            if inner.len() != chunks.len()
+                || inner
+                    .iter()
+                    .zip(&chunks)
+                    .any(|(&i, &c)| i == 0 || c == 0 || c % i != 0)
+            {
+                return Err(Error::format(
+                    file,
+                    format!(
+                        "the sharding codec's chunk_shape {inner:?} must divide the shard \
+                         shape {chunks:?} on every axis"
+                    ),
+                ));
+            }
+            shard.per_shard = chunks.iter().zip(&inner).map(|(c, i)| c / i).collect();
+            (inner, Some(shard))
+        }
+    };
+    // The chunks decoded whole are the inner ones of a sharded array.
+    check_shapes(file, &shape, &chunks, ty)?;
     let dimension_names = doc
         .get("dimension_names")
         .and_then(Value::as_array)
@@ -570,12 +720,13 @@ fn read_v3(dir: &Path, file: &Path) -> Result<Node> {
         dir: dir.to_path_buf(),
         shape,
         chunks,
-        ty,
-        big_endian,
+        dtype: ty,
+        big_endian: chain.big_endian,
         fill,
-        order,
-        compressors,
+        order: chain.order,
+        compressors: chain.compressors,
         key,
+        shard,
         dimension_names,
     }))
 }
@@ -615,61 +766,63 @@ fn v3_chunk_key(file: &Path, v: &Value) -> Result<ChunkKey> {
     Ok(ChunkKey { prefix, separator })
 }
 
-/// The v3 codec chain: array-to-array `transpose`s, then `bytes`, then
-/// bytes-to-bytes compressors. Returns the chunk axis order, the byte order
-/// and the compressors.
-fn v3_codecs(
-    file: &Path,
-    v: &Value,
-    axes: usize,
-    ty: SampleType,
-) -> Result<(Option<Vec<usize>>, bool, Vec<Compressor>)> {
+/// A v3 codec chain, as the chunks are decoded.
+struct Chain {
+    /// The stored axis order (`None`: C order).
+    order: Option<Vec<usize>>,
+    big_endian: bool,
+    compressors: Vec<Compressor>,
+    /// For `sharding_indexed`: the inner chunk shape and how shards are
+    /// laid out (`per_shard` still empty).
+    shard: Option<(Vec<u64>, Shard)>,
+}
+
+/// The v3 codec chain: array-to-array `transpose`s, then `bytes` (or, where
+/// `shards` allows, `sharding_indexed` alone, whose inner chain is read
+/// the same way), then bytes-to-bytes compressors.
+fn v3_codecs(file: &Path, v: &Value, axes: usize, ty: DataType, shards: bool) -> Result<Chain> {
     let Some(list) = v.as_array() else {
         return Err(Error::format(
             file,
             format!("codecs must be a list, not {}", kind(v)),
         ));
     };
+    let name_of = |codec: &Value| -> String {
+        codec
+            .as_str()
+            .or_else(|| codec.get("name").and_then(Value::as_str))
+            .unwrap_or("")
+            .to_string()
+    };
+    if let Some(codec) = list.iter().find(|c| name_of(c) == "sharding_indexed") {
+        if !shards {
+            return Err(Error::format(
+                file,
+                "a sharding codec inside a sharding codec is not supported",
+            ));
+        }
+        if list.len() > 1 {
+            return Err(Error::format(
+                file,
+                "the sharding codec must be the only codec of the array (transposes and \
+                 compressors go inside it, in its \"codecs\")",
+            ));
+        }
+        return sharding(file, codec.get("configuration"), axes, ty);
+    }
     let mut order: Vec<usize> = (0..axes).collect();
     let mut big_endian = None;
     let mut compressors = Vec::new();
     for codec in list {
-        let name = codec
-            .as_str()
-            .or_else(|| codec.get("name").and_then(Value::as_str))
-            .unwrap_or("");
+        let name = name_of(codec);
         let config = codec.get("configuration");
-        match name {
+        match name.as_str() {
             "transpose" if big_endian.is_none() => {
                 let o = transpose_order(file, config, axes)?;
                 order = o.iter().map(|&k| order[k]).collect();
             }
             "bytes" if big_endian.is_none() => {
-                big_endian = Some(match config.and_then(|c| c.get("endian")) {
-                    None if ty.bytes() == 1 => false,
-                    None => {
-                        return Err(Error::format(
-                            file,
-                            format!(
-                                "the bytes codec must give the endian of {} samples",
-                                ty.name()
-                            ),
-                        ))
-                    }
-                    Some(e) => match e.as_str() {
-                        Some("little") => false,
-                        Some("big") => true,
-                        _ => {
-                            return Err(Error::format(
-                                file,
-                                format!(
-                                    "endian {}: must be \"little\" or \"big\"",
-                                    quoted(&e.to_string())
-                                ),
-                            ))
-                        }
-                    },
-                });
+                big_endian = Some(bytes_endian(file, config, ty)?);
             }
             "gzip" if big_endian.is_some() => compressors.push(Compressor::Gzip),
             "zstd" if big_endian.is_some() => compressors.push(Compressor::Zstd),
@@ -682,7 +835,7 @@ fn v3_codecs(
                     format!(
                         "codec {} is out of place: the chain must be transposes, then bytes, \
                          then compressors",
-                        quoted(name)
+                        quoted(&name)
                     ),
                 ))
             }
@@ -696,11 +849,110 @@ fn v3_codecs(
         ));
     };
     let identity = order.iter().enumerate().all(|(k, &a)| k == a);
-    Ok((
-        (!identity).then_some(order),
-        big_endian && ty.bytes() > 1,
+    Ok(Chain {
+        order: (!identity).then_some(order),
+        big_endian: big_endian && ty.bytes() > 1,
         compressors,
-    ))
+        shard: None,
+    })
+}
+
+/// The byte order a `bytes` codec's configuration gives (none needed for
+/// one-byte samples).
+fn bytes_endian(file: &Path, config: Option<&Value>, ty: DataType) -> Result<bool> {
+    match config.and_then(|c| c.get("endian")) {
+        None if ty.bytes() == 1 => Ok(false),
+        None => Err(Error::format(
+            file,
+            format!(
+                "the bytes codec must give the endian of {} samples",
+                ty.name()
+            ),
+        )),
+        Some(e) => match e.as_str() {
+            Some("little") => Ok(false),
+            Some("big") => Ok(true),
+            _ => Err(Error::format(
+                file,
+                format!(
+                    "endian {}: must be \"little\" or \"big\"",
+                    quoted(&e.to_string())
+                ),
+            )),
+        },
+    }
+}
+
+/// The configuration of a `sharding_indexed` codec: the inner chunk shape,
+/// the inner chunks' codecs, and an index of little-endian `u64` pairs,
+/// with or without a `crc32c` checksum, at the start or end of each shard.
+fn sharding(file: &Path, config: Option<&Value>, axes: usize, ty: DataType) -> Result<Chain> {
+    let config = config.unwrap_or(&Value::Null);
+    let inner = sizes(
+        file,
+        config.get("chunk_shape").unwrap_or(&Value::Null),
+        "the sharding codec's chunk_shape",
+    )?;
+    let mut chain = v3_codecs(
+        file,
+        config.get("codecs").unwrap_or(&Value::Null),
+        axes,
+        ty,
+        false,
+    )?;
+    let index_at_end = match config.get("index_location").and_then(Value::as_str) {
+        None | Some("end") => true,
+        Some("start") => false,
+        Some(other) => {
+            return Err(Error::format(
+                file,
+                format!(
+                    "index_location {}: must be \"start\" or \"end\"",
+                    quoted(other)
+                ),
+            ))
+        }
+    };
+    let names: Vec<(&str, Option<&Value>)> = config
+        .get("index_codecs")
+        .and_then(Value::as_array)
+        .map(|list| {
+            list.iter()
+                .map(|c| {
+                    let name = c.as_str().or_else(|| c.get("name").and_then(Value::as_str));
+                    (name.unwrap_or(""), c.get("configuration"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let little = |c: Option<&Value>| {
+        c.and_then(|c| c.get("endian"))
+            .is_none_or(|e| e.as_str() == Some("little"))
+    };
+    let index_crc = match names.as_slice() {
+        [("bytes", c)] if little(*c) => false,
+        [("bytes", c), ("crc32c", _)] if little(*c) => true,
+        _ => {
+            let list: Vec<&str> = names.iter().map(|n| n.0).collect();
+            return Err(Error::format(
+                file,
+                format!(
+                    "the sharding codec's index_codecs {:?} are not supported; supported are \
+                     [\"bytes\" (little endian)] and [\"bytes\", \"crc32c\"]",
+                    list
+                ),
+            ));
+        }
+    };
+    chain.shard = Some((
+        inner,
+        Shard {
+            per_shard: Vec::new(),
+            index_at_end,
+            index_crc,
+        },
+    ));
+    Ok(chain)
 }
 
 /// The `order` of a transpose codec: a permutation of the axes.

@@ -12,21 +12,27 @@
 //! `gzip`, `zstd` or `blosc`, no filters. Zarr v3 (`zarr.json`, node type
 //! array or group): a regular chunk grid, chunk keys `default` (`c/0/0/0`)
 //! or `v2` with either separator, codecs `transpose`, `bytes` (either
-//! endian), then `gzip`, `zstd` and `blosc`. Blosc chunks (Blosc1 frames,
-//! decoded in Rust) may be compressed with lz4, lz4hc, zstd or zlib and
-//! byte-shuffled, bit-shuffled or not. Data types uint8, uint16, int16 and float32, either
-//! byte order. Chunks that are not stored hold the fill value (`null` is 0).
+//! endian), then `gzip`, `zstd` and `blosc`; or `sharding_indexed` alone,
+//! its inner chunks coded by such a chain and its index (little-endian
+//! `bytes`, with or without `crc32c`, checked) at the end or the start of
+//! each shard file: a sharded array is read as its grid of inner chunks.
+//! Blosc chunks (Blosc1 frames, decoded in Rust) may be compressed with
+//! lz4, lz4hc, zstd or zlib and byte-shuffled, bit-shuffled or not. Data
+//! types uint8, uint16, int16 and float32, and uint32, int32 and float64
+//! read as float32 (rounded to the nearest; [`Volume::conversion`] says
+//! so), either byte order. Chunks (or inner chunks) that are not stored
+//! hold the fill value (`null` is 0).
 //!
-//! **Refused**, naming the file: other data types (int8, uint32, int32,
-//! float64, …, which a volume does not hold), filters, Blosc chunks
-//! compressed with blosclz or snappy, Blosc2 frames, any other codec,
-//! sharding (`sharding_indexed`), storage transformers, irregular chunk
-//! grids, chunks over 1 GiB decoded, a chunk whose file is not a
-//! regular file or does not decode to exactly its chunk's bytes (too short
-//! or too long: decompression stops one byte past the chunk's size), a
-//! missing chunk whose fill value is not finite, a volume (or streamed
-//! slab) larger than can be allocated, and metadata that is not valid JSON
-//! or lacks a required field.
+//! **Refused**, naming the file: other data types (int8, uint64, complex,
+//! …), filters, Blosc chunks compressed with blosclz or snappy, Blosc2
+//! frames, any other codec, sharding inside sharding or with codecs beside
+//! it, storage transformers, irregular chunk grids, chunks over 1 GiB
+//! decoded, a chunk whose file is not a regular file or does not decode to
+//! exactly its chunk's bytes (too short or too long: decompression stops
+//! one byte past the chunk's size), a shard whose index is truncated, fails
+//! its checksum or points past the file, a missing chunk whose fill value
+//! is not finite, a volume (or streamed slab) larger than can be allocated,
+//! and metadata that is not valid JSON or lacks a required field.
 //!
 //! **Which array.** A group's array is its first OME-NGFF multiscale's
 //! first dataset (the full resolution), `multiscales` of `.zattrs` (NGFF
@@ -87,17 +93,19 @@ pub fn read_zarr(path: &Path, selection: &ArraySelection) -> Result<Volume> {
     while slabs.z < nz {
         let z0 = slabs.z;
         let slices = slabs.next_slab()?;
-        let samples = super::decode_samples(&slabs.bytes, slabs.meta.ty, false);
+        let samples = super::decode_samples(&slabs.bytes, slabs.meta.dtype.sample_type(), false);
         data[z0 * nx * ny..(z0 + slices) * nx * ny].copy_from_slice(&samples);
     }
-    super::volume_from_samples(
+    let mut volume = super::volume_from_samples(
         path,
         slabs.dims,
-        slabs.meta.ty,
+        slabs.meta.dtype.sample_type(),
         data,
         slabs.spacing,
         slabs.origin,
-    )
+    )?;
+    volume.conversion = slabs.meta.dtype.conversion();
+    Ok(volume)
 }
 
 /// Opens the array `selection` picks in the Zarr folder `path` for reading
@@ -110,8 +118,9 @@ pub(crate) fn open_sample_stream(
     let slabs = Slabs::open(path, selection, memory_limit / 8)?;
     Ok(SampleStream {
         dims: slabs.dims,
-        disk_type: slabs.meta.ty,
-        volume_type: slabs.meta.ty,
+        disk_type: slabs.meta.dtype.sample_type(),
+        volume_type: slabs.meta.dtype.sample_type(),
+        conversion: slabs.meta.dtype.conversion(),
         big_endian: false,
         spacing: slabs.spacing,
         origin: slabs.origin,
@@ -490,7 +499,7 @@ impl Slabs {
             spacing[v] = scale;
             origin[v] = shift;
         }
-        let slice = dims[0] * dims[1] * meta.ty.bytes();
+        let slice = dims[0] * dims[1] * meta.dtype.sample_type().bytes();
         Ok(Slabs {
             meta,
             layout,
@@ -512,7 +521,10 @@ impl Slabs {
         let meta = &self.meta;
         let l = &self.layout;
         let [nx, ny, nz] = self.dims;
-        let size = meta.ty.bytes();
+        // Bytes of a sample in the slab, and in a chunk.
+        let size = meta.dtype.sample_type().bytes();
+        let stored = meta.dtype.bytes();
+        let converted = !matches!(meta.dtype, metadata::DataType::Sample(_));
         let chunk = |a: usize| meta.chunks[a] as usize;
         let cz = l.z.map_or(1, chunk);
         let (cy, cx) = (chunk(l.y), chunk(l.x));
@@ -538,7 +550,8 @@ impl Slabs {
         if let Some(a) = l.z {
             key[a] = kz as u64;
         }
-        let fill = fill_bytes(meta.ty, meta.fill);
+        let fill = fill_bytes(meta.dtype.sample_type(), meta.fill);
+        let shards = codecs::ShardIndices::default();
         let mut sized = false;
         // The chunks of the slab's row, y then x, a batch at a time.
         let columns = nx.div_ceil(cx);
@@ -557,8 +570,7 @@ impl Slabs {
                     let mut key = key.clone();
                     key[l.y] = ky as u64;
                     key[l.x] = kx as u64;
-                    let file = meta.dir.join(meta.key.name(&key));
-                    codecs::read_chunk(meta, &file).map(|c| (file, c))
+                    codecs::read_chunk(meta, &key, &shards)
                 })
                 .collect();
             // The first failure in grid order; the slab allocated only once
@@ -578,7 +590,7 @@ impl Slabs {
                         format!(
                             "a slab of {slices} slices of {nx}x{ny} samples of {} is more \
                              than can be allocated",
-                            meta.ty.name()
+                            meta.dtype.sample_type().name()
                         ),
                     ));
                 };
@@ -610,15 +622,19 @@ impl Slabs {
                             }
                             Some(d) => {
                                 let lz = l.z.map_or(0, |a| (z - kz * cz) * stride[a]);
-                                let from = (base + lz + y * stride[l.y]) * size;
-                                let src = &d[from..from + width * size];
-                                if meta.big_endian {
-                                    for (s, t) in
-                                        src.chunks_exact(size).zip(row.chunks_exact_mut(size))
+                                let from = (base + lz + y * stride[l.y]) * stored;
+                                let src = &d[from..from + width * stored];
+                                if meta.big_endian || converted {
+                                    let mut s = [0u8; 8];
+                                    let s = &mut s[..stored];
+                                    for (b, t) in
+                                        src.chunks_exact(stored).zip(row.chunks_exact_mut(size))
                                     {
-                                        for (i, b) in s.iter().rev().enumerate() {
-                                            t[i] = *b;
+                                        s.copy_from_slice(b);
+                                        if meta.big_endian {
+                                            s.reverse();
                                         }
+                                        meta.dtype.convert(s, t);
                                     }
                                 } else {
                                     row.copy_from_slice(src);

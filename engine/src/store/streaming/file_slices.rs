@@ -75,6 +75,12 @@ impl FileSlices {
         }))
     }
 
+    /// How the file's samples become the volume's, when they are converted
+    /// (a Zarr array of uint32, int32 or float64): a note for the user.
+    pub fn conversion(&self) -> Option<&str> {
+        self.stream.conversion.as_deref()
+    }
+
     fn truncated(&self, got: u64) -> Error {
         let s = &self.stream;
         let slice = (s.dims[0] * s.dims[1] * s.disk_type.bytes()) as u64;
