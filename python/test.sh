@@ -21,4 +21,8 @@ export PATH="$venv/bin:$PATH"
 "$venv/bin/python" -m pip install -q --disable-pip-version-check --no-build-isolation \
   --force-reinstall --no-deps "$root/python"
 cd "$root"
+# The command line whose meshes the package's must equal (the build that
+# `cargo test --workspace` made, so usually nothing to do).
+cargo build -q -p tetralod-cli
+export TETRALOD_CLI="$CARGO_TARGET_DIR/debug/tetralod"
 "$venv/bin/python" -m pytest python/tests -q

@@ -449,3 +449,69 @@ def test_an_engine_refines_frame_to_frame_to_the_selection_from_scratch():
         engine.update(cameras[0], iso=float("nan"))
     with pytest.raises(ValueError):
         store.engine(10.0, pixel_error=-1.0)
+
+
+# The same meshes as the command line's.
+
+
+def cli():
+    """The tetralod binary `python/test.sh` names (TETRALOD_CLI)."""
+    path = os.environ.get("TETRALOD_CLI")
+    if not path:
+        pytest.skip("TETRALOD_CLI is not set (python/test.sh sets it)")
+    return path
+
+
+def run_cli(*args):
+    import subprocess
+    r = subprocess.run([cli(), *map(str, args)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+@pytest.fixture(scope="module")
+def torus_store(tmp_path_factory):
+    """A store written by the package: an anisotropic torus field with an
+    origin, so that axis order and spacing matter."""
+    shape, spacing = (21, 34, 47), (1.5, 1.0, 0.75)
+    axes = [s * np.arange(n) for n, s in zip(shape, spacing)]
+    z, y, x = np.meshgrid(*axes, indexing="ij")
+    cz, cy, cx = (a[-1] / 2 for a in axes)
+    ring = np.sqrt((x - cx) ** 2 + (y - cy) ** 2) - 11.0
+    field = np.sqrt(ring ** 2 + (z - cz) ** 2).astype(np.float32)
+    path = tmp_path_factory.mktemp("cli") / "torus.tlod"
+    return tetralod.encode(field, spacing=spacing, path=path), path
+
+
+def test_uniform_meshes_equal_the_cli_ones_byte_for_byte(torus_store, tmp_path):
+    store, path = torus_store
+    for level in (None, store.octaves * 3 - 2):
+        args = [] if level is None else ["--level", level]
+        run_cli("extract", path, "--iso", 4.0, *args, "-o", tmp_path / "cli.ply")
+        store.extract(4.0, level=level).write(str(tmp_path / "py.ply"))
+        a, b = (tmp_path / "cli.ply").read_bytes(), (tmp_path / "py.ply").read_bytes()
+        assert len(a) > 1000 and a == b, f"level {level}"
+
+
+def test_adaptive_meshes_equal_the_cli_ones_for_the_same_camera(torus_store, tmp_path):
+    import json
+    store, path = torus_store
+    # The fitted view: the CLI's --view iso is 1920x1080 at 45 degrees.
+    fitted = tetralod.Camera.fit(store, view="iso", width=1920, height=1080)
+    run_cli("extract", path, "--iso", 4.0, "--view", "iso", "--pixel-error", 2,
+            "-o", tmp_path / "cli.ply")
+    store.extract(4.0, camera=fitted, pixel_error=2.0).write(str(tmp_path / "py.ply"))
+    assert (tmp_path / "cli.ply").read_bytes() == (tmp_path / "py.ply").read_bytes()
+    # A close camera given as JSON, which is in x, y, z order.
+    centre = np.array(fitted.target)
+    close = tetralod.Camera(eye=centre + [30.0, -25.0, 5.0], target=centre + [0.0, 0.0, 10.0],
+                            up=(1.0, 0.0, 0.0), width=800, height=600, fovy_deg=40)
+    (tmp_path / "cam.json").write_text(json.dumps({
+        "eye": close.eye[::-1], "target": close.target[::-1], "up": close.up[::-1],
+        "fovy_deg": 40, "width": 800, "height": 600}))
+    r = run_cli("extract", path, "--iso", 4.0, "--camera", tmp_path / "cam.json",
+                "--pixel-error", 1, "-o", tmp_path / "cli.ply", "--json")
+    mesh = store.extract(4.0, camera=close, pixel_error=1.0)
+    mesh.write(str(tmp_path / "py.ply"))
+    assert (tmp_path / "cli.ply").read_bytes() == (tmp_path / "py.ply").read_bytes()
+    assert json.loads(r.stdout)["triangles"] == len(mesh.faces) > 0
