@@ -12,6 +12,10 @@ use tetralod::store::StoreOptions;
 const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
 const EXPLICIT_BE: &str = "1.2.840.10008.1.2.2";
+const DEFLATED: &str = "1.2.840.10008.1.2.1.99";
+const RLE: &str = "1.2.840.10008.1.2.5";
+const JPEG_LOSSLESS: &str = "1.2.840.10008.1.2.4.57";
+const JPEG_LOSSLESS_SV1: &str = "1.2.840.10008.1.2.4.70";
 
 /// One slice file to write.
 #[derive(Clone)]
@@ -35,6 +39,11 @@ struct Slice {
     stored: Vec<i64>,
     /// A sequence of undefined length (items nested) before the pixels.
     sequence: bool,
+    /// Encapsulated syntaxes: the fragments written of the compressed
+    /// frame (one fragment when `None`), and whether the Basic Offset
+    /// Table holds its one offset.
+    fragments: Option<fn(Vec<u8>) -> Vec<Vec<u8>>>,
+    offset_table: bool,
 }
 
 impl Slice {
@@ -43,6 +52,9 @@ impl Slice {
     }
     fn explicit(&self) -> bool {
         self.syntax != IMPLICIT_LE
+    }
+    fn encapsulated(&self) -> bool {
+        matches!(self.syntax, RLE | JPEG_LOSSLESS | JPEG_LOSSLESS_SV1)
     }
 }
 
@@ -191,7 +203,7 @@ fn sequence(out: &mut Vec<u8>, explicit: bool, big: bool) {
 
 fn dicom_file(s: &Slice) -> Vec<u8> {
     let (explicit, big) = (s.explicit(), s.big());
-    let mut out = preamble(s.syntax);
+    let mut out = Vec::new();
     let mut e = |tag, vr, v: &[u8]| element(&mut out, tag, vr, v, explicit, big, None);
     e((0x0008, 0x0060), "CS", b"CT");
     if let Some(d) = &s.description {
@@ -220,17 +232,231 @@ fn dicom_file(s: &Slice) -> Vec<u8> {
     e((0x0028, 0x0103), "US", &us(s.signed as u16, big));
     e((0x0028, 0x1052), "DS", &ds(&[s.intercept]));
     e((0x0028, 0x1053), "DS", &ds(&[s.slope]));
-    let mut pixels = Vec::new();
-    for &v in &s.stored {
-        if s.bits_allocated == 8 {
-            pixels.push(v as u8);
+    if s.encapsulated() {
+        let frame = match s.syntax {
+            RLE => rle_frame(s),
+            _ => jpeg_lossless(s),
+        };
+        encapsulate(&mut out, s, frame);
+    } else {
+        let mut pixels = Vec::new();
+        for &v in &s.stored {
+            if s.bits_allocated == 8 {
+                pixels.push(v as u8);
+            } else {
+                pixels.extend_from_slice(&us(v as u16, big));
+            }
+        }
+        let vr = if s.bits_allocated == 8 { "OB" } else { "OW" };
+        e((0x7FE0, 0x0010), vr, &pixels);
+    }
+    let mut file = preamble(s.syntax);
+    if s.syntax == DEFLATED {
+        file.extend_from_slice(&deflate(&out));
+    } else {
+        file.extend_from_slice(&out);
+    }
+    file
+}
+
+/// Raw deflate (no zlib header), as the Deflated Explicit VR Little Endian
+/// data set after the file meta group.
+fn deflate(bytes: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut z = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
+    z.write_all(bytes).unwrap();
+    z.finish().unwrap()
+}
+
+/// Encapsulated pixel data: an element of undefined length, the Basic
+/// Offset Table, the fragments of `frame` (each padded to an even length),
+/// the sequence delimiter.
+fn encapsulate(out: &mut Vec<u8>, s: &Slice, frame: Vec<u8>) {
+    let item = |out: &mut Vec<u8>, value: &[u8]| {
+        tag_bytes(out, 0xFFFE, 0xE000, false);
+        out.extend_from_slice(&(value.len() as u32).to_le_bytes());
+        out.extend_from_slice(value);
+    };
+    element(
+        out,
+        (0x7FE0, 0x0010),
+        "OB",
+        &[],
+        true,
+        false,
+        Some(0xFFFF_FFFF),
+    );
+    item(out, if s.offset_table { &[0u8; 4] } else { &[] });
+    let fragments = match s.fragments {
+        Some(f) => f(frame),
+        None => vec![frame],
+    };
+    for mut f in fragments {
+        if f.len() % 2 == 1 {
+            f.push(0);
+        }
+        item(out, &f);
+    }
+    tag_bytes(out, 0xFFFE, 0xE0DD, false);
+    out.extend_from_slice(&[0; 4]);
+}
+
+/// The stored values of `s` as unsigned samples of its bits allocated.
+fn raw_samples(s: &Slice) -> Vec<u16> {
+    let mask = if s.bits_allocated == 8 { 0xFF } else { 0xFFFF };
+    s.stored.iter().map(|&v| (v & mask) as u16).collect()
+}
+
+/// The RLE Lossless frame of `s` (DICOM PS3.5 Annex G): the 64-byte
+/// header, then one PackBits segment a byte plane, most significant
+/// first, each row encoded on its own.
+fn rle_frame(s: &Slice) -> Vec<u8> {
+    let samples = raw_samples(s);
+    let planes = s.bits_allocated as usize / 8;
+    let mut segments = Vec::new();
+    for p in 0..planes {
+        let shift = 8 * (planes - 1 - p);
+        let plane: Vec<u8> = samples.iter().map(|&v| (v >> shift) as u8).collect();
+        let mut seg = Vec::new();
+        for row in plane.chunks(s.columns as usize) {
+            packbits(row, &mut seg);
+        }
+        if seg.len() % 2 == 1 {
+            seg.push(0);
+        }
+        segments.push(seg);
+    }
+    let mut out = vec![0u8; 64];
+    out[..4].copy_from_slice(&(planes as u32).to_le_bytes());
+    let mut at = 64u32;
+    for (i, seg) in segments.iter().enumerate() {
+        out[4 + 4 * i..8 + 4 * i].copy_from_slice(&at.to_le_bytes());
+        at += seg.len() as u32;
+    }
+    for seg in segments {
+        out.extend_from_slice(&seg);
+    }
+    out
+}
+
+/// PackBits: runs of 3 to 128 equal bytes replicated, the rest literal in
+/// pieces of at most 128.
+fn packbits(row: &[u8], out: &mut Vec<u8>) {
+    let mut i = 0;
+    let mut literal: Vec<u8> = Vec::new();
+    let flush = |literal: &mut Vec<u8>, out: &mut Vec<u8>| {
+        for piece in literal.chunks(128) {
+            out.push((piece.len() - 1) as u8);
+            out.extend_from_slice(piece);
+        }
+        literal.clear();
+    };
+    while i < row.len() {
+        let run = row[i..]
+            .iter()
+            .take(128)
+            .take_while(|&&b| b == row[i])
+            .count();
+        if run >= 3 {
+            flush(&mut literal, out);
+            out.push((1 - run as i32) as u8);
+            out.push(row[i]);
         } else {
-            pixels.extend_from_slice(&us(v as u16, big));
+            literal.extend_from_slice(&row[i..i + run]);
+        }
+        i += run;
+    }
+    flush(&mut literal, out);
+}
+
+/// A JPEG Lossless (process 14) stream of `s`, precision = BitsStored:
+/// selection value 1 (left neighbour) for `JPEG_LOSSLESS_SV1`, else 7
+/// ((left + above) / 2); one Huffman table giving each difference
+/// category a 5-bit code.
+fn jpeg_lossless(s: &Slice) -> Vec<u8> {
+    let precision = s.bits_stored as u32;
+    let mask = (1u32 << precision) - 1;
+    let px: Vec<i32> = raw_samples(s)
+        .iter()
+        .map(|&v| (v as u32 & mask) as i32)
+        .collect();
+    let (w, h) = (s.columns as usize, s.rows as usize);
+    let selection = if s.syntax == JPEG_LOSSLESS_SV1 { 1 } else { 7 };
+    let mut out = vec![0xFF, 0xD8];
+    let marker = |out: &mut Vec<u8>, m: u8, body: &[u8]| {
+        out.extend_from_slice(&[0xFF, m]);
+        out.extend_from_slice(&(body.len() as u16 + 2).to_be_bytes());
+        out.extend_from_slice(body);
+    };
+    let mut sof = vec![precision as u8];
+    sof.extend_from_slice(&(h as u16).to_be_bytes());
+    sof.extend_from_slice(&(w as u16).to_be_bytes());
+    sof.extend_from_slice(&[1, 1, 0x11, 0]);
+    marker(&mut out, 0xC3, &sof);
+    // Class 0 (DC/lossless), table 0: 17 codes of 5 bits, categories 0..=16.
+    let mut dht = vec![0u8; 17];
+    dht[5] = 17;
+    dht.extend(0..=16u8);
+    marker(&mut out, 0xC4, &dht);
+    marker(&mut out, 0xDA, &[1, 1, 0x00, selection, 0, 0]);
+    let mut bits = BitWriter::default();
+    for y in 0..h {
+        for x in 0..w {
+            let at = |x: usize, y: usize| px[y * w + x];
+            let predicted = match (x, y) {
+                (0, 0) => 1 << (precision - 1),
+                (_, 0) => at(x - 1, 0),
+                (0, _) => at(0, y - 1),
+                _ if selection == 1 => at(x - 1, y),
+                _ => (at(x - 1, y) + at(x, y - 1)) / 2,
+            };
+            // The difference modulo 2^16, as a value in -32767..=32768.
+            let mut diff = (at(x, y) - predicted).rem_euclid(65536);
+            if diff > 32768 {
+                diff -= 65536;
+            }
+            let category = 32 - diff.unsigned_abs().leading_zeros();
+            bits.put(category, 5);
+            if (1..16).contains(&category) {
+                let extra = if diff < 0 { diff - 1 } else { diff };
+                bits.put(extra as u32 & ((1 << category) - 1), category);
+            }
         }
     }
-    let vr = if s.bits_allocated == 8 { "OB" } else { "OW" };
-    e((0x7FE0, 0x0010), vr, &pixels);
+    out.extend_from_slice(&bits.finish());
+    out.extend_from_slice(&[0xFF, 0xD9]);
     out
+}
+
+/// Entropy-coded bits, most significant first, 0xFF bytes stuffed with a
+/// zero byte, the last byte padded with ones.
+#[derive(Default)]
+struct BitWriter {
+    out: Vec<u8>,
+    acc: u32,
+    n: u32,
+}
+
+impl BitWriter {
+    fn put(&mut self, value: u32, count: u32) {
+        for i in (0..count).rev() {
+            self.acc = (self.acc << 1) | ((value >> i) & 1);
+            self.n += 1;
+            if self.n == 8 {
+                self.out.push(self.acc as u8);
+                if self.acc == 0xFF {
+                    self.out.push(0);
+                }
+                (self.acc, self.n) = (0, 0);
+            }
+        }
+    }
+    fn finish(mut self) -> Vec<u8> {
+        while self.n != 0 {
+            self.put(1, 1);
+        }
+        self.out
+    }
 }
 
 /// A series of `dims` whose stored values come from `stored(x, y, z)`.
@@ -292,6 +518,8 @@ fn series(
                 .map(|i| stored(i % dims[0], i / dims[0], z))
                 .collect(),
             sequence: z.is_multiple_of(2),
+            fragments: None,
+            offset_table: false,
         })
         .collect();
     Series { slices, dims, dz }
@@ -633,11 +861,16 @@ fn irregular_mixed_and_compressed_series_are_refused_naming_the_files() {
         &s,
         |z, sl| {
             if z == 0 {
-                sl.syntax = "1.2.840.10008.1.2.5";
+                sl.syntax = "1.2.840.10008.1.2.4.80";
             }
         },
         "s0.dcm",
-        &["RLE Lossless"],
+        &[
+            "JPEG-LS Lossless",
+            "RLE Lossless (1.2.840.10008.1.2.5)",
+            "Deflated Explicit VR Little Endian (1.2.840.10008.1.2.1.99)",
+            "JPEG Lossless (1.2.840.10008.1.2.4.57)",
+        ],
     );
     // Slice 4 a tenth of a spacing off.
     refused(
@@ -837,20 +1070,23 @@ fn truncated_and_hostile_files_are_refused_naming_the_file() {
 #[test]
 fn streamed_dicom_encodes_equal_in_memory_encodes() {
     let dir = tempfile::tempdir().unwrap();
-    for (k, (bits, rescale, range)) in [
-        ((16, 12, false), (1.0, -1024.0), (0, 4095)),
-        ((16, 16, false), (1.0, -1024.0), (0, 30000)),
-        ((16, 12, true), (0.5, 1.0), (-2048, 2047)),
+    for (k, (syntax, bits, rescale, range)) in [
+        (EXPLICIT_LE, (16, 12, false), (1.0, -1024.0), (0, 4095)),
+        (EXPLICIT_LE, (16, 16, false), (1.0, -1024.0), (0, 30000)),
+        (EXPLICIT_LE, (16, 12, true), (0.5, 1.0), (-2048, 2047)),
+        (RLE, (16, 12, false), (1.0, -1024.0), (0, 4095)),
+        (DEFLATED, (16, 16, false), (1.0, -1024.0), (0, 30000)),
+        (JPEG_LOSSLESS_SV1, (16, 12, true), (0.5, 1.0), (-2048, 2047)),
     ]
     .into_iter()
     .enumerate()
     {
         let s = series(
-            EXPLICIT_LE,
+            syntax,
             [13, 11, 17],
             bits,
             rescale,
-            pattern(range.0, range.1),
+            blocky(range.0, range.1),
         );
         let folder = dir.path().join(format!("s{k}"));
         write_series(&folder, &s);
@@ -864,4 +1100,232 @@ fn streamed_dicom_encodes_equal_in_memory_encodes() {
             );
         }
     }
+}
+
+/// [`pattern`] with flat rows (runs for RLE) and rows alternating between
+/// values half the range apart (the largest JPEG differences).
+fn blocky(lo: i64, hi: i64) -> impl Fn(usize, usize, usize) -> i64 {
+    let p = pattern(lo, hi);
+    move |x, y, z| match y % 3 {
+        0 => lo + (z as i64 * 17) % (hi - lo + 1),
+        1 if x % 2 == 0 => lo,
+        1 => lo + (hi - lo + 1) / 2,
+        _ => p(x, y, z),
+    }
+}
+
+/// The compressed frame in two fragments.
+fn halves(frame: Vec<u8>) -> Vec<Vec<u8>> {
+    let k = (frame.len() / 2) & !1;
+    vec![frame[..k].to_vec(), frame[k..].to_vec()]
+}
+
+#[test]
+fn rle_deflated_and_jpeg_lossless_series_read_as_their_uncompressed_twins() {
+    let dir = tempfile::tempdir().unwrap();
+    let formats = [
+        ((16, 12, false), (1.0, -1024.0), (0, 4095), SampleType::I16),
+        ((16, 16, true), (1.0, 0.0), (-32768, 32767), SampleType::I16),
+        ((16, 16, false), (1.0, 0.0), (0, 65535), SampleType::U16),
+        ((16, 12, true), (0.25, 3.5), (-2048, 2047), SampleType::F32),
+        ((8, 8, false), (1.0, 0.0), (0, 255), SampleType::U8),
+    ];
+    for (k, (bits, rescale, range, ty)) in formats.into_iter().enumerate() {
+        // An odd pixel count for 8 bits (padded fragments and pixel data).
+        let dims = if bits.0 == 8 { [5, 3, 4] } else { [7, 6, 4] };
+        let stored = || blocky(range.0, range.1);
+        let plain = series(EXPLICIT_LE, dims, bits, rescale, stored());
+        let folder = dir.path().join(format!("plain{k}"));
+        write_series(&folder, &plain);
+        let twin = open_default(&folder).unwrap();
+        check(&twin, &plain, ty);
+        for syntax in [DEFLATED, RLE, JPEG_LOSSLESS, JPEG_LOSSLESS_SV1] {
+            let mut s = series(syntax, dims, bits, rescale, stored());
+            // A frame in two fragments, and a Basic Offset Table with its
+            // offset.
+            s.slices[1].fragments = Some(halves);
+            s.slices[2].offset_table = true;
+            let folder = dir.path().join(format!("{syntax}_{k}"));
+            write_series(&folder, &s);
+            let v = open_default(&folder).unwrap();
+            check(&v, &s, ty);
+            assert!(v.data == twin.data, "{syntax}, format {k}");
+            assert_eq!(
+                (v.sample_type, v.spacing, v.origin),
+                (twin.sample_type, twin.spacing, twin.origin)
+            );
+        }
+    }
+}
+
+/// Writes slices 0 and 1 of `s` and `last` as `s2.dcm`, and expects a
+/// refusal naming `s2.dcm` and mentioning `needles`.
+fn refused_last(s: &Series, last: Vec<u8>, needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    for (z, slice) in s.slices.iter().enumerate().take(2) {
+        write(dir.path(), &format!("s{z}.dcm"), &dicom_file(slice));
+    }
+    write(dir.path(), "s2.dcm", &last);
+    assert_format_error(open_default(dir.path()).unwrap_err(), "s2.dcm", needles);
+}
+
+#[test]
+fn damaged_compressed_pixel_data_are_refused_naming_the_file() {
+    let of = |syntax| {
+        series(
+            syntax,
+            [4, 3, 3],
+            (16, 12, false),
+            (1.0, -1024.0),
+            pattern(0, 4095),
+        )
+    };
+    let damaged = |s: &Series, edit: fn(Vec<u8>) -> Vec<Vec<u8>>, needles: &[&str]| {
+        refused(
+            s,
+            |z, sl| {
+                if z == 1 {
+                    sl.fragments = Some(edit);
+                }
+            },
+            "s1.dcm",
+            needles,
+        )
+    };
+    let rle = of(RLE);
+    damaged(
+        &rle,
+        |mut f| {
+            f[0] = 1;
+            vec![f]
+        },
+        &["declares 1 segment(s)", "16 bits allocated has 2"],
+    );
+    damaged(
+        &rle,
+        |mut f| {
+            f[8..12].copy_from_slice(&10_000u32.to_le_bytes());
+            vec![f]
+        },
+        &["RLE segment 1 spans bytes 64..10000", "out of range"],
+    );
+    damaged(
+        &rle,
+        |mut f| {
+            f[4..8].copy_from_slice(&12u32.to_le_bytes());
+            vec![f]
+        },
+        &["RLE segment 1 spans bytes 12..", "out of range"],
+    );
+    damaged(
+        &rle,
+        |mut f| {
+            f.truncate(f.len() - 6);
+            vec![f]
+        },
+        &[
+            "RLE segment 2 decodes to",
+            "fewer than the 12 of the image",
+            "truncated",
+        ],
+    );
+    damaged(
+        &rle,
+        |mut f| {
+            f.extend_from_slice(&[2, 1, 2, 3]);
+            vec![f]
+        },
+        &["RLE segment 2 decodes to more than the 12 bytes"],
+    );
+    damaged(
+        &rle,
+        |f| vec![f[..40].to_vec()],
+        &["40 bytes", "shorter than their 64-byte header"],
+    );
+    damaged(&rle, |_| vec![], &["no fragment"]);
+    let jpeg = of(JPEG_LOSSLESS_SV1);
+    damaged(
+        &jpeg,
+        |mut f| {
+            f.truncate(f.len() / 2);
+            vec![f]
+        },
+        &["JPEG Lossless pixel data"],
+    );
+    damaged(
+        &jpeg,
+        |mut f| {
+            f.splice(2..2, [0xFF, 0xDD, 0, 4, 0, 3]);
+            vec![f]
+        },
+        &["restart interval (3 pixels)"],
+    );
+    damaged(
+        &jpeg,
+        |mut f| {
+            f[3] = 0xC1;
+            vec![f]
+        },
+        &["marker FFC1", "not lossless"],
+    );
+    damaged(
+        &jpeg,
+        |mut f| {
+            f[8] = 9;
+            vec![f]
+        },
+        &["JPEG frame is 4x9 pixels, the image 4x3"],
+    );
+    // The file ends inside a fragment, or before the sequence delimiter.
+    let full = dicom_file(&rle.slices[2]);
+    refused_last(&rle, full[..full.len() - 20].to_vec(), &["truncated"]);
+    refused_last(
+        &rle,
+        full[..full.len() - 8].to_vec(),
+        &["truncated", "item of the encapsulated"],
+    );
+    // Pixel data of a defined length where the syntax encapsulates them.
+    let plain = dicom_file(&of(EXPLICIT_LE).slices[2]);
+    let mut bytes = preamble(RLE);
+    bytes.extend_from_slice(&plain[preamble(EXPLICIT_LE).len()..]);
+    refused_last(
+        &rle,
+        bytes,
+        &["defined length of 24 bytes", "encapsulates them"],
+    );
+    // Deflate: a stream cut short (inside the pixels, inside the
+    // elements), a stream with an invalid block type, and an element
+    // claiming more than is inflated before the pixel data.
+    let deflated = of(DEFLATED);
+    let full = dicom_file(&deflated.slices[2]);
+    let start = preamble(DEFLATED).len();
+    refused_last(
+        &deflated,
+        full[..full.len() - 6].to_vec(),
+        &["truncated: the deflated data set ends inside the pixel data"],
+    );
+    refused_last(&deflated, full[..start + 30].to_vec(), &["truncated"]);
+    let mut bytes = full.clone();
+    bytes[start] = 0x07;
+    refused_last(&deflated, bytes, &["the deflated data set is corrupt"]);
+    let mut set = Vec::new();
+    element(
+        &mut set,
+        (0x0009, 0x1010),
+        "OB",
+        b"ab",
+        true,
+        false,
+        Some(0x7FFF_FFF0),
+    );
+    let mut bytes = preamble(DEFLATED);
+    bytes.extend_from_slice(&deflate(&set));
+    refused_last(
+        &deflated,
+        bytes,
+        &[
+            "(0009,1010) claims 2147483632 bytes",
+            "past the 16777216 bytes",
+        ],
+    );
 }

@@ -41,14 +41,16 @@
 //! - The streamed encoder reads a series one file at a time
 //!   (`open_sample_stream`, after the checks of [`read_dicom`]).
 
+mod jpeg;
 mod parse;
+mod rle;
 
 use super::{
     has_dicom_magic as has_magic, natural_cmp, quoted, voxel_count, ArraySelection, SampleStream,
 };
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
-use parse::Header;
+use parse::{Compression, Frame, Header};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -182,6 +184,23 @@ impl Pixels {
             err("no pixel data (7FE0,0010): an image without pixels, or truncated".into())
         })?;
         let need = p.bytes() as u64;
+        if matches!(h.compression, Compression::Rle | Compression::JpegLossless) {
+            if h.fragments.is_empty() {
+                return Err(err(
+                    "the encapsulated pixel data hold no fragment (only the Basic Offset \
+                     Table)"
+                        .into(),
+                ));
+            }
+            let most = p.frame().max_compressed();
+            if len > most {
+                return Err(err(format!(
+                    "{len} bytes of compressed pixel data for {columns}x{rows} pixels of \
+                     {bits_allocated} bits; at most {most} are read"
+                )));
+            }
+            return Ok(p);
+        }
         // 8-bit data of an odd length are padded to an even one.
         if len != need && !(len == need + 1 && need % 2 == 1) {
             return Err(err(format!(
@@ -193,7 +212,15 @@ impl Pixels {
     }
 
     fn bytes(&self) -> usize {
-        self.columns * self.rows * (self.bits_allocated as usize / 8)
+        self.frame().len()
+    }
+
+    fn frame(&self) -> Frame {
+        Frame {
+            columns: self.columns,
+            rows: self.rows,
+            bytes: self.bits_allocated as usize / 8,
+        }
     }
 
     /// The smallest and largest stored value.
@@ -538,7 +565,7 @@ impl Series {
     /// rescaled; `bytes` is the buffer of the file's pixel data.
     fn read_slice(&self, h: &Header, bytes: &mut Vec<u8>, out: &mut [f32]) -> Result<()> {
         let p = &self.pixels;
-        parse::read_pixels(h, p.bytes(), bytes)?;
+        parse::read_pixels(h, p.frame(), bytes)?;
         let slope = h.slope.unwrap_or(1.0);
         let intercept = h.intercept.unwrap_or(0.0);
         let bits = p.bits_stored as u32;

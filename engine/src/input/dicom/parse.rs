@@ -2,11 +2,17 @@
 //! data set's elements up to the pixel data, read through a bounded reader
 //! (every length is checked against the file's size before anything is
 //! read or skipped, and only the few elements kept are read into memory).
+//! A deflated data set is inflated as it is read, at most
+//! [`MAX_HEADER_BYTES`] of it before the pixel data; encapsulated pixel
+//! data are located fragment by fragment and decoded when read.
 
+use super::{jpeg, rle};
 use crate::error::{Error, Result};
 use crate::input::quoted;
+use crate::limits::MAX_HEADER_BYTES;
+use flate2::read::DeflateDecoder;
 use std::fs::File;
-use std::io::{BufReader, Read, Seek};
+use std::io::{BufRead, BufReader, Cursor, Read, Seek};
 use std::path::{Path, PathBuf};
 
 /// The deepest nesting of sequences followed.
@@ -36,25 +42,53 @@ const EXPLICIT_LE: Syntax = Syntax {
     big_endian: false,
 };
 
+/// How the pixel data (or the whole data set) of a transfer syntax are
+/// compressed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(super) enum Compression {
+    #[default]
+    None,
+    /// The data set after the file meta group is raw deflate.
+    Deflate,
+    /// Encapsulated RLE Lossless frames.
+    Rle,
+    /// Encapsulated JPEG Lossless (process 14) frames.
+    JpegLossless,
+}
+
+/// The transfer syntaxes read, for the refusals.
+const SUPPORTED: &str = "Implicit VR Little Endian (1.2.840.10008.1.2), Explicit VR Little \
+                         Endian (1.2.840.10008.1.2.1), Explicit VR Big Endian \
+                         (1.2.840.10008.1.2.2), Deflated Explicit VR Little Endian \
+                         (1.2.840.10008.1.2.1.99), RLE Lossless (1.2.840.10008.1.2.5), JPEG \
+                         Lossless (1.2.840.10008.1.2.4.57) and JPEG Lossless, first-order \
+                         prediction (1.2.840.10008.1.2.4.70)";
+
 /// The transfer syntax `uid` names, or a refusal naming it.
-fn syntax(path: &Path, uid: &str) -> Result<Syntax> {
+fn syntax(path: &Path, uid: &str) -> Result<(Syntax, Compression)> {
+    let compressed = |c| Ok((EXPLICIT_LE, c));
     match uid {
-        "1.2.840.10008.1.2" => return Ok(IMPLICIT_LE),
-        "1.2.840.10008.1.2.1" => return Ok(EXPLICIT_LE),
+        "1.2.840.10008.1.2" => return Ok((IMPLICIT_LE, Compression::None)),
+        "1.2.840.10008.1.2.1" => return compressed(Compression::None),
         "1.2.840.10008.1.2.2" => {
-            return Ok(Syntax {
-                explicit: true,
-                big_endian: true,
-            })
+            return Ok((
+                Syntax {
+                    explicit: true,
+                    big_endian: true,
+                },
+                Compression::None,
+            ))
+        }
+        "1.2.840.10008.1.2.1.99" => return compressed(Compression::Deflate),
+        "1.2.840.10008.1.2.5" => return compressed(Compression::Rle),
+        "1.2.840.10008.1.2.4.57" | "1.2.840.10008.1.2.4.70" => {
+            return compressed(Compression::JpegLossless)
         }
         _ => {}
     }
     let name = match uid {
-        "1.2.840.10008.1.2.1.99" => "Deflated Explicit VR Little Endian",
         "1.2.840.10008.1.2.4.50" => "JPEG Baseline",
         "1.2.840.10008.1.2.4.51" => "JPEG Extended",
-        "1.2.840.10008.1.2.4.57" => "JPEG Lossless",
-        "1.2.840.10008.1.2.4.70" => "JPEG Lossless, first-order prediction",
         "1.2.840.10008.1.2.4.80" => "JPEG-LS Lossless",
         "1.2.840.10008.1.2.4.81" => "JPEG-LS Near-Lossless",
         "1.2.840.10008.1.2.4.90" => "JPEG 2000 Lossless",
@@ -66,15 +100,12 @@ fn syntax(path: &Path, uid: &str) -> Result<Syntax> {
         "1.2.840.10008.1.2.4.203" => "HTJ2K",
         "1.2.840.10008.1.2.4.110" => "JPEG XL Lossless",
         "1.2.840.10008.1.2.4.112" => "JPEG XL",
-        "1.2.840.10008.1.2.5" => "RLE Lossless",
         u if u.starts_with("1.2.840.10008.1.2.4.10") => "MPEG video",
         _ => {
             return Err(Error::format(
                 path,
                 format!(
-                    "unknown transfer syntax {}; supported are Implicit VR Little Endian \
-                     (1.2.840.10008.1.2), Explicit VR Little Endian (1.2.840.10008.1.2.1) and \
-                     Explicit VR Big Endian (1.2.840.10008.1.2.2)",
+                    "unknown transfer syntax {}; supported are {SUPPORTED}",
                     quoted(uid)
                 ),
             ))
@@ -83,8 +114,7 @@ fn syntax(path: &Path, uid: &str) -> Result<Syntax> {
     Err(Error::format(
         path,
         format!(
-            "transfer syntax {uid} ({name}) is not supported: only uncompressed pixel data \
-             (Implicit or Explicit VR Little Endian, Explicit VR Big Endian) is read; \
+            "transfer syntax {uid} ({name}) is not supported; read are {SUPPORTED}; \
              decompress the series first (e.g. `gdcmconv --raw` or `dcmdjpeg`)"
         ),
     ))
@@ -114,14 +144,32 @@ pub(super) struct Header {
     pub slope: Option<f64>,
     pub intercept: Option<f64>,
     /// Where the pixel data start, and their length (`None`: the file has
-    /// no pixel data).
+    /// no pixel data): in the file, or in the inflated data set for
+    /// [`Compression::Deflate`]; encapsulated, the first fragment and the
+    /// fragments' total length.
     pub pixels: Option<(u64, u64)>,
     pub big_endian: bool,
+    pub compression: Compression,
+    /// Where the deflated data set starts in the file.
+    pub deflate_start: u64,
+    /// The offsets and lengths of the fragments of encapsulated pixel data
+    /// (the Basic Offset Table left out).
+    pub fragments: Vec<(u64, u64)>,
 }
 
-/// A file read with every length checked against its size.
+/// The inflating reader of a deflated data set: the bytes already read
+/// past the file meta group, then the rest of the file.
+type Inflater = BufReader<DeflateDecoder<std::io::Chain<Cursor<Vec<u8>>, BufReader<File>>>>;
+
+enum Source {
+    File(BufReader<File>),
+    Inflate(Box<Inflater>),
+}
+
+/// A file read with every length checked against its size (or, inflating,
+/// against [`MAX_HEADER_BYTES`]).
 struct Bounded {
-    reader: BufReader<File>,
+    reader: Source,
     file: PathBuf,
     pos: u64,
     len: u64,
@@ -132,26 +180,67 @@ impl Bounded {
         Error::format(&self.file, problem)
     }
 
-    /// Fails unless `n` more bytes lie in the file.
+    fn inflating(&self) -> bool {
+        matches!(self.reader, Source::Inflate(_))
+    }
+
+    /// Fails unless `n` more bytes may be read.
     fn check(&self, n: u64, what: &dyn Fn() -> String) -> Result<()> {
         if self.pos.saturating_add(n) > self.len {
-            return Err(self.error(format!(
-                "truncated: {} claims {n} bytes at byte {} but the file has {} bytes",
-                what(),
-                self.pos,
-                self.len
-            )));
+            return Err(self.error(if self.inflating() {
+                format!(
+                    "{} claims {n} bytes at byte {} of the inflated data set, past the {} \
+                     bytes read of a deflated data set before its pixel data",
+                    what(),
+                    self.pos,
+                    self.len
+                )
+            } else {
+                format!(
+                    "truncated: {} claims {n} bytes at byte {} but the file has {} bytes",
+                    what(),
+                    self.pos,
+                    self.len
+                )
+            }));
         }
         Ok(())
+    }
+
+    /// The error of a failed read: the end of a deflated data set or its
+    /// corruption, else the file's I/O error.
+    fn read_error(&self, e: std::io::Error, what: &dyn Fn() -> String) -> Error {
+        if !self.inflating() {
+            return Error::io(&self.file, e);
+        }
+        inflate_error(&self.file, e, self.pos, &what())
+    }
+
+    fn read_exact(&mut self, buf: &mut [u8], what: &dyn Fn() -> String) -> Result<()> {
+        let r = match &mut self.reader {
+            Source::File(f) => f.read_exact(buf),
+            Source::Inflate(f) => f.read_exact(buf),
+        };
+        r.map_err(|e| self.read_error(e, what))?;
+        self.pos += buf.len() as u64;
+        Ok(())
+    }
+
+    /// Whether the data set has ended.
+    fn at_end(&mut self) -> Result<bool> {
+        match &mut self.reader {
+            Source::File(_) => Ok(self.pos >= self.len),
+            Source::Inflate(f) => match f.fill_buf() {
+                Ok(b) => Ok(b.is_empty()),
+                Err(e) => Err(inflate_error(&self.file, e, self.pos, "an element")),
+            },
+        }
     }
 
     fn bytes<const N: usize>(&mut self, what: &dyn Fn() -> String) -> Result<[u8; N]> {
         self.check(N as u64, what)?;
         let mut b = [0u8; N];
-        self.reader
-            .read_exact(&mut b)
-            .map_err(|e| Error::io(&self.file, e))?;
-        self.pos += N as u64;
+        self.read_exact(&mut b, what)?;
         Ok(b)
     }
 
@@ -161,21 +250,42 @@ impl Bounded {
             return Err(self.error(format!("{} of {n} bytes is implausibly long", what())));
         }
         let mut v = vec![0u8; n as usize];
-        self.reader
-            .read_exact(&mut v)
-            .map_err(|e| Error::io(&self.file, e))?;
-        self.pos += n;
+        self.read_exact(&mut v, what)?;
         Ok(v)
     }
 
     fn skip(&mut self, n: u64, what: &dyn Fn() -> String) -> Result<()> {
         self.check(n, what)?;
-        self.reader
-            .seek_relative(n as i64)
-            .map_err(|e| Error::io(&self.file, e))?;
+        match &mut self.reader {
+            Source::File(f) => f
+                .seek_relative(n as i64)
+                .map_err(|e| Error::io(&self.file, e))?,
+            Source::Inflate(f) => {
+                let copied = std::io::copy(&mut f.take(n), &mut std::io::sink())
+                    .map_err(|e| inflate_error(&self.file, e, self.pos, &what()))?;
+                if copied < n {
+                    return Err(inflate_error(
+                        &self.file,
+                        std::io::ErrorKind::UnexpectedEof.into(),
+                        self.pos + copied,
+                        &what(),
+                    ));
+                }
+            }
+        }
         self.pos += n;
         Ok(())
     }
+}
+
+/// The error of reading `what` at byte `pos` of a deflated data set.
+fn inflate_error(file: &Path, e: std::io::Error, pos: u64, what: &str) -> Error {
+    let problem = if e.kind() == std::io::ErrorKind::UnexpectedEof {
+        format!("truncated: the deflated data set ends inside {what} (inflated byte {pos})")
+    } else {
+        format!("the deflated data set is corrupt near inflated byte {pos} ({what}): {e}")
+    };
+    Error::format(file, problem)
 }
 
 fn u16_of(b: [u8; 2], big: bool) -> u16 {
@@ -341,7 +451,7 @@ pub(super) fn read_header(path: &Path) -> Result<Header> {
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
     let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let mut f = Bounded {
-        reader: BufReader::with_capacity(1 << 14, file),
+        reader: Source::File(BufReader::with_capacity(1 << 14, file)),
         file: path.to_path_buf(),
         pos: 0,
         len,
@@ -374,27 +484,62 @@ pub(super) fn read_header(path: &Path) -> Result<Header> {
     }
     let uid = transfer
         .ok_or_else(|| f.error("the file meta group has no transfer syntax (0002,0010)"))?;
-    let syntax = syntax(path, &uid)?;
+    let (syntax, compression) = syntax(path, &uid)?;
     let mut h = Header {
         file: path.to_path_buf(),
         big_endian: syntax.big_endian,
+        compression,
         ..Header::default()
     };
+    if compression == Compression::Deflate {
+        // The data set, from the bytes already read past the meta group,
+        // is inflated from here on; its offsets are the inflated ones.
+        let Source::File(file) = f.reader else {
+            unreachable!("the file meta group is read from the file")
+        };
+        let read = pending.take().map_or_else(Vec::new, |raw| raw.to_vec());
+        h.deflate_start = f.pos - read.len() as u64;
+        f.reader = Source::Inflate(Box::new(BufReader::with_capacity(
+            1 << 14,
+            DeflateDecoder::new(Cursor::new(read).chain(file)),
+        )));
+        (f.pos, f.len) = (0, MAX_HEADER_BYTES as u64);
+    }
     let big = syntax.big_endian;
-    while let Some(raw) = pending
-        .take()
-        .map(Ok)
-        .or_else(|| (f.pos < f.len).then(|| f.bytes::<4>(&|| "an element".into())))
-    {
-        let e = element(&mut f, raw?, syntax)?;
+    loop {
+        let raw = match pending.take() {
+            Some(raw) => raw,
+            None if f.at_end()? => break,
+            None => f.bytes::<4>(&|| "an element".into())?,
+        };
+        let e = element(&mut f, raw, syntax)?;
         if e.tag == PIXEL_DATA {
-            if e.len == UNDEFINED {
+            let encapsulated = matches!(compression, Compression::Rle | Compression::JpegLossless);
+            if e.len == UNDEFINED && !encapsulated {
                 return Err(f.error(format!(
                     "the pixel data are encapsulated (compressed) although the transfer \
                      syntax {uid} is not"
                 )));
             }
-            f.check(e.len as u64, &|| "the pixel data (7FE0,0010)".into())?;
+            if e.len != UNDEFINED && encapsulated {
+                return Err(f.error(format!(
+                    "the pixel data have a defined length of {} bytes, but the transfer syntax \
+                     {uid} encapsulates them (items of undefined length expected)",
+                    e.len
+                )));
+            }
+            if encapsulated {
+                h.fragments = fragments(&mut f)?;
+                let total = h.fragments.iter().map(|&(_, n)| n).sum();
+                let first = h.fragments.first().map_or(f.pos, |&(at, _)| at);
+                h.pixels = Some((first, total));
+                return Ok(h);
+            }
+            // Inflated pixel data are checked against the image's size
+            // instead, and read up to it.
+            if compression != Compression::Deflate {
+                f.check(e.len as u64, &|| "the pixel data (7FE0,0010)".into())?;
+            }
             h.pixels = Some((f.pos, e.len as u64));
             return Ok(h);
         }
@@ -457,22 +602,134 @@ pub(super) fn read_header(path: &Path) -> Result<Header> {
     Ok(h)
 }
 
-/// Reads the pixel data bytes of `h` (`n` of them) into `out`.
-pub(super) fn read_pixels(h: &Header, n: usize, out: &mut Vec<u8>) -> Result<()> {
+/// The fragments of encapsulated pixel data (after their Basic Offset
+/// Table) up to the sequence delimiter: where each starts and its length.
+fn fragments(f: &mut Bounded) -> Result<Vec<(u64, u64)>> {
+    let what = || "an item of the encapsulated pixel data".to_string();
+    let mut out = Vec::new();
+    let mut offset_table = true;
+    loop {
+        let at = f.pos;
+        let raw = f.bytes::<4>(&what)?;
+        let tag = (
+            u16::from_le_bytes([raw[0], raw[1]]),
+            u16::from_le_bytes([raw[2], raw[3]]),
+        );
+        let len = u32::from_le_bytes(f.bytes::<4>(&what)?);
+        match tag {
+            SEQUENCE_END => return Ok(out),
+            ITEM if len == UNDEFINED => {
+                return Err(f.error(format!(
+                    "a fragment of the encapsulated pixel data at byte {at} has an undefined \
+                     length"
+                )))
+            }
+            ITEM => {
+                f.check(len as u64, &what)?;
+                if !offset_table {
+                    out.push((f.pos, len as u64));
+                }
+                offset_table = false;
+                f.skip(len as u64, &what)?;
+            }
+            other => {
+                return Err(f.error(format!(
+                    "{} at byte {at} inside the encapsulated pixel data, where a fragment or \
+                     the sequence's end was expected",
+                    tag_name(other)
+                )))
+            }
+        }
+    }
+}
+
+/// The size of an image: its pixels, and the bytes of each sample.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Frame {
+    pub columns: usize,
+    pub rows: usize,
+    pub bytes: usize,
+}
+
+impl Frame {
+    pub fn len(&self) -> usize {
+        self.columns * self.rows * self.bytes
+    }
+
+    /// The most compressed bytes an image of this size is read from: RLE
+    /// and lossless JPEG expand incompressible data by far less than this.
+    pub fn max_compressed(&self) -> u64 {
+        2 * self.len() as u64 + 65536
+    }
+}
+
+/// Reads the pixel data of `h`, an image of `frame`'s size, into `out`:
+/// its bytes as stored, or decoded to little-endian samples.
+pub(super) fn read_pixels(h: &Header, frame: Frame, out: &mut Vec<u8>) -> Result<()> {
     let (offset, _) = h.pixels.expect("checked to have pixel data");
+    let n = frame.len();
     let mut file = File::open(&h.file).map_err(|e| Error::io(&h.file, e))?;
     let len = file.metadata().map_err(|e| Error::io(&h.file, e))?.len();
-    if offset + n as u64 > len {
-        return Err(Error::format(
+    let changed = |what: &str, at: u64, n: u64| {
+        Error::format(
             &h.file,
             format!(
-                "truncated: its {n} pixel data bytes at byte {offset} end past its {len} bytes \
-                 (the file changed since it was read)"
+                "truncated: {what} of {n} bytes at byte {at} end past its {len} bytes (the file \
+                 changed since it was read)"
             ),
-        ));
+        )
+    };
+    match h.compression {
+        Compression::None => {
+            if offset + n as u64 > len {
+                return Err(changed("its pixel data", offset, n as u64));
+            }
+            file.seek(std::io::SeekFrom::Start(offset))
+                .map_err(|e| Error::io(&h.file, e))?;
+            out.resize(n, 0);
+            file.read_exact(out).map_err(|e| Error::io(&h.file, e))
+        }
+        Compression::Deflate => {
+            file.seek(std::io::SeekFrom::Start(h.deflate_start))
+                .map_err(|e| Error::io(&h.file, e))?;
+            // Inflated: the elements before the pixel data (at most
+            // MAX_HEADER_BYTES, as the header was read), then the pixels.
+            let mut inflater = DeflateDecoder::new(BufReader::new(file));
+            let what = || "the pixel data (7FE0,0010)".to_string();
+            let skipped = std::io::copy(&mut (&mut inflater).take(offset), &mut std::io::sink())
+                .map_err(|e| inflate_error(&h.file, e, 0, &what()))?;
+            if skipped < offset {
+                return Err(inflate_error(
+                    &h.file,
+                    std::io::ErrorKind::UnexpectedEof.into(),
+                    skipped,
+                    &what(),
+                ));
+            }
+            out.resize(n, 0);
+            inflater
+                .read_exact(out)
+                .map_err(|e| inflate_error(&h.file, e, offset, &what()))
+        }
+        Compression::Rle | Compression::JpegLossless => {
+            let mut data = Vec::new();
+            for &(at, n) in &h.fragments {
+                if at + n > len {
+                    return Err(changed("a fragment of its pixel data", at, n));
+                }
+                file.seek(std::io::SeekFrom::Start(at))
+                    .map_err(|e| Error::io(&h.file, e))?;
+                let start = data.len();
+                data.resize(start + n as usize, 0);
+                file.read_exact(&mut data[start..])
+                    .map_err(|e| Error::io(&h.file, e))?;
+            }
+            let decoded = if h.compression == Compression::Rle {
+                rle::decode(&data, frame.columns * frame.rows, frame.bytes, out)
+            } else {
+                jpeg::decode(&data, frame, out)
+            };
+            decoded.map_err(|problem| Error::format(&h.file, problem))
+        }
     }
-    file.seek(std::io::SeekFrom::Start(offset))
-        .map_err(|e| Error::io(&h.file, e))?;
-    out.resize(n, 0);
-    file.read_exact(out).map_err(|e| Error::io(&h.file, e))
 }
