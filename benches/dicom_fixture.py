@@ -10,7 +10,11 @@ said otherwise): a CT-like series of 12-bit unsigned samples with
 RescaleIntercept -1024 in explicit VR little endian, a signed one in
 implicit VR, one in explicit VR big endian, one with a fractional
 RescaleSlope (read as f32), an 8-bit one, an oblique series whose instance
-numbers run against its positions, and a folder of two series; file names
+numbers run against its positions, a folder of two series, and series
+in RLE Lossless (pydicom's encoder), Deflated Explicit VR Little Endian
+and JPEG Lossless (selection value 1, encoded by this script and, with
+`pip install pylibjpeg pylibjpeg-libjpeg`, checked by decoding it with
+pydicom and libjpeg); file names
 are random and written in shuffled order. Beside each folder go the
 rescaled samples tetralod must read, as little-endian f32, x fastest, z
 along the slice normal (`NAME.f32`), with the spacing, origin and sample
@@ -31,11 +35,15 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from fixture_check import round_trip, run  # noqa: E402
 from pydicom.dataset import Dataset, FileMetaDataset
+from pydicom.encaps import encapsulate
 from pydicom.uid import (
     CTImageStorage,
+    DeflatedExplicitVRLittleEndian,
     ExplicitVRBigEndian,
     ExplicitVRLittleEndian,
     ImplicitVRLittleEndian,
+    JPEGLosslessSV1,
+    RLELossless,
     generate_uid,
 )
 
@@ -64,6 +72,59 @@ def stored_values(spec):
     smooth = (np.sin(idx * 0.25) * 0.45 + 0.5) * (hi - lo) + lo
     v = np.clip(np.round(smooth) + rng.integers(-5, 6, size=shape), lo, hi)
     return v.astype(np.int64)
+
+
+def jpeg_lossless(values, precision):
+    """A JPEG Lossless stream (process 14, selection value 1, no point
+    transform) of the 2-D `values`, of `precision` bits (two's complement
+    bit patterns for signed data); one Huffman table giving each difference
+    category a 5-bit code. pydicom has no JPEG Lossless encoder."""
+    px = (values.astype(np.int64) & ((1 << precision) - 1)).astype(np.int64)
+    h, w = px.shape
+    pred = np.empty_like(px)
+    pred[:, 1:] = px[:, :-1]
+    pred[1:, 0] = px[:-1, 0]
+    pred[0, 0] = 1 << (precision - 1)
+    diff = (px - pred) % 65536
+    diff[diff > 32768] -= 65536
+
+    def seg(marker, body):
+        return bytes([0xFF, marker]) + (len(body) + 2).to_bytes(2, "big") + bytes(body)
+
+    out = bytearray([0xFF, 0xD8])
+    out += seg(0xC3, [precision, h >> 8, h & 255, w >> 8, w & 255, 1, 1, 0x11, 0])
+    out += seg(0xC4, [0] + [0, 0, 0, 0, 17] + [0] * 11 + list(range(17)))
+    out += seg(0xDA, [1, 1, 0, 1, 0, 0])
+    bits = []
+    for d in diff.ravel():
+        d = int(d)
+        cat = abs(d).bit_length()
+        bits.append(format(cat, "05b"))
+        if 0 < cat < 16:
+            bits.append(format((d - 1 if d < 0 else d) & ((1 << cat) - 1), f"0{cat}b"))
+    s = "".join(bits)
+    s += "1" * (-len(s) % 8)
+    for i in range(0, len(s), 8):
+        b = int(s[i:i + 8], 2)
+        out.append(b)
+        if b == 0xFF:
+            out.append(0)
+    return bytes(out + b"\xff\xd9")
+
+
+def check_jpeg(ds, values):
+    """Decodes the JPEG Lossless frame with pydicom's plugins (pylibjpeg's
+    libjpeg), when installed, and fails unless it gives `values`."""
+    try:
+        got = ds.pixel_array
+    except (RuntimeError, NotImplementedError, ValueError) as e:
+        if not hasattr(check_jpeg, "said"):
+            print(f"note: JPEG Lossless fixtures not decoded by pydicom ({e})".splitlines()[0])
+            check_jpeg.said = True
+        return
+    if not np.array_equal(got.astype(np.int64), values):
+        sys.exit("the JPEG Lossless encoder of this script is wrong: pydicom decodes otherwise")
+    check_jpeg.checked = getattr(check_jpeg, "checked", 0) + 1
 
 
 def normal(orientation):
@@ -116,6 +177,15 @@ def write_series(d, spec, rng):
         ds.RescaleIntercept = spec["intercept"]
         ds.PixelData = stored[z].astype(dtype).tobytes()
         ds["PixelData"].VR = "OB" if spec["bits"] == 8 else "OW"
+        if spec["syntax"] == RLELossless:
+            # pydicom's own RLE encoder.
+            meta.TransferSyntaxUID = ExplicitVRLittleEndian
+            ds.compress(RLELossless, stored[z].astype(dtype), generate_instance_uid=False)
+        elif spec["syntax"] == JPEGLosslessSV1:
+            ds.PixelData = encapsulate([jpeg_lossless(stored[z], spec["stored_bits"])])
+            ds["PixelData"].VR = "OB"
+            ds["PixelData"].is_undefined_length = True
+            check_jpeg(ds, stored[z])
         name = "".join(rng.choice(list("ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"), 10))
         ds.save_as(os.path.join(d, name), enforce_file_format=True)
     rescaled = stored * spec["slope"] + spec["intercept"]
@@ -153,6 +223,19 @@ def cases(out):
     add("two_series_b", series_spec(uid=two, description="second", seed=8, shape=(6, 8, 9),
                                     intercept=0.0), "u16", ["--series", two],
         folder="two_series")
+    add("ct_rle", series_spec(syntax=RLELossless, seed=9), "i16")
+    add("ct_rle_signed", series_spec(syntax=RLELossless, signed=True, stored_bits=16,
+                                     intercept=0.0, seed=10), "i16")
+    add("mr_rle_u8", series_spec(syntax=RLELossless, bits=8, stored_bits=8, intercept=0.0,
+                                 seed=11, shape=(6, 15, 13)), "u8")
+    add("ct_deflated", series_spec(syntax=DeflatedExplicitVRLittleEndian, seed=12), "i16")
+    add("pet_deflated", series_spec(syntax=DeflatedExplicitVRLittleEndian, slope=0.25,
+                                    intercept=-10.5, stored_bits=16, seed=13), "f32")
+    add("ct_jpeg_lossless", series_spec(syntax=JPEGLosslessSV1, seed=14), "i16")
+    add("ct_jpeg_lossless_16", series_spec(syntax=JPEGLosslessSV1, stored_bits=16,
+                                           intercept=0.0, seed=15), "u16")
+    add("ct_jpeg_lossless_signed", series_spec(syntax=JPEGLosslessSV1, signed=True,
+                                               stored_bits=16, intercept=0.0, seed=16), "i16")
     return found
 
 
@@ -205,6 +288,8 @@ def main():
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
     found = cases(a.out)
+    if getattr(check_jpeg, "checked", 0):
+        print(f"{check_jpeg.checked} JPEG Lossless frames decoded by pydicom to their samples")
     bad = refused(a.out)
     for folder, name, data, spacing, origin, ty, args in found:
         data.astype("<f4").tofile(os.path.join(a.out, name + ".f32"))

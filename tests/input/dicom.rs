@@ -1329,3 +1329,36 @@ fn damaged_compressed_pixel_data_are_refused_naming_the_file() {
         ],
     );
 }
+
+#[test]
+fn corrupted_compressed_frames_are_read_or_refused_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    for syntax in [RLE, JPEG_LOSSLESS, JPEG_LOSSLESS_SV1] {
+        let s = series(
+            syntax,
+            [5, 4, 1],
+            (16, 16, false),
+            (1.0, 0.0),
+            blocky(0, 65535),
+        );
+        let full = dicom_file(&s.slices[0]);
+        // The frame: the last fragment, before the 8-byte sequence
+        // delimiter.
+        let frame = match syntax {
+            RLE => rle_frame(&s.slices[0]),
+            _ => jpeg_lossless(&s.slices[0]),
+        };
+        let at = full.len() - 8 - frame.len().next_multiple_of(2);
+        assert_eq!(full[at..at + frame.len()], frame[..]);
+        for i in at..full.len() - 8 {
+            for flip in [0x01u8, 0x80, 0xFF] {
+                let mut bytes = full.clone();
+                bytes[i] ^= flip;
+                let p = write(dir.path(), "one.dcm", &bytes);
+                if let Err(e) = open_default(&p) {
+                    assert_format_error(e, "one.dcm", &[]);
+                }
+            }
+        }
+    }
+}

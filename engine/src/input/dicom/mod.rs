@@ -10,8 +10,15 @@
 //!   UID, slice count and description. Files without pixel data or image
 //!   size (reports, presentation states) are not images and are left out.
 //! - Transfer syntaxes: Implicit VR Little Endian, Explicit VR Little and
-//!   Big Endian. Compressed ones (JPEG, JPEG-LS, JPEG 2000, HTJ2K, RLE,
-//!   deflate, MPEG) are refused naming the UID and its name.
+//!   Big Endian, Deflated Explicit VR Little Endian (inflated as read, at
+//!   most `limits::MAX_HEADER_BYTES` before the pixel data), and the
+//!   lossless encapsulated ones: RLE Lossless (decoded here) and JPEG
+//!   Lossless, process 14, any selection value (by the `jpeg-decoder`
+//!   crate; restart intervals and point transforms are refused). A frame
+//!   may span several fragments. The other compressed ones (lossy JPEG,
+//!   JPEG-LS, JPEG 2000, HTJ2K, JPEG XL, MPEG) are refused naming the UID
+//!   and its name. Damaged compressed data (truncated, segments or frames
+//!   of the wrong size or count) are refused naming the file.
 //! - Pixels: one sample a pixel (MONOCHROME1 or MONOCHROME2; MONOCHROME1
 //!   values are kept as stored, not inverted: the rescaled values are the
 //!   modality's, whatever the display polarity), 8 or 16 bits allocated,

@@ -20,6 +20,8 @@ const MAX_DEPTH: usize = 32;
 /// The largest value of a kept element (strings and numbers of a few bytes).
 const MAX_VALUE: u64 = 1 << 16;
 const UNDEFINED: u32 = 0xFFFF_FFFF;
+/// The most fragments the encapsulated pixel data of one image may have.
+const MAX_FRAGMENTS: usize = 1 << 16;
 
 const ITEM: (u16, u16) = (0xFFFE, 0xE000);
 const ITEM_END: (u16, u16) = (0xFFFE, 0xE00D);
@@ -627,6 +629,11 @@ fn fragments(f: &mut Bounded) -> Result<Vec<(u64, u64)>> {
             ITEM => {
                 f.check(len as u64, &what)?;
                 if !offset_table {
+                    if out.len() == MAX_FRAGMENTS {
+                        return Err(f.error(format!(
+                            "more than {MAX_FRAGMENTS} fragments of encapsulated pixel data"
+                        )));
+                    }
                     out.push((f.pos, len as u64));
                 }
                 offset_table = false;
