@@ -17,6 +17,9 @@ const RLE: &str = "1.2.840.10008.1.2.5";
 const JPEG_LOSSLESS: &str = "1.2.840.10008.1.2.4.57";
 const JPEG_LOSSLESS_SV1: &str = "1.2.840.10008.1.2.4.70";
 
+/// The fragments written of a compressed frame.
+type Fragments = fn(Vec<u8>) -> Vec<Vec<u8>>;
+
 /// One slice file to write.
 #[derive(Clone)]
 struct Slice {
@@ -42,7 +45,7 @@ struct Slice {
     /// Encapsulated syntaxes: the fragments written of the compressed
     /// frame (one fragment when `None`), and whether the Basic Offset
     /// Table holds its one offset.
-    fragments: Option<fn(Vec<u8>) -> Vec<Vec<u8>>>,
+    fragments: Option<Fragments>,
     offset_table: bool,
 }
 
@@ -1180,7 +1183,7 @@ fn damaged_compressed_pixel_data_are_refused_naming_the_file() {
             pattern(0, 4095),
         )
     };
-    let damaged = |s: &Series, edit: fn(Vec<u8>) -> Vec<Vec<u8>>, needles: &[&str]| {
+    let damaged = |s: &Series, edit: Fragments, needles: &[&str]| {
         refused(
             s,
             |z, sl| {
