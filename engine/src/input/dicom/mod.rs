@@ -10,8 +10,15 @@
 //!   UID, slice count and description. Files without pixel data or image
 //!   size (reports, presentation states) are not images and are left out.
 //! - Transfer syntaxes: Implicit VR Little Endian, Explicit VR Little and
-//!   Big Endian. Compressed ones (JPEG, JPEG-LS, JPEG 2000, HTJ2K, RLE,
-//!   deflate, MPEG) are refused naming the UID and its name.
+//!   Big Endian, Deflated Explicit VR Little Endian (inflated as read, at
+//!   most `limits::MAX_HEADER_BYTES` before the pixel data), and the
+//!   lossless encapsulated ones: RLE Lossless (decoded here) and JPEG
+//!   Lossless, process 14, any selection value (by the `jpeg-decoder`
+//!   crate; restart intervals and point transforms are refused). A frame
+//!   may span several fragments. The other compressed ones (lossy JPEG,
+//!   JPEG-LS, JPEG 2000, HTJ2K, JPEG XL, MPEG) are refused naming the UID
+//!   and its name. Damaged compressed data (truncated, segments or frames
+//!   of the wrong size or count) are refused naming the file.
 //! - Pixels: one sample a pixel (MONOCHROME1 or MONOCHROME2; MONOCHROME1
 //!   values are kept as stored, not inverted: the rescaled values are the
 //!   modality's, whatever the display polarity), 8 or 16 bits allocated,
@@ -41,14 +48,16 @@
 //! - The streamed encoder reads a series one file at a time
 //!   (`open_sample_stream`, after the checks of [`read_dicom`]).
 
+mod jpeg;
 mod parse;
+mod rle;
 
 use super::{
     has_dicom_magic as has_magic, natural_cmp, quoted, voxel_count, ArraySelection, SampleStream,
 };
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
-use parse::Header;
+use parse::{Compression, Frame, Header};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -182,6 +191,23 @@ impl Pixels {
             err("no pixel data (7FE0,0010): an image without pixels, or truncated".into())
         })?;
         let need = p.bytes() as u64;
+        if matches!(h.compression, Compression::Rle | Compression::JpegLossless) {
+            if h.fragments.is_empty() {
+                return Err(err(
+                    "the encapsulated pixel data hold no fragment (only the Basic Offset \
+                     Table)"
+                        .into(),
+                ));
+            }
+            let most = p.frame().max_compressed();
+            if len > most {
+                return Err(err(format!(
+                    "{len} bytes of compressed pixel data for {columns}x{rows} pixels of \
+                     {bits_allocated} bits; at most {most} are read"
+                )));
+            }
+            return Ok(p);
+        }
         // 8-bit data of an odd length are padded to an even one.
         if len != need && !(len == need + 1 && need % 2 == 1) {
             return Err(err(format!(
@@ -193,7 +219,15 @@ impl Pixels {
     }
 
     fn bytes(&self) -> usize {
-        self.columns * self.rows * (self.bits_allocated as usize / 8)
+        self.frame().len()
+    }
+
+    fn frame(&self) -> Frame {
+        Frame {
+            columns: self.columns,
+            rows: self.rows,
+            bytes: self.bits_allocated as usize / 8,
+        }
     }
 
     /// The smallest and largest stored value.
@@ -538,7 +572,7 @@ impl Series {
     /// rescaled; `bytes` is the buffer of the file's pixel data.
     fn read_slice(&self, h: &Header, bytes: &mut Vec<u8>, out: &mut [f32]) -> Result<()> {
         let p = &self.pixels;
-        parse::read_pixels(h, p.bytes(), bytes)?;
+        parse::read_pixels(h, p.frame(), bytes)?;
         let slope = h.slope.unwrap_or(1.0);
         let intercept = h.intercept.unwrap_or(0.0);
         let bits = p.bits_stored as u32;
