@@ -8,4 +8,5 @@ mod cli_refusals;
 mod common;
 mod encode_streaming;
 mod fly;
+mod io_faults;
 mod viewer;
