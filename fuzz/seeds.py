@@ -114,6 +114,30 @@ def zarr():
                      "chunk_key_encoding": {"name": "default"}, "fill_value": 0,
                      "codecs": [{"name": "bytes", "configuration": {"endian": "little"}}]}).encode()
     put("zarr", "v3", struct.pack("<H", len(v3) | 0x8000) + v3 + bytes(range(24)))
+    # One shard of 2x1x2 inner chunks of 1x3x2 uint16, index at the end
+    # with its CRC-32C.
+    sharded = json.dumps({"zarr_format": 3, "node_type": "array", "shape": [2, 3, 4],
+                          "data_type": "uint16", "chunk_grid": {"name": "regular", "configuration": {"chunk_shape": [2, 3, 4]}},
+                          "chunk_key_encoding": {"name": "default"}, "fill_value": 0,
+                          "codecs": [{"name": "sharding_indexed", "configuration": {
+                              "chunk_shape": [1, 3, 2],
+                              "codecs": [{"name": "bytes", "configuration": {"endian": "little"}}],
+                              "index_codecs": [{"name": "bytes", "configuration": {"endian": "little"}},
+                                               {"name": "crc32c"}]}}]}).encode()
+    body = struct.pack("<24H", *range(24))
+    index = b"".join(struct.pack("<QQ", 12 * i, 12) for i in range(4))
+    shard = body + index + struct.pack("<I", crc32c(index))
+    put("zarr", "v3-sharded", struct.pack("<H", len(sharded) | 0x8000) + sharded + shard)
+
+
+def crc32c(data):
+    """CRC-32C (Castagnoli), bit by bit."""
+    crc = 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
+    return crc ^ 0xFFFFFFFF
 
 
 def small():

@@ -334,6 +334,59 @@ fn render_matches_the_ray_caster_on_the_extracted_mesh_and_measure_reports() {
 }
 
 #[test]
+fn measure_of_uniform_levels_is_zero_at_full_resolution_and_grows_coarser() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let level = |l: &str| {
+        ok_json(
+            &[
+                "measure",
+                "--synthetic",
+                "torus:33",
+                "--iso",
+                "0",
+                "--level",
+                l,
+                "--view",
+                "iso",
+                "--width",
+                "160",
+                "--height",
+                "90",
+                "--json",
+            ],
+            d,
+        )
+    };
+    // torus:33 has K = 5: levels 0 … 15; the finest is the reference itself.
+    let finest = level("15");
+    assert_eq!(finest["level"], 15);
+    assert_eq!(finest["triangles"], finest["full_triangles"]);
+    assert_eq!(finest["measured"]["max_px"].as_f64(), Some(0.0), "{finest}");
+    let p99 = |v: &serde_json::Value| v["measured"]["p99_px"].as_f64().unwrap();
+    let (mid, coarse) = (level("12"), level("9"));
+    assert!(coarse["triangles"].as_u64() < mid["triangles"].as_u64());
+    assert!(mid["triangles"].as_u64() < finest["triangles"].as_u64());
+    assert!(
+        p99(&coarse) > p99(&mid) && p99(&mid) > 0.0,
+        "{coarse} {mid}"
+    );
+    fails_with(
+        &[
+            "measure",
+            "--synthetic",
+            "torus:33",
+            "--iso",
+            "0",
+            "--level",
+            "16",
+        ],
+        d,
+        "levels 0 … 15",
+    );
+}
+
+#[test]
 fn demo_writes_a_preview() {
     let dir = tempfile::tempdir().unwrap();
     let v = ok_json(

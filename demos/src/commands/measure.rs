@@ -1,6 +1,7 @@
 //! `tetralod measure`: the measured screen-space error of one view — the
-//! adaptive surface at τ against the full-resolution surface, ray cast
-//! through every pixel (`tetralod::image::screen_error` defines the distance).
+//! adaptive surface at τ (or a uniform level's) against the full-resolution
+//! surface, ray cast through every pixel (`tetralod::image::screen_error`
+//! defines the distance).
 
 use super::render::open_engine;
 use crate::input::InputArgs;
@@ -19,6 +20,9 @@ pub struct Args {
     pub view_args: ViewArgs,
     #[command(flatten)]
     pub camera_args: CameraArgs,
+    /// Measure the uniform level 0 … 3K instead of the adaptive surface.
+    #[arg(long)]
+    pub level: Option<u32>,
     #[arg(long)]
     pub json: bool,
 }
@@ -31,32 +35,63 @@ pub fn run(args: Args) -> Result<()> {
     let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.selection.iso);
     let full = Scene::new(&full_mesh);
     let reference_seconds = t.elapsed().as_secs_f64();
-    let (mesh, stats) = engine.update(&camera);
+    let iso = args.view_args.selection.iso;
+    let finest = engine.encoded().lattice.finest_level();
+    let uniform;
+    let (mesh, stats) = match args.level {
+        Some(level) if level > finest => {
+            return Err(tetralod::Error::invalid(format!(
+                "--level {level}: this volume has levels 0 … {finest}"
+            )))
+        }
+        Some(level) => {
+            let t = Instant::now();
+            uniform = tetralod::surface::uniform::extract_uniform(engine.encoded(), level, iso).0;
+            let mut stats = tetralod::FrameStats {
+                triangles: uniform.triangle_count(),
+                ..Default::default()
+            };
+            stats.extraction_seconds = t.elapsed().as_secs_f64();
+            (&uniform, stats)
+        }
+        None => engine.update(&camera),
+    };
     let t = Instant::now();
     let adaptive = Scene::new(mesh);
     let e = measure(&adaptive, &full, &camera);
     let measure_seconds = t.elapsed().as_secs_f64();
     let tau = args.view_args.selection.pixel_error;
+    let what = match args.level {
+        Some(level) => format!("level {level} of {finest}"),
+        None => format!("τ = {tau} px, adaptive"),
+    };
     report.say(format!(
-        "τ = {tau} px, {}×{}: adaptive {} triangles, full resolution {} triangles",
+        "{what}, {}×{}: {} triangles, full resolution {} triangles",
         camera.width,
         camera.height,
         stats.triangles,
         full_mesh.triangle_count()
     ));
     report.say(format!(
-        "measured error over {} pixels both surfaces cover: p50 {:.3} px, p99 {:.3} px, max {:.3} px; one-sided {:.4} ({} pixels); p99 ≤ τ: {}{}",
+        "measured error over {} pixels both surfaces cover: p50 {:.3} px, p99 {:.3} px, max {:.3} px; one-sided {:.4} ({} pixels){}",
         e.both_pixels,
         e.p50_px,
         e.p99_px,
         e.max_px,
         e.one_sided_fraction,
         e.one_sided_pixels,
-        if e.p99_px <= tau { "yes" } else { "NO" },
-        if stats.selection.budget_hit { " (budget hit: the bound is NOT met)" } else { "" },
+        match args.level {
+            Some(_) => String::new(),
+            None => format!(
+                "; p99 ≤ τ: {}{}",
+                if e.p99_px <= tau { "yes" } else { "NO" },
+                if stats.selection.budget_hit { " (budget hit: the bound is NOT met)" } else { "" }
+            ),
+        },
     ));
     report.json(&serde_json::json!({
-        "pixel_error": tau,
+        "pixel_error": args.level.is_none().then_some(tau),
+        "level": args.level,
         "iso": args.view_args.selection.iso,
         "width": camera.width,
         "height": camera.height,
