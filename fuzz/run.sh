@@ -11,6 +11,9 @@ secs=${1:?usage: fuzz/run.sh SECONDS [TARGET …]}
 shift
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(nrrd nifti tiff dicom zarr raw store camera_json flight_path ply)
+# The harnesses write each input to a scratch file: in memory where there is
+# a tmpfs.
+if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ]; then export TMPDIR=/dev/shm; fi
 cargo +nightly fuzz build -O >/dev/null 2>&1 || cargo +nightly fuzz build -O
 printf '%-12s %12s %8s %8s\n' target executions corpus findings
 for t in "${targets[@]}"; do

@@ -2,7 +2,7 @@
 """Writes the fuzz targets' seed corpus (small valid inputs) into
 fuzz/corpus/TARGET/; the store seed needs a tetralod binary:
 `python3 fuzz/seeds.py [path/to/tetralod]`."""
-import gzip, json, os, struct, subprocess, sys, tempfile
+import gzip, json, os, struct, subprocess, sys, tempfile, zlib
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "corpus")
 
@@ -76,10 +76,41 @@ def element(group, elem, vr, value):
 
 
 def dicom(z=0.0, rows=2, cols=3):
-    ts = "1.2.840.10008.1.2.1\0"
-    meta = element(0x0002, 0x0010, b"UI", ts)
+    ds = dicom_elements(z, rows, cols)
+    pixels = struct.pack(f"<{rows*cols}h", *range(rows * cols))
+    f = dicom_file("1.2.840.10008.1.2.1", ds + element(0x7FE0, 0x0010, b"OW", pixels))
+    put("dicom", "one-slice", b"\x00" + f)
+    put("dicom", "two-slices", b"\x01" + f)
+    # RLE Lossless: one fragment, two segments (high bytes, then low), each
+    # a literal run; an empty basic offset table first.
+    planes = [bytes(v >> 8 & 0xFF for v in range(rows * cols)),
+              bytes(v & 0xFF for v in range(rows * cols))]
+    segments = [bytes([len(p) - 1]) + p for p in planes]
+    header = struct.pack("<16I", 2, 64, 64 + len(segments[0]), *[0] * 13)
+    frame = header + b"".join(segments)
+    frame += b"\0" * (len(frame) % 2)
+    item = lambda b: struct.pack("<HHI", 0xFFFE, 0xE000, len(b)) + b
+    encapsulated = (struct.pack("<HH2sHI", 0x7FE0, 0x0010, b"OB", 0, 0xFFFFFFFF) + item(b"") + item(frame)
+                    + struct.pack("<HHI", 0xFFFE, 0xE0DD, 0))
+    put("dicom", "rle", b"\x00" + dicom_file("1.2.840.10008.1.2.5", ds + encapsulated))
+    # Deflated Explicit VR Little Endian: the data set after the meta group
+    # as raw deflate.
+    d = zlib.compressobj(9, zlib.DEFLATED, -15)
+    deflated = d.compress(ds + element(0x7FE0, 0x0010, b"OW", pixels)) + d.flush()
+    put("dicom", "deflated", b"\x00" + dicom_file("1.2.840.10008.1.2.1.99", deflated))
+
+
+def dicom_file(ts, dataset):
+    """Preamble, DICM, the file meta group naming transfer syntax `ts`,
+    then `dataset` as given."""
+    meta = element(0x0002, 0x0010, b"UI", ts + "\0")
     meta = element(0x0002, 0x0000, b"UL", struct.pack("<I", len(meta))) + meta
-    ds = b"".join([
+    return b"\0" * 128 + b"DICM" + meta + dataset
+
+
+def dicom_elements(z, rows, cols):
+    """The elements of a CT slice up to its pixel data."""
+    return b"".join([
         element(0x0008, 0x0060, b"CS", "CT"),
         element(0x0018, 0x0050, b"DS", "1"),
         element(0x0020, 0x000E, b"UI", "1.2.3.4\0"),
@@ -97,11 +128,7 @@ def dicom(z=0.0, rows=2, cols=3):
         element(0x0028, 0x0103, b"US", struct.pack("<H", 1)),
         element(0x0028, 0x1052, b"DS", "-1024"),
         element(0x0028, 0x1053, b"DS", "1"),
-        element(0x7FE0, 0x0010, b"OW", struct.pack(f"<{rows*cols}h", *range(rows * cols))),
     ])
-    f = b"\0" * 128 + b"DICM" + meta + ds
-    put("dicom", "one-slice", b"\x00" + f)
-    put("dicom", "two-slices", b"\x01" + f)
 
 
 def zarr():
