@@ -88,6 +88,26 @@ def flying_edges(vol, iso, runs=5):
     return t, tris
 
 
+def nifti_read_and_contour(iso, runs=5):
+    """VTK from the MNI file: vtkNIFTIImageReader, then Flying Edges with
+    normals, in process (the file to a full-resolution surface)."""
+    import vtk
+    path = Path(__file__).resolve().parent.parent / "tests/data/mni152_t1_2009a_1mm.nii.gz"
+
+    def run():
+        reader = vtk.vtkNIFTIImageReader()
+        reader.SetFileName(str(path))
+        fe = vtk.vtkFlyingEdges3D()
+        fe.SetInputConnection(reader.GetOutputPort())
+        fe.SetValue(0, iso)
+        fe.ComputeNormalsOn()
+        fe.Update()
+        return fe.GetOutput().GetNumberOfPolys()
+
+    t, tris = best_of(run, runs)
+    return {"seconds": t, "triangles": tris}
+
+
 def main():
     rows = {}
     ml = marschner_lobb()
@@ -99,6 +119,7 @@ def main():
     rows["mni152_u8"] = {
         "pywt_wavedecn_bior2.2_level3_s": pywt_time(m),
         "vtk_flying_edges_iso80": dict(zip(("seconds", "triangles"), flying_edges(m, 80.0))),
+        "vtk_nifti_read_and_flying_edges_iso80": nifti_read_and_contour(80.0),
     }
     raw = arg("--raw")
     if raw is not None:
