@@ -871,14 +871,25 @@ fn rms<'py>(
 /// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory.
 #[pyfunction]
 fn open(py: Python<'_>, path: PathBuf) -> PyResult<Store> {
-    py.allow_threads(|| open_path(&path)).map_err(py_err)
+    let (store, note) = py.allow_threads(|| open_path(&path)).map_err(py_err)?;
+    if let Some(note) = note {
+        // A conversion of the file's samples (a Zarr array of uint32, int32
+        // or float64 read as float32) is said as a UserWarning.
+        let message = std::ffi::CString::new(format!("{}: {note}", path.display()))
+            .unwrap_or_else(|_| c"the file's samples were converted to float32".into());
+        let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+        PyErr::warn(py, &category, &message, 1)?;
+    }
+    Ok(store)
 }
 
-fn open_path(path: &Path) -> tetralod::Result<Store> {
+/// The store at `path`, or the volume file there encoded, with the note on
+/// how its samples were converted, if they were.
+fn open_path(path: &Path) -> tetralod::Result<(Store, Option<String>)> {
     std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if is_store(path) {
         let (encoded, meta) = tetralod::store::read_store_with_meta(path)?;
-        return Ok(Store::new(encoded, meta));
+        return Ok((Store::new(encoded, meta), None));
     }
     if tetralod::input::Format::from_path(path).is_none() {
         return Err(Error::Format {
@@ -892,13 +903,14 @@ fn open_path(path: &Path) -> tetralod::Result<Store> {
     }
     let volume = tetralod::open_volume(path, None)?;
     // What encoding refuses of the samples is a fault of the file.
-    Store::encode(&volume, None, Transform::F32).map_err(|e| match e {
+    let store = Store::encode(&volume, None, Transform::F32).map_err(|e| match e {
         Error::Invalid(message) => Error::Format {
             path: path.to_path_buf(),
             message,
         },
         other => other,
-    })
+    })?;
+    Ok((store, volume.conversion))
 }
 
 /// The native part of the `tetralod` package.

@@ -306,6 +306,26 @@ def test_open_reads_volume_files(tmp_path):
     assert store.shape == (8, 16, 32) and store.spacing == (2.0, 1.0, 0.5)
     assert store.dtype == "uint16"
     np.testing.assert_array_equal(store.volume(), a)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no note for samples kept as they are
+        tetralod.open(path)
+
+
+def test_wide_zarr_samples_are_read_as_float32_with_a_warning(tmp_path):
+    import json
+    a = (np.arange(4 * 5 * 6, dtype=np.uint32) * 1_000_003 + 16_777_217).reshape(4, 5, 6)
+    path = tmp_path / "wide.zarr"
+    path.mkdir()
+    (path / ".zarray").write_text(json.dumps({
+        "zarr_format": 2, "shape": [4, 5, 6], "chunks": [4, 5, 6], "dtype": "<u4",
+        "compressor": None, "fill_value": 0, "order": "C", "filters": None}))
+    (path / "0.0.0").write_bytes(a.astype("<u4").tobytes())
+    with pytest.warns(UserWarning, match="uint32 samples are read as float32"):
+        store = tetralod.open(path)
+    assert store.dtype == "float32" and store.shape == (4, 5, 6)
+    # The f32 transform's rounding, relative to values near 1.4e8.
+    np.testing.assert_allclose(store.volume(), a.astype(np.float32), rtol=1e-6)
 
 
 # Errors.
