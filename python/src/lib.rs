@@ -868,7 +868,9 @@ fn rms<'py>(
 }
 
 /// Opens `path`: a tetralod store (.tlod), or a volume file the engine
-/// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory.
+/// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory; samples
+/// converted on the way (Zarr uint32, int32, float64 as float32) raise a
+/// `UserWarning` saying so.
 #[pyfunction]
 fn open(py: Python<'_>, path: PathBuf) -> PyResult<Store> {
     let (store, note) = py.allow_threads(|| open_path(&path)).map_err(py_err)?;
