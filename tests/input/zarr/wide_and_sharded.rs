@@ -239,7 +239,7 @@ fn damaged_shards_and_unsupported_sharding_are_refused() {
         &["inner chunk [0, 0, 0]", "truncated"],
     );
     // Metadata the reader does not take, each refused naming zarr.json.
-    let edits: [(&str, Value, &str); 4] = [
+    let edits: [(&str, Value, &str); 5] = [
         (
             "/codecs/0/configuration/chunk_shape",
             json!([3, 3, 4]),
@@ -249,6 +249,11 @@ fn damaged_shards_and_unsupported_sharding_are_refused() {
             "/codecs/0/configuration/index_codecs",
             json!([{"name": "bytes", "configuration": {"endian": "big"}}]),
             "index_codecs",
+        ),
+        (
+            "/chunk_grid/configuration/chunk_shape",
+            json!([1u64 << 40, 3u64 << 40, 1u64 << 40]),
+            "index would take more than",
         ),
         (
             "/codecs/0/configuration/index_location",

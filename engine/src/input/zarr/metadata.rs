@@ -700,6 +700,22 @@ fn read_v3(dir: &Path, file: &Path) -> Result<Node> {
                 ));
             }
             shard.per_shard = chunks.iter().zip(&inner).map(|(c, i)| c / i).collect();
+            // The index is read whole: its size bounded like a chunk's.
+            let index = shard
+                .per_shard
+                .iter()
+                .try_fold(16u64, |acc, &n| acc.checked_mul(n))
+                .filter(|&b| b <= MAX_CHUNK_BYTES);
+            if index.is_none() {
+                return Err(Error::format(
+                    file,
+                    format!(
+                        "shards of {chunks:?} in inner chunks of {inner:?}: a shard's index would \
+                         take more than {} MiB",
+                        MAX_CHUNK_BYTES >> 20
+                    ),
+                ));
+            }
             (inner, Some(shard))
         }
     };
