@@ -91,15 +91,9 @@ pub(super) fn read_chunk(
 /// checked to lie in the file (and against its CRC-32C); `None` when the
 /// shard is not stored.
 fn read_shard_index(shard: &Shard, file: &Path) -> Result<Option<Vec<u64>>> {
-    let info = match std::fs::metadata(file) {
-        Ok(info) => info,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(Error::io(file, e)),
+    let Some(size) = stored_len(file)? else {
+        return Ok(None);
     };
-    if !info.is_file() {
-        return check_regular_file(file).map(|_| None);
-    }
-    let size = info.len();
     let bytes = shard.index_bytes();
     if size < bytes {
         return Err(Error::format(
@@ -150,20 +144,26 @@ fn read_shard_index(shard: &Shard, file: &Path) -> Result<Option<Vec<u64>>> {
     Ok(Some(index))
 }
 
+/// The length of the chunk or shard file `file`, `None` when it is not
+/// stored (its samples are the fill value); refused unless a regular file.
+fn stored_len(file: &Path) -> Result<Option<u64>> {
+    match std::fs::metadata(file) {
+        Ok(info) if info.is_file() => Ok(Some(info.len())),
+        Ok(_) => check_regular_file(file).map(|_| None),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(Error::io(file, e)),
+    }
+}
+
 /// Reads the chunk file `file` of `meta` (see [`read_chunk`]).
 fn read_chunk_file(meta: &ArrayMeta, file: &Path) -> Result<Option<Vec<u8>>> {
-    let info = match std::fs::metadata(file) {
-        Ok(info) => info,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(Error::io(file, e)),
+    let Some(len) = stored_len(file)? else {
+        return Ok(None);
     };
-    if !info.is_file() {
-        return check_regular_file(file).map(|_| None);
-    }
     let want = meta.chunk_bytes();
-    if meta.compressors.is_empty() && info.len() != want as u64 {
+    if meta.compressors.is_empty() && len != want as u64 {
         // Uncompressed: the size is known before anything is read.
-        return Err(Error::format(file, wrong_size(meta, want, info.len())));
+        return Err(Error::format(file, wrong_size(meta, want, len)));
     }
     let data = std::fs::read(file).map_err(|e| Error::io(file, e))?;
     decode_stored(meta, file, data).map(Some)
