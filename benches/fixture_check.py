@@ -1,4 +1,4 @@
-"""What the fixture scripts (tiff_fixture.py, dicom_fixture.py) check of
+"""What the fixture scripts (tiff, dicom and zarr_fixture.py) check of
 every file they write: the CLI encodes it in memory and streamed into one
 store, and decodes it back to the samples it was written from."""
 import filecmp
@@ -13,9 +13,10 @@ def run(args):
     return subprocess.run(args, capture_output=True, text=True)
 
 
-def round_trip(tetralod, path, data, float_data, args=()):
+def round_trip(tetralod, path, data, float_data, args=(), atol=1e-3):
     """The problems found encoding `path` (lossless unless `float_data`)
-    in memory and streamed, comparing the stores and decoding to `data`."""
+    in memory and streamed, comparing the stores and decoding to `data`
+    (float data within `atol` plus 1e-5 of each value)."""
     problems = []
     with tempfile.TemporaryDirectory() as tmp:
         stores = [os.path.join(tmp, "m.tlod"), os.path.join(tmp, "s.tlod")]
@@ -37,7 +38,7 @@ def round_trip(tetralod, path, data, float_data, args=()):
         if got.shape != want.shape:
             problems.append(f"{got.size} samples decoded, want {want.size}")
         elif float_data:
-            if not np.allclose(got, want, rtol=1e-5, atol=1e-3):
+            if not np.allclose(got, want, rtol=1e-5, atol=atol):
                 problems.append(f"samples differ by {np.abs(got - want).max()}")
         elif not np.array_equal(got, want):
             n = int((got != want).sum())

@@ -10,19 +10,21 @@ Writes, in OUT_DIR, Zarr v2 and v3 arrays and OME-NGFF 0.4/0.5 images
 big-endian samples, sharded arrays, uint32/int32/float64 samples, a 5-D
 image) and beside each the samples tetralod must
 read, as little-endian f32, x fastest (`NAME.f32`). With `--tetralod`, each
-fixture is encoded losslessly (`encode --integer`, or f32 for float data)
+fixture is encoded in memory and streamed (`--integer` for 8- and 16-bit
+integers, f32 otherwise) into identical stores
 and decoded, and the decoded samples are compared with those.
 """
 
 import argparse
 import json
 import os
-import subprocess
 import sys
-import tempfile
 
 import numpy as np
 import zarr
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from fixture_check import round_trip  # noqa: E402
 from zarr.codecs import BytesCodec, GzipCodec, ShardingCodec, TransposeCodec, ZstdCodec
 
 
@@ -186,27 +188,14 @@ def ngff_images(out):
 
 
 def check(tetralod, out, name, data, args):
-    """Encodes losslessly, decodes, compares with `data`."""
-    with tempfile.TemporaryDirectory() as tmp:
-        store = os.path.join(tmp, "s.tlod")
-        decoded = os.path.join(tmp, "d.raw")
-        # The 16-bit integer types are encoded losslessly, the rest as f32.
-        integer = ["--integer"] if data.dtype.itemsize <= 2 and data.dtype.kind != "f" else []
-        subprocess.run([tetralod, "encode", os.path.join(out, name), "-o", store, "--json"]
-                       + integer + args, check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
-        subprocess.run([tetralod, "decode", store, "-o", decoded], check=True,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        got = np.fromfile(decoded, dtype="<f4")
-    want = data.astype(np.float32).ravel()
-    if not integer:
-        # The f32 transform's rounding, relative to the data's range.
-        atol = 1e-6 * float(np.abs(want).max()) + 1e-3
-        ok = got.shape == want.shape and np.allclose(got, want, rtol=1e-5, atol=atol)
-    else:
-        ok = got.shape == want.shape and np.array_equal(got, want)
-    print(f"{'ok' if ok else 'DIFFERS'}  {name} {' '.join(args)}")
-    return ok
+    """Encodes in memory and streamed (lossless for the 16-bit integer types,
+    f32 otherwise), compares the stores, decodes and compares with `data`."""
+    float_data = not (data.dtype.itemsize <= 2 and data.dtype.kind != "f")
+    # The f32 transform's rounding, relative to the data's range.
+    atol = 1e-6 * float(np.abs(data.astype(np.float64)).max()) + 1e-3
+    problems = round_trip(tetralod, os.path.join(out, name), data, float_data, args, atol)
+    print(f"{'ok' if not problems else 'DIFFERS'}  {name} {' '.join(args)} {'; '.join(problems)}")
+    return not problems
 
 
 def main():
