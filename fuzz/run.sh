@@ -5,6 +5,8 @@
 # fuzz/artifacts/TARGET). Needs nightly and cargo-fuzz:
 #   cargo install cargo-fuzz; python3 fuzz/seeds.py target/release/tetralod
 #   fuzz/run.sh 600 [TARGET …]
+# FUZZ_SANITIZER=none builds without AddressSanitizer: the readers hold no
+# unsafe code, and without its shadow memory an input costs a third.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:?usage: fuzz/run.sh SECONDS [TARGET …]}
@@ -14,13 +16,14 @@ targets=("$@")
 # The harnesses write each input to a scratch file: in memory where there is
 # a tmpfs.
 if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ]; then export TMPDIR=/dev/shm; fi
-cargo +nightly fuzz build -O >/dev/null 2>&1 || cargo +nightly fuzz build -O
+san=${FUZZ_SANITIZER:-address}
+cargo +nightly fuzz build -O -s "$san" >/dev/null 2>&1 || cargo +nightly fuzz build -O -s "$san"
 printf '%-12s %12s %8s %8s\n' target executions corpus findings
 for t in "${targets[@]}"; do
   work="${CARGO_TARGET_DIR:-target}/fuzz-corpus/$t"
   mkdir -p "corpus/$t" "artifacts/$t" "$work"
   log=$(mktemp)
-  cargo +nightly fuzz run -O "$t" "$work" "corpus/$t" -- -max_total_time="$secs" \
+  cargo +nightly fuzz run -O -s "$san" "$t" "$work" "corpus/$t" -- -max_total_time="$secs" \
     -print_final_stats=1 -rss_limit_mb=4096 -timeout=10 >"$log" 2>&1 || true
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo '?')
   found=$(find "artifacts/$t" -type f | wc -l)

@@ -2,7 +2,7 @@
 //! its projection without panicking.
 #![no_main]
 mod common;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     let p = common::file(None, "c.json", data);
     if let Ok(cam) = tetralod::Camera::load(&p) {
         assert!(cam.view_matrix().is_finite(), "{cam:?}");

@@ -5,6 +5,16 @@
 
 use std::path::{Path, PathBuf};
 
+/// Runs the readers' parallel loops on the fuzzing thread itself: a
+/// one-thread pool that includes the caller, so no input pays for handing
+/// work to another thread and waiting for it.
+pub fn init() {
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .use_current_thread()
+        .build_global();
+}
+
 /// This process's scratch folder (kept for the whole run).
 pub fn scratch() -> &'static Path {
     static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();

@@ -2,7 +2,7 @@
 //! file): whole and streamed.
 #![no_main]
 mod common;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     let Some((&how, rest)) = data.split_first() else {
         return;
     };

@@ -2,7 +2,7 @@
 //! naming a data file beside them: whole and streamed.
 #![no_main]
 mod common;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     // The first byte picks attached (.nrrd) or detached (.nhdr + d.raw,
     // the rest split at its half).
     let Some((&how, rest)) = data.split_first() else {

@@ -4,7 +4,7 @@
 mod common;
 use tetralod::input::RawSpec;
 use tetralod::SampleType;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     let [a, b, c, t, rest @ ..] = data else {
         return;
     };

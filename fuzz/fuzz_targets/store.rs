@@ -3,7 +3,7 @@
 //! findings.
 #![no_main]
 mod common;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     let p = common::file(None, "s.tlod", data);
     let Ok(reader) = tetralod::StoreReader::open(&p) else {
         return;

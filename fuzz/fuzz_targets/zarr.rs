@@ -2,7 +2,7 @@
 //! chunk from the fuzzer's bytes (a two-byte length, the JSON, the chunk).
 #![no_main]
 mod common;
-libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+libfuzzer_sys::fuzz_target!(init: common::init(), |data: &[u8]| {
     let [l0, l1, rest @ ..] = data else {
         return;
     };
