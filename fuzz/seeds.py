@@ -173,6 +173,9 @@ def small():
     path = {"keyframes": [{"time": 0, "eye": [16, -60, 20], "target": [16, 16, 16], "up": [0, 0, 1]},
                           {"time": 1, "eye": [70, 16, 30], "target": [16, 16, 16], "up": [0, 0, 1], "fovy_deg": 30}]}
     put("flight_path", "path", b"\x09" + json.dumps(path).encode())
+    script = [{"drag": [40, -10]}, {"zoom": 3}, {"mode": "fly"}, {"fly": [1.5, 0, -2]},
+              {"iso": 80}, {"tau": 2}, {"wireframe": True}, {"frames": 2}, {"settle": True}]
+    put("viewer_script", "script", json.dumps(script).encode())
     ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
     put("ply", "triangle", ply)
     put("raw", "u8", bytes([2, 2, 2, 0]) + bytes(range(8)))

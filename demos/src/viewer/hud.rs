@@ -101,7 +101,7 @@ pub fn draw(ctx: &egui::Context, state: &ViewerState) -> Vec<Action> {
             let mode = state.controller.map(|c| c.mode);
             ui.label(format!(
                 "{:?} mode (Tab switches) · drag: turn · wheel: zoom",
-                mode.unwrap_or(super::controls::Mode::Orbit)
+                mode.unwrap_or(super::state::Mode::Orbit)
             ));
             ui.label("WASD/QE: fly · [ ]: τ · +/−: isovalue · F: wireframe · Esc: quit");
         });

@@ -5,7 +5,6 @@
 //! whatever mesh is newest with the current camera, so the frame rate stays
 //! smooth while refinement catches up.
 
-pub mod controls;
 pub mod hud;
 pub mod script;
 pub mod state;

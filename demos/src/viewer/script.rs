@@ -1,47 +1,18 @@
-//! The viewer without a window: a scripted sequence of user actions runs
-//! through the same update loop ([`ViewerState`]) and every frame is
-//! rendered offscreen and written as a PNG — for tests, and to record a
-//! session reproducibly.
-//!
-//! Script (JSON array; each step renders at least one frame):
-//! `{"drag": [dx, dy]}`, `{"zoom": steps}`, `{"fly": [forward, right, up]}`,
-//! `{"mode": "orbit"|"fly"}`, `{"iso": v}`, `{"tau": px}`,
-//! `{"wireframe": true}` — one action, then one frame;
-//! `{"frames": n}` — n frames with no input (refinement may land meanwhile);
-//! `{"settle": true}` — wait for refinement to catch up, then one frame
-//! (`false`: one frame without waiting).
+//! The viewer without a window: a scripted sequence of user actions (the
+//! format of [`tetralod::camera::script`]) runs through the same update
+//! loop ([`ViewerState`]) and every frame is rendered offscreen and written
+//! as a PNG — for tests, and to record a session reproducibly.
 
-use super::state::{Action, ViewerState};
+use super::state::ViewerState;
 use std::path::Path;
 use std::time::Duration;
+pub use tetralod::camera::script::Step;
 use tetralod::{Error, Result};
-
-#[derive(Clone, Copy, Debug, serde::Deserialize)]
-#[serde(untagged)]
-pub enum Step {
-    Frames { frames: u32 },
-    Settle { settle: bool },
-    Act(Action),
-}
 
 pub fn load(path: &Path) -> Result<Vec<Step>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
-    let steps: Vec<Step> = serde_json::from_str(&text).map_err(|e| {
-        Error::invalid(format!(
-            "{}: not a viewer script ({e}); expected a JSON array of steps such as {{\"drag\": [10, 0]}}, {{\"settle\": true}}",
-            path.display()
-        ))
-    })?;
-    let frames: f64 = steps
-        .iter()
-        .map(|s| match s {
-            Step::Frames { frames } => *frames as f64,
-            _ => 1.0,
-        })
-        .sum();
-    tetralod::limits::check_frames(frames, &format!("{}", path.display()))?;
-    Ok(steps)
+    tetralod::camera::script::parse(&text, &path.display().to_string())
 }
 
 /// One frame the script produced.

@@ -2,30 +2,15 @@
 //! isovalue and τ, the refinement worker and the mesh on show. The window
 //! (`window.rs`) and the headless script (`script.rs`) both drive this.
 
-use super::controls::{CameraController, Mode};
 use super::worker::{Message, Opener, RefineWorker, Request, VolumeInfo};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tetralod::adaptive::FrameStats;
+pub use tetralod::camera::controls::{CameraController, Mode};
+pub use tetralod::camera::script::Action;
 use tetralod::camera::{Camera, View};
 use tetralod::selection::SelectionParams;
 use tetralod::Mesh;
-
-/// One thing a user (or a script) does.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Action {
-    /// Mouse drag by (dx, dy) pixels.
-    Drag([f64; 2]),
-    /// Wheel steps (positive: closer).
-    Zoom(f64),
-    /// Fly by (forward, right, up) world units.
-    Fly([f64; 3]),
-    Mode(Mode),
-    Iso(f32),
-    Tau(f64),
-    Wireframe(bool),
-}
 
 pub struct ViewerState {
     worker: RefineWorker,

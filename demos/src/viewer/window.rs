@@ -2,8 +2,8 @@
 //! loop each frame, the mesh through `tetralod-render` and the HUD through
 //! egui, presented to the window's surface.
 
-use super::controls::Mode;
 use super::hud;
+use super::state::Mode;
 use super::state::{Action, ViewerState};
 use std::collections::HashSet;
 use std::sync::Arc;

@@ -5,7 +5,9 @@
 //! `{"eye": [x, y, z], "target": [x, y, z], "up": [x, y, z], "fovy_deg": 45,
 //!   "width": 1920, "height": 1080}`.
 
+pub mod controls;
 pub mod flight_path;
+pub mod script;
 
 use crate::error::{Error, Result};
 use glam::{DMat4, DVec3};

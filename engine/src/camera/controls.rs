@@ -1,14 +1,19 @@
 //! Camera controls of the viewer: orbit around a target (drag to turn,
 //! wheel to zoom) and fly (WASD to move, drag to look). Pure state, no
-//! window: the headless script drives the same code as the mouse.
+//! window: the headless script drives the same code as the mouse. Whatever
+//! it is fed, the camera it gives passes [`Camera::validate`].
 
+use super::Camera;
+use crate::limits::MAX_CAMERA_COORDINATE;
 use glam::DVec3;
-use tetralod::camera::Camera;
 
+/// What a drag and the wheel do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
+    /// Drag turns the eye around the target; the wheel zooms.
     Orbit,
+    /// Drag looks around the eye; the wheel and WASD move.
     Fly,
 }
 
@@ -18,20 +23,27 @@ const TURN_PER_PIXEL: f64 = 0.005;
 const ZOOM_PER_STEP: f64 = 0.9;
 /// The steepest pitch, short of the poles where `up` degenerates.
 const MAX_PITCH: f64 = 1.54;
+/// How far the target and the eye distance may go: the eye stays within
+/// the camera's coordinate limit.
+const MAX_REACH: f64 = MAX_CAMERA_COORDINATE / 4.0;
+/// The shortest eye distance relative to the target's magnitude, so that
+/// eye and target stay distinct in f64.
+const MIN_RELATIVE_DISTANCE: f64 = 1e-9;
 
 /// Orbit and fly share one parametrisation: the eye sits at `distance`
 /// from `target` in the direction given by `yaw` (about +z) and `pitch`;
 /// flying moves the target and the eye together, looking turns about the eye.
 #[derive(Clone, Copy, Debug)]
 pub struct CameraController {
+    /// Orbit or fly.
     pub mode: Mode,
-    pub target: DVec3,
-    pub distance: f64,
-    pub yaw: f64,
-    pub pitch: f64,
-    pub fovy_deg: f64,
+    target: DVec3,
+    distance: f64,
+    yaw: f64,
+    pitch: f64,
+    fovy_deg: f64,
     /// World units per second at full speed when flying.
-    pub fly_speed: f64,
+    fly_speed: f64,
 }
 
 impl CameraController {
@@ -62,10 +74,12 @@ impl CameraController {
         )
     }
 
+    /// The eye position.
     pub fn eye(&self) -> DVec3 {
         self.target + self.back() * self.distance
     }
 
+    /// The camera for a `width × height` viewport (each side at least 1).
     pub fn camera(&self, width: u32, height: u32) -> Camera {
         Camera {
             eye: self.eye().into(),
@@ -80,22 +94,30 @@ impl CameraController {
     /// A mouse drag of (dx, dy) pixels: orbit turns the eye around the
     /// target, fly turns the view around the eye.
     pub fn drag(&mut self, dx: f64, dy: f64) {
+        if !(dx.is_finite() && dy.is_finite()) {
+            return;
+        }
         let eye = self.eye();
-        self.yaw -= dx * TURN_PER_PIXEL;
+        self.yaw = (self.yaw - dx * TURN_PER_PIXEL).rem_euclid(std::f64::consts::TAU);
         self.pitch = (self.pitch + dy * TURN_PER_PIXEL).clamp(-MAX_PITCH, MAX_PITCH);
         if self.mode == Mode::Fly {
             // Keep the eye, move the target.
             self.target = eye - self.back() * self.distance;
         }
+        self.keep_in_reach();
     }
 
     /// Wheel steps (positive: closer). Orbit shortens the distance to the
     /// target; fly moves forward.
     pub fn zoom(&mut self, steps: f64) {
+        if !steps.is_finite() {
+            return;
+        }
         match self.mode {
-            Mode::Orbit => self.distance = (self.distance * ZOOM_PER_STEP.powf(steps)).max(1e-6),
+            Mode::Orbit => self.distance *= ZOOM_PER_STEP.powf(steps),
             Mode::Fly => self.fly(steps * self.distance * 0.1, 0.0, 0.0),
         }
+        self.keep_in_reach();
     }
 
     /// Move eye and target together by `forward`, `right`, `up` world units
@@ -103,7 +125,21 @@ impl CameraController {
     pub fn fly(&mut self, forward: f64, right: f64, up: f64) {
         let fwd = -self.back();
         let side = fwd.cross(DVec3::Z).normalize_or_zero();
-        self.target += fwd * forward + side * right + DVec3::Z * up;
+        let step = fwd * forward + side * right + DVec3::Z * up;
+        if step.is_finite() {
+            self.target += step;
+        }
+        self.keep_in_reach();
+    }
+
+    /// Clamps the target to ±[`MAX_REACH`] and the distance to what keeps
+    /// the eye within the coordinate limit and distinct from the target.
+    fn keep_in_reach(&mut self) {
+        self.target = self
+            .target
+            .clamp(DVec3::splat(-MAX_REACH), DVec3::splat(MAX_REACH));
+        let shortest = 1e-6_f64.max(self.target.abs().max_element() * MIN_RELATIVE_DISTANCE);
+        self.distance = self.distance.clamp(shortest, MAX_REACH);
     }
 
     /// WASD/QE held for `dt` seconds: `axes` = (forward, right, up) in −1…1.
@@ -116,7 +152,7 @@ impl CameraController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tetralod::camera::View;
+    use crate::camera::View;
 
     fn start() -> CameraController {
         let cam = Camera::fit([0.0; 3], [10.0, 20.0, 30.0], View::Iso, 640, 480, 45.0);
@@ -154,6 +190,30 @@ mod tests {
         assert!((c.distance - d * 0.81).abs() < 1e-9 * d);
         c.zoom(-2.0);
         assert!((c.distance - d).abs() < 1e-9 * d);
+    }
+
+    #[test]
+    fn extreme_moves_keep_a_valid_camera() {
+        let moves: [fn(&mut CameraController); 8] = [
+            |c| c.zoom(1e300),
+            |c| c.zoom(-1e300),
+            |c| c.fly(1e300, -1e300, 1e300),
+            |c| c.fly(-1e16, 0.0, 0.0),
+            |c| c.drag(1e300, -1e300),
+            |c| c.drag(f64::NAN, 1.0),
+            |c| c.zoom(f64::INFINITY),
+            |c| c.fly_keys([1.0, 1.0, 1.0], 1e308),
+        ];
+        for mode in [Mode::Orbit, Mode::Fly] {
+            let mut c = start();
+            c.mode = mode;
+            for (i, m) in moves.iter().cycle().take(40).enumerate() {
+                m(&mut c);
+                let cam = c.camera(640, 480);
+                assert!(cam.validate().is_ok(), "{mode:?}, move {i}: {cam:?}");
+                assert!(cam.view_matrix().is_finite());
+            }
+        }
     }
 
     #[test]
