@@ -633,7 +633,7 @@ fn truncated_binary_ply_is_an_error_naming_the_file() {
 #[test]
 fn malformed_ply_files_are_errors_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: [(&str, &[u8], &str); 7] = [
+    let cases: [(&str, &[u8], &str); 8] = [
         ("magic.ply", b"solid cube\nfacet normal 0 0 1\n", "magic"),
         ("empty.ply", b"", "magic"),
         (
@@ -659,6 +659,12 @@ property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_he
             b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n\
 property float z\nend_header\n0 zero 0\n",
             "zero",
+        ),
+        (
+            "nan.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n\
+property float z\nend_header\n0 nan 0\n",
+            "vertex 0 has a position that is not a finite number",
         ),
     ];
     for (name, bytes, needle) in cases {

@@ -84,7 +84,7 @@ impl ColourVolume {
 pub fn read_rgb_raw(path: &Path, dims: [usize; 3], spacing: [f64; 3]) -> Result<ColourVolume> {
     let n = crate::input::volume::checked_voxel_count(dims)
         .map_err(|e| Error::format(path, e.to_string()))?;
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = crate::regular_file::read(path)?;
     if bytes.len() != 3 * n {
         return Err(Error::format(
             path,

@@ -65,11 +65,29 @@ pub fn check_f32_samples(samples: &[f32], at: &str) -> Result<()> {
 /// Fails when a flythrough of `frames` frames exceeds [`MAX_FRAMES`];
 /// `what` says where the count came from.
 pub fn check_frames(frames: f64, what: &str) -> Result<usize> {
-    if frames.is_finite() && frames >= 0.0 && frames < MAX_FRAMES as f64 {
+    if frames.is_finite() && frames >= 0.0 && frames <= MAX_FRAMES as f64 {
         Ok(frames as usize)
     } else {
         Err(Error::invalid(format!(
             "{what}: {frames} frames; at most {MAX_FRAMES} are accepted"
         )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_counts_up_to_the_limit_are_accepted() {
+        assert_eq!(check_frames(MAX_FRAMES as f64, "f").unwrap(), MAX_FRAMES);
+        assert_eq!(check_frames(0.0, "f").unwrap(), 0);
+        for bad in [MAX_FRAMES as f64 + 1.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = check_frames(bad, "path.json").unwrap_err().to_string();
+            assert!(
+                e.contains("path.json") && e.contains("at most 1000000"),
+                "{e}"
+            );
+        }
     }
 }

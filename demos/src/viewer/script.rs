@@ -4,16 +4,11 @@
 //! as a PNG — for tests, and to record a session reproducibly.
 
 use super::state::ViewerState;
-use std::path::Path;
 use std::time::Duration;
 pub use tetralod::camera::script::Step;
 use tetralod::{Error, Result};
 
-pub fn load(path: &Path) -> Result<Vec<Step>> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
-    tetralod::camera::script::parse(&text, &path.display().to_string())
-}
+pub use tetralod::camera::script::load;
 
 /// One frame the script produced.
 #[derive(Clone, Debug, serde::Serialize)]

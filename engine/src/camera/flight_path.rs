@@ -74,7 +74,7 @@ impl Keyframe {
 impl FlightPath {
     /// Reads a path from its JSON file and validates it.
     pub fn load(path: &Path) -> Result<FlightPath> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::regular_file::read_to_string(path)?;
         FlightPath::from_json(&text).map_err(|e| Error::format(path, e.to_string()))
     }
 

@@ -96,7 +96,7 @@ pub struct ViewParams {
 impl Camera {
     /// Reads a camera from its JSON form and validates it.
     pub fn load(path: &Path) -> Result<Camera> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::regular_file::read_to_string(path)?;
         let cam: Camera = serde_json::from_str(&text)
             .map_err(|e| Error::format(path, format!("camera JSON: {e}")))?;
         cam.validate()

@@ -60,8 +60,14 @@ impl Step {
     }
 }
 
+/// Reads and parses the script file at `path`.
+pub fn load(path: &std::path::Path) -> Result<Vec<Step>> {
+    let text = crate::regular_file::read_to_string(path)?;
+    parse(&text, &path.display().to_string())
+}
+
 /// Parses a script's JSON text; `what` (its file) names it in errors.
-/// Refuses non-finite or negative isovalues and τ, non-finite moves and
+/// Refuses non-finite values, a negative τ, and
 /// more frames in all than [`crate::limits::MAX_FRAMES`].
 pub fn parse(text: &str, what: &str) -> Result<Vec<Step>> {
     let steps: Vec<Step> = serde_json::from_str(text).map_err(|e| {

@@ -122,7 +122,7 @@ impl RgbaImage {
     /// Reads an 8-bit RGB or RGBA PNG (RGB gets alpha 255; palette and
     /// 16-bit images are expanded/stripped to 8-bit RGBA).
     pub fn read_png(path: &Path) -> Result<RgbaImage> {
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let file = crate::regular_file::open(path)?;
         let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
         let mut reader = decoder

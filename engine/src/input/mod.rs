@@ -422,19 +422,7 @@ pub(crate) fn quoted(text: &str) -> String {
     format!("\"{q}\"")
 }
 
-/// Fails unless `path` is a regular file: a device, FIFO or folder named as
-/// data could hang a reader or feed it without end.
-pub(crate) fn check_regular_file(path: &Path) -> Result<()> {
-    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if meta.is_file() {
-        Ok(())
-    } else {
-        Err(Error::format(
-            path,
-            "is not a regular file (a device, FIFO or folder cannot be read as data)",
-        ))
-    }
-}
+pub(crate) use crate::regular_file::check as check_regular_file;
 
 pub(crate) fn size_mismatch(
     what: &str,

@@ -33,7 +33,7 @@ pub const HEADER_SIZE: usize = 348;
 
 /// Reads a `.nii` or `.nii.gz` volume.
 pub fn read_nifti(path: &Path) -> Result<Volume> {
-    let file = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::regular_file::read(path)?;
     let bytes = if file.starts_with(&[0x1f, 0x8b]) {
         inflate_bounded(path, &file)?
     } else {
@@ -291,7 +291,7 @@ fn datatype_name(code: i16) -> &'static str {
 /// compressed one as it is read ([`crate::store::streaming::FileSlices`]).
 pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
     use std::io::BufReader;
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::regular_file::open(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let mut buffered = BufReader::with_capacity(1 << 20, file);
     let magic = std::io::BufRead::fill_buf(&mut buffered).map_err(|e| Error::io(path, e))?;

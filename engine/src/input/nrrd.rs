@@ -105,7 +105,7 @@ pub fn read_nrrd_channels(path: &Path) -> Result<(Volume, NrrdInfo, usize)> {
 /// [`read_nrrd_channels`], reading a detached data file outside the
 /// header's folder too when `data_anywhere`.
 fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, NrrdInfo, usize)> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = crate::regular_file::read(path)?;
     let NrrdHeader {
         dims,
         channels,
@@ -696,7 +696,7 @@ pub(crate) fn open_sample_stream(
 ) -> Result<Option<super::SampleStream>> {
     use std::io::{BufRead, BufReader, Seek, SeekFrom};
     let fmt = |m: String| Error::format(path, m);
-    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = crate::regular_file::open(path)?;
     let mut prefix = Vec::new();
     // One byte past the limit, for parse_header to tell a header too long.
     super::read_until_blank_line(&mut file, &mut prefix, crate::limits::MAX_HEADER_BYTES + 2)

@@ -102,7 +102,7 @@ fn color_byte(c: f32) -> u8 {
 /// type's maximum (255 for `uchar`), floating-point colours are taken as they
 /// are.
 pub fn read_ply(path: &Path) -> Result<Mesh> {
-    let data = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let data = crate::regular_file::read(path)?;
     parse_ply(&data).map_err(|message| Error::format(path, message))
 }
 
@@ -523,6 +523,11 @@ fn read_body<S: Source>(
                         }
                         (kind, _) => skip(src, kind).map_err(|f| truncated(i, f))?,
                     }
+                }
+                if !p.iter().all(|x| x.is_finite()) {
+                    return Err(format!(
+                        "vertex {i} has a position that is not a finite number: {p:?}"
+                    ));
                 }
                 mesh.positions.push(p);
                 if has_normals {

@@ -75,7 +75,7 @@ impl StoreReader {
     /// header checksum, consistency of the section table with the layout).
     /// The payload is not read, and a file cut short after its header opens.
     pub fn open(path: &Path) -> Result<Self> {
-        let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut file = crate::regular_file::open(path)?;
         let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         let header = read_and_validate_header(path, &mut file, file_len)?;
         Ok(StoreReader {

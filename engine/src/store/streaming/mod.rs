@@ -153,7 +153,7 @@ impl RawSlices {
     /// Opens the raw file at `path`, checking that its size matches `spec`.
     pub fn open(path: &Path, spec: &crate::input::RawSpec) -> Result<Self> {
         let expected = crate::input::byte_count(path, spec.dims, spec.sample_type)?;
-        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let file = crate::regular_file::open(path)?;
         let actual = file.metadata().map_err(|e| Error::io(path, e))?.len();
         if actual != expected as u64 {
             return Err(Error::format(
