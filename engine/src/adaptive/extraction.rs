@@ -2,9 +2,9 @@
 //! [`crate::surface::extraction_blocks`]): the blocks a frame's splits and
 //! merges touched (every block after a rebuild or a new isovalue) are
 //! re-marched in parallel, each leaf with the values its display levels
-//! give, and their surfaces replace the old ones in the live mesh; the
-//! blocks reaching beyond the original box are joined and clipped together
-//! as the boundary group.
+//! give, and their surfaces replace the old ones in the live mesh; a block
+//! reaching beyond the original box is clipped to it on its own, its clip
+//! vertices keyed by the mesh edge they cut, so that neighbours share them.
 
 use super::{AdaptiveEngine, VolumeSource};
 use crate::decode::local_decode::LocalDecoder;
@@ -13,9 +13,9 @@ use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
 use crate::surface::extraction_blocks::{for_each_leaf, BlockNow, LatticeBox, Leaf};
-use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder};
+use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
 use crate::surface::live_mesh::BlockSurface;
-use hashbrown::{HashMap, HashSet};
+use hashbrown::HashSet;
 use rayon::prelude::*;
 use std::sync::atomic::Ordering as AtomicOrdering;
 
@@ -158,6 +158,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             );
         }
         let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
+        let limit = self.lattice.dims.map(|n| (n - 1) as f32);
         // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
         // hundreds of thousands of mostly empty blocks). Only the surfaces
         // that changed something are kept: an empty block that had nothing.
@@ -188,7 +189,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     // Taken out at its size; the edge index is only needed
                     // while marching.
                     let surface = if job.beyond {
-                        Marched::Beyond(builder.take_compact())
+                        Marched::Beyond(clip_block(&mut builder, limit))
                     } else {
                         Marched::Inside(take_block_surface(&mut builder))
                     };
@@ -204,9 +205,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.live.clear();
             self.block_active.clear();
             self.active_total = 0;
-            self.boundary_parts.clear();
+            self.clip_keys.clear();
         }
-        let mut boundary_dirty = all;
         let mut bulk = Vec::new();
         for (id, surface, active) in marched {
             let before = if active > 0 {
@@ -215,86 +215,45 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 self.block_active.remove(&id)
             };
             self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
-            match surface {
-                Marched::Beyond(builder) => {
-                    // (A block that is gone is listed as beyond: it may
-                    // have been.)
-                    let had = if builder.triangles.is_empty() {
-                        self.boundary_parts.remove(&id).is_some()
-                    } else {
-                        self.boundary_parts.insert(id, builder);
-                        true
-                    };
-                    boundary_dirty |= had;
-                    if !all {
-                        self.live.replace(id, &BlockSurface::default());
-                    }
-                }
-                Marched::Inside(surface) if all => {
-                    if !surface.triangles.is_empty() {
-                        bulk.push((id, surface));
-                    }
-                }
-                Marched::Inside(surface) => self.live.replace(id, &surface),
+            let surface = match surface {
+                Marched::Inside(surface) => surface,
+                Marched::Beyond(clipped) => self.keyed(clipped),
+            };
+            if !all {
+                self.live.replace(id, &surface);
+            } else if !surface.triangles.is_empty() {
+                bulk.push((id, surface));
             }
         }
         if all {
             self.live.rebuild(&bulk);
-        }
-        if boundary_dirty {
-            let surface = self.boundary_surface();
-            self.live.replace(layout.boundary_id(), &surface);
         }
         self.live.finish_frame();
         self.cached_iso = Some(iso);
         Ok(self.active_total)
     }
 
-    /// The boundary group's surface: its blocks' surfaces joined by edge key
-    /// (block order) and clipped to the original box `[0, n − 1]`.
-    fn boundary_surface(&self) -> BlockSurface {
-        let mut index: HashMap<EdgeKey, u32> = HashMap::new();
-        let mut out = BlockSurface::default();
-        for part in self.boundary_parts.values() {
-            let remap: Vec<u32> = part
-                .keys
-                .iter()
-                .zip(&part.positions)
-                .zip(&part.normal_sums)
-                .map(|((k, p), n)| match index.get(k) {
-                    Some(&j) => {
-                        let sum = &mut out.normal_sums[j as usize];
-                        for c in 0..3 {
-                            sum[c] += n[c];
-                        }
-                        j
-                    }
-                    None => {
-                        let j = out.positions.len() as u32;
-                        index.insert(*k, j);
-                        out.keys.push(Some(*k));
-                        out.positions.push(*p);
-                        out.normal_sums.push(*n);
-                        j
-                    }
-                })
-                .collect();
-            out.triangles
-                .extend(part.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
-        }
-        let limit = self.lattice.dims.map(|n| (n - 1) as f32);
-        let ((positions, normal_sums, triangles), keys) = clip_to_box_keyed(
-            out.positions,
-            out.normal_sums,
-            out.keys,
-            out.triangles,
-            limit,
-        );
+    /// A clipped block's surface with the live mesh's keys: crossings keep
+    /// theirs, clip vertices on a mesh edge get the number that edge and
+    /// axis have (given on first sight).
+    fn keyed(&mut self, clipped: ClippedBlock) -> BlockSurface {
+        let next = &mut self.clip_keys;
+        let keys = clipped
+            .keys
+            .into_iter()
+            .map(|k| match k? {
+                VertexKey::Edge(e) => Some(e),
+                VertexKey::Clip(a, b, axis) => {
+                    let n = next.len() as u64;
+                    Some(*next.entry((a, b, axis)).or_insert((u64::MAX, n)))
+                }
+            })
+            .collect();
         BlockSurface {
             keys,
-            positions,
-            normal_sums,
-            triangles,
+            positions: clipped.positions,
+            normal_sums: clipped.normal_sums,
+            triangles: clipped.triangles,
         }
     }
 }
@@ -315,17 +274,48 @@ enum Leaves {
 
 struct Job {
     id: u32,
-    /// The block reaches beyond the original box: its surface joins the
-    /// boundary group.
+    /// The block reaches beyond the original box: its surface is clipped.
     beyond: bool,
     leaves: Leaves,
 }
 
+/// A clip vertex's name: the mesh edge it cuts (its ends' edge keys,
+/// smaller first) and the clip axis.
+pub(super) type ClipKey = (EdgeKey, EdgeKey, u8);
+
 /// A marched block: inside the original box as the live mesh takes it, or
-/// reaching beyond it as marched (the boundary group joins and clips those).
+/// reaching beyond it, clipped, with its vertices' keys.
 enum Marched {
     Inside(BlockSurface),
-    Beyond(SurfaceBuilder),
+    Beyond(ClippedBlock),
+}
+
+/// A block's surface clipped to the original box.
+struct ClippedBlock {
+    keys: Vec<Option<VertexKey>>,
+    positions: Vec<[f32; 3]>,
+    normal_sums: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// The surface in `b` clipped to `x_i ≤ limit_i`; `b` is emptied for the
+/// next block.
+fn clip_block(b: &mut SurfaceBuilder, limit: [f32; 3]) -> ClippedBlock {
+    let keys = b.keys.iter().map(|&k| Some(VertexKey::Edge(k))).collect();
+    let ((positions, normal_sums, triangles), keys) = clip_to_box_keyed(
+        b.positions.as_slice().to_vec(),
+        b.normal_sums.as_slice().to_vec(),
+        keys,
+        b.triangles.as_slice().to_vec(),
+        limit,
+    );
+    b.clear();
+    ClippedBlock {
+        keys,
+        positions,
+        normal_sums,
+        triangles,
+    }
 }
 
 /// The surface in `b` as the live mesh takes it, every vertex keyed by its

@@ -33,12 +33,12 @@ use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
 use crate::surface::extraction_blocks::BlockLayout;
-use crate::surface::isosurface::SurfaceBuilder;
+use crate::surface::isosurface::EdgeKey;
 use crate::surface::live_mesh::LiveMesh;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
+use extraction::ClipKey;
 use hashbrown::HashMap;
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicU8};
 use std::sync::{Arc, Mutex};
@@ -103,9 +103,10 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// Leaves marched per block id (blocks with any), and their sum.
     block_active: HashMap<u32, u32>,
     active_total: usize,
-    /// The surfaces of the blocks reaching beyond the original box, joined
-    /// and clipped together as the boundary group.
-    boundary_parts: BTreeMap<u32, SurfaceBuilder>,
+    /// The live mesh's keys for the clip vertices of blocks reaching beyond
+    /// the original box (`(u64::MAX, n)`, which no lattice edge has), so
+    /// that blocks clipped apart share them; renumbered when every block is.
+    clip_keys: HashMap<ClipKey, EdgeKey>,
     /// The isovalue the kept surfaces were made for (`None`: nothing kept).
     cached_iso: Option<f32>,
 }
@@ -202,7 +203,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             layout: BlockLayout::new(&lattice),
             block_active: HashMap::new(),
             active_total: 0,
-            boundary_parts: BTreeMap::new(),
+            clip_keys: HashMap::new(),
             cached_iso: None,
         }
     }

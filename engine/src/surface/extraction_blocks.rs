@@ -80,8 +80,7 @@ impl LatticeBox {
 
 /// The block ids of a volume: per root tetrahedron (6 per cube, cubes x
 /// fastest, the order of [`Selection::roots`]) the heap indices of its
-/// complete tree to depth `D`; after all roots, the boundary group (see
-/// [`BlockLayout::boundary_id`]).
+/// complete tree to depth `D`.
 #[derive(Clone, Copy, Debug)]
 pub struct BlockLayout {
     roots: [usize; 3],
@@ -135,20 +134,14 @@ impl BlockLayout {
         2usize << self.depth
     }
 
-    /// Block ids, boundary group included.
+    /// Block ids.
     pub fn id_count(&self) -> usize {
-        self.cubes() * 6 * self.per_root() + 1
+        self.cubes() * 6 * self.per_root()
     }
 
     /// The id of the node of heap index `heap` below root `root`.
     pub fn block_id(&self, root: usize, heap: usize) -> u32 {
         (root * self.per_root() + heap) as u32
-    }
-
-    /// The group that collects every block reaching beyond the original
-    /// box: their surfaces are joined and clipped together.
-    pub fn boundary_id(&self) -> u32 {
-        (self.cubes() * 6 * self.per_root()) as u32
     }
 
     /// Whether a region reaches beyond the original box (its surface must
@@ -175,7 +168,7 @@ impl BlockLayout {
         })
     }
 
-    /// What block `id` (not the boundary group) is now, found along its
+    /// What block `id` is now, found along its
     /// path from its root.
     pub fn block_now(&self, selection: &Selection, roots: &[Tet], id: u32) -> BlockNow {
         let (root, heap) = (id as usize / self.per_root(), id as usize % self.per_root());
@@ -358,7 +351,7 @@ mod tests {
             let l = Lattice::new(dims, k).unwrap();
             let layout = BlockLayout::new(&l);
             assert_eq!(layout.depth(), want, "{dims:?} K={k}");
-            assert!(layout.id_count() <= MAX_IDS + 1);
+            assert!(layout.id_count() <= MAX_IDS);
         }
     }
 

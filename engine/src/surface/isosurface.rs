@@ -18,6 +18,31 @@ use rayon::prelude::*;
 /// smaller first.
 pub type EdgeKey = (u64, u64);
 
+/// What names a vertex of a clipped surface for every surface that makes
+/// it: a crossing of a lattice edge, or the point where the clip plane
+/// `axis` cuts the mesh edge between two crossings (smaller key first).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum VertexKey {
+    /// The crossing of a lattice edge.
+    Edge(EdgeKey),
+    /// A clip vertex on the mesh edge between two crossings.
+    Clip(EdgeKey, EdgeKey, u8),
+}
+
+impl VertexKey {
+    /// The mesh edge between the vertices keyed `a` and `b`, when both lie
+    /// on one (a crossing is an end of the edge, a clip vertex lies on it).
+    fn common_edge(a: VertexKey, b: VertexKey) -> Option<(EdgeKey, EdgeKey)> {
+        use VertexKey::*;
+        match (a, b) {
+            (Edge(x), Edge(y)) => Some(if x < y { (x, y) } else { (y, x) }),
+            (Edge(x), Clip(p, q, _)) | (Clip(p, q, _), Edge(x)) if x == p || x == q => Some((p, q)),
+            (Clip(p, q, _), Clip(r, t, _)) if (p, q) == (r, t) => Some((p, q)),
+            _ => None,
+        }
+    }
+}
+
 /// Collects the surface of a set of tetrahedra.
 #[derive(Default)]
 pub struct SurfaceBuilder {
@@ -48,22 +73,6 @@ impl SurfaceBuilder {
     /// An empty builder.
     pub fn new() -> Self {
         Self::default()
-    }
-
-    /// The surface built so far, in arrays of exactly its size and without
-    /// the edge index; `self` is emptied but keeps its capacity, so a
-    /// builder reused for many small surfaces grows its index and arrays
-    /// once instead of once per surface.
-    pub fn take_compact(&mut self) -> SurfaceBuilder {
-        let out = SurfaceBuilder {
-            vertex_of_edge: HashMap::new(),
-            keys: self.keys.as_slice().to_vec(),
-            positions: self.positions.as_slice().to_vec(),
-            normal_sums: self.normal_sums.as_slice().to_vec(),
-            triangles: self.triangles.as_slice().to_vec(),
-        };
-        self.clear();
-        out
     }
 
     /// Empties the builder, keeping its capacity.
@@ -357,8 +366,9 @@ type Clipped = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
 
 /// Clips triangles to `x_i ≤ limit_i` (the lower faces are never crossed:
 /// padding only extends the box upward) and drops unreferenced vertices.
-/// New vertices on a clip plane are keyed by the clipped edge and the axis,
-/// so triangles sharing that edge share them.
+/// Triangles sharing a clipped edge share its clip vertex, which is
+/// interpolated from the end with the smaller position, so that surfaces
+/// clipped apart compute it alike.
 pub fn clip_to_box(
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
@@ -368,15 +378,17 @@ pub fn clip_to_box(
     clip_keyed(positions, normals, None, triangles, limit)
 }
 
-/// [`clip_to_box`] carrying each vertex's edge key along (`None` for the
-/// vertices the clipping makes).
+/// [`clip_to_box`] carrying each vertex's key along: a clip vertex on a
+/// mesh edge between two keyed vertices is keyed by that edge and the clip
+/// axis (every surface holding the edge makes it); one inside a triangle
+/// (where two clip planes meet it) has none.
 pub fn clip_to_box_keyed(
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
-    mut keys: Vec<Option<EdgeKey>>,
+    mut keys: Vec<Option<VertexKey>>,
     triangles: Vec<[u32; 3]>,
     limit: [f32; 3],
-) -> (Clipped, Vec<Option<EdgeKey>>) {
+) -> (Clipped, Vec<Option<VertexKey>>) {
     let clipped = clip_keyed(positions, normals, Some(&mut keys), triangles, limit);
     (clipped, keys)
 }
@@ -384,10 +396,20 @@ pub fn clip_to_box_keyed(
 fn clip_keyed(
     mut positions: Vec<[f32; 3]>,
     mut normals: Vec<[f32; 3]>,
-    mut keys: Option<&mut Vec<Option<EdgeKey>>>,
+    mut keys: Option<&mut Vec<Option<VertexKey>>>,
     triangles: Vec<[u32; 3]>,
     limit: [f32; 3],
 ) -> Clipped {
+    // The canonical order of a clipped edge's ends: by position (equal
+    // for every surface holding the edge), then by index.
+    let before = |positions: &[[f32; 3]], a: u32, b: u32| {
+        let (pa, pb) = (positions[a as usize], positions[b as usize]);
+        let by_position = (0..3)
+            .map(|i| pa[i].total_cmp(&pb[i]))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal);
+        by_position.then(a.cmp(&b)).is_lt()
+    };
     let outside = |p: &[f32; 3]| (0..3).any(|i| p[i] > limit[i]);
     if !positions.par_iter().any(outside) {
         return (positions, normals, triangles);
@@ -418,7 +440,11 @@ fn clip_keyed(
                     next.push(a);
                 }
                 if a_in != b_in {
-                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    let (lo, hi) = if before(&positions, a, b) {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    };
                     let id = *clip_vertex.entry((lo, hi, axis as u8)).or_insert_with(|| {
                         let (pl, ph) = (positions[lo as usize], positions[hi as usize]);
                         let s = (lim - pl[axis]) / (ph[axis] - pl[axis]);
@@ -429,7 +455,11 @@ fn clip_keyed(
                         positions.push(p);
                         normals.push(n);
                         if let Some(k) = keys.as_deref_mut() {
-                            k.push(None);
+                            let edge = match (k[lo as usize], k[hi as usize]) {
+                                (Some(x), Some(y)) => VertexKey::common_edge(x, y),
+                                _ => None,
+                            };
+                            k.push(edge.map(|(p, q)| VertexKey::Clip(p, q, axis as u8)));
                         }
                         (positions.len() - 1) as u32
                     });
@@ -453,7 +483,7 @@ fn clip_keyed(
 fn compact(
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
-    keys: Option<&mut Vec<Option<EdgeKey>>>,
+    keys: Option<&mut Vec<Option<VertexKey>>>,
     triangles: Vec<[u32; 3]>,
 ) -> Clipped {
     let mut used = vec![false; positions.len()];
