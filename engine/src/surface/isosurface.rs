@@ -411,7 +411,8 @@ fn clip_keyed(
         by_position.then(a.cmp(&b)).is_lt()
     };
     let outside = |p: &[f32; 3]| (0..3).any(|i| p[i] > limit[i]);
-    if !positions.par_iter().any(outside) {
+    // Sequential: the adaptive extraction clips its blocks in parallel.
+    if !positions.iter().any(outside) {
         return (positions, normals, triangles);
     }
     let mut clip_vertex: HashMap<(u32, u32, u8), u32> = HashMap::new();
