@@ -3,11 +3,12 @@
 //! surface, ray cast through every pixel (`tetralod::image::screen_error`
 //! defines the distance).
 
-use super::render::open_engine;
 use crate::input::InputArgs;
 use crate::report::Report;
 use crate::view_args::{CameraArgs, ViewArgs};
+use std::sync::Arc;
 use std::time::Instant;
+use tetralod::adaptive::AdaptiveEngine;
 use tetralod::image::raycast::Scene;
 use tetralod::image::screen_error::{full_resolution_mesh, measure};
 use tetralod::Result;
@@ -29,24 +30,37 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let report = Report::new(args.json);
-    let mut engine = open_engine(&args.input, &args.view_args, args.json)?;
-    let camera = args.camera_args.camera(&args.view_args, engine.encoded())?;
+    let iso = args.view_args.selection.iso;
+    // A uniform level needs the encoded volume only; the adaptive surface
+    // also needs the diamonds' metadata (computed for a volume file).
+    let (encoded, mut engine) = match args.level {
+        Some(_) => (Arc::new(args.input.open_encoded(args.json)?), None),
+        None => {
+            let params = args.view_args.params()?;
+            let (encoded, meta) = args.input.open_adaptive(args.json)?;
+            let encoded = Arc::new(encoded);
+            let engine = AdaptiveEngine::new(encoded.clone(), Arc::new(meta), params);
+            (encoded, Some(engine))
+        }
+    };
+    let camera = args.camera_args.camera(&args.view_args, &encoded)?;
     let t = Instant::now();
-    let full_mesh = full_resolution_mesh(engine.encoded(), args.view_args.selection.iso);
+    let full_mesh = full_resolution_mesh(&encoded, iso);
     let full = Scene::new(&full_mesh);
     let reference_seconds = t.elapsed().as_secs_f64();
-    let iso = args.view_args.selection.iso;
-    let finest = engine.encoded().lattice.finest_level();
+    let finest = encoded.lattice.finest_level();
     let uniform;
-    let (mesh, stats) = match args.level {
-        Some(level) if level > finest => {
-            return Err(tetralod::Error::invalid(format!(
-                "--level {level}: this volume has levels 0 … {finest}"
-            )))
-        }
-        Some(level) => {
+    let (mesh, stats) = match engine.as_mut() {
+        Some(engine) => engine.update(&camera),
+        None => {
+            let level = args.level.unwrap_or(finest);
+            if level > finest {
+                return Err(tetralod::Error::invalid(format!(
+                    "--level {level}: this volume has levels 0 … {finest}"
+                )));
+            }
             let t = Instant::now();
-            uniform = tetralod::surface::uniform::extract_uniform(engine.encoded(), level, iso).0;
+            uniform = tetralod::surface::uniform::extract_uniform(&encoded, level, iso).0;
             let mut stats = tetralod::FrameStats {
                 triangles: uniform.triangle_count(),
                 ..Default::default()
@@ -54,7 +68,6 @@ pub fn run(args: Args) -> Result<()> {
             stats.extraction_seconds = t.elapsed().as_secs_f64();
             (&uniform, stats)
         }
-        None => engine.update(&camera),
     };
     let t = Instant::now();
     let adaptive = Scene::new(mesh);
