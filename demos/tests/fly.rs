@@ -563,3 +563,76 @@ fn a_flythrough_from_disk_renders_the_in_memory_frames() {
         "cannot be used with",
     );
 }
+
+#[test]
+fn a_flythrough_over_a_store_cut_short_names_the_frames_it_cannot_refine_and_flies_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(
+        &[
+            "encode",
+            "--synthetic",
+            "sphere:33",
+            "--octaves",
+            "3",
+            "-o",
+            "s.tlod",
+        ],
+        d,
+    );
+    // Keep levels 0 ..= 3 (an interrupted download): finer chunks are gone.
+    let path = d.join("s.tlod");
+    let end = {
+        let reader = tetralod::StoreReader::open(&path).unwrap();
+        let s = reader.header().meta_section(3).unwrap();
+        (s.offset + s.length) as usize
+    };
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..end]).unwrap();
+    // From far away the prefix is enough; close up it is not.
+    let key = |time: f64, y: f64| serde_json::json!({"time": time, "eye": [16.0, y, 16.0], "target": [16.0, 16.0, 16.0], "up": [0.0, 0.0, 1.0]});
+    let flight = serde_json::json!({"keyframes": [key(0.0, -20000.0), key(1.0, -30.0)]});
+    std::fs::write(d.join("p.json"), flight.to_string()).unwrap();
+    let out = tetralod(
+        &[
+            "fly",
+            "s.tlod",
+            "--iso",
+            "0.5",
+            "--path",
+            "p.json",
+            "--fps",
+            "4",
+            "--cache-mb",
+            "1",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "--stats",
+            "s.csv",
+        ],
+        d,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("frame 4 (t = 1.000 s)")
+            && err.contains("s.tlod")
+            && err.contains("truncated"),
+        "{err}"
+    );
+    let (_, rows) = read_csv(&d.join("s.csv"));
+    let failed: usize = err
+        .split(" of 5 frames failed and were left out")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no count of failed frames: {err}"));
+    assert!(
+        rows[0][0].starts_with("0.0"),
+        "the far frame flew: {rows:?}"
+    );
+    assert_eq!(rows.len() + failed, 5, "{err}");
+}

@@ -155,11 +155,25 @@ pub fn run(args: Args) -> Result<()> {
             .expect("static template"),
     );
     let mut rows: Vec<Row> = Vec::new();
+    // Frames whose refinement failed (a chunk that cannot be read): each is
+    // reported and left out, and the flight goes on with the frames after.
+    let mut failed: Vec<String> = Vec::new();
     for (f, (time, camera)) in cameras.iter().enumerate() {
         if stop.load(Ordering::SeqCst) {
             break;
         }
-        let (mesh, stats) = engine.update(camera)?;
+        let (mesh, stats) = match engine.update(camera) {
+            Ok(x) => x,
+            Err(e) => {
+                let what = format!("frame {f} (t = {time:.3} s): {e}");
+                if failed.len() < MAX_REPORTED_FAILURES {
+                    progress.suspend(|| eprintln!("tetralod: {what}"));
+                }
+                failed.push(what);
+                progress.inc(1);
+                continue;
+            }
+        };
         let mut render_ms = None;
         let mut upload_kib = None;
         if let Some(renderer) = renderer.as_mut() {
@@ -204,8 +218,18 @@ pub fn run(args: Args) -> Result<()> {
         cameras.len(),
         stop.load(Ordering::SeqCst),
     );
-    Ok(())
+    match failed.first() {
+        None => Ok(()),
+        Some(first) => Err(Error::invalid(format!(
+            "{} of {} frames failed and were left out; the first: {first}",
+            failed.len(),
+            cameras.len()
+        ))),
+    }
 }
+
+/// Failed frames reported one by one; the count covers the rest.
+const MAX_REPORTED_FAILURES: usize = 5;
 
 struct Row {
     time: f64,

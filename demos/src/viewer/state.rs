@@ -131,6 +131,9 @@ impl ViewerState {
                 false
             }
             Message::Refined(r) => {
+                // A view that could be refined again: the last failure
+                // (shown in the HUD) is over.
+                self.error = None;
                 self.mesh = r.mesh;
                 self.shown = Some((r.request, r.stats));
                 true

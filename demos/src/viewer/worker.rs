@@ -154,7 +154,8 @@ fn serve(open: Opener, params: SelectionParams, requests: Receiver<Request>, out
     }
 }
 
-/// Answers requests until the channel closes (or a frame fails).
+/// Answers requests until the channel closes; a frame that fails is told
+/// to the viewer and the next request is answered.
 fn answer<V: VolumeSource>(
     mut engine: AdaptiveEngine<V>,
     requests: Receiver<Request>,
@@ -189,13 +190,15 @@ fn answer<V: VolumeSource>(
                 },
                 ..request
             };
-            if send_update(&mut engine, preview, &out).is_none() {
+            if let Update::ViewerGone = send_update(&mut engine, preview, &out) {
                 return;
             }
         }
         match send_update(&mut engine, request, &out) {
-            None => return,
-            Some(pending) => incomplete = (pending > 0).then_some(request),
+            Update::ViewerGone => return,
+            // Told to the viewer; the next request may need other chunks.
+            Update::Failed => incomplete = None,
+            Update::Sent { pending } => incomplete = (pending > 0).then_some(request),
         }
     }
 }
@@ -203,27 +206,114 @@ fn answer<V: VolumeSource>(
 /// τ of the first, quick mesh (pixels).
 const PREVIEW_TAU: f64 = 8.0;
 
-/// Updates and sends the mesh; the frame's pending chunks, `None` when the
-/// viewer is gone or the frame failed (then the viewer is told why).
+/// What became of one update.
+enum Update {
+    /// The mesh was sent; `pending` chunks were still missing.
+    Sent { pending: usize },
+    /// The frame failed and the viewer was told why; the engine keeps the
+    /// mesh it had and takes the next request.
+    Failed,
+    /// The viewer is gone.
+    ViewerGone,
+}
+
+/// Updates the engine for `request` and sends the mesh, or the error.
 fn send_update<V: VolumeSource>(
     engine: &mut AdaptiveEngine<V>,
     request: Request,
     out: &Sender<Message>,
-) -> Option<usize> {
+) -> Update {
     engine.set_params(request.params);
-    let (mesh, stats) = match engine.try_update(&request.camera) {
-        Ok(x) => x,
-        Err(e) => {
-            let _ = out.send(Message::Failed(e.to_string()));
-            return None;
+    let (message, pending) = match engine.try_update(&request.camera) {
+        Ok((mesh, stats)) => {
+            let refined = Refined {
+                request,
+                mesh: Arc::new(mesh.clone()),
+                stats,
+            };
+            (
+                Message::Refined(Box::new(refined)),
+                Some(stats.pending_chunks),
+            )
         }
+        Err(e) => (Message::Failed(e.to_string()), None),
     };
-    let refined = Refined {
-        request,
-        mesh: Arc::new(mesh.clone()),
-        stats,
-    };
-    out.send(Message::Refined(Box::new(refined)))
-        .is_ok()
-        .then_some(stats.pending_chunks)
+    match (out.send(message), pending) {
+        (Err(_), _) => Update::ViewerGone,
+        (Ok(()), None) => Update::Failed,
+        (Ok(()), Some(pending)) => Update::Sent { pending },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tetralod::camera::View;
+    use tetralod::input::synthetic::{generate, Synthetic};
+
+    /// A store cut after level 3, read from disk: a close view fails (its
+    /// chunks are gone), a view the prefix covers is refined afterwards.
+    #[test]
+    fn a_failed_frame_is_told_and_the_next_request_is_refined() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.tlod");
+        let encoded = EncodedVolume::encode(&generate(Synthetic::Sphere, 33), Some(3)).unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        tetralod::store::write_store(&path, &encoded, &meta).unwrap();
+        let end = {
+            let reader = tetralod::StoreReader::open(&path).unwrap();
+            let s = reader.header().meta_section(3).unwrap();
+            (s.offset + s.length) as usize
+        };
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..end]).unwrap();
+        let store = path.clone();
+        let open: Opener = Box::new(move || Ok(Opened::Disk(DiskVolume::open(&store, 1 << 20)?)));
+        let params = |tau| SelectionParams {
+            iso: 0.5,
+            tau,
+            budget: None,
+        };
+        let worker = RefineWorker::spawn(open, params(0.0));
+        let (lo, hi) = encoded.world_box();
+        let camera = Camera::fit(lo, hi, View::Iso, 200, 150, 45.0);
+        let next = || loop {
+            match worker
+                .wait(Duration::from_secs(60))
+                .expect("a message within a minute")
+            {
+                Message::Opened(_) => continue,
+                m => return m,
+            }
+        };
+        worker.request(Request {
+            camera,
+            params: params(0.0),
+        });
+        // Progressive refinement may send coarse meshes before it fails.
+        let error = loop {
+            match next() {
+                Message::Failed(e) => break e,
+                Message::Refined(_) => continue,
+                Message::Opened(_) => unreachable!(),
+            }
+        };
+        assert!(
+            error.contains("s.tlod") && error.contains("truncated"),
+            "{error}"
+        );
+        let coarse = Request {
+            camera,
+            params: params(f64::INFINITY),
+        };
+        worker.request(coarse);
+        match next() {
+            Message::Refined(r) => {
+                assert_eq!(r.request, coarse);
+                assert!(r.stats.triangles > 0);
+            }
+            Message::Failed(e) => panic!("the worker did not go on: {e}"),
+            Message::Opened(_) => unreachable!(),
+        }
+    }
 }
