@@ -12,7 +12,7 @@ use crate::decode::paged::PagedAtomics;
 use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
-use crate::surface::extraction_blocks::{for_each_leaf, BlockNow, LatticeBox, Leaf};
+use crate::surface::extraction_blocks::{for_each_leaf_where, BlockNow, LatticeBox, Leaf};
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
 use crate::surface::live_mesh::BlockSurface;
 use hashbrown::HashSet;
@@ -180,7 +180,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     };
                     match job.leaves {
                         Leaves::One(l) => leaf(&l),
-                        Leaves::Below(t) => for_each_leaf(&self.selection, t, layout.depth(), leaf),
+                        Leaves::Below(t) => {
+                            let holds = |m| self.volume.bounds().may_hold(&self.lattice, m, iso);
+                            for_each_leaf_where(&self.selection, t, layout.depth(), holds, leaf)
+                        }
                         Leaves::None => {}
                     }
                     if all && active == 0 {

@@ -314,10 +314,25 @@ fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
 
 /// Calls `f` with every leaf of the current selection below `t` (a node of
 /// level `level`), in the order of [`Selection::for_each_leaf_below`].
-pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, mut f: impl FnMut(&Leaf)) {
+pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, f: impl FnMut(&Leaf)) {
+    for_each_leaf_where(selection, t, level, |_| true, f)
+}
+
+/// [`for_each_leaf`] skipping the nodes whose split vertex `descend` turns
+/// down, with every leaf below them (the extraction turns down diamonds
+/// whose range cannot hold the isovalue: by nesting, neither can any leaf
+/// below).
+pub fn for_each_leaf_where(
+    selection: &Selection,
+    t: Tet,
+    level: u32,
+    descend: impl Fn(Point) -> bool,
+    mut f: impl FnMut(&Leaf),
+) {
     let mut stack: smallvec::SmallVec<[(Tet, u32); 32]> = smallvec::smallvec![(t, level)];
     while let Some((t, level)) = stack.pop() {
         match split_of(&t) {
+            Some((_, _, m)) if selection.is_split(m) && !descend(m) => {}
             Some((a, b, m)) if selection.is_split(m) => {
                 // The children of `bisect`, pushed in the same order.
                 let mut first = t;
