@@ -237,11 +237,15 @@ fn a_store_cut_short_opens_and_its_missing_chunks_are_errors() {
     let (path, _) = store_and_memory_engine(&volume, Some(3), dir.path(), p);
     let bytes = std::fs::read(&path).unwrap();
     // Keep levels 0 ..= 3 (an interrupted download); finer chunks are gone.
-    let end = {
-        let reader = StoreReader::open(&path).unwrap();
-        let s = reader.header().meta_section(3).unwrap();
-        (s.offset + s.length) as usize
-    };
+    let end = StoreReader::open(&path).unwrap().header().prefix_len(3) as usize;
+    // The prefix ends where level 3's diamond metadata ends.
+    let s3 = StoreReader::open(&path)
+        .unwrap()
+        .header()
+        .meta_section(3)
+        .unwrap()
+        .clone();
+    assert_eq!(end as u64, s3.offset + s3.length);
     std::fs::write(&path, &bytes[..end]).unwrap();
     let mut disk = AdaptiveEngine::open(&path, p, 1 << 20).unwrap();
     let (lo, hi) = disk.world_box();

@@ -260,13 +260,12 @@ mod tests {
         let encoded = EncodedVolume::encode(&generate(Synthetic::Sphere, 33), Some(3)).unwrap();
         let meta = DiamondMeta::compute(&encoded);
         tetralod::store::write_store(&path, &encoded, &meta).unwrap();
-        let end = {
-            let reader = tetralod::StoreReader::open(&path).unwrap();
-            let s = reader.header().meta_section(3).unwrap();
-            (s.offset + s.length) as usize
-        };
+        let end = tetralod::StoreReader::open(&path)
+            .unwrap()
+            .header()
+            .prefix_len(3);
         let bytes = std::fs::read(&path).unwrap();
-        std::fs::write(&path, &bytes[..end]).unwrap();
+        std::fs::write(&path, &bytes[..end as usize]).unwrap();
         let store = path.clone();
         let open: Opener = Box::new(move || Ok(Opened::Disk(DiskVolume::open(&store, 1 << 20)?)));
         let params = |tau| SelectionParams {

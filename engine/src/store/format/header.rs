@@ -147,6 +147,17 @@ impl StoreHeader {
         self.meta_sections[level as usize].map(|i| &self.sections[i])
     }
 
+    /// The length of the store's prefix that holds levels `0 ..= level`
+    /// (coefficients and diamond metadata): a file cut there is a usable
+    /// coarse store, as an interrupted download leaves it.
+    pub fn prefix_len(&self, level: u32) -> u64 {
+        self.parts(level)
+            .iter()
+            .map(|(_, _, s)| s.offset + s.length)
+            .max()
+            .unwrap_or(0)
+    }
+
     /// The sections of levels `0 ..= max_level` a reader needs, in store
     /// order: coefficients, then (for `ℓ ≥ 1`) diamond metadata, per level.
     pub(super) fn parts(&self, max_level: u32) -> Vec<(u32, Part, &Section)> {
