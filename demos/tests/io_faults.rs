@@ -1,4 +1,5 @@
-//! A full disk, as the commands meet it: each run under a file-size limit
+//! A full disk, as the commands meet it (stores, spill files, volumes,
+//! meshes, images): each run under a file-size limit
 //! (`ulimit -f`, with SIGXFSZ ignored so that writes past it fail with
 //! EFBIG, as ENOSPC would) must fail with a message naming the output,
 //! leave the file that was there untouched and leave no temporary file.
@@ -39,7 +40,7 @@ fn writes_past_a_full_disk_fail_cleanly_and_keep_the_old_output() {
     // Inputs made without a limit: a store and a raw volume.
     let store = crate::common::ok(&["encode", sphere[0], sphere[1], "-o", "in.tlod"], d);
     assert!(store.status.success());
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 6] = [
         &["encode", "--synthetic", "sphere:48", "-o", "out.tlod"],
         &[
             "encode",
@@ -53,6 +54,10 @@ fn writes_past_a_full_disk_fail_cleanly_and_keep_the_old_output() {
         &["extract", "in.tlod", "--iso", "0.5", "-o", "out.obj"],
         &[
             "extract", "in.tlod", "--iso", "0.5", "--view", "iso", "-o", "out.ply",
+        ],
+        &[
+            "render", "in.tlod", "--iso", "0.5", "--cpu", "--width", "1200", "--height", "900",
+            "-o", "out.png",
         ],
     ];
     for args in cases {
