@@ -308,56 +308,28 @@ fn render_matches_the_ray_caster_on_the_extracted_mesh_and_measure_reports() {
         "{exact}"
     );
     assert_eq!(exact["measured"]["one_sided_pixels"], 0);
-    let m = ok_json(
-        &[
-            "measure",
-            "--synthetic",
-            "torus:33",
-            "--iso",
-            "0",
-            "--pixel-error",
-            "1",
-            "--view",
-            "iso",
-            "--width",
-            "160",
-            "--height",
-            "90",
-            "--json",
-        ],
-        d,
-    );
+    let m = measure_torus_iso(&["--pixel-error", "1"], d);
     let e = &m["measured"];
     assert!(e["both_pixels"].as_u64().unwrap() > 500);
     assert!(e["p99_px"].as_f64().unwrap() <= 1.0, "{m}");
     assert!(m["triangles"].as_u64() < m["full_triangles"].as_u64());
 }
 
+/// `measure --json` of torus:33 at iso 0 in a 160×90 iso view, with `how`
+/// (`--pixel-error T` or `--level L`).
+fn measure_torus_iso(how: &[&str], d: &Path) -> serde_json::Value {
+    let view = [
+        "--view", "iso", "--width", "160", "--height", "90", "--json",
+    ];
+    let base = ["measure", "--synthetic", "torus:33", "--iso", "0"];
+    ok_json(&[&base[..], how, &view].concat(), d)
+}
+
 #[test]
 fn measure_of_uniform_levels_is_zero_at_full_resolution_and_grows_coarser() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let level = |l: &str| {
-        ok_json(
-            &[
-                "measure",
-                "--synthetic",
-                "torus:33",
-                "--iso",
-                "0",
-                "--level",
-                l,
-                "--view",
-                "iso",
-                "--width",
-                "160",
-                "--height",
-                "90",
-                "--json",
-            ],
-            d,
-        )
-    };
+    let level = |l: &str| measure_torus_iso(&["--level", l], d);
     // torus:33 has K = 5: levels 0 … 15; the finest is the reference itself.
     let finest = level("15");
     assert_eq!(finest["level"], 15);

@@ -16,13 +16,9 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     for step in steps {
         let Step::Act(a) = step else { continue };
         match a {
-            Action::Drag([dx, dy]) => c.drag(dx, dy),
-            Action::Zoom(s) => c.zoom(s),
-            Action::Fly([f, r, u]) => c.fly(f, r, u),
-            Action::Mode(m) => c.mode = m,
             Action::Iso(v) => assert!(v.is_finite()),
             Action::Tau(t) => assert!(t.is_finite() && t >= 0.0),
-            Action::Wireframe(_) => {}
+            _ => c.act(&a),
         }
         let cam = c.camera(640, 480);
         assert!(cam.validate().is_ok(), "{:?} after {a:?}: {cam:?}", c.mode);

@@ -157,7 +157,8 @@ pub fn run(args: Args) -> Result<()> {
     let mut rows: Vec<Row> = Vec::new();
     // Frames whose refinement failed (a chunk that cannot be read): each is
     // reported and left out, and the flight goes on with the frames after.
-    let mut failed: Vec<String> = Vec::new();
+    let mut failed = 0usize;
+    let mut first_failure: Option<String> = None;
     for (f, (time, camera)) in cameras.iter().enumerate() {
         if stop.load(Ordering::SeqCst) {
             break;
@@ -166,10 +167,11 @@ pub fn run(args: Args) -> Result<()> {
             Ok(x) => x,
             Err(e) => {
                 let what = format!("frame {f} (t = {time:.3} s): {e}");
-                if failed.len() < MAX_REPORTED_FAILURES {
+                if failed < MAX_REPORTED_FAILURES {
                     progress.suspend(|| eprintln!("tetralod: {what}"));
                 }
-                failed.push(what);
+                failed += 1;
+                first_failure.get_or_insert(what);
                 progress.inc(1);
                 continue;
             }
@@ -218,11 +220,10 @@ pub fn run(args: Args) -> Result<()> {
         cameras.len(),
         stop.load(Ordering::SeqCst),
     );
-    match failed.first() {
+    match first_failure {
         None => Ok(()),
         Some(first) => Err(Error::invalid(format!(
-            "{} of {} frames failed and were left out; the first: {first}",
-            failed.len(),
+            "{failed} of {} frames failed and were left out; the first: {first}",
             cameras.len()
         ))),
     }

@@ -55,15 +55,8 @@ impl ViewerState {
             Action::Wireframe(w) => self.wireframe = w,
             _ => {}
         }
-        let Some(c) = self.controller.as_mut() else {
-            return;
-        };
-        match action {
-            Action::Drag([dx, dy]) => c.drag(dx, dy),
-            Action::Zoom(s) => c.zoom(s),
-            Action::Fly([f, r, u]) => c.fly(f, r, u),
-            Action::Mode(m) => c.mode = m,
-            Action::Iso(_) | Action::Tau(_) | Action::Wireframe(_) => {}
+        if let Some(c) = self.controller.as_mut() {
+            c.act(&action);
         }
     }
 

@@ -3,6 +3,7 @@
 //! window: the headless script drives the same code as the mouse. Whatever
 //! it is fed, the camera it gives passes [`Camera::validate`].
 
+use super::script::Action;
 use super::Camera;
 use crate::limits::MAX_CAMERA_COORDINATE;
 use glam::DVec3;
@@ -88,6 +89,18 @@ impl CameraController {
             fovy_deg: self.fovy_deg,
             width: width.max(1),
             height: height.max(1),
+        }
+    }
+
+    /// Does what `action` asks of the camera (a drag, a zoom, a fly step, a
+    /// mode); the other actions are the viewer's, not the camera's.
+    pub fn act(&mut self, action: &Action) {
+        match *action {
+            Action::Drag([dx, dy]) => self.drag(dx, dy),
+            Action::Zoom(s) => self.zoom(s),
+            Action::Fly([f, r, u]) => self.fly(f, r, u),
+            Action::Mode(m) => self.mode = m,
+            Action::Iso(_) | Action::Tau(_) | Action::Wireframe(_) => {}
         }
     }
 

@@ -422,8 +422,6 @@ pub(crate) fn quoted(text: &str) -> String {
     format!("\"{q}\"")
 }
 
-pub(crate) use crate::regular_file::check as check_regular_file;
-
 pub(crate) fn size_mismatch(
     what: &str,
     dims: [usize; 3],

@@ -286,7 +286,7 @@ fn data_file_path(path: &Path, name: &str, data_anywhere: bool) -> Result<PathBu
     } else {
         folder.join(p)
     };
-    super::check_regular_file(&full)?;
+    crate::regular_file::check(&full)?;
     if data_anywhere {
         return Ok(full);
     }

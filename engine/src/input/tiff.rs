@@ -29,7 +29,7 @@
 //! are ImageJ stacks saved as one page followed by raw data (`images=` more
 //! than the pages found).
 
-use super::{check_regular_file, is_tiff_name, natural_cmp, voxel_count, SampleStream};
+use super::{is_tiff_name, natural_cmp, voxel_count, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use ::tiff::decoder::{ifd::Value, Decoder, DecodingResult, DecodingSampleType, Limits};
@@ -321,8 +321,7 @@ fn stored_bytes(dec: &mut TiffDecoder, at: &Place, file_len: u64) -> Result<u64>
 /// pages over 256 MiB).
 fn open_decoder(at: &Place, page_bytes: Option<usize>) -> Result<(TiffDecoder, u64)> {
     let file = at.file;
-    check_regular_file(file)?;
-    let f = File::open(file).map_err(|e| Error::io(file, e))?;
+    let f = crate::regular_file::open(file)?;
     let len = f.metadata().map_err(|e| Error::io(file, e))?.len();
     let dec = Decoder::new(BufReader::with_capacity(1 << 16, f)).map_err(|e| match e {
         TiffError::FormatError(

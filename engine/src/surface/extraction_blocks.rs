@@ -168,8 +168,7 @@ impl BlockLayout {
         })
     }
 
-    /// What block `id` is now, found along its
-    /// path from its root.
+    /// What block `id` is now, found along its path from its root.
     pub fn block_now(&self, selection: &Selection, roots: &[Tet], id: u32) -> BlockNow {
         let (root, heap) = (id as usize / self.per_root(), id as usize % self.per_root());
         let depth = heap.ilog2();
@@ -332,8 +331,10 @@ pub fn for_each_leaf_where(
     let mut stack: smallvec::SmallVec<[(Tet, u32); 32]> = smallvec::smallvec![(t, level)];
     while let Some((t, level)) = stack.pop() {
         match split_of(&t) {
-            Some((_, _, m)) if selection.is_split(m) && !descend(m) => {}
             Some((a, b, m)) if selection.is_split(m) => {
+                if !descend(m) {
+                    continue;
+                }
                 // The children of `bisect`, pushed in the same order.
                 let mut first = t;
                 first[b] = m;

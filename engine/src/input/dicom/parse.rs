@@ -449,8 +449,7 @@ fn array<const N: usize>(v: &[u8]) -> Option<[f64; N]> {
 /// Reads the header of the DICOM file at `path`: the file meta group, then
 /// the data set up to its pixel data.
 pub(super) fn read_header(path: &Path) -> Result<Header> {
-    crate::input::check_regular_file(path)?;
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::regular_file::open(path)?;
     let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let mut f = Bounded {
         reader: Source::File(BufReader::with_capacity(1 << 14, file)),

@@ -2,7 +2,6 @@
 //! shard's index, decompressed (zlib, gzip, zstd, Blosc, in a chain) to
 //! exactly the bytes of its chunk, and its axes brought to C order.
 
-use super::super::check_regular_file;
 use super::metadata::{ArrayMeta, Compressor, Shard, MAX_CHUNK_BYTES};
 use crate::error::{Error, Result};
 use std::collections::HashMap;
@@ -149,7 +148,7 @@ fn read_shard_index(shard: &Shard, file: &Path) -> Result<Option<Vec<u64>>> {
 fn stored_len(file: &Path) -> Result<Option<u64>> {
     match std::fs::metadata(file) {
         Ok(info) if info.is_file() => Ok(Some(info.len())),
-        Ok(_) => check_regular_file(file).map(|_| None),
+        Ok(_) => crate::regular_file::check(file).map(|_| None),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(Error::io(file, e)),
     }

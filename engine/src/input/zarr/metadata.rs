@@ -1,7 +1,7 @@
 //! The metadata of Zarr nodes: `.zarray`, `.zgroup` and `.zattrs` (v2),
 //! `zarr.json` (v3), parsed into one description of an array.
 
-use super::super::{check_regular_file, quoted};
+use super::super::quoted;
 use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
 use serde_json::{Map, Value};
@@ -271,7 +271,7 @@ pub(super) fn read_node(dir: &Path) -> Result<Node> {
 
 /// The JSON document of the metadata file `path`.
 fn read_json(path: &Path) -> Result<Value> {
-    check_regular_file(path)?;
+    crate::regular_file::check(path)?;
     let len = std::fs::metadata(path)
         .map_err(|e| Error::io(path, e))?
         .len();
