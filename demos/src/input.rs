@@ -63,17 +63,7 @@ pub enum Source {
     Store(Box<EncodedVolume>),
 }
 
-pub fn is_store(path: &Path) -> bool {
-    path.extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("tlod"))
-        || std::fs::File::open(path)
-            .and_then(|mut f| {
-                use std::io::Read;
-                let mut magic = [0u8; 4];
-                f.read_exact(&mut magic).map(|_| magic == *b"TLOD")
-            })
-            .unwrap_or(false)
-}
+pub use tetralod::store::is_store;
 
 impl InputArgs {
     /// A short human name of the input.

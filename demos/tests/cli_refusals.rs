@@ -357,3 +357,30 @@ fn nrrd_data_outside_the_header_folder_needs_data_anywhere() {
     );
     assert!(d.join("v.tlod").exists());
 }
+
+#[test]
+fn a_fifo_named_as_input_is_refused_without_opening_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for name in ["f.nii", "f.tlod", "f.nrrd", "f.dcm", "f"] {
+        let made = std::process::Command::new("mkfifo")
+            .arg(d.join(name))
+            .status();
+        if !made.is_ok_and(|s| s.success()) {
+            return;
+        }
+        // `timeout`: opening a FIFO would block until a writer came.
+        let out = std::process::Command::new("timeout")
+            .args(["20", env!("CARGO_BIN_EXE_tetralod"), "info", name])
+            .current_dir(d)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_ne!(out.status.code(), Some(124), "info {name} hung");
+        assert!(!out.status.success(), "{name}: {err}");
+        assert!(
+            err.contains(name) && !err.contains("panicked"),
+            "{name}: {err}"
+        );
+    }
+}

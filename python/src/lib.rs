@@ -13,7 +13,6 @@ use pyo3::exceptions::{
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use tetralod::surface::uniform::{extract_uniform, UniformStats};
@@ -193,21 +192,6 @@ fn check_finite(dims: [usize; 3], data: &[f32]) -> PyResult<()> {
          non-finite data is refused",
         data[first]
     )))
-}
-
-/// Whether `path` is a tetralod store: named `.tlod`, or starting with the
-/// store's magic.
-fn is_store(path: &Path) -> bool {
-    let named = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("tlod"));
-    named
-        || std::fs::File::open(path)
-            .and_then(|mut f| {
-                let mut magic = [0u8; 4];
-                f.read_exact(&mut magic).map(|_| magic == *b"TLOD")
-            })
-            .unwrap_or(false)
 }
 
 /// An encoded volume: the wavelet hierarchy and the bounds of its diamonds,
@@ -889,7 +873,7 @@ fn open(py: Python<'_>, path: PathBuf) -> PyResult<Store> {
 /// how its samples were converted, if they were.
 fn open_path(path: &Path) -> tetralod::Result<(Store, Option<String>)> {
     std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-    if is_store(path) {
+    if tetralod::store::is_store(path) {
         let (encoded, meta) = tetralod::store::read_store_with_meta(path)?;
         return Ok((Store::new(encoded, meta), None));
     }

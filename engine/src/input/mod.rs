@@ -222,9 +222,7 @@ fn no_tiff(path: &Path) -> Error {
 pub(crate) fn has_dicom_magic(path: &Path) -> bool {
     use std::io::Read;
     let mut head = [0u8; 132];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut head))
-        .is_ok()
+    crate::regular_file::open(path).is_ok_and(|mut f| f.read_exact(&mut head).is_ok())
         && &head[128..] == b"DICM"
 }
 

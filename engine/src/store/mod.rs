@@ -24,8 +24,8 @@ pub mod layout;
 pub mod meta_planes;
 
 pub use format::{
-    encode_store, read_header, read_prefix, read_store, read_store_with_meta, write_store,
-    write_store_with, ChunkEntry, LevelInfo, Section, StoreBytes, StoreHeader, StoreOptions,
-    StoreReader, StoreSummary, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
+    encode_store, is_store, read_header, read_prefix, read_store, read_store_with_meta,
+    write_store, write_store_with, ChunkEntry, LevelInfo, Section, StoreBytes, StoreHeader,
+    StoreOptions, StoreReader, StoreSummary, FORMAT_VERSION, MAGIC, MIN_SUPPORTED_VERSION,
 };
 pub use layout::{chunk_of_vertex, chunk_vertices, level_chunks, locate_vertex, ChunkInfo};

@@ -92,7 +92,7 @@ mod write;
 
 pub use header::{ChunkEntry, LevelInfo, Section, StoreHeader};
 pub(crate) use read::read_exact_at;
-pub use read::{read_header, read_prefix, read_store, read_store_with_meta, StoreReader};
+pub use read::{is_store, read_header, read_prefix, read_store, read_store_with_meta, StoreReader};
 pub(crate) use write::{build_header, section_order, ChunkSummary, SectionSummary, VolumeFacts};
 pub use write::{
     encode_store, write_store, write_store_with, StoreBytes, StoreOptions, StoreSummary,

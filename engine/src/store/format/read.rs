@@ -598,3 +598,17 @@ fn read_chunk_index(
         .collect();
     Ok((header_bytes, entries))
 }
+
+/// Whether `path` names a store: a `.tlod` name, or a regular file that
+/// starts as a store does (a FIFO or device is not opened to look).
+pub fn is_store(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("tlod"))
+        || crate::regular_file::open(path)
+            .ok()
+            .and_then(|mut f| {
+                let mut magic = [0u8; 4];
+                f.read_exact(&mut magic).ok().map(|_| magic == MAGIC[..4])
+            })
+            .unwrap_or(false)
+}
