@@ -13,7 +13,7 @@ use tetralod::mesh::topology::{
 };
 use tetralod::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use tetralod::{EncodedVolume, Mesh, Volume};
-use tetralod_tests::{check_conforming, data_path, random_camera, Rng};
+use tetralod_tests::{check_conforming, data_path, max_normal_angle, random_camera, Rng};
 
 fn engine(volume: &Volume, octaves: Option<u32>, iso: f32, tau: f64) -> AdaptiveEngine {
     let encoded = EncodedVolume::encode(volume, octaves).unwrap();
@@ -93,6 +93,10 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
             canonical_triangles(&mesh, 1e-3) == canonical_triangles(&full, 1e-3),
             "{kind}: τ = 0 differs from full resolution"
         );
+        // The same gradient normals: local decoding against the full
+        // inverse transform, central differences of spacing 1.
+        let angle = max_normal_angle(&mesh, &full, 1e-3);
+        assert!(angle < 1e-3, "{kind}: τ = 0 normals {angle} rad off");
         e.set_params(SelectionParams {
             iso,
             tau: f64::INFINITY,
@@ -106,6 +110,9 @@ fn zero_pixel_error_gives_the_full_resolution_surface_and_infinity_the_coarsest(
             canonical_triangles(&coarse, 1e-3) == canonical_triangles(&level0, 1e-3),
             "{kind}: τ = ∞ is not level 0"
         );
+        // Level 0's normals: differences of spacing 2^K.
+        let angle = max_normal_angle(&coarse, &level0, 1e-3);
+        assert!(angle < 1e-3, "{kind}: τ = ∞ normals {angle} rad off");
     }
 }
 

@@ -199,3 +199,27 @@ unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
             .fetch_sub(layout.size(), std::sync::atomic::Ordering::SeqCst);
     }
 }
+
+/// The largest angle (radians) between the normals of `a`'s vertices and
+/// those of `b`'s vertices at the same position (rounded to `quantum`);
+/// panics when a position of `a` is not one of `b`'s.
+pub fn max_normal_angle(a: &tetralod::Mesh, b: &tetralod::Mesh, quantum: f32) -> f64 {
+    let key = |p: &[f32; 3]| p.map(|c| (f64::from(c) / f64::from(quantum)).round() as i64);
+    let by_position: std::collections::HashMap<[i64; 3], [f32; 3]> = b
+        .positions
+        .iter()
+        .zip(&b.normals)
+        .map(|(p, n)| (key(p), *n))
+        .collect();
+    a.positions
+        .iter()
+        .zip(&a.normals)
+        .map(|(p, n)| {
+            let m = by_position
+                .get(&key(p))
+                .unwrap_or_else(|| panic!("no vertex at {p:?}"));
+            let dot: f64 = (0..3).map(|i| f64::from(n[i]) * f64::from(m[i])).sum();
+            dot.clamp(-1.0, 1.0).acos()
+        })
+        .fold(0.0, f64::max)
+}

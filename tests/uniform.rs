@@ -5,10 +5,13 @@ use tetralod::input::synthetic::{generate, sphere_radius_voxels, Synthetic};
 use tetralod::mesh::topology::{
     boundary_edges_off_box, canonical_triangles, edge_report, orientation_agrees_with_normals,
 };
+use tetralod::surface::gradient::{cube_spacing, GradientStencil};
 use tetralod::surface::uniform::extract_uniform;
 use tetralod::{EncodedVolume, Mesh, SampleType, Volume};
 
-fn check_closed_or_box_bounded(mesh: &Mesh, encoded: &EncodedVolume, what: &str) {
+/// Watertight but for the box, inside it, and oriented as its normals
+/// point over at least `agreement` of its area.
+fn check_closed_or_box_bounded(mesh: &Mesh, encoded: &EncodedVolume, agreement: f64, what: &str) {
     let r = edge_report(mesh);
     assert_eq!(r.nonmanifold_edges, 0, "{what}: non-manifold edges");
     assert_eq!(
@@ -22,15 +25,16 @@ fn check_closed_or_box_bounded(mesh: &Mesh, encoded: &EncodedVolume, what: &str)
         0,
         "{what}: open edges away from the box"
     );
-    // Small slivers in strongly curved places may disagree with the smoothed
-    // vertex normals; by area the two must agree almost everywhere.
+    // The normals are central differences of the field, smoother than the
+    // facets of its linear interpolant: on a smooth field the two agree
+    // everywhere, on noise sampled near the grid's scale only mostly.
     assert!(
-        orientation_agrees_with_normals(mesh) > 0.9,
+        orientation_agrees_with_normals(mesh) > agreement - 0.05,
         "{what}: normals disagree with orientation"
     );
     let agree = area_weighted_agreement(mesh);
     assert!(
-        agree > 0.95,
+        agree > agreement,
         "{what}: normals disagree with orientation over {:.3} of the area",
         1.0 - agree
     );
@@ -91,7 +95,7 @@ fn sphere_is_watertight_at_every_level_and_accurate_at_full_resolution() {
             r.boundary_edges, 0,
             "level {level}: a sphere inside the box is closed"
         );
-        check_closed_or_box_bounded(&mesh, &encoded, &format!("sphere level {level}"));
+        check_closed_or_box_bounded(&mesh, &encoded, 0.999, &format!("sphere level {level}"));
     }
     let (mesh, _) = extract_uniform(&encoded, encoded.lattice.finest_level(), iso);
     let radius = sphere_radius_voxels(size, iso as f64);
@@ -147,23 +151,25 @@ fn surfaces_cut_by_the_box_are_open_only_on_the_box() {
                 edge_report(&mesh).boundary_edges > 0,
                 "the surface meets the box"
             );
-            check_closed_or_box_bounded(&mesh, &encoded, &format!("level {level} iso {iso}"));
+            check_closed_or_box_bounded(&mesh, &encoded, 0.8, &format!("level {level} iso {iso}"));
         }
     }
 }
 
 #[test]
 fn noise_and_torus_meshes_are_watertight() {
-    for (kind, size) in [
-        (Synthetic::Noise, 33),
-        (Synthetic::Torus, 40),
-        (Synthetic::MarschnerLobb, 41),
+    // Marschner–Lobb at 41³ is sampled near its own frequency.
+    for (kind, size, agreement) in [
+        (Synthetic::Noise, 33, 0.85),
+        (Synthetic::Torus, 40, 0.999),
+        (Synthetic::MarschnerLobb, 41, 0.65),
     ] {
         let volume = generate(kind, size);
         let encoded = EncodedVolume::encode(&volume, Some(2)).unwrap();
         for level in [0, 3, 4, 5, 6] {
             let (mesh, _) = extract_uniform(&encoded, level, kind.default_iso());
-            check_closed_or_box_bounded(&mesh, &encoded, &format!("{kind} level {level}"));
+            let what = format!("{kind} level {level}");
+            check_closed_or_box_bounded(&mesh, &encoded, agreement, &what);
         }
     }
 }
@@ -239,15 +245,19 @@ fn tabulated_cell_marching_equals_per_tetrahedron_marching() {
     let mut volume = generate(Synthetic::Noise, 21);
     volume.spacing = [1.0, 0.5, 2.0];
     let encoded = EncodedVolume::encode(&volume, Some(2)).unwrap();
-    let inv_spacing = encoded.spacing.map(|s| (1.0 / s) as f32);
     for level in 0..=encoded.lattice.finest_level() {
         let values = encoded.approximation(level);
         let (fast, _) =
             tetralod::surface::uniform::extract_from_values(&encoded, &values, level, 0.5);
         let mut builder = tetralod::surface::isosurface::SurfaceBuilder::new();
-        tetralod::diamond::tetrahedra::for_each_uniform_tet(&encoded.lattice, level, |t| {
-            let v = t.map(|p| values[encoded.lattice.index(p)]);
-            builder.add_tet(&encoded.lattice, &t, &v, 0.5, inv_spacing);
+        let lattice = &encoded.lattice;
+        let stencil = GradientStencil::new(lattice, encoded.spacing);
+        let s = cube_spacing(lattice, level);
+        tetralod::diamond::tetrahedra::for_each_uniform_tet(lattice, level, |t| {
+            let v = t.map(|p| values[lattice.index(p)]);
+            builder.add_tet(lattice, &t, &v, 0.5, &stencil, |j| {
+                stencil.at(t[j], s, v[j], |q| values[lattice.index(q)])
+            });
         });
         let slow = builder.finish(&encoded);
         assert_eq!(
@@ -278,7 +288,7 @@ fn tabulated_cell_marching_equals_per_tetrahedron_marching() {
             assert_eq!(x.0, y.0);
             for k in 0..3 {
                 assert!(
-                    (x.1[k] - y.1[k]).abs() < 1e-3,
+                    x.1[k] == y.1[k],
                     "level {level}: normals {:?} vs {:?}",
                     x.1,
                     y.1
@@ -286,4 +296,98 @@ fn tabulated_cell_marching_equals_per_tetrahedron_marching() {
             }
         }
     }
+}
+
+/// The angle (radians) between `n` and `m`.
+fn angle(n: [f64; 3], m: [f64; 3]) -> f64 {
+    let dot: f64 = (0..3).map(|i| n[i] * m[i]).sum();
+    let len = |v: [f64; 3]| v.iter().map(|c| c * c).sum::<f64>().sqrt();
+    (dot / (len(n) * len(m))).clamp(-1.0, 1.0).acos()
+}
+
+#[test]
+fn normals_of_a_linear_field_are_its_gradient_on_the_box_faces_too() {
+    // f = a · world position: every central and one-sided difference is
+    // exact. Dims 2^K·m + 1 keep every level's approximation linear; dims
+    // with padding check, at full resolution, that no difference reaches
+    // into the mirror padding (which would bend the normals on the far
+    // faces).
+    let a = [0.3f64, -0.2, 0.5];
+    let spacing = [1.0, 0.5, 2.0];
+    for (dims, all_levels) in [([13, 9, 17], true), ([12, 10, 15], false)] {
+        let mut volume = Volume::from_fn(dims, SampleType::F32, |x, y, z| {
+            let p = [x, y, z].map(|c| c as f64);
+            (0..3).map(|i| a[i] * p[i] * spacing[i]).sum::<f64>() as f32
+        })
+        .unwrap();
+        volume.spacing = spacing;
+        let encoded = EncodedVolume::encode(&volume, Some(2)).unwrap();
+        let finest = encoded.lattice.finest_level();
+        let levels = if all_levels {
+            0..=finest
+        } else {
+            finest..=finest
+        };
+        for level in levels {
+            for iso in [2.0f32, 4.5] {
+                let (mesh, _) = extract_uniform(&encoded, level, iso);
+                assert!(mesh.vertex_count() > 0);
+                let worst = mesh
+                    .normals
+                    .iter()
+                    .map(|n| angle(n.map(f64::from), a.map(|c| -c)))
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst < 1e-4,
+                    "{dims:?} level {level} iso {iso}: {worst} rad"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn gradient_normals_of_a_sphere_beat_its_facet_normals() {
+    // The analytic normal of a sphere is radial. Vertex normals from the
+    // field's central differences against the area-weighted facet normals
+    // of the same mesh (what smooth shading of the triangles alone gives).
+    let size = 40;
+    let volume = generate(Synthetic::Sphere, size);
+    let encoded = EncodedVolume::encode(&volume, None).unwrap();
+    let (mesh, _) = extract_uniform(&encoded, encoded.lattice.finest_level(), 0.5);
+    let centre = (size - 1) as f64 / 2.0;
+    let mut facet = vec![[0.0f64; 3]; mesh.vertex_count()];
+    for t in &mesh.triangles {
+        let p = t.map(|v| mesh.positions[v as usize].map(f64::from));
+        let u = [0, 1, 2].map(|i| p[1][i] - p[0][i]);
+        let w = [0, 1, 2].map(|i| p[2][i] - p[0][i]);
+        let n = [
+            u[1] * w[2] - u[2] * w[1],
+            u[2] * w[0] - u[0] * w[2],
+            u[0] * w[1] - u[1] * w[0],
+        ];
+        for &v in t {
+            for i in 0..3 {
+                facet[v as usize][i] += n[i];
+            }
+        }
+    }
+    let (mut gradient_sum, mut facet_sum, mut gradient_worst) = (0.0, 0.0, 0.0f64);
+    for (v, p) in mesh.positions.iter().enumerate() {
+        let radial = p.map(|c| c as f64 - centre);
+        let g = angle(mesh.normals[v].map(f64::from), radial);
+        gradient_sum += g;
+        gradient_worst = gradient_worst.max(g);
+        facet_sum += angle(facet[v], radial);
+    }
+    let n = mesh.vertex_count() as f64;
+    let (gradient_mean, facet_mean) = (gradient_sum / n, facet_sum / n);
+    assert!(
+        gradient_mean < 0.2 * facet_mean,
+        "mean error: gradient {gradient_mean} rad, facets {facet_mean} rad"
+    );
+    assert!(
+        gradient_worst < 0.02,
+        "worst gradient normal {gradient_worst} rad off"
+    );
 }

@@ -13,6 +13,7 @@ use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
 use crate::surface::extraction_blocks::{for_each_leaf_where, BlockNow, LatticeBox, Leaf};
+use crate::surface::gradient::cube_spacing;
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
 use crate::surface::live_mesh::BlockSurface;
 use hashbrown::HashSet;
@@ -64,7 +65,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         decoder: &mut LocalDecoder<V::Coefficients>,
         builder: &mut SurfaceBuilder,
         (t, level, split): &Leaf,
-        inv_spacing: [f32; 3],
     ) -> bool {
         let lattice = &self.lattice;
         let iso = self.params.iso;
@@ -78,29 +78,53 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 }
             }
         }
-        let v = t.map(|p| {
-            let level = self
-                .display_level
-                .get(p)
-                .map_or(0, |l| l.load(AtomicOrdering::Relaxed)) as u64;
-            let cached = self
-                .shown
-                .get(p)
-                .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
-            if cached >> 32 == level + 1 {
-                return f32::from_bits(cached as u32);
-            }
-            let value = decoder.value(p, level as u32);
+        let levels = t.map(|p| self.display_level_of(p));
+        let v: [f32; 4] = std::array::from_fn(|j| self.shown_value(decoder, t[j], levels[j], true));
+        builder.add_tet(lattice, t, &v, iso, &self.gradients, |j| {
+            let level = levels[j];
+            let s = cube_spacing(lattice, level);
+            self.gradients.at(t[j], s, v[j], |q| {
+                self.shown_value(decoder, q, level, false)
+            })
+        });
+        true
+    }
+
+    /// The display level of vertex `p` (0 where none is recorded).
+    #[inline]
+    fn display_level_of(&self, p: Point) -> u32 {
+        self.display_level
+            .get(p)
+            .map_or(0, |l| l.load(AtomicOrdering::Relaxed)) as u32
+    }
+
+    /// `A_level(p)`: the shown value when it is of that level, else decoded
+    /// (and recorded as shown if `record`, for a vertex shown at `level`).
+    #[inline]
+    fn shown_value(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        p: Point,
+        level: u32,
+        record: bool,
+    ) -> f32 {
+        let tag = level as u64 + 1;
+        let cached = self
+            .shown
+            .get(p)
+            .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
+        if cached >> 32 == tag {
+            return f32::from_bits(cached as u32);
+        }
+        let value = decoder.value(p, level);
+        if record {
             // Two blocks may decode a shared vertex at once; both store the
             // same word.
-            self.shown.entry(p).store(
-                (level + 1) << 32 | value.to_bits() as u64,
-                AtomicOrdering::Relaxed,
-            );
-            value
-        });
-        builder.add_tet(lattice, t, &v, iso, inv_spacing);
-        true
+            self.shown
+                .entry(p)
+                .store(tag << 32 | value.to_bits() as u64, AtomicOrdering::Relaxed);
+        }
+        value
     }
 
     /// Re-marches the blocks the frame's splits and merges touched (all of
@@ -157,7 +181,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     .map(|&id| job(id, layout.block_now(selection, roots, id))),
             );
         }
-        let inv_spacing = self.spacing.map(|s| (1.0 / s) as f32);
         let limit = self.lattice.dims.map(|n| (n - 1) as f32);
         // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
         // hundreds of thousands of mostly empty blocks). Only the surfaces
@@ -175,8 +198,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 for job in chunk {
                     let mut active = 0;
                     let mut leaf = |l: &Leaf| {
-                        active +=
-                            self.march_leaf(&mut decoder, &mut builder, l, inv_spacing) as u32;
+                        active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
                     };
                     match job.leaves {
                         Leaves::One(l) => leaf(&l),

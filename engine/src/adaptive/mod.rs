@@ -33,6 +33,7 @@ use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
 use crate::surface::extraction_blocks::BlockLayout;
+use crate::surface::gradient::GradientStencil;
 use crate::surface::isosurface::EdgeKey;
 use crate::surface::live_mesh::LiveMesh;
 use crate::wavelet::encoded::EncodedVolume;
@@ -92,6 +93,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// value bits` (0: none). Values depend only on the data and the level,
     /// so from frame to frame only vertices whose level changed are decoded.
     shown: PagedAtomics<AtomicU64>,
+    /// The central differences of the vertex normals.
+    gradients: GradientStencil,
     params: SelectionParams,
     selection: Selection,
     /// Decoder cache entries beyond which the cache is cleared between frames.
@@ -192,6 +195,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .collect(),
             display_level: PagedAtomics::new(lattice.padded),
             shown: PagedAtomics::new(lattice.padded),
+            gradients: GradientStencil::new(&lattice, spacing),
             spacing,
             origin,
             lattice,

@@ -1,14 +1,13 @@
 //! Marching tetrahedra specialised to the cells of a uniform level: every
 //! per-tetrahedron quantity that depends only on the cell's template (the
-//! inverse edge matrix for gradients, the crossing polygons and their
-//! winding for each of the 16 inside/outside cases, the cell's edge list) is
-//! tabulated once, so the per-cell work is loads, compares and the vertex
+//! crossing polygons and their winding for each of the 16 inside/outside
+//! cases, the cell's edge list) is tabulated once, so the per-cell work is loads, compares and the vertex
 //! lookups. Produces exactly the surface of
 //! [`SurfaceBuilder::add_tet`](crate::surface::isosurface::SurfaceBuilder::add_tet)
-//! over the same tetrahedra (same vertices and positions; normals agree to
-//! rounding).
+//! over the same tetrahedra (same vertices, positions and normals).
 
 use crate::diamond::tetrahedra::{CellTemplates, TetTemplate};
+use crate::surface::gradient::GradientStencil;
 use crate::surface::isosurface::SurfaceBuilder;
 
 /// A point of a cell in half-cell units, as `x + 3y + 9z`.
@@ -37,8 +36,6 @@ fn tet_edge(a: usize, b: usize) -> u8 {
 
 struct TetTable {
     vertices: [Local; 4],
-    /// Rows of `D⁻¹` where `D`'s rows are `p_j − p_0` in half-cell units.
-    inverse: [[f32; 3]; 3],
     /// Cell-edge index of each tet edge.
     edges: [u8; 6],
     /// Per inside mask (bit j: vertex j inside): polygon length (0, 3, 4)
@@ -58,24 +55,6 @@ pub struct CellTable {
     edge_boxes: Vec<([u8; 3], u8)>,
     /// The local points the tetrahedra use.
     pub used: Vec<Local>,
-}
-
-fn det3(m: [[f64; 3]; 3]) -> f64 {
-    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-}
-
-fn inverse(m: [[f64; 3]; 3]) -> [[f32; 3]; 3] {
-    let d = det3(m);
-    let c =
-        |r0: usize, c0: usize, r1: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
-    let adj = [
-        [c(1, 1, 2, 2), -c(0, 1, 2, 2), c(0, 1, 1, 2)],
-        [-c(1, 0, 2, 2), c(0, 0, 2, 2), -c(0, 0, 1, 2)],
-        [c(1, 0, 2, 1), -c(0, 0, 2, 1), c(0, 0, 1, 1)],
-    ];
-    adj.map(|row| row.map(|v| (v / d) as f32))
 }
 
 impl CellTable {
@@ -102,12 +81,9 @@ impl CellTable {
                     }
                 });
                 let p = t.map(|q| q.map(|c| c as f64));
-                let d = |j: usize| [0, 1, 2].map(|i| p[j][i] - p[0][i]);
-                let inverse = inverse([d(1), d(2), d(3)]);
                 let cases = std::array::from_fn(|mask| polygon_case(&p, mask as u8));
                 TetTable {
                     vertices,
-                    inverse,
                     edges: edge_ids,
                     cases,
                 }
@@ -246,9 +222,33 @@ pub struct Cell<'a> {
     /// Padded linear index of each local point.
     pub index: &'a [u64; 27],
     /// Padded coordinates of the cell's lower corner.
-    pub base: [f32; 3],
-    /// Half the cell side.
-    pub half: f32,
+    pub corner: [u32; 3],
+    /// The cell side.
+    pub side: u32,
+}
+
+/// The field a uniform level's cells are marched in, for their normals:
+/// `A_ℓ` on the padded lattice and the level's cube spacing.
+pub struct LevelField<'a> {
+    /// `A_ℓ` at every padded index of a level-`ℓ` vertex.
+    pub values: &'a [f32],
+    /// Padded points per axis.
+    pub padded: [usize; 3],
+    /// The level's cube spacing (its cell side).
+    pub cube: u32,
+    /// Central differences in world units.
+    pub stencil: GradientStencil,
+}
+
+impl LevelField<'_> {
+    /// `∇f` at padded point `x` with value `fx`.
+    #[inline]
+    fn gradient(&self, x: [u32; 3], fx: f32) -> [f32; 3] {
+        let [px, py, _] = self.padded;
+        self.stencil.at(x, self.cube, fx, |q| {
+            self.values[q[0] as usize + px * (q[1] as usize + py * q[2] as usize)]
+        })
+    }
 }
 
 /// Finds the vertex of a cell edge's crossing, or records a new one.
@@ -348,13 +348,13 @@ impl EdgeIndex for PlaneEdgeIndex {
 }
 
 impl SurfaceBuilder {
-    /// Marches the tetrahedra of one cell. `gradient_scale[i]` converts a
-    /// gradient in half-cell units to world units (`1 / (half · spacing_i)`).
+    /// Marches the tetrahedra of one cell; new crossings take their normals
+    /// from `field`.
     pub fn march_cell(
         &mut self,
         cell: &Cell,
         iso: f32,
-        gradient_scale: [f32; 3],
+        field: &LevelField,
         index: &mut impl EdgeIndex,
     ) {
         let mut cell_vertex = [u32::MAX; MAX_CELL_EDGES];
@@ -368,17 +368,6 @@ impl SurfaceBuilder {
             if count == 0 {
                 continue;
             }
-            let delta = [v[1] - v[0], v[2] - v[0], v[3] - v[0]];
-            let g = tet
-                .inverse
-                .map(|row| row[0] * delta[0] + row[1] * delta[1] + row[2] * delta[2]);
-            let gw = [0, 1, 2].map(|i| -g[i] * gradient_scale[i]);
-            let len = (gw[0] * gw[0] + gw[1] * gw[1] + gw[2] * gw[2]).sqrt();
-            let normal = if len > 0.0 {
-                gw.map(|c| c / len)
-            } else {
-                [0.0; 3]
-            };
             let mut ids = [0u32; 4];
             let mut keys = [(0u64, 0u64); 4];
             for k in 0..count as usize {
@@ -388,12 +377,8 @@ impl SurfaceBuilder {
                 keys[k] = (ia.min(ib), ia.max(ib));
                 let mut id = cell_vertex[ce];
                 if id == u32::MAX {
-                    id = self.cell_crossing(cell, ce, a, b, iso, index);
+                    id = self.cell_crossing(cell, (ce, a, b), iso, field, index);
                     cell_vertex[ce] = id;
-                }
-                let n = &mut self.normal_sums[id as usize];
-                for i in 0..3 {
-                    n[i] += normal[i];
                 }
                 ids[k] = id;
             }
@@ -404,10 +389,9 @@ impl SurfaceBuilder {
     fn cell_crossing(
         &mut self,
         cell: &Cell,
-        ce: usize,
-        a: Local,
-        b: Local,
+        (ce, a, b): (usize, Local, Local),
         iso: f32,
+        field: &LevelField,
         index: &mut impl EdgeIndex,
     ) -> u32 {
         let (ia, ib) = (cell.index[a as usize], cell.index[b as usize]);
@@ -420,15 +404,20 @@ impl SurfaceBuilder {
         if id == next {
             let (vl, vh) = (cell.values[lo as usize], cell.values[hi as usize]);
             let t = (iso - vl) / (vh - vl);
-            let (pl, ph) = (local_coords(lo), local_coords(hi));
-            let pos = std::array::from_fn(|i| {
-                let l = cell.base[i] + pl[i] as f32 * cell.half;
-                let h = cell.base[i] + ph[i] as f32 * cell.half;
-                l + t * (h - l)
-            });
+            let point = |l: Local| {
+                let c = local_coords(l);
+                std::array::from_fn(|i| cell.corner[i] + c[i] as u32 * cell.side / 2)
+            };
+            let (pl, ph): ([u32; 3], [u32; 3]) = (point(lo), point(hi));
+            let pos = std::array::from_fn(|i| pl[i] as f32 + t * (ph[i] as f32 - pl[i] as f32));
+            let normal = field.stencil.crossing_normal(
+                (pl, vl, field.gradient(pl, vl)),
+                (ph, vh, field.gradient(ph, vh)),
+                t,
+            );
             self.keys.push(key);
             self.positions.push(pos);
-            self.normal_sums.push([0.0; 3]);
+            self.normal_sums.push(normal);
         }
         id
     }

@@ -5,10 +5,12 @@
 //! indices of its edge's two lattice vertices, so every tetrahedron around an
 //! edge produces the same mesh vertex: the surface is indexed and watertight
 //! by construction. Triangles are oriented so their counter-clockwise normal
-//! points toward lower values (away from the inside); vertex normals are the
-//! mean of `−∇f` (world units) over the tetrahedra that produce the vertex.
+//! points toward lower values (away from the inside); a vertex's normal is
+//! `−∇f` of the field its edge's ends show, interpolated along the edge
+//! ([`crate::surface::gradient`]).
 
 use crate::mesh::Mesh;
+use crate::surface::gradient::GradientStencil;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
 use hashbrown::HashMap;
@@ -51,22 +53,35 @@ pub struct SurfaceBuilder {
     pub keys: Vec<EdgeKey>,
     /// Positions in padded index units.
     pub positions: Vec<[f32; 3]>,
-    /// Sums of unit `−∇f` directions in world units.
+    /// Unnormalised normals `−∇f` (world units), one per vertex (a
+    /// [`SurfaceBuilder::concatenate_slabs`] or live-mesh vertex made by
+    /// several surfaces sums their equal normals).
     pub normal_sums: Vec<[f32; 3]>,
     /// Triangles as vertex indices, counter-clockwise seen from outside.
     pub(crate) triangles: Vec<[u32; 3]>,
 }
 
-/// The unit normal `−∇f/|∇f|` (world units) of the linear interpolant on a
-/// tetrahedron, or zero when the field is constant on it.
-fn descent_direction(p: &[[f32; 3]; 4], v: &[f32; 4], inv_spacing: [f32; 3]) -> [f32; 3] {
-    let d = |j: usize| glam::Vec3::from(p[j]) - glam::Vec3::from(p[0]);
-    // Rows of the edge matrix: D · g = δ, so g = D⁻¹ δ.
-    let m = glam::Mat3::from_cols(d(1), d(2), d(3)).transpose();
-    let delta = glam::Vec3::new(v[1] - v[0], v[2] - v[0], v[3] - v[0]);
-    let g = m.inverse() * delta;
-    let gw = -(g * glam::Vec3::from(inv_spacing));
-    gw.normalize_or_zero().into()
+/// The normals of one tetrahedron's crossings: its vertices' gradients,
+/// each asked for once and only when a new crossing needs it.
+struct TetNormals<'a, G> {
+    p: &'a [[u32; 3]; 4],
+    v: &'a [f32; 4],
+    stencil: &'a GradientStencil,
+    gradients: [Option<[f32; 3]>; 4],
+    gradient: G,
+}
+
+impl<G: FnMut(usize) -> [f32; 3]> TetNormals<'_, G> {
+    /// The normal of the crossing at `t` from vertex `lo` to vertex `hi`.
+    fn normal(&mut self, lo: usize, hi: usize, t: f32) -> [f32; 3] {
+        let mut g = |j: usize| *self.gradients[j].get_or_insert_with(|| (self.gradient)(j));
+        let (g_lo, g_hi) = (g(lo), g(hi));
+        self.stencil.crossing_normal(
+            (self.p[lo], self.v[lo], g_lo),
+            (self.p[hi], self.v[hi], g_hi),
+            t,
+        )
+    }
 }
 
 impl SurfaceBuilder {
@@ -84,19 +99,18 @@ impl SurfaceBuilder {
         self.triangles.clear();
     }
 
-    fn crossing(
+    fn crossing<G: FnMut(usize) -> [f32; 3]>(
         &mut self,
         lattice: &Lattice,
-        a: ([u32; 3], f32),
-        b: ([u32; 3], f32),
+        (a, b): (usize, usize),
+        tet: &mut TetNormals<'_, G>,
         iso: f32,
-        normal: [f32; 3],
     ) -> u32 {
-        let ia = lattice.index(a.0) as u64;
-        let ib = lattice.index(b.0) as u64;
+        let ia = lattice.index(tet.p[a]) as u64;
+        let ib = lattice.index(tet.p[b]) as u64;
         // Interpolate from the smaller key so every tetrahedron computes the
         // same bits.
-        let ((lo, vlo), (hi, vhi), key) = if ia < ib {
+        let (lo, hi, key) = if ia < ib {
             (a, b, (ia, ib))
         } else {
             (b, a, (ib, ia))
@@ -104,29 +118,28 @@ impl SurfaceBuilder {
         let next = self.positions.len() as u32;
         let id = *self.vertex_of_edge.entry(key).or_insert(next);
         if id == next {
+            let (vlo, vhi) = (tet.v[lo], tet.v[hi]);
             let t = (iso - vlo) / (vhi - vlo);
-            let pos = std::array::from_fn(|i| lo[i] as f32 + t * (hi[i] as f32 - lo[i] as f32));
+            let (plo, phi) = (tet.p[lo], tet.p[hi]);
+            let pos = std::array::from_fn(|i| plo[i] as f32 + t * (phi[i] as f32 - plo[i] as f32));
             self.keys.push(key);
             self.positions.push(pos);
-            self.normal_sums.push(normal);
-        } else {
-            let n = &mut self.normal_sums[id as usize];
-            for i in 0..3 {
-                n[i] += normal[i];
-            }
+            self.normal_sums.push(tet.normal(lo, hi, t));
         }
         id
     }
 
     /// Adds the surface inside one tetrahedron with vertices `p` (padded
-    /// coordinates) and values `v`.
+    /// coordinates) and values `v`; `gradient(j)` is `∇f` (world units, by
+    /// `stencil`) at vertex `j`, asked for only when a new crossing needs it.
     pub fn add_tet(
         &mut self,
         lattice: &Lattice,
         p: &[[u32; 3]; 4],
         v: &[f32; 4],
         iso: f32,
-        inv_spacing: [f32; 3],
+        stencil: &GradientStencil,
+        gradient: impl FnMut(usize) -> [f32; 3],
     ) {
         let mut inside = [0usize; 4];
         let mut outside = [0usize; 4];
@@ -143,11 +156,15 @@ impl SurfaceBuilder {
         if ni == 0 || no == 0 {
             return;
         }
-        let pf: [[f32; 3]; 4] = p.map(|q| q.map(|c| c as f32));
-        let normal = descent_direction(&pf, v, inv_spacing);
-        let cross = |i: usize, o: usize, s: &mut Self| {
-            s.crossing(lattice, (p[i], v[i]), (p[o], v[o]), iso, normal)
+        let mut tet = TetNormals {
+            p,
+            v,
+            stencil,
+            gradients: [None; 4],
+            gradient,
         };
+        let mut cross =
+            |i: usize, o: usize, s: &mut Self| s.crossing(lattice, (i, o), &mut tet, iso);
         let mut polygon = [0u32; 4];
         let count = match ni {
             1 => {
@@ -315,15 +332,8 @@ impl SurfaceBuilder {
                     }
                 });
         }
-        // Repeated vertices add their normals to the vertex they repeat.
-        for (t, rep) in repeats.iter().enumerate() {
-            for &(i, _) in rep {
-                let g = remaps[t][i as usize] as usize;
-                for c in 0..3 {
-                    normal_sums[g][c] += parts[t].normal_sums[i as usize][c];
-                }
-            }
-        }
+        // A repeated vertex keeps the normal of the slab below: both are
+        // the gradient of the same field at the same point.
         // The joined surface is final: its vertices need no keys any more.
         SurfaceBuilder {
             vertex_of_edge: HashMap::new(),

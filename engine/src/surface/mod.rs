@@ -4,6 +4,7 @@
 
 pub mod cell_surface;
 pub mod extraction_blocks;
+pub mod gradient;
 pub mod isosurface;
 pub mod live_mesh;
 pub mod uniform;

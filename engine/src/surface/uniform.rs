@@ -4,7 +4,8 @@
 
 use crate::diamond::tetrahedra::{CellTemplates, UniformTiling};
 use crate::mesh::Mesh;
-use crate::surface::cell_surface::{Cell, CellTables, HashEdgeIndex, PlaneEdgeIndex};
+use crate::surface::cell_surface::{Cell, CellTables, HashEdgeIndex, LevelField, PlaneEdgeIndex};
+use crate::surface::gradient::GradientStencil;
 use crate::surface::isosurface::SurfaceBuilder;
 use crate::wavelet::encoded::EncodedVolume;
 use rayon::prelude::*;
@@ -55,8 +56,12 @@ pub fn extract_from_values(
     let tables = CellTables::new();
     let cells = tiling.cells_in_box(lattice);
     let s = tiling.cell;
-    let half = s as f32 / 2.0;
-    let gradient_scale = encoded.spacing.map(|sp| (1.0 / (half as f64 * sp)) as f32);
+    let field = LevelField {
+        values,
+        padded: lattice.padded,
+        cube: s,
+        stencil: GradientStencil::new(lattice, encoded.spacing),
+    };
     let [px, py, _] = lattice.padded;
     // Linear offset of each local point (half-cell units) from the cell's
     // lower corner.
@@ -137,15 +142,15 @@ pub fn extract_from_values(
                                 table,
                                 values: &local,
                                 index: &index,
-                                base: [x as f32, y as f32, z as f32],
-                                half,
+                                corner: [x as u32, y as u32, z as u32],
+                                side: s,
                             };
                             match planes.as_mut() {
                                 Some(p) => {
                                     p.set_cell(kx, ky);
-                                    builder.march_cell(&cell, iso, gradient_scale, p)
+                                    builder.march_cell(&cell, iso, &field, p)
                                 }
-                                None => builder.march_cell(&cell, iso, gradient_scale, &mut hashed),
+                                None => builder.march_cell(&cell, iso, &field, &mut hashed),
                             }
                         }
                     }
