@@ -277,7 +277,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         BlockSurface {
             keys,
             positions: clipped.positions,
-            normal_sums: clipped.normal_sums,
+            normals: clipped.normals,
             triangles: clipped.triangles,
         }
     }
@@ -319,7 +319,7 @@ enum Marched {
 struct ClippedBlock {
     keys: Vec<Option<VertexKey>>,
     positions: Vec<[f32; 3]>,
-    normal_sums: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
 }
 
@@ -327,9 +327,9 @@ struct ClippedBlock {
 /// next block.
 fn clip_block(b: &mut SurfaceBuilder, limit: [f32; 3]) -> ClippedBlock {
     let keys = b.keys.iter().map(|&k| Some(VertexKey::Edge(k))).collect();
-    let ((positions, normal_sums, triangles), keys) = clip_to_box_keyed(
+    let ((positions, normals, triangles), keys) = clip_to_box_keyed(
         b.positions.as_slice().to_vec(),
-        b.normal_sums.as_slice().to_vec(),
+        b.normals.as_slice().to_vec(),
         keys,
         b.triangles.as_slice().to_vec(),
         limit,
@@ -338,7 +338,7 @@ fn clip_block(b: &mut SurfaceBuilder, limit: [f32; 3]) -> ClippedBlock {
     ClippedBlock {
         keys,
         positions,
-        normal_sums,
+        normals,
         triangles,
     }
 }
@@ -350,7 +350,7 @@ fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
     let surface = BlockSurface {
         keys: b.keys.iter().map(|&k| Some(k)).collect(),
         positions: b.positions.as_slice().to_vec(),
-        normal_sums: b.normal_sums.as_slice().to_vec(),
+        normals: b.normals.as_slice().to_vec(),
         triangles: b.triangles.as_slice().to_vec(),
     };
     b.clear();

@@ -417,7 +417,7 @@ impl SurfaceBuilder {
             );
             self.keys.push(key);
             self.positions.push(pos);
-            self.normal_sums.push(normal);
+            self.normals.push(normal);
         }
         id
     }

@@ -53,10 +53,9 @@ pub struct SurfaceBuilder {
     pub keys: Vec<EdgeKey>,
     /// Positions in padded index units.
     pub positions: Vec<[f32; 3]>,
-    /// Unnormalised normals `−∇f` (world units), one per vertex (a
-    /// [`SurfaceBuilder::concatenate_slabs`] or live-mesh vertex made by
-    /// several surfaces sums their equal normals).
-    pub normal_sums: Vec<[f32; 3]>,
+    /// Unnormalised normals `−∇f` (world units), one per vertex: every
+    /// surface making a vertex gives it the same one.
+    pub normals: Vec<[f32; 3]>,
     /// Triangles as vertex indices, counter-clockwise seen from outside.
     pub(crate) triangles: Vec<[u32; 3]>,
 }
@@ -95,7 +94,7 @@ impl SurfaceBuilder {
         self.vertex_of_edge.clear();
         self.keys.clear();
         self.positions.clear();
-        self.normal_sums.clear();
+        self.normals.clear();
         self.triangles.clear();
     }
 
@@ -124,7 +123,7 @@ impl SurfaceBuilder {
             let pos = std::array::from_fn(|i| plo[i] as f32 + t * (phi[i] as f32 - plo[i] as f32));
             self.keys.push(key);
             self.positions.push(pos);
-            self.normal_sums.push(tet.normal(lo, hi, t));
+            self.normals.push(tet.normal(lo, hi, t));
         }
         id
     }
@@ -301,12 +300,12 @@ impl SurfaceBuilder {
         }
         let total: usize = fresh.iter().sum();
         let mut positions = vec![[0.0f32; 3]; total];
-        let mut normal_sums = vec![[0.0f32; 3]; total];
+        let mut normals = vec![[0.0f32; 3]; total];
         let triangle_counts: Vec<usize> = parts.iter().map(|p| p.triangles.len()).collect();
         let mut triangles = vec![[0u32; 3]; triangle_counts.iter().sum()];
         {
             let mut p_rest = positions.as_mut_slice();
-            let mut n_rest = normal_sums.as_mut_slice();
+            let mut n_rest = normals.as_mut_slice();
             let mut t_rest = triangles.as_mut_slice();
             let mut jobs = Vec::with_capacity(parts.len());
             for (t, part) in parts.iter().enumerate() {
@@ -324,7 +323,7 @@ impl SurfaceBuilder {
                         let g = g as usize;
                         if g >= offset && g < offset + p.len() {
                             p[g - offset] = part.positions[i];
-                            n[g - offset] = part.normal_sums[i];
+                            n[g - offset] = part.normals[i];
                         }
                     }
                     for (dst, src) in tr.iter_mut().zip(&part.triangles) {
@@ -339,7 +338,7 @@ impl SurfaceBuilder {
             vertex_of_edge: HashMap::new(),
             keys: Vec::new(),
             positions,
-            normal_sums,
+            normals,
             triangles,
         }
     }
@@ -355,7 +354,7 @@ impl SurfaceBuilder {
     pub fn finish_placed(self, lattice: &Lattice, spacing: [f64; 3], origin: [f64; 3]) -> Mesh {
         let limit = lattice.dims.map(|n| (n - 1) as f32);
         let (mut positions, mut normals, triangles) =
-            clip_to_box(self.positions, self.normal_sums, self.triangles, limit);
+            clip_to_box(self.positions, self.normals, self.triangles, limit);
         // The arithmetic of `EncodedVolume::world`.
         positions
             .par_iter_mut()

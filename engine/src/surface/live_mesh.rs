@@ -5,9 +5,10 @@
 //! The mesh is made of *block surfaces* (see [`crate::surface::extraction_blocks`]),
 //! each owned by a block id. A vertex that carries an edge key (a crossing
 //! of a lattice edge) is one mesh vertex for every block that produces it,
-//! so the mesh stays indexed and watertight across block seams; its normal
-//! is the normalised sum of the blocks' normal sums, added in block order
-//! (so the result does not depend on the order blocks were replaced in).
+//! so the mesh stays indexed and watertight across block seams. Every block
+//! producing a vertex gives it the same position and normal (both are
+//! functions of the vertex: [`crate::surface::gradient`]), so the mesh takes
+//! them from whichever block was marched last.
 //!
 //! Storage:
 //! - vertices live in slots; a slot freed when no block uses it any more is
@@ -22,7 +23,6 @@ use crate::mesh::Mesh;
 use crate::surface::isosurface::EdgeKey;
 use hashbrown::HashMap;
 use rayon::prelude::*;
-use smallvec::SmallVec;
 
 /// The surface one block contributes: positions in padded index units,
 /// unnormalised normal sums, local triangles, and each vertex's edge key
@@ -33,14 +33,11 @@ pub struct BlockSurface {
     pub(crate) keys: Vec<Option<EdgeKey>>,
     /// Vertex positions, padded index units.
     pub(crate) positions: Vec<[f32; 3]>,
-    /// Unnormalised sums of unit `−∇f` directions, world units.
-    pub(crate) normal_sums: Vec<[f32; 3]>,
+    /// Unnormalised normals `−∇f`, world units.
+    pub(crate) normals: Vec<[f32; 3]>,
     /// Triangles as indices into this block's vertices.
     pub(crate) triangles: Vec<[u32; 3]>,
 }
-
-/// The `(block, normal sum)` of every block using a vertex, in block order.
-type Contributions = SmallVec<[(u32, [f32; 3]); 2]>;
 
 /// What the mesh remembers of a block: its vertices' slots and the
 /// positions of its triangles in the mesh.
@@ -60,14 +57,11 @@ pub struct LiveMesh {
     key_of_slot: Vec<Option<EdgeKey>>,
     /// Blocks using each slot.
     refs: Vec<u32>,
-    /// `(block, normal sum)` of every block using each slot.
-    contributions: Vec<Contributions>,
     free: Vec<u32>,
     /// Owner block and index in the owner's list of every triangle.
     triangle_owner: Vec<(u32, u32)>,
     blocks: HashMap<u32, BlockEntry>,
-    /// Slots whose normal changed this frame, and slots whose last user left.
-    touched: Vec<u32>,
+    /// Slots whose last user left this frame.
     released: Vec<u32>,
 }
 
@@ -81,11 +75,9 @@ impl LiveMesh {
             slot_of_key: HashMap::new(),
             key_of_slot: Vec::new(),
             refs: Vec::new(),
-            contributions: Vec::new(),
             free: Vec::new(),
             triangle_owner: Vec::new(),
             blocks: HashMap::new(),
-            touched: Vec::new(),
             released: Vec::new(),
         }
     }
@@ -106,6 +98,13 @@ impl LiveMesh {
         *self = LiveMesh::new(self.spacing, self.origin);
     }
 
+    /// Sets a slot's position (padded index units, placed in the world)
+    /// and its normal (unnormalised).
+    fn set_vertex(&mut self, slot: u32, position: [f32; 3], normal: [f32; 3]) {
+        self.mesh.positions[slot as usize] = self.world(position);
+        self.mesh.normals[slot as usize] = unit(normal);
+    }
+
     fn world(&self, p: [f32; 3]) -> [f32; 3] {
         // The arithmetic of `SurfaceBuilder::finish_placed`.
         [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)
@@ -120,7 +119,6 @@ impl LiveMesh {
             self.mesh.normals.push([0.0; 3]);
             self.key_of_slot.push(key);
             self.refs.push(0);
-            self.contributions.push(SmallVec::new());
             (self.refs.len() - 1) as u32
         };
         if let Some(k) = key {
@@ -162,34 +160,25 @@ impl LiveMesh {
         let mut kept = vec![false; old.slots.len()];
         let mut slots = Vec::with_capacity(surface.keys.len());
         for (i, key) in surface.keys.iter().enumerate() {
-            let normal_sum = surface.normal_sums[i];
             let slot = match key.and_then(|k| old_index.get(&k)) {
                 Some(&j) => {
                     kept[j] = true;
-                    let s = old.slots[j];
-                    let c = &mut self.contributions[s as usize];
-                    let at = c.partition_point(|x| x.0 < block);
-                    c[at].1 = normal_sum;
-                    s
+                    old.slots[j]
                 }
                 None => {
                     let s = match key.and_then(|k| self.slot_of_key.get(&k).copied()) {
                         Some(s) => s,
                         None => self.allocate(*key),
                     };
-                    let c = &mut self.contributions[s as usize];
-                    let at = c.partition_point(|x| x.0 < block);
-                    c.insert(at, (block, normal_sum));
                     self.refs[s as usize] += 1;
                     s
                 }
             };
             // Every block producing a key this frame computes the same
-            // position (the same edge and values); a position from an
-            // earlier frame is replaced, since a changed value re-marches
-            // every block around the vertex.
-            self.mesh.positions[slot as usize] = self.world(surface.positions[i]);
-            self.touched.push(slot);
+            // position and normal (the same edge, levels and values); those
+            // of an earlier frame are replaced, since a changed value or
+            // level re-marches every block around the vertex.
+            self.set_vertex(slot, surface.positions[i], surface.normals[i]);
             slots.push(slot);
         }
         for (j, &s) in old.slots.iter().enumerate() {
@@ -197,12 +186,9 @@ impl LiveMesh {
                 continue;
             }
             let i = s as usize;
-            self.contributions[i].retain(|c| c.0 != block);
             self.refs[i] -= 1;
             if self.refs[i] == 0 {
                 self.released.push(s);
-            } else {
-                self.touched.push(s);
             }
         }
         // Keep the lowest old positions, overwritten; remove the surplus
@@ -264,8 +250,7 @@ impl LiveMesh {
         self.mesh.positions.reserve(vertices);
         self.key_of_slot.reserve(vertices);
         self.refs.reserve(vertices);
-        self.contributions.reserve(vertices);
-        self.touched.reserve(vertices);
+        self.mesh.normals.reserve(vertices);
         self.mesh.triangles.reserve(triangles);
         self.triangle_owner.reserve(triangles);
         self.blocks.reserve(surfaces.len());
@@ -286,18 +271,14 @@ impl LiveMesh {
             self.mesh
                 .positions
                 .push(self.world(first.positions[l as usize]));
-            let mut contributions = Contributions::new();
-            for &(_, block, si, l) in &entries[start..end] {
+            self.mesh.normals.push(unit(first.normals[l as usize]));
+            for &(_, _, si, l) in &entries[start..end] {
                 remaps[si as usize][l as usize] = slot;
-                contributions.push((block, surfaces[si as usize].1.normal_sums[l as usize]));
             }
             self.key_of_slot.push(Some(key));
             self.refs.push((end - start) as u32);
-            self.contributions.push(contributions);
-            self.touched.push(slot);
             start = end;
         }
-        self.mesh.normals = vec![[0.0; 3]; self.refs.len()];
         // The slots so far are the distinct keys, one each.
         let keyed = &self.key_of_slot;
         self.slot_of_key = (0..keyed.len())
@@ -305,14 +286,12 @@ impl LiveMesh {
             .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
             .collect();
         // Vertices without a key: a slot each.
-        for (si, (block, s)) in surfaces.iter().enumerate() {
+        for (si, (_, s)) in surfaces.iter().enumerate() {
             for (l, k) in s.keys.iter().enumerate() {
                 if k.is_none() {
                     let slot = self.allocate(None);
-                    self.mesh.positions[slot as usize] = self.world(s.positions[l]);
-                    self.contributions[slot as usize].push((*block, s.normal_sums[l]));
+                    self.set_vertex(slot, s.positions[l], s.normals[l]);
                     self.refs[slot as usize] = 1;
-                    self.touched.push(slot);
                     remaps[si][l] = slot;
                 }
             }
@@ -337,8 +316,8 @@ impl LiveMesh {
         }
     }
 
-    /// Frees the slots no block uses, normalises the normals that changed
-    /// and compacts the slots when too many are free.
+    /// Frees the slots no block uses and compacts the slots when too many
+    /// are free.
     pub fn finish_frame(&mut self) {
         let mut released = std::mem::take(&mut self.released);
         // A slot can be released, used again and released again in a frame.
@@ -354,19 +333,6 @@ impl LiveMesh {
             }
             self.mesh.normals[i] = [0.0; 3];
             self.free.push(s);
-        }
-        for s in std::mem::take(&mut self.touched) {
-            let i = s as usize;
-            if self.refs[i] == 0 {
-                continue;
-            }
-            let mut sum = [0.0f32; 3];
-            for (_, n) in &self.contributions[i] {
-                for k in 0..3 {
-                    sum[k] += n[k];
-                }
-            }
-            self.mesh.normals[i] = glam::Vec3::from(sum).normalize_or_zero().into();
         }
         if self.free.len() > 1024 && 4 * self.free.len() > self.refs.len() {
             self.compact();
@@ -393,14 +359,12 @@ impl LiveMesh {
             self.mesh.normals[w] = self.mesh.normals[i];
             self.key_of_slot[w] = self.key_of_slot[i];
             self.refs[w] = self.refs[i];
-            self.contributions.swap(w, i);
             w += 1;
         }
         self.mesh.positions.truncate(w);
         self.mesh.normals.truncate(w);
         self.key_of_slot.truncate(w);
         self.refs.truncate(w);
-        self.contributions.truncate(w);
         self.free.clear();
         for s in self.slot_of_key.values_mut() {
             *s = remap[*s as usize];
@@ -416,6 +380,11 @@ impl LiveMesh {
     }
 }
 
+/// `n / |n|`, or zero.
+fn unit(n: [f32; 3]) -> [f32; 3] {
+    glam::Vec3::from(n).normalize_or_zero().into()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -426,7 +395,7 @@ mod tests {
         for x in x0..=x0 + n + 1 {
             s.keys.push(Some((x, x + 1)));
             s.positions.push([x as f32, (x % 2) as f32, 0.0]);
-            s.normal_sums.push([0.0, 0.0, 1.0]);
+            s.normals.push([0.0, 0.0, 1.0]);
         }
         for i in 0..n as u32 {
             s.triangles.push([i, i + 1, i + 2]);
@@ -508,12 +477,13 @@ mod tests {
         t
     }
 
-    /// A strip with per-block normal sums, so shared vertices' normals
-    /// depend on which blocks hold them.
-    fn tilted_strip(x0: u64, n: u64, tilt: f32) -> BlockSurface {
+    /// A strip whose normals vary along it, each a function of its
+    /// vertex's key (as the engine's are).
+    fn tilted_strip(x0: u64, n: u64) -> BlockSurface {
         let mut s = strip(x0, n);
-        for v in &mut s.normal_sums {
-            *v = [tilt, 0.0, 1.0];
+        for (v, k) in s.normals.iter_mut().zip(&s.keys) {
+            let x = k.expect("strips are keyed").0;
+            *v = [(x % 5) as f32 * 0.25, 0.0, 1.0];
         }
         s
     }
@@ -522,28 +492,23 @@ mod tests {
     fn random_replacements_equal_building_the_final_set() {
         let mut rng = crate::input::rng::SplitMix64::new(11);
         let mut live = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
-        let mut state: Vec<Option<(u64, u64, f32)>> = vec![None; 30];
+        let mut state: Vec<Option<(u64, u64)>> = vec![None; 30];
         for _frame in 0..40 {
             for _ in 0..rng.below(8) {
                 let b = rng.below(state.len());
                 state[b] = if rng.below(4) == 0 {
                     None
                 } else {
-                    Some((
-                        rng.below(60) as u64,
-                        1 + rng.below(12) as u64,
-                        rng.below(5) as f32 * 0.25,
-                    ))
+                    Some((rng.below(60) as u64, 1 + rng.below(12) as u64))
                 };
-                let s =
-                    state[b].map_or_else(BlockSurface::default, |(x, n, t)| tilted_strip(x, n, t));
+                let s = state[b].map_or_else(BlockSurface::default, |(x, n)| tilted_strip(x, n));
                 live.replace(b as u32, &s);
             }
             live.finish_frame();
             let mut fresh = LiveMesh::new([0.5, 1.0, 2.0], [1.0, 0.0, -1.0]);
             for (b, st) in state.iter().enumerate() {
-                if let Some((x, n, t)) = *st {
-                    fresh.replace(b as u32, &tilted_strip(x, n, t));
+                if let Some((x, n)) = *st {
+                    fresh.replace(b as u32, &tilted_strip(x, n));
                 }
             }
             fresh.finish_frame();
@@ -559,11 +524,7 @@ mod tests {
         for _ in 0..20 {
             let surfaces: Vec<(u32, BlockSurface)> = (0..rng.below(12) as u32)
                 .map(|b| {
-                    let mut s = tilted_strip(
-                        rng.below(40) as u64,
-                        1 + rng.below(9) as u64,
-                        rng.below(4) as f32 * 0.3,
-                    );
+                    let mut s = tilted_strip(rng.below(40) as u64, 1 + rng.below(9) as u64);
                     // Some vertices without a key (as clipping makes).
                     if rng.below(3) == 0 {
                         s.keys[0] = None;
