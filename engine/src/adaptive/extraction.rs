@@ -81,13 +81,30 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let levels = t.map(|p| self.display_level_of(p));
         let v: [f32; 4] = std::array::from_fn(|j| self.shown_value(decoder, t[j], levels[j], true));
         builder.add_tet(lattice, t, &v, iso, &self.gradients, |j| {
-            let level = levels[j];
-            let s = cube_spacing(lattice, level);
-            self.gradients.at(t[j], s, v[j], |q| {
-                self.shown_value(decoder, q, level, false)
-            })
+            self.shown_gradient(decoder, t[j], levels[j], v[j])
         });
         true
+    }
+
+    /// `∇A_level` at `p` (value `value`), from the frame-to-frame cache
+    /// when it holds that level's (the gradient does not depend on the
+    /// isovalue), else by central differences.
+    fn shown_gradient(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        p: Point,
+        level: u32,
+        value: f32,
+    ) -> [f32; 3] {
+        if let Some(g) = self.gradient_cache.get(p).and_then(|c| c.get(level)) {
+            return g;
+        }
+        let s = cube_spacing(&self.lattice, level);
+        let g = self
+            .gradients
+            .at(p, s, value, |q| self.shown_value(decoder, q, level, false));
+        self.gradient_cache.entry(p).set(level, g);
+        g
     }
 
     /// The display level of vertex `p` (0 where none is recorded).

@@ -16,8 +16,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// extracts the changed blocks; the frame's figures.
     pub(super) fn frame(&mut self, camera: &Camera, scratch: bool) -> Result<FrameStats> {
         self.volume.begin_frame();
-        if self.shown.allocated_bytes() > self.volume.shown_limit_bytes() {
-            self.shown = PagedAtomics::new(self.lattice.padded);
+        // A gradient entry holds twice a shown value's bytes.
+        let limit = self.volume.shown_limit_bytes();
+        if self.shown.allocated_bytes() > limit
+            || self.gradient_cache.allocated_bytes() > limit.saturating_mul(2)
+        {
+            self.forget_shown();
         }
         let view = camera.view_params();
         let t0 = Instant::now();
@@ -83,7 +87,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 // frame (the mesh stays the previous frame's).
                 self.cached_iso = None;
                 self.selection.forget_bounds();
-                self.shown = PagedAtomics::new(self.lattice.padded);
+                self.forget_shown();
                 for d in &self.decoders {
                     d.lock().expect("decoder lock").clear_cache();
                 }
@@ -109,5 +113,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .iter()
             .map(|d| d.lock().expect("decoder lock").coefficient_reads())
             .sum()
+    }
+
+    /// Forgets the shown values and gradients.
+    fn forget_shown(&mut self) {
+        self.shown = PagedAtomics::new(self.lattice.padded);
+        self.gradient_cache = PagedAtomics::new(self.lattice.padded);
     }
 }

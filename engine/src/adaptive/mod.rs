@@ -33,7 +33,7 @@ use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
 use crate::surface::extraction_blocks::BlockLayout;
-use crate::surface::gradient::GradientStencil;
+use crate::surface::gradient::{CachedGradient, GradientStencil};
 use crate::surface::isosurface::EdgeKey;
 use crate::surface::live_mesh::LiveMesh;
 use crate::wavelet::encoded::EncodedVolume;
@@ -95,6 +95,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     shown: PagedAtomics<AtomicU64>,
     /// The central differences of the vertex normals.
     gradients: GradientStencil,
+    /// The gradient last computed at each vertex, with its level.
+    gradient_cache: PagedAtomics<CachedGradient>,
     params: SelectionParams,
     selection: Selection,
     /// Decoder cache entries beyond which the cache is cleared between frames.
@@ -196,6 +198,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             display_level: PagedAtomics::new(lattice.padded),
             shown: PagedAtomics::new(lattice.padded),
             gradients: GradientStencil::new(&lattice, spacing),
+            gradient_cache: PagedAtomics::new(lattice.padded),
             spacing,
             origin,
             lattice,

@@ -18,6 +18,7 @@
 
 use crate::diamond::tetrahedra::UniformTiling;
 use crate::wavelet::lattice::Lattice;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// The axis-aligned step `s` between neighbouring points of the level-`level`
 /// lattice: the side of the uniform level's cells.
@@ -91,3 +92,39 @@ impl GradientStencil {
 
 /// One end of a crossing edge: lattice point, value, gradient.
 pub type End = ([u32; 3], f32, [f32; 3]);
+
+/// A gradient shared between threads with the level it is of: written by
+/// any thread that computes it, read by any that needs it. Every writer of
+/// a level writes the same bits (the gradient is a function of the point
+/// and the level), and the level is published after the components, so a
+/// reader that sees a level sees that level's components.
+#[derive(Debug, Default)]
+pub struct CachedGradient {
+    /// `level + 1`, 0 for none.
+    tag: AtomicU32,
+    components: [AtomicU32; 3],
+}
+
+impl CachedGradient {
+    /// The gradient of `level`, if it is the one held.
+    #[inline]
+    pub fn get(&self, level: u32) -> Option<[f32; 3]> {
+        (self.tag.load(Ordering::Acquire) == level + 1).then(|| {
+            self.components
+                .each_ref()
+                .map(|c| f32::from_bits(c.load(Ordering::Relaxed)))
+        })
+    }
+
+    /// Holds `g` as the gradient of `level`.
+    #[inline]
+    pub fn set(&self, level: u32, g: [f32; 3]) {
+        // Withdraw the old level first: a reader must not pair it with the
+        // new components.
+        self.tag.store(0, Ordering::Relaxed);
+        for (c, v) in self.components.iter().zip(g) {
+            c.store(v.to_bits(), Ordering::Relaxed);
+        }
+        self.tag.store(level + 1, Ordering::Release);
+    }
+}
