@@ -268,23 +268,44 @@ fn a_compressed_chunk_that_does_not_decode_is_refused_by_name() {
 }
 
 #[test]
-fn integer_metadata_codes_are_the_range_values_themselves() {
-    // Integer approximations have integer ranges: a step-1 grid codes them
-    // without widening (the f32 grid of the same data widens them).
+fn integer_metadata_ranges_lie_on_integers_of_a_byte_wide_grid() {
+    // Integer approximations have integer ranges: the grid is the integers
+    // of the least power-of-two step whose 256 codes span them, so every
+    // code fits a byte and each bound moves outward by less than a step.
     let volume = random_volume([21, 18, 15], SampleType::U8, 12);
     let e = EncodedVolume::encode_with_transform(&volume, Some(2), Transform::Integer, |_, _| {})
         .unwrap();
     let exact = DiamondMeta::compute_exact(&e);
     let meta = DiamondMeta::compute(&e);
-    assert_eq!(meta.quantization().range_step, 1.0);
+    let q = meta.quantization();
+    let step = q.range_step;
+    assert!(step >= 1.0 && step.log2().fract() == 0.0, "step {step}");
+    assert_eq!(q.range_base.fract(), 0.0);
+    let (lo_min, hi_max) = (0..meta.len())
+        .filter(|&i| exact.range_lo[i] <= exact.range_hi[i])
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), i| {
+            (l.min(exact.range_lo[i]), h.max(exact.range_hi[i]))
+        });
+    // The least such step: half of it would not span the hull.
+    assert!(q.range_base + 255.0 * step >= hi_max as f64);
+    assert!(step == 1.0 || q.range_base + 255.0 * step / 2.0 < hi_max as f64);
+    assert!(q.range_base <= lo_min as f64);
     let mut ranges = 0;
     for i in 0..meta.len() {
         if exact.range_lo[i] <= exact.range_hi[i] {
+            let (_, _, hi_code) = meta.codes(i);
+            assert!(hi_code <= 255, "entry {i}: code {hi_code}");
+            let (lo, hi) = meta.range(i);
+            let (xl, xh) = (exact.range_lo[i] as f64, exact.range_hi[i] as f64);
             assert_eq!(exact.range_lo[i].fract(), 0.0);
-            assert_eq!(
-                meta.range(i),
-                (exact.range_lo[i], exact.range_hi[i]),
-                "entry {i}"
+            assert!(lo.fract() == 0.0 && hi.fract() == 0.0, "entry {i}");
+            assert!(
+                (lo as f64) <= xl && xl < lo as f64 + step,
+                "entry {i}: {lo} for {xl}"
+            );
+            assert!(
+                (hi as f64) >= xh && xh > hi as f64 - step,
+                "entry {i}: {hi} for {xh}"
             );
             ranges += 1;
         }

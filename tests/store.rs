@@ -206,10 +206,11 @@ fn read_header_of(bytes: &[u8]) -> tetralod::store::StoreHeader {
     StoreReader::open(&path).unwrap().header().clone()
 }
 
-/// A genuine version-3 store holding what version-4 store `v4` holds: the
+/// A genuine version-3 store holding what current store `v4` (version 4 or
+/// later: the chunk index) holds: the
 /// chunk tables in the JSON, no chunk index, version 3 in the prefix and
 /// the header.
-fn v3_from_v4(v4: &[u8]) -> Vec<u8> {
+fn v3_of_current(v4: &[u8]) -> Vec<u8> {
     let old_start = header_len(v4);
     let mut json = header_with_json_chunks(v4);
     json["version"] = 3.into();

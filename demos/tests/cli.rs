@@ -41,7 +41,7 @@ fn encode_info_decode_extract_round_trip() {
     }
     assert_eq!(info["meta_bytes"], meta.iter().sum::<u64>());
     assert_eq!(enc["meta_bytes"], info["meta_bytes"]);
-    assert_eq!(info["format_version"], 4);
+    assert_eq!(info["format_version"], 5);
     assert_eq!(info["transform"], "f32");
     assert_eq!(info["coefficient_encoding"], "f32le");
 
@@ -151,7 +151,7 @@ fn integer_encode_is_lossless_and_compact() {
     let info = ok_json(&["info", "int.tlod", "--json"], d);
     assert_eq!(info["transform"], "integer");
     assert_eq!(info["coefficient_encoding"], "zigzag-planes-zstd");
-    assert_eq!(info["diamond_encoding"], "q5-planes-zstd");
+    assert_eq!(info["diamond_encoding"], "q5-based-planes-zstd");
     assert_eq!(info["file_bytes"], int["bytes"]);
     // The full decode is the input, exactly.
     ok_json(&["decode", "int.tlod", "-o", "back.raw", "--json"], d);

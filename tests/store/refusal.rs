@@ -189,7 +189,7 @@ fn other_format_versions_are_refused() {
     // another version.
     for (version, why) in [
         (99u32, "newer tetralod"),
-        (5, "newer tetralod"),
+        (6, "newer tetralod"),
         (0, "damaged"),
     ] {
         std::fs::write(&path, &original).unwrap();
@@ -200,14 +200,14 @@ fn other_format_versions_are_refused() {
         let msg = assert_refused(
             read_store(&path),
             &path,
-            &["not supported", "reads versions 2 to 4", why],
+            &["not supported", "reads versions 2 to 5", why],
         );
         assert!(msg.contains(&format!("format version {version} ")), "{msg}");
         assert_refused(read_header(&path), &path, &["version"]);
     }
-    // A damaged prefix (a flipped bit) beside an intact header saying 4 is
+    // A damaged prefix (a flipped bit) beside an intact header saying 5 is
     // damage, not a newer tetralod.
-    for version in [0u32, 5, 6, 0x104, 4 | 1 << 31] {
+    for version in [0u32, 6, 7, 0x105, 5 | 1 << 31] {
         let mut bytes = original.clone();
         bytes[8..12].copy_from_slice(&version.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
@@ -218,7 +218,7 @@ fn other_format_versions_are_refused() {
                 "corrupted",
                 "damaged",
                 &format!("format version {version} "),
-                "says 4",
+                "says 5",
             ],
         );
         assert!(!msg.contains("newer"), "{msg}");
@@ -278,7 +278,41 @@ fn v1_from_raw(raw: &[u8]) -> Vec<u8> {
 }
 
 #[test]
-fn a_version_3_store_is_read_like_the_version_4_store() {
+fn a_version_4_store_is_read_like_the_version_5_store() {
+    // Version 4 wrote raw `q5` chunks as version 5 does (it lacked only the
+    // based encoding): the raw store relabelled is a genuine version-4
+    // store, integer grids of step 1 included.
+    let dir = tempfile::tempdir().unwrap();
+    use tetralod::wavelet::transform::Transform;
+    let volume = Volume::from_fn([17, 12, 9], SampleType::I16, |x, y, z| {
+        ((x * 977 + y * 131 + z * 4093) % 6000) as f32 - 1500.0
+    })
+    .unwrap();
+    for transform in [Transform::F32, Transform::Integer] {
+        let enc =
+            EncodedVolume::encode_with_transform(&volume, Some(2), transform, |_, _| {}).unwrap();
+        let path = dir.path().join("v5.tlod");
+        write_raw_store(&path, &enc).unwrap();
+        let old = dir.path().join("v4.tlod");
+        std::fs::copy(&path, &old).unwrap();
+        rewrite_header(&old, &[], |v, _| v["version"] = 4.into());
+        let mut bytes = std::fs::read(&old).unwrap();
+        bytes[8..12].copy_from_slice(&4u32.to_le_bytes());
+        std::fs::write(&old, &bytes).unwrap();
+        assert_eq!(read_header(&old).unwrap().version, 4);
+        let (e4, m4) = read_store_with_meta(&old).unwrap();
+        let (e5, m5) = read_store_with_meta(&path).unwrap();
+        assert_eq!(
+            bits(&e4.coefficients),
+            bits(&e5.coefficients),
+            "{transform:?}"
+        );
+        assert_eq!(meta_bits(&m4), meta_bits(&m5), "{transform:?}");
+    }
+}
+
+#[test]
+fn a_version_3_store_is_read_like_the_current_store() {
     let dir = tempfile::tempdir().unwrap();
     let enc = encoded([17, 9, 13], Some(3));
     for (name, path) in [
@@ -290,7 +324,7 @@ fn a_version_3_store_is_read_like_the_version_4_store() {
         }),
     ] {
         let v4 = std::fs::read(&path).unwrap();
-        let v3 = v3_from_v4(&v4);
+        let v3 = v3_of_current(&v4);
         // The chunk tables moved from the index into the JSON.
         assert!(json_end(&v3) > header_len(&v4), "{name}");
         let old = dir.path().join("v3.tlod");
@@ -344,7 +378,7 @@ fn a_version_1_store_is_refused_with_advice_to_re_encode() {
     std::fs::write(&path, &v1).unwrap();
     let needles = [
         "format version 1 is no longer supported",
-        "reads versions 2 to 4",
+        "reads versions 2 to 5",
         "older tetralod",
         "re-encode the volume with `tetralod encode`",
     ];

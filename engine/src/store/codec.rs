@@ -14,6 +14,7 @@
 //! | `zigzag-planes-zstd` | integer coefficients | zstd of: one byte `P` (0…4), then the `P` low byte planes of the zigzag codes (`2v` for `v ≥ 0`, `−2v − 1` below) |
 //! | `q5` | diamond metadata | 5 bytes a vertex: u8 error code, u16 lo and hi codes (little endian) |
 //! | `q5-planes-zstd` | diamond metadata | zstd of the 5 byte planes of the `q5` records |
+//! | `q5-based-planes-zstd` | diamond metadata | the u16 base `B`, then three zstd frames, the first two after their u32 length: the error plane; the two planes of the lo codes less `B` (mod 2^16); those of the hi codes less `B` |
 //!
 //! `P` is the fewest planes that hold every code of the chunk (0 when all
 //! are zero). Each zstd chunk is one zstd frame holding the content size.
@@ -28,6 +29,9 @@ pub const ZIGZAG_PLANES_ZSTD: &str = "zigzag-planes-zstd";
 pub const Q5: &str = "q5";
 /// Byte planes of quantized diamond metadata, zstd.
 pub const Q5_PLANES_ZSTD: &str = "q5-planes-zstd";
+/// Byte planes of quantized diamond metadata relative to the chunk's least
+/// lo code, zstd.
+pub const Q5_BASED_PLANES_ZSTD: &str = "q5-based-planes-zstd";
 
 use super::meta_planes::MetaPlanes;
 
@@ -37,7 +41,7 @@ const Q5_BYTES: usize = 5;
 /// The coefficient encodings this tetralod reads.
 pub const COEFFICIENT_ENCODINGS: [&str; 3] = [F32LE, F32_PLANES_ZSTD, ZIGZAG_PLANES_ZSTD];
 /// The diamond metadata encodings this tetralod reads.
-pub const DIAMOND_ENCODINGS: [&str; 2] = [Q5, Q5_PLANES_ZSTD];
+pub const DIAMOND_ENCODINGS: [&str; 3] = [Q5, Q5_PLANES_ZSTD, Q5_BASED_PLANES_ZSTD];
 
 /// The zstd level of compressed stores unless told otherwise.
 pub const DEFAULT_ZSTD_LEVEL: i32 = 3;
@@ -122,6 +126,28 @@ pub fn encode_meta(encoding: &str, records: &[[u8; Q5_BYTES]], zstd_level: i32) 
     match encoding {
         Q5 => flat.collect(),
         Q5_PLANES_ZSTD => compress(&meta_planes_of(records), zstd_level),
+        Q5_BASED_PLANES_ZSTD => {
+            let n = records.len();
+            let base = records
+                .iter()
+                .map(|r| (lo_of(r), hi_of(r)))
+                .filter(|(lo, hi)| lo <= hi)
+                .map(|(lo, _)| lo)
+                .min()
+                .unwrap_or(0);
+            let mut planes = meta_planes_of(records);
+            shift_range_planes(&mut planes, n, base.wrapping_neg());
+            let mut bytes = base.to_le_bytes().to_vec();
+            let fields = [&planes[..n], &planes[n..3 * n], &planes[3 * n..]];
+            for (k, field) in fields.into_iter().enumerate() {
+                let frame = compress(field, zstd_level);
+                if k < 2 {
+                    bytes.extend_from_slice(&(frame.len() as u32).to_le_bytes());
+                }
+                bytes.extend_from_slice(&frame);
+            }
+            bytes
+        }
         _ => unreachable!("unknown diamond encoding {encoding:?}"),
     }
 }
@@ -172,8 +198,60 @@ pub fn decode_meta_planes(
             check_len(raw.len(), Q5_BYTES * n)?;
             Ok(raw)
         }
+        Q5_BASED_PLANES_ZSTD => {
+            let (base, mut rest) = split_prefix(bytes, 2)?;
+            let base = u16::from_le_bytes([base[0], base[1]]);
+            let mut planes = Vec::with_capacity(Q5_BYTES * n);
+            for (k, width) in [1, 2, 2].into_iter().enumerate() {
+                let frame = if k < 2 {
+                    let (len, after) = split_prefix(rest, 4)?;
+                    let len = u32::from_le_bytes(len.try_into().expect("4 bytes")) as usize;
+                    let (frame, after) = split_prefix(after, len)?;
+                    rest = after;
+                    frame
+                } else {
+                    rest
+                };
+                let field = decompress(frame, width * n)?;
+                check_len(field.len(), width * n)?;
+                planes.extend_from_slice(&field);
+            }
+            shift_range_planes(&mut planes, n, base);
+            Ok(planes)
+        }
         _ => Err(format!("unknown diamond encoding {encoding:?}")),
     }
+}
+
+/// The lo code of a `q5` record.
+fn lo_of(r: &[u8; Q5_BYTES]) -> u16 {
+    u16::from_le_bytes([r[1], r[2]])
+}
+
+/// The hi code of a `q5` record.
+fn hi_of(r: &[u8; Q5_BYTES]) -> u16 {
+    u16::from_le_bytes([r[3], r[4]])
+}
+
+/// Adds `d` (mod 2^16) to the lo and hi codes of `n` records in byte
+/// planes (planes 1–2 and 3–4 are the low and high bytes of lo and hi).
+fn shift_range_planes(planes: &mut [u8], n: usize, d: u16) {
+    for first in [1, 3] {
+        let (low, high) = planes[first * n..(first + 2) * n].split_at_mut(n);
+        for (l, h) in low.iter_mut().zip(high.iter_mut()) {
+            let [a, b] = u16::from_le_bytes([*l, *h]).wrapping_add(d).to_le_bytes();
+            (*l, *h) = (a, b);
+        }
+    }
+}
+
+/// The first `len` bytes of `bytes` and the rest, or an error when it is
+/// shorter.
+fn split_prefix(bytes: &[u8], len: usize) -> Result<(&[u8], &[u8]), String> {
+    if bytes.len() < len {
+        return Err(format!("{} bytes where a field needs {len}", bytes.len()));
+    }
+    Ok(bytes.split_at(len))
 }
 
 fn check_len(have: usize, want: usize) -> Result<(), String> {
@@ -363,6 +441,38 @@ mod tests {
                 kept
             );
         }
+    }
+
+    #[test]
+    fn based_metadata_codes_need_only_their_low_bytes() {
+        // A chunk's ranges high on the grid but within 256 codes of each
+        // other: relative to the least lo, the high planes are constant.
+        let mut rng = crate::input::rng::SplitMix64::new(9);
+        let records: Vec<[u8; 5]> = (0..4096)
+            .map(|_| {
+                let lo = 40_000 + rng.below(200) as u16;
+                let hi = lo + rng.below(50) as u16;
+                let [l0, l1] = lo.to_le_bytes();
+                let [h0, h1] = hi.to_le_bytes();
+                [rng.below(256) as u8, l0, l1, h0, h1]
+            })
+            .collect();
+        let plain = encode_meta(Q5_PLANES_ZSTD, &records, DEFAULT_ZSTD_LEVEL);
+        let based = encode_meta(Q5_BASED_PLANES_ZSTD, &records, DEFAULT_ZSTD_LEVEL);
+        assert_eq!(
+            decode_meta(Q5_BASED_PLANES_ZSTD, &based, 4096).unwrap(),
+            records
+        );
+        // The error plane and the two low planes are incompressible noise
+        // here: about 3 bytes a record, where the plain planes carry the
+        // varying high bytes too.
+        assert!(based.len() < 3 * 4096 + 256, "{} bytes", based.len());
+        assert!(
+            based.len() < plain.len(),
+            "{} against {}",
+            based.len(),
+            plain.len()
+        );
     }
 
     #[test]

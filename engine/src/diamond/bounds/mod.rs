@@ -41,8 +41,9 @@
 //! The error and range are computed in f32/f64 ([`ExactMeta`]) and then
 //! quantized to 5 bytes a vertex, the same in memory and in a store: a u8
 //! error code on a logarithmic grid rounded up, and two u16 range codes on a
-//! uniform grid over the volume's range hull, lo rounded down and hi rounded
-//! up (see [`Quantization`]). The decoded bounds contain the exact ones, and
+//! uniform grid over the volume's range hull (of 256 integer codes for the
+//! integer transform), lo rounded down and hi rounded up (see
+//! [`Quantization`]). The decoded bounds contain the exact ones, and
 //! since every rounding is monotone, nested exact bounds give nested decoded
 //! bounds: the split predicate stays monotone.
 

@@ -34,6 +34,9 @@ pub(super) const fn pack(error: u8, lo: u16, hi: u16) -> [u8; META_CODE_BYTES] {
 /// Error codes per octave of the logarithmic grid.
 const ERROR_CODES_PER_OCTAVE: u32 = 16;
 
+/// The last code of a range grid whose codes fit a byte.
+const BYTE_CODES: f64 = 255.0;
+
 /// `2^(r/16)` for `r = 0 … 15`, as literals so that the error table is the
 /// same on every platform (it is rebuilt from the stored `e_min`).
 const ROOTS: [f64; 16] = [
@@ -99,7 +102,10 @@ fn error_grid(e_min: f64, c: u8) -> f32 {
 ///   true one, and the coding is monotone (nested ranges stay nested).
 ///   `(65535, 0)` ([`EMPTY_RANGE`]) is the empty range. Where the data hold
 ///   infinite values, lo code 0 decodes to `−∞` (`open_below`) and hi code
-///   65535 to `+∞` (`open_above`).
+///   65535 to `+∞` (`open_above`). The f32 transform's grid has 65536
+///   codes over the hull; the integer transform's holds integers, its step
+///   the least power of two for which codes `0 … 255` span the hull
+///   ([`Quantization::with_integer_grid`]).
 /// - Error: u8 codes on the logarithmic grid `e_min·2^((c−1)/16)` for
 ///   `c ≥ 1` (code 0 is exactly 0), rounded up to f32: a code is the
 ///   smallest whose value is `≥` the true error, so the decoded error
@@ -230,15 +236,22 @@ impl Quantization {
         Self::fit_hull(hull)
     }
 
-    /// These grids with a range step of 1 where that spans the range, for
-    /// metadata whose range values are all integers (the integer
-    /// transform): codes are then the values themselves and lose nothing.
-    /// Their high bytes are nearly constant, which the compressed store
-    /// squeezes out (a third smaller on MNI).
+    /// These grids with the range step the least power of two (at least 1)
+    /// for which 256 codes span the range, for metadata whose range values
+    /// are all integers (the integer transform): the grid holds the
+    /// integers of that step, and every code fits a byte, which the
+    /// compressed store keeps in one plane. Against step 1 (16-bit data,
+    /// thousands of codes) the metadata shrinks to about half, and the
+    /// ranges, rounded outward by less than a step, cull about 1% fewer
+    /// leaves (the triangles are the same: docs/BENCHMARKS.md, *Store size*).
     pub(crate) fn with_integer_grid(mut self) -> Self {
         let top = self.range_base + u16::MAX as f64 * self.range_step;
         if self.range_base.fract() == 0.0 && top - self.range_base <= u16::MAX as f64 {
-            self.range_step = 1.0;
+            let mut step = 1.0;
+            while self.range_base + BYTE_CODES * step < top {
+                step *= 2.0;
+            }
+            self.range_step = step;
         }
         self
     }

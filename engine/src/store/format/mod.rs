@@ -1,9 +1,9 @@
-//! The `.tlod` file format, version 4 (DESIGN §7). All integers little endian.
+//! The `.tlod` file format, version 5 (DESIGN §7). All integers little endian.
 //!
 //! ```text
 //! offset  size  content
 //! 0       8     magic b"TLOD\r\n\x1a\n"
-//! 8       4     u32 format version (4)
+//! 8       4     u32 format version (5)
 //! 12      4     u32 L: length of the header JSON in bytes
 //! 16      L     header, UTF-8 JSON (padded with spaces so the payload starts
 //!               at a multiple of 8)
@@ -34,7 +34,7 @@
 //! objects (version 3) they made a 15.4 MB header that took most of the
 //! time to open the store; the index is 1.8 MB and is read without parsing.
 //!
-//! Version 4 writes, in this order, one `"coarsest"` section (level 0), then
+//! Version 5 writes, in this order, one `"coarsest"` section (level 0), then
 //! for each level `ℓ = 1 ..= 3K` its `"details"` section followed by its
 //! `"diamonds"` section. The file is progressive: any prefix that holds both
 //! sections of levels `1 ..= ℓ` (and level 0) reconstructs level `ℓ` and
@@ -51,8 +51,10 @@
 //!   ([`crate::diamond::bounds::DiamondMeta`]) of the same vertices in the same
 //!   order, quantized, 5 bytes a vertex: the u8 code of the nested error,
 //!   then the u16 codes of the nested range's lo and hi (little endian),
-//!   decoded with the header's `diamond_quantization`; raw (`"q5"`) or in
-//!   byte planes with zstd (`"q5-planes-zstd"`). Its chunk table has the
+//!   decoded with the header's `diamond_quantization`; raw (`"q5"`), in
+//!   byte planes with zstd (`"q5-planes-zstd"`), or in byte planes relative
+//!   to the chunk's least lo code with zstd (`"q5-based-planes-zstd"`, what
+//!   compressed stores write). Its chunk table has the
 //!   same chunks as the level's details.
 //! - Every chunk is encoded on its own (random access), and its CRC32 is
 //!   over its stored (compressed) bytes, so damage is found before
@@ -60,6 +62,12 @@
 //!   corrupted.
 //!   Level 0 has none (its vertices are no diamonds: readers fill in
 //!   [`NO_DIAMOND`](crate::diamond::bounds::NO_DIAMOND)); the sphere radii are arithmetic and not stored.
+//!
+//! Version 4 is version 5 without the `"q5-based-planes-zstd"` encoding,
+//! and its integer stores kept the metadata's ranges on the grid of step 1
+//! (version 5's integer stores use the least power-of-two step of at most
+//! 256 codes: [`crate::diamond::bounds::Quantization`]); a version-5 reader
+//! reads it as it is.
 //!
 //! Version 3 (the same, but each section's chunk table in the JSON as
 //! `chunks`: absolute `offset`, `length`, `crc32` and `vertices` per chunk,
@@ -104,7 +112,7 @@ use crate::diamond::bounds::META_CODE_BYTES;
 /// The first 8 bytes of every store (PNG-style: catches text-mode mangling).
 pub const MAGIC: [u8; 8] = *b"TLOD\r\n\x1a\n";
 /// The version this tetralod writes.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 /// The oldest version this tetralod reads.
 pub const MIN_SUPPORTED_VERSION: u32 = 2;
 /// The only coefficient encoding of version 2.

@@ -56,7 +56,7 @@ impl StoreOptions {
         match (self.compress, transform) {
             (false, _) => (codec::F32LE, codec::Q5),
             (true, Transform::F32) => (codec::F32_PLANES_ZSTD, codec::Q5_PLANES_ZSTD),
-            (true, Transform::Integer) => (codec::ZIGZAG_PLANES_ZSTD, codec::Q5_PLANES_ZSTD),
+            (true, Transform::Integer) => (codec::ZIGZAG_PLANES_ZSTD, codec::Q5_BASED_PLANES_ZSTD),
         }
     }
 }
