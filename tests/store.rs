@@ -87,7 +87,7 @@ fn header_json(bytes: &[u8]) -> serde_json::Value {
     serde_json::from_slice(&bytes[16..json_end(bytes) - 4]).unwrap()
 }
 
-/// Where the payload starts: after the JSON and (version 4) the chunk
+/// Where the payload starts: after the JSON and (versions 4 and later) the chunk
 /// index of 8 bytes a chunk.
 fn header_len(bytes: &[u8]) -> usize {
     let entries = header_json(bytes)["chunk_index"]["entries"]

@@ -248,12 +248,12 @@ pub(super) struct HeaderJson {
     pub(super) levels: Vec<LevelJson>,
     pub(super) file_size: u64,
     pub(super) sections: Vec<SectionJson>,
-    /// The binary chunk index after the header (version 4).
+    /// The binary chunk index after the header (versions 4 and later).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(super) chunk_index: Option<ChunkIndexJson>,
 }
 
-/// The size and checksum of the binary chunk index (version 4).
+/// The size and checksum of the binary chunk index (versions 4 and later).
 #[derive(Serialize, Deserialize)]
 pub(super) struct ChunkIndexJson {
     /// Entries of 8 bytes: u32 length, u32 crc32.
@@ -300,7 +300,7 @@ pub(super) struct SectionJson {
     /// The chunk table in the JSON (versions 2 and 3).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub(super) chunks: Vec<ChunkJson>,
-    /// The section's chunks in the binary chunk index (version 4): entries
+    /// The section's chunks in the binary chunk index (versions 4 and later): entries
     /// `chunk_first .. chunk_first + chunk_count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(super) chunk_count: Option<u64>,

@@ -1,5 +1,5 @@
 //! Reading a store: [`StoreReader`] opens a file and validates its header
-//! (the fixed prefix, the header JSON and, in version 4, the binary chunk
+//! (the fixed prefix, the header JSON and, from version 4, the binary chunk
 //! index), then reads whole levels in one span or single chunks on demand,
 //! every chunk checksum verified before it is decoded.
 
@@ -470,7 +470,7 @@ fn read_and_validate_header(path: &Path, file: &mut File, file_len: u64) -> Resu
         let tables = json_chunk_tables(path, &mut h)?;
         return validate(path, h, version, json_end, tables);
     }
-    // Version 4: the binary chunk index follows the header.
+    // Versions 4 and later: the binary chunk index follows the header.
     let (header_bytes, entries) = read_chunk_index(path, file, file_len, &h, json_end)?;
     let tables = indexed_chunk_tables(path, &h, &entries)?;
     validate(path, h, version, header_bytes, tables)
@@ -557,7 +557,7 @@ fn read_header_json<H: serde::de::DeserializeOwned>(
 }
 
 /// The bytes before the payload and the entries `(length, crc32)` of the
-/// version 4 binary chunk index, which starts at `json_end`; its checksum
+/// binary chunk index (versions 4 and later), which starts at `json_end`; its checksum
 /// verified.
 fn read_chunk_index(
     path: &Path,

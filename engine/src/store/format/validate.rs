@@ -94,7 +94,7 @@ pub(super) fn json_chunk_tables(path: &Path, h: &mut HeaderJson) -> Result<Vec<V
     Ok(tables)
 }
 
-/// The chunk tables of a version 4 header: each section's entries of the
+/// The chunk tables of a header of version 4 or later: each section's entries of the
 /// binary index, laid end to end from the section's offset (they must make
 /// up its length). The index is covered by its own checksum, so the
 /// section checksums (combinations of the chunks') are not recomputed
@@ -544,7 +544,7 @@ impl SectionTable<'_> {
 
     /// The section with its chunk table checked against the layout: the
     /// chunk count, the section's length (the level table's), every chunk's
-    /// vertex count (version 4 leaves them to the layout) and, in a
+    /// vertex count (versions 4 and later leave them to the layout) and, in a
     /// fixed-size encoding, its length.
     fn with_layout_chunks(
         &self,
