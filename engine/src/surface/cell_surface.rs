@@ -241,10 +241,17 @@ pub struct LevelField<'a> {
 }
 
 impl LevelField<'_> {
-    /// `∇f` at padded point `x` with value `fx`.
+    /// `∇f` at padded point `x` (linear index `at`) with value `fx`.
     #[inline]
-    fn gradient(&self, x: [u32; 3], fx: f32) -> [f32; 3] {
+    fn gradient(&self, x: [u32; 3], at: u64, fx: f32) -> [f32; 3] {
         let [px, py, _] = self.padded;
+        if self.stencil.interior(x, self.cube) {
+            let s = self.cube as isize;
+            let strides = [1, px as isize, (px * py) as isize];
+            return self.stencil.at_interior(self.cube, |i, d| {
+                self.values[(at as isize + d * s * strides[i]) as usize]
+            });
+        }
         self.stencil.at(x, self.cube, fx, |q| {
             self.values[q[0] as usize + px * (q[1] as usize + py * q[2] as usize)]
         })
@@ -411,8 +418,8 @@ impl SurfaceBuilder {
             let (pl, ph): ([u32; 3], [u32; 3]) = (point(lo), point(hi));
             let pos = std::array::from_fn(|i| pl[i] as f32 + t * (ph[i] as f32 - pl[i] as f32));
             let normal = field.stencil.crossing_normal(
-                (pl, vl, field.gradient(pl, vl)),
-                (ph, vh, field.gradient(ph, vh)),
+                (pl, vl, field.gradient(pl, cell.index[lo as usize], vl)),
+                (ph, vh, field.gradient(ph, cell.index[hi as usize], vh)),
                 t,
             );
             self.keys.push(key);

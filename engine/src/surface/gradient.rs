@@ -76,6 +76,22 @@ impl GradientStencil {
         })
     }
 
+    /// Whether both neighbours of `x` at step `s` lie inside the box on
+    /// every axis (so that [`GradientStencil::at`] takes central
+    /// differences throughout).
+    #[inline]
+    pub fn interior(&self, x: [u32; 3], s: u32) -> bool {
+        (0..3).all(|i| x[i] >= s && x[i] + s <= self.last[i])
+    }
+
+    /// [`GradientStencil::at`] of an interior point (see
+    /// [`GradientStencil::interior`]), the neighbours `x ± s·e_i` given by
+    /// `value(i, ±1)`: the same arithmetic, without the per-axis cases.
+    #[inline]
+    pub fn at_interior(&self, s: u32, mut value: impl FnMut(usize, isize) -> f32) -> [f32; 3] {
+        std::array::from_fn(|i| central(value(i, 1), value(i, -1), self.inv_spacing[i] / s as f32))
+    }
+
     /// The unnormalised normal of a crossing at `t` from the end `lo`
     /// (point, value, gradient) to the end `hi`: `−∇f` interpolated, or the
     /// edge's direction toward its lower value where that vanishes.
@@ -88,6 +104,12 @@ impl GradientStencil {
         let toward_lo = if hi.1 > lo.1 { 1.0 } else { -1.0 };
         std::array::from_fn(|i| toward_lo * (lo.0[i] as f32 - hi.0[i] as f32) * self.spacing[i])
     }
+}
+
+/// A central difference `(f(x + s) − f(x − s)) / 2s`, `scale = 1/(s·spacing)`.
+#[inline]
+fn central(ahead: f32, behind: f32, scale: f32) -> f32 {
+    (ahead - behind) * (0.5 * scale)
 }
 
 /// One end of a crossing edge: lattice point, value, gradient.
