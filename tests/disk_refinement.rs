@@ -21,7 +21,7 @@ use tetralod::store::disk_volume::{coefficient_footprint, DiskVolume};
 use tetralod::store::{chunk_of_vertex, StoreReader};
 use tetralod::wavelet::lattice::Lattice;
 use tetralod::{EncodedVolume, Mesh, Volume};
-use tetralod_tests::{data_path, padded_points, random_camera, Rng};
+use tetralod_tests::{cut_store_after, data_path, padded_points, random_camera, Rng};
 
 fn params(iso: f32, tau: f64) -> SelectionParams {
     SelectionParams {
@@ -235,18 +235,16 @@ fn a_store_cut_short_opens_and_its_missing_chunks_are_errors() {
     let volume = generate(Synthetic::Sphere, 33);
     let p = params(Synthetic::Sphere.default_iso(), 0.0);
     let (path, _) = store_and_memory_engine(&volume, Some(3), dir.path(), p);
-    let bytes = std::fs::read(&path).unwrap();
-    // Keep levels 0 ..= 3 (an interrupted download); finer chunks are gone.
-    let end = StoreReader::open(&path).unwrap().header().prefix_len(3) as usize;
-    // The prefix ends where level 3's diamond metadata ends.
     let s3 = StoreReader::open(&path)
         .unwrap()
         .header()
         .meta_section(3)
         .unwrap()
         .clone();
-    assert_eq!(end as u64, s3.offset + s3.length);
-    std::fs::write(&path, &bytes[..end]).unwrap();
+    // Keep levels 0 ..= 3 (an interrupted download); finer chunks are gone.
+    let end = cut_store_after(&path, 3);
+    // The prefix ends where level 3's diamond metadata ends.
+    assert_eq!(end, s3.offset + s3.length);
     let mut disk = AdaptiveEngine::open(&path, p, 1 << 20).unwrap();
     let (lo, hi) = disk.world_box();
     let cam = Camera::fit(lo, hi, tetralod::camera::View::Iso, 400, 300, 45.0);

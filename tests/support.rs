@@ -223,3 +223,19 @@ pub fn max_normal_angle(a: &tetralod::Mesh, b: &tetralod::Mesh, quantum: f32) ->
         })
         .fold(0.0, f64::max)
 }
+
+/// Cuts the store at `path` after level `level`, as an interrupted
+/// download leaves it (finer chunks gone); the new length.
+pub fn cut_store_after(path: &std::path::Path, level: u32) -> u64 {
+    let end = tetralod::StoreReader::open(path)
+        .unwrap()
+        .header()
+        .prefix_len(level);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .unwrap()
+        .set_len(end)
+        .unwrap();
+    end
+}

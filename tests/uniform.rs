@@ -356,29 +356,14 @@ fn gradient_normals_of_a_sphere_beat_its_facet_normals() {
     let encoded = EncodedVolume::encode(&volume, None).unwrap();
     let (mesh, _) = extract_uniform(&encoded, encoded.lattice.finest_level(), 0.5);
     let centre = (size - 1) as f64 / 2.0;
-    let mut facet = vec![[0.0f64; 3]; mesh.vertex_count()];
-    for t in &mesh.triangles {
-        let p = t.map(|v| mesh.positions[v as usize].map(f64::from));
-        let u = [0, 1, 2].map(|i| p[1][i] - p[0][i]);
-        let w = [0, 1, 2].map(|i| p[2][i] - p[0][i]);
-        let n = [
-            u[1] * w[2] - u[2] * w[1],
-            u[2] * w[0] - u[0] * w[2],
-            u[0] * w[1] - u[1] * w[0],
-        ];
-        for &v in t {
-            for i in 0..3 {
-                facet[v as usize][i] += n[i];
-            }
-        }
-    }
+    let facet = tetralod::mesh::area_weighted_normals(&mesh.positions, &mesh.triangles);
     let (mut gradient_sum, mut facet_sum, mut gradient_worst) = (0.0, 0.0, 0.0f64);
     for (v, p) in mesh.positions.iter().enumerate() {
         let radial = p.map(|c| c as f64 - centre);
         let g = angle(mesh.normals[v].map(f64::from), radial);
         gradient_sum += g;
         gradient_worst = gradient_worst.max(g);
-        facet_sum += angle(facet[v], radial);
+        facet_sum += angle(facet[v].map(f64::from), radial);
     }
     let n = mesh.vertex_count() as f64;
     let (gradient_mean, facet_mean) = (gradient_sum / n, facet_sum / n);

@@ -554,12 +554,7 @@ fn a_flythrough_over_a_store_cut_short_names_the_frames_it_cannot_refine_and_fli
     );
     // Keep levels 0 ..= 3 (an interrupted download): finer chunks are gone.
     let path = d.join("s.tlod");
-    let end = tetralod::StoreReader::open(&path)
-        .unwrap()
-        .header()
-        .prefix_len(3);
-    let bytes = std::fs::read(&path).unwrap();
-    std::fs::write(&path, &bytes[..end as usize]).unwrap();
+    tetralod_tests::cut_store_after(&path, 3);
     // From far away the prefix is enough; close up it is not.
     let key = |time: f64, y: f64| serde_json::json!({"time": time, "eye": [16.0, y, 16.0], "target": [16.0, 16.0, 16.0], "up": [0.0, 0.0, 1.0]});
     let flight = serde_json::json!({"keyframes": [key(0.0, -20000.0), key(1.0, -30.0)]});

@@ -260,12 +260,7 @@ mod tests {
         let encoded = EncodedVolume::encode(&generate(Synthetic::Sphere, 33), Some(3)).unwrap();
         let meta = DiamondMeta::compute(&encoded);
         tetralod::store::write_store(&path, &encoded, &meta).unwrap();
-        let end = tetralod::StoreReader::open(&path)
-            .unwrap()
-            .header()
-            .prefix_len(3);
-        let bytes = std::fs::read(&path).unwrap();
-        std::fs::write(&path, &bytes[..end as usize]).unwrap();
+        tetralod_tests::cut_store_after(&path, 3);
         let store = path.clone();
         let open: Opener = Box::new(move || Ok(Opened::Disk(DiskVolume::open(&store, 1 << 20)?)));
         let params = |tau| SelectionParams {

@@ -34,6 +34,7 @@ pub const Q5_PLANES_ZSTD: &str = "q5-planes-zstd";
 pub const Q5_BASED_PLANES_ZSTD: &str = "q5-based-planes-zstd";
 
 use super::meta_planes::MetaPlanes;
+use crate::diamond::bounds::unpack;
 
 /// Bytes of one metadata record.
 const Q5_BYTES: usize = 5;
@@ -130,9 +131,9 @@ pub fn encode_meta(encoding: &str, records: &[[u8; Q5_BYTES]], zstd_level: i32) 
             let n = records.len();
             let base = records
                 .iter()
-                .map(|r| (lo_of(r), hi_of(r)))
-                .filter(|(lo, hi)| lo <= hi)
-                .map(|(lo, _)| lo)
+                .map(|&r| unpack(r))
+                .filter(|(_, lo, hi)| lo <= hi)
+                .map(|(_, lo, _)| lo)
                 .min()
                 .unwrap_or(0);
             let mut planes = meta_planes_of(records);
@@ -221,16 +222,6 @@ pub fn decode_meta_planes(
         }
         _ => Err(format!("unknown diamond encoding {encoding:?}")),
     }
-}
-
-/// The lo code of a `q5` record.
-fn lo_of(r: &[u8; Q5_BYTES]) -> u16 {
-    u16::from_le_bytes([r[1], r[2]])
-}
-
-/// The hi code of a `q5` record.
-fn hi_of(r: &[u8; Q5_BYTES]) -> u16 {
-    u16::from_le_bytes([r[3], r[4]])
 }
 
 /// Adds `d` (mod 2^16) to the lo and hi codes of `n` records in byte

@@ -57,7 +57,7 @@ mod sweep;
 pub(crate) use exact::nest;
 pub use exact::ExactMeta;
 pub(crate) use own_error::diamond_own_error;
-pub(crate) use quantize::{entry_code, MetaHull};
+pub(crate) use quantize::{entry_code, unpack, MetaHull};
 pub use quantize::{Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND};
 
 use crate::diamond::{Diamond, SphereRadii};
@@ -133,12 +133,7 @@ impl DiamondMeta {
     /// The codes `(error, range lo, range hi)` of padded index `i`.
     #[inline]
     pub fn codes(&self, i: usize) -> (u8, u16, u16) {
-        let [e, l0, l1, h0, h1] = self.codes[i];
-        (
-            e,
-            u16::from_le_bytes([l0, l1]),
-            u16::from_le_bytes([h0, h1]),
-        )
+        unpack(self.codes[i])
     }
 
     /// Every entry's code bytes (error code, lo code, hi code, little

@@ -31,6 +31,16 @@ pub(super) const fn pack(error: u8, lo: u16, hi: u16) -> [u8; META_CODE_BYTES] {
     [error, l0, l1, h0, h1]
 }
 
+/// The codes `(error, lo, hi)` of a record's bytes (the inverse of `pack`).
+#[inline]
+pub(crate) const fn unpack([e, l0, l1, h0, h1]: [u8; META_CODE_BYTES]) -> (u8, u16, u16) {
+    (
+        e,
+        u16::from_le_bytes([l0, l1]),
+        u16::from_le_bytes([h0, h1]),
+    )
+}
+
 /// Error codes per octave of the logarithmic grid.
 const ERROR_CODES_PER_OCTAVE: u32 = 16;
 

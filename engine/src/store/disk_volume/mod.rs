@@ -53,7 +53,7 @@ use footprint::footprint_into;
 use loader::{loader_loop, LoaderQueue};
 
 use crate::decode::local_decode::CoefficientSource;
-use crate::diamond::bounds::{Quantization, EMPTY_RANGE, META_CODE_BYTES};
+use crate::diamond::bounds::{unpack, Quantization, EMPTY_RANGE, META_CODE_BYTES};
 use crate::diamond::{Point, SphereRadii};
 use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
@@ -478,8 +478,8 @@ impl DiskVolume {
 
     /// `DiamondMeta::range_holds` and `DiamondMeta::error` on the codes.
     #[inline]
-    fn decode(&self, [e, l0, l1, h0, h1]: [u8; META_CODE_BYTES], iso: f32) -> Bounds {
-        let (lo, hi) = (u16::from_le_bytes([l0, l1]), u16::from_le_bytes([h0, h1]));
+    fn decode(&self, codes: [u8; META_CODE_BYTES], iso: f32) -> Bounds {
+        let (e, lo, hi) = unpack(codes);
         if (lo, hi) != EMPTY_RANGE && self.quant.lo_below(lo, iso) && self.quant.hi_reaches(hi, iso)
         {
             Bounds::Holds(self.error_table[e as usize])
