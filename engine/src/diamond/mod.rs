@@ -46,8 +46,10 @@ pub mod bounds;
 mod geometry;
 pub mod tetrahedra;
 
-pub(crate) use geometry::{children_at, odd_axes, vertex_offsets, SphereRadii};
+#[cfg(test)]
+pub(crate) use geometry::children_at;
 pub use geometry::{children_of, parents_of};
+pub(crate) use geometry::{odd_axes, vertex_offsets, SphereRadii};
 
 use crate::diamond::tetrahedra::longest_edge;
 use crate::wavelet::lattice::{split_edge_of, Lattice, VertexClass};

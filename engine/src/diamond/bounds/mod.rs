@@ -48,15 +48,16 @@
 //! bounds: the split predicate stays monotone.
 
 mod exact;
+#[cfg(test)]
 mod own_error;
 mod quantize;
 #[cfg(test)]
 mod reference;
 mod sweep;
 
-pub(crate) use exact::nest;
+pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes};
+
 pub use exact::ExactMeta;
-pub(crate) use own_error::diamond_own_error;
 pub(crate) use quantize::{entry_code, unpack, MetaHull};
 pub use quantize::{Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND};
 

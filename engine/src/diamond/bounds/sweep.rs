@@ -39,12 +39,13 @@ struct Tap {
 }
 
 impl Tap {
-    /// The neighbour `d · unit` (per axis) away.
-    fn new(d: [i64; 3], unit: i64, strides: [isize; 3]) -> Tap {
+    /// The neighbour `d` units away (per axis), `strides` the linear offset
+    /// of one unit along each axis.
+    fn new(d: [i64; 3], strides: [isize; 3]) -> Tap {
         let mut delta = 0isize;
         let mut need = 0;
         for j in 0..3 {
-            delta += (d[j] * unit) as isize * strides[j];
+            delta += d[j] as isize * strides[j];
             if d[j] < 0 {
                 need |= 1 << (2 * j);
             } else if d[j] > 0 {
@@ -64,6 +65,29 @@ impl Tap {
 #[inline]
 fn sides_of(c: usize, j: usize, n: usize) -> Sides {
     ((c == 0) as u8) << (2 * j) | ((c + 1 == n) as u8) << (2 * j + 1)
+}
+
+/// Where a sweep's planes lie: the whole padded volume, or a slab of the
+/// three planes `z − unit`, `z`, `z + unit` side by side (the streamed
+/// encoder's windows).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Planes {
+    Volume,
+    Slab,
+}
+
+impl Planes {
+    /// Linear offsets of one step of `unit` samples along each axis.
+    fn strides(self, padded: [usize; 3], unit: u32) -> [isize; 3] {
+        let [px, py, _] = padded;
+        let u = unit as isize;
+        let plane = (px * py) as isize;
+        let z = match self {
+            Planes::Volume => u * plane,
+            Planes::Slab => plane,
+        };
+        [u, u * px as isize, z]
+    }
 }
 
 /// The vertices of one odd-axis mask of a level: coordinates `start_j +
@@ -122,6 +146,20 @@ impl MaskGrid {
 /// the planes around stay in cache while every mask of a level visits it.
 const BAND_ROWS: usize = 16;
 
+/// `f(rows, out)` for each band of rows of a plane of `px · py` samples,
+/// in parallel, `out` the band's part of `plane` (in-plane index `i` at
+/// `out[i − rows.start · px]`).
+pub(crate) fn par_bands<T: Send>(
+    plane: &mut [T],
+    [px, py]: [usize; 2],
+    f: impl Fn(std::ops::Range<usize>, &mut [T]) + Sync,
+) {
+    plane
+        .par_chunks_mut(BAND_ROWS * px)
+        .enumerate()
+        .for_each(|(b, out)| f(b * BAND_ROWS..((b + 1) * BAND_ROWS).min(py), out));
+}
+
 /// The bands of rows of a plane of `py` rows.
 fn bands(py: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
     (0..py)
@@ -142,7 +180,6 @@ struct GradientStencil {
 
 impl GradientStencil {
     fn new(mask: u8, h: u32, strides: [isize; 3], spacing: [f64; 3], radius_index: f64) -> Self {
-        let unit = h as i64;
         let pairs = [0, 1, 2].map(|axis| {
             let others: Vec<usize> = if mask >> axis & 1 == 1 {
                 (0..3)
@@ -160,7 +197,7 @@ impl GradientStencil {
                     let (mut hi, mut lo) = (d, d);
                     hi[axis] = 1;
                     lo[axis] = -1;
-                    (Tap::new(hi, unit, strides), Tap::new(lo, unit, strides))
+                    (Tap::new(hi, strides), Tap::new(lo, strides))
                 })
                 .collect()
         });
@@ -212,11 +249,12 @@ struct NestStencil {
 }
 
 impl NestStencil {
-    fn new(mask: u8, h: u32, strides: [isize; 3]) -> Self {
-        let unit = h as i64;
+    /// `ring` the strides of one step of `h`, `child` of one step of the
+    /// children's offset (`h`, or `h/2` for an edge's children).
+    fn new(mask: u8, h: u32, ring: [isize; 3], child: [isize; 3]) -> Self {
         let ring = vertex_offsets(mask)
             .iter()
-            .map(|d| Tap::new(d.map(i64::from), unit, strides))
+            .map(|d| Tap::new(d.map(i64::from), ring))
             .collect();
         let mut children = Vec::new();
         if mask.count_ones() >= 2 {
@@ -224,7 +262,7 @@ impl NestStencil {
                 for s in [-1, 1] {
                     let mut d = [0i64; 3];
                     d[i] = s;
-                    children.push(Tap::new(d, unit, strides));
+                    children.push(Tap::new(d, child));
                 }
             }
         } else if h > 1 {
@@ -239,12 +277,101 @@ impl NestStencil {
                         d[a] = sa;
                         d[b] = sb;
                         d[c] = sc;
-                        children.push(Tap::new(d, unit / 2, strides));
+                        children.push(Tap::new(d, child));
                     }
                 }
             }
         }
         NestStencil { ring, children }
+    }
+
+    /// The nested `[e, lo, hi]` of the vertex at `i` (sides `sides`) from
+    /// what `src` reads.
+    #[inline]
+    fn nest(&self, i: usize, sides: Sides, src: &impl NestSource) -> Entry {
+        let [mut e, mut lo, mut hi] = src.own(i);
+        for t in &self.ring {
+            if let Some(j) = t.at(i, sides) {
+                let (l, u) = src.ring(j);
+                lo = lo.min(l);
+                hi = hi.max(u);
+            }
+        }
+        for t in &self.children {
+            if let Some(j) = t.at(i, sides) {
+                let [ce, cl, cu] = src.child(j);
+                e = e.max(ce);
+                lo = lo.min(cl);
+                hi = hi.max(cu);
+            }
+        }
+        [e, lo, hi]
+    }
+}
+
+/// What the nesting of a vertex reads, by linear index (in the volume or
+/// in a slab).
+pub(crate) trait NestSource {
+    /// The vertex's own `[e_own, hull lo, hull hi]`.
+    fn own(&self, j: usize) -> Entry;
+    /// The value hull of a coarser vertex of the diamond's tetrahedra.
+    fn ring(&self, j: usize) -> (f32, f32);
+    /// The nested bounds of a child.
+    fn child(&self, j: usize) -> Entry;
+}
+
+/// The nesting of one level: its masks' vertex grids and stencils.
+pub(crate) struct Nesting {
+    grids: Vec<MaskGrid>,
+    stencils: Vec<NestStencil>,
+    padded: [usize; 3],
+}
+
+impl Nesting {
+    /// The nesting of `level`, its planes laid out as `planes` says (for a
+    /// slab: the ring's at `z ± h`, the children's at `z ±` the child
+    /// offset, each slab's own).
+    pub(crate) fn new(lattice: &Lattice, level: u32, planes: Planes) -> Self {
+        let h = lattice.level_step(level).half_stride();
+        let grids = MaskGrid::of_level(lattice, level);
+        let stencils = grids
+            .iter()
+            .map(|g| {
+                let child_unit = if g.mask.count_ones() >= 2 { h } else { h / 2 };
+                NestStencil::new(
+                    g.mask,
+                    h,
+                    planes.strides(lattice.padded, h),
+                    planes.strides(lattice.padded, child_unit.max(1)),
+                )
+            })
+            .collect();
+        Nesting {
+            grids,
+            stencils,
+            padded: lattice.padded,
+        }
+    }
+
+    /// `put(i, nested)` for every vertex of the level in plane `z` whose
+    /// row lies in `rows`, `i` its in-plane index; `src` reads the vertex
+    /// at `base + i` and its neighbours at their offsets from there.
+    #[inline]
+    pub(crate) fn band(
+        &self,
+        z: usize,
+        rows: std::ops::Range<usize>,
+        base: usize,
+        src: &impl NestSource,
+        mut put: impl FnMut(usize, Entry),
+    ) {
+        for (g, s) in self.grids.iter().zip(&self.stencils) {
+            if g.has_plane(z) {
+                g.for_each_in_rows(self.padded, z, rows.clone(), |i, sides| {
+                    put(i, s.nest(base + i, sides, src));
+                });
+            }
+        }
     }
 }
 
@@ -260,6 +387,27 @@ struct SharedEntries {
 // tasks write disjoint entries and never read an entry another task writes.
 unsafe impl Send for SharedEntries {}
 unsafe impl Sync for SharedEntries {}
+
+/// Pass 2 reads entries in place: a coarser vertex's entry is still its
+/// hull, a child's already nested.
+impl NestSource for SharedEntries {
+    #[inline]
+    fn own(&self, j: usize) -> Entry {
+        // SAFETY: see `nest_level`.
+        unsafe { self.read(j) }
+    }
+    #[inline]
+    fn ring(&self, j: usize) -> (f32, f32) {
+        // SAFETY: see `nest_level`.
+        let [_, l, u] = unsafe { self.read(j) };
+        (l, u)
+    }
+    #[inline]
+    fn child(&self, j: usize) -> Entry {
+        // SAFETY: see `nest_level`.
+        unsafe { self.read(j) }
+    }
+}
 
 impl SharedEntries {
     /// Entry `j`.
@@ -299,13 +447,12 @@ pub(crate) fn exact_entries(
     let steps = 2 * finest;
     let [px, py, _] = lattice.padded;
     let plane = px * py;
-    let strides = [1, px as isize, plane as isize];
     let radii = SphereRadii::index_units(lattice.octaves);
     // Pass 1: before decoding level ℓ, `a` holds A_{ℓ−1} on every coarser
     // vertex and d_v on level-ℓ vertices.
     let mut a = encoded.coefficients.clone();
     let mut entries: Vec<Entry> = a.par_iter().map(|&c| [0.0, c, c]).collect();
-    let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii);
+    let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii, Planes::Volume);
     hulls_and_own_errors(lattice, None, Some(&own(1)), &a, &mut entries);
     for level in 1..=finest {
         encoded.transform.decode_level(lattice, &mut a, level);
@@ -317,7 +464,7 @@ pub(crate) fn exact_entries(
     // Pass 2: nest, finest level first (children are one level finer).
     let mut hull = MetaHull::empty();
     for level in (1..=finest).rev() {
-        hull = MetaHull::join(hull, nest_level(lattice, level, strides, &mut entries));
+        hull = MetaHull::join(hull, nest_level(lattice, level, &mut entries));
         progress(steps + 1 - level, steps);
     }
     let k = 1usize << lattice.octaves;
@@ -336,17 +483,25 @@ pub(crate) fn exact_entries(
 }
 
 /// The own-error stencils of one level's masks.
-struct OwnErrors {
+pub(crate) struct OwnErrors {
     grids: Vec<MaskGrid>,
     stencils: Vec<GradientStencil>,
+    padded: [usize; 3],
 }
 
 impl OwnErrors {
-    fn new(lattice: &Lattice, level: u32, spacing: [f64; 3], radii: &SphereRadii<f64>) -> Self {
+    /// The own errors of `level`'s diamonds, the coarser field's planes laid
+    /// out as `planes` says (a slab: `z − h`, `z`, `z + h`).
+    pub(crate) fn new(
+        lattice: &Lattice,
+        level: u32,
+        spacing: [f64; 3],
+        radii: &SphereRadii<f64>,
+        planes: Planes,
+    ) -> Self {
         let ls = lattice.level_step(level);
         let h = ls.half_stride();
-        let [px, py, _] = lattice.padded;
-        let strides = [1, px as isize, (px * py) as isize];
+        let strides = planes.strides(lattice.padded, h);
         let grids = MaskGrid::of_level(lattice, level);
         let stencils = grids
             .iter()
@@ -355,7 +510,33 @@ impl OwnErrors {
                 GradientStencil::new(g.mask, h, strides, spacing, r)
             })
             .collect();
-        OwnErrors { grids, stencils }
+        OwnErrors {
+            grids,
+            stencils,
+            padded: lattice.padded,
+        }
+    }
+
+    /// `put(i, e_own)` for every vertex of the level in plane `z` whose row
+    /// lies in `rows`, `i` its in-plane index; `values[base + i]` holds the
+    /// vertex's detail and its neighbours the coarser field.
+    #[inline]
+    pub(crate) fn band(
+        &self,
+        z: usize,
+        rows: std::ops::Range<usize>,
+        values: &[f32],
+        base: usize,
+        mut put: impl FnMut(usize, f32),
+    ) {
+        for (g, s) in self.grids.iter().zip(&self.stencils) {
+            if g.has_plane(z) {
+                g.for_each_in_rows(self.padded, z, rows.clone(), |i, sides| {
+                    let j = base + i;
+                    put(i, s.own_error(values, j, sides, values[j]));
+                });
+            }
+        }
     }
 }
 
@@ -400,13 +581,8 @@ fn hulls_and_own_errors(
                         }
                     }
                 }
-                let Some(own) = own else { continue };
-                for (g, s) in own.grids.iter().zip(&own.stencils) {
-                    if g.has_plane(z) {
-                        g.for_each_in_rows(lattice.padded, z, rows.clone(), |i, sides| {
-                            out[i][0] = s.own_error(a, base + i, sides, here[i]);
-                        });
-                    }
+                if let Some(own) = own {
+                    own.band(z, rows, a, base, |i, e| out[i][0] = e);
                 }
             }
         });
@@ -415,18 +591,8 @@ fn hulls_and_own_errors(
 /// Overwrites the entries of `level`'s vertices with their nested bounds:
 /// `e = max(e_own, children's e)`, the range the hull of the ring's hulls
 /// (and its own) and the children's ranges.
-fn nest_level(
-    lattice: &Lattice,
-    level: u32,
-    strides: [isize; 3],
-    entries: &mut [Entry],
-) -> MetaHull {
-    let h = lattice.level_step(level).half_stride();
-    let grids = MaskGrid::of_level(lattice, level);
-    let stencils: Vec<NestStencil> = grids
-        .iter()
-        .map(|g| NestStencil::new(g.mask, h, strides))
-        .collect();
+fn nest_level(lattice: &Lattice, level: u32, entries: &mut [Entry]) -> MetaHull {
+    let nesting = Nesting::new(lattice, level, Planes::Volume);
     let [px, py, pz] = lattice.padded;
     let plane = px * py;
     let shared = SharedEntries {
@@ -437,41 +603,20 @@ fn nest_level(
         .into_par_iter()
         .map(|z| {
             let mut hull = MetaHull::empty();
-            // SAFETY (of `read` and `write` here): task z writes only the
+            // SAFETY (of the reads of `NestSource for SharedEntries` and the
+            // write here): task z writes only the
             // entries of the level-ℓ vertices in plane z, a set disjoint
             // from every other task's; it reads their own entries, the
             // ring's (vertices of the diamond's tetrahedra, of coarser
             // levels: DESIGN §3) and the children's (level ℓ + 1), never an
             // entry of another level-ℓ vertex. So no entry is read by one
             // task while another writes it.
-            let read = |j: usize| unsafe { shared.read(j) };
+            let base = z * plane;
             for rows in bands(py) {
-                for (g, s) in grids.iter().zip(&stencils) {
-                    if !g.has_plane(z) {
-                        continue;
-                    }
-                    g.for_each_in_rows(lattice.padded, z, rows.clone(), |i, sides| {
-                        let i = z * plane + i;
-                        let [mut e, mut lo, mut hi] = read(i);
-                        for t in &s.ring {
-                            if let Some(j) = t.at(i, sides) {
-                                let [_, l, u] = read(j);
-                                lo = lo.min(l);
-                                hi = hi.max(u);
-                            }
-                        }
-                        for t in &s.children {
-                            if let Some(j) = t.at(i, sides) {
-                                let [ce, cl, cu] = read(j);
-                                e = e.max(ce);
-                                lo = lo.min(cl);
-                                hi = hi.max(cu);
-                            }
-                        }
-                        unsafe { shared.write(i, [e, lo, hi]) };
-                        hull.add(e, lo, hi);
-                    });
-                }
+                nesting.band(z, rows, base, &shared, |i, e| {
+                    unsafe { shared.write(base + i, e) };
+                    hull.add(e[0], e[1], e[2]);
+                });
             }
             hull
         })

@@ -2,22 +2,21 @@
 //! in files, a few planes at a time: the same two passes as
 //! `DiamondMeta::compute_exact` (decode level by level tracking the own
 //! errors and value hulls, then nest finest level first), each level one
-//! sweep over its z-planes, with the same per-vertex functions
-//! (`diamond_own_error`, `nest`) on the same inputs, so the bounds are
-//! bit-identical to the in-memory ones.
+//! sweep over its z-planes, with the in-memory sweep's stencils
+//! ([`OwnErrors`], [`Nesting`]) on slabs of three planes, so the bounds
+//! are bit-identical to the in-memory ones.
 //!
 //! Working set: a level's sweep reads a vertex's neighbours at `z ± h`
 //! (children of an edge midpoint at `z ± h/2`), so it holds three planes of
 //! each array it reads: at most 15 full-resolution planes.
 
-use super::planes::{PlaneFile, Window};
-use crate::diamond::bounds::{diamond_own_error, nest, MetaHull};
-use crate::diamond::{odd_axes, Point, SphereRadii};
+use super::planes::{PlaneFile, Slab};
+use crate::diamond::bounds::{par_bands, Entry, MetaHull, NestSource, Nesting, OwnErrors, Planes};
+use crate::diamond::SphereRadii;
 use crate::error::Result;
 use crate::wavelet::lattice::{Lattice, Step};
 use crate::wavelet::lifting::{self, PlaneIo};
 use crate::wavelet::transform::Transform;
-use rayon::prelude::*;
 
 /// The rows of plane `z` holding vertices of `level ≥ 1`: `(y, x start)`,
 /// the x of a row running from its start in steps of `2h`.
@@ -42,41 +41,6 @@ pub(crate) fn level_rows(lattice: &Lattice, level: u32, z: usize) -> Vec<(usize,
     rows
 }
 
-/// `f(v, i)` for every vertex `v` of `level` in plane `z` (`i` its index in
-/// the plane), in parallel over rows, collected.
-fn map_plane<T: Send>(
-    lattice: &Lattice,
-    level: u32,
-    z: usize,
-    f: impl Fn(Point, usize) -> T + Sync,
-) -> Vec<(usize, T)> {
-    let h = lattice.level_step(level).half_stride() as usize;
-    let px = lattice.padded[0];
-    level_rows(lattice, level, z)
-        .par_iter()
-        .flat_map_iter(|&(y, x0)| {
-            let f = &f;
-            (x0..px).step_by(2 * h).map(move |x| {
-                let i = x + px * y;
-                (i, f([x as u32, y as u32, z as u32], i))
-            })
-        })
-        .collect()
-}
-
-/// `[z − d, z, z + d]` inside `0 … planes − 1` (just `[z]` for `d = 0`).
-fn around(z: usize, d: usize, planes: usize) -> Vec<usize> {
-    let mut v = Vec::with_capacity(3);
-    if d > 0 && z >= d {
-        v.push(z - d);
-    }
-    v.push(z);
-    if d > 0 && z + d < planes {
-        v.push(z + d);
-    }
-    v
-}
-
 /// Pass 1 of level `level` on `a` (holding `A_{ℓ−1}` and finer details):
 /// the own errors of its diamonds into `e`, then the decoding of the level
 /// with the value hulls `hl`, `hh` tracked, as `compute_exact` does.
@@ -88,37 +52,27 @@ pub(crate) fn decode_level_with_bounds(
     files: &mut MetaFiles,
     tick: &mut dyn FnMut(),
 ) -> Result<()> {
-    let ls = lattice.level_step(level);
-    let h = ls.half_stride() as usize;
-    let [px, _, pz] = lattice.padded;
+    let h = lattice.level_step(level).half_stride() as usize;
+    let [px, py, pz] = lattice.padded;
     let radii = SphereRadii::index_units(lattice.octaves);
-    let radii = [1, 2, 3].map(|c| radii.of(ls.octave, c));
-    let mut win = Window::new();
-    let mut ebuf = vec![0.0f32; files.e.plane_len()];
+    let own = OwnErrors::new(lattice, level, spacing, &radii, Planes::Slab);
+    let n = files.e.plane_len();
+    let mut slab = Slab::new(n);
+    let mut ebuf = vec![0.0f32; n];
     for z in (0..pz).step_by(h) {
         if level_rows(lattice, level, z).is_empty() {
             continue;
         }
-        win.hold(&mut files.a, &around(z, h, pz), h)?;
+        slab.hold(&mut files.a, z, h, h)?;
         files.e.read_rows(z, h, &mut ebuf)?;
-        let win = &win;
-        let value = |q: [i64; 3]| {
-            lattice
-                .contains(q)
-                .then(|| win.get(q[2] as usize)[q[0] as usize + px * q[1] as usize])
-        };
-        let here = win.get(z);
-        let errors = map_plane(lattice, level, z, |v, i| {
-            let odd = odd_axes(v, h as u32).count_ones() as usize;
-            diamond_own_error(&value, v, h as u32, here[i], radii[odd - 1], spacing)
+        let values = slab.data();
+        par_bands(&mut ebuf, [px, py], |rows, out| {
+            let start = rows.start * px;
+            own.band(z, rows, values, n, |i, e| out[i - start] = e);
         });
-        for (i, e) in errors {
-            ebuf[i] = e;
-        }
         files.e.write_rows(z, h, &ebuf)?;
         tick();
     }
-    drop(win);
     let mut io = Hulling {
         lattice,
         level,
@@ -212,59 +166,81 @@ pub(crate) fn nest_level(
 ) -> Result<()> {
     let ls = lattice.level_step(level);
     let h = ls.half_stride() as usize;
-    let [px, _, pz] = lattice.padded;
-    // Children: one level finer, at z ± h (cube, face) or z ± h/2 (edge).
+    let [px, py, pz] = lattice.padded;
+    // Children: one level finer, at z ± h (cube, face) or z ± h/2 (edge);
+    // an edge of h = 1 has none.
     let child_dz = match ls.step {
-        Step::Edge => h / 2,
+        Step::Edge => (h / 2).max(1),
         _ => h,
     };
-    let [mut whl, mut whh, mut we, mut wl, mut wh] = std::array::from_fn(|_| Window::new());
+    let nesting = Nesting::new(lattice, level, Planes::Slab);
+    let n = files.e.plane_len();
+    let [mut hl, mut hh, mut e, mut lo, mut hi] = std::array::from_fn(|_| Slab::new(n));
+    let mut out: Vec<Entry> = vec![[0.0; 3]; n];
     for z in (0..pz).step_by(h) {
         if level_rows(lattice, level, z).is_empty() {
             continue;
         }
-        let hz = around(z, h, pz);
-        let cz = around(z, child_dz, pz);
         // Rows: the vertices' and their ring's at multiples of h, the
         // children's at multiples of the child offset.
-        let child_rows = child_dz.max(1);
-        whl.hold(&mut files.hl, &hz, h)?;
-        whh.hold(&mut files.hh, &hz, h)?;
-        we.hold(&mut files.e, &cz, child_rows)?;
-        wl.hold(&mut files.a, &cz, child_rows)?;
-        wh.hold(&mut files.rh, &cz, child_rows)?;
-        let (whl_, whh_, we_, wl_, wh_) = (&whl, &whh, &we, &wl, &wh);
-        let at = |p: Point| (p[2] as usize, p[0] as usize + px * p[1] as usize);
-        let nested = map_plane(lattice, level, z, |v, i| {
-            nest(
-                lattice,
-                v,
-                h as u32,
-                we_.get(z)[i],
-                |p| {
-                    let (q, j) = at(p);
-                    (whl_.get(q)[j], whh_.get(q)[j])
-                },
-                |c| {
-                    let (q, j) = at(c);
-                    (we_.get(q)[j], wl_.get(q)[j], wh_.get(q)[j])
-                },
-            )
-        });
+        hl.hold(&mut files.hl, z, h, h)?;
+        hh.hold(&mut files.hh, z, h, h)?;
+        e.hold(&mut files.e, z, child_dz, child_dz)?;
+        lo.hold(&mut files.a, z, child_dz, child_dz)?;
+        hi.hold(&mut files.rh, z, child_dz, child_dz)?;
         {
-            let (e, l, u) = (we.get_mut(z), wl.get_mut(z), wh.get_mut(z));
-            for &(i, (ei, li, ui)) in &nested {
-                e[i] = ei;
-                l[i] = li;
-                u[i] = ui;
-            }
+            let src = Slabs {
+                hl: hl.data(),
+                hh: hh.data(),
+                e: e.data(),
+                lo: lo.data(),
+                hi: hi.data(),
+            };
+            par_bands(&mut out, [px, py], |rows, out| {
+                let start = rows.start * px;
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = src.child(n + start + k);
+                }
+                nesting.band(z, rows, n, &src, |i, v| out[i - start] = v);
+            });
         }
-        files.e.write_rows(z, child_rows, we.get(z))?;
-        files.a.write_rows(z, child_rows, wl.get(z))?;
-        files.rh.write_rows(z, child_rows, wh.get(z))?;
+        let (e, lo, hi) = (e.middle_mut(), lo.middle_mut(), hi.middle_mut());
+        for (i, &[ei, li, ui]) in out.iter().enumerate() {
+            e[i] = ei;
+            lo[i] = li;
+            hi[i] = ui;
+        }
+        files.e.write_rows(z, child_dz, e)?;
+        files.a.write_rows(z, child_dz, lo)?;
+        files.rh.write_rows(z, child_dz, hi)?;
         tick();
     }
     Ok(())
+}
+
+/// The slabs a level's nesting reads: hulls of the ring, own errors and
+/// nested bounds of the children.
+struct Slabs<'a> {
+    hl: &'a [f32],
+    hh: &'a [f32],
+    e: &'a [f32],
+    lo: &'a [f32],
+    hi: &'a [f32],
+}
+
+impl NestSource for Slabs<'_> {
+    #[inline]
+    fn own(&self, j: usize) -> Entry {
+        [self.e[j], self.hl[j], self.hh[j]]
+    }
+    #[inline]
+    fn ring(&self, j: usize) -> (f32, f32) {
+        (self.hl[j], self.hh[j])
+    }
+    #[inline]
+    fn child(&self, j: usize) -> Entry {
+        [self.e[j], self.lo[j], self.hi[j]]
+    }
 }
 
 /// The entries of plane `z` as the metadata holds them: level-0 vertices

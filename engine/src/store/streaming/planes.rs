@@ -72,7 +72,19 @@ pub struct PlaneFile {
 #[inline]
 fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
     let mut fits = true;
-    for (b, &v) in out.chunks_exact_mut(2).zip(data) {
+    // Eight samples at a time, so that the conversion and check vectorize.
+    let mut chunks = out.chunks_exact_mut(16).zip(data.chunks_exact(8));
+    for (b, d) in &mut chunks {
+        let mut ok = true;
+        for k in 0..8 {
+            let n = d[k] as i16;
+            ok &= f32::from(n).to_bits() == d[k].to_bits();
+            [b[2 * k], b[2 * k + 1]] = n.to_le_bytes();
+        }
+        fits &= ok;
+    }
+    let done = data.len() / 8 * 8;
+    for (b, &v) in out[2 * done..].chunks_exact_mut(2).zip(&data[done..]) {
         let n = v as i16;
         fits &= f32::from(n).to_bits() == v.to_bits();
         b.copy_from_slice(&n.to_le_bytes());
@@ -172,17 +184,25 @@ impl PlaneFile {
                 self.wide
                     .read_exact_at(bytes, 4 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
-                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                }
+                out.chunks_mut(self.row_len)
+                    .zip(bytes.chunks(4 * self.row_len))
+                    .for_each(|(out, bytes)| {
+                        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                        }
+                    });
             } else {
                 let bytes = &mut self.bytes[..2 * len];
                 self.narrow
                     .read_exact_at(bytes, 2 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
-                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                    *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
-                }
+                out.chunks_mut(self.row_len)
+                    .zip(bytes.chunks(2 * self.row_len))
+                    .for_each(|(out, bytes)| {
+                        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                            *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                        }
+                    });
             }
         }
         Ok(())
@@ -209,9 +229,14 @@ impl PlaneFile {
             let sample = (z * self.plane_len + start) as u64;
             if wide {
                 let bytes = &mut self.bytes[..4 * len];
-                for (b, v) in bytes.chunks_exact_mut(4).zip(&data[start..start + len]) {
-                    b.copy_from_slice(&v.to_le_bytes());
-                }
+                bytes
+                    .chunks_mut(4 * self.row_len)
+                    .zip(data[start..start + len].chunks(self.row_len))
+                    .for_each(|(bytes, row)| {
+                        for (b, v) in bytes.chunks_exact_mut(4).zip(row) {
+                            b.copy_from_slice(&v.to_le_bytes());
+                        }
+                    });
                 self.wide
                     .write_all_at(bytes, 4 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
@@ -245,58 +270,66 @@ impl PlaneIo for PlaneFile {
     }
 }
 
-/// A few planes of one file held in memory: the planes a sweep currently
-/// needs, loaded on demand and dropped once no longer wanted.
-pub struct Window {
-    planes: Vec<(usize, Vec<f32>)>,
+/// Three planes of a plane file side by side, `z − d`, `z`, `z + d` (the
+/// stencils' slab, `Planes::Slab`), planes read once as the slab moves on;
+/// a plane outside the volume is left as it was (no stencil reads it).
+pub struct Slab {
+    held: [Option<usize>; 3],
+    data: Vec<f32>,
+    plane_len: usize,
 }
 
-impl Window {
-    /// A window holding no planes.
-    pub(crate) fn new() -> Self {
-        Window { planes: Vec::new() }
+impl Slab {
+    /// A slab of three planes of `plane_len` samples.
+    pub(crate) fn new(plane_len: usize) -> Self {
+        Slab {
+            held: [None; 3],
+            data: vec![0.0; 3 * plane_len],
+            plane_len,
+        }
     }
 
-    /// Holds exactly the planes `wanted` (those inside the file), reading
-    /// the rows `y ≡ 0 (mod rows)` of the missing ones from `file` (the
-    /// other rows are zero).
-    pub fn hold(&mut self, file: &mut PlaneFile, wanted: &[usize], rows: usize) -> Result<()> {
-        self.planes.retain(|(z, _)| wanted.contains(z));
-        for &z in wanted {
-            if z < file.planes() && !self.planes.iter().any(|(q, _)| *q == z) {
-                let mut buf = vec![0.0f32; file.plane_len()];
-                file.read_rows(z, rows, &mut buf)?;
-                self.planes.push((z, buf));
+    /// Holds planes `z − d`, `z`, `z + d` of `file` (their rows at
+    /// multiples of `rows`), copying those already held.
+    pub(crate) fn hold(
+        &mut self,
+        file: &mut PlaneFile,
+        z: usize,
+        d: usize,
+        rows: usize,
+    ) -> Result<()> {
+        let n = self.plane_len;
+        let wanted = [
+            z.checked_sub(d),
+            Some(z),
+            Some(z + d).filter(|&q| q < file.planes()),
+        ];
+        for (k, want) in wanted.into_iter().enumerate() {
+            let Some(q) = want else {
+                self.held[k] = None;
+                continue;
+            };
+            // The tags always name what a slot holds, so a slot found here
+            // still holds plane q.
+            match self.held.iter().position(|&h| h == Some(q)) {
+                Some(m) if m == k => {}
+                Some(m) => self.data.copy_within(m * n..(m + 1) * n, k * n),
+                None => file.read_rows(q, rows, &mut self.data[k * n..(k + 1) * n])?,
             }
+            self.held[k] = Some(q);
         }
         Ok(())
     }
 
-    /// Plane `z` (held).
+    /// The three planes, `z` at offset `plane_len`.
     #[inline]
-    pub fn get(&self, z: usize) -> &[f32] {
-        &self
-            .planes
-            .iter()
-            .find(|(q, _)| *q == z)
-            .unwrap_or_else(|| panic!("plane {z} is not held"))
-            .1
+    pub(crate) fn data(&self) -> &[f32] {
+        &self.data
     }
 
-    /// Plane `z` (held), for writing.
-    pub(crate) fn get_mut(&mut self, z: usize) -> &mut Vec<f32> {
-        &mut self
-            .planes
-            .iter_mut()
-            .find(|(q, _)| *q == z)
-            .unwrap_or_else(|| panic!("plane {z} is not held"))
-            .1
-    }
-}
-
-impl Default for Window {
-    fn default() -> Self {
-        Self::new()
+    /// Plane `z`, to change.
+    pub(crate) fn middle_mut(&mut self) -> &mut [f32] {
+        &mut self.data[self.plane_len..2 * self.plane_len]
     }
 }
 
