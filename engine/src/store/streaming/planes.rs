@@ -71,22 +71,16 @@ pub struct PlaneFile {
 /// many times per encode.
 #[inline]
 fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
+    // Adding 1.5·2^23 puts an integer of magnitude below 2^22 in the low
+    // mantissa bits; subtracting it again gives back exactly the values
+    // that are integers (−0 comes back as +0, so it stays wide). Plain
+    // float and integer arithmetic, so the loop vectorizes.
+    const MAGIC: f32 = 12_582_912.0;
     let mut fits = true;
-    // Eight samples at a time, so that the conversion and check vectorize.
-    let mut chunks = out.chunks_exact_mut(16).zip(data.chunks_exact(8));
-    for (b, d) in &mut chunks {
-        let mut ok = true;
-        for k in 0..8 {
-            let n = d[k] as i16;
-            ok &= f32::from(n).to_bits() == d[k].to_bits();
-            [b[2 * k], b[2 * k + 1]] = n.to_le_bytes();
-        }
-        fits &= ok;
-    }
-    let done = data.len() / 8 * 8;
-    for (b, &v) in out[2 * done..].chunks_exact_mut(2).zip(&data[done..]) {
-        let n = v as i16;
-        fits &= f32::from(n).to_bits() == v.to_bits();
+    for (b, &v) in out.chunks_exact_mut(2).zip(data) {
+        let t = v + MAGIC;
+        let n = t.to_bits().wrapping_sub(MAGIC.to_bits()) as i16;
+        fits &= ((t - MAGIC).to_bits() == v.to_bits()) & (-32768.0..=32767.0).contains(&v);
         b.copy_from_slice(&n.to_le_bytes());
     }
     fits
@@ -390,6 +384,34 @@ mod tests {
         assert_eq!(narrow(255.0), Some(255));
         for v in [-0.0, 0.5, 32768.0, -32769.0, f32::NAN, f32::INFINITY] {
             assert_eq!(narrow(v), None, "{v}");
+        }
+        // The direct definition (an i16 that converts back to the same
+        // bits) on integers, near-integers and values past the magic
+        // constant's range.
+        let direct = |v: f32| {
+            let n = v as i16;
+            (f32::from(n).to_bits() == v.to_bits()).then_some(n)
+        };
+        let mut rng = Rng::new(3);
+        let mut values = vec![
+            4194304.0,
+            4194303.5,
+            8388608.0,
+            12582912.0,
+            -12582912.0,
+            1e30,
+            -1e-30,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+        ];
+        for _ in 0..20000 {
+            let n = rng.below(80000) as f32 - 40000.0;
+            values.push(n);
+            values.push(n + [0.5, 0.25, 1e-3, -1e-3][rng.below(4)]);
+            values.push(f32::from_bits(rng.below(u32::MAX as usize) as u32));
+        }
+        for v in values {
+            assert_eq!(narrow(v), direct(v), "{v} ({:#x})", v.to_bits());
         }
     }
 }
