@@ -157,13 +157,15 @@ impl PlaneIo for Hulling<'_> {
 
 /// Pass 2 of level `level` (levels finest first): the nested bounds of its
 /// diamonds from their own errors and hulls and their children's nested
-/// bounds, written over the level's entries of `e`, `a` (lo), `rh` (hi).
+/// bounds, written over the level's entries of `e`, `a` (lo), `rh` (hi);
+/// returns their hull.
 pub(crate) fn nest_level(
     lattice: &Lattice,
     level: u32,
     files: &mut MetaFiles,
     tick: &mut dyn FnMut(),
-) -> Result<()> {
+) -> Result<MetaHull> {
+    let hull = std::sync::Mutex::new(MetaHull::empty());
     let ls = lattice.level_step(level);
     let h = ls.half_stride() as usize;
     let [px, py, pz] = lattice.padded;
@@ -201,7 +203,13 @@ pub(crate) fn nest_level(
                 for (k, o) in out.iter_mut().enumerate() {
                     *o = src.child(n + start + k);
                 }
-                nesting.band(z, rows, n, &src, |i, v| out[i - start] = v);
+                let mut band_hull = MetaHull::empty();
+                nesting.band(z, rows, n, &src, |i, v| {
+                    out[i - start] = v;
+                    band_hull.add(v[0], v[1], v[2]);
+                });
+                let mut hull = hull.lock().unwrap_or_else(|e| e.into_inner());
+                *hull = MetaHull::join(*hull, band_hull);
             });
         }
         let (e, lo, hi) = (e.middle_mut(), lo.middle_mut(), hi.middle_mut());
@@ -215,7 +223,7 @@ pub(crate) fn nest_level(
         files.rh.write_rows(z, child_dz, hi)?;
         tick();
     }
-    Ok(())
+    Ok(hull.into_inner().unwrap_or_else(|e| e.into_inner()))
 }
 
 /// The slabs a level's nesting reads: hulls of the ring, own errors and
@@ -263,23 +271,4 @@ pub(crate) fn canonical_level0(
             [e[i], lo[i], hi[i]] = [0.0, f32::INFINITY, f32::NEG_INFINITY];
         }
     }
-}
-
-/// The hull of the nested bounds of every entry (for the quantization
-/// grids), level-0 entries canonical.
-pub(crate) fn meta_hull(lattice: &Lattice, files: &mut MetaFiles) -> Result<MetaHull> {
-    let n = files.e.plane_len();
-    let (mut e, mut lo, mut hi) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
-    let mut hull = MetaHull::empty();
-    for z in 0..lattice.padded[2] {
-        files.e.read(z, &mut e)?;
-        files.a.read(z, &mut lo)?;
-        files.rh.read(z, &mut hi)?;
-        canonical_level0(lattice, z, &mut e, &mut lo, &mut hi);
-        hull = MetaHull::join(
-            hull,
-            MetaHull::scan(e.iter().zip(&lo).zip(&hi).map(|((&e, &l), &h)| (e, l, h))),
-        );
-    }
-    Ok(hull)
 }

@@ -33,7 +33,7 @@ pub mod meta;
 mod pack;
 pub mod planes;
 
-use crate::diamond::bounds::{entry_code, Quantization, META_CODE_BYTES};
+use crate::diamond::bounds::{entry_code, MetaHull, Quantization, META_CODE_BYTES};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use crate::store::atomic_write::write_atomically;
@@ -476,14 +476,15 @@ pub fn encode_to_store_with(
         let mut tick = || progress.tick();
         meta::decode_level_with_bounds(&lattice, spacing, level, transform, &mut files, &mut tick)?;
     }
-    // Pass 2: nest, finest level first; the range starts as the hulls.
-    files.hl.copy_into(&mut files.a)?;
-    files.hh.copy_into(&mut files.rh)?;
+    // Pass 2: nest, finest level first (every child is nested before its
+    // parent reads it), the hull of the nested bounds on the way.
+    let mut hull = MetaHull::empty();
     for level in (1..=lattice.finest_level()).rev() {
         let mut tick = || progress.tick();
-        meta::nest_level(&lattice, level, &mut files, &mut tick)?;
+        let level_hull = meta::nest_level(&lattice, level, &mut files, &mut tick)?;
+        hull = MetaHull::join(hull, level_hull);
     }
-    let quant = Quantization::fit_hull(meta::meta_hull(&lattice, &mut files)?);
+    let quant = Quantization::fit_hull(hull);
     let quant = match transform {
         Transform::F32 => quant,
         Transform::Integer => quant.with_integer_grid(),
