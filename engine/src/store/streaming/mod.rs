@@ -32,6 +32,7 @@ mod integer_sweep;
 pub mod meta;
 mod pack;
 pub mod planes;
+mod write_behind;
 
 use crate::diamond::bounds::{entry_code, MetaHull, Quantization, META_CODE_BYTES};
 use crate::error::{Error, Result};
@@ -54,10 +55,10 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
-/// The most full-resolution planes the streamed encoder holds at once
-/// (the metadata's nesting sweep: three planes of five arrays, plus
-/// scratch).
-pub const PLANES_HELD: usize = 18;
+/// The most full-resolution planes the streamed encoder holds at once: the
+/// metadata's nesting sweep (three planes of five arrays, plus scratch)
+/// and the buffers of the five spill files' background writers.
+pub const PLANES_HELD: usize = 18 + 5 * write_behind::BUFFERS;
 
 /// The default memory limit of encoding: 256 MiB.
 pub const DEFAULT_MEMORY_LIMIT: usize = 256 << 20;

@@ -1,6 +1,7 @@
 //! Full-resolution z-planes of a padded grid kept in a file, and the
 //! directory of such files beside the store being written.
 
+use super::write_behind::WriteBehind;
 use crate::error::{Error, Result};
 use crate::wavelet::lifting::PlaneIo;
 use std::fs::File;
@@ -63,6 +64,8 @@ pub struct PlaneFile {
     /// One plane's bytes, wide and narrow, reused.
     bytes: Vec<u8>,
     narrow_bytes: Vec<u8>,
+    /// Writes the planes in the background.
+    writer: WriteBehind,
 }
 
 /// Writes `data` as little-endian i16 into `out` (2 bytes a value) and
@@ -115,7 +118,9 @@ impl PlaneFile {
         let mut wide_path = path.clone().into_os_string();
         wide_path.push(".wide");
         let wide = create_sparse(Path::new(&wide_path), 4 * samples)?;
+        let writer = WriteBehind::new(&narrow, &wide, planes).map_err(|e| Error::io(&path, e))?;
         Ok(PlaneFile {
+            writer,
             narrow,
             wide,
             path,
@@ -168,6 +173,7 @@ impl PlaneFile {
     /// rows are left as they were).
     pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
         assert_eq!(out.len(), self.plane_len);
+        self.writer.wait(z).map_err(|e| Error::io(&self.path, e))?;
         for (y, n, wide) in self.runs(z, step) {
             let start = y * self.row_len;
             let len = n * self.row_len;
@@ -178,25 +184,17 @@ impl PlaneFile {
                 self.wide
                     .read_exact_at(bytes, 4 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
-                out.chunks_mut(self.row_len)
-                    .zip(bytes.chunks(4 * self.row_len))
-                    .for_each(|(out, bytes)| {
-                        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-                            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                        }
-                    });
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
             } else {
                 let bytes = &mut self.bytes[..2 * len];
                 self.narrow
                     .read_exact_at(bytes, 2 * sample)
                     .map_err(|e| Error::io(&self.path, e))?;
-                out.chunks_mut(self.row_len)
-                    .zip(bytes.chunks(2 * self.row_len))
-                    .for_each(|(out, bytes)| {
-                        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                            *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
-                        }
-                    });
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                    *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                }
             }
         }
         Ok(())
@@ -217,30 +215,28 @@ impl PlaneFile {
             );
             self.wide_rows[z * rows + y] = !fits;
         }
+        // The runs' bytes in one buffer, written by the background writer.
+        let mut buf = self.writer.buffer();
+        let mut writes = Vec::new();
         for (y, n, wide) in self.runs(z, step) {
             let start = y * self.row_len;
             let len = n * self.row_len;
             let sample = (z * self.plane_len + start) as u64;
+            let at = buf.len();
             if wide {
-                let bytes = &mut self.bytes[..4 * len];
-                bytes
-                    .chunks_mut(4 * self.row_len)
-                    .zip(data[start..start + len].chunks(self.row_len))
-                    .for_each(|(bytes, row)| {
-                        for (b, v) in bytes.chunks_exact_mut(4).zip(row) {
-                            b.copy_from_slice(&v.to_le_bytes());
-                        }
-                    });
-                self.wide
-                    .write_all_at(bytes, 4 * sample)
-                    .map_err(|e| Error::io(&self.path, e))?;
+                buf.resize(at + 4 * len, 0);
+                for (b, v) in buf[at..].chunks_exact_mut(4).zip(&data[start..start + len]) {
+                    b.copy_from_slice(&v.to_le_bytes());
+                }
+                writes.push((true, 4 * sample, at..buf.len()));
             } else {
-                self.narrow
-                    .write_all_at(&self.narrow_bytes[2 * start..2 * (start + len)], 2 * sample)
-                    .map_err(|e| Error::io(&self.path, e))?;
+                buf.extend_from_slice(&self.narrow_bytes[2 * start..2 * (start + len)]);
+                writes.push((false, 2 * sample, at..buf.len()));
             }
         }
-        Ok(())
+        self.writer
+            .submit(z, buf, writes)
+            .map_err(|e| Error::io(&self.path, e))
     }
 
     /// Copies every plane into `to` (same shape).
