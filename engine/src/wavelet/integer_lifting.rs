@@ -34,6 +34,7 @@
 //! both transforms.
 
 use crate::wavelet::lattice::{Lattice, LevelStep, Step};
+use rayon::prelude::*;
 
 /// Storage of integer samples: `i32`, or `f32` holding exact integers.
 pub trait IntSample: Copy + Send + Sync {
@@ -141,31 +142,68 @@ fn axis_coords(n: usize, stride: usize, odd: bool) -> impl Iterator<Item = usize
     (start..n).step_by(stride)
 }
 
-/// `v += sign · ⌊(Σ corners + n/2)/n⌋` on the sub-lattice of `mask`.
+/// The z-planes of `data` (`plane` samples each) split into those
+/// `written` picks, mutable with their z, and the others, shared, by z
+/// (`None` for a written one): a pass writes only its own planes and reads
+/// only the others and its own, so its planes run in parallel.
+#[allow(clippy::type_complexity)]
+fn split_planes<T>(
+    data: &mut [T],
+    plane: usize,
+    written: impl Fn(usize) -> bool,
+) -> (Vec<(usize, &mut [T])>, Vec<Option<&[T]>>) {
+    let mut mine = Vec::new();
+    let mut others = Vec::new();
+    for (z, p) in data.chunks_mut(plane).enumerate() {
+        if written(z) {
+            mine.push((z, p));
+            others.push(None);
+        } else {
+            others.push(Some(&*p));
+        }
+    }
+    (mine, others)
+}
+
+/// `v += sign · ⌊(Σ corners + n/2)/n⌋` on the sub-lattice of `mask`, its
+/// z-planes in parallel (a predict reads only corners, which it never
+/// changes: in the planes `z ± h` along an odd z, else in its own plane).
 fn predict<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, mask: u8, sign: i64) {
     let h = ls.half_stride() as usize;
     let stride = 2 * h;
-    let [px, py, pz] = lattice.padded;
+    let [px, py, _] = lattice.padded;
+    let odd_z = mask & 4 != 0;
+    // In-plane corner offsets; along an odd z, in both planes z ± h.
     let mut offsets: Vec<isize> = vec![0];
-    for (axis, step) in [1, px, px * py].into_iter().enumerate() {
+    for (axis, step) in [1, px].into_iter().enumerate() {
         if mask & (1 << axis) != 0 {
             let d = (h * step) as isize;
             offsets = offsets.iter().flat_map(|&o| [o - d, o + d]).collect();
         }
     }
-    let n = offsets.len() as i64;
-    for z in axis_coords(pz, stride, mask & 4 != 0) {
+    let n = (offsets.len() * if odd_z { 2 } else { 1 }) as i64;
+    let start_z = if odd_z { h } else { 0 };
+    let (mut mine, others) = split_planes(data, px * py, |z| z % stride == start_z);
+    mine.par_iter_mut().for_each(|(z, here)| {
+        let corners = odd_z.then(|| {
+            let side = |q: usize| others[q].expect("corner planes are not written");
+            [side(*z - h), side(*z + h)]
+        });
         for y in axis_coords(py, stride, mask & 2 != 0) {
             for x in axis_coords(px, stride, mask & 1 != 0) {
-                let p = x + px * (y + py * z);
-                let sum: i64 = offsets
-                    .iter()
-                    .map(|&o| data[(p as isize + o) as usize].to_i64())
-                    .sum();
-                data[p] = T::from_i64(data[p].to_i64() + sign * rounded_mean(sum, n));
+                let p = x + px * y;
+                let at = |o: isize| (p as isize + o) as usize;
+                let sum: i64 = match corners {
+                    Some([a, b]) => offsets
+                        .iter()
+                        .map(|&o| a[at(o)].to_i64() + b[at(o)].to_i64())
+                        .sum(),
+                    None => offsets.iter().map(|&o| here[at(o)].to_i64()).sum(),
+                };
+                here[p] = T::from_i64(here[p].to_i64() + sign * rounded_mean(sum, n));
             }
         }
-    }
+    });
 }
 
 /// `q ± h` along an axis of `n` samples, a missing one mirrored inside.
@@ -176,44 +214,53 @@ fn neighbours(q: usize, h: usize, n: usize) -> [usize; 2] {
     [lo, hi]
 }
 
-/// `○ += sign · ⌊(Σ details + W/2)/W⌋` on every stride-`2h` corner.
+/// `○ += sign · ⌊(Σ details + W/2)/W⌋` on every stride-`2h` corner, the
+/// corner planes in parallel (an update reads only details, which it
+/// never changes: in the planes `z ± h` and in its own plane).
 fn update<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, sign: i64) {
     let h = ls.half_stride() as usize;
     let stride = 2 * h;
     let [px, py, pz] = lattice.padded;
     let w = update_divisor(ls.step);
     let masks = ls.step.masks();
-    for z in axis_coords(pz, stride, false) {
-        let nz = neighbours(z, h, pz);
+    let (mut mine, others) = split_planes(data, px * py, |z| z % stride == 0);
+    mine.par_iter_mut().for_each(|(z, here)| {
+        let nz = neighbours(*z, h, pz).map(|q| others[q].expect("detail planes are not written"));
         for y in axis_coords(py, stride, false) {
             let ny = neighbours(y, h, py);
             for x in axis_coords(px, stride, false) {
                 let nx = neighbours(x, h, px);
                 let mut sum = 0i64;
                 for &mask in masks {
-                    let pick = |bit: u8, n: &[usize; 2], c: usize| -> ([usize; 2], usize) {
-                        if mask & bit != 0 {
-                            (*n, 2)
-                        } else {
-                            ([c, c], 1)
-                        }
+                    let xs: &[usize] = if mask & 1 != 0 {
+                        &nx
+                    } else {
+                        std::slice::from_ref(&x)
                     };
-                    let (cx, kx) = pick(1, &nx, x);
-                    let (cy, ky) = pick(2, &ny, y);
-                    let (cz, kz) = pick(4, &nz, z);
-                    for &zz in &cz[..kz] {
-                        for &yy in &cy[..ky] {
-                            for &xx in &cx[..kx] {
-                                sum += data[xx + px * (yy + py * zz)].to_i64();
+                    let ys: &[usize] = if mask & 2 != 0 {
+                        &ny
+                    } else {
+                        std::slice::from_ref(&y)
+                    };
+                    let mut add = |p: &[T]| {
+                        for &yy in ys {
+                            for &xx in xs {
+                                sum += p[xx + px * yy].to_i64();
                             }
                         }
+                    };
+                    if mask & 4 != 0 {
+                        add(nz[0]);
+                        add(nz[1]);
+                    } else {
+                        add(here);
                     }
                 }
-                let i = x + px * (y + py * z);
-                data[i] = T::from_i64(data[i].to_i64() + sign * rounded_mean(sum, w));
+                let i = x + px * y;
+                here[i] = T::from_i64(here[i].to_i64() + sign * rounded_mean(sum, w));
             }
         }
-    }
+    });
 }
 
 #[cfg(test)]
