@@ -55,7 +55,7 @@ mod quantize;
 mod reference;
 mod sweep;
 
-pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes};
+pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
 
 pub use exact::ExactMeta;
 pub(crate) use quantize::{entry_code, unpack, MetaHull};

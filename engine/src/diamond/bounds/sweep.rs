@@ -144,7 +144,7 @@ impl MaskGrid {
 
 /// Rows of a plane handled together: the rows a band's stencils reach in
 /// the planes around stay in cache while every mask of a level visits it.
-const BAND_ROWS: usize = 16;
+pub(crate) const BAND_ROWS: usize = 16;
 
 /// `f(rows, out)` for each band of rows of a plane of `px · py` samples,
 /// in parallel, `out` the band's part of `plane` (in-plane index `i` at

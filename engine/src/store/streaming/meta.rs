@@ -11,12 +11,15 @@
 //! each array it reads: at most 15 full-resolution planes.
 
 use super::planes::{PlaneFile, Slab};
-use crate::diamond::bounds::{par_bands, Entry, MetaHull, NestSource, Nesting, OwnErrors, Planes};
+use crate::diamond::bounds::{
+    par_bands, Entry, MetaHull, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS,
+};
 use crate::diamond::SphereRadii;
 use crate::error::Result;
 use crate::wavelet::lattice::{Lattice, Step};
 use crate::wavelet::lifting::{self, PlaneIo};
 use crate::wavelet::transform::Transform;
+use rayon::prelude::*;
 
 /// The rows of plane `z` holding vertices of `level ≥ 1`: `(y, x start)`,
 /// the x of a row running from its start in steps of `2h`.
@@ -178,7 +181,9 @@ pub(crate) fn nest_level(
     let nesting = Nesting::new(lattice, level, Planes::Slab);
     let n = files.e.plane_len();
     let [mut hl, mut hh, mut e, mut lo, mut hi] = std::array::from_fn(|_| Slab::new(n));
-    let mut out: Vec<Entry> = vec![[0.0; 3]; n];
+    // The level's nested planes, made band by band in parallel.
+    let [mut ne, mut nlo, mut nhi] = std::array::from_fn(|_| vec![0.0f32; n]);
+    let band = BAND_ROWS * px;
     for z in (0..pz).step_by(h) {
         if level_rows(lattice, level, z).is_empty() {
             continue;
@@ -198,29 +203,33 @@ pub(crate) fn nest_level(
                 lo: lo.data(),
                 hi: hi.data(),
             };
-            par_bands(&mut out, [px, py], |rows, out| {
-                let start = rows.start * px;
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = src.child(n + start + k);
-                }
-                let mut band_hull = MetaHull::empty();
-                nesting.band(z, rows, n, &src, |i, v| {
-                    out[i - start] = v;
-                    band_hull.add(v[0], v[1], v[2]);
+            ne.par_chunks_mut(band)
+                .zip(nlo.par_chunks_mut(band))
+                .zip(nhi.par_chunks_mut(band))
+                .enumerate()
+                .for_each(|(b, ((oe, ol), oh))| {
+                    let rows = b * BAND_ROWS..((b + 1) * BAND_ROWS).min(py);
+                    let start = rows.start * px;
+                    let at = n + start;
+                    oe.copy_from_slice(&src.e[at..at + oe.len()]);
+                    ol.copy_from_slice(&src.lo[at..at + ol.len()]);
+                    oh.copy_from_slice(&src.hi[at..at + oh.len()]);
+                    let mut band_hull = MetaHull::empty();
+                    nesting.band(z, rows, n, &src, |i, [ve, vl, vh]| {
+                        let k = i - start;
+                        [oe[k], ol[k], oh[k]] = [ve, vl, vh];
+                        band_hull.add(ve, vl, vh);
+                    });
+                    let mut hull = hull.lock().unwrap_or_else(|e| e.into_inner());
+                    *hull = MetaHull::join(*hull, band_hull);
                 });
-                let mut hull = hull.lock().unwrap_or_else(|e| e.into_inner());
-                *hull = MetaHull::join(*hull, band_hull);
-            });
         }
-        let (e, lo, hi) = (e.middle_mut(), lo.middle_mut(), hi.middle_mut());
-        for (i, &[ei, li, ui]) in out.iter().enumerate() {
-            e[i] = ei;
-            lo[i] = li;
-            hi[i] = ui;
-        }
-        files.e.write_rows(z, child_dz, e)?;
-        files.a.write_rows(z, child_dz, lo)?;
-        files.rh.write_rows(z, child_dz, hi)?;
+        e.middle_mut().copy_from_slice(&ne);
+        lo.middle_mut().copy_from_slice(&nlo);
+        hi.middle_mut().copy_from_slice(&nhi);
+        files.e.write_rows(z, child_dz, &ne)?;
+        files.a.write_rows(z, child_dz, &nlo)?;
+        files.rh.write_rows(z, child_dz, &nhi)?;
         tick();
     }
     Ok(hull.into_inner().unwrap_or_else(|e| e.into_inner()))
