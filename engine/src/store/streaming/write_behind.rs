@@ -74,14 +74,20 @@ impl WriteBehind {
             .name("spill-writer".into())
             .spawn(move || {
                 for job in jobs {
-                    let mut failed = None;
-                    for (wide_part, offset, range) in &job.writes {
-                        let file = if *wide_part { &wide } else { &narrow };
-                        if let Err(e) = file.write_all_at(&job.bytes[range.clone()], *offset) {
-                            failed = Some((e.kind(), e.to_string()));
-                            break;
+                    // A panic while writing counts as a failed write, so
+                    // that no wait for the plane is left hanging.
+                    let written = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        for (wide_part, offset, range) in &job.writes {
+                            let file = if *wide_part { &wide } else { &narrow };
+                            file.write_all_at(&job.bytes[range.clone()], *offset)?;
                         }
-                    }
+                        Ok::<(), io::Error>(())
+                    }));
+                    let failed = match written {
+                        Ok(Ok(())) => None,
+                        Ok(Err(e)) => Some((e.kind(), e.to_string())),
+                        Err(_) => Some((io::ErrorKind::Other, "the spill writer failed".into())),
+                    };
                     let mut state = thread_shared.lock();
                     if state.error.is_none() {
                         state.error = failed;
