@@ -10,6 +10,7 @@ use crate::error::Result;
 use crate::store::format::{ChunkSummary, Part};
 use crate::store::layout::{morton_rank, LevelGrid};
 use crate::wavelet::lattice::Lattice;
+use rayon::prelude::*;
 
 /// Where a level's entries come from: the planes of some files, `BYTES`
 /// bytes an entry.
@@ -27,7 +28,7 @@ pub(crate) trait EntrySource {
 pub(crate) fn gather_level(
     lattice: &Lattice,
     level: u32,
-    src: &mut dyn EntrySource,
+    src: &mut (dyn EntrySource + Sync),
     sink: &mut ChunkSink,
     (section, part): (usize, Part),
     budget: usize,
@@ -84,7 +85,9 @@ pub(crate) fn gather_level(
                 }
                 let m = grid.masks[mi];
                 let off = |i: usize| if m >> i & 1 == 1 { grid.half } else { 0 };
-                for (b, starts, buf) in bricks.iter_mut() {
+                // The plane's rows of every brick, bricks in parallel.
+                let src: &(dyn EntrySource + Sync) = &*src;
+                bricks.par_iter_mut().for_each(|(b, starts, buf)| {
                     let r = [0, 1, 2].map(|i| grid.k_range(m, b[i], i));
                     let w = [0, 1].map(|i| (r[i].1 - r[i].0) as usize);
                     let base = starts[mi] + w[0] * w[1] * (kz - r[2].0) as usize;
@@ -97,7 +100,7 @@ pub(crate) fn gather_level(
                             src.put(x + px * y, &mut buf[k * bytes..(k + 1) * bytes]);
                         }
                     }
-                }
+                });
             }
             let raw = bricks
                 .into_iter()
