@@ -372,12 +372,58 @@ pub fn encode_to_store_with(
         )));
     }
     let budget = (memory_limit - held).max(4096);
-    let mut progress = Progress {
+    let progress = Progress {
         done: 0,
         total: work(&lattice),
         report: progress,
     };
     let spill = SpillDir::beside(output)?;
+    encode_spilled(
+        source,
+        lattice,
+        output,
+        (transform, options),
+        budget,
+        progress,
+        &spill,
+    )
+    .map_err(|e| full_disk_context(e, output, spill_bytes(&lattice)))
+}
+
+/// Bytes the spill files of `lattice` take at most: five arrays of 2 bytes
+/// a sample, the error array's 4 more (its values are not integers), the
+/// coefficient and metadata chunks.
+fn spill_bytes(lattice: &Lattice) -> u64 {
+    lattice.padded_len() as u64 * (5 * 2 + 4 + 4 + 5)
+}
+
+/// A full disk met by a spill file, said as the user needs it: where the
+/// space ran out and how much a streamed encode needs beside the output.
+fn full_disk_context(e: Error, output: &Path, needed: u64) -> Error {
+    match e {
+        Error::Io { path, source } if source.kind() == std::io::ErrorKind::StorageFull => {
+            let message = format!(
+                "{source} (in the spill file {}; a streamed encode needs up to {:.1} GB free beside \
+                 the output)",
+                path.display(),
+                needed as f64 / 1e9
+            );
+            Error::io(output, std::io::Error::new(source.kind(), message))
+        }
+        e => e,
+    }
+}
+
+/// The body of [`encode_to_store_with`] once its spill directory exists.
+fn encode_spilled(
+    source: &mut dyn SliceSource,
+    lattice: Lattice,
+    output: &Path,
+    (transform, options): (Transform, StoreOptions),
+    budget: usize,
+    mut progress: Progress,
+    spill: &SpillDir,
+) -> Result<StoreSummary> {
     let [px, py, pz] = lattice.padded;
     let plane_len = px * py;
     let new_file = |name: &str| PlaneFile::create(spill.file(name), px, plane_len, pz);
@@ -595,4 +641,28 @@ fn read_padded(
         progress.tick();
     }
     Ok((lo, hi))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{Error as IoError, ErrorKind};
+
+    #[test]
+    fn a_full_disk_in_a_spill_file_names_the_output_and_the_space_needed() {
+        let spill = Path::new("/data/.out.tlod.spill-7/values");
+        let full = Error::io(spill, IoError::from(ErrorKind::StorageFull));
+        let said = full_disk_context(full, Path::new("/data/out.tlod"), 3_200_000_000).to_string();
+        assert!(said.starts_with("/data/out.tlod: "), "{said}");
+        assert!(said.contains("/data/.out.tlod.spill-7/values"), "{said}");
+        assert!(said.contains("up to 3.2 GB free"), "{said}");
+        // Any other error is left as it was.
+        let missing = Error::io(
+            Path::new("/data/in.raw"),
+            IoError::from(ErrorKind::NotFound),
+        );
+        let said = full_disk_context(missing, Path::new("/data/out.tlod"), 1).to_string();
+        assert!(said.starts_with("/data/in.raw: "), "{said}");
+        assert!(!said.contains("GB"), "{said}");
+    }
 }
