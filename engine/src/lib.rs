@@ -61,7 +61,6 @@ pub mod colour;
 pub mod decode;
 pub mod diamond;
 mod error;
-mod huge_pages;
 pub mod image;
 pub mod input;
 pub mod limits;

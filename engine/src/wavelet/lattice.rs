@@ -379,7 +379,7 @@ pub fn pad_with_range(lattice: &Lattice, data: &[f32]) -> (Vec<f32>, (f32, f32))
     let [nx, ny, _] = lattice.dims;
     let [px, py, pz] = lattice.padded;
     let mx: Vec<usize> = (nx..px).map(|j| mirror_index(j, nx)).collect();
-    let mut out = crate::huge_pages::collect((0..px * py * pz).into_par_iter().map(|_| 0.0f32));
+    let mut out = vec![0.0f32; px * py * pz];
     let range = out
         .par_chunks_mut(px * py)
         .enumerate()

@@ -504,10 +504,13 @@ impl DiamondMeta {
         );
         assert!(quant.is_valid(), "invalid quantization {quant:?}");
         let error_table = quant.error_table();
-        let codes = crate::huge_pages::collect((0..n).into_par_iter().map(|i| {
-            let (e, lo, hi) = exact.entry(i);
-            entry_code(&quant, &error_table, e, lo, hi)
-        }));
+        let codes = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (e, lo, hi) = exact.entry(i);
+                entry_code(&quant, &error_table, e, lo, hi)
+            })
+            .collect();
         DiamondMeta {
             codes,
             quant,

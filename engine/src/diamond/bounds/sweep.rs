@@ -450,8 +450,8 @@ pub(crate) fn exact_entries(
     let radii = SphereRadii::index_units(lattice.octaves);
     // Pass 1: before decoding level ℓ, `a` holds A_{ℓ−1} on every coarser
     // vertex and d_v on level-ℓ vertices.
-    let mut a = crate::huge_pages::collect(encoded.coefficients.par_iter().copied());
-    let mut entries: Vec<Entry> = crate::huge_pages::collect(a.par_iter().map(|&c| [0.0, c, c]));
+    let mut a = encoded.coefficients.clone();
+    let mut entries: Vec<Entry> = a.par_iter().map(|&c| [0.0, c, c]).collect();
     let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii, Planes::Volume);
     hulls_and_own_errors(lattice, None, Some(&own(1)), &a, &mut entries);
     for level in 1..=finest {
