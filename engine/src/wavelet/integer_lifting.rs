@@ -170,9 +170,31 @@ fn split_planes<T>(
 /// changes: in the planes `z ± h` along an odd z, else in its own plane).
 fn predict<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, mask: u8, sign: i64) {
     let h = ls.half_stride() as usize;
-    let stride = 2 * h;
     let [px, py, _] = lattice.padded;
-    let odd_z = mask & 4 != 0;
+    let start_z = if mask & 4 != 0 { h } else { 0 };
+    let (mut mine, others) = split_planes(data, px * py, |z| z % (2 * h) == start_z);
+    mine.par_iter_mut().for_each(|(z, here)| {
+        let corners = (mask & 4 != 0).then(|| {
+            let side = |q: usize| others[q].expect("corner planes are not written");
+            [side(*z - h), side(*z + h)]
+        });
+        predict_plane(here, corners, [px, py], h, mask, sign);
+    });
+}
+
+/// The predict of `mask`'s points in one z-plane `here` (half stride `h`):
+/// their corners in the planes `z ± h` (`corners`) along an odd z, else in
+/// `here` itself. One plane of [`predict`], and of the streamed encoder's
+/// sweep.
+pub(crate) fn predict_plane<T: IntSample>(
+    here: &mut [T],
+    corners: Option<[&[T]; 2]>,
+    [px, py]: [usize; 2],
+    h: usize,
+    mask: u8,
+    sign: i64,
+) {
+    let stride = 2 * h;
     // In-plane corner offsets; along an odd z, in both planes z ± h.
     let mut offsets: Vec<isize> = vec![0];
     for (axis, step) in [1, px].into_iter().enumerate() {
@@ -181,29 +203,21 @@ fn predict<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, mask:
             offsets = offsets.iter().flat_map(|&o| [o - d, o + d]).collect();
         }
     }
-    let n = (offsets.len() * if odd_z { 2 } else { 1 }) as i64;
-    let start_z = if odd_z { h } else { 0 };
-    let (mut mine, others) = split_planes(data, px * py, |z| z % stride == start_z);
-    mine.par_iter_mut().for_each(|(z, here)| {
-        let corners = odd_z.then(|| {
-            let side = |q: usize| others[q].expect("corner planes are not written");
-            [side(*z - h), side(*z + h)]
-        });
-        for y in axis_coords(py, stride, mask & 2 != 0) {
-            for x in axis_coords(px, stride, mask & 1 != 0) {
-                let p = x + px * y;
-                let at = |o: isize| (p as isize + o) as usize;
-                let sum: i64 = match corners {
-                    Some([a, b]) => offsets
-                        .iter()
-                        .map(|&o| a[at(o)].to_i64() + b[at(o)].to_i64())
-                        .sum(),
-                    None => offsets.iter().map(|&o| here[at(o)].to_i64()).sum(),
-                };
-                here[p] = T::from_i64(here[p].to_i64() + sign * rounded_mean(sum, n));
-            }
+    let n = (offsets.len() * if corners.is_some() { 2 } else { 1 }) as i64;
+    for y in axis_coords(py, stride, mask & 2 != 0) {
+        for x in axis_coords(px, stride, mask & 1 != 0) {
+            let p = x + px * y;
+            let at = |o: isize| (p as isize + o) as usize;
+            let sum: i64 = match corners {
+                Some([a, b]) => offsets
+                    .iter()
+                    .map(|&o| a[at(o)].to_i64() + b[at(o)].to_i64())
+                    .sum(),
+                None => offsets.iter().map(|&o| here[at(o)].to_i64()).sum(),
+            };
+            here[p] = T::from_i64(here[p].to_i64() + sign * rounded_mean(sum, n));
         }
-    });
+    }
 }
 
 /// `q ± h` along an axis of `n` samples, a missing one mirrored inside.
@@ -219,48 +233,61 @@ fn neighbours(q: usize, h: usize, n: usize) -> [usize; 2] {
 /// never changes: in the planes `z ± h` and in its own plane).
 fn update<T: IntSample>(lattice: &Lattice, data: &mut [T], ls: LevelStep, sign: i64) {
     let h = ls.half_stride() as usize;
-    let stride = 2 * h;
     let [px, py, pz] = lattice.padded;
-    let w = update_divisor(ls.step);
-    let masks = ls.step.masks();
-    let (mut mine, others) = split_planes(data, px * py, |z| z % stride == 0);
+    let (mut mine, others) = split_planes(data, px * py, |z| z % (2 * h) == 0);
     mine.par_iter_mut().for_each(|(z, here)| {
         let nz = neighbours(*z, h, pz).map(|q| others[q].expect("detail planes are not written"));
-        for y in axis_coords(py, stride, false) {
-            let ny = neighbours(y, h, py);
-            for x in axis_coords(px, stride, false) {
-                let nx = neighbours(x, h, px);
-                let mut sum = 0i64;
-                for &mask in masks {
-                    let xs: &[usize] = if mask & 1 != 0 {
-                        &nx
-                    } else {
-                        std::slice::from_ref(&x)
-                    };
-                    let ys: &[usize] = if mask & 2 != 0 {
-                        &ny
-                    } else {
-                        std::slice::from_ref(&y)
-                    };
-                    let mut add = |p: &[T]| {
-                        for &yy in ys {
-                            for &xx in xs {
-                                sum += p[xx + px * yy].to_i64();
-                            }
-                        }
-                    };
-                    if mask & 4 != 0 {
-                        add(nz[0]);
-                        add(nz[1]);
-                    } else {
-                        add(here);
-                    }
-                }
-                let i = x + px * y;
-                here[i] = T::from_i64(here[i].to_i64() + sign * rounded_mean(sum, w));
-            }
-        }
+        update_plane(here, nz, [px, py], ls, sign);
     });
+}
+
+/// The update of the corners in one corner plane `here`, whose detail
+/// planes `z ± h` (mirrored at the ends) are `details`. One plane of
+/// [`update`], and of the streamed encoder's sweep.
+pub(crate) fn update_plane<T: IntSample>(
+    here: &mut [T],
+    details: [&[T]; 2],
+    [px, py]: [usize; 2],
+    ls: LevelStep,
+    sign: i64,
+) {
+    let h = ls.half_stride() as usize;
+    let w = update_divisor(ls.step);
+    let masks = ls.step.masks();
+    for y in axis_coords(py, 2 * h, false) {
+        let ny = neighbours(y, h, py);
+        for x in axis_coords(px, 2 * h, false) {
+            let nx = neighbours(x, h, px);
+            let mut sum = 0i64;
+            for &mask in masks {
+                let xs: &[usize] = if mask & 1 != 0 {
+                    &nx
+                } else {
+                    std::slice::from_ref(&x)
+                };
+                let ys: &[usize] = if mask & 2 != 0 {
+                    &ny
+                } else {
+                    std::slice::from_ref(&y)
+                };
+                let mut add = |p: &[T]| {
+                    for &yy in ys {
+                        for &xx in xs {
+                            sum += p[xx + px * yy].to_i64();
+                        }
+                    }
+                };
+                if mask & 4 != 0 {
+                    add(details[0]);
+                    add(details[1]);
+                } else {
+                    add(here);
+                }
+            }
+            let i = x + px * y;
+            here[i] = T::from_i64(here[i].to_i64() + sign * rounded_mean(sum, w));
+        }
+    }
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@
 //! planes equal the in-memory transform's whatever the order.
 
 use crate::error::Result;
-use crate::wavelet::integer_lifting::{rounded_mean, update_divisor};
+use crate::wavelet::integer_lifting::{predict_plane, update_plane};
 use crate::wavelet::lattice::{Lattice, LevelStep};
 use crate::wavelet::lifting::PlaneIo;
 use std::collections::BTreeMap;
@@ -139,48 +139,19 @@ impl<'a> Sweep<'a> {
     /// every mask of the level's step.
     fn predict(&mut self, j: usize, sign: i64) {
         let [px, py, _] = self.lattice.padded;
-        let h = self.h;
         let odd_z = j % 2 == 1;
         let mut plane = self.planes.remove(&j).expect("a predicted plane is loaded");
         for &mask in self.ls.step.masks() {
             if (mask & 4 != 0) != odd_z {
                 continue;
             }
-            // Corner offsets in the plane, and the corner planes.
-            let mut offsets: Vec<isize> = vec![0];
-            for (axis, step) in [1usize, px].into_iter().enumerate() {
-                if mask & (1 << axis) != 0 {
-                    let d = (h * step) as isize;
-                    offsets = offsets.iter().flat_map(|&o| [o - d, o + d]).collect();
-                }
-            }
-            let corner_planes: Vec<&Vec<f32>> = if odd_z {
-                vec![&self.planes[&(j - 1)], &self.planes[&(j + 1)]]
-            } else {
-                Vec::new()
-            };
-            let n = (offsets.len() * corner_planes.len().max(1)) as i64;
-            let start = |bit: u8| if mask & bit != 0 { h } else { 0 };
-            for y in (start(2)..py).step_by(2 * h) {
-                for x in (start(1)..px).step_by(2 * h) {
-                    let p = x + px * y;
-                    let sum: i64 = if odd_z {
-                        corner_planes
-                            .iter()
-                            .flat_map(|c| {
-                                offsets.iter().map(move |&o| c[(p as isize + o) as usize])
-                            })
-                            .map(|v| v as i64)
-                            .sum()
-                    } else {
-                        offsets
-                            .iter()
-                            .map(|&o| plane[(p as isize + o) as usize] as i64)
-                            .sum()
-                    };
-                    plane[p] = (plane[p] as i64 + sign * rounded_mean(sum, n)) as f32;
-                }
-            }
+            let corners = odd_z.then(|| {
+                [
+                    self.planes[&(j - 1)].as_slice(),
+                    self.planes[&(j + 1)].as_slice(),
+                ]
+            });
+            predict_plane(&mut plane, corners, [px, py], self.h, mask, sign);
         }
         self.planes.insert(j, plane);
     }
@@ -188,50 +159,10 @@ impl<'a> Sweep<'a> {
     /// `○ += sign · ⌊(Σ details + W/2)/W⌋` on the corners of plane `c`.
     fn update(&mut self, c: usize, sign: i64) {
         let [px, py, _] = self.lattice.padded;
-        let h = self.h;
-        let w = update_divisor(self.ls.step);
         let [below, above] = self.z_neighbours(c);
         let mut plane = self.planes.remove(&c).expect("an updated plane is loaded");
-        let neighbour = |q: usize, n: usize| -> [usize; 2] {
-            let lo = if q >= h { q - h } else { q + h };
-            let hi = if q + h < n { q + h } else { q - h };
-            [lo, hi]
-        };
-        let masks = self.ls.step.masks();
-        for y in (0..py).step_by(2 * h) {
-            let ny = neighbour(y, py);
-            for x in (0..px).step_by(2 * h) {
-                let nx = neighbour(x, px);
-                let mut sum = 0i64;
-                for &mask in masks {
-                    let xs: &[usize] = if mask & 1 != 0 {
-                        &nx
-                    } else {
-                        std::slice::from_ref(&x)
-                    };
-                    let ys: &[usize] = if mask & 2 != 0 {
-                        &ny
-                    } else {
-                        std::slice::from_ref(&y)
-                    };
-                    let mut add = |p: &[f32]| {
-                        for &yy in ys {
-                            for &xx in xs {
-                                sum += p[xx + px * yy] as i64;
-                            }
-                        }
-                    };
-                    if mask & 4 != 0 {
-                        add(&self.planes[&below]);
-                        add(&self.planes[&above]);
-                    } else {
-                        add(&plane);
-                    }
-                }
-                let i = x + px * y;
-                plane[i] = (plane[i] as i64 + sign * rounded_mean(sum, w)) as f32;
-            }
-        }
+        let details = [&self.planes[&below][..], &self.planes[&above][..]];
+        update_plane(&mut plane, details, [px, py], self.ls, sign);
         self.planes.insert(c, plane);
     }
 }
