@@ -320,12 +320,45 @@ pub(crate) trait NestSource {
     fn child(&self, j: usize) -> Entry;
 }
 
-/// The nesting of one level: its masks' vertex grids and stencils.
-pub(crate) struct Nesting {
+/// A stencil per odd-axis mask of one level, beside the mask's vertex
+/// grid: what both passes of the sweep visit plane band by plane band.
+struct MaskStencils<S> {
     grids: Vec<MaskGrid>,
-    stencils: Vec<NestStencil>,
+    stencils: Vec<S>,
     padded: [usize; 3],
 }
+
+impl<S> MaskStencils<S> {
+    /// The grids of `level`'s masks, and `stencil(grid)` for each.
+    fn new(lattice: &Lattice, level: u32, stencil: impl Fn(&MaskGrid) -> S) -> Self {
+        let grids = MaskGrid::of_level(lattice, level);
+        let stencils = grids.iter().map(stencil).collect();
+        MaskStencils {
+            grids,
+            stencils,
+            padded: lattice.padded,
+        }
+    }
+
+    /// `f(stencil, i, sides)` for every vertex of the level in plane `z`
+    /// whose row lies in `rows` (`i` its in-plane index), mask by mask.
+    #[inline]
+    fn for_each(
+        &self,
+        z: usize,
+        rows: std::ops::Range<usize>,
+        mut f: impl FnMut(&S, usize, Sides),
+    ) {
+        for (g, s) in self.grids.iter().zip(&self.stencils) {
+            if g.has_plane(z) {
+                g.for_each_in_rows(self.padded, z, rows.clone(), |i, sides| f(s, i, sides));
+            }
+        }
+    }
+}
+
+/// The nesting of one level: its masks' vertex grids and stencils.
+pub(crate) struct Nesting(MaskStencils<NestStencil>);
 
 impl Nesting {
     /// The nesting of `level`, its planes laid out as `planes` says (for a
@@ -333,24 +366,15 @@ impl Nesting {
     /// offset, each slab's own).
     pub(crate) fn new(lattice: &Lattice, level: u32, planes: Planes) -> Self {
         let h = lattice.level_step(level).half_stride();
-        let grids = MaskGrid::of_level(lattice, level);
-        let stencils = grids
-            .iter()
-            .map(|g| {
-                let child_unit = if g.mask.count_ones() >= 2 { h } else { h / 2 };
-                NestStencil::new(
-                    g.mask,
-                    h,
-                    planes.strides(lattice.padded, h),
-                    planes.strides(lattice.padded, child_unit.max(1)),
-                )
-            })
-            .collect();
-        Nesting {
-            grids,
-            stencils,
-            padded: lattice.padded,
-        }
+        Nesting(MaskStencils::new(lattice, level, |g| {
+            let child_unit = if g.mask.count_ones() >= 2 { h } else { h / 2 };
+            NestStencil::new(
+                g.mask,
+                h,
+                planes.strides(lattice.padded, h),
+                planes.strides(lattice.padded, child_unit.max(1)),
+            )
+        }))
     }
 
     /// `put(i, nested)` for every vertex of the level in plane `z` whose
@@ -365,13 +389,8 @@ impl Nesting {
         src: &impl NestSource,
         mut put: impl FnMut(usize, Entry),
     ) {
-        for (g, s) in self.grids.iter().zip(&self.stencils) {
-            if g.has_plane(z) {
-                g.for_each_in_rows(self.padded, z, rows.clone(), |i, sides| {
-                    put(i, s.nest(base + i, sides, src));
-                });
-            }
-        }
+        self.0
+            .for_each(z, rows, |s, i, sides| put(i, s.nest(base + i, sides, src)));
     }
 }
 
@@ -483,11 +502,7 @@ pub(crate) fn exact_entries(
 }
 
 /// The own-error stencils of one level's masks.
-pub(crate) struct OwnErrors {
-    grids: Vec<MaskGrid>,
-    stencils: Vec<GradientStencil>,
-    padded: [usize; 3],
-}
+pub(crate) struct OwnErrors(MaskStencils<GradientStencil>);
 
 impl OwnErrors {
     /// The own errors of `level`'s diamonds, the coarser field's planes laid
@@ -502,19 +517,10 @@ impl OwnErrors {
         let ls = lattice.level_step(level);
         let h = ls.half_stride();
         let strides = planes.strides(lattice.padded, h);
-        let grids = MaskGrid::of_level(lattice, level);
-        let stencils = grids
-            .iter()
-            .map(|g| {
-                let r = radii.of(ls.octave, g.mask.count_ones());
-                GradientStencil::new(g.mask, h, strides, spacing, r)
-            })
-            .collect();
-        OwnErrors {
-            grids,
-            stencils,
-            padded: lattice.padded,
-        }
+        OwnErrors(MaskStencils::new(lattice, level, |g| {
+            let r = radii.of(ls.octave, g.mask.count_ones());
+            GradientStencil::new(g.mask, h, strides, spacing, r)
+        }))
     }
 
     /// `put(i, e_own)` for every vertex of the level in plane `z` whose row
@@ -529,14 +535,10 @@ impl OwnErrors {
         base: usize,
         mut put: impl FnMut(usize, f32),
     ) {
-        for (g, s) in self.grids.iter().zip(&self.stencils) {
-            if g.has_plane(z) {
-                g.for_each_in_rows(self.padded, z, rows.clone(), |i, sides| {
-                    let j = base + i;
-                    put(i, s.own_error(values, j, sides, values[j]));
-                });
-            }
-        }
+        self.0.for_each(z, rows, |s, i, sides| {
+            let j = base + i;
+            put(i, s.own_error(values, j, sides, values[j]));
+        });
     }
 }
 
