@@ -182,13 +182,7 @@ mod tests {
     fn a_wait_returns_once_the_plane_is_in_the_file() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f");
-        let file = File::options()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&path)
-            .unwrap();
+        let file = crate::store::streaming::planes::create_spill_file(&path).unwrap();
         let w = WriteBehind::new(&file, &file, 4).unwrap();
         for plane in 0..4u8 {
             let mut b = w.buffer();
