@@ -147,6 +147,38 @@ fn small_cache_engine_equals_the_in_memory_engine_on_a_synthetic_field() {
     assert_same_mesh(&m, d, "from scratch");
 }
 
+/// The isovalue slider from disk: drags up and down (the engines keep
+/// leaves for the isovalues around each step) with camera moves between
+/// them give the in-memory engine's surfaces, bit for bit.
+#[test]
+fn isovalue_drags_from_disk_equal_the_in_memory_engine() {
+    let dir = tempfile::tempdir().unwrap();
+    let volume = generate(Synthetic::MarschnerLobb, 41);
+    let p = params(0.5, 1.5);
+    let (path, mut memory) = store_and_memory_engine(&volume, Some(2), dir.path(), p);
+    let mut disk = AdaptiveEngine::open(&path, p, 4 * 20 * 1024).unwrap();
+    let mut rng = Rng::new(29);
+    let (lo, hi) = disk.world_box();
+    let mut cam = small_camera(&mut rng, lo, hi);
+    let mut iso = p.iso;
+    for frame in 0..30 {
+        match frame % 10 {
+            0..=3 => iso += 0.012,
+            4..=8 => iso -= 0.02,
+            _ => cam = small_camera(&mut rng, lo, hi),
+        }
+        let p = params(iso, 1.5);
+        memory.set_params(p);
+        disk.set_params(p);
+        let (m, ms) = memory.update(&cam);
+        let m = m.clone();
+        let (d, ds) = disk.try_update(&cam).unwrap();
+        let what = format!("frame {frame} iso {iso}");
+        assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
+        assert_same_mesh(&m, d, &what);
+    }
+}
+
 #[test]
 fn small_cache_engine_equals_the_in_memory_engine_on_the_mni_template() {
     let dir = tempfile::tempdir().unwrap();

@@ -23,6 +23,7 @@ use crate::mesh::Mesh;
 use crate::surface::isosurface::EdgeKey;
 use hashbrown::HashMap;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// The surface one block contributes: positions in padded index units,
 /// unnormalised normal sums, local triangles, and each vertex's edge key
@@ -53,7 +54,10 @@ pub struct LiveMesh {
     mesh: Mesh,
     spacing: [f64; 3],
     origin: [f64; 3],
+    /// The slot of every key, when `keys_indexed` (a bulk rebuild leaves
+    /// it to the first edit, which rebuilds it from `key_of_slot`).
     slot_of_key: HashMap<EdgeKey, u32>,
+    keys_indexed: bool,
     key_of_slot: Vec<Option<EdgeKey>>,
     /// Blocks using each slot.
     refs: Vec<u32>,
@@ -73,6 +77,7 @@ impl LiveMesh {
             spacing,
             origin,
             slot_of_key: HashMap::new(),
+            keys_indexed: true,
             key_of_slot: Vec::new(),
             refs: Vec::new(),
             free: Vec::new(),
@@ -121,7 +126,7 @@ impl LiveMesh {
             self.refs.push(0);
             (self.refs.len() - 1) as u32
         };
-        if let Some(k) = key {
+        if let Some(k) = key.filter(|_| self.keys_indexed) {
             self.slot_of_key.insert(k, slot);
         }
         slot
@@ -150,6 +155,7 @@ impl LiveMesh {
     /// global key index and the other blocks' bookkeeping are touched only
     /// for what really changed.
     pub fn replace(&mut self, block: u32, surface: &BlockSurface) {
+        self.index_keys();
         let old = self.blocks.remove(&block).unwrap_or_default();
         let old_index: HashMap<EdgeKey, usize> = old
             .slots
@@ -225,12 +231,30 @@ impl LiveMesh {
         }
     }
 
+    /// Builds the key index if a rebuild left it out.
+    fn index_keys(&mut self) {
+        if self.keys_indexed {
+            return;
+        }
+        let keyed = &self.key_of_slot;
+        self.slot_of_key = (0..keyed.len())
+            .into_par_iter()
+            .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
+            .collect();
+        self.keys_indexed = true;
+    }
+
     /// Replaces everything by the given block surfaces (distinct ids): the
     /// state [`LiveMesh::replace`] would reach from an empty mesh, built in
-    /// bulk (keys matched by a parallel sort instead of one hash lookup per
-    /// vertex) for frames that rebuild every block.
+    /// bulk for frames that rebuild every block. The keyed vertices take
+    /// the first slots in key order (matched by a parallel sort instead of
+    /// one hash lookup per vertex), each from its lowest block; the keyless
+    /// ones follow in block order.
     pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
         self.clear();
+        // Each surface's first vertex in one flat numbering.
+        let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
+        let vertices = offsets[surfaces.len()];
         // Every keyed vertex as (key, block, surface index, local index),
         // sorted: equal keys are adjacent, in block order.
         let mut entries: Vec<(EdgeKey, u32, u32, u32)> = surfaces
@@ -244,76 +268,82 @@ impl LiveMesh {
             })
             .collect();
         entries.par_sort_unstable();
-        // Upper bounds: one slot per entry, plus the keyless vertices.
-        let vertices: usize = surfaces.iter().map(|(_, s)| s.keys.len()).sum();
-        let triangles: usize = surfaces.iter().map(|(_, s)| s.triangles.len()).sum();
-        self.mesh.positions.reserve(vertices);
-        self.key_of_slot.reserve(vertices);
-        self.refs.reserve(vertices);
-        self.mesh.normals.reserve(vertices);
-        self.mesh.triangles.reserve(triangles);
-        self.triangle_owner.reserve(triangles);
-        self.blocks.reserve(surfaces.len());
-        let mut remaps: Vec<Vec<u32>> = surfaces
-            .iter()
-            .map(|(_, s)| vec![u32::MAX; s.keys.len()])
-            .collect();
-        let mut start = 0;
-        while start < entries.len() {
-            let key = entries[start].0;
-            let mut end = start + 1;
-            while end < entries.len() && entries[end].0 == key {
-                end += 1;
-            }
-            let slot = self.refs.len() as u32;
-            let (_, _, si, l) = entries[start];
-            let first = &surfaces[si as usize].1;
-            self.mesh
-                .positions
-                .push(self.world(first.positions[l as usize]));
-            self.mesh.normals.push(unit(first.normals[l as usize]));
-            for &(_, _, si, l) in &entries[start..end] {
-                remaps[si as usize][l as usize] = slot;
-            }
-            self.key_of_slot.push(Some(key));
-            self.refs.push((end - start) as u32);
-            start = end;
-        }
-        // The slots so far are the distinct keys, one each.
-        let keyed = &self.key_of_slot;
-        self.slot_of_key = (0..keyed.len())
+        // The first entry of each key: its slot is its rank.
+        let firsts: Vec<u32> = (0..entries.len())
             .into_par_iter()
-            .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
+            .filter(|&i| i == 0 || entries[i].0 != entries[i - 1].0)
+            .map(|i| i as u32)
             .collect();
-        // Vertices without a key: a slot each.
+        let keyed = firsts.len();
+        let remap: Vec<AtomicU32> = (0..vertices).map(|_| AtomicU32::new(u32::MAX)).collect();
+        let group = |g: usize| {
+            let end = firsts.get(g + 1).map_or(entries.len(), |&e| e as usize);
+            &entries[firsts[g] as usize..end]
+        };
+        (0..keyed).into_par_iter().for_each(|g| {
+            for &(_, _, si, l) in group(g) {
+                remap[offsets[si as usize] + l as usize].store(g as u32, Ordering::Relaxed);
+            }
+        });
+        let (world, unit_normal) = (|p| self.world(p), unit);
+        let corner = |g: usize| {
+            let (key, _, si, l) = entries[firsts[g] as usize];
+            let s = &surfaces[si as usize].1;
+            let (p, n) = (s.positions[l as usize], s.normals[l as usize]);
+            (world(p), unit_normal(n), key, group(g).len() as u32)
+        };
+        let keyed_vertices: Vec<_> = (0..keyed).into_par_iter().map(corner).collect();
+        let mut positions = Vec::with_capacity(vertices);
+        let mut normals = Vec::with_capacity(vertices);
+        for &(p, n, key, refs) in &keyed_vertices {
+            positions.push(p);
+            normals.push(n);
+            self.key_of_slot.push(Some(key));
+            self.refs.push(refs);
+        }
+        drop(keyed_vertices);
+        // Vertices without a key: a slot each, in block order.
         for (si, (_, s)) in surfaces.iter().enumerate() {
             for (l, k) in s.keys.iter().enumerate() {
                 if k.is_none() {
-                    let slot = self.allocate(None);
-                    self.set_vertex(slot, s.positions[l], s.normals[l]);
-                    self.refs[slot as usize] = 1;
-                    remaps[si][l] = slot;
+                    remap[offsets[si] + l].store(positions.len() as u32, Ordering::Relaxed);
+                    positions.push(self.world(s.positions[l]));
+                    normals.push(unit(s.normals[l]));
+                    self.key_of_slot.push(None);
+                    self.refs.push(1);
                 }
             }
         }
-        for ((block, s), remap) in surfaces.iter().zip(remaps) {
-            if s.triangles.is_empty() {
-                continue;
-            }
-            let first = self.mesh.triangles.len() as u32;
-            self.mesh
-                .triangles
-                .extend(s.triangles.iter().map(|t| t.map(|v| remap[v as usize])));
-            self.triangle_owner
-                .extend((0..s.triangles.len() as u32).map(|i| (*block, i)));
-            self.blocks.insert(
-                *block,
-                BlockEntry {
-                    slots: remap,
-                    triangles: (first..first + s.triangles.len() as u32).collect(),
-                },
-            );
-        }
+        self.mesh.positions = positions;
+        self.mesh.normals = normals;
+        // The key index waits for the first edit.
+        self.keys_indexed = false;
+        let remap: Vec<u32> = remap.into_iter().map(AtomicU32::into_inner).collect();
+        let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
+        self.mesh.triangles = surfaces
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(si, (_, s))| {
+                let r = &remap[offsets[si]..offsets[si + 1]];
+                s.triangles.iter().map(move |t| t.map(|v| r[v as usize]))
+            })
+            .collect();
+        self.triangle_owner = surfaces
+            .par_iter()
+            .flat_map_iter(|(block, s)| (0..s.triangles.len() as u32).map(move |i| (*block, i)))
+            .collect();
+        self.blocks = surfaces
+            .par_iter()
+            .enumerate()
+            .filter(|(_, (_, s))| !s.triangles.is_empty())
+            .map(|(si, (block, _))| {
+                let entry = BlockEntry {
+                    slots: remap[offsets[si]..offsets[si + 1]].to_vec(),
+                    triangles: (firsts[si] as u32..firsts[si + 1] as u32).collect(),
+                };
+                (*block, entry)
+            })
+            .collect();
     }
 
     /// Frees the slots no block uses and compacts the slots when too many
@@ -329,7 +359,9 @@ impl LiveMesh {
                 continue;
             }
             if let Some(k) = self.key_of_slot[i].take() {
-                self.slot_of_key.remove(&k);
+                if self.keys_indexed {
+                    self.slot_of_key.remove(&k);
+                }
             }
             self.mesh.normals[i] = [0.0; 3];
             self.free.push(s);
@@ -366,8 +398,10 @@ impl LiveMesh {
         self.key_of_slot.truncate(w);
         self.refs.truncate(w);
         self.free.clear();
-        for s in self.slot_of_key.values_mut() {
-            *s = remap[*s as usize];
+        if self.keys_indexed {
+            for s in self.slot_of_key.values_mut() {
+                *s = remap[*s as usize];
+            }
         }
         for t in &mut self.mesh.triangles {
             *t = t.map(|v| remap[v as usize]);
@@ -378,6 +412,16 @@ impl LiveMesh {
             }
         }
     }
+}
+
+/// `[0, a₀, a₀ + a₁, …]`: the running sums of `counts`, one more than
+/// there are counts.
+fn prefix_sums(counts: impl Iterator<Item = usize>) -> Vec<usize> {
+    let mut sums = vec![0];
+    for c in counts {
+        sums.push(sums[sums.len() - 1] + c);
+    }
+    sums
 }
 
 /// `n / |n|`, or zero.

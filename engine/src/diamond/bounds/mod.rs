@@ -58,6 +58,7 @@ mod sweep;
 pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
 
 pub use exact::ExactMeta;
+pub(crate) use quantize::RangeTables;
 pub(crate) use quantize::{entry_code, unpack, MetaHull};
 pub use quantize::{Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND};
 
@@ -74,6 +75,8 @@ pub struct DiamondMeta {
     quant: Quantization,
     /// Decoded value of each error code.
     error_table: [f32; 256],
+    /// Decoded value of each range code.
+    ranges: RangeTables,
     /// `R` per octave and class, world units.
     radius: SphereRadii<f32>,
 }
@@ -95,6 +98,7 @@ impl DiamondMeta {
             codes,
             quant,
             error_table: quant.error_table(),
+            ranges: RangeTables::new(&quant),
             radius: SphereRadii::world_units(lattice.octaves, spacing),
         }
     }
@@ -162,11 +166,7 @@ impl DiamondMeta {
     #[inline]
     pub fn range(&self, i: usize) -> (f32, f32) {
         let (_, lo, hi) = self.codes(i);
-        if (lo, hi) == EMPTY_RANGE {
-            (f32::INFINITY, f32::NEG_INFINITY)
-        } else {
-            (self.quant.decode_lo(lo), self.quant.decode_hi(hi))
-        }
+        self.ranges.range(lo, hi)
     }
 
     /// Whether the isovalue can pass in the refinement domain of padded
