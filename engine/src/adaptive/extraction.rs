@@ -12,33 +12,31 @@ use crate::decode::paged::PagedAtomics;
 use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
-use crate::surface::block_leaves::{BlockLeaves, BlockLeavesBuilder, VertexFields};
 use crate::surface::extraction_blocks::{for_each_leaf_where, BlockNow, LatticeBox, Leaf};
 use crate::surface::gradient::cube_spacing;
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
 use crate::surface::live_mesh::BlockSurface;
-use hashbrown::HashMap;
+use hashbrown::HashSet;
 use rayon::prelude::*;
 use std::sync::atomic::Ordering as AtomicOrdering;
 
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// The block ids a frame's changes touch, once each (see
-    /// [`crate::surface::extraction_blocks`]): `changes` are the diamonds
-    /// split or merged, `relevelled` the points whose display level
-    /// changed. The first `structural` ids hold changed leaves; the others
-    /// only vertices whose level changed, listed in `relevels` as (id,
-    /// point).
-    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Marks {
+    /// [`crate::surface::extraction_blocks`]): `changes` are the diamonds split or
+    /// merged, `relevelled` the points whose display level changed.
+    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Vec<u32> {
         let roots = self.selection.roots();
         let layout = self.layout;
-        // Per id: whether its leaves changed.
-        let mut seen: HashMap<u32, bool> = HashMap::new();
+        let mut seen: HashSet<u32> = HashSet::new();
         let mut ids = Vec::new();
         let mut mark = |id: u32| {
-            if seen.insert(id, true).is_none() {
+            if seen.insert(id) {
                 ids.push(id);
             }
         };
+        for &p in relevelled {
+            layout.blocks_containing(&self.selection, roots, p, &mut mark);
+        }
         for &c in changes {
             // The diamond's tetrahedra are `level − 1` bisections below the
             // roots.
@@ -57,43 +55,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 }
             }
         }
-        let structural = ids.len();
-        let mut relevels = Vec::new();
-        for &p in relevelled {
-            layout.blocks_containing(&self.selection, roots, p, |id| {
-                let changed = *seen.entry(id).or_insert_with(|| {
-                    ids.push(id);
-                    false
-                });
-                if !changed {
-                    relevels.push((id, p));
-                }
-            });
-        }
-        Marks {
-            ids,
-            structural,
-            relevels,
-        }
-    }
-
-    /// Drops the kept leaves of the blocks whose leaves changed and gives
-    /// the others their vertices' new display levels.
-    fn update_kept(&mut self, marks: &Marks) {
-        if self.kept.is_empty() {
-            return;
-        }
-        for &id in &marks.ids[..marks.structural] {
-            if let Some(k) = self.kept[id as usize].as_mut() {
-                k.stale();
-            }
-        }
-        for &(id, p) in &marks.relevels {
-            let (index, level) = (self.lattice.index(p) as u64, self.display_level_of(p) as u8);
-            if let Some(k) = self.kept[id as usize].as_mut() {
-                k.relevel(index, level);
-            }
-        }
+        ids
     }
 
     /// Marches one leaf into `builder` if its range can hold the isovalue
@@ -206,56 +168,25 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             // frees the pages of vertices the mesh has left).
             self.display_level = PagedAtomics::new(self.lattice.padded);
             self.compute_display_levels(changes, true);
-            self.forget_kept();
             Vec::new()
         } else {
             let relevelled = self.compute_display_levels(changes, false);
-            if all && self.kept_bytes == 0 {
+            if all {
                 Vec::new()
             } else {
-                let marks = self.mark_changes(changes, &relevelled);
-                self.update_kept(&marks);
-                marks.ids
+                self.mark_changes(changes, &relevelled)
             }
         };
-        // A frame that moves the isovalue keeps each block's leaves for the
-        // isovalues around it, as far again on each side as it moved (two
-        // more steps of a slider drag).
-        let window = match self.cached_iso {
-            Some(last) if !relevel_all && last != iso => {
-                let reach = KEPT_STEPS * (iso - last).abs();
-                Some((iso - reach, iso + reach))
-            }
-            _ => None,
-        };
-        let keeping = self.keeps_leaves
-            && window.is_some()
-            && self.kept_bytes <= self.volume.shown_limit_bytes();
         let roots = self.selection.roots();
         let selection = &self.selection;
-        let mut job = |id: u32, now: BlockNow| {
+        let job = |id: u32, now: BlockNow| {
             let (beyond, leaves) = match now {
                 BlockNow::Below(t) => (layout.beyond(&LatticeBox::of_tet(&t)), Leaves::Below(t)),
                 BlockNow::Leaf(l) => (layout.beyond(&LatticeBox::of_tet(&l.0)), Leaves::One(l)),
                 // No block now: its surface, if any, goes.
                 BlockNow::Gone => (true, Leaves::None),
             };
-            let (mut kept, mut reuse) = (None, None);
-            if let Some(k) = self.kept.get_mut(id as usize).and_then(Option::take) {
-                self.kept_bytes -= k.bytes();
-                if k.answers(iso) && matches!(leaves, Leaves::Below(_)) {
-                    kept = Some(k);
-                } else {
-                    reuse = Some(k);
-                }
-            }
-            Job {
-                id,
-                beyond,
-                leaves,
-                kept,
-                reuse,
-            }
+            Job { id, beyond, leaves }
         };
         let mut jobs: Vec<Job> = Vec::new();
         if all {
@@ -274,62 +205,27 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // Small chunks when there are few jobs (a single-cube volume has
         // 385), so that both threads stay busy.
         let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
-        let marched: Vec<(u32, Option<Marched>, u32, Option<BlockLeaves>)> = jobs
-            .par_chunks_mut(chunk)
+        let marched: Vec<(u32, Marched, u32)> = jobs
+            .par_chunks(chunk)
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut out = Vec::new();
                 let mut builder = SurfaceBuilder::new();
-                let mut keeper = BlockLeavesBuilder::default();
-                let mut slots = Vec::new();
                 for job in chunk {
                     let mut active = 0;
+                    let mut leaf = |l: &Leaf| {
+                        active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
+                    };
                     match job.leaves {
-                        Leaves::One(l) => {
-                            active += self.march_leaf(&mut decoder, &mut builder, &l) as u32
-                        }
+                        Leaves::One(l) => leaf(&l),
                         Leaves::Below(t) => {
-                            if job.kept.is_none() && keeping {
-                                let bounds = self.volume.bounds();
-                                job.kept = Some(keeper.walk(
-                                    job.reuse.take(),
-                                    &self.lattice,
-                                    selection,
-                                    t,
-                                    layout.depth(),
-                                    window.expect("keeping has a window"),
-                                    |m| bounds.hold_interval(&self.lattice, m),
-                                    |p| self.display_level_of(p) as u8,
-                                ));
-                            }
-                            if let Some(kept) = job.kept.as_mut() {
-                                let mut fields = Fields {
-                                    engine: self,
-                                    decoder: &mut decoder,
-                                };
-                                active += kept.march(
-                                    iso,
-                                    &mut builder,
-                                    &self.gradients,
-                                    &mut slots,
-                                    &mut fields,
-                                );
-                            } else {
-                                let holds =
-                                    |m| self.volume.bounds().may_hold(&self.lattice, m, iso);
-                                for_each_leaf_where(selection, t, layout.depth(), holds, |l| {
-                                    active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
-                                })
-                            }
+                            let holds = |m| self.volume.bounds().may_hold(&self.lattice, m, iso);
+                            for_each_leaf_where(&self.selection, t, layout.depth(), holds, leaf)
                         }
                         Leaves::None => {}
                     }
-                    let kept = job.kept.take();
                     if all && active == 0 {
-                        if kept.is_some() {
-                            out.push((job.id, None, 0, kept));
-                        }
                         continue;
                     }
                     // Taken out at its size; the edge index is only needed
@@ -339,7 +235,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     } else {
                         Marched::Inside(take_block_surface(&mut builder))
                     };
-                    out.push((job.id, Some(surface), active, kept));
+                    out.push((job.id, surface, active));
                 }
                 out
             })
@@ -354,15 +250,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.clip_keys.clear();
         }
         let mut bulk = Vec::new();
-        if keeping && self.kept.is_empty() {
-            self.kept.resize_with(layout.id_count(), || None);
-        }
-        for (id, surface, active, kept) in marched {
-            if let Some(k) = kept {
-                self.kept_bytes += k.bytes();
-                self.kept[id as usize] = Some(k);
-            }
-            let Some(surface) = surface else { continue };
+        for (id, surface, active) in marched {
             let before = if active > 0 {
                 self.block_active.insert(id, active)
             } else {
@@ -431,38 +319,6 @@ struct Job {
     /// The block reaches beyond the original box: its surface is clipped.
     beyond: bool,
     leaves: Leaves,
-    /// The block's kept leaves, when they answer for the isovalue.
-    kept: Option<BlockLeaves>,
-    /// Its stale ones otherwise, whose arrays a new walk reuses.
-    reuse: Option<BlockLeaves>,
-}
-
-/// The blocks a frame's changes touch ([`AdaptiveEngine::mark_changes`]).
-struct Marks {
-    ids: Vec<u32>,
-    structural: usize,
-    relevels: Vec<(u32, Point)>,
-}
-
-/// How far a frame that moves the isovalue keeps leaves for, in steps of
-/// its own size on each side.
-const KEPT_STEPS: f32 = 3.0;
-
-/// The values and gradients a kept block's vertices show, from the
-/// engine's shown values and a worker's decoder.
-struct Fields<'a, 'd, V: VolumeSource> {
-    engine: &'a AdaptiveEngine<V>,
-    decoder: &'d mut LocalDecoder<V::Coefficients>,
-}
-
-impl<V: VolumeSource> VertexFields for Fields<'_, '_, V> {
-    fn value(&mut self, p: Point, level: u32) -> f32 {
-        self.engine.shown_value(self.decoder, p, level, true)
-    }
-
-    fn gradient(&mut self, p: Point, level: u32, value: f32) -> [f32; 3] {
-        self.engine.shown_gradient(self.decoder, p, level, value)
-    }
 }
 
 /// A clip vertex's name: the mesh edge it cuts (its ends' edge keys,
@@ -516,77 +372,4 @@ fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
     };
     b.clear();
     surface
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::camera::{Camera, View};
-    use crate::diamond::bounds::DiamondMeta;
-    use crate::input::synthetic::Synthetic;
-    use crate::mesh::topology::exact_surface;
-    use crate::selection::SelectionParams;
-    use crate::wavelet::encoded::EncodedVolume;
-    use std::sync::Arc;
-
-    /// Slider drags (both ways, long enough to leave the kept windows),
-    /// camera moves between them and a new τ: the engine marching kept
-    /// leaves gives every frame the surface (triangles, positions and
-    /// normals, bit for bit) and the active leaves of the engine that walks
-    /// the bintree every time.
-    #[test]
-    fn kept_leaves_march_what_the_walk_marches() {
-        for (kind, size, octaves) in [
-            (Synthetic::MarschnerLobb, 41, Some(2)),
-            (Synthetic::Torus, 36, None),
-            (Synthetic::Noise, 29, None),
-        ] {
-            let volume = crate::input::synthetic::generate(kind, size);
-            let encoded = Arc::new(EncodedVolume::encode(&volume, octaves).unwrap());
-            let meta = Arc::new(DiamondMeta::compute(&encoded));
-            let iso = kind.default_iso();
-            let params = SelectionParams {
-                iso,
-                tau: 1.0,
-                budget: None,
-            };
-            let mut kept = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
-            let mut walked = AdaptiveEngine::new(encoded.clone(), meta, params);
-            walked.keeps_leaves = false;
-            let (lo, hi) = encoded.world_box();
-            let (vlo, vhi) = volume
-                .data
-                .iter()
-                .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
-            let step = 0.01 * (vhi - vlo);
-            let mut cam = Camera::fit(lo, hi, View::Iso, 640, 480, 45.0);
-            let mut iso_now = iso;
-            let mut hits = 0;
-            for frame in 0..40 {
-                let mut p = kept.params();
-                match frame % 20 {
-                    // A drag up, then down past the start.
-                    0..=7 => iso_now += step,
-                    8..=17 => iso_now -= 1.5 * step,
-                    18 => cam.eye = cam.eye.map(|c| c * 0.8),
-                    _ => p.tau = if p.tau == 1.0 { 2.0 } else { 1.0 },
-                }
-                p.iso = iso_now;
-                kept.set_params(p);
-                walked.set_params(p);
-                let (a, sa) = kept.update(&cam);
-                let a = a.clone();
-                let (b, sb) = walked.update(&cam);
-                let what = format!("{kind} frame {frame} iso {iso_now}");
-                assert_eq!(sa.active_leaves, sb.active_leaves, "{what}");
-                assert_eq!(sa.triangles, sb.triangles, "{what}");
-                // Rebuilds order the arrays alike; edits follow the order
-                // of the changed points, which may differ between engines.
-                assert!(exact_surface(&a) == exact_surface(b), "{what}: surfaces");
-                hits += kept.kept.iter().flatten().count();
-            }
-            assert!(walked.kept.is_empty());
-            assert!(hits > 0, "{kind}: leaves were kept");
-        }
-    }
 }

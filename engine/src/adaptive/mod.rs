@@ -32,7 +32,6 @@ use crate::error::Result;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
-use crate::surface::block_leaves::BlockLeaves;
 use crate::surface::extraction_blocks::BlockLayout;
 use crate::surface::gradient::{CachedGradient, GradientStencil};
 use crate::surface::isosurface::EdgeKey;
@@ -115,15 +114,6 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     clip_keys: HashMap<ClipKey, EdgeKey>,
     /// The isovalue the kept surfaces were made for (`None`: nothing kept).
     cached_iso: Option<f32>,
-    /// Per block id, the leaves kept for re-marching at a new isovalue
-    /// ([`crate::surface::block_leaves`]), made by frames that change the
-    /// isovalue and dropped when a split or merge touches their block.
-    kept: Vec<Option<BlockLeaves>>,
-    /// Bytes the kept leaves hold.
-    kept_bytes: usize,
-    /// Whether frames that move the isovalue keep leaves (off only to test
-    /// the kept path against the walk).
-    keeps_leaves: bool,
 }
 
 impl AdaptiveEngine<InMemory> {
@@ -222,9 +212,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             active_total: 0,
             clip_keys: HashMap::new(),
             cached_iso: None,
-            kept: Vec::new(),
-            kept_bytes: 0,
-            keeps_leaves: true,
         }
     }
 

@@ -66,10 +66,6 @@ pub trait DiamondBounds {
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
         !matches!(self.bounds(lattice, v, iso), Bounds::Culled)
     }
-
-    /// The isovalues [`DiamondBounds::may_hold`] answers true for, as
-    /// `(lo, hi)`: `may_hold(iso) ⟺ lo < iso ≤ hi` (`(∞, −∞)` for none).
-    fn hold_interval(&self, lattice: &Lattice, v: Point) -> (f32, f32);
 }
 
 impl DiamondBounds for DiamondMeta {
@@ -93,11 +89,6 @@ impl DiamondBounds for DiamondMeta {
     #[inline]
     fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
         DiamondMeta::radius_of(self, octave, odd_count)
-    }
-
-    #[inline]
-    fn hold_interval(&self, lattice: &Lattice, v: Point) -> (f32, f32) {
-        self.range(lattice.index(v))
     }
 }
 
@@ -123,11 +114,6 @@ impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     #[inline]
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
         (**self).may_hold(lattice, v, iso)
-    }
-
-    #[inline]
-    fn hold_interval(&self, lattice: &Lattice, v: Point) -> (f32, f32) {
-        (**self).hold_interval(lattice, v)
     }
 
     fn answers_in_any_order(&self) -> bool {

@@ -58,7 +58,6 @@ mod sweep;
 pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
 
 pub use exact::ExactMeta;
-pub(crate) use quantize::RangeTables;
 pub(crate) use quantize::{entry_code, unpack, MetaHull};
 pub use quantize::{Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND};
 
@@ -75,8 +74,6 @@ pub struct DiamondMeta {
     quant: Quantization,
     /// Decoded value of each error code.
     error_table: [f32; 256],
-    /// Decoded value of each range code.
-    ranges: RangeTables,
     /// `R` per octave and class, world units.
     radius: SphereRadii<f32>,
 }
@@ -98,7 +95,6 @@ impl DiamondMeta {
             codes,
             quant,
             error_table: quant.error_table(),
-            ranges: RangeTables::new(&quant),
             radius: SphereRadii::world_units(lattice.octaves, spacing),
         }
     }
@@ -166,7 +162,11 @@ impl DiamondMeta {
     #[inline]
     pub fn range(&self, i: usize) -> (f32, f32) {
         let (_, lo, hi) = self.codes(i);
-        self.ranges.range(lo, hi)
+        if (lo, hi) == EMPTY_RANGE {
+            (f32::INFINITY, f32::NEG_INFINITY)
+        } else {
+            (self.quant.decode_lo(lo), self.quant.decode_hi(hi))
+        }
     }
 
     /// Whether the isovalue can pass in the refinement domain of padded

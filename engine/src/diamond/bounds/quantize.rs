@@ -68,35 +68,6 @@ const ROOTS: [f64; 16] = [
     1.9152065613971474,
 ];
 
-/// The decoded range of every lo and hi code of a [`Quantization`], so that
-/// decoding a range is two lookups (the extraction decodes one per bintree
-/// node it walks).
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) struct RangeTables {
-    lo: Box<[f32]>,
-    hi: Box<[f32]>,
-}
-
-impl RangeTables {
-    pub(crate) fn new(quant: &Quantization) -> Self {
-        let codes = 0..=u16::MAX;
-        RangeTables {
-            lo: codes.clone().map(|c| quant.decode_lo(c)).collect(),
-            hi: codes.map(|c| quant.decode_hi(c)).collect(),
-        }
-    }
-
-    /// `(decode_lo(lo), decode_hi(hi))`, `(∞, −∞)` for the empty range.
-    #[inline]
-    pub(crate) fn range(&self, lo: u16, hi: u16) -> (f32, f32) {
-        if (lo, hi) == EMPTY_RANGE {
-            (f32::INFINITY, f32::NEG_INFINITY)
-        } else {
-            (self.lo[lo as usize], self.hi[hi as usize])
-        }
-    }
-}
-
 /// The largest f32 `≤ x` (both candidates computed, then selected: the
 /// rounding direction is data-dependent, a branch on it mispredicts).
 #[inline]
@@ -544,7 +515,6 @@ impl DiamondMeta {
             codes,
             quant,
             error_table,
-            ranges: RangeTables::new(&quant),
             radius: SphereRadii::world_units(lattice.octaves, spacing),
         }
     }

@@ -53,7 +53,7 @@ use footprint::footprint_into;
 use loader::{loader_loop, LoaderQueue};
 
 use crate::decode::local_decode::CoefficientSource;
-use crate::diamond::bounds::{unpack, Quantization, RangeTables, EMPTY_RANGE, META_CODE_BYTES};
+use crate::diamond::bounds::{unpack, Quantization, EMPTY_RANGE, META_CODE_BYTES};
 use crate::diamond::{Point, SphereRadii};
 use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
@@ -105,8 +105,6 @@ pub struct DiskVolume {
     value_range: (f32, f32),
     quant: Quantization,
     error_table: [f32; 256],
-    /// Decoded value of each range code.
-    ranges: RangeTables,
     /// `R` per octave and class, world units.
     radius: SphereRadii<f32>,
     /// Per level, the grid and each brick's chunk.
@@ -155,7 +153,6 @@ impl DiskVolume {
             sample_type: header.sample_type,
             value_range: header.value_range,
             quant,
-            ranges: RangeTables::new(&quant),
             error_table: quant.error_table(),
             radius: SphereRadii::world_units(lattice.octaves, header.spacing),
             levels,
@@ -563,18 +560,6 @@ impl DiamondBounds for DiskVolume {
     #[inline]
     fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
         self.radius.of(octave, odd_count)
-    }
-
-    /// From resident chunks, as [`DiamondBounds::may_hold`]: every
-    /// isovalue where the chunk is not resident.
-    fn hold_interval(&self, _lattice: &Lattice, v: Point) -> (f32, f32) {
-        match self.resident_codes(v) {
-            None => (f32::NEG_INFINITY, f32::INFINITY),
-            Some(codes) => {
-                let (_, lo, hi) = unpack(codes);
-                self.ranges.range(lo, hi)
-            }
-        }
     }
 
     /// Blocking lookups wait for their chunks: never pending.
