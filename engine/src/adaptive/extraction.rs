@@ -12,6 +12,9 @@ use crate::decode::paged::PagedAtomics;
 use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
+use crate::surface::block_leaves::{
+    self, BlockLeaves, BlockLeavesBuilder, VertexFields, WalkContext,
+};
 use crate::surface::extraction_blocks::{for_each_leaf_where, BlockNow, LatticeBox, Leaf};
 use crate::surface::gradient::cube_spacing;
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
@@ -22,40 +25,78 @@ use std::sync::atomic::Ordering as AtomicOrdering;
 
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// The block ids a frame's changes touch, once each (see
-    /// [`crate::surface::extraction_blocks`]): `changes` are the diamonds split or
-    /// merged, `relevelled` the points whose display level changed.
-    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Vec<u32> {
+    /// [`crate::surface::extraction_blocks`]): `changes` are the diamonds
+    /// split or merged, `relevelled` the points whose display level
+    /// changed. Also lists, for the kept leaves, which changes each block
+    /// holds and which of its vertices changed level.
+    fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Marks {
         let roots = self.selection.roots();
         let layout = self.layout;
         let mut seen: HashSet<u32> = HashSet::new();
         let mut ids = Vec::new();
-        let mut mark = |id: u32| {
+        let mut changed = Vec::new();
+        let mut mark = |id: u32, change: Option<Point>| {
             if seen.insert(id) {
                 ids.push(id);
             }
+            changed.push((id, change));
         };
-        for &p in relevelled {
-            layout.blocks_containing(&self.selection, roots, p, &mut mark);
-        }
         for &c in changes {
             // The diamond's tetrahedra are `level − 1` bisections below the
             // roots.
             if self.lattice.level_of(c) > layout.depth() {
-                layout.blocks_containing(&self.selection, roots, c, &mut mark);
+                layout.blocks_containing(&self.selection, roots, c, |id| mark(id, Some(c)));
                 continue;
             }
             let d = Diamond::new(&self.lattice, c).expect("changed diamonds are diamonds");
             for t in d.tetrahedra() {
                 if let Some((root, heap)) = layout.locate(roots, &t) {
-                    mark(layout.block_id(root, heap));
+                    mark(layout.block_id(root, heap), None);
                     if (2 * heap).ilog2() <= layout.depth() {
-                        mark(layout.block_id(root, 2 * heap));
-                        mark(layout.block_id(root, 2 * heap + 1));
+                        mark(layout.block_id(root, 2 * heap), None);
+                        mark(layout.block_id(root, 2 * heap + 1), None);
                     }
                 }
             }
         }
-        ids
+        let mut relevels = Vec::new();
+        for &p in relevelled {
+            layout.blocks_containing(&self.selection, roots, p, |id| {
+                if seen.insert(id) {
+                    ids.push(id);
+                }
+                relevels.push((id, p));
+            });
+        }
+        Marks {
+            ids,
+            changed,
+            relevels,
+        }
+    }
+
+    /// Tells the kept leaves of the marked blocks what changed: the
+    /// diamonds split or merged inside them (walked again before their next
+    /// march; a block that appeared or vanished keeps nothing) and their
+    /// vertices' new display levels.
+    fn update_kept(&mut self, marks: &Marks) {
+        if self.kept.is_empty() {
+            return;
+        }
+        for &(id, change) in &marks.changed {
+            if let Some(k) = self.kept[id as usize].as_mut() {
+                match change {
+                    Some(c) => k.changed(c),
+                    None => k.stale(),
+                }
+            }
+        }
+        for &(id, p) in &marks.relevels {
+            let level = self.display_level_of(p) as u8;
+            if let Some(k) = self.kept[id as usize].as_mut() {
+                k.relevel(p, level);
+            }
+        }
     }
 
     /// Marches one leaf into `builder` if its range can hold the isovalue
@@ -174,19 +215,47 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             if all {
                 Vec::new()
             } else {
-                self.mark_changes(changes, &relevelled)
+                let marks = self.mark_changes(changes, &relevelled);
+                self.update_kept(&marks);
+                marks.ids
             }
         };
+        // A camera step keeps the leaves of the blocks it re-marches, for
+        // the next steps that touch them again. A frame re-marching every
+        // block (a rebuild, a new isovalue) keeps nothing: its next steps
+        // touch few of them (and an isovalue drag changes most blocks'
+        // leaves every step: keeping them there cost more than it saved).
+        if all {
+            self.forget_kept();
+        }
+        let keeping =
+            self.keeps_leaves && !all && self.kept_bytes <= self.volume.shown_limit_bytes();
+        let unit_depth = block_leaves::unit_depth(&self.lattice, layout.depth());
         let roots = self.selection.roots();
         let selection = &self.selection;
-        let job = |id: u32, now: BlockNow| {
+        let mut job = |id: u32, now: BlockNow| {
             let (beyond, leaves) = match now {
                 BlockNow::Below(t) => (layout.beyond(&LatticeBox::of_tet(&t)), Leaves::Below(t)),
                 BlockNow::Leaf(l) => (layout.beyond(&LatticeBox::of_tet(&l.0)), Leaves::One(l)),
                 // No block now: its surface, if any, goes.
                 BlockNow::Gone => (true, Leaves::None),
             };
-            Job { id, beyond, leaves }
+            let (mut kept, mut reuse) = (None, None);
+            if let Some(k) = self.kept.get_mut(id as usize).and_then(Option::take) {
+                self.kept_bytes -= k.bytes();
+                if k.answers(iso) && matches!(leaves, Leaves::Below(_)) {
+                    kept = Some(k);
+                } else {
+                    reuse = Some(k);
+                }
+            }
+            Job {
+                id,
+                beyond,
+                leaves,
+                kept,
+                reuse,
+            }
         };
         let mut jobs: Vec<Job> = Vec::new();
         if all {
@@ -205,27 +274,60 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // Small chunks when there are few jobs (a single-cube volume has
         // 385), so that both threads stay busy.
         let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
-        let marched: Vec<(u32, Marched, u32)> = jobs
-            .par_chunks(chunk)
+        let marched: Vec<(u32, Marched, u32, Option<Box<BlockLeaves>>)> = jobs
+            .par_chunks_mut(chunk)
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
                 let mut out = Vec::new();
                 let mut builder = SurfaceBuilder::new();
+                let mut keeper = BlockLeavesBuilder::default();
+                let mut slots = Vec::new();
                 for job in chunk {
                     let mut active = 0;
-                    let mut leaf = |l: &Leaf| {
-                        active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
-                    };
                     match job.leaves {
-                        Leaves::One(l) => leaf(&l),
+                        Leaves::One(l) => {
+                            active += self.march_leaf(&mut decoder, &mut builder, &l) as u32
+                        }
                         Leaves::Below(t) => {
                             let holds = |m| self.volume.bounds().may_hold(&self.lattice, m, iso);
-                            for_each_leaf_where(&self.selection, t, layout.depth(), holds, leaf)
+                            let cx = WalkContext {
+                                lattice: &self.lattice,
+                                selection,
+                                iso,
+                                unit_depth,
+                                holds,
+                                level_of: |p| self.display_level_of(p) as u8,
+                            };
+                            if job.kept.is_none() && keeping {
+                                job.kept =
+                                    Some(keeper.walk(job.reuse.take(), &cx, t, layout.depth()));
+                            }
+                            if let Some(kept) = job.kept.as_mut() {
+                                keeper.patch(kept, &cx, t, layout.depth());
+                                let mut fields = Fields {
+                                    engine: self,
+                                    decoder: &mut decoder,
+                                };
+                                active += kept.march(
+                                    &self.lattice,
+                                    iso,
+                                    &mut builder,
+                                    &self.gradients,
+                                    &mut slots,
+                                    &mut fields,
+                                );
+                            } else {
+                                for_each_leaf_where(selection, t, layout.depth(), holds, |l| {
+                                    active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
+                                })
+                            }
                         }
                         Leaves::None => {}
                     }
+                    let kept = job.kept.take();
                     if all && active == 0 {
+                        debug_assert!(kept.is_none(), "rebuilds keep nothing");
                         continue;
                     }
                     // Taken out at its size; the edge index is only needed
@@ -235,7 +337,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     } else {
                         Marched::Inside(take_block_surface(&mut builder))
                     };
-                    out.push((job.id, surface, active));
+                    out.push((job.id, surface, active, kept));
                 }
                 out
             })
@@ -250,7 +352,14 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.clip_keys.clear();
         }
         let mut bulk = Vec::new();
-        for (id, surface, active) in marched {
+        if keeping && self.kept.is_empty() {
+            self.kept.resize_with(layout.id_count(), || None);
+        }
+        for (id, surface, active, kept) in marched {
+            if let Some(k) = kept {
+                self.kept_bytes += k.bytes();
+                self.kept[id as usize] = Some(k);
+            }
             let before = if active > 0 {
                 self.block_active.insert(id, active)
             } else {
@@ -319,6 +428,38 @@ struct Job {
     /// The block reaches beyond the original box: its surface is clipped.
     beyond: bool,
     leaves: Leaves,
+    /// The block's kept leaves, when they answer for the isovalue.
+    kept: Option<Box<BlockLeaves>>,
+    /// Its stale ones otherwise, whose arrays a new walk reuses.
+    reuse: Option<Box<BlockLeaves>>,
+}
+
+/// The blocks a frame's changes touch ([`AdaptiveEngine::mark_changes`]).
+struct Marks {
+    /// Every block touched.
+    ids: Vec<u32>,
+    /// (block, centre of a diamond split or merged inside it), or (block,
+    /// `None`) for a block that appeared or vanished.
+    changed: Vec<(u32, Option<Point>)>,
+    /// (block, vertex whose display level changed).
+    relevels: Vec<(u32, Point)>,
+}
+
+/// The values and gradients a kept block's vertices show, from the
+/// engine's shown values and a worker's decoder.
+struct Fields<'a, 'd, V: VolumeSource> {
+    engine: &'a AdaptiveEngine<V>,
+    decoder: &'d mut LocalDecoder<V::Coefficients>,
+}
+
+impl<V: VolumeSource> VertexFields for Fields<'_, '_, V> {
+    fn value(&mut self, p: Point, level: u32) -> f32 {
+        self.engine.shown_value(self.decoder, p, level, true)
+    }
+
+    fn gradient(&mut self, p: Point, level: u32, value: f32) -> [f32; 3] {
+        self.engine.shown_gradient(self.decoder, p, level, value)
+    }
 }
 
 /// A clip vertex's name: the mesh edge it cuts (its ends' edge keys,
@@ -372,4 +513,74 @@ fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
     };
     b.clear();
     surface
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+    use crate::diamond::bounds::DiamondMeta;
+    use crate::input::synthetic::Synthetic;
+    use crate::mesh::topology::exact_surface;
+    use crate::selection::SelectionParams;
+    use crate::wavelet::encoded::EncodedVolume;
+    use std::sync::Arc;
+
+    /// Orbit steps (each touching blocks the previous ones kept), with a
+    /// new isovalue, a jump of the camera and a new τ between them: the
+    /// engine marching kept leaves gives every frame the surface
+    /// (triangles, positions and normals, bit for bit) and the active
+    /// leaves of the engine that walks the bintree every time.
+    #[test]
+    fn kept_leaves_march_what_the_walk_marches() {
+        for (kind, size, octaves) in [
+            (Synthetic::MarschnerLobb, 41, Some(2)),
+            (Synthetic::Torus, 36, None),
+            (Synthetic::Noise, 29, None),
+        ] {
+            let volume = crate::input::synthetic::generate(kind, size);
+            let encoded = Arc::new(EncodedVolume::encode(&volume, octaves).unwrap());
+            let meta = Arc::new(DiamondMeta::compute(&encoded));
+            let params = SelectionParams {
+                iso: kind.default_iso(),
+                tau: 1.0,
+                budget: None,
+            };
+            let mut kept = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+            let mut walked = AdaptiveEngine::new(encoded.clone(), meta, params);
+            walked.keeps_leaves = false;
+            let (lo, hi) = encoded.world_box();
+            let frames = 48;
+            let (mut reused, mut patched) = (0, 0);
+            for frame in 0..frames {
+                let mut p = kept.params();
+                let mut cam = Camera::orbit(lo, hi, frame, frames, 640, 480, 45.0);
+                match frame {
+                    12 => p.iso += 0.02,
+                    24 => cam.eye = cam.eye.map(|c| c * 0.7),
+                    36 => p.tau = 1.5,
+                    _ => {}
+                }
+                kept.set_params(p);
+                walked.set_params(p);
+                let (a, sa) = kept.update(&cam);
+                let a = a.clone();
+                let (b, sb) = walked.update(&cam);
+                let what = format!("{kind} frame {frame}");
+                assert_eq!(sa.active_leaves, sb.active_leaves, "{what}");
+                assert_eq!(sa.triangles, sb.triangles, "{what}");
+                // Rebuilds order the arrays alike; edits follow the order
+                // of the changed points, which may differ between engines.
+                assert!(exact_surface(&a) == exact_surface(b), "{what}: surfaces");
+                let blocks = kept.kept.iter().flatten();
+                reused += blocks.clone().count();
+                patched += blocks.map(|k| k.rewalks() as usize).sum::<usize>();
+            }
+            assert!(walked.kept.is_empty());
+            assert!(
+                reused > 0 && patched > 0,
+                "{kind}: {reused} kept, {patched} patched"
+            );
+        }
+    }
 }

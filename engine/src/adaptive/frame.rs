@@ -18,6 +18,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         self.volume.begin_frame();
         // A gradient entry holds twice a shown value's bytes.
         let limit = self.volume.shown_limit_bytes();
+        if self.kept_bytes > limit {
+            self.forget_kept();
+        }
         if self.shown.allocated_bytes() > limit
             || self.gradient_cache.allocated_bytes() > limit.saturating_mul(2)
         {
@@ -115,9 +118,17 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .sum()
     }
 
-    /// Forgets the shown values and gradients.
+    /// Forgets the shown values and gradients, and the leaves kept with
+    /// theirs.
     fn forget_shown(&mut self) {
         self.shown = PagedAtomics::new(self.lattice.padded);
         self.gradient_cache = PagedAtomics::new(self.lattice.padded);
+        self.forget_kept();
+    }
+
+    /// Forgets the kept leaves.
+    pub(super) fn forget_kept(&mut self) {
+        self.kept = Default::default();
+        self.kept_bytes = 0;
     }
 }

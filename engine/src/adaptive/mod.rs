@@ -32,6 +32,7 @@ use crate::error::Result;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
+use crate::surface::block_leaves::BlockLeaves;
 use crate::surface::extraction_blocks::BlockLayout;
 use crate::surface::gradient::{CachedGradient, GradientStencil};
 use crate::surface::isosurface::EdgeKey;
@@ -114,6 +115,14 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     clip_keys: HashMap<ClipKey, EdgeKey>,
     /// The isovalue the kept surfaces were made for (`None`: nothing kept).
     cached_iso: Option<f32>,
+    /// Per block id, the leaves a camera step marched there, kept for the
+    /// next steps that touch the block ([`crate::surface::block_leaves`]).
+    kept: Vec<Option<Box<BlockLeaves>>>,
+    /// Bytes the kept leaves hold.
+    kept_bytes: usize,
+    /// Whether frames keep leaves (off only to test the kept path against
+    /// the walk).
+    keeps_leaves: bool,
 }
 
 impl AdaptiveEngine<InMemory> {
@@ -212,6 +221,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             active_total: 0,
             clip_keys: HashMap::new(),
             cached_iso: None,
+            kept: Vec::new(),
+            kept_bytes: 0,
+            keeps_leaves: true,
         }
     }
 

@@ -304,7 +304,7 @@ pub type Leaf = (Tet, u32, Option<Point>);
 /// lattice point (one `longest_edge` for what `try_split_vertex` and
 /// `bisect` compute separately).
 #[inline]
-fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
+pub(crate) fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
     let (a, b) = longest_edge(t);
     (0..3)
         .all(|i| (t[a][i] + t[b][i]).is_multiple_of(2))

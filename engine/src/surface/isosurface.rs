@@ -48,7 +48,9 @@ impl VertexKey {
 /// Collects the surface of a set of tetrahedra.
 #[derive(Default)]
 pub struct SurfaceBuilder {
-    pub(crate) vertex_of_edge: HashMap<EdgeKey, u32>,
+    /// The vertex of each crossed edge (taken out while a tetrahedron is
+    /// marched, so that the marching can borrow the builder).
+    vertex_of_edge: Option<HashMap<EdgeKey, u32>>,
     /// Edge key of each vertex.
     pub keys: Vec<EdgeKey>,
     /// Positions in padded index units.
@@ -60,10 +62,44 @@ pub struct SurfaceBuilder {
     pub(crate) triangles: Vec<[u32; 3]>,
 }
 
+/// A tetrahedron the isovalue crosses, as the marching needs it: its
+/// vertices, their padded linear indices, their values, and whether its
+/// signed volume is negative.
+#[derive(Clone, Copy)]
+pub(crate) struct MarchedTet<'a> {
+    pub p: &'a [[u32; 3]; 4],
+    pub ids: &'a [u64; 4],
+    pub v: &'a [f32; 4],
+    pub negative: bool,
+}
+
+/// Whether the isovalue crosses a tetrahedron with values `v` (some
+/// inside, `≥ iso`, and some outside).
+#[inline]
+pub(crate) fn crossed(v: &[f32; 4], iso: f32) -> bool {
+    let inside = v.iter().filter(|&&x| x >= iso).count();
+    inside > 0 && inside < 4
+}
+
+/// Where a builder finds the vertex of a crossing edge: `vertex(key, a, b,
+/// next)` returns the id already given to the edge `key` (the tetrahedron's
+/// vertices `a < b`), or records and returns `next`.
+pub(crate) trait EdgeIndex {
+    fn vertex(&mut self, key: EdgeKey, a: usize, b: usize, next: u32) -> u32;
+}
+
+impl EdgeIndex for HashMap<EdgeKey, u32> {
+    #[inline]
+    fn vertex(&mut self, key: EdgeKey, _: usize, _: usize, next: u32) -> u32 {
+        *self.entry(key).or_insert(next)
+    }
+}
+
 /// The normals of one tetrahedron's crossings: its vertices' gradients,
 /// each asked for once and only when a new crossing needs it.
 struct TetNormals<'a, G> {
     p: &'a [[u32; 3]; 4],
+    ids: &'a [u64; 4],
     v: &'a [f32; 4],
     stencil: &'a GradientStencil,
     gradients: [Option<[f32; 3]>; 4],
@@ -91,7 +127,9 @@ impl SurfaceBuilder {
 
     /// Empties the builder, keeping its capacity.
     pub fn clear(&mut self) {
-        self.vertex_of_edge.clear();
+        if let Some(m) = self.vertex_of_edge.as_mut() {
+            m.clear();
+        }
         self.keys.clear();
         self.positions.clear();
         self.normals.clear();
@@ -100,13 +138,12 @@ impl SurfaceBuilder {
 
     fn crossing<G: FnMut(usize) -> [f32; 3]>(
         &mut self,
-        lattice: &Lattice,
+        index: &mut impl EdgeIndex,
         (a, b): (usize, usize),
         tet: &mut TetNormals<'_, G>,
         iso: f32,
     ) -> u32 {
-        let ia = lattice.index(tet.p[a]) as u64;
-        let ib = lattice.index(tet.p[b]) as u64;
+        let (ia, ib) = (tet.ids[a], tet.ids[b]);
         // Interpolate from the smaller key so every tetrahedron computes the
         // same bits.
         let (lo, hi, key) = if ia < ib {
@@ -115,7 +152,7 @@ impl SurfaceBuilder {
             (b, a, (ib, ia))
         };
         let next = self.positions.len() as u32;
-        let id = *self.vertex_of_edge.entry(key).or_insert(next);
+        let id = index.vertex(key, lo.min(hi), lo.max(hi), next);
         if id == next {
             let (vlo, vhi) = (tet.v[lo], tet.v[hi]);
             let t = (iso - vlo) / (vhi - vlo);
@@ -140,6 +177,50 @@ impl SurfaceBuilder {
         stencil: &GradientStencil,
         gradient: impl FnMut(usize) -> [f32; 3],
     ) {
+        if crossed(v, iso) {
+            let ids = p.map(|q| lattice.index(q) as u64);
+            let negative = crate::diamond::signed_volume6(p) < 0;
+            let mut index = self.take_edge_map();
+            let tet = MarchedTet {
+                p,
+                ids: &ids,
+                v,
+                negative,
+            };
+            self.add_crossed_tet(&mut index, tet, iso, stencil, gradient);
+            self.put_edge_map(index);
+        }
+    }
+
+    /// The builder's map from edge keys to vertices, taken out (an empty one
+    /// if none) to be handed to [`SurfaceBuilder::add_crossed_tet`] through
+    /// an [`EdgeIndex`]; give it back with [`SurfaceBuilder::put_edge_map`].
+    pub(crate) fn take_edge_map(&mut self) -> HashMap<EdgeKey, u32> {
+        self.vertex_of_edge.take().unwrap_or_default()
+    }
+
+    /// Gives the map of [`SurfaceBuilder::take_edge_map`] back.
+    pub(crate) fn put_edge_map(&mut self, map: HashMap<EdgeKey, u32>) {
+        self.vertex_of_edge = Some(map);
+    }
+
+    /// [`SurfaceBuilder::add_tet`] of a tetrahedron the isovalue crosses,
+    /// its crossings found through `index` (the builder's own map, or a
+    /// block's edge slots).
+    pub(crate) fn add_crossed_tet(
+        &mut self,
+        index: &mut impl EdgeIndex,
+        tet: MarchedTet<'_>,
+        iso: f32,
+        stencil: &GradientStencil,
+        gradient: impl FnMut(usize) -> [f32; 3],
+    ) {
+        let MarchedTet {
+            p,
+            ids,
+            v,
+            negative,
+        } = tet;
         let mut inside = [0usize; 4];
         let mut outside = [0usize; 4];
         let (mut ni, mut no) = (0, 0);
@@ -152,18 +233,16 @@ impl SurfaceBuilder {
                 no += 1;
             }
         }
-        if ni == 0 || no == 0 {
-            return;
-        }
+        debug_assert!(ni > 0 && no > 0);
         let mut tet = TetNormals {
             p,
+            ids,
             v,
             stencil,
             gradients: [None; 4],
             gradient,
         };
-        let mut cross =
-            |i: usize, o: usize, s: &mut Self| s.crossing(lattice, (i, o), &mut tet, iso);
+        let mut cross = |i: usize, o: usize, s: &mut Self| s.crossing(index, (i, o), &mut tet, iso);
         let mut polygon = [0u32; 4];
         let count = match ni {
             1 => {
@@ -191,8 +270,7 @@ impl SurfaceBuilder {
         // and the sign of the tetrahedron's volume (exact in integers), not
         // on where the crossings fall, so slivers are oriented correctly too.
         let mask = (0..4).fold(0usize, |m, j| m | ((v[j] >= iso) as usize) << j);
-        let flip = crate::surface::cell_surface::positive_tet_flips()[mask]
-            != (crate::diamond::signed_volume6(p) < 0);
+        let flip = crate::surface::cell_surface::positive_tet_flips()[mask] != negative;
         if flip {
             polygon[1..count].reverse();
         }
@@ -335,7 +413,7 @@ impl SurfaceBuilder {
         // the gradient of the same field at the same point.
         // The joined surface is final: its vertices need no keys any more.
         SurfaceBuilder {
-            vertex_of_edge: HashMap::new(),
+            vertex_of_edge: None,
             keys: Vec::new(),
             positions,
             normals,

@@ -2,6 +2,7 @@
 //! tabulated uniform cells, uniform levels, and the block-wise adaptive
 //! extraction with its live mesh edited in place frame to frame.
 
+pub mod block_leaves;
 pub mod cell_surface;
 pub mod extraction_blocks;
 pub mod gradient;
