@@ -91,10 +91,17 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 }
             }
         }
-        for &(id, p) in &marks.relevels {
-            let level = self.display_level_of(p) as u8;
-            if let Some(k) = self.kept[id as usize].as_mut() {
-                k.relevel(p, level);
+        // Per block, its relevelled vertices in one pass over the block.
+        let mut relevels: Vec<(u32, Point, u8)> = marks
+            .relevels
+            .iter()
+            .filter(|(id, _)| self.kept[*id as usize].is_some())
+            .map(|&(id, p)| (id, p, self.display_level_of(p) as u8))
+            .collect();
+        relevels.sort_unstable();
+        for run in relevels.chunk_by(|a, b| a.0 == b.0) {
+            if let Some(k) = self.kept[run[0].0 as usize].as_mut() {
+                k.relevel(run);
             }
         }
     }

@@ -184,13 +184,16 @@ impl BlockLeaves {
         self.rewalks
     }
 
-    /// A new display level for the vertex `p`, in every unit that has it:
-    /// its value and gradient are asked for again.
-    pub fn relevel(&mut self, p: Point, level: u8) {
-        for v in self.vertices.iter_mut().filter(|v| v.point == p) {
-            if v.level != level {
-                v.level = level;
-                v.known = 0;
+    /// New display levels `(_, point, level)`, sorted by point, for the
+    /// vertices of every unit that has them: their values and gradients
+    /// are asked for again.
+    pub fn relevel(&mut self, levels: &[(u32, Point, u8)]) {
+        for v in &mut self.vertices {
+            if let Ok(i) = levels.binary_search_by(|e| e.1.cmp(&v.point)) {
+                if v.level != levels[i].2 {
+                    v.level = levels[i].2;
+                    v.known = 0;
+                }
             }
         }
     }
