@@ -165,12 +165,13 @@ impl BlockLeaves {
         self.iso = f32::NAN;
     }
 
-    /// Bytes held.
+    /// Bytes of the arrays a walk fills (they change only while the block
+    /// is walked or patched, so the engine's count of kept bytes stays
+    /// exact; the few pending centres are left out).
     pub fn bytes(&self) -> usize {
         self.units.capacity() * std::mem::size_of::<Unit>()
             + self.leaves.capacity() * std::mem::size_of::<KeptLeaf>()
             + self.vertices.capacity() * std::mem::size_of::<KeptVertex>()
-            + self.pending.capacity() * std::mem::size_of::<Point>()
     }
 
     /// A diamond centred at `c` was split or merged: its tetrahedra in the
