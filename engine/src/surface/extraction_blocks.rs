@@ -372,6 +372,54 @@ mod tests {
     }
 
     #[test]
+    fn blocks_containing_a_point_are_those_the_walk_finds_around_it() {
+        use crate::adaptive::AdaptiveEngine;
+        use crate::camera::{Camera, View};
+        use crate::input::rng::SplitMix64;
+        use crate::input::synthetic::{generate, Synthetic};
+        use crate::selection::SelectionParams;
+        // A selection refined to different depths in different places.
+        let volume = generate(Synthetic::Torus, 49);
+        let encoded = crate::wavelet::encoded::EncodedVolume::encode(&volume, Some(4)).unwrap();
+        let params = SelectionParams {
+            iso: Synthetic::Torus.default_iso(),
+            tau: 1.0,
+            budget: None,
+        };
+        let (lo, hi) = encoded.world_box();
+        let mut engine = AdaptiveEngine::from_encoded(encoded, params);
+        engine.update(&Camera::fit(lo, hi, View::Iso, 320, 240, 45.0));
+        let (lattice, sel) = (*engine.lattice(), engine.selection());
+        let layout = BlockLayout::new(&lattice);
+        assert!(layout.depth() >= 3, "blocks below the roots");
+        let roots = root_tetrahedra(&lattice);
+        assert!(sel.split_keys().len() > 100);
+        let mut rng = SplitMix64::new(7);
+        let mut all = Vec::new();
+        layout.for_each_block(sel, &roots, |id, b| all.push((id, b)));
+        // Random points, and split centres (they lie on bisecting planes).
+        let centres: Vec<Point> = sel.split_diamonds().take(300).collect();
+        let random =
+            (0..300).map(|_| [0, 1, 2].map(|i| (rng.next_u64() % lattice.padded[i] as u64) as u32));
+        for x in random.chain(centres) {
+            let mut found = Vec::new();
+            layout.blocks_containing(sel, &roots, x, |id| found.push(id));
+            let brute: Vec<u32> = all
+                .iter()
+                .filter(|(_, b)| match b {
+                    BlockNow::Below(t) | BlockNow::Leaf((t, _, _)) => tet_contains(t, x),
+                    BlockNow::Gone => false,
+                })
+                .map(|&(id, _)| id)
+                .collect();
+            found.sort_unstable();
+            let mut brute = brute;
+            brute.sort_unstable();
+            assert_eq!(found, brute, "point {x:?}");
+        }
+    }
+
+    #[test]
     fn blocks_found_by_walk_path_and_point_agree() {
         let lattice = Lattice::new([33, 17, 17], 3).unwrap();
         let layout = BlockLayout::new(&lattice);
