@@ -65,6 +65,37 @@ fn small_camera(rng: &mut Rng, lo: [f64; 3], hi: [f64; 3]) -> Camera {
     cam
 }
 
+/// One frame with `params` for `cam` in both engines, compared (figures,
+/// mesh, split set); returns its triangles.
+fn frame_both(
+    memory: &mut AdaptiveEngine,
+    disk: &mut AdaptiveEngine<Arc<DiskVolume>>,
+    cam: &Camera,
+    params: SelectionParams,
+    what: &str,
+) -> usize {
+    memory.set_params(params);
+    disk.set_params(params);
+    let (m, ms) = memory.update(cam);
+    let m = m.clone();
+    let (d, ds) = disk.try_update(cam).unwrap();
+    assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
+    // The in-memory bounds are kept in the frontier entries when they
+    // are made, the disk ones from the first frame that reads them.
+    assert_eq!(
+        ms.max_projected_error, ds.max_projected_error,
+        "{what}: frontier error"
+    );
+    assert_eq!(ds.pending_chunks, 0, "{what}: a blocking frame is complete");
+    assert_same_mesh(&m, d, what);
+    assert_eq!(
+        memory.selection().sorted_keys(),
+        disk.selection().sorted_keys(),
+        "{what}: split sets"
+    );
+    ms.triangles
+}
+
 /// Runs the same camera sequence through both engines and compares every
 /// frame; returns the disk engine's cache peak.
 fn compare_over_cameras(
@@ -84,27 +115,7 @@ fn compare_over_cameras(
             tau,
             ..memory.params()
         };
-        memory.set_params(p);
-        disk.set_params(p);
-        let (m, ms) = memory.update(&cam);
-        let m = m.clone();
-        let (d, ds) = disk.try_update(&cam).unwrap();
-        let what = format!("{what} camera {i} τ {tau}");
-        assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
-        // The in-memory bounds are kept in the frontier entries when they
-        // are made, the disk ones from the first frame that reads them.
-        assert_eq!(
-            ms.max_projected_error, ds.max_projected_error,
-            "{what}: frontier error"
-        );
-        assert_eq!(ds.pending_chunks, 0, "{what}: a blocking frame is complete");
-        assert_same_mesh(&m, d, &what);
-        assert_eq!(
-            memory.selection().sorted_keys(),
-            disk.selection().sorted_keys(),
-            "{what}: split sets"
-        );
-        triangles += ms.triangles;
+        triangles += frame_both(memory, disk, &cam, p, &format!("{what} camera {i} τ {tau}"));
     }
     assert!(
         triangles > 1000,
@@ -167,15 +178,8 @@ fn isovalue_drags_from_disk_equal_the_in_memory_engine() {
             4..=8 => iso -= 0.02,
             _ => cam = small_camera(&mut rng, lo, hi),
         }
-        let p = params(iso, 1.5);
-        memory.set_params(p);
-        disk.set_params(p);
-        let (m, ms) = memory.update(&cam);
-        let m = m.clone();
-        let (d, ds) = disk.try_update(&cam).unwrap();
         let what = format!("frame {frame} iso {iso}");
-        assert_eq!(ms.selection, ds.selection, "{what}: selection figures");
-        assert_same_mesh(&m, d, &what);
+        frame_both(&mut memory, &mut disk, &cam, params(iso, 1.5), &what);
     }
 }
 

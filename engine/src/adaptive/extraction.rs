@@ -15,7 +15,9 @@ use crate::selection::DiamondBounds;
 use crate::surface::block_leaves::{
     self, BlockLeaves, BlockLeavesBuilder, VertexFields, WalkContext,
 };
-use crate::surface::extraction_blocks::{for_each_leaf_where, BlockNow, LatticeBox, Leaf};
+use crate::surface::extraction_blocks::{
+    for_each_leaf_where, leaf_may_hold, BlockNow, LatticeBox, Leaf,
+};
 use crate::surface::gradient::cube_spacing;
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
 use crate::surface::live_mesh::BlockSurface;
@@ -116,15 +118,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     ) -> bool {
         let lattice = &self.lattice;
         let iso = self.params.iso;
-        // A leaf below the finest level is split by the diamond of its
-        // longest edge, whose range covers every value the leaf's vertices
-        // can show.
-        if *level < lattice.finest_level() {
-            if let Some(m) = split {
-                if !self.volume.bounds().may_hold(lattice, *m, iso) {
-                    return false;
-                }
-            }
+        let holds = |m| self.volume.bounds().may_hold(lattice, m, iso);
+        if !leaf_may_hold(*level, *split, lattice.finest_level(), holds) {
+            return false;
         }
         let levels = t.map(|p| self.display_level_of(p));
         let v: [f32; 4] = std::array::from_fn(|j| self.shown_value(decoder, t[j], levels[j], true));

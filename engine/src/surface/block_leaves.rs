@@ -14,7 +14,7 @@
 
 use crate::diamond::{sorted_tet, Diamond, Point, Tet};
 use crate::selection::Selection;
-use crate::surface::extraction_blocks::{split_of, tet_contains};
+use crate::surface::extraction_blocks::{children, leaf_may_hold, split_of, tet_contains};
 use crate::surface::gradient::GradientStencil;
 use crate::surface::isosurface::{crossed, EdgeIndex, EdgeKey, MarchedTet, SurfaceBuilder};
 use crate::wavelet::lattice::Lattice;
@@ -489,13 +489,7 @@ impl BlockLeavesBuilder {
                     stack.push(child(a));
                 }
                 split => {
-                    // As `march_leaf`: a leaf below the finest level is
-                    // marched when its split diamond may hold the isovalue.
-                    let marched = match split {
-                        Some((_, _, m)) if level < finest => (cx.holds)(m),
-                        _ => true,
-                    };
-                    if marched {
+                    if leaf_may_hold(level, split.map(|s| s.2), finest, &cx.holds) {
                         b.leaves.push(KeptLeaf {
                             vertices: v,
                             edges: e,
@@ -547,16 +541,6 @@ impl BlockLeavesBuilder {
             *count - 1
         })
     }
-}
-
-/// The children of `bisect(t)` at the split vertex `m` of the edge `a`–`b`:
-/// the first replaces vertex `b`, the second vertex `a`.
-fn children(t: &Tet, a: usize, b: usize, m: Point) -> (Tet, Tet) {
-    let mut first = *t;
-    first[b] = m;
-    let mut second = *t;
-    second[a] = m;
-    (first, second)
 }
 
 /// The code bits below a node at `depth`.

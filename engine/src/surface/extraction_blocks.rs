@@ -311,6 +311,34 @@ pub(crate) fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
         .then(|| (a, b, std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2)))
 }
 
+/// The children of `bisect(t)` at the split vertex `m` of the edge `a`–`b`
+/// (from [`split_of`]): the first replaces vertex `b`, the second vertex `a`.
+#[inline]
+pub(crate) fn children(t: &Tet, a: usize, b: usize, m: Point) -> (Tet, Tet) {
+    let mut first = *t;
+    first[b] = m;
+    let mut second = *t;
+    second[a] = m;
+    (first, second)
+}
+
+/// Whether the extraction marches leaf `(_, level, split)`: a leaf below
+/// the finest level is split by the diamond of its longest edge, whose
+/// range covers every value the leaf's vertices can show, so it is marched
+/// only when that diamond `holds` the isovalue (by `holds`).
+#[inline]
+pub(crate) fn leaf_may_hold(
+    level: u32,
+    split: Option<Point>,
+    finest: u32,
+    holds: impl Fn(Point) -> bool,
+) -> bool {
+    match split {
+        Some(m) if level < finest => holds(m),
+        _ => true,
+    }
+}
+
 /// Calls `f` with every leaf of the current selection below `t` (a node of
 /// level `level`), in the order of [`Selection::for_each_leaf_below`].
 pub fn for_each_leaf(selection: &Selection, t: Tet, level: u32, f: impl FnMut(&Leaf)) {
@@ -336,10 +364,7 @@ pub fn for_each_leaf_where(
                     continue;
                 }
                 // The children of `bisect`, pushed in the same order.
-                let mut first = t;
-                first[b] = m;
-                let mut second = t;
-                second[a] = m;
+                let (first, second) = children(&t, a, b, m);
                 stack.push((first, level + 1));
                 stack.push((second, level + 1));
             }
