@@ -428,6 +428,7 @@ impl Quantization {
     }
 
     /// The range codes of `[lo, hi]` ([`EMPTY_RANGE`] when `lo > hi`).
+    #[inline]
     pub(crate) fn range_codes(&self, lo: f32, hi: f32) -> (u16, u16) {
         if lo > hi {
             EMPTY_RANGE
@@ -447,8 +448,10 @@ impl Quantization {
 }
 
 /// The smallest error code of `table` decoding to `≥ e` (0 for `e ≤ 0`,
-/// 255 for NaN or errors beyond the grid): a guess from the logarithm,
-/// then exact steps along the (increasing) table.
+/// 255 for NaN or errors beyond the grid): one more than the count of
+/// codes `1 … 255` below `e`, by a branch-free binary search of the
+/// (non-decreasing) table.
+#[inline]
 fn error_code(table: &[f32; 256], e: f32) -> u8 {
     if e.is_nan() {
         return 255;
@@ -456,16 +459,12 @@ fn error_code(table: &[f32; 256], e: f32) -> u8 {
     if e <= 0.0 {
         return 0;
     }
-    let octaves = (e as f64 / table[1] as f64).log2();
-    let guess = 1.0 + (octaves * ERROR_CODES_PER_OCTAVE as f64).ceil();
-    let mut c = guess.clamp(1.0, 255.0) as usize;
-    while c > 1 && table[c - 1] >= e {
-        c -= 1;
+    // `below`: the last code known to decode below `e` (0: none).
+    let mut below = 0usize;
+    for step in [128, 64, 32, 16, 8, 4, 2, 1] {
+        below += step * (table[below + step] < e) as usize;
     }
-    while c < 255 && table[c] < e {
-        c += 1;
-    }
-    c as u8
+    (below + 1).min(255) as u8
 }
 
 /// The quantized code bytes of one entry (see [`Quantization`]).
@@ -504,13 +503,17 @@ impl DiamondMeta {
         );
         assert!(quant.is_valid(), "invalid quantization {quant:?}");
         let error_table = quant.error_table();
-        let codes = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let (e, lo, hi) = exact.entry(i);
-                entry_code(&quant, &error_table, e, lo, hi)
-            })
-            .collect();
+        const CHUNK: usize = 1 << 14;
+        let mut codes = vec![[0u8; META_CODE_BYTES]; n];
+        codes
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(k, out)| {
+                for (code, i) in out.iter_mut().zip(k * CHUNK..) {
+                    let (e, lo, hi) = exact.entry(i);
+                    *code = entry_code(&quant, &error_table, e, lo, hi);
+                }
+            });
         DiamondMeta {
             codes,
             quant,

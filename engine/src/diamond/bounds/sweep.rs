@@ -221,10 +221,23 @@ impl GradientStencil {
         for axis in 0..3 {
             let mut sum = 0.0;
             let mut n = 0;
-            for &(hi, lo) in &self.pairs[axis] {
-                if let (Some(a), Some(b)) = (hi.at(i, sides), lo.at(i, sides)) {
-                    sum += (values[a] as f64 - values[b] as f64) / 2.0;
-                    n += 1;
+            let mut add = |a: usize, b: usize| {
+                sum += (values[a] as f64 - values[b] as f64) / 2.0;
+                n += 1;
+            };
+            // Inside the box every pair is there: no per-tap side test.
+            if sides == 0 {
+                for &(hi, lo) in &self.pairs[axis] {
+                    add(
+                        i.wrapping_add_signed(hi.delta),
+                        i.wrapping_add_signed(lo.delta),
+                    );
+                }
+            } else {
+                for &(hi, lo) in &self.pairs[axis] {
+                    if let (Some(a), Some(b)) = (hi.at(i, sides), lo.at(i, sides)) {
+                        add(a, b);
+                    }
                 }
             }
             if n > 0 {
@@ -252,10 +265,6 @@ impl NestStencil {
     /// `ring` the strides of one step of `h`, `child` of one step of the
     /// children's offset (`h`, or `h/2` for an edge's children).
     fn new(mask: u8, h: u32, ring: [isize; 3], child: [isize; 3]) -> Self {
-        let ring = vertex_offsets(mask)
-            .iter()
-            .map(|d| Tap::new(d.map(i64::from), ring))
-            .collect();
         let mut children = Vec::new();
         if mask.count_ones() >= 2 {
             for i in (0..3).filter(|&i| mask >> i & 1 == 1) {
@@ -282,28 +291,80 @@ impl NestStencil {
                 }
             }
         }
+        // Every ring vertex in the box (and the centre) is a vertex of some
+        // child's tetrahedra, so the children's nested ranges already hold
+        // its hull: only childless diamonds (edges of h = 1) read the ring.
+        let ring = if children.is_empty() {
+            vertex_offsets(mask)
+                .iter()
+                .map(|d| Tap::new(d.map(i64::from), ring))
+                .collect()
+        } else {
+            Vec::new()
+        };
         NestStencil { ring, children }
+    }
+
+    /// Whether the level's nesting reads the value hulls of pass 1 (only
+    /// childless diamonds do).
+    pub(crate) fn reads_hulls(&self) -> bool {
+        self.children.is_empty()
     }
 
     /// The nested `[e, lo, hi]` of the vertex at `i` (sides `sides`) from
     /// what `src` reads.
     #[inline]
     fn nest(&self, i: usize, sides: Sides, src: &impl NestSource) -> Entry {
-        let [mut e, mut lo, mut hi] = src.own(i);
-        for t in &self.ring {
-            if let Some(j) = t.at(i, sides) {
-                let (l, u) = src.ring(j);
-                lo = lo.min(l);
-                hi = hi.max(u);
-            }
+        if sides == 0 {
+            // Inside the box every tap is there: no per-tap side test.
+            let at = |t: &Tap| i.wrapping_add_signed(t.delta);
+            self.nest_over(
+                i,
+                self.ring.iter().map(at),
+                self.children.iter().map(at),
+                src,
+            )
+        } else {
+            let at = |t: &Tap| t.at(i, sides);
+            self.nest_over(
+                i,
+                self.ring.iter().filter_map(at),
+                self.children.iter().filter_map(at),
+                src,
+            )
         }
-        for t in &self.children {
-            if let Some(j) = t.at(i, sides) {
-                let [ce, cl, cu] = src.child(j);
-                e = e.max(ce);
-                lo = lo.min(cl);
-                hi = hi.max(cu);
-            }
+    }
+
+    /// [`NestStencil::nest`] over the taps in the box. A childless diamond's
+    /// range is the hull of its own and its ring's hulls; otherwise the
+    /// children's ranges hold those (each is a vertex of some child's
+    /// tetrahedra), so the range is the hull of the children's, starting
+    /// from NaN so that it is NaN only where theirs all are, as the hull
+    /// with the vertex's own would be.
+    #[inline(always)]
+    fn nest_over(
+        &self,
+        i: usize,
+        ring: impl Iterator<Item = usize>,
+        children: impl Iterator<Item = usize>,
+        src: &impl NestSource,
+    ) -> Entry {
+        let mut e = src.own_error(i);
+        let (mut lo, mut hi) = if self.children.is_empty() {
+            src.hull(i)
+        } else {
+            (f32::NAN, f32::NAN)
+        };
+        for j in ring {
+            let (l, u) = src.hull(j);
+            lo = lo.min(l);
+            hi = hi.max(u);
+        }
+        for j in children {
+            let [ce, cl, cu] = src.child(j);
+            e = e.max(ce);
+            lo = lo.min(cl);
+            hi = hi.max(cu);
         }
         [e, lo, hi]
     }
@@ -312,10 +373,11 @@ impl NestStencil {
 /// What the nesting of a vertex reads, by linear index (in the volume or
 /// in a slab).
 pub(crate) trait NestSource {
-    /// The vertex's own `[e_own, hull lo, hull hi]`.
-    fn own(&self, j: usize) -> Entry;
-    /// The value hull of a coarser vertex of the diamond's tetrahedra.
-    fn ring(&self, j: usize) -> (f32, f32);
+    /// The vertex's own error.
+    fn own_error(&self, j: usize) -> f32;
+    /// The value hull of pass 1 of the vertex or of a coarser vertex of its
+    /// diamond's tetrahedra.
+    fn hull(&self, j: usize) -> (f32, f32);
     /// The nested bounds of a child.
     fn child(&self, j: usize) -> Entry;
 }
@@ -377,6 +439,12 @@ impl Nesting {
         }))
     }
 
+    /// Whether the level's nesting reads the value hulls of pass 1 (only a
+    /// level of childless diamonds does): [`NestSource::hull`].
+    pub(crate) fn reads_hulls(&self) -> bool {
+        self.0.stencils.iter().any(NestStencil::reads_hulls)
+    }
+
     /// `put(i, nested)` for every vertex of the level in plane `z` whose
     /// row lies in `rows`, `i` its in-plane index; `src` reads the vertex
     /// at `base + i` and its neighbours at their offsets from there.
@@ -411,12 +479,12 @@ unsafe impl Sync for SharedEntries {}
 /// hull, a child's already nested.
 impl NestSource for SharedEntries {
     #[inline]
-    fn own(&self, j: usize) -> Entry {
+    fn own_error(&self, j: usize) -> f32 {
         // SAFETY: see `nest_level`.
-        unsafe { self.read(j) }
+        unsafe { self.read(j)[0] }
     }
     #[inline]
-    fn ring(&self, j: usize) -> (f32, f32) {
+    fn hull(&self, j: usize) -> (f32, f32) {
         // SAFETY: see `nest_level`.
         let [_, l, u] = unsafe { self.read(j) };
         (l, u)
@@ -469,8 +537,7 @@ pub(crate) fn exact_entries(
     let radii = SphereRadii::index_units(lattice.octaves);
     // Pass 1: before decoding level ℓ, `a` holds A_{ℓ−1} on every coarser
     // vertex and d_v on level-ℓ vertices.
-    let mut a = encoded.coefficients.clone();
-    let mut entries: Vec<Entry> = a.par_iter().map(|&c| [0.0, c, c]).collect();
+    let (mut a, mut entries) = working_copies(&encoded.coefficients, plane);
     let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii, Planes::Volume);
     hulls_and_own_errors(lattice, None, Some(&own(1)), &a, &mut entries);
     for level in 1..=finest {
@@ -499,6 +566,25 @@ pub(crate) fn exact_entries(
             }
         });
     (entries, hull)
+}
+
+/// A copy of `coefficients` to decode in place, and entries `[0, c, c]`
+/// (what level-0 vertices start with; the others' are overwritten when
+/// their level is decoded), both written plane by plane in parallel so that
+/// their first-touch page faults are shared among the threads.
+fn working_copies(coefficients: &[f32], plane: usize) -> (Vec<f32>, Vec<Entry>) {
+    let mut a = vec![0.0f32; coefficients.len()];
+    let mut entries: Vec<Entry> = vec![[0.0; 3]; coefficients.len()];
+    a.par_chunks_mut(plane)
+        .zip(entries.par_chunks_mut(plane))
+        .zip(coefficients.par_chunks(plane))
+        .for_each(|((a, e), c)| {
+            a.copy_from_slice(c);
+            for (e, &c) in e.iter_mut().zip(c) {
+                *e = [0.0, c, c];
+            }
+        });
+    (a, entries)
 }
 
 /// The own-error stencils of one level's masks.

@@ -190,15 +190,19 @@ pub(crate) fn nest_level(
         }
         // Rows: the vertices' and their ring's at multiples of h, the
         // children's at multiples of the child offset.
-        hl.hold(&mut files.hl, z, h, h)?;
-        hh.hold(&mut files.hh, z, h, h)?;
+        let hulls = nesting.reads_hulls();
+        if hulls {
+            hl.hold(&mut files.hl, z, h, h)?;
+            hh.hold(&mut files.hh, z, h, h)?;
+        }
         e.hold(&mut files.e, z, child_dz, child_dz)?;
         lo.hold(&mut files.a, z, child_dz, child_dz)?;
         hi.hold(&mut files.rh, z, child_dz, child_dz)?;
         {
+            // A level that reads no hulls gets none (a read would panic).
             let src = Slabs {
-                hl: hl.data(),
-                hh: hh.data(),
+                hl: if hulls { hl.data() } else { &[] },
+                hh: if hulls { hh.data() } else { &[] },
                 e: e.data(),
                 lo: lo.data(),
                 hi: hi.data(),
@@ -235,8 +239,8 @@ pub(crate) fn nest_level(
     Ok(hull.into_inner().unwrap_or_else(|e| e.into_inner()))
 }
 
-/// The slabs a level's nesting reads: hulls of the ring, own errors and
-/// nested bounds of the children.
+/// The slabs a level's nesting reads: hulls of the vertex and its ring
+/// (childless diamonds only), own errors and nested bounds of the children.
 struct Slabs<'a> {
     hl: &'a [f32],
     hh: &'a [f32],
@@ -247,11 +251,11 @@ struct Slabs<'a> {
 
 impl NestSource for Slabs<'_> {
     #[inline]
-    fn own(&self, j: usize) -> Entry {
-        [self.e[j], self.hl[j], self.hh[j]]
+    fn own_error(&self, j: usize) -> f32 {
+        self.e[j]
     }
     #[inline]
-    fn ring(&self, j: usize) -> (f32, f32) {
+    fn hull(&self, j: usize) -> (f32, f32) {
         (self.hl[j], self.hh[j])
     }
     #[inline]
