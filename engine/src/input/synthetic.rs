@@ -146,12 +146,7 @@ impl Synthetic {
                 let ring = (x * x + y * y).sqrt() - TORUS_MAJOR;
                 TORUS_MINOR - (ring * ring + z * z).sqrt()
             }
-            Synthetic::MarschnerLobb => {
-                use std::f64::consts::PI;
-                let r = (x * x + y * y).sqrt();
-                let rho_r = (2.0 * PI * ML_FM * (PI * r / 2.0).cos()).cos();
-                (1.0 - (PI * z / 2.0).sin() + ML_ALPHA * (1.0 + rho_r)) / (2.0 * (1.0 + ML_ALPHA))
-            }
+            Synthetic::MarschnerLobb => marschner_lobb(ml_rho(x, y), ml_sine(z)),
             Synthetic::Gaussian => {
                 (-(x * x + y * y + z * z) / (2.0 * GAUSSIAN_SIGMA * GAUSSIAN_SIGMA)).exp()
             }
@@ -164,6 +159,27 @@ impl std::fmt::Display for Synthetic {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// The radial term `ρ_r` of the Marschner–Lobb field, which depends on
+/// `x` and `y` alone.
+#[inline]
+fn ml_rho(x: f64, y: f64) -> f64 {
+    use std::f64::consts::PI;
+    let r = (x * x + y * y).sqrt();
+    (2.0 * PI * ML_FM * (PI * r / 2.0).cos()).cos()
+}
+
+/// The axial term `sin(πz/2)` of the Marschner–Lobb field.
+#[inline]
+fn ml_sine(z: f64) -> f64 {
+    (std::f64::consts::PI * z / 2.0).sin()
+}
+
+/// The Marschner–Lobb field from its radial and axial terms.
+#[inline]
+fn marschner_lobb(rho_r: f64, sine_z: f64) -> f64 {
+    (1.0 - sine_z + ML_ALPHA * (1.0 + rho_r)) / (2.0 * (1.0 + ML_ALPHA))
 }
 
 /// The normalised coordinate `2·i/(size−1) − 1` of sample index `i`.
@@ -185,6 +201,19 @@ pub fn sphere_radius_voxels(size: usize, iso: f64) -> f64 {
 /// refuses such sizes.
 pub fn generate(kind: Synthetic, size: usize) -> Volume {
     assert!(size >= 2, "synthetic volumes need a size of at least 2");
+    if kind == Synthetic::MarschnerLobb {
+        // Separable: the radial term once per column, the axial once per
+        // plane (the same operations as `eval`, so the same samples).
+        let u: Vec<f64> = (0..size).map(|i| normalised(i, size)).collect();
+        let rho: Vec<f64> = (0..size * size)
+            .map(|k| ml_rho(u[k % size], u[k / size]))
+            .collect();
+        let sine: Vec<f64> = u.iter().map(|&z| ml_sine(z)).collect();
+        return Volume::from_fn([size; 3], SampleType::F32, |i, j, k| {
+            marschner_lobb(rho[i + size * j], sine[k]) as f32
+        })
+        .expect("synthetic volume size out of range");
+    }
     Volume::from_fn([size; 3], SampleType::F32, |i, j, k| {
         kind.eval([
             normalised(i, size),
@@ -273,4 +302,52 @@ fn value_noise(u: [f64; 3]) -> f64 {
         weight *= 0.5;
     }
     (sum / total).clamp(0.0, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Marschner–Lobb formula written out (Marschner and Lobb 1994).
+    fn marschner_lobb_direct([x, y, z]: [f64; 3]) -> f64 {
+        use std::f64::consts::PI;
+        let r = (x * x + y * y).sqrt();
+        let rho_r = (2.0 * PI * ML_FM * (PI * r / 2.0).cos()).cos();
+        (1.0 - (PI * z / 2.0).sin() + ML_ALPHA * (1.0 + rho_r)) / (2.0 * (1.0 + ML_ALPHA))
+    }
+
+    #[test]
+    fn marschner_lobb_is_the_written_out_formula() {
+        for u in [
+            [0.0, 0.0, 0.0],
+            [0.3, -0.7, 0.9],
+            [-1.0, 1.0, -1.0],
+            [0.11, 0.5, -0.25],
+        ] {
+            let (got, want) = (Synthetic::MarschnerLobb.eval(u), marschner_lobb_direct(u));
+            assert_eq!(got.to_bits(), want.to_bits(), "{u:?}");
+        }
+    }
+
+    #[test]
+    fn generated_samples_are_the_field_at_every_voxel() {
+        for kind in [Synthetic::MarschnerLobb, Synthetic::Torus] {
+            for size in [2, 7, 24] {
+                let v = generate(kind, size);
+                for k in 0..size {
+                    for j in 0..size {
+                        for i in 0..size {
+                            let want = kind.eval([i, j, k].map(|c| normalised(c, size))) as f32;
+                            let got = v.data[i + size * (j + size * k)];
+                            assert_eq!(
+                                got.to_bits(),
+                                want.to_bits(),
+                                "{kind} {size} at {i},{j},{k}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
