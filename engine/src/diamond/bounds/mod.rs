@@ -58,7 +58,7 @@ mod sweep;
 pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
 
 pub use exact::ExactMeta;
-pub(crate) use quantize::{entry_code, unpack, MetaHull};
+pub(crate) use quantize::{unpack, EntryCoder, MetaHull};
 pub use quantize::{Quantization, EMPTY_RANGE, META_CODE_BYTES, NO_DIAMOND};
 
 use crate::diamond::{Diamond, SphereRadii};

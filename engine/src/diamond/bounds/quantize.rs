@@ -467,17 +467,81 @@ fn error_code(table: &[f32; 256], e: f32) -> u8 {
     (below + 1).min(255) as u8
 }
 
-/// The quantized code bytes of one entry (see [`Quantization`]).
-#[inline]
-pub(crate) fn entry_code(
-    quant: &Quantization,
-    error_table: &[f32; 256],
-    e: f32,
-    lo: f32,
-    hi: f32,
-) -> [u8; META_CODE_BYTES] {
-    let (l, u) = quant.range_codes(lo, hi);
-    pack(error_code(error_table, e), l, u)
+/// Low bits of an f32 dropped to name its error bucket: the buckets of
+/// positive floats are 2¹² ranges, each of an exponent and 4 leading
+/// mantissa bits (at most `2^(1/16)` wide for normal floats).
+const BUCKET_SHIFT: u32 = 19;
+
+/// The code bytes of exact entries on one quantization (see
+/// [`Quantization`]), the error code found from the bucket of its float:
+/// the codes below the bucket counted beforehand, then at most two tests.
+pub(crate) struct EntryCoder {
+    quant: Quantization,
+    table: [f32; 256],
+    /// Per bucket, the codes `1 … 255` whose value lies below it.
+    below: Vec<u8>,
+    /// Per bucket, whether more than two code values lie inside it
+    /// (subnormal buckets, or a grid rounded together): a binary search.
+    wide: Vec<bool>,
+}
+
+impl EntryCoder {
+    /// The coder of `quant`.
+    pub(crate) fn new(quant: Quantization) -> Self {
+        let table = quant.error_table();
+        let buckets = 1usize << (31 - BUCKET_SHIFT);
+        let below_of = |x: f32| (1..256).filter(|&c| table[c] < x).count();
+        let mut below = Vec::with_capacity(buckets);
+        let mut wide = Vec::with_capacity(buckets);
+        for b in 0..buckets as u32 {
+            let lo = f32::from_bits(b << BUCKET_SHIFT);
+            let hi = f32::from_bits((b + 1) << BUCKET_SHIFT);
+            let n = below_of(lo);
+            let inside = (1..256)
+                .filter(|&c| table[c] >= lo && table[c] < hi)
+                .count();
+            below.push(n as u8);
+            wide.push(inside > 2);
+        }
+        EntryCoder {
+            quant,
+            table,
+            below,
+            wide,
+        }
+    }
+
+    /// The decoding table of the error codes.
+    pub(crate) fn table(&self) -> [f32; 256] {
+        self.table
+    }
+
+    /// [`error_code`] of `e`: the codes below `e`'s bucket, plus those of
+    /// the (at most two) next codes below `e`. An index clamped to 255
+    /// counts code 255 twice only when the count saturates anyway.
+    #[inline]
+    fn error_code(&self, e: f32) -> u8 {
+        if e.is_nan() {
+            return 255;
+        }
+        if e <= 0.0 {
+            return 0;
+        }
+        let b = (e.to_bits() >> BUCKET_SHIFT) as usize;
+        if self.wide[b] {
+            return error_code(&self.table, e);
+        }
+        let n = self.below[b] as usize;
+        let t = |c: usize| (self.table[c.min(255)] < e) as usize;
+        (n + t(n + 1) + t(n + 2) + 1).min(255) as u8
+    }
+
+    /// The quantized code bytes of one entry.
+    #[inline]
+    pub(crate) fn code(&self, e: f32, lo: f32, hi: f32) -> [u8; META_CODE_BYTES] {
+        let (l, u) = self.quant.range_codes(lo, hi);
+        pack(self.error_code(e), l, u)
+    }
 }
 
 impl DiamondMeta {
@@ -502,7 +566,7 @@ impl DiamondMeta {
             exact.entry_count()
         );
         assert!(quant.is_valid(), "invalid quantization {quant:?}");
-        let error_table = quant.error_table();
+        let coder = EntryCoder::new(quant);
         const CHUNK: usize = 1 << 14;
         let mut codes = vec![[0u8; META_CODE_BYTES]; n];
         codes
@@ -511,13 +575,13 @@ impl DiamondMeta {
             .for_each(|(k, out)| {
                 for (code, i) in out.iter_mut().zip(k * CHUNK..) {
                     let (e, lo, hi) = exact.entry(i);
-                    *code = entry_code(&quant, &error_table, e, lo, hi);
+                    *code = coder.code(e, lo, hi);
                 }
             });
         DiamondMeta {
             codes,
             quant,
-            error_table,
+            error_table: coder.table(),
             radius: SphereRadii::world_units(lattice.octaves, spacing),
         }
     }
@@ -540,7 +604,7 @@ mod tests {
 
     #[test]
     fn error_code_is_the_smallest_code_reaching_the_error() {
-        for e_min in [1e-30, 3.7e-4, 1.0, 0.123456, 5e20] {
+        for e_min in [1e-44, 1e-30, 3.7e-4, 1.0, 0.123456, 5e20] {
             let q = Quantization {
                 range_base: 0.0,
                 range_step: 1.0,
@@ -549,6 +613,7 @@ mod tests {
                 open_above: false,
             };
             let table = q.error_table();
+            let coder = EntryCoder::new(q);
             let mut probes = vec![
                 0.0,
                 -1.0,
@@ -562,11 +627,18 @@ mod tests {
             }
             // Between the codes and far outside the grid.
             probes.extend((0..6000).map(|k| (e_min * 2f64.powf(k as f64 / 250.0 - 8.0)) as f32));
+            // Every bucket's ends.
+            for b in 0..1u32 << (31 - BUCKET_SHIFT) {
+                let lo = f32::from_bits(b << BUCKET_SHIFT);
+                probes.extend([lo, lo.next_up(), lo.next_down()]);
+            }
             for p in probes {
+                let want = by_search(&table, p);
+                assert_eq!(error_code(&table, p), want, "e_min {e_min}, e {p:e}");
                 assert_eq!(
-                    error_code(&table, p),
-                    by_search(&table, p),
-                    "e_min {e_min}, e {p:e}"
+                    coder.error_code(p),
+                    want,
+                    "bucketed: e_min {e_min}, e {p:e}"
                 );
             }
         }

@@ -34,7 +34,7 @@ mod pack;
 pub mod planes;
 mod write_behind;
 
-use crate::diamond::bounds::{entry_code, MetaHull, Quantization, META_CODE_BYTES};
+use crate::diamond::bounds::{EntryCoder, MetaHull, Quantization, META_CODE_BYTES};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use crate::store::atomic_write::write_atomically;
@@ -281,8 +281,7 @@ impl PlaneIo for Counted<'_, '_> {
 struct Codes<'a> {
     files: &'a mut MetaFiles,
     lattice: Lattice,
-    quant: Quantization,
-    table: [f32; 256],
+    coder: EntryCoder,
     e: Vec<f32>,
     lo: Vec<f32>,
     hi: Vec<f32>,
@@ -304,13 +303,7 @@ impl EntrySource for Codes<'_> {
         Ok(())
     }
     fn put(&self, i: usize, out: &mut [u8]) {
-        out.copy_from_slice(&entry_code(
-            &self.quant,
-            &self.table,
-            self.e[i],
-            self.lo[i],
-            self.hi[i],
-        ));
+        out.copy_from_slice(&self.coder.code(self.e[i], self.lo[i], self.hi[i]));
     }
 }
 
@@ -539,8 +532,7 @@ fn encode_spilled(
     let mut codes = Codes {
         files: &mut files,
         lattice,
-        quant,
-        table: quant.error_table(),
+        coder: EntryCoder::new(quant),
         e: Vec::new(),
         lo: Vec::new(),
         hi: Vec::new(),
