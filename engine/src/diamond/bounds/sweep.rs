@@ -174,6 +174,9 @@ struct GradientStencil {
     pairs: [Vec<(Tap, Tap)>; 3],
     /// `h · spacing_j`.
     step: [f64; 3],
+    /// `1 / step_j` where `step_j` is a power of two (then multiplying by
+    /// it rounds as dividing does: both round the same real number).
+    step_reciprocal: [Option<f64>; 3],
     /// The sphere radius `R`, world units (the cap of the error).
     radius: f64,
 }
@@ -202,9 +205,11 @@ impl GradientStencil {
                 .collect()
         });
         let max_spacing = spacing.iter().cloned().fold(0.0, f64::max);
+        let step = [0, 1, 2].map(|j| h as f64 * spacing[j]);
         GradientStencil {
             pairs,
-            step: [0, 1, 2].map(|j| h as f64 * spacing[j]),
+            step,
+            step_reciprocal: step.map(power_of_two_reciprocal),
             radius: radius_index * max_spacing,
         }
     }
@@ -241,7 +246,16 @@ impl GradientStencil {
                 }
             }
             if n > 0 {
-                let gi = sum / n as f64 / self.step[axis];
+                let mean = match n {
+                    1 => sum,
+                    2 => sum * 0.5,
+                    4 => sum * 0.25,
+                    _ => sum / n as f64,
+                };
+                let gi = match self.step_reciprocal[axis] {
+                    Some(r) => mean * r,
+                    None => mean / self.step[axis],
+                };
                 g2 += gi * gi;
             }
         }
@@ -252,6 +266,14 @@ impl GradientStencil {
             self.radius
         }) as f32
     }
+}
+
+/// `1 / x` when `x` is a positive normal power of two whose reciprocal is
+/// normal too (so that `y · (1/x)` and `y / x` are the same number).
+fn power_of_two_reciprocal(x: f64) -> Option<f64> {
+    let r = 1.0 / x;
+    (x.is_normal() && r.is_normal() && x > 0.0 && x.to_bits() & ((1u64 << 52) - 1) == 0)
+        .then_some(r)
 }
 
 /// The nesting stencil of one mask: the other vertices of the diamond's
