@@ -26,6 +26,10 @@
 //!   the refinement domain shows values inside it at every level, and the
 //!   full-resolution samples inside are among them, so a range that excludes
 //!   the isovalue proves that no surface passes there at any resolution.
+//!   A diamond with children has every vertex of its tetrahedra (its centre
+//!   too) among the vertices of some child's, so its range is also the hull
+//!   of its children's ranges alone, which is how the sweep computes it;
+//!   only childless diamonds (edges of the finest octave) read the hulls.
 //! - **Nested sphere**: centred at `v` with radius `R(v)` covering the
 //!   diamond's vertices and the children's spheres. The geometry is
 //!   self-similar, so `R` depends only on the class and the octave:
