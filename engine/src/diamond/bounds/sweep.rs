@@ -281,6 +281,33 @@ fn power_of_two_reciprocal(x: f64) -> Option<f64> {
 struct NestStencil {
     ring: Vec<Tap>,
     children: Vec<Tap>,
+    /// The same taps' offsets as arrays of their fixed sizes, for
+    /// vertices inside the box (the loops unroll).
+    interior: InteriorTaps,
+}
+
+/// The offsets of a stencil's taps by class: the ring of a childless edge,
+/// or the children of a face, a cube or an edge.
+enum InteriorTaps {
+    Ring([isize; 10]),
+    Children4([isize; 4]),
+    Children6([isize; 6]),
+    Children8([isize; 8]),
+}
+
+impl InteriorTaps {
+    fn new(ring: &[Tap], children: &[Tap]) -> Self {
+        fn fixed<const N: usize>(t: &[Tap]) -> [isize; N] {
+            std::array::from_fn(|k| t[k].delta)
+        }
+        match (ring.len(), children.len()) {
+            (10, 0) => InteriorTaps::Ring(fixed(ring)),
+            (0, 4) => InteriorTaps::Children4(fixed(children)),
+            (0, 6) => InteriorTaps::Children6(fixed(children)),
+            (0, 8) => InteriorTaps::Children8(fixed(children)),
+            sizes => unreachable!("no diamond class has ring and children {sizes:?}"),
+        }
+    }
 }
 
 impl NestStencil {
@@ -324,7 +351,12 @@ impl NestStencil {
         } else {
             Vec::new()
         };
-        NestStencil { ring, children }
+        let interior = InteriorTaps::new(&ring, &children);
+        NestStencil {
+            ring,
+            children,
+            interior,
+        }
     }
 
     /// Whether the level's nesting reads the value hulls of pass 1 (only
@@ -339,13 +371,14 @@ impl NestStencil {
     fn nest(&self, i: usize, sides: Sides, src: &impl NestSource) -> Entry {
         if sides == 0 {
             // Inside the box every tap is there: no per-tap side test.
-            let at = |t: &Tap| i.wrapping_add_signed(t.delta);
-            self.nest_over(
-                i,
-                self.ring.iter().map(at),
-                self.children.iter().map(at),
-                src,
-            )
+            let at = |d: &isize| i.wrapping_add_signed(*d);
+            let none = std::iter::empty();
+            match &self.interior {
+                InteriorTaps::Ring(d) => self.nest_over(i, d.iter().map(at), none, src),
+                InteriorTaps::Children4(d) => self.nest_over(i, none, d.iter().map(at), src),
+                InteriorTaps::Children6(d) => self.nest_over(i, none, d.iter().map(at), src),
+                InteriorTaps::Children8(d) => self.nest_over(i, none, d.iter().map(at), src),
+            }
         } else {
             let at = |t: &Tap| t.at(i, sides);
             self.nest_over(
