@@ -59,7 +59,7 @@ mod quantize;
 mod reference;
 mod sweep;
 
-pub(crate) use sweep::{par_bands, Entry, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
+pub(crate) use sweep::{par_bands, Entry, NaNs, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS};
 
 pub use exact::ExactMeta;
 pub(crate) use quantize::{unpack, EntryCoder, MetaHull};

@@ -277,6 +277,26 @@ mod tests {
     }
 
     #[test]
+    fn sweep_equals_reference_on_coefficients_holding_nan() {
+        // The encoder refuses samples that could overflow, but the bounds
+        // stay defined where a coefficient is NaN: the hulls skip it as the
+        // definitions' `f32::min`/`max` do, and NaN spreads to finer values.
+        let v = noise([17, 9, 13], 255, SampleType::U8, 3);
+        let mut encoded = EncodedVolume::encode(&v, Some(2)).unwrap();
+        let n = encoded.coefficients.len();
+        for k in [0, n / 3, n / 2 + 1, n - 1] {
+            encoded.coefficients[k] = f32::NAN;
+        }
+        let decoded = encoded.reconstruct(encoded.lattice.finest_level());
+        assert!(
+            decoded.data.iter().any(|x| x.is_nan()),
+            "the case holds NaN"
+        );
+        let reference = reference_exact(&encoded);
+        assert_same(&DiamondMeta::compute_exact(&encoded), &reference, "NaN");
+    }
+
+    #[test]
     fn sweep_equals_reference_on_smooth_and_flat_fields() {
         for (kind, size, octaves) in [
             (Synthetic::MarschnerLobb, 24, Some(3)),

@@ -368,20 +368,20 @@ impl NestStencil {
     /// The nested `[e, lo, hi]` of the vertex at `i` (sides `sides`) from
     /// what `src` reads.
     #[inline]
-    fn nest(&self, i: usize, sides: Sides, src: &impl NestSource) -> Entry {
+    fn nest<const NAN: bool>(&self, i: usize, sides: Sides, src: &impl NestSource) -> Entry {
         if sides == 0 {
             // Inside the box every tap is there: no per-tap side test.
             let at = |d: &isize| i.wrapping_add_signed(*d);
             let none = std::iter::empty();
             match &self.interior {
-                InteriorTaps::Ring(d) => self.nest_over(i, d.iter().map(at), none, src),
-                InteriorTaps::Children4(d) => self.nest_over(i, none, d.iter().map(at), src),
-                InteriorTaps::Children6(d) => self.nest_over(i, none, d.iter().map(at), src),
-                InteriorTaps::Children8(d) => self.nest_over(i, none, d.iter().map(at), src),
+                InteriorTaps::Ring(d) => self.nest_over::<NAN>(i, d.iter().map(at), none, src),
+                InteriorTaps::Children4(d) => self.nest_over::<NAN>(i, none, d.iter().map(at), src),
+                InteriorTaps::Children6(d) => self.nest_over::<NAN>(i, none, d.iter().map(at), src),
+                InteriorTaps::Children8(d) => self.nest_over::<NAN>(i, none, d.iter().map(at), src),
             }
         } else {
             let at = |t: &Tap| t.at(i, sides);
-            self.nest_over(
+            self.nest_over::<NAN>(
                 i,
                 self.ring.iter().filter_map(at),
                 self.children.iter().filter_map(at),
@@ -394,10 +394,10 @@ impl NestStencil {
     /// range is the hull of its own and its ring's hulls; otherwise the
     /// children's ranges hold those (each is a vertex of some child's
     /// tetrahedra), so the range is the hull of the children's, starting
-    /// from NaN so that it is NaN only where theirs all are, as the hull
-    /// with the vertex's own would be.
+    /// (where values may be NaN, `NAN`) from NaN so that it is NaN only
+    /// where theirs all are, as the hull with the vertex's own would be.
     #[inline(always)]
-    fn nest_over(
+    fn nest_over<const NAN: bool>(
         &self,
         i: usize,
         ring: impl Iterator<Item = usize>,
@@ -405,23 +405,49 @@ impl NestStencil {
         src: &impl NestSource,
     ) -> Entry {
         let mut e = src.own_error(i);
-        let (mut lo, mut hi) = if self.children.is_empty() {
-            src.hull(i)
+        let (mut lo, mut hi) = if !self.children.is_empty() {
+            if NAN {
+                (f32::NAN, f32::NAN)
+            } else {
+                (f32::INFINITY, f32::NEG_INFINITY)
+            }
         } else {
-            (f32::NAN, f32::NAN)
+            src.hull(i)
         };
         for j in ring {
             let (l, u) = src.hull(j);
-            lo = lo.min(l);
-            hi = hi.max(u);
+            lo = lower::<NAN>(lo, l);
+            hi = higher::<NAN>(hi, u);
         }
         for j in children {
             let [ce, cl, cu] = src.child(j);
-            e = e.max(ce);
-            lo = lo.min(cl);
-            hi = hi.max(cu);
+            e = higher::<NAN>(e, ce);
+            lo = lower::<NAN>(lo, cl);
+            hi = higher::<NAN>(hi, cu);
         }
         [e, lo, hi]
+    }
+}
+
+/// `min(a, b)` skipping a NaN (when `NAN`: the values may hold one), `a`
+/// where they are equal: what `f32::min` computes on x86-64, with the sign
+/// of an equal zero fixed, and one comparison where no NaN can occur.
+#[inline(always)]
+fn lower<const NAN: bool>(a: f32, b: f32) -> f32 {
+    if b < a || (NAN && a.is_nan()) {
+        b
+    } else {
+        a
+    }
+}
+
+/// `max(a, b)` as [`lower`] is the min.
+#[inline(always)]
+fn higher<const NAN: bool>(a: f32, b: f32) -> f32 {
+    if b > a || (NAN && a.is_nan()) {
+        b
+    } else {
+        a
     }
 }
 
@@ -503,6 +529,7 @@ impl Nesting {
     /// `put(i, nested)` for every vertex of the level in plane `z` whose
     /// row lies in `rows`, `i` its in-plane index; `src` reads the vertex
     /// at `base + i` and its neighbours at their offsets from there.
+    /// `nans` says whether the values read may hold NaN.
     #[inline]
     pub(crate) fn band(
         &self,
@@ -510,11 +537,26 @@ impl Nesting {
         rows: std::ops::Range<usize>,
         base: usize,
         src: &impl NestSource,
+        nans: NaNs,
         mut put: impl FnMut(usize, Entry),
     ) {
-        self.0
-            .for_each(z, rows, |s, i, sides| put(i, s.nest(base + i, sides, src)));
+        match nans {
+            NaNs::Possible => self.0.for_each(z, rows, |s, i, sides| {
+                put(i, s.nest::<true>(base + i, sides, src))
+            }),
+            NaNs::Absent => self.0.for_each(z, rows, |s, i, sides| {
+                put(i, s.nest::<false>(base + i, sides, src))
+            }),
+        }
     }
+}
+
+/// Whether the values a nesting reads may hold NaN (decoding overflowed):
+/// only then do the hulls need the comparisons that skip one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum NaNs {
+    Possible,
+    Absent,
 }
 
 /// Entries shared by the tasks of one level's nesting, read and written
@@ -601,11 +643,18 @@ pub(crate) fn exact_entries(
         hulls_and_own_errors(lattice, Some(level), next.as_ref(), &a, &mut entries);
         progress(level, steps);
     }
+    // A value NaN at any level stays NaN to the finest (levels only add
+    // to it), so the decoded volume says whether any hull holds one.
+    let nans = if a.par_iter().any(|v| v.is_nan()) {
+        NaNs::Possible
+    } else {
+        NaNs::Absent
+    };
     drop(a);
     // Pass 2: nest, finest level first (children are one level finer).
     let mut hull = MetaHull::empty();
     for level in (1..=finest).rev() {
-        hull = MetaHull::join(hull, nest_level(lattice, level, &mut entries));
+        hull = MetaHull::join(hull, nest_level(lattice, level, nans, &mut entries));
         progress(steps + 1 - level, steps);
     }
     let k = 1usize << lattice.octaves;
@@ -734,7 +783,7 @@ fn hulls_and_own_errors(
 /// Overwrites the entries of `level`'s vertices with their nested bounds:
 /// `e = max(e_own, children's e)`, the range the hull of the ring's hulls
 /// (and its own) and the children's ranges.
-fn nest_level(lattice: &Lattice, level: u32, entries: &mut [Entry]) -> MetaHull {
+fn nest_level(lattice: &Lattice, level: u32, nans: NaNs, entries: &mut [Entry]) -> MetaHull {
     let nesting = Nesting::new(lattice, level, Planes::Volume);
     let [px, py, pz] = lattice.padded;
     let plane = px * py;
@@ -756,7 +805,7 @@ fn nest_level(lattice: &Lattice, level: u32, entries: &mut [Entry]) -> MetaHull 
             // task while another writes it.
             let base = z * plane;
             for rows in bands(py) {
-                nesting.band(z, rows, base, &shared, |i, e| {
+                nesting.band(z, rows, base, &shared, nans, |i, e| {
                     unsafe { shared.write(base + i, e) };
                     hull.add(e[0], e[1], e[2]);
                 });

@@ -12,7 +12,7 @@
 
 use super::planes::{PlaneFile, Slab};
 use crate::diamond::bounds::{
-    par_bands, Entry, MetaHull, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS,
+    par_bands, Entry, MetaHull, NaNs, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS,
 };
 use crate::diamond::SphereRadii;
 use crate::error::Result;
@@ -219,7 +219,7 @@ pub(crate) fn nest_level(
                     ol.copy_from_slice(&src.lo[at..at + ol.len()]);
                     oh.copy_from_slice(&src.hi[at..at + oh.len()]);
                     let mut band_hull = MetaHull::empty();
-                    nesting.band(z, rows, n, &src, |i, [ve, vl, vh]| {
+                    nesting.band(z, rows, n, &src, NaNs::Possible, |i, [ve, vl, vh]| {
                         let k = i - start;
                         [oe[k], ol[k], oh[k]] = [ve, vl, vh];
                         band_hull.add(ve, vl, vh);
