@@ -158,9 +158,9 @@ fn small_cache_engine_equals_the_in_memory_engine_on_a_synthetic_field() {
     assert_same_mesh(&m, d, "from scratch");
 }
 
-/// The isovalue slider from disk: drags up and down (the engines keep
-/// leaves for the isovalues around each step) with camera moves between
-/// them give the in-memory engine's surfaces, bit for bit.
+/// The isovalue slider from disk: drags up and down with camera moves
+/// between them (steps that keep leaves, frames that forget them) give the
+/// in-memory engine's surfaces, bit for bit.
 #[test]
 fn isovalue_drags_from_disk_equal_the_in_memory_engine() {
     let dir = tempfile::tempdir().unwrap();

@@ -489,20 +489,15 @@ impl EntryCoder {
     /// The coder of `quant`.
     pub(crate) fn new(quant: Quantization) -> Self {
         let table = quant.error_table();
-        let buckets = 1usize << (31 - BUCKET_SHIFT);
-        let below_of = |x: f32| (1..256).filter(|&c| table[c] < x).count();
-        let mut below = Vec::with_capacity(buckets);
-        let mut wide = Vec::with_capacity(buckets);
-        for b in 0..buckets as u32 {
-            let lo = f32::from_bits(b << BUCKET_SHIFT);
-            let hi = f32::from_bits((b + 1) << BUCKET_SHIFT);
-            let n = below_of(lo);
-            let inside = (1..256)
-                .filter(|&c| table[c] >= lo && table[c] < hi)
-                .count();
-            below.push(n as u8);
-            wide.push(inside > 2);
-        }
+        // Codes whose value is below `x` (the table is non-decreasing).
+        let below_of = |x: f32| table[1..].partition_point(|&t| t < x);
+        let (below, wide) = (0..1u32 << (31 - BUCKET_SHIFT))
+            .map(|b| {
+                let lo = below_of(f32::from_bits(b << BUCKET_SHIFT));
+                let hi = below_of(f32::from_bits((b + 1) << BUCKET_SHIFT));
+                (lo as u8, hi.saturating_sub(lo) > 2)
+            })
+            .unzip();
         EntryCoder {
             quant,
             table,
@@ -567,17 +562,13 @@ impl DiamondMeta {
         );
         assert!(quant.is_valid(), "invalid quantization {quant:?}");
         let coder = EntryCoder::new(quant);
-        const CHUNK: usize = 1 << 14;
-        let mut codes = vec![[0u8; META_CODE_BYTES]; n];
-        codes
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(k, out)| {
-                for (code, i) in out.iter_mut().zip(k * CHUNK..) {
-                    let (e, lo, hi) = exact.entry(i);
-                    *code = coder.code(e, lo, hi);
-                }
-            });
+        let codes = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let (e, lo, hi) = exact.entry(i);
+                coder.code(e, lo, hi)
+            })
+            .collect();
         DiamondMeta {
             codes,
             quant,

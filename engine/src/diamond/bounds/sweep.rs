@@ -361,7 +361,7 @@ impl NestStencil {
 
     /// Whether the level's nesting reads the value hulls of pass 1 (only
     /// childless diamonds do).
-    pub(crate) fn reads_hulls(&self) -> bool {
+    fn reads_hulls(&self) -> bool {
         self.children.is_empty()
     }
 
