@@ -47,10 +47,12 @@
 
 mod footprint;
 mod loader;
+mod memo;
 
 pub use footprint::coefficient_footprint;
 use footprint::footprint_into;
 use loader::{loader_loop, LoaderQueue};
+use memo::Memo;
 
 use crate::decode::local_decode::CoefficientSource;
 use crate::diamond::bounds::{unpack, Quantization, EMPTY_RANGE, META_CODE_BYTES};
@@ -72,20 +74,18 @@ use std::sync::{Arc, Mutex};
 /// the camera has moved on).
 pub const LOADER_QUEUE: usize = 4096;
 
-/// Chunks each thread keeps at hand beside the cache (the last ones it
-/// used): consecutive lookups of the decoder and the selection mostly fall
-/// in a few chunks, and a hit here takes no lock. They may outlive their
-/// eviction from the cache, so memory exceeds the cache's limit by at most
-/// this many chunks per thread.
-pub const THREAD_CHUNKS: usize = 8;
+/// Chunks each thread keeps at hand beside the cache ([`memo`]): the
+/// decoder and the selection touch a few chunks of each level at once, and
+/// a hit there takes no lock. They may outlive their eviction from the
+/// cache, so memory exceeds the cache's limit by at most this many chunks
+/// per thread.
+pub const THREAD_CHUNKS: usize = memo::SETS * memo::WAYS;
 
 /// Distinguishes volumes in the threads' memos.
 static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
-type Memo = Vec<(u64, ChunkKey, Arc<ChunkData>)>;
-
 thread_local! {
-    static MEMO: RefCell<Memo> = const { RefCell::new(Vec::new()) };
+    static MEMO: RefCell<Memo> = RefCell::new(Memo::default());
 }
 
 /// An opened store read chunk by chunk (see the module docs).
@@ -303,24 +303,19 @@ impl DiskVolume {
     ) -> Option<R> {
         MEMO.with(|m| {
             let mut m = m.borrow_mut();
-            if let Some(i) = m.iter().position(|e| e.0 == self.id && e.1 == *key) {
-                // Most recent first.
-                m[..=i].rotate_right(1);
-                return Some(read(&m[0].2));
+            if let Some(d) = m.get(self.id, key) {
+                return Some(read(d));
             }
             let data = fetch()?;
             let out = read(&data);
-            if m.len() >= THREAD_CHUNKS {
-                m.pop();
-            }
-            m.insert(0, (self.id, *key, data));
+            m.keep(self.id, *key, data);
             Some(out)
         })
     }
 
     /// Forgets this thread's memo of this volume.
     fn forget_memo(&self) {
-        MEMO.with(|m| m.borrow_mut().retain(|e| e.0 != self.id));
+        MEMO.with(|m| m.borrow_mut().forget(self.id));
     }
 
     /// `read` of the chunk, read in place when not resident (errors
