@@ -212,6 +212,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             // frees the pages of vertices the mesh has left).
             self.display_level = PagedAtomics::new(self.lattice.padded);
             self.compute_display_levels(changes, true);
+            if let Some(encoded) = self
+                .volume
+                .in_memory_coefficients()
+                .filter(|_| self.bulk_values)
+            {
+                self.decode_shown_in_bulk(encoded);
+            }
             Vec::new()
         } else {
             let relevelled = self.compute_display_levels(changes, false);

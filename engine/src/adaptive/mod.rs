@@ -45,6 +45,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicU8};
 use std::sync::{Arc, Mutex};
 
+mod bulk_values;
 mod extraction;
 mod frame;
 mod levels;
@@ -123,6 +124,9 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// Whether frames keep leaves (off only to test the kept path against
     /// the walk).
     keeps_leaves: bool,
+    /// Whether rebuilds over in-memory coefficients decode the shown values
+    /// in bulk (off only to test the bulk pass against the local decoder).
+    bulk_values: bool,
 }
 
 impl AdaptiveEngine<InMemory> {
@@ -224,6 +228,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             kept: Vec::new(),
             kept_bytes: 0,
             keeps_leaves: true,
+            bulk_values: true,
         }
     }
 

@@ -40,6 +40,11 @@ pub trait VolumeSource: Send + Sync {
     fn shown_limit_bytes(&self) -> usize {
         usize::MAX
     }
+    /// The whole encoded volume, when it is in memory: a rebuild then
+    /// decodes its vertices' values in bulk instead of one by one.
+    fn in_memory_coefficients(&self) -> Option<&EncodedVolume> {
+        None
+    }
     /// Called at the start of every frame.
     fn begin_frame(&self) {}
     /// A read error since the last frame, if any.
@@ -86,6 +91,9 @@ impl VolumeSource for InMemory {
     }
     fn bounds(&self) -> &DiamondMeta {
         &self.meta
+    }
+    fn in_memory_coefficients(&self) -> Option<&EncodedVolume> {
+        Some(&self.encoded)
     }
 }
 

@@ -19,6 +19,7 @@
 //! only. The page table is itself allocated in groups on first touch. An
 //! entry never touched reads as `T::default()` (zero).
 
+use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
@@ -87,6 +88,33 @@ impl<T: Default + Send + Sync> Pages<T> {
         })[i]
     }
 
+    /// `f(q, entry)` of every entry of the allocated pages, `q` in this
+    /// grid's coordinates (pages reaching past the grid's extent hold
+    /// entries no point has: never touched, so zero), the pages in parallel.
+    fn collect_from_pages<R: Send>(
+        &self,
+        f: &(impl Fn([u32; 3], &T) -> Option<R> + Sync),
+    ) -> Vec<R> {
+        let [bx, by, _] = self.bricks;
+        self.groups
+            .par_iter()
+            .enumerate()
+            .filter_map(|(g, group)| group.get().map(|pages| (g, pages)))
+            .flat_map_iter(|(g, pages)| {
+                pages.iter().enumerate().filter_map(move |(j, page)| {
+                    page.get().map(|entries| ((g << GROUP_SHIFT) + j, entries))
+                })
+            })
+            .flat_map_iter(|(page, entries)| {
+                let b = [page % bx, page / bx % by, page / (bx * by)].map(|c| (c << SHIFT) as u32);
+                entries.iter().enumerate().filter_map(move |(i, e)| {
+                    let o = [i & (SIDE - 1), i >> SHIFT & (SIDE - 1), i >> (2 * SHIFT)];
+                    f([0, 1, 2].map(|k| b[k] + o[k] as u32), e)
+                })
+            })
+            .collect()
+    }
+
     /// Bytes of the page table (the allocated groups and their top level).
     fn table_bytes(&self) -> usize {
         let groups = self.groups.iter().filter(|g| g.get().is_some()).count();
@@ -146,6 +174,20 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
     pub fn entry(&self, p: [u32; 3]) -> &T {
         let (grid, q) = self.place(p);
         grid.entry(q, &self.allocated)
+    }
+
+    /// `f(p, entry)` of every point `p` whose page is allocated (entries
+    /// never written read as zero), the pages in parallel: the results
+    /// that are `Some`, in no particular order.
+    pub fn collect_allocated<R: Send>(
+        &self,
+        f: impl Fn([u32; 3], &T) -> Option<R> + Sync,
+    ) -> Vec<R> {
+        let mut out = Vec::new();
+        for (t, grid) in self.strides.iter().enumerate() {
+            out.extend(grid.collect_from_pages(&|q: [u32; 3], e: &T| f(q.map(|c| c << t), e)));
+        }
+        out
     }
 
     /// Pages allocated so far.
@@ -247,6 +289,29 @@ mod tests {
         // far apart in the fine grid.
         assert_eq!(a.allocated_pages(), 4);
         assert!(a.get([16, 0, 0]).is_none());
+    }
+
+    /// The written points of several strides and pages, found by walking
+    /// the allocated pages: each exactly once, with its entry.
+    #[test]
+    fn collecting_the_allocated_pages_finds_every_written_point() {
+        let padded = [37, 21, 17];
+        let a: PagedAtomics<AtomicU8> = PagedAtomics::new(padded);
+        let written: Vec<[u32; 3]> = (0..17u32)
+            .flat_map(|z| (0..21u32).flat_map(move |y| (0..37u32).map(move |x| [x, y, z])))
+            .filter(|p| (p[0] * 3 + p[1] * 5 + p[2] * 7) % 11 == 0)
+            .collect();
+        for &p in &written {
+            a.entry(p).store(tag(p), Ordering::Relaxed);
+        }
+        let mut found = a.collect_allocated(|p, e| {
+            let v = e.load(Ordering::Relaxed);
+            (v != 0).then_some((p, v))
+        });
+        found.sort_unstable();
+        let mut want: Vec<([u32; 3], u8)> = written.iter().map(|&p| (p, tag(p))).collect();
+        want.sort_unstable();
+        assert_eq!(found, want);
     }
 
     #[test]

@@ -1,0 +1,177 @@
+//! The shown values and gradients of a rebuilt mesh decoded in bulk, for a
+//! volume whose coefficients are in memory: one level-by-level inverse
+//! lifting of a copy of the coefficients (the transform's own kernels),
+//! and after each level `ℓ` the values and central differences of the
+//! vertices displayed at `ℓ` read from the array, which then holds `A_ℓ` on
+//! every vertex of level ≤ `ℓ`.
+//!
+//! The local decoder computes the same numbers with the same arithmetic (its
+//! module doc), so the extraction that follows finds every vertex's value
+//! and gradient at hand and produces the mesh it would have produced by
+//! decoding them one at a time, bit for bit. Where few vertices lack their
+//! value (a new τ after a frame that decoded most of them) the decoder's
+//! lazy path costs less than a pass over the whole array, and the bulk pass
+//! is skipped.
+
+use super::{AdaptiveEngine, VolumeSource};
+use crate::diamond::Point;
+use crate::surface::gradient::cube_spacing;
+use crate::wavelet::encoded::EncodedVolume;
+use rayon::prelude::*;
+use std::sync::atomic::Ordering;
+
+/// The bulk pass runs when at least one padded point in `BULK_FRACTION`
+/// lacks its shown value or gradient: a lazy decode costs a few hundred
+/// nanoseconds a vertex, a level of the inverse lifting a few nanoseconds a
+/// padded point.
+const BULK_FRACTION: usize = 64;
+
+impl<V: VolumeSource> AdaptiveEngine<V> {
+    /// Fills the shown values and gradients of the leaf mesh's vertices
+    /// (display level ≥ 1) that lack their display level's, by one decode of
+    /// `encoded` (see the module doc); returns how many vertices it filled
+    /// (0 when too few lacked theirs for the pass to pay).
+    pub(super) fn decode_shown_in_bulk(&self, encoded: &EncodedVolume) -> usize {
+        let lattice = &self.lattice;
+        let missing: Vec<(u8, Point)> = self.display_level.collect_allocated(|p, level| {
+            let level = level.load(Ordering::Relaxed);
+            (level > 0 && !self.holds_shown(p, level as u32)).then_some((level, p))
+        });
+        if missing.len() * BULK_FRACTION < lattice.padded_len() {
+            return 0;
+        }
+        let finest = missing.iter().map(|m| m.0).max().unwrap_or(0) as u32;
+        let mut by_level: Vec<Vec<Point>> = vec![Vec::new(); finest as usize + 1];
+        for &(level, p) in &missing {
+            by_level[level as usize].push(p);
+        }
+        let mut a = encoded.coefficients.clone();
+        // Each level's points in the order their pages were walked:
+        // neighbours in space, so their reads of `a` and their entries
+        // share cache lines.
+        for (level, points) in by_level.iter().enumerate().skip(1) {
+            let level = level as u32;
+            encoded
+                .transform
+                .decode_levels(lattice, &mut a, level - 1, level);
+            let s = cube_spacing(lattice, level);
+            let tag = level as u64 + 1;
+            let a = &a;
+            points.par_iter().for_each(|&p| {
+                let value = a[lattice.index(p)];
+                self.shown
+                    .entry(p)
+                    .store(tag << 32 | value.to_bits() as u64, Ordering::Relaxed);
+                let g = self.gradients.at(p, s, value, |q| a[lattice.index(q)]);
+                self.gradient_cache.entry(p).set(level, g);
+            });
+        }
+        missing.len()
+    }
+
+    /// Whether `p` holds its shown value and gradient of `level`.
+    fn holds_shown(&self, p: Point, level: u32) -> bool {
+        let tag = level as u64 + 1;
+        let shown = self
+            .shown
+            .get(p)
+            .is_some_and(|s| s.load(Ordering::Relaxed) >> 32 == tag);
+        shown
+            && self
+                .gradient_cache
+                .get(p)
+                .is_some_and(|g| g.get(level).is_some())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+    use crate::diamond::bounds::DiamondMeta;
+    use crate::input::synthetic::{generate, Synthetic};
+    use crate::input::volume::SampleType;
+    use crate::mesh::topology::exact_surface;
+    use crate::selection::SelectionParams;
+    use crate::wavelet::transform::Transform;
+    use std::sync::Arc;
+
+    /// Frames that rebuild (the first, a new τ, a new isovalue, a jump of
+    /// the camera) and camera steps between them, on volumes of both
+    /// transforms: the engine decoding in bulk gives every frame the
+    /// surface (positions and normals, bit for bit) and the statistics of
+    /// the engine decoding vertex by vertex, and its first frame reads
+    /// almost no coefficient one by one.
+    #[test]
+    fn bulk_values_give_the_surface_of_the_local_decoder() {
+        let quantized = |kind: Synthetic, size: usize| {
+            let mut v = generate(kind, size);
+            let (lo, hi) = v
+                .data
+                .iter()
+                .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+            v.data
+                .iter_mut()
+                .for_each(|x| *x = ((*x - lo) / (hi - lo) * 255.0).round());
+            v.sample_type = SampleType::U8;
+            let iso = ((kind.default_iso() - lo) / (hi - lo) * 255.0).round() + 0.5;
+            (v, iso)
+        };
+        let cases = [
+            (Synthetic::MarschnerLobb, 41, Some(2), Transform::F32),
+            (Synthetic::Torus, 36, None, Transform::F32),
+            (Synthetic::Noise, 29, None, Transform::F32),
+            (Synthetic::MarschnerLobb, 37, None, Transform::Integer),
+            (Synthetic::Torus, 33, Some(3), Transform::Integer),
+        ];
+        for (kind, size, octaves, transform) in cases {
+            let (volume, iso) = match transform {
+                Transform::F32 => (generate(kind, size), kind.default_iso()),
+                Transform::Integer => quantized(kind, size),
+            };
+            let encoded = Arc::new(
+                EncodedVolume::encode_with_transform(&volume, octaves, transform, |_, _| {})
+                    .unwrap(),
+            );
+            let meta = Arc::new(DiamondMeta::compute(&encoded));
+            let params = SelectionParams {
+                iso,
+                tau: 1.0,
+                budget: None,
+            };
+            let mut bulk = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+            let mut lazy = AdaptiveEngine::new(encoded.clone(), meta, params);
+            lazy.bulk_values = false;
+            let (lo, hi) = encoded.world_box();
+            let step = (encoded.value_range.1 - encoded.value_range.0) * 0.03;
+            for frame in 0..12 {
+                let mut p = bulk.params();
+                let mut cam = Camera::orbit(lo, hi, frame, 24, 640, 480, 45.0);
+                match frame {
+                    3 => p.tau = 0.5,
+                    6 => p.iso += step,
+                    9 => cam.eye = cam.eye.map(|c| c * 0.6),
+                    _ => {}
+                }
+                bulk.set_params(p);
+                lazy.set_params(p);
+                let (a, sa) = bulk.update(&cam);
+                let a = a.clone();
+                let (b, sb) = lazy.update(&cam);
+                let what = format!("{kind} {size} {transform:?} frame {frame}");
+                assert_eq!(sa.active_leaves, sb.active_leaves, "{what}");
+                assert_eq!(sa.triangles, sb.triangles, "{what}");
+                assert!(sa.triangles > 0, "{what}");
+                assert!(exact_surface(&a) == exact_surface(b), "{what}: surfaces");
+                if frame == 0 {
+                    assert!(
+                        sa.coefficient_reads * 100 < sb.coefficient_reads,
+                        "{what}: {} coefficients read one by one, {} without the bulk pass",
+                        sa.coefficient_reads,
+                        sb.coefficient_reads
+                    );
+                }
+            }
+        }
+    }
+}
