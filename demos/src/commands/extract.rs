@@ -160,12 +160,12 @@ fn run_adaptive(args: Args) -> Result<()> {
         budget: args.budget,
     };
     let t_open = Instant::now();
-    let mut disk_engine;
-    let mut memory_engine;
+    let mut disk_engine = None;
+    let mut memory_engine = None;
     let mut cache = None;
     let (camera, open_seconds, (mesh, stats)) =
         if let Some((store, bytes)) = args.cache.disk_store(&args.input)? {
-            disk_engine = AdaptiveEngine::open(store, params, bytes)?;
+            let disk_engine = disk_engine.insert(AdaptiveEngine::open(store, params, bytes)?);
             let open_seconds = t_open.elapsed().as_secs_f64();
             let camera = camera_for_box(&args.camera, &args.view, disk_engine.world_box())?;
             let volume = Arc::clone(disk_engine.volume());
@@ -176,7 +176,11 @@ fn run_adaptive(args: Args) -> Result<()> {
             let (encoded, meta) = args.input.open_adaptive(args.json)?;
             let open_seconds = t_open.elapsed().as_secs_f64();
             let camera = camera_for(&args.camera, &args.view, &encoded)?;
-            memory_engine = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
+            let memory_engine = memory_engine.insert(AdaptiveEngine::new(
+                Arc::new(encoded),
+                Arc::new(meta),
+                params,
+            ));
             (camera, open_seconds, memory_engine.update(&camera))
         };
     let t_write = Instant::now();
@@ -238,5 +242,8 @@ fn run_adaptive(args: Args) -> Result<()> {
             "write": write_seconds,
         },
     }));
+    // The process ends next: freeing the engine (hundreds of MB in many
+    // allocations) would only delay the exit.
+    std::mem::forget((disk_engine, memory_engine));
     Ok(())
 }
