@@ -87,11 +87,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::adaptive::twin_frames::assert_twins_agree;
     use crate::camera::Camera;
     use crate::diamond::bounds::DiamondMeta;
     use crate::input::synthetic::{generate, Synthetic};
     use crate::input::volume::SampleType;
-    use crate::mesh::topology::exact_surface;
     use crate::selection::SelectionParams;
     use crate::wavelet::transform::Transform;
     use std::sync::Arc;
@@ -142,36 +142,31 @@ mod tests {
             let mut bulk = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
             let mut lazy = AdaptiveEngine::new(encoded.clone(), meta, params);
             lazy.bulk_values = false;
-            let (lo, hi) = encoded.world_box();
             let step = (encoded.value_range.1 - encoded.value_range.0) * 0.03;
-            for frame in 0..12 {
-                let mut p = bulk.params();
-                let mut cam = Camera::orbit(lo, hi, frame, 24, 640, 480, 45.0);
-                match frame {
-                    3 => p.tau = 0.5,
-                    6 => p.iso += step,
-                    9 => cam.eye = cam.eye.map(|c| c * 0.6),
-                    _ => {}
-                }
-                bulk.set_params(p);
-                lazy.set_params(p);
-                let (a, sa) = bulk.update(&cam);
-                let a = a.clone();
-                let (b, sb) = lazy.update(&cam);
-                let what = format!("{kind} {size} {transform:?} frame {frame}");
-                assert_eq!(sa.active_leaves, sb.active_leaves, "{what}");
-                assert_eq!(sa.triangles, sb.triangles, "{what}");
-                assert!(sa.triangles > 0, "{what}");
-                assert!(exact_surface(&a) == exact_surface(b), "{what}: surfaces");
-                if frame == 0 {
-                    assert!(
-                        sa.coefficient_reads * 100 < sb.coefficient_reads,
-                        "{what}: {} coefficients read one by one, {} without the bulk pass",
-                        sa.coefficient_reads,
-                        sb.coefficient_reads
-                    );
-                }
-            }
+            let change = |frame, p: &mut SelectionParams, cam: &mut Camera| match frame {
+                3 => p.tau = 0.5,
+                6 => p.iso += step,
+                9 => cam.eye = cam.eye.map(|c| c * 0.6),
+                _ => {}
+            };
+            let what = format!("{kind} {size} {transform:?}");
+            assert_twins_agree(
+                &what,
+                &mut bulk,
+                &mut lazy,
+                12,
+                change,
+                |frame, sa, sb, _| {
+                    if frame == 0 {
+                        assert!(
+                            sa.coefficient_reads * 100 < sb.coefficient_reads,
+                            "{what}: {} coefficients read one by one, {} without the bulk pass",
+                            sa.coefficient_reads,
+                            sb.coefficient_reads
+                        );
+                    }
+                },
+            );
         }
     }
 }

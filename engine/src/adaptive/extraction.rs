@@ -528,10 +528,10 @@ fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::adaptive::twin_frames::assert_twins_agree;
     use crate::camera::Camera;
     use crate::diamond::bounds::DiamondMeta;
     use crate::input::synthetic::Synthetic;
-    use crate::mesh::topology::exact_surface;
     use crate::selection::SelectionParams;
     use crate::wavelet::encoded::EncodedVolume;
     use std::sync::Arc;
@@ -559,33 +559,25 @@ mod tests {
             let mut kept = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
             let mut walked = AdaptiveEngine::new(encoded.clone(), meta, params);
             walked.keeps_leaves = false;
-            let (lo, hi) = encoded.world_box();
-            let frames = 48;
             let (mut reused, mut patched) = (0, 0);
-            for frame in 0..frames {
-                let mut p = kept.params();
-                let mut cam = Camera::orbit(lo, hi, frame, frames, 640, 480, 45.0);
-                match frame {
-                    12 => p.iso += 0.02,
-                    24 => cam.eye = cam.eye.map(|c| c * 0.7),
-                    36 => p.tau = 1.5,
-                    _ => {}
-                }
-                kept.set_params(p);
-                walked.set_params(p);
-                let (a, sa) = kept.update(&cam);
-                let a = a.clone();
-                let (b, sb) = walked.update(&cam);
-                let what = format!("{kind} frame {frame}");
-                assert_eq!(sa.active_leaves, sb.active_leaves, "{what}");
-                assert_eq!(sa.triangles, sb.triangles, "{what}");
-                // Rebuilds order the arrays alike; edits follow the order
-                // of the changed points, which may differ between engines.
-                assert!(exact_surface(&a) == exact_surface(b), "{what}: surfaces");
-                let blocks = kept.kept.iter().flatten();
-                reused += blocks.clone().count();
-                patched += blocks.map(|k| k.rewalks() as usize).sum::<usize>();
-            }
+            let change = |frame, p: &mut SelectionParams, cam: &mut Camera| match frame {
+                12 => p.iso += 0.02,
+                24 => cam.eye = cam.eye.map(|c| c * 0.7),
+                36 => p.tau = 1.5,
+                _ => {}
+            };
+            assert_twins_agree(
+                &kind.to_string(),
+                &mut kept,
+                &mut walked,
+                48,
+                change,
+                |_, _, _, kept| {
+                    let blocks = kept.kept.iter().flatten();
+                    reused += blocks.clone().count();
+                    patched += blocks.map(|k| k.rewalks() as usize).sum::<usize>();
+                },
+            );
             assert!(walked.kept.is_empty());
             assert!(
                 reused > 0 && patched > 0,

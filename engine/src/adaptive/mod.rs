@@ -50,6 +50,8 @@ mod extraction;
 mod frame;
 mod levels;
 mod source;
+#[cfg(test)]
+mod twin_frames;
 
 pub use source::{InMemory, VolumeSource};
 
