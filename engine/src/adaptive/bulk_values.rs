@@ -45,15 +45,23 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         for &(level, p) in &missing {
             by_level[level as usize].push(p);
         }
-        let mut a = encoded.coefficients.clone();
+        let mut a = parallel_copy(&encoded.coefficients);
+        // The array is decoded up to `decoded`, and on to the next level
+        // that has points in one call: the lifting fuses the steps of an
+        // octave into one pass over the array.
+        let mut decoded = 0;
         // Each level's points in the order their pages were walked:
         // neighbours in space, so their reads of `a` and their entries
         // share cache lines.
         for (level, points) in by_level.iter().enumerate().skip(1) {
+            if points.is_empty() {
+                continue;
+            }
             let level = level as u32;
             encoded
                 .transform
-                .decode_levels(lattice, &mut a, level - 1, level);
+                .decode_levels(lattice, &mut a, decoded, level);
+            decoded = level;
             let s = cube_spacing(lattice, level);
             let tag = level as u64 + 1;
             let a = &a;
@@ -82,6 +90,17 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .get(p)
                 .is_some_and(|g| g.get(level).is_some())
     }
+}
+
+/// A copy of `values`, written by every thread (the fresh pages are
+/// mapped where they are first written, so the faults are shared too).
+fn parallel_copy(values: &[f32]) -> Vec<f32> {
+    const PIECE: usize = 1 << 16;
+    let mut out = vec![0.0f32; values.len()];
+    out.par_chunks_mut(PIECE)
+        .zip(values.par_chunks(PIECE))
+        .for_each(|(o, v)| o.copy_from_slice(v));
+    out
 }
 
 #[cfg(test)]
@@ -156,14 +175,17 @@ mod tests {
                 &mut lazy,
                 12,
                 change,
-                |frame, sa, sb, _| {
+                |frame, sa, sb, bulk| {
                     if frame == 0 {
+                        let one_by_one = bulk.decoder_reads();
                         assert!(
-                            sa.coefficient_reads * 100 < sb.coefficient_reads,
-                            "{what}: {} coefficients read one by one, {} without the bulk pass",
-                            sa.coefficient_reads,
+                            one_by_one * 100 < sb.coefficient_reads,
+                            "{what}: {one_by_one} coefficients read one by one, {} without the \
+                             bulk pass",
                             sb.coefficient_reads
                         );
+                        let padded = bulk.lattice().padded_len() as u64;
+                        assert_eq!(sa.coefficient_reads, padded + one_by_one, "{what}");
                     }
                 },
             );

@@ -217,7 +217,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .in_memory_coefficients()
                 .filter(|_| self.bulk_values)
             {
-                self.decode_shown_in_bulk(encoded);
+                if self.decode_shown_in_bulk(encoded) > 0 {
+                    // The pass read every coefficient.
+                    self.bulk_reads += self.lattice.padded_len() as u64;
+                }
             }
             Vec::new()
         } else {

@@ -110,8 +110,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         })
     }
 
-    /// Coefficients read by all decoders so far.
+    /// Coefficients read so far: by all decoders, and by the bulk passes.
     fn coefficient_reads(&self) -> u64 {
+        self.decoder_reads() + self.bulk_reads
+    }
+
+    /// Coefficients read one by one by all decoders so far.
+    pub(super) fn decoder_reads(&self) -> u64 {
         self.decoders
             .iter()
             .map(|d| d.lock().expect("decoder lock").coefficient_reads())

@@ -66,7 +66,8 @@ pub struct FrameStats {
     pub triangles: usize,
     /// Vertices of the mesh some block uses.
     pub vertices: usize,
-    /// Coefficients read from the store during this frame.
+    /// Coefficients read from the store during this frame (by the local
+    /// decoders, each once, and every one by a bulk decoding pass).
     pub coefficient_reads: u64,
     /// Largest projected error (pixels) among unsplit diamonds that are in
     /// view and whose range holds the isovalue.
@@ -129,6 +130,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// Whether rebuilds over in-memory coefficients decode the shown values
     /// in bulk (off only to test the bulk pass against the local decoder).
     bulk_values: bool,
+    /// Coefficients the bulk passes have read (each reads them all).
+    bulk_reads: u64,
 }
 
 impl AdaptiveEngine<InMemory> {
@@ -231,6 +234,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             kept_bytes: 0,
             keeps_leaves: true,
             bulk_values: true,
+            bulk_reads: 0,
         }
     }
 

@@ -96,15 +96,19 @@ impl<T: Default + Send + Sync> Pages<T> {
         f: &(impl Fn([u32; 3], &T) -> Option<R> + Sync),
     ) -> Vec<R> {
         let [bx, by, _] = self.bricks;
-        self.groups
-            .par_iter()
-            .enumerate()
+        // The allocated pages first (a scan of the page table), so that
+        // the threads share the pages rather than the groups of 4096.
+        let pages: Vec<(usize, &[T])> = (self.groups.iter().enumerate())
             .filter_map(|(g, group)| group.get().map(|pages| (g, pages)))
-            .flat_map_iter(|(g, pages)| {
+            .flat_map(|(g, pages)| {
                 pages.iter().enumerate().filter_map(move |(j, page)| {
-                    page.get().map(|entries| ((g << GROUP_SHIFT) + j, entries))
+                    page.get()
+                        .map(|entries| ((g << GROUP_SHIFT) + j, &entries[..]))
                 })
             })
+            .collect();
+        pages
+            .into_par_iter()
             .flat_map_iter(|(page, entries)| {
                 let b = [page % bx, page / bx % by, page / (bx * by)].map(|c| (c << SHIFT) as u32);
                 entries.iter().enumerate().filter_map(move |(i, e)| {
