@@ -24,6 +24,11 @@ pub struct Memo {
 }
 
 impl Memo {
+    /// No chunk kept (the table is allocated on first use).
+    pub const fn new() -> Self {
+        Memo { slots: Vec::new() }
+    }
+
     /// The set of `(volume, key)`: a multiplicative hash, so that the
     /// chunks of neighbouring bricks and of consecutive levels spread.
     #[inline]

@@ -85,7 +85,7 @@ pub const THREAD_CHUNKS: usize = memo::SETS * memo::WAYS;
 static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 thread_local! {
-    static MEMO: RefCell<Memo> = RefCell::new(Memo::default());
+    static MEMO: RefCell<Memo> = const { RefCell::new(Memo::new()) };
 }
 
 /// An opened store read chunk by chunk (see the module docs).
