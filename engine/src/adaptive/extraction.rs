@@ -118,7 +118,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     ) -> bool {
         let lattice = &self.lattice;
         let iso = self.params.iso;
-        let holds = |m| self.volume.bounds().may_hold(lattice, m, iso);
+        let holds = |m| self.leaf_filter(m, iso);
         if !leaf_may_hold(*level, *split, lattice.finest_level(), holds) {
             return false;
         }
@@ -128,6 +128,46 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.shown_gradient(decoder, t[j], levels[j], v[j])
         });
         true
+    }
+
+    /// [`DiamondBounds::may_hold`] of `m` for the extraction's leaf filter:
+    /// for bounds read from chunks, the kept answer when there is one, else
+    /// asked and kept if it came from bounds at hand.
+    #[inline]
+    fn leaf_filter(&self, m: Point, iso: f32) -> bool {
+        let bounds = self.volume.bounds();
+        if <V::Bounds as DiamondBounds>::PURE {
+            return bounds.may_hold(&self.lattice, m, iso);
+        }
+        if let Some(kept) = self.holds_memo.get(m) {
+            match kept.load(AtomicOrdering::Relaxed) {
+                0 => {}
+                answer => return answer == 2,
+            }
+        }
+        match bounds.resident_may_hold(&self.lattice, m, iso) {
+            Some(holds) => {
+                self.holds_memo
+                    .entry(m)
+                    .store(1 + holds as u8, AtomicOrdering::Relaxed);
+                holds
+            }
+            None => true,
+        }
+    }
+
+    /// Starts the leaf filter's kept answers afresh when the isovalue
+    /// changed or they hold more than a tenth of the source's limit for
+    /// remembered values.
+    fn renew_leaf_filter(&mut self, iso: f32) {
+        if <V::Bounds as DiamondBounds>::PURE {
+            return;
+        }
+        let full = self.holds_memo.allocated_bytes() > self.volume.shown_limit_bytes() / 10;
+        if self.holds_iso != Some(iso) || full {
+            self.holds_memo = PagedAtomics::new(self.lattice.padded);
+            self.holds_iso = Some(iso);
+        }
     }
 
     /// `∇A_level` at `p` (value `value`), from the frame-to-frame cache
@@ -207,6 +247,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         if !all && changes.is_empty() {
             return Ok(self.active_total);
         }
+        self.renew_leaf_filter(iso);
         let dirty = if relevel_all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
@@ -303,7 +344,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                             active += self.march_leaf(&mut decoder, &mut builder, &l) as u32
                         }
                         Leaves::Below(t) => {
-                            let holds = |m| self.volume.bounds().may_hold(&self.lattice, m, iso);
+                            let holds = |m| self.leaf_filter(m, iso);
                             let cx = WalkContext {
                                 lattice: &self.lattice,
                                 selection,

@@ -132,6 +132,13 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     bulk_values: bool,
     /// Coefficients the bulk passes have read (each reads them all).
     bulk_reads: u64,
+    /// The extraction's leaf-filter answers of a source whose bounds are
+    /// read from chunks (`1 + holds` per diamond centre, 0 for none), for
+    /// the isovalue `holds_iso`: the walk asks each diamond once per
+    /// tetrahedron around it, and an answer from bounds at hand never
+    /// changes for the isovalue.
+    holds_memo: PagedAtomics<AtomicU8>,
+    holds_iso: Option<f32>,
 }
 
 impl AdaptiveEngine<InMemory> {
@@ -235,6 +242,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             keeps_leaves: true,
             bulk_values: true,
             bulk_reads: 0,
+            holds_memo: PagedAtomics::new(lattice.padded),
+            holds_iso: None,
         }
     }
 

@@ -64,7 +64,15 @@ pub trait DiamondBounds {
     /// leaf is marched; marching a leaf the range would have excluded
     /// yields nothing) and are not asked for.
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
-        !matches!(self.bounds(lattice, v, iso), Bounds::Culled)
+        self.resident_may_hold(lattice, v, iso).unwrap_or(true)
+    }
+
+    /// [`DiamondBounds::may_hold`] when `v`'s bounds are at hand, `None`
+    /// when they are not (the filter's answer is then "holds"): an answer
+    /// that is `Some` never changes for the isovalue, so the extraction may
+    /// keep it.
+    fn resident_may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> Option<bool> {
+        Some(!matches!(self.bounds(lattice, v, iso), Bounds::Culled))
     }
 }
 
@@ -114,6 +122,11 @@ impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     #[inline]
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
         (**self).may_hold(lattice, v, iso)
+    }
+
+    #[inline]
+    fn resident_may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> Option<bool> {
+        (**self).resident_may_hold(lattice, v, iso)
     }
 
     fn answers_in_any_order(&self) -> bool {

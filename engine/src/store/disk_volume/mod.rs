@@ -547,9 +547,13 @@ impl DiamondBounds for DiskVolume {
     /// Only from resident chunks: a chunk the selection did not need is not
     /// read for the leaf filter alone: a cold frame then marches a few more
     /// leaves but reads far fewer chunks, for the same mesh.
-    fn may_hold(&self, _lattice: &Lattice, v: Point, iso: f32) -> bool {
+    fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
+        self.resident_may_hold(lattice, v, iso).unwrap_or(true)
+    }
+
+    fn resident_may_hold(&self, _lattice: &Lattice, v: Point, iso: f32) -> Option<bool> {
         self.resident_codes(v)
-            .is_none_or(|codes| !matches!(self.decode(codes, iso), Bounds::Culled))
+            .map(|codes| !matches!(self.decode(codes, iso), Bounds::Culled))
     }
 
     #[inline]
