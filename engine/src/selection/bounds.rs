@@ -72,7 +72,11 @@ pub trait DiamondBounds {
     /// that is `Some` never changes for the isovalue, so the extraction may
     /// keep it.
     fn resident_may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> Option<bool> {
-        Some(!matches!(self.bounds(lattice, v, iso), Bounds::Culled))
+        match self.bounds(lattice, v, iso) {
+            Bounds::Culled => Some(false),
+            Bounds::Holds(_) => Some(true),
+            Bounds::Pending => None,
+        }
     }
 }
 
