@@ -91,12 +91,14 @@ impl Selection {
 
     /// Whether every parent of `c` is split and `k` is the first of them
     /// (smallest key): the growth meets each child once, from that parent,
-    /// so its waves and frontier lists hold no duplicates.
+    /// so its waves and frontier lists hold no duplicates. The key test
+    /// goes first: it turns down the other parents' visits without reading
+    /// the split bits.
     #[inline]
     fn opened_by(&self, lattice: &Lattice, c: Point, k: u64) -> bool {
         let parents = parents_of(lattice, c);
-        parents.iter().all(|&q| self.is_split(q))
-            && parents.iter().map(|&q| key(q)).min() == Some(k)
+        parents.iter().map(|&q| key(q)).min() == Some(k)
+            && parents.iter().all(|&q| self.is_split(q))
     }
 }
 
