@@ -45,7 +45,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         for &(level, p) in &missing {
             by_level[level as usize].push(p);
         }
-        let mut a = parallel_copy(&encoded.coefficients);
+        let mut a = encoded.working_copy();
         // The array is decoded up to `decoded`, and on to the next level
         // that has points in one call: the lifting fuses the steps of an
         // octave into one pass over the array.
@@ -90,17 +90,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .get(p)
                 .is_some_and(|g| g.get(level).is_some())
     }
-}
-
-/// A copy of `values`, written by every thread (the fresh pages are
-/// mapped where they are first written, so the faults are shared too).
-fn parallel_copy(values: &[f32]) -> Vec<f32> {
-    const PIECE: usize = 1 << 16;
-    let mut out = vec![0.0f32; values.len()];
-    out.par_chunks_mut(PIECE)
-        .zip(values.par_chunks(PIECE))
-        .for_each(|(o, v)| o.copy_from_slice(v));
-    out
 }
 
 #[cfg(test)]

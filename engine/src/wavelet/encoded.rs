@@ -72,10 +72,23 @@ impl EncodedVolume {
         })
     }
 
+    /// A copy of the coefficients to decode in place, written by every
+    /// thread (a fresh array's pages are mapped where they are first
+    /// written, so the threads share those faults too).
+    pub fn working_copy(&self) -> Vec<f32> {
+        use rayon::prelude::*;
+        const PIECE: usize = 1 << 16;
+        let mut out = vec![0.0f32; self.coefficients.len()];
+        out.par_chunks_mut(PIECE)
+            .zip(self.coefficients.par_chunks(PIECE))
+            .for_each(|(o, c)| o.copy_from_slice(c));
+        out
+    }
+
     /// The padded array holding `A_level` on every vertex of level ≤ `level`
     /// (details of finer levels elsewhere).
     pub fn approximation(&self, level: u32) -> Vec<f32> {
-        let mut a = self.coefficients.clone();
+        let mut a = self.working_copy();
         self.transform
             .decode_levels(&self.lattice, &mut a, 0, level);
         a

@@ -634,7 +634,7 @@ pub(crate) fn exact_entries(
     let radii = SphereRadii::index_units(lattice.octaves);
     // Pass 1: before decoding level ℓ, `a` holds A_{ℓ−1} on every coarser
     // vertex and d_v on level-ℓ vertices.
-    let (mut a, mut entries) = working_copies(&encoded.coefficients, plane);
+    let (mut a, mut entries) = working_copies(encoded);
     let own = |level: u32| OwnErrors::new(lattice, level, encoded.spacing, &radii, Planes::Volume);
     hulls_and_own_errors(lattice, None, Some(&own(1)), &a, &mut entries);
     for level in 1..=finest {
@@ -672,22 +672,13 @@ pub(crate) fn exact_entries(
     (entries, hull)
 }
 
-/// A copy of `coefficients` to decode in place, and entries `[0, c, c]`
+/// A copy of the coefficients to decode in place, and entries `[0, c, c]`
 /// (what level-0 vertices start with; the others' are overwritten when
-/// their level is decoded), both written plane by plane in parallel so that
-/// their first-touch page faults are shared among the threads.
-fn working_copies(coefficients: &[f32], plane: usize) -> (Vec<f32>, Vec<Entry>) {
-    let mut a = vec![0.0f32; coefficients.len()];
-    let mut entries: Vec<Entry> = vec![[0.0; 3]; coefficients.len()];
-    a.par_chunks_mut(plane)
-        .zip(entries.par_chunks_mut(plane))
-        .zip(coefficients.par_chunks(plane))
-        .for_each(|((a, e), c)| {
-            a.copy_from_slice(c);
-            for (e, &c) in e.iter_mut().zip(c) {
-                *e = [0.0, c, c];
-            }
-        });
+/// their level is decoded), both written in parallel so that their
+/// first-touch page faults are shared among the threads.
+fn working_copies(encoded: &EncodedVolume) -> (Vec<f32>, Vec<Entry>) {
+    let a = encoded.working_copy();
+    let entries = a.par_iter().map(|&c| [0.0, c, c]).collect();
     (a, entries)
 }
 
