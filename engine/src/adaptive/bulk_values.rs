@@ -63,13 +63,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .decode_levels(lattice, &mut a, decoded, level);
             decoded = level;
             let s = cube_spacing(lattice, level);
-            let tag = level as u64 + 1;
             let a = &a;
             points.par_iter().for_each(|&p| {
                 let value = a[lattice.index(p)];
-                self.shown
-                    .entry(p)
-                    .store(tag << 32 | value.to_bits() as u64, Ordering::Relaxed);
+                self.keep_value(p, level, value);
                 let g = self.gradients.at(p, s, value, |q| a[lattice.index(q)]);
                 self.gradient_cache.entry(p).set(level, g);
             });
@@ -79,16 +76,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 
     /// Whether `p` holds its shown value and gradient of `level`.
     fn holds_shown(&self, p: Point, level: u32) -> bool {
-        let tag = level as u64 + 1;
-        let shown = self
-            .shown
-            .get(p)
-            .is_some_and(|s| s.load(Ordering::Relaxed) >> 32 == tag);
-        shown
-            && self
-                .gradient_cache
-                .get(p)
-                .is_some_and(|g| g.get(level).is_some())
+        self.kept_value(p, level).is_some() && self.kept_gradient(p, level).is_some()
     }
 }
 

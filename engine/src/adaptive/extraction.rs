@@ -180,7 +180,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         value: f32,
     ) -> [f32; 3] {
-        if let Some(g) = self.gradient_cache.get(p).and_then(|c| c.get(level)) {
+        if let Some(g) = self.kept_gradient(p, level) {
             return g;
         }
         let s = cube_spacing(&self.lattice, level);
@@ -209,23 +209,36 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         record: bool,
     ) -> f32 {
-        let tag = level as u64 + 1;
-        let cached = self
-            .shown
-            .get(p)
-            .map_or(0, |s| s.load(AtomicOrdering::Relaxed));
-        if cached >> 32 == tag {
-            return f32::from_bits(cached as u32);
+        if let Some(value) = self.kept_value(p, level) {
+            return value;
         }
         let value = decoder.value(p, level);
         if record {
             // Two blocks may decode a shared vertex at once; both store the
             // same word.
-            self.shown
-                .entry(p)
-                .store(tag << 32 | value.to_bits() as u64, AtomicOrdering::Relaxed);
+            self.keep_value(p, level, value);
         }
         value
+    }
+
+    /// The value of `p` at `level` if it is the one kept.
+    #[inline(always)]
+    pub(super) fn kept_value(&self, p: Point, level: u32) -> Option<f32> {
+        let word = self.shown.get(p)?.load(AtomicOrdering::Relaxed);
+        (word >> 32 == level as u64 + 1).then_some(f32::from_bits(word as u32))
+    }
+
+    /// Keeps `value` as `p`'s value at `level`.
+    #[inline(always)]
+    pub(super) fn keep_value(&self, p: Point, level: u32, value: f32) {
+        let word = (level as u64 + 1) << 32 | value.to_bits() as u64;
+        self.shown.entry(p).store(word, AtomicOrdering::Relaxed);
+    }
+
+    /// The gradient of `p` at `level` if it is the one kept.
+    #[inline(always)]
+    pub(super) fn kept_gradient(&self, p: Point, level: u32) -> Option<[f32; 3]> {
+        self.gradient_cache.get(p)?.get(level)
     }
 
     /// Re-marches the blocks the frame's splits and merges touched (all of
