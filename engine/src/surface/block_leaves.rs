@@ -14,7 +14,9 @@
 
 use crate::diamond::{sorted_tet, Diamond, Point, Tet};
 use crate::selection::Selection;
-use crate::surface::extraction_blocks::{children, leaf_may_hold, split_of, tet_contains};
+use crate::surface::extraction_blocks::{
+    child_split_of, children, leaf_may_hold, other_two, split_of, tet_contains, Split,
+};
 use crate::surface::gradient::GradientStencil;
 use crate::surface::isosurface::{crossed, EdgeIndex, EdgeKey, MarchedTet, SurfaceBuilder};
 use crate::wavelet::lattice::Lattice;
@@ -276,7 +278,7 @@ pub struct BlockLeavesBuilder {
 
 /// A node on a unit walk's stack: the tetrahedron, its level, and its
 /// vertices' and edges' unit-local ids.
-type Node = (Tet, u32, [u16; 4], [u16; 6]);
+type Node = (Tet, u32, [u16; 4], [u16; 6], Option<Split>);
 
 impl BlockLeavesBuilder {
     /// The leaves the walk marches below the block node `t` (of level
@@ -452,9 +454,9 @@ impl BlockLeavesBuilder {
         let vertices = t.map(|p| self.vertex(cx, p, b));
         let edges = EDGES.map(|(i, j)| self.edge(vertices[i], vertices[j], &mut edge_count));
         let mut stack: smallvec::SmallVec<[Node; 32]> =
-            smallvec::smallvec![(t, level, vertices, edges)];
-        while let Some((t, level, v, e)) = stack.pop() {
-            match split_of(&t) {
+            smallvec::smallvec![(t, level, vertices, edges, split_of(&t))];
+        while let Some((t, level, v, e, split)) = stack.pop() {
+            match split {
                 Some((a, bb, m)) if cx.selection.is_split(m) => {
                     if !(cx.holds)(m) {
                         continue;
@@ -468,7 +470,8 @@ impl BlockLeavesBuilder {
                     }
                     // The children of `bisect`, pushed in the same order:
                     // the first replaces vertex `bb` by `m`, the second `a`.
-                    let child = |gone: usize| {
+                    let others = other_two(a, bb);
+                    let child = |gone: usize, kept: usize| {
                         let mut ct = t;
                         ct[gone] = m;
                         let mut cv = v;
@@ -483,10 +486,10 @@ impl BlockLeavesBuilder {
                                 e[k]
                             }
                         });
-                        (ct, level + 1, cv, ce)
+                        (ct, level + 1, cv, ce, child_split_of(&ct, kept, others))
                     };
-                    stack.push(child(bb));
-                    stack.push(child(a));
+                    stack.push(child(bb, a));
+                    stack.push(child(a, bb));
                 }
                 split => {
                     if leaf_may_hold(level, split.map(|s| s.2), finest, &cx.holds) {

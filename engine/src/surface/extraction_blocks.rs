@@ -300,11 +300,14 @@ pub fn tet_contains(t: &Tet, x: Point) -> bool {
 /// depth below the roots) and its split vertex (`None` at the finest level).
 pub type Leaf = (Tet, u32, Option<Point>);
 
+/// A tetrahedron's split: its longest edge's vertex indices and midpoint.
+pub(crate) type Split = (usize, usize, Point);
+
 /// The longest edge's vertex indices and its midpoint, when that is a
 /// lattice point (one `longest_edge` for what `try_split_vertex` and
 /// `bisect` compute separately).
 #[inline]
-pub(crate) fn split_of(t: &Tet) -> Option<(usize, usize, Point)> {
+pub(crate) fn split_of(t: &Tet) -> Option<Split> {
     let (a, b) = longest_edge(t);
     (0..3)
         .all(|i| (t[a][i] + t[b][i]).is_multiple_of(2))
@@ -320,6 +323,42 @@ pub(crate) fn children(t: &Tet, a: usize, b: usize, m: Point) -> (Tet, Tet) {
     let mut second = *t;
     second[a] = m;
     (first, second)
+}
+
+/// [`split_of`] for a child of `bisect` that kept vertex `kept` of its
+/// parent's longest edge, `others` the parent's two other vertex indices:
+/// the child's longest edge joins `kept` with one of them (the bisection is
+/// Maubach's, whose refinement edge never meets the new vertex nor joins the
+/// two others), so two lengths decide it where [`split_of`] compares six.
+#[inline]
+pub(crate) fn child_split_of(t: &Tet, kept: usize, others: (usize, usize)) -> Option<Split> {
+    let length = |o: usize| -> u64 {
+        (0..3)
+            .map(|i| {
+                let d = t[kept][i].abs_diff(t[o][i]) as u64;
+                d * d
+            })
+            .sum()
+    };
+    let o = if length(others.0) > length(others.1) {
+        others.0
+    } else {
+        others.1
+    };
+    let (a, b) = (kept.min(o), kept.max(o));
+    debug_assert_eq!((a, b), longest_edge(t), "{t:?}");
+    (0..3)
+        .all(|i| (t[a][i] + t[b][i]).is_multiple_of(2))
+        .then(|| (a, b, std::array::from_fn(|i| (t[a][i] + t[b][i]) / 2)))
+}
+
+/// The two vertex indices of a tetrahedron other than `a` and `b`.
+#[inline]
+pub(crate) fn other_two(a: usize, b: usize) -> (usize, usize) {
+    // Bits of {0,1,2,3} minus {a, b}: the lowest set bit, then the next.
+    let rest = 0b1111u8 & !(1 << a) & !(1 << b);
+    let low = rest.trailing_zeros() as usize;
+    (low, (rest & (rest - 1)).trailing_zeros() as usize)
 }
 
 /// Whether the extraction marches leaf `(_, level, split)`: a leaf below
@@ -356,17 +395,20 @@ pub fn for_each_leaf_where(
     descend: impl Fn(Point) -> bool,
     mut f: impl FnMut(&Leaf),
 ) {
-    let mut stack: smallvec::SmallVec<[(Tet, u32); 32]> = smallvec::smallvec![(t, level)];
-    while let Some((t, level)) = stack.pop() {
-        match split_of(&t) {
+    // Each node with its split, derived from its parent's.
+    let mut stack: smallvec::SmallVec<[(Tet, u32, Option<Split>); 32]> =
+        smallvec::smallvec![(t, level, split_of(&t))];
+    while let Some((t, level, split)) = stack.pop() {
+        match split {
             Some((a, b, m)) if selection.is_split(m) => {
                 if !descend(m) {
                     continue;
                 }
                 // The children of `bisect`, pushed in the same order.
                 let (first, second) = children(&t, a, b, m);
-                stack.push((first, level + 1));
-                stack.push((second, level + 1));
+                let others = other_two(a, b);
+                stack.push((first, level + 1, child_split_of(&first, a, others)));
+                stack.push((second, level + 1, child_split_of(&second, b, others)));
             }
             split => f(&(t, level, split.map(|s| s.2))),
         }
@@ -377,6 +419,40 @@ pub fn for_each_leaf_where(
 mod tests {
     use super::*;
     use crate::diamond::root_tetrahedra;
+
+    /// Down whole bintrees (every node split to the finest level), the split
+    /// derived from the parent's is the one `split_of` finds by comparing
+    /// all six edges.
+    #[test]
+    fn a_childs_split_is_derived_from_its_parents() {
+        for (dims, k) in [([17, 17, 17], 4), ([9, 13, 11], 3), ([33, 17, 9], 5)] {
+            let lattice = Lattice::new(dims, k).unwrap();
+            let mut stack: Vec<Tet> = root_tetrahedra(&lattice);
+            let mut nodes = 0;
+            while let Some(t) = stack.pop() {
+                let Some((a, b, m)) = split_of(&t) else {
+                    continue;
+                };
+                let (first, second) = children(&t, a, b, m);
+                let others = other_two(a, b);
+                assert_eq!(
+                    child_split_of(&first, a, others),
+                    split_of(&first),
+                    "{first:?}"
+                );
+                assert_eq!(
+                    child_split_of(&second, b, others),
+                    split_of(&second),
+                    "{second:?}"
+                );
+                let mut rest = [0, 1, 2, 3].into_iter().filter(|&i| i != a && i != b);
+                assert_eq!(others, (rest.next().unwrap(), rest.next().unwrap()));
+                nodes += 2;
+                stack.extend([first, second]);
+            }
+            assert!(nodes > 6 * 1000, "{dims:?}: {nodes} nodes");
+        }
+    }
 
     #[test]
     fn block_depth_follows_the_octaves_within_the_id_cap() {
