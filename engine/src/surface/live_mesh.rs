@@ -251,23 +251,49 @@ impl LiveMesh {
     /// one hash lookup per vertex), each from its lowest block; the keyless
     /// ones follow in block order.
     pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
+        match KeyPacking::of(surfaces) {
+            Some(packing) => self.rebuild_sorting(surfaces, |k| packing.pack(k)),
+            None => self.rebuild_sorting(surfaces, |k| k),
+        }
+    }
+
+    /// [`LiveMesh::rebuild`] sorting the keyed vertices by `sort_key` of
+    /// their keys (monotone: it orders keys as they order themselves).
+    fn rebuild_sorting<K: Ord + Copy + Send + Sync>(
+        &mut self,
+        surfaces: &[(u32, BlockSurface)],
+        sort_key: impl Fn(EdgeKey) -> K + Sync,
+    ) {
         self.clear();
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
-        // Every keyed vertex as (key, block, surface index, local index),
+        // The surfaces in block order, and each one's rank in it.
+        let mut by_block: Vec<(u32, u32)> = (surfaces.iter().enumerate())
+            .map(|(si, (block, _))| (*block, si as u32))
+            .collect();
+        by_block.sort_unstable();
+        let mut rank = vec![0u32; surfaces.len()];
+        for (r, &(_, si)) in by_block.iter().enumerate() {
+            rank[si as usize] = r as u32;
+        }
+        // Every keyed vertex as (sort key, block rank · 2³² + local index),
         // sorted: equal keys are adjacent, in block order.
-        let mut entries: Vec<(EdgeKey, u32, u32, u32)> = surfaces
+        let mut entries: Vec<(K, u64)> = surfaces
             .par_iter()
             .enumerate()
-            .flat_map_iter(|(si, (block, s))| {
+            .flat_map_iter(|(si, (_, s))| {
+                let r = (rank[si] as u64) << 32;
+                let sort_key = &sort_key;
                 s.keys
                     .iter()
                     .enumerate()
-                    .filter_map(move |(l, k)| k.map(|k| (k, *block, si as u32, l as u32)))
+                    .filter_map(move |(l, k)| k.map(|k| (sort_key(k), r | l as u64)))
             })
             .collect();
         entries.par_sort_unstable();
+        // (surface, local index) of an entry.
+        let place = |e: u64| (by_block[(e >> 32) as usize].1 as usize, e as u32 as usize);
         // The first entry of each key: its slot is its rank.
         let firsts: Vec<u32> = (0..entries.len())
             .into_par_iter()
@@ -281,38 +307,46 @@ impl LiveMesh {
             &entries[firsts[g] as usize..end]
         };
         (0..keyed).into_par_iter().for_each(|g| {
-            for &(_, _, si, l) in group(g) {
-                remap[offsets[si as usize] + l as usize].store(g as u32, Ordering::Relaxed);
+            for &(_, e) in group(g) {
+                let (si, l) = place(e);
+                remap[offsets[si] + l].store(g as u32, Ordering::Relaxed);
             }
         });
-        let (world, unit_normal) = (|p| self.world(p), unit);
-        let corner = |g: usize| {
-            let (key, _, si, l) = entries[firsts[g] as usize];
-            let s = &surfaces[si as usize].1;
-            let (p, n) = (s.positions[l as usize], s.normals[l as usize]);
-            (world(p), unit_normal(n), key, group(g).len() as u32)
-        };
-        let keyed_vertices: Vec<_> = (0..keyed).into_par_iter().map(corner).collect();
-        let mut positions = Vec::with_capacity(vertices);
-        let mut normals = Vec::with_capacity(vertices);
-        for &(p, n, key, refs) in &keyed_vertices {
-            positions.push(p);
-            normals.push(n);
-            self.key_of_slot.push(Some(key));
-            self.refs.push(refs);
-        }
-        drop(keyed_vertices);
+        // Each keyed vertex from its lowest block, in one parallel pass.
+        let mut positions = vec![[0.0f32; 3]; keyed];
+        let mut normals = vec![[0.0f32; 3]; keyed];
+        let mut key_of_slot = vec![None; keyed];
+        let mut refs = vec![0; keyed];
+        let world = |p| self.world(p);
+        (positions.par_iter_mut().zip(&mut normals))
+            .zip(key_of_slot.par_iter_mut().zip(&mut refs))
+            .enumerate()
+            .for_each(|(g, ((position, normal), (key, refs)))| {
+                let (si, l) = place(entries[firsts[g] as usize].1);
+                let s = &surfaces[si].1;
+                *position = world(s.positions[l]);
+                *normal = unit(s.normals[l]);
+                *key = s.keys[l];
+                *refs = group(g).len() as u32;
+            });
+        (self.key_of_slot, self.refs) = (key_of_slot, refs);
         // Vertices without a key: a slot each, in block order.
-        for (si, (_, s)) in surfaces.iter().enumerate() {
-            for (l, k) in s.keys.iter().enumerate() {
-                if k.is_none() {
-                    remap[offsets[si] + l].store(positions.len() as u32, Ordering::Relaxed);
-                    positions.push(self.world(s.positions[l]));
-                    normals.push(unit(s.normals[l]));
-                    self.key_of_slot.push(None);
-                    self.refs.push(1);
-                }
-            }
+        let keyless: Vec<(usize, usize)> = surfaces
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(si, (_, s))| {
+                (s.keys.iter().enumerate())
+                    .filter(|(_, k)| k.is_none())
+                    .map(move |(l, _)| (si, l))
+            })
+            .collect();
+        for (si, l) in keyless {
+            let s = &surfaces[si].1;
+            remap[offsets[si] + l].store(positions.len() as u32, Ordering::Relaxed);
+            positions.push(self.world(s.positions[l]));
+            normals.push(unit(s.normals[l]));
+            self.key_of_slot.push(None);
+            self.refs.push(1);
         }
         self.mesh.positions = positions;
         self.mesh.normals = normals;
@@ -422,6 +456,46 @@ fn prefix_sums(counts: impl Iterator<Item = usize>) -> Vec<usize> {
         sums.push(sums[sums.len() - 1] + c);
     }
     sums
+}
+
+/// Edge keys as one `u64` ordered as the keys are: `(i, j)` as `i·m + j`
+/// for lattice indices below `m`, the clip keys `(u64::MAX, n)` after them
+/// as `m² + n`; when that fits (lattices up to 2³² padded points).
+#[derive(Clone, Copy, Debug)]
+struct KeyPacking {
+    m: u64,
+}
+
+impl KeyPacking {
+    /// The packing for the keys of `surfaces`, if they fit one.
+    fn of(surfaces: &[(u32, BlockSurface)]) -> Option<Self> {
+        let (edge, clip) = surfaces
+            .par_iter()
+            .flat_map_iter(|(_, s)| s.keys.iter().flatten())
+            .fold(
+                || (0u64, 0u64),
+                |(edge, clip), &(i, j)| {
+                    if i == u64::MAX {
+                        (edge, clip.max(j))
+                    } else {
+                        (edge.max(i).max(j), clip)
+                    }
+                },
+            )
+            .reduce(|| (0, 0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let m = edge.checked_add(1)?;
+        m.checked_mul(m)?.checked_add(clip)?;
+        Some(KeyPacking { m })
+    }
+
+    #[inline]
+    fn pack(self, (i, j): EdgeKey) -> u64 {
+        if i == u64::MAX {
+            self.m * self.m + j
+        } else {
+            i * self.m + j
+        }
+    }
 }
 
 /// `n / |n|`, or zero.
@@ -559,6 +633,57 @@ mod tests {
             assert_eq!(surface(&live), surface(&fresh));
             assert_eq!(live.live_vertices(), fresh.live_vertices());
             live.mesh().validate().unwrap();
+        }
+    }
+
+    /// The bulk rebuild sorting packed keys builds the mesh, slot for slot
+    /// and triangle for triangle, that sorting the key pairs builds, with
+    /// the keyed slots first in key order (clip keys last) and then the
+    /// keyless ones.
+    #[test]
+    fn packed_keys_rebuild_the_mesh_the_key_pairs_do() {
+        let mut rng = crate::input::rng::SplitMix64::new(17);
+        for _ in 0..20 {
+            let surfaces: Vec<(u32, BlockSurface)> = (0..1 + rng.below(12) as u32)
+                .map(|b| {
+                    let mut s = tilted_strip(rng.below(40) as u64, 1 + rng.below(9) as u64);
+                    for k in s.keys.iter_mut() {
+                        match rng.below(6) {
+                            0 => *k = None,
+                            1 => *k = Some((u64::MAX, rng.below(5) as u64)),
+                            // Keys sharing their first index.
+                            2 => {
+                                let d = 2 + rng.below(20) as u64;
+                                *k = k.map(|(i, _)| (i, i + d))
+                            }
+                            _ => {}
+                        }
+                    }
+                    // Blocks in no particular order.
+                    (7 * (12 - b) + rng.below(5) as u32, s)
+                })
+                .collect();
+            let packing = KeyPacking::of(&surfaces).expect("small keys pack");
+            let mut packed = LiveMesh::new([0.5; 3], [1.0; 3]);
+            packed.rebuild_sorting(&surfaces, |k| packing.pack(k));
+            let mut pairs = LiveMesh::new([0.5; 3], [1.0; 3]);
+            pairs.rebuild_sorting(&surfaces, |k| k);
+            let bits = |m: &LiveMesh| {
+                let mesh = m.mesh();
+                let p: Vec<_> = mesh.positions.iter().map(|p| p.map(f32::to_bits)).collect();
+                let n: Vec<_> = mesh.normals.iter().map(|n| n.map(f32::to_bits)).collect();
+                (
+                    p,
+                    n,
+                    mesh.triangles.clone(),
+                    m.key_of_slot.clone(),
+                    m.refs.clone(),
+                )
+            };
+            assert_eq!(bits(&packed), bits(&pairs));
+            let keys: Vec<EdgeKey> = packed.key_of_slot.iter().map_while(|k| *k).collect();
+            assert!(keys.windows(2).all(|w| w[0] < w[1]), "{keys:?}");
+            assert!(packed.key_of_slot[keys.len()..].iter().all(Option::is_none));
         }
     }
 
