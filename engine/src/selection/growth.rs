@@ -6,7 +6,7 @@ use super::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStat
 use crate::camera::ViewParams;
 use crate::diamond::{children_of, key, parents_of, tet_count_of, unkey, Point};
 use crate::wavelet::lattice::Lattice;
-use smallvec::SmallVec;
+use rayon::iter::Either;
 
 impl Selection {
     /// [`Selection::update_by_sets`] from the coarsest mesh, level by level
@@ -37,43 +37,45 @@ impl Selection {
             .filter(|&k| r.wants_split(unkey(k), view, p))
             .collect();
         let mut selected: Vec<u64> = Vec::new();
+        // The children a wave opens but does not split: the splittable
+        // diamonds (every parent of a child is in the child's parents' wave,
+        // so whether it opens is known when that wave is marked).
+        let mut splittable: Vec<u64> = Vec::new();
         while !wave.is_empty() {
             for &k in &wave {
                 let (w, m) = self.bit(unkey(k));
                 self.split_bits[w] |= m;
             }
             let this = &*self;
-            let next: Vec<u64> = wave
+            let (next, mut open): (Vec<u64>, Vec<u64>) = wave
                 .par_iter()
                 .flat_map_iter(|&k| {
                     children_of(lattice, unkey(k))
                         .into_iter()
-                        .filter(move |&c| {
-                            this.opened_by(lattice, c, k) && r.wants_split(c, view, p)
-                        })
+                        .filter(move |&c| this.opened_by(lattice, c, k))
                 })
-                .map(key)
-                .collect();
+                .partition_map(|c| {
+                    if r.wants_split(c, view, p) {
+                        Either::Left(key(c))
+                    } else {
+                        Either::Right(key(c))
+                    }
+                });
             selected.append(&mut wave);
+            splittable.append(&mut open);
             wave = next;
         }
-        // The frontier sets and counts of the selected diamonds.
+        // The leaf tetrahedra and mergeable diamonds of the selection.
         let this = &*self;
-        let (tets, mergeable, splittable) = selected
+        let (tets, mergeable) = selected
             .par_iter()
             .map(|&k| {
                 let v = unkey(k);
-                let children = children_of(lattice, v);
-                let leaf = children.iter().all(|&c| !this.is_split(c));
-                let open: SmallVec<[u64; 8]> = children
-                    .iter()
-                    .filter(|&&c| !this.is_split(c) && this.opened_by(lattice, c, k))
-                    .map(|&c| key(c))
-                    .collect();
-                (tet_count_of(lattice, v), leaf.then_some(k), open)
+                let leaf = children_of(lattice, v).iter().all(|&c| !this.is_split(c));
+                (tet_count_of(lattice, v), leaf.then_some(k))
             })
             .fold(Default::default, gather)
-            .reduce(Default::default, gather);
+            .reduce(Default::default, |a, b| gather(a, (b.0, b.1)));
         self.leaf_tets += tets;
         let split_roots: Vec<u64> = (self.splittable.iter())
             .filter(|&&k| self.is_split(unkey(k)))
@@ -103,18 +105,13 @@ impl Selection {
 }
 
 /// Adds a selected diamond's figures (or another part's) to a part of the
-/// growth's: leaf tetrahedra, mergeable keys, splittable keys.
+/// growth's: leaf tetrahedra, mergeable keys.
 fn gather(
-    (tets, mut mergeable, mut splittable): (usize, Vec<u64>, Vec<u64>),
-    (more, leaves, open): (
-        usize,
-        impl IntoIterator<Item = u64>,
-        impl IntoIterator<Item = u64>,
-    ),
-) -> (usize, Vec<u64>, Vec<u64>) {
+    (tets, mut mergeable): (usize, Vec<u64>),
+    (more, leaves): (usize, impl IntoIterator<Item = u64>),
+) -> (usize, Vec<u64>) {
     mergeable.extend(leaves);
-    splittable.extend(open);
-    (tets + more, mergeable, splittable)
+    (tets + more, mergeable)
 }
 
 #[cfg(test)]
