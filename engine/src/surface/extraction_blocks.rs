@@ -395,23 +395,34 @@ pub fn for_each_leaf_where(
     descend: impl Fn(Point) -> bool,
     mut f: impl FnMut(&Leaf),
 ) {
-    // Each node with its split, derived from its parent's.
-    let mut stack: smallvec::SmallVec<[(Tet, u32, Option<Split>); 32]> =
-        smallvec::smallvec![(t, level, split_of(&t))];
-    while let Some((t, level, split)) = stack.pop() {
+    // A split node's second child is visited next, its first waits: the
+    // order of a stack of both. A waiting child keeps what derives its
+    // split (the endpoint it kept, its parent's other two vertices).
+    type Waiting = (Tet, u32, u8, [u8; 2]);
+    let mut waiting: smallvec::SmallVec<[Waiting; 32]> = smallvec::SmallVec::new();
+    let mut node = (t, level, split_of(&t));
+    loop {
+        let (t, level, split) = node;
         match split {
             Some((a, b, m)) if selection.is_split(m) => {
-                if !descend(m) {
+                if descend(m) {
+                    let (first, second) = children(&t, a, b, m);
+                    let others = other_two(a, b);
+                    waiting.push((first, level + 1, a as u8, [others.0 as u8, others.1 as u8]));
+                    node = (second, level + 1, child_split_of(&second, b, others));
                     continue;
                 }
-                // The children of `bisect`, pushed in the same order.
-                let (first, second) = children(&t, a, b, m);
-                let others = other_two(a, b);
-                stack.push((first, level + 1, child_split_of(&first, a, others)));
-                stack.push((second, level + 1, child_split_of(&second, b, others)));
             }
             split => f(&(t, level, split.map(|s| s.2))),
         }
+        let Some((t, level, kept, [o1, o2])) = waiting.pop() else {
+            break;
+        };
+        node = (
+            t,
+            level,
+            child_split_of(&t, kept as usize, (o1 as usize, o2 as usize)),
+        );
     }
 }
 
