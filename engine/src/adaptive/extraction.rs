@@ -8,7 +8,7 @@
 
 use super::{AdaptiveEngine, VolumeSource};
 use crate::decode::local_decode::LocalDecoder;
-use crate::decode::paged::PagedAtomics;
+use crate::decode::paged::{PagedAtomics, Slot};
 use crate::diamond::{Diamond, Point, Tet};
 use crate::error::Result;
 use crate::selection::DiamondBounds;
@@ -122,10 +122,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         if !leaf_may_hold(*level, *split, lattice.finest_level(), holds) {
             return false;
         }
-        let levels = t.map(|p| self.display_level_of(p));
-        let v: [f32; 4] = std::array::from_fn(|j| self.shown_value(decoder, t[j], levels[j], true));
+        // The vertices' entries, located once for the per-vertex tables.
+        let slots = t.map(|p| self.shown.slot(p));
+        let levels = slots.map(|s| self.display_level_in(s));
+        let v: [f32; 4] =
+            std::array::from_fn(|j| self.shown_value_at(decoder, t[j], slots[j], levels[j], true));
         builder.add_tet(lattice, t, &v, iso, &self.gradients, |j| {
-            self.shown_gradient(decoder, t[j], levels[j], v[j])
+            self.shown_gradient_at(decoder, t[j], slots[j], levels[j], v[j])
         });
         true
     }
@@ -180,22 +183,41 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         value: f32,
     ) -> [f32; 3] {
-        if let Some(g) = self.kept_gradient(p, level) {
+        self.shown_gradient_at(decoder, p, self.shown.slot(p), level, value)
+    }
+
+    /// [`Self::shown_gradient`] of `p`, whose entries are at `slot`.
+    #[inline]
+    fn shown_gradient_at(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        p: Point,
+        slot: Slot,
+        level: u32,
+        value: f32,
+    ) -> [f32; 3] {
+        if let Some(g) = self.kept_gradient_at(slot, level) {
             return g;
         }
         let s = cube_spacing(&self.lattice, level);
         let g = self
             .gradients
             .at(p, s, value, |q| self.shown_value(decoder, q, level, false));
-        self.gradient_cache.entry(p).set(level, g);
+        self.gradient_cache.entry_at(slot).set(level, g);
         g
     }
 
     /// The display level of vertex `p` (0 where none is recorded).
     #[inline]
     fn display_level_of(&self, p: Point) -> u32 {
+        self.display_level_in(self.shown.slot(p))
+    }
+
+    /// [`Self::display_level_of`] the vertex whose entries are at `slot`.
+    #[inline]
+    fn display_level_in(&self, slot: Slot) -> u32 {
         self.display_level
-            .get(p)
+            .get_at(slot)
             .map_or(0, |l| l.load(AtomicOrdering::Relaxed)) as u32
     }
 
@@ -209,14 +231,27 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         record: bool,
     ) -> f32 {
-        if let Some(value) = self.kept_value(p, level) {
+        self.shown_value_at(decoder, p, self.shown.slot(p), level, record)
+    }
+
+    /// [`Self::shown_value`] of `p`, whose entries are at `slot`.
+    #[inline(always)]
+    fn shown_value_at(
+        &self,
+        decoder: &mut LocalDecoder<V::Coefficients>,
+        p: Point,
+        slot: Slot,
+        level: u32,
+        record: bool,
+    ) -> f32 {
+        if let Some(value) = self.kept_value_at(slot, level) {
             return value;
         }
         let value = decoder.value(p, level);
         if record {
             // Two blocks may decode a shared vertex at once; both store the
             // same word.
-            self.keep_value(p, level, value);
+            self.keep_value_at(slot, level, value);
         }
         value
     }
@@ -224,21 +259,41 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// The value of `p` at `level` if it is the one kept.
     #[inline(always)]
     pub(super) fn kept_value(&self, p: Point, level: u32) -> Option<f32> {
-        let word = self.shown.get(p)?.load(AtomicOrdering::Relaxed);
+        self.kept_value_at(self.shown.slot(p), level)
+    }
+
+    /// [`Self::kept_value`] of the vertex whose entries are at `slot`.
+    #[inline(always)]
+    fn kept_value_at(&self, slot: Slot, level: u32) -> Option<f32> {
+        let word = self.shown.get_at(slot)?.load(AtomicOrdering::Relaxed);
         (word >> 32 == level as u64 + 1).then_some(f32::from_bits(word as u32))
     }
 
     /// Keeps `value` as `p`'s value at `level`.
     #[inline(always)]
     pub(super) fn keep_value(&self, p: Point, level: u32, value: f32) {
+        self.keep_value_at(self.shown.slot(p), level, value)
+    }
+
+    /// [`Self::keep_value`] for the vertex whose entries are at `slot`.
+    #[inline(always)]
+    fn keep_value_at(&self, slot: Slot, level: u32, value: f32) {
         let word = (level as u64 + 1) << 32 | value.to_bits() as u64;
-        self.shown.entry(p).store(word, AtomicOrdering::Relaxed);
+        self.shown
+            .entry_at(slot)
+            .store(word, AtomicOrdering::Relaxed);
     }
 
     /// The gradient of `p` at `level` if it is the one kept.
     #[inline(always)]
     pub(super) fn kept_gradient(&self, p: Point, level: u32) -> Option<[f32; 3]> {
-        self.gradient_cache.get(p)?.get(level)
+        self.kept_gradient_at(self.shown.slot(p), level)
+    }
+
+    /// [`Self::kept_gradient`] of the vertex whose entries are at `slot`.
+    #[inline(always)]
+    fn kept_gradient_at(&self, slot: Slot, level: u32) -> Option<[f32; 3]> {
+        self.gradient_cache.get_at(slot)?.get(level)
     }
 
     /// Re-marches the blocks the frame's splits and merges touched (all of

@@ -66,20 +66,19 @@ impl<T: Default + Send + Sync> Pages<T> {
         (page, o[0] | (o[1] << SHIFT) | (o[2] << (2 * SHIFT)))
     }
 
+    /// Entry `i` of page `page` if that page exists.
     #[inline]
-    fn get(&self, p: [u32; 3]) -> Option<&T> {
-        let (page, i) = self.locate(p);
+    fn get_at(&self, page: usize, i: usize) -> Option<&T> {
         self.groups[page >> GROUP_SHIFT]
             .get()
             .and_then(|g| g[page & (GROUP_PAGES - 1)].get())
             .map(|pg| &pg[i])
     }
 
-    /// The entry of `p`, allocating its page (zeroed) on first touch and
-    /// counting it in `allocated`.
+    /// Entry `i` of page `page`, allocating the page (zeroed) on first
+    /// touch and counting it in `allocated`.
     #[inline]
-    fn entry(&self, p: [u32; 3], allocated: &AtomicUsize) -> &T {
-        let (page, i) = self.locate(p);
+    fn entry_at(&self, page: usize, i: usize, allocated: &AtomicUsize) -> &T {
         let group = self.groups[page >> GROUP_SHIFT]
             .get_or_init(|| (0..GROUP_PAGES).map(|_| OnceLock::new()).collect());
         &group[page & (GROUP_PAGES - 1)].get_or_init(|| {
@@ -127,6 +126,15 @@ impl<T: Default + Send + Sync> Pages<T> {
     }
 }
 
+/// Where a point's entry lives in a [`PagedAtomics`] (its stride's grid,
+/// page, offset): the same in every table over the same grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Slot {
+    grid: u8,
+    offset: u16,
+    page: u32,
+}
+
 /// Per-point atomics over a grid of `padded` points per axis, each point in
 /// the pages of its stride's grid (see the module notes).
 pub struct PagedAtomics<T> {
@@ -159,25 +167,42 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
         }
     }
 
-    /// The grid holding `p` and `p`'s coordinates in it.
+    /// Where `p`'s entry lives: the same place in every `PagedAtomics` over
+    /// the same grid, so that per-point tables located once are read
+    /// together.
     #[inline]
-    fn place(&self, p: [u32; 3]) -> (&Pages<T>, [u32; 3]) {
+    pub fn slot(&self, p: [u32; 3]) -> Slot {
         let t = ((p[0] | p[1] | p[2]).trailing_zeros() as usize).min(self.strides.len() - 1);
-        (&self.strides[t], p.map(|c| c >> t))
+        let (page, offset) = self.strides[t].locate(p.map(|c| c >> t));
+        Slot {
+            grid: t as u8,
+            offset: offset as u16,
+            page: page as u32,
+        }
     }
 
     /// The entry of `p` if its page exists (never-touched entries are zero).
     #[inline]
     pub fn get(&self, p: [u32; 3]) -> Option<&T> {
-        let (grid, q) = self.place(p);
-        grid.get(q)
+        self.get_at(self.slot(p))
+    }
+
+    /// [`PagedAtomics::get`] at a slot of a table over the same grid.
+    #[inline]
+    pub fn get_at(&self, s: Slot) -> Option<&T> {
+        self.strides[s.grid as usize].get_at(s.page as usize, s.offset as usize)
     }
 
     /// The entry of `p`, allocating its page (zeroed) on first touch.
     #[inline]
     pub fn entry(&self, p: [u32; 3]) -> &T {
-        let (grid, q) = self.place(p);
-        grid.entry(q, &self.allocated)
+        self.entry_at(self.slot(p))
+    }
+
+    /// [`PagedAtomics::entry`] at a slot of a table over the same grid.
+    #[inline]
+    pub fn entry_at(&self, s: Slot) -> &T {
+        self.strides[s.grid as usize].entry_at(s.page as usize, s.offset as usize, &self.allocated)
     }
 
     /// `f(p, entry)` of every point `p` whose page is allocated (entries
@@ -248,6 +273,29 @@ mod tests {
             })
             .collect();
         assert_eq!(a.allocated_pages(), pages.len());
+    }
+
+    /// A slot found in one table addresses the same point in another over
+    /// the same grid (the engine locates a vertex once for its tables), and
+    /// distinct points have distinct slots.
+    #[test]
+    fn slots_name_the_same_point_in_tables_over_one_grid() {
+        let padded = [37, 21, 17];
+        let a: PagedAtomics<AtomicU8> = PagedAtomics::new(padded);
+        let b: PagedAtomics<std::sync::atomic::AtomicU64> = PagedAtomics::new(padded);
+        let points: Vec<[u32; 3]> = (0..17u32)
+            .flat_map(|z| (0..21u32).flat_map(move |y| (0..37u32).map(move |x| [x, y, z])))
+            .collect();
+        let mut seen = HashSet::new();
+        for &p in &points {
+            let s = a.slot(p);
+            assert!(seen.insert(s), "{p:?} shares slot {s:?}");
+            b.entry_at(s).store(tag(p) as u64, Ordering::Relaxed);
+        }
+        for &p in &points {
+            assert_eq!(b.get(p).unwrap().load(Ordering::Relaxed), tag(p) as u64);
+            assert!(a.get_at(b.slot(p)).is_none(), "nothing written to a");
+        }
     }
 
     #[test]
