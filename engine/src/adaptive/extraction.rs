@@ -123,10 +123,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             return false;
         }
         // The vertices' entries, located once for the per-vertex tables.
-        let slots = t.map(|p| self.shown.slot(p));
-        let levels = slots.map(|s| self.display_level_in(s));
-        let v: [f32; 4] =
-            std::array::from_fn(|j| self.shown_value_at(decoder, t[j], slots[j], levels[j], true));
+        // (Written out: the array maps' closures were not inlined.)
+        let slot = |j: usize| self.shown.slot(t[j]);
+        let slots = [slot(0), slot(1), slot(2), slot(3)];
+        let level = |j: usize| self.display_level_in(slots[j]);
+        let levels = [level(0), level(1), level(2), level(3)];
+        let mut value = |j: usize| self.shown_value_at(decoder, t[j], slots[j], levels[j], true);
+        let v = [value(0), value(1), value(2), value(3)];
         builder.add_tet(lattice, t, &v, iso, &self.gradients, |j| {
             self.shown_gradient_at(decoder, t[j], slots[j], levels[j], v[j])
         });
@@ -500,6 +503,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         }
         if all {
             self.live.rebuild(&bulk);
+            // Tens of thousands of block surfaces, freed by every thread.
+            bulk.into_par_iter().for_each(drop);
         }
         self.live.finish_frame();
         self.cached_iso = Some(iso);

@@ -170,7 +170,7 @@ impl<T: Default + Send + Sync> PagedAtomics<T> {
     /// Where `p`'s entry lives: the same place in every `PagedAtomics` over
     /// the same grid, so that per-point tables located once are read
     /// together.
-    #[inline]
+    #[inline(always)]
     pub fn slot(&self, p: [u32; 3]) -> Slot {
         let t = ((p[0] | p[1] | p[2]).trailing_zeros() as usize).min(self.strides.len() - 1);
         let (page, offset) = self.strides[t].locate(p.map(|c| c >> t));

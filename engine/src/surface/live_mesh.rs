@@ -264,7 +264,9 @@ impl LiveMesh {
         surfaces: &[(u32, BlockSurface)],
         sort_key: impl Fn(EdgeKey) -> K + Sync,
     ) {
-        self.clear();
+        // The old blocks' lists freed by every thread.
+        let old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
+        old.blocks.into_par_iter().for_each(drop);
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
