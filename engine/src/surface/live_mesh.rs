@@ -100,7 +100,9 @@ impl LiveMesh {
 
     /// Removes everything.
     pub fn clear(&mut self) {
-        *self = LiveMesh::new(self.spacing, self.origin);
+        let old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
+        // The blocks' lists (tens of thousands) freed by every thread.
+        old.blocks.into_par_iter().for_each(drop);
     }
 
     /// Sets a slot's position (padded index units, placed in the world)
@@ -264,9 +266,7 @@ impl LiveMesh {
         surfaces: &[(u32, BlockSurface)],
         sort_key: impl Fn(EdgeKey) -> K + Sync,
     ) {
-        // The old blocks' lists freed by every thread.
-        let old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
-        old.blocks.into_par_iter().for_each(drop);
+        self.clear();
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
