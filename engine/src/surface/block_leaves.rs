@@ -453,43 +453,47 @@ impl BlockLeavesBuilder {
         let mut edge_count = 0u16;
         let vertices = t.map(|p| self.vertex(cx, p, b));
         let edges = EDGES.map(|(i, j)| self.edge(vertices[i], vertices[j], &mut edge_count));
-        let mut stack: smallvec::SmallVec<[Node; 32]> =
-            smallvec::smallvec![(t, level, vertices, edges, split_of(&t))];
-        while let Some((t, level, v, e, split)) = stack.pop() {
+        // A split node's second child is walked next, its first waits: the
+        // order of a stack of both.
+        let mut waiting: smallvec::SmallVec<[Node; 32]> = smallvec::SmallVec::new();
+        let mut node: Node = (t, level, vertices, edges, split_of(&t));
+        loop {
+            let (t, level, v, e, split) = node;
             match split {
                 Some((a, bb, m)) if cx.selection.is_split(m) => {
-                    if !(cx.holds)(m) {
+                    if (cx.holds)(m) {
+                        let vm = self.vertex(cx, m, b);
+                        // The new edges from `m` to every vertex (the halves
+                        // of the split edge and the two shared by both
+                        // children).
+                        let mut to = [0u16; 4];
+                        for (k, slot) in to.iter_mut().enumerate() {
+                            *slot = self.edge(vm, v[k], &mut edge_count);
+                        }
+                        // The children of `bisect`: the first replaces vertex
+                        // `bb` by `m`, the second `a`.
+                        let others = other_two(a, bb);
+                        let child = |gone: usize, kept: usize| {
+                            let mut ct = t;
+                            ct[gone] = m;
+                            let mut cv = v;
+                            cv[gone] = vm;
+                            let ce = std::array::from_fn(|k| {
+                                let (i, j) = EDGES[k];
+                                if i == gone {
+                                    to[j]
+                                } else if j == gone {
+                                    to[i]
+                                } else {
+                                    e[k]
+                                }
+                            });
+                            (ct, level + 1, cv, ce, child_split_of(&ct, kept, others))
+                        };
+                        waiting.push(child(bb, a));
+                        node = child(a, bb);
                         continue;
                     }
-                    let vm = self.vertex(cx, m, b);
-                    // The new edges from `m` to every vertex (the halves of
-                    // the split edge and the two shared by both children).
-                    let mut to = [0u16; 4];
-                    for (k, slot) in to.iter_mut().enumerate() {
-                        *slot = self.edge(vm, v[k], &mut edge_count);
-                    }
-                    // The children of `bisect`, pushed in the same order:
-                    // the first replaces vertex `bb` by `m`, the second `a`.
-                    let others = other_two(a, bb);
-                    let child = |gone: usize, kept: usize| {
-                        let mut ct = t;
-                        ct[gone] = m;
-                        let mut cv = v;
-                        cv[gone] = vm;
-                        let ce = std::array::from_fn(|k| {
-                            let (i, j) = EDGES[k];
-                            if i == gone {
-                                to[j]
-                            } else if j == gone {
-                                to[i]
-                            } else {
-                                e[k]
-                            }
-                        });
-                        (ct, level + 1, cv, ce, child_split_of(&ct, kept, others))
-                    };
-                    stack.push(child(bb, a));
-                    stack.push(child(a, bb));
                 }
                 split => {
                     if leaf_may_hold(level, split.map(|s| s.2), finest, &cx.holds) {
@@ -501,6 +505,10 @@ impl BlockLeavesBuilder {
                     }
                 }
             }
+            let Some(next) = waiting.pop() else {
+                break;
+            };
+            node = next;
         }
         if b.leaves.len() == leaves0 {
             b.vertices.truncate(vertices0);
