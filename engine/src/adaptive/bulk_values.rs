@@ -66,9 +66,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             let a = &a;
             points.par_iter().for_each(|&p| {
                 let value = a[lattice.index(p)];
-                self.keep_value(p, level, value);
+                let slot = self.shown.slot(p);
+                self.keep_value_at(slot, level, value);
                 let g = self.gradients.at(p, s, value, |q| a[lattice.index(q)]);
-                self.gradient_cache.entry(p).set(level, g);
+                self.gradient_cache.entry_at(slot).set(level, g);
             });
         }
         missing.len()

@@ -272,15 +272,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         (word >> 32 == level as u64 + 1).then_some(f32::from_bits(word as u32))
     }
 
-    /// Keeps `value` as `p`'s value at `level`.
+    /// Keeps `value` as the value at `level` of the vertex whose entries
+    /// are at `slot`.
     #[inline(always)]
-    pub(super) fn keep_value(&self, p: Point, level: u32, value: f32) {
-        self.keep_value_at(self.shown.slot(p), level, value)
-    }
-
-    /// [`Self::keep_value`] for the vertex whose entries are at `slot`.
-    #[inline(always)]
-    fn keep_value_at(&self, slot: Slot, level: u32, value: f32) {
+    pub(super) fn keep_value_at(&self, slot: Slot, level: u32, value: f32) {
         let word = (level as u64 + 1) << 32 | value.to_bits() as u64;
         self.shown
             .entry_at(slot)
