@@ -92,6 +92,46 @@ pub fn parents_of(lattice: &Lattice, v: Point) -> SmallVec<[Point; 4]> {
     out
 }
 
+/// The smallest [`key`](super::key) among [`parents_of`]`(v)`, without
+/// listing them: keys order points by z, then y, then x, so of the edge
+/// and face diamonds' parents `v ± h·e_i` (even axes `i`, in the box) the
+/// first of `−z, −y, −x, +x, +y, +z` that exists is the smallest. The
+/// selection asks it of every child of every split, to find the one
+/// parent that opens the child.
+#[inline]
+pub(crate) fn first_parent_key(lattice: &Lattice, v: Point) -> Option<u64> {
+    let VertexClass::Detail { octave, odd_axes } = lattice.class_of(v) else {
+        return None;
+    };
+    let h = 1u32 << octave;
+    if odd_axes.count_ones() == 3 {
+        let (e1, e2) = split_edge_of(v, h, odd_axes);
+        return (0..3)
+            .filter_map(|i| {
+                let mut p = e1;
+                p[i] = e2[i];
+                (lattice.level_of(p) >= 1).then(|| super::key(p))
+            })
+            .min();
+    }
+    let even = |i: usize| odd_axes & (1 << i) == 0;
+    for i in [2, 1, 0] {
+        if even(i) && v[i] >= h {
+            let mut p = v;
+            p[i] -= h;
+            return Some(super::key(p));
+        }
+    }
+    for i in [0, 1, 2] {
+        if even(i) && ((v[i] + h) as usize) < lattice.padded[i] {
+            let mut p = v;
+            p[i] += h;
+            return Some(super::key(p));
+        }
+    }
+    None
+}
+
 /// [`Diamond::children`](super::Diamond::children) by arithmetic alone:
 /// cube — `v ± h·e_i`; face — `v ± h·e_a`, `v ± h·e_b` on its odd axes;
 /// edge — two cube centres `(v + C)/2 ± (h/2)·e_a` for each cell centre
@@ -208,6 +248,31 @@ impl<T: Copy> SphereRadii<T> {
 mod tests {
     use super::*;
     use crate::diamond::Diamond;
+
+    /// The first parent's key is the smallest key of the listed parents,
+    /// at every point of lattices with and without padding.
+    #[test]
+    fn the_first_parent_key_is_the_smallest_parents_key() {
+        for (dims, k) in [([17, 17, 17], 4), ([9, 13, 11], 3), ([21, 10, 7], 2)] {
+            let lattice = Lattice::new(dims, k).unwrap();
+            let [nx, ny, nz] = lattice.padded.map(|n| n as u32);
+            let mut with_parents = 0;
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let v = [x, y, z];
+                        let want = parents_of(&lattice, v)
+                            .iter()
+                            .map(|&p| super::super::key(p))
+                            .min();
+                        assert_eq!(first_parent_key(&lattice, v), want, "{v:?}");
+                        with_parents += usize::from(want.is_some());
+                    }
+                }
+            }
+            assert!(with_parents > 1000, "{dims:?}");
+        }
+    }
 
     fn distance(a: Point, b: Point) -> f64 {
         (0..3)

@@ -49,7 +49,7 @@ pub mod tetrahedra;
 #[cfg(test)]
 pub(crate) use geometry::children_at;
 pub use geometry::{children_of, parents_of};
-pub(crate) use geometry::{odd_axes, vertex_offsets, SphereRadii};
+pub(crate) use geometry::{first_parent_key, odd_axes, vertex_offsets, SphereRadii};
 
 use crate::diamond::tetrahedra::longest_edge;
 use crate::wavelet::lattice::{split_edge_of, Lattice, VertexClass};

@@ -4,7 +4,7 @@
 
 use super::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
 use crate::camera::ViewParams;
-use crate::diamond::{children_of, key, parents_of, tet_count_of, unkey, Point};
+use crate::diamond::{children_of, first_parent_key, key, parents_of, tet_count_of, unkey, Point};
 use crate::wavelet::lattice::Lattice;
 use rayon::iter::Either;
 
@@ -98,9 +98,8 @@ impl Selection {
     /// the split bits.
     #[inline]
     fn opened_by(&self, lattice: &Lattice, c: Point, k: u64) -> bool {
-        let parents = parents_of(lattice, c);
-        parents.iter().map(|&q| key(q)).min() == Some(k)
-            && parents.iter().all(|&q| self.is_split(q))
+        first_parent_key(lattice, c) == Some(k)
+            && parents_of(lattice, c).iter().all(|&q| self.is_split(q))
     }
 }
 
