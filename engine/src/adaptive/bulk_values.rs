@@ -15,6 +15,7 @@
 
 use super::{AdaptiveEngine, VolumeSource};
 use crate::diamond::Point;
+use crate::surface::cell_surface::LevelField;
 use crate::surface::gradient::cube_spacing;
 use crate::wavelet::encoded::EncodedVolume;
 use rayon::prelude::*;
@@ -62,13 +63,18 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .transform
                 .decode_levels(lattice, &mut a, decoded, level);
             decoded = level;
-            let s = cube_spacing(lattice, level);
-            let a = &a;
+            let field = LevelField {
+                values: &a,
+                padded: lattice.padded,
+                cube: cube_spacing(lattice, level),
+                stencil: self.gradients,
+            };
             points.par_iter().for_each(|&p| {
-                let value = a[lattice.index(p)];
+                let i = lattice.index(p);
+                let value = a[i];
                 let slot = self.shown.slot(p);
                 self.keep_value_at(slot, level, value);
-                let g = self.gradients.at(p, s, value, |q| a[lattice.index(q)]);
+                let g = field.gradient(p, i as u64, value);
                 self.gradient_cache.entry_at(slot).set(level, g);
             });
         }

@@ -243,7 +243,7 @@ pub struct LevelField<'a> {
 impl LevelField<'_> {
     /// `∇f` at padded point `x` (linear index `at`) with value `fx`.
     #[inline]
-    fn gradient(&self, x: [u32; 3], at: u64, fx: f32) -> [f32; 3] {
+    pub(crate) fn gradient(&self, x: [u32; 3], at: u64, fx: f32) -> [f32; 3] {
         let [px, py, _] = self.padded;
         if self.stencil.interior(x, self.cube) {
             let s = self.cube as isize;
