@@ -13,11 +13,12 @@ use std::sync::atomic::Ordering as AtomicOrdering;
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// `λ(x)` from the split set: the largest level among the split
     /// diamonds having `x` as their centre or a vertex (0 when none). Tries
-    /// the levels from the finest down, each level's centres at the offsets
-    /// `−h·d` of its vertex offsets `d`.
+    /// the levels from the finest down to `x`'s own (a diamond's vertices
+    /// are of coarser levels than its centre), each level's centres at the
+    /// offsets `−h·d` of its vertex offsets `d`.
     fn display_level_at(&self, x: Point) -> u8 {
         let lattice = &self.lattice;
-        for level in (1..=lattice.finest_level()).rev() {
+        for level in (lattice.level_of(x).max(1)..=lattice.finest_level()).rev() {
             let ls = lattice.level_step(level);
             let h = ls.half_stride();
             for &odd in ls.step.masks() {
@@ -93,5 +94,53 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             })
             .copied()
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::{Camera, View};
+    use crate::input::synthetic::{generate, Synthetic};
+    use crate::selection::SelectionParams;
+    use crate::wavelet::encoded::EncodedVolume;
+
+    /// At every padded point, after frames refined to different depths in
+    /// different places, `display_level_at` equals the largest level among
+    /// the split diamonds whose points (centre and vertices) hold it, found
+    /// by visiting every split diamond.
+    #[test]
+    fn a_points_display_level_is_its_finest_split_diamonds() {
+        let volume = generate(Synthetic::Torus, 33);
+        let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
+        let params = SelectionParams {
+            iso: Synthetic::Torus.default_iso(),
+            tau: 0.7,
+            budget: None,
+        };
+        let (lo, hi) = encoded.world_box();
+        let mut engine = crate::adaptive::AdaptiveEngine::from_encoded(encoded, params);
+        let mut camera = Camera::fit(lo, hi, View::Iso, 320, 240, 45.0);
+        camera.eye = camera.eye.map(|c| c * 0.6);
+        engine.update(&camera);
+        let lattice = *engine.lattice();
+        let mut want = vec![0u8; lattice.padded_len()];
+        for c in engine.selection.split_diamonds() {
+            let level = lattice.level_of(c) as u8;
+            for p in engine.diamond_points(c) {
+                let w = &mut want[lattice.index(p)];
+                *w = (*w).max(level);
+            }
+        }
+        assert!(want.iter().filter(|&&l| l > 0).count() > 1000);
+        let [nx, ny, nz] = lattice.padded.map(|n| n as u32);
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = [x, y, z];
+                    assert_eq!(engine.display_level_at(p), want[lattice.index(p)], "{p:?}");
+                }
+            }
+        }
     }
 }
