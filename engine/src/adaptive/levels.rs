@@ -99,7 +99,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::camera::{Camera, View};
     use crate::input::synthetic::{generate, Synthetic};
     use crate::selection::SelectionParams;
