@@ -93,6 +93,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// One decoder (and cache) per worker thread, kept across frames.
     decoders: Vec<Mutex<LocalDecoder<V::Coefficients>>>,
     /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
+    /// This table, `shown` and `gradient_cache` are over the padded grid,
+    /// so a vertex's `Slot` in one is its slot in the others.
     display_level: PagedAtomics<AtomicU8>,
     /// The last value shown at each vertex, packed as `(level + 1) << 32 |
     /// value bits` (0: none). Values depend only on the data and the level,
