@@ -83,7 +83,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 
     /// Whether `p` holds its shown value and gradient of `level`.
     fn holds_shown(&self, p: Point, level: u32) -> bool {
-        self.kept_value(p, level).is_some() && self.kept_gradient(p, level).is_some()
+        let slot = self.shown.slot(p);
+        self.kept_value_at(slot, level).is_some() && self.kept_gradient_at(slot, level).is_some()
     }
 }
 

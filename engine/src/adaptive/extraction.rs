@@ -145,7 +145,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         if <V::Bounds as DiamondBounds>::PURE {
             return bounds.may_hold(&self.lattice, m, iso);
         }
-        if let Some(kept) = self.holds_memo.get(m) {
+        let slot = self.holds_memo.slot(m);
+        if let Some(kept) = self.holds_memo.get_at(slot) {
             match kept.load(AtomicOrdering::Relaxed) {
                 0 => {}
                 answer => return answer == 2,
@@ -154,7 +155,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         match bounds.resident_may_hold(&self.lattice, m, iso) {
             Some(holds) => {
                 self.holds_memo
-                    .entry(m)
+                    .entry_at(slot)
                     .store(1 + holds as u8, AtomicOrdering::Relaxed);
                 holds
             }
@@ -259,15 +260,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         value
     }
 
-    /// The value of `p` at `level` if it is the one kept.
+    /// The value at `level` of the vertex whose entries are at `slot`, if
+    /// it is the one kept.
     #[inline(always)]
-    pub(super) fn kept_value(&self, p: Point, level: u32) -> Option<f32> {
-        self.kept_value_at(self.shown.slot(p), level)
-    }
-
-    /// [`Self::kept_value`] of the vertex whose entries are at `slot`.
-    #[inline(always)]
-    fn kept_value_at(&self, slot: Slot, level: u32) -> Option<f32> {
+    pub(super) fn kept_value_at(&self, slot: Slot, level: u32) -> Option<f32> {
         let word = self.shown.get_at(slot)?.load(AtomicOrdering::Relaxed);
         (word >> 32 == level as u64 + 1).then_some(f32::from_bits(word as u32))
     }
@@ -282,15 +278,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .store(word, AtomicOrdering::Relaxed);
     }
 
-    /// The gradient of `p` at `level` if it is the one kept.
+    /// The gradient at `level` of the vertex whose entries are at `slot`,
+    /// if it is the one kept.
     #[inline(always)]
-    pub(super) fn kept_gradient(&self, p: Point, level: u32) -> Option<[f32; 3]> {
-        self.kept_gradient_at(self.shown.slot(p), level)
-    }
-
-    /// [`Self::kept_gradient`] of the vertex whose entries are at `slot`.
-    #[inline(always)]
-    fn kept_gradient_at(&self, slot: Slot, level: u32) -> Option<[f32; 3]> {
+    pub(super) fn kept_gradient_at(&self, slot: Slot, level: u32) -> Option<[f32; 3]> {
         self.gradient_cache.get_at(slot)?.get(level)
     }
 
@@ -466,7 +457,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             return Err(e);
         }
         if all {
-            self.live.clear();
+            // (The live mesh is cleared by its rebuild.)
             self.block_active.clear();
             self.active_total = 0;
             self.clip_keys.clear();

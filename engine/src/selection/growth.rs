@@ -75,7 +75,7 @@ impl Selection {
                 (tet_count_of(lattice, v), leaf.then_some(k))
             })
             .fold(Default::default, gather)
-            .reduce(Default::default, |a, b| gather(a, (b.0, b.1)));
+            .reduce(Default::default, gather);
         self.leaf_tets += tets;
         let split_roots: Vec<u64> = (self.splittable.iter())
             .filter(|&&k| self.is_split(unkey(k)))

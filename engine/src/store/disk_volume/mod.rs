@@ -544,13 +544,10 @@ impl DiamondBounds for DiskVolume {
         self.decode(codes, iso)
     }
 
-    /// Only from resident chunks: a chunk the selection did not need is not
-    /// read for the leaf filter alone: a cold frame then marches a few more
-    /// leaves but reads far fewer chunks, for the same mesh.
-    fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
-        self.resident_may_hold(lattice, v, iso).unwrap_or(true)
-    }
-
+    /// Only from resident chunks (the default `may_hold` asks this): a
+    /// chunk the selection did not need is not read for the leaf filter
+    /// alone: a cold frame then marches a few more leaves but reads far
+    /// fewer chunks, for the same mesh.
     fn resident_may_hold(&self, _lattice: &Lattice, v: Point, iso: f32) -> Option<bool> {
         self.resident_codes(v)
             .map(|codes| !matches!(self.decode(codes, iso), Bounds::Culled))
