@@ -261,7 +261,7 @@ impl LiveMesh {
 
     /// [`LiveMesh::rebuild`] sorting the keyed vertices by `sort_key` of
     /// their keys (monotone: it orders keys as they order themselves).
-    fn rebuild_sorting<K: Ord + Copy + Send + Sync>(
+    fn rebuild_sorting<K: Ord + Copy + Default + Send + Sync>(
         &mut self,
         surfaces: &[(u32, BlockSurface)],
         sort_key: impl Fn(EdgeKey) -> K + Sync,
@@ -281,18 +281,19 @@ impl LiveMesh {
         }
         // Every keyed vertex as (sort key, block rank · 2³² + local index),
         // sorted: equal keys are adjacent, in block order.
-        let mut entries: Vec<(K, u64)> = surfaces
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(si, (_, s))| {
-                let r = (rank[si] as u64) << 32;
-                let sort_key = &sort_key;
-                s.keys
-                    .iter()
-                    .enumerate()
-                    .filter_map(move |(l, k)| k.map(|k| (sort_key(k), r | l as u64)))
-            })
+        let keyed_counts: Vec<usize> = (surfaces.par_iter())
+            .map(|(_, s)| s.keys.iter().filter(|k| k.is_some()).count())
             .collect();
+        let entry_offsets = prefix_sums(keyed_counts.iter().copied());
+        let mut entries = vec![(K::default(), 0u64); entry_offsets[surfaces.len()]];
+        par_fill(&mut entries, &entry_offsets, |si, part| {
+            let r = (rank[si] as u64) << 32;
+            let keys = surfaces[si].1.keys.iter().enumerate();
+            let keyed = keys.filter_map(|(l, k)| k.map(|k| (sort_key(k), r | l as u64)));
+            for (e, entry) in part.iter_mut().zip(keyed) {
+                *e = entry;
+            }
+        });
         entries.par_sort_unstable();
         // (surface, local index) of an entry.
         let place = |e: u64| (by_block[(e >> 32) as usize].1 as usize, e as u32 as usize);
@@ -303,7 +304,10 @@ impl LiveMesh {
             .map(|i| i as u32)
             .collect();
         let keyed = firsts.len();
-        let remap: Vec<AtomicU32> = (0..vertices).map(|_| AtomicU32::new(u32::MAX)).collect();
+        let remap: Vec<AtomicU32> = (0..vertices)
+            .into_par_iter()
+            .map(|_| AtomicU32::new(u32::MAX))
+            .collect();
         let group = |g: usize| {
             let end = firsts.get(g + 1).map_or(entries.len(), |&e| e as usize);
             &entries[firsts[g] as usize..end]
@@ -314,14 +318,17 @@ impl LiveMesh {
                 remap[offsets[si] + l].store(g as u32, Ordering::Relaxed);
             }
         });
-        // Each keyed vertex from its lowest block, in one parallel pass.
-        let mut positions = vec![[0.0f32; 3]; keyed];
-        let mut normals = vec![[0.0f32; 3]; keyed];
-        let mut key_of_slot = vec![None; keyed];
-        let mut refs = vec![0; keyed];
+        // Each keyed vertex from its lowest block, in one parallel pass; the
+        // vertices without a key after them (allocated with them: growing
+        // these arrays would copy them).
+        let slots = keyed + vertices - entries.len();
+        let mut positions = vec![[0.0f32; 3]; slots];
+        let mut normals = vec![[0.0f32; 3]; slots];
+        let mut key_of_slot = vec![None; slots];
+        let mut refs = vec![1; slots];
         let world = |p| self.world(p);
-        (positions.par_iter_mut().zip(&mut normals))
-            .zip(key_of_slot.par_iter_mut().zip(&mut refs))
+        (positions[..keyed].par_iter_mut().zip(&mut normals[..keyed]))
+            .zip(key_of_slot[..keyed].par_iter_mut().zip(&mut refs[..keyed]))
             .enumerate()
             .for_each(|(g, ((position, normal), (key, refs)))| {
                 let (si, l) = place(entries[firsts[g] as usize].1);
@@ -331,43 +338,40 @@ impl LiveMesh {
                 *key = s.keys[l];
                 *refs = group(g).len() as u32;
             });
-        (self.key_of_slot, self.refs) = (key_of_slot, refs);
         // Vertices without a key: a slot each, in block order.
-        let keyless: Vec<(usize, usize)> = surfaces
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(si, (_, s))| {
-                (s.keys.iter().enumerate())
-                    .filter(|(_, k)| k.is_none())
-                    .map(move |(l, _)| (si, l))
-            })
-            .collect();
-        for (si, l) in keyless {
+        let mut slot = keyed;
+        let with_keyless =
+            (0..surfaces.len()).filter(|&si| keyed_counts[si] < surfaces[si].1.keys.len());
+        for si in with_keyless {
             let s = &surfaces[si].1;
-            remap[offsets[si] + l].store(positions.len() as u32, Ordering::Relaxed);
-            positions.push(self.world(s.positions[l]));
-            normals.push(unit(s.normals[l]));
-            self.key_of_slot.push(None);
-            self.refs.push(1);
+            for (l, _) in s.keys.iter().enumerate().filter(|(_, k)| k.is_none()) {
+                remap[offsets[si] + l].store(slot as u32, Ordering::Relaxed);
+                positions[slot] = world(s.positions[l]);
+                normals[slot] = unit(s.normals[l]);
+                slot += 1;
+            }
         }
+        (self.key_of_slot, self.refs) = (key_of_slot, refs);
         self.mesh.positions = positions;
         self.mesh.normals = normals;
         // The key index waits for the first edit.
         self.keys_indexed = false;
         let remap: Vec<u32> = remap.into_iter().map(AtomicU32::into_inner).collect();
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
-        self.mesh.triangles = surfaces
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(si, (_, s))| {
-                let r = &remap[offsets[si]..offsets[si + 1]];
-                s.triangles.iter().map(move |t| t.map(|v| r[v as usize]))
-            })
-            .collect();
-        self.triangle_owner = surfaces
-            .par_iter()
-            .flat_map_iter(|(block, s)| (0..s.triangles.len() as u32).map(move |i| (*block, i)))
-            .collect();
+        self.mesh.triangles = vec![[0; 3]; firsts[surfaces.len()]];
+        par_fill(&mut self.mesh.triangles, &firsts, |si, part| {
+            let r = &remap[offsets[si]..offsets[si + 1]];
+            for (out, t) in part.iter_mut().zip(&surfaces[si].1.triangles) {
+                *out = t.map(|v| r[v as usize]);
+            }
+        });
+        self.triangle_owner = vec![(0, 0); firsts[surfaces.len()]];
+        par_fill(&mut self.triangle_owner, &firsts, |si, part| {
+            let block = surfaces[si].0;
+            for (i, out) in part.iter_mut().enumerate() {
+                *out = (block, i as u32);
+            }
+        });
         self.blocks = surfaces
             .par_iter()
             .enumerate()
@@ -458,6 +462,22 @@ fn prefix_sums(counts: impl Iterator<Item = usize>) -> Vec<usize> {
         sums.push(sums[sums.len() - 1] + c);
     }
     sums
+}
+
+/// Fills `out` in parallel: part `i`, `offsets[i]..offsets[i + 1]`, by
+/// `fill(i, part)`.
+fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut [T]) + Sync) {
+    let mut parts = Vec::with_capacity(offsets.len().saturating_sub(1));
+    let mut rest = out;
+    for w in offsets.windows(2) {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(w[1] - w[0]);
+        parts.push(part);
+        rest = tail;
+    }
+    parts
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(i, part)| fill(i, part));
 }
 
 /// Edge keys as one `u64` ordered as the keys are: `(i, j)` as `i·m + j`
