@@ -20,8 +20,8 @@ use crate::surface::extraction_blocks::{
 };
 use crate::surface::gradient::cube_spacing;
 use crate::surface::isosurface::{clip_to_box_keyed, EdgeKey, SurfaceBuilder, VertexKey};
-use crate::surface::live_mesh::BlockSurface;
-use hashbrown::HashSet;
+use crate::surface::live_mesh::{BlockSurface, LiveMesh};
+use hashbrown::{HashMap, HashSet};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering as AtomicOrdering;
 
@@ -34,42 +34,40 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     fn mark_changes(&self, changes: &[Point], relevelled: &[Point]) -> Marks {
         let roots = self.selection.roots();
         let layout = self.layout;
-        let mut seen: HashSet<u32> = HashSet::new();
-        let mut ids = Vec::new();
-        let mut changed = Vec::new();
-        let mut mark = |id: u32, change: Option<Point>| {
-            if seen.insert(id) {
-                ids.push(id);
-            }
-            changed.push((id, change));
-        };
-        for &c in changes {
+        // The blocks of each change and point, in order (found in parallel
+        // when there are many).
+        let of_change = |&c: &Point| {
+            let mut marks = Vec::new();
             // The diamond's tetrahedra are `level − 1` bisections below the
             // roots.
             if self.lattice.level_of(c) > layout.depth() {
-                layout.blocks_containing(&self.selection, roots, c, |id| mark(id, Some(c)));
-                continue;
+                layout.blocks_containing(&self.selection, roots, c, |id| marks.push((id, Some(c))));
+                return marks;
             }
             let d = Diamond::new(&self.lattice, c).expect("changed diamonds are diamonds");
             for t in d.tetrahedra() {
                 if let Some((root, heap)) = layout.locate(roots, &t) {
-                    mark(layout.block_id(root, heap), None);
+                    marks.push((layout.block_id(root, heap), None));
                     if (2 * heap).ilog2() <= layout.depth() {
-                        mark(layout.block_id(root, 2 * heap), None);
-                        mark(layout.block_id(root, 2 * heap + 1), None);
+                        marks.push((layout.block_id(root, 2 * heap), None));
+                        marks.push((layout.block_id(root, 2 * heap + 1), None));
                     }
                 }
             }
-        }
-        let mut relevels = Vec::new();
-        for &p in relevelled {
-            layout.blocks_containing(&self.selection, roots, p, |id| {
-                if seen.insert(id) {
-                    ids.push(id);
-                }
-                relevels.push((id, p));
-            });
-        }
+            marks
+        };
+        let of_point = |&p: &Point| {
+            let mut marks = Vec::new();
+            layout.blocks_containing(&self.selection, roots, p, |id| marks.push((id, p)));
+            marks
+        };
+        let changed: Vec<(u32, Option<Point>)> = flat_map_maybe_par(changes, of_change);
+        let relevels: Vec<(u32, Point)> = flat_map_maybe_par(relevelled, of_point);
+        let mut seen: HashSet<u32> = HashSet::new();
+        let ids = (changed.iter().map(|m| m.0))
+            .chain(relevels.iter().map(|m| m.0))
+            .filter(|&id| seen.insert(id))
+            .collect();
         Marks {
             ids,
             changed,
@@ -93,7 +91,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 }
             }
         }
-        // Per block, its relevelled vertices in one pass over the block.
+        // Per block, its relevelled vertices, applied by the block's march
+        // (in one pass over the block, on the thread that marches it).
         let mut relevels: Vec<(u32, Point, u8)> = marks
             .relevels
             .iter()
@@ -103,7 +102,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         relevels.sort_unstable();
         for run in relevels.chunk_by(|a, b| a.0 == b.0) {
             if let Some(k) = self.kept[run[0].0 as usize].as_mut() {
-                k.relevel(run);
+                k.relevelled(run.iter().map(|&(_, p, level)| (p, level)));
             }
         }
     }
@@ -341,7 +340,6 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         }
         let keeping =
             self.keeps_leaves && !all && self.kept_bytes <= self.volume.shown_limit_bytes();
-        let unit_depth = block_leaves::unit_depth(&self.lattice, layout.depth());
         let roots = self.selection.roots();
         let selection = &self.selection;
         let mut job = |id: u32, now: BlockNow| {
@@ -378,6 +376,89 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     .map(|&id| job(id, layout.block_now(selection, roots, id))),
             );
         }
+        if keeping && self.kept.is_empty() {
+            self.kept.resize_with(layout.id_count(), || None);
+        }
+        let mut sink = MeshSink {
+            live: std::mem::replace(&mut self.live, LiveMesh::new([1.0; 3], [0.0; 3])),
+            block_active: std::mem::take(&mut self.block_active),
+            active_total: self.active_total,
+            clip_keys: std::mem::take(&mut self.clip_keys),
+            kept: std::mem::take(&mut self.kept),
+            kept_bytes: self.kept_bytes,
+        };
+        let result = self.march_and_apply(&mut jobs, all, keeping, &mut sink);
+        self.live = sink.live;
+        self.block_active = sink.block_active;
+        self.active_total = sink.active_total;
+        self.clip_keys = sink.clip_keys;
+        self.kept = sink.kept;
+        self.kept_bytes = sink.kept_bytes;
+        result?;
+        self.live.finish_frame();
+        self.cached_iso = Some(iso);
+        Ok(self.active_total)
+    }
+
+    /// Marches the jobs and applies their surfaces to `sink`: after a
+    /// rebuild (`all`), every surface at once; otherwise block by block in
+    /// job order, a segment's surfaces applied on one thread while the
+    /// next segment is marched (over coefficients in memory: reads that
+    /// cannot fail, so no segment is applied before a failed read is
+    /// known). The sink is as it was when a read fails.
+    fn march_and_apply(
+        &self,
+        jobs: &mut [Job],
+        all: bool,
+        keeping: bool,
+        sink: &mut MeshSink,
+    ) -> Result<()> {
+        if all {
+            let marched = self.march_jobs(jobs, all, keeping);
+            if let Some(e) = self.volume.take_error() {
+                return Err(e);
+            }
+            // (The live mesh is cleared by its rebuild.)
+            sink.block_active.clear();
+            sink.active_total = 0;
+            sink.clip_keys.clear();
+            let mut bulk = Vec::new();
+            for m in marched {
+                let (id, surface) = sink.record(m);
+                if !surface.triangles.is_empty() {
+                    bulk.push((id, surface));
+                }
+            }
+            sink.live.rebuild(&bulk);
+            // Tens of thousands of block surfaces, freed by every thread.
+            bulk.into_par_iter().for_each(drop);
+            return Ok(());
+        }
+        let segments = if self.volume.in_memory_coefficients().is_some() {
+            (jobs.len() / self.segment_jobs).clamp(1, MAX_SEGMENTS)
+        } else {
+            1
+        };
+        let mut pending = Vec::new();
+        for segment in jobs.chunks_mut(jobs.len().div_ceil(segments).max(1)) {
+            let apply = || sink.apply(std::mem::take(&mut pending));
+            let (_, marched) = rayon::join(apply, || self.march_jobs(segment, all, keeping));
+            if let Some(e) = self.volume.take_error() {
+                return Err(e);
+            }
+            pending = marched;
+        }
+        sink.apply(pending);
+        Ok(())
+    }
+
+    /// Marches `jobs` in parallel: each block's surface, leaves marched and
+    /// kept leaves, in job order (a rebuild's empty blocks left out).
+    fn march_jobs(&self, jobs: &mut [Job], all: bool, keeping: bool) -> Vec<MarchedBlock> {
+        let layout = self.layout;
+        let iso = self.params.iso;
+        let unit_depth = block_leaves::unit_depth(&self.lattice, layout.depth());
+        let selection = &self.selection;
         let limit = self.lattice.dims.map(|n| (n - 1) as f32);
         // Jobs in chunks: one decoder lock and task per chunk (a rebuild has
         // hundreds of thousands of mostly empty blocks). Only the surfaces
@@ -385,8 +466,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // Small chunks when there are few jobs (a single-cube volume has
         // 385), so that both threads stay busy.
         let chunk = (jobs.len() / (8 * self.decoders.len())).clamp(1, 64);
-        let marched: Vec<(u32, Marched, u32, Option<Box<BlockLeaves>>)> = jobs
-            .par_chunks_mut(chunk)
+        jobs.par_chunks_mut(chunk)
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
@@ -452,49 +532,49 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 }
                 out
             })
-            .collect();
-        if let Some(e) = self.volume.take_error() {
-            return Err(e);
+            .collect()
+    }
+}
+
+/// The parts of the engine a frame's marched surfaces change, taken out
+/// while the blocks are marched.
+struct MeshSink {
+    live: LiveMesh,
+    block_active: HashMap<u32, u32>,
+    active_total: usize,
+    clip_keys: HashMap<ClipKey, EdgeKey>,
+    kept: Vec<Option<Box<BlockLeaves>>>,
+    kept_bytes: usize,
+}
+
+impl MeshSink {
+    /// Records a marched block's kept leaves and active count; its surface
+    /// with the live mesh's keys.
+    fn record(&mut self, (id, surface, active, kept): MarchedBlock) -> (u32, BlockSurface) {
+        if let Some(k) = kept {
+            self.kept_bytes += k.bytes();
+            self.kept[id as usize] = Some(k);
         }
-        if all {
-            // (The live mesh is cleared by its rebuild.)
-            self.block_active.clear();
-            self.active_total = 0;
-            self.clip_keys.clear();
+        let before = if active > 0 {
+            self.block_active.insert(id, active)
+        } else {
+            self.block_active.remove(&id)
+        };
+        self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
+        let surface = match surface {
+            Marched::Inside(surface) => surface,
+            Marched::Beyond(clipped) => self.keyed(clipped),
+        };
+        (id, surface)
+    }
+
+    /// Records the marched blocks and replaces their surfaces in the live
+    /// mesh, in order.
+    fn apply(&mut self, marched: Vec<MarchedBlock>) {
+        for m in marched {
+            let (id, surface) = self.record(m);
+            self.live.replace(id, &surface);
         }
-        let mut bulk = Vec::new();
-        if keeping && self.kept.is_empty() {
-            self.kept.resize_with(layout.id_count(), || None);
-        }
-        for (id, surface, active, kept) in marched {
-            if let Some(k) = kept {
-                self.kept_bytes += k.bytes();
-                self.kept[id as usize] = Some(k);
-            }
-            let before = if active > 0 {
-                self.block_active.insert(id, active)
-            } else {
-                self.block_active.remove(&id)
-            };
-            self.active_total = self.active_total + active as usize - before.unwrap_or(0) as usize;
-            let surface = match surface {
-                Marched::Inside(surface) => surface,
-                Marched::Beyond(clipped) => self.keyed(clipped),
-            };
-            if !all {
-                self.live.replace(id, &surface);
-            } else if !surface.triangles.is_empty() {
-                bulk.push((id, surface));
-            }
-        }
-        if all {
-            self.live.rebuild(&bulk);
-            // Tens of thousands of block surfaces, freed by every thread.
-            bulk.into_par_iter().for_each(drop);
-        }
-        self.live.finish_frame();
-        self.cached_iso = Some(iso);
-        Ok(self.active_total)
     }
 
     /// A clipped block's surface with the live mesh's keys: crossings keep
@@ -525,6 +605,32 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 /// A frame whose splits and merges exceed 1/`REBUILD_FRACTION` of the split
 /// diamonds rebuilds every block.
 const REBUILD_FRACTION: usize = 16;
+
+/// Below this many items a frame's bookkeeping runs on the calling thread
+/// (handing small lists to the pool costs more than it saves).
+const PARALLEL_ITEMS: usize = 512;
+
+/// The concatenated `f(item)` of `items` in order, in parallel when there
+/// are at least [`PARALLEL_ITEMS`].
+fn flat_map_maybe_par<T: Sync, R: Send>(
+    items: &[T],
+    f: impl Fn(&T) -> Vec<R> + Sync + Send,
+) -> Vec<R> {
+    if items.len() < PARALLEL_ITEMS {
+        items.iter().flat_map(f).collect()
+    } else {
+        items.par_iter().flat_map_iter(f).collect()
+    }
+}
+
+/// A marched block: its id, surface, leaves marched and kept leaves.
+type MarchedBlock = (u32, Marched, u32, Option<Box<BlockLeaves>>);
+
+/// A camera step's jobs go in segments of at least `SEGMENT_JOBS`, at most
+/// `MAX_SEGMENTS` of them: each segment's surfaces are applied to the live
+/// mesh while the next is marched (fewer jobs march faster in one piece).
+pub(super) const SEGMENT_JOBS: usize = 128;
+const MAX_SEGMENTS: usize = 8;
 
 /// The leaves of one block to march.
 enum Leaves {
@@ -686,6 +792,45 @@ mod tests {
                 reused > 0 && patched > 0,
                 "{kind}: {reused} kept, {patched} patched"
             );
+        }
+    }
+
+    /// Camera steps applied segment by segment while the next segment is
+    /// marched give the surface and the active leaves of steps applied at
+    /// once, with a new isovalue and a jump of the camera between them.
+    #[test]
+    fn pipelined_steps_make_the_mesh_of_steps_applied_at_once() {
+        for (kind, size) in [(Synthetic::Torus, 40), (Synthetic::MarschnerLobb, 37)] {
+            let volume = crate::input::synthetic::generate(kind, size);
+            let encoded = Arc::new(EncodedVolume::encode(&volume, None).unwrap());
+            let meta = Arc::new(DiamondMeta::compute(&encoded));
+            let params = SelectionParams {
+                iso: kind.default_iso(),
+                tau: 0.5,
+                budget: None,
+            };
+            let mut piped = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+            piped.segment_jobs = 1;
+            let mut whole = AdaptiveEngine::new(encoded.clone(), meta, params);
+            whole.segment_jobs = usize::MAX;
+            let change = |frame, p: &mut SelectionParams, cam: &mut Camera| match frame {
+                10 => p.iso += 0.02,
+                20 => cam.eye = cam.eye.map(|c| c * 0.7),
+                _ => {}
+            };
+            let mut segmented = 0;
+            assert_twins_agree(
+                &kind.to_string(),
+                &mut piped,
+                &mut whole,
+                30,
+                change,
+                |_, sa, _, _| {
+                    let changes = sa.selection.splits + sa.selection.merges;
+                    segmented += usize::from(sa.selection.incremental && changes >= 2);
+                },
+            );
+            assert!(segmented >= 8, "{kind}: {segmented} frames in segments");
         }
     }
 }

@@ -134,6 +134,9 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     bulk_values: bool,
     /// Coefficients the bulk passes have read (each reads them all).
     bulk_reads: u64,
+    /// Fewest jobs of a camera step's segments, each applied to the live
+    /// mesh while the next is marched (changed only to test the pipeline).
+    segment_jobs: usize,
     /// The extraction's leaf-filter answers of a source whose bounds are
     /// read from chunks (`1 + holds` per diamond centre, 0 for none), for
     /// the isovalue `holds_iso`: the walk asks each diamond once per
@@ -244,6 +247,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             keeps_leaves: true,
             bulk_values: true,
             bulk_reads: 0,
+            segment_jobs: extraction::SEGMENT_JOBS,
             holds_memo: PagedAtomics::new(lattice.padded),
             holds_iso: None,
         }

@@ -132,6 +132,9 @@ pub struct BlockLeaves {
     /// Centres of diamonds split or merged in the block since its last
     /// march: their units are walked again first.
     pending: Vec<Point>,
+    /// New display levels of the block's points since its last march:
+    /// applied to its vertices before the next.
+    pending_levels: Vec<(Point, u8)>,
     /// The subtrees walked again since the block was walked whole.
     rewalks: u32,
 }
@@ -187,18 +190,31 @@ impl BlockLeaves {
         self.rewalks
     }
 
-    /// New display levels `(_, point, level)`, sorted by point, for the
-    /// vertices of every unit that has them: their values and gradients
-    /// are asked for again.
-    pub fn relevel(&mut self, levels: &[(u32, Point, u8)]) {
+    /// New display levels `(point, level)` of points of the block: their
+    /// vertices' values and gradients are asked for again at the next
+    /// march (the levels are applied by [`BlockLeavesBuilder::patch`], on
+    /// the thread that marches the block).
+    pub fn relevelled(&mut self, levels: impl IntoIterator<Item = (Point, u8)>) {
+        self.pending_levels.extend(levels);
+    }
+
+    /// Applies the pending display levels to the vertices that have them.
+    fn relevel(&mut self) {
+        if self.pending_levels.is_empty() {
+            return;
+        }
+        let mut levels = std::mem::take(&mut self.pending_levels);
+        levels.sort_unstable();
         for v in &mut self.vertices {
-            if let Ok(i) = levels.binary_search_by(|e| e.1.cmp(&v.point)) {
-                if v.level != levels[i].2 {
-                    v.level = levels[i].2;
+            if let Ok(i) = levels.binary_search_by(|e| e.0.cmp(&v.point)) {
+                if v.level != levels[i].1 {
+                    v.level = levels[i].1;
                     v.known = 0;
                 }
             }
         }
+        levels.clear();
+        self.pending_levels = levels;
     }
 
     /// Marches the leaves (for their isovalue `iso`) into `out`, in their
@@ -297,6 +313,7 @@ impl BlockLeavesBuilder {
         b.leaves.clear();
         b.vertices.clear();
         b.pending.clear();
+        b.pending_levels.clear();
         b.rewalks = 0;
         b.iso = cx.iso;
         self.walk_units(cx, (t, level, 0, 0), &mut b);
@@ -313,6 +330,7 @@ impl BlockLeavesBuilder {
         t: Tet,
         level: u32,
     ) {
+        b.relevel();
         if b.pending.is_empty() {
             return;
         }
