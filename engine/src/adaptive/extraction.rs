@@ -470,15 +470,18 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             .flat_map_iter(|chunk| {
                 let worker = rayon::current_thread_index().unwrap_or(0) % self.decoders.len();
                 let mut decoder = self.decoders[worker].lock().expect("decoder lock");
+                let mut scratch = self.march_scratch[worker].lock().expect("scratch lock");
+                let MarchScratch {
+                    builder,
+                    keeper,
+                    slots,
+                } = &mut *scratch;
                 let mut out = Vec::new();
-                let mut builder = SurfaceBuilder::new();
-                let mut keeper = BlockLeavesBuilder::default();
-                let mut slots = Vec::new();
                 for job in chunk {
                     let mut active = 0;
                     match job.leaves {
                         Leaves::One(l) => {
-                            active += self.march_leaf(&mut decoder, &mut builder, &l) as u32
+                            active += self.march_leaf(&mut decoder, builder, &l) as u32
                         }
                         Leaves::Below(t) => {
                             let holds = |m| self.leaf_filter(m, iso);
@@ -503,14 +506,14 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                                 active += kept.march(
                                     &self.lattice,
                                     iso,
-                                    &mut builder,
+                                    builder,
                                     &self.gradients,
-                                    &mut slots,
+                                    slots,
                                     &mut fields,
                                 );
                             } else {
                                 for_each_leaf_where(selection, t, layout.depth(), holds, |l| {
-                                    active += self.march_leaf(&mut decoder, &mut builder, l) as u32;
+                                    active += self.march_leaf(&mut decoder, builder, l) as u32;
                                 })
                             }
                         }
@@ -524,9 +527,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     // Taken out at its size; the edge index is only needed
                     // while marching.
                     let surface = if job.beyond {
-                        Marched::Beyond(clip_block(&mut builder, limit))
+                        Marched::Beyond(clip_block(builder, limit))
                     } else {
-                        Marched::Inside(take_block_surface(&mut builder))
+                        Marched::Inside(take_block_surface(builder))
                     };
                     out.push((job.id, surface, active, kept));
                 }
@@ -534,6 +537,15 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             })
             .collect()
     }
+}
+
+/// A worker's arrays for marching, kept from chunk to chunk and frame to
+/// frame so that they keep their capacity.
+#[derive(Default)]
+pub(super) struct MarchScratch {
+    builder: SurfaceBuilder,
+    keeper: BlockLeavesBuilder,
+    slots: Vec<u32>,
 }
 
 /// The parts of the engine a frame's marched surfaces change, taken out

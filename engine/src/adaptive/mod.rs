@@ -92,6 +92,8 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     origin: [f64; 3],
     /// One decoder (and cache) per worker thread, kept across frames.
     decoders: Vec<Mutex<LocalDecoder<V::Coefficients>>>,
+    /// One set of march arrays per worker thread, kept across frames.
+    march_scratch: Vec<Mutex<extraction::MarchScratch>>,
     /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
     /// This table, `shown` and `gradient_cache` are over the padded grid,
     /// so a vertex's `Slot` in one is its slot in the others.
@@ -225,6 +227,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             decoders: (0..workers)
                 .map(|_| Mutex::new(LocalDecoder::new(volume.coefficient_source())))
                 .collect(),
+            march_scratch: (0..workers).map(|_| Mutex::default()).collect(),
             display_level: PagedAtomics::new(lattice.padded),
             shown: PagedAtomics::new(lattice.padded),
             gradients: GradientStencil::new(&lattice, spacing),

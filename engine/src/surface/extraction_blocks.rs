@@ -198,7 +198,9 @@ impl BlockLayout {
         enter: impl Fn(&Tet) -> bool,
         f: &mut impl FnMut(u32, BlockNow),
     ) {
-        let mut stack = vec![(roots[root], 0u32, 1usize)];
+        // At most one waiting node per depth above the one walked.
+        let mut stack: smallvec::SmallVec<[(Tet, u32, usize); 32]> =
+            smallvec::smallvec![(roots[root], 0u32, 1usize)];
         while let Some((t, depth, heap)) = stack.pop() {
             if !enter(&t) {
                 continue;
