@@ -748,14 +748,10 @@ fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::adaptive::twin_frames::assert_twins_agree;
+    use crate::adaptive::twin_frames::{assert_twins_agree, twin_engines};
     use crate::camera::Camera;
-    use crate::diamond::bounds::DiamondMeta;
     use crate::input::synthetic::Synthetic;
     use crate::selection::SelectionParams;
-    use crate::wavelet::encoded::EncodedVolume;
-    use std::sync::Arc;
 
     /// Orbit steps (each touching blocks the previous ones kept), with a
     /// new isovalue, a jump of the camera and a new τ between them: the
@@ -769,16 +765,7 @@ mod tests {
             (Synthetic::Torus, 36, None),
             (Synthetic::Noise, 29, None),
         ] {
-            let volume = crate::input::synthetic::generate(kind, size);
-            let encoded = Arc::new(EncodedVolume::encode(&volume, octaves).unwrap());
-            let meta = Arc::new(DiamondMeta::compute(&encoded));
-            let params = SelectionParams {
-                iso: kind.default_iso(),
-                tau: 1.0,
-                budget: None,
-            };
-            let mut kept = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
-            let mut walked = AdaptiveEngine::new(encoded.clone(), meta, params);
+            let (mut kept, mut walked) = twin_engines(kind, size, octaves, 1.0);
             walked.keeps_leaves = false;
             let (mut reused, mut patched) = (0, 0);
             let change = |frame, p: &mut SelectionParams, cam: &mut Camera| match frame {
@@ -813,17 +800,8 @@ mod tests {
     #[test]
     fn pipelined_steps_make_the_mesh_of_steps_applied_at_once() {
         for (kind, size) in [(Synthetic::Torus, 40), (Synthetic::MarschnerLobb, 37)] {
-            let volume = crate::input::synthetic::generate(kind, size);
-            let encoded = Arc::new(EncodedVolume::encode(&volume, None).unwrap());
-            let meta = Arc::new(DiamondMeta::compute(&encoded));
-            let params = SelectionParams {
-                iso: kind.default_iso(),
-                tau: 0.5,
-                budget: None,
-            };
-            let mut piped = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+            let (mut piped, mut whole) = twin_engines(kind, size, None, 0.5);
             piped.segment_jobs = 1;
-            let mut whole = AdaptiveEngine::new(encoded.clone(), meta, params);
             whole.segment_jobs = usize::MAX;
             let change = |frame, p: &mut SelectionParams, cam: &mut Camera| match frame {
                 10 => p.iso += 0.02,

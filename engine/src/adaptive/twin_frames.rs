@@ -3,8 +3,33 @@
 
 use super::{AdaptiveEngine, FrameStats};
 use crate::camera::Camera;
+use crate::diamond::bounds::DiamondMeta;
+use crate::input::synthetic::{generate, Synthetic};
 use crate::mesh::topology::exact_surface;
 use crate::selection::SelectionParams;
+use crate::wavelet::encoded::EncodedVolume;
+use std::sync::Arc;
+
+/// Two engines over the built-in field `kind` of `size` samples a side
+/// (`octaves` octaves, or the default), at its default isovalue and `tau`.
+pub(super) fn twin_engines(
+    kind: Synthetic,
+    size: usize,
+    octaves: Option<u32>,
+    tau: f64,
+) -> (AdaptiveEngine, AdaptiveEngine) {
+    let encoded = Arc::new(EncodedVolume::encode(&generate(kind, size), octaves).unwrap());
+    let meta = Arc::new(DiamondMeta::compute(&encoded));
+    let params = SelectionParams {
+        iso: kind.default_iso(),
+        tau,
+        budget: None,
+    };
+    (
+        AdaptiveEngine::new(encoded.clone(), meta.clone(), params),
+        AdaptiveEngine::new(encoded, meta, params),
+    )
+}
 
 /// Steps `a` and `b` through `frames` frames of an orbit around the volume
 /// (640×480, 45°), `change(frame, params, camera)` editing a frame's
