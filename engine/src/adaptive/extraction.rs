@@ -80,11 +80,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// march; a block that appeared or vanished keeps nothing) and their
     /// vertices' new display levels.
     fn update_kept(&mut self, marks: &Marks) {
-        if self.kept.is_empty() {
+        if self.out.kept.is_empty() {
             return;
         }
         for &(id, change) in &marks.changed {
-            if let Some(k) = self.kept[id as usize].as_mut() {
+            if let Some(k) = self.out.kept[id as usize].as_mut() {
                 match change {
                     Some(c) => k.changed(c),
                     None => k.stale(),
@@ -96,12 +96,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let mut relevels: Vec<(u32, Point, u8)> = marks
             .relevels
             .iter()
-            .filter(|(id, _)| self.kept[*id as usize].is_some())
+            .filter(|(id, _)| self.out.kept[*id as usize].is_some())
             .map(|&(id, p)| (id, p, self.display_level_of(p) as u8))
             .collect();
         relevels.sort_unstable();
         for run in relevels.chunk_by(|a, b| a.0 == b.0) {
-            if let Some(k) = self.kept[run[0].0 as usize].as_mut() {
+            if let Some(k) = self.out.kept[run[0].0 as usize].as_mut() {
                 k.relevelled(run.iter().map(|&(_, p, level)| (p, level)));
             }
         }
@@ -301,7 +301,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // levels of the frame's splits and merges.
         let all = relevel_all || self.cached_iso != Some(iso);
         if !all && changes.is_empty() {
-            return Ok(self.active_total);
+            return Ok(self.out.active_total);
         }
         self.renew_leaf_filter(iso);
         let dirty = if relevel_all {
@@ -339,7 +339,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             self.forget_kept();
         }
         let keeping =
-            self.keeps_leaves && !all && self.kept_bytes <= self.volume.shown_limit_bytes();
+            self.keeps_leaves && !all && self.out.kept_bytes <= self.volume.shown_limit_bytes();
         let roots = self.selection.roots();
         let selection = &self.selection;
         let mut job = |id: u32, now: BlockNow| {
@@ -350,8 +350,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 BlockNow::Gone => (true, Leaves::None),
             };
             let (mut kept, mut reuse) = (None, None);
-            if let Some(k) = self.kept.get_mut(id as usize).and_then(Option::take) {
-                self.kept_bytes -= k.bytes();
+            if let Some(k) = self.out.kept.get_mut(id as usize).and_then(Option::take) {
+                self.out.kept_bytes -= k.bytes();
                 if k.answers(iso) && matches!(leaves, Leaves::Below(_)) {
                     kept = Some(k);
                 } else {
@@ -376,28 +376,18 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     .map(|&id| job(id, layout.block_now(selection, roots, id))),
             );
         }
-        if keeping && self.kept.is_empty() {
-            self.kept.resize_with(layout.id_count(), || None);
+        if keeping && self.out.kept.is_empty() {
+            self.out.kept.resize_with(layout.id_count(), || None);
         }
-        let mut sink = MeshSink {
-            live: std::mem::replace(&mut self.live, LiveMesh::new([1.0; 3], [0.0; 3])),
-            block_active: std::mem::take(&mut self.block_active),
-            active_total: self.active_total,
-            clip_keys: std::mem::take(&mut self.clip_keys),
-            kept: std::mem::take(&mut self.kept),
-            kept_bytes: self.kept_bytes,
-        };
-        let result = self.march_and_apply(&mut jobs, all, keeping, &mut sink);
-        self.live = sink.live;
-        self.block_active = sink.block_active;
-        self.active_total = sink.active_total;
-        self.clip_keys = sink.clip_keys;
-        self.kept = sink.kept;
-        self.kept_bytes = sink.kept_bytes;
+        // The output is taken out while the blocks are marched from `self`.
+        let placeholder = MeshOutput::new(self.spacing, self.origin);
+        let mut out = std::mem::replace(&mut self.out, placeholder);
+        let result = self.march_and_apply(&mut jobs, all, keeping, &mut out);
+        self.out = out;
         result?;
-        self.live.finish_frame();
+        self.out.live.finish_frame();
         self.cached_iso = Some(iso);
-        Ok(self.active_total)
+        Ok(self.out.active_total)
     }
 
     /// Marches the jobs and applies their surfaces to `sink`: after a
@@ -411,7 +401,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         jobs: &mut [Job],
         all: bool,
         keeping: bool,
-        sink: &mut MeshSink,
+        out: &mut MeshOutput,
     ) -> Result<()> {
         if all {
             let marched = self.march_jobs(jobs, all, keeping);
@@ -419,17 +409,17 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 return Err(e);
             }
             // (The live mesh is cleared by its rebuild.)
-            sink.block_active.clear();
-            sink.active_total = 0;
-            sink.clip_keys.clear();
+            out.block_active.clear();
+            out.active_total = 0;
+            out.clip_keys.clear();
             let mut bulk = Vec::new();
             for m in marched {
-                let (id, surface) = sink.record(m);
+                let (id, surface) = out.record(m);
                 if !surface.triangles.is_empty() {
                     bulk.push((id, surface));
                 }
             }
-            sink.live.rebuild(&bulk);
+            out.live.rebuild(&bulk);
             // Tens of thousands of block surfaces, freed by every thread.
             bulk.into_par_iter().for_each(drop);
             return Ok(());
@@ -441,14 +431,14 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         };
         let mut pending = Vec::new();
         for segment in jobs.chunks_mut(jobs.len().div_ceil(segments).max(1)) {
-            let apply = || sink.apply(std::mem::take(&mut pending));
+            let apply = || out.apply(std::mem::take(&mut pending));
             let (_, marched) = rayon::join(apply, || self.march_jobs(segment, all, keeping));
             if let Some(e) = self.volume.take_error() {
                 return Err(e);
             }
             pending = marched;
         }
-        sink.apply(pending);
+        out.apply(pending);
         Ok(())
     }
 
@@ -548,18 +538,40 @@ pub(super) struct MarchScratch {
     slots: Vec<u32>,
 }
 
-/// The parts of the engine a frame's marched surfaces change, taken out
-/// while the blocks are marched.
-struct MeshSink {
-    live: LiveMesh,
+/// The engine's output: the mesh edited in place and what the extraction
+/// keeps per block, changed only by the marched surfaces (so taken out of
+/// the engine while the blocks are marched).
+pub(super) struct MeshOutput {
+    /// The mesh, edited in place: a frame replaces the surfaces of the
+    /// blocks its splits and merges touched ([`crate::surface::extraction_blocks`]).
+    pub(super) live: LiveMesh,
+    /// Leaves marched per block id (blocks with any), and their sum.
     block_active: HashMap<u32, u32>,
     active_total: usize,
+    /// The live mesh's keys for the clip vertices of blocks reaching beyond
+    /// the original box (`(u64::MAX, n)`, which no lattice edge has), so
+    /// that blocks clipped apart share them; renumbered when every block is.
     clip_keys: HashMap<ClipKey, EdgeKey>,
-    kept: Vec<Option<Box<BlockLeaves>>>,
-    kept_bytes: usize,
+    /// Per block id, the leaves a camera step marched there, kept for the
+    /// next steps that touch the block ([`crate::surface::block_leaves`]).
+    pub(super) kept: Vec<Option<Box<BlockLeaves>>>,
+    /// Bytes the kept leaves hold.
+    pub(super) kept_bytes: usize,
 }
 
-impl MeshSink {
+impl MeshOutput {
+    /// An empty mesh placed in the world by `spacing` and `origin`.
+    pub(super) fn new(spacing: [f64; 3], origin: [f64; 3]) -> Self {
+        MeshOutput {
+            live: LiveMesh::new(spacing, origin),
+            block_active: HashMap::new(),
+            active_total: 0,
+            clip_keys: HashMap::new(),
+            kept: Vec::new(),
+            kept_bytes: 0,
+        }
+    }
+
     /// Records a marched block's kept leaves and active count; its surface
     /// with the live mesh's keys.
     fn record(&mut self, (id, surface, active, kept): MarchedBlock) -> (u32, BlockSurface) {
@@ -781,12 +793,12 @@ mod tests {
                 48,
                 change,
                 |_, _, _, kept| {
-                    let blocks = kept.kept.iter().flatten();
+                    let blocks = kept.out.kept.iter().flatten();
                     reused += blocks.clone().count();
                     patched += blocks.map(|k| k.rewalks() as usize).sum::<usize>();
                 },
             );
-            assert!(walked.kept.is_empty());
+            assert!(walked.out.kept.is_empty());
             assert!(
                 reused > 0 && patched > 0,
                 "{kind}: {reused} kept, {patched} patched"

@@ -18,7 +18,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         self.volume.begin_frame();
         // A gradient entry holds twice a shown value's bytes.
         let limit = self.volume.shown_limit_bytes();
-        if self.kept_bytes > limit {
+        if self.out.kept_bytes > limit {
             self.forget_kept();
         }
         if self.shown.allocated_bytes() > limit
@@ -100,8 +100,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         Ok(FrameStats {
             selection: selection_stats,
             active_leaves: active,
-            triangles: self.live.mesh().triangle_count(),
-            vertices: self.live.live_vertices(),
+            triangles: self.out.live.mesh().triangle_count(),
+            vertices: self.out.live.live_vertices(),
             coefficient_reads: self.coefficient_reads() - reads_before,
             max_projected_error,
             selection_seconds,
@@ -133,7 +133,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
 
     /// Forgets the kept leaves.
     pub(super) fn forget_kept(&mut self) {
-        self.kept = Default::default();
-        self.kept_bytes = 0;
+        self.out.kept = Default::default();
+        self.out.kept_bytes = 0;
     }
 }

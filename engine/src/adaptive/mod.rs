@@ -32,14 +32,11 @@ use crate::error::Result;
 use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
-use crate::surface::block_leaves::BlockLeaves;
 use crate::surface::extraction_blocks::BlockLayout;
 use crate::surface::gradient::{CachedGradient, GradientStencil};
-use crate::surface::isosurface::EdgeKey;
-use crate::surface::live_mesh::LiveMesh;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
-use extraction::ClipKey;
+use extraction::MeshOutput;
 use hashbrown::HashMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, AtomicU8};
@@ -110,24 +107,11 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     selection: Selection,
     /// Decoder cache entries beyond which the cache is cleared between frames.
     cache_limit: usize,
-    /// The mesh, edited in place: a frame replaces the surfaces of the
-    /// blocks its splits and merges touched ([`crate::surface::extraction_blocks`]).
-    live: LiveMesh,
+    /// The mesh edited in place and what the extraction keeps per block.
+    out: MeshOutput,
     layout: BlockLayout,
-    /// Leaves marched per block id (blocks with any), and their sum.
-    block_active: HashMap<u32, u32>,
-    active_total: usize,
-    /// The live mesh's keys for the clip vertices of blocks reaching beyond
-    /// the original box (`(u64::MAX, n)`, which no lattice edge has), so
-    /// that blocks clipped apart share them; renumbered when every block is.
-    clip_keys: HashMap<ClipKey, EdgeKey>,
     /// The isovalue the kept surfaces were made for (`None`: nothing kept).
     cached_iso: Option<f32>,
-    /// Per block id, the leaves a camera step marched there, kept for the
-    /// next steps that touch the block ([`crate::surface::block_leaves`]).
-    kept: Vec<Option<Box<BlockLeaves>>>,
-    /// Bytes the kept leaves hold.
-    kept_bytes: usize,
     /// Whether frames keep leaves (off only to test the kept path against
     /// the walk).
     keeps_leaves: bool,
@@ -180,7 +164,7 @@ impl AdaptiveEngine<InMemory> {
         let stats = self
             .frame(camera, false)
             .expect("in-memory frames cannot fail");
-        (self.live.mesh(), stats)
+        (self.out.live.mesh(), stats)
     }
 
     /// Selects from the coarsest mesh (no frame coherence) and extracts.
@@ -188,7 +172,7 @@ impl AdaptiveEngine<InMemory> {
         let stats = self
             .frame(camera, true)
             .expect("in-memory frames cannot fail");
-        (self.live.mesh(), stats)
+        (self.out.live.mesh(), stats)
     }
 }
 
@@ -239,14 +223,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             params,
             selection,
             cache_limit,
-            live: LiveMesh::new(spacing, origin),
+            out: MeshOutput::new(spacing, origin),
             layout: BlockLayout::new(&lattice),
-            block_active: HashMap::new(),
-            active_total: 0,
-            clip_keys: HashMap::new(),
             cached_iso: None,
-            kept: Vec::new(),
-            kept_bytes: 0,
             keeps_leaves: true,
             bulk_values: true,
             bulk_reads: 0,
@@ -299,13 +278,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// the frame discarded.
     pub fn try_update(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
         let stats = self.frame(camera, false)?;
-        Ok((self.live.mesh(), stats))
+        Ok((self.out.live.mesh(), stats))
     }
 
     /// [`AdaptiveEngine::try_update`] from the coarsest mesh.
     pub fn try_update_from_scratch(&mut self, camera: &Camera) -> Result<(&Mesh, FrameStats)> {
         let stats = self.frame(camera, true)?;
-        Ok((self.live.mesh(), stats))
+        Ok((self.out.live.mesh(), stats))
     }
 
     /// The current selection.
@@ -316,7 +295,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// The current mesh. Between frames it may hold vertices no triangle
     /// uses (see [`crate::surface::live_mesh`]).
     pub fn mesh(&self) -> &Mesh {
-        self.live.mesh()
+        self.out.live.mesh()
     }
 
     /// The display level `λ(x)` of every vertex of the current leaf mesh.
