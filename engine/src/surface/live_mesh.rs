@@ -266,7 +266,17 @@ impl LiveMesh {
         surfaces: &[(u32, BlockSurface)],
         sort_key: impl Fn(EdgeKey) -> K + Sync,
     ) {
-        self.clear();
+        // The old mesh's arrays are refilled in place (no fresh pages to
+        // fault in, no old ones to unmap).
+        let mut old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
+        let mut arrays = std::mem::take(&mut old.mesh);
+        let (old_keys, old_refs) = (
+            std::mem::take(&mut old.key_of_slot),
+            std::mem::take(&mut old.refs),
+        );
+        let old_owner = std::mem::take(&mut old.triangle_owner);
+        // The blocks' lists (tens of thousands) freed by every thread.
+        old.blocks.into_par_iter().for_each(drop);
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
@@ -322,10 +332,10 @@ impl LiveMesh {
         // vertices without a key after them (allocated with them: growing
         // these arrays would copy them).
         let slots = keyed + vertices - entries.len();
-        let mut positions = vec![[0.0f32; 3]; slots];
-        let mut normals = vec![[0.0f32; 3]; slots];
-        let mut key_of_slot = vec![None; slots];
-        let mut refs = vec![1; slots];
+        let mut positions = refilled(std::mem::take(&mut arrays.positions), slots, [0.0f32; 3]);
+        let mut normals = refilled(std::mem::take(&mut arrays.normals), slots, [0.0f32; 3]);
+        let mut key_of_slot = refilled(old_keys, slots, None);
+        let mut refs = refilled(old_refs, slots, 1);
         let world = |p| self.world(p);
         (positions[..keyed].par_iter_mut().zip(&mut normals[..keyed]))
             .zip(key_of_slot[..keyed].par_iter_mut().zip(&mut refs[..keyed]))
@@ -358,14 +368,18 @@ impl LiveMesh {
         self.keys_indexed = false;
         let remap: Vec<u32> = remap.into_iter().map(AtomicU32::into_inner).collect();
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
-        self.mesh.triangles = vec![[0; 3]; firsts[surfaces.len()]];
+        self.mesh.triangles = refilled(
+            std::mem::take(&mut arrays.triangles),
+            firsts[surfaces.len()],
+            [0; 3],
+        );
         par_fill(&mut self.mesh.triangles, &firsts, |si, part| {
             let r = &remap[offsets[si]..offsets[si + 1]];
             for (out, t) in part.iter_mut().zip(&surfaces[si].1.triangles) {
                 *out = t.map(|v| r[v as usize]);
             }
         });
-        self.triangle_owner = vec![(0, 0); firsts[surfaces.len()]];
+        self.triangle_owner = refilled(old_owner, firsts[surfaces.len()], (0, 0));
         par_fill(&mut self.triangle_owner, &firsts, |si, part| {
             let block = surfaces[si].0;
             for (i, out) in part.iter_mut().enumerate() {
@@ -452,6 +466,14 @@ impl LiveMesh {
             }
         }
     }
+}
+
+/// `v` holding `n` copies of `value`, in `v`'s allocation where it is large
+/// enough, written by every thread.
+fn refilled<T: Clone + Send + Sync>(mut v: Vec<T>, n: usize, value: T) -> Vec<T> {
+    v.clear();
+    v.par_extend(rayon::iter::repeat_n(value, n));
+    v
 }
 
 /// `[0, a₀, a₀ + a₁, …]`: the running sums of `counts`, one more than
@@ -724,7 +746,12 @@ mod tests {
                 })
                 .collect();
             let mut one = LiveMesh::new([0.5; 3], [1.0; 3]);
-            // A stale mesh first: rebuild forgets it.
+            // A stale mesh first, larger than the new one and edited since
+            // its rebuild: the next rebuild forgets it (its arrays reused).
+            let stale: Vec<(u32, BlockSurface)> = (0..16)
+                .map(|b| (b, tilted_strip(100 * b as u64, 9)))
+                .collect();
+            one.rebuild(&stale);
             one.replace(99, &strip(7, 3));
             one.finish_frame();
             one.rebuild(&surfaces);
