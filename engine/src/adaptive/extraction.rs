@@ -469,6 +469,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 let mut out = Vec::new();
                 for job in chunk {
                     let mut active = 0;
+                    // A block's vertices off its faces are its own (a
+                    // coarse leaf's and a clipped block's are not told).
+                    let block = match job.leaves {
+                        Leaves::Below(ref t) if !job.beyond => Some(t),
+                        _ => None,
+                    };
+                    builder.set_block(block);
                     match job.leaves {
                         Leaves::One(l) => {
                             active += self.march_leaf(&mut decoder, builder, &l) as u32
@@ -619,6 +626,7 @@ impl MeshOutput {
             .collect();
         BlockSurface {
             keys,
+            seam: Vec::new(),
             positions: clipped.positions,
             normals: clipped.normals,
             triangles: clipped.triangles,
@@ -750,6 +758,7 @@ fn clip_block(b: &mut SurfaceBuilder, limit: [f32; 3]) -> ClippedBlock {
 fn take_block_surface(b: &mut SurfaceBuilder) -> BlockSurface {
     let surface = BlockSurface {
         keys: b.keys.iter().map(|&k| Some(k)).collect(),
+        seam: b.seam.as_slice().to_vec(),
         positions: b.positions.as_slice().to_vec(),
         normals: b.normals.as_slice().to_vec(),
         triangles: b.triangles.as_slice().to_vec(),

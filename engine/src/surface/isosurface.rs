@@ -9,6 +9,7 @@
 //! `−∇f` of the field its edge's ends show, interpolated along the edge
 //! ([`crate::surface::gradient`]).
 
+use crate::diamond::Tet;
 use crate::mesh::Mesh;
 use crate::surface::gradient::GradientStencil;
 use crate::wavelet::encoded::EncodedVolume;
@@ -60,6 +61,63 @@ pub struct SurfaceBuilder {
     pub normals: Vec<[f32; 3]>,
     /// Triangles as vertex indices, counter-clockwise seen from outside.
     pub(crate) triangles: Vec<[u32; 3]>,
+    /// The tetrahedron the marched leaves fill, when set
+    /// ([`SurfaceBuilder::set_block`]): each vertex then records in `seam`
+    /// whether its edge lies on the block's boundary.
+    block: Option<BlockFaces>,
+    /// Per vertex, whether its edge lies on a face of the block (so that a
+    /// neighbouring block may make it too); empty when no block is set.
+    pub(crate) seam: Vec<bool>,
+}
+
+/// The face planes of a tetrahedron of lattice points, to tell the points
+/// on its boundary exactly (integer normals).
+#[derive(Clone, Copy, Debug)]
+struct BlockFaces {
+    /// Face `k` (the one without vertex `k`): a normal and a point on it.
+    normals: [[i64; 3]; 4],
+    anchors: [[i64; 3]; 4],
+}
+
+impl BlockFaces {
+    fn of(t: &Tet) -> Self {
+        let p = t.map(|q| q.map(i64::from));
+        let mut normals = [[0i64; 3]; 4];
+        let mut anchors = [[0i64; 3]; 4];
+        for k in 0..4 {
+            let [a, b, c] = [(k + 1) % 4, (k + 2) % 4, (k + 3) % 4].map(|j| p[j]);
+            let (u, v) = (
+                [0, 1, 2].map(|i| b[i] - a[i]),
+                [0, 1, 2].map(|i| c[i] - a[i]),
+            );
+            normals[k] = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            anchors[k] = a;
+        }
+        BlockFaces { normals, anchors }
+    }
+
+    /// The faces (bit `k`: face `k`) whose plane holds `q`.
+    #[inline]
+    fn faces_holding(&self, q: [u32; 3]) -> u8 {
+        let mut mask = 0;
+        for k in 0..4 {
+            let (n, a) = (self.normals[k], self.anchors[k]);
+            let d: i64 = (0..3).map(|i| n[i] * (i64::from(q[i]) - a[i])).sum();
+            mask |= ((d == 0) as u8) << k;
+        }
+        mask
+    }
+
+    /// Whether the segment `p q` (inside the tetrahedron) lies on one of
+    /// its faces.
+    #[inline]
+    fn on_boundary(&self, p: [u32; 3], q: [u32; 3]) -> bool {
+        self.faces_holding(p) & self.faces_holding(q) != 0
+    }
 }
 
 /// A tetrahedron the isovalue crosses, as the marching needs it: its
@@ -131,9 +189,16 @@ impl SurfaceBuilder {
             m.clear();
         }
         self.keys.clear();
+        self.seam.clear();
         self.positions.clear();
         self.normals.clear();
         self.triangles.clear();
+    }
+
+    /// Marches the next leaves as parts of the block tetrahedron `t`
+    /// (`None`: of no block, so that vertices record no seam flags).
+    pub(crate) fn set_block(&mut self, t: Option<&Tet>) {
+        self.block = t.map(BlockFaces::of);
     }
 
     fn crossing<G: FnMut(usize) -> [f32; 3]>(
@@ -159,6 +224,9 @@ impl SurfaceBuilder {
             let (plo, phi) = (tet.p[lo], tet.p[hi]);
             let pos = std::array::from_fn(|i| plo[i] as f32 + t * (phi[i] as f32 - plo[i] as f32));
             self.keys.push(key);
+            if let Some(block) = &self.block {
+                self.seam.push(block.on_boundary(plo, phi));
+            }
             self.positions.push(pos);
             self.normals.push(tet.normal(lo, hi, t));
         }
@@ -418,6 +486,8 @@ impl SurfaceBuilder {
             positions,
             normals,
             triangles,
+            block: None,
+            seam: Vec::new(),
         }
     }
 
@@ -605,4 +675,66 @@ fn compact(
         .map(|t| t.map(|v| remap[v as usize]))
         .collect();
     (p2, n2, t2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::diamond::{root_tetrahedra, signed_volume6, Point};
+    use crate::surface::extraction_blocks::{children, split_of, tet_contains};
+
+    /// Down a bintree, a segment between lattice points of a tetrahedron
+    /// lies on its boundary exactly when both ends have a zero barycentric
+    /// coordinate in common (the volume with that vertex replaced by the
+    /// point is zero).
+    #[test]
+    fn block_faces_tell_the_segments_on_the_boundary() {
+        let lattice = Lattice::new([9, 9, 9], 3).unwrap();
+        let mut stack: Vec<(Tet, u32)> = root_tetrahedra(&lattice)
+            .into_iter()
+            .map(|t| (t, 0))
+            .collect();
+        let (mut on, mut off) = (0, 0);
+        while let Some((t, depth)) = stack.pop() {
+            if depth % 3 == 2 {
+                let lo = [0, 1, 2].map(|i| t.iter().map(|p| p[i]).min().unwrap());
+                let hi = [0, 1, 2].map(|i| t.iter().map(|p| p[i]).max().unwrap());
+                let mut points = Vec::new();
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            if tet_contains(&t, [x, y, z]) {
+                                points.push([x, y, z]);
+                            }
+                        }
+                    }
+                }
+                let zero = |p: Point| -> [bool; 4] {
+                    std::array::from_fn(|k| {
+                        let mut u = t;
+                        u[k] = p;
+                        signed_volume6(&u) == 0
+                    })
+                };
+                let faces = BlockFaces::of(&t);
+                for &p in &points {
+                    for &q in &points {
+                        let (zp, zq) = (zero(p), zero(q));
+                        let shared = (0..4).any(|k| zp[k] && zq[k]);
+                        assert_eq!(faces.on_boundary(p, q), shared, "{t:?}: {p:?} {q:?}");
+                        if shared {
+                            on += 1
+                        } else {
+                            off += 1
+                        }
+                    }
+                }
+            }
+            if let Some((a, b, m)) = split_of(&t) {
+                let (first, second) = children(&t, a, b, m);
+                stack.extend([(first, depth + 1), (second, depth + 1)]);
+            }
+        }
+        assert!(on > 1000 && off > 1000, "{on} on, {off} off");
+    }
 }

@@ -32,12 +32,24 @@ use std::sync::atomic::{AtomicU32, Ordering};
 pub struct BlockSurface {
     /// Edge key of each vertex; `None` for a vertex of this block only.
     pub(crate) keys: Vec<Option<EdgeKey>>,
+    /// Per vertex, whether another block may make it too (its edge lies on
+    /// this block's boundary); empty: any keyed vertex may.
+    pub(crate) seam: Vec<bool>,
     /// Vertex positions, padded index units.
     pub(crate) positions: Vec<[f32; 3]>,
     /// Unnormalised normals `−∇f`, world units.
     pub(crate) normals: Vec<[f32; 3]>,
     /// Triangles as indices into this block's vertices.
     pub(crate) triangles: Vec<[u32; 3]>,
+}
+
+impl BlockSurface {
+    /// Whether vertex `l` may be another block's too: it has a key and
+    /// lies on the seam (every keyed vertex when the seam is not told).
+    #[inline]
+    fn may_share(&self, l: usize) -> bool {
+        self.keys[l].is_some() && self.seam.get(l).copied().unwrap_or(true)
+    }
 }
 
 /// What the mesh remembers of a block: its vertices' slots and the
@@ -247,11 +259,11 @@ impl LiveMesh {
     }
 
     /// Replaces everything by the given block surfaces (distinct ids): the
-    /// state [`LiveMesh::replace`] would reach from an empty mesh, built in
-    /// bulk for frames that rebuild every block. The keyed vertices take
-    /// the first slots in key order (matched by a parallel sort instead of
-    /// one hash lookup per vertex), each from its lowest block; the keyless
-    /// ones follow in block order.
+    /// state [`LiveMesh::replace`] would reach from an empty mesh replacing
+    /// them in order (slots in order of first use), built in bulk for
+    /// frames that rebuild every block. Only the vertices on a block's seam
+    /// are matched, by a parallel sort of their keys instead of one hash
+    /// lookup per vertex; a block's other vertices are its own.
     pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
         match KeyPacking::of(surfaces) {
             Some(packing) => self.rebuild_sorting(surfaces, |k| packing.pack(k)),
@@ -259,7 +271,7 @@ impl LiveMesh {
         }
     }
 
-    /// [`LiveMesh::rebuild`] sorting the keyed vertices by `sort_key` of
+    /// [`LiveMesh::rebuild`] sorting the seam vertices by `sort_key` of
     /// their keys (monotone: it orders keys as they order themselves).
     fn rebuild_sorting<K: Ord + Copy + Default + Send + Sync>(
         &mut self,
@@ -280,93 +292,92 @@ impl LiveMesh {
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
-        // The surfaces in block order, and each one's rank in it.
-        let mut by_block: Vec<(u32, u32)> = (surfaces.iter().enumerate())
-            .map(|(si, (block, _))| (*block, si as u32))
+        let flat = |e: u64| offsets[(e >> 32) as usize] + e as u32 as usize;
+        // Every seam vertex as (sort key, surface · 2³² + local index),
+        // sorted: equal keys are adjacent, in surface order.
+        let seam_counts: Vec<usize> = (surfaces.par_iter())
+            .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
             .collect();
-        by_block.sort_unstable();
-        let mut rank = vec![0u32; surfaces.len()];
-        for (r, &(_, si)) in by_block.iter().enumerate() {
-            rank[si as usize] = r as u32;
-        }
-        // Every keyed vertex as (sort key, block rank · 2³² + local index),
-        // sorted: equal keys are adjacent, in block order.
-        let keyed_counts: Vec<usize> = (surfaces.par_iter())
-            .map(|(_, s)| s.keys.iter().filter(|k| k.is_some()).count())
-            .collect();
-        let entry_offsets = prefix_sums(keyed_counts.iter().copied());
+        let entry_offsets = prefix_sums(seam_counts.iter().copied());
         let mut entries = vec![(K::default(), 0u64); entry_offsets[surfaces.len()]];
         par_fill(&mut entries, &entry_offsets, |si, part| {
-            let r = (rank[si] as u64) << 32;
-            let keys = surfaces[si].1.keys.iter().enumerate();
-            let keyed = keys.filter_map(|(l, k)| k.map(|k| (sort_key(k), r | l as u64)));
-            for (e, entry) in part.iter_mut().zip(keyed) {
-                *e = entry;
+            let s = &surfaces[si].1;
+            let seam = (0..s.keys.len()).filter(|&l| s.may_share(l));
+            for (e, l) in part.iter_mut().zip(seam) {
+                let key = s.keys[l].expect("a seam vertex has a key");
+                *e = (sort_key(key), (si as u64) << 32 | l as u64);
             }
         });
         entries.par_sort_unstable();
-        // (surface, local index) of an entry.
-        let place = |e: u64| (by_block[(e >> 32) as usize].1 as usize, e as u32 as usize);
-        // The first entry of each key: its slot is its rank.
+        // The first entry of each key is the vertex's first use: it takes
+        // the slot; the later ones (`first_use`) are sent to it.
         let firsts: Vec<u32> = (0..entries.len())
             .into_par_iter()
             .filter(|&i| i == 0 || entries[i].0 != entries[i - 1].0)
             .map(|i| i as u32)
             .collect();
-        let keyed = firsts.len();
-        let remap: Vec<AtomicU32> = (0..vertices)
+        let first_use: Vec<AtomicU32> = (0..vertices)
             .into_par_iter()
             .map(|_| AtomicU32::new(u32::MAX))
             .collect();
-        let group = |g: usize| {
+        let users: Vec<AtomicU32> = (0..vertices)
+            .into_par_iter()
+            .map(|_| AtomicU32::new(1))
+            .collect();
+        (0..firsts.len()).into_par_iter().for_each(|g| {
             let end = firsts.get(g + 1).map_or(entries.len(), |&e| e as usize);
-            &entries[firsts[g] as usize..end]
-        };
-        (0..keyed).into_par_iter().for_each(|g| {
-            for &(_, e) in group(g) {
-                let (si, l) = place(e);
-                remap[offsets[si] + l].store(g as u32, Ordering::Relaxed);
+            let group = &entries[firsts[g] as usize..end];
+            let first = flat(group[0].1);
+            users[first].store(group.len() as u32, Ordering::Relaxed);
+            for &(_, e) in &group[1..] {
+                first_use[flat(e)].store(first as u32, Ordering::Relaxed);
             }
         });
-        // Each keyed vertex from its lowest block, in one parallel pass; the
-        // vertices without a key after them (allocated with them: growing
-        // these arrays would copy them).
-        let slots = keyed + vertices - entries.len();
+        let first_use: Vec<u32> = first_use.into_iter().map(AtomicU32::into_inner).collect();
+        let owns = |f: usize| first_use[f] == u32::MAX;
+        // The vertices each surface uses first take the next slots, in
+        // surface order.
+        let owned: Vec<usize> = (0..surfaces.len())
+            .into_par_iter()
+            .map(|si| (offsets[si]..offsets[si + 1]).filter(|&f| owns(f)).count())
+            .collect();
+        let slot_offsets = prefix_sums(owned.iter().copied());
+        let slots = slot_offsets[surfaces.len()];
         let mut positions = refilled(std::mem::take(&mut arrays.positions), slots, [0.0f32; 3]);
         let mut normals = refilled(std::mem::take(&mut arrays.normals), slots, [0.0f32; 3]);
         let mut key_of_slot = refilled(old_keys, slots, None);
         let mut refs = refilled(old_refs, slots, 1);
+        let mut slot_of = vec![u32::MAX; vertices];
         let world = |p| self.world(p);
-        (positions[..keyed].par_iter_mut().zip(&mut normals[..keyed]))
-            .zip(key_of_slot[..keyed].par_iter_mut().zip(&mut refs[..keyed]))
+        (parts(&mut slot_of, &offsets).into_par_iter())
+            .zip(parts(&mut positions, &slot_offsets))
+            .zip(parts(&mut normals, &slot_offsets))
+            .zip(parts(&mut key_of_slot, &slot_offsets).into_par_iter())
+            .zip(parts(&mut refs, &slot_offsets))
             .enumerate()
-            .for_each(|(g, ((position, normal), (key, refs)))| {
-                let (si, l) = place(entries[firsts[g] as usize].1);
+            .for_each(|(si, ((((slot_of, position), normal), key), refs))| {
                 let s = &surfaces[si].1;
-                *position = world(s.positions[l]);
-                *normal = unit(s.normals[l]);
-                *key = s.keys[l];
-                *refs = group(g).len() as u32;
+                let mut k = 0;
+                for (l, slot) in slot_of.iter_mut().enumerate() {
+                    let f = offsets[si] + l;
+                    if !owns(f) {
+                        continue;
+                    }
+                    *slot = (slot_offsets[si] + k) as u32;
+                    position[k] = world(s.positions[l]);
+                    normal[k] = unit(s.normals[l]);
+                    key[k] = s.keys[l];
+                    refs[k] = users[f].load(Ordering::Relaxed);
+                    k += 1;
+                }
             });
-        // Vertices without a key: a slot each, in block order.
-        let mut slot = keyed;
-        let with_keyless =
-            (0..surfaces.len()).filter(|&si| keyed_counts[si] < surfaces[si].1.keys.len());
-        for si in with_keyless {
-            let s = &surfaces[si].1;
-            for (l, _) in s.keys.iter().enumerate().filter(|(_, k)| k.is_none()) {
-                remap[offsets[si] + l].store(slot as u32, Ordering::Relaxed);
-                positions[slot] = world(s.positions[l]);
-                normals[slot] = unit(s.normals[l]);
-                slot += 1;
-            }
-        }
+        // A vertex used first by an earlier surface has that one's slot.
+        let slot = |f: usize| slot_of[if owns(f) { f } else { first_use[f] as usize }];
         (self.key_of_slot, self.refs) = (key_of_slot, refs);
         self.mesh.positions = positions;
         self.mesh.normals = normals;
         // The key index waits for the first edit.
         self.keys_indexed = false;
-        let remap: Vec<u32> = remap.into_iter().map(AtomicU32::into_inner).collect();
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
         self.mesh.triangles = refilled(
             std::mem::take(&mut arrays.triangles),
@@ -374,9 +385,8 @@ impl LiveMesh {
             [0; 3],
         );
         par_fill(&mut self.mesh.triangles, &firsts, |si, part| {
-            let r = &remap[offsets[si]..offsets[si + 1]];
             for (out, t) in part.iter_mut().zip(&surfaces[si].1.triangles) {
-                *out = t.map(|v| r[v as usize]);
+                *out = t.map(|v| slot(offsets[si] + v as usize));
             }
         });
         self.triangle_owner = refilled(old_owner, firsts[surfaces.len()], (0, 0));
@@ -392,7 +402,7 @@ impl LiveMesh {
             .filter(|(_, (_, s))| !s.triangles.is_empty())
             .map(|(si, (block, _))| {
                 let entry = BlockEntry {
-                    slots: remap[offsets[si]..offsets[si + 1]].to_vec(),
+                    slots: (offsets[si]..offsets[si + 1]).map(slot).collect(),
                     triangles: (firsts[si] as u32..firsts[si + 1] as u32).collect(),
                 };
                 (*block, entry)
@@ -486,9 +496,8 @@ fn prefix_sums(counts: impl Iterator<Item = usize>) -> Vec<usize> {
     sums
 }
 
-/// Fills `out` in parallel: part `i`, `offsets[i]..offsets[i + 1]`, by
-/// `fill(i, part)`.
-fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut [T]) + Sync) {
+/// `out` cut into its parts `offsets[i]..offsets[i + 1]`.
+fn parts<'a, T>(out: &'a mut [T], offsets: &[usize]) -> Vec<&'a mut [T]> {
     let mut parts = Vec::with_capacity(offsets.len().saturating_sub(1));
     let mut rest = out;
     for w in offsets.windows(2) {
@@ -497,6 +506,12 @@ fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut
         rest = tail;
     }
     parts
+}
+
+/// Fills `out` in parallel: part `i`, `offsets[i]..offsets[i + 1]`, by
+/// `fill(i, part)`.
+fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut [T]) + Sync) {
+    parts(out, offsets)
         .into_par_iter()
         .enumerate()
         .for_each(|(i, part)| fill(i, part));
@@ -681,9 +696,7 @@ mod tests {
     }
 
     /// The bulk rebuild sorting packed keys builds the mesh, slot for slot
-    /// and triangle for triangle, that sorting the key pairs builds, with
-    /// the keyed slots first in key order (clip keys last) and then the
-    /// keyless ones.
+    /// and triangle for triangle, that sorting the key pairs builds.
     #[test]
     fn packed_keys_rebuild_the_mesh_the_key_pairs_do() {
         let mut rng = crate::input::rng::SplitMix64::new(17);
@@ -712,30 +725,39 @@ mod tests {
             packed.rebuild_sorting(&surfaces, |k| packing.pack(k));
             let mut pairs = LiveMesh::new([0.5; 3], [1.0; 3]);
             pairs.rebuild_sorting(&surfaces, |k| k);
-            let bits = |m: &LiveMesh| {
-                let mesh = m.mesh();
-                let p: Vec<_> = mesh.positions.iter().map(|p| p.map(f32::to_bits)).collect();
-                let n: Vec<_> = mesh.normals.iter().map(|n| n.map(f32::to_bits)).collect();
-                (
-                    p,
-                    n,
-                    mesh.triangles.clone(),
-                    m.key_of_slot.clone(),
-                    m.refs.clone(),
-                )
-            };
             assert_eq!(bits(&packed), bits(&pairs));
-            let keys: Vec<EdgeKey> = packed.key_of_slot.iter().map_while(|k| *k).collect();
-            assert!(keys.windows(2).all(|w| w[0] < w[1]), "{keys:?}");
-            assert!(packed.key_of_slot[keys.len()..].iter().all(Option::is_none));
         }
+    }
+
+    /// A mesh's arrays as bits: positions, normals, triangles, the key and
+    /// the users of every slot.
+    #[allow(clippy::type_complexity)]
+    fn bits(
+        m: &LiveMesh,
+    ) -> (
+        Vec<[u32; 3]>,
+        Vec<[u32; 3]>,
+        Vec<[u32; 3]>,
+        Vec<Option<EdgeKey>>,
+        Vec<u32>,
+    ) {
+        let mesh = m.mesh();
+        let p: Vec<_> = mesh.positions.iter().map(|p| p.map(f32::to_bits)).collect();
+        let n: Vec<_> = mesh.normals.iter().map(|n| n.map(f32::to_bits)).collect();
+        (
+            p,
+            n,
+            mesh.triangles.clone(),
+            m.key_of_slot.clone(),
+            m.refs.clone(),
+        )
     }
 
     #[test]
     fn a_bulk_rebuild_equals_replacing_block_by_block() {
         let mut rng = crate::input::rng::SplitMix64::new(5);
         for _ in 0..20 {
-            let surfaces: Vec<(u32, BlockSurface)> = (0..rng.below(12) as u32)
+            let mut surfaces: Vec<(u32, BlockSurface)> = (0..rng.below(12) as u32)
                 .map(|b| {
                     let mut s = tilted_strip(rng.below(40) as u64, 1 + rng.below(9) as u64);
                     // Some vertices without a key (as clipping makes).
@@ -745,6 +767,19 @@ mod tests {
                     (3 * b + rng.below(3) as u32, s)
                 })
                 .collect();
+            // Some surfaces tell their seam: every vertex another surface
+            // also has, and some that no other has.
+            let mut uses: HashMap<EdgeKey, usize> = HashMap::new();
+            for k in surfaces.iter().flat_map(|(_, s)| s.keys.iter().flatten()) {
+                *uses.entry(*k).or_default() += 1;
+            }
+            for (_, s) in surfaces.iter_mut() {
+                if rng.below(2) == 0 {
+                    s.seam = (s.keys.iter())
+                        .map(|k| k.is_some_and(|k| uses[&k] > 1) || rng.below(4) == 0)
+                        .collect();
+                }
+            }
             let mut one = LiveMesh::new([0.5; 3], [1.0; 3]);
             // A stale mesh first, larger than the new one and edited since
             // its rebuild: the next rebuild forgets it (its arrays reused).
@@ -761,7 +796,9 @@ mod tests {
                 by_block.replace(*b, s);
             }
             by_block.finish_frame();
-            assert_eq!(surface(&one), surface(&by_block));
+            // Slot for slot: the rebuild numbers vertices in order of first
+            // use, as replacing from an empty mesh does.
+            assert_eq!(bits(&one), bits(&by_block));
             assert_eq!(one.live_vertices(), by_block.live_vertices());
             // Editing after a rebuild works as after replacing.
             for m in [&mut one, &mut by_block] {
