@@ -129,7 +129,9 @@ impl LiveMesh {
         [0, 1, 2].map(|i| (self.origin[i] + self.spacing[i] * p[i] as f64) as f32)
     }
 
-    fn allocate(&mut self, key: Option<EdgeKey>) -> u32 {
+    /// A slot for a new vertex with `key`, indexed by it when `shared` (a
+    /// vertex only its block makes is found through the block's own slots).
+    fn allocate(&mut self, key: Option<EdgeKey>, shared: bool) -> u32 {
         let slot = if let Some(s) = self.free.pop() {
             self.key_of_slot[s as usize] = key;
             s
@@ -140,7 +142,7 @@ impl LiveMesh {
             self.refs.push(0);
             (self.refs.len() - 1) as u32
         };
-        if let Some(k) = key.filter(|_| self.keys_indexed) {
+        if let Some(k) = key.filter(|_| shared && self.keys_indexed) {
             self.slot_of_key.insert(k, slot);
         }
         slot
@@ -186,9 +188,11 @@ impl LiveMesh {
                     old.slots[j]
                 }
                 None => {
-                    let s = match key.and_then(|k| self.slot_of_key.get(&k).copied()) {
+                    let shared = surface.may_share(i);
+                    let found = key.filter(|_| shared);
+                    let s = match found.and_then(|k| self.slot_of_key.get(&k).copied()) {
                         Some(s) => s,
-                        None => self.allocate(*key),
+                        None => self.allocate(*key, shared),
                     };
                     self.refs[s as usize] += 1;
                     s
@@ -423,7 +427,10 @@ impl LiveMesh {
                 continue;
             }
             if let Some(k) = self.key_of_slot[i].take() {
-                if self.keys_indexed {
+                // The index may name another slot of the key: within a
+                // frame, a block making the vertex as its own and a coarser
+                // leaf making it as shared may replace each other.
+                if self.keys_indexed && self.slot_of_key.get(&k) == Some(&s) {
                     self.slot_of_key.remove(&k);
                 }
             }
@@ -800,13 +807,48 @@ mod tests {
             // use, as replacing from an empty mesh does.
             assert_eq!(bits(&one), bits(&by_block));
             assert_eq!(one.live_vertices(), by_block.live_vertices());
-            // Editing after a rebuild works as after replacing.
+            // Editing after a rebuild works as after replacing: a block
+            // removed, one marched again, a new one (sharing no vertex a
+            // live block has as its own, as blocks never do).
             for m in [&mut one, &mut by_block] {
                 m.replace(1, &BlockSurface::default());
-                m.replace(2, &strip(20, 4));
+                if let Some((b, s)) = surfaces.last() {
+                    m.replace(*b, s);
+                }
+                m.replace(200, &tilted_strip(1000, 4));
                 m.finish_frame();
             }
             assert_eq!(surface(&one), surface(&by_block));
+            assert_eq!(one.live_vertices(), by_block.live_vertices());
+        }
+    }
+
+    /// A block's own vertex, replaced within a frame by a coarser leaf
+    /// making it as shared, stays found by key for the next blocks sharing
+    /// it (the leaving block's slot does not unindex the leaf's).
+    #[test]
+    fn an_own_vertex_handed_to_a_shared_one_stays_indexed() {
+        let mut own = tilted_strip(0, 6);
+        own.seam = vec![false; own.keys.len()];
+        for order in [[0, 1], [1, 0]] {
+            let mut live = LiveMesh::new([1.0; 3], [0.0; 3]);
+            live.replace(1, &own);
+            live.finish_frame();
+            for step in order {
+                match step {
+                    0 => live.replace(2, &tilted_strip(0, 6)),
+                    _ => live.replace(1, &BlockSurface::default()),
+                }
+            }
+            live.finish_frame();
+            live.replace(3, &tilted_strip(3, 6));
+            live.finish_frame();
+            let mut fresh = LiveMesh::new([1.0; 3], [0.0; 3]);
+            fresh.replace(2, &tilted_strip(0, 6));
+            fresh.replace(3, &tilted_strip(3, 6));
+            fresh.finish_frame();
+            assert_eq!(surface(&live), surface(&fresh), "{order:?}");
+            assert_eq!(live.live_vertices(), fresh.live_vertices(), "{order:?}");
         }
     }
 
