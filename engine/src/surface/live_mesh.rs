@@ -266,22 +266,9 @@ impl LiveMesh {
     /// state [`LiveMesh::replace`] would reach from an empty mesh replacing
     /// them in order (slots in order of first use), built in bulk for
     /// frames that rebuild every block. Only the vertices on a block's seam
-    /// are matched, by a parallel sort of their keys instead of one hash
-    /// lookup per vertex; a block's other vertices are its own.
+    /// are matched by key, in a few maps, each for a share of the keys and
+    /// filled by its own thread; a block's other vertices are its own.
     pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
-        match KeyPacking::of(surfaces) {
-            Some(packing) => self.rebuild_sorting(surfaces, |k| packing.pack(k)),
-            None => self.rebuild_sorting(surfaces, |k| k),
-        }
-    }
-
-    /// [`LiveMesh::rebuild`] sorting the seam vertices by `sort_key` of
-    /// their keys (monotone: it orders keys as they order themselves).
-    fn rebuild_sorting<K: Ord + Copy + Default + Send + Sync>(
-        &mut self,
-        surfaces: &[(u32, BlockSurface)],
-        sort_key: impl Fn(EdgeKey) -> K + Sync,
-    ) {
         // The old mesh's arrays are refilled in place (no fresh pages to
         // fault in, no old ones to unmap).
         let mut old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
@@ -296,30 +283,8 @@ impl LiveMesh {
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
-        let flat = |e: u64| offsets[(e >> 32) as usize] + e as u32 as usize;
-        // Every seam vertex as (sort key, surface · 2³² + local index),
-        // sorted: equal keys are adjacent, in surface order.
-        let seam_counts: Vec<usize> = (surfaces.par_iter())
-            .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
-            .collect();
-        let entry_offsets = prefix_sums(seam_counts.iter().copied());
-        let mut entries = vec![(K::default(), 0u64); entry_offsets[surfaces.len()]];
-        par_fill(&mut entries, &entry_offsets, |si, part| {
-            let s = &surfaces[si].1;
-            let seam = (0..s.keys.len()).filter(|&l| s.may_share(l));
-            for (e, l) in part.iter_mut().zip(seam) {
-                let key = s.keys[l].expect("a seam vertex has a key");
-                *e = (sort_key(key), (si as u64) << 32 | l as u64);
-            }
-        });
-        entries.par_sort_unstable();
-        // The first entry of each key is the vertex's first use: it takes
-        // the slot; the later ones (`first_use`) are sent to it.
-        let firsts: Vec<u32> = (0..entries.len())
-            .into_par_iter()
-            .filter(|&i| i == 0 || entries[i].0 != entries[i - 1].0)
-            .map(|i| i as u32)
-            .collect();
+        // A seam vertex used first by an earlier surface is sent to that
+        // use (`first_use`), which counts its users.
         let first_use: Vec<AtomicU32> = (0..vertices)
             .into_par_iter()
             .map(|_| AtomicU32::new(u32::MAX))
@@ -328,13 +293,30 @@ impl LiveMesh {
             .into_par_iter()
             .map(|_| AtomicU32::new(1))
             .collect();
-        (0..firsts.len()).into_par_iter().for_each(|g| {
-            let end = firsts.get(g + 1).map_or(entries.len(), |&e| e as usize);
-            let group = &entries[firsts[g] as usize..end];
-            let first = flat(group[0].1);
-            users[first].store(group.len() as u32, Ordering::Relaxed);
-            for &(_, e) in &group[1..] {
-                first_use[flat(e)].store(first as u32, Ordering::Relaxed);
+        let seam: usize = (surfaces.par_iter())
+            .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
+            .sum();
+        let shards = rayon::current_num_threads().max(1);
+        (0..shards).into_par_iter().for_each(|shard| {
+            let mut first: HashMap<EdgeKey, u32> = HashMap::with_capacity(seam / shards * 5 / 4);
+            for (si, (_, s)) in surfaces.iter().enumerate() {
+                for (l, key) in s.keys.iter().enumerate() {
+                    let Some(k) = *key else { continue };
+                    if shard_of(k, shards) != shard || !s.may_share(l) {
+                        continue;
+                    }
+                    let f = (offsets[si] + l) as u32;
+                    match first.entry(k) {
+                        hashbrown::hash_map::Entry::Vacant(e) => {
+                            e.insert(f);
+                        }
+                        hashbrown::hash_map::Entry::Occupied(e) => {
+                            let owner = *e.get();
+                            first_use[f as usize].store(owner, Ordering::Relaxed);
+                            users[owner as usize].fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
             }
         });
         let first_use: Vec<u32> = first_use.into_iter().map(AtomicU32::into_inner).collect();
@@ -524,44 +506,11 @@ fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut
         .for_each(|(i, part)| fill(i, part));
 }
 
-/// Edge keys as one `u64` ordered as the keys are: `(i, j)` as `i·m + j`
-/// for lattice indices below `m`, the clip keys `(u64::MAX, n)` after them
-/// as `m² + n`; when that fits (lattices up to 2³² padded points).
-#[derive(Clone, Copy, Debug)]
-struct KeyPacking {
-    m: u64,
-}
-
-impl KeyPacking {
-    /// The packing for the keys of `surfaces`, if they fit one.
-    fn of(surfaces: &[(u32, BlockSurface)]) -> Option<Self> {
-        let (edge, clip) = surfaces
-            .par_iter()
-            .flat_map_iter(|(_, s)| s.keys.iter().flatten())
-            .fold(
-                || (0u64, 0u64),
-                |(edge, clip), &(i, j)| {
-                    if i == u64::MAX {
-                        (edge, clip.max(j))
-                    } else {
-                        (edge.max(i).max(j), clip)
-                    }
-                },
-            )
-            .reduce(|| (0, 0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
-        let m = edge.checked_add(1)?;
-        m.checked_mul(m)?.checked_add(clip)?;
-        Some(KeyPacking { m })
-    }
-
-    #[inline]
-    fn pack(self, (i, j): EdgeKey) -> u64 {
-        if i == u64::MAX {
-            self.m * self.m + j
-        } else {
-            i * self.m + j
-        }
-    }
+/// The map of [`LiveMesh::rebuild`] among `shards` that holds key `k`.
+#[inline]
+fn shard_of((i, j): EdgeKey, shards: usize) -> usize {
+    let h = (i ^ j.rotate_left(32)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    ((h >> 32) as usize * shards) >> 32
 }
 
 /// `n / |n|`, or zero.
@@ -702,10 +651,10 @@ mod tests {
         }
     }
 
-    /// The bulk rebuild sorting packed keys builds the mesh, slot for slot
-    /// and triangle for triangle, that sorting the key pairs builds.
+    /// The bulk rebuild builds the same mesh, slot for slot and triangle
+    /// for triangle, whatever the number of threads (and so of key maps).
     #[test]
-    fn packed_keys_rebuild_the_mesh_the_key_pairs_do() {
+    fn rebuilds_do_not_depend_on_the_threads() {
         let mut rng = crate::input::rng::SplitMix64::new(17);
         for _ in 0..20 {
             let surfaces: Vec<(u32, BlockSurface)> = (0..1 + rng.below(12) as u32)
@@ -727,12 +676,16 @@ mod tests {
                     (7 * (12 - b) + rng.below(5) as u32, s)
                 })
                 .collect();
-            let packing = KeyPacking::of(&surfaces).expect("small keys pack");
-            let mut packed = LiveMesh::new([0.5; 3], [1.0; 3]);
-            packed.rebuild_sorting(&surfaces, |k| packing.pack(k));
-            let mut pairs = LiveMesh::new([0.5; 3], [1.0; 3]);
-            pairs.rebuild_sorting(&surfaces, |k| k);
-            assert_eq!(bits(&packed), bits(&pairs));
+            let rebuilt = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("a thread pool");
+                let mut m = LiveMesh::new([0.5; 3], [1.0; 3]);
+                pool.install(|| m.rebuild(&surfaces));
+                bits(&m)
+            };
+            assert_eq!(rebuilt(1), rebuilt(3));
         }
     }
 
