@@ -66,10 +66,9 @@ pub struct LiveMesh {
     mesh: Mesh,
     spacing: [f64; 3],
     origin: [f64; 3],
-    /// The slot of every key, when `keys_indexed` (a bulk rebuild leaves
-    /// it to the first edit, which rebuilds it from `key_of_slot`).
-    slot_of_key: HashMap<EdgeKey, u32>,
-    keys_indexed: bool,
+    /// The slot of every key another block may make too (a block's own
+    /// vertices are found through its own slots).
+    slot_of_key: KeyIndex,
     key_of_slot: Vec<Option<EdgeKey>>,
     /// Blocks using each slot.
     refs: Vec<u32>,
@@ -88,8 +87,7 @@ impl LiveMesh {
             mesh: Mesh::default(),
             spacing,
             origin,
-            slot_of_key: HashMap::new(),
-            keys_indexed: true,
+            slot_of_key: KeyIndex::default(),
             key_of_slot: Vec::new(),
             refs: Vec::new(),
             free: Vec::new(),
@@ -142,7 +140,7 @@ impl LiveMesh {
             self.refs.push(0);
             (self.refs.len() - 1) as u32
         };
-        if let Some(k) = key.filter(|_| shared && self.keys_indexed) {
+        if let Some(k) = key.filter(|_| shared) {
             self.slot_of_key.insert(k, slot);
         }
         slot
@@ -171,7 +169,6 @@ impl LiveMesh {
     /// global key index and the other blocks' bookkeeping are touched only
     /// for what really changed.
     pub fn replace(&mut self, block: u32, surface: &BlockSurface) {
-        self.index_keys();
         let old = self.blocks.remove(&block).unwrap_or_default();
         let old_index: HashMap<EdgeKey, usize> = old
             .slots
@@ -190,7 +187,7 @@ impl LiveMesh {
                 None => {
                     let shared = surface.may_share(i);
                     let found = key.filter(|_| shared);
-                    let s = match found.and_then(|k| self.slot_of_key.get(&k).copied()) {
+                    let s = match found.and_then(|k| self.slot_of_key.get(k)) {
                         Some(s) => s,
                         None => self.allocate(*key, shared),
                     };
@@ -249,19 +246,6 @@ impl LiveMesh {
         }
     }
 
-    /// Builds the key index if a rebuild left it out.
-    fn index_keys(&mut self) {
-        if self.keys_indexed {
-            return;
-        }
-        let keyed = &self.key_of_slot;
-        self.slot_of_key = (0..keyed.len())
-            .into_par_iter()
-            .filter_map(|s| keyed[s].map(|k| (k, s as u32)))
-            .collect();
-        self.keys_indexed = true;
-    }
-
     /// Replaces everything by the given block surfaces (distinct ids): the
     /// state [`LiveMesh::replace`] would reach from an empty mesh replacing
     /// them in order (slots in order of first use), built in bulk for
@@ -297,8 +281,13 @@ impl LiveMesh {
             .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
             .sum();
         let shards = rayon::current_num_threads().max(1);
-        (0..shards).into_par_iter().for_each(|shard| {
-            let mut first: HashMap<EdgeKey, u32> = HashMap::with_capacity(seam / shards * 5 / 4);
+        // The old index's maps, emptied, lend their tables.
+        let mut maps = std::mem::take(&mut old.slot_of_key.shards);
+        maps.resize_with(shards, HashMap::new);
+        maps.truncate(shards);
+        maps.par_iter_mut().enumerate().for_each(|(shard, first)| {
+            first.clear();
+            first.reserve(seam / shards * 5 / 4);
             for (si, (_, s)) in surfaces.iter().enumerate() {
                 for (l, key) in s.keys.iter().enumerate() {
                     let Some(k) = *key else { continue };
@@ -362,8 +351,13 @@ impl LiveMesh {
         (self.key_of_slot, self.refs) = (key_of_slot, refs);
         self.mesh.positions = positions;
         self.mesh.normals = normals;
-        // The key index waits for the first edit.
-        self.keys_indexed = false;
+        // The maps become the key index: each key's first use names its slot.
+        maps.par_iter_mut().for_each(|m| {
+            for v in m.values_mut() {
+                *v = slot_of[*v as usize];
+            }
+        });
+        self.slot_of_key = KeyIndex { shards: maps };
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
         self.mesh.triangles = refilled(
             std::mem::take(&mut arrays.triangles),
@@ -412,9 +406,7 @@ impl LiveMesh {
                 // The index may name another slot of the key: within a
                 // frame, a block making the vertex as its own and a coarser
                 // leaf making it as shared may replace each other.
-                if self.keys_indexed && self.slot_of_key.get(&k) == Some(&s) {
-                    self.slot_of_key.remove(&k);
-                }
+                self.slot_of_key.remove_if(k, s);
             }
             self.mesh.normals[i] = [0.0; 3];
             self.free.push(s);
@@ -451,11 +443,7 @@ impl LiveMesh {
         self.key_of_slot.truncate(w);
         self.refs.truncate(w);
         self.free.clear();
-        if self.keys_indexed {
-            for s in self.slot_of_key.values_mut() {
-                *s = remap[*s as usize];
-            }
-        }
+        self.slot_of_key.renumber(&remap);
         for t in &mut self.mesh.triangles {
             *t = t.map(|v| remap[v as usize]);
         }
@@ -504,6 +492,48 @@ fn par_fill<T: Send>(out: &mut [T], offsets: &[usize], fill: impl Fn(usize, &mut
         .into_par_iter()
         .enumerate()
         .for_each(|(i, part)| fill(i, part));
+}
+
+/// Slots by key, in maps each holding a share of the keys (as many as the
+/// rebuild that made them had threads, so that each filled its own).
+#[derive(Debug, Default)]
+struct KeyIndex {
+    shards: Vec<HashMap<EdgeKey, u32>>,
+}
+
+impl KeyIndex {
+    /// The map holding `k` (the first one made when there is none).
+    fn map(&mut self, k: EdgeKey) -> &mut HashMap<EdgeKey, u32> {
+        if self.shards.is_empty() {
+            self.shards.push(HashMap::new());
+        }
+        let n = self.shards.len();
+        &mut self.shards[shard_of(k, n)]
+    }
+
+    fn get(&self, k: EdgeKey) -> Option<u32> {
+        let n = self.shards.len();
+        (n > 0).then(|| self.shards[shard_of(k, n)].get(&k).copied())?
+    }
+
+    fn insert(&mut self, k: EdgeKey, slot: u32) {
+        self.map(k).insert(k, slot);
+    }
+
+    /// Forgets `k` if it names `slot`.
+    fn remove_if(&mut self, k: EdgeKey, slot: u32) {
+        let map = self.map(k);
+        if map.get(&k) == Some(&slot) {
+            map.remove(&k);
+        }
+    }
+
+    /// Every slot `s` becomes `remap[s]`.
+    fn renumber(&mut self, remap: &[u32]) {
+        for s in self.shards.iter_mut().flat_map(|m| m.values_mut()) {
+            *s = remap[*s as usize];
+        }
+    }
 }
 
 /// The map of [`LiveMesh::rebuild`] among `shards` that holds key `k`.
@@ -761,14 +791,16 @@ mod tests {
             assert_eq!(bits(&one), bits(&by_block));
             assert_eq!(one.live_vertices(), by_block.live_vertices());
             // Editing after a rebuild works as after replacing: a block
-            // removed, one marched again, a new one (sharing no vertex a
-            // live block has as its own, as blocks never do).
+            // removed, one marched again, new ones.
             for m in [&mut one, &mut by_block] {
                 m.replace(1, &BlockSurface::default());
                 if let Some((b, s)) = surfaces.last() {
                     m.replace(*b, s);
                 }
                 m.replace(200, &tilted_strip(1000, 4));
+                // One sharing vertices through the key index (the rebuild's
+                // maps, in `one`).
+                m.replace(300, &tilted_strip(20, 4));
                 m.finish_frame();
             }
             assert_eq!(surface(&one), surface(&by_block));
