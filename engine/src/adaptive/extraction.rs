@@ -368,7 +368,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         };
         let mut jobs: Vec<Job> = Vec::new();
         if all {
-            layout.for_each_block(selection, roots, |id, now| jobs.push(job(id, now)));
+            let blocks = layout.blocks(selection, roots);
+            jobs.extend(blocks.into_iter().map(|(id, now)| job(id, now)));
         } else {
             jobs.extend(
                 dirty

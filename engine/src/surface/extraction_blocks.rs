@@ -221,6 +221,26 @@ impl BlockLayout {
         }
     }
 
+    /// Every current block as `(id, block)`, in the order of
+    /// [`BlockLayout::for_each_block`], the roots walked in parallel.
+    pub fn blocks(&self, selection: &Selection, roots: &[Tet]) -> Vec<(u32, BlockNow)> {
+        use rayon::prelude::*;
+        // Roots in groups, one list each: a root holds few blocks.
+        const ROOTS: usize = 64;
+        (0..roots.len().div_ceil(ROOTS))
+            .into_par_iter()
+            .flat_map_iter(|g| {
+                let mut out = Vec::new();
+                for root in g * ROOTS..((g + 1) * ROOTS).min(roots.len()) {
+                    self.walk_root(selection, roots, root, |_| true, &mut |id, now| {
+                        out.push((id, now))
+                    });
+                }
+                out
+            })
+            .collect()
+    }
+
     /// Calls `f(id, block)` for every current block.
     pub fn for_each_block(
         &self,
@@ -511,6 +531,8 @@ mod tests {
         let mut rng = SplitMix64::new(7);
         let mut all = Vec::new();
         layout.for_each_block(sel, &roots, |id, b| all.push((id, b)));
+        // The parallel listing is the walk's, in its order.
+        assert_eq!(layout.blocks(sel, &roots), all);
         // Random points, and split centres (they lie on bisecting planes).
         let centres: Vec<Point> = sel.split_diamonds().take(300).collect();
         let random =
