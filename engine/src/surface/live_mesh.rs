@@ -108,13 +108,6 @@ impl LiveMesh {
         self.refs.len() - self.free.len()
     }
 
-    /// Removes everything.
-    pub fn clear(&mut self) {
-        let old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
-        // The blocks' lists (tens of thousands) freed by every thread.
-        old.blocks.into_par_iter().for_each(drop);
-    }
-
     /// Sets a slot's position (padded index units, placed in the world)
     /// and its normal (unnormalised).
     fn set_vertex(&mut self, slot: u32, position: [f32; 3], normal: [f32; 3]) {
@@ -267,48 +260,9 @@ impl LiveMesh {
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
-        // A seam vertex used first by an earlier surface is sent to that
-        // use (`first_use`), which counts its users.
-        let first_use: Vec<AtomicU32> = (0..vertices)
-            .into_par_iter()
-            .map(|_| AtomicU32::new(u32::MAX))
-            .collect();
-        let users: Vec<AtomicU32> = (0..vertices)
-            .into_par_iter()
-            .map(|_| AtomicU32::new(1))
-            .collect();
-        let seam: usize = (surfaces.par_iter())
-            .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
-            .sum();
-        let shards = rayon::current_num_threads().max(1);
         // The old index's maps, emptied, lend their tables.
         let mut maps = std::mem::take(&mut old.slot_of_key.shards);
-        maps.resize_with(shards, HashMap::new);
-        maps.truncate(shards);
-        maps.par_iter_mut().enumerate().for_each(|(shard, first)| {
-            first.clear();
-            first.reserve(seam / shards * 5 / 4);
-            for (si, (_, s)) in surfaces.iter().enumerate() {
-                for (l, key) in s.keys.iter().enumerate() {
-                    let Some(k) = *key else { continue };
-                    if shard_of(k, shards) != shard || !s.may_share(l) {
-                        continue;
-                    }
-                    let f = (offsets[si] + l) as u32;
-                    match first.entry(k) {
-                        hashbrown::hash_map::Entry::Vacant(e) => {
-                            e.insert(f);
-                        }
-                        hashbrown::hash_map::Entry::Occupied(e) => {
-                            let owner = *e.get();
-                            first_use[f as usize].store(owner, Ordering::Relaxed);
-                            users[owner as usize].fetch_add(1, Ordering::Relaxed);
-                        }
-                    }
-                }
-            }
-        });
-        let first_use: Vec<u32> = first_use.into_iter().map(AtomicU32::into_inner).collect();
+        let (first_use, users) = match_seams(surfaces, &offsets, &mut maps);
         let owns = |f: usize| first_use[f] == u32::MAX;
         // The vertices each surface uses first take the next slots, in
         // surface order.
@@ -453,6 +407,58 @@ impl LiveMesh {
             }
         }
     }
+}
+
+/// Matches the seam vertices of `surfaces` (flat numbering by `offsets`)
+/// by key, in `maps` (one per thread, each for a share of the keys and
+/// filled in surface order, left mapping every key to its first use):
+/// per vertex, the first use of its key if an earlier surface has it
+/// (`u32::MAX` otherwise), and per first use the number of users.
+fn match_seams(
+    surfaces: &[(u32, BlockSurface)],
+    offsets: &[usize],
+    maps: &mut Vec<HashMap<EdgeKey, u32>>,
+) -> (Vec<u32>, Vec<AtomicU32>) {
+    let vertices = offsets[surfaces.len()];
+    let first_use: Vec<AtomicU32> = (0..vertices)
+        .into_par_iter()
+        .map(|_| AtomicU32::new(u32::MAX))
+        .collect();
+    let users: Vec<AtomicU32> = (0..vertices)
+        .into_par_iter()
+        .map(|_| AtomicU32::new(1))
+        .collect();
+    let seam: usize = (surfaces.par_iter())
+        .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
+        .sum();
+    let shards = rayon::current_num_threads().max(1);
+    maps.resize_with(shards, HashMap::new);
+    maps.truncate(shards);
+    maps.par_iter_mut().enumerate().for_each(|(shard, first)| {
+        first.clear();
+        first.reserve(seam / shards * 5 / 4);
+        for (si, (_, s)) in surfaces.iter().enumerate() {
+            for (l, key) in s.keys.iter().enumerate() {
+                let Some(k) = *key else { continue };
+                if shard_of(k, shards) != shard || !s.may_share(l) {
+                    continue;
+                }
+                let f = (offsets[si] + l) as u32;
+                match first.entry(k) {
+                    hashbrown::hash_map::Entry::Vacant(e) => {
+                        e.insert(f);
+                    }
+                    hashbrown::hash_map::Entry::Occupied(e) => {
+                        let owner = *e.get();
+                        first_use[f as usize].store(owner, Ordering::Relaxed);
+                        users[owner as usize].fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+    });
+    let first_use = first_use.into_iter().map(AtomicU32::into_inner).collect();
+    (first_use, users)
 }
 
 /// `v` holding `n` copies of `value`, in `v`'s allocation where it is large
