@@ -221,8 +221,8 @@ impl BlockLayout {
         }
     }
 
-    /// Every current block as `(id, block)`, in the order of
-    /// [`BlockLayout::for_each_block`], the roots walked in parallel.
+    /// Every current block as `(id, block)`, root by root in order (the
+    /// roots walked in parallel).
     pub fn blocks(&self, selection: &Selection, roots: &[Tet]) -> Vec<(u32, BlockNow)> {
         use rayon::prelude::*;
         // Roots in groups, one list each: a root holds few blocks.
@@ -239,18 +239,6 @@ impl BlockLayout {
                 out
             })
             .collect()
-    }
-
-    /// Calls `f(id, block)` for every current block.
-    pub fn for_each_block(
-        &self,
-        selection: &Selection,
-        roots: &[Tet],
-        mut f: impl FnMut(u32, BlockNow),
-    ) {
-        for root in 0..roots.len() {
-            self.walk_root(selection, roots, root, |_| true, &mut f);
-        }
     }
 
     /// Calls `f(id)` for every current block that contains `x` (closed).
@@ -530,8 +518,10 @@ mod tests {
         assert!(sel.split_keys().len() > 100);
         let mut rng = SplitMix64::new(7);
         let mut all = Vec::new();
-        layout.for_each_block(sel, &roots, |id, b| all.push((id, b)));
-        // The parallel listing is the walk's, in its order.
+        for root in 0..roots.len() {
+            layout.walk_root(sel, &roots, root, |_| true, &mut |id, b| all.push((id, b)));
+        }
+        // The parallel listing is the walk's, root by root, in its order.
         assert_eq!(layout.blocks(sel, &roots), all);
         // Random points, and split centres (they lie on bisecting planes).
         let centres: Vec<Point> = sel.split_diamonds().take(300).collect();
@@ -562,8 +552,7 @@ mod tests {
         let roots = root_tetrahedra(&lattice);
         let sel = Selection::new(&lattice);
         // Nothing split: every root is a leaf block.
-        let mut all = Vec::new();
-        layout.for_each_block(&sel, &roots, |id, b| all.push((id, b)));
+        let all = layout.blocks(&sel, &roots);
         assert_eq!(all.len(), roots.len());
         for (id, b) in &all {
             assert_eq!(layout.block_now(&sel, &roots, *id), *b);
