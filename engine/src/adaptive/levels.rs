@@ -4,8 +4,8 @@
 //! or merged (all of them after a rebuild).
 
 use super::{AdaptiveEngine, VolumeSource};
+use crate::diamond::Point;
 use crate::diamond::{odd_axes, vertex_offsets};
-use crate::diamond::{unkey, Point};
 use hashbrown::HashSet;
 use rayon::prelude::*;
 use std::sync::atomic::Ordering as AtomicOrdering;
@@ -67,11 +67,10 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         if every {
             // In key order (z slabs, then y rows): neighbouring diamonds
             // share points and pages.
-            let mut keys: Vec<u64> = self.selection.split_keys().iter().copied().collect();
-            keys.par_sort_unstable();
-            keys.par_iter().for_each(|&k| {
-                let lv = self.lattice.level_of(unkey(k)) as u8;
-                for p in self.diamond_points(unkey(k)) {
+            let centres = self.selection.split_points_in_order();
+            centres.par_iter().for_each(|&c| {
+                let lv = self.lattice.level_of(c) as u8;
+                for p in self.diamond_points(c) {
                     self.display_level
                         .entry(p)
                         .fetch_max(lv, AtomicOrdering::Relaxed);

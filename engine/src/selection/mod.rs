@@ -316,6 +316,27 @@ impl Selection {
         &self.split
     }
 
+    /// The split diamonds' centres in key order (z, then y, then x), read
+    /// off the split bits in parallel: a pass over one bit per padded point
+    /// costs less than collecting and sorting the hash set.
+    pub fn split_points_in_order(&self) -> Vec<Point> {
+        use rayon::prelude::*;
+        let [px, py, _] = self.padded;
+        self.split_bits
+            .par_chunks(1024)
+            .enumerate()
+            .flat_map_iter(|(c, words)| {
+                words.iter().enumerate().flat_map(move |(j, &word)| {
+                    let base = (c * 1024 + j) * 64;
+                    BitsOf(word).map(move |b| {
+                        let i = base + b as usize;
+                        [i % px, i / px % py, i / (px * py)].map(|c| c as u32)
+                    })
+                })
+            })
+            .collect()
+    }
+
     /// The split set as a sorted list (for comparisons in tests).
     pub fn sorted_keys(&self) -> Vec<u64> {
         let mut v: Vec<u64> = self.split.iter().copied().collect();
@@ -404,6 +425,22 @@ impl Selection {
     }
 }
 
+/// The set bits of a word, lowest first.
+struct BitsOf(u64);
+
+impl Iterator for BitsOf {
+    type Item = u32;
+
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        (self.0 != 0).then(|| {
+            let b = self.0.trailing_zeros();
+            self.0 &= self.0 - 1;
+            b
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -411,6 +448,39 @@ mod tests {
     use crate::diamond::bounds::DiamondMeta;
     use crate::input::synthetic::{generate, Synthetic};
     use crate::EncodedVolume;
+
+    /// The centres read off the split bits are the split set's, in key
+    /// order, after growth from scratch and after updates that split and
+    /// merge (on a padded grid whose rows are no multiple of 64 bits).
+    #[test]
+    fn split_points_in_order_are_the_sorted_split_set() {
+        let volume = generate(Synthetic::MarschnerLobb, 27);
+        let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        let r = Refinement::of(&encoded, &meta);
+        let (lo, hi) = encoded.world_box();
+        let p = SelectionParams {
+            iso: Synthetic::MarschnerLobb.default_iso(),
+            tau: 0.5,
+            budget: None,
+        };
+        let fitted = Camera::fit(lo, hi, View::Iso, 800, 600, 45.0);
+        let mut close = fitted;
+        close.eye = std::array::from_fn(|i| 0.4 * fitted.eye[i] + 0.6 * fitted.target[i]);
+        let mut stats = SelectionStats::default();
+        let mut sel = Selection::from_scratch_over(&r, &fitted.view_params(), &p, &mut stats);
+        let check = |sel: &Selection, what: &str| {
+            let want: Vec<Point> = sel.sorted_keys().into_iter().map(unkey).collect();
+            assert!(want.len() > 100, "{what}: {} split", want.len());
+            assert_eq!(sel.split_points_in_order(), want, "{what}");
+        };
+        check(&sel, "from scratch");
+        for (view, what) in [(close, "closer"), (fitted, "back")] {
+            let s = sel.update(&r, &view.view_params(), &p);
+            assert!(s.splits + s.merges > 0, "{what}: nothing changed");
+            check(&sel, what);
+        }
+    }
 
     /// The prefetch pass hands each near frontier diamond out once while
     /// it stays on the frontier, and gives the frontier's largest error.
