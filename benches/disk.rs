@@ -108,7 +108,7 @@ fn orbits(dir: &Path) {
                 times.push(1e3 * t.elapsed().as_secs_f64());
             }
         }
-        eprintln!("MNI orbit selection alone: {:.1} ms median, {changes} splits and merges, {} split at the end", median(times), sel.split_keys().len());
+        eprintln!("MNI orbit selection alone: {:.1} ms median, {changes} splits and merges, {} split at the end", median(times), sel.split_count());
     }
     let mut memory = AdaptiveEngine::new(Arc::new(encoded), Arc::new(meta), params);
     let (sel, frame) = orbit(lo, hi, |c| memory.update(c).1);

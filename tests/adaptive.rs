@@ -647,7 +647,7 @@ fn the_extraction_leaf_walk_lists_the_leaves_with_level_and_split_vertex() {
     e.update(&cam);
     let lattice = e.encoded().lattice;
     let sel = e.selection();
-    assert!(sel.split_keys().len() > 100);
+    assert!(sel.split_count() > 100);
     let mut leaves = 0;
     for root in sel.roots() {
         let mut want = Vec::new();

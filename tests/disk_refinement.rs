@@ -412,10 +412,7 @@ fn progressive_updates_converge_to_the_blocking_result() {
             disk.selection().sorted_keys(),
             "{what}"
         );
-        assert_eq!(
-            ms.selection.split_diamonds,
-            disk.selection().split_keys().len()
-        );
+        assert_eq!(ms.selection.split_diamonds, disk.selection().split_count());
     }
     // The first frame of a cold engine cannot have had the fine chunks.
     assert!(first_pending[0] > 0, "{first_pending:?}");

@@ -295,7 +295,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // A change touching a large part of the mesh (a new τ, the viewer's
         // first refinement from its preview) is several times cheaper
         // rebuilt in bulk than edited block by block.
-        let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_keys().len();
+        let sweeping = changes.len() * REBUILD_FRACTION > self.selection.split_count();
         let relevel_all = scratch || sweeping;
         // A new isovalue changes every block's triangles but only the
         // levels of the frame's splits and merges.

@@ -1,5 +1,5 @@
 //! Single edits of a [`Selection`]: splitting or merging one diamond, which
-//! keeps the split set and bits, the frontier sets, the leaf count, the
+//! keeps the split bits and their count, the frontier sets, the leaf count, the
 //! list of changes and (while they are maintained) the frontier entries in
 //! step; and deriving the frontier entries of a new selection at once.
 
@@ -16,11 +16,12 @@ impl Selection {
         let lattice = r.lattice;
         let k = key(d.centre);
         debug_assert!(d.parents(lattice).iter().all(|&p| self.is_split(p)));
-        if !self.split.insert(k) {
+        let (w, m) = self.bit(d.centre);
+        if self.split_bits[w] & m != 0 {
             return;
         }
-        let (w, m) = self.bit(d.centre);
         self.split_bits[w] |= m;
+        self.split_count += 1;
         self.changed.push(d.centre);
         self.leaf_tets += d.tet_count();
         self.splittable.remove(&k);
@@ -53,11 +54,12 @@ impl Selection {
     pub(super) fn merge<M: DiamondBounds + ?Sized>(&mut self, r: &Refinement<M>, d: &Diamond) {
         let lattice = r.lattice;
         let k = key(d.centre);
-        if !self.split.remove(&k) {
+        let (w, m) = self.bit(d.centre);
+        if self.split_bits[w] & m == 0 {
             return;
         }
-        let (w, m) = self.bit(d.centre);
         self.split_bits[w] &= !m;
+        self.split_count -= 1;
         self.changed.push(d.centre);
         self.leaf_tets -= d.tet_count();
         self.mergeable.remove(&k);

@@ -28,7 +28,7 @@ impl Selection {
         stats: &mut SelectionStats,
     ) {
         use rayon::prelude::*;
-        debug_assert!(self.split.is_empty() && self.mergeable.is_empty());
+        debug_assert!(self.split_count == 0 && self.mergeable.is_empty());
         let lattice = r.lattice;
         let mut wave: Vec<u64> = self
             .splittable
@@ -88,7 +88,7 @@ impl Selection {
         self.mergeable.extend(mergeable);
         self.changed.extend(selected.iter().map(|&k| unkey(k)));
         stats.splits += selected.len();
-        self.split.extend(selected);
+        self.split_count += selected.len();
     }
 
     /// Whether every parent of `c` is split and `k` is the first of them
@@ -168,7 +168,8 @@ mod tests {
                     a.grow_from_coarsest(&r, &view, &p, &mut sa);
                     b.update_by_sets(&r, &view, &p, &mut sb);
                     let what = format!("{kind} iso {iso} τ {tau} {cam:?}");
-                    assert_eq!(a.split, b.split, "{what}");
+                    assert_eq!(a.split_count, b.split_count, "{what}");
+                    assert_eq!(a.split_count, a.changed.len(), "{what}");
                     assert_eq!(a.splittable, b.splittable, "{what}");
                     assert_eq!(a.mergeable, b.mergeable, "{what}");
                     assert_eq!(a.leaf_tets, b.leaf_tets, "{what}");
@@ -183,7 +184,8 @@ mod tests {
                     // selects the same; so does a from-scratch selection
                     // whose budget the refinement just fits.
                     let c = Selection::by_priority(&r, &view, &p, &mut SelectionStats::default());
-                    assert_eq!(c.split, a.split, "{what}");
+                    assert_eq!(c.split_bits, a.split_bits, "{what}");
+                    assert_eq!(c.split_count, a.split_count, "{what}");
                     assert_eq!(c.leaf_tets, a.leaf_tets, "{what}");
                     let fits = SelectionParams {
                         budget: Some(a.leaf_tets),
@@ -191,9 +193,10 @@ mod tests {
                     };
                     let mut sd = SelectionStats::default();
                     let d = Selection::from_scratch_over(&r, &view, &fits, &mut sd);
-                    assert_eq!(d.split, a.split, "{what}");
+                    assert_eq!(d.split_bits, a.split_bits, "{what}");
+                    assert_eq!(d.split_count, a.split_count, "{what}");
                     assert!(!sd.budget_hit, "{what}");
-                    compared += usize::from(!a.split.is_empty());
+                    compared += usize::from(a.split_count > 0);
                 }
             }
             assert!(compared >= 6, "{kind}: too few non-trivial selections");

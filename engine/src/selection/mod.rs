@@ -100,10 +100,12 @@ pub struct SelectionStats {
 /// The current set of split diamonds and its split/merge frontiers.
 #[derive(Clone, Debug, Default)]
 pub struct Selection {
-    split: HashSet<u64>,
-    /// The same set as bits by padded linear index: the leaf traversal tests
-    /// every tetrahedron's split vertex, and a bit test beats a hash lookup.
+    /// The split diamonds, one bit per padded linear index of the centre
+    /// (the leaf traversal tests every tetrahedron's split vertex: a bit
+    /// test, and no hash set of a million keys to build on a first frame).
     split_bits: Vec<u64>,
+    /// How many bits of `split_bits` are set.
+    split_count: usize,
     padded: [usize; 3],
     /// Not split, every parent split.
     splittable: HashSet<u64>,
@@ -139,7 +141,7 @@ impl Selection {
     pub fn new(lattice: &Lattice) -> Self {
         let roots = root_tetrahedra(lattice);
         Selection {
-            split: HashSet::new(),
+            split_count: 0,
             split_bits: vec![0; lattice.padded_len().div_ceil(64)],
             padded: lattice.padded,
             splittable: level_one(lattice).into_iter().map(key).collect(),
@@ -171,9 +173,12 @@ impl Selection {
         self.leaf_tets
     }
 
-    /// The split diamonds (unordered).
+    /// The split diamonds' centres, in key order (z, then y, then x).
     pub fn split_diamonds(&self) -> impl Iterator<Item = Point> + '_ {
-        self.split.iter().map(|&k| unkey(k))
+        let [px, py, _] = self.padded;
+        (self.split_bits.iter().enumerate()).flat_map(move |(w, &word)| {
+            BitsOf(word).map(move |b| point_of(w * 64 + b as usize, px, py))
+        })
     }
 
     /// Updates the selection for a new view from the previous one (the
@@ -200,7 +205,7 @@ impl Selection {
             ..Default::default()
         };
         let tag = Tag::of(r, p.iso);
-        if self.frontier.tag != Some(tag) && !self.split.is_empty() {
+        if self.frontier.tag != Some(tag) && self.split_count > 0 {
             // A new isovalue (or source): derive the entries now.
             self.rebuild_frontier(r, p.iso);
         }
@@ -211,7 +216,7 @@ impl Selection {
             // keeping entries through each split would cost more than
             // deriving them once after the update.
             self.frontier = Frontier::default();
-            if self.split.is_empty() && r.meta.answers_in_any_order() {
+            if self.split_count == 0 && r.meta.answers_in_any_order() {
                 self.grow_from_coarsest(r, view, p, &mut stats);
             } else {
                 self.update_by_sets(r, view, p, &mut stats);
@@ -220,16 +225,16 @@ impl Selection {
         }
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
-                let prev = self.split.len();
+                let prev = self.split_count;
                 // The unbudgeted refinement exceeds the budget: refine in
                 // order of error.
                 *self = Selection::by_priority(r, view, p, &mut stats);
                 stats.incremental = false;
-                stats.splits = self.split.len();
+                stats.splits = self.split_count;
                 stats.merges = prev;
             }
         }
-        stats.split_diamonds = self.split.len();
+        stats.split_diamonds = self.split_count;
         stats.leaf_tetrahedra = self.leaf_tets;
         stats
     }
@@ -275,7 +280,7 @@ impl Selection {
             }
             _ => Self::by_priority(r, view, p, stats),
         };
-        stats.split_diamonds = s.split.len();
+        stats.split_diamonds = s.split_count;
         stats.leaf_tetrahedra = s.leaf_tets;
         s
     }
@@ -311,9 +316,9 @@ impl Selection {
         std::mem::take(&mut self.changed)
     }
 
-    /// The split diamonds' keys, for parallel passes.
-    pub fn split_keys(&self) -> &HashSet<u64> {
-        &self.split
+    /// How many diamonds are split.
+    pub fn split_count(&self) -> usize {
+        self.split_count
     }
 
     /// The split diamonds' centres in key order (z, then y, then x), read
@@ -328,20 +333,15 @@ impl Selection {
             .flat_map_iter(|(c, words)| {
                 words.iter().enumerate().flat_map(move |(j, &word)| {
                     let base = (c * 1024 + j) * 64;
-                    BitsOf(word).map(move |b| {
-                        let i = base + b as usize;
-                        [i % px, i / px % py, i / (px * py)].map(|c| c as u32)
-                    })
+                    BitsOf(word).map(move |b| point_of(base + b as usize, px, py))
                 })
             })
             .collect()
     }
 
-    /// The split set as a sorted list (for comparisons in tests).
+    /// The split diamonds' keys, sorted (for comparisons in tests).
     pub fn sorted_keys(&self) -> Vec<u64> {
-        let mut v: Vec<u64> = self.split.iter().copied().collect();
-        v.sort_unstable();
-        v
+        self.split_diamonds().map(key).collect()
     }
 
     /// The unsplit diamonds whose parents are all split (the candidates of
@@ -425,6 +425,12 @@ impl Selection {
     }
 }
 
+/// The point of padded linear index `i` (rows of `px`, planes of `py`).
+#[inline]
+fn point_of(i: usize, px: usize, py: usize) -> Point {
+    [i % px, i / px % py, i / (px * py)].map(|c| c as u32)
+}
+
 /// The set bits of a word, lowest first.
 struct BitsOf(u64);
 
@@ -449,11 +455,13 @@ mod tests {
     use crate::input::synthetic::{generate, Synthetic};
     use crate::EncodedVolume;
 
-    /// The centres read off the split bits are the split set's, in key
-    /// order, after growth from scratch and after updates that split and
-    /// merge (on a padded grid whose rows are no multiple of 64 bits).
+    /// Both listings of the split centres (parallel and sequential) are
+    /// the points a brute-force test of every padded point finds split, in
+    /// key order, and as many as the count, after growth from scratch and
+    /// after updates that split and merge (on a padded grid whose rows are
+    /// no multiple of 64 bits).
     #[test]
-    fn split_points_in_order_are_the_sorted_split_set() {
+    fn split_points_are_listed_in_key_order() {
         let volume = generate(Synthetic::MarschnerLobb, 27);
         let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
         let meta = DiamondMeta::compute(&encoded);
@@ -469,10 +477,17 @@ mod tests {
         close.eye = std::array::from_fn(|i| 0.4 * fitted.eye[i] + 0.6 * fitted.target[i]);
         let mut stats = SelectionStats::default();
         let mut sel = Selection::from_scratch_over(&r, &fitted.view_params(), &p, &mut stats);
+        let [px, py, pz] = encoded.lattice.padded.map(|n| n as u32);
         let check = |sel: &Selection, what: &str| {
-            let want: Vec<Point> = sel.sorted_keys().into_iter().map(unkey).collect();
+            // Brute force: every padded point, in key order, asked alone.
+            let want: Vec<Point> = (0..pz)
+                .flat_map(|z| (0..py).flat_map(move |y| (0..px).map(move |x| [x, y, z])))
+                .filter(|&p| sel.is_split(p))
+                .collect();
             assert!(want.len() > 100, "{what}: {} split", want.len());
+            assert_eq!(want.len(), sel.split_count(), "{what}");
             assert_eq!(sel.split_points_in_order(), want, "{what}");
+            assert_eq!(sel.split_diamonds().collect::<Vec<_>>(), want, "{what}");
         };
         check(&sel, "from scratch");
         for (view, what) in [(close, "closer"), (fitted, "back")] {

@@ -515,7 +515,7 @@ mod tests {
         let layout = BlockLayout::new(&lattice);
         assert!(layout.depth() >= 3, "blocks below the roots");
         let roots = root_tetrahedra(&lattice);
-        assert!(sel.split_keys().len() > 100);
+        assert!(sel.split_count() > 100);
         let mut rng = SplitMix64::new(7);
         let mut all = Vec::new();
         for root in 0..roots.len() {
