@@ -175,10 +175,7 @@ impl Selection {
 
     /// The split diamonds' centres, in key order (z, then y, then x).
     pub fn split_diamonds(&self) -> impl Iterator<Item = Point> + '_ {
-        let [px, py, _] = self.padded;
-        (self.split_bits.iter().enumerate()).flat_map(move |(w, &word)| {
-            BitsOf(word).map(move |b| point_of(w * 64 + b as usize, px, py))
-        })
+        points_of_bits(&self.split_bits, 0, self.padded)
     }
 
     /// Updates the selection for a new view from the previous one (the
@@ -321,21 +318,12 @@ impl Selection {
         self.split_count
     }
 
-    /// The split diamonds' centres in key order (z, then y, then x), read
-    /// off the split bits in parallel: a pass over one bit per padded point
-    /// costs less than collecting and sorting the hash set.
+    /// [`Selection::split_diamonds`] collected, the bits read in parallel.
     pub fn split_points_in_order(&self) -> Vec<Point> {
         use rayon::prelude::*;
-        let [px, py, _] = self.padded;
-        self.split_bits
-            .par_chunks(1024)
-            .enumerate()
-            .flat_map_iter(|(c, words)| {
-                words.iter().enumerate().flat_map(move |(j, &word)| {
-                    let base = (c * 1024 + j) * 64;
-                    BitsOf(word).map(move |b| point_of(base + b as usize, px, py))
-                })
-            })
+        const WORDS: usize = 1024;
+        (self.split_bits.par_chunks(WORDS).enumerate())
+            .flat_map_iter(|(c, words)| points_of_bits(words, c * WORDS, self.padded))
             .collect()
     }
 
@@ -425,10 +413,19 @@ impl Selection {
     }
 }
 
-/// The point of padded linear index `i` (rows of `px`, planes of `py`).
-#[inline]
-fn point_of(i: usize, px: usize, py: usize) -> Point {
-    [i % px, i / px % py, i / (px * py)].map(|c| c as u32)
+/// The points whose bits are set in `words` (word `first` of a set of one
+/// bit per padded linear index, grid `padded`), in index order.
+fn points_of_bits(
+    words: &[u64],
+    first: usize,
+    [px, py, _]: [usize; 3],
+) -> impl Iterator<Item = Point> + '_ {
+    (words.iter().enumerate()).flat_map(move |(j, &word)| {
+        BitsOf(word).map(move |b| {
+            let i = (first + j) * 64 + b as usize;
+            [i % px, i / px % py, i / (px * py)].map(|c| c as u32)
+        })
+    })
 }
 
 /// The set bits of a word, lowest first.
@@ -455,6 +452,23 @@ mod tests {
     use crate::input::synthetic::{generate, Synthetic};
     use crate::EncodedVolume;
 
+    /// A synthetic field encoded with K = 3, its bounds, and the
+    /// selection parameters of its default isovalue at `tau`.
+    fn fixture(
+        kind: Synthetic,
+        size: usize,
+        tau: f64,
+    ) -> (EncodedVolume, DiamondMeta, SelectionParams) {
+        let encoded = EncodedVolume::encode(&generate(kind, size), Some(3)).unwrap();
+        let meta = DiamondMeta::compute(&encoded);
+        let p = SelectionParams {
+            iso: kind.default_iso(),
+            tau,
+            budget: None,
+        };
+        (encoded, meta, p)
+    }
+
     /// Both listings of the split centres (parallel and sequential) are
     /// the points a brute-force test of every padded point finds split, in
     /// key order, and as many as the count, after growth from scratch and
@@ -462,16 +476,9 @@ mod tests {
     /// no multiple of 64 bits).
     #[test]
     fn split_points_are_listed_in_key_order() {
-        let volume = generate(Synthetic::MarschnerLobb, 27);
-        let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
-        let meta = DiamondMeta::compute(&encoded);
+        let (encoded, meta, p) = fixture(Synthetic::MarschnerLobb, 27, 0.5);
         let r = Refinement::of(&encoded, &meta);
         let (lo, hi) = encoded.world_box();
-        let p = SelectionParams {
-            iso: Synthetic::MarschnerLobb.default_iso(),
-            tau: 0.5,
-            budget: None,
-        };
         let fitted = Camera::fit(lo, hi, View::Iso, 800, 600, 45.0);
         let mut close = fitted;
         close.eye = std::array::from_fn(|i| 0.4 * fitted.eye[i] + 0.6 * fitted.target[i]);
@@ -501,16 +508,9 @@ mod tests {
     /// it stays on the frontier, and gives the frontier's largest error.
     #[test]
     fn prefetch_hands_out_each_near_diamond_once() {
-        let volume = generate(Synthetic::Torus, 33);
-        let encoded = EncodedVolume::encode(&volume, Some(3)).unwrap();
-        let meta = DiamondMeta::compute(&encoded);
+        let (encoded, meta, p) = fixture(Synthetic::Torus, 33, 2.0);
         let r = Refinement::of(&encoded, &meta);
         let (lo, hi) = encoded.world_box();
-        let p = SelectionParams {
-            iso: Synthetic::Torus.default_iso(),
-            tau: 2.0,
-            budget: None,
-        };
         let near = p.tau / 2.0;
         let (a, b) = (
             Camera::fit(lo, hi, View::Iso, 800, 600, 45.0).view_params(),
