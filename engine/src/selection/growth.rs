@@ -20,6 +20,8 @@ impl Selection {
     /// frontier sets and the leaf count then follow from the split set.
     /// The first frame of a view from disk spends most of its selection
     /// testing diamonds, which the sequential split loop did on one core.
+    /// The largest projected error of the diamonds left splittable comes
+    /// from the same tests ([`Selection::last_frontier_error`]).
     pub(super) fn grow_from_coarsest<M: DiamondBounds + Sync + ?Sized>(
         &mut self,
         r: &Refinement<M>,
@@ -30,12 +32,15 @@ impl Selection {
         use rayon::prelude::*;
         debug_assert!(self.split_count == 0 && self.mergeable.is_empty());
         let lattice = r.lattice;
-        let mut wave: Vec<u64> = self
+        let test = |c: Point| r.wants_split_and_priority(c, view, p);
+        let (mut wave, roots_left): (Vec<u64>, Vec<f64>) = self
             .splittable
             .par_iter()
-            .copied()
-            .filter(|&k| r.wants_split(unkey(k), view, p))
-            .collect();
+            .partition_map(|&k| match test(unkey(k)) {
+                (true, _) => Either::Left(k),
+                (false, error) => Either::Right(error),
+            });
+        let mut max_error = roots_left.into_iter().fold(0.0, f64::max);
         let mut selected: Vec<u64> = Vec::new();
         // The children a wave opens but does not split: the splittable
         // diamonds (every parent of a child is in the child's parents' wave,
@@ -47,22 +52,22 @@ impl Selection {
                 self.split_bits[w] |= m;
             }
             let this = &*self;
-            let (next, mut open): (Vec<u64>, Vec<u64>) = wave
+            let (next, open): (Vec<u64>, Vec<(u64, f64)>) = wave
                 .par_iter()
                 .flat_map_iter(|&k| {
                     children_of(lattice, unkey(k))
                         .into_iter()
                         .filter(move |&c| this.opened_by(lattice, c, k))
                 })
-                .partition_map(|c| {
-                    if r.wants_split(c, view, p) {
-                        Either::Left(key(c))
-                    } else {
-                        Either::Right(key(c))
-                    }
+                .partition_map(|c| match test(c) {
+                    (true, _) => Either::Left(key(c)),
+                    (false, error) => Either::Right((key(c), error)),
                 });
             selected.append(&mut wave);
-            splittable.append(&mut open);
+            for (k, error) in open {
+                splittable.push(k);
+                max_error = max_error.max(error);
+            }
             wave = next;
         }
         // The leaf tetrahedra and mergeable diamonds of the selection.
@@ -89,6 +94,7 @@ impl Selection {
         self.changed.extend(selected.iter().map(|&k| unkey(k)));
         stats.splits += selected.len();
         self.split_count += selected.len();
+        self.frontier_error = max_error;
     }
 
     /// Whether every parent of `c` is split and `k` is the first of them

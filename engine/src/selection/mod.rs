@@ -215,10 +215,11 @@ impl Selection {
             self.frontier = Frontier::default();
             if self.split_count == 0 && r.meta.answers_in_any_order() {
                 self.grow_from_coarsest(r, view, p, &mut stats);
+                self.derive_frontier_unless_pure(r, view, p);
             } else {
                 self.update_by_sets(r, view, p, &mut stats);
+                self.derive_frontier(r, view, p);
             }
-            self.derive_frontier(r, view, p);
         }
         if let Some(budget) = p.budget {
             if self.leaf_tets > budget {
@@ -272,7 +273,7 @@ impl Selection {
         let s = match grown {
             Some((mut s, grown)) if p.budget.is_none_or(|b| s.leaf_tets <= b) => {
                 stats.splits += grown.splits;
-                s.derive_frontier(r, view, p);
+                s.derive_frontier_unless_pure(r, view, p);
                 s
             }
             _ => Self::by_priority(r, view, p, stats),
@@ -518,6 +519,9 @@ mod tests {
         );
         let mut sel = Selection::new(r.lattice);
         sel.update(&r, &a, &p);
+        // A growth over pure bounds leaves the frontier entries (which
+        // remember what was handed out) to the next update: this one.
+        assert_eq!(sel.update(&r, &a, &p).splits, 0);
         // Brute force: every splittable diamond's priority.
         let want = |sel: &Selection, view: &ViewParams| {
             let mut near_keys: Vec<u64> = (sel.splittable.iter())

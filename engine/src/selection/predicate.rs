@@ -142,6 +142,26 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
         self.predicate(v, view, p) == Some(true) && self.meta.split_ready(self.lattice, v)
     }
 
+    /// [`Refinement::wants_split`] of the unsplit `v` and its
+    /// [`Refinement::priority`], from one look at its bounds.
+    #[inline(always)]
+    pub(super) fn wants_split_and_priority(
+        &self,
+        v: Point,
+        view: &ViewParams,
+        p: &SelectionParams,
+    ) -> (bool, f64) {
+        match self.visible_error_or_pending(v, view, p.iso) {
+            Err(()) | Ok(None) => (false, 0.0),
+            Ok(Some((error, c, r))) => {
+                let projected = view.projected(error as f64, c, r);
+                let split =
+                    (p.tau <= 0.0 || projected > p.tau) && self.meta.split_ready(self.lattice, v);
+                (split, projected)
+            }
+        }
+    }
+
     /// Whether to merge the split `v`: `P(v)` is known to fail (a diamond
     /// whose bounds are not known yet stays split).
     #[inline(always)]
