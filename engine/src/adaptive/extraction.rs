@@ -420,9 +420,9 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                     bulk.push((id, surface));
                 }
             }
-            out.live.rebuild(&bulk);
-            // Tens of thousands of block surfaces, freed by every thread.
-            bulk.into_par_iter().for_each(drop);
+            // (The surfaces are freed once the live mesh is edited or
+            // rebuilt again.)
+            out.live.rebuild(bulk);
             return Ok(());
         }
         let segments = if self.volume.in_memory_coefficients().is_some() {

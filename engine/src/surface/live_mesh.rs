@@ -78,6 +78,34 @@ pub struct LiveMesh {
     blocks: HashMap<u32, BlockEntry>,
     /// Slots whose last user left this frame.
     released: Vec<u32>,
+    /// After a rebuild, what the edits' bookkeeping is built from until
+    /// the first edit needs it ([`LiveMesh::rebuild`]).
+    unindexed: Option<Unindexed>,
+}
+
+/// What [`LiveMesh::rebuild`] leaves for the edits' bookkeeping: the
+/// surfaces, their vertices' flat numbering, the slots of the vertices
+/// that own one (and, for the others, their first use), each first use's
+/// users, the seam maps by first use, and the old arrays to refill.
+#[derive(Debug)]
+struct Unindexed {
+    surfaces: Vec<(u32, BlockSurface)>,
+    offsets: Vec<usize>,
+    slot_offsets: Vec<usize>,
+    firsts: Vec<usize>,
+    slot_of: Vec<u32>,
+    first_use: Vec<u32>,
+    users: Vec<AtomicU32>,
+    maps: Vec<HashMap<EdgeKey, u32>>,
+    reuse: Reuse,
+}
+
+/// Arrays of an earlier mesh, refilled by the next one.
+#[derive(Debug, Default)]
+struct Reuse {
+    keys: Vec<Option<EdgeKey>>,
+    refs: Vec<u32>,
+    owner: Vec<(u32, u32)>,
 }
 
 impl LiveMesh {
@@ -94,6 +122,7 @@ impl LiveMesh {
             triangle_owner: Vec::new(),
             blocks: HashMap::new(),
             released: Vec::new(),
+            unindexed: None,
         }
     }
 
@@ -105,7 +134,8 @@ impl LiveMesh {
 
     /// Vertices some block uses.
     pub fn live_vertices(&self) -> usize {
-        self.refs.len() - self.free.len()
+        // (Every slot has its position, users or not.)
+        self.mesh.positions.len() - self.free.len()
     }
 
     /// Sets a slot's position (padded index units, placed in the world)
@@ -162,6 +192,7 @@ impl LiveMesh {
     /// global key index and the other blocks' bookkeeping are touched only
     /// for what really changed.
     pub fn replace(&mut self, block: u32, surface: &BlockSurface) {
+        self.index();
         let old = self.blocks.remove(&block).unwrap_or_default();
         let old_index: HashMap<EdgeKey, usize> = old
             .slots
@@ -245,24 +276,34 @@ impl LiveMesh {
     /// frames that rebuild every block. Only the vertices on a block's seam
     /// are matched by key, in a few maps, each for a share of the keys and
     /// filled by its own thread; a block's other vertices are its own.
-    pub fn rebuild(&mut self, surfaces: &[(u32, BlockSurface)]) {
+    ///
+    /// The mesh is complete on return; what only edits need (each slot's
+    /// key and users, the key index, each block's slots and triangles) is
+    /// built by the first edit ([`LiveMesh::replace`]), from the surfaces
+    /// kept until then: a rebuild that another rebuild follows (an
+    /// isovalue drag) never builds it.
+    pub fn rebuild(&mut self, surfaces: Vec<(u32, BlockSurface)>) {
         // The old mesh's arrays are refilled in place (no fresh pages to
         // fault in, no old ones to unmap).
         let mut old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
         let mut arrays = std::mem::take(&mut old.mesh);
-        let (old_keys, old_refs) = (
-            std::mem::take(&mut old.key_of_slot),
-            std::mem::take(&mut old.refs),
-        );
-        let old_owner = std::mem::take(&mut old.triangle_owner);
-        // The blocks' lists (tens of thousands) freed by every thread.
+        let reuse = Reuse {
+            keys: std::mem::take(&mut old.key_of_slot),
+            refs: std::mem::take(&mut old.refs),
+            owner: std::mem::take(&mut old.triangle_owner),
+        };
+        // The blocks' lists (tens of thousands) and an unbuilt index's
+        // surfaces freed by every thread.
         old.blocks.into_par_iter().for_each(drop);
+        if let Some(p) = old.unindexed.take() {
+            p.surfaces.into_par_iter().for_each(drop);
+        }
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
         // The old index's maps, emptied, lend their tables.
         let mut maps = std::mem::take(&mut old.slot_of_key.shards);
-        let (first_use, users) = match_seams(surfaces, &offsets, &mut maps);
+        let (first_use, users) = match_seams(&surfaces, &offsets, &mut maps);
         let owns = |f: usize| first_use[f] == u32::MAX;
         // The vertices each surface uses first take the next slots, in
         // surface order.
@@ -274,44 +315,29 @@ impl LiveMesh {
         let slots = slot_offsets[surfaces.len()];
         let mut positions = refilled(std::mem::take(&mut arrays.positions), slots, [0.0f32; 3]);
         let mut normals = refilled(std::mem::take(&mut arrays.normals), slots, [0.0f32; 3]);
-        let mut key_of_slot = refilled(old_keys, slots, None);
-        let mut refs = refilled(old_refs, slots, 1);
         let mut slot_of = vec![u32::MAX; vertices];
         let world = |p| self.world(p);
         (parts(&mut slot_of, &offsets).into_par_iter())
             .zip(parts(&mut positions, &slot_offsets))
             .zip(parts(&mut normals, &slot_offsets))
-            .zip(parts(&mut key_of_slot, &slot_offsets).into_par_iter())
-            .zip(parts(&mut refs, &slot_offsets))
             .enumerate()
-            .for_each(|(si, ((((slot_of, position), normal), key), refs))| {
+            .for_each(|(si, ((slot_of, position), normal))| {
                 let s = &surfaces[si].1;
                 let mut k = 0;
                 for (l, slot) in slot_of.iter_mut().enumerate() {
-                    let f = offsets[si] + l;
-                    if !owns(f) {
+                    if !owns(offsets[si] + l) {
                         continue;
                     }
                     *slot = (slot_offsets[si] + k) as u32;
                     position[k] = world(s.positions[l]);
                     normal[k] = unit(s.normals[l]);
-                    key[k] = s.keys[l];
-                    refs[k] = users[f].load(Ordering::Relaxed);
                     k += 1;
                 }
             });
         // A vertex used first by an earlier surface has that one's slot.
         let slot = |f: usize| slot_of[if owns(f) { f } else { first_use[f] as usize }];
-        (self.key_of_slot, self.refs) = (key_of_slot, refs);
         self.mesh.positions = positions;
         self.mesh.normals = normals;
-        // The maps become the key index: each key's first use names its slot.
-        maps.par_iter_mut().for_each(|m| {
-            for v in m.values_mut() {
-                *v = slot_of[*v as usize];
-            }
-        });
-        self.slot_of_key = KeyIndex { shards: maps };
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
         self.mesh.triangles = refilled(
             std::mem::take(&mut arrays.triangles),
@@ -323,7 +349,61 @@ impl LiveMesh {
                 *out = t.map(|v| slot(offsets[si] + v as usize));
             }
         });
-        self.triangle_owner = refilled(old_owner, firsts[surfaces.len()], (0, 0));
+        self.unindexed = Some(Unindexed {
+            surfaces,
+            offsets,
+            slot_offsets,
+            firsts,
+            slot_of,
+            first_use,
+            users,
+            maps,
+            reuse,
+        });
+    }
+
+    /// Builds what edits need after a rebuild (see [`LiveMesh::rebuild`]),
+    /// if not built yet.
+    fn index(&mut self) {
+        let Some(u) = self.unindexed.take() else {
+            return;
+        };
+        let Unindexed {
+            surfaces,
+            offsets,
+            slot_offsets,
+            firsts,
+            slot_of,
+            first_use,
+            users,
+            mut maps,
+            reuse,
+        } = u;
+        let slots = self.mesh.positions.len();
+        let owns = |f: usize| first_use[f] == u32::MAX;
+        let slot = |f: usize| slot_of[if owns(f) { f } else { first_use[f] as usize }];
+        let mut key_of_slot = refilled(reuse.keys, slots, None);
+        let mut refs = refilled(reuse.refs, slots, 1);
+        (parts(&mut key_of_slot, &slot_offsets).into_par_iter())
+            .zip(parts(&mut refs, &slot_offsets))
+            .enumerate()
+            .for_each(|(si, (key, refs))| {
+                let s = &surfaces[si].1;
+                let owned = (0..s.keys.len()).filter(|&l| owns(offsets[si] + l));
+                for (k, l) in owned.enumerate() {
+                    key[k] = s.keys[l];
+                    refs[k] = users[offsets[si] + l].load(Ordering::Relaxed);
+                }
+            });
+        (self.key_of_slot, self.refs) = (key_of_slot, refs);
+        // The maps become the key index: each key's first use names its slot.
+        maps.par_iter_mut().for_each(|m| {
+            for v in m.values_mut() {
+                *v = slot_of[*v as usize];
+            }
+        });
+        self.slot_of_key = KeyIndex { shards: maps };
+        self.triangle_owner = refilled(reuse.owner, firsts[surfaces.len()], (0, 0));
         par_fill(&mut self.triangle_owner, &firsts, |si, part| {
             let block = surfaces[si].0;
             for (i, out) in part.iter_mut().enumerate() {
@@ -342,11 +422,17 @@ impl LiveMesh {
                 (*block, entry)
             })
             .collect();
+        // Tens of thousands of block surfaces, freed by every thread.
+        surfaces.into_par_iter().for_each(drop);
     }
 
     /// Frees the slots no block uses and compacts the slots when too many
     /// are free.
     pub fn finish_frame(&mut self) {
+        if self.unindexed.is_some() {
+            // A rebuild released and freed nothing.
+            return;
+        }
         let mut released = std::mem::take(&mut self.released);
         // A slot can be released, used again and released again in a frame.
         released.sort_unstable();
@@ -718,18 +804,21 @@ mod tests {
                     .build()
                     .expect("a thread pool");
                 let mut m = LiveMesh::new([0.5; 3], [1.0; 3]);
-                pool.install(|| m.rebuild(&surfaces));
-                bits(&m)
+                pool.install(|| {
+                    m.rebuild(surfaces.clone());
+                    m.index();
+                });
+                bits(&mut m)
             };
             assert_eq!(rebuilt(1), rebuilt(3));
         }
     }
 
     /// A mesh's arrays as bits: positions, normals, triangles, the key and
-    /// the users of every slot.
+    /// the users of every slot (the bookkeeping built first).
     #[allow(clippy::type_complexity)]
     fn bits(
-        m: &LiveMesh,
+        m: &mut LiveMesh,
     ) -> (
         Vec<[u32; 3]>,
         Vec<[u32; 3]>,
@@ -737,6 +826,7 @@ mod tests {
         Vec<Option<EdgeKey>>,
         Vec<u32>,
     ) {
+        m.index();
         let mesh = m.mesh();
         let p: Vec<_> = mesh.positions.iter().map(|p| p.map(f32::to_bits)).collect();
         let n: Vec<_> = mesh.normals.iter().map(|n| n.map(f32::to_bits)).collect();
@@ -782,19 +872,26 @@ mod tests {
             let stale: Vec<(u32, BlockSurface)> = (0..16)
                 .map(|b| (b, tilted_strip(100 * b as u64, 9)))
                 .collect();
-            one.rebuild(&stale);
+            one.rebuild(stale.clone());
             one.replace(99, &strip(7, 3));
             one.finish_frame();
-            one.rebuild(&surfaces);
+            // And a rebuild never edited: its bookkeeping is never built.
+            one.rebuild(stale[3..].to_vec());
+            one.finish_frame();
+            one.rebuild(surfaces.clone());
             one.finish_frame();
             let mut by_block = LiveMesh::new([0.5; 3], [1.0; 3]);
             for (b, s) in &surfaces {
                 by_block.replace(*b, s);
             }
             by_block.finish_frame();
+            // The mesh is whole before its bookkeeping is built.
+            assert!(one.unindexed.is_some());
+            assert_eq!(one.mesh().triangles, by_block.mesh().triangles);
+            assert_eq!(one.live_vertices(), by_block.live_vertices());
             // Slot for slot: the rebuild numbers vertices in order of first
             // use, as replacing from an empty mesh does.
-            assert_eq!(bits(&one), bits(&by_block));
+            assert_eq!(bits(&mut one), bits(&mut by_block));
             assert_eq!(one.live_vertices(), by_block.live_vertices());
             // Editing after a rebuild works as after replacing: a block
             // removed, one marched again, new ones.
