@@ -100,6 +100,25 @@ struct Unindexed {
     reuse: Reuse,
 }
 
+impl Unindexed {
+    /// Whether flat vertex `f` is the first use of its vertex (owns a slot).
+    #[inline]
+    fn owns(&self, f: usize) -> bool {
+        self.first_use[f] == u32::MAX
+    }
+
+    /// The slot of flat vertex `f`: its own, or its first use's.
+    #[inline]
+    fn slot(&self, f: usize) -> u32 {
+        let owner = if self.owns(f) {
+            f
+        } else {
+            self.first_use[f] as usize
+        };
+        self.slot_of[owner]
+    }
+}
+
 /// Arrays of an earlier mesh, refilled by the next one.
 #[derive(Debug, Default)]
 struct Reuse {
@@ -334,22 +353,10 @@ impl LiveMesh {
                     k += 1;
                 }
             });
-        // A vertex used first by an earlier surface has that one's slot.
-        let slot = |f: usize| slot_of[if owns(f) { f } else { first_use[f] as usize }];
         self.mesh.positions = positions;
         self.mesh.normals = normals;
         let firsts = prefix_sums(surfaces.iter().map(|(_, s)| s.triangles.len()));
-        self.mesh.triangles = refilled(
-            std::mem::take(&mut arrays.triangles),
-            firsts[surfaces.len()],
-            [0; 3],
-        );
-        par_fill(&mut self.mesh.triangles, &firsts, |si, part| {
-            for (out, t) in part.iter_mut().zip(&surfaces[si].1.triangles) {
-                *out = t.map(|v| slot(offsets[si] + v as usize));
-            }
-        });
-        self.unindexed = Some(Unindexed {
+        let u = Unindexed {
             surfaces,
             offsets,
             slot_offsets,
@@ -359,52 +366,51 @@ impl LiveMesh {
             users,
             maps,
             reuse,
+        };
+        let triangles = u.firsts[u.surfaces.len()];
+        self.mesh.triangles = refilled(std::mem::take(&mut arrays.triangles), triangles, [0; 3]);
+        par_fill(&mut self.mesh.triangles, &u.firsts, |si, part| {
+            for (out, t) in part.iter_mut().zip(&u.surfaces[si].1.triangles) {
+                *out = t.map(|v| u.slot(u.offsets[si] + v as usize));
+            }
         });
+        self.unindexed = Some(u);
     }
 
     /// Builds what edits need after a rebuild (see [`LiveMesh::rebuild`]),
     /// if not built yet.
     fn index(&mut self) {
-        let Some(u) = self.unindexed.take() else {
+        let Some(mut u) = self.unindexed.take() else {
             return;
         };
-        let Unindexed {
-            surfaces,
-            offsets,
-            slot_offsets,
-            firsts,
-            slot_of,
-            first_use,
-            users,
-            mut maps,
-            reuse,
-        } = u;
         let slots = self.mesh.positions.len();
-        let owns = |f: usize| first_use[f] == u32::MAX;
-        let slot = |f: usize| slot_of[if owns(f) { f } else { first_use[f] as usize }];
+        let reuse = std::mem::take(&mut u.reuse);
         let mut key_of_slot = refilled(reuse.keys, slots, None);
         let mut refs = refilled(reuse.refs, slots, 1);
-        (parts(&mut key_of_slot, &slot_offsets).into_par_iter())
-            .zip(parts(&mut refs, &slot_offsets))
+        let (surfaces, offsets) = (&u.surfaces, &u.offsets);
+        (parts(&mut key_of_slot, &u.slot_offsets).into_par_iter())
+            .zip(parts(&mut refs, &u.slot_offsets))
             .enumerate()
             .for_each(|(si, (key, refs))| {
                 let s = &surfaces[si].1;
-                let owned = (0..s.keys.len()).filter(|&l| owns(offsets[si] + l));
+                let owned = (0..s.keys.len()).filter(|&l| u.owns(offsets[si] + l));
                 for (k, l) in owned.enumerate() {
                     key[k] = s.keys[l];
-                    refs[k] = users[offsets[si] + l].load(Ordering::Relaxed);
+                    refs[k] = u.users[offsets[si] + l].load(Ordering::Relaxed);
                 }
             });
         (self.key_of_slot, self.refs) = (key_of_slot, refs);
         // The maps become the key index: each key's first use names its slot.
+        let mut maps = std::mem::take(&mut u.maps);
         maps.par_iter_mut().for_each(|m| {
             for v in m.values_mut() {
-                *v = slot_of[*v as usize];
+                *v = u.slot_of[*v as usize];
             }
         });
         self.slot_of_key = KeyIndex { shards: maps };
+        let firsts = &u.firsts;
         self.triangle_owner = refilled(reuse.owner, firsts[surfaces.len()], (0, 0));
-        par_fill(&mut self.triangle_owner, &firsts, |si, part| {
+        par_fill(&mut self.triangle_owner, firsts, |si, part| {
             let block = surfaces[si].0;
             for (i, out) in part.iter_mut().enumerate() {
                 *out = (block, i as u32);
@@ -416,14 +422,14 @@ impl LiveMesh {
             .filter(|(_, (_, s))| !s.triangles.is_empty())
             .map(|(si, (block, _))| {
                 let entry = BlockEntry {
-                    slots: (offsets[si]..offsets[si + 1]).map(slot).collect(),
+                    slots: (offsets[si]..offsets[si + 1]).map(|f| u.slot(f)).collect(),
                     triangles: (firsts[si] as u32..firsts[si + 1] as u32).collect(),
                 };
                 (*block, entry)
             })
             .collect();
         // Tens of thousands of block surfaces, freed by every thread.
-        surfaces.into_par_iter().for_each(drop);
+        u.surfaces.into_par_iter().for_each(drop);
     }
 
     /// Frees the slots no block uses and compacts the slots when too many
