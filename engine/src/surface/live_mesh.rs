@@ -520,8 +520,12 @@ fn match_seams(
         .into_par_iter()
         .map(|_| AtomicU32::new(1))
         .collect();
+    // The maps' capacity: the seam flags told, else the keyed vertices.
     let seam: usize = (surfaces.par_iter())
-        .map(|(_, s)| (0..s.keys.len()).filter(|&l| s.may_share(l)).count())
+        .map(|(_, s)| match s.seam.is_empty() {
+            true => s.keys.iter().filter(|k| k.is_some()).count(),
+            false => s.seam.iter().filter(|&&b| b).count(),
+        })
         .sum();
     let shards = rayon::current_num_threads().max(1);
     maps.resize_with(shards, HashMap::new);
