@@ -306,22 +306,28 @@ impl LiveMesh {
         // fault in, no old ones to unmap).
         let mut old = std::mem::replace(self, LiveMesh::new(self.spacing, self.origin));
         let mut arrays = std::mem::take(&mut old.mesh);
-        let reuse = Reuse {
-            keys: std::mem::take(&mut old.key_of_slot),
-            refs: std::mem::take(&mut old.refs),
-            owner: std::mem::take(&mut old.triangle_owner),
+        // The old index's arrays and maps (or, never built, what it would
+        // have been built into), emptied, lend their allocations.
+        let (reuse, mut maps) = match old.unindexed.take() {
+            Some(u) => {
+                // Its surfaces freed by every thread.
+                u.surfaces.into_par_iter().for_each(drop);
+                (u.reuse, u.maps)
+            }
+            None => (
+                Reuse {
+                    keys: std::mem::take(&mut old.key_of_slot),
+                    refs: std::mem::take(&mut old.refs),
+                    owner: std::mem::take(&mut old.triangle_owner),
+                },
+                std::mem::take(&mut old.slot_of_key.shards),
+            ),
         };
-        // The blocks' lists (tens of thousands) and an unbuilt index's
-        // surfaces freed by every thread.
+        // The blocks' lists (tens of thousands) freed by every thread.
         old.blocks.into_par_iter().for_each(drop);
-        if let Some(p) = old.unindexed.take() {
-            p.surfaces.into_par_iter().for_each(drop);
-        }
         // Each surface's first vertex in one flat numbering.
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
-        // The old index's maps, emptied, lend their tables.
-        let mut maps = std::mem::take(&mut old.slot_of_key.shards);
         let (first_use, users) = match_seams(&surfaces, &offsets, &mut maps);
         let owns = |f: usize| first_use[f] == u32::MAX;
         // The vertices each surface uses first take the next slots, in
