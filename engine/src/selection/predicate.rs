@@ -69,8 +69,24 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
     /// frustum or not known yet, infinite when the eye is inside its sphere).
     #[inline]
     pub fn priority(&self, v: Point, view: &ViewParams, iso: f32) -> f64 {
-        self.visible_error(v, view, iso)
-            .map_or(0.0, |(error, c, r)| view.projected(error as f64, c, r))
+        self.projected_or_pending(v, view, iso)
+            .unwrap_or(None)
+            .unwrap_or(0.0)
+    }
+
+    /// `Ok(Some(projected error))` when `v`'s range holds `iso` and its
+    /// sphere meets the view, `Ok(None)` when either fails, `Err(())` while
+    /// its bounds are pending.
+    #[inline(always)]
+    fn projected_or_pending(
+        &self,
+        v: Point,
+        view: &ViewParams,
+        iso: f32,
+    ) -> Result<Option<f64>, ()> {
+        Ok(self
+            .visible_error_or_pending(v, view, iso)?
+            .map(|(error, c, r)| view.projected(error as f64, c, r)))
     }
 
     /// `Ok(Some((error, centre, radius)))` when `v`'s range holds `iso` and
@@ -112,12 +128,6 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
         Ok(e.map(|e| (e, c, r)))
     }
 
-    /// [`Refinement::visible_error_or_pending`], pending counting as failed.
-    #[inline(always)]
-    fn visible_error(&self, v: Point, view: &ViewParams, iso: f32) -> Option<(f32, DVec3, f64)> {
-        self.visible_error_or_pending(v, view, iso).unwrap_or(None)
-    }
-
     /// The split predicate `P(v)`, `None` while `v`'s bounds are not known.
     #[inline(always)]
     pub(crate) fn predicate(
@@ -126,12 +136,9 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
         view: &ViewParams,
         p: &SelectionParams,
     ) -> Option<bool> {
-        match self.visible_error_or_pending(v, view, p.iso) {
+        match self.projected_or_pending(v, view, p.iso) {
             Err(()) => None,
-            Ok(None) => Some(false),
-            Ok(Some((error, c, r))) => {
-                Some(p.tau <= 0.0 || view.projected(error as f64, c, r) > p.tau)
-            }
+            Ok(projected) => Some(projected.is_some_and(|e| exceeds_tau(e, p))),
         }
     }
 
@@ -151,14 +158,12 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
         view: &ViewParams,
         p: &SelectionParams,
     ) -> (bool, f64) {
-        match self.visible_error_or_pending(v, view, p.iso) {
+        match self.projected_or_pending(v, view, p.iso) {
             Err(()) | Ok(None) => (false, 0.0),
-            Ok(Some((error, c, r))) => {
-                let projected = view.projected(error as f64, c, r);
-                let split =
-                    (p.tau <= 0.0 || projected > p.tau) && self.meta.split_ready(self.lattice, v);
-                (split, projected)
-            }
+            Ok(Some(e)) => (
+                exceeds_tau(e, p) && self.meta.split_ready(self.lattice, v),
+                e,
+            ),
         }
     }
 
@@ -168,4 +173,11 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
     pub(crate) fn wants_merge(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
         self.predicate(v, view, p) == Some(false)
     }
+}
+
+/// Whether a projected error `e` (pixels) calls for a split at `p`'s τ
+/// (every visible diamond holding the isovalue does at τ ≤ 0).
+#[inline(always)]
+fn exceeds_tau(e: f64, p: &SelectionParams) -> bool {
+    p.tau <= 0.0 || e > p.tau
 }

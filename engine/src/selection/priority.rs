@@ -39,9 +39,10 @@ impl Selection {
         let mut heap: BinaryHeap<Candidate> = s
             .splittable
             .iter()
-            .map(|&k| unkey(k))
-            .filter(|&v| r.wants_split(v, view, p))
-            .map(|v| Candidate(r.priority(v, view, p.iso), key(v)))
+            .filter_map(|&k| match r.wants_split_and_priority(unkey(k), view, p) {
+                (true, e) => Some(Candidate(e, k)),
+                (false, _) => None,
+            })
             .collect();
         while let Some(Candidate(_, k)) = heap.pop() {
             if !s.splittable.contains(&k) {
@@ -58,8 +59,11 @@ impl Selection {
             stats.splits += 1;
             for c in d.children(lattice) {
                 let kc = key(c);
-                if s.splittable.contains(&kc) && r.wants_split(c, view, p) {
-                    heap.push(Candidate(r.priority(c, view, p.iso), kc));
+                if !s.splittable.contains(&kc) {
+                    continue;
+                }
+                if let (true, e) = r.wants_split_and_priority(c, view, p) {
+                    heap.push(Candidate(e, kc));
                 }
             }
         }

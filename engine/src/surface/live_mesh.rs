@@ -104,7 +104,7 @@ impl Unindexed {
     /// Whether flat vertex `f` is the first use of its vertex (owns a slot).
     #[inline]
     fn owns(&self, f: usize) -> bool {
-        self.first_use[f] == u32::MAX
+        owns_slot(&self.first_use, f)
     }
 
     /// The slot of flat vertex `f`: its own, or its first use's.
@@ -329,7 +329,7 @@ impl LiveMesh {
         let offsets = prefix_sums(surfaces.iter().map(|(_, s)| s.keys.len()));
         let vertices = offsets[surfaces.len()];
         let (first_use, users) = match_seams(&surfaces, &offsets, &mut maps);
-        let owns = |f: usize| first_use[f] == u32::MAX;
+        let owns = |f: usize| owns_slot(&first_use, f);
         // The vertices each surface uses first take the next slots, in
         // surface order.
         let owned: Vec<usize> = (0..surfaces.len())
@@ -507,11 +507,22 @@ impl LiveMesh {
     }
 }
 
+/// A flat vertex's entry in [`match_seams`]' first uses when it is the
+/// first use of its vertex.
+const FIRST_USE: u32 = u32::MAX;
+
+/// Whether flat vertex `f` is the first use of its vertex (owns a slot),
+/// by the first uses of [`match_seams`].
+#[inline]
+fn owns_slot(first_use: &[u32], f: usize) -> bool {
+    first_use[f] == FIRST_USE
+}
+
 /// Matches the seam vertices of `surfaces` (flat numbering by `offsets`)
 /// by key, in `maps` (one per thread, each for a share of the keys and
 /// filled in surface order, left mapping every key to its first use):
 /// per vertex, the first use of its key if an earlier surface has it
-/// (`u32::MAX` otherwise), and per first use the number of users.
+/// ([`FIRST_USE`] otherwise), and per first use the number of users.
 fn match_seams(
     surfaces: &[(u32, BlockSurface)],
     offsets: &[usize],
@@ -520,7 +531,7 @@ fn match_seams(
     let vertices = offsets[surfaces.len()];
     let first_use: Vec<AtomicU32> = (0..vertices)
         .into_par_iter()
-        .map(|_| AtomicU32::new(u32::MAX))
+        .map(|_| AtomicU32::new(FIRST_USE))
         .collect();
     let users: Vec<AtomicU32> = (0..vertices)
         .into_par_iter()
