@@ -13,6 +13,7 @@
 //! lazy path costs less than a pass over the whole array, and the bulk pass
 //! is skipped.
 
+use super::shown_table::ShownRecord;
 use super::{AdaptiveEngine, VolumeSource};
 use crate::diamond::Point;
 use crate::surface::cell_surface::LevelField;
@@ -36,7 +37,11 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let lattice = &self.lattice;
         let missing: Vec<(u8, Point)> = self.display_level.collect_allocated(|p, level| {
             let level = level.load(Ordering::Relaxed);
-            (level > 0 && !self.holds_shown(p, level as u32)).then_some((level, p))
+            let held = |r: &ShownRecord| {
+                r.value(level as u32).is_some() && r.gradient(level as u32).is_some()
+            };
+            let missing = || !self.shown.get_at(self.shown.slot(p)).is_some_and(held);
+            (level > 0 && missing()).then_some((level, p))
         });
         if missing.len() * BULK_FRACTION < lattice.padded_len() {
             return 0;
@@ -72,19 +77,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             points.par_iter().for_each(|&p| {
                 let i = lattice.index(p);
                 let value = a[i];
-                let slot = self.shown.slot(p);
-                self.keep_value_at(slot, level, value);
-                let g = field.gradient(p, i as u64, value);
-                self.gradient_cache.entry_at(slot).set(level, g);
+                let r = self.shown.entry_at(self.shown.slot(p));
+                r.keep_value(level, value);
+                r.keep_gradient(level, field.gradient(p, i as u64, value));
             });
         }
         missing.len()
-    }
-
-    /// Whether `p` holds its shown value and gradient of `level`.
-    fn holds_shown(&self, p: Point, level: u32) -> bool {
-        let slot = self.shown.slot(p);
-        self.kept_value_at(slot, level).is_some() && self.kept_gradient_at(slot, level).is_some()
     }
 }
 

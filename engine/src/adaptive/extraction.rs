@@ -6,6 +6,7 @@
 //! reaching beyond the original box is clipped to it on its own, its clip
 //! vertices keyed by the mesh edge they cut, so that neighbours share them.
 
+use super::shown_table::ShownRecord;
 use super::{AdaptiveEngine, VolumeSource};
 use crate::decode::local_decode::LocalDecoder;
 use crate::decode::paged::{PagedAtomics, Slot};
@@ -127,10 +128,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let slots = [slot(0), slot(1), slot(2), slot(3)];
         let level = |j: usize| self.display_level_in(slots[j]);
         let levels = [level(0), level(1), level(2), level(3)];
-        let mut value = |j: usize| self.shown_value_at(decoder, t[j], slots[j], levels[j], true);
+        let record = |j: usize| self.shown.get_at(slots[j]);
+        let records = [record(0), record(1), record(2), record(3)];
+        let mut value =
+            |j: usize| self.shown_value_in(decoder, t[j], (slots[j], records[j]), levels[j], true);
         let v = [value(0), value(1), value(2), value(3)];
         builder.add_tet(lattice, t, &v, iso, &self.gradients, |j| {
-            self.shown_gradient_at(decoder, t[j], slots[j], levels[j], v[j])
+            self.shown_gradient_in(decoder, t[j], (slots[j], records[j]), levels[j], v[j])
         });
         true
     }
@@ -186,27 +190,31 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         value: f32,
     ) -> [f32; 3] {
-        self.shown_gradient_at(decoder, p, self.shown.slot(p), level, value)
+        let slot = self.shown.slot(p);
+        self.shown_gradient_in(decoder, p, (slot, self.shown.get_at(slot)), level, value)
     }
 
-    /// [`Self::shown_gradient`] of `p`, whose entries are at `slot`.
+    /// [`Self::shown_gradient`] of `p`, whose entries are at `slot` (its
+    /// record, if it has one, `record`).
     #[inline]
-    fn shown_gradient_at(
+    fn shown_gradient_in(
         &self,
         decoder: &mut LocalDecoder<V::Coefficients>,
         p: Point,
-        slot: Slot,
+        (slot, record): (Slot, Option<&ShownRecord>),
         level: u32,
         value: f32,
     ) -> [f32; 3] {
-        if let Some(g) = self.kept_gradient_at(slot, level) {
+        if let Some(g) = record.and_then(|r| r.gradient(level)) {
             return g;
         }
         let s = cube_spacing(&self.lattice, level);
         let g = self
             .gradients
             .at(p, s, value, |q| self.shown_value(decoder, q, level, false));
-        self.gradient_cache.entry_at(slot).set(level, g);
+        record
+            .unwrap_or_else(|| self.shown.entry_at(slot))
+            .keep_gradient(level, g);
         g
     }
 
@@ -234,54 +242,32 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         level: u32,
         record: bool,
     ) -> f32 {
-        self.shown_value_at(decoder, p, self.shown.slot(p), level, record)
+        let slot = self.shown.slot(p);
+        self.shown_value_in(decoder, p, (slot, self.shown.get_at(slot)), level, record)
     }
 
-    /// [`Self::shown_value`] of `p`, whose entries are at `slot`.
+    /// [`Self::shown_value`] of `p`, whose entries are at `slot` (its
+    /// record, if it has one, `kept`).
     #[inline(always)]
-    fn shown_value_at(
+    fn shown_value_in(
         &self,
         decoder: &mut LocalDecoder<V::Coefficients>,
         p: Point,
-        slot: Slot,
+        (slot, kept): (Slot, Option<&ShownRecord>),
         level: u32,
         record: bool,
     ) -> f32 {
-        if let Some(value) = self.kept_value_at(slot, level) {
+        if let Some(value) = kept.and_then(|r| r.value(level)) {
             return value;
         }
         let value = decoder.value(p, level);
         if record {
             // Two blocks may decode a shared vertex at once; both store the
             // same word.
-            self.keep_value_at(slot, level, value);
+            kept.unwrap_or_else(|| self.shown.entry_at(slot))
+                .keep_value(level, value);
         }
         value
-    }
-
-    /// The value at `level` of the vertex whose entries are at `slot`, if
-    /// it is the one kept.
-    #[inline(always)]
-    pub(super) fn kept_value_at(&self, slot: Slot, level: u32) -> Option<f32> {
-        let word = self.shown.get_at(slot)?.load(AtomicOrdering::Relaxed);
-        (word >> 32 == level as u64 + 1).then_some(f32::from_bits(word as u32))
-    }
-
-    /// Keeps `value` as the value at `level` of the vertex whose entries
-    /// are at `slot`.
-    #[inline(always)]
-    pub(super) fn keep_value_at(&self, slot: Slot, level: u32, value: f32) {
-        let word = (level as u64 + 1) << 32 | value.to_bits() as u64;
-        self.shown
-            .entry_at(slot)
-            .store(word, AtomicOrdering::Relaxed);
-    }
-
-    /// The gradient at `level` of the vertex whose entries are at `slot`,
-    /// if it is the one kept.
-    #[inline(always)]
-    pub(super) fn kept_gradient_at(&self, slot: Slot, level: u32) -> Option<[f32; 3]> {
-        self.gradient_cache.get_at(slot)?.get(level)
     }
 
     /// Re-marches the blocks the frame's splits and merges touched (all of

@@ -3,9 +3,9 @@
 //! the changed blocks extracted; a read error of the source discards the
 //! frame and makes the next one derive again what the failed reads fed.
 
+use super::shown_table::ShownTable;
 use super::{AdaptiveEngine, FrameStats, VolumeSource};
 use crate::camera::Camera;
-use crate::decode::paged::PagedAtomics;
 use crate::diamond::children_of;
 use crate::error::Result;
 use crate::selection::{Refinement, Selection, SelectionStats};
@@ -16,14 +16,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// extracts the changed blocks; the frame's figures.
     pub(super) fn frame(&mut self, camera: &Camera, scratch: bool) -> Result<FrameStats> {
         self.volume.begin_frame();
-        // A gradient entry holds twice a shown value's bytes.
         let limit = self.volume.shown_limit_bytes();
         if self.out.kept_bytes > limit {
             self.forget_kept();
         }
-        if self.shown.allocated_bytes() > limit
-            || self.gradient_cache.allocated_bytes() > limit.saturating_mul(2)
-        {
+        // A record holds a value and its gradient (twice a value's bytes).
+        if self.shown.allocated_bytes() > limit.saturating_mul(3) {
             self.forget_shown();
         }
         let view = camera.view_params();
@@ -126,8 +124,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// Forgets the shown values and gradients, and the leaves kept with
     /// theirs.
     fn forget_shown(&mut self) {
-        self.shown = PagedAtomics::new(self.lattice.padded);
-        self.gradient_cache = PagedAtomics::new(self.lattice.padded);
+        self.shown = ShownTable::new(self.lattice.padded);
         self.forget_kept();
     }
 

@@ -13,14 +13,15 @@
 //! its metadata in memory ([`InMemory`], [`AdaptiveEngine::new`]) or over a
 //! store read chunk by chunk ([`DiskVolume`], [`AdaptiveEngine::open`]),
 //! with the same selection and extraction code (static dispatch). Its
-//! per-vertex state (display levels, shown values) lives in pages allocated
-//! on first touch ([`crate::decode::paged`]), so it costs memory only where meshes
-//! have been.
+//! per-vertex state (display levels; shown values and gradients, in dense
+//! records: `shown_table`) is found through pages allocated on first touch
+//! ([`crate::decode::paged`]), so it costs memory only where meshes have
+//! been.
 //!
 //! The parts: `source` ([`VolumeSource`] and its implementations), this
 //! file (the [`AdaptiveEngine`] and its API), `frame` (one update: the
-//! selection, the prefetch, the extraction), `levels` (the display levels
-//! `λ(x)`) and `extraction` (the blocks re-marched and the live mesh
+//! selection, the prefetch, the extraction), `shown_table` (the values and
+//! gradients kept per vertex), `levels` (the display levels `λ(x)`) and `extraction` (the blocks re-marched and the live mesh
 //! edited).
 
 use crate::camera::Camera;
@@ -33,19 +34,21 @@ use crate::mesh::Mesh;
 use crate::selection::{Refinement, Selection, SelectionParams, SelectionStats};
 use crate::store::disk_volume::DiskVolume;
 use crate::surface::extraction_blocks::BlockLayout;
-use crate::surface::gradient::{CachedGradient, GradientStencil};
+use crate::surface::gradient::GradientStencil;
 use crate::wavelet::encoded::EncodedVolume;
 use crate::wavelet::lattice::Lattice;
 use extraction::MeshOutput;
 use hashbrown::HashMap;
+use shown_table::ShownTable;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, AtomicU8};
+use std::sync::atomic::AtomicU8;
 use std::sync::{Arc, Mutex};
 
 mod bulk_values;
 mod extraction;
 mod frame;
 mod levels;
+mod shown_table;
 mod source;
 #[cfg(test)]
 mod twin_frames;
@@ -92,17 +95,16 @@ pub struct AdaptiveEngine<V: VolumeSource = InMemory> {
     /// One set of march arrays per worker thread, kept across frames.
     march_scratch: Vec<Mutex<extraction::MarchScratch>>,
     /// `λ(x)` of the current leaf mesh per padded vertex (0 off the mesh).
-    /// This table, `shown` and `gradient_cache` are over the padded grid,
-    /// so a vertex's `Slot` in one is its slot in the others.
+    /// This table and `shown` are over the padded grid, so a vertex's
+    /// `Slot` in one is its slot in the other.
     display_level: PagedAtomics<AtomicU8>,
-    /// The last value shown at each vertex, packed as `(level + 1) << 32 |
-    /// value bits` (0: none). Values depend only on the data and the level,
-    /// so from frame to frame only vertices whose level changed are decoded.
-    shown: PagedAtomics<AtomicU64>,
+    /// The last value shown at each vertex and the gradient last computed
+    /// there, each with its level. Values depend only on the data and the
+    /// level, so from frame to frame only vertices whose level changed are
+    /// decoded.
+    shown: ShownTable,
     /// The central differences of the vertex normals.
     gradients: GradientStencil,
-    /// The gradient last computed at each vertex, with its level.
-    gradient_cache: PagedAtomics<CachedGradient>,
     params: SelectionParams,
     selection: Selection,
     /// Decoder cache entries beyond which the cache is cleared between frames.
@@ -213,9 +215,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 .collect(),
             march_scratch: (0..workers).map(|_| Mutex::default()).collect(),
             display_level: PagedAtomics::new(lattice.padded),
-            shown: PagedAtomics::new(lattice.padded),
+            shown: ShownTable::new(lattice.padded),
             gradients: GradientStencil::new(&lattice, spacing),
-            gradient_cache: PagedAtomics::new(lattice.padded),
             spacing,
             origin,
             lattice,
