@@ -526,7 +526,7 @@ fn bench_reports_every_row() {
             "--frames",
             "4",
             "--runs",
-            "1",
+            "2",
             "--pixel-error",
             "2",
             "--json",
@@ -561,6 +561,10 @@ fn bench_reports_every_row() {
     assert_eq!(phases["bounds"], v["diamond_bounds_seconds"]);
     assert!(v["read_seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(v["orbit"]["frames"], 4);
+    // The fitted view is repeated (a fresh engine each run) like the
+    // uniform rows; the process's first frame is reported beside it.
+    assert_eq!(v["fitted_view"]["runs"], 2);
+    assert!(v["fitted_view"]["first_seconds"].as_f64().unwrap() > 0.0);
     // The isovalue step is 1% of the torus's value range above the isovalue
     // and still meets the surface.
     let stepped = v["isovalue_step"]["iso"].as_f64().unwrap();

@@ -7,7 +7,7 @@ use crate::input::{InputArgs, Source};
 use crate::report::Report;
 use std::sync::Arc;
 use std::time::Instant;
-use tetralod::adaptive::AdaptiveEngine;
+use tetralod::adaptive::{AdaptiveEngine, FrameStats};
 use tetralod::camera::{Camera, View};
 use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
@@ -26,7 +26,8 @@ pub struct Args {
     /// Frames of the orbit flythrough.
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
-    /// Repetitions of the timed steps (the median is reported).
+    /// Repetitions of the timed steps: decode, extraction, the fitted view
+    /// (a fresh engine each) and the isovalue step (the median is reported).
     #[arg(long, default_value_t = 3)]
     pub runs: usize,
     #[arg(long)]
@@ -41,6 +42,17 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Selection + extraction seconds of a frame.
+fn seconds(s: &FrameStats) -> f64 {
+    s.selection_seconds + s.extraction_seconds
+}
+
+/// The frame of median time (selection + extraction).
+fn median_stats(mut frames: Vec<FrameStats>) -> FrameStats {
+    frames.sort_by(|a, b| seconds(a).total_cmp(&seconds(b)));
+    frames.swap_remove(frames.len() / 2)
 }
 
 fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
@@ -106,16 +118,36 @@ pub fn run(args: Args) -> Result<()> {
     };
     let encoded = Arc::new(encoded);
     let meta = Arc::new(meta);
-    let mut engine = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
     let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
-    let (_, view) = engine.update_from_scratch(&fit);
-    // The viewer's isovalue slider: one step of 1% of the value range.
+    // The fitted view from scratch, a fresh engine each run, as the uniform
+    // rows are repeated: the median run, and the first (the process's
+    // first frame) apart.
+    let mut views = Vec::new();
+    let mut engine = None;
+    for _ in 0..args.runs.max(1) {
+        // (The previous run's engine freed first, as each uniform run frees
+        // its arrays.)
+        drop(engine.take());
+        let mut fresh = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
+        views.push(fresh.update_from_scratch(&fit).1);
+        engine = Some(fresh);
+    }
+    let mut engine = engine.expect("at least one run");
+    let first_view = seconds(&views[0]);
+    let view = median_stats(views);
+    // The viewer's isovalue slider: steps of 1% of the value range, up and
+    // back down.
     let stepped_iso = iso + 0.01 * (encoded.value_range.1 - encoded.value_range.0);
-    engine.set_params(SelectionParams {
-        iso: stepped_iso,
-        ..params
-    });
-    let (_, iso_step) = engine.update(&fit);
+    let mut steps = Vec::new();
+    for k in 0..args.runs.max(1) {
+        let step_iso = if k % 2 == 0 { stepped_iso } else { iso };
+        engine.set_params(SelectionParams {
+            iso: step_iso,
+            ..params
+        });
+        steps.push(engine.update(&fit).1);
+    }
+    let iso_step = median_stats(steps);
     engine.set_params(params);
     // The orbit: the first frame from scratch, the others incremental.
     let mut frame_ms = Vec::new();
@@ -179,15 +211,15 @@ pub fn run(args: Args) -> Result<()> {
         full.triangle_count()
     ));
     report.say(format!(
-        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s)",
-        view.selection_seconds + view.extraction_seconds,
+        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; the process's first frame {first_view:.3} s)",
+        seconds(&view),
         view.triangles,
         view.selection_seconds,
         view.extraction_seconds
     ));
     report.say(format!(
-        "isovalue step (+1%)    {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; iso {stepped_iso})",
-        iso_step.selection_seconds + iso_step.extraction_seconds,
+        "isovalue step (1%)     {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; iso {iso} ↔ {stepped_iso})",
+        seconds(&iso_step),
         iso_step.triangles,
         iso_step.selection_seconds,
         iso_step.extraction_seconds
@@ -213,7 +245,8 @@ pub fn run(args: Args) -> Result<()> {
         "raw_bytes": raw_bytes,
         "stores": stores,
         "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
-        "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles},
+        "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles,
+                        "first_seconds": first_view, "runs": args.runs.max(1)},
         "isovalue_step": {"iso": stepped_iso, "selection_seconds": iso_step.selection_seconds,
                           "extraction_seconds": iso_step.extraction_seconds, "triangles": iso_step.triangles},
         "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),
