@@ -10,7 +10,7 @@
 //! (children of an edge midpoint at `z ± h/2`), so it holds three planes of
 //! each array it reads: at most 15 full-resolution planes.
 
-use super::planes::{PlaneFile, Slab};
+use super::planes::{on_each_file, FileOp, PlaneFile, Slab};
 use crate::diamond::bounds::{
     par_bands, Entry, MetaHull, NaNs, NestSource, Nesting, OwnErrors, Planes, BAND_ROWS,
 };
@@ -66,8 +66,10 @@ pub(crate) fn decode_level_with_bounds(
         if level_rows(lattice, level, z).is_empty() {
             continue;
         }
-        slab.hold(&mut files.a, z, h, h)?;
-        files.e.read_rows(z, h, &mut ebuf)?;
+        on_each_file(vec![
+            Box::new(|| slab.hold(&mut files.a, z, h, h)),
+            Box::new(|| files.e.read_rows(z, h, &mut ebuf)),
+        ])?;
         let values = slab.data();
         par_bands(&mut ebuf, [px, py], |rows, out| {
             let start = rows.start * px;
@@ -122,20 +124,26 @@ impl PlaneIo for Hulling<'_> {
     }
 
     fn write_plane(&mut self, z: usize, row_step: usize, plane: &[f32]) -> Result<()> {
-        self.files.a.write_rows(z, row_step, plane)?;
-        (self.tick)();
         let lattice = self.lattice;
         let stride = 2 * lattice.level_step(self.level).half_stride() as usize;
         let rows = level_rows(lattice, self.level, z);
         let corners = z.is_multiple_of(stride);
         if rows.is_empty() && !corners {
+            self.files.a.write_rows(z, row_step, plane)?;
+            (self.tick)();
             return Ok(());
         }
         let n = plane.len();
         self.lo.resize(n, 0.0);
         self.hi.resize(n, 0.0);
-        self.files.hl.read_rows(z, row_step, &mut self.lo)?;
-        self.files.hh.read_rows(z, row_step, &mut self.hi)?;
+        // The decoded plane written while the hulls' planes are read.
+        let (files, lo, hi) = (&mut *self.files, &mut self.lo, &mut self.hi);
+        on_each_file(vec![
+            Box::new(|| files.a.write_rows(z, row_step, plane)),
+            Box::new(|| files.hl.read_rows(z, row_step, lo)),
+            Box::new(|| files.hh.read_rows(z, row_step, hi)),
+        ])?;
+        (self.tick)();
         let [px, py, _] = lattice.padded;
         for (y, x0) in rows {
             for x in (x0..px).step_by(stride) {
@@ -153,8 +161,11 @@ impl PlaneIo for Hulling<'_> {
                 }
             }
         }
-        self.files.hl.write_rows(z, row_step, &self.lo)?;
-        self.files.hh.write_rows(z, row_step, &self.hi)
+        let (files, lo, hi) = (&mut *self.files, &self.lo, &self.hi);
+        on_each_file(vec![
+            Box::new(|| files.hl.write_rows(z, row_step, lo)),
+            Box::new(|| files.hh.write_rows(z, row_step, hi)),
+        ])
     }
 }
 
@@ -191,13 +202,16 @@ pub(crate) fn nest_level(
         // Rows: the vertices' and their ring's at multiples of h, the
         // children's at multiples of the child offset.
         let hulls = nesting.reads_hulls();
+        let mut holds: Vec<FileOp> = vec![
+            Box::new(|| e.hold(&mut files.e, z, child_dz, child_dz)),
+            Box::new(|| lo.hold(&mut files.a, z, child_dz, child_dz)),
+            Box::new(|| hi.hold(&mut files.rh, z, child_dz, child_dz)),
+        ];
         if hulls {
-            hl.hold(&mut files.hl, z, h, h)?;
-            hh.hold(&mut files.hh, z, h, h)?;
+            holds.push(Box::new(|| hl.hold(&mut files.hl, z, h, h)));
+            holds.push(Box::new(|| hh.hold(&mut files.hh, z, h, h)));
         }
-        e.hold(&mut files.e, z, child_dz, child_dz)?;
-        lo.hold(&mut files.a, z, child_dz, child_dz)?;
-        hi.hold(&mut files.rh, z, child_dz, child_dz)?;
+        on_each_file(holds)?;
         {
             // A level that reads no hulls gets none (a read would panic).
             let src = Slabs {
@@ -228,12 +242,16 @@ pub(crate) fn nest_level(
                     *hull = MetaHull::join(*hull, band_hull);
                 });
         }
-        e.middle_mut().copy_from_slice(&ne);
-        lo.middle_mut().copy_from_slice(&nlo);
-        hi.middle_mut().copy_from_slice(&nhi);
-        files.e.write_rows(z, child_dz, &ne)?;
-        files.a.write_rows(z, child_dz, &nlo)?;
-        files.rh.write_rows(z, child_dz, &nhi)?;
+        let put = |slab: &mut Slab, file: &mut PlaneFile, plane: &[f32]| {
+            slab.middle_mut().copy_from_slice(plane);
+            file.write_rows(z, child_dz, plane)
+        };
+        let (ne, nlo, nhi) = (&ne, &nlo, &nhi);
+        on_each_file(vec![
+            Box::new(|| put(&mut e, &mut files.e, ne)),
+            Box::new(|| put(&mut lo, &mut files.a, nlo)),
+            Box::new(|| put(&mut hi, &mut files.rh, nhi)),
+        ])?;
         tick();
     }
     Ok(hull.into_inner().unwrap_or_else(|e| e.into_inner()))

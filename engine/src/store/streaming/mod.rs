@@ -296,9 +296,13 @@ impl EntrySource for Codes<'_> {
         for v in [&mut self.e, &mut self.lo, &mut self.hi] {
             v.resize(n, 0.0);
         }
-        self.files.e.read(z, &mut self.e)?;
-        self.files.a.read(z, &mut self.lo)?;
-        self.files.rh.read(z, &mut self.hi)?;
+        let files = &mut *self.files;
+        let (e, lo, hi) = (&mut self.e, &mut self.lo, &mut self.hi);
+        planes::on_each_file(vec![
+            Box::new(|| files.e.read(z, e)),
+            Box::new(|| files.a.read(z, lo)),
+            Box::new(|| files.rh.read(z, hi)),
+        ])?;
         canonical_level0(&self.lattice, z, &mut self.e, &mut self.lo, &mut self.hi);
         Ok(())
     }

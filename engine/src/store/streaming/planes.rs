@@ -260,6 +260,18 @@ impl PlaneIo for PlaneFile {
     }
 }
 
+/// An operation on one plane file (or its slab), run beside others.
+pub(crate) type FileOp<'a> = Box<dyn FnOnce() -> Result<()> + Send + 'a>;
+
+/// Runs operations on distinct files at once (each file's own in order):
+/// reading and converting planes is work of the CPU, and a sweep's files
+/// are independent; the first error, if any.
+pub(crate) fn on_each_file(ops: Vec<FileOp<'_>>) -> Result<()> {
+    use rayon::prelude::*;
+    let results: Vec<Result<()>> = ops.into_par_iter().map(|op| op()).collect();
+    results.into_iter().collect()
+}
+
 /// Three planes of a plane file side by side, `z − d`, `z`, `z + d` (the
 /// stencils' slab, `Planes::Slab`), planes read once as the slab moves on;
 /// a plane outside the volume is left as it was (no stencil reads it).
