@@ -40,8 +40,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             let held = |r: &ShownRecord| {
                 r.value(level as u32).is_some() && r.gradient(level as u32).is_some()
             };
-            let missing = || !self.shown.get_at(self.shown.slot(p)).is_some_and(held);
-            (level > 0 && missing()).then_some((level, p))
+            let lacks = || !self.shown.get_at(self.shown.slot(p)).is_some_and(held);
+            (level > 0 && lacks()).then_some((level, p))
         });
         if missing.len() * BULK_FRACTION < lattice.padded_len() {
             return 0;
