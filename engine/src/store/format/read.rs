@@ -282,14 +282,15 @@ impl StoreReader {
             start,
         };
 
-        let atomics = |v: u32| -> Vec<AtomicU32> {
-            (0..lattice.padded_len())
-                .map(|_| AtomicU32::new(v))
-                .collect()
-        };
-        let coefficients = atomics(0);
+        // The arrays are made on both threads (most of their cost is the
+        // first touch of their pages).
+        let coefficients: Vec<AtomicU32> = (0..lattice.padded_len())
+            .into_par_iter()
+            .map(|_| AtomicU32::new(0))
+            .collect();
         let meta: Option<Vec<[AtomicU8; META_CODE_BYTES]>> = decode_meta.then(|| {
             (0..lattice.padded_len())
+                .into_par_iter()
                 .map(|_| NO_DIAMOND.map(AtomicU8::new))
                 .collect()
         });
@@ -417,20 +418,28 @@ struct Decoded<'a> {
 /// Reads `length` bytes at `offset` without moving a shared cursor, so that
 /// several threads can read chunks of one open store at once.
 fn read_span(file: &File, path: &Path, offset: u64, length: u64) -> Result<Vec<u8>> {
+    // In pieces on both threads: the copy out of the page cache (and the
+    // first touch of the buffer) is the cost of a read.
+    const PIECE: usize = 4 << 20;
     let mut buf = vec![0u8; length as usize];
-    read_exact_at(file, &mut buf, offset).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            Error::format(
-                path,
-                format!(
-                    "truncated: the file ended while reading bytes {offset}..{}",
-                    offset + length
-                ),
-            )
-        } else {
-            Error::io(path, e)
-        }
-    })?;
+    let read =
+        |(k, piece): (usize, &mut [u8])| read_exact_at(file, piece, offset + (k * PIECE) as u64);
+    buf.par_chunks_mut(PIECE)
+        .enumerate()
+        .try_for_each(read)
+        .map_err(|e| {
+            if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                Error::format(
+                    path,
+                    format!(
+                        "truncated: the file ended while reading bytes {offset}..{}",
+                        offset + length
+                    ),
+                )
+            } else {
+                Error::io(path, e)
+            }
+        })?;
     Ok(buf)
 }
 
