@@ -299,9 +299,7 @@ impl StoreReader {
             coefficients: &coefficients,
             meta: meta.as_deref(),
         };
-        for (level, part, section) in &parts {
-            self.decode_section(&target, &span, *level, *part, section)?;
-        }
+        self.decode_sections(&target, &span, &parts)?;
         let floats = |v: Vec<AtomicU32>| -> Vec<f32> {
             v.into_iter()
                 .map(|a| f32::from_bits(a.into_inner()))
@@ -342,26 +340,41 @@ impl StoreReader {
         Ok(())
     }
 
-    /// Verifies the checksum of every chunk of `section` (`level`'s `part`)
-    /// in `span` and decodes it into `target` (diamond metadata only when
-    /// `target` has room for it), in parallel; the first failing chunk's
-    /// error, in chunk order.
-    fn decode_section(
+    /// Verifies the checksum of every chunk of `sections` (each a level's
+    /// part) in `span` and decodes it into `target` (diamond metadata only
+    /// when `target` has room for it), the chunks of every section in one
+    /// parallel pass (a coarse level has a chunk or two); the first failing
+    /// chunk's error, in section and chunk order.
+    fn decode_sections(
         &self,
         target: &Decoded,
         span: &Span,
-        level: u32,
-        part: Part,
-        section: &Section,
+        sections: &[(u32, Part, Section)],
     ) -> Result<()> {
         let lattice = target.lattice;
-        let grid = LevelGrid::new(lattice, level);
-        let chunks = level_chunks(lattice, level);
+        // Per section its grid and chunk layout; then every (section,
+        // chunk) pair in order.
+        let layouts: Vec<(LevelGrid, Vec<_>)> = sections
+            .iter()
+            .map(|(level, _, _)| {
+                (
+                    LevelGrid::new(lattice, *level),
+                    level_chunks(lattice, *level),
+                )
+            })
+            .collect();
+        let chunks: Vec<(usize, usize)> = (sections.iter().zip(&layouts).enumerate())
+            .flat_map(|(s, ((_, _, section), (_, infos)))| {
+                (0..section.chunks.len().min(infos.len())).map(move |ci| (s, ci))
+            })
+            .collect();
         let results: Vec<Result<()>> = chunks
             .par_iter()
-            .zip(section.chunks.par_iter())
-            .enumerate()
-            .map(|(ci, (info, entry))| {
+            .map(|&(s, ci)| {
+                let (level, part, section) = (sections[s].0, sections[s].1, &sections[s].2);
+                let (grid, infos) = &layouts[s];
+                let info = &infos[ci];
+                let entry = &section.chunks[ci];
                 let from = (entry.offset - span.start) as usize;
                 let bytes = &span.bytes[from..from + entry.length as usize];
                 if crc32fast::hash(bytes) != entry.crc32 {
