@@ -131,22 +131,6 @@ impl Selection {
         self.frontier_error = self.splittable_error(r, view, p);
     }
 
-    /// After a growth from the coarsest mesh: over pure bounds the entries
-    /// are left to the next update (which derives them when it finds none,
-    /// and a new isovalue would derive them again), so a first frame does
-    /// not wait for them; the growth found the frontier's largest error.
-    /// Other bounds derive them now, learning the bounds on the way.
-    pub(super) fn derive_frontier_unless_pure<M: DiamondBounds + Sync + ?Sized>(
-        &mut self,
-        r: &Refinement<M>,
-        view: &ViewParams,
-        p: &SelectionParams,
-    ) {
-        if !M::PURE {
-            self.derive_frontier(r, view, p);
-        }
-    }
-
     /// The largest projected error of the splittable frontier, from its
     /// entries (valid for `r` and `p.iso`; the splittable diamonds without
     /// one are culled by range: error 0).

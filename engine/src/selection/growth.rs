@@ -21,7 +21,10 @@ impl Selection {
     /// The first frame of a view from disk spends most of its selection
     /// testing diamonds, which the sequential split loop did on one core.
     /// The largest projected error of the diamonds left splittable comes
-    /// from the same tests ([`Selection::last_frontier_error`]).
+    /// from the same tests ([`Selection::last_frontier_error`]); the
+    /// frontier entries are left to the next update, which derives them
+    /// when it finds none (and after a new isovalue would derive them
+    /// again), so a first frame does not wait for them.
     pub(super) fn grow_from_coarsest<M: DiamondBounds + Sync + ?Sized>(
         &mut self,
         r: &Refinement<M>,

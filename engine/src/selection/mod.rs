@@ -214,8 +214,8 @@ impl Selection {
             // deriving them once after the update.
             self.frontier = Frontier::default();
             if self.split_count == 0 && r.meta.answers_in_any_order() {
+                // (The growth leaves the entries to the next update.)
                 self.grow_from_coarsest(r, view, p, &mut stats);
-                self.derive_frontier_unless_pure(r, view, p);
             } else {
                 self.update_by_sets(r, view, p, &mut stats);
                 self.derive_frontier(r, view, p);
@@ -271,9 +271,8 @@ impl Selection {
             (s, grown)
         });
         let s = match grown {
-            Some((mut s, grown)) if p.budget.is_none_or(|b| s.leaf_tets <= b) => {
+            Some((s, grown)) if p.budget.is_none_or(|b| s.leaf_tets <= b) => {
                 stats.splits += grown.splits;
-                s.derive_frontier_unless_pure(r, view, p);
                 s
             }
             _ => Self::by_priority(r, view, p, stats),

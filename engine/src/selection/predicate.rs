@@ -146,7 +146,7 @@ impl<'a, M: DiamondBounds + ?Sized> Refinement<'a, M> {
     /// needs is at hand.
     #[inline(always)]
     pub fn wants_split(&self, v: Point, view: &ViewParams, p: &SelectionParams) -> bool {
-        self.predicate(v, view, p) == Some(true) && self.meta.split_ready(self.lattice, v)
+        self.wants_split_and_priority(v, view, p).0
     }
 
     /// [`Refinement::wants_split`] of the unsplit `v` and its

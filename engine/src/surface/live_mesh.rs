@@ -50,6 +50,15 @@ impl BlockSurface {
     fn may_share(&self, l: usize) -> bool {
         self.keys[l].is_some() && self.seam.get(l).copied().unwrap_or(true)
     }
+
+    /// At least as many as the vertices that [`BlockSurface::may_share`]:
+    /// the seam flags told, else the keyed vertices (without reading both).
+    fn shared_bound(&self) -> usize {
+        match self.seam.is_empty() {
+            true => self.keys.iter().filter(|k| k.is_some()).count(),
+            false => self.seam.iter().filter(|&&b| b).count(),
+        }
+    }
 }
 
 /// What the mesh remembers of a block: its vertices' slots and the
@@ -537,13 +546,7 @@ fn match_seams(
         .into_par_iter()
         .map(|_| AtomicU32::new(1))
         .collect();
-    // The maps' capacity: the seam flags told, else the keyed vertices.
-    let seam: usize = (surfaces.par_iter())
-        .map(|(_, s)| match s.seam.is_empty() {
-            true => s.keys.iter().filter(|k| k.is_some()).count(),
-            false => s.seam.iter().filter(|&&b| b).count(),
-        })
-        .sum();
+    let seam: usize = (surfaces.par_iter()).map(|(_, s)| s.shared_bound()).sum();
     let shards = rayon::current_num_threads().max(1);
     maps.resize_with(shards, HashMap::new);
     maps.truncate(shards);
