@@ -565,6 +565,12 @@ fn bench_reports_every_row() {
     // uniform rows; the process's first frame is reported beside it.
     assert_eq!(v["fitted_view"]["runs"], 2);
     assert!(v["fitted_view"]["first_seconds"].as_f64().unwrap() > 0.0);
+    // Each round's fitted view over that round's uniform decode and
+    // extraction: the median lies within the rounds' range.
+    let to_uniform = &v["fitted_view"]["to_uniform"];
+    let ratio = |k: &str| to_uniform[k].as_f64().unwrap();
+    assert!(ratio("min") > 0.0 && ratio("min") <= ratio("median"), "{v}");
+    assert!(ratio("median") <= ratio("max"), "{v}");
     // The isovalue step is 1% of the torus's value range above the isovalue
     // and still meets the surface.
     let stepped = v["isovalue_step"]["iso"].as_f64().unwrap();

@@ -26,8 +26,9 @@ pub struct Args {
     /// Frames of the orbit flythrough.
     #[arg(long, default_value_t = 60)]
     pub frames: usize,
-    /// Repetitions of the timed steps: decode, extraction, the fitted view
-    /// (a fresh engine each) and the isovalue step (the median is reported).
+    /// Repetitions of the timed steps (the median is reported): rounds of
+    /// the uniform decode and extraction and the fitted view (a fresh engine
+    /// each), then the isovalue steps.
     #[arg(long, default_value_t = 3)]
     pub runs: usize,
     #[arg(long)]
@@ -88,11 +89,6 @@ pub fn run(args: Args) -> Result<()> {
     });
     let encoded = encoded?;
     let lattice = encoded.lattice;
-    let (decode_s, _) = timed(args.runs, || {
-        let mut c = encoded.coefficients.clone();
-        lifting::decode(&lattice, &mut c);
-        c
-    });
     let (meta_s, meta) = timed(1, || DiamondMeta::compute(&encoded));
     let phases = Phases {
         lifting: encode_s,
@@ -105,11 +101,6 @@ pub fn run(args: Args) -> Result<()> {
         .iso
         .unwrap_or((encoded.value_range.0 + encoded.value_range.1) / 2.0);
     let finest = lattice.finest_level();
-    let values = encoded.approximation(finest);
-    let (extract_s, (full, _)) = timed(args.runs, || {
-        tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso)
-    });
-    drop(values);
     let (lo, hi) = encoded.world_box();
     let params = SelectionParams {
         iso,
@@ -119,20 +110,41 @@ pub fn run(args: Args) -> Result<()> {
     let encoded = Arc::new(encoded);
     let meta = Arc::new(meta);
     let fit = Camera::fit(lo, hi, View::Iso, 1920, 1080, 45.0);
-    // The fitted view from scratch, a fresh engine each run, as the uniform
-    // rows are repeated: the median run, and the first (the process's
-    // first frame) apart.
-    let mut views = Vec::new();
+    // Rounds of the uniform path (decode, extraction) and the fitted view
+    // from scratch (a fresh engine), one after the other, so that each
+    // ratio compares runs of the same minute: the machine's speed drifts.
+    let rounds = args.runs.max(1);
+    let (mut decodes, mut extractions, mut views) = (Vec::new(), Vec::new(), Vec::new());
+    let mut full = None;
     let mut engine = None;
-    for _ in 0..args.runs.max(1) {
-        // (The previous run's engine freed first, as each uniform run frees
-        // its arrays.)
+    for _ in 0..rounds {
+        // (The previous round's engine and mesh freed first.)
         drop(engine.take());
+        drop(full.take());
+        let t = Instant::now();
+        let mut values = encoded.coefficients.clone();
+        lifting::decode(&lattice, &mut values);
+        decodes.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let (mesh, _) =
+            tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso);
+        extractions.push(t.elapsed().as_secs_f64());
+        drop(values);
+        full = Some(mesh);
         let mut fresh = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);
         views.push(fresh.update_from_scratch(&fit).1);
         engine = Some(fresh);
     }
-    let mut engine = engine.expect("at least one run");
+    let full = full.expect("at least one round");
+    let mut engine = engine.expect("at least one round");
+    let ratios: Vec<f64> = (0..rounds)
+        .map(|r| seconds(&views[r]) / (decodes[r] + extractions[r]))
+        .collect();
+    let (ratio_lo, ratio_hi) = ratios
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    let ratio = median(ratios);
+    let (decode_s, extract_s) = (median(decodes), median(extractions));
     let first_view = seconds(&views[0]);
     let view = median_stats(views);
     // The viewer's isovalue slider: steps of 1% of the value range, up and
@@ -211,7 +223,7 @@ pub fn run(args: Args) -> Result<()> {
         full.triangle_count()
     ));
     report.say(format!(
-        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; the process's first frame {first_view:.3} s)",
+        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; the process's first frame {first_view:.3} s); {ratio:.2}× the uniform decode + extraction of the same round ({ratio_lo:.2}–{ratio_hi:.2}×, {rounds} rounds)",
         seconds(&view),
         view.triangles,
         view.selection_seconds,
@@ -246,7 +258,8 @@ pub fn run(args: Args) -> Result<()> {
         "stores": stores,
         "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
         "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles,
-                        "first_seconds": first_view, "runs": args.runs.max(1)},
+                        "first_seconds": first_view, "runs": rounds,
+                        "to_uniform": {"median": ratio, "min": ratio_lo, "max": ratio_hi}},
         "isovalue_step": {"iso": stepped_iso, "selection_seconds": iso_step.selection_seconds,
                           "extraction_seconds": iso_step.extraction_seconds, "triangles": iso_step.triangles},
         "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),

@@ -20,6 +20,12 @@ pub enum Bounds {
     Pending,
 }
 
+/// How many diamonds ahead of its use a loop over diamonds in no spatial
+/// order asks for their bounds ([`DiamondBounds::prefetch`]): the bounds
+/// of a large volume are far out of cache, and such a loop's tests wait on
+/// little else.
+pub(crate) const BOUNDS_AHEAD: usize = 8;
+
 /// Where the selection reads the refinement bounds of diamonds: the dense
 /// in-memory [`DiamondMeta`] or chunks of a store read on demand
 /// ([`crate::store::disk_volume::DiskVolume`]). Static dispatch: the in-memory
@@ -67,6 +73,10 @@ pub trait DiamondBounds {
         self.resident_may_hold(lattice, v, iso).unwrap_or(true)
     }
 
+    /// Asks the cache for `v`'s bounds ahead of their use (a hint).
+    #[inline(always)]
+    fn prefetch(&self, _lattice: &Lattice, _v: Point) {}
+
     /// [`DiamondBounds::may_hold`] when `v`'s bounds are at hand, `None`
     /// when they are not (the filter's answer is then "holds"): an answer
     /// that is `Some` never changes for the isovalue, so the extraction may
@@ -98,6 +108,11 @@ impl DiamondBounds for DiamondMeta {
         self.range_holds(lattice.index(v), iso)
     }
 
+    #[inline(always)]
+    fn prefetch(&self, lattice: &Lattice, v: Point) {
+        DiamondMeta::prefetch(self, lattice.index(v))
+    }
+
     #[inline]
     fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
         DiamondMeta::radius_of(self, octave, odd_count)
@@ -126,6 +141,11 @@ impl<M: DiamondBounds + ?Sized> DiamondBounds for std::sync::Arc<M> {
     #[inline]
     fn may_hold(&self, lattice: &Lattice, v: Point, iso: f32) -> bool {
         (**self).may_hold(lattice, v, iso)
+    }
+
+    #[inline(always)]
+    fn prefetch(&self, lattice: &Lattice, v: Point) {
+        (**self).prefetch(lattice, v)
     }
 
     #[inline]

@@ -2,11 +2,15 @@
 //! parallel (DESIGN §5): what the sequential split loop selects when
 //! nothing stops it, for bounds that may be asked in any order.
 
+use super::bounds::BOUNDS_AHEAD;
 use super::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
 use crate::camera::ViewParams;
 use crate::diamond::{children_of, first_parent_key, key, parents_of, tet_count_of, unkey, Point};
 use crate::wavelet::lattice::Lattice;
 use rayon::iter::Either;
+
+/// Diamonds of a wave listed at once, their children opened then tested.
+const WAVE_PIECE: usize = 256;
 
 impl Selection {
     /// [`Selection::update_by_sets`] from the coarsest mesh, level by level
@@ -55,12 +59,25 @@ impl Selection {
                 self.split_bits[w] |= m;
             }
             let this = &*self;
+            // Each piece of the wave lists the children it opens, then
+            // tests them asking for the bounds a few children ahead (the
+            // tests wait on little else).
             let (next, open): (Vec<u64>, Vec<(u64, f64)>) = wave
-                .par_iter()
-                .flat_map_iter(|&k| {
-                    children_of(lattice, unkey(k))
-                        .into_iter()
-                        .filter(move |&c| this.opened_by(lattice, c, k))
+                .par_chunks(WAVE_PIECE)
+                .flat_map_iter(|piece| {
+                    let opened: Vec<Point> = (piece.iter())
+                        .flat_map(|&k| {
+                            children_of(lattice, unkey(k))
+                                .into_iter()
+                                .filter(move |&c| this.opened_by(lattice, c, k))
+                        })
+                        .collect();
+                    (0..opened.len()).map(move |i| {
+                        if let Some(&ahead) = opened.get(i + BOUNDS_AHEAD) {
+                            r.meta.prefetch(lattice, ahead);
+                        }
+                        opened[i]
+                    })
                 })
                 .partition_map(|c| match test(c) {
                     (true, _) => Either::Left(key(c)),
