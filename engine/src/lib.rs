@@ -66,6 +66,7 @@ pub mod input;
 pub mod limits;
 pub mod mesh;
 pub mod paper;
+mod prefetch;
 mod regular_file;
 pub mod selection;
 pub mod store;

@@ -28,6 +28,13 @@ use std::sync::atomic::Ordering;
 /// padded point.
 const BULK_FRACTION: usize = 64;
 
+/// A level's points gathered in one piece.
+const GATHER_PIECE: usize = 512;
+
+/// How many points ahead of its gather a point's value and stencil are
+/// asked for.
+const GATHER_AHEAD: usize = 8;
+
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// Fills the shown values and gradients of the leaf mesh's vertices
     /// (display level ≥ 1) that lack their display level's, by one decode of
@@ -74,12 +81,19 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
                 cube: cube_spacing(lattice, level),
                 stencil: self.gradients,
             };
-            points.par_iter().for_each(|&p| {
-                let i = lattice.index(p);
-                let value = a[i];
-                let r = self.shown.entry_at(self.shown.slot(p));
-                r.keep_value(level, value);
-                r.keep_gradient(level, field.gradient(p, i as u64, value));
+            // In pieces, each point's value and stencil asked for a few
+            // points ahead (a level's points are scattered over the array).
+            points.par_chunks(GATHER_PIECE).for_each(|piece| {
+                for (j, &p) in piece.iter().enumerate() {
+                    if let Some(&q) = piece.get(j + GATHER_AHEAD) {
+                        field.prefetch(lattice.index(q));
+                    }
+                    let i = lattice.index(p);
+                    let value = a[i];
+                    let r = self.shown.entry_at(self.shown.slot(p));
+                    r.keep_value(level, value);
+                    r.keep_gradient(level, field.gradient(p, i as u64, value));
+                }
             });
         }
         missing.len()

@@ -241,6 +241,20 @@ pub struct LevelField<'a> {
 }
 
 impl LevelField<'_> {
+    /// Asks the cache for the value at linear index `at` and its interior
+    /// stencil's (a hint: nothing is read).
+    #[inline]
+    pub(crate) fn prefetch(&self, at: usize) {
+        let [px, py, _] = self.padded;
+        let s = self.cube as usize;
+        let prefetch = |i: usize| crate::prefetch::prefetch(self.values, i);
+        prefetch(at);
+        for stride in [px * s, px * py * s] {
+            prefetch(at.wrapping_sub(stride));
+            prefetch(at + stride);
+        }
+    }
+
     /// `∇f` at padded point `x` (linear index `at`) with value `fx`.
     #[inline]
     pub(crate) fn gradient(&self, x: [u32; 3], at: u64, fx: f32) -> [f32; 3] {

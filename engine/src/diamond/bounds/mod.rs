@@ -145,7 +145,7 @@ impl DiamondMeta {
     /// (a hint: nothing is read).
     #[inline(always)]
     pub fn prefetch(&self, i: usize) {
-        prefetch(&self.codes, i);
+        crate::prefetch::prefetch(&self.codes, i);
     }
 
     /// Every entry's code bytes (error code, lo code, hi code, little
@@ -197,22 +197,5 @@ impl DiamondMeta {
     /// The radius for a vertex of octave `octave` with `odd_count` odd axes.
     pub fn radius_of(&self, octave: u32, odd_count: u32) -> f32 {
         self.radius.of(octave, odd_count)
-    }
-}
-
-/// Asks the cache for `items[i]` ahead of its use (a hint: nothing is read).
-#[inline(always)]
-pub(crate) fn prefetch<T>(items: &[T], i: usize) {
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = (items, i);
-    #[cfg(target_arch = "x86_64")]
-    if let Some(x) = items.get(i) {
-        // SAFETY: a prefetch neither reads memory architecturally nor
-        // faults, whatever the address; SSE is in the x86_64 baseline.
-        unsafe {
-            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                (x as *const T).cast::<i8>(),
-            )
-        }
     }
 }
