@@ -561,8 +561,8 @@ fn bench_reports_every_row() {
     assert_eq!(phases["bounds"], v["diamond_bounds_seconds"]);
     assert!(v["read_seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(v["orbit"]["frames"], 4);
-    // The fitted view is repeated (a fresh engine each run) like the
-    // uniform rows; the process's first frame is reported beside it.
+    // The fitted view is repeated in rounds with the uniform rows (a fresh
+    // engine each round); the process's first frame is reported beside it.
     assert_eq!(v["fitted_view"]["runs"], 2);
     assert!(v["fitted_view"]["first_seconds"].as_f64().unwrap() > 0.0);
     // Each round's fitted view over that round's uniform decode and

@@ -151,7 +151,7 @@ pub fn run(args: Args) -> Result<()> {
     // back down.
     let stepped_iso = iso + 0.01 * (encoded.value_range.1 - encoded.value_range.0);
     let mut steps = Vec::new();
-    for k in 0..args.runs.max(1) {
+    for k in 0..rounds {
         let step_iso = if k % 2 == 0 { stepped_iso } else { iso };
         engine.set_params(SelectionParams {
             iso: step_iso,

@@ -16,6 +16,7 @@
 use super::shown_table::ShownRecord;
 use super::{AdaptiveEngine, VolumeSource};
 use crate::diamond::Point;
+use crate::prefetch::looking_ahead;
 use crate::surface::cell_surface::LevelField;
 use crate::surface::gradient::cube_spacing;
 use crate::wavelet::encoded::EncodedVolume;
@@ -30,10 +31,6 @@ const BULK_FRACTION: usize = 64;
 
 /// A level's points gathered in one piece.
 const GATHER_PIECE: usize = 512;
-
-/// How many points ahead of its gather a point's value and stencil are
-/// asked for.
-const GATHER_AHEAD: usize = 8;
 
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// Fills the shown values and gradients of the leaf mesh's vertices
@@ -84,10 +81,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             // In pieces, each point's value and stencil asked for a few
             // points ahead (a level's points are scattered over the array).
             points.par_chunks(GATHER_PIECE).for_each(|piece| {
-                for (j, &p) in piece.iter().enumerate() {
-                    if let Some(&q) = piece.get(j + GATHER_AHEAD) {
-                        field.prefetch(lattice.index(q));
-                    }
+                for p in looking_ahead(piece, |q| field.prefetch(lattice.index(q))) {
                     let i = lattice.index(p);
                     let value = a[i];
                     let r = self.shown.entry_at(self.shown.slot(p));

@@ -21,8 +21,8 @@
 //! The parts: `source` ([`VolumeSource`] and its implementations), this
 //! file (the [`AdaptiveEngine`] and its API), `frame` (one update: the
 //! selection, the prefetch, the extraction), `shown_table` (the values and
-//! gradients kept per vertex), `levels` (the display levels `λ(x)`) and `extraction` (the blocks re-marched and the live mesh
-//! edited).
+//! gradients kept per vertex), `levels` (the display levels `λ(x)`) and
+//! `extraction` (the blocks re-marched and the live mesh edited).
 
 use crate::camera::Camera;
 use crate::decode::local_decode::LocalDecoder;

@@ -20,12 +20,6 @@ pub enum Bounds {
     Pending,
 }
 
-/// How many diamonds ahead of its use a loop over diamonds in no spatial
-/// order asks for their bounds ([`DiamondBounds::prefetch`]): the bounds
-/// of a large volume are far out of cache, and such a loop's tests wait on
-/// little else.
-pub(crate) const BOUNDS_AHEAD: usize = 8;
-
 /// Where the selection reads the refinement bounds of diamonds: the dense
 /// in-memory [`DiamondMeta`] or chunks of a store read on demand
 /// ([`crate::store::disk_volume::DiskVolume`]). Static dispatch: the in-memory
@@ -73,7 +67,9 @@ pub trait DiamondBounds {
         self.resident_may_hold(lattice, v, iso).unwrap_or(true)
     }
 
-    /// Asks the cache for `v`'s bounds ahead of their use (a hint).
+    /// Asks the cache for `v`'s bounds ahead of their use (a hint, for
+    /// loops over diamonds in no spatial order:
+    /// [`crate::prefetch::looking_ahead`]).
     #[inline(always)]
     fn prefetch(&self, _lattice: &Lattice, _v: Point) {}
 

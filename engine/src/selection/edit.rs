@@ -3,11 +3,11 @@
 //! list of changes and (while they are maintained) the frontier entries in
 //! step; and deriving the frontier entries of a new selection at once.
 
-use super::bounds::BOUNDS_AHEAD;
 use super::frontier::{self, DenseSet, Entry, Frontier, Tag};
 use super::{DiamondBounds, Refinement, Selection, SelectionParams};
 use crate::camera::ViewParams;
 use crate::diamond::{children_of, key, parents_of, unkey, Diamond};
+use crate::prefetch::looking_ahead;
 use hashbrown::HashSet;
 
 /// Frontier keys whose entries are derived in one piece.
@@ -103,23 +103,16 @@ impl Selection {
         use rayon::prelude::*;
         // The entries are independent: derived on every core where the
         // bounds may be asked in any order (a new isovalue re-derives every
-        // frontier diamond's).
-        // In pieces, each asking for the bounds a few keys ahead of the
-        // entry it makes (the keys come in hash order: every entry waits
-        // on its bounds otherwise).
+        // frontier diamond's), in pieces that ask for the bounds a few keys
+        // ahead (the keys come in hash order: each entry would wait on its
+        // bounds).
         let derive = |keys: &HashSet<u64>| -> Vec<Entry> {
             let entry = |&k: &u64| Entry::new(r, unkey(k), iso);
             if r.meta.answers_in_any_order() {
                 let keys: Vec<u64> = keys.iter().copied().collect();
+                let hint = |k: u64| r.meta.prefetch(r.lattice, unkey(k));
                 keys.par_chunks(DERIVE_PIECE)
-                    .flat_map_iter(|piece| {
-                        (0..piece.len()).map(move |i| {
-                            if let Some(&ahead) = piece.get(i + BOUNDS_AHEAD) {
-                                r.meta.prefetch(r.lattice, unkey(ahead));
-                            }
-                            entry(&piece[i])
-                        })
-                    })
+                    .flat_map_iter(|piece| looking_ahead(piece, hint).map(|k| entry(&k)))
                     .collect()
             } else {
                 keys.iter().map(entry).collect()

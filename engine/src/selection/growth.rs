@@ -2,10 +2,10 @@
 //! parallel (DESIGN §5): what the sequential split loop selects when
 //! nothing stops it, for bounds that may be asked in any order.
 
-use super::bounds::BOUNDS_AHEAD;
 use super::{DiamondBounds, Refinement, Selection, SelectionParams, SelectionStats};
 use crate::camera::ViewParams;
 use crate::diamond::{children_of, first_parent_key, key, parents_of, tet_count_of, unkey, Point};
+use crate::prefetch::looking_ahead;
 use crate::wavelet::lattice::Lattice;
 use rayon::iter::Either;
 
@@ -72,12 +72,7 @@ impl Selection {
                                 .filter(move |&c| this.opened_by(lattice, c, k))
                         })
                         .collect();
-                    (0..opened.len()).map(move |i| {
-                        if let Some(&ahead) = opened.get(i + BOUNDS_AHEAD) {
-                            r.meta.prefetch(lattice, ahead);
-                        }
-                        opened[i]
-                    })
+                    looking_ahead(opened, |c| r.meta.prefetch(lattice, c))
                 })
                 .partition_map(|c| match test(c) {
                     (true, _) => Either::Left(key(c)),

@@ -144,7 +144,7 @@ impl DiamondMeta {
     /// Asks the cache for the codes of padded index `i` ahead of their use
     /// (a hint: nothing is read).
     #[inline(always)]
-    pub fn prefetch(&self, i: usize) {
+    pub(crate) fn prefetch(&self, i: usize) {
         crate::prefetch::prefetch(&self.codes, i);
     }
 
