@@ -13,6 +13,13 @@
 //! sentinel) by the one thread that creates its record, and each worker
 //! thread takes ids from its own run reserved from a shared counter, so
 //! that the workers do not contend for one cache line per new vertex.
+//!
+//! Ids are never more than the buckets hold: runs are reserved only while
+//! the counter is below the grid's point count, and past it every id is
+//! handed out alone, to a record (a point has at most one). A run lost to
+//! a thread of another pool sharing a worker's cursor wastes its ids, but
+//! only below that count; the buckets hold twice the points, plus one run
+//! for each thread that may reserve past the count at once.
 
 use crate::decode::paged::{PagedAtomics, Slot};
 use crate::surface::gradient::CachedGradient;
@@ -24,6 +31,9 @@ const BUCKET_SHIFT: u32 = 14;
 const BUCKET: usize = 1 << BUCKET_SHIFT;
 /// Ids a worker reserves at once.
 const RESERVE: usize = 64;
+/// Threads that may reserve a run at the same moment, at most (the bound
+/// of the buckets' spare ids; threads of every pool sharing the table).
+const RESERVING_THREADS: usize = 1 << 12;
 /// The index entry of a point whose record is being created (entries hold
 /// `id + 1`, 0 for no record).
 const CLAIMED: u32 = u32::MAX;
@@ -78,6 +88,8 @@ pub(super) struct ShownTable {
     buckets: Vec<OnceLock<Box<[ShownRecord]>>>,
     /// Ids handed out so far (to records or to workers' runs).
     next: AtomicUsize,
+    /// Runs are reserved while `next` is below this (the grid's points).
+    runs_below: usize,
     /// Buckets allocated.
     allocated: AtomicUsize,
     /// One run per worker thread of the global pool.
@@ -89,13 +101,16 @@ impl ShownTable {
     pub(super) fn new(padded: [usize; 3]) -> Self {
         let workers = rayon::current_num_threads().max(1);
         let points = padded.iter().product::<usize>();
-        // Every id is a record's or in a worker's run; ids fit the index's
-        // `u32` entries below the sentinel.
-        let ids = (points + RESERVE * workers).min(CLAIMED as usize - 1);
+        // Below `points`, records' ids and runs (some lost); above it, the
+        // runs reserved before their threads saw the count passed, then
+        // one id per record (see the module doc). Ids fit the index's `u32`
+        // entries below the sentinel.
+        let ids = (2 * points + RESERVE * RESERVING_THREADS).min(CLAIMED as usize - 1);
         ShownTable {
             index: PagedAtomics::new(padded),
             buckets: (0..ids.div_ceil(BUCKET)).map(|_| OnceLock::new()).collect(),
             next: AtomicUsize::new(0),
+            runs_below: points,
             allocated: AtomicUsize::new(0),
             cursors: (0..workers).map(|_| Cursor::default()).collect(),
         }
@@ -155,7 +170,7 @@ impl ShownTable {
         let bucket = self
             .buckets
             .get(id >> BUCKET_SHIFT)
-            .expect("more vertex records than grid points")
+            .expect("ids stay within the buckets (module doc)")
             .get_or_init(|| {
                 self.allocated.fetch_add(1, Ordering::Relaxed);
                 (0..BUCKET).map(|_| ShownRecord::default()).collect()
@@ -164,10 +179,11 @@ impl ShownTable {
     }
 
     /// A new record id: from the calling worker's run (a new run when it is
-    /// used up), or from the shared counter off the pool.
+    /// used up, while runs are reserved), or from the shared counter alone.
     fn new_id(&self) -> usize {
+        let alone = || self.next.fetch_add(1, Ordering::Relaxed);
         let Some(cursor) = rayon::current_thread_index().and_then(|i| self.cursors.get(i)) else {
-            return self.next.fetch_add(1, Ordering::Relaxed);
+            return alone();
         };
         loop {
             let run = cursor.0.load(Ordering::Relaxed);
@@ -188,6 +204,9 @@ impl ShownTable {
                     return next;
                 }
                 continue;
+            }
+            if self.next.load(Ordering::Relaxed) >= self.runs_below {
+                return alone();
             }
             let start = self.next.fetch_add(RESERVE, Ordering::Relaxed);
             let end = (start + RESERVE).min(CLAIMED as usize - 1);
@@ -272,6 +291,54 @@ mod tests {
         let handed = table.next.load(Ordering::Relaxed);
         let workers = rayon::current_num_threads();
         assert!(handed <= chosen.len() + RESERVE * workers, "{handed} ids");
+    }
+
+    /// Even with every id below the grid's point count lost (to runs of
+    /// threads of other pools), a record for every point from two pools
+    /// at once fits the buckets: past the count ids go one at a time.
+    #[test]
+    fn ids_lost_to_other_pools_leave_room_for_every_point() {
+        // Twice the points span more buckets than the points and the
+        // workers' runs.
+        let padded = [33, 31, 29];
+        let table = ShownTable::new(padded);
+        let all = points(padded);
+        table.next.store(table.runs_below, Ordering::Relaxed);
+        let pools: Vec<rayon::ThreadPool> = (0..2)
+            .map(|_| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(2)
+                    .build()
+                    .unwrap()
+            })
+            .collect();
+        std::thread::scope(|s| {
+            for (k, pool) in pools.iter().enumerate() {
+                let (table, all) = (&table, &all);
+                s.spawn(move || {
+                    pool.install(|| {
+                        all.par_iter().for_each(|&p| {
+                            table
+                                .entry_at(table.slot(p))
+                                .keep_value(1, (p[0] + k as u32) as f32);
+                        })
+                    })
+                });
+            }
+        });
+        let mut seen = std::collections::HashSet::new();
+        for &p in &all {
+            let r = table
+                .get_at(table.slot(p))
+                .expect("every point has a record");
+            assert!(
+                seen.insert(r as *const ShownRecord),
+                "{p:?} shares a record"
+            );
+            let v = r.value(1).unwrap();
+            assert!(v == p[0] as f32 || v == (p[0] + 1) as f32, "{p:?}: {v}");
+        }
+        assert_eq!(table.next.load(Ordering::Relaxed), 2 * all.len());
     }
 
     #[test]
