@@ -571,6 +571,25 @@ fn bench_reports_every_row() {
     let ratio = |k: &str| to_uniform[k].as_f64().unwrap();
     assert!(ratio("min") > 0.0 && ratio("min") <= ratio("median"), "{v}");
     assert!(ratio("median") <= ratio("max"), "{v}");
+    // The parts of the extraction are timed and lie within it: a view from
+    // scratch relevels, decodes the shown values in bulk, marches and
+    // rebuilds the mesh; an isovalue step re-marches every block and
+    // rebuilds the mesh too.
+    let phases = |frame: &str| -> [f64; 4] {
+        let p = &v[frame]["extraction_phases"];
+        let parts = ["levels", "bulk_values", "march", "mesh"]
+            .map(|k| p[k].as_f64().unwrap_or_else(|| panic!("{frame} {k}: {v}")));
+        let total = v[frame]["extraction_seconds"].as_f64().unwrap();
+        assert!(parts.iter().sum::<f64>() <= total, "{frame}: {v}");
+        parts
+    };
+    let [levels, bulk, march, mesh] = phases("fitted_view");
+    assert!(
+        levels > 0.0 && bulk > 0.0 && march > 0.0 && mesh > 0.0,
+        "{v}"
+    );
+    let [_, _, march, mesh] = phases("isovalue_step");
+    assert!(march > 0.0 && mesh > 0.0, "{v}");
     // The isovalue step is 1% of the torus's value range above the isovalue
     // and still meets the surface.
     let stepped = v["isovalue_step"]["iso"].as_f64().unwrap();

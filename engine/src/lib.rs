@@ -73,7 +73,7 @@ pub mod store;
 pub mod surface;
 pub mod wavelet;
 
-pub use adaptive::{AdaptiveEngine, FrameStats};
+pub use adaptive::{AdaptiveEngine, ExtractionPhases, FrameStats};
 pub use camera::{Camera, View};
 pub use diamond::bounds::DiamondMeta;
 pub use error::{Error, Result};

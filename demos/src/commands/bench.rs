@@ -7,7 +7,7 @@ use crate::input::{InputArgs, Source};
 use crate::report::Report;
 use std::sync::Arc;
 use std::time::Instant;
-use tetralod::adaptive::{AdaptiveEngine, FrameStats};
+use tetralod::adaptive::{AdaptiveEngine, ExtractionPhases, FrameStats};
 use tetralod::camera::{Camera, View};
 use tetralod::diamond::bounds::DiamondMeta;
 use tetralod::selection::SelectionParams;
@@ -48,6 +48,14 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
 /// Selection + extraction seconds of a frame.
 fn seconds(s: &FrameStats) -> f64 {
     s.selection_seconds + s.extraction_seconds
+}
+
+/// The parts of a frame's extraction, as the table prints them.
+fn phase_list(p: &ExtractionPhases) -> String {
+    format!(
+        "display levels {:.3} s, bulk values {:.3} s, march {:.3} s, mesh {:.3} s",
+        p.levels, p.bulk_values, p.march, p.mesh
+    )
 }
 
 /// The frame of median time (selection + extraction).
@@ -223,18 +231,20 @@ pub fn run(args: Args) -> Result<()> {
         full.triangle_count()
     ));
     report.say(format!(
-        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; the process's first frame {first_view:.3} s); {ratio:.2}× the uniform decode + extraction of the same round ({ratio_lo:.2}–{ratio_hi:.2}×, {rounds} rounds)",
+        "fitted view, τ         {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s: {}; the process's first frame {first_view:.3} s); {ratio:.2}× the uniform decode + extraction of the same round ({ratio_lo:.2}–{ratio_hi:.2}×, {rounds} rounds)",
         seconds(&view),
         view.triangles,
         view.selection_seconds,
-        view.extraction_seconds
+        view.extraction_seconds,
+        phase_list(&view.extraction_phases)
     ));
     report.say(format!(
-        "isovalue step (1%)     {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s; iso {iso} ↔ {stepped_iso})",
+        "isovalue step (1%)     {:>9.3} s  {:>8} triangles (selection {:.3} s, extraction {:.3} s: {}; iso {iso} ↔ {stepped_iso})",
         seconds(&iso_step),
         iso_step.triangles,
         iso_step.selection_seconds,
-        iso_step.extraction_seconds
+        iso_step.extraction_seconds,
+        phase_list(&iso_step.extraction_phases)
     ));
     report.say(format!(
         "orbit frame update     {:>9.1} ms median, {:.1} ms p95 (selection {:.1} ms median), {:.0} triangles median, {} frames, max projected error {:.3} px",
@@ -257,11 +267,13 @@ pub fn run(args: Args) -> Result<()> {
         "raw_bytes": raw_bytes,
         "stores": stores,
         "full_extraction": {"seconds": extract_s, "triangles": full.triangle_count()},
-        "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds, "triangles": view.triangles,
+        "fitted_view": {"selection_seconds": view.selection_seconds, "extraction_seconds": view.extraction_seconds,
+                        "extraction_phases": view.extraction_phases, "triangles": view.triangles,
                         "first_seconds": first_view, "runs": rounds,
                         "to_uniform": {"median": ratio, "min": ratio_lo, "max": ratio_hi}},
         "isovalue_step": {"iso": stepped_iso, "selection_seconds": iso_step.selection_seconds,
-                          "extraction_seconds": iso_step.extraction_seconds, "triangles": iso_step.triangles},
+                          "extraction_seconds": iso_step.extraction_seconds,
+                          "extraction_phases": iso_step.extraction_phases, "triangles": iso_step.triangles},
         "orbit": {"frames": args.frames, "frame_ms_median": median(frame_ms.clone()), "frame_ms_p95": percentile(frame_ms, 0.95),
                   "selection_ms_median": median(selection_ms), "triangles_median": median(triangles), "max_projected_error": max_error},
         "peak_rss_mib": peak,

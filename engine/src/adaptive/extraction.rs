@@ -7,7 +7,7 @@
 //! vertices keyed by the mesh edge they cut, so that neighbours share them.
 
 use super::shown_table::ShownRecord;
-use super::{AdaptiveEngine, VolumeSource};
+use super::{AdaptiveEngine, ExtractionPhases, VolumeSource};
 use crate::decode::local_decode::LocalDecoder;
 use crate::decode::paged::{PagedAtomics, Slot};
 use crate::diamond::{Diamond, Point, Tet};
@@ -25,6 +25,7 @@ use crate::surface::live_mesh::{BlockSurface, LiveMesh};
 use hashbrown::{HashMap, HashSet};
 use rayon::prelude::*;
 use std::sync::atomic::Ordering as AtomicOrdering;
+use std::time::Instant;
 
 impl<V: VolumeSource> AdaptiveEngine<V> {
     /// The block ids a frame's changes touch, once each (see
@@ -273,9 +274,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// Re-marches the blocks the frame's splits and merges touched (all of
     /// them after a change of isovalue or from scratch), in parallel, and
     /// replaces their surfaces in the live mesh; returns the number of
-    /// leaves marched in the whole mesh. The mesh is left as it was when a
-    /// read fails.
-    pub(super) fn extract(&mut self, scratch: bool, changes: &[Point]) -> Result<usize> {
+    /// leaves marched in the whole mesh and where the time went. The mesh
+    /// is left as it was when a read fails.
+    pub(super) fn extract(
+        &mut self,
+        scratch: bool,
+        changes: &[Point],
+    ) -> Result<(usize, ExtractionPhases)> {
         let layout = self.layout;
         let iso = self.params.iso;
         // A change touching a large part of the mesh (a new τ, the viewer's
@@ -286,28 +291,35 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // A new isovalue changes every block's triangles but only the
         // levels of the frame's splits and merges.
         let all = relevel_all || self.cached_iso != Some(iso);
+        let mut phases = ExtractionPhases::default();
         if !all && changes.is_empty() {
-            return Ok(self.out.active_total);
+            return Ok((self.out.active_total, phases));
         }
         self.renew_leaf_filter(iso);
         let dirty = if relevel_all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
+            let t = Instant::now();
             self.display_level = PagedAtomics::new(self.lattice.padded);
             self.compute_display_levels(changes, true);
+            phases.levels = t.elapsed().as_secs_f64();
             if let Some(encoded) = self
                 .volume
                 .in_memory_coefficients()
                 .filter(|_| self.bulk_values)
             {
+                let t = Instant::now();
                 if self.decode_shown_in_bulk(encoded) > 0 {
                     // The pass read every coefficient.
                     self.bulk_reads += self.lattice.padded_len() as u64;
                 }
+                phases.bulk_values = t.elapsed().as_secs_f64();
             }
             Vec::new()
         } else {
+            let t = Instant::now();
             let relevelled = self.compute_display_levels(changes, false);
+            phases.levels = t.elapsed().as_secs_f64();
             if all {
                 Vec::new()
             } else {
@@ -369,12 +381,12 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // The output is taken out while the blocks are marched from `self`.
         let placeholder = MeshOutput::new(self.spacing, self.origin);
         let mut out = std::mem::replace(&mut self.out, placeholder);
-        let result = self.march_and_apply(&mut jobs, all, keeping, &mut out);
+        let result = self.march_and_apply(&mut jobs, (all, keeping), &mut out, &mut phases);
         self.out = out;
         result?;
         self.out.live.finish_frame();
         self.cached_iso = Some(iso);
-        Ok(self.out.active_total)
+        Ok((self.out.active_total, phases))
     }
 
     /// Marches the jobs and applies their surfaces to `sink`: after a
@@ -382,19 +394,23 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// job order, a segment's surfaces applied on one thread while the
     /// next segment is marched (over coefficients in memory: reads that
     /// cannot fail, so no segment is applied before a failed read is
-    /// known). The sink is as it was when a read fails.
+    /// known). The sink is as it was when a read fails. Adds the march's
+    /// and the mesh's times to `phases`.
     fn march_and_apply(
         &self,
         jobs: &mut [Job],
-        all: bool,
-        keeping: bool,
+        (all, keeping): (bool, bool),
         out: &mut MeshOutput,
+        phases: &mut ExtractionPhases,
     ) -> Result<()> {
+        let t = Instant::now();
         if all {
             let marched = self.march_jobs(jobs, all, keeping);
+            phases.march = t.elapsed().as_secs_f64();
             if let Some(e) = self.volume.take_error() {
                 return Err(e);
             }
+            let t = Instant::now();
             // (The live mesh is cleared by its rebuild.)
             out.block_active.clear();
             out.active_total = 0;
@@ -409,6 +425,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             // (The surfaces are freed once the live mesh is edited or
             // rebuilt again.)
             out.live.rebuild(bulk);
+            phases.mesh = t.elapsed().as_secs_f64();
             return Ok(());
         }
         let segments = if self.volume.in_memory_coefficients().is_some() {
@@ -426,6 +443,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             pending = marched;
         }
         out.apply(pending);
+        phases.march = t.elapsed().as_secs_f64();
         Ok(())
     }
 

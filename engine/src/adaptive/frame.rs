@@ -80,8 +80,8 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // A budgeted update that fell back to a from-scratch selection lists
         // only its splits as changes: rebuild every surface.
         let rebuild = scratch || !selection_stats.incremental;
-        let active = match self.extract(rebuild, &changes) {
-            Ok(active) => active,
+        let (active, extraction_phases) = match self.extract(rebuild, &changes) {
+            Ok(done) => done,
             Err(e) => {
                 // Values decoded during the failed reads are wrong: forget
                 // every value made from them and rebuild every surface next
@@ -104,6 +104,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
             max_projected_error,
             selection_seconds,
             extraction_seconds: t1.elapsed().as_secs_f64(),
+            extraction_phases,
             pending_chunks: self.volume.missing_chunks(),
         })
     }

@@ -76,11 +76,31 @@ pub struct FrameStats {
     pub selection_seconds: f64,
     /// Wall time of the decoding and extraction, seconds.
     pub extraction_seconds: f64,
+    /// Where the extraction's time went.
+    pub extraction_phases: ExtractionPhases,
     /// Chunks a progressive frame found missing and requested: while not
     /// 0, the selection may still change with a fixed camera (call update
     /// again); 0 means the frame equals the blocking one. Always 0 for
     /// blocking sources.
     pub pending_chunks: usize,
+}
+
+/// The parts of a frame's extraction, wall seconds each (the rest of
+/// [`FrameStats::extraction_seconds`] is the frame's bookkeeping).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ExtractionPhases {
+    /// The display levels of the points a change touched (of every point
+    /// when the frame rebuilds).
+    pub levels: f64,
+    /// The shown values and gradients decoded in bulk before a rebuild over
+    /// coefficients in memory (0 in other frames).
+    pub bulk_values: f64,
+    /// The blocks marched; in a frame editing the mesh block by block, with
+    /// their surfaces applied to it beside the march.
+    pub march: f64,
+    /// The mesh rebuilt from every block's surface, in a frame re-marching
+    /// every block (0 in other frames).
+    pub mesh: f64,
 }
 
 /// The adaptive engine over a source `V`: the selection, the per-vertex
