@@ -286,6 +286,13 @@ fn adaptive_stats<'py>(
     d.set_item("max_projected_error", s.max_projected_error)?;
     d.set_item("selection_seconds", s.selection_seconds)?;
     d.set_item("extraction_seconds", s.extraction_seconds)?;
+    let p = &s.extraction_phases;
+    let phases = PyDict::new(py);
+    phases.set_item("levels", p.levels)?;
+    phases.set_item("bulk_values", p.bulk_values)?;
+    phases.set_item("march", p.march)?;
+    phases.set_item("mesh", p.mesh)?;
+    d.set_item("extraction_phases", phases)?;
     Ok(d)
 }
 

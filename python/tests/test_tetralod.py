@@ -185,6 +185,11 @@ def test_adaptive_mesh_meets_its_pixel_error_with_fewer_triangles(sphere):
         assert s["max_projected_error"] <= 1.0 and not s["budget_hit"]
         assert s["triangles"] == len(m.faces) and s["leaf_tetrahedra"] > 0
         assert s["selection_seconds"] >= 0 and s["extraction_seconds"] >= 0
+        # From scratch: every part of the extraction timed, within it.
+        parts = s["extraction_phases"]
+        assert set(parts) == {"levels", "bulk_values", "march", "mesh"}
+        assert all(parts[k] > 0 for k in ("levels", "march", "mesh")), parts
+        assert sum(parts.values()) <= s["extraction_seconds"]
     default = store.extract(10.0, pixel_error=1.0)  # Camera.fit(store), 1920x1080
     assert default.stats["pixel_error"] == 1.0 and len(default.faces) > 0
 

@@ -33,7 +33,8 @@ the camera's viewport (``Camera.fit(store)`` by default).
 instead of selecting from scratch (the same result, faster for the small
 camera moves of a viewer). ``Mesh.stats`` reports triangles, vertices, leaf
 tetrahedra, the largest projected error, whether a budget stopped the
-refinement and the seconds spent. ``Mesh.write(path)`` writes it as OBJ or
+refinement and the seconds spent (``extraction_phases``: the display
+levels, the values decoded in bulk, the march and the mesh rebuild). ``Mesh.write(path)`` writes it as OBJ or
 binary PLY in the engine's (x, y, z) order, as the command line does.
 ``store.engine(iso, pixel_error=1.0)`` gives an ``Engine`` whose
 ``update(camera)`` refines from the previous frame (a flythrough, a viewer).
