@@ -381,7 +381,7 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         // The output is taken out while the blocks are marched from `self`.
         let placeholder = MeshOutput::new(self.spacing, self.origin);
         let mut out = std::mem::replace(&mut self.out, placeholder);
-        let result = self.march_and_apply(&mut jobs, (all, keeping), &mut out, &mut phases);
+        let result = self.march_and_apply(&mut jobs, all, keeping, &mut out, &mut phases);
         self.out = out;
         result?;
         self.out.live.finish_frame();
@@ -394,12 +394,13 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
     /// job order, a segment's surfaces applied on one thread while the
     /// next segment is marched (over coefficients in memory: reads that
     /// cannot fail, so no segment is applied before a failed read is
-    /// known). The sink is as it was when a read fails. Adds the march's
-    /// and the mesh's times to `phases`.
+    /// known). The sink is as it was when a read fails. Sets the march's
+    /// and the mesh's times in `phases`.
     fn march_and_apply(
         &self,
         jobs: &mut [Job],
-        (all, keeping): (bool, bool),
+        all: bool,
+        keeping: bool,
         out: &mut MeshOutput,
         phases: &mut ExtractionPhases,
     ) -> Result<()> {
