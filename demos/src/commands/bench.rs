@@ -129,14 +129,16 @@ pub fn run(args: Args) -> Result<()> {
         // (The previous round's engine and mesh freed first.)
         drop(engine.take());
         drop(full.take());
-        let t = Instant::now();
-        let mut values = encoded.coefficients.clone();
-        lifting::decode(&lattice, &mut values);
-        decodes.push(t.elapsed().as_secs_f64());
-        let t = Instant::now();
-        let (mesh, _) =
-            tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso);
-        extractions.push(t.elapsed().as_secs_f64());
+        let (decode_s, values) = timed(1, || {
+            let mut values = encoded.coefficients.clone();
+            lifting::decode(&lattice, &mut values);
+            values
+        });
+        decodes.push(decode_s);
+        let (extract_s, (mesh, _)) = timed(1, || {
+            tetralod::surface::uniform::extract_from_values(&encoded, &values, finest, iso)
+        });
+        extractions.push(extract_s);
         drop(values);
         full = Some(mesh);
         let mut fresh = AdaptiveEngine::new(encoded.clone(), meta.clone(), params);

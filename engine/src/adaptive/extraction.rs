@@ -299,27 +299,28 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         let dirty = if relevel_all {
             // Every level is recomputed: start from zero pages (which also
             // frees the pages of vertices the mesh has left).
-            let t = Instant::now();
-            self.display_level = PagedAtomics::new(self.lattice.padded);
-            self.compute_display_levels(changes, true);
-            phases.levels = t.elapsed().as_secs_f64();
+            timed(&mut phases.levels, || {
+                self.display_level = PagedAtomics::new(self.lattice.padded);
+                self.compute_display_levels(changes, true);
+            });
             if let Some(encoded) = self
                 .volume
                 .in_memory_coefficients()
                 .filter(|_| self.bulk_values)
             {
-                let t = Instant::now();
-                if self.decode_shown_in_bulk(encoded) > 0 {
+                if timed(&mut phases.bulk_values, || {
+                    self.decode_shown_in_bulk(encoded)
+                }) > 0
+                {
                     // The pass read every coefficient.
                     self.bulk_reads += self.lattice.padded_len() as u64;
                 }
-                phases.bulk_values = t.elapsed().as_secs_f64();
             }
             Vec::new()
         } else {
-            let t = Instant::now();
-            let relevelled = self.compute_display_levels(changes, false);
-            phases.levels = t.elapsed().as_secs_f64();
+            let relevelled = timed(&mut phases.levels, || {
+                self.compute_display_levels(changes, false)
+            });
             if all {
                 Vec::new()
             } else {
@@ -404,31 +405,31 @@ impl<V: VolumeSource> AdaptiveEngine<V> {
         out: &mut MeshOutput,
         phases: &mut ExtractionPhases,
     ) -> Result<()> {
-        let t = Instant::now();
         if all {
-            let marched = self.march_jobs(jobs, all, keeping);
-            phases.march = t.elapsed().as_secs_f64();
+            let marched = timed(&mut phases.march, || self.march_jobs(jobs, all, keeping));
             if let Some(e) = self.volume.take_error() {
                 return Err(e);
             }
-            let t = Instant::now();
-            // (The live mesh is cleared by its rebuild.)
-            out.block_active.clear();
-            out.active_total = 0;
-            out.clip_keys.clear();
-            let mut bulk = Vec::new();
-            for m in marched {
-                let (id, surface) = out.record(m);
-                if !surface.triangles.is_empty() {
-                    bulk.push((id, surface));
+            timed(&mut phases.mesh, || {
+                // (The live mesh is cleared by its rebuild.)
+                out.block_active.clear();
+                out.active_total = 0;
+                out.clip_keys.clear();
+                let mut bulk = Vec::new();
+                for m in marched {
+                    let (id, surface) = out.record(m);
+                    if !surface.triangles.is_empty() {
+                        bulk.push((id, surface));
+                    }
                 }
-            }
-            // (The surfaces are freed once the live mesh is edited or
-            // rebuilt again.)
-            out.live.rebuild(bulk);
-            phases.mesh = t.elapsed().as_secs_f64();
+                // (The surfaces are freed once the live mesh is edited or
+                // rebuilt again.)
+                out.live.rebuild(bulk);
+            });
             return Ok(());
         }
+        // (Timed by hand: a failed read returns from inside the loop.)
+        let t = Instant::now();
         let segments = if self.volume.in_memory_coefficients().is_some() {
             (jobs.len() / self.segment_jobs).clamp(1, MAX_SEGMENTS)
         } else {
@@ -638,6 +639,14 @@ impl MeshOutput {
             triangles: clipped.triangles,
         }
     }
+}
+
+/// `f()`, its wall time in seconds put in `seconds`.
+fn timed<R>(seconds: &mut f64, f: impl FnOnce() -> R) -> R {
+    let t = Instant::now();
+    let r = f();
+    *seconds = t.elapsed().as_secs_f64();
+    r
 }
 
 /// A frame whose splits and merges exceed 1/`REBUILD_FRACTION` of the split
