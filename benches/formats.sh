@@ -12,7 +12,9 @@
 # converts it with tifffile, zarr-python and pydicom into a multi-page TIFF
 # (uncompressed), a folder of single-page TIFF slices, an OME-Zarr 0.4
 # image (Zarr v2, chunks 64³, zstd) and a DICOM series (explicit VR little
-# endian, 8-bit); every one has spacing 1 and origin 0, as the raw file.
+# endian, 8-bit), and writes a MetaImage header naming the raw file (`.mhd`)
+# and a zlib-compressed MetaImage (`.mha`, Python's zlib at level 6, as ITK
+# writes it); every one has spacing 1 and origin 0, as the raw file.
 # Each is encoded streamed (`encode INPUT --streaming --integer`, default
 # memory limit), timed as a whole process with /usr/bin/time (wall seconds,
 # peak RSS), and its store compared byte for byte with the raw file's.
@@ -28,10 +30,10 @@ RAW="$OUT/mixing$N.raw"
 echo "== mixing layer ${N}³ u8" >&2
 "$BIN" synth mixing --dims "$N,$N,$N" -o "$RAW" >/dev/null 2>&1
 
-echo "== conversions (tifffile, zarr-python, pydicom)" >&2
-rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom"
+echo "== conversions (tifffile, zarr-python, pydicom, MetaImage)" >&2
+rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha"
 "$PY" - "$RAW" "$N" "$OUT" <<'PY'
-import os, sys
+import os, sys, zlib
 import numpy as np
 import numcodecs, tifffile, zarr
 from pydicom.dataset import Dataset, FileMetaDataset
@@ -39,6 +41,12 @@ from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
 
 raw, n, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 v = np.fromfile(raw, dtype=np.uint8).reshape(n, n, n)  # z, y, x
+head = f"ObjectType = Image\nNDims = 3\nDimSize = {n} {n} {n}\nElementType = MET_UCHAR\n"
+with open(os.path.join(out, "header.mhd"), "w") as f:
+    f.write(head + f"ElementDataFile = {os.path.basename(raw)}\n")
+with open(os.path.join(out, "zlib.mha"), "wb") as f:
+    f.write((head + "CompressedData = True\nElementDataFile = LOCAL\n").encode())
+    f.write(zlib.compress(v.tobytes(), 6))
 tifffile.imwrite(os.path.join(out, "stack.tif"), v, bigtiff=v.nbytes > 2**31)
 os.makedirs(os.path.join(out, "slices"))
 for z in range(n):
@@ -94,6 +102,8 @@ encode() {
 echo "== streamed encodes" >&2
 {
   encode raw "$RAW" --dims "$N,$N,$N" --type u8
+  encode metaimage "$OUT/header.mhd"
+  encode metaimage_zlib "$OUT/zlib.mha"
   encode tiff "$OUT/stack.tif"
   encode tiff_slices "$OUT/slices"
   encode ome_zarr "$OUT/ome.zarr"
@@ -104,6 +114,8 @@ echo "== streamed encodes" >&2
 import filecmp, json, os, sys
 out, n = sys.argv[1], int(sys.argv[2])
 labels = {"raw": "raw file (`--dims --type u8`)", "tiff": "multi-page TIFF, uncompressed",
+          "metaimage": "MetaImage header naming the raw file (`.mhd`)",
+          "metaimage_zlib": "MetaImage, zlib (`.mha`)",
           "tiff_slices": "folder of TIFF slices, uncompressed",
           "ome_zarr": "OME-Zarr 0.4 (Zarr v2, 64³ chunks, zstd)",
           "dicom": "DICOM series, explicit VR LE, 8-bit"}

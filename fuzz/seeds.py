@@ -26,6 +26,19 @@ def nrrd():
     put("nrrd", "detached", b"\x01" + hdr + pad[: len(hdr)])
 
 
+def metaimage():
+    body = bytes(range(8))
+    head = (b"ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\n"
+            b"ElementSpacing = 1 2 3\nOffset = 0 0 0\n")
+    put("metaimage", "raw", b"\x00" + head + b"ElementDataFile = LOCAL\n" + body)
+    put("metaimage", "zlib", b"\x00" + head + b"CompressedData = True\nElementDataFile = LOCAL\n"
+        + zlib.compress(body))
+    hdr = head + b"ElementDataFile = d.raw\n"
+    # Detached: header and data split at the middle of the rest.
+    pad = body * ((len(hdr) + len(body) - 1) // len(body))
+    put("metaimage", "detached", b"\x01" + hdr + pad[: len(hdr)])
+
+
 def nifti(dims=(2, 2, 2), datatype=2, bitpix=8, data=bytes(range(8))):
     h = bytearray(352)
     struct.pack_into("<i", h, 0, 348)
@@ -198,6 +211,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

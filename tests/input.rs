@@ -1,4 +1,4 @@
-//! Volume input: raw, NRRD, NIfTI-1, TIFF stacks, Zarr, DICOM, dispatch and error
+//! Volume input: raw, NRRD, NIfTI-1, MetaImage, TIFF stacks, Zarr, DICOM, dispatch and error
 //! policies.
 
 use std::path::{Path, PathBuf};
@@ -10,6 +10,7 @@ use tetralod::{Error, SampleType, Volume};
 mod blosc;
 mod dicom;
 mod hostile;
+mod metaimage;
 mod tiff;
 mod zarr;
 

@@ -11,8 +11,8 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 /// The input options shared by every command that reads data.
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
-    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
-    /// multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
+    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz,
+    /// .mha, .mhd, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
     /// folder, a folder of DICOM files or one of them, or raw with --dims
     /// and --type).
     pub input: Option<PathBuf>,
@@ -51,8 +51,9 @@ pub struct InputArgs {
     /// folder holds several.
     #[arg(long)]
     pub series: Option<String>,
-    /// NRRD input: read a detached data file outside the header's folder
-    /// (refused by default: a header can name any file you can read).
+    /// NRRD and MetaImage input: read a detached data file outside the
+    /// header's folder (refused by default: a header can name any file you
+    /// can read).
     #[arg(long)]
     pub data_anywhere: bool,
 }

@@ -1,8 +1,9 @@
 //! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
-//! TIFF stacks, Zarr arrays and DICOM series.
+//! MetaImage, TIFF stacks, Zarr arrays and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
+//! `.mha` and `.mhd` to [`metaimage::read_metaimage`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
 //! cargo feature `zarr`), `.dcm` files, files with the DICOM magic and
 //! folders of them to `dicom::read_dicom` (with the cargo feature `dicom`),
@@ -41,6 +42,7 @@ pub mod volume;
 
 #[cfg(feature = "dicom")]
 pub mod dicom;
+pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
@@ -53,10 +55,11 @@ pub use raw::RawSpec;
 
 use crate::error::{Error, Result};
 use crate::input::volume::{checked_voxel_count, SampleType, Volume};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
+/// `.mha`/`.mhd` → MetaImage,
 /// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
 /// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
 /// or another folder → a TIFF stack. With `raw` given the file is read as raw binary
@@ -87,6 +90,7 @@ pub fn open_volume_with(
     match format {
         Some(Format::Nrrd) => nrrd::read_nrrd_with(path, selection.data_anywhere),
         Some(Format::Nifti) => nifti::read_nifti(path),
+        Some(Format::MetaImage) => metaimage::read_metaimage_with(path, selection.data_anywhere),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
         Some(Format::Dicom) => read_dicom(path, selection),
@@ -145,6 +149,43 @@ impl ArraySelection {
     }
 }
 
+/// Where a detached data file named `name` in the header at `path` (NRRD,
+/// MetaImage) is: a regular file, inside the header's folder unless
+/// `data_anywhere`.
+pub(crate) fn detached_data_file(path: &Path, name: &str, data_anywhere: bool) -> Result<PathBuf> {
+    let folder = path.parent().unwrap_or(Path::new(""));
+    let p = Path::new(name);
+    let full = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        folder.join(p)
+    };
+    crate::regular_file::check(&full)?;
+    if data_anywhere {
+        return Ok(full);
+    }
+    // Links resolved: what is read must lie inside the header's folder.
+    let canonical = |q: &Path| std::fs::canonicalize(q).map_err(|e| Error::io(q, e));
+    let folder = canonical(if folder.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        folder
+    })?;
+    if canonical(&full)?.starts_with(&folder) {
+        Ok(full)
+    } else {
+        Err(Error::format(
+            path,
+            format!(
+                "the data file {} lies outside the header's folder {}; a header can name any \
+                 file, so reading it needs --data-anywhere",
+                quoted(name),
+                folder.display()
+            ),
+        ))
+    }
+}
+
 /// The self-describing formats [`open_volume`] recognises by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -152,6 +193,8 @@ pub enum Format {
     Nrrd,
     /// `.nii` and `.nii.gz`.
     Nifti,
+    /// `.mha` (attached data) and `.mhd` (a header naming its data file).
+    MetaImage,
     /// `.tif` and `.tiff` (pages are slices), and folders (of single-page
     /// TIFF files, one a slice). Read with the cargo feature `tiff`.
     Tiff,
@@ -190,6 +233,8 @@ impl Format {
             Some(Format::Nrrd)
         } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
             Some(Format::Nifti)
+        } else if name.ends_with(".mha") || name.ends_with(".mhd") {
+            Some(Format::MetaImage)
         } else if is_tiff_name(path) {
             Some(Format::Tiff)
         } else if name.ends_with(".dcm") || (path.is_file() && has_dicom_magic(path)) {
@@ -427,17 +472,26 @@ pub(crate) fn size_mismatch(
     expected: u64,
     actual: u64,
 ) -> String {
+    size_mismatch_of(what, dims, ty.name(), expected, actual)
+}
+
+/// [`size_mismatch`] for samples of the type named `ty` (a file's own
+/// name for a type that is converted).
+pub(crate) fn size_mismatch_of(
+    what: &str,
+    dims: [usize; 3],
+    ty: &str,
+    expected: u64,
+    actual: u64,
+) -> String {
     let verdict = if actual < expected {
         format!("truncated: {} bytes missing", expected - actual)
     } else {
         format!("too long: {} bytes too many", actual - expected)
     };
     format!(
-        "{what} is {verdict} (dims {}x{}x{} of {} need exactly {expected} bytes, found {actual})",
-        dims[0],
-        dims[1],
-        dims[2],
-        ty.name()
+        "{what} is {verdict} (dims {}x{}x{} of {ty} need exactly {expected} bytes, found {actual})",
+        dims[0], dims[1], dims[2],
     )
 }
 

@@ -130,7 +130,7 @@ fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, 
     // The data stream: after the header, or in the detached file.
     let (data_path, stream): (PathBuf, std::borrow::Cow<[u8]>) = match &data_file {
         Some(name) => {
-            let full = data_file_path(path, name, data_anywhere)?;
+            let full = super::detached_data_file(path, name, data_anywhere)?;
             let data = std::fs::read(&full).map_err(|e| Error::io(&full, e))?;
             (full, data.into())
         }
@@ -275,42 +275,6 @@ fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, 
 
 const NO_DATA: &str =
     "no data: the header has no `data file` and no blank line before attached data";
-
-/// Where a detached data file named `name` in the header at `path` is:
-/// a regular file, inside the header's folder unless `data_anywhere`.
-fn data_file_path(path: &Path, name: &str, data_anywhere: bool) -> Result<PathBuf> {
-    let folder = path.parent().unwrap_or(Path::new(""));
-    let p = Path::new(name);
-    let full = if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        folder.join(p)
-    };
-    crate::regular_file::check(&full)?;
-    if data_anywhere {
-        return Ok(full);
-    }
-    // Links resolved: what is read must lie inside the header's folder.
-    let canonical = |q: &Path| std::fs::canonicalize(q).map_err(|e| Error::io(q, e));
-    let folder = canonical(if folder.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        folder
-    })?;
-    if canonical(&full)?.starts_with(&folder) {
-        Ok(full)
-    } else {
-        Err(Error::format(
-            path,
-            format!(
-                "the data file {} lies outside the header's folder {}; a header can name any \
-                 file, so reading it needs --data-anywhere",
-                super::quoted(name),
-                folder.display()
-            ),
-        ))
-    }
-}
 
 /// Everything a NRRD header says, checked, and where its data starts.
 struct NrrdHeader {
@@ -714,7 +678,7 @@ pub(crate) fn open_sample_stream(
     let expected = byte_count(path, h.dims, h.ty)? as u64;
     let (data_path, mut data, start) = match &h.data_file {
         Some(name) => {
-            let full = data_file_path(path, name, data_anywhere)?;
+            let full = super::detached_data_file(path, name, data_anywhere)?;
             let f = std::fs::File::open(&full).map_err(|e| Error::io(&full, e))?;
             (full, f, 0u64)
         }

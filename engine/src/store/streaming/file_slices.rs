@@ -1,5 +1,6 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
 //! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`),
+//! MetaImage (`.mha`, `.mhd`; raw or zlib),
 //! TIFF stacks (a page decoded at a time), DICOM series (a file at a time)
 //! and Zarr arrays (a z-slab of chunks at a time, at most an eighth of the
 //! memory limit), through a
@@ -54,6 +55,10 @@ impl FileSlices {
                 crate::input::nrrd::open_sample_stream(path, selection.data_anywhere)?
             }
             Some(Format::Nifti) => Some(crate::input::nifti::open_sample_stream(path)?),
+            Some(Format::MetaImage) => Some(crate::input::metaimage::open_sample_stream(
+                path,
+                selection.data_anywhere,
+            )?),
             Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
             Some(Format::Zarr) => Some(crate::input::open_zarr_stream(
                 path,
@@ -110,7 +115,7 @@ impl FileSlices {
             Ok(carried) => carried,
             Err(e) if s.compressed => Error::format(
                 &s.data_path,
-                format!("gzip data cannot be decompressed: {e}"),
+                format!("compressed data cannot be decompressed: {e}"),
             ),
             Err(e) => Error::io(&s.data_path, e),
         }
@@ -119,13 +124,11 @@ impl FileSlices {
     /// After the last slice of a compressed stream: nothing may follow.
     fn check_end(&mut self) -> Result<()> {
         let mut extra = [0u8; 1];
-        let s = &mut self.stream;
-        let n = s.reader.read(&mut extra).map_err(|e| {
-            Error::format(
-                &s.data_path,
-                format!("gzip data cannot be decompressed: {e}"),
-            )
-        })?;
+        let n = match self.stream.reader.read(&mut extra) {
+            Ok(n) => n,
+            Err(e) => return Err(self.read_error(e)),
+        };
+        let s = &self.stream;
         if n > 0 {
             let total = (s.dims[0] * s.dims[1] * s.dims[2] * s.disk_type.bytes()) as u64;
             return Err(Error::format(
