@@ -317,6 +317,31 @@ def test_open_reads_volume_files(tmp_path):
         tetralod.open(path)
 
 
+def test_open_reads_metaimage_files(tmp_path):
+    import zlib
+    a = (np.arange(6 * 7 * 9, dtype=np.int16) * 37 - 900).reshape(6, 7, 9)
+    head = ("ObjectType = Image\nNDims = 3\nDimSize = 9 7 6\nElementType = MET_SHORT\n"
+            "ElementSpacing = 0.5 1 2\nOffset = 1 2 3\nBinaryDataByteOrderMSB = True\n")
+    mha = tmp_path / "ramp.mha"
+    mha.write_bytes((head + "CompressedData = True\nElementDataFile = LOCAL\n").encode()
+                    + zlib.compress(a.astype(">i2").tobytes()))
+    (tmp_path / "ramp.raw").write_bytes(a.astype(">i2").tobytes())
+    mhd = tmp_path / "ramp.mhd"
+    mhd.write_text(head + "ElementDataFile = ramp.raw\n")
+    for path in (mha, mhd):
+        store = tetralod.open(path)
+        assert store.shape == (6, 7, 9) and store.spacing == (2.0, 1.0, 0.5)
+        assert store.dtype == "int16"
+        np.testing.assert_array_equal(store.volume(), a)
+    d = tmp_path / "d.mha"
+    d.write_bytes(b"NDims = 3\nDimSize = 9 7 6\nElementType = MET_DOUBLE\n"
+                  b"ElementDataFile = LOCAL\n" + (a * 0.25).astype("<f8").tobytes())
+    with pytest.warns(UserWarning, match="MET_DOUBLE samples are read as float32"):
+        store = tetralod.open(d)
+    assert store.dtype == "float32"
+    np.testing.assert_allclose(store.volume(), a * 0.25, atol=1e-3)
+
+
 def test_wide_zarr_samples_are_read_as_float32_with_a_warning(tmp_path):
     import json
     a = (np.arange(4 * 5 * 6, dtype=np.uint32) * 1_000_003 + 16_777_217).reshape(4, 5, 6)
