@@ -31,6 +31,7 @@
 //! pattern) are [`Error::Format`] errors naming the file and the field.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
+use super::disk_type::{volume_samples, Described, DiskType};
 use super::{byte_count, decode_samples, quoted, size_mismatch, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -73,7 +74,7 @@ pub fn read_metaimage_with(path: &Path, data_anywhere: bool) -> Result<Volume> {
     let data = decode_samples(&bytes, s.disk_type, s.big_endian);
     let mut volume =
         super::volume_from_samples(&s.data_path, s.dims, s.disk_type, data, s.spacing, s.origin)?;
-    volume.conversion = element.conversion();
+    volume.conversion = element.conversion(type_name(element));
     Ok(volume)
 }
 
@@ -94,118 +95,24 @@ fn stream_error(s: &SampleStream, e: std::io::Error) -> Error {
     }
 }
 
-/// A MetaImage `ElementType` tetralod reads.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum ElementType {
-    /// A volume sample type, read as it is.
-    Sample(SampleType),
-    /// `MET_CHAR`, read as i16.
-    Char,
-    /// `MET_INT`, read as f32.
-    Int,
-    /// `MET_UINT`, read as f32.
-    UInt,
-    /// `MET_DOUBLE`, read as f32.
-    Double,
-}
+/// The types of `ElementType` tetralod reads.
+const ELEMENT_TYPES: [(&str, DiskType); 8] = [
+    ("MET_UCHAR", DiskType::Sample(SampleType::U8)),
+    ("MET_SHORT", DiskType::Sample(SampleType::I16)),
+    ("MET_USHORT", DiskType::Sample(SampleType::U16)),
+    ("MET_FLOAT", DiskType::Sample(SampleType::F32)),
+    ("MET_CHAR", DiskType::I8),
+    ("MET_INT", DiskType::I32),
+    ("MET_UINT", DiskType::U32),
+    ("MET_DOUBLE", DiskType::F64),
+];
 
-impl ElementType {
-    fn parse(name: &str) -> Option<Self> {
-        Some(match name.to_ascii_uppercase().as_str() {
-            "MET_UCHAR" => ElementType::Sample(SampleType::U8),
-            "MET_SHORT" => ElementType::Sample(SampleType::I16),
-            "MET_USHORT" => ElementType::Sample(SampleType::U16),
-            "MET_FLOAT" => ElementType::Sample(SampleType::F32),
-            "MET_CHAR" => ElementType::Char,
-            "MET_INT" => ElementType::Int,
-            "MET_UINT" => ElementType::UInt,
-            "MET_DOUBLE" => ElementType::Double,
-            _ => return None,
-        })
-    }
-
-    fn name(self) -> &'static str {
-        match self {
-            ElementType::Sample(SampleType::U8) => "MET_UCHAR",
-            ElementType::Sample(SampleType::I16) => "MET_SHORT",
-            ElementType::Sample(SampleType::U16) => "MET_USHORT",
-            ElementType::Sample(SampleType::F32) => "MET_FLOAT",
-            ElementType::Char => "MET_CHAR",
-            ElementType::Int => "MET_INT",
-            ElementType::UInt => "MET_UINT",
-            ElementType::Double => "MET_DOUBLE",
-        }
-    }
-
-    /// Bytes of one sample in the file.
-    fn bytes(self) -> usize {
-        match self {
-            ElementType::Sample(t) => t.bytes(),
-            ElementType::Char => 1,
-            ElementType::Int | ElementType::UInt => 4,
-            ElementType::Double => 8,
-        }
-    }
-
-    /// The type of the volume read.
-    fn volume_type(self) -> SampleType {
-        match self {
-            ElementType::Sample(t) => t,
-            ElementType::Char => SampleType::I16,
-            _ => SampleType::F32,
-        }
-    }
-
-    /// How the samples become the volume's, for the types that are
-    /// converted.
-    fn conversion(self) -> Option<String> {
-        let note = match self {
-            ElementType::Sample(_) => return None,
-            ElementType::Char => "read as int16 (exactly)",
-            ElementType::Int | ElementType::UInt => {
-                "read as float32: exactly up to magnitude 2^24 = 16777216, larger values \
-                 rounded to the nearest float32 (24 significant bits)"
-            }
-            ElementType::Double => {
-                "read as float32: rounded to the nearest float32 (24 significant bits); \
-                 values beyond float32's range are refused as non-finite"
-            }
-        };
-        Some(format!("{} samples are {note}", self.name()))
-    }
-
-    /// Appends the samples of `raw` (whole samples in the file's byte
-    /// order) to `out` as little-endian samples of the volume's type.
-    fn convert(self, raw: &[u8], big_endian: bool, out: &mut Vec<u8>) {
-        let samples = raw.chunks_exact(self.bytes());
-        let word = |s: &[u8]| -> [u8; 4] {
-            let w: [u8; 4] = s.try_into().expect("4 bytes");
-            if big_endian {
-                [w[3], w[2], w[1], w[0]]
-            } else {
-                w
-            }
-        };
-        match self {
-            ElementType::Sample(_) => out.extend_from_slice(raw),
-            ElementType::Char => {
-                samples.for_each(|s| out.extend_from_slice(&(s[0] as i8 as i16).to_le_bytes()))
-            }
-            ElementType::Int => samples.for_each(|s| {
-                out.extend_from_slice(&(i32::from_le_bytes(word(s)) as f32).to_le_bytes())
-            }),
-            ElementType::UInt => samples.for_each(|s| {
-                out.extend_from_slice(&(u32::from_le_bytes(word(s)) as f32).to_le_bytes())
-            }),
-            ElementType::Double => samples.for_each(|s| {
-                let mut d: [u8; 8] = s.try_into().expect("8 bytes");
-                if big_endian {
-                    d.reverse();
-                }
-                out.extend_from_slice(&(f64::from_le_bytes(d) as f32).to_le_bytes())
-            }),
-        }
-    }
+/// The MetaImage name of `ty`.
+fn type_name(ty: DiskType) -> &'static str {
+    ELEMENT_TYPES
+        .iter()
+        .find(|e| e.1 == ty)
+        .map_or("?", |e| e.0)
 }
 
 /// Where a header's samples are.
@@ -221,7 +128,7 @@ enum DataFile {
 #[derive(Debug)]
 struct MetaHeader {
     dims: [usize; 3],
-    ty: ElementType,
+    ty: DiskType,
     big_endian: bool,
     compressed: bool,
     spacing: [f64; 3],
@@ -337,12 +244,16 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<MetaHeader> {
     };
     let ty = match get(&["elementtype"]) {
         None => return Err(fmt("field `ElementType` is missing".into())),
-        Some((_, v)) => ElementType::parse(v).ok_or_else(|| {
-            fmt(format!(
-                "field `ElementType`: {} {UNSUPPORTED_TYPE}",
-                quoted(v)
-            ))
-        })?,
+        Some((_, v)) => ELEMENT_TYPES
+            .iter()
+            .find(|e| e.0.eq_ignore_ascii_case(v))
+            .map(|e| e.1)
+            .ok_or_else(|| {
+                fmt(format!(
+                    "field `ElementType`: {} {UNSUPPORTED_TYPE}",
+                    quoted(v)
+                ))
+            })?,
     };
     if let Some((_, v)) = get(&["elementnumberofchannels"]) {
         if v != "1" {
@@ -466,7 +377,7 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
 }
 
 /// [`open_sample_stream`] and the file's element type.
-fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, ElementType)> {
+fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, DiskType)> {
     let mut file = crate::regular_file::open(path)?;
     let prefix = read_header_bytes(&mut file).map_err(|e| Error::io(path, e))?;
     let h = parse_header(path, &prefix)?;
@@ -476,7 +387,7 @@ fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, Elemen
     byte_count(path, h.dims, h.ty.volume_type())?;
     let expected = samples * h.ty.bytes() as u64;
     let mismatch =
-        |what: &str, actual: u64| size_mismatch_of(what, h.dims, h.ty.name(), expected, actual);
+        |what: &str, actual: u64| size_mismatch_of(what, h.dims, type_name(h.ty), expected, actual);
     let (data_path, mut data, start) = match &h.data_file {
         DataFile::Named(name) => {
             let full = super::detached_data_file(path, name, data_anywhere)?;
@@ -526,30 +437,18 @@ fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, Elemen
     } else {
         "raw data".into()
     };
-    let (reader, big_endian): (Box<dyn Read + Send>, bool) = match h.ty {
-        ElementType::Sample(_) => (reader, h.big_endian),
-        element => {
-            let converting = Converting {
-                inner: reader,
-                element,
-                big_endian: h.big_endian,
-                left: samples,
-                raw: Vec::new(),
-                staged: Vec::new(),
-                at: 0,
-                data_path: data_path.clone(),
-                dims: h.dims,
-                what: what.clone(),
-                expected,
-            };
-            (Box::new(converting), false)
-        }
+    let described = Described {
+        data_path: data_path.clone(),
+        dims: h.dims,
+        type_name: type_name(h.ty),
+        what: what.clone(),
     };
+    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
     let stream = SampleStream {
         dims: h.dims,
         disk_type: h.ty.volume_type(),
         volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(),
+        conversion: h.ty.conversion(type_name(h.ty)),
         big_endian,
         spacing: h.spacing,
         origin: h.origin,
@@ -560,79 +459,6 @@ fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, Elemen
         what,
     };
     Ok((stream, h.ty))
-}
-
-/// The samples of a converted type as the volume's (little-endian i16 or
-/// f32), read a block at a time; a stream that ends early or goes on past
-/// the last sample fails with the file's own sizes.
-struct Converting {
-    inner: Box<dyn Read + Send>,
-    element: ElementType,
-    big_endian: bool,
-    /// Samples not yet read from `inner`.
-    left: u64,
-    raw: Vec<u8>,
-    /// Converted bytes, handed out from `at`.
-    staged: Vec<u8>,
-    at: usize,
-    data_path: std::path::PathBuf,
-    dims: [usize; 3],
-    what: String,
-    /// The samples' bytes in the file.
-    expected: u64,
-}
-
-/// Samples converted at once.
-const CONVERT_BLOCK: u64 = 1 << 14;
-
-impl Converting {
-    /// A size error of the file's samples: `actual` bytes of `expected`.
-    fn size_error(&self, what: &str, actual: u64) -> std::io::Error {
-        let m = size_mismatch_of(what, self.dims, self.element.name(), self.expected, actual);
-        std::io::Error::other(Error::format(&self.data_path, m))
-    }
-}
-
-impl Read for Converting {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.staged.len() {
-            if self.left == 0 {
-                // Nothing may follow the last sample.
-                let mut one = [0u8; 1];
-                return match self.inner.read(&mut one)? {
-                    0 => Ok(0),
-                    _ => {
-                        Err(self
-                            .size_error(&format!("{} (at least)", self.what), self.expected + 1))
-                    }
-                };
-            }
-            let size = self.element.bytes();
-            let n = self.left.min(CONVERT_BLOCK) as usize;
-            self.raw.resize(n * size, 0);
-            let mut got = 0;
-            while got < self.raw.len() {
-                match self.inner.read(&mut self.raw[got..]) {
-                    Ok(0) => {
-                        let done = self.expected - self.left * size as u64 + got as u64;
-                        return Err(self.size_error(&self.what.clone(), done));
-                    }
-                    Ok(k) => got += k,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(e),
-                }
-            }
-            self.left -= n as u64;
-            self.staged.clear();
-            self.at = 0;
-            self.element
-                .convert(&self.raw, self.big_endian, &mut self.staged);
-        }
-        let k = out.len().min(self.staged.len() - self.at);
-        out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
-        self.at += k;
-        Ok(k)
-    }
 }
 
 #[cfg(test)]
@@ -656,7 +482,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(h.dims, [193, 229, 193]);
-        assert_eq!(h.ty, ElementType::Sample(SampleType::I16));
+        assert_eq!(h.ty, DiskType::Sample(SampleType::I16));
         assert!(!h.big_endian && !h.compressed);
         assert_eq!(h.spacing, [1.0, 1.5, 2.5]);
         assert_eq!(h.origin, [-90.0, -126.0, -72.0]);
@@ -670,7 +496,7 @@ mod tests {
         assert!(h.big_endian && h.compressed);
         assert_eq!(
             (h.ty, h.spacing),
-            (ElementType::Sample(SampleType::F32), [2.0; 3])
+            (DiskType::Sample(SampleType::F32), [2.0; 3])
         );
         assert_eq!(h.data_file, DataFile::Named("my data.raw".into()));
     }

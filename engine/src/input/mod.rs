@@ -42,6 +42,7 @@ pub mod volume;
 
 #[cfg(feature = "dicom")]
 pub mod dicom;
+mod disk_type;
 pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
