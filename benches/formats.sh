@@ -12,9 +12,10 @@
 # converts it with tifffile, zarr-python and pydicom into a multi-page TIFF
 # (uncompressed), a folder of single-page TIFF slices, an OME-Zarr 0.4
 # image (Zarr v2, chunks 64³, zstd) and a DICOM series (explicit VR little
-# endian, 8-bit), and writes a MetaImage header naming the raw file (`.mhd`)
-# and a zlib-compressed MetaImage (`.mha`, Python's zlib at level 6, as ITK
-# writes it); every one has spacing 1 and origin 0, as the raw file.
+# endian, 8-bit), and writes a MetaImage header naming the raw file (`.mhd`),
+# a zlib-compressed MetaImage (`.mha`, Python's zlib at level 6, as ITK
+# writes it) and a binary legacy VTK file (`SCALARS unsigned_char`); every
+# one has spacing 1 and origin 0, as the raw file.
 # Each is encoded streamed (`encode INPUT --streaming --integer`, default
 # memory limit), timed as a whole process with /usr/bin/time (wall seconds,
 # peak RSS), and its store compared byte for byte with the raw file's.
@@ -30,8 +31,8 @@ RAW="$OUT/mixing$N.raw"
 echo "== mixing layer ${N}³ u8" >&2
 "$BIN" synth mixing --dims "$N,$N,$N" -o "$RAW" >/dev/null 2>&1
 
-echo "== conversions (tifffile, zarr-python, pydicom, MetaImage)" >&2
-rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha"
+echo "== conversions (tifffile, zarr-python, pydicom, MetaImage, VTK)" >&2
+rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha" "$OUT/points.vtk"
 "$PY" - "$RAW" "$N" "$OUT" <<'PY'
 import os, sys, zlib
 import numpy as np
@@ -47,6 +48,11 @@ with open(os.path.join(out, "header.mhd"), "w") as f:
 with open(os.path.join(out, "zlib.mha"), "wb") as f:
     f.write((head + "CompressedData = True\nElementDataFile = LOCAL\n").encode())
     f.write(zlib.compress(v.tobytes(), 6))
+with open(os.path.join(out, "points.vtk"), "wb") as f:
+    f.write(("# vtk DataFile Version 3.0\nmixing layer\nBINARY\nDATASET STRUCTURED_POINTS\n"
+             f"DIMENSIONS {n} {n} {n}\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA {n**3}\n"
+             "SCALARS mixing unsigned_char 1\nLOOKUP_TABLE default\n").encode())
+    f.write(v.tobytes())
 tifffile.imwrite(os.path.join(out, "stack.tif"), v, bigtiff=v.nbytes > 2**31)
 os.makedirs(os.path.join(out, "slices"))
 for z in range(n):
@@ -104,6 +110,7 @@ echo "== streamed encodes" >&2
   encode raw "$RAW" --dims "$N,$N,$N" --type u8
   encode metaimage "$OUT/header.mhd"
   encode metaimage_zlib "$OUT/zlib.mha"
+  encode vtk "$OUT/points.vtk"
   encode tiff "$OUT/stack.tif"
   encode tiff_slices "$OUT/slices"
   encode ome_zarr "$OUT/ome.zarr"
@@ -116,6 +123,7 @@ out, n = sys.argv[1], int(sys.argv[2])
 labels = {"raw": "raw file (`--dims --type u8`)", "tiff": "multi-page TIFF, uncompressed",
           "metaimage": "MetaImage header naming the raw file (`.mhd`)",
           "metaimage_zlib": "MetaImage, zlib (`.mha`)",
+          "vtk": "legacy VTK, binary (`.vtk`)",
           "tiff_slices": "folder of TIFF slices, uncompressed",
           "ome_zarr": "OME-Zarr 0.4 (Zarr v2, 64³ chunks, zstd)",
           "dicom": "DICOM series, explicit VR LE, 8-bit"}

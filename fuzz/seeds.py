@@ -39,6 +39,16 @@ def metaimage():
     put("metaimage", "detached", b"\x01" + hdr + pad[: len(hdr)])
 
 
+def vtk():
+    head = (b"# vtk DataFile Version 3.0\nseed\n%s\nDATASET STRUCTURED_POINTS\n"
+            b"DIMENSIONS 2 2 2\nSPACING 1 2 3\nORIGIN 0 0 0\nPOINT_DATA 8\n")
+    put("vtk", "binary", head % b"BINARY" + b"SCALARS v short 1\nLOOKUP_TABLE default\n"
+        + struct.pack(">8h", *range(-4, 4)) + b"\nFIELD f 0\n")
+    put("vtk", "ascii", head % b"ASCII" + b"SCALARS v double\nLOOKUP_TABLE default\n"
+        + b"0 0.5 1 1.5 2 2.5 3 3.5\n")
+    put("vtk", "colour", head % b"BINARY" + b"COLOR_SCALARS v 1\n" + bytes(range(8)))
+
+
 def nifti(dims=(2, 2, 2), datatype=2, bitpix=8, data=bytes(range(8))):
     h = bytearray(352)
     struct.pack_into("<i", h, 0, 348)
@@ -211,6 +221,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); metaimage(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); vtk(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

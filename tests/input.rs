@@ -1,4 +1,4 @@
-//! Volume input: raw, NRRD, NIfTI-1, MetaImage, TIFF stacks, Zarr, DICOM, dispatch and error
+//! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, TIFF stacks, Zarr, DICOM, dispatch and error
 //! policies.
 
 use std::path::{Path, PathBuf};
@@ -12,6 +12,7 @@ mod dicom;
 mod hostile;
 mod metaimage;
 mod tiff;
+mod vtk;
 mod zarr;
 
 const MNI: &str = concat!(

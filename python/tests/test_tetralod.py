@@ -342,6 +342,18 @@ def test_open_reads_metaimage_files(tmp_path):
     np.testing.assert_allclose(store.volume(), a * 0.25, atol=1e-3)
 
 
+def test_open_reads_legacy_vtk_files(tmp_path):
+    a = (np.arange(4 * 5 * 6, dtype=np.float64) * 0.5 - 7).reshape(4, 5, 6)
+    path = tmp_path / "grid.vtk"
+    path.write_bytes(b"# vtk DataFile Version 3.0\ngrid\nBINARY\nDATASET STRUCTURED_POINTS\n"
+                     b"DIMENSIONS 6 5 4\nSPACING 0.5 1 2\nORIGIN 0 0 0\nPOINT_DATA 120\n"
+                     b"SCALARS v double 1\nLOOKUP_TABLE default\n" + a.astype(">f8").tobytes())
+    with pytest.warns(UserWarning, match="double samples are read as float32"):
+        store = tetralod.open(path)
+    assert store.shape == (4, 5, 6) and store.spacing == (2.0, 1.0, 0.5)
+    np.testing.assert_allclose(store.volume(), a, atol=1e-3)
+
+
 def test_wide_zarr_samples_are_read_as_float32_with_a_warning(tmp_path):
     import json
     a = (np.arange(4 * 5 * 6, dtype=np.uint32) * 1_000_003 + 16_777_217).reshape(4, 5, 6)

@@ -1,9 +1,10 @@
 //! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
-//! MetaImage, TIFF stacks, Zarr arrays and DICOM series.
+//! MetaImage, legacy VTK, TIFF stacks, Zarr arrays and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
-//! `.mha` and `.mhd` to [`metaimage::read_metaimage`],
+//! `.mha` and `.mhd` to [`metaimage::read_metaimage`], `.vtk` to
+//! [`vtk::read_vtk`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
 //! cargo feature `zarr`), `.dcm` files, files with the DICOM magic and
 //! folders of them to `dicom::read_dicom` (with the cargo feature `dicom`),
@@ -49,6 +50,7 @@ pub mod nrrd;
 pub mod raw;
 #[cfg(feature = "tiff")]
 pub mod tiff;
+pub mod vtk;
 #[cfg(feature = "zarr")]
 pub mod zarr;
 
@@ -60,7 +62,7 @@ use std::path::{Path, PathBuf};
 
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
-/// `.mha`/`.mhd` → MetaImage,
+/// `.mha`/`.mhd` → MetaImage, `.vtk` → legacy VTK structured points,
 /// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
 /// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
 /// or another folder → a TIFF stack. With `raw` given the file is read as raw binary
@@ -92,6 +94,7 @@ pub fn open_volume_with(
         Some(Format::Nrrd) => nrrd::read_nrrd_with(path, selection.data_anywhere),
         Some(Format::Nifti) => nifti::read_nifti(path),
         Some(Format::MetaImage) => metaimage::read_metaimage_with(path, selection.data_anywhere),
+        Some(Format::Vtk) => vtk::read_vtk(path),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
         Some(Format::Dicom) => read_dicom(path, selection),
@@ -196,6 +199,8 @@ pub enum Format {
     Nifti,
     /// `.mha` (attached data) and `.mhd` (a header naming its data file).
     MetaImage,
+    /// `.vtk`: legacy VTK structured points.
+    Vtk,
     /// `.tif` and `.tiff` (pages are slices), and folders (of single-page
     /// TIFF files, one a slice). Read with the cargo feature `tiff`.
     Tiff,
@@ -236,6 +241,8 @@ impl Format {
             Some(Format::Nifti)
         } else if name.ends_with(".mha") || name.ends_with(".mhd") {
             Some(Format::MetaImage)
+        } else if name.ends_with(".vtk") {
+            Some(Format::Vtk)
         } else if is_tiff_name(path) {
             Some(Format::Tiff)
         } else if name.ends_with(".dcm") || (path.is_file() && has_dicom_magic(path)) {

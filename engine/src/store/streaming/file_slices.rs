@@ -1,6 +1,6 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
 //! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`),
-//! MetaImage (`.mha`, `.mhd`; raw or zlib),
+//! MetaImage (`.mha`, `.mhd`; raw or zlib), binary legacy VTK (`.vtk`),
 //! TIFF stacks (a page decoded at a time), DICOM series (a file at a time)
 //! and Zarr arrays (a z-slab of chunks at a time, at most an eighth of the
 //! memory limit), through a
@@ -31,7 +31,8 @@ pub struct FileSlices {
 impl FileSlices {
     /// Opens `path` (NRRD, NIfTI, TIFF, DICOM or Zarr by name, see
     /// [`crate::input::Format`]) for reading slice by slice. `Ok(None)` when
-    /// its data cannot be streamed (ascii NRRD): read it whole instead.
+    /// its data cannot be streamed (ascii NRRD or VTK): read it whole
+    /// instead.
     pub fn open(path: &Path) -> Result<Option<Self>> {
         Self::open_with(
             path,
@@ -59,6 +60,7 @@ impl FileSlices {
                 path,
                 selection.data_anywhere,
             )?),
+            Some(Format::Vtk) => crate::input::vtk::open_sample_stream(path)?,
             Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
             Some(Format::Zarr) => Some(crate::input::open_zarr_stream(
                 path,
