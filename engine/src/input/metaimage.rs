@@ -32,7 +32,7 @@
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{volume_samples, Described, DiskType};
-use super::{byte_count, decode_samples, quoted, size_mismatch, size_mismatch_of, SampleStream};
+use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -46,53 +46,7 @@ pub fn read_metaimage(path: &Path) -> Result<Volume> {
 /// [`read_metaimage`], reading a data file outside the header's folder too
 /// when `data_anywhere` (see [`crate::input::ArraySelection`]).
 pub fn read_metaimage_with(path: &Path, data_anywhere: bool) -> Result<Volume> {
-    let (mut s, element) = open_stream(path, data_anywhere)?;
-    let expected = byte_count(path, s.dims, s.disk_type)?;
-    // At most one byte more than the samples, to tell a stream too long.
-    let mut bytes = Vec::with_capacity(expected.min(1 << 30));
-    (&mut s.reader)
-        .take(expected as u64 + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| stream_error(&s, e))?;
-    if bytes.len() != expected {
-        let what = if bytes.len() > expected {
-            format!("{} (at least)", s.what)
-        } else {
-            s.what.clone()
-        };
-        return Err(Error::format(
-            &s.data_path,
-            size_mismatch(
-                &what,
-                s.dims,
-                s.disk_type,
-                expected as u64,
-                bytes.len() as u64,
-            ),
-        ));
-    }
-    let data = decode_samples(&bytes, s.disk_type, s.big_endian);
-    let mut volume =
-        super::volume_from_samples(&s.data_path, s.dims, s.disk_type, data, s.spacing, s.origin)?;
-    volume.conversion = element.conversion(type_name(element));
-    Ok(volume)
-}
-
-/// A failed read of `s`'s samples: a decompressor's as a format error, else
-/// an I/O error naming the data file.
-fn stream_error(s: &SampleStream, e: std::io::Error) -> Error {
-    let e = match super::carried_error(e) {
-        Ok(carried) => return carried,
-        Err(e) => e,
-    };
-    if s.compressed {
-        Error::format(
-            &s.data_path,
-            format!("compressed data cannot be decompressed: {e}"),
-        )
-    } else {
-        Error::io(&s.data_path, e)
-    }
+    super::volume_from_stream(open_sample_stream(path, data_anywhere)?)
 }
 
 /// The types of `ElementType` tetralod reads.
@@ -373,11 +327,6 @@ fn ends_header(bytes: &[u8]) -> bool {
 /// sample, reading only its header. Uncompressed data is checked for its
 /// exact size here, compressed data as it is read.
 pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<SampleStream> {
-    open_stream(path, data_anywhere).map(|(s, _)| s)
-}
-
-/// [`open_sample_stream`] and the file's element type.
-fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, DiskType)> {
     let mut file = crate::regular_file::open(path)?;
     let prefix = read_header_bytes(&mut file).map_err(|e| Error::io(path, e))?;
     let h = parse_header(path, &prefix)?;
@@ -458,7 +407,7 @@ fn open_stream(path: &Path, data_anywhere: bool) -> Result<(SampleStream, DiskTy
         compressed: h.compressed,
         what,
     };
-    Ok((stream, h.ty))
+    Ok(stream)
 }
 
 #[cfg(test)]

@@ -614,6 +614,54 @@ pub(crate) fn volume_from_samples(
     Ok(volume)
 }
 
+/// The volume a [`SampleStream`] holds, read whole: exactly its samples
+/// (a compressed stream that ends early or goes on is refused, in the
+/// stream's terms), checked as [`volume_from_samples`] checks them, with
+/// the stream's conversion note.
+pub(crate) fn volume_from_stream(mut s: SampleStream) -> Result<Volume> {
+    use std::io::Read;
+    let expected = byte_count(&s.data_path, s.dims, s.disk_type)?;
+    // At most one byte more than the samples, to tell a stream too long.
+    let mut bytes = Vec::with_capacity(expected.min(1 << 30));
+    (&mut s.reader)
+        .take(expected as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| match carried_error(e) {
+            Ok(carried) => carried,
+            Err(e) if s.compressed => Error::format(
+                &s.data_path,
+                format!("compressed data cannot be decompressed: {e}"),
+            ),
+            Err(e) => Error::io(&s.data_path, e),
+        })?;
+    if bytes.len() != expected {
+        let what = if bytes.len() > expected {
+            format!("{} (at least)", s.what)
+        } else {
+            s.what.clone()
+        };
+        let m = size_mismatch(
+            &what,
+            s.dims,
+            s.disk_type,
+            expected as u64,
+            bytes.len() as u64,
+        );
+        return Err(Error::format(&s.data_path, m));
+    }
+    let data = decode_samples(&bytes, s.disk_type, s.big_endian);
+    let mut volume = volume_from_samples(
+        &s.data_path,
+        s.dims,
+        s.volume_type,
+        data,
+        s.spacing,
+        s.origin,
+    )?;
+    volume.conversion = s.conversion;
+    Ok(volume)
+}
+
 /// Writes samples as little-endian f32, in blocks.
 pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io::Result<()> {
     let mut buf = Vec::with_capacity(1 << 18);

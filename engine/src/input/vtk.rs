@@ -26,7 +26,7 @@
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{volume_samples, Described, DiskType};
-use super::{byte_count, decode_samples, quoted, size_mismatch_of, SampleStream};
+use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -53,34 +53,19 @@ fn type_name(ty: DiskType) -> &'static str {
 /// Reads a legacy `.vtk` structured-points volume.
 pub fn read_vtk(path: &Path) -> Result<Volume> {
     let mut file = crate::regular_file::open(path)?;
-    let prefix = read_header_bytes(path, &mut file)?;
-    let h = parse_header(path, &prefix)?.expect("read_header_bytes reads a whole header");
-    let (data, conversion) = if h.binary {
-        let mut s = binary_stream(path, file, &h)?;
-        let expected = byte_count(path, s.dims, s.disk_type)?;
-        let mut bytes = Vec::with_capacity(expected.min(1 << 30));
-        s.reader
-            .read_to_end(&mut bytes)
-            .map_err(|e| super::carried_error(e).unwrap_or_else(|e| Error::io(path, e)))?;
-        debug_assert_eq!(bytes.len(), expected, "sizes are checked at open");
-        (
-            decode_samples(&bytes, s.disk_type, s.big_endian),
-            s.conversion.take(),
-        )
-    } else {
-        file.seek(SeekFrom::Start(h.data_start as u64))
-            .map_err(|e| Error::io(path, e))?;
-        let mut text = Vec::new();
-        file.read_to_end(&mut text)
-            .map_err(|e| Error::io(path, e))?;
-        (
-            ascii_samples(path, &h, &text)?,
-            h.ty.conversion(type_name(h.ty)),
-        )
-    };
+    let h = read_header(path, &mut file)?;
+    if h.binary {
+        return super::volume_from_stream(binary_stream(path, file, &h)?);
+    }
+    file.seek(SeekFrom::Start(h.data_start as u64))
+        .map_err(|e| Error::io(path, e))?;
+    let mut text = Vec::new();
+    file.read_to_end(&mut text)
+        .map_err(|e| Error::io(path, e))?;
+    let data = ascii_samples(path, &h, &text)?;
     let mut volume =
         super::volume_from_samples(path, h.dims, h.ty.volume_type(), data, h.spacing, h.origin)?;
-    volume.conversion = conversion;
+    volume.conversion = h.ty.conversion(type_name(h.ty));
     Ok(volume)
 }
 
@@ -89,8 +74,7 @@ pub fn read_vtk(path: &Path) -> Result<Volume> {
 /// read whole). Sizes are checked here.
 pub(crate) fn open_sample_stream(path: &Path) -> Result<Option<SampleStream>> {
     let mut file = crate::regular_file::open(path)?;
-    let prefix = read_header_bytes(path, &mut file)?;
-    let h = parse_header(path, &prefix)?.expect("read_header_bytes reads a whole header");
+    let h = read_header(path, &mut file)?;
     if !h.binary {
         return Ok(None);
     }
@@ -111,9 +95,9 @@ struct VtkHeader {
     data_start: usize,
 }
 
-/// Reads the beginning of `file` through the header (the samples' first
-/// byte), at most the header limit; fails if the file ends first.
-fn read_header_bytes(path: &Path, file: &mut impl Read) -> Result<Vec<u8>> {
+/// The header at the beginning of `file`, read through the samples' first
+/// byte (at most the header limit); fails if the file ends first.
+fn read_header(path: &Path, file: &mut impl Read) -> Result<VtkHeader> {
     let mut out = Vec::new();
     loop {
         // Reads that double what is held, so that the header is parsed a
@@ -127,8 +111,8 @@ fn read_header_bytes(path: &Path, file: &mut impl Read) -> Result<Vec<u8>> {
         if out.len() > limit {
             out.truncate(limit);
         }
-        if parse_header(path, &out)?.is_some() {
-            return Ok(out);
+        if let Some(header) = parse_header(path, &out)? {
+            return Ok(header);
         }
         if n == 0 || out.len() == limit {
             return Err(Error::format(
