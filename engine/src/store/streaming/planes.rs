@@ -52,6 +52,12 @@ impl Drop for SpillDir {
 /// current value. That halves the bytes the sweeps move on integer data, so
 /// the spill of a 1024³ encode fits the page cache instead of going to disk.
 /// Reads return exactly the bits written.
+///
+/// A plane's rows lie in the files in the order of their 2-adic valuation
+/// (row 0, then the odd multiples of the largest power of two, …, the odd
+/// rows last), so the rows `y ≡ 0 (mod 2^k)` that a coarse octave's sweep
+/// reads and writes are one contiguous run, one system call, not one per
+/// row.
 pub struct PlaneFile {
     narrow: File,
     wide: File,
@@ -61,6 +67,8 @@ pub struct PlaneFile {
     planes: usize,
     /// Per row (`z · rows + y`): whether the wide file holds it.
     wide_rows: Vec<bool>,
+    /// Per row `y` of a plane, its position in the plane's part of a file.
+    position: Vec<usize>,
     /// One plane's bytes, wide and narrow, reused.
     bytes: Vec<u8>,
     narrow_bytes: Vec<u8>,
@@ -87,6 +95,19 @@ fn encode_narrow(data: &[f32], out: &mut [u8]) -> bool {
         b.copy_from_slice(&n.to_le_bytes());
     }
     fits
+}
+
+/// Each row's position in a plane of `rows` rows: ordered by the 2-adic
+/// valuation of `y`, largest first (row 0 first of all), then by `y`, so
+/// that the rows at multiples of any power of two come first, together.
+fn row_positions(rows: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..rows).collect();
+    order.sort_by_key(|&y| (std::cmp::Reverse(y.trailing_zeros()), y));
+    let mut position = vec![0; rows];
+    for (p, &y) in order.iter().enumerate() {
+        position[y] = p;
+    }
+    position
 }
 
 /// A new empty file at `path` for reading and writing (replacing any).
@@ -128,6 +149,7 @@ impl PlaneFile {
             plane_len,
             planes,
             wide_rows: vec![false; planes * (plane_len / row_len)],
+            position: row_positions(plane_len / row_len),
             bytes: vec![0u8; plane_len * 4],
             narrow_bytes: vec![0u8; plane_len * 2],
         })
@@ -153,20 +175,27 @@ impl PlaneFile {
         self.write_rows(z, 1, data)
     }
 
-    /// The rows `y ≡ 0 (mod step)` of plane `z`, as runs `(first row, rows,
-    /// wide)` of consecutive rows (for step 1) stored in the same file.
-    fn runs(&self, z: usize, step: usize) -> Vec<(usize, usize, bool)> {
+    /// The rows `y ≡ 0 (mod step)` of plane `z` in file order, as
+    /// `(position, y, wide)`, and where each run of consecutive positions in
+    /// the same file ends in that list.
+    fn runs(&self, z: usize, step: usize) -> (Vec<(usize, usize, bool)>, Vec<usize>) {
         assert!(z < self.planes, "plane {z} of {}", self.planes);
         let rows = self.plane_len / self.row_len;
         let tags = &self.wide_rows[z * rows..][..rows];
-        let mut runs: Vec<(usize, usize, bool)> = Vec::new();
-        for y in (0..rows).step_by(step) {
-            match runs.last_mut() {
-                Some((y0, n, w)) if step == 1 && *w == tags[y] && *y0 + *n == y => *n += 1,
-                _ => runs.push((y, 1, tags[y])),
+        let mut wanted: Vec<(usize, usize, bool)> = (0..rows)
+            .step_by(step)
+            .map(|y| (self.position[y], y, tags[y]))
+            .collect();
+        wanted.sort_unstable();
+        let mut ends = Vec::new();
+        for i in 1..=wanted.len() {
+            let next = wanted.get(i);
+            let (p, _, w) = wanted[i - 1];
+            if next.is_none_or(|&(q, _, v)| q != p + 1 || v != w) {
+                ends.push(i);
             }
         }
-        runs
+        (wanted, ends)
     }
 
     /// Reads the rows `y ≡ 0 (mod step)` of plane `z` into `out` (other
@@ -174,26 +203,32 @@ impl PlaneFile {
     pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
         assert_eq!(out.len(), self.plane_len);
         self.writer.wait(z).map_err(|e| Error::io(&self.path, e))?;
-        for (y, n, wide) in self.runs(z, step) {
-            let start = y * self.row_len;
-            let len = n * self.row_len;
-            let sample = (z * self.plane_len + start) as u64;
-            let out = &mut out[start..start + len];
-            if wide {
-                let bytes = &mut self.bytes[..4 * len];
-                self.wide
-                    .read_exact_at(bytes, 4 * sample)
-                    .map_err(|e| Error::io(&self.path, e))?;
-                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                }
+        let (wanted, ends) = self.runs(z, step);
+        let row_len = self.row_len;
+        let mut first = 0;
+        for end in ends {
+            let run = &wanted[first..end];
+            first = end;
+            let (position, _, wide) = run[0];
+            let sample = (z * self.plane_len + position * row_len) as u64;
+            let (file, size) = if wide {
+                (&self.wide, 4)
             } else {
-                let bytes = &mut self.bytes[..2 * len];
-                self.narrow
-                    .read_exact_at(bytes, 2 * sample)
-                    .map_err(|e| Error::io(&self.path, e))?;
-                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                    *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                (&self.narrow, 2)
+            };
+            let bytes = &mut self.bytes[..size * run.len() * row_len];
+            file.read_exact_at(bytes, size as u64 * sample)
+                .map_err(|e| Error::io(&self.path, e))?;
+            for (&(_, y, _), row) in run.iter().zip(bytes.chunks_exact(size * row_len)) {
+                let out = &mut out[y * row_len..(y + 1) * row_len];
+                if wide {
+                    for (v, b) in out.iter_mut().zip(row.chunks_exact(4)) {
+                        *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                    }
+                } else {
+                    for (v, b) in out.iter_mut().zip(row.chunks_exact(2)) {
+                        *v = f32::from(i16::from_le_bytes([b[0], b[1]]));
+                    }
                 }
             }
         }
@@ -205,34 +240,40 @@ impl PlaneFile {
         assert_eq!(data.len(), self.plane_len);
         assert!(z < self.planes, "plane {z} of {}", self.planes);
         let rows = self.plane_len / self.row_len;
+        let row_len = self.row_len;
         // Every row encoded narrow in one pass; the rows that do not fit
         // are encoded again, wide, below.
         for y in (0..rows).step_by(step) {
-            let start = y * self.row_len;
+            let start = y * row_len;
             let fits = encode_narrow(
-                &data[start..start + self.row_len],
-                &mut self.narrow_bytes[2 * start..2 * (start + self.row_len)],
+                &data[start..start + row_len],
+                &mut self.narrow_bytes[2 * start..2 * (start + row_len)],
             );
             self.wide_rows[z * rows + y] = !fits;
         }
         // The runs' bytes in one buffer, written by the background writer.
         let mut buf = self.writer.buffer();
         let mut writes = Vec::new();
-        for (y, n, wide) in self.runs(z, step) {
-            let start = y * self.row_len;
-            let len = n * self.row_len;
-            let sample = (z * self.plane_len + start) as u64;
+        let (wanted, ends) = self.runs(z, step);
+        let mut first = 0;
+        for end in ends {
+            let run = &wanted[first..end];
+            first = end;
+            let (position, _, wide) = run[0];
+            let sample = (z * self.plane_len + position * row_len) as u64;
             let at = buf.len();
-            if wide {
-                buf.resize(at + 4 * len, 0);
-                for (b, v) in buf[at..].chunks_exact_mut(4).zip(&data[start..start + len]) {
-                    b.copy_from_slice(&v.to_le_bytes());
+            for &(_, y, _) in run {
+                let start = y * row_len;
+                if wide {
+                    for v in &data[start..start + row_len] {
+                        buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                } else {
+                    buf.extend_from_slice(&self.narrow_bytes[2 * start..2 * (start + row_len)]);
                 }
-                writes.push((true, 4 * sample, at..buf.len()));
-            } else {
-                buf.extend_from_slice(&self.narrow_bytes[2 * start..2 * (start + len)]);
-                writes.push((false, 2 * sample, at..buf.len()));
             }
+            let size = if wide { 4 } else { 2 };
+            writes.push((wide, size * sample, at..buf.len()));
         }
         self.writer
             .submit(z, buf, writes)
@@ -380,6 +421,34 @@ mod tests {
             assert_eq!(bits(&out), bits(&truth[z]), "plane {z}");
         }
         assert!(file.wide_rows.iter().any(|&w| w) && file.wide_rows.iter().any(|&w| !w));
+    }
+
+    /// The rows at multiples of each power of two are the first positions,
+    /// so a sweep at that step reads a plane of one file in one run.
+    #[test]
+    fn rows_at_multiples_of_a_power_of_two_are_one_run() {
+        for rows in [1, 2, 5, 9, 16, 17, 33, 513] {
+            let position = row_positions(rows);
+            let mut seen = position.clone();
+            seen.sort_unstable();
+            assert_eq!(seen, (0..rows).collect::<Vec<_>>(), "a permutation");
+            for k in 0..10 {
+                let step = 1 << k;
+                let mut at: Vec<usize> = (0..rows).step_by(step).map(|y| position[y]).collect();
+                at.sort_unstable();
+                assert_eq!(
+                    at,
+                    (0..rows.div_ceil(step)).collect::<Vec<_>>(),
+                    "{rows} {step}"
+                );
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let (row_len, rows) = (3, 17);
+        let file = PlaneFile::create(dir.path().join("r"), row_len, row_len * rows, 2).unwrap();
+        for step in [1, 2, 4, 8, 16, 32] {
+            assert_eq!(file.runs(1, step).1.len(), 1, "step {step}");
+        }
     }
 
     #[test]
