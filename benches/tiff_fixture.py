@@ -27,20 +27,8 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from fixture_check import round_trip, run  # noqa: E402
+from fixture_check import check_refused, round_trip, run, smooth_field as field  # noqa: E402
 import tifffile
-
-
-def field(shape, dtype, seed):
-    """Samples with structure, in range of `dtype` (shape z, y, x)."""
-    rng = np.random.default_rng(seed)
-    idx = np.indices(shape).sum(axis=0).astype(np.float64)
-    if np.dtype(dtype).kind == "f":
-        return (np.sin(idx * 0.3) * 100 + rng.normal(size=shape)).astype(dtype)
-    info = np.iinfo(dtype)
-    smooth = (np.sin(idx * 0.2) * 0.45 + 0.5) * (info.max - info.min) + info.min
-    noise = rng.integers(-3, 4, size=shape)
-    return np.clip(smooth + noise, info.min, info.max).astype(dtype)
 
 
 def stacks(out):
@@ -141,13 +129,6 @@ def check(tetralod, out, name, data, spacing, dtype):
     problems += round_trip(tetralod, path, data, data.dtype.kind == "f")
     print(f"{'ok' if not problems else 'DIFFERS'}  {name}  {'; '.join(problems)}")
     return not problems
-
-
-def check_refused(tetralod, out, name):
-    r = run([tetralod, "info", os.path.join(out, name), "--json"])
-    ok = r.returncode != 0 and name in r.stderr
-    print(f"{'ok' if ok else 'NOT REFUSED'}  {name} refused: {r.stderr.strip()[:160]}")
-    return ok
 
 
 def main():

@@ -18,15 +18,13 @@ must refuse (a polygon mesh, cell data first, a vector array) are checked
 to fail naming the file.
 """
 
-import argparse
-import json
 import os
 import sys
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from fixture_check import round_trip, run  # noqa: E402
+from fixture_check import fixture_main, smooth_field  # noqa: E402
 import vtk
 from vtk.util.numpy_support import numpy_to_vtk
 
@@ -35,15 +33,8 @@ TYPE = {"uint8": "u8", "int8": "i16", "int16": "i16", "uint16": "u16", "int32": 
 
 
 def field(shape, dtype, seed):
-    """Samples with structure, in range of `dtype` (shape z, y, x)."""
-    rng = np.random.default_rng(seed)
-    idx = np.indices(shape).sum(axis=0).astype(np.float64)
-    if np.dtype(dtype).kind == "f":
-        return (np.sin(idx * 0.3) * 100 + rng.normal(size=shape)).astype(dtype)
-    info = np.iinfo(dtype)
-    lo, hi = max(info.min, -2**23), min(info.max, 2**23)
-    smooth = (np.sin(idx * 0.2) * 0.45 + 0.5) * (hi - lo) + lo
-    return np.clip(smooth + rng.integers(-3, 4, size=shape), lo, hi).astype(dtype)
+    """The shared test field, within f32's exact integers."""
+    return smooth_field(shape, dtype, seed, bound=2**23)
 
 
 def image(data, spacing, origin, cell=False, components=1):
@@ -104,50 +95,5 @@ def refused(out):
     return ["mesh.vtk", "cells.vtk", "vectors.vtk"]
 
 
-def check(tetralod, out, name, data, spacing, origin):
-    problems = []
-    path = os.path.join(out, name)
-    info = run([tetralod, "info", path, "--json"])
-    if info.returncode != 0:
-        problems.append("info failed: " + info.stderr.strip())
-    else:
-        got = json.loads(info.stdout)
-        if got["dims"] != list(data.shape[::-1]):
-            problems.append(f"dims {got['dims']}, want {list(data.shape[::-1])}")
-        if not np.allclose(got["spacing"], spacing, rtol=1e-9):
-            problems.append(f"spacing {got['spacing']}, want {spacing}")
-        if not np.allclose(got["origin"], origin, rtol=1e-9):
-            problems.append(f"origin {got['origin']}, want {origin}")
-        if got["sample_type"] != TYPE[str(data.dtype)]:
-            problems.append(f"sample type {got['sample_type']}, want {TYPE[str(data.dtype)]}")
-    problems += round_trip(tetralod, path, data, TYPE[str(data.dtype)] == "f32")
-    print(f"{'ok' if not problems else 'DIFFERS'}  {name}  {'; '.join(problems)}")
-    return not problems
-
-
-def check_refused(tetralod, out, name):
-    r = run([tetralod, "info", os.path.join(out, name), "--json"])
-    ok = r.returncode != 0 and name in r.stderr
-    print(f"{'ok' if ok else 'NOT REFUSED'}  {name} refused: {r.stderr.strip()[:160]}")
-    return ok
-
-
-def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("out")
-    p.add_argument("--tetralod", help="the tetralod binary to check")
-    a = p.parse_args()
-    os.makedirs(a.out, exist_ok=True)
-    cases = files(a.out)
-    bad = refused(a.out)
-    for name, data, _, _ in cases:
-        data.astype("<f4").tofile(os.path.join(a.out, name.replace(".", "_") + ".f32"))
-    if a.tetralod:
-        results = [check(a.tetralod, a.out, *c) for c in cases]
-        results += [check_refused(a.tetralod, a.out, name) for name in bad]
-        print(f"{sum(results)} passed, {len(results) - sum(results)} failed")
-        sys.exit(0 if all(results) else 1)
-
-
 if __name__ == "__main__":
-    main()
+    fixture_main(__doc__, files, refused, TYPE)

@@ -177,6 +177,16 @@ fn assert_format_error(e: Error, file: &str, needles: &[&str]) {
     }
 }
 
+/// `v` has `dims`, sample type `ty` and the samples `want`, with the spacing
+/// (0.5, 0.75, 2) and origin (−1.5, 2, 30) the header writers of the
+/// MetaImage and VTK tests give.
+fn check_placed(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
+    assert_eq!((v.dims, v.sample_type), (dims, ty));
+    assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
+    assert_eq!(v.origin, [-1.5, 2.0, 30.0]);
+    assert!(v.data == want, "{ty:?}: the samples differ");
+}
+
 // Values that exercise the whole range of each type.
 fn values(ty: SampleType, n: usize) -> Vec<f32> {
     (0..n)

@@ -4,11 +4,11 @@
 //! MetaImage against its NIfTI; refusals naming the file.
 
 use super::{
-    assert_format_error, encode, in_memory_store, open_both_ways, open_checked, streamed_store,
-    values, write, MNI,
+    assert_format_error, check_placed, encode, in_memory_store, open_both_ways, open_checked,
+    streamed_store, values, write, MNI,
 };
 use std::path::Path;
-use tetralod::{open_volume, ArraySelection, Error, SampleType, Volume};
+use tetralod::{open_volume, ArraySelection, Error, SampleType};
 
 /// A zlib stream of stored (uncompressed) deflate blocks, as `compress2`
 /// would frame them (the tests crate has no compressor).
@@ -57,13 +57,6 @@ fn header(ty: SampleType, dims: [usize; 3], extra: &str, data_file: &str) -> Str
     )
 }
 
-fn check(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
-    assert_eq!((v.dims, v.sample_type), (dims, ty));
-    assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
-    assert_eq!(v.origin, [-1.5, 2.0, 30.0]);
-    assert!(v.data == want, "{ty:?}: the samples differ");
-}
-
 /// Every type, both byte orders, attached raw and zlib data (`.mha`) and
 /// detached data files (`.mhd`, with `HeaderSize` n and −1) give the
 /// samples written, whole and slice by slice.
@@ -88,13 +81,13 @@ fn metaimage_every_type_order_and_layout() {
             let mut local = header(ty, dims, &order, "LOCAL").into_bytes();
             local.extend_from_slice(&bytes);
             let p = write(dir.path(), &name("raw.mha"), &local);
-            check(&open_checked(&p).unwrap(), ty, dims, &want);
+            check_placed(&open_checked(&p).unwrap(), ty, dims, &want);
 
             let extra = format!("{order}CompressedData = True\nCompressedDataSize = 1\n");
             let mut packed = header(ty, dims, &extra, "LOCAL").into_bytes();
             packed.extend_from_slice(&zlib(&bytes));
             let p = write(dir.path(), &name("zlib.mha"), &packed);
-            check(&open_checked(&p).unwrap(), ty, dims, &want);
+            check_placed(&open_checked(&p).unwrap(), ty, dims, &want);
 
             let data = name("data.raw");
             let mut skipped = vec![9u8; 7];
@@ -103,7 +96,7 @@ fn metaimage_every_type_order_and_layout() {
             for skip in ["HeaderSize = 7\n", "HeaderSize = -1\n"] {
                 let text = header(ty, dims, &format!("{order}{skip}"), &data);
                 let p = write(dir.path(), &name("h.MHD"), text.as_bytes());
-                check(&open_checked(&p).unwrap(), ty, dims, &want);
+                check_placed(&open_checked(&p).unwrap(), ty, dims, &want);
             }
         }
     }
@@ -346,7 +339,7 @@ fn metaimage_converted_types() {
                 });
                 let p = write(dir.path(), &format!("{met}_{big}_{compressed}.mha"), &f);
                 let v = open_checked(&p).unwrap();
-                check(&v, ty, dims, &want);
+                check_placed(&v, ty, dims, &want);
                 let note = v.conversion.unwrap_or_default();
                 assert!(note.contains(met), "{met}: {note:?}");
             }

@@ -2,8 +2,8 @@
 //! read whole and (binary) slice by slice, against the samples written;
 //! refusals naming the file.
 
-use super::{assert_format_error, open_checked, values, write};
-use tetralod::{SampleType, Volume};
+use super::{assert_format_error, check_placed, open_checked, values, write};
+use tetralod::SampleType;
 
 /// A header as `vtkStructuredPointsWriter` writes one.
 fn header(mode: &str, ty: &str, dims: [usize; 3]) -> String {
@@ -16,13 +16,6 @@ fn header(mode: &str, ty: &str, dims: [usize; 3]) -> String {
         dims[2],
         dims.iter().product::<usize>()
     )
-}
-
-fn check(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
-    assert_eq!((v.dims, v.sample_type), (dims, ty));
-    assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
-    assert_eq!(v.origin, [-1.5, 2.0, 30.0]);
-    assert!(v.data == want, "{ty:?}: the samples differ");
 }
 
 /// Every type, binary (big-endian, with and without more attributes after
@@ -94,7 +87,7 @@ fn vtk_every_type_binary_and_ascii() {
             f.extend_from_slice(tail);
             let p = write(dir.path(), &format!("{name}_{t}.vtk"), &f);
             let v = open_checked(&p).unwrap();
-            check(&v, ty, dims, &want);
+            check_placed(&v, ty, dims, &want);
             assert_eq!(v.conversion.is_some(), converted, "{name}");
         }
         let text: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
@@ -103,7 +96,7 @@ fn vtk_every_type_binary_and_ascii() {
             f += &(row.join(" ") + "\n");
         }
         let p = write(dir.path(), &format!("{name}_ascii.VTK"), f.as_bytes());
-        check(&open_checked(&p).unwrap(), ty, dims, &want);
+        check_placed(&open_checked(&p).unwrap(), ty, dims, &want);
     }
 }
 
@@ -202,7 +195,7 @@ fn vtk_colour_scalars_and_signed_char() {
     let mut f = colour("BINARY").into_bytes();
     f.extend_from_slice(&bytes);
     let p = write(dir.path(), "colour.vtk", &f);
-    check(&open_checked(&p).unwrap(), SampleType::U8, dims, &want);
+    check_placed(&open_checked(&p).unwrap(), SampleType::U8, dims, &want);
     let text: Vec<String> = bytes
         .iter()
         .map(|&b| format!("{:.6}", b as f64 / 255.0))
@@ -212,7 +205,7 @@ fn vtk_colour_scalars_and_signed_char() {
         "colour_ascii.vtk",
         (colour("ASCII") + &text.join(" ")).as_bytes(),
     );
-    check(&open_checked(&p).unwrap(), SampleType::U8, dims, &want);
+    check_placed(&open_checked(&p).unwrap(), SampleType::U8, dims, &want);
     let p = write(
         dir.path(),
         "colour_bad.vtk",
@@ -232,5 +225,5 @@ fn vtk_colour_scalars_and_signed_char() {
     let p = write(dir.path(), "signed.vtk", &f);
     let v = open_checked(&p).unwrap();
     let signed: Vec<f32> = bytes.iter().map(|&b| b as i8 as f32).collect();
-    check(&v, SampleType::I16, dims, &signed);
+    check_placed(&v, SampleType::I16, dims, &signed);
 }

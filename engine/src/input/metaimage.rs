@@ -180,21 +180,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<MetaHeader> {
     }
     let dims = match get(&["dimsize"]) {
         None => return Err(fmt("field `DimSize` is missing".into())),
-        Some((_, v)) => {
-            let sizes: Vec<Option<usize>> = v
-                .split_whitespace()
-                .map(|t| t.parse().ok().filter(|&n| n > 0))
-                .collect();
-            match sizes[..] {
-                [Some(x), Some(y), Some(z)] => [x, y, z],
-                _ => {
-                    return Err(fmt(format!(
-                        "field `DimSize`: {} is not three positive sizes",
-                        quoted(v)
-                    )))
-                }
-            }
-        }
+        Some((_, v)) => super::three_sizes(v.split_whitespace()).ok_or_else(|| {
+            fmt(format!(
+                "field `DimSize`: {} is not three positive sizes",
+                quoted(v)
+            ))
+        })?,
     };
     let ty = match get(&["elementtype"]) {
         None => return Err(fmt("field `ElementType` is missing".into())),
@@ -229,22 +220,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<MetaHeader> {
         let Some((k, v)) = get(names) else {
             return Ok([default; 3]);
         };
-        let values: Vec<Option<f64>> = v
-            .split_whitespace()
-            .map(|t| {
-                t.parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite() && (!positive || *x > 0.0))
-            })
-            .collect();
-        match values[..] {
-            [Some(a), Some(b), Some(c)] => Ok([a, b, c]),
-            _ => Err(fmt(format!(
+        super::three_numbers(v.split_whitespace(), positive).ok_or_else(|| {
+            fmt(format!(
                 "field `{k}`: {} is not three {} numbers",
                 quoted(v),
                 if positive { "positive" } else { "finite" }
-            ))),
-        }
+            ))
+        })
     };
     let spacing = triple(&["elementspacing", "elementsize"], 1.0, true)?;
     let origin = triple(&["offset", "origin", "position"], 0.0, false)?;

@@ -614,6 +614,38 @@ pub(crate) fn volume_from_samples(
     Ok(volume)
 }
 
+/// The three numbers of `words`, each finite (and positive when
+/// `positive`), or `None`: a header's spacing or origin.
+pub(crate) fn three_numbers<'a>(
+    words: impl IntoIterator<Item = &'a str>,
+    positive: bool,
+) -> Option<[f64; 3]> {
+    let v: Vec<Option<f64>> = words
+        .into_iter()
+        .map(|w| {
+            w.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && (!positive || *x > 0.0))
+        })
+        .collect();
+    match v[..] {
+        [Some(a), Some(b), Some(c)] => Some([a, b, c]),
+        _ => None,
+    }
+}
+
+/// The three positive integers of `words`, or `None`: a header's sizes.
+pub(crate) fn three_sizes<'a>(words: impl IntoIterator<Item = &'a str>) -> Option<[usize; 3]> {
+    let v: Vec<Option<usize>> = words
+        .into_iter()
+        .map(|w| w.parse().ok().filter(|&n| n > 0))
+        .collect();
+    match v[..] {
+        [Some(x), Some(y), Some(z)] => Some([x, y, z]),
+        _ => None,
+    }
+}
+
 /// The volume a [`SampleStream`] holds, read whole: exactly its samples
 /// (a compressed stream that ends early or goes on is refused, in the
 /// stream's terms), checked as [`volume_from_samples`] checks them, with

@@ -183,22 +183,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Option<VtkHeader>> {
             continue;
         };
         let triple = |positive: bool| -> Result<[f64; 3]> {
-            let v: Vec<Option<f64>> = words[1..]
-                .iter()
-                .map(|w| {
-                    w.parse::<f64>()
-                        .ok()
-                        .filter(|x| x.is_finite() && (!positive || *x > 0.0))
-                })
-                .collect();
-            match v[..] {
-                [Some(a), Some(b), Some(c)] => Ok([a, b, c]),
-                _ => Err(fmt(format!(
+            super::three_numbers(words[1..].iter().copied(), positive).ok_or_else(|| {
+                fmt(format!(
                     "{} is not {key} and three {} numbers",
                     quoted(&line),
                     if positive { "positive" } else { "finite" }
-                ))),
-            }
+                ))
+            })
         };
         match key.as_str() {
             "DATASET" if !dataset => {
@@ -219,19 +210,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Option<VtkHeader>> {
                 )))
             }
             "DIMENSIONS" => {
-                let v: Vec<Option<usize>> = words[1..]
-                    .iter()
-                    .map(|w| w.parse().ok().filter(|&n| n > 0))
-                    .collect();
-                match v[..] {
-                    [Some(x), Some(y), Some(z)] => dims = Some([x, y, z]),
-                    _ => {
-                        return Err(fmt(format!(
-                            "{} is not DIMENSIONS and three positive sizes",
-                            quoted(&line)
-                        )))
-                    }
-                }
+                let sizes = super::three_sizes(words[1..].iter().copied());
+                dims = Some(sizes.ok_or_else(|| {
+                    fmt(format!(
+                        "{} is not DIMENSIONS and three positive sizes",
+                        quoted(&line)
+                    ))
+                })?);
             }
             "SPACING" | "ASPECT_RATIO" => spacing = triple(true)?,
             "ORIGIN" => origin = triple(false)?,

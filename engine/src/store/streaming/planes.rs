@@ -175,27 +175,35 @@ impl PlaneFile {
         self.write_rows(z, 1, data)
     }
 
-    /// The rows `y ≡ 0 (mod step)` of plane `z` in file order, as
-    /// `(position, y, wide)`, and where each run of consecutive positions in
-    /// the same file ends in that list.
-    fn runs(&self, z: usize, step: usize) -> (Vec<(usize, usize, bool)>, Vec<usize>) {
+    /// The rows `y ≡ 0 (mod step)` of plane `z` as runs of consecutive
+    /// positions in one file: `(first sample in the file, wide, the run's
+    /// rows in file order)`.
+    fn runs(&self, z: usize, step: usize) -> Vec<(u64, bool, Vec<usize>)> {
         assert!(z < self.planes, "plane {z} of {}", self.planes);
         let rows = self.plane_len / self.row_len;
         let tags = &self.wide_rows[z * rows..][..rows];
-        let mut wanted: Vec<(usize, usize, bool)> = (0..rows)
+        let mut wanted: Vec<(usize, usize)> = (0..rows)
             .step_by(step)
-            .map(|y| (self.position[y], y, tags[y]))
+            .map(|y| (self.position[y], y))
             .collect();
         wanted.sort_unstable();
-        let mut ends = Vec::new();
-        for i in 1..=wanted.len() {
-            let next = wanted.get(i);
-            let (p, _, w) = wanted[i - 1];
-            if next.is_none_or(|&(q, _, v)| q != p + 1 || v != w) {
-                ends.push(i);
+        let mut runs: Vec<(u64, bool, Vec<usize>)> = Vec::new();
+        let mut last = None;
+        for (position, y) in wanted {
+            match runs.last_mut() {
+                Some((_, wide, ys))
+                    if last.map(|l| l + 1) == Some(position) && *wide == tags[y] =>
+                {
+                    ys.push(y)
+                }
+                _ => {
+                    let sample = (z * self.plane_len + position * self.row_len) as u64;
+                    runs.push((sample, tags[y], vec![y]));
+                }
             }
+            last = Some(position);
         }
-        (wanted, ends)
+        runs
     }
 
     /// Reads the rows `y ≡ 0 (mod step)` of plane `z` into `out` (other
@@ -203,23 +211,17 @@ impl PlaneFile {
     pub fn read_rows(&mut self, z: usize, step: usize, out: &mut [f32]) -> Result<()> {
         assert_eq!(out.len(), self.plane_len);
         self.writer.wait(z).map_err(|e| Error::io(&self.path, e))?;
-        let (wanted, ends) = self.runs(z, step);
         let row_len = self.row_len;
-        let mut first = 0;
-        for end in ends {
-            let run = &wanted[first..end];
-            first = end;
-            let (position, _, wide) = run[0];
-            let sample = (z * self.plane_len + position * row_len) as u64;
+        for (sample, wide, ys) in self.runs(z, step) {
             let (file, size) = if wide {
                 (&self.wide, 4)
             } else {
                 (&self.narrow, 2)
             };
-            let bytes = &mut self.bytes[..size * run.len() * row_len];
+            let bytes = &mut self.bytes[..size * ys.len() * row_len];
             file.read_exact_at(bytes, size as u64 * sample)
                 .map_err(|e| Error::io(&self.path, e))?;
-            for (&(_, y, _), row) in run.iter().zip(bytes.chunks_exact(size * row_len)) {
+            for (&y, row) in ys.iter().zip(bytes.chunks_exact(size * row_len)) {
                 let out = &mut out[y * row_len..(y + 1) * row_len];
                 if wide {
                     for (v, b) in out.iter_mut().zip(row.chunks_exact(4)) {
@@ -254,15 +256,9 @@ impl PlaneFile {
         // The runs' bytes in one buffer, written by the background writer.
         let mut buf = self.writer.buffer();
         let mut writes = Vec::new();
-        let (wanted, ends) = self.runs(z, step);
-        let mut first = 0;
-        for end in ends {
-            let run = &wanted[first..end];
-            first = end;
-            let (position, _, wide) = run[0];
-            let sample = (z * self.plane_len + position * row_len) as u64;
+        for (sample, wide, ys) in self.runs(z, step) {
             let at = buf.len();
-            for &(_, y, _) in run {
+            for y in ys {
                 let start = y * row_len;
                 if wide {
                     for v in &data[start..start + row_len] {
@@ -447,7 +443,7 @@ mod tests {
         let (row_len, rows) = (3, 17);
         let file = PlaneFile::create(dir.path().join("r"), row_len, row_len * rows, 2).unwrap();
         for step in [1, 2, 4, 8, 16, 32] {
-            assert_eq!(file.runs(1, step).1.len(), 1, "step {step}");
+            assert_eq!(file.runs(1, step).len(), 1, "step {step}");
         }
     }
 
