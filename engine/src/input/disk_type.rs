@@ -97,6 +97,23 @@ impl DiskType {
     }
 }
 
+/// A format's names of its sample types.
+pub(crate) type TypeNames = [(&'static str, DiskType)];
+
+/// The type a format calls `name` (case-insensitive), if it is one of
+/// `names`.
+pub(crate) fn type_named(names: &TypeNames, name: &str) -> Option<DiskType> {
+    names
+        .iter()
+        .find(|e| e.0.eq_ignore_ascii_case(name))
+        .map(|e| e.1)
+}
+
+/// The first of `names` for `ty`.
+pub(crate) fn name_of(names: &TypeNames, ty: DiskType) -> &'static str {
+    names.iter().find(|e| e.1 == ty).map_or("?", |e| e.0)
+}
+
 /// What a stream of samples of a [`DiskType`] is, for its messages.
 pub(crate) struct Described {
     /// The file the samples come from.

@@ -31,7 +31,7 @@
 //! pattern) are [`Error::Format`] errors naming the file and the field.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{volume_samples, Described, DiskType};
+use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -63,10 +63,7 @@ const ELEMENT_TYPES: [(&str, DiskType); 8] = [
 
 /// The MetaImage name of `ty`.
 fn type_name(ty: DiskType) -> &'static str {
-    ELEMENT_TYPES
-        .iter()
-        .find(|e| e.1 == ty)
-        .map_or("?", |e| e.0)
+    name_of(&ELEMENT_TYPES, ty)
 }
 
 /// Where a header's samples are.
@@ -189,16 +186,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<MetaHeader> {
     };
     let ty = match get(&["elementtype"]) {
         None => return Err(fmt("field `ElementType` is missing".into())),
-        Some((_, v)) => ELEMENT_TYPES
-            .iter()
-            .find(|e| e.0.eq_ignore_ascii_case(v))
-            .map(|e| e.1)
-            .ok_or_else(|| {
-                fmt(format!(
-                    "field `ElementType`: {} {UNSUPPORTED_TYPE}",
-                    quoted(v)
-                ))
-            })?,
+        Some((_, v)) => type_named(&ELEMENT_TYPES, v).ok_or_else(|| {
+            fmt(format!(
+                "field `ElementType`: {} {UNSUPPORTED_TYPE}",
+                quoted(v)
+            ))
+        })?,
     };
     if let Some((_, v)) = get(&["elementnumberofchannels"]) {
         if v != "1" {

@@ -25,7 +25,7 @@
 //! 64-bit types are [`Error::Format`] errors naming the file and the line.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{volume_samples, Described, DiskType};
+use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -47,7 +47,7 @@ const SCALAR_TYPES: [(&str, DiskType); 9] = [
 
 /// The VTK name of `ty`.
 fn type_name(ty: DiskType) -> &'static str {
-    SCALAR_TYPES.iter().find(|e| e.1 == ty).map_or("?", |e| e.0)
+    name_of(&SCALAR_TYPES, ty)
 }
 
 /// Reads a legacy `.vtk` structured-points volume.
@@ -295,7 +295,7 @@ fn scalars(
             .get(2)
             .map(|t| t.to_ascii_lowercase())
             .unwrap_or_default();
-        let Some(ty) = SCALAR_TYPES.iter().find(|e| e.0 == ty).map(|e| e.1) else {
+        let Some(ty) = type_named(&SCALAR_TYPES, &ty) else {
             return Err(fmt(format!(
                 "SCALARS type {} unsupported; supported are unsigned_char, char, signed_char, \
                  short, unsigned_short, float, and int, unsigned_int and double read as float32",
