@@ -26,9 +26,10 @@
 //!
 //! `TransformMatrix`, `AnatomicalOrientation` and the other fields are
 //! ignored: the voxels keep the file's order (no reorientation), as for
-//! NIfTI. ASCII data (`BinaryData = False`), vector images, 64-bit integers and
-//! dimensions, and slices split over several files (`LIST` or a file
-//! pattern) are [`Error::Format`] errors naming the file and the field.
+//! NIfTI. ASCII data (`BinaryData = False`), vector images, other types
+//! (64-bit integers) and dimensions, and slices split over several files
+//! (`LIST` or a file pattern) are [`Error::Format`] errors naming the file
+//! and the field.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType};
