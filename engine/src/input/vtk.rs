@@ -127,8 +127,8 @@ fn read_header(path: &Path, file: &mut impl Read) -> Result<VtkHeader> {
     }
 }
 
-/// The lines of `bytes` from `at`: (start, the line without its end,
-/// the offset after its `\n`), as long as lines end in `\n`.
+/// The line of `bytes` that starts at `at`, without its `\n` (or `\r\n`),
+/// and the offset after it; `None` while the line has no end.
 fn next_line(bytes: &[u8], at: usize) -> Option<(&[u8], usize)> {
     let i = bytes[at..].iter().position(|&b| b == b'\n')?;
     let line = &bytes[at..at + i];
