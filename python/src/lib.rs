@@ -859,9 +859,9 @@ fn rms<'py>(
 }
 
 /// Opens `path`: a tetralod store (.tlod), or a volume file the engine
-/// reads (NRRD, NIfTI, TIFF, Zarr, DICOM), encoded in memory; samples
-/// converted on the way (Zarr uint32, int32, float64 as float32) raise a
-/// `UserWarning` saying so.
+/// reads (NRRD, NIfTI, MetaImage, legacy VTK, TIFF, Zarr, DICOM), encoded
+/// in memory; samples converted on the way (32-bit integers and float64 as
+/// float32, MetaImage and VTK int8 as int16) raise a `UserWarning` saying so.
 #[pyfunction]
 fn open(py: Python<'_>, path: PathBuf) -> PyResult<Store> {
     let (store, note) = py.allow_threads(|| open_path(&path)).map_err(py_err)?;
