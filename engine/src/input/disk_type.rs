@@ -36,6 +36,18 @@ impl DiskType {
         }
     }
 
+    /// Whether `v` is a value of this type.
+    pub(crate) fn holds(self, v: f64) -> bool {
+        let integer = |lo: f64, hi: f64| v.fract() == 0.0 && (lo..=hi).contains(&v);
+        match self {
+            DiskType::Sample(t) => t == SampleType::F32 || t.holds(v),
+            DiskType::I8 => integer(-128.0, 127.0),
+            DiskType::I32 => integer(i32::MIN as f64, i32::MAX as f64),
+            DiskType::U32 => integer(0.0, u32::MAX as f64),
+            DiskType::F64 => true,
+        }
+    }
+
     /// The type of the volume read.
     pub(crate) fn volume_type(self) -> SampleType {
         match self {

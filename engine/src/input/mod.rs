@@ -614,6 +614,52 @@ pub(crate) fn volume_from_samples(
     Ok(volume)
 }
 
+/// The `dims` samples of ASCII data in `tokens`: each a number, made a
+/// sample by `sample(token, number)` (which refuses it with its own
+/// message), then either no token or one `may_follow` accepts ("too long"
+/// otherwise).
+pub(crate) fn ascii_samples<'a>(
+    path: &Path,
+    dims: [usize; 3],
+    tokens: impl IntoIterator<Item = &'a str>,
+    mut sample: impl FnMut(&str, f64) -> Result<f32>,
+    may_follow: impl Fn(&str) -> bool,
+) -> Result<Vec<f32>> {
+    let n = dims.iter().product::<usize>();
+    let grid = format!(
+        "the {n} samples of dims {}x{}x{}",
+        dims[0], dims[1], dims[2]
+    );
+    let mut tokens = tokens.into_iter();
+    let mut out = Vec::with_capacity(n.min(1 << 28));
+    for token in tokens.by_ref().take(n) {
+        let v: f64 = token.parse().map_err(|_| {
+            Error::format(
+                path,
+                format!("ascii data: {} is not a number", quoted(token)),
+            )
+        })?;
+        out.push(sample(token, v)?);
+    }
+    if out.len() < n {
+        let m = format!("ascii data is truncated: {} of {grid}", out.len());
+        return Err(Error::format(path, m));
+    }
+    if tokens.next().is_some_and(|t| !may_follow(t)) {
+        let m = format!("ascii data is too long: more than {grid}");
+        return Err(Error::format(path, m));
+    }
+    Ok(out)
+}
+
+/// The refusal of ASCII token `token`, not a sample of the type `ty` names.
+pub(crate) fn invalid_ascii_sample(path: &Path, token: &str, ty: &str) -> Error {
+    Error::format(
+        path,
+        format!("ascii data: {} is not a valid {ty} sample", quoted(token)),
+    )
+}
+
 /// The three numbers of `words`, each finite (and positive when
 /// `positive`), or `None`: a header's spacing or origin.
 pub(crate) fn three_numbers<'a>(

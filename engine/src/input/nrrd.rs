@@ -124,7 +124,7 @@ fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, 
         ended_by_blank,
     } = parse_header(path, &bytes)?;
     let fmt = |m: String| Error::format(path, m);
-    let n = voxel_count(path, dims)?;
+    voxel_count(path, dims)?;
     let expected = byte_count(path, dims, ty)?;
 
     // The data stream: after the header, or in the detached file.
@@ -216,51 +216,20 @@ fn read_nrrd_channels_with(path: &Path, data_anywhere: bool) -> Result<(Volume, 
             let body = skip(dpath, stream, byte_skip.max(0) as usize)?;
             let text = std::str::from_utf8(body)
                 .map_err(|_| Error::format(dpath, "ascii data is not text"))?;
-            let mut out = Vec::with_capacity(n.min(1 << 28));
-            for token in text
+            let tokens = text
                 .split(|c: char| c.is_whitespace() || c == ',')
-                .filter(|t| !t.is_empty())
-            {
-                if out.len() == n {
-                    return Err(Error::format(
-                        dpath,
-                        format!(
-                            "ascii data is too long: more than the {n} samples of dims {}x{}x{}",
-                            dims[0], dims[1], dims[2]
-                        ),
-                    ));
-                }
-                let v: f64 = token.parse().map_err(|_| {
-                    Error::format(
-                        dpath,
-                        format!("ascii data: {} is not a number", super::quoted(token)),
-                    )
-                })?;
-                if !ty.holds(v) {
-                    return Err(Error::format(
-                        dpath,
-                        format!(
-                            "ascii data: {} is not a valid {} sample",
-                            super::quoted(token),
-                            ty.name()
-                        ),
-                    ));
-                }
-                out.push(v as f32);
-            }
-            if out.len() != n {
-                return Err(Error::format(
-                    dpath,
-                    format!(
-                        "ascii data is truncated: {} of the {n} samples of dims {}x{}x{}",
-                        out.len(),
-                        dims[0],
-                        dims[1],
-                        dims[2]
-                    ),
-                ));
-            }
-            out
+                .filter(|t| !t.is_empty());
+            super::ascii_samples(
+                dpath,
+                dims,
+                tokens,
+                |token, v| {
+                    ty.holds(v)
+                        .then_some(v as f32)
+                        .ok_or_else(|| super::invalid_ascii_sample(dpath, token, ty.name()))
+                },
+                |_| false,
+            )?
         }
     };
     let volume = super::volume_from_samples(dpath, dims, ty, data, spacing, world_origin)?;

@@ -404,62 +404,32 @@ fn binary_stream(path: &Path, mut file: std::fs::File, h: &VtkHeader) -> Result<
 /// The ASCII samples in `text` (from the samples' start): as many numbers
 /// as points, each a value of the type, then nothing or a keyword.
 fn ascii_samples(path: &Path, h: &VtkHeader, text: &[u8]) -> Result<Vec<f32>> {
-    let fmt = |m: String| Error::format(path, m);
-    let n = h.dims.iter().product::<usize>();
-    let mut out = Vec::with_capacity(n.min(1 << 28));
-    let mut tokens = text
+    let tokens = text
         .split(|b| b.is_ascii_whitespace())
-        .filter(|t| !t.is_empty());
-    for token in tokens.by_ref().take(n) {
-        let token = std::str::from_utf8(token).unwrap_or("?");
-        let mut v: f64 = token
-            .parse()
-            .map_err(|_| fmt(format!("ascii data: {} is not a number", quoted(token))))?;
+        .filter(|t| !t.is_empty())
+        .map(|t| std::str::from_utf8(t).unwrap_or("?"));
+    let sample = |token: &str, mut v: f64| {
         if h.color {
             // A byte / 255, written with at least 6 digits: the byte is the
             // nearest multiple.
             if !(0.0..=1.0).contains(&v) {
-                return Err(fmt(format!(
-                    "ascii data: {} is not a COLOR_SCALARS value (0 to 1)",
-                    quoted(token)
-                )));
+                return Err(Error::format(
+                    path,
+                    format!(
+                        "ascii data: {} is not a COLOR_SCALARS value (0 to 1)",
+                        quoted(token)
+                    ),
+                ));
             }
             v = (v * 255.0).round();
         }
-        let fits = match h.ty {
-            DiskType::Sample(t) => t == SampleType::F32 || t.holds(v),
-            DiskType::I8 => v.fract() == 0.0 && (-128.0..=127.0).contains(&v),
-            DiskType::I32 => v.fract() == 0.0 && (i32::MIN as f64..=i32::MAX as f64).contains(&v),
-            DiskType::U32 => v.fract() == 0.0 && (0.0..=u32::MAX as f64).contains(&v),
-            DiskType::F64 => true,
-        };
-        if !fits {
-            return Err(fmt(format!(
-                "ascii data: {} is not a valid {} sample",
-                quoted(token),
-                type_name(h.ty)
-            )));
-        }
-        out.push(v as f32);
-    }
-    if out.len() < n {
-        return Err(fmt(format!(
-            "ascii data is truncated: {} of the {n} samples of dims {}x{}x{}",
-            out.len(),
-            h.dims[0],
-            h.dims[1],
-            h.dims[2]
-        )));
-    }
-    if let Some(next) = tokens.next() {
-        if !next[0].is_ascii_alphabetic() {
-            return Err(fmt(format!(
-                "ascii data is too long: more than the {n} samples of dims {}x{}x{}",
-                h.dims[0], h.dims[1], h.dims[2]
-            )));
-        }
-    }
-    Ok(out)
+        h.ty.holds(v)
+            .then_some(v as f32)
+            .ok_or_else(|| super::invalid_ascii_sample(path, token, type_name(h.ty)))
+    };
+    // More attributes may follow: a keyword.
+    let keyword = |t: &str| t.as_bytes()[0].is_ascii_alphabetic();
+    super::ascii_samples(path, h.dims, tokens, sample, keyword)
 }
 
 #[cfg(test)]
