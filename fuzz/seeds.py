@@ -49,6 +49,18 @@ def vtk():
     put("vtk", "colour", head % b"BINARY" + b"COLOR_SCALARS v 1\n" + bytes(range(8)))
 
 
+def npy():
+    def save(descr, shape, body, fortran=False, version=1):
+        d = "{'descr': '%s', 'fortran_order': %s, 'shape': %s, }" % (descr, fortran, shape)
+        pre = 10 if version == 1 else 12
+        d += " " * (-(pre + len(d) + 1) % 64) + "\n"
+        size = struct.pack("<H" if version == 1 else "<I", len(d))
+        return b"\x93NUMPY" + bytes([version, 0]) + size + d.encode() + body
+    put("npy", "u1", save("|u1", (2, 2, 2), bytes(range(8))))
+    put("npy", "f8", save(">f8", (2, 2, 2), struct.pack(">8d", *range(8)), True, 2))
+    put("npy", "i2", save("<i2", (1, 2, 2, 2), struct.pack("<8h", *range(-4, 4)), version=3))
+
+
 def nifti(dims=(2, 2, 2), datatype=2, bitpix=8, data=bytes(range(8))):
     h = bytearray(352)
     struct.pack_into("<i", h, 0, 348)
@@ -221,6 +233,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); metaimage(); vtk(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); vtk(); npy(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

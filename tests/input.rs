@@ -1,4 +1,4 @@
-//! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, TIFF stacks, Zarr, DICOM, dispatch and error
+//! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, NumPy, TIFF stacks, Zarr, DICOM, dispatch and error
 //! policies.
 
 use std::path::{Path, PathBuf};
@@ -11,6 +11,7 @@ mod blosc;
 mod dicom;
 mod hostile;
 mod metaimage;
+mod npy;
 mod tiff;
 mod vtk;
 mod zarr;

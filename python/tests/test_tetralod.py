@@ -354,6 +354,23 @@ def test_open_reads_legacy_vtk_files(tmp_path):
     np.testing.assert_allclose(store.volume(), a, atol=1e-3)
 
 
+def test_open_reads_numpy_files(tmp_path):
+    a = (np.arange(4 * 5 * 6, dtype=np.int16) * 41 - 1000).reshape(4, 5, 6)
+    for name, array in [("c.npy", a), ("f.npy", a.T), ("be.npy", a.astype(">i2"))]:
+        np.save(tmp_path / name, array)
+        store = tetralod.open(tmp_path / name)
+        assert store.shape == (4, 5, 6) and store.dtype == "int16"
+        assert store.spacing == (1.0, 1.0, 1.0)
+        np.testing.assert_array_equal(store.volume(), a)
+    np.save(tmp_path / "d.npy", a * 0.25)
+    with pytest.warns(UserWarning, match="float64 samples are read as float32"):
+        store = tetralod.open(tmp_path / "d.npy")
+    np.testing.assert_allclose(store.volume(), a * 0.25, atol=1e-3)
+    np.savez(tmp_path / "a.npz", a=a)
+    with pytest.raises(ValueError, match="a.npz: a NumPy .npz archive"):
+        tetralod.open(tmp_path / "a.npz")
+
+
 def test_wide_zarr_samples_are_read_as_float32_with_a_warning(tmp_path):
     import json
     a = (np.arange(4 * 5 * 6, dtype=np.uint32) * 1_000_003 + 16_777_217).reshape(4, 5, 6)

@@ -1,8 +1,9 @@
 //! Sample types a file may hold beyond the volume's four, and how they
-//! are read: 8-bit signed samples as i16 (exactly), 32-bit integers and
-//! doubles as f32 (rounded to the nearest, with a note for the user), by a
-//! reader that converts a block at a time, for the formats that name such
-//! types (MetaImage, legacy VTK).
+//! are read: 8-bit signed samples as i16 and 16-bit floats as f32
+//! (exactly), 32- and 64-bit integers and doubles as f32 (rounded to the
+//! nearest, with a note for the user), by a reader that converts a block
+//! at a time, for the formats that name such types (MetaImage, legacy VTK,
+//! NumPy).
 
 use super::size_mismatch_of;
 use crate::error::Error;
@@ -21,6 +22,12 @@ pub(crate) enum DiskType {
     I32,
     /// Unsigned 32-bit, read as f32.
     U32,
+    /// Signed 64-bit, read as f32.
+    I64,
+    /// Unsigned 64-bit, read as f32.
+    U64,
+    /// 16-bit (IEEE half) float, read as f32.
+    F16,
     /// 64-bit float, read as f32.
     F64,
 }
@@ -31,8 +38,9 @@ impl DiskType {
         match self {
             DiskType::Sample(t) => t.bytes(),
             DiskType::I8 => 1,
+            DiskType::F16 => 2,
             DiskType::I32 | DiskType::U32 => 4,
-            DiskType::F64 => 8,
+            DiskType::I64 | DiskType::U64 | DiskType::F64 => 8,
         }
     }
 
@@ -44,7 +52,9 @@ impl DiskType {
             DiskType::I8 => integer(-128.0, 127.0),
             DiskType::I32 => integer(i32::MIN as f64, i32::MAX as f64),
             DiskType::U32 => integer(0.0, u32::MAX as f64),
-            DiskType::F64 => true,
+            DiskType::I64 => integer(i64::MIN as f64, i64::MAX as f64),
+            DiskType::U64 => integer(0.0, u64::MAX as f64),
+            DiskType::F16 | DiskType::F64 => true,
         }
     }
 
@@ -63,7 +73,8 @@ impl DiskType {
         let note = match self {
             DiskType::Sample(_) => return None,
             DiskType::I8 => "read as int16 (exactly)",
-            DiskType::I32 | DiskType::U32 => {
+            DiskType::F16 => "read as float32 (exactly)",
+            DiskType::I32 | DiskType::U32 | DiskType::I64 | DiskType::U64 => {
                 "read as float32: exactly up to magnitude 2^24 = 16777216, larger values \
                  rounded to the nearest float32 (24 significant bits)"
             }
@@ -78,35 +89,53 @@ impl DiskType {
     /// Appends the samples of `raw` (whole samples in the file's byte
     /// order) to `out` as little-endian samples of the volume's type.
     fn convert(self, raw: &[u8], big_endian: bool, out: &mut Vec<u8>) {
+        if let DiskType::Sample(_) = self {
+            out.extend_from_slice(raw);
+            return;
+        }
         let samples = raw.chunks_exact(self.bytes());
-        let word = |s: &[u8]| -> [u8; 4] {
-            let w: [u8; 4] = s.try_into().expect("4 bytes");
+        // A sample's bytes in little-endian order.
+        fn le<const N: usize>(s: &[u8], big_endian: bool) -> [u8; N] {
+            let mut w: [u8; N] = s.try_into().expect("one sample");
             if big_endian {
-                [w[3], w[2], w[1], w[0]]
-            } else {
-                w
+                w.reverse();
             }
-        };
+            w
+        }
+        let b = big_endian;
+        let mut push = |v: f32| out.extend_from_slice(&v.to_le_bytes());
         match self {
-            DiskType::Sample(_) => out.extend_from_slice(raw),
-            DiskType::I8 => {
-                samples.for_each(|s| out.extend_from_slice(&(s[0] as i8 as i16).to_le_bytes()))
-            }
-            DiskType::I32 => samples.for_each(|s| {
-                out.extend_from_slice(&(i32::from_le_bytes(word(s)) as f32).to_le_bytes())
+            DiskType::Sample(_) => unreachable!("copied above"),
+            DiskType::I8 => samples.for_each(|s| {
+                out.extend_from_slice(&(s[0] as i8 as i16).to_le_bytes());
             }),
-            DiskType::U32 => samples.for_each(|s| {
-                out.extend_from_slice(&(u32::from_le_bytes(word(s)) as f32).to_le_bytes())
-            }),
-            DiskType::F64 => samples.for_each(|s| {
-                let mut d: [u8; 8] = s.try_into().expect("8 bytes");
-                if big_endian {
-                    d.reverse();
-                }
-                out.extend_from_slice(&(f64::from_le_bytes(d) as f32).to_le_bytes())
-            }),
+            DiskType::F16 => samples.for_each(|s| push(half_to_f32(u16::from_le_bytes(le(s, b))))),
+            DiskType::I32 => samples.for_each(|s| push(i32::from_le_bytes(le(s, b)) as f32)),
+            DiskType::U32 => samples.for_each(|s| push(u32::from_le_bytes(le(s, b)) as f32)),
+            DiskType::I64 => samples.for_each(|s| push(i64::from_le_bytes(le(s, b)) as f32)),
+            DiskType::U64 => samples.for_each(|s| push(u64::from_le_bytes(le(s, b)) as f32)),
+            DiskType::F64 => samples.for_each(|s| push(f64::from_le_bytes(le(s, b)) as f32)),
         }
     }
+}
+
+/// The f32 of the IEEE half-precision float with bits `h` (every half is
+/// an f32 exactly: subnormals become normal, infinities and NaN stay).
+fn half_to_f32(h: u16) -> f32 {
+    let sign = ((h >> 15) as u32) << 31;
+    let exponent = ((h >> 10) & 0x1f) as u32;
+    let mantissa = (h & 0x3ff) as u32;
+    let bits = match exponent {
+        0 if mantissa == 0 => sign,
+        // Subnormal: mantissa × 2^-24, exact in f32.
+        0 => {
+            let magnitude = mantissa as f32 * f32::powi(2.0, -24);
+            return if sign != 0 { -magnitude } else { magnitude };
+        }
+        0x1f => sign | 0x7f80_0000 | (mantissa << 13),
+        _ => sign | ((exponent + 127 - 15) << 23) | (mantissa << 13),
+    };
+    f32::from_bits(bits)
 }
 
 /// A format's names of its sample types.
@@ -235,5 +264,33 @@ impl Read for Converting {
         out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
         self.at += k;
         Ok(k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::half_to_f32;
+
+    /// Every half but NaN is (−1)^s · 2^(e − 15) · (1 + m/1024), or
+    /// m · 2^−24 for e = 0, computed in f64; infinities stay infinite and
+    /// NaN NaN.
+    #[test]
+    fn halves_become_their_value() {
+        for h in 0..=u16::MAX {
+            let (s, e, m) = (h >> 15, (h >> 10) & 0x1f, (h & 0x3ff) as f64);
+            let sign = if s == 1 { -1.0 } else { 1.0 };
+            let got = half_to_f32(h);
+            match e {
+                0x1f if m == 0.0 => assert_eq!(got, sign as f32 * f32::INFINITY),
+                0x1f => assert!(got.is_nan(), "{h:#x}"),
+                0 => assert_eq!(got as f64, sign * m * 2f64.powi(-24), "{h:#x}"),
+                _ => assert_eq!(
+                    got as f64,
+                    sign * 2f64.powi(e as i32 - 15) * (1.0 + m / 1024.0),
+                    "{h:#x}"
+                ),
+            }
+            assert_eq!(got.is_sign_negative(), s == 1, "{h:#x}");
+        }
     }
 }
