@@ -1,5 +1,5 @@
-//! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, NumPy, TIFF stacks, Zarr, DICOM, dispatch and error
-//! policies.
+//! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, VTK XML,
+//! NumPy, TIFF stacks, Zarr, DICOM, dispatch and error policies.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +13,7 @@ mod hostile;
 mod metaimage;
 mod npy;
 mod tiff;
+mod vti;
 mod vtk;
 mod zarr;
 
@@ -27,10 +28,9 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     p
 }
 
-fn gzip(bytes: &[u8]) -> Vec<u8> {
-    // flate2 is not a dependency of the tests crate: write a stored-block
-    // gzip stream by hand (valid gzip, no compression).
-    let mut out = vec![0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 255];
+/// `bytes` as deflate stored (uncompressed) blocks: flate2 is not a
+/// dependency of the tests crate, and stored blocks are valid deflate.
+fn stored_deflate(bytes: &[u8], out: &mut Vec<u8>) {
     let mut chunks = bytes.chunks(65535).peekable();
     if bytes.is_empty() {
         out.extend_from_slice(&[1, 0, 0, 0xff, 0xff]);
@@ -43,8 +43,28 @@ fn gzip(bytes: &[u8]) -> Vec<u8> {
         out.extend_from_slice(&(!len).to_le_bytes());
         out.extend_from_slice(c);
     }
+}
+
+/// A gzip stream of `bytes` in stored deflate blocks.
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut out = vec![0x1f, 0x8b, 8, 0, 0, 0, 0, 0, 0, 255];
+    stored_deflate(bytes, &mut out);
     out.extend_from_slice(&crc32(bytes).to_le_bytes());
     out.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+    out
+}
+
+/// A zlib stream of `bytes` in stored deflate blocks, as `compress2` would
+/// frame them.
+fn zlib(bytes: &[u8]) -> Vec<u8> {
+    let mut out = vec![0x78, 0x01];
+    stored_deflate(bytes, &mut out);
+    let (mut a, mut b) = (1u32, 0u32);
+    for &x in bytes {
+        a = (a + x as u32) % 65521;
+        b = (b + a) % 65521;
+    }
+    out.extend_from_slice(&(b << 16 | a).to_be_bytes());
     out
 }
 

@@ -5,34 +5,10 @@
 
 use super::{
     assert_format_error, check_placed, encode, in_memory_store, open_both_ways, open_checked,
-    streamed_store, values, write, MNI,
+    streamed_store, values, write, zlib, MNI,
 };
 use std::path::Path;
 use tetralod::{open_volume, ArraySelection, Error, SampleType};
-
-/// A zlib stream of stored (uncompressed) deflate blocks, as `compress2`
-/// would frame them (the tests crate has no compressor).
-fn zlib(bytes: &[u8]) -> Vec<u8> {
-    let mut out = vec![0x78, 0x01];
-    let mut chunks = bytes.chunks(65535).peekable();
-    if bytes.is_empty() {
-        out.extend_from_slice(&[1, 0, 0, 0xff, 0xff]);
-    }
-    while let Some(c) = chunks.next() {
-        out.push(chunks.peek().is_none() as u8);
-        let len = c.len() as u16;
-        out.extend_from_slice(&len.to_le_bytes());
-        out.extend_from_slice(&(!len).to_le_bytes());
-        out.extend_from_slice(c);
-    }
-    let (mut a, mut b) = (1u32, 0u32);
-    for &x in bytes {
-        a = (a + x as u32) % 65521;
-        b = (b + a) % 65521;
-    }
-    out.extend_from_slice(&(b << 16 | a).to_be_bytes());
-    out
-}
 
 fn met_type(ty: SampleType) -> &'static str {
     match ty {

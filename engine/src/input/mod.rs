@@ -1,10 +1,11 @@
 //! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
-//! MetaImage, legacy VTK, NumPy, TIFF stacks, Zarr arrays and DICOM series.
+//! MetaImage, legacy VTK, VTK XML images, NumPy, TIFF stacks, Zarr arrays
+//! and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
 //! `.mha` and `.mhd` to [`metaimage::read_metaimage`], `.vtk` to
-//! [`vtk::read_vtk`], `.npy` (and `.npz`, to refuse it by name) to
+//! [`vtk::read_vtk`], `.vti` to [`vti::read_vti`], `.npy` (and `.npz`, to refuse it by name) to
 //! [`npy::read_npy`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
 //! cargo feature `zarr`), `.dcm` files, files with the DICOM magic and
@@ -52,6 +53,7 @@ pub mod nrrd;
 pub mod raw;
 #[cfg(feature = "tiff")]
 pub mod tiff;
+pub mod vti;
 pub mod vtk;
 #[cfg(feature = "zarr")]
 pub mod zarr;
@@ -65,7 +67,7 @@ use std::path::{Path, PathBuf};
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
 /// `.mha`/`.mhd` → MetaImage, `.vtk` → legacy VTK structured points,
-/// `.npy` → a NumPy array,
+/// `.vti` → VTK XML image data, `.npy` → a NumPy array,
 /// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
 /// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
 /// or another folder → a TIFF stack. With `raw` given the file is read as raw binary
@@ -98,6 +100,7 @@ pub fn open_volume_with(
         Some(Format::Nifti) => nifti::read_nifti(path),
         Some(Format::MetaImage) => metaimage::read_metaimage_with(path, selection.data_anywhere),
         Some(Format::Vtk) => vtk::read_vtk(path),
+        Some(Format::Vti) => vti::read_vti(path),
         Some(Format::Npy) => npy::read_npy(path),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
@@ -205,6 +208,8 @@ pub enum Format {
     MetaImage,
     /// `.vtk`: legacy VTK structured points.
     Vtk,
+    /// `.vti`: VTK XML image data.
+    Vti,
     /// `.npy`: a NumPy array (and `.npz`, an archive of them, refused by
     /// name).
     Npy,
@@ -250,6 +255,8 @@ impl Format {
             Some(Format::MetaImage)
         } else if name.ends_with(".vtk") {
             Some(Format::Vtk)
+        } else if name.ends_with(".vti") {
+            Some(Format::Vti)
         } else if name.ends_with(".npy") || name.ends_with(".npz") {
             Some(Format::Npy)
         } else if is_tiff_name(path) {

@@ -1,0 +1,539 @@
+//! VTK XML image data (`.vti`): files written here byte by byte as
+//! `vtkXMLImageDataWriter` writes them (ASCII, inline base64, appended raw
+//! and base64; uncompressed, zlib and LZ4 blocks; both header widths and
+//! byte orders), read whole and slice by slice against the samples
+//! written; the MNI template as an image equal to its NIfTI, its streamed
+//! store equal to the in-memory one; refusals naming the file.
+
+use super::{
+    assert_format_error, in_memory_store, open_checked, streamed_store, values, write, zlib, MNI,
+};
+use std::path::Path;
+use tetralod::input::open_volume;
+use tetralod::{SampleType, Volume};
+
+/// How the array's data are written.
+#[derive(Clone, Copy, Debug)]
+enum Layout {
+    Ascii,
+    Binary,
+    AppendedRaw,
+    AppendedBase64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Compression {
+    None,
+    Zlib,
+    Lz4,
+}
+
+/// How one file is written.
+#[derive(Clone, Copy, Debug)]
+struct Options {
+    layout: Layout,
+    compression: Compression,
+    wide: bool,
+    big: bool,
+    /// Uncompressed bytes a compressed block holds (the last fewer).
+    block: usize,
+}
+
+const PLAIN: Options = Options {
+    layout: Layout::AppendedRaw,
+    compression: Compression::None,
+    wide: false,
+    big: false,
+    block: 32768,
+};
+
+fn base64(bytes: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::new();
+    for c in bytes.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= c.len() {
+                out.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
+}
+
+/// An LZ4 block of literals only (valid LZ4: the last sequence of a block
+/// is literals).
+fn lz4(bytes: &[u8]) -> Vec<u8> {
+    let n = bytes.len();
+    let mut out = vec![if n >= 15 { 0xf0 } else { (n as u8) << 4 }];
+    if n >= 15 {
+        let mut rest = n - 15;
+        while rest >= 255 {
+            out.push(255);
+            rest -= 255;
+        }
+        out.push(rest as u8);
+    }
+    out.extend_from_slice(bytes);
+    out
+}
+
+/// A size word of the data headers.
+fn word(v: usize, o: &Options) -> Vec<u8> {
+    let v = v as u64;
+    match (o.wide, o.big) {
+        (true, false) => v.to_le_bytes().to_vec(),
+        (true, true) => v.to_be_bytes().to_vec(),
+        (false, false) => (v as u32).to_le_bytes().to_vec(),
+        (false, true) => (v as u32).to_be_bytes().to_vec(),
+    }
+}
+
+/// The data block of `samples` as VTK frames it: its header and data,
+/// each base64-encoded on its own when `o` says base64 and compressed
+/// (VTK encodes an uncompressed block's header with its data).
+fn block(samples: &[u8], o: &Options) -> Vec<u8> {
+    let text = matches!(o.layout, Layout::Binary | Layout::AppendedBase64);
+    let (header, data) = match o.compression {
+        Compression::None => (word(samples.len(), o), samples.to_vec()),
+        c => {
+            let blocks: Vec<Vec<u8>> = samples
+                .chunks(o.block)
+                .map(|b| {
+                    if c == Compression::Zlib {
+                        zlib(b)
+                    } else {
+                        lz4(b)
+                    }
+                })
+                .collect();
+            let last = samples.len() % o.block;
+            let mut h = word(blocks.len(), o);
+            h.extend(word(o.block, o));
+            h.extend(word(last, o));
+            for b in &blocks {
+                h.extend(word(b.len(), o));
+            }
+            (h, blocks.concat())
+        }
+    };
+    match (text, o.compression) {
+        (false, _) => [header, data].concat(),
+        (true, Compression::None) => base64(&[header, data].concat()).into_bytes(),
+        (true, _) => (base64(&header) + &base64(&data)).into_bytes(),
+    }
+}
+
+/// A `.vti` file of the array `samples` (of VTK type `ty`, in the file's
+/// byte order; `ascii` its text) on the extent starting at `start`, with a
+/// second point array before it and cell data after.
+fn vti(
+    ty: &str,
+    dims: [usize; 3],
+    start: [i64; 3],
+    samples: &[u8],
+    ascii: &str,
+    o: &Options,
+) -> Vec<u8> {
+    let extent: Vec<String> = (0..3)
+        .flat_map(|i| [start[i], start[i] + dims[i] as i64 - 1])
+        .map(|v| v.to_string())
+        .collect();
+    let extent = extent.join(" ");
+    let order = if o.big { "BigEndian" } else { "LittleEndian" };
+    let header = if o.wide { "UInt64" } else { "UInt32" };
+    let compressor = match o.compression {
+        Compression::None => "",
+        Compression::Zlib => " compressor=\"vtkZLibDataCompressor\"",
+        Compression::Lz4 => " compressor=\"vtkLZ4DataCompressor\"",
+    };
+    let data = block(samples, o);
+    let (format, inline, appended) = match o.layout {
+        Layout::Ascii => (
+            "format=\"ascii\"".to_string(),
+            ascii.as_bytes().to_vec(),
+            None,
+        ),
+        Layout::Binary => ("format=\"binary\"".into(), data, None),
+        Layout::AppendedRaw | Layout::AppendedBase64 => {
+            // The other array (at offset 0) first, then this one.
+            let other = block(&[7u8; 16], o);
+            let offset = other.len();
+            (
+                format!("format=\"appended\" offset=\"{offset}\""),
+                Vec::new(),
+                Some([other, data].concat()),
+            )
+        }
+    };
+    let mut f = format!(
+        "<?xml version=\"1.0\"?>\n<!-- written by the tests -->\n\
+         <VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"{order}\" header_type=\"{header}\"{compressor}>\n\
+         <ImageData WholeExtent=\"{extent}\" Origin=\"-1.5 2 30\" Spacing=\"0.5 0.75 2\" Direction=\"1 0 0 0 1 0 0 0 1\">\n\
+         <Piece Extent=\"{extent}\">\n<PointData Scalars=\"values\">\n\
+         <DataArray type=\"Float32\" Name=\"other\" format=\"binary\">{}</DataArray>\n\
+         <DataArray type=\"{ty}\" Name=\"values\" {format} RangeMin=\"0\">\n",
+        base64(&[0u8; 12])
+    )
+    .into_bytes();
+    f.extend_from_slice(&inline);
+    f.extend_from_slice(
+        b"\n</DataArray>\n</PointData>\n<CellData>\n<DataArray type=\"Float64\" Name=\"c\" format=\"ascii\">1</DataArray>\n</CellData>\n</Piece>\n</ImageData>\n",
+    );
+    if let Some(bytes) = appended {
+        let encoding = if matches!(o.layout, Layout::AppendedRaw) {
+            "raw"
+        } else {
+            "base64"
+        };
+        f.extend_from_slice(format!("<AppendedData encoding=\"{encoding}\">\n   _").as_bytes());
+        f.extend_from_slice(&bytes);
+        f.extend_from_slice(b"\n</AppendedData>\n");
+    }
+    f.extend_from_slice(b"</VTKFile>\n");
+    f
+}
+
+fn check(v: &Volume, ty: SampleType, dims: [usize; 3], start: [i64; 3], want: &[f32]) {
+    assert_eq!((v.dims, v.sample_type), (dims, ty));
+    assert_eq!(v.spacing, [0.5, 0.75, 2.0]);
+    let origin = [
+        -1.5 + 0.5 * start[0] as f64,
+        2.0 + 0.75 * start[1] as f64,
+        30.0 + 2.0 * start[2] as f64,
+    ];
+    assert_eq!(v.origin, origin);
+    assert!(v.data == want, "{ty:?}: the samples differ");
+}
+
+/// The samples of each type as bytes in either order.
+type Case = (&'static str, SampleType, Vec<f64>, fn(f64, bool) -> Vec<u8>);
+
+fn cases(n: usize) -> Vec<Case> {
+    fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
+        if big {
+            be.to_vec()
+        } else {
+            le.to_vec()
+        }
+    }
+    let native = |ty: SampleType| -> Vec<f64> { values(ty, n).iter().map(|&v| v as f64).collect() };
+    vec![
+        ("UInt8", SampleType::U8, native(SampleType::U8), |v, _| {
+            vec![v as u8]
+        }),
+        (
+            "Int8",
+            SampleType::I16,
+            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
+            |v, _| vec![v as i8 as u8],
+        ),
+        ("Int16", SampleType::I16, native(SampleType::I16), |v, b| {
+            order((v as i16).to_le_bytes(), (v as i16).to_be_bytes(), b)
+        }),
+        (
+            "UInt16",
+            SampleType::U16,
+            native(SampleType::U16),
+            |v, b| order((v as u16).to_le_bytes(), (v as u16).to_be_bytes(), b),
+        ),
+        (
+            "Float32",
+            SampleType::F32,
+            native(SampleType::F32),
+            |v, b| order((v as f32).to_le_bytes(), (v as f32).to_be_bytes(), b),
+        ),
+        (
+            "Int32",
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 7_654_321.0 - 2e8).collect(),
+            |v, b| order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b),
+        ),
+        (
+            "UInt32",
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 71_234_567.0).collect(),
+            |v, b| order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b),
+        ),
+        (
+            "Int64",
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 9_876_543_211.0 - 3e11).collect(),
+            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
+        ),
+        (
+            "UInt64",
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 3.1e17).collect(),
+            |v, b| order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b),
+        ),
+        (
+            "Float64",
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 0.1 - 2.0).collect(),
+            |v, b| order(v.to_le_bytes(), v.to_be_bytes(), b),
+        ),
+    ]
+}
+
+/// Every type in every layout, compression, header width and byte order
+/// (compressed blocks of 64 bytes, so that an array spans several and the
+/// last is short) gives the samples written, whole and slice by slice.
+#[test]
+fn vti_every_type_layout_and_compression() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [5, 4, 3];
+    let start = [2, -1, 0];
+    let n = 60;
+    for (ty, sample_type, vals, bytes_of) in cases(n) {
+        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
+        let ascii: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
+        let ascii = ascii.join(" ");
+        let mut k = 0;
+        for layout in [
+            Layout::Ascii,
+            Layout::Binary,
+            Layout::AppendedRaw,
+            Layout::AppendedBase64,
+        ] {
+            for compression in [Compression::None, Compression::Zlib, Compression::Lz4] {
+                for (wide, big) in [(false, false), (true, true), (true, false)] {
+                    if matches!(layout, Layout::Ascii) && (compression != Compression::None || wide)
+                    {
+                        continue;
+                    }
+                    let o = Options {
+                        layout,
+                        compression,
+                        wide,
+                        big,
+                        block: 64,
+                    };
+                    let samples: Vec<u8> = vals.iter().flat_map(|&v| bytes_of(v, big)).collect();
+                    let p = write(
+                        dir.path(),
+                        &format!("{ty}_{k}.vti"),
+                        &vti(ty, dims, start, &samples, &ascii, &o),
+                    );
+                    k += 1;
+                    let v = open_checked(&p).unwrap_or_else(|e| panic!("{ty} {o:?}: {e}"));
+                    check(&v, sample_type, dims, start, &want);
+                    let converted = !matches!(ty, "UInt8" | "Int16" | "UInt16" | "Float32");
+                    assert_eq!(v.conversion.is_some(), converted, "{ty}");
+                }
+            }
+        }
+    }
+}
+
+/// The MNI template as an image of appended zlib blocks reads as its
+/// NIfTI does, and a crop of it streamed into a store gives the in-memory
+/// store.
+#[test]
+fn vti_mni_equals_its_nifti() {
+    let nifti = open_volume(Path::new(MNI), None).unwrap();
+    let bytes: Vec<u8> = nifti.data.iter().map(|&v| v as u8).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let o = Options {
+        compression: Compression::Zlib,
+        ..PLAIN
+    };
+    let p = write(
+        dir.path(),
+        "mni.vti",
+        &vti("UInt8", nifti.dims, [0; 3], &bytes, "", &o),
+    );
+    let v = open_checked(&p).unwrap();
+    assert_eq!((v.dims, v.sample_type), (nifti.dims, SampleType::U8));
+    assert!(v.data == nifti.data);
+
+    let dims = [24, 20, 9];
+    let crop: Vec<u8> = (0..dims[2])
+        .flat_map(|z| (0..dims[1]).map(move |y| (z, y)))
+        .flat_map(|(z, y)| {
+            let row = ((80 + z) * nifti.dims[1] + 100 + y) * nifti.dims[0] + 80;
+            bytes[row..row + dims[0]].to_vec()
+        })
+        .collect();
+    let o = Options {
+        compression: Compression::Lz4,
+        block: 1000,
+        ..PLAIN
+    };
+    let p = write(
+        dir.path(),
+        "crop.vti",
+        &vti("UInt8", dims, [0; 3], &crop, "", &o),
+    );
+    let mut slices = tetralod::store::streaming::FileSlices::open(&p)
+        .unwrap()
+        .unwrap();
+    let options = tetralod::store::StoreOptions::default();
+    let streamed = streamed_store(&mut slices, options);
+    assert!(streamed == in_memory_store(&open_volume(&p, None).unwrap(), options));
+}
+
+/// Files and sizes that are wrong are refused, naming the file.
+#[test]
+fn vti_refusals_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [4, 3, 2];
+    let samples: Vec<u8> = (0..24u16).flat_map(|v| v.to_le_bytes()).collect();
+    let file = |name: &str, bytes: Vec<u8>| write(dir.path(), name, &bytes);
+    let bytes = |o: &Options| vti("UInt16", dims, [0; 3], &samples, "", o);
+    // (As text only where the samples and headers are ASCII bytes.)
+    let good = |o: &Options| String::from_utf8(bytes(o)).unwrap();
+    let refused = |name: &str, text: String, needles: &[&str]| {
+        let p = file(name, text.into_bytes());
+        assert_format_error(open_checked(&p).unwrap_err(), name, needles);
+    };
+    let binary = Options {
+        layout: Layout::Binary,
+        ..PLAIN
+    };
+    let zlib_binary = Options {
+        compression: Compression::Zlib,
+        ..binary
+    };
+    refused(
+        "poly.vti",
+        good(&binary).replace("type=\"ImageData\"", "type=\"PolyData\""),
+        &["PolyData", "ImageData"],
+    );
+    refused(
+        "lzma.vti",
+        good(&zlib_binary).replace("vtkZLibDataCompressor", "vtkLZMADataCompressor"),
+        &["vtkLZMADataCompressor"],
+    );
+    refused(
+        "vectors.vti",
+        good(&binary).replace(
+            "Name=\"values\"",
+            "Name=\"values\" NumberOfComponents=\"3\"",
+        ),
+        &["3", "components"],
+    );
+    refused(
+        "cells.vti",
+        good(&binary)
+            .replace(
+                "<PointData Scalars=\"values\">",
+                "<PointData>\n</PointData><PointData2>",
+            )
+            .replace("</PointData>\n<CellData>", "</PointData2>\n<CellData>"),
+        &["no point data array"],
+    );
+    refused(
+        "int128.vti",
+        good(&binary).replace("type=\"UInt16\"", "type=\"Int128\""),
+        &["Int128", "unsupported"],
+    );
+    refused(
+        "pieces.vti",
+        good(&binary).replace(
+            "<Piece Extent=\"0 3 0 2 0 1\">",
+            "<Piece Extent=\"0 3 0 2 0 0\">",
+        ),
+        &["several pieces"],
+    );
+    refused(
+        "extent.vti",
+        good(&binary).replace("WholeExtent=\"0 3 0 2 0 1\"", "WholeExtent=\"0 3 2 0 0 1\""),
+        &["WholeExtent"],
+    );
+    refused(
+        "spacing.vti",
+        good(&binary).replace("Spacing=\"0.5 0.75 2\"", "Spacing=\"0.5 0 2\""),
+        &["Spacing", "positive"],
+    );
+    refused(
+        "notxml.vti",
+        "<html><body>no</body></html>".into(),
+        &["not a VTK XML file"],
+    );
+    refused(
+        "broken.vti",
+        good(&binary).replace("byte_order=\"LittleEndian\"", "byte_order=LittleEndian"),
+        &["malformed XML"],
+    );
+    refused(
+        "unclosed.vti",
+        good(&PLAIN).replace("</PointData>", "</PointDat>"),
+        &["malformed XML"],
+    );
+    // Sizes: a size header that disagrees, a file cut inside the data,
+    // broken blocks.
+    let cut = |mut f: Vec<u8>, by: usize| {
+        let end = b"\n</AppendedData>";
+        let at = f.windows(end.len()).position(|w| w == end).unwrap();
+        f.truncate(at - by);
+        f
+    };
+    let p = file("short.vti", cut(bytes(&PLAIN), 1));
+    assert_format_error(open_checked(&p).unwrap_err(), "short.vti", &["truncated"]);
+    let zlib_appended = Options {
+        compression: Compression::Zlib,
+        ..PLAIN
+    };
+    let p = file("shortz.vti", cut(bytes(&zlib_appended), 3));
+    assert_format_error(open_checked(&p).unwrap_err(), "shortz.vti", &["truncated"]);
+    let mut damaged = bytes(&zlib_appended);
+    let at = damaged.windows(2).rposition(|w| w == [0x78, 0x01]).unwrap();
+    damaged[at] = 0x12;
+    let p = file("damaged.vti", damaged);
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "damaged.vti",
+        &["compressed block 0"],
+    );
+    let other = [word(46, &PLAIN), samples.clone()].concat();
+    let p = file(
+        "size.vti",
+        good(&binary)
+            .replace(
+                &base64(&[word(48, &PLAIN), samples.clone()].concat()),
+                &base64(&other),
+            )
+            .into_bytes(),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "size.vti",
+        &["size header", "46"],
+    );
+    refused(
+        "base64.vti",
+        good(&binary).replace("MAAAA", "MA$AA"),
+        &["not base64"],
+    );
+    let mut nan: Vec<u8> = (0..24).flat_map(|_| 1.0f32.to_le_bytes()).collect();
+    nan[8..12].copy_from_slice(&f32::NAN.to_le_bytes());
+    let p = file("nan.vti", vti("Float32", dims, [0; 3], &nan, "", &PLAIN));
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "nan.vti",
+        &["non-finite", "index 2"],
+    );
+    let ascii = Options {
+        layout: Layout::Ascii,
+        ..PLAIN
+    };
+    let numbers = |k: usize| (0..k).map(|i| i.to_string()).collect::<Vec<_>>().join(" ");
+    let p = file(
+        "few.vti",
+        vti("UInt16", dims, [0; 3], &samples, &numbers(23), &ascii),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "few.vti",
+        &["truncated", "23 of the 24"],
+    );
+    let p = file(
+        "many.vti",
+        vti("UInt16", dims, [0; 3], &samples, &numbers(25), &ascii),
+    );
+    assert_format_error(open_checked(&p).unwrap_err(), "many.vti", &["too long"]);
+}
