@@ -1,4 +1,4 @@
-"""What the fixture scripts (tiff, dicom, zarr, metaimage, vtk and
+"""What the fixture scripts (tiff, dicom, zarr, metaimage, vtk, vti and
 npy_fixture.py) check of every file they write: the CLI describes it,
 encodes it in memory and streamed into one store, and decodes it back to
 the samples it was written from; and the parts they share (a test field,

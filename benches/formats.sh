@@ -5,8 +5,8 @@
 #
 # Usage: benches/formats.sh TETRALOD_BINARY OUT_DIR
 #   N=256 for a 256³ volume instead of 512³.
-#   PYTHON=interpreter with numpy, tifffile, zarr 2 and pydicom (default python3):
-#     python3 -m venv /tmp/fv && /tmp/fv/bin/pip install numpy tifffile "zarr<3" pydicom
+#   PYTHON=interpreter with numpy, tifffile, zarr 2, pydicom and vtk (default python3):
+#     python3 -m venv /tmp/fv && /tmp/fv/bin/pip install numpy tifffile "zarr<3" pydicom vtk
 #
 # Writes the mixing layer (`tetralod synth mixing`, u8) as a raw file, then
 # converts it with tifffile, zarr-python and pydicom into a multi-page TIFF
@@ -14,8 +14,10 @@
 # image (Zarr v2, chunks 64³, zstd) and a DICOM series (explicit VR little
 # endian, 8-bit), and writes a MetaImage header naming the raw file (`.mhd`),
 # a zlib-compressed MetaImage (`.mha`, Python's zlib at level 6, as ITK
-# writes it) and a binary legacy VTK file (`SCALARS unsigned_char`); every
-# one has spacing 1 and origin 0, as the raw file.
+# writes it), a binary legacy VTK file (`SCALARS unsigned_char`), a VTK XML
+# image (`vtkXMLImageDataWriter`: appended raw, zlib blocks, as ParaView
+# saves one) and a NumPy array (`numpy.save`); every one has spacing 1 and
+# origin 0, as the raw file.
 # Each is encoded streamed (`encode INPUT --streaming --integer`, default
 # memory limit), timed as a whole process with /usr/bin/time (wall seconds,
 # peak RSS), and its store compared byte for byte with the raw file's.
@@ -31,12 +33,14 @@ RAW="$OUT/mixing$N.raw"
 echo "== mixing layer ${N}³ u8" >&2
 "$BIN" synth mixing --dims "$N,$N,$N" -o "$RAW" >/dev/null 2>&1
 
-echo "== conversions (tifffile, zarr-python, pydicom, MetaImage, VTK)" >&2
-rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha" "$OUT/points.vtk"
+echo "== conversions (tifffile, zarr-python, pydicom, MetaImage, VTK, NumPy)" >&2
+rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha" \
+  "$OUT/points.vtk" "$OUT/image.vti" "$OUT/array.npy"
 "$PY" - "$RAW" "$N" "$OUT" <<'PY'
 import os, sys, zlib
 import numpy as np
-import numcodecs, tifffile, zarr
+import numcodecs, tifffile, vtk, zarr
+from vtk.util.numpy_support import numpy_to_vtk
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
 
@@ -53,6 +57,21 @@ with open(os.path.join(out, "points.vtk"), "wb") as f:
              f"DIMENSIONS {n} {n} {n}\nSPACING 1 1 1\nORIGIN 0 0 0\nPOINT_DATA {n**3}\n"
              "SCALARS mixing unsigned_char 1\nLOOKUP_TABLE default\n").encode())
     f.write(v.tobytes())
+img = vtk.vtkImageData()
+img.SetDimensions(n, n, n)
+scalars = numpy_to_vtk(v.ravel(), deep=True)
+scalars.SetName("mixing")
+img.GetPointData().SetScalars(scalars)
+w = vtk.vtkXMLImageDataWriter()
+w.SetInputData(img)
+w.SetFileName(os.path.join(out, "image.vti"))
+w.SetDataModeToAppended()
+w.SetEncodeAppendedData(False)
+w.SetCompressorTypeToZLib()
+w.SetHeaderTypeToUInt64()
+w.Write()
+del img, scalars
+np.save(os.path.join(out, "array.npy"), v)
 tifffile.imwrite(os.path.join(out, "stack.tif"), v, bigtiff=v.nbytes > 2**31)
 os.makedirs(os.path.join(out, "slices"))
 for z in range(n):
@@ -111,6 +130,8 @@ echo "== streamed encodes" >&2
   encode metaimage "$OUT/header.mhd"
   encode metaimage_zlib "$OUT/zlib.mha"
   encode vtk "$OUT/points.vtk"
+  encode vti "$OUT/image.vti"
+  encode npy "$OUT/array.npy"
   encode tiff "$OUT/stack.tif"
   encode tiff_slices "$OUT/slices"
   encode ome_zarr "$OUT/ome.zarr"
@@ -124,6 +145,8 @@ labels = {"raw": "raw file (`--dims --type u8`)", "tiff": "multi-page TIFF, unco
           "metaimage": "MetaImage header naming the raw file (`.mhd`)",
           "metaimage_zlib": "MetaImage, zlib (`.mha`)",
           "vtk": "legacy VTK, binary (`.vtk`)",
+          "vti": "VTK XML image, appended raw, zlib (`.vti`)",
+          "npy": "NumPy array (`.npy`)",
           "tiff_slices": "folder of TIFF slices, uncompressed",
           "ome_zarr": "OME-Zarr 0.4 (Zarr v2, 64³ chunks, zstd)",
           "dicom": "DICOM series, explicit VR LE, 8-bit"}

@@ -49,6 +49,28 @@ def vtk():
     put("vtk", "colour", head % b"BINARY" + b"COLOR_SCALARS v 1\n" + bytes(range(8)))
 
 
+def vti():
+    import base64
+    def image(array, attrs=b"", appended=b""):
+        return (b'<?xml version="1.0"?>\n<VTKFile type="ImageData" version="1.0" '
+                b'byte_order="LittleEndian" header_type="UInt32"' + attrs + b'>\n'
+                b'<ImageData WholeExtent="0 1 0 1 0 1" Origin="0 0 0" Spacing="1 2 3">\n'
+                b'<Piece Extent="0 1 0 1 0 1">\n<PointData Scalars="v">\n' + array +
+                b'\n</PointData>\n<CellData>\n</CellData>\n</Piece>\n</ImageData>\n' +
+                appended + b'</VTKFile>\n')
+    body = struct.pack("<8h", *range(-4, 4))
+    put("vti", "ascii", image(b'<DataArray type="Int16" Name="v" format="ascii">'
+                              b'-4 -3 -2 -1 0 1 2 3</DataArray>'))
+    packed = zlib.compress(body)
+    header = struct.pack("<4I", 1, 32768, len(body), len(packed))
+    put("vti", "binary_zlib", image(b'<DataArray type="Int16" Name="v" format="binary">' +
+                                    base64.b64encode(header) + base64.b64encode(packed) +
+                                    b'</DataArray>', b' compressor="vtkZLibDataCompressor"'))
+    put("vti", "appended", image(b'<DataArray type="Int16" Name="v" format="appended" '
+                                 b'offset="0"/>', appended=b'<AppendedData encoding="raw">\n _' +
+                                 struct.pack("<I", len(body)) + body + b'\n</AppendedData>\n'))
+
+
 def npy():
     def save(descr, shape, body, fortran=False, version=1):
         d = "{'descr': '%s', 'fortran_order': %s, 'shape': %s, }" % (descr, fortran, shape)
@@ -233,6 +255,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); metaimage(); vtk(); npy(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); vtk(); vti(); npy(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

@@ -354,6 +354,27 @@ def test_open_reads_legacy_vtk_files(tmp_path):
     np.testing.assert_allclose(store.volume(), a, atol=1e-3)
 
 
+def test_open_reads_vtk_xml_images(tmp_path):
+    import base64
+    import zlib
+    a = (np.arange(4 * 5 * 6, dtype=np.uint16) * 97).reshape(4, 5, 6)
+    packed = zlib.compress(a.tobytes())
+    header = np.array([1, 32768, a.nbytes, len(packed)], "<u8").tobytes()
+    path = tmp_path / "image.vti"
+    path.write_bytes(
+        b'<?xml version="1.0"?>\n<VTKFile type="ImageData" version="1.0" '
+        b'byte_order="LittleEndian" header_type="UInt64" compressor="vtkZLibDataCompressor">\n'
+        b'<ImageData WholeExtent="1 6 0 4 0 3" Origin="0 0 0" Spacing="0.5 1 2">\n'
+        b'<Piece Extent="1 6 0 4 0 3"><PointData Scalars="v">\n'
+        b'<DataArray type="UInt16" Name="v" format="binary">'
+        + base64.b64encode(header) + base64.b64encode(packed)
+        + b"</DataArray></PointData></Piece></ImageData></VTKFile>\n")
+    store = tetralod.open(path)
+    assert store.shape == (4, 5, 6) and store.dtype == "uint16"
+    assert store.spacing == (2.0, 1.0, 0.5) and store.origin == (0.0, 0.0, 0.5)
+    np.testing.assert_array_equal(store.volume(), a)
+
+
 def test_open_reads_numpy_files(tmp_path):
     a = (np.arange(4 * 5 * 6, dtype=np.int16) * 41 - 1000).reshape(4, 5, 6)
     for name, array in [("c.npy", a), ("f.npy", a.T), ("be.npy", a.astype(">i2"))]:

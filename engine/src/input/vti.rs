@@ -47,6 +47,10 @@ const ARRAY_TYPES: &TypeNames = &[
     ("Float64", DiskType::F64),
 ];
 
+/// The refusal of a file without a point array to read.
+const NO_POINT_ARRAY: &str =
+    "no point data array: tetralod reads point scalars (the samples at the grid's points)";
+
 /// Reads a `.vti` image.
 pub fn read_vti(path: &Path) -> Result<Volume> {
     let h = read_header(path)?;
@@ -186,9 +190,7 @@ fn read_header(path: &Path) -> Result<VtiHeader> {
                 return Err(bad(match (&seen, &chosen) {
                     (s, _) if !s.file => "not a VTK XML file (no <VTKFile>)".into(),
                     (s, _) if s.image.is_none() => "no <ImageData> element".into(),
-                    (_, None) => "no point data array: tetralod reads point scalars (the \
-                                  samples at the grid's points)"
-                        .into(),
+                    (_, None) => NO_POINT_ARRAY.into(),
                     (_, Some(_)) => "the file ends before the appended data".into(),
                 }))
             }
@@ -233,7 +235,7 @@ fn read_header(path: &Path) -> Result<VtiHeader> {
             }
             b"AppendedData" => {
                 let Some(c) = chosen.take() else {
-                    return Err(bad("no point data array before the appended data".into()));
+                    return Err(bad(NO_POINT_ARRAY.into()));
                 };
                 let raw = match a.get("encoding") {
                     Some("raw") => true,
