@@ -1,5 +1,5 @@
-"""What the fixture scripts (tiff, dicom, zarr, metaimage, vtk, vti and
-npy_fixture.py) check of every file they write: the CLI describes it,
+"""What the fixture scripts (tiff, dicom, zarr, metaimage, vtk, vti, npy
+and nifti_fixture.py) check of every file they write: the CLI describes it,
 encodes it in memory and streamed into one store, and decodes it back to
 the samples it was written from; and the parts they share (a test field,
 the refusal check, the command line of the simpler ones)."""

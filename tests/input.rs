@@ -725,6 +725,109 @@ fn nifti_float32_and_uint16() {
     assert_eq!(v.data, vals);
 }
 
+/// The types NIfTI names beyond the volume's four (int8, int32, uint32,
+/// int64, uint64, float64), little- and big-endian, plain and gzip: the
+/// samples written (converted ones their nearest f32, with a note), whole
+/// and slice by slice; scaled int32 samples are scaled after conversion.
+#[test]
+fn nifti_wide_and_signed_byte_types() {
+    let dir = tempfile::tempdir().unwrap();
+    let n = 2 * 3 * 4;
+    type Case = (i16, i16, SampleType, Vec<f64>, fn(f64, bool) -> Vec<u8>);
+    fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
+        if big {
+            be.to_vec()
+        } else {
+            le.to_vec()
+        }
+    }
+    let cases: [Case; 6] = [
+        (
+            256,
+            8,
+            SampleType::I16,
+            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
+            |v, _| vec![v as i8 as u8],
+        ),
+        (
+            8,
+            32,
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 7_654_321.0 - 2e8).collect(),
+            |v, b| order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b),
+        ),
+        (
+            768,
+            32,
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 71_234_567.0).collect(),
+            |v, b| order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b),
+        ),
+        (
+            1024,
+            64,
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 9_876_543_211.0 - 3e11).collect(),
+            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
+        ),
+        (
+            1280,
+            64,
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 3.1e17).collect(),
+            |v, b| order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b),
+        ),
+        (
+            64,
+            64,
+            SampleType::F32,
+            (0..n).map(|i| i as f64 * 0.1 - 2.0).collect(),
+            |v, b| order(v.to_le_bytes(), v.to_be_bytes(), b),
+        ),
+    ];
+    for (datatype, bitpix, ty, vals, bytes_of) in cases {
+        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
+        for big in [false, true] {
+            let mut h = Nifti::new([4, 3, 2], datatype, bitpix);
+            h.big = big;
+            let samples: Vec<u8> = vals.iter().flat_map(|&v| bytes_of(v, big)).collect();
+            let file = h.bytes(&samples);
+            for (name, bytes) in [("plain", file.clone()), ("gz", gzip(&file))] {
+                let p = write(dir.path(), &format!("t{datatype}_{big}_{name}.nii"), &bytes);
+                let v = open_checked(&p).unwrap();
+                assert_eq!((v.dims, v.sample_type), ([4, 3, 2], ty), "{datatype}");
+                assert!(
+                    v.data == want,
+                    "{datatype} {big} {name}: the samples differ"
+                );
+                assert!(v.conversion.is_some(), "{datatype}");
+            }
+        }
+    }
+    let mut h = Nifti::new([2, 2, 2], 8, 32);
+    (h.slope, h.inter) = (0.5, 3.0);
+    let vals: Vec<i32> = (0..8).map(|i| i * 1001 - 4000).collect();
+    let samples: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let p = write(dir.path(), "scaled.nii", &h.bytes(&samples));
+    let v = open_checked(&p).unwrap();
+    let want: Vec<f32> = vals
+        .iter()
+        .map(|&x| (x as f32 as f64 * 0.5 + 3.0) as f32)
+        .collect();
+    assert_eq!((v.sample_type, v.data), (SampleType::F32, want));
+    let p = write(
+        dir.path(),
+        "short64.nii",
+        &Nifti::new([2, 2, 2], 64, 64).bytes(&[0u8; 63]),
+    );
+    let e = open_checked(&p).unwrap_err();
+    assert_format_error(
+        e,
+        "short64.nii",
+        &["truncated: 1 bytes missing", "float64", "64"],
+    );
+}
+
 #[test]
 fn nifti_scaling_makes_float() {
     let dir = tempfile::tempdir().unwrap();
@@ -765,10 +868,10 @@ fn nifti_bad_headers() {
     let e = open_checked(&p).unwrap_err();
     assert_format_error(e, "magic.nii", &["magic"]);
 
-    let n = Nifti::new([2, 2, 2], 64, 64);
-    let p = write(dir.path(), "f64.nii", &n.bytes(&[0u8; 64]));
+    let n = Nifti::new([2, 2, 2], 32, 64);
+    let p = write(dir.path(), "c64.nii", &n.bytes(&[0u8; 64]));
     let e = open_checked(&p).unwrap_err();
-    assert_format_error(e, "f64.nii", &["datatype", "64", "float64"]);
+    assert_format_error(e, "c64.nii", &["datatype", "32", "complex64"]);
 
     let mut n = Nifti::new([2, 2, 2], 2, 8);
     n.dims.push(3);

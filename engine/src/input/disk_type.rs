@@ -2,8 +2,8 @@
 //! are read: 8-bit signed samples as i16 and 16-bit floats as f32
 //! (exactly), 32- and 64-bit integers and doubles as f32 (rounded to the
 //! nearest, with a note for the user), by a reader that converts a block
-//! at a time, for the formats that name such types (MetaImage, legacy VTK,
-//! NumPy).
+//! at a time, for the formats that name such types (NIfTI, MetaImage,
+//! legacy VTK, VTK XML, NumPy).
 
 use super::size_mismatch_of;
 use crate::error::Error;
@@ -84,6 +84,22 @@ impl DiskType {
             }
         };
         Some(format!("{name} samples are {note}"))
+    }
+
+    /// The samples of `raw` (whole samples in the file's byte order) as the
+    /// volume's values, in parallel pieces.
+    pub(crate) fn to_f32(self, raw: &[u8], big_endian: bool) -> Vec<f32> {
+        use rayon::prelude::*;
+        let size = self.bytes();
+        let pieces: Vec<Vec<f32>> = raw
+            .par_chunks(size * CONVERT_BLOCK as usize)
+            .map(|piece| {
+                let mut bytes = Vec::with_capacity(piece.len() / size * 4);
+                self.convert(piece, big_endian, &mut bytes);
+                super::decode_samples(&bytes, self.volume_type(), false)
+            })
+            .collect();
+        pieces.concat()
     }
 
     /// Appends the samples of `raw` (whole samples in the file's byte

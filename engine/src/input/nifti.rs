@@ -5,7 +5,10 @@
 //!   read 348 in one of the two orders; the magic must be `n+1\0` (the
 //!   two-file `ni1` form and NIfTI-2 are refused with a clear message). The
 //!   data starts at `vox_offset`.
-//! - `datatype`: 2 (uint8), 4 (int16), 512 (uint16) and 16 (float32).
+//! - `datatype`: 2 (uint8), 4 (int16), 512 (uint16) and 16 (float32) as
+//!   they are; 256 (int8) read as int16 (exactly), 8 (int32), 768 (uint32),
+//!   1024 (int64), 1280 (uint64) and 64 (float64) as float32 (rounded to
+//!   the nearest, with a note), a block at a time.
 //! - `dim[0]` must be 3, or more with every extra dimension equal to 1 (e.g.
 //!   a 4-D file with a single time point).
 //! - `pixdim[1..=3]` is the spacing (absolute value; 0 or non-finite reads
@@ -22,7 +25,8 @@
 //!   [`crate::input`]).
 //! - The data must fill the file exactly from `vox_offset` to its end.
 
-use super::{byte_count, decode_samples, size_mismatch};
+use super::disk_type::{name_of, volume_samples, Described, DiskType, TypeNames};
+use super::{byte_count, decode_samples, size_mismatch_of};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::Read;
@@ -30,6 +34,31 @@ use std::path::Path;
 
 /// The size of a NIfTI-1 header.
 pub const HEADER_SIZE: usize = 348;
+
+/// The `datatype` codes tetralod reads, by their NIfTI names.
+const DATATYPES: &TypeNames = &[
+    ("uint8", DiskType::Sample(SampleType::U8)),
+    ("int16", DiskType::Sample(SampleType::I16)),
+    ("uint16", DiskType::Sample(SampleType::U16)),
+    ("float32", DiskType::Sample(SampleType::F32)),
+    ("int8", DiskType::I8),
+    ("int32", DiskType::I32),
+    ("uint32", DiskType::U32),
+    ("int64", DiskType::I64),
+    ("uint64", DiskType::U64),
+    ("float64", DiskType::F64),
+];
+
+/// The NIfTI name of `ty`.
+fn type_name(ty: DiskType) -> &'static str {
+    name_of(DATATYPES, ty)
+}
+
+/// The bytes of the voxels of a header (dims and type), refusing overflow.
+fn voxel_bytes(path: &Path, h: &NiftiHeader) -> Result<u64> {
+    byte_count(path, h.dims, h.ty.volume_type())?;
+    Ok(h.dims.iter().map(|&n| n as u64).product::<u64>() * h.ty.bytes() as u64)
+}
 
 /// Reads a `.nii` or `.nii.gz` volume.
 pub fn read_nifti(path: &Path) -> Result<Volume> {
@@ -60,7 +89,7 @@ fn inflate_bounded(path: &Path, file: &[u8]) -> Result<Vec<u8>> {
         return Ok(out);
     }
     let h = parse_header(path, &out)?;
-    let end = (h.offset as u64).saturating_add(byte_count(path, h.dims, h.ty)? as u64);
+    let end = (h.offset as u64).saturating_add(voxel_bytes(path, &h)?);
     decoder
         .take(end.saturating_add(1).saturating_sub(out.len() as u64))
         .read_to_end(&mut out)
@@ -72,7 +101,7 @@ fn inflate_bounded(path: &Path, file: &[u8]) -> Result<Vec<u8>> {
 pub(crate) struct NiftiHeader {
     pub dims: [usize; 3],
     /// The type on disk.
-    pub ty: SampleType,
+    pub ty: DiskType,
     pub big_endian: bool,
     pub spacing: [f64; 3],
     pub origin: [f64; 3],
@@ -88,13 +117,17 @@ impl NiftiHeader {
         if self.scale.is_some() {
             SampleType::F32
         } else {
-            self.ty
+            self.ty.volume_type()
         }
     }
 
-    /// Decodes voxel bytes and applies the scaling.
+    /// Decodes voxel bytes (converted to the volume's type) and applies the
+    /// scaling.
     pub fn samples(&self, bytes: &[u8]) -> Vec<f32> {
-        let mut data = decode_samples(bytes, self.ty, self.big_endian);
+        let mut data = match self.ty {
+            DiskType::Sample(t) => decode_samples(bytes, t, self.big_endian),
+            ty => ty.to_f32(bytes, self.big_endian),
+        };
         if let Some((slope, inter)) = self.scale {
             use rayon::prelude::*;
             data.par_iter_mut()
@@ -108,19 +141,22 @@ fn parse(path: &Path, b: &[u8]) -> Result<Volume> {
     let h = parse_header(path, b)?;
     let fmt = |m: String| Error::format(path, m);
     let (dims, ty, offset) = (h.dims, h.ty, h.offset);
-    let expected = byte_count(path, dims, ty)?;
-    let available = b.len().saturating_sub(offset);
+    let expected = voxel_bytes(path, &h)?;
+    let available = b.len().saturating_sub(offset) as u64;
     if b.len() < offset || available != expected {
-        return Err(fmt(size_mismatch(
+        return Err(fmt(size_mismatch_of(
             &format!("voxel data after vox_offset {offset}"),
             dims,
-            ty,
-            expected as u64,
-            available as u64,
+            type_name(ty),
+            expected,
+            available,
         )));
     }
     let data = h.samples(&b[offset..]);
-    super::volume_from_samples(path, dims, h.volume_type(), data, h.spacing, h.origin)
+    let mut volume =
+        super::volume_from_samples(path, dims, h.volume_type(), data, h.spacing, h.origin)?;
+    volume.conversion = ty.conversion(type_name(ty));
+    Ok(volume)
 }
 
 /// Parses the header at the start of `b` (at least its 348 bytes).
@@ -200,14 +236,16 @@ pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
 
     let datatype = i16_at(70);
     let ty = match datatype {
-        2 => SampleType::U8,
-        4 => SampleType::I16,
-        512 => SampleType::U16,
-        16 => SampleType::F32,
+        2 | 4 | 512 | 16 | 256 | 8 | 768 | 1024 | 1280 | 64 => {
+            super::disk_type::type_named(DATATYPES, datatype_name(datatype))
+                .expect("a datatype of the table")
+        }
         other => {
             return Err(fmt(format!(
                 "field `datatype`: {other} ({}) is not supported; supported are 2 (uint8), \
-                 4 (int16), 512 (uint16) and 16 (float32)",
+                 4 (int16), 512 (uint16), 16 (float32), 256 (int8, read as int16), and 8 \
+                 (int32), 768 (uint32), 1024 (int64), 1280 (uint64) and 64 (float64), read \
+                 as float32",
                 datatype_name(other)
             )))
         }
@@ -314,14 +352,15 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
         .read_to_end(&mut header)
         .map_err(gz)?;
     let h = parse_header(path, &header)?;
-    let expected = byte_count(path, h.dims, h.ty)? as u64;
+    let expected = voxel_bytes(path, &h)?;
+    let name = type_name(h.ty);
     let what = format!("voxel data after vox_offset {}", h.offset);
     if !compressed {
         let available = file_len.saturating_sub(h.offset as u64);
         if file_len < h.offset as u64 || available != expected {
             return Err(Error::format(
                 path,
-                size_mismatch(&what, h.dims, h.ty, expected, available),
+                size_mismatch_of(&what, h.dims, name, expected, available),
             ));
         }
     }
@@ -330,15 +369,22 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
     if skipped < gap {
         return Err(Error::format(
             path,
-            size_mismatch(&what, h.dims, h.ty, expected, 0),
+            size_mismatch_of(&what, h.dims, name, expected, 0),
         ));
     }
+    let described = Described {
+        data_path: path.to_path_buf(),
+        dims: h.dims,
+        type_name: name,
+        what: what.clone(),
+    };
+    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
     Ok(super::SampleStream {
         dims: h.dims,
-        disk_type: h.ty,
+        disk_type: h.ty.volume_type(),
         volume_type: h.volume_type(),
-        conversion: None,
-        big_endian: h.big_endian,
+        conversion: h.ty.conversion(name),
+        big_endian,
         spacing: h.spacing,
         origin: h.origin,
         scale: h.scale,
