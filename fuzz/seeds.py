@@ -71,6 +71,23 @@ def vti():
                                  struct.pack("<I", len(body)) + body + b'\n</AppendedData>\n'))
 
 
+def mrc():
+    def map_file(mode, body, big=False, extended=b""):
+        o = ">" if big else "<"
+        h = bytearray(1024)
+        struct.pack_into(o + "4i", h, 0, 2, 2, 2, mode)
+        struct.pack_into(o + "3i3f", h, 28, 2, 2, 2, 3.0, 3.0, 3.0)
+        struct.pack_into(o + "3i", h, 64, 1, 2, 3)
+        struct.pack_into(o + "i", h, 92, len(extended))
+        struct.pack_into(o + "3f", h, 196, 1.0, 2.0, 3.0)
+        h[208:212] = b"MAP "
+        h[212:214] = b"\x11\x11" if big else b"\x44\x44"
+        return bytes(h) + extended + body
+    put("mrc", "f32", map_file(2, struct.pack("<8f", *range(8))))
+    put("mrc", "i16_big", map_file(1, struct.pack(">8h", *range(-4, 4)), True, b"x" * 16))
+    put("mrc", "gzip", gzip.compress(map_file(0, bytes(range(8)))))
+
+
 def npy():
     def save(descr, shape, body, fortran=False, version=1):
         d = "{'descr': '%s', 'fortran_order': %s, 'shape': %s, }" % (descr, fortran, shape)
@@ -255,6 +272,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); metaimage(); vtk(); vti(); npy(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); vtk(); vti(); npy(); mrc(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

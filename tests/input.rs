@@ -1,5 +1,5 @@
 //! Volume input: raw, NRRD, NIfTI-1, MetaImage, legacy VTK, VTK XML,
-//! NumPy, TIFF stacks, Zarr, DICOM, dispatch and error policies.
+//! NumPy, MRC, TIFF stacks, Zarr, DICOM, dispatch and error policies.
 
 use std::path::{Path, PathBuf};
 
@@ -11,6 +11,7 @@ mod blosc;
 mod dicom;
 mod hostile;
 mod metaimage;
+mod mrc;
 mod npy;
 mod tiff;
 mod vti;

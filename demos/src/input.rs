@@ -12,7 +12,7 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
     /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz,
-    /// .mha, .mhd, .vtk, .vti, .npy, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
+    /// .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .ccp4, .rec, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
     /// folder, a folder of DICOM files or one of them, or raw with --dims
     /// and --type).
     pub input: Option<PathBuf>,

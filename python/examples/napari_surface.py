@@ -5,8 +5,8 @@ the volume itself.
     python python/examples/napari_surface.py [VOLUME] [ISO]
 
 VOLUME is a .tlod store or any volume file tetralod reads (NRRD, NIfTI,
-MetaImage, legacy VTK, VTK XML, NumPy .npy, TIFF, Zarr, DICOM); without it
-a noisy sphere is made. The mesh is refined for a camera fitted to the volume at
+MetaImage, legacy VTK, VTK XML, NumPy .npy, MRC, TIFF, Zarr, DICOM);
+without it a noisy sphere is made. The mesh is refined for a camera fitted to the volume at
 one pixel of screen-space error. Vertices come in (z, y, x) world units,
 the order and units of napari's data coordinates with ``scale=spacing`` and
 ``translate=origin``, so the surface lies on the image. Not run by the tests.

@@ -375,6 +375,25 @@ def test_open_reads_vtk_xml_images(tmp_path):
     np.testing.assert_array_equal(store.volume(), a)
 
 
+def test_open_reads_mrc_maps(tmp_path):
+    import gzip
+    a = (np.arange(4 * 5 * 6, dtype=np.float32) * 0.25 - 3).reshape(4, 5, 6)
+    header = np.zeros(256, "<i4")
+    header[0:4] = [6, 5, 4, 2]  # columns, rows, sections; mode 2 (float32)
+    header[7:10] = [6, 5, 4]  # sampling
+    header[10:13] = np.array([3.0, 5.0, 8.0], "<f4").view("<i4")  # cell (Å)
+    header[16:19] = [1, 2, 3]
+    header[49:52] = np.array([1.0, 2.0, 3.0], "<f4").view("<i4")  # origin
+    head = bytearray(header.tobytes())
+    head[208:212], head[212] = b"MAP ", 0x44
+    path = tmp_path / "map.mrc.gz"
+    path.write_bytes(gzip.compress(bytes(head) + a.tobytes()))
+    store = tetralod.open(path)
+    assert store.shape == (4, 5, 6) and store.dtype == "float32"
+    assert store.spacing == (2.0, 1.0, 0.5) and store.origin == (3.0, 2.0, 1.0)
+    np.testing.assert_allclose(store.volume(), a, atol=1e-5)
+
+
 def test_open_reads_numpy_files(tmp_path):
     a = (np.arange(4 * 5 * 6, dtype=np.int16) * 41 - 1000).reshape(4, 5, 6)
     for name, array in [("c.npy", a), ("f.npy", a.T), ("be.npy", a.astype(">i2"))]:

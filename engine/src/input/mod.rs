@@ -1,12 +1,13 @@
 //! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
-//! MetaImage, legacy VTK, VTK XML images, NumPy, TIFF stacks, Zarr arrays
-//! and DICOM series.
+//! MetaImage, legacy VTK, VTK XML images, NumPy, MRC/CCP4 maps, TIFF
+//! stacks, Zarr arrays and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
 //! `.mha` and `.mhd` to [`metaimage::read_metaimage`], `.vtk` to
 //! [`vtk::read_vtk`], `.vti` to [`vti::read_vti`], `.npy` (and `.npz`, to refuse it by name) to
-//! [`npy::read_npy`],
+//! [`npy::read_npy`], `.mrc`, `.map`, `.ccp4` and `.rec` (also gzipped) to
+//! [`mrc::read_mrc`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
 //! cargo feature `zarr`), `.dcm` files, files with the DICOM magic and
 //! folders of them to `dicom::read_dicom` (with the cargo feature `dicom`),
@@ -47,6 +48,7 @@ pub mod volume;
 pub mod dicom;
 mod disk_type;
 pub mod metaimage;
+pub mod mrc;
 pub mod nifti;
 pub mod npy;
 pub mod nrrd;
@@ -67,7 +69,8 @@ use std::path::{Path, PathBuf};
 /// Reads the volume at `path`, choosing the reader by extension
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
 /// `.mha`/`.mhd` → MetaImage, `.vtk` → legacy VTK structured points,
-/// `.vti` → VTK XML image data, `.npy` → a NumPy array,
+/// `.vti` → VTK XML image data, `.npy` → a NumPy array, `.mrc`, `.map`,
+/// `.ccp4`, `.rec` (and those gzipped) → an MRC map,
 /// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
 /// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
 /// or another folder → a TIFF stack. With `raw` given the file is read as raw binary
@@ -102,6 +105,7 @@ pub fn open_volume_with(
         Some(Format::Vtk) => vtk::read_vtk(path),
         Some(Format::Vti) => vti::read_vti(path),
         Some(Format::Npy) => npy::read_npy(path),
+        Some(Format::Mrc) => mrc::read_mrc(path),
         Some(Format::Tiff) => read_tiff(path),
         Some(Format::Zarr) => read_zarr(path, selection),
         Some(Format::Dicom) => read_dicom(path, selection),
@@ -213,6 +217,9 @@ pub enum Format {
     /// `.npy`: a NumPy array (and `.npz`, an archive of them, refused by
     /// name).
     Npy,
+    /// `.mrc`, `.map`, `.ccp4`, `.rec` and those gzipped: an MRC or CCP4
+    /// map.
+    Mrc,
     /// `.tif` and `.tiff` (pages are slices), and folders (of single-page
     /// TIFF files, one a slice). Read with the cargo feature `tiff`.
     Tiff,
@@ -259,6 +266,8 @@ impl Format {
             Some(Format::Vti)
         } else if name.ends_with(".npy") || name.ends_with(".npz") {
             Some(Format::Npy)
+        } else if is_mrc_name(&name) {
+            Some(Format::Mrc)
         } else if is_tiff_name(path) {
             Some(Format::Tiff)
         } else if name.ends_with(".dcm") || (path.is_file() && has_dicom_magic(path)) {
@@ -267,6 +276,14 @@ impl Format {
             None
         }
     }
+}
+
+/// Whether the (lower-case) file name `name` is an MRC map's.
+fn is_mrc_name(name: &str) -> bool {
+    let name = name.strip_suffix(".gz").unwrap_or(name);
+    [".mrc", ".map", ".ccp4", ".rec"]
+        .iter()
+        .any(|e| name.ends_with(e))
 }
 
 /// Whether `path` ends in `.tif` or `.tiff` (case-insensitive).

@@ -477,7 +477,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
             }
             let held = available(words.bytes());
             if held < n {
-                return Err(mismatch("the array's data", held));
+                return Err(mismatch("array data", held));
             }
             (Box::new(source.take(n)), false)
         }
@@ -489,7 +489,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
                 return Err(Error::format(
                     path,
                     format!(
-                        "the array's data are truncated: the blocks' header gives {stored} \
+                        "array data is truncated: the blocks' header gives {stored} \
                          compressed bytes, the file holds at most {held}"
                     ),
                 ));
@@ -501,7 +501,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
         data_path: path.to_path_buf(),
         dims: h.dims,
         type_name: h.type_name,
-        what: "the array's data".into(),
+        what: "array data".into(),
     };
     let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
     Ok(SampleStream {
@@ -516,7 +516,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
         data_path: path.to_path_buf(),
         reader,
         compressed,
-        what: "the array's data".into(),
+        what: "array data".into(),
     })
 }
 
