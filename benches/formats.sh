@@ -5,8 +5,9 @@
 #
 # Usage: benches/formats.sh TETRALOD_BINARY OUT_DIR
 #   N=256 for a 256³ volume instead of 512³.
-#   PYTHON=interpreter with numpy, tifffile, zarr 2, pydicom and vtk (default python3):
-#     python3 -m venv /tmp/fv && /tmp/fv/bin/pip install numpy tifffile "zarr<3" pydicom vtk
+#   PYTHON=interpreter with numpy, tifffile, zarr 2, pydicom, vtk and mrcfile
+#   (default python3):
+#     python3 -m venv /tmp/fv && /tmp/fv/bin/pip install numpy tifffile "zarr<3" pydicom vtk mrcfile
 #
 # Writes the mixing layer (`tetralod synth mixing`, u8) as a raw file, then
 # converts it with tifffile, zarr-python and pydicom into a multi-page TIFF
@@ -16,8 +17,9 @@
 # a zlib-compressed MetaImage (`.mha`, Python's zlib at level 6, as ITK
 # writes it), a binary legacy VTK file (`SCALARS unsigned_char`), a VTK XML
 # image (`vtkXMLImageDataWriter`: appended raw, zlib blocks, as ParaView
-# saves one) and a NumPy array (`numpy.save`); every one has spacing 1 and
-# origin 0, as the raw file.
+# saves one), a NumPy array (`numpy.save`) and a gzipped MRC map (`mrcfile`,
+# as EMDB distributes maps); every one has spacing 1 and origin 0, as the
+# raw file.
 # Each is encoded streamed (`encode INPUT --streaming --integer`, default
 # memory limit), timed as a whole process with /usr/bin/time (wall seconds,
 # peak RSS), and its store compared byte for byte with the raw file's.
@@ -33,13 +35,13 @@ RAW="$OUT/mixing$N.raw"
 echo "== mixing layer ${N}³ u8" >&2
 "$BIN" synth mixing --dims "$N,$N,$N" -o "$RAW" >/dev/null 2>&1
 
-echo "== conversions (tifffile, zarr-python, pydicom, MetaImage, VTK, NumPy)" >&2
+echo "== conversions (tifffile, zarr-python, pydicom, MetaImage, VTK, NumPy, mrcfile)" >&2
 rm -rf "$OUT/stack.tif" "$OUT/slices" "$OUT/ome.zarr" "$OUT/dicom" "$OUT/header.mhd" "$OUT/zlib.mha" \
-  "$OUT/points.vtk" "$OUT/image.vti" "$OUT/array.npy"
+  "$OUT/points.vtk" "$OUT/image.vti" "$OUT/array.npy" "$OUT/density.map.gz" "$OUT/mixing_u16.raw"
 "$PY" - "$RAW" "$N" "$OUT" <<'PY'
 import os, sys, zlib
 import numpy as np
-import numcodecs, tifffile, vtk, zarr
+import mrcfile, numcodecs, tifffile, vtk, zarr
 from vtk.util.numpy_support import numpy_to_vtk
 from pydicom.dataset import Dataset, FileMetaDataset
 from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
@@ -72,6 +74,11 @@ w.SetHeaderTypeToUInt64()
 w.Write()
 del img, scalars
 np.save(os.path.join(out, "array.npy"), v)
+# MRC has no u8 mode: uint16 (mode 6), values as they are.
+# Its store is compared with that of the same samples as a raw u16 file.
+with mrcfile.new(os.path.join(out, "density.map.gz"), compression="gzip") as m:
+    m.set_data(v.astype(np.uint16))
+v.astype("<u2").tofile(os.path.join(out, "mixing_u16.raw"))
 tifffile.imwrite(os.path.join(out, "stack.tif"), v, bigtiff=v.nbytes > 2**31)
 os.makedirs(os.path.join(out, "slices"))
 for z in range(n):
@@ -132,6 +139,8 @@ echo "== streamed encodes" >&2
   encode vtk "$OUT/points.vtk"
   encode vti "$OUT/image.vti"
   encode npy "$OUT/array.npy"
+  encode raw_u16 "$OUT/mixing_u16.raw" --dims "$N,$N,$N" --type u16
+  encode mrc "$OUT/density.map.gz"
   encode tiff "$OUT/stack.tif"
   encode tiff_slices "$OUT/slices"
   encode ome_zarr "$OUT/ome.zarr"
@@ -147,13 +156,16 @@ labels = {"raw": "raw file (`--dims --type u8`)", "tiff": "multi-page TIFF, unco
           "vtk": "legacy VTK, binary (`.vtk`)",
           "vti": "VTK XML image, appended raw, zlib (`.vti`)",
           "npy": "NumPy array (`.npy`)",
+          "raw_u16": "the same samples as a raw u16 file",
+          "mrc": "MRC map, uint16, gzipped (`.map.gz`; store against the raw u16 file's)",
           "tiff_slices": "folder of TIFF slices, uncompressed",
           "ome_zarr": "OME-Zarr 0.4 (Zarr v2, 64³ chunks, zstd)",
           "dicom": "DICOM series, explicit VR LE, 8-bit"}
 rows = []
 for line in open(os.path.join(out, "times.txt")):
     name, wall, kib = line.split()
-    same = filecmp.cmp(os.path.join(out, "raw.tlod"), os.path.join(out, name + ".tlod"),
+    base = "raw_u16" if name == "mrc" else "raw"
+    same = filecmp.cmp(os.path.join(out, base + ".tlod"), os.path.join(out, name + ".tlod"),
                        shallow=False)
     rows.append({"format": name, "wall_s": float(wall),
                  "mvoxel_per_s": n**3 / 1e6 / max(float(wall), 1e-9),
@@ -164,7 +176,7 @@ print(f"| {n}³ mixing layer, streamed `--integer` encode | wall s | Mvoxel/s | 
       "| store identical to the raw file's |")
 print("|---|---|---|---|---|")
 for r in rows:
-    same = "—" if r["format"] == "raw" else ("yes" if r["store_identical"] else "**no**")
+    same = "—" if r["format"] in ("raw", "raw_u16") else ("yes" if r["store_identical"] else "**no**")
     print(f"| {labels[r['format']]} | {r['wall_s']:.2f} | {r['mvoxel_per_s']:.1f} "
           f"| {r['peak_rss_mib']:.0f} | {same} |")
 PY

@@ -209,6 +209,122 @@ fn check_placed(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
     assert!(v.data == want, "{ty:?}: the samples differ");
 }
 
+/// A sample type of a file, for the readers' every-type tests: `n` values
+/// spanning it (exact in f64), their bytes in either byte order, and the
+/// type the volume reads them as.
+struct FileType {
+    /// u8, i8, i16, u16, f16, f32, i32, u32, i64, u64 or f64.
+    key: &'static str,
+    volume: SampleType,
+    values: Vec<f64>,
+    bytes: fn(f64, bool) -> Vec<u8>,
+}
+
+impl FileType {
+    /// Whether the reader converts the type (with a note).
+    fn converted(&self) -> bool {
+        !matches!(self.key, "u8" | "i16" | "u16" | "f32")
+    }
+
+    /// The values' bytes, in big-endian order if `big`.
+    fn samples(&self, big: bool) -> Vec<u8> {
+        self.values
+            .iter()
+            .flat_map(|&v| (self.bytes)(v, big))
+            .collect()
+    }
+
+    /// The values as the volume holds them (the nearest f32).
+    fn want(&self) -> Vec<f32> {
+        self.values.iter().map(|&v| v as f32).collect()
+    }
+}
+
+/// `le` or `be`.
+fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
+    if big {
+        be.to_vec()
+    } else {
+        le.to_vec()
+    }
+}
+
+/// The bits of the half equal to `v`, a normal half or zero.
+fn half_bits(v: f64) -> u16 {
+    if v == 0.0 {
+        return 0;
+    }
+    let sign = if v < 0.0 { 0x8000 } else { 0 };
+    let e = v.abs().log2().floor() as i32;
+    let m = ((v.abs() / 2f64.powi(e) - 1.0) * 1024.0) as u16;
+    sign | (((e + 15) as u16) << 10) | m
+}
+
+/// Every type a file may hold, with `n` values each.
+fn file_types(n: usize) -> Vec<FileType> {
+    let native = |ty: SampleType| values(ty, n).iter().map(|&v| v as f64).collect();
+    let spread = |scale: f64, offset: f64| (0..n).map(|i| i as f64 * scale + offset).collect();
+    // Halves: (1 + k/1024) · ±2^e, and zero.
+    let halves = (0..n)
+        .map(|i| {
+            let sign = if i.is_multiple_of(2) { -1.0 } else { 1.0 };
+            let m = 1.0 + (i * 17 % 1024) as f64 / 1024.0;
+            if i == 0 {
+                0.0
+            } else {
+                sign * m * 2f64.powi(i as i32 % 30 - 14)
+            }
+        })
+        .collect();
+    let t = |key, volume, values, bytes| FileType {
+        key,
+        volume,
+        values,
+        bytes,
+    };
+    vec![
+        t("u8", SampleType::U8, native(SampleType::U8), |v, _| {
+            vec![v as u8]
+        }),
+        t(
+            "i8",
+            SampleType::I16,
+            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
+            |v, _| vec![v as i8 as u8],
+        ),
+        t("i16", SampleType::I16, native(SampleType::I16), |v, b| {
+            order((v as i16).to_le_bytes(), (v as i16).to_be_bytes(), b)
+        }),
+        t("u16", SampleType::U16, native(SampleType::U16), |v, b| {
+            order((v as u16).to_le_bytes(), (v as u16).to_be_bytes(), b)
+        }),
+        t("f16", SampleType::F32, halves, |v, b| {
+            order(half_bits(v).to_le_bytes(), half_bits(v).to_be_bytes(), b)
+        }),
+        t("f32", SampleType::F32, native(SampleType::F32), |v, b| {
+            order((v as f32).to_le_bytes(), (v as f32).to_be_bytes(), b)
+        }),
+        t("i32", SampleType::F32, spread(7_654_321.0, -2e8), |v, b| {
+            order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b)
+        }),
+        t("u32", SampleType::F32, spread(71_234_567.0, 0.0), |v, b| {
+            order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b)
+        }),
+        t(
+            "i64",
+            SampleType::F32,
+            spread(9_876_543_211.0, -3e11),
+            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
+        ),
+        t("u64", SampleType::F32, spread(3.1e17, 0.0), |v, b| {
+            order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b)
+        }),
+        t("f64", SampleType::F32, spread(0.1, -2.0), |v, b| {
+            order(v.to_le_bytes(), v.to_be_bytes(), b)
+        }),
+    ]
+}
+
 // Values that exercise the whole range of each type.
 fn values(ty: SampleType, n: usize) -> Vec<f32> {
     (0..n)
@@ -733,72 +849,28 @@ fn nifti_float32_and_uint16() {
 #[test]
 fn nifti_wide_and_signed_byte_types() {
     let dir = tempfile::tempdir().unwrap();
-    let n = 2 * 3 * 4;
-    type Case = (i16, i16, SampleType, Vec<f64>, fn(f64, bool) -> Vec<u8>);
-    fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
-        if big {
-            be.to_vec()
-        } else {
-            le.to_vec()
-        }
-    }
-    let cases: [Case; 6] = [
-        (
-            256,
-            8,
-            SampleType::I16,
-            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
-            |v, _| vec![v as i8 as u8],
-        ),
-        (
-            8,
-            32,
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 7_654_321.0 - 2e8).collect(),
-            |v, b| order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b),
-        ),
-        (
-            768,
-            32,
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 71_234_567.0).collect(),
-            |v, b| order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b),
-        ),
-        (
-            1024,
-            64,
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 9_876_543_211.0 - 3e11).collect(),
-            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
-        ),
-        (
-            1280,
-            64,
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 3.1e17).collect(),
-            |v, b| order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b),
-        ),
-        (
-            64,
-            64,
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 0.1 - 2.0).collect(),
-            |v, b| order(v.to_le_bytes(), v.to_be_bytes(), b),
-        ),
+    let codes = [
+        ("i8", 256, 8),
+        ("i32", 8, 32),
+        ("u32", 768, 32),
+        ("i64", 1024, 64),
+        ("u64", 1280, 64),
+        ("f64", 64, 64),
     ];
-    for (datatype, bitpix, ty, vals, bytes_of) in cases {
-        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
+    for t in file_types(2 * 3 * 4) {
+        let Some(&(_, datatype, bitpix)) = codes.iter().find(|c| c.0 == t.key) else {
+            continue;
+        };
         for big in [false, true] {
             let mut h = Nifti::new([4, 3, 2], datatype, bitpix);
             h.big = big;
-            let samples: Vec<u8> = vals.iter().flat_map(|&v| bytes_of(v, big)).collect();
-            let file = h.bytes(&samples);
+            let file = h.bytes(&t.samples(big));
             for (name, bytes) in [("plain", file.clone()), ("gz", gzip(&file))] {
                 let p = write(dir.path(), &format!("t{datatype}_{big}_{name}.nii"), &bytes);
                 let v = open_checked(&p).unwrap();
-                assert_eq!((v.dims, v.sample_type), ([4, 3, 2], ty), "{datatype}");
+                assert_eq!((v.dims, v.sample_type), ([4, 3, 2], t.volume), "{datatype}");
                 assert!(
-                    v.data == want,
+                    v.data == t.want(),
                     "{datatype} {big} {name}: the samples differ"
                 );
                 assert!(v.conversion.is_some(), "{datatype}");

@@ -3,7 +3,7 @@
 //! by slice against the samples written; the MNI template as a map equal
 //! to its NIfTI; refusals naming the file.
 
-use super::{assert_format_error, gzip, open_checked, values, write, MNI};
+use super::{assert_format_error, file_types, gzip, open_checked, write, MNI};
 use std::path::Path;
 use tetralod::input::open_volume;
 use tetralod::{SampleType, Volume};
@@ -57,21 +57,6 @@ fn check(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
     assert!(v.data == want, "{ty:?}: the samples differ");
 }
 
-/// Halves `(1 + k/1024) · ±2^e` and zero: the value and its bits.
-fn half(i: usize) -> (f64, u16) {
-    if i == 0 {
-        return (0.0, 0);
-    }
-    let (k, e, negative) = (
-        (i * 17 % 1024) as u16,
-        (i % 30) as i32 - 14,
-        i.is_multiple_of(2),
-    );
-    let v = (1.0 + k as f64 / 1024.0) * 2f64.powi(e);
-    let bits = (negative as u16) << 15 | ((e + 15) as u16) << 10 | k;
-    (if negative { -v } else { v }, bits)
-}
-
 /// Every mode in both byte orders, plain and gzipped, with and without an
 /// extended header, under each name: the samples written (int8 as i16,
 /// float16 as f32), whole and slice by slice.
@@ -79,76 +64,27 @@ fn half(i: usize) -> (f64, u16) {
 fn mrc_every_mode_order_and_compression() {
     let dir = tempfile::tempdir().unwrap();
     let dims = [5, 4, 3];
-    let n = 60;
-    type Case = (u32, SampleType, Vec<f64>, fn(f64, usize, bool) -> Vec<u8>);
-    let native = |ty: SampleType| -> Vec<f64> { values(ty, n).iter().map(|&v| v as f64).collect() };
-    let cases: [Case; 5] = [
-        (
-            0,
-            SampleType::I16,
-            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
-            |v, _, _| vec![v as i8 as u8],
-        ),
-        (1, SampleType::I16, native(SampleType::I16), |v, _, b| {
-            if b {
-                (v as i16).to_be_bytes().to_vec()
-            } else {
-                (v as i16).to_le_bytes().to_vec()
-            }
-        }),
-        (2, SampleType::F32, native(SampleType::F32), |v, _, b| {
-            if b {
-                (v as f32).to_be_bytes().to_vec()
-            } else {
-                (v as f32).to_le_bytes().to_vec()
-            }
-        }),
-        (6, SampleType::U16, native(SampleType::U16), |v, _, b| {
-            if b {
-                (v as u16).to_be_bytes().to_vec()
-            } else {
-                (v as u16).to_le_bytes().to_vec()
-            }
-        }),
-        (
-            12,
-            SampleType::F32,
-            (0..n).map(|i| half(i).0).collect(),
-            |_, i, b| {
-                if b {
-                    half(i).1.to_be_bytes().to_vec()
-                } else {
-                    half(i).1.to_le_bytes().to_vec()
-                }
-            },
-        ),
-    ];
+    let modes = [("i8", 0), ("i16", 1), ("f32", 2), ("u16", 6), ("f16", 12)];
     let mut k = 0;
-    for (mode, ty, vals, bytes_of) in cases {
-        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
+    for t in file_types(60) {
+        let Some(&(_, mode)) = modes.iter().find(|m| m.0 == t.key) else {
+            continue;
+        };
         for big in [false, true] {
-            let samples: Vec<u8> = vals
-                .iter()
-                .enumerate()
-                .flat_map(|(i, &v)| bytes_of(v, i, big))
-                .collect();
             for extended in [0, 96] {
-                let file = mrc(&words(dims, mode), big, extended, &samples);
-                for (name, bytes) in [
+                let file = mrc(&words(dims, mode), big, extended, &t.samples(big));
+                let names = [
                     ("mrc", file.clone()),
                     ("map.gz", gzip(&file)),
                     ("ccp4", file.clone()),
                     ("REC", file.clone()),
-                ] {
+                ];
+                for (name, bytes) in names {
                     let p = write(dir.path(), &format!("m{k}.{name}"), &bytes);
                     k += 1;
                     let v = open_checked(&p).unwrap_or_else(|e| panic!("mode {mode} {name}: {e}"));
-                    check(&v, ty, dims, &want);
-                    assert_eq!(
-                        v.conversion.is_some(),
-                        matches!(mode, 0 | 12),
-                        "mode {mode}"
-                    );
+                    check(&v, t.volume, dims, &t.want());
+                    assert_eq!(v.conversion.is_some(), t.converted(), "mode {mode}");
                 }
             }
         }

@@ -3,7 +3,7 @@
 //! written; the MNI template as an array equal to its NIfTI; refusals
 //! naming the file.
 
-use super::{assert_format_error, open_checked, values, write, MNI};
+use super::{assert_format_error, file_types, open_checked, write, FileType, MNI};
 use std::path::Path;
 use tetralod::input::open_volume;
 use tetralod::{SampleType, Volume};
@@ -36,17 +36,6 @@ fn npy(descr: &str, fortran: bool, shape: &[usize], version: u8, data: &[u8]) ->
     out
 }
 
-/// The bits of the half equal to `v`, a normal half or zero.
-fn half(v: f64) -> u16 {
-    if v == 0.0 {
-        return 0;
-    }
-    let sign = if v < 0.0 { 0x8000 } else { 0 };
-    let e = v.abs().log2().floor() as i32;
-    let m = ((v.abs() / 2f64.powi(e) - 1.0) * 1024.0) as u16;
-    sign | (((e + 15) as u16) << 10) | m
-}
-
 fn check(v: &Volume, ty: SampleType, dims: [usize; 3], want: &[f32]) {
     assert_eq!((v.dims, v.sample_type), (dims, ty));
     assert_eq!((v.spacing, v.origin), ([1.0; 3], [0.0; 3]));
@@ -62,95 +51,31 @@ fn npy_every_type_order_and_version() {
     let dir = tempfile::tempdir().unwrap();
     let dims = [5, 4, 3];
     let n = 60;
-    type Case = (&'static str, SampleType, Vec<f64>, fn(f64, bool) -> Vec<u8>);
-    let native = |ty: SampleType| -> Vec<f64> { values(ty, n).iter().map(|&v| v as f64).collect() };
-    fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
-        if big {
-            be.to_vec()
-        } else {
-            le.to_vec()
-        }
-    }
-    let cases: [Case; 12] = [
-        ("u1", SampleType::U8, native(SampleType::U8), |v, _| {
-            vec![v as u8]
-        }),
-        (
-            "b1",
-            SampleType::U8,
-            (0..n).map(|i| (i % 3 == 0) as u8 as f64).collect(),
-            |v, _| vec![v as u8],
-        ),
-        (
-            "i1",
-            SampleType::I16,
-            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
-            |v, _| vec![v as i8 as u8],
-        ),
-        ("u2", SampleType::U16, native(SampleType::U16), |v, b| {
-            order((v as u16).to_le_bytes(), (v as u16).to_be_bytes(), b)
-        }),
-        ("i2", SampleType::I16, native(SampleType::I16), |v, b| {
-            order((v as i16).to_le_bytes(), (v as i16).to_be_bytes(), b)
-        }),
-        ("f4", SampleType::F32, native(SampleType::F32), |v, b| {
-            order((v as f32).to_le_bytes(), (v as f32).to_be_bytes(), b)
-        }),
-        (
-            "i4",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 7_654_321.0 - 2e8).collect(),
-            |v, b| order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b),
-        ),
-        (
-            "u4",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 71_234_567.0).collect(),
-            |v, b| order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b),
-        ),
-        (
-            "i8",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 9_876_543_211.0 - 3e11).collect(),
-            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
-        ),
-        (
-            "u8",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 3.1e17).collect(),
-            |v, b| order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b),
-        ),
-        // Halves: (1 + k/1024) · ±2^e, and zero.
-        (
-            "f2",
-            SampleType::F32,
-            (0..n)
-                .map(|i| {
-                    let sign = if i % 2 == 0 { -1.0 } else { 1.0 };
-                    let m = 1.0 + (i * 17 % 1024) as f64 / 1024.0;
-                    if i == 0 {
-                        0.0
-                    } else {
-                        sign * m * 2f64.powi(i as i32 % 30 - 14)
-                    }
-                })
-                .collect(),
-            |v, b| order(half(v).to_le_bytes(), half(v).to_be_bytes(), b),
-        ),
-        (
-            "f8",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 0.1 - 2.0).collect(),
-            |v, b| order(v.to_le_bytes(), v.to_be_bytes(), b),
-        ),
-    ];
-    for (code, ty, vals, bytes_of) in cases {
-        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
-        let converted = !matches!(code, "u1" | "b1" | "u2" | "i2" | "f4");
+    let mask = FileType {
+        key: "bool",
+        volume: SampleType::U8,
+        values: (0..n).map(|i| (i % 3 == 0) as u8 as f64).collect(),
+        bytes: |v, _| vec![v as u8],
+    };
+    for t in file_types(n).into_iter().chain([mask]) {
+        let code = match t.key {
+            "bool" => "b1",
+            "u8" => "u1",
+            "i8" => "i1",
+            "i16" => "i2",
+            "u16" => "u2",
+            "f16" => "f2",
+            "f32" => "f4",
+            "i32" => "i4",
+            "u32" => "u4",
+            "i64" => "i8",
+            "u64" => "u8",
+            _ => "f8",
+        };
         for (big, mark) in [(false, '<'), (true, '>')] {
             let mark = if code.ends_with('1') { '|' } else { mark };
             let descr = format!("{mark}{code}");
-            let data: Vec<u8> = vals.iter().flat_map(|&v| bytes_of(v, big)).collect();
+            let data = t.samples(big);
             let files = [
                 ("c", npy(&descr, false, &[3, 4, 5], 1, &data)),
                 ("f", npy(&descr, true, &[5, 4, 3], 2, &data)),
@@ -159,8 +84,12 @@ fn npy_every_type_order_and_version() {
             for (what, bytes) in files {
                 let p = write(dir.path(), &format!("{code}_{big}_{what}.npy"), &bytes);
                 let v = open_checked(&p).unwrap();
-                check(&v, ty, dims, &want);
-                assert_eq!(v.conversion.is_some(), converted, "{descr}");
+                check(&v, t.volume, dims, &t.want());
+                assert_eq!(
+                    v.conversion.is_some(),
+                    t.converted() && t.key != "bool",
+                    "{descr}"
+                );
             }
         }
     }

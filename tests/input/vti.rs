@@ -6,7 +6,8 @@
 //! store equal to the in-memory one; refusals naming the file.
 
 use super::{
-    assert_format_error, in_memory_store, open_checked, streamed_store, values, write, zlib, MNI,
+    assert_format_error, file_types, in_memory_store, open_checked, streamed_store, write, zlib,
+    MNI,
 };
 use std::path::Path;
 use tetralod::input::open_volume;
@@ -209,76 +210,6 @@ fn check(v: &Volume, ty: SampleType, dims: [usize; 3], start: [i64; 3], want: &[
     assert!(v.data == want, "{ty:?}: the samples differ");
 }
 
-/// The samples of each type as bytes in either order.
-type Case = (&'static str, SampleType, Vec<f64>, fn(f64, bool) -> Vec<u8>);
-
-fn cases(n: usize) -> Vec<Case> {
-    fn order<const N: usize>(le: [u8; N], be: [u8; N], big: bool) -> Vec<u8> {
-        if big {
-            be.to_vec()
-        } else {
-            le.to_vec()
-        }
-    }
-    let native = |ty: SampleType| -> Vec<f64> { values(ty, n).iter().map(|&v| v as f64).collect() };
-    vec![
-        ("UInt8", SampleType::U8, native(SampleType::U8), |v, _| {
-            vec![v as u8]
-        }),
-        (
-            "Int8",
-            SampleType::I16,
-            (0..n).map(|i| (i as f64 * 37.0) % 256.0 - 128.0).collect(),
-            |v, _| vec![v as i8 as u8],
-        ),
-        ("Int16", SampleType::I16, native(SampleType::I16), |v, b| {
-            order((v as i16).to_le_bytes(), (v as i16).to_be_bytes(), b)
-        }),
-        (
-            "UInt16",
-            SampleType::U16,
-            native(SampleType::U16),
-            |v, b| order((v as u16).to_le_bytes(), (v as u16).to_be_bytes(), b),
-        ),
-        (
-            "Float32",
-            SampleType::F32,
-            native(SampleType::F32),
-            |v, b| order((v as f32).to_le_bytes(), (v as f32).to_be_bytes(), b),
-        ),
-        (
-            "Int32",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 7_654_321.0 - 2e8).collect(),
-            |v, b| order((v as i32).to_le_bytes(), (v as i32).to_be_bytes(), b),
-        ),
-        (
-            "UInt32",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 71_234_567.0).collect(),
-            |v, b| order((v as u32).to_le_bytes(), (v as u32).to_be_bytes(), b),
-        ),
-        (
-            "Int64",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 9_876_543_211.0 - 3e11).collect(),
-            |v, b| order((v as i64).to_le_bytes(), (v as i64).to_be_bytes(), b),
-        ),
-        (
-            "UInt64",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 3.1e17).collect(),
-            |v, b| order((v as u64).to_le_bytes(), (v as u64).to_be_bytes(), b),
-        ),
-        (
-            "Float64",
-            SampleType::F32,
-            (0..n).map(|i| i as f64 * 0.1 - 2.0).collect(),
-            |v, b| order(v.to_le_bytes(), v.to_be_bytes(), b),
-        ),
-    ]
-}
-
 /// Every type in every layout, compression, header width and byte order
 /// (compressed blocks of 64 bytes, so that an array spans several and the
 /// last is short) gives the samples written, whole and slice by slice.
@@ -287,22 +218,34 @@ fn vti_every_type_layout_and_compression() {
     let dir = tempfile::tempdir().unwrap();
     let dims = [5, 4, 3];
     let start = [2, -1, 0];
-    let n = 60;
-    for (ty, sample_type, vals, bytes_of) in cases(n) {
-        let want: Vec<f32> = vals.iter().map(|&v| v as f32).collect();
-        let ascii: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
+    let layouts = [
+        Layout::Ascii,
+        Layout::Binary,
+        Layout::AppendedRaw,
+        Layout::AppendedBase64,
+    ];
+    let compressions = [Compression::None, Compression::Zlib, Compression::Lz4];
+    let mut k = 0;
+    for t in file_types(60).into_iter().filter(|t| t.key != "f16") {
+        let ty = match t.key {
+            "u8" => "UInt8",
+            "i8" => "Int8",
+            "i16" => "Int16",
+            "u16" => "UInt16",
+            "f32" => "Float32",
+            "i32" => "Int32",
+            "u32" => "UInt32",
+            "i64" => "Int64",
+            "u64" => "UInt64",
+            _ => "Float64",
+        };
+        let ascii: Vec<String> = t.values.iter().map(|v| v.to_string()).collect();
         let ascii = ascii.join(" ");
-        let mut k = 0;
-        for layout in [
-            Layout::Ascii,
-            Layout::Binary,
-            Layout::AppendedRaw,
-            Layout::AppendedBase64,
-        ] {
-            for compression in [Compression::None, Compression::Zlib, Compression::Lz4] {
+        for layout in layouts {
+            for compression in compressions {
                 for (wide, big) in [(false, false), (true, true), (true, false)] {
-                    if matches!(layout, Layout::Ascii) && (compression != Compression::None || wide)
-                    {
+                    let plain = compression == Compression::None && !wide;
+                    if matches!(layout, Layout::Ascii) && !plain {
                         continue;
                     }
                     let o = Options {
@@ -312,17 +255,12 @@ fn vti_every_type_layout_and_compression() {
                         big,
                         block: 64,
                     };
-                    let samples: Vec<u8> = vals.iter().flat_map(|&v| bytes_of(v, big)).collect();
-                    let p = write(
-                        dir.path(),
-                        &format!("{ty}_{k}.vti"),
-                        &vti(ty, dims, start, &samples, &ascii, &o),
-                    );
+                    let f = vti(ty, dims, start, &t.samples(big), &ascii, &o);
+                    let p = write(dir.path(), &format!("{ty}_{k}.vti"), &f);
                     k += 1;
                     let v = open_checked(&p).unwrap_or_else(|e| panic!("{ty} {o:?}: {e}"));
-                    check(&v, sample_type, dims, start, &want);
-                    let converted = !matches!(ty, "UInt8" | "Int16" | "UInt16" | "Float32");
-                    assert_eq!(v.conversion.is_some(), converted, "{ty}");
+                    check(&v, t.volume, dims, start, &t.want());
+                    assert_eq!(v.conversion.is_some(), t.converted(), "{ty}");
                 }
             }
         }

@@ -5,7 +5,7 @@
 //! at a time, for the formats that name such types (NIfTI, MetaImage,
 //! legacy VTK, VTK XML, NumPy).
 
-use super::size_mismatch_of;
+use super::{size_mismatch_of, SampleStream};
 use crate::error::Error;
 use crate::input::volume::SampleType;
 use std::io::Read;
@@ -172,41 +172,82 @@ pub(crate) fn name_of(names: &TypeNames, ty: DiskType) -> &'static str {
 }
 
 /// What a stream of samples of a [`DiskType`] is, for its messages.
-pub(crate) struct Described {
+struct Described {
     /// The file the samples come from.
+    data_path: PathBuf,
+    dims: [usize; 3],
+    /// The file's name of the type.
+    type_name: &'static str,
+    /// How messages name the data ("raw data", "decompressed data").
+    what: String,
+}
+
+/// A file's samples of a [`DiskType`]: where they come from and how they
+/// lie, for [`typed_stream`].
+pub(crate) struct TypedSamples {
+    /// The file the samples come from (for messages).
     pub data_path: PathBuf,
     pub dims: [usize; 3],
+    pub ty: DiskType,
     /// The file's name of the type.
     pub type_name: &'static str,
-    /// How messages name the data ("raw data", "decompressed data").
+    pub big_endian: bool,
+    pub spacing: [f64; 3],
+    pub origin: [f64; 3],
+    /// `(slope, intercept)` applied to each sample (the volume is then f32).
+    pub scale: Option<(f64, f64)>,
+    /// Whether the samples are decompressed as they are read.
+    pub compressed: bool,
+    /// How messages name the data ("raw data", "voxel data after …").
     pub what: String,
 }
 
-/// `inner`'s samples of type `ty` as the volume's: `inner` itself for a
-/// volume type (still in the file's byte order), else a reader of
-/// little-endian i16 or f32 samples; also whether the result is big-endian.
-pub(crate) fn volume_samples(
-    inner: Box<dyn Read + Send>,
-    ty: DiskType,
-    big_endian: bool,
-    described: Described,
-) -> (Box<dyn Read + Send>, bool) {
-    if let DiskType::Sample(_) = ty {
-        return (inner, big_endian);
-    }
-    let samples = described.dims.iter().map(|&n| n as u64).product::<u64>();
-    let converting = Converting {
-        inner,
-        ty,
-        big_endian,
-        left: samples,
-        raw: Vec::new(),
-        staged: Vec::new(),
-        at: 0,
-        expected: samples * ty.bytes() as u64,
-        described,
+/// The [`SampleStream`] of `s` read from `inner`: a volume type as it is
+/// (in the file's byte order), any other converted a block at a time to
+/// little-endian i16 or f32 samples, with the note the conversion needs.
+pub(crate) fn typed_stream(inner: Box<dyn Read + Send>, s: TypedSamples) -> SampleStream {
+    let ty = s.ty;
+    let (reader, big_endian) = match ty {
+        DiskType::Sample(_) => (inner, s.big_endian),
+        _ => {
+            let samples = s.dims.iter().map(|&n| n as u64).product::<u64>();
+            let converting = Converting {
+                inner,
+                ty,
+                big_endian: s.big_endian,
+                left: samples,
+                raw: Vec::new(),
+                staged: Vec::new(),
+                at: 0,
+                expected: samples * ty.bytes() as u64,
+                described: Described {
+                    data_path: s.data_path.clone(),
+                    dims: s.dims,
+                    type_name: s.type_name,
+                    what: s.what.clone(),
+                },
+            };
+            (Box::new(converting) as Box<dyn Read + Send>, false)
+        }
     };
-    (Box::new(converting), false)
+    SampleStream {
+        dims: s.dims,
+        disk_type: ty.volume_type(),
+        volume_type: if s.scale.is_some() {
+            SampleType::F32
+        } else {
+            ty.volume_type()
+        },
+        conversion: ty.conversion(s.type_name),
+        big_endian,
+        spacing: s.spacing,
+        origin: s.origin,
+        scale: s.scale,
+        data_path: s.data_path,
+        reader,
+        compressed: s.compressed,
+        what: s.what,
+    }
 }
 
 /// The samples of a converted type as the volume's, read a block at a

@@ -32,7 +32,7 @@
 //! and the field.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType};
+use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypedSamples};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -362,27 +362,19 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
     } else {
         "raw data".into()
     };
-    let described = Described {
-        data_path: data_path.clone(),
+    let samples = TypedSamples {
+        data_path,
         dims: h.dims,
+        ty: h.ty,
         type_name: type_name(h.ty),
-        what: what.clone(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
-    let stream = SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(type_name(h.ty)),
-        big_endian,
+        big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,
         scale: None,
-        data_path,
-        reader,
         compressed: h.compressed,
         what,
     };
+    let stream = typed_stream(reader, samples);
     Ok(stream)
 }
 

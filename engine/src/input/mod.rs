@@ -773,6 +773,35 @@ pub(crate) fn volume_from_stream(mut s: SampleStream) -> Result<Volume> {
     Ok(volume)
 }
 
+/// The regular file at `path` as a byte stream, through a gzip decoder
+/// when it starts with gzip's magic: the stream, whether it is gzipped,
+/// and the file's length.
+pub(crate) fn open_maybe_gzip(path: &Path) -> Result<(Box<dyn std::io::Read + Send>, bool, u64)> {
+    use std::io::BufRead;
+    let io = |e: std::io::Error| Error::io(path, e);
+    let file = crate::regular_file::open(path)?;
+    let length = file.metadata().map_err(io)?.len();
+    let mut buffered = std::io::BufReader::with_capacity(1 << 20, file);
+    let gzipped = buffered.fill_buf().map_err(io)?.starts_with(&[0x1f, 0x8b]);
+    let reader: Box<dyn std::io::Read + Send> = if gzipped {
+        Box::new(flate2::read::MultiGzDecoder::new(buffered))
+    } else {
+        Box::new(buffered)
+    };
+    Ok((reader, gzipped, length))
+}
+
+/// An error reading a stream of [`open_maybe_gzip`] (`gzipped` or not):
+/// gzip data that does not inflate is the file's fault, anything else an
+/// I/O error.
+pub(crate) fn gzip_read_error(path: &Path, gzipped: bool, e: std::io::Error) -> Error {
+    if gzipped && e.kind() != std::io::ErrorKind::UnexpectedEof {
+        Error::format(path, format!("gzip data cannot be decompressed: {e}"))
+    } else {
+        Error::io(path, e)
+    }
+}
+
 /// Writes samples as little-endian f32, in blocks.
 pub(crate) fn write_f32_le(w: &mut impl std::io::Write, data: &[f32]) -> std::io::Result<()> {
     let mut buf = Vec::with_capacity(1 << 18);

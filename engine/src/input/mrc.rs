@@ -19,11 +19,11 @@
 //! [`Error::Format`] errors naming the file and the field; float data with
 //! NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{name_of, volume_samples, Described, DiskType, TypeNames};
+use super::disk_type::{name_of, typed_stream, DiskType, TypeNames, TypedSamples};
 use super::{byte_count, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::path::Path;
 
 /// The size of the main header.
@@ -60,23 +60,8 @@ struct MrcHeader {
 /// (through a gzip decoder when the file is gzipped), reading only its
 /// header; an uncompressed file's size is checked here.
 pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
-    let io = |e: std::io::Error| Error::io(path, e);
-    let file = crate::regular_file::open(path)?;
-    let length = file.metadata().map_err(io)?.len();
-    let mut buffered = BufReader::with_capacity(1 << 20, file);
-    let compressed = buffered.fill_buf().map_err(io)?.starts_with(&[0x1f, 0x8b]);
-    let mut reader: Box<dyn Read + Send> = if compressed {
-        Box::new(flate2::read::MultiGzDecoder::new(buffered))
-    } else {
-        Box::new(buffered)
-    };
-    let gz = |e: std::io::Error| {
-        if compressed {
-            Error::format(path, format!("gzip data cannot be decompressed: {e}"))
-        } else {
-            Error::io(path, e)
-        }
-    };
+    let (mut reader, compressed, length) = super::open_maybe_gzip(path)?;
+    let gz = |e| super::gzip_read_error(path, compressed, e);
     let mut head = Vec::with_capacity(HEADER_SIZE);
     (&mut reader)
         .take(HEADER_SIZE as u64)
@@ -102,27 +87,19 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
             format!("the file ends inside its extended header ({skipped} of {gap} bytes)"),
         ));
     }
-    let described = Described {
+    let samples = TypedSamples {
         data_path: path.to_path_buf(),
         dims: h.dims,
+        ty: h.ty,
         type_name: name,
-        what: what.clone(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
-    Ok(SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(name),
-        big_endian,
+        big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,
         scale: None,
-        data_path: path.to_path_buf(),
-        reader,
         compressed,
         what,
-    })
+    };
+    Ok(typed_stream(reader, samples))
 }
 
 /// The mode's type, if tetralod reads it.

@@ -25,7 +25,7 @@
 //!   [`crate::input`]).
 //! - The data must fill the file exactly from `vox_offset` to its end.
 
-use super::disk_type::{name_of, volume_samples, Described, DiskType, TypeNames};
+use super::disk_type::{name_of, typed_stream, DiskType, TypeNames, TypedSamples};
 use super::{byte_count, decode_samples, size_mismatch_of};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -328,24 +328,8 @@ fn datatype_name(code: i16) -> &'static str {
 /// its header. An uncompressed file is checked for its exact size here, a
 /// compressed one as it is read ([`crate::store::streaming::FileSlices`]).
 pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
-    use std::io::BufReader;
-    let file = crate::regular_file::open(path)?;
-    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-    let mut buffered = BufReader::with_capacity(1 << 20, file);
-    let magic = std::io::BufRead::fill_buf(&mut buffered).map_err(|e| Error::io(path, e))?;
-    let compressed = magic.starts_with(&[0x1f, 0x8b]);
-    let mut reader: Box<dyn Read + Send> = if compressed {
-        Box::new(flate2::read::MultiGzDecoder::new(buffered))
-    } else {
-        Box::new(buffered)
-    };
-    let gz = |e: std::io::Error| {
-        if compressed && e.kind() != std::io::ErrorKind::UnexpectedEof {
-            Error::format(path, format!("gzip data cannot be decompressed: {e}"))
-        } else {
-            Error::io(path, e)
-        }
-    };
+    let (mut reader, compressed, file_len) = super::open_maybe_gzip(path)?;
+    let gz = |e| super::gzip_read_error(path, compressed, e);
     let mut header = Vec::with_capacity(HEADER_SIZE);
     (&mut reader)
         .take(HEADER_SIZE as u64)
@@ -372,25 +356,17 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
             size_mismatch_of(&what, h.dims, name, expected, 0),
         ));
     }
-    let described = Described {
+    let samples = TypedSamples {
         data_path: path.to_path_buf(),
         dims: h.dims,
+        ty: h.ty,
         type_name: name,
-        what: what.clone(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
-    Ok(super::SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.volume_type(),
-        conversion: h.ty.conversion(name),
-        big_endian,
+        big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,
         scale: h.scale,
-        data_path: path.to_path_buf(),
-        reader,
         compressed,
         what,
-    })
+    };
+    Ok(typed_stream(reader, samples))
 }

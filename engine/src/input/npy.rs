@@ -18,7 +18,7 @@
 //! archives are [`Error::Format`] errors naming the file; float data with
 //! NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{volume_samples, Described, DiskType};
+use super::disk_type::{typed_stream, DiskType, TypedSamples};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -54,27 +54,19 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
     file.seek(SeekFrom::Start(h.data_start)).map_err(io)?;
     let reader: Box<dyn Read + Send> =
         Box::new(BufReader::with_capacity(1 << 20, file).take(expected));
-    let described = Described {
+    let samples = TypedSamples {
         data_path: path.to_path_buf(),
         dims: h.dims,
+        ty: h.ty,
         type_name: h.type_name,
-        what: "array data".into(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
-    Ok(SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(h.type_name),
-        big_endian,
+        big_endian: h.big_endian,
         spacing: [1.0; 3],
         origin: [0.0; 3],
         scale: None,
-        data_path: path.to_path_buf(),
-        reader,
         compressed: false,
         what: "array data".into(),
-    })
+    };
+    Ok(typed_stream(reader, samples))
 }
 
 /// What a `.npy` header says, checked.

@@ -25,7 +25,7 @@
 //! [`Error::Format`] errors naming the file and what is wrong; float data
 //! with NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType, TypeNames};
+use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypeNames, TypedSamples};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -497,27 +497,19 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
             (Box::new(blocks), true)
         }
     };
-    let described = Described {
+    let samples = TypedSamples {
         data_path: path.to_path_buf(),
         dims: h.dims,
+        ty: h.ty,
         type_name: h.type_name,
-        what: "array data".into(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, h.big_endian, described);
-    Ok(SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(h.type_name),
-        big_endian,
+        big_endian: h.big_endian,
         spacing: h.spacing,
         origin: h.origin,
         scale: None,
-        data_path: path.to_path_buf(),
-        reader,
         compressed,
         what: "array data".into(),
-    })
+    };
+    Ok(typed_stream(reader, samples))
 }
 
 /// The size words of a data block's header.

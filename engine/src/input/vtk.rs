@@ -25,7 +25,7 @@
 //! 64-bit types are [`Error::Format`] errors naming the file and the line.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
-use super::disk_type::{name_of, type_named, volume_samples, Described, DiskType};
+use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypedSamples};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -378,27 +378,19 @@ fn binary_stream(path: &Path, mut file: std::fs::File, h: &VtkHeader) -> Result<
     file.seek(SeekFrom::Start(start)).map_err(io)?;
     let reader: Box<dyn Read + Send> =
         Box::new(BufReader::with_capacity(1 << 20, file).take(expected));
-    let described = Described {
+    let samples = TypedSamples {
         data_path: path.to_path_buf(),
         dims: h.dims,
+        ty: h.ty,
         type_name: type_name(h.ty),
-        what: "binary data".into(),
-    };
-    let (reader, big_endian) = volume_samples(reader, h.ty, true, described);
-    Ok(SampleStream {
-        dims: h.dims,
-        disk_type: h.ty.volume_type(),
-        volume_type: h.ty.volume_type(),
-        conversion: h.ty.conversion(type_name(h.ty)),
-        big_endian,
+        big_endian: true,
         spacing: h.spacing,
         origin: h.origin,
         scale: None,
-        data_path: path.to_path_buf(),
-        reader,
         compressed: false,
         what: "binary data".into(),
-    })
+    };
+    Ok(typed_stream(reader, samples))
 }
 
 /// The ASCII samples in `text` (from the samples' start): as many numbers
