@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""NIfTI-1 files written by nibabel, to cross-check tetralod's reader
+"""NIfTI-1 and NIfTI-2 files and pairs written by nibabel, to cross-check tetralod's reader
 against an independent writer (not run by CI).
 
     python3 -m venv /tmp/nv && /tmp/nv/bin/pip install nibabel numpy
@@ -7,7 +7,8 @@ against an independent writer (not run by CI).
 
 Writes, in OUT_DIR, `.nii` and `.nii.gz` files of u8, i8, i16, u16, i32,
 u32, i64, u64, f32 and f64 samples with a spacing and an origin (the
-affine's diagonal and translation), and beside each the samples tetralod
+affine's diagonal and translation), NIfTI-2 files and NIfTI-1 and NIfTI-2
+`.hdr`/`.img` pairs (plain and gzipped) of some of them, and beside each the samples tetralod
 must read as little-endian f32, x fastest (`NAME.f32`). With `--tetralod`,
 each file is described (`info --json`), encoded losslessly (`--integer`,
 or f32 for data read as float) in memory and streamed (which must write the
@@ -29,12 +30,12 @@ TYPE = {"uint8": "u8", "int8": "i16", "int16": "i16", "uint16": "u16", "int32": 
         "uint32": "f32", "int64": "f32", "uint64": "f32", "float32": "f32", "float64": "f32"}
 
 
-def save(data_zyx, spacing, origin, path, dtype=None):
+def save(data_zyx, spacing, origin, path, dtype=None, kind=nib.Nifti1Image):
     """`data` (z, y, x) as NIfTI's (x, y, z) array with that affine."""
     affine = np.diag(list(spacing) + [1.0])
     affine[:3, 3] = origin
-    img = nib.Nifti1Image(np.ascontiguousarray(data_zyx.transpose(2, 1, 0)), affine,
-                          dtype=dtype or data_zyx.dtype)
+    img = kind(np.ascontiguousarray(data_zyx.transpose(2, 1, 0)), affine,
+               dtype=dtype or data_zyx.dtype)
     # No scaling: the samples stay those written.
     img.header.set_slope_inter(1.0, 0.0)
     nib.save(img, path)
@@ -49,6 +50,13 @@ def files(out):
             name = f"{dtype}.{ext}"
             save(data, spacing, origin, os.path.join(out, name))
             cases.append((name, data, spacing, origin))
+        if dtype in ("uint8", "int16", "float32", "float64"):
+            kinds = [("two", "nii", nib.Nifti2Image), ("pair1", "img", nib.Nifti1Pair),
+                     ("pair2", "hdr", nib.Nifti2Pair), ("pair1gz", "img.gz", nib.Nifti1Pair)]
+            for tag, ext, kind in kinds:
+                name = f"{dtype}_{tag}.{ext}"
+                save(data, spacing, origin, os.path.join(out, name), kind=kind)
+                cases.append((name, data, spacing, origin))
     return cases
 
 

@@ -112,6 +112,17 @@ def nifti(dims=(2, 2, 2), datatype=2, bitpix=8, data=bytes(range(8))):
     f = bytes(h) + data
     put("nifti", "plain", b"\x00" + f)
     put("nifti", "gzip", b"\x01" + gzip.compress(f))
+    # NIfTI-2: a single file, and a pair (the header padded to 540 bytes).
+    h2 = bytearray(544)
+    struct.pack_into("<i8shh", h2, 0, 540, b"n+2\0\r\n\x1a\n", datatype, bitpix)
+    struct.pack_into("<8q", h2, 16, 3, *dims, 1, 1, 1, 1)
+    struct.pack_into("<8d", h2, 104, 1.0, 1.0, 2.0, 3.0, 1.0, 1.0, 1.0, 1.0)
+    struct.pack_into("<qd", h2, 168, 544, 1.0)
+    put("nifti", "two", b"\x00" + bytes(h2) + data)
+    pair = bytearray(h2[:540])
+    pair[4:12] = b"ni2\0\r\n\x1a\n"
+    struct.pack_into("<q", pair, 168, 0)
+    put("nifti", "pair", b"\x02" + bytes(pair) + data)
 
 
 def tiff(pages=2, w=3, h=2):

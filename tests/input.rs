@@ -901,6 +901,157 @@ fn nifti_wide_and_signed_byte_types() {
     );
 }
 
+/// A NIfTI-2 header (540 bytes, magic `magic`) for `dims` of `datatype`,
+/// spacing (0.5, 0.75, 2) and origin (-1.5, 2, 30) by the qform, the
+/// voxels at `offset`, then `data`.
+fn nifti2(
+    dims: [i64; 3],
+    datatype: i16,
+    big: bool,
+    magic: &[u8; 8],
+    offset: i64,
+    data: &[u8],
+) -> Vec<u8> {
+    let mut h = vec![0u8; 540];
+    let put = |h: &mut Vec<u8>, o: usize, le: &[u8]| {
+        let mut b = le.to_vec();
+        if big {
+            b.reverse();
+        }
+        h[o..o + b.len()].copy_from_slice(&b);
+    };
+    put(&mut h, 0, &540i32.to_le_bytes());
+    h[4..12].copy_from_slice(magic);
+    put(&mut h, 12, &datatype.to_le_bytes());
+    put(&mut h, 16, &3i64.to_le_bytes());
+    for (i, d) in dims.iter().enumerate() {
+        put(&mut h, 24 + 8 * i, &d.to_le_bytes());
+    }
+    for (i, p) in [1.0f64, 0.5, 0.75, 2.0].iter().enumerate() {
+        put(&mut h, 104 + 8 * i, &p.to_le_bytes());
+    }
+    put(&mut h, 168, &offset.to_le_bytes());
+    put(&mut h, 344, &1i32.to_le_bytes());
+    for (i, c) in [-1.5f64, 2.0, 30.0].iter().enumerate() {
+        put(&mut h, 376 + 8 * i, &c.to_le_bytes());
+    }
+    h.resize(offset.max(540) as usize, 0);
+    h.extend_from_slice(data);
+    h
+}
+
+/// NIfTI-2 single files (either byte order, plain and gzip) and NIfTI-1
+/// and NIfTI-2 pairs (`.hdr` beside `.img`, either gzipped, named by
+/// either file) give the samples written; the refusals name the file.
+#[test]
+fn nifti2_and_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = file_types(4 * 3 * 2)
+        .into_iter()
+        .find(|t| t.key == "i16")
+        .unwrap();
+    let check = |v: Volume| {
+        assert_eq!((v.dims, v.sample_type), ([4, 3, 2], SampleType::I16));
+        assert_eq!((v.spacing, v.origin), ([0.5, 0.75, 2.0], [-1.5, 2.0, 30.0]));
+        assert!(v.data == t.want());
+    };
+    for big in [false, true] {
+        let file = nifti2([4, 3, 2], 4, big, b"n+2\0\r\n\x1a\n", 544, &t.samples(big));
+        check(open_checked(&write(dir.path(), &format!("two{big}.nii"), &file)).unwrap());
+        check(
+            open_checked(&write(
+                dir.path(),
+                &format!("two{big}.nii.gz"),
+                &gzip(&file),
+            ))
+            .unwrap(),
+        );
+    }
+    // Pairs: the header alone, the voxels in the image from vox_offset.
+    let mut one = Nifti::new([4, 3, 2], 4, 16);
+    one.magic = *b"ni1\0";
+    (one.pixdim, one.qform) = ([0.5, 0.75, 2.0], Some([-1.5, 2.0, 30.0]));
+    let mut header1 = one.bytes(&[]);
+    header1[108..112].copy_from_slice(&0f32.to_le_bytes());
+    let header2 = nifti2([4, 3, 2], 4, false, b"ni2\0\r\n\x1a\n", 0, &[]);
+    let image = t.samples(false);
+    for (k, header) in [header1, header2].iter().enumerate() {
+        for (hdr, img) in [("hdr", "img"), ("hdr.gz", "img.gz"), ("HDR", "IMG")] {
+            let sub = dir.path().join(format!("pair{k}{hdr}"));
+            std::fs::create_dir(&sub).unwrap();
+            let zip = |b: &[u8]| {
+                if hdr.ends_with(".gz") {
+                    gzip(b)
+                } else {
+                    b.to_vec()
+                }
+            };
+            let h = write(&sub, &format!("brain.{hdr}"), &zip(header));
+            let i = write(&sub, &format!("brain.{img}"), &zip(&image));
+            check(open_checked(&h).unwrap());
+            check(open_checked(&i).unwrap());
+        }
+    }
+    let lone = dir.path().join("lone");
+    std::fs::create_dir(&lone).unwrap();
+    let p = write(
+        &lone,
+        "a.hdr",
+        &nifti2([4, 3, 2], 4, false, b"ni2\0\r\n\x1a\n", 0, &[]),
+    );
+    assert!(matches!(
+        open_volume(&p, None).unwrap_err(),
+        Error::Io { .. }
+    ));
+    let p = write(&lone, "short.img", &image[..47]);
+    write(
+        &lone,
+        "short.hdr",
+        &nifti2([4, 3, 2], 4, false, b"ni2\0\r\n\x1a\n", 0, &[]),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "short.img",
+        &["truncated: 1 bytes missing", "int16"],
+    );
+    let mut analyze = Nifti::new([4, 3, 2], 4, 16);
+    analyze.magic = [0; 4];
+    let p = write(&lone, "old.hdr", &analyze.bytes(&[]));
+    write(&lone, "old.img", &image);
+    assert_format_error(open_checked(&p).unwrap_err(), "old.hdr", &["Analyze 7.5"]);
+    let p = write(
+        &lone,
+        "single.hdr",
+        &Nifti::new([4, 3, 2], 4, 16).bytes(&image),
+    );
+    write(&lone, "single.img", &image);
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "single.hdr",
+        &["single-file"],
+    );
+    let p = write(
+        dir.path(),
+        "paired.nii",
+        &nifti2([4, 3, 2], 4, false, b"ni2\0\r\n\x1a\n", 0, &[]),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "paired.nii",
+        &["name its .hdr or .img"],
+    );
+    let p = write(
+        dir.path(),
+        "low.nii",
+        &nifti2([4, 3, 2], 4, false, b"n+2\0\r\n\x1a\n", 100, &image),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "low.nii",
+        &["vox_offset", "from 540"],
+    );
+}
+
 #[test]
 fn nifti_scaling_makes_float() {
     let dir = tempfile::tempdir().unwrap();

@@ -11,10 +11,11 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 /// The input options shared by every command that reads data.
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
-    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz,
-    /// .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .ccp4, .rec, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or OME-Zarr
-    /// folder, a folder of DICOM files or one of them, or raw with --dims
-    /// and --type).
+    /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
+    /// .hdr/.img pair, .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .ccp4,
+    /// .rec, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or
+    /// OME-Zarr folder, a folder of DICOM files or one of them, or raw with
+    /// --dims and --type).
     pub input: Option<PathBuf>,
     /// A built-in field instead of a file: sphere, torus, marschner-lobb,
     /// gaussian or noise, optionally with a size, e.g. torus:96.

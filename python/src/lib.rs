@@ -889,7 +889,7 @@ fn open_path(path: &Path) -> tetralod::Result<(Store, Option<String>)> {
         return Err(Error::Format {
             path: path.to_path_buf(),
             message: "neither a tetralod store nor a volume file tetralod reads \
-                      (.nrrd, .nhdr, .nii, .nii.gz, .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .tif, .tiff, .dcm, a folder of TIFF or DICOM \
+                      (.nrrd, .nhdr, .nii, .nii.gz, .hdr/.img, .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .tif, .tiff, .dcm, a folder of TIFF or DICOM \
                       slices, Zarr); \
                       read raw samples with numpy and pass the array to tetralod.encode"
                 .into(),

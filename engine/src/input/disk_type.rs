@@ -86,22 +86,6 @@ impl DiskType {
         Some(format!("{name} samples are {note}"))
     }
 
-    /// The samples of `raw` (whole samples in the file's byte order) as the
-    /// volume's values, in parallel pieces.
-    pub(crate) fn to_f32(self, raw: &[u8], big_endian: bool) -> Vec<f32> {
-        use rayon::prelude::*;
-        let size = self.bytes();
-        let pieces: Vec<Vec<f32>> = raw
-            .par_chunks(size * CONVERT_BLOCK as usize)
-            .map(|piece| {
-                let mut bytes = Vec::with_capacity(piece.len() / size * 4);
-                self.convert(piece, big_endian, &mut bytes);
-                super::decode_samples(&bytes, self.volume_type(), false)
-            })
-            .collect();
-        pieces.concat()
-    }
-
     /// Appends the samples of `raw` (whole samples in the file's byte
     /// order) to `out` as little-endian samples of the volume's type.
     fn convert(self, raw: &[u8], big_endian: bool, out: &mut Vec<u8>) {

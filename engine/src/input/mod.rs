@@ -3,7 +3,8 @@
 //! stacks, Zarr arrays and DICOM series.
 //!
 //! [`open_volume`] picks the reader from the file name: `.nrrd` and `.nhdr`
-//! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` to [`nifti::read_nifti`],
+//! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` (and `.hdr`/`.img`
+//! pairs) to [`nifti::read_nifti`],
 //! `.mha` and `.mhd` to [`metaimage::read_metaimage`], `.vtk` to
 //! [`vtk::read_vtk`], `.vti` to [`vti::read_vti`], `.npy` (and `.npz`, to refuse it by name) to
 //! [`npy::read_npy`], `.mrc`, `.map`, `.ccp4` and `.rec` (also gzipped) to
@@ -67,7 +68,8 @@ use crate::input::volume::{checked_voxel_count, SampleType, Volume};
 use std::path::{Path, PathBuf};
 
 /// Reads the volume at `path`, choosing the reader by extension
-/// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` → NIfTI-1,
+/// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` and
+/// `.hdr`/`.img` → NIfTI,
 /// `.mha`/`.mhd` → MetaImage, `.vtk` → legacy VTK structured points,
 /// `.vti` → VTK XML image data, `.npy` → a NumPy array, `.mrc`, `.map`,
 /// `.ccp4`, `.rec` (and those gzipped) → an MRC map,
@@ -206,7 +208,7 @@ pub(crate) fn detached_data_file(path: &Path, name: &str, data_anywhere: bool) -
 pub enum Format {
     /// `.nrrd` (attached or detached data) and `.nhdr` (detached header).
     Nrrd,
-    /// `.nii` and `.nii.gz`.
+    /// `.nii` and `.nii.gz`, and `.hdr`/`.img` pairs (either gzipped).
     Nifti,
     /// `.mha` (attached data) and `.mhd` (a header naming its data file).
     MetaImage,
@@ -256,7 +258,7 @@ impl Format {
         let name = name?;
         if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
             Some(Format::Nrrd)
-        } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+        } else if is_nifti_name(&name) {
             Some(Format::Nifti)
         } else if name.ends_with(".mha") || name.ends_with(".mhd") {
             Some(Format::MetaImage)
@@ -276,6 +278,13 @@ impl Format {
             None
         }
     }
+}
+
+/// Whether the (lower-case) file name `name` is a NIfTI file's: `.nii`, or
+/// a pair's `.hdr` or `.img`, each perhaps gzipped.
+fn is_nifti_name(name: &str) -> bool {
+    let name = name.strip_suffix(".gz").unwrap_or(name);
+    [".nii", ".hdr", ".img"].iter().any(|e| name.ends_with(e))
 }
 
 /// Whether the (lower-case) file name `name` is an MRC map's.
@@ -727,8 +736,8 @@ pub(crate) fn three_sizes<'a>(words: impl IntoIterator<Item = &'a str>) -> Optio
 
 /// The volume a [`SampleStream`] holds, read whole: exactly its samples
 /// (a compressed stream that ends early or goes on is refused, in the
-/// stream's terms), checked as [`volume_from_samples`] checks them, with
-/// the stream's conversion note.
+/// stream's terms), scaled if the stream says so, checked as
+/// [`volume_from_samples`] checks them, with the stream's conversion note.
 pub(crate) fn volume_from_stream(mut s: SampleStream) -> Result<Volume> {
     use std::io::Read;
     let expected = byte_count(&s.data_path, s.dims, s.disk_type)?;
@@ -760,7 +769,12 @@ pub(crate) fn volume_from_stream(mut s: SampleStream) -> Result<Volume> {
         );
         return Err(Error::format(&s.data_path, m));
     }
-    let data = decode_samples(&bytes, s.disk_type, s.big_endian);
+    let mut data = decode_samples(&bytes, s.disk_type, s.big_endian);
+    if let Some((slope, inter)) = s.scale {
+        use rayon::prelude::*;
+        data.par_iter_mut()
+            .for_each(|v| *v = (*v as f64 * slope + inter) as f32);
+    }
     let mut volume = volume_from_samples(
         &s.data_path,
         s.dims,

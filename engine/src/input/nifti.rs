@@ -1,10 +1,13 @@
-//! NIfTI-1 single-file volumes (`.nii`, and `.nii.gz` — gzip is recognised by
-//! its magic bytes `1f 8b`, whatever the name).
+//! NIfTI-1 and NIfTI-2 volumes: single files (`.nii`, and `.nii.gz` — gzip
+//! is recognised by its magic bytes `1f 8b`, whatever the name) and
+//! header/image pairs (`.hdr` beside `.img`, either gzipped; either file
+//! may be named).
 //!
-//! - The 348-byte header's byte order is found from `sizeof_hdr`, which must
-//!   read 348 in one of the two orders; the magic must be `n+1\0` (the
-//!   two-file `ni1` form and NIfTI-2 are refused with a clear message). The
-//!   data starts at `vox_offset`.
+//! - The header's version and byte order are found from `sizeof_hdr`: 348
+//!   (NIfTI-1) or 540 (NIfTI-2) in one of the two orders. The magic must be
+//!   `n+1` / `n+2` (a single file: the data starts at `vox_offset`, after
+//!   the header) or `ni1` / `ni2` (a pair: the data is the `.img`, from
+//!   `vox_offset`); a header without one (Analyze 7.5) is refused.
 //! - `datatype`: 2 (uint8), 4 (int16), 512 (uint16) and 16 (float32) as
 //!   they are; 256 (int8) read as int16 (exactly), 8 (int32), 768 (uint32),
 //!   1024 (int64), 1280 (uint64) and 64 (float64) as float32 (rounded to
@@ -23,17 +26,21 @@
 //!   file's type, so the u8/u16 normalisation range would be wrong for them.
 //! - Float data with NaN or ±Inf (also after scaling) is refused (see
 //!   [`crate::input`]).
-//! - The data must fill the file exactly from `vox_offset` to its end.
+//! - The data must fill the file exactly from `vox_offset` to its end; a
+//!   gzipped file is inflated no further than that end and one byte more.
 
 use super::disk_type::{name_of, typed_stream, DiskType, TypeNames, TypedSamples};
-use super::{byte_count, decode_samples, size_mismatch_of};
+use super::{byte_count, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The size of a NIfTI-1 header.
 pub const HEADER_SIZE: usize = 348;
+
+/// The size of a NIfTI-2 header.
+const HEADER_SIZE_2: usize = 540;
 
 /// The `datatype` codes tetralod reads, by their NIfTI names.
 const DATATYPES: &TypeNames = &[
@@ -54,171 +61,155 @@ fn type_name(ty: DiskType) -> &'static str {
     name_of(DATATYPES, ty)
 }
 
-/// The bytes of the voxels of a header (dims and type), refusing overflow.
-fn voxel_bytes(path: &Path, h: &NiftiHeader) -> Result<u64> {
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    Ok(h.dims.iter().map(|&n| n as u64).product::<u64>() * h.ty.bytes() as u64)
-}
-
-/// Reads a `.nii` or `.nii.gz` volume.
+/// Reads a NIfTI volume: a `.nii` or `.nii.gz` file, or a `.hdr`/`.img`
+/// pair.
 pub fn read_nifti(path: &Path) -> Result<Volume> {
-    let file = crate::regular_file::read(path)?;
-    let bytes = if file.starts_with(&[0x1f, 0x8b]) {
-        inflate_bounded(path, &file)?
-    } else {
-        file
-    };
-    parse(path, &bytes)
-}
-
-/// Inflates a `.nii.gz` no further than its header says it holds: the
-/// header first, then the voxels up to their end plus one byte (to tell a
-/// file that is too long), so a small file claiming little cannot inflate
-/// to fill memory.
-fn inflate_bounded(path: &Path, file: &[u8]) -> Result<Vec<u8>> {
-    let gz =
-        |e: std::io::Error| Error::format(path, format!("gzip data cannot be decompressed: {e}"));
-    let mut decoder = flate2::read::MultiGzDecoder::new(file);
-    let mut out = Vec::new();
-    (&mut decoder)
-        .take(HEADER_SIZE as u64)
-        .read_to_end(&mut out)
-        .map_err(gz)?;
-    if out.len() < HEADER_SIZE {
-        // Too short to hold a header: `parse` says so.
-        return Ok(out);
-    }
-    let h = parse_header(path, &out)?;
-    let end = (h.offset as u64).saturating_add(voxel_bytes(path, &h)?);
-    decoder
-        .take(end.saturating_add(1).saturating_sub(out.len() as u64))
-        .read_to_end(&mut out)
-        .map_err(gz)?;
-    Ok(out)
+    super::volume_from_stream(open_sample_stream(path)?)
 }
 
 /// What the header says: everything but the voxels.
-pub(crate) struct NiftiHeader {
-    pub dims: [usize; 3],
+#[derive(Debug)]
+struct NiftiHeader {
+    /// Bytes of the header (348 or 540).
+    size: usize,
+    /// The data lie in a separate `.img` file.
+    pair: bool,
+    dims: [usize; 3],
     /// The type on disk.
-    pub ty: DiskType,
-    pub big_endian: bool,
-    pub spacing: [f64; 3],
-    pub origin: [f64; 3],
-    /// Where the voxels start.
-    pub offset: usize,
+    ty: DiskType,
+    big_endian: bool,
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    /// Where the voxels start (in the data file).
+    offset: u64,
     /// `(scl_slope, scl_inter)` when they are applied.
-    pub scale: Option<(f64, f64)>,
+    scale: Option<(f64, f64)>,
 }
 
-impl NiftiHeader {
-    /// The sample type of the volume read: f32 once scaled.
-    pub fn volume_type(&self) -> SampleType {
-        if self.scale.is_some() {
-            SampleType::F32
-        } else {
-            self.ty.volume_type()
-        }
-    }
-
-    /// Decodes voxel bytes (converted to the volume's type) and applies the
-    /// scaling.
-    pub fn samples(&self, bytes: &[u8]) -> Vec<f32> {
-        let mut data = match self.ty {
-            DiskType::Sample(t) => decode_samples(bytes, t, self.big_endian),
-            ty => ty.to_f32(bytes, self.big_endian),
-        };
-        if let Some((slope, inter)) = self.scale {
-            use rayon::prelude::*;
-            data.par_iter_mut()
-                .for_each(|v| *v = (*v as f64 * slope + inter) as f32);
-        }
-        data
-    }
+/// The fields of either header version, before they are checked.
+struct Fields {
+    datatype: i16,
+    dim: [i64; 8],
+    pixdim: [f64; 3],
+    /// As the file gives it (a float in NIfTI-1).
+    vox_offset: f64,
+    slope: f64,
+    inter: f64,
+    qform_code: i32,
+    sform_code: i32,
+    qoffset: [f64; 3],
+    /// The translation column of the `srow` affine.
+    srow_t: [f64; 3],
 }
 
-fn parse(path: &Path, b: &[u8]) -> Result<Volume> {
-    let h = parse_header(path, b)?;
+/// The version (the header's size) and byte order `sizeof_hdr` gives.
+fn version_of(path: &Path, b: &[u8]) -> Result<(usize, bool)> {
     let fmt = |m: String| Error::format(path, m);
-    let (dims, ty, offset) = (h.dims, h.ty, h.offset);
-    let expected = voxel_bytes(path, &h)?;
-    let available = b.len().saturating_sub(offset) as u64;
-    if b.len() < offset || available != expected {
-        return Err(fmt(size_mismatch_of(
-            &format!("voxel data after vox_offset {offset}"),
-            dims,
-            type_name(ty),
-            expected,
-            available,
-        )));
-    }
-    let data = h.samples(&b[offset..]);
-    let mut volume =
-        super::volume_from_samples(path, dims, h.volume_type(), data, h.spacing, h.origin)?;
-    volume.conversion = ty.conversion(type_name(ty));
-    Ok(volume)
-}
-
-/// Parses the header at the start of `b` (at least its 348 bytes).
-pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
-    let fmt = |m: String| Error::format(path, m);
-    if b.len() < HEADER_SIZE {
+    if b.len() < 4 {
         return Err(fmt(format!(
-            "not a NIfTI-1 file: {} bytes, shorter than the {HEADER_SIZE}-byte header",
+            "not a NIfTI file: {} bytes, shorter than the {HEADER_SIZE}-byte header",
             b.len()
         )));
     }
-    let size_le = i32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-    let size_be = i32::from_be_bytes([b[0], b[1], b[2], b[3]]);
-    let big = if size_le == HEADER_SIZE as i32 {
+    let w = [b[0], b[1], b[2], b[3]];
+    let (le, be) = (i32::from_le_bytes(w), i32::from_be_bytes(w));
+    for size in [HEADER_SIZE, HEADER_SIZE_2] {
+        if le == size as i32 {
+            return Ok((size, false));
+        }
+        if be == size as i32 {
+            return Ok((size, true));
+        }
+    }
+    Err(fmt(format!(
+        "not a NIfTI file: sizeof_hdr is {le} (must be 348, or 540 for NIfTI-2)"
+    )))
+}
+
+/// Parses the header at the start of `b` (all of its 348 or 540 bytes).
+fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
+    let fmt = |m: String| Error::format(path, m);
+    let (size, big) = version_of(path, b)?;
+    if b.len() < size {
+        return Err(fmt(format!(
+            "not a NIfTI file: {} bytes, shorter than the {size}-byte header",
+            b.len()
+        )));
+    }
+    let bytes = |o: usize, n: usize| {
+        let mut w = [0u8; 8];
+        w[..n].copy_from_slice(&b[o..o + n]);
+        if big {
+            w[..n].reverse();
+        }
+        w
+    };
+    let i16_at = |o: usize| {
+        let w = bytes(o, 2);
+        i16::from_le_bytes([w[0], w[1]])
+    };
+    let i32_at = |o: usize| {
+        let w = bytes(o, 4);
+        i32::from_le_bytes([w[0], w[1], w[2], w[3]])
+    };
+    let f32_at = |o: usize| f32::from_bits(i32_at(o) as u32) as f64;
+    let i64_at = |o: usize| i64::from_le_bytes(bytes(o, 8));
+    let f64_at = |o: usize| f64::from_le_bytes(bytes(o, 8));
+    let (magic, single, pair): (&[u8], &[u8], &[u8]) = if size == HEADER_SIZE {
+        (&b[344..348], b"n+1\0", b"ni1\0")
+    } else {
+        (&b[4..12], b"n+2\0\r\n\x1a\n", b"ni2\0\r\n\x1a\n")
+    };
+    let is_pair = if magic == single {
         false
-    } else if size_be == HEADER_SIZE as i32 {
+    } else if magic == pair {
         true
-    } else if size_le == 540 || size_be == 540 {
+    } else if size == HEADER_SIZE && magic == [0; 4] {
         return Err(fmt(
-            "NIfTI-2 files are not supported (sizeof_hdr 540)".into()
+            "an Analyze 7.5 header (no NIfTI magic): tetralod reads NIfTI-1 and NIfTI-2".into(),
         ));
     } else {
         return Err(fmt(format!(
-            "not a NIfTI-1 file: sizeof_hdr is {size_le} (must be 348)"
+            "not a NIfTI file: magic is {:?}, expected {:?} (a single file) or {:?} (a pair)",
+            String::from_utf8_lossy(magic),
+            String::from_utf8_lossy(single),
+            String::from_utf8_lossy(pair)
         )));
     };
-    let i16_at = |o: usize| {
-        let v = [b[o], b[o + 1]];
-        if big {
-            i16::from_be_bytes(v)
-        } else {
-            i16::from_le_bytes(v)
+    let fields = if size == HEADER_SIZE {
+        Fields {
+            datatype: i16_at(70),
+            dim: std::array::from_fn(|i| i16_at(40 + 2 * i) as i64),
+            pixdim: std::array::from_fn(|i| f32_at(80 + 4 * i)),
+            vox_offset: f32_at(108),
+            slope: f32_at(112),
+            inter: f32_at(116),
+            qform_code: i16_at(252) as i32,
+            sform_code: i16_at(254) as i32,
+            qoffset: [f32_at(268), f32_at(272), f32_at(276)],
+            srow_t: [f32_at(292), f32_at(308), f32_at(324)],
+        }
+    } else {
+        Fields {
+            datatype: i16_at(12),
+            dim: std::array::from_fn(|i| i64_at(16 + 8 * i)),
+            pixdim: std::array::from_fn(|i| f64_at(112 + 8 * i)),
+            vox_offset: i64_at(168) as f64,
+            slope: f64_at(176),
+            inter: f64_at(184),
+            qform_code: i32_at(344),
+            sform_code: i32_at(348),
+            qoffset: [f64_at(376), f64_at(384), f64_at(392)],
+            srow_t: [f64_at(424), f64_at(456), f64_at(488)],
         }
     };
-    let f32_at = |o: usize| {
-        let v = [b[o], b[o + 1], b[o + 2], b[o + 3]];
-        if big {
-            f32::from_be_bytes(v)
-        } else {
-            f32::from_le_bytes(v)
-        }
-    };
+    checked(path, fields, size, is_pair, big)
+}
 
-    let magic = &b[344..348];
-    match magic {
-        b"n+1\0" => {}
-        b"ni1\0" => {
-            return Err(fmt(
-                "magic `ni1`: the two-file (.hdr/.img) NIfTI-1 form is not supported; \
-                 only single-file `n+1` files are"
-                    .into(),
-            ))
-        }
-        _ => {
-            return Err(fmt(format!(
-                "not a NIfTI-1 single file: magic is {:?}, expected \"n+1\\0\"",
-                String::from_utf8_lossy(magic)
-            )))
-        }
-    }
-
-    let dim: Vec<i16> = (0..8).map(|i| i16_at(40 + 2 * i)).collect();
+/// The header `f` gives, checked.
+fn checked(path: &Path, f: Fields, size: usize, pair: bool, big: bool) -> Result<NiftiHeader> {
+    let fmt = |m: String| Error::format(path, m);
+    let dim = f.dim;
     let ndim = dim[0];
     if !(3..=7).contains(&ndim) || dim[4..=ndim as usize].iter().any(|&d| d != 1) {
         return Err(fmt(format!(
@@ -226,18 +217,16 @@ pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
              every extra dimension 1)"
         )));
     }
-    if dim[1..4].iter().any(|&d| d < 1) {
+    let sizes = [dim[1], dim[2], dim[3]].map(|d| usize::try_from(d).ok().filter(|&d| d >= 1));
+    let [Some(x), Some(y), Some(z)] = sizes else {
         return Err(fmt(format!(
             "field `dim`: sizes {} {} {} must be positive",
             dim[1], dim[2], dim[3]
         )));
-    }
-    let dims = [dim[1] as usize, dim[2] as usize, dim[3] as usize];
-
-    let datatype = i16_at(70);
-    let ty = match datatype {
+    };
+    let ty = match f.datatype {
         2 | 4 | 512 | 16 | 256 | 8 | 768 | 1024 | 1280 | 64 => {
-            super::disk_type::type_named(DATATYPES, datatype_name(datatype))
+            super::disk_type::type_named(DATATYPES, datatype_name(f.datatype))
                 .expect("a datatype of the table")
         }
         other => {
@@ -250,54 +239,48 @@ pub(crate) fn parse_header(path: &Path, b: &[u8]) -> Result<NiftiHeader> {
             )))
         }
     };
-
-    let mut spacing = [1.0f64; 3];
-    for (axis, s) in spacing.iter_mut().enumerate() {
-        let p = (f32_at(76 + 4 * (axis + 1)) as f64).abs();
+    let spacing = f.pixdim.map(|p| {
+        let p = p.abs();
         if p.is_finite() && p > 0.0 {
-            *s = p;
+            p
+        } else {
+            1.0
         }
-    }
-
-    let vox_offset = f32_at(108);
-    // Below 2^53 the offset converts to a byte count exactly.
-    let addressable = vox_offset < (1u64 << 53) as f32;
-    if !(vox_offset >= HEADER_SIZE as f32 && addressable && vox_offset.fract() == 0.0) {
+    });
+    // A single file's data follow its header; a pair's start anywhere in
+    // the image file. Below 2^53 the offset converts to a byte count exactly.
+    let least = if pair { 0 } else { size };
+    let v = f.vox_offset;
+    if !(v >= least as f64 && v < (1u64 << 53) as f64 && v.fract() == 0.0) {
         return Err(fmt(format!(
-            "field `vox_offset`: {vox_offset:e} must be a whole number from {HEADER_SIZE} to 2^53"
+            "field `vox_offset`: {:e} must be a whole number from {least} to 2^53",
+            v as f32
         )));
     }
-    let offset = vox_offset as usize;
-
-    let slope = f32_at(112) as f64;
-    let inter = f32_at(116) as f64;
-    let scale = slope.is_finite() && slope != 0.0 && !(slope == 1.0 && inter == 0.0);
-    if scale && !inter.is_finite() {
-        return Err(fmt(format!("field `scl_inter`: {inter} is not finite")));
+    let scale = f.slope.is_finite() && f.slope != 0.0 && !(f.slope == 1.0 && f.inter == 0.0);
+    if scale && !f.inter.is_finite() {
+        return Err(fmt(format!("field `scl_inter`: {} is not finite", f.inter)));
     }
-
-    let qform_code = i16_at(252);
-    let sform_code = i16_at(254);
-    let origin = if qform_code > 0 {
-        [f32_at(268), f32_at(272), f32_at(276)]
-    } else if sform_code > 0 {
-        [f32_at(280 + 12), f32_at(296 + 12), f32_at(312 + 12)]
+    let origin = if f.qform_code > 0 {
+        f.qoffset
+    } else if f.sform_code > 0 {
+        f.srow_t
     } else {
         [0.0; 3]
     };
-    let origin = origin.map(|c| c as f64);
     if origin.iter().any(|c| !c.is_finite()) {
         return Err(fmt(format!("origin {origin:?} is not finite")));
     }
-
     Ok(NiftiHeader {
-        dims,
+        size,
+        pair,
+        dims: [x, y, z],
         ty,
         big_endian: big,
         spacing,
         origin,
-        offset,
-        scale: scale.then_some((slope, inter)),
+        offset: v as u64,
+        scale: scale.then_some((f.slope, f.inter)),
     })
 }
 
@@ -324,40 +307,106 @@ fn datatype_name(code: i16) -> &'static str {
     }
 }
 
-/// Opens the voxels of a `.nii` or `.nii.gz` file as a stream, reading only
-/// its header. An uncompressed file is checked for its exact size here, a
+/// The header and image files of `path`: a single file is both (no image
+/// file); a pair's `.hdr` and `.img` (either gzipped, the other found
+/// beside it under the same stem).
+fn pair_files(path: &Path) -> (PathBuf, Option<PathBuf>) {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let lower = name.to_ascii_lowercase();
+    let base = lower.strip_suffix(".gz").unwrap_or(&lower);
+    let (is_header, is_image) = (base.ends_with(".hdr"), base.ends_with(".img"));
+    if !is_header && !is_image {
+        return (path.to_path_buf(), None);
+    }
+    let stem = &name[..base.len() - 4];
+    let beside = |ext: &str| {
+        let names = [
+            format!("{stem}{ext}"),
+            format!("{stem}{ext}.gz"),
+            format!("{stem}{}", ext.to_ascii_uppercase()),
+        ];
+        let found = names
+            .iter()
+            .map(|n| path.with_file_name(n))
+            .find(|p| p.is_file());
+        found.unwrap_or_else(|| path.with_file_name(format!("{stem}{ext}")))
+    };
+    if is_header {
+        (path.to_path_buf(), Some(beside(".img")))
+    } else {
+        (beside(".hdr"), Some(path.to_path_buf()))
+    }
+}
+
+/// Opens the voxels of a NIfTI volume as a stream, reading only its header.
+/// An uncompressed data file is checked for its exact size here, a
 /// compressed one as it is read ([`crate::store::streaming::FileSlices`]).
-pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
-    let (mut reader, compressed, file_len) = super::open_maybe_gzip(path)?;
-    let gz = |e| super::gzip_read_error(path, compressed, e);
-    let mut header = Vec::with_capacity(HEADER_SIZE);
+pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
+    let (header_path, image) = pair_files(path);
+    let (mut reader, gzipped, length) = super::open_maybe_gzip(&header_path)?;
+    let gz = |e| super::gzip_read_error(&header_path, gzipped, e);
+    let mut head = Vec::with_capacity(HEADER_SIZE_2);
     (&mut reader)
         .take(HEADER_SIZE as u64)
-        .read_to_end(&mut header)
+        .read_to_end(&mut head)
         .map_err(gz)?;
-    let h = parse_header(path, &header)?;
-    let expected = voxel_bytes(path, &h)?;
+    if version_of(&header_path, &head)?.0 == HEADER_SIZE_2 {
+        (&mut reader)
+            .take((HEADER_SIZE_2 - HEADER_SIZE) as u64)
+            .read_to_end(&mut head)
+            .map_err(gz)?;
+    }
+    let h = parse_header(&header_path, &head)?;
+    // The data: after the header, or the pair's image file.
+    let (data_path, mut reader, gzipped, length, skip) = match (h.pair, image) {
+        (false, None) => (
+            header_path.clone(),
+            reader,
+            gzipped,
+            length,
+            h.offset - h.size as u64,
+        ),
+        (true, Some(img)) => {
+            let (r, g, l) = super::open_maybe_gzip(&img)?;
+            (img, r, g, l, h.offset)
+        }
+        (true, None) => {
+            return Err(Error::format(
+                &header_path,
+                "the header of a NIfTI pair (magic `ni1`/`ni2`): name its .hdr or .img file",
+            ))
+        }
+        (false, Some(_)) => {
+            return Err(Error::format(
+                &header_path,
+                "a single-file NIfTI header (magic `n+1`/`n+2`) in a .hdr/.img file",
+            ))
+        }
+    };
+    byte_count(&data_path, h.dims, h.ty.volume_type())?;
+    let expected = h.dims.iter().map(|&n| n as u64).product::<u64>() * h.ty.bytes() as u64;
     let name = type_name(h.ty);
     let what = format!("voxel data after vox_offset {}", h.offset);
-    if !compressed {
-        let available = file_len.saturating_sub(h.offset as u64);
-        if file_len < h.offset as u64 || available != expected {
-            return Err(Error::format(
-                path,
-                size_mismatch_of(&what, h.dims, name, expected, available),
-            ));
+    if !gzipped {
+        let available = length.saturating_sub(h.offset);
+        if length < h.offset || available != expected {
+            let m = size_mismatch_of(&what, h.dims, name, expected, available);
+            return Err(Error::format(&data_path, m));
         }
     }
-    let gap = (h.offset - HEADER_SIZE) as u64;
-    let skipped = std::io::copy(&mut (&mut reader).take(gap), &mut std::io::sink()).map_err(gz)?;
-    if skipped < gap {
+    let gz = |e| super::gzip_read_error(&data_path, gzipped, e);
+    let skipped = std::io::copy(&mut (&mut reader).take(skip), &mut std::io::sink()).map_err(gz)?;
+    if skipped < skip {
         return Err(Error::format(
-            path,
+            &data_path,
             size_mismatch_of(&what, h.dims, name, expected, 0),
         ));
     }
     let samples = TypedSamples {
-        data_path: path.to_path_buf(),
+        data_path,
         dims: h.dims,
         ty: h.ty,
         type_name: name,
@@ -365,7 +414,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<super::SampleStream> {
         spacing: h.spacing,
         origin: h.origin,
         scale: h.scale,
-        compressed,
+        compressed: gzipped,
         what,
     };
     Ok(typed_stream(reader, samples))
