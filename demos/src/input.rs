@@ -250,16 +250,22 @@ impl InputArgs {
     /// The input as an encoded volume: a store as read, a volume encoded in
     /// memory (printing the octaves chosen).
     pub fn open_encoded(&self, quiet: bool) -> Result<EncodedVolume> {
+        self.open_encoded_noting(quiet).map(|(e, _)| e)
+    }
+
+    /// [`InputArgs::open_encoded`], with how a volume file's samples were
+    /// converted, if they were.
+    pub fn open_encoded_noting(&self, quiet: bool) -> Result<(EncodedVolume, Option<String>)> {
         match self.open()? {
             Source::Store(e) => {
                 self.check_store_octaves(&e)?;
-                Ok(*e)
+                Ok((*e, None))
             }
-            Source::Volume(v) => self.name_errors(crate::commands::encode::encode_with_progress(
-                &v,
-                self.octaves,
-                quiet,
-            )),
+            Source::Volume(v) => {
+                let encode = crate::commands::encode::encode_with_progress;
+                let e = self.name_errors(encode(&v, self.octaves, quiet))?;
+                Ok((e, v.conversion))
+            }
         }
     }
 

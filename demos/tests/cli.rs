@@ -745,3 +745,41 @@ fn extract_and_render_from_disk_with_a_small_cache_give_the_in_memory_results() 
         "give a store as the input",
     );
 }
+
+/// `info` on a volume file whose samples are converted (a NumPy float64
+/// array) says how, in its text and its JSON; on one read as it is, says
+/// nothing.
+#[test]
+fn info_says_how_samples_were_converted() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let npy = |descr: &str, data: &[u8]| {
+        let mut dict =
+            format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': (2, 3, 4), }}");
+        dict += &" ".repeat(128 - 10 - dict.len() - 1);
+        dict.push('\n');
+        let mut f = b"\x93NUMPY\x01\x00".to_vec();
+        f.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        f.extend_from_slice(dict.as_bytes());
+        f.extend_from_slice(data);
+        f
+    };
+    let doubles: Vec<u8> = (0..24)
+        .flat_map(|i| (i as f64 * 0.5).to_le_bytes())
+        .collect();
+    std::fs::write(d.join("d.npy"), npy("<f8", &doubles)).unwrap();
+    std::fs::write(d.join("b.npy"), npy("|u1", &[9u8; 24])).unwrap();
+    let info = ok_json(&["info", "d.npy", "--json"], d);
+    let note = info["conversion"].as_str().unwrap_or_default();
+    assert!(
+        note.contains("float64 samples are read as float32"),
+        "{info}"
+    );
+    assert_eq!(info["dims"], serde_json::json!([4, 3, 2]));
+    let text = tetralod(&["info", "d.npy"], d);
+    assert!(
+        String::from_utf8_lossy(&text.stdout).contains("samples:      float64 samples are read")
+    );
+    let info = ok_json(&["info", "b.npy", "--json"], d);
+    assert!(info["conversion"].is_null(), "{info}");
+}

@@ -40,6 +40,9 @@ struct Info {
     file_bytes: Option<u64>,
     /// Payload bytes per original voxel.
     bytes_per_voxel: f64,
+    /// How a volume file's samples became the volume's, when they were
+    /// converted (e.g. float64 read as float32).
+    conversion: Option<String>,
 }
 
 #[derive(serde::Serialize)]
@@ -105,10 +108,11 @@ pub fn run(args: Args) -> Result<()> {
                     h.levels.iter().map(|l| l.bytes + l.meta_bytes).sum(),
                     h.dims,
                 ),
+                conversion: None,
             }
         }
         None => {
-            let e = args.input.open_encoded(args.json)?;
+            let (e, conversion) = args.input.open_encoded_noting(args.json)?;
             let l = e.lattice;
             let levels: Vec<LevelRow> = (0..=l.finest_level())
                 .map(|level| {
@@ -140,6 +144,7 @@ pub fn run(args: Args) -> Result<()> {
                 levels,
                 file_bytes: None,
                 bytes_per_voxel: per_voxel(payload, l.dims),
+                conversion,
             }
         }
     };
@@ -166,6 +171,9 @@ pub fn run(args: Args) -> Result<()> {
         "value range:  {} … {}",
         info.value_range[0], info.value_range[1]
     ));
+    if let Some(c) = &info.conversion {
+        report.say(format!("samples:      {c}"));
+    }
     report.say("level   vertices        bytes   meta bytes  bytes/vertex");
     for r in &info.levels {
         report.say(format!(
