@@ -1,4 +1,4 @@
-//! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI-1,
+//! Volume input (and the simple volume outputs): raw binary, NRRD, NIfTI,
 //! MetaImage, legacy VTK, VTK XML images, NumPy, MRC/CCP4 maps, TIFF
 //! stacks, Zarr arrays and DICOM series.
 //!

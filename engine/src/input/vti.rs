@@ -559,6 +559,8 @@ struct Blocks {
     staged: Vec<u8>,
     at: usize,
     path: PathBuf,
+    /// The zlib state, reset for each block.
+    zlib: flate2::Decompress,
 }
 
 impl Blocks {
@@ -616,6 +618,7 @@ impl Blocks {
             staged: Vec::new(),
             at: 0,
             path: path.to_path_buf(),
+            zlib: flate2::Decompress::new(true),
         })
     }
 
@@ -640,7 +643,8 @@ impl Blocks {
         self.staged.resize(size, 0);
         let got = match self.compressor {
             Compressor::Zlib => {
-                let mut z = flate2::Decompress::new(true);
+                let z = &mut self.zlib;
+                z.reset(true);
                 let status = z.decompress(
                     &self.packed,
                     &mut self.staged,

@@ -1,13 +1,13 @@
 //! Volume files read one z-slice at a time for the streamed encoder: raw
-//! and gzip NRRD (attached or detached data), NIfTI-1 (`.nii`, `.nii.gz`),
-//! MetaImage (`.mha`, `.mhd`; raw or zlib), binary legacy VTK (`.vtk`),
-//! VTK XML images (`.vti`; raw or base64, zlib or LZ4), NumPy arrays
-//! (`.npy`), MRC maps (`.mrc`, `.map`, …; plain or gzip),
-//! TIFF stacks (a page decoded at a time), DICOM series (a file at a time)
-//! and Zarr arrays (a z-slab of chunks at a time, at most an eighth of the
-//! memory limit), through a
-//! streaming decompressor where the data are compressed. Only the header
-//! and one slice (or slab) are ever in memory.
+//! and gzip NRRD (attached or detached data), NIfTI (`.nii`, `.nii.gz`,
+//! `.hdr`/`.img` pairs), MetaImage (`.mha`, `.mhd`; raw or zlib), binary
+//! legacy VTK (`.vtk`), VTK XML images (`.vti`; raw or base64, zlib or
+//! LZ4), NumPy arrays (`.npy`), MRC maps (`.mrc`, `.map`, …; plain or
+//! gzip), TIFF stacks (a page decoded at a time), DICOM series (a file at
+//! a time) and Zarr arrays (a z-slab of chunks at a time, at most an eighth
+//! of the memory limit), through a streaming decompressor where the data
+//! are compressed. Only the header and one slice (or slab) are ever in
+//! memory.
 //!
 //! The checks are those of the whole-file readers ([`crate::input`]): exact
 //! sizes (an uncompressed file before anything is read; a compressed stream
@@ -22,8 +22,8 @@ use crate::input::{size_mismatch, ArraySelection, Format, SampleStream};
 use std::io::Read;
 use std::path::Path;
 
-/// The slices of a NRRD, NIfTI or TIFF file (or folder of TIFF slices), of
-/// a DICOM series, or of a Zarr array.
+/// The slices of a volume file (or folder of TIFF slices), of a DICOM
+/// series, or of a Zarr array.
 pub struct FileSlices {
     stream: SampleStream,
     z: usize,
@@ -31,10 +31,9 @@ pub struct FileSlices {
 }
 
 impl FileSlices {
-    /// Opens `path` (NRRD, NIfTI, TIFF, DICOM or Zarr by name, see
-    /// [`crate::input::Format`]) for reading slice by slice. `Ok(None)` when
-    /// its data cannot be streamed (ascii NRRD or VTK): read it whole
-    /// instead.
+    /// Opens `path` (any format [`crate::input::Format`] names) for reading
+    /// slice by slice. `Ok(None)` when its data cannot be streamed (ASCII
+    /// NRRD, VTK or VTK XML data): read it whole instead.
     pub fn open(path: &Path) -> Result<Option<Self>> {
         Self::open_with(
             path,
