@@ -4,8 +4,8 @@
 //! MetaImage against its NIfTI; refusals naming the file.
 
 use super::{
-    assert_format_error, check_placed, encode, in_memory_store, open_both_ways, open_checked,
-    streamed_store, values, write, zlib, MNI,
+    assert_format_error, check_placed, encode, file_types, in_memory_store, open_both_ways,
+    open_checked, streamed_store, values, write, zlib, MNI,
 };
 use std::path::Path;
 use tetralod::{open_volume, ArraySelection, Error, SampleType};
@@ -221,84 +221,29 @@ fn metaimage_refusals_name_the_file() {
     assert_format_error(open_checked(&p).unwrap_err(), "int64.mha", &["ElementType"]);
 }
 
-/// `MET_CHAR` reads as i16 exactly, `MET_INT`, `MET_UINT` and `MET_DOUBLE`
-/// as the nearest f32, in either byte order, raw and compressed, whole and
-/// streamed, with a note saying so; sizes are the file's own; a double
-/// beyond f32's range is refused.
+/// `MET_CHAR` reads as i16 exactly, `MET_INT`, `MET_UINT`, `MET_LONG_LONG`,
+/// `MET_ULONG_LONG` and `MET_DOUBLE` as the nearest f32, in either byte
+/// order, raw and compressed, whole and streamed, with a note saying so;
+/// sizes are the file's own; a double beyond f32's range is refused.
 #[test]
 fn metaimage_converted_types() {
     let dir = tempfile::tempdir().unwrap();
     let dims = [3, 4, 5];
     let n = 60;
-    type Case = (
-        &'static str,
-        usize,
-        SampleType,
-        Vec<f32>,
-        fn(usize, bool) -> Vec<u8>,
-    );
-    let cases: [Case; 4] = [
-        (
-            "MET_CHAR",
-            1,
-            SampleType::I16,
-            (0..n).map(|i| (i as i32 * 37 % 256 - 128) as f32).collect(),
-            |i, _| vec![((i as i32 * 37 % 256) - 128) as i8 as u8],
-        ),
-        (
-            "MET_INT",
-            4,
-            SampleType::F32,
-            (0..n)
-                .map(|i| ((i as i64 * 7_654_321) - 200_000_000) as f32)
-                .collect(),
-            |i, big| {
-                let v = (i as i64 * 7_654_321 - 200_000_000) as i32;
-                if big {
-                    v.to_be_bytes()
-                } else {
-                    v.to_le_bytes()
-                }
-                .to_vec()
-            },
-        ),
-        (
-            "MET_UINT",
-            4,
-            SampleType::F32,
-            (0..n)
-                .map(|i| (i as u64 * 71_234_567) as u32 as f32)
-                .collect(),
-            |i, big| {
-                let v = (i as u64 * 71_234_567) as u32;
-                if big {
-                    v.to_be_bytes()
-                } else {
-                    v.to_le_bytes()
-                }
-                .to_vec()
-            },
-        ),
-        (
-            "MET_DOUBLE",
-            8,
-            SampleType::F32,
-            (0..n).map(|i| (i as f64 * 0.1 - 2.0) as f32).collect(),
-            |i, big| {
-                let v = i as f64 * 0.1 - 2.0;
-                if big {
-                    v.to_be_bytes()
-                } else {
-                    v.to_le_bytes()
-                }
-                .to_vec()
-            },
-        ),
+    let names = [
+        ("i8", "MET_CHAR"),
+        ("i32", "MET_INT"),
+        ("u32", "MET_UINT"),
+        ("i64", "MET_LONG_LONG"),
+        ("u64", "MET_ULONG_LONG"),
+        ("f64", "MET_DOUBLE"),
     ];
-    for (met, size, ty, want, bytes_of) in cases {
+    for t in file_types(n) {
+        let Some(&(_, met)) = names.iter().find(|m| m.0 == t.key) else {
+            continue;
+        };
         for big in [false, true] {
-            let bytes: Vec<u8> = (0..n).flat_map(|i| bytes_of(i, big)).collect();
-            assert_eq!(bytes.len(), n * size);
+            let bytes = t.samples(big);
             let head = |extra: &str| {
                 header(SampleType::U8, dims, extra, "LOCAL")
                     .replace("MET_UCHAR", met)
@@ -315,7 +260,7 @@ fn metaimage_converted_types() {
                 });
                 let p = write(dir.path(), &format!("{met}_{big}_{compressed}.mha"), &f);
                 let v = open_checked(&p).unwrap();
-                check_placed(&v, ty, dims, &want);
+                check_placed(&v, t.volume, dims, &t.want());
                 let note = v.conversion.unwrap_or_default();
                 assert!(note.contains(met), "{met}: {note:?}");
             }
@@ -325,7 +270,7 @@ fn metaimage_converted_types() {
                 let mut f = head(extra);
                 f.extend_from_slice(&zlib(&bytes[..bytes.len() - 1]));
                 let p = write(dir.path(), &format!("{met}_cut.mha"), &f);
-                let want_bytes = (n * size).to_string();
+                let want_bytes = bytes.len().to_string();
                 assert_format_error(
                     open_checked(&p).unwrap_err(),
                     "cut.mha",

@@ -10,7 +10,8 @@
 //! - `ObjectType` (`Image` when given), `NDims` (3), `DimSize` (x y z);
 //! - `ElementType`: `MET_UCHAR` (u8), `MET_SHORT` (i16), `MET_USHORT` (u16)
 //!   and `MET_FLOAT` (f32) as they are; `MET_CHAR` read as i16 (exactly),
-//!   `MET_INT`, `MET_UINT` and `MET_DOUBLE` as f32 (rounded to the nearest,
+//!   `MET_INT`, `MET_UINT`, `MET_LONG_LONG`, `MET_ULONG_LONG` and
+//!   `MET_DOUBLE` as f32 (rounded to the nearest,
 //!   [`Volume::conversion`] says so; a double beyond f32's range is refused
 //!   as non-finite); `ElementNumberOfChannels` 1 when given;
 //! - `BinaryDataByteOrderMSB` or `ElementByteOrderMSB` (`True`: big endian;
@@ -27,7 +28,8 @@
 //! `TransformMatrix`, `AnatomicalOrientation` and the other fields are
 //! ignored: the voxels keep the file's order (no reorientation), as for
 //! NIfTI. ASCII data (`BinaryData = False`), vector images, other types
-//! (64-bit integers) and dimensions, and slices split over several files
+//! (`MET_LONG`, whose size depends on the writer's platform) and
+//! dimensions, and slices split over several files
 //! (`LIST` or a file pattern) are [`Error::Format`] errors naming the file
 //! and the field.
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
@@ -51,7 +53,7 @@ pub fn read_metaimage_with(path: &Path, data_anywhere: bool) -> Result<Volume> {
 }
 
 /// The types of `ElementType` tetralod reads.
-const ELEMENT_TYPES: [(&str, DiskType); 8] = [
+const ELEMENT_TYPES: [(&str, DiskType); 10] = [
     ("MET_UCHAR", DiskType::Sample(SampleType::U8)),
     ("MET_SHORT", DiskType::Sample(SampleType::I16)),
     ("MET_USHORT", DiskType::Sample(SampleType::U16)),
@@ -59,6 +61,8 @@ const ELEMENT_TYPES: [(&str, DiskType); 8] = [
     ("MET_CHAR", DiskType::I8),
     ("MET_INT", DiskType::I32),
     ("MET_UINT", DiskType::U32),
+    ("MET_LONG_LONG", DiskType::I64),
+    ("MET_ULONG_LONG", DiskType::U64),
     ("MET_DOUBLE", DiskType::F64),
 ];
 
@@ -94,7 +98,8 @@ struct MetaHeader {
 }
 
 const UNSUPPORTED_TYPE: &str = "unsupported; supported are MET_UCHAR, MET_CHAR, MET_SHORT, \
-     MET_USHORT, MET_FLOAT, and MET_INT, MET_UINT and MET_DOUBLE read as float32";
+     MET_USHORT, MET_FLOAT, and MET_INT, MET_UINT, MET_LONG_LONG, MET_ULONG_LONG and MET_DOUBLE \
+     read as float32";
 
 /// Parses the header at the start of `bytes` (the beginning of the file at
 /// `path`, through the `ElementDataFile` line if the file has one).
