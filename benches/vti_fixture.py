@@ -11,7 +11,9 @@ f32 and f64 point scalars with a spacing and an origin (an extent not
 starting at 0, a second point array and cell data beside them) in every
 mode the writer has: ASCII, inline binary, appended raw and appended
 base64; uncompressed, zlib and LZ4 (blocks of 32 KiB, so that the larger
-images span several); UInt32 and UInt64 headers; little- and big-endian.
+images span several); UInt32 and UInt64 headers; little- and big-endian;
+and `.pvti` images of VTK's analytic wavelet in 4 and 8 pieces with
+ghost points (`vtkXMLPImageDataWriter`).
 Beside each, the samples tetralod must read as little-endian f32, x fastest
 (`NAME.f32`). With `--tetralod`, each file is described (`info --json`),
 encoded losslessly (`--integer`, or f32 for data read as float) in memory
@@ -102,6 +104,42 @@ def files(out):
             write(image(data, spacing, origin), os.path.join(out, name), mode, encode,
                   compressor, wide, big)
             cases.append((name, data, spacing, first))
+    return cases + piece_files(out)
+
+
+def write_pieces(source, path, pieces, encode, compressor):
+    w = vtk.vtkXMLPImageDataWriter()
+    w.SetInputConnection(source.GetOutputPort())
+    w.SetFileName(path)
+    w.SetNumberOfPieces(pieces)
+    w.SetStartPiece(0)
+    w.SetEndPiece(pieces - 1)
+    w.SetGhostLevel(1)
+    w.SetEncodeAppendedData(encode)
+    getattr(w, "SetCompressorTypeTo" + compressor)()
+    assert w.Write() == 1, path
+
+
+def piece_files(out):
+    """`.pvti` images of 4 and 8 pieces (ghost level 1), appended raw and
+    base64, zlib and LZ4, of VTK's analytic wavelet (float32, spacing 1,
+    origin 0): a source that makes each piece's extent on request, so the
+    pieces are parts of the image, not copies of it."""
+    from vtk.util.numpy_support import vtk_to_numpy
+    cases = []
+    extent = (START[0], START[0] + 28, START[1], START[1] + 22, START[2], START[2] + 16)
+    wavelet = vtk.vtkRTAnalyticSource()
+    wavelet.SetWholeExtent(*extent)
+    wavelet.Update()
+    whole = wavelet.GetOutput().GetPointData().GetScalars()
+    data = vtk_to_numpy(whole).reshape(17, 23, 29).astype(np.float32)
+    for pieces, encode, compressor in [(4, False, "ZLib"), (8, True, "LZ4")]:
+        name = f"wavelet_{pieces}.pvti"
+        write_pieces(wavelet, os.path.join(out, name), pieces, encode, compressor)
+        with open(os.path.join(out, name)) as f:
+            whole_extent = f'<Piece Extent="{" ".join(map(str, extent))}"'
+            assert whole_extent not in f.read(), f"{name}: a piece is the whole image"
+        cases.append((name, data, [1.0, 1.0, 1.0], [float(k) for k in START]))
     return cases
 
 

@@ -12,7 +12,7 @@ cd "$(dirname "$0")"
 secs=${1:?usage: fuzz/run.sh SECONDS [TARGET …]}
 shift
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(nrrd metaimage vtk vti npy mrc nifti tiff dicom zarr raw store camera_json flight_path viewer_script ply)
+[ ${#targets[@]} -gt 0 ] || targets=(nrrd metaimage vtk vti pvti npy mrc nifti tiff dicom zarr raw store camera_json flight_path viewer_script ply)
 # The harnesses write each input to a scratch file: in memory where there is
 # a tmpfs.
 if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ]; then export TMPDIR=/dev/shm; fi

@@ -88,6 +88,18 @@ def mrc():
     put("mrc", "gzip", gzip.compress(map_file(0, bytes(range(8)))))
 
 
+def pvti():
+    # The pieces a.vti (x 0..1) and b.vti (x 1..3) the target writes beside it.
+    head = (b'<?xml version="1.0"?>\n<VTKFile type="PImageData" version="0.1">\n'
+            b'<PImageData WholeExtent="0 3 0 1 0 1" GhostLevel="1" Origin="0 0 0" '
+            b'Spacing="1 1 1">\n<PPointData><PDataArray type="UInt16" Name="v"/></PPointData>\n')
+    pieces = (b'<Piece Extent="0 1 0 1 0 1" Source="a.vti"/>\n'
+              b'<Piece Extent="1 3 0 1 0 1" Source="b.vti"/>\n')
+    put("pvti", "two", head + pieces + b"</PImageData>\n</VTKFile>\n")
+    put("pvti", "one", head.replace(b"0 3 0 1", b"0 1 0 1") + pieces.split(b"\n")[0]
+        + b"\n</PImageData>\n</VTKFile>\n")
+
+
 def npy():
     def save(descr, shape, body, fortran=False, version=1):
         d = "{'descr': '%s', 'fortran_order': %s, 'shape': %s, }" % (descr, fortran, shape)
@@ -283,6 +295,6 @@ def store(binary):
         put("ply", "binary", open(out, "rb").read())
 
 
-nrrd(); metaimage(); vtk(); vti(); npy(); mrc(); nifti(); tiff(); dicom(); zarr(); small()
+nrrd(); metaimage(); vtk(); vti(); pvti(); npy(); mrc(); nifti(); tiff(); dicom(); zarr(); small()
 if len(sys.argv) > 1:
     store(sys.argv[1])

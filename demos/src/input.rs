@@ -12,7 +12,7 @@ use tetralod::{EncodedVolume, Error, Result, SampleType, Volume};
 #[derive(clap::Args, Clone, Debug)]
 pub struct InputArgs {
     /// Input: a .tlod store, or a volume (.nrrd, .nhdr, .nii, .nii.gz, a
-    /// .hdr/.img pair, .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .ccp4,
+    /// .hdr/.img pair, .mha, .mhd, .vtk, .vti, .pvti, .npy, .mrc, .map, .ccp4,
     /// .rec, a multi-page .tif/.tiff, a folder of TIFF slices, a Zarr or
     /// OME-Zarr folder, a folder of DICOM files or one of them, or raw with
     /// --dims and --type).
@@ -52,9 +52,9 @@ pub struct InputArgs {
     /// folder holds several.
     #[arg(long)]
     pub series: Option<String>,
-    /// NRRD and MetaImage input: read a detached data file outside the
-    /// header's folder (refused by default: a header can name any file you
-    /// can read).
+    /// NRRD, MetaImage and .pvti input: read a detached data file (or a
+    /// piece) outside the header's folder (refused by default: a header can
+    /// name any file you can read).
     #[arg(long)]
     pub data_anywhere: bool,
 }

@@ -859,8 +859,8 @@ fn rms<'py>(
 }
 
 /// Opens `path`: a tetralod store (.tlod), or a volume file the engine
-/// reads (NRRD, NIfTI, MetaImage, legacy VTK, VTK XML .vti, NumPy .npy,
-/// MRC, TIFF, Zarr, DICOM), encoded in memory; samples converted on the way (32- and 64-bit
+/// reads (NRRD, NIfTI, MetaImage, legacy VTK, VTK XML .vti and .pvti,
+/// NumPy .npy, MRC, TIFF, Zarr, DICOM), encoded in memory; samples converted on the way (32- and 64-bit
 /// integers, float16 and float64 as float32, int8 as int16) raise a
 /// `UserWarning` saying so.
 #[pyfunction]
@@ -889,7 +889,7 @@ fn open_path(path: &Path) -> tetralod::Result<(Store, Option<String>)> {
         return Err(Error::Format {
             path: path.to_path_buf(),
             message: "neither a tetralod store nor a volume file tetralod reads \
-                      (.nrrd, .nhdr, .nii, .nii.gz, .hdr/.img, .mha, .mhd, .vtk, .vti, .npy, .mrc, .map, .tif, .tiff, .dcm, a folder of TIFF or DICOM \
+                      (.nrrd, .nhdr, .nii, .nii.gz, .hdr/.img, .mha, .mhd, .vtk, .vti, .pvti, .npy, .mrc, .map, .tif, .tiff, .dcm, a folder of TIFF or DICOM \
                       slices, Zarr); \
                       read raw samples with numpy and pass the array to tetralod.encode"
                 .into(),

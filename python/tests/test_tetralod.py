@@ -375,6 +375,30 @@ def test_open_reads_vtk_xml_images(tmp_path):
     np.testing.assert_array_equal(store.volume(), a)
 
 
+def test_open_reads_vtk_xml_images_in_pieces(tmp_path):
+    a = (np.arange(3 * 4 * 6, dtype=np.int16) * 11 - 300).reshape(3, 4, 6)
+
+    def piece(x0, x1):
+        part = np.ascontiguousarray(a[:, :, x0:x1 + 1])
+        extent = f"{x0} {x1} 0 3 0 2".encode()
+        return (b'<VTKFile type="ImageData" byte_order="LittleEndian"><ImageData WholeExtent="'
+                + extent + b'"><Piece Extent="' + extent + b'"><PointData Scalars="v">'
+                b'<DataArray type="Int16" Name="v" format="appended" offset="0"/></PointData>'
+                b'</Piece></ImageData><AppendedData encoding="raw">_'
+                + np.uint32(part.nbytes).tobytes() + part.tobytes()
+                + b"</AppendedData></VTKFile>")
+    (tmp_path / "left.vti").write_bytes(piece(0, 3))  # x 3 is a ghost point
+    (tmp_path / "right.vti").write_bytes(piece(3, 5))
+    path = tmp_path / "image.pvti"
+    path.write_text('<VTKFile type="PImageData"><PImageData WholeExtent="0 5 0 3 0 2" '
+                    'Origin="0 0 0" Spacing="1 1 1">'
+                    '<Piece Extent="0 3 0 3 0 2" Source="left.vti"/>'
+                    '<Piece Extent="3 5 0 3 0 2" Source="right.vti"/></PImageData></VTKFile>')
+    store = tetralod.open(path)
+    assert store.shape == (3, 4, 6) and store.dtype == "int16"
+    np.testing.assert_array_equal(store.volume(), a)
+
+
 def test_open_reads_mrc_maps(tmp_path):
     import gzip
     a = (np.arange(4 * 5 * 6, dtype=np.float32) * 0.25 - 3).reshape(4, 5, 6)

@@ -475,3 +475,158 @@ fn vti_refusals_name_the_file() {
     );
     assert_format_error(open_checked(&p).unwrap_err(), "many.vti", &["too long"]);
 }
+
+/// A `.pvti` header of the image of extent `whole` in `pieces` (extent,
+/// source).
+fn pvti(whole: [i64; 6], pieces: &[([i64; 6], String)]) -> String {
+    let e = |x: &[i64; 6]| x.map(|v| v.to_string()).join(" ");
+    let mut f = format!(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PImageData\" version=\"0.1\">\n\
+         <PImageData WholeExtent=\"{}\" GhostLevel=\"1\" Origin=\"-1.5 2 30\" Spacing=\"0.5 0.75 2\">\n\
+         <PPointData Scalars=\"values\"><PDataArray type=\"UInt16\" Name=\"values\"/></PPointData>\n",
+        e(&whole)
+    );
+    for (extent, source) in pieces {
+        f += &format!("<Piece Extent=\"{}\" Source=\"{source}\"/>\n", e(extent));
+    }
+    f + "</PImageData>\n</VTKFile>\n"
+}
+
+/// The image of extent `whole` cut into overlapping pieces (ghost points
+/// one sample deep, along every axis), each written as its own `.vti` in a
+/// layout and compression of its own: read whole and slice by slice, the
+/// `.pvti` gives the image.
+#[test]
+fn pvti_pieces_make_the_image() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("parts")).unwrap();
+    let whole = [2i64, 10, -1, 5, 0, 4];
+    let dims = [9usize, 7, 5];
+    let value = |x: i64, y: i64, z: i64| ((x * 7 + y * 131 + z * 1009) % 65536) as u16;
+    let want: Vec<f32> = (0..5)
+        .flat_map(|z| (-1..6).flat_map(move |y| (2..11).map(move |x| value(x, y, z) as f32)))
+        .collect();
+    let splits = |lo: i64, hi: i64, at: i64| [[lo, at + 1], [at, hi]];
+    let options = [
+        PLAIN,
+        Options {
+            compression: Compression::Zlib,
+            block: 16,
+            ..PLAIN
+        },
+        Options {
+            layout: Layout::Binary,
+            compression: Compression::Lz4,
+            ..PLAIN
+        },
+        Options {
+            layout: Layout::AppendedBase64,
+            ..PLAIN
+        },
+    ];
+    let mut pieces = Vec::new();
+    for (k, ((xs, ys), zs)) in splits(2, 10, 5)
+        .into_iter()
+        .flat_map(|x| splits(-1, 5, 2).into_iter().map(move |y| (x, y)))
+        .flat_map(|xy| splits(0, 4, 2).into_iter().map(move |z| (xy, z)))
+        .enumerate()
+    {
+        let extent = [xs[0], xs[1], ys[0], ys[1], zs[0], zs[1]];
+        let pd = [xs[1] - xs[0] + 1, ys[1] - ys[0] + 1, zs[1] - zs[0] + 1].map(|n| n as usize);
+        let samples: Vec<u8> = (zs[0]..=zs[1])
+            .flat_map(|z| {
+                (ys[0]..=ys[1]).flat_map(move |y| (xs[0]..=xs[1]).map(move |x| (x, y, z)))
+            })
+            .flat_map(|(x, y, z)| value(x, y, z).to_le_bytes())
+            .collect();
+        let start = [xs[0], ys[0], zs[0]];
+        let f = vti(
+            "UInt16",
+            pd,
+            start,
+            &samples,
+            "",
+            &options[k % options.len()],
+        );
+        let source = format!("parts/p{k}.vti");
+        write(dir.path(), &source, &f);
+        pieces.push((extent, source));
+    }
+    let p = write(dir.path(), "image.pvti", pvti(whole, &pieces).as_bytes());
+    let v = open_checked(&p).unwrap();
+    check(&v, SampleType::U16, dims, [2, -1, 0], &want);
+
+    // Refusals: a point no piece covers, pieces that disagree, a piece
+    // beyond the image, outside the folder, or missing.
+    let refused = |name: &str, list: &[([i64; 6], String)], needles: &[&str]| {
+        let p = write(dir.path(), name, pvti(whole, list).as_bytes());
+        assert_format_error(open_checked(&p).unwrap_err(), name, needles);
+    };
+    refused(
+        "gap.pvti",
+        &pieces[1..],
+        &["no piece covers x = 2 of the row y = -1, z = 0"],
+    );
+    let mut beyond = pieces.clone();
+    beyond[0].0[0] = 1;
+    refused("beyond.pvti", &beyond, &["reaches beyond"]);
+    let mut shifted = pieces.clone();
+    shifted[0].0[1] += 1;
+    refused("shifted.pvti", &shifted, &["p0.vti holds"]);
+    let other: Vec<u8> = vec![0; 5 * 5 * 4 * 4];
+    write(
+        dir.path(),
+        "parts/f.vti",
+        &vti("Float32", [5, 5, 4], [2, -1, 0], &other, "", &PLAIN),
+    );
+    let mut mixed = pieces.clone();
+    mixed[0].1 = "parts/f.vti".into();
+    mixed[0].0 = [2, 6, -1, 3, 0, 3];
+    refused(
+        "mixed.pvti",
+        &mixed,
+        &["the pieces' samples differ", "u16", "f32"],
+    );
+    // A header in parts/ naming a piece one folder up.
+    let mut outside = pieces.clone();
+    outside[0].1 = "../elsewhere.vti".into();
+    write(
+        dir.path(),
+        "elsewhere.vti",
+        &vti("UInt16", [5, 5, 4], [2, -1, 0], &[0; 200], "", &PLAIN),
+    );
+    let p = write(
+        dir.path(),
+        "parts/outside.pvti",
+        pvti(whole, &outside).as_bytes(),
+    );
+    assert_format_error(
+        open_checked(&p).unwrap_err(),
+        "outside.pvti",
+        &["outside the header's folder", "--data-anywhere"],
+    );
+    let mut missing = pieces.clone();
+    missing[3].1 = "parts/none.vti".into();
+    let p = write(dir.path(), "missing.pvti", pvti(whole, &missing).as_bytes());
+    assert!(matches!(
+        open_volume(&p, None).unwrap_err(),
+        tetralod::Error::Io { .. }
+    ));
+    let ascii = Options {
+        layout: Layout::Ascii,
+        ..PLAIN
+    };
+    write(
+        dir.path(),
+        "parts/a.vti",
+        &vti("UInt16", [5, 5, 4], [2, -1, 0], &[], "0", &ascii),
+    );
+    let mut text = pieces.clone();
+    text[0] = ([2, 6, -1, 3, 0, 3], "parts/a.vti".into());
+    let p = write(dir.path(), "text.pvti", pvti(whole, &text).as_bytes());
+    assert_format_error(
+        open_volume(&p, None).unwrap_err(),
+        "a.vti",
+        &["ASCII piece"],
+    );
+}

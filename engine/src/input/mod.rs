@@ -6,7 +6,8 @@
 //! go to [`nrrd::read_nrrd`], `.nii` and `.nii.gz` (and `.hdr`/`.img`
 //! pairs) to [`nifti::read_nifti`],
 //! `.mha` and `.mhd` to [`metaimage::read_metaimage`], `.vtk` to
-//! [`vtk::read_vtk`], `.vti` to [`vti::read_vti`], `.npy` (and `.npz`, to refuse it by name) to
+//! [`vtk::read_vtk`], `.vti` to [`vti::read_vti`], `.pvti` to
+//! [`pvti::read_pvti`], `.npy` (and `.npz`, to refuse it by name) to
 //! [`npy::read_npy`], `.mrc`, `.map`, `.ccp4` and `.rec` (also gzipped) to
 //! [`mrc::read_mrc`],
 //! `.zarr` and folders holding Zarr metadata to `zarr::read_zarr` (with the
@@ -53,6 +54,7 @@ pub mod mrc;
 pub mod nifti;
 pub mod npy;
 pub mod nrrd;
+pub mod pvti;
 pub mod raw;
 #[cfg(feature = "tiff")]
 pub mod tiff;
@@ -71,7 +73,8 @@ use std::path::{Path, PathBuf};
 /// (case-insensitive): `.nrrd`/`.nhdr` → NRRD, `.nii`/`.nii.gz` and
 /// `.hdr`/`.img` → NIfTI,
 /// `.mha`/`.mhd` → MetaImage, `.vtk` → legacy VTK structured points,
-/// `.vti` → VTK XML image data, `.npy` → a NumPy array, `.mrc`, `.map`,
+/// `.vti` → VTK XML image data, `.pvti` → its parallel pieces, `.npy` → a
+/// NumPy array, `.mrc`, `.map`,
 /// `.ccp4`, `.rec` (and those gzipped) → an MRC map,
 /// `.zarr` or a folder of Zarr metadata → Zarr, `.dcm`, a file with the
 /// DICOM magic or a folder of such files → a DICOM series, `.tif`/`.tiff`
@@ -106,6 +109,7 @@ pub fn open_volume_with(
         Some(Format::MetaImage) => metaimage::read_metaimage_with(path, selection.data_anywhere),
         Some(Format::Vtk) => vtk::read_vtk(path),
         Some(Format::Vti) => vti::read_vti(path),
+        Some(Format::Pvti) => pvti::read_pvti(path, selection.data_anywhere),
         Some(Format::Npy) => npy::read_npy(path),
         Some(Format::Mrc) => mrc::read_mrc(path),
         Some(Format::Tiff) => read_tiff(path),
@@ -133,9 +137,9 @@ pub struct ArraySelection {
     /// The SeriesInstanceUID of a DICOM series (`None`: the folder's only
     /// series, or the series of the file named).
     pub series: Option<String>,
-    /// NRRD: read a detached data file that lies outside the header's
-    /// folder (refused by default: a header from someone else could name
-    /// any file the user can read).
+    /// NRRD, MetaImage and `.pvti`: read a detached data file (a piece)
+    /// that lies outside the header's folder (refused by default: a header
+    /// from someone else could name any file the user can read).
     pub data_anywhere: bool,
 }
 
@@ -167,7 +171,7 @@ impl ArraySelection {
 }
 
 /// Where a detached data file named `name` in the header at `path` (NRRD,
-/// MetaImage) is: a regular file, inside the header's folder unless
+/// MetaImage, a `.pvti`'s pieces) is: a regular file, inside the header's folder unless
 /// `data_anywhere`.
 pub(crate) fn detached_data_file(path: &Path, name: &str, data_anywhere: bool) -> Result<PathBuf> {
     let folder = path.parent().unwrap_or(Path::new(""));
@@ -216,6 +220,8 @@ pub enum Format {
     Vtk,
     /// `.vti`: VTK XML image data.
     Vti,
+    /// `.pvti`: VTK XML image data in pieces (`.vti` files beside it).
+    Pvti,
     /// `.npy`: a NumPy array (and `.npz`, an archive of them, refused by
     /// name).
     Npy,
@@ -266,6 +272,8 @@ impl Format {
             Some(Format::Vtk)
         } else if name.ends_with(".vti") {
             Some(Format::Vti)
+        } else if name.ends_with(".pvti") {
+            Some(Format::Pvti)
         } else if name.ends_with(".npy") || name.ends_with(".npz") {
             Some(Format::Npy)
         } else if is_mrc_name(&name) {

@@ -113,10 +113,10 @@ enum Data {
 }
 
 /// Attributes of one element, by name (raw bytes: VTK writes plain values).
-struct Attributes(Vec<(Vec<u8>, String)>);
+pub(super) struct Attributes(Vec<(Vec<u8>, String)>);
 
 impl Attributes {
-    fn of(path: &Path, e: &BytesStart) -> Result<Self> {
+    pub(super) fn of(path: &Path, e: &BytesStart) -> Result<Self> {
         let mut out = Vec::new();
         for a in e.attributes() {
             let a = a.map_err(|err| Error::format(path, format!("malformed XML: {err}")))?;
@@ -126,7 +126,7 @@ impl Attributes {
         Ok(Attributes(out))
     }
 
-    fn get(&self, name: &str) -> Option<&str> {
+    pub(super) fn get(&self, name: &str) -> Option<&str> {
         let name = name.as_bytes();
         self.0.iter().find(|a| a.0 == name).map(|a| a.1.as_str())
     }
@@ -297,7 +297,10 @@ fn seen_file(path: &Path, a: &Attributes, seen: &mut Seen) -> Result<()> {
 
 /// `WholeExtent`, `Spacing` (default 1) and `Origin` (default 0) of
 /// `<ImageData>`.
-fn image_attributes(path: &Path, a: &Attributes) -> Result<([i64; 6], [f64; 3], [f64; 3])> {
+pub(super) fn image_attributes(
+    path: &Path,
+    a: &Attributes,
+) -> Result<([i64; 6], [f64; 3], [f64; 3])> {
     let bad = |m: String| Error::format(path, m);
     let extent = a
         .get("WholeExtent")
@@ -374,7 +377,7 @@ fn array_attributes(path: &Path, a: &Attributes) -> Result<Chosen> {
 }
 
 /// The six integers of an extent.
-fn six_integers(text: &str) -> Option<[i64; 6]> {
+pub(super) fn six_integers(text: &str) -> Option<[i64; 6]> {
     let v: Vec<i64> = text
         .split_ascii_whitespace()
         .map(|w| w.parse().ok())

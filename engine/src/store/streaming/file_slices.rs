@@ -2,7 +2,7 @@
 //! and gzip NRRD (attached or detached data), NIfTI (`.nii`, `.nii.gz`,
 //! `.hdr`/`.img` pairs), MetaImage (`.mha`, `.mhd`; raw or zlib), binary
 //! legacy VTK (`.vtk`), VTK XML images (`.vti`; raw or base64, zlib or
-//! LZ4), NumPy arrays (`.npy`), MRC maps (`.mrc`, `.map`, …; plain or
+//! LZ4; `.pvti` pieces a row of each at a time), NumPy arrays (`.npy`), MRC maps (`.mrc`, `.map`, …; plain or
 //! gzip), TIFF stacks (a page decoded at a time), DICOM series (a file at
 //! a time) and Zarr arrays (a z-slab of chunks at a time, at most an eighth
 //! of the memory limit), through a streaming decompressor where the data
@@ -63,6 +63,10 @@ impl FileSlices {
             )?),
             Some(Format::Vtk) => crate::input::vtk::open_sample_stream(path)?,
             Some(Format::Vti) => crate::input::vti::open_sample_stream(path)?,
+            Some(Format::Pvti) => Some(crate::input::pvti::open_sample_stream(
+                path,
+                selection.data_anywhere,
+            )?),
             Some(Format::Npy) => Some(crate::input::npy::open_sample_stream(path)?),
             Some(Format::Mrc) => Some(crate::input::mrc::open_sample_stream(path)?),
             Some(Format::Tiff) => Some(crate::input::open_tiff_stream(path)?),
