@@ -5,6 +5,7 @@
 //! at a time, for the formats that name such types (NIfTI, MetaImage,
 //! legacy VTK, VTK XML, NumPy).
 
+use super::staged::{Blocks, Staged};
 use super::{size_mismatch_of, SampleStream};
 use crate::error::Error;
 use crate::input::volume::SampleType;
@@ -201,8 +202,6 @@ pub(crate) fn typed_stream(inner: Box<dyn Read + Send>, s: TypedSamples) -> Samp
                 big_endian: s.big_endian,
                 left: samples,
                 raw: Vec::new(),
-                staged: Vec::new(),
-                at: 0,
                 expected: samples * ty.bytes() as u64,
                 described: Described {
                     data_path: s.data_path.clone(),
@@ -211,7 +210,10 @@ pub(crate) fn typed_stream(inner: Box<dyn Read + Send>, s: TypedSamples) -> Samp
                     what: s.what.clone(),
                 },
             };
-            (Box::new(converting) as Box<dyn Read + Send>, false)
+            (
+                Box::new(Staged::new(converting)) as Box<dyn Read + Send>,
+                false,
+            )
         }
     };
     SampleStream {
@@ -244,9 +246,6 @@ struct Converting {
     /// Samples not yet read from `inner`.
     left: u64,
     raw: Vec<u8>,
-    /// Converted bytes, handed out from `at`.
-    staged: Vec<u8>,
-    at: usize,
     /// The samples' bytes in the file.
     expected: u64,
     described: Described,
@@ -269,42 +268,34 @@ impl Converting {
     }
 }
 
-impl Read for Converting {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.staged.len() {
-            if self.left == 0 {
-                // Nothing may follow the last sample.
-                let mut one = [0u8; 1];
-                return match self.inner.read(&mut one)? {
-                    0 => Ok(0),
-                    _ => Err(self.size_error(true, self.expected + 1)),
-                };
-            }
-            let size = self.ty.bytes();
-            let n = self.left.min(CONVERT_BLOCK) as usize;
-            self.raw.resize(n * size, 0);
-            let mut got = 0;
-            while got < self.raw.len() {
-                match self.inner.read(&mut self.raw[got..]) {
-                    Ok(0) => {
-                        let done = self.expected - self.left * size as u64 + got as u64;
-                        return Err(self.size_error(false, done));
-                    }
-                    Ok(k) => got += k,
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(e),
-                }
-            }
-            self.left -= n as u64;
-            self.staged.clear();
-            self.at = 0;
-            self.ty
-                .convert(&self.raw, self.big_endian, &mut self.staged);
+impl Blocks for Converting {
+    fn next_block(&mut self, block: &mut Vec<u8>) -> std::io::Result<bool> {
+        if self.left == 0 {
+            // Nothing may follow the last sample.
+            let mut one = [0u8; 1];
+            return match self.inner.read(&mut one)? {
+                0 => Ok(false),
+                _ => Err(self.size_error(true, self.expected + 1)),
+            };
         }
-        let k = out.len().min(self.staged.len() - self.at);
-        out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
-        self.at += k;
-        Ok(k)
+        let size = self.ty.bytes();
+        let n = self.left.min(CONVERT_BLOCK) as usize;
+        self.raw.resize(n * size, 0);
+        let mut got = 0;
+        while got < self.raw.len() {
+            match self.inner.read(&mut self.raw[got..]) {
+                Ok(0) => {
+                    let done = self.expected - self.left * size as u64 + got as u64;
+                    return Err(self.size_error(false, done));
+                }
+                Ok(k) => got += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        self.left -= n as u64;
+        self.ty.convert(&self.raw, self.big_endian, block);
+        Ok(true)
     }
 }
 

@@ -56,6 +56,7 @@ pub mod npy;
 pub mod nrrd;
 pub mod pvti;
 pub mod raw;
+mod staged;
 #[cfg(feature = "tiff")]
 pub mod tiff;
 pub mod vti;

@@ -18,6 +18,7 @@
 //! A point no piece covers, a piece outside the whole extent, and pieces
 //! that disagree are [`Error::Format`] errors naming the file.
 
+use super::staged::{Blocks, Staged};
 use super::vti::{image_attributes, six_integers, Attributes};
 use super::{quoted, SampleStream};
 use crate::error::{Error, Result};
@@ -114,8 +115,7 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
         sample,
         row: 0,
         rows: dims[1] as u64 * dims[2] as u64,
-        staged: vec![0; dims[0] * sample],
-        at: dims[0] * sample,
+        width: dims[0] * sample,
         scratch: Vec::new(),
     };
     let origin = std::array::from_fn(|i| h.origin[i] + h.extent[2 * i] as f64 * h.spacing[i]);
@@ -129,7 +129,7 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
         origin,
         scale: None,
         data_path: path.to_path_buf(),
-        reader: Box::new(rows),
+        reader: Box::new(Staged::new(rows)),
         compressed,
         what: "the pieces' data".into(),
     })
@@ -239,12 +239,11 @@ struct Rows {
     open: Vec<(usize, Box<dyn Read + Send>)>,
     /// Bytes of one sample.
     sample: usize,
-    /// Rows handed out, and their number.
+    /// Rows put together, and their number.
     row: u64,
     rows: u64,
-    /// The row being handed out, from `at`.
-    staged: Vec<u8>,
-    at: usize,
+    /// Bytes of a row.
+    width: usize,
     /// A piece's row.
     scratch: Vec<u8>,
 }
@@ -254,8 +253,8 @@ impl Rows {
         std::io::Error::other(Error::format(&self.path, m))
     }
 
-    /// Puts the next row together in `staged`.
-    fn stage(&mut self) -> std::io::Result<()> {
+    /// Puts the next row together in `row` (`width` bytes).
+    fn assemble(&mut self, row: &mut [u8]) -> std::io::Result<()> {
         let ny = (self.extent[3] - self.extent[2] + 1) as u64;
         let y = self.extent[2] + (self.row % ny) as i64;
         let z = self.extent[4] + (self.row / ny) as i64;
@@ -300,7 +299,7 @@ impl Rows {
                 let from = ((next - e[0]) as usize) * self.sample;
                 let to = ((next - self.extent[0]) as usize) * self.sample;
                 let n = width - from;
-                self.staged[to..to + n].copy_from_slice(&self.scratch[from..]);
+                row[to..to + n].copy_from_slice(&self.scratch[from..]);
                 next = e[1] + 1;
             }
         }
@@ -310,22 +309,17 @@ impl Rows {
             )));
         }
         self.row += 1;
-        self.at = 0;
         Ok(())
     }
 }
 
-impl Read for Rows {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.staged.len() {
-            if self.row == self.rows {
-                return Ok(0);
-            }
-            self.stage()?;
+impl Blocks for Rows {
+    fn next_block(&mut self, block: &mut Vec<u8>) -> std::io::Result<bool> {
+        if self.row == self.rows {
+            return Ok(false);
         }
-        let k = out.len().min(self.staged.len() - self.at);
-        out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
-        self.at += k;
-        Ok(k)
+        block.resize(self.width, 0);
+        self.assemble(block)?;
+        Ok(true)
     }
 }

@@ -26,6 +26,7 @@
 //! with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypeNames, TypedSamples};
+use super::staged::{Blocks, Staged};
 use super::{byte_count, quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
@@ -485,7 +486,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
             (Box::new(source.take(n)), false)
         }
         Some(compressor) => {
-            let blocks = Blocks::open(source, compressor, &words, expected, &mismatch)?;
+            let blocks = CompressedBlocks::open(source, compressor, &words, expected, &mismatch)?;
             let held = available(words.bytes() * (3 + blocks.compressed.len() as u64));
             let stored: u64 = blocks.compressed.iter().sum();
             if held < stored {
@@ -497,7 +498,7 @@ fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
                     ),
                 ));
             }
-            (Box::new(blocks), true)
+            (Box::new(Staged::new(blocks)), true)
         }
     };
     let samples = TypedSamples {
@@ -549,7 +550,7 @@ impl Words<'_> {
 }
 
 /// The blocks of compressed data, decompressed one at a time.
-struct Blocks {
+struct CompressedBlocks {
     inner: Box<dyn Read + Send>,
     compressor: Compressor,
     /// Each block's compressed size.
@@ -559,14 +560,12 @@ struct Blocks {
     last: u64,
     next: usize,
     packed: Vec<u8>,
-    staged: Vec<u8>,
-    at: usize,
     path: PathBuf,
     /// The zlib state, reset for each block.
     zlib: flate2::Decompress,
 }
 
-impl Blocks {
+impl CompressedBlocks {
     /// Reads the compressed header (`[blocks, block size, last block size,
     /// compressed sizes…]`) and checks that the blocks hold `expected`
     /// bytes.
@@ -576,7 +575,7 @@ impl Blocks {
         words: &Words,
         expected: u64,
         mismatch: &dyn Fn(&str, u64) -> Error,
-    ) -> Result<Blocks> {
+    ) -> Result<CompressedBlocks> {
         let path = words.path;
         let count = words.read(&mut inner)?;
         let block = words.read(&mut inner)?;
@@ -610,7 +609,7 @@ impl Blocks {
                 "the compressed header gives a block larger than its data could compress to",
             ));
         }
-        Ok(Blocks {
+        Ok(CompressedBlocks {
             inner,
             compressor,
             compressed,
@@ -618,15 +617,13 @@ impl Blocks {
             last,
             next: 0,
             packed: Vec::new(),
-            staged: Vec::new(),
-            at: 0,
             path: path.to_path_buf(),
             zlib: flate2::Decompress::new(true),
         })
     }
 
-    /// Decompresses the next block into `staged`.
-    fn stage(&mut self) -> std::io::Result<()> {
+    /// Decompresses block `self.next` into `block`.
+    fn decompress(&mut self, block: &mut Vec<u8>) -> std::io::Result<()> {
         let i = self.next;
         let fail = |m: String| std::io::Error::other(Error::format(&self.path, m));
         let size = if i + 1 == self.compressed.len() {
@@ -642,17 +639,12 @@ impl Blocks {
                 e
             }
         })?;
-        self.staged.clear();
-        self.staged.resize(size, 0);
+        block.resize(size, 0);
         let got = match self.compressor {
             Compressor::Zlib => {
                 let z = &mut self.zlib;
                 z.reset(true);
-                let status = z.decompress(
-                    &self.packed,
-                    &mut self.staged,
-                    flate2::FlushDecompress::Finish,
-                );
+                let status = z.decompress(&self.packed, block, flate2::FlushDecompress::Finish);
                 match status {
                     Ok(flate2::Status::StreamEnd) => z.total_out() as usize,
                     Ok(_) if z.total_out() as usize == size => size + 1,
@@ -660,7 +652,7 @@ impl Blocks {
                     Err(e) => return Err(fail(format!("compressed block {i}: {e}"))),
                 }
             }
-            Compressor::Lz4 => lz4_flex::block::decompress_into(&self.packed, &mut self.staged)
+            Compressor::Lz4 => lz4_flex::block::decompress_into(&self.packed, block)
                 .map_err(|e| fail(format!("compressed block {i}: {e}")))?,
         };
         if got != size {
@@ -674,23 +666,17 @@ impl Blocks {
             )));
         }
         self.next += 1;
-        self.at = 0;
         Ok(())
     }
 }
 
-impl Read for Blocks {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.staged.len() {
-            if self.next == self.compressed.len() {
-                return Ok(0);
-            }
-            self.stage()?;
+impl Blocks for CompressedBlocks {
+    fn next_block(&mut self, block: &mut Vec<u8>) -> std::io::Result<bool> {
+        if self.next == self.compressed.len() {
+            return Ok(false);
         }
-        let k = out.len().min(self.staged.len() - self.at);
-        out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
-        self.at += k;
-        Ok(k)
+        self.decompress(block)?;
+        Ok(true)
     }
 }
 
@@ -703,28 +689,22 @@ struct Base64<R> {
     path: PathBuf,
     /// Significant characters not yet decoded (fewer than four).
     pending: Vec<u8>,
-    staged: Vec<u8>,
-    at: usize,
     ended: bool,
 }
 
 impl<R: BufRead> Base64<R> {
-    fn new(inner: R, path: PathBuf) -> Self {
-        Base64 {
+    fn new(inner: R, path: PathBuf) -> Staged<Self> {
+        Staged::new(Base64 {
             inner,
             path,
             pending: Vec::with_capacity(4),
-            staged: Vec::new(),
-            at: 0,
             ended: false,
-        }
+        })
     }
 
-    /// Decodes the next piece of text into `staged`.
-    fn fill(&mut self) -> std::io::Result<()> {
-        self.staged.clear();
-        self.at = 0;
-        while self.staged.is_empty() && !self.ended {
+    /// Decodes the next piece of text into `block`.
+    fn fill(&mut self, block: &mut Vec<u8>) -> std::io::Result<()> {
+        while block.is_empty() && !self.ended {
             let text = self.inner.fill_buf()?;
             if text.is_empty() {
                 self.ended = true;
@@ -749,7 +729,7 @@ impl<R: BufRead> Base64<R> {
                         self.pending[3],
                     ];
                     self.pending.clear();
-                    if !decode_quad(quad, &mut self.staged) {
+                    if !decode_quad(quad, block) {
                         let shown = String::from_utf8_lossy(&quad).into_owned();
                         return Err(std::io::Error::other(Error::format(
                             &self.path,
@@ -760,7 +740,7 @@ impl<R: BufRead> Base64<R> {
             }
             self.inner.consume(used);
         }
-        if self.ended && self.staged.is_empty() && !self.pending.is_empty() {
+        if self.ended && block.is_empty() && !self.pending.is_empty() {
             return Err(std::io::Error::other(Error::format(
                 &self.path,
                 "base64 data end inside a group of four characters",
@@ -770,15 +750,10 @@ impl<R: BufRead> Base64<R> {
     }
 }
 
-impl<R: BufRead> Read for Base64<R> {
-    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
-        if self.at == self.staged.len() {
-            self.fill()?;
-        }
-        let k = out.len().min(self.staged.len() - self.at);
-        out[..k].copy_from_slice(&self.staged[self.at..self.at + k]);
-        self.at += k;
-        Ok(k)
+impl<R: BufRead> Blocks for Base64<R> {
+    fn next_block(&mut self, block: &mut Vec<u8>) -> std::io::Result<bool> {
+        self.fill(block)?;
+        Ok(!block.is_empty())
     }
 }
 
