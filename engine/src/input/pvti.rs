@@ -107,11 +107,16 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
     }
     let first = first.ok_or_else(|| bad("no <Piece> elements".into()))?;
     let sample = first.disk_type.bytes();
+    // In the order of their first rows (z, then y); a stable sort keeps the
+    // header's order among pieces that start together.
+    let mut pieces = h.pieces;
+    pieces.sort_by_key(|p| (p.extent[4], p.extent[2]));
     let rows = Rows {
         path: path.to_path_buf(),
         extent: h.extent,
-        pieces: h.pieces,
+        pieces,
         open: Vec::new(),
+        unopened: 0,
         sample,
         row: 0,
         rows: dims[1] as u64 * dims[2] as u64,
@@ -237,6 +242,8 @@ struct Rows {
     /// The pieces' streams, opened at their first row and dropped after
     /// their last: (piece index, stream).
     open: Vec<(usize, Box<dyn Read + Send>)>,
+    /// The first piece not yet opened.
+    unopened: usize,
     /// Bytes of one sample.
     sample: usize,
     /// Rows put together, and their number.
@@ -258,13 +265,15 @@ impl Rows {
         let ny = (self.extent[3] - self.extent[2] + 1) as u64;
         let y = self.extent[2] + (self.row % ny) as i64;
         let z = self.extent[4] + (self.row / ny) as i64;
-        // Pieces whose rows start here are opened; those past their last
-        // row closed.
-        for (i, p) in self.pieces.iter().enumerate() {
-            if p.extent[4] == z && p.extent[2] == y && !self.open.iter().any(|o| o.0 == i) {
-                let s = open_piece(&p.source).map_err(std::io::Error::other)?;
-                self.open.push((i, s.reader));
+        // Pieces whose rows start here are opened (the pieces are in the
+        // order of their first rows); those past their last row closed.
+        while let Some(p) = self.pieces.get(self.unopened) {
+            if (p.extent[4], p.extent[2]) != (z, y) {
+                break;
             }
+            let s = open_piece(&p.source).map_err(std::io::Error::other)?;
+            self.open.push((self.unopened, s.reader));
+            self.unopened += 1;
         }
         let pieces = &self.pieces;
         self.open.retain(|(i, _)| {
