@@ -7,10 +7,10 @@
 
 use super::staged::{Blocks, Staged};
 use super::{size_mismatch_of, SampleStream};
-use crate::error::Error;
+use crate::error::{Error, Result};
 use crate::input::volume::SampleType;
 use std::io::Read;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// A sample type of a file.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +43,15 @@ impl DiskType {
             DiskType::I32 | DiskType::U32 => 4,
             DiskType::I64 | DiskType::U64 | DiskType::F64 => 8,
         }
+    }
+
+    /// The bytes `dims` samples of this type take in the file at `path`,
+    /// refusing dims whose volume could not be addressed.
+    pub(crate) fn file_bytes(self, path: &Path, dims: [usize; 3]) -> Result<u64> {
+        // The volume's samples addressable, the file's (at most twice as
+        // many bytes) then fit a u64.
+        super::byte_count(path, dims, self.volume_type())?;
+        Ok(dims.iter().map(|&n| n as u64).product::<u64>() * self.bytes() as u64)
     }
 
     /// Whether `v` is a value of this type.

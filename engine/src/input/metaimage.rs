@@ -35,7 +35,7 @@
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypedSamples};
-use super::{byte_count, quoted, size_mismatch_of, SampleStream};
+use super::{quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -311,11 +311,7 @@ pub(crate) fn open_sample_stream(path: &Path, data_anywhere: bool) -> Result<Sam
     let mut file = crate::regular_file::open(path)?;
     let prefix = read_header_bytes(&mut file).map_err(|e| Error::io(path, e))?;
     let h = parse_header(path, &prefix)?;
-    let samples = super::voxel_count(path, h.dims)? as u64;
-    // The volume's bytes must be addressable, and the file's (at most
-    // twice as many) then fit a u64.
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    let expected = samples * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(path, h.dims)?;
     let mismatch =
         |what: &str, actual: u64| size_mismatch_of(what, h.dims, type_name(h.ty), expected, actual);
     let (data_path, mut data, start) = match &h.data_file {

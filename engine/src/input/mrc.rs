@@ -20,7 +20,7 @@
 //! NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{name_of, typed_stream, DiskType, TypeNames, TypedSamples};
-use super::{byte_count, size_mismatch_of, SampleStream};
+use super::{size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::Read;
@@ -69,8 +69,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
         .map_err(gz)?;
     let h = parse_header(path, &head)?;
     let name = name_of(MODES, h.ty);
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    let expected = h.dims.iter().map(|&n| n as u64).product::<u64>() * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(path, h.dims)?;
     let what = format!("voxel data after {} header bytes", h.data_start);
     if !compressed {
         let found = length.saturating_sub(h.data_start);

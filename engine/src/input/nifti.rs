@@ -30,7 +30,7 @@
 //!   gzipped file is inflated no further than that end and one byte more.
 
 use super::disk_type::{name_of, typed_stream, DiskType, TypeNames, TypedSamples};
-use super::{byte_count, size_mismatch_of, SampleStream};
+use super::{size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::Read;
@@ -224,19 +224,18 @@ fn checked(path: &Path, f: Fields, size: usize, pair: bool, big: bool) -> Result
             dim[1], dim[2], dim[3]
         )));
     };
-    let ty = match f.datatype {
-        2 | 4 | 512 | 16 | 256 | 8 | 768 | 1024 | 1280 | 64 => {
-            super::disk_type::type_named(DATATYPES, datatype_name(f.datatype))
-                .expect("a datatype of the table")
-        }
-        other => {
+    // The table holds the codes read, by their names.
+    let ty = match super::disk_type::type_named(DATATYPES, datatype_name(f.datatype)) {
+        Some(ty) => ty,
+        None => {
+            let other = f.datatype;
             return Err(fmt(format!(
                 "field `datatype`: {other} ({}) is not supported; supported are 2 (uint8), \
                  4 (int16), 512 (uint16), 16 (float32), 256 (int8, read as int16), and 8 \
                  (int32), 768 (uint32), 1024 (int64), 1280 (uint64) and 64 (float64), read \
                  as float32",
                 datatype_name(other)
-            )))
+            )));
         }
     };
     let spacing = f.pixdim.map(|p| {
@@ -386,8 +385,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
             ))
         }
     };
-    byte_count(&data_path, h.dims, h.ty.volume_type())?;
-    let expected = h.dims.iter().map(|&n| n as u64).product::<u64>() * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(&data_path, h.dims)?;
     let name = type_name(h.ty);
     let what = format!("voxel data after vox_offset {}", h.offset);
     if !gzipped {

@@ -19,7 +19,7 @@
 //! NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{typed_stream, DiskType, TypedSamples};
-use super::{byte_count, quoted, size_mismatch_of, SampleStream};
+use super::{quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -39,9 +39,7 @@ pub(crate) fn open_sample_stream(path: &Path) -> Result<SampleStream> {
     let io = |e: std::io::Error| Error::io(path, e);
     let mut file = crate::regular_file::open(path)?;
     let h = read_header(path, &mut file)?;
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    let points = h.dims.iter().map(|&n| n as u64).product::<u64>();
-    let expected = points * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(path, h.dims)?;
     let found = file
         .metadata()
         .map_err(io)?

@@ -27,7 +27,7 @@
 
 use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypeNames, TypedSamples};
 use super::staged::{Blocks, Staged};
-use super::{byte_count, quoted, size_mismatch_of, SampleStream};
+use super::{quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use quick_xml::events::{BytesStart, Event};
@@ -435,9 +435,7 @@ fn underscore(path: &Path, at: u64) -> Result<u64> {
 /// The array's samples as a stream, its size headers read and checked.
 fn stream(path: &Path, h: &VtiHeader) -> Result<SampleStream> {
     let io = |e: std::io::Error| Error::io(path, e);
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    let points = h.dims.iter().map(|&n| n as u64).product::<u64>();
-    let expected = points * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(path, h.dims)?;
     let mut file = crate::regular_file::open(path)?;
     let length = file.metadata().map_err(io)?.len();
     let (start, raw) = match h.data {

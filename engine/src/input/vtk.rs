@@ -26,7 +26,7 @@
 //! Float data with NaN or ±Inf is refused (see [`crate::input`]).
 
 use super::disk_type::{name_of, type_named, typed_stream, DiskType, TypedSamples};
-use super::{byte_count, quoted, size_mismatch_of, SampleStream};
+use super::{quoted, size_mismatch_of, SampleStream};
 use crate::error::{Error, Result};
 use crate::input::volume::{SampleType, Volume};
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -343,9 +343,7 @@ fn scalars(
 /// what follows them checked.
 fn binary_stream(path: &Path, mut file: std::fs::File, h: &VtkHeader) -> Result<SampleStream> {
     let io = |e: std::io::Error| Error::io(path, e);
-    byte_count(path, h.dims, h.ty.volume_type())?;
-    let points = h.dims.iter().map(|&n| n as u64).product::<u64>();
-    let expected = points * h.ty.bytes() as u64;
+    let expected = h.ty.file_bytes(path, h.dims)?;
     let start = h.data_start as u64;
     let left = file.metadata().map_err(io)?.len().saturating_sub(start);
     if left < expected {
